@@ -1,0 +1,1 @@
+"""Skills: task behaviours registered by catalogue name with a manifest."""
