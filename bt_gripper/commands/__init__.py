@@ -1,0 +1,1 @@
+"""CLI commands: each module has configure_parser(parser) and run(args, config) -> int."""

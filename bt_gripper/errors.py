@@ -1,0 +1,61 @@
+"""One error taxonomy for bt-gripper (dependency-free leaf module).
+
+- :class:`InputError`: bad input from a person (tree file, config, arguments); exit status 2.
+- :class:`ConfigFieldError`: a bad configuration value, located by its dotted key path.
+- :class:`SkillExecutionError`: a failure inside a running node, carrying the node path.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+class BtGripperError(Exception):
+    """Base class of every error raised by bt-gripper itself."""
+
+
+@dataclass(frozen=True)
+class Diagnostic:
+    """One located error in an input file, printed compiler style."""
+
+    file: str
+    line: int
+    col: int
+    message: str
+
+    def __str__(self) -> str:
+        return f"{self.file}:{self.line}:{self.col}: error: {self.message}"
+
+
+class InputError(BtGripperError):
+    """Bad input: one or more located diagnostics (all errors of a file in one pass)."""
+
+    def __init__(self, diagnostics: list[Diagnostic]) -> None:
+        self.diagnostics = list(diagnostics)
+        super().__init__("\n".join(str(d) for d in self.diagnostics))
+
+
+class ConfigFieldError(BtGripperError, ValueError):
+    """A configuration value is missing or wrong.
+
+    Args:
+        key: dotted path from the config root, e.g. ``mpc.horizon``.
+        message: what is wrong, with the value, e.g. ``expected an int >= 1, got 0``.
+    """
+
+    def __init__(self, key: str, message: str) -> None:
+        self.key = key
+        self.message = message
+        super().__init__(f"{key}: {message}")
+
+
+class SkillExecutionError(BtGripperError):
+    """A node failed while running; carries where and why."""
+
+    def __init__(self, node_path: str, reason: str, *, skill: str | None = None,
+                 device: str | None = None) -> None:
+        self.node_path = node_path
+        self.reason = reason
+        self.skill = skill
+        self.device = device
+        super().__init__(f"{node_path}: {reason}")
