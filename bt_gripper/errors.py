@@ -52,8 +52,9 @@ class ConfigFieldError(BtGripperError, ValueError):
 class SkillExecutionError(BtGripperError):
     """A node failed while running; carries where and why."""
 
-    def __init__(self, node_path: str, reason: str, *, skill: str | None = None,
-                 device: str | None = None) -> None:
+    def __init__(
+        self, node_path: str, reason: str, *, skill: str | None = None, device: str | None = None
+    ) -> None:
         self.node_path = node_path
         self.reason = reason
         self.skill = skill

@@ -1,0 +1,274 @@
+"""The command line: ``python main.py --tree TREE`` and the commands of TREE_FORMAT.md section 6.
+
+Exit status: 0 the tree succeeded; 1 it failed; 2 bad input (tree, config, arguments);
+3 a device fault or safety stop; 130 interrupted.
+
+Commands besides run, validate, show, skills and schema live in ``bt_gripper/commands/`` (one
+module each with ``configure_parser`` and ``run``) and are imported only when used, so that
+``validate`` starts fast.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import json
+import logging
+import pkgutil
+import shutil
+import sys
+from pathlib import Path
+from typing import Any
+
+from . import commands as _commands_pkg
+from .config import Config, load_config
+from .errors import InputError
+from .runner import EXIT_DEVICE, EXIT_FAILURE, EXIT_INPUT, EXIT_INTERRUPTED, EXIT_SUCCESS
+
+log = logging.getLogger("bt_gripper")
+
+BUILTIN = ("run", "validate", "show", "skills", "schema")
+
+
+def _extension_commands() -> dict[str, str]:
+    """Command name -> module name of ``bt_gripper/commands/*`` (without importing them)."""
+    return {
+        info.name.replace("_", "-"): info.name
+        for info in pkgutil.iter_modules(_commands_pkg.__path__)
+        if not info.name.startswith("_")
+    }
+
+
+def _common(parser: argparse.ArgumentParser) -> None:
+    g = parser.add_argument_group("common options")
+    g.add_argument(
+        "--config",
+        action="append",
+        default=[],
+        metavar="FILE",
+        help="config file (repeatable, merged in order; default configs/default.yaml)",
+    )
+    g.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        dest="sets",
+        help="override a config value, e.g. --set rate_hz=30 (repeatable)",
+    )
+    g.add_argument("--seed", type=int, help="seed of the simulated cell")
+    g.add_argument("--object", help="object of the simulated cell (sim.object)")
+    g.add_argument(
+        "--fault",
+        action="append",
+        default=[],
+        metavar="KIND@SECONDS",
+        help="inject a fault in the simulated cell: KIND@SECONDS or KIND~PROBABILITY_PER_S",
+    )
+    g.add_argument("--record", metavar="DIR", help="write the run record into DIR")
+    g.add_argument("--no-record", action="store_true", help="write no run record")
+    g.add_argument("--max-seconds", type=float, metavar="S", help="stop after S seconds of tree time")
+    g.add_argument(
+        "--realtime", action="store_true", help="tick on the wall clock even in the simulated cell"
+    )
+    g.add_argument(
+        "--step", action="store_true", help="tick interactively: Enter = one tick, c = continue, q = halt"
+    )
+    g.add_argument("-v", "--verbose", action="count", default=0, help="more log output")
+
+
+def _parser(command: str) -> argparse.ArgumentParser:
+    prog = "main.py" if command == "run" else f"main.py {command}"
+    p = argparse.ArgumentParser(prog=prog, description=_DESCRIPTIONS.get(command, ""))
+    if command == "run":
+        p.add_argument("--tree", required=True, help="tree file: a name in trees/ or a path")
+        p.epilog = (
+            "commands: " + ", ".join([*BUILTIN[1:], *_extension_commands()]) + " (main.py COMMAND --help)"
+        )
+    elif command == "validate":
+        p.add_argument("trees", nargs="+", metavar="TREE", help="tree files to check")
+    elif command == "show":
+        p.add_argument("tree", metavar="TREE")
+        p.add_argument("--format", choices=("ascii", "unicode", "dot", "png", "svg"), default="unicode")
+        p.add_argument("--output", metavar="FILE", help="where png/svg/dot go (default: TREE_NAME.FORMAT)")
+    elif command == "skills":
+        p.add_argument("--format", choices=("text", "markdown", "json"), default="text")
+    elif command == "schema":
+        p.add_argument("--output", metavar="FILE", help="write the schema to FILE instead of stdout")
+    _common(p)
+    return p
+
+
+_DESCRIPTIONS = {
+    "run": "Run a behaviour tree on the configured backend (the simulated cell by default).",
+    "validate": "Check tree files against the tree language and the skill manifests.",
+    "show": "Print a tree (text with statuses) or render it with Graphviz (dot, png, svg).",
+    "skills": "List the skill catalogue from the skills' manifests.",
+    "schema": "Print a JSON Schema of tree files for editors (YAML language server).",
+}
+
+
+def _load_config(args: argparse.Namespace) -> Config:
+    overrides: dict[str, Any] = {}
+    if args.seed is not None:
+        overrides["seed"] = args.seed
+    if args.object is not None:
+        overrides["sim.object"] = args.object
+    cfg = load_config(args.config or None, args.sets, overrides)
+    if args.fault:
+        from drivers.sim.faults import parse_fault_arg
+
+        faults = list(cfg.data.get("faults") or [])
+        for text in args.fault:
+            try:
+                faults.append(parse_fault_arg(text))
+            except ValueError as exc:
+                raise InputError([cfg.locate("faults").error(f"--fault {text}: {exc}")]) from None
+        cfg.data["faults"] = faults
+    return cfg
+
+
+def _loader(cfg: Config) -> Any:
+    from .loader import TreeLoader
+    from .registry import builtin_registry
+
+    return TreeLoader(builtin_registry(), cfg.data)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of ``main.py``, ``python -m bt_gripper`` and ``bt-gripper``."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    extensions = _extension_commands()
+    command = argv[0] if argv and (argv[0] in BUILTIN or argv[0] in extensions) else "run"
+    rest = argv[1:] if argv and argv[0] == command else argv
+    if command in extensions:
+        module = importlib.import_module(f"{_commands_pkg.__name__}.{extensions[command]}")
+        parser = argparse.ArgumentParser(
+            prog=f"main.py {command}", description=(module.__doc__ or "").split("\n")[0]
+        )
+        module.configure_parser(parser)
+        _common(parser)
+    else:
+        module = None
+        parser = _parser(command)
+    args = parser.parse_args(rest)
+    logging.basicConfig(
+        level=logging.WARNING - 10 * min(args.verbose, 2), format="%(levelname)s %(name)s: %(message)s"
+    )
+    try:
+        cfg = _load_config(args)
+        if module is not None:
+            return int(module.run(args, cfg.data))
+        return int(_BUILTIN_RUN[command](args, cfg))
+    except InputError as exc:
+        print(exc, file=sys.stderr)
+        return EXIT_INPUT
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+
+
+# -- commands ------------------------------------------------------------------------------
+def cmd_validate(args: argparse.Namespace, cfg: Config) -> int:
+    loader_errors = 0
+    for name in args.trees:
+        try:
+            tree = _loader(cfg).load(name)
+        except InputError as exc:
+            print(exc, file=sys.stderr)
+            loader_errors += len(exc.diagnostics)
+            continue
+        n = sum(1 for _ in tree.iter_nodes())
+        print(f"ok: {tree.file} ({tree.name}: {n} nodes, {len(tree.files)} file(s))")
+    if loader_errors:
+        print(f"{loader_errors} error(s)", file=sys.stderr)
+        return EXIT_INPUT
+    return EXIT_SUCCESS
+
+
+def cmd_show(args: argparse.Namespace, cfg: Config) -> int:
+    import py_trees
+
+    tree = _loader(cfg).load(args.tree)
+    if args.format in ("ascii", "unicode"):
+        render = py_trees.display.ascii_tree if args.format == "ascii" else py_trees.display.unicode_tree
+        print(render(tree.root, show_status=True))
+        return EXIT_SUCCESS
+    try:
+        import pydot  # noqa: F401
+    except ImportError:
+        print(
+            "error: dot/png/svg output needs the Python package 'pydot' (pip install pydot)", file=sys.stderr
+        )
+        return EXIT_INPUT
+    graph = py_trees.display.dot_tree(tree.root, collapse_decorators=False)
+    out = Path(args.output or f"{tree.name}.{args.format}")
+    if args.format == "dot":
+        if args.output:
+            out.write_text(graph.to_string(), encoding="utf-8")
+            print(f"wrote {out}")
+        else:
+            print(graph.to_string())
+        return EXIT_SUCCESS
+    if shutil.which("dot") is None:
+        print(
+            f"error: {args.format} output needs Graphviz's 'dot' program, which is not installed "
+            "(Debian/Ubuntu: apt-get install graphviz); --format dot works without it",
+            file=sys.stderr,
+        )
+        return EXIT_INPUT
+    out.write_bytes(graph.create(format=args.format))
+    print(f"wrote {out}")
+    return EXIT_SUCCESS
+
+
+def cmd_skills(args: argparse.Namespace, cfg: Config) -> int:
+    from .registry import builtin_registry, format_manifest
+
+    reg = builtin_registry()
+    if args.format == "json":
+        from .records import jsonable
+
+        print(json.dumps([jsonable(m) for m in reg.manifests()], indent=2, default=str))
+        return EXIT_SUCCESS
+    if not len(reg):
+        print("no skills registered")
+        return EXIT_SUCCESS
+    for m in reg.manifests():
+        lines = format_manifest(m)
+        if args.format == "markdown":
+            print(f"### `{m.name}`\n\n{m.description}\n")
+            print("\n".join(f"- {line.strip()}" for line in lines[1:]) + "\n")
+        else:
+            print("\n".join(lines))
+    return EXIT_SUCCESS
+
+
+def cmd_schema(args: argparse.Namespace, cfg: Config) -> int:
+    from .registry import builtin_registry
+    from .schema import tree_schema
+
+    text = json.dumps(tree_schema(builtin_registry()), indent=2)
+    if args.output:
+        Path(args.output).write_text(text + "\n", encoding="utf-8")
+        print(f"wrote {args.output}")
+    else:
+        print(text)
+    return EXIT_SUCCESS
+
+
+def cmd_run(args: argparse.Namespace, cfg: Config) -> int:
+    from .app import run_tree
+
+    return run_tree(args, cfg)
+
+
+_BUILTIN_RUN = {
+    "run": cmd_run,
+    "validate": cmd_validate,
+    "show": cmd_show,
+    "skills": cmd_skills,
+    "schema": cmd_schema,
+}
+
+__all__ = ["EXIT_DEVICE", "EXIT_FAILURE", "main"]

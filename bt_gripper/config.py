@@ -1,0 +1,263 @@
+"""Configuration: layered YAML files with ``include:``, ``--set`` overrides, located errors.
+
+``configs/default.yaml`` (the simulated cell) is used when no ``--config`` is given; several
+``--config`` files are merged in order, each after the files it names under ``include:``
+(relative to itself). Mappings merge key by key; any other value (lists too) replaces. Every
+value keeps the file, line and column it came from, so that a bad value is reported as
+``FILE:LINE:COL: error: key: message`` like an error in a tree file.
+"""
+
+from __future__ import annotations
+
+import copy
+import os
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from .errors import ConfigFieldError, Diagnostic, InputError
+from .registry import did_you_mean
+from .yamlsrc import Mark, YList, YMap, parse_file, parse_text, plain
+
+BACKENDS = ("sim", "real")
+
+#: Checks of config sections owned by other layers: fn(config) -> list of (key, message).
+#: Registered by the layer that owns the section; run by :func:`validate_config`.
+SectionCheck = Callable[[dict[str, Any]], list[tuple[str, str]]]
+
+
+def default_config_path() -> Path:
+    return Path(__file__).resolve().parent.parent / "configs" / "default.yaml"
+
+
+@dataclass
+class Config:
+    """The merged configuration and where each value came from."""
+
+    data: dict[str, Any]
+    marks: dict[str, Mark] = field(default_factory=dict)
+    files: list[str] = field(default_factory=list)
+
+    def get(self, key: str, default: Any = None) -> Any:
+        """The value at a dotted key (``mpc.horizon``), or ``default``."""
+        cur: Any = self.data
+        for part in key.split("."):
+            if not isinstance(cur, dict) or part not in cur:
+                return default
+            cur = cur[part]
+        return cur
+
+    def locate(self, key: str) -> Mark:
+        """Where the value at ``key`` (or its nearest parent) was written."""
+        parts = key.split(".")
+        while parts:
+            mark = self.marks.get(".".join(parts))
+            if mark is not None:
+                return mark
+            parts.pop()
+        return Mark(self.files[-1] if self.files else "<config>", 1, 1)
+
+    def error(self, key: str, message: str) -> Diagnostic:
+        return self.locate(key).error(f"{key}: {message}")
+
+
+def _record_marks(value: Any, prefix: str, mark: Mark, marks: dict[str, Mark]) -> None:
+    # Replacing a subtree forgets the marks of what it replaced.
+    for k in [k for k in marks if k == prefix or k.startswith(prefix + ".")]:
+        del marks[k]
+    marks[prefix] = mark
+    if isinstance(value, YMap):
+        for k, v in value.items():
+            _record_marks(v, f"{prefix}.{k}", value.value_mark(k), marks)
+
+
+def _merge(dst: dict[str, Any], src: YMap, prefix: str, marks: dict[str, Mark]) -> None:
+    for k, v in src.items():
+        key = f"{prefix}.{k}" if prefix else k
+        if isinstance(v, YMap) and isinstance(dst.get(k), dict):
+            marks.setdefault(key, src.value_mark(k))
+            _merge(dst[k], v, key, marks)
+        else:
+            dst[k] = plain(v)
+            _record_marks(v, key, src.value_mark(k), marks)
+
+
+class _Reader:
+    def __init__(self) -> None:
+        self.errors: list[Diagnostic] = []
+        self.data: dict[str, Any] = {}
+        self.marks: dict[str, Mark] = {}
+        self.files: list[str] = []
+
+    def read(self, path: Path, stack: tuple[Path, ...] = ()) -> None:
+        real = path.resolve()
+        shown = os.path.relpath(path) if path.is_absolute() else str(path)
+        if real in stack:
+            chain = " -> ".join(p.name for p in (*stack, real))
+            self.errors.append(Diagnostic(shown, 1, 1, f"include cycle: {chain}"))
+            return
+        doc, errors = parse_file(str(path), shown)
+        self.errors += errors
+        if doc is None:
+            return
+        if not isinstance(doc, YMap):
+            self.errors.append(Diagnostic(shown, 1, 1, "a config file must be a mapping of keys to values"))
+            return
+        includes = doc.get("include", [])
+        if isinstance(includes, str):
+            includes = [includes]
+        if not isinstance(includes, list) or not all(isinstance(i, str) for i in includes):
+            self.errors.append(doc.value_mark("include").error("include: expected a list of file names"))
+            includes = []
+        for i, inc in enumerate(includes):
+            target = path.parent / inc
+            if not target.is_file():
+                mark = includes.item_mark(i) if isinstance(includes, YList) else doc.value_mark("include")
+                self.errors.append(mark.error(f"include: file not found: {inc}"))
+                continue
+            self.read(target, (*stack, real))
+        body = YMap({k: v for k, v in doc.items() if k != "include"})
+        body.mark, body.key_marks, body.value_marks = doc.mark, doc.key_marks, doc.value_marks
+        _merge(self.data, body, "", self.marks)
+        self.files.append(shown)
+
+    def apply_set(self, text: str) -> None:
+        key, sep, raw = text.partition("=")
+        key = key.strip()
+        mark = Mark("--set", 1, 1)
+        if not sep or not key or any(not p for p in key.split(".")):
+            self.errors.append(mark.error(f"--set: expected KEY=VALUE with a dotted KEY, got '{text}'"))
+            return
+        value, errors = parse_text(raw if raw.strip() else "''", f"--set {key}")
+        if errors:
+            self.errors.append(mark.error(f"--set {key}: bad value '{raw}': {errors[0].message}"))
+            return
+        parts = key.split(".")
+        cur = self.data
+        for i, part in enumerate(parts[:-1]):
+            nxt = cur.get(part)
+            if nxt is None:
+                nxt = cur[part] = {}
+            if not isinstance(nxt, dict):
+                self.errors.append(mark.error(f"--set {key}: '{'.'.join(parts[: i + 1])}' is not a mapping"))
+                return
+            cur = nxt
+        cur[parts[-1]] = plain(value)
+        mark = Mark(f"--set {key}={raw}", 1, len(key) + 2)
+        if isinstance(value, YMap):
+            _record_marks(value, key, mark, self.marks)
+        for k in [k for k in self.marks if k == key or k.startswith(key + ".")]:
+            self.marks[k] = mark
+        self.marks[key] = mark
+
+
+def load_config(
+    paths: Iterable[str | Path] | None = None,
+    sets: Iterable[str] = (),
+    overrides: dict[str, Any] | None = None,
+) -> Config:
+    """Read, merge and validate the configuration; raises :class:`InputError` with every error.
+
+    Args:
+        paths: config files in layering order (default: ``configs/default.yaml``).
+        sets: ``KEY=VALUE`` overrides (VALUE is YAML: ``--set rate_hz=30``), applied last.
+        overrides: values set by command-line options (``--seed``), applied after ``sets``.
+    """
+    reader = _Reader()
+    for p in list(paths or []) or [default_config_path()]:
+        path = Path(p)
+        if not path.is_file():
+            reader.errors.append(Diagnostic(str(p), 1, 1, "config file not found"))
+            continue
+        reader.read(path)
+    for text in sets:
+        reader.apply_set(text)
+    cfg = Config(reader.data, reader.marks, reader.files)
+    for key, value in (overrides or {}).items():
+        _set_dotted(cfg.data, key, value)
+        cfg.marks[key] = Mark(f"--{key.replace('_', '-')}", 1, 1)
+    errors = reader.errors or validate_config(cfg)
+    if errors:
+        raise InputError(errors)
+    return cfg
+
+
+def _set_dotted(data: dict[str, Any], key: str, value: Any) -> None:
+    parts = key.split(".")
+    for part in parts[:-1]:
+        data = data.setdefault(part, {})
+    data[parts[-1]] = copy.deepcopy(value)
+
+
+_SECTION_CHECKS: list[SectionCheck] = []
+
+
+def register_section_check(fn: SectionCheck) -> SectionCheck:
+    """Add a check of a config section owned by another layer (drivers, control)."""
+    _SECTION_CHECKS.append(fn)
+    return fn
+
+
+def _is_number(v: Any) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+def engine_checks(data: dict[str, Any]) -> list[tuple[str, str]]:
+    """The engine's own keys: backend, rate_hz, seed, records, trees, faults."""
+    out: list[tuple[str, str]] = []
+    backend = data.get("backend", "sim")
+    if backend not in BACKENDS:
+        out.append(
+            (
+                "backend",
+                f"expected one of {', '.join(BACKENDS)}, got {backend!r}"
+                f"{did_you_mean(str(backend), BACKENDS)}",
+            )
+        )
+    rate = data.get("rate_hz", 60)
+    if not _is_number(rate) or not 0 < rate <= 1000:
+        out.append(("rate_hz", f"expected a number in (0, 1000], got {rate!r}"))
+    seed = data.get("seed", 0)
+    if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
+        out.append(("seed", f"expected an integer >= 0, got {seed!r}"))
+    records = data.get("records", {})
+    if not isinstance(records, dict):
+        out.append(("records", "expected a mapping"))
+    elif not isinstance(records.get("dir", "runs"), str):
+        out.append(("records.dir", f"expected a folder name, got {records.get('dir')!r}"))
+    trees = data.get("trees", {})
+    if not isinstance(trees, dict):
+        out.append(("trees", "expected a mapping"))
+    else:
+        path = trees.get("path", ["trees"])
+        if not isinstance(path, list) or not path or not all(isinstance(p, str) for p in path):
+            out.append(("trees.path", f"expected a non-empty list of folders, got {path!r}"))
+    if not isinstance(data.get("faults", []), list):
+        out.append(("faults", "expected a list of faults"))
+    return out
+
+
+def validate_config(cfg: Config) -> list[Diagnostic]:
+    """Every error of the merged configuration, located in the file that set the value."""
+    problems = engine_checks(cfg.data)
+    for check in _SECTION_CHECKS:
+        try:
+            problems += check(cfg.data)
+        except (ConfigFieldError, ValueError) as exc:
+            problems.append(_field_problem(exc))
+    return [cfg.error(key, message) for key, message in problems]
+
+
+def _field_problem(exc: Exception) -> tuple[str, str]:
+    key = getattr(exc, "key", None)
+    message = getattr(exc, "message", None)
+    if isinstance(key, str) and isinstance(message, str):
+        return key, message
+    return "config", str(exc)
+
+
+def located(cfg: Config, exc: Exception) -> InputError:
+    """An InputError for a config exception that names its key (``.key`` and ``.message``)."""
+    key, message = _field_problem(exc)
+    return InputError([cfg.error(key, message)])

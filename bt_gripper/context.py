@@ -1,0 +1,98 @@
+"""What a run shares with its nodes: clock, blackboard, config, robot, and failure notes."""
+
+from __future__ import annotations
+
+import traceback
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+from py_trees import behaviour
+
+from .blackboard import Blackboard
+from .clock import Clock, VirtualClock
+
+EPS_S = 1e-9  # tree-time comparisons: n ticks of 1/60 s must reach n/60 s
+
+
+def node_path(node: behaviour.Behaviour) -> str:
+    """``root/child/grandchild`` from the node names (stable from run to run)."""
+    path = getattr(node, "path", None)
+    if path:
+        return str(path)
+    names = []
+    cur: behaviour.Behaviour | None = node
+    while cur is not None:
+        names.append(cur.name)
+        cur = cur.parent
+    return "/".join(reversed(names))
+
+
+@dataclass
+class FailureReport:
+    """Why a node failed: where, what, when, and the blackboard at that moment."""
+
+    node: str
+    reason: str
+    tick: int
+    time_s: float
+    skill: str | None = None
+    device: str | None = None
+    exception: str | None = None
+    traceback: str | None = None
+    blackboard: dict[str, Any] = field(default_factory=dict)
+
+    def one_line(self) -> str:
+        where = self.node + (f" [{self.skill}]" if self.skill else "")
+        dev = f" (device {self.device})" if self.device else ""
+        return f"{where}: {self.reason}{dev}"
+
+
+@dataclass
+class RunContext:
+    """Handed to every node through ``setup(ctx=...)``."""
+
+    clock: Clock = field(default_factory=VirtualClock)
+    blackboard: Blackboard = field(default_factory=Blackboard)
+    config: dict[str, Any] = field(default_factory=dict)
+    robot: Any = None
+    tick: int = 0
+    failures: list[FailureReport] = field(default_factory=list)
+    device_fault: FailureReport | None = None
+    snapshot_blackboard: Callable[[], dict[str, Any]] | None = None
+
+    def now(self) -> float:
+        return self.clock.now()
+
+    def note_failure(
+        self, node: behaviour.Behaviour, reason: str, *, exc: BaseException | None = None
+    ) -> FailureReport:
+        """Record that ``node`` failed (an exception or a reason it gave)."""
+        device = getattr(exc, "device", None) if exc is not None else None
+        skill = getattr(getattr(node, "MANIFEST", None), "name", None)
+        snap = self.snapshot_blackboard() if self.snapshot_blackboard else self.blackboard.snapshot()
+        report = FailureReport(
+            node=node_path(node),
+            reason=reason,
+            tick=self.tick,
+            time_s=round(self.now(), 6),
+            skill=skill,
+            device=str(device) if device else None,
+            exception=type(exc).__name__ if exc is not None else None,
+            traceback="".join(traceback.format_exception(exc)) if exc is not None else None,
+            blackboard=snap,
+        )
+        self.failures.append(report)
+        if exc is not None and _is_device_error(exc) and self.device_fault is None:
+            self.device_fault = report
+        return report
+
+
+def _is_device_error(exc: BaseException) -> bool:
+    # Device errors carry the device's name; the engine does not import the drivers.
+    return any(c.__name__ == "DeviceError" for c in type(exc).__mro__)
+
+
+def describe_exception(exc: BaseException) -> str:
+    text = str(exc) or type(exc).__name__
+    return text if type(exc).__module__.startswith("drivers") else f"{type(exc).__name__}: {text}"

@@ -1,0 +1,43 @@
+"""The node kinds of the tree language, as py_trees behaviours ticked on the tree clock."""
+
+from .base import FAILURE, INVALID, RUNNING, SUCCESS, Leaf, NodeMixin, Ref, tick_child
+from .composites import Guard, Parallel, Selector, Sequence
+from .decorators import (
+    Delay,
+    ForceFailure,
+    ForceSuccess,
+    Inverter,
+    OneShot,
+    Repeat,
+    Retry,
+    SubtreeNode,
+    Timeout,
+)
+from .leaves import Check, SetValue, Wait
+
+__all__ = [
+    "FAILURE",
+    "INVALID",
+    "RUNNING",
+    "SUCCESS",
+    "Check",
+    "Delay",
+    "ForceFailure",
+    "ForceSuccess",
+    "Guard",
+    "Inverter",
+    "Leaf",
+    "NodeMixin",
+    "OneShot",
+    "Parallel",
+    "Ref",
+    "Repeat",
+    "Retry",
+    "Selector",
+    "Sequence",
+    "SetValue",
+    "SubtreeNode",
+    "Timeout",
+    "Wait",
+    "tick_child",
+]

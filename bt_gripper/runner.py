@@ -1,0 +1,329 @@
+"""The tick runner: fixed-rate ticking on a clock, contained failures, a safe stop on every exit.
+
+One tick: the clock moves to ``tick * dt`` (a virtual clock jumps there, a wall clock sleeps
+until then and counts an overrun when it is already late), the robot's world is stepped
+(simulated cell only), then the tree is ticked. After each tick the status changes are
+recorded and the record is flushed.
+
+A run ends when the root succeeds or fails, at ``max_seconds`` of tree time, on SIGINT or
+SIGTERM, or on a device fault. Whatever ends it, the tree is halted (running nodes get
+``terminate(INVALID)``, children before their parents) and the robot's ``safe_stop()`` is
+called. An exception anywhere in a node becomes FAILURE with a failure report; it never
+escapes :meth:`Runner.run`.
+"""
+
+from __future__ import annotations
+
+import logging
+import signal
+import statistics
+import time
+import types
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+from py_trees import behaviour, common
+
+from .blackboard import Blackboard
+from .clock import Clock, VirtualClock
+from .context import FailureReport, RunContext, describe_exception, node_path
+from .loader import LoadedTree
+from .nodes.base import FAILURE, INVALID, RUNNING, SUCCESS, halt, tick_child
+from .records import Recorder, jsonable
+
+log = logging.getLogger(__name__)
+
+EXIT_SUCCESS, EXIT_FAILURE, EXIT_INPUT, EXIT_DEVICE, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
+
+
+@dataclass
+class RunResult:
+    """How a run ended."""
+
+    outcome: str  # success | failure | device_fault | interrupted | max_seconds
+    exit_code: int
+    ticks: int
+    tree_time_s: float
+    wall_time_s: float
+    failure: FailureReport | None = None
+    tick_ms: dict[str, float] = field(default_factory=dict)
+    overruns: int = 0
+    safe_stop_error: str | None = None
+
+    @property
+    def succeeded(self) -> bool:
+        return self.outcome == "success"
+
+
+def _percentile(sorted_values: list[float], q: float) -> float:
+    if not sorted_values:
+        return 0.0
+    index = min(len(sorted_values) - 1, max(0, round(q * (len(sorted_values) - 1))))
+    return sorted_values[index]
+
+
+def _failing_node(tb: types.TracebackType | None) -> behaviour.Behaviour | None:
+    """The innermost behaviour whose method was running when the exception was raised."""
+    found = None
+    while tb is not None:
+        owner = tb.tb_frame.f_locals.get("self")
+        if isinstance(owner, behaviour.Behaviour):
+            found = owner
+        tb = tb.tb_next
+    return found
+
+
+class Runner:
+    """Runs a loaded tree against a robot on a clock, recording what happened.
+
+    Args:
+        tree: the loaded tree.
+        config: the configuration (handed to the nodes).
+        robot: the device bundle (None for trees that use no device).
+        clock: the tree clock; a :class:`VirtualClock` by default.
+        recorder: where events go (None: kept in memory).
+        max_seconds: stop after this much tree time (None: no limit).
+    """
+
+    def __init__(
+        self,
+        tree: LoadedTree,
+        *,
+        config: dict[str, Any] | None = None,
+        robot: Any = None,
+        clock: Clock | None = None,
+        recorder: Recorder | None = None,
+        max_seconds: float | None = None,
+    ) -> None:
+        self.tree = tree
+        self.root = tree.root
+        self.robot = robot
+        self.clock: Any = clock or VirtualClock()
+        self.recorder = recorder or Recorder()
+        self.max_seconds = max_seconds
+        self.dt_s = 1.0 / tree.rate_hz
+        self.blackboard = Blackboard()
+        self.ctx = RunContext(clock=self.clock, blackboard=self.blackboard, config=config or {}, robot=robot)
+        self.ticks = 0
+        self.overruns = 0
+        self.tick_s: list[float] = []
+        self.stop_reason: str | None = None  # set by a signal or a caller to end the run
+        self.result: RunResult | None = None
+        self._nodes: list[behaviour.Behaviour] = []
+        self._last: list[common.Status] = []
+        self._wall_start = 0.0
+        self._crash: FailureReport | None = None
+        self._set_up = False
+
+    # -- lifecycle --------------------------------------------------------------------------
+    def setup(self) -> None:
+        """Start from a clean blackboard, write the initial values, set up every node."""
+        if self._set_up:
+            return
+        self._set_up = True
+        Blackboard.reset()
+        self.blackboard.listeners.append(self._on_write)
+        if self.robot is not None and hasattr(self.robot, "add_listener"):
+            self.robot.add_listener(self.recorder.device_event)
+        self.recorder.time_s = self.clock.now()
+        self.recorder.event("start", tree=self.tree.name, rate_hz=self.tree.rate_hz)
+        for key, value in self.tree.blackboard:
+            self.blackboard.set(key, value)
+        self._nodes = list(self.root.iterate())
+        self._last = [n.status for n in self._nodes]
+        for node in self._nodes:
+            node.setup(ctx=self.ctx)
+        self._wall_start = time.perf_counter()
+
+    def _on_write(self, key: str, value: Any) -> None:
+        self.recorder.event("bb", key=key, value=jsonable(value))
+
+    def request_stop(self, reason: str) -> None:
+        """Ask the run to stop at the end of the current tick (signals, the ``--step`` prompt)."""
+        self.stop_reason = reason
+
+    # -- one tick ---------------------------------------------------------------------------
+    def step(self) -> common.Status:
+        """Tick once (at tree time ``ticks * dt``) and record what changed."""
+        self.setup()
+        if self.ticks > 0 and not self.clock.wait_until(self.ticks * self.dt_s):
+            self.overruns += 1
+        self.ctx.tick = self.recorder.tick = self.ticks
+        self.recorder.time_s = self.clock.now()
+        t0 = time.perf_counter()
+        try:
+            if self.robot is not None and self.ticks > 0 and hasattr(self.robot, "step"):
+                self.robot.step(self.dt_s)
+            status = tick_child(self.root)
+        except Exception as exc:
+            node = _failing_node(exc.__traceback__) or self.root
+            self._crash = self.ctx.note_failure(node, describe_exception(exc), exc=exc)
+            status = FAILURE
+        self.tick_s.append(time.perf_counter() - t0)
+        self._record_changes()
+        self.recorder.flush()
+        self.ticks += 1
+        return status
+
+    def _record_changes(self) -> None:
+        last = self._last
+        for i, node in enumerate(self._nodes):
+            status = node.status
+            if status is not last[i]:
+                self.recorder.event(
+                    "status",
+                    node=node_path(node),
+                    old=last[i].name,
+                    new=status.name,
+                    msg=node.feedback_message or "",
+                )
+                if status is FAILURE and not node.children and not hasattr(node, "tick_fast"):
+                    self.ctx.note_failure(node, node.feedback_message or "failed")
+                last[i] = status
+
+    # -- whole run --------------------------------------------------------------------------
+    def run(self, on_tick: Callable[[Runner], None] | None = None) -> RunResult:
+        """Tick until the tree finishes or the run is stopped; then halt and safe-stop."""
+        with _StopOnSignals(self):
+            self.setup()
+            while True:
+                status = self.step()
+                if on_tick is not None:
+                    on_tick(self)
+                if status is not RUNNING or self._crash is not None:
+                    break
+                if self.ctx.device_fault is not None or self.stop_reason is not None:
+                    break
+                if self.max_seconds is not None and self.clock.now() >= self.max_seconds - 1e-9:
+                    self.stop_reason = f"stopped after --max-seconds {self.max_seconds:g}"
+                    break
+            return self.finish()
+
+    def halt(self) -> None:
+        """Halt every running node (children first); exceptions there are noted, not raised."""
+        if self.root.status is RUNNING or any(n.status is RUNNING for n in self._nodes):
+            try:
+                halt(self.root, self.ctx)
+            except Exception as exc:
+                self.ctx.note_failure(self.root, f"while halting: {describe_exception(exc)}", exc=exc)
+            for node in self._nodes:  # whatever a failed halt left behind
+                node.status = INVALID if node.status is RUNNING else node.status
+
+    def finish(self) -> RunResult:
+        """End the run: halt, safe stop, summary. Idempotent."""
+        if self.result is not None:
+            return self.result
+        self.setup()
+        final = self.root.status
+        self.halt()
+        safe_stop_error = None
+        if self.robot is not None:
+            try:
+                self.robot.safe_stop()
+                self.recorder.event("safe_stop")
+            except Exception as exc:
+                safe_stop_error = describe_exception(exc)
+                self.recorder.event("safe_stop", error=safe_stop_error)
+                log.error("safe stop failed: %s", safe_stop_error)
+        self._record_changes()
+        outcome, code, failure = self._outcome(final)
+        self.recorder.event(
+            "end", outcome=outcome, reason=failure.one_line() if failure else self.stop_reason
+        )
+        self.recorder.flush()
+        ordered = sorted(self.tick_s)
+        ms = {
+            "median": statistics.median(ordered) * 1e3 if ordered else 0.0,
+            "p99": _percentile(ordered, 0.99) * 1e3,
+            "max": (ordered[-1] if ordered else 0.0) * 1e3,
+        }
+        self.result = RunResult(
+            outcome=outcome,
+            exit_code=code,
+            ticks=self.ticks,
+            tree_time_s=round(self.clock.now(), 6),
+            wall_time_s=time.perf_counter() - self._wall_start,
+            failure=failure,
+            tick_ms=ms,
+            overruns=self.overruns,
+            safe_stop_error=safe_stop_error,
+        )
+        return self.result
+
+    def _outcome(self, final: common.Status) -> tuple[str, int, FailureReport | None]:
+        if self.ctx.device_fault is not None:
+            return "device_fault", EXIT_DEVICE, self.ctx.device_fault
+        if self._crash is not None:
+            return "failure", EXIT_FAILURE, self._crash
+        if final is SUCCESS:
+            return "success", EXIT_SUCCESS, None
+        if final is FAILURE:
+            return "failure", EXIT_FAILURE, self._root_cause()
+        if self.stop_reason and self.stop_reason.startswith("interrupted"):
+            return "interrupted", EXIT_INTERRUPTED, None
+        return "max_seconds" if self.stop_reason else "stopped", EXIT_FAILURE, None
+
+    def _root_cause(self) -> FailureReport:
+        """The first failure noted in the last tick (the cause; later notes wrap it)."""
+        last_tick = [f for f in self.ctx.failures if f.tick == self.ticks - 1]
+        if last_tick:
+            return last_tick[0]
+        if self.ctx.failures:
+            return self.ctx.failures[-1]
+        return self.ctx.note_failure(self.root, self.root.feedback_message or "the root failed")
+
+    def summary(self) -> dict[str, Any]:
+        """What ``summary.json`` holds."""
+        r = self.finish()
+        return {
+            "tree": self.tree.name,
+            "file": self.tree.file,
+            "outcome": r.outcome,
+            "exit_code": r.exit_code,
+            "reason": r.failure.one_line() if r.failure else self.stop_reason,
+            "failure": r.failure,
+            "ticks": r.ticks,
+            "rate_hz": self.tree.rate_hz,
+            "tree_time_s": r.tree_time_s,
+            "wall_time_s": round(r.wall_time_s, 6),
+            "tick_compute_ms": {k: round(v, 4) for k, v in r.tick_ms.items()},
+            "overruns": r.overruns,
+            "realtime": bool(getattr(self.clock, "realtime", False)),
+            "safe_stop_error": r.safe_stop_error,
+            "blackboard": self.blackboard.snapshot(),
+        }
+
+
+class _StopOnSignals:
+    """SIGINT/SIGTERM ask the runner to stop at the end of the tick (main thread only)."""
+
+    def __init__(self, runner: Runner) -> None:
+        self.runner = runner
+        self.saved: dict[int, Any] = {}
+
+    def __enter__(self) -> _StopOnSignals:
+        try:
+            for sig in (signal.SIGINT, signal.SIGTERM):
+                self.saved[sig] = signal.signal(sig, self._handle)
+        except ValueError:  # not the main thread: the caller handles stopping
+            self.saved.clear()
+        return self
+
+    def _handle(self, signum: int, frame: Any) -> None:
+        self.runner.request_stop(f"interrupted by {signal.Signals(signum).name}")
+
+    def __exit__(self, *exc: object) -> None:
+        for sig, handler in self.saved.items():
+            signal.signal(sig, handler)
+
+
+__all__ = [
+    "EXIT_DEVICE",
+    "EXIT_FAILURE",
+    "EXIT_INPUT",
+    "EXIT_INTERRUPTED",
+    "EXIT_SUCCESS",
+    "RunResult",
+    "Runner",
+]
