@@ -10,7 +10,6 @@ value keeps the file, line and column it came from, so that a bad value is repor
 from __future__ import annotations
 
 import copy
-import os
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -18,7 +17,7 @@ from typing import Any
 
 from .errors import ConfigFieldError, Diagnostic, InputError
 from .registry import did_you_mean
-from .yamlsrc import Mark, YList, YMap, parse_file, parse_text, plain
+from .yamlsrc import Mark, YList, YMap, display_path, parse_file, parse_text, plain
 
 BACKENDS = ("sim", "real")
 
@@ -92,7 +91,7 @@ class _Reader:
 
     def read(self, path: Path, stack: tuple[Path, ...] = ()) -> None:
         real = path.resolve()
-        shown = os.path.relpath(path) if path.is_absolute() else str(path)
+        shown = display_path(path)
         if real in stack:
             chain = " -> ".join(p.name for p in (*stack, real))
             self.errors.append(Diagnostic(shown, 1, 1, f"include cycle: {chain}"))

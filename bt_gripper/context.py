@@ -83,13 +83,13 @@ class RunContext:
             blackboard=snap,
         )
         self.failures.append(report)
-        if exc is not None and _is_device_error(exc) and self.device_fault is None:
+        if exc is not None and is_device_error(exc) and self.device_fault is None:
             self.device_fault = report
         return report
 
 
-def _is_device_error(exc: BaseException) -> bool:
-    # Device errors carry the device's name; the engine does not import the drivers.
+def is_device_error(exc: BaseException) -> bool:
+    """A device fault (drivers.base.DeviceError and subclasses; the engine does not import drivers)."""
     return any(c.__name__ == "DeviceError" for c in type(exc).__mro__)
 
 

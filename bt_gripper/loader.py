@@ -9,6 +9,7 @@ the kind, the skill or subtree name and the position among siblings.
 
 from __future__ import annotations
 
+import difflib
 import os
 import re
 from collections.abc import Iterator
@@ -24,7 +25,7 @@ from .errors import Diagnostic, InputError
 from .nodes.base import Ref, has_refs
 from .nodes.leaves import CHECK_OPS
 from .registry import SkillRegistry, check_value, did_you_mean
-from .yamlsrc import Mark, YList, YMap, parse_file, parse_text
+from .yamlsrc import INVALID_VALUE, Mark, YList, YMap, display_path, parse_file, parse_text
 
 MAX_NODE_DEPTH = 64
 MAX_NODES = 20_000
@@ -175,15 +176,6 @@ def repo_root() -> Path:
     return Path(__file__).resolve().parent.parent
 
 
-def _display(path: Path) -> str:
-    """The path as a person reads it: relative to the working folder when inside it."""
-    try:
-        rel = os.path.relpath(path)
-    except ValueError:
-        return str(path)
-    return str(path) if rel.startswith("..") else rel
-
-
 class TreeLoader:
     """Loads tree files against a skill registry and a configuration.
 
@@ -233,7 +225,7 @@ class TreeLoader:
                     1,
                     1,
                     f"tree file not found (looked in: "
-                    f"{', '.join(_display(f) for f in self.search_path)})"
+                    f"{', '.join(display_path(f) for f in self.search_path)})"
                     f"{did_you_mean(Path(name).stem, known)}",
                 )
             ]
@@ -271,9 +263,9 @@ class TreeLoader:
     def _read_file(self, path: Path) -> _File | None:
         if path in self._files:
             return self._files[path]
-        doc, errors = parse_file(str(path), _display(path))
+        doc, errors = parse_file(str(path), display_path(path))
         self._errors += errors
-        file = self._make_file(path, _display(path), doc) if doc is not None else None
+        file = self._make_file(path, display_path(path), doc) if doc is not None else None
         self._files[path] = file
         return file
 
@@ -316,7 +308,7 @@ class TreeLoader:
         doc = file.doc
         name = doc.get("name")
         if "name" not in doc:
-            self._err(doc.mark, "missing 'name' (the tree's name, [a-z0-9_]+)")
+            self._missing(doc, "name", doc.mark, "missing 'name' (the tree's name, [a-z0-9_]+)")
         elif not isinstance(name, str) or not TREE_NAME_RE.match(name):
             self._err(doc.value_mark("name"), f"name: expected [a-z0-9_]+, got {name!r}")
         description = doc.get("description", "")
@@ -331,7 +323,7 @@ class TreeLoader:
         scope.params = self._declared_params(doc, scope)
         init = self._initial_blackboard(doc, scope)
         if "root" not in doc:
-            self._err(doc.mark, "missing 'root' (exactly one node)")
+            self._missing(doc, "root", doc.mark, "missing 'root' (exactly one node)")
             return None
         root = self._node(
             doc["root"],
@@ -394,6 +386,11 @@ class TreeLoader:
     def _err(self, mark: Mark, message: str) -> None:
         self._errors.append(mark.error(message))
 
+    def _missing(self, where: dict[str, Any], key: str, mark: Mark, message: str) -> None:
+        """Report a missing key, unless a misspelt key already named it as 'did you mean'."""
+        if not difflib.get_close_matches(key, [k for k in where if k != key], n=1, cutoff=0.6):
+            self._err(mark, message)
+
     @staticmethod
     def _peek(y: Any) -> tuple[str | None, Any]:
         """(kind, explicit name) of a node mapping, without checking it."""
@@ -450,6 +447,8 @@ class TreeLoader:
     def _node(
         self, y: Any, mark: Mark, scope: _Scope, name: str, parent_path: str, depth: int
     ) -> behaviour.Behaviour | None:
+        if y is INVALID_VALUE:
+            return None
         if depth > MAX_NODE_DEPTH:
             self._err(mark, f"nodes nested deeper than {MAX_NODE_DEPTH} levels")
             return None
@@ -530,7 +529,12 @@ class TreeLoader:
             if body is None:
                 return None
             if "children" not in body:
-                self._err(y.key_mark(kind), f"{kind}: missing 'children' (a non-empty list of nodes)")
+                self._missing(
+                    body,
+                    "children",
+                    y.key_mark(kind),
+                    f"{kind}: missing 'children' (a non-empty list of nodes)",
+                )
                 return None
             children_y = body["children"]
             children_mark = body.value_mark("children")
@@ -591,11 +595,11 @@ class TreeLoader:
         values: dict[str, Any] = {}
         for p in params:
             if p not in body:
-                self._err(y.key_mark(kind), f"{kind}: missing '{p}'")
+                self._missing(body, p, y.key_mark(kind), f"{kind}: missing '{p}'")
                 continue
             mark = body.value_mark(p)
             v = self._value(body[p], mark, scope, f"{kind}.{p}")
-            if p == "condition":
+            if p == "condition" or _bad(v):
                 continue
             why = _check_decorator_param(kind, p, v)
             if why:
@@ -603,7 +607,7 @@ class TreeLoader:
             else:
                 values[p] = v
         if "child" not in body:
-            self._err(y.key_mark(kind), f"{kind}: missing 'child' (one node)")
+            self._missing(body, "child", y.key_mark(kind), f"{kind}: missing 'child' (one node)")
             return None
         if kind == "guard":
             if "condition" not in body:
@@ -660,7 +664,7 @@ class TreeLoader:
         key = None
         if kind in ("check", "set"):
             if "key" not in body:
-                self._err(y.key_mark(kind), f"{kind}: missing 'key'")
+                self._missing(body, "key", y.key_mark(kind), f"{kind}: missing 'key'")
             elif not isinstance(body["key"], str) or not BB_KEY_RE.match(body["key"]):
                 self._err(
                     body.value_mark("key"),
@@ -681,6 +685,8 @@ class TreeLoader:
             op = ops[0]
             mark = body.value_mark(op)
             operand = self._value(body[op], mark, scope, f"check.{op}")
+            if _bad(operand):
+                return None
             if op == "exists" and not isinstance(operand, bool):
                 self._err(mark, f"check.exists: expected true or false, got {_show(operand)}")
             if op == "in" and not isinstance(operand, (list, Ref)):
@@ -694,18 +700,20 @@ class TreeLoader:
             return node
         if kind == "set":
             if "value" not in body:
-                self._err(y.key_mark(kind), "set: missing 'value'")
+                self._missing(body, "value", y.key_mark(kind), "set: missing 'value'")
                 return None
             value = self._value(body["value"], body.value_mark("value"), scope, "set.value")
-            if key is None:
+            if key is None or _bad(value):
                 return None
             node = nodes.SetValue(name, key=key, value=value)
             node.spec = {"key": key, "value": value}  # type: ignore[attr-defined]
             return node
         if "seconds" not in body:
-            self._err(y.key_mark(kind), "wait: missing 'seconds'")
+            self._missing(body, "seconds", y.key_mark(kind), "wait: missing 'seconds'")
             return None
         seconds = self._value(body["seconds"], body.value_mark("seconds"), scope, "wait.seconds")
+        if _bad(seconds):
+            return None
         if not isinstance(seconds, Ref) and (not _number(seconds) or seconds < 0):
             self._err(
                 body.value_mark("seconds"), f"wait.seconds: expected a number >= 0, got {_show(seconds)}"
@@ -748,7 +756,9 @@ class TreeLoader:
                 continue
             mark = raw.value_mark(pname)
             v = self._value(value, mark, scope, f"{skill_name}.{pname}")
-            if not has_refs(v):
+            if _bad(v):
+                ok = False
+            elif not has_refs(v):
                 why = check_value(m.params[pname], v, poses if isinstance(poses, dict) else None)
                 if why:
                     self._err(mark, f"{skill_name}.{pname}: {why}")
@@ -913,7 +923,7 @@ class TreeLoader:
             self._err(
                 mark,
                 f"subtree '{use}' not found (local subtrees: {local}; looked for files in "
-                f"{', '.join(sorted({_display(c.parent) for c in candidates}))})"
+                f"{', '.join(sorted({display_path(c.parent) for c in candidates}))})"
                 f"{did_you_mean(use, list(file.subtrees))}",
             )
             return None
@@ -922,7 +932,7 @@ class TreeLoader:
             self._err(
                 mark,
                 f"subtree file '{use}' is outside the trees search path "
-                f"({', '.join(_display(r) for r in self._roots)})",
+                f"({', '.join(display_path(r) for r in self._roots)})",
             )
             return None
         target = self._read_file(real)
@@ -938,14 +948,14 @@ class TreeLoader:
                 pname = v[len("$params.") :]
                 if not allow_params:
                     self._err(mark, f"{where}: a parameter default cannot refer to $params")
-                    return None
+                    return INVALID_VALUE
                 if pname not in scope.params:
                     self._err(
                         mark,
                         f"{where}: unresolved '{v}'{did_you_mean(pname, scope.params)} "
                         f"(declared params: {', '.join(scope.params) or 'none'})",
                     )
-                    return None
+                    return INVALID_VALUE
                 return scope.params[pname]
             if v.startswith("$config.") or v == "$config":
                 return self._config_value(v, mark, where)
@@ -967,10 +977,10 @@ class TreeLoader:
             ]
         return v
 
-    def _ref(self, key: str, mark: Mark, scope: _Scope, where: str) -> Ref | None:
+    def _ref(self, key: str, mark: Mark, scope: _Scope, where: str) -> Any:
         if not BB_KEY_RE.match(key):
             self._err(mark, f"{where}: bad blackboard key '{key}' in {{...}}")
-            return None
+            return INVALID_VALUE
         return Ref(scope.map_key(key))
 
     def _config_value(self, v: str, mark: Mark, where: str) -> Any:
@@ -982,9 +992,20 @@ class TreeLoader:
                 under = ".".join(parts[:i]) or "the config root"
                 hint = did_you_mean(part, cur) if isinstance(cur, dict) else ""
                 self._err(mark, f"{where}: unresolved '{v}': no key '{part}' under {under}{hint} ({have})")
-                return None
+                return INVALID_VALUE
             cur = cur[part]
         return cur
+
+
+def _bad(v: Any) -> bool:
+    """True when ``v`` holds a value that already produced an error (checks skip it)."""
+    if v is INVALID_VALUE:
+        return True
+    if isinstance(v, list):
+        return any(_bad(x) for x in v)
+    if isinstance(v, dict):
+        return any(_bad(x) for x in v.values())
+    return False
 
 
 def _number(v: Any) -> bool:

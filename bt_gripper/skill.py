@@ -134,6 +134,6 @@ class Skill(Leaf):
         return super().contain(exc)
 
     def terminate(self, new_status: Status) -> None:
-        if new_status is INVALID and self._started and self.status is RUNNING:
+        started, self._started = self._started, False
+        if new_status is INVALID and started and self.status is RUNNING:
             self.on_halted()
-        self._started = False

@@ -8,6 +8,7 @@ and collection tags are refused: a tag is an error here, not a feature.
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass
 from typing import Any
 
@@ -61,6 +62,25 @@ class YList(list):  # type: ignore[type-arg]
         return self.item_marks[index] if index < len(self.item_marks) else self.mark
 
 
+class _Invalid:
+    """A value that already produced an error (a tag, a bad reference): later checks skip it."""
+
+    def __repr__(self) -> str:
+        return "<invalid>"
+
+
+INVALID_VALUE: Any = _Invalid()
+
+
+def display_path(path: str | os.PathLike[str]) -> str:
+    """A path as a person reads it: relative to the working folder when inside it."""
+    try:
+        rel = os.path.relpath(path)
+    except ValueError:
+        return str(path)
+    return str(path) if rel.startswith("..") else rel
+
+
 def mark_of(node: yaml.Node, file: str) -> Mark:
     return Mark(file, node.start_mark.line + 1, node.start_mark.column + 1)
 
@@ -91,13 +111,12 @@ class _Converter:
             return done
         mark = mark_of(node, self.file)
         tag = node.tag or ""
+        if isinstance(node, (yaml.MappingNode, yaml.SequenceNode)) and tag not in (_MAP, _SEQ):
+            self.errors.append(mark.error(_tag_message(tag)))
+            return INVALID_VALUE
         if isinstance(node, yaml.MappingNode):
-            if tag != _MAP:
-                self.errors.append(mark.error(_tag_message(tag)))
             out: Any = self._mapping(node, mark)
         elif isinstance(node, yaml.SequenceNode):
-            if tag != _SEQ:
-                self.errors.append(mark.error(_tag_message(tag)))
             out = YList()
             out.mark, out.item_marks = mark, []
             for item in node.value:
@@ -114,12 +133,12 @@ class _Converter:
             return node.value  # dates stay text: no datetime objects in trees or configs
         if tag not in _SCALAR_TAGS:
             self.errors.append(mark.error(_tag_message(tag)))
-            return node.value
+            return INVALID_VALUE
         try:
             return self._constructor.construct_object(node, deep=True)
         except yaml.YAMLError as exc:
             self.errors.append(mark.error(f"bad {tag.removeprefix(_TAG)} value '{node.value}': {exc}"))
-            return node.value
+            return INVALID_VALUE
 
     def _mapping(self, node: yaml.MappingNode, mark: Mark) -> YMap:
         out = make_map({}, mark)

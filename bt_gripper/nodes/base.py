@@ -14,7 +14,7 @@ from typing import Any
 
 from py_trees import behaviour, common
 
-from ..context import RunContext, describe_exception
+from ..context import RunContext, describe_exception, is_device_error
 
 Status = common.Status
 RUNNING, SUCCESS, FAILURE, INVALID = Status.RUNNING, Status.SUCCESS, Status.FAILURE, Status.INVALID
@@ -114,7 +114,13 @@ class NodeMixin:
         return FAILURE
 
     def contain(self, exc: Exception) -> Status:
-        """An exception in this node: it fails with a report; the exception goes no further."""
+        """An exception in this node: it fails with a report; the exception goes no further.
+
+        A device fault is not contained: it ends the tick, and the runner stops the run (no
+        fallback may drive a faulty device).
+        """
+        if is_device_error(exc):
+            raise exc
         reason = describe_exception(exc)
         self.feedback_message = reason
         if self.ctx is None:

@@ -1,0 +1,23 @@
+"""Shared fixtures: every test starts from a clean py_trees blackboard."""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+for p in (ROOT, ROOT / "tests"):
+    if str(p) not in sys.path:
+        sys.path.insert(0, str(p))
+
+from bt_gripper.blackboard import Blackboard  # noqa: E402
+
+
+@pytest.fixture(autouse=True)
+def clean_blackboard() -> Iterator[None]:
+    Blackboard.reset()
+    yield
+    Blackboard.reset()
