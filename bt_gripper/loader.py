@@ -81,7 +81,12 @@ class LoadedTree:
     files: list[str] = field(default_factory=list)
 
     def iter_nodes(self) -> Iterator[behaviour.Behaviour]:
-        yield from self.root.iterate()
+        """Every node, parents before children, in file order."""
+        stack = [self.root]
+        while stack:
+            node = stack.pop()
+            yield node
+            stack.extend(reversed(node.children))
 
     def find(self, name_or_path: str) -> behaviour.Behaviour:
         """The node with this path (``a/b/c``), path suffix (``b/c``) or unique name."""

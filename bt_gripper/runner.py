@@ -130,7 +130,7 @@ class Runner:
         self.recorder.event("start", tree=self.tree.name, rate_hz=self.tree.rate_hz)
         for key, value in self.tree.blackboard:
             self.blackboard.set(key, value)
-        self._nodes = list(self.root.iterate())
+        self._nodes = list(self.tree.iter_nodes())
         self._last = [n.status for n in self._nodes]
         for node in self._nodes:
             node.setup(ctx=self.ctx)

@@ -186,8 +186,9 @@ def tree_schema(registry: SkillRegistry) -> dict[str, Any]:
             "with": mapping,
             "out": mapping,
         },
-        "allOf": conditions,
     }
+    if conditions:
+        defs["skill"]["allOf"] = conditions
     kinds = [*COMPOSITES, *DECORATORS, "skill", "check", "set", "wait", "subtree"]
     defs["node"] = {"oneOf": [{"$ref": f"#/definitions/{k}"} for k in kinds]}
     return {

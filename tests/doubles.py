@@ -216,6 +216,12 @@ class FakeRobot:
         self.listeners: list[Any] = []
         self.fail_safe_stop = False
 
+    def connect(self) -> None:
+        self.commands.append(("connect", "robot"))
+
+    def close(self) -> None:
+        self.commands.append(("close", "robot"))
+
     def step(self, dt_s: float) -> None:
         self.steps += 1
 

@@ -1,0 +1,197 @@
+"""The command line: run, validate, show, skills, schema; exit statuses and run records."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from doubles import FakeRobot
+
+import bt_gripper.app
+from bt_gripper.cli import main
+
+ROOT = Path(__file__).resolve().parent.parent
+CONFIG = "backend: sim\nrate_hz: 60\nposes: {home: [0, 0, 300, 180, 0, 0]}\n"
+
+GOOD = """\
+name: good
+root:
+  sequence:
+    children:
+      - wait: {seconds: 0.2}
+      - set: {key: result.label, value: almond}
+"""
+FAILING = """\
+name: failing
+root:
+  sequence:
+    children:
+      - wait: {seconds: 0.1}
+      - check: {key: result.label, equals: golf_ball}
+"""
+THREE_ERRORS = """\
+name: three
+root:
+  sequence:
+    children:
+      - wiat: {seconds: 1}
+      - retry: {attempts: 0, child: {wait: {seconds: 1}}}
+      - timeout: {seconds: fast, child: {wait: {seconds: 1}}}
+"""
+
+
+@pytest.fixture
+def cell(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
+    (tmp_path / "cfg.yaml").write_text(CONFIG + f"records: {{dir: {tmp_path / 'runs'}}}\n", encoding="utf-8")
+    for name, text in (("good", GOOD), ("failing", FAILING), ("three", THREE_ERRORS)):
+        (tmp_path / f"{name}.yaml").write_text(text, encoding="utf-8")
+    robot = FakeRobot()
+    monkeypatch.setattr(bt_gripper.app, "make_robot", lambda cfg, now: robot)
+    monkeypatch.chdir(tmp_path)
+    return tmp_path
+
+
+def test_run_success_prints_result_and_writes_a_complete_record(
+    cell: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert main(["--tree", "good.yaml", "--config", "cfg.yaml"]) == 0
+    out = capsys.readouterr().out
+    assert "running 'good'" in out and "SUCCESS" in out and "result.label = almond" in out
+    (run_dir,) = (cell / "runs").iterdir()
+    assert run_dir.name.endswith("-good")
+    assert {p.name for p in run_dir.iterdir()} == {"events.jsonl", "summary.json", "tree.yaml", "config.yaml"}
+    summary = json.loads((run_dir / "summary.json").read_text())
+    assert (
+        summary["outcome"] == "success"
+        and summary["ticks"] == 13
+        and summary["tree_time_s"] == pytest.approx(0.2)
+    )
+    assert set(summary["tick_compute_ms"]) == {"median", "p99", "max"}
+    events = [json.loads(line) for line in (run_dir / "events.jsonl").read_text().splitlines()]
+    assert events[0]["kind"] == "start" and events[-1]["kind"] == "end"
+
+
+def test_run_failure_exits_1_with_the_node_and_reason_in_one_line(
+    cell: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert main(["--tree", "failing.yaml", "--config", "cfg.yaml", "--no-record"]) == 1
+    captured = capsys.readouterr()
+    assert "FAILURE" in captured.out
+    assert "sequence/check: 'result.label' is not set" in captured.err
+    assert not (cell / "runs").exists()
+
+
+def test_record_dir_that_holds_a_record_is_refused(cell: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["--tree", "good.yaml", "--config", "cfg.yaml", "--record", "r1"]) == 0
+    assert (cell / "r1" / "events.jsonl").exists()
+    assert main(["--tree", "good.yaml", "--config", "cfg.yaml", "--record", "r1"]) == 2
+    assert "already holds a run record" in capsys.readouterr().err
+
+
+def test_step_mode_ticks_on_enter_and_halts_on_q(
+    cell: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    answers = iter(["", "", "q"])
+    monkeypatch.setattr("builtins.input", lambda prompt="": next(answers))
+    assert main(["--tree", "good.yaml", "--config", "cfg.yaml", "--no-record", "--step"]) == 130
+    out = capsys.readouterr().out
+    assert "tick 2" in out and "tick 3" not in out and "INTERRUPTED" in out
+
+
+def test_max_seconds(cell: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["--tree", "good.yaml", "--config", "cfg.yaml", "--no-record", "--max-seconds", "0.1"]) == 1
+    assert "stopped after --max-seconds 0.1" in capsys.readouterr().out
+
+
+def test_validate_reports_three_located_errors_and_exits_2(
+    cell: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert main(["validate", "three.yaml", "good.yaml", "--config", "cfg.yaml"]) == 2
+    captured = capsys.readouterr()
+    lines = [line for line in captured.err.splitlines() if ": error: " in line]
+    assert lines == [
+        "three.yaml:5:9: error: unknown node kind 'wiat' (did you mean 'wait'?)",
+        "three.yaml:6:27: error: retry.attempts: expected an integer >= 1, got 0",
+        "three.yaml:7:28: error: timeout.seconds: expected a number > 0, got 'fast'",
+    ]
+    assert "ok: good.yaml" in captured.out
+
+
+def test_validate_as_a_process(cell: Path) -> None:
+    proc = subprocess.run(
+        [sys.executable, str(ROOT / "main.py"), "validate", "three.yaml", "--config", "cfg.yaml"],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        check=False,
+    )
+    assert proc.returncode == 2
+    assert proc.stderr.count(": error: ") == 3
+
+
+def test_bad_config_value_exits_2(cell: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["--tree", "good.yaml", "--config", "cfg.yaml", "--set", "rate_hz=0"]) == 2
+    assert "--set rate_hz=0:1:9: error: rate_hz" in capsys.readouterr().err
+
+
+def test_unknown_tree_exits_2_with_did_you_mean(cell: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    (cell / "trees").mkdir()
+    assert main(["--tree", "goood", "--config", "cfg.yaml", "--set", f"trees.path=[{cell / 'trees'}]"]) == 2
+    assert "tree file not found" in capsys.readouterr().err
+
+
+def test_show_text_and_dot(cell: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["show", "good.yaml", "--config", "cfg.yaml", "--format", "ascii"]) == 0
+    out = capsys.readouterr().out
+    assert "{-} sequence" in out and "--> wait" in out
+    assert main(["show", "good.yaml", "--config", "cfg.yaml", "--format", "dot"]) == 0
+    assert "digraph" in capsys.readouterr().out
+
+
+def test_show_png_names_graphviz_when_it_is_missing(
+    cell: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setattr(shutil, "which", lambda name: None)
+    assert main(["show", "good.yaml", "--config", "cfg.yaml", "--format", "png"]) == 2
+    assert "apt-get install graphviz" in capsys.readouterr().err
+
+
+def test_schema_is_valid_json_schema_and_accepts_the_example_tree(
+    cell: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    jsonschema = pytest.importorskip("jsonschema")
+    import yaml
+
+    assert main(["schema", "--config", "cfg.yaml"]) == 0
+    schema = json.loads(capsys.readouterr().out)
+    jsonschema.Draft7Validator.check_schema(schema)
+    validator = jsonschema.Draft7Validator(schema)
+    assert not list(validator.iter_errors(yaml.safe_load(GOOD)))
+    assert list(validator.iter_errors(yaml.safe_load(THREE_ERRORS)))
+
+
+def test_schema_from_manifests_checks_skill_parameters() -> None:
+    jsonschema = pytest.importorskip("jsonschema")
+    import yaml
+    from doubles import registry
+
+    from bt_gripper.schema import tree_schema
+
+    validator = jsonschema.Draft7Validator(tree_schema(registry()))
+    ok = yaml.safe_load(
+        "name: t\nroot: {skill: typed, with: {depth_mm: 3, axis: y, hold: '{go}'}, out: {label: a.b}}\n"
+    )
+    assert not list(validator.iter_errors(ok))
+    for bad in (
+        "{skill: typed, with: {depth_mm: 45}}",
+        "{skill: typed, with: {depth_mm: 3, axis: z}}",
+        "{skill: typed}",
+        "{skill: typed, with: {depth_mm: 3, cycels: 1}}",
+        "{skill: rubb}",
+        "{skill: typed, with: {depth_mm: 3}, out: {lable: x}}",
+    ):
+        assert list(validator.iter_errors(yaml.safe_load(f"name: t\nroot: {bad}\n"))), bad
