@@ -1,0 +1,199 @@
+"""Speed of the simulated cell.
+
+Prints, each as median and p99 over many repetitions:
+
+1. rendering one 320x240 GelSight frame (goal <= 4 ms), for no contact, a ball press, the
+   embossed card, and the ball with markers;
+2. one world step without rendering (goal <= 0.2 ms), with the arm, gripper and fingers moving
+   and a ball in the hand;
+3. simulated seconds per wall second of a scripted sequence of moves and waits ticked at 60 Hz
+   (goal >= 50). This is a STAND-IN driven by a plain loop, not by the behaviour-tree engine;
+   the tree-based figure belongs with the runner.
+
+Run: ``python3 bench/sim.py`` (``--quick`` for fewer repetitions).
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import statistics
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from drivers import make_robot  # noqa: E402
+from drivers.base import Pose  # noqa: E402
+from drivers.sim import contact  # noqa: E402
+from drivers.sim.gelsight import GelSightRenderer, GelSightSimConfig  # noqa: E402
+
+TICK_S = 1 / 60
+
+
+def _config() -> dict[str, Any]:
+    return yaml.safe_load((ROOT / "configs" / "default.yaml").read_text())
+
+
+def _times_ms(fn: Callable[[], Any], repeats: int, warmup: int = 5) -> list[float]:
+    for _ in range(warmup):
+        fn()
+    out = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        out.append((time.perf_counter() - t0) * 1e3)
+    return out
+
+
+def _report(label: str, times_ms: list[float], goal_ms: float | None = None) -> None:
+    med = statistics.median(times_ms)
+    p99 = float(np.percentile(times_ms, 99))
+    goal = ""
+    if goal_ms is not None:
+        goal = f"   goal <= {goal_ms:g} ms: {'ok' if med <= goal_ms else 'MISSED'}"
+    print(f"  {label:<38} median {med:7.3f} ms   p99 {p99:7.3f} ms{goal}")
+
+
+def bench_render(repeats: int) -> None:
+    print("render one 320x240 frame (drivers.sim.gelsight.GelSightRenderer.render)")
+    plain = GelSightRenderer(seed=0)
+    marked = GelSightRenderer(GelSightSimConfig(markers=True), seed=0)
+    cases = {
+        "no contact": np.zeros((240, 320), np.float32),
+        "ball r=8 mm, 1 mm deep": contact.sphere(8.0, 1.0, (0.5, -0.3)),
+        "embossed card, digit face": contact.embossed_card("digits", (1.0, 2.0), 3.0),
+    }
+    for label, height in cases.items():
+        counter = iter(range(10**9))
+        _report(label, _times_ms(lambda h=height, c=counter: plain.render(h, frame_number=next(c)),
+                                 repeats), goal_ms=4.0)
+    ball = cases["ball r=8 mm, 1 mm deep"]
+    _report("ball, with markers", _times_ms(lambda: marked.render(ball), repeats), goal_ms=4.0)
+    _report("card height map (contact.embossed_card)",
+            _times_ms(lambda: contact.embossed_card("digits", (1.0, 2.0), 3.0), repeats))
+
+
+def bench_step(repeats: int) -> None:
+    print("one world step at 60 Hz, no rendering (SimWorld.step)")
+    config = _config()
+    config["sim"]["scene"] = [{"type": "sphere", "radius_mm": 8.0}]
+    robot = make_robot(config, now=lambda: 0.0)
+    robot.connect()
+    world = robot.sim_world
+    idle = list(_times_ms(lambda: world.step(TICK_S), repeats))
+    _report("idle cell", idle, goal_ms=0.2)
+
+    home = robot.arm.tcp_pose()
+    flip = {"arm": False, "gripper": False, "fingers": False}
+
+    def busy() -> None:
+        # Re-command whatever has come to rest, so every model integrates in every step.
+        if not robot.arm.is_moving():
+            flip["arm"] = not flip["arm"]
+            robot.arm.move_linear(home._replace(z_mm=150.0 if flip["arm"] else 300.0), 50.0, 200.0)
+        if robot.gripper.state().grasp_state.name in ("IDLE", "HOLDING"):
+            flip["gripper"] = not flip["gripper"]
+            robot.gripper.move(5.0 if flip["gripper"] else 40.0, 20.0)
+        if not robot.fingers.is_moving():
+            flip["fingers"] = not flip["fingers"]
+            robot.fingers.set_targets(left_mm=30.0 if flip["fingers"] else 0.0,
+                                      right_deg=40.0 if flip["fingers"] else -40.0)
+        world.step(TICK_S)
+
+    _report("all moving, ball held (+ their polls)", _times_ms(busy, repeats), goal_ms=0.2)
+
+
+def _script(config: dict[str, Any]) -> list[tuple[str, Any]]:
+    poses = {name: Pose(*p) for name, p in config["poses"].items()}
+    low = poses["above_bin"]._replace(z_mm=60.0)
+    return [
+        ("move", (poses["above_bin"], 200.0)),
+        ("gripper", (60.0, 100.0)),
+        ("wait", 1.0),
+        ("move", (low, 50.0)),
+        ("gripper", (10.0, 40.0)),
+        ("wait", 2.0),
+        ("fingers", {"left_mm": 15.0, "right_mm": 0.0}),
+        ("wait", 2.0),
+        ("fingers", {"left_mm": 0.0, "right_mm": 15.0}),
+        ("wait", 2.0),
+        ("move", (poses["above_bin"], 100.0)),
+        ("move", (poses["place_a"], 200.0)),
+        ("gripper", (60.0, 100.0)),
+        ("wait", 1.0),
+        ("move", (poses["home"], 200.0)),
+    ]
+
+
+def run_script(config: dict[str, Any], *, read_tactile: bool) -> tuple[float, float, int]:
+    """Ticks a scripted move/wait sequence at 60 Hz; returns (sim s, wall s, ticks)."""
+    robot = make_robot(config, now=lambda: 0.0)
+    robot.connect()
+    steps = _script(config)
+    t_sim, ticks = 0.0, 0
+    wall0 = time.perf_counter()
+    for kind, arg in steps:
+        if kind == "move":
+            robot.arm.move_linear(arg[0], arg[1], 800.0)
+        elif kind == "gripper":
+            robot.gripper.move(*arg)
+        elif kind == "fingers":
+            robot.fingers.set_targets(**arg)
+        until = t_sim + arg if kind == "wait" else None
+        while True:
+            robot.step(TICK_S)
+            t_sim += TICK_S
+            ticks += 1
+            if read_tactile:
+                robot.tactile.latest()
+            if until is not None:
+                if t_sim >= until - 1e-9:
+                    break
+            elif kind == "move":
+                if not robot.arm.is_moving():
+                    break
+            elif kind == "gripper":
+                if robot.gripper.state().grasp_state.name in ("IDLE", "HOLDING"):
+                    break
+            elif not robot.fingers.is_moving():
+                break
+    return t_sim, time.perf_counter() - wall0, ticks
+
+
+def bench_script(repeats: int) -> None:
+    print("STAND-IN (plain loop, not the tree engine): scripted moves and waits at 60 Hz")
+    config = _config()
+    config["sim"]["scene"] = [{"type": "sphere", "radius_mm": 8.0}]
+    for read in (False, True):
+        ratios = []
+        for _ in range(repeats):
+            sim_s, wall_s, ticks = run_script(copy.deepcopy(config), read_tactile=read)
+            ratios.append(sim_s / wall_s)
+        label = "reading a frame every tick" if read else "no frame reads"
+        med = statistics.median(ratios)
+        goal = "" if read else f"   goal >= 50: {'ok' if med >= 50 else 'MISSED'}"
+        print(f"  {label:<38} {sim_s:5.1f} sim s in {ticks} ticks: median "
+              f"{med:8.1f} sim s per wall s (min {min(ratios):.1f}){goal}")
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="fewer repetitions")
+    args = parser.parse_args()
+    n = 100 if args.quick else 500
+    bench_render(n)
+    bench_step(n * 4)
+    bench_script(3 if args.quick else 7)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

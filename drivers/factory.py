@@ -1,0 +1,83 @@
+"""Backend factory: ``backend: sim | real`` in the config builds the :class:`Robot`.
+
+A backend is a module with ``build_devices(config, *, now) -> drivers.base.Devices``; the
+registry maps names to module paths and imports a backend only when it is chosen, so the
+simulated cell never imports device libraries and the real drivers may be absent. The raw
+devices are wrapped in the one safety layer (:mod:`drivers.safety`) before anyone sees them.
+"""
+
+from __future__ import annotations
+
+import importlib
+from collections.abc import Callable, Mapping
+from types import ModuleType
+from typing import Any
+
+from drivers.base import ConfigReader, DeviceConfigError, Devices, Robot, named_poses
+from drivers.safety import SafetyLimits, guard_devices
+
+_BACKENDS: dict[str, str] = {"sim": "drivers.sim", "real": "drivers.real"}
+
+
+def register_backend(name: str, module: str) -> None:
+    """Registers (or replaces) backend ``name`` as the importable module path ``module``."""
+    _BACKENDS[name] = module
+
+
+def backends() -> list[str]:
+    """Names of the registered backends."""
+    return sorted(_BACKENDS)
+
+
+def load_backend(name: str) -> ModuleType:
+    """Imports backend ``name``; raises DeviceConfigError (key ``backend``) if it cannot."""
+    if name not in _BACKENDS:
+        raise DeviceConfigError("backend", f"unknown backend {name!r}; known backends: "
+                                           f"{', '.join(backends())}")
+    path = _BACKENDS[name]
+    try:
+        module = importlib.import_module(path)
+    except ModuleNotFoundError as exc:
+        if exc.name is not None and (path == exc.name or path.startswith(f"{exc.name}.")):
+            raise DeviceConfigError("backend", f"backend {name!r} is not available: module "
+                                               f"{path} does not exist") from exc
+        raise DeviceConfigError("backend", f"backend {name!r} ({path}) cannot be loaded: "
+                                           f"{exc}") from exc
+    except ImportError as exc:
+        raise DeviceConfigError("backend", f"backend {name!r} ({path}) cannot be loaded: "
+                                           f"{exc}") from exc
+    if not callable(getattr(module, "build_devices", None)):
+        raise DeviceConfigError("backend", f"backend {name!r} ({path}) has no "
+                                           f"build_devices(config, *, now)")
+    return module
+
+
+def make_robot(config: Mapping[str, Any], *, now: Callable[[], float]) -> Robot:
+    """Builds the configured backend's devices behind the safety layer, not yet connected.
+
+    Validates ``backend``, ``limits`` and that every named pose lies in the workspace, then
+    lets the backend parse its own keys. Raises DeviceConfigError for a bad value.
+    """
+    root = ConfigReader(config, "")
+    name = root.raw("backend", "sim")
+    if not isinstance(name, str):
+        raise DeviceConfigError("backend", f"expected a backend name ({', '.join(backends())})"
+                                           f", got {name!r}")
+    limits = SafetyLimits.from_config(config)
+    limits.check_poses(named_poses(config))
+    module = load_backend(name)
+    devices = module.build_devices(config, now=now)
+    if not isinstance(devices, Devices):
+        raise TypeError(f"{module.__name__}.build_devices returned {type(devices).__name__}, "
+                        f"expected drivers.base.Devices")
+
+    def emit(event: dict[str, Any]) -> None:
+        robot.emit(event)
+
+    arm, gripper, fingers = guard_devices(devices.arm, devices.gripper, devices.fingers,
+                                          limits, emit)
+    robot = Robot(arm, gripper, fingers, devices.tactile, step=devices.step,
+                  sim_world=devices.sim_world)
+    if devices.subscribe is not None:
+        devices.subscribe(robot.emit)
+    return robot

@@ -1,0 +1,218 @@
+"""Fault injection for the simulated cell.
+
+A fault is given in the config's ``faults:`` list, or on the command line:
+
+- ``{kind: camera_stall, at_s: 3.0}``: starts at tree time 3.0 s (``--fault camera_stall@3``);
+- ``{kind: camera_stall, probability: 0.05}``: starts at random, 0.05 times per second on
+  average, seeded by the config's ``seed`` (``--fault camera_stall~0.05``);
+- optional ``duration_s``: the fault ends after that long (``--fault camera_stall@3+0.5``);
+  without it, it lasts to the end of the run.
+
+Faults surface through the same interfaces and exceptions as faults of the real devices, from
+the first world step that reaches ``at_s``, and each start emits a ``fault`` event.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from drivers.base import ConfigReader, DeviceConfigError
+
+# Tree time is a sum of float ticks (60 x 1/60 s is 0.9999999999999999 s): a fault due at
+# 1.0 s must still start on that tick.
+_TIME_EPS_S = 1e-9
+
+FAULT_KINDS: dict[str, tuple[str, str]] = {
+    "gripper_link_drop": ("gripper", "the gripper's link drops: it fast-stops and every call "
+                                     "raises DeviceDisconnectedError until reconnected"),
+    "finger_serial_timeout": ("fingers", "the finger controller stops answering: the actuators "
+                                         "stop and every call raises DeviceTimeoutError"),
+    "camera_stall": ("tactile", "no new frames: latest() returns the last one, then raises "
+                                "StaleSensorError once it is older than stale_after_s"),
+    "black_frames": ("tactile", "new frames are black"),
+    "duplicated_frames": ("tactile", "new frames repeat the image of the last good frame"),
+    "arm_protective_stop": ("arm", "the arm halts in a protective stop; moves raise "
+                                   "ProtectiveStopError until unlocked"),
+}
+"""Fault kind -> (device, what happens)."""
+
+
+@dataclass(frozen=True)
+class FaultSpec:
+    """One configured fault: at a time (``at_s``) or at random (``rate_per_s``)."""
+
+    kind: str
+    at_s: float | None = None
+    rate_per_s: float | None = None
+    duration_s: float | None = None
+
+    @property
+    def device(self) -> str:
+        """The device the fault hits."""
+        return FAULT_KINDS[self.kind][0]
+
+    def as_dict(self) -> dict[str, Any]:
+        """The config form of this fault."""
+        out: dict[str, Any] = {"kind": self.kind}
+        if self.at_s is not None:
+            out["at_s"] = self.at_s
+        if self.rate_per_s is not None:
+            out["probability"] = self.rate_per_s
+        if self.duration_s is not None:
+            out["duration_s"] = self.duration_s
+        return out
+
+
+def _known() -> str:
+    return ", ".join(FAULT_KINDS)
+
+
+_ARG = re.compile(r"^\s*(?P<kind>[A-Za-z_]+)\s*(?P<op>[@~])\s*(?P<value>[^+\s]+)"
+                  r"(?:\s*\+\s*(?P<duration>\S+))?\s*$")
+
+
+def parse_fault_arg(text: str) -> dict[str, Any]:
+    """Parses ``KIND@SECONDS``, ``KIND~PROBABILITY`` (per second) or either with ``+DURATION_S``.
+
+    Returns the config form, e.g. ``{"kind": "camera_stall", "at_s": 3.0}``. Raises ValueError
+    for anything else, with a message (without the argument's name, which the caller adds)
+    naming the known kinds.
+    """
+    m = _ARG.match(text)
+    if m is None:
+        raise ValueError(f"expected KIND@SECONDS or KIND~PROBABILITY (optionally +DURATION_S), "
+                         f"got {text!r}; known kinds: {_known()}")
+    kind = m["kind"]
+    if kind not in FAULT_KINDS:
+        raise ValueError(f"unknown fault kind {kind!r}; known kinds: {_known()}")
+    what = "at_s" if m["op"] == "@" else "probability"
+    out: dict[str, Any] = {"kind": kind, what: _arg_number(m["value"], what)}
+    if m["duration"] is not None:
+        out["duration_s"] = _arg_number(m["duration"], "duration_s")
+        if out["duration_s"] <= 0:
+            raise ValueError(f"duration_s must be > 0, got {m['duration']!r}")
+    return out
+
+
+def _arg_number(value: str, what: str) -> float:
+    try:
+        number = float(value)
+    except ValueError:
+        raise ValueError(f"{what} must be a number, got {value!r}") from None
+    if not math.isfinite(number) or number < 0:
+        raise ValueError(f"{what} must be a finite number >= 0, got {value!r}")
+    return number
+
+
+def parse_faults(items: Any, key: str = "faults") -> list[FaultSpec]:
+    """Validates the config's fault list; raises DeviceConfigError at ``faults[i].field``."""
+    if not isinstance(items, Sequence) or isinstance(items, (str, bytes)):
+        raise DeviceConfigError(key, f"expected a list of faults, got {items!r}")
+    specs: list[FaultSpec] = []
+    for i, item in enumerate(items):
+        r = ConfigReader(item, f"{key}[{i}]")
+        kind = r.raw("kind")
+        if kind not in FAULT_KINDS:
+            raise DeviceConfigError(r.key("kind"),
+                                    f"unknown fault kind {kind!r}; known kinds: {_known()}")
+        has_at, has_p = r.has("at_s"), r.has("probability")
+        if has_at == has_p:
+            raise DeviceConfigError(r.path, "give exactly one of at_s (seconds) or probability "
+                                            "(per second)")
+        at_s = r.number("at_s", ge=0) if has_at else None
+        rate = r.number("probability", ge=0) if has_p else None
+        duration = r.number("duration_s", gt=0) if r.has("duration_s") else None
+        r.finish()
+        specs.append(FaultSpec(kind, at_s, rate, duration))
+    return specs
+
+
+@dataclass
+class ActiveFault:
+    """A fault that has started; ``end_s`` is None if it lasts to the end of the run."""
+
+    spec: FaultSpec
+    start_s: float
+    end_s: float | None
+
+    def covers(self, t_s: float) -> bool:
+        """True while the fault is in effect at tree time ``t_s``."""
+        return (self.start_s <= t_s + _TIME_EPS_S
+                and (self.end_s is None or t_s < self.end_s - _TIME_EPS_S))
+
+
+FaultHandler = Callable[[ActiveFault], str]
+"""Applies a fault's start to the world and returns the event's detail text."""
+
+
+class FaultInjector:
+    """Starts configured faults as the world's time passes; answers which are in effect."""
+
+    def __init__(self, specs: Sequence[FaultSpec], rng: np.random.Generator) -> None:
+        self.specs = list(specs)
+        self._rng = rng
+        self._fired_at: set[int] = set()
+        self._active: list[ActiveFault] = []
+        self._handlers: dict[str, FaultHandler] = {}
+
+    def on_start(self, kind: str, handler: FaultHandler) -> None:
+        """Registers what the world does when a fault of ``kind`` starts."""
+        if kind not in FAULT_KINDS:
+            raise ValueError(f"unknown fault kind {kind!r}; known kinds: {_known()}")
+        self._handlers[kind] = handler
+
+    def add(self, spec: FaultSpec | Mapping[str, Any]) -> FaultSpec:
+        """Adds a fault at run time (a FaultSpec or its config form)."""
+        if not isinstance(spec, FaultSpec):
+            spec = parse_faults([spec], "fault")[0]
+        self.specs.append(spec)
+        return spec
+
+    def step(self, t0_s: float, t1_s: float,
+             emit: Callable[[dict[str, Any]], None]) -> list[ActiveFault]:
+        """Starts the faults due in ``(t0_s, t1_s]`` (timed) or drawn in it (random)."""
+        started: list[ActiveFault] = []
+        dt = t1_s - t0_s
+        for i, spec in enumerate(self.specs):
+            if spec.at_s is not None:
+                if i in self._fired_at or spec.at_s > t1_s + _TIME_EPS_S:
+                    continue
+                self._fired_at.add(i)
+                start = spec.at_s
+            else:
+                assert spec.rate_per_s is not None
+                if dt <= 0 or spec.rate_per_s <= 0 or self._in_effect(spec, t1_s):
+                    continue
+                # One draw per spec and step keeps the stream reproducible for a tick rate.
+                if self._rng.random() >= -math.expm1(-spec.rate_per_s * dt):
+                    continue
+                start = t1_s
+            end = None if spec.duration_s is None else start + spec.duration_s
+            fault = ActiveFault(spec, start, end)
+            self._active.append(fault)
+            started.append(fault)
+            handler = self._handlers.get(spec.kind)
+            detail = handler(fault) if handler is not None else FAULT_KINDS[spec.kind][1]
+            emit({"kind": "fault", "device": spec.device, "fault": spec.kind,
+                  "detail": f"injected at t={start:.3f} s: {detail}"})
+        return started
+
+    def _in_effect(self, spec: FaultSpec, t_s: float) -> bool:
+        return any(f.spec is spec and f.covers(t_s) for f in self._active)
+
+    def active(self, kind: str, t_s: float) -> ActiveFault | None:
+        """The fault of ``kind`` in effect at ``t_s``, or None."""
+        for fault in self._active:
+            if fault.spec.kind == kind and fault.covers(t_s):
+                return fault
+        return None
+
+    def history(self) -> list[ActiveFault]:
+        """Every fault started so far, in order."""
+        return list(self._active)

@@ -1,0 +1,118 @@
+"""Scene objects: the extension point through which task physics plugs into the world.
+
+A scene object is anything in the cell beyond the arm, gripper and fingers: an object held
+between the fingers, objects buried in rice, a credit card on the table. The world core does
+not know any of them; each one implements :class:`SceneObject`:
+
+- ``attach(world)``: called once when added (take a seeded RNG with ``world.rng(name)``);
+- ``step(world, dt_s)``: its own physics, called every world step after the devices moved
+  (e.g. follow the TCP when grasped, sink into rice). Must be cheap: no image work here;
+- ``grip_load(world)``: if it lies between the fingers, a :class:`GripLoad` (the opening at
+  which both fingers touch it and its stiffness), which stops the WSG when squeezed; build it
+  with ``world.series_load(width_mm, stiffness_n_per_mm)``;
+- ``gel_source(world)``: if it touches the gel, a zero-argument callable that *captures the
+  current state* (copy the numbers it needs; never read the world later) and returns the
+  (H, W) float32 indentation map in mm when called. The tactile sensor takes these at each
+  frame instant and calls them only if that frame is actually read, so idle phases render
+  nothing. Build the map with :mod:`drivers.sim.contact`; maps of several objects are
+  combined with ``np.maximum``.
+
+New object types register a factory under a name; the config's ``sim.scene`` list creates
+them, e.g. ``{type: sphere, radius_mm: 8}``. Modules in the package :mod:`drivers.sim.objects`
+are imported automatically, so a task issue adds a file there and edits nothing else::
+
+    @register_object_type("buried_object")
+    def _make(r: ConfigReader) -> SceneObject:
+        return BuriedObject(radius_mm=r.number("radius_mm", gt=0))
+"""
+
+from __future__ import annotations
+
+import importlib
+import pkgutil
+from collections.abc import Callable, Mapping, Sequence
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from drivers.base import ConfigReader, DeviceConfigError
+
+if TYPE_CHECKING:
+    from drivers.sim.gripper import GripLoad
+    from drivers.sim.world import SimWorld
+
+GelSource = Callable[[], np.ndarray]
+"""Returns an indentation map captured earlier (see :meth:`SceneObject.gel_source`)."""
+
+ObjectFactory = Callable[[ConfigReader], "SceneObject"]
+
+
+class SceneObject:
+    """Base class of everything a task adds to the simulated cell; override what applies
+    (every hook has a do-nothing default)."""
+
+    name: str = "object"
+
+    def attach(self, world: SimWorld) -> None:
+        """Called once when the object is added to ``world``."""
+
+    def step(self, world: SimWorld, dt_s: float) -> None:
+        """Advances the object's own state by ``dt_s`` (after the devices moved)."""
+
+    def grip_load(self, world: SimWorld) -> GripLoad | None:
+        """What the fingers meet if the object is between them, else None."""
+        return None
+
+    def gel_source(self, world: SimWorld) -> GelSource | None:
+        """A capture of the object's contact with the gel now, or None if it does not touch."""
+        return None
+
+
+_TYPES: dict[str, ObjectFactory] = {}
+_plugins_loaded = False
+
+
+def register_object_type(name: str) -> Callable[[ObjectFactory], ObjectFactory]:
+    """Decorator registering ``factory(reader) -> SceneObject`` as scene type ``name``."""
+
+    def deco(factory: ObjectFactory) -> ObjectFactory:
+        if name in _TYPES and _TYPES[name] is not factory:
+            raise ValueError(f"scene object type {name!r} is registered twice")
+        _TYPES[name] = factory
+        return factory
+
+    return deco
+
+
+def object_types() -> list[str]:
+    """Names of every registered scene object type."""
+    _load_plugins()
+    return sorted(_TYPES)
+
+
+def _load_plugins() -> None:
+    global _plugins_loaded
+    if _plugins_loaded:
+        return
+    _plugins_loaded = True
+    package = importlib.import_module("drivers.sim.objects")
+    for info in pkgutil.iter_modules(package.__path__):
+        importlib.import_module(f"{package.__name__}.{info.name}")
+
+
+def build_object(item: Mapping[str, Any], key: str) -> SceneObject:
+    """Creates one object from its config mapping (``type`` plus the type's own keys)."""
+    _load_plugins()
+    r = ConfigReader(item, key)
+    kind = r.raw("type")
+    if kind not in _TYPES:
+        raise DeviceConfigError(r.key("type"), f"unknown scene object type {kind!r}; known "
+                                               f"types: {', '.join(sorted(_TYPES))}")
+    obj = _TYPES[kind](r)
+    r.finish()
+    return obj
+
+
+def build_scene(items: Sequence[Mapping[str, Any]], key: str = "sim.scene") -> list[SceneObject]:
+    """Creates every object of the config's scene list."""
+    return [build_object(item, f"{key}[{i}]") for i, item in enumerate(items)]
