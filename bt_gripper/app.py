@@ -4,12 +4,16 @@ from __future__ import annotations
 
 import argparse
 import sys
+from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from .clock import VirtualClock, WallClock
 from .config import Config, located
+from .context import FailureReport, describe_exception
 from .errors import InputError
+from .loader import LoadedTree
 from .records import Recorder, new_run_dir
 from .runner import EXIT_DEVICE, Runner, RunResult
 
@@ -67,6 +71,75 @@ class _Stepper:
             runner.request_stop("interrupted at the --step prompt")
 
 
+@dataclass
+class Execution:
+    """What :func:`execute` gives back: the result, and the runner (None if connecting failed)."""
+
+    result: RunResult
+    runner: Runner | None
+    connect_error: str | None = None
+
+
+def execute(
+    tree: LoadedTree,
+    cfg: Config,
+    *,
+    clock: Any,
+    recorder: Recorder,
+    max_seconds: float | None = None,
+    on_tick: Callable[[Runner], None] | None = None,
+) -> Execution:
+    """Build and connect the configured robot, run ``tree`` on it, close it.
+
+    The one place that runs a tree on a robot (the run command and the trials use it). A device
+    that cannot connect gives outcome ``device_fault`` without ticking; devices are closed on
+    every path.
+    """
+    robot = None
+    try:
+        try:
+            robot = make_robot(cfg, clock.now)
+            robot.connect()
+        except InputError:
+            raise
+        except Exception as exc:
+            device = getattr(exc, "device", None)
+            detail = describe_exception(exc)
+            recorder.event("fault", device=device, fault="connect", detail=detail)
+            if robot is not None:
+                _safe_stop_quietly(robot)
+            report = FailureReport(
+                node="<connect>",
+                reason=detail,
+                tick=0,
+                time_s=0.0,
+                device=str(device) if device else None,
+                exception=type(exc).__name__,
+            )
+            result = RunResult(
+                outcome="device_fault",
+                exit_code=EXIT_DEVICE,
+                ticks=0,
+                tree_time_s=0.0,
+                wall_time_s=0.0,
+                failure=report,
+            )
+            return Execution(result, None, detail)
+        runner = Runner(
+            tree, config=cfg.data, robot=robot, clock=clock, recorder=recorder, max_seconds=max_seconds
+        )
+        result = runner.run(on_tick=on_tick)
+        recorder.write_json("summary.json", runner.summary())
+        return Execution(result, runner)
+    finally:
+        recorder.flush()
+        if robot is not None:
+            try:
+                robot.close()
+            except Exception as exc:
+                print(f"warning: closing the devices failed: {exc}", file=sys.stderr)
+
+
 def run_tree(args: argparse.Namespace, cfg: Config) -> int:
     """``main.py --tree TREE``: load, connect, run, record, report; returns the exit status."""
     from .cli import _loader
@@ -83,34 +156,27 @@ def run_tree(args: argparse.Namespace, cfg: Config) -> int:
     if run_dir is not None:
         recorder.write_text("tree.yaml", tree.resolved_text())
         recorder.write_yaml("config.yaml", cfg.data)
-    robot = None
     try:
-        try:
-            robot = make_robot(cfg, clock.now)
-            robot.connect()
-        except InputError:
-            raise
-        except Exception as exc:
-            device = getattr(exc, "device", None)
-            print(f"DEVICE FAULT: {'device ' + str(device) + ': ' if device else ''}{exc}", file=sys.stderr)
-            recorder.event("fault", device=device, detail=str(exc))
-            if robot is not None:
-                _safe_stop_quietly(robot)
-            return EXIT_DEVICE
-        runner = Runner(
-            tree, config=cfg.data, robot=robot, clock=clock, recorder=recorder, max_seconds=args.max_seconds
+        done = execute(
+            tree,
+            cfg,
+            clock=clock,
+            recorder=recorder,
+            max_seconds=args.max_seconds,
+            on_tick=_Stepper() if args.step else None,
         )
-        result = runner.run(on_tick=_Stepper() if args.step else None)
-        recorder.write_json("summary.json", runner.summary())
-        _report(result, runner)
-        return result.exit_code
     finally:
         recorder.close()
-        if robot is not None:
-            try:
-                robot.close()
-            except Exception as exc:
-                print(f"warning: closing the devices failed: {exc}", file=sys.stderr)
+    if done.runner is None:
+        failure = done.result.failure
+        device = failure.device if failure else None
+        print(
+            f"DEVICE FAULT: {'device ' + device + ': ' if device else ''}{done.connect_error}",
+            file=sys.stderr,
+        )
+        return done.result.exit_code
+    _report(done.result, done.runner)
+    return done.result.exit_code
 
 
 def _safe_stop_quietly(robot: Any) -> None:

@@ -1,0 +1,119 @@
+"""Shared machinery of the motion skills: targets, arrival checks, halting."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+from py_trees import common
+
+from bt_gripper.skill import Skill
+from drivers.base import Pose
+
+Status = common.Status
+ARRIVED_MM = 1.0  # the arm is at its target when the TCP is this close and has stopped
+WIDTH_TOL_MM = 0.5  # the gripper reached its width within this
+STALL_S = 0.3  # a gripper that has not moved for this long short of its goal has stopped
+
+
+def skill_settings(config: dict[str, Any], name: str) -> dict[str, Any]:
+    """``config["skills"][name]`` (empty when absent): per-skill settings of the cell."""
+    section = (config.get("skills") or {}).get(name) or {}
+    return dict(section)
+
+
+def arm_accel_mm_s2(config: dict[str, Any]) -> float:
+    return float((config.get("skills") or {}).get("arm_accel_mm_s2", 500.0))
+
+
+def resolve_pose(value: Any, config: dict[str, Any]) -> Pose:
+    """A pose from a name under ``poses:`` or a 6-number list (both checked at load)."""
+    if isinstance(value, str):
+        return Pose(*[float(v) for v in config["poses"][value]])
+    return Pose(*[float(v) for v in value])
+
+
+def tool_offset(pose: Pose, dx_mm: float, dy_mm: float, dz_mm: float) -> Pose:
+    """``pose`` moved by an offset given in its own (tool) frame."""
+    from scipy.spatial.transform import Rotation  # slow to import: only when a skill runs
+
+    rot = Rotation.from_rotvec(np.radians([pose.rx_deg, pose.ry_deg, pose.rz_deg]))
+    dx, dy, dz = rot.apply([dx_mm, dy_mm, dz_mm])
+    return pose._replace(x_mm=pose.x_mm + dx, y_mm=pose.y_mm + dy, z_mm=pose.z_mm + dz)
+
+
+def distance_mm(a: Pose, b: Pose) -> float:
+    return math.dist(a[:3], b[:3])
+
+
+class ArmMoveSkill(Skill):
+    """A linear arm move to ``self.target``; SUCCESS on arrival, FAILURE if it stops short.
+
+    Subclasses compute the target in :meth:`target_pose`; the speed is the ``speed_mm_s``
+    parameter. Halting stops the arm.
+    """
+
+    target: Pose
+
+    def target_pose(self) -> Pose:
+        raise NotImplementedError
+
+    def on_start(self) -> Status | None:
+        self.target = self.target_pose()
+        self.robot.arm.move_linear(
+            self.target, float(self.params["speed_mm_s"]), arm_accel_mm_s2(self.config)
+        )
+        self.feedback_message = f"moving to {_fmt(self.target)}"
+        return None
+
+    def on_running(self) -> Status:
+        arm = self.robot.arm
+        left_mm = distance_mm(arm.tcp_pose(), self.target)
+        if arm.is_moving():
+            self.feedback_message = f"{left_mm:.1f} mm to go"
+            return Status.RUNNING
+        if left_mm > ARRIVED_MM:
+            return self.fail(f"arm stopped {left_mm:.1f} mm short of {_fmt(self.target)}")
+        self.feedback_message = f"at {_fmt(self.target)}"
+        return Status.SUCCESS
+
+    def on_halted(self) -> None:
+        self.robot.arm.stop()
+
+
+def _fmt(pose: Pose) -> str:
+    return f"[{pose.x_mm:.1f}, {pose.y_mm:.1f}, {pose.z_mm:.1f}] mm"
+
+
+class GripperWidthSkill(Skill):
+    """Moves the WSG to ``self.goal_mm``; SUCCESS there, FAILURE when it stalls short of it."""
+
+    goal_mm: float
+
+    def goal_width_mm(self) -> float:
+        raise NotImplementedError
+
+    def on_start(self) -> Status | None:
+        self.goal_mm = self.goal_width_mm()
+        self.robot.gripper.move(self.goal_mm, float(self.params["speed_mm_s"]))
+        self._last_width = math.nan
+        self._still_since = self.now()
+        return None
+
+    def on_running(self) -> Status:
+        state = self.robot.gripper.state()
+        off_mm = abs(state.width_mm - self.goal_mm)
+        if off_mm <= WIDTH_TOL_MM:
+            self.feedback_message = f"at {state.width_mm:.1f} mm"
+            return Status.SUCCESS
+        if not math.isnan(self._last_width) and abs(state.width_mm - self._last_width) > 0.01:
+            self._still_since = self.now()
+        self._last_width = state.width_mm
+        if self.now() - self._still_since >= STALL_S:
+            return self.fail(f"gripper stopped at {state.width_mm:.1f} mm, short of {self.goal_mm:.1f} mm")
+        self.feedback_message = f"{state.width_mm:.1f} mm, going to {self.goal_mm:.1f} mm"
+        return Status.RUNNING
+
+    def on_halted(self) -> None:
+        self.robot.gripper.stop()

@@ -1,0 +1,147 @@
+"""Arm skills: ``move_to``, ``move_relative``, ``lift``, and ``home`` (every axis)."""
+
+from __future__ import annotations
+
+from py_trees import common
+
+from bt_gripper.registry import REQUIRED, Manifest, Param, register
+from drivers.base import Pose
+
+from ._motion import (
+    ARRIVED_MM,
+    WIDTH_TOL_MM,
+    ArmMoveSkill,
+    distance_mm,
+    resolve_pose,
+    skill_settings,
+    tool_offset,
+)
+
+Status = common.Status
+SPEED = Param("number", "TCP speed", unit="mm/s", default=100.0, exclusive_minimum=0, maximum=1000)
+
+
+@register
+class MoveTo(ArmMoveSkill):
+    """Moves the arm in a straight line to a named pose or a pose list.
+
+    Returns RUNNING while moving, SUCCESS on arrival, FAILURE if the arm stops short.
+    """
+
+    MANIFEST = Manifest(
+        "move_to",
+        "arm to a named pose from the config (poses:) or [x_mm, y_mm, z_mm, rx_deg, ry_deg, rz_deg]",
+        params={
+            "pose": Param("pose", "target pose: a name under poses: or a list", default=REQUIRED),
+            "speed_mm_s": SPEED,
+        },
+    )
+
+    def target_pose(self) -> Pose:
+        return resolve_pose(self.params["pose"], self.config)
+
+
+@register
+class MoveRelative(ArmMoveSkill):
+    """Moves the arm by an offset in the tool frame (z points out of the fingers).
+
+    Returns RUNNING while moving, SUCCESS on arrival, FAILURE if the arm stops short.
+    """
+
+    MANIFEST = Manifest(
+        "move_relative",
+        "arm by an offset in the tool frame",
+        params={
+            "dx_mm": Param(
+                "number", "offset along tool x", unit="mm", default=0.0, minimum=-500, maximum=500
+            ),
+            "dy_mm": Param(
+                "number", "offset along tool y", unit="mm", default=0.0, minimum=-500, maximum=500
+            ),
+            "dz_mm": Param(
+                "number",
+                "offset along tool z (towards the fingertips)",
+                unit="mm",
+                default=0.0,
+                minimum=-500,
+                maximum=500,
+            ),
+            "speed_mm_s": SPEED,
+        },
+    )
+
+    def target_pose(self) -> Pose:
+        p = self.params
+        return tool_offset(self.robot.arm.tcp_pose(), p["dx_mm"], p["dy_mm"], p["dz_mm"])
+
+
+@register
+class Lift(ArmMoveSkill):
+    """Raises the arm straight up (base frame) by ``height_mm``.
+
+    Returns RUNNING while moving, SUCCESS on arrival, FAILURE if the arm stops short.
+    """
+
+    MANIFEST = Manifest(
+        "lift",
+        "raises the arm",
+        params={
+            "height_mm": Param(
+                "number", "how far up", unit="mm", default=60.0, exclusive_minimum=0, maximum=500
+            ),
+            "speed_mm_s": Param(
+                "number", "TCP speed", unit="mm/s", default=30.0, exclusive_minimum=0, maximum=1000
+            ),
+        },
+    )
+
+    def target_pose(self) -> Pose:
+        pose = self.robot.arm.tcp_pose()
+        return pose._replace(z_mm=pose.z_mm + self.params["height_mm"])
+
+
+@register
+class Home(ArmMoveSkill):
+    """Every axis to the configured home: the arm to ``poses.home``, the gripper to
+    ``skills.home.width_mm``, both fingers to ``skills.home`` extension and angle (default 0).
+
+    Returns RUNNING while any axis moves, SUCCESS when all arrived, FAILURE if the arm or the
+    gripper stops short. Halting stops every axis.
+    """
+
+    MANIFEST = Manifest("home", "all axes to the configured home", params={"speed_mm_s": SPEED})
+
+    def target_pose(self) -> Pose:
+        return resolve_pose("home", self.config)
+
+    def on_start(self) -> Status | None:
+        home = skill_settings(self.config, "home")
+        self.width_mm = float(home.get("width_mm", 60.0))
+        self.robot.gripper.move(self.width_mm, float(home.get("gripper_speed_mm_s", 100.0)))
+        self.robot.fingers.set_targets(
+            left_mm=float(home.get("left_mm", 0.0)),
+            right_mm=float(home.get("right_mm", 0.0)),
+            left_deg=float(home.get("left_deg", 0.0)),
+            right_deg=float(home.get("right_deg", 0.0)),
+        )
+        return super().on_start()
+
+    def on_running(self) -> Status:
+        arm_status = super().on_running()
+        if arm_status is not Status.SUCCESS:
+            return arm_status
+        width = self.robot.gripper.state().width_mm
+        if abs(width - self.width_mm) > WIDTH_TOL_MM or self.robot.fingers.is_moving():
+            self.feedback_message = f"arm home; gripper at {width:.1f} mm, fingers moving"
+            return Status.RUNNING
+        left = distance_mm(self.robot.arm.tcp_pose(), self.target)
+        self.feedback_message = f"home (arm within {max(left, 0):.1f} of {ARRIVED_MM} mm)"
+        return Status.SUCCESS
+
+    def on_halted(self) -> None:
+        super().on_halted()
+        self.robot.gripper.stop()
+        state = self.robot.fingers.state()
+        self.robot.fingers.set_targets(
+            left_mm=state.left_mm, right_mm=state.right_mm, left_deg=state.left_deg, right_deg=state.right_deg
+        )
