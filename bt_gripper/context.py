@@ -56,6 +56,7 @@ class RunContext:
     blackboard: Blackboard = field(default_factory=Blackboard)
     config: dict[str, Any] = field(default_factory=dict)
     robot: Any = None
+    rate_hz: float = 60.0
     tick: int = 0
     failures: list[FailureReport] = field(default_factory=list)
     device_fault: FailureReport | None = None

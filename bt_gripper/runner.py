@@ -104,7 +104,9 @@ class Runner:
         self.max_seconds = max_seconds
         self.dt_s = 1.0 / tree.rate_hz
         self.blackboard = Blackboard()
-        self.ctx = RunContext(clock=self.clock, blackboard=self.blackboard, config=config or {}, robot=robot)
+        self.ctx = RunContext(
+            clock=self.clock, blackboard=self.blackboard, config=config or {}, robot=robot, rate_hz=tree.rate_hz
+        )
         self.ticks = 0
         self.overruns = 0
         self.tick_s: list[float] = []

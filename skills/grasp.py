@@ -1,0 +1,163 @@
+"""Grasping skills: ``mpc_grasp``, the paper's tactile MPC closing the WSG on the contact area."""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+from py_trees import common
+
+from bt_gripper.registry import Manifest, Param, Port, register
+from bt_gripper.skill import Skill
+
+from ._tactile import ContactReader
+
+Status = common.Status
+
+
+@register
+class MpcGrasp(Skill):
+    """Closes the gripper with the tactile MPC until the contact area holds at ``c_desired``.
+
+    Until the first contact the gripper closes at ``approach_speed_mm_s`` (in free space the MPC's
+    cost would creep: it prices speed against an area error it cannot yet see change). From the
+    first contact, every tick: the contact area of a new GelSight frame (25 Hz; predicted by the
+    MPC in between), the measured width, one MPC step, and its goal sent to the WSG. The grasp
+    is stable once the area stays within ``tolerance`` (relative) of ``c_desired`` for
+    ``settle_s``; then ``grasp.width_mm`` (p_stable) is written.
+
+    Returns RUNNING while closing; SUCCESS once stable (with ``hold: false``); with
+    ``hold: true`` stays RUNNING and keeps regulating until halted. FAILURE when the gripper
+    reaches ``min_width_mm`` without contact, or loses the object while holding. Halting stops
+    the gripper where it is (the grip stays).
+    """
+
+    MANIFEST = Manifest(
+        "mpc_grasp",
+        "tactile MPC closes until the contact area holds at c_desired; with hold: true keeps regulating "
+        "(RUNNING) until halted",
+        params={
+            "c_desired": Param(
+                "number",
+                "contact-area setpoint (null: mpc.c_desired_px)",
+                unit="px",
+                default=None,
+                exclusive_minimum=0,
+                nullable=True,
+            ),
+            "tolerance": Param(
+                "number",
+                "relative band around c_desired that counts as reached",
+                default=0.05,
+                exclusive_minimum=0,
+                maximum=0.5,
+            ),
+            "settle_s": Param(
+                "number", "time the area must stay in the band", unit="s", default=0.3, minimum=0, maximum=10
+            ),
+            "hold": Param("boolean", "keep regulating (RUNNING) after the grasp is stable", default=False),
+            "min_width_mm": Param(
+                "number",
+                "closing this far without contact fails",
+                unit="mm",
+                default=2.0,
+                minimum=0,
+                maximum=68,
+            ),
+            "contact_px": Param("number", "area that counts as contact", unit="px", default=300, minimum=1),
+            "approach_speed_mm_s": Param(
+                "number",
+                "closing speed before the first contact",
+                unit="mm/s",
+                default=6.0,
+                exclusive_minimum=0,
+                maximum=100,
+            ),
+        },
+        inputs={"reference": Port("tactile.reference", "no-contact reference image (capture_reference)")},
+        outputs={
+            "width": Port("grasp.width_mm", "gripper width when the grasp became stable (p_stable)"),
+            "contact_area": Port("grasp.contact_area", "latest measured contact area in px"),
+        },
+    )
+
+    def check_devices(self, robot: Any) -> None:
+        mpc_rate = float((self.config.get("mpc") or {}).get("rate_hz", 60.0))
+        assert self.ctx is not None
+        if abs(mpc_rate - self.ctx.rate_hz) > 1e-6:
+            raise ValueError(
+                f"mpc_grasp: the tree ticks at {self.ctx.rate_hz:g} Hz but mpc.rate_hz is "
+                f"{mpc_rate:g}; the MPC's model step must be the tick"
+            )
+
+    def on_start(self) -> Status | None:
+        from bt_gripper.control.mpc_config import MpcConfig
+        from bt_gripper.control.tactile_mpc import TactileMpc
+
+        if not self.has("reference"):
+            return self.fail(
+                f"no tactile reference on the blackboard ('{self.input_key('reference')}'): "
+                "run capture_reference first"
+            )
+        cfg = MpcConfig.from_config(self.config)
+        if self.params["c_desired"] is not None:
+            cfg = dataclasses.replace(cfg, c_desired_px=float(self.params["c_desired"]))
+        self.c_desired = cfg.c_desired_px
+        self.mpc = TactileMpc(cfg)
+        self.contact = ContactReader(self.robot.tactile, self.read("reference"), self.config)
+        self.in_band_since: float | None = None
+        self.stable = False
+        self.touched = False
+        self.robot.gripper.move(float(self.params["min_width_mm"]), float(self.params["approach_speed_mm_s"]))
+        return None
+
+    def on_running(self) -> Status:
+        p = self.params
+        sample = self.contact.poll()
+        gripper = self.robot.gripper.state()
+        width_mm = gripper.width_mm
+        if sample is not None:
+            self.write("contact_area", sample.area_px)
+        area = self.contact.latest.area_px if self.contact.latest is not None else 0
+        if area < p["contact_px"]:
+            if width_mm <= p["min_width_mm"] + 0.05:
+                self.robot.gripper.stop()
+                if self.touched:
+                    return self.fail(f"lost the object: no contact with the gripper at {width_mm:.1f} mm")
+                return self.fail(f"no contact before the gripper closed to {p['min_width_mm']:.1f} mm")
+            if not self.touched:
+                self.feedback_message = f"approaching: {width_mm:.1f} mm, no contact yet"
+                return Status.RUNNING
+        if not self.touched:
+            self.touched = True
+            self.mpc.reset(width_mm=width_mm, contact_area_px=float(area), speed_mm_s=gripper.speed_mm_s)
+            sample = None  # that frame is the reset state
+        if sample is not None:
+            age_s = max(0.0, self.now() - sample.timestamp_s)
+            step = self.mpc.step(contact_area_px=float(sample.area_px), area_age_s=age_s, width_mm=width_mm)
+        else:
+            step = self.mpc.step(width_mm=width_mm)
+        self.robot.gripper.move(step.goal.width_mm, step.goal.speed_mm_s)
+        in_band = abs(area - self.c_desired) <= p["tolerance"] * self.c_desired
+        now = self.now()
+        if not in_band:
+            self.in_band_since = None
+        elif self.in_band_since is None:
+            self.in_band_since = now
+        self.feedback_message = f"{area} px (target {self.c_desired:.0f} px), width {width_mm:.1f} mm"
+        if (
+            not self.stable
+            and self.in_band_since is not None
+            and now - self.in_band_since >= p["settle_s"] - 1e-9
+        ):
+            self.stable = True
+            self.write("width", width_mm)
+        if self.stable and not p["hold"]:
+            self.feedback_message = f"stable at {width_mm:.1f} mm, {area} px"
+            return Status.SUCCESS
+        if self.stable:
+            self.feedback_message = "holding: " + self.feedback_message
+        return Status.RUNNING
+
+    def on_halted(self) -> None:
+        self.robot.gripper.stop()

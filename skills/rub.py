@@ -1,0 +1,155 @@
+"""Singulation skills: ``rub``, alternating strokes of the linear actuators (the paper's rub law)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from py_trees import common
+
+from bt_gripper.registry import Manifest, Param, Port, register
+from bt_gripper.skill import Skill
+
+from ._tactile import ContactReader
+
+Status = common.Status
+ARRIVED_MM = 0.2  # a stroke ends when both (estimated) extensions are this close to its end
+DROP_FRAMES = 2  # this many new frames in a row without contact: the object has gone
+
+
+@register
+class Rub(Skill):
+    """Rubs the held object between the fingertips to strip residue off it.
+
+    The stroke range is the paper's law L = kp * p_stable + b (p_stable from ``grasp.width_mm``),
+    clamped to the actuators' stroke. Around a centre extension, each stroke drives the left
+    actuator to centre + L/2 and the right one to centre - L/2, the next stroke the reverse,
+    at ``speed_mm_s`` (targets are stepped every tick, so any backend keeps that speed); one
+    cycle is two strokes. For objects under ``rub.small_object_width_mm`` both servos first turn
+    inward by ``rub.small_object_servo_deg`` so the object cannot fall out.
+
+    Returns RUNNING while rubbing, SUCCESS after ``cycles`` cycles (``rub.cycles_done`` counts
+    them), FAILURE "object dropped during rub stroke N" when the contact vanishes. Halting holds
+    the fingers where they are.
+    """
+
+    MANIFEST = Manifest(
+        "rub",
+        "alternating linear-actuator strokes of range L = kp*p_stable + b; servos turn inward for objects "
+        "under 15 mm",
+        params={
+            "cycles": Param("integer", "rub cycles (two strokes each)", default=3, minimum=1, maximum=50),
+            "kp": Param(
+                "number",
+                "stroke per mm of grip width (null: rub.kp)",
+                default=None,
+                minimum=0,
+                maximum=5,
+                nullable=True,
+            ),
+            "b_mm": Param(
+                "number",
+                "stroke offset (null: rub.b_mm)",
+                unit="mm",
+                default=None,
+                minimum=-30,
+                maximum=30,
+                nullable=True,
+            ),
+            "speed_mm_s": Param(
+                "number", "actuator speed", unit="mm/s", default=8.0, exclusive_minimum=0, maximum=50
+            ),
+            "centre_mm": Param(
+                "number",
+                "extension the strokes are centred on (null: middle of the stroke)",
+                unit="mm",
+                default=None,
+                minimum=0,
+                maximum=30,
+                nullable=True,
+            ),
+            "contact_px": Param(
+                "number", "area below which the object counts as gone", unit="px", default=300, minimum=1
+            ),
+        },
+        inputs={
+            "p_stable": Port("grasp.width_mm", "gripper width of the stable grasp"),
+            "reference": Port("tactile.reference", "no-contact reference image"),
+        },
+        outputs={"cycles_done": Port("rub.cycles_done", "rub cycles completed")},
+    )
+
+    def on_start(self) -> Status | None:
+        from bt_gripper.control.rub import RubConfig, rub_plan
+
+        if not self.has("p_stable"):
+            return self.fail(f"no stable grasp width ('{self.input_key('p_stable')}'): run mpc_grasp first")
+        if not self.has("reference"):
+            return self.fail(
+                f"no tactile reference ('{self.input_key('reference')}'): run capture_reference first"
+            )
+        cfg = RubConfig.from_config(self.config)
+        overrides: dict[str, Any] = {
+            k: float(self.params[k]) for k in ("kp", "b_mm") if self.params[k] is not None
+        }
+        if overrides:
+            import dataclasses
+
+            cfg = dataclasses.replace(cfg, **overrides)
+        stroke_limit = float(
+            (self.config.get("limits") or {}).get("fingers", {}).get("stroke_mm", [0, 30])[1]
+        )
+        plan = rub_plan(float(self.read("p_stable")), cfg, stroke_limit_mm=stroke_limit)
+        self.half = plan.stroke_mm / 2.0
+        state = self.robot.fingers.state()
+        self.cmd = [state.left_mm, state.right_mm]
+        centre = self.params["centre_mm"] if self.params["centre_mm"] is not None else sum(self.cmd) / 2.0
+        self.centre = min(max(float(centre), self.half), stroke_limit - self.half)
+        self.inward_deg = plan.servo_inward_deg
+        self.contact = ContactReader(self.robot.tactile, self.read("reference"), self.config)
+        self.stroke = 0  # 0: moving to the centre; k >= 1: stroke k
+        self.misses = 0
+        self.write("cycles_done", 0)
+        self.robot.fingers.set_targets(left_deg=self.inward_deg, right_deg=-self.inward_deg)
+        self.feedback_message = f"stroke range {plan.stroke_mm:.1f} mm around {self.centre:.1f} mm"
+        return None
+
+    def _goal(self) -> tuple[float, float]:
+        if self.stroke == 0:
+            return self.centre, self.centre
+        sign = 1.0 if self.stroke % 2 == 1 else -1.0
+        return self.centre + sign * self.half, self.centre - sign * self.half
+
+    def on_running(self) -> Status:
+        sample = self.contact.poll()
+        if sample is not None:
+            self.misses = self.misses + 1 if sample.area_px < self.params["contact_px"] else 0
+            if self.misses >= DROP_FRAMES:
+                what = (
+                    "while centring the fingers" if self.stroke == 0 else f"during rub stroke {self.stroke}"
+                )
+                return self.fail(f"object dropped {what} (contact {sample.area_px} px)")
+        goal = self._goal()
+        step = float(self.params["speed_mm_s"]) / self.ctx.rate_hz if self.ctx else 0.0
+        self.cmd = [c + max(-step, min(step, g - c)) for c, g in zip(self.cmd, goal, strict=True)]
+        self.robot.fingers.set_targets(left_mm=self.cmd[0], right_mm=self.cmd[1])
+        state = self.robot.fingers.state()
+        at_goal = abs(state.left_mm - goal[0]) <= ARRIVED_MM and abs(state.right_mm - goal[1]) <= ARRIVED_MM
+        if at_goal:
+            if self.stroke > 0 and self.stroke % 2 == 0:
+                self.write("cycles_done", self.stroke // 2)
+                if self.stroke // 2 >= self.params["cycles"]:
+                    self.feedback_message = f"{self.stroke // 2} cycles done"
+                    return Status.SUCCESS
+            self.stroke += 1
+        self.feedback_message = (
+            f"stroke {max(self.stroke, 1)}/{2 * self.params['cycles']}"
+            if self.stroke
+            else "centring the fingers"
+        )
+        return Status.RUNNING
+
+    def on_halted(self) -> None:
+        state = self.robot.fingers.state()
+        self.robot.fingers.set_targets(
+            left_mm=state.left_mm, right_mm=state.right_mm, left_deg=state.left_deg, right_deg=state.right_deg
+        )

@@ -1,0 +1,53 @@
+"""Tactile skills: ``capture_reference``."""
+
+from __future__ import annotations
+
+import numpy as np
+from py_trees import common
+
+from bt_gripper.registry import Manifest, Param, Port, register
+from bt_gripper.skill import Skill
+
+from ._tactile import is_dark
+
+Status = common.Status
+
+
+@register
+class CaptureReference(Skill):
+    """Averages ``frames`` new no-contact GelSight frames into the reference image.
+
+    Skips the camera's dark start-up frames. Returns RUNNING while collecting, SUCCESS once the
+    reference (float32 HxWx3 BGR) is on the blackboard.
+    """
+
+    MANIFEST = Manifest(
+        "capture_reference",
+        "averages no-contact GelSight frames",
+        params={"frames": Param("integer", "frames to average", default=10, minimum=1, maximum=200)},
+        outputs={"reference": Port("tactile.reference", "the no-contact image (float32 HxWx3 BGR)")},
+    )
+
+    def on_start(self) -> Status | None:
+        self.sum: np.ndarray | None = None
+        self.count = 0
+        self.last_frame = -1
+        return None
+
+    def on_running(self) -> Status:
+        frame = self.robot.tactile.latest()
+        if frame.frame_number != self.last_frame:
+            self.last_frame = frame.frame_number
+            if is_dark(frame.image):
+                self.feedback_message = "waiting for the camera (dark start-up frames)"
+                return Status.RUNNING
+            image = frame.image.astype(np.float32)
+            self.sum = image if self.sum is None else self.sum + image
+            self.count += 1
+        if self.count < self.params["frames"]:
+            self.feedback_message = f"{self.count}/{self.params['frames']} frames"
+            return Status.RUNNING
+        assert self.sum is not None
+        self.write("reference", self.sum / np.float32(self.count))
+        self.feedback_message = f"reference from {self.count} frames"
+        return Status.SUCCESS
