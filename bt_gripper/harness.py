@@ -18,6 +18,7 @@ from typing import Any
 from py_trees import behaviour, common
 
 from .blackboard import Blackboard
+from .clock import VirtualClock
 from .loader import LoadedTree, TreeLoader
 from .nodes.base import FAILURE, RUNNING, SUCCESS
 from .records import Recorder
@@ -47,14 +48,31 @@ class DryRun:
         *,
         config: dict[str, Any] | None = None,
         robot: Any = None,
+        clock: VirtualClock | None = None,
         recorder: Recorder | None = None,
         max_seconds: float | None = None,
     ) -> None:
         self.tree = tree
         self.runner = Runner(
-            tree, config=config, robot=robot, recorder=recorder or Recorder(), max_seconds=max_seconds
+            tree,
+            config=config,
+            robot=robot,
+            clock=clock,
+            recorder=recorder or Recorder(),
+            max_seconds=max_seconds,
         )
         self.runner.setup()
+
+    @classmethod
+    def on_robot(cls, tree: LoadedTree, config: dict[str, Any], **kwargs: Any) -> DryRun:
+        """A dry run against the robot the config describes (the simulated cell by default),
+        built on this run's virtual clock and connected."""
+        import drivers
+
+        clock = VirtualClock()
+        robot = drivers.make_robot(config, now=clock.now)
+        robot.connect()
+        return cls(tree, config=config, robot=robot, clock=clock, **kwargs)
 
     @classmethod
     def from_text(

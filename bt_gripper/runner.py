@@ -105,7 +105,11 @@ class Runner:
         self.dt_s = 1.0 / tree.rate_hz
         self.blackboard = Blackboard()
         self.ctx = RunContext(
-            clock=self.clock, blackboard=self.blackboard, config=config or {}, robot=robot, rate_hz=tree.rate_hz
+            clock=self.clock,
+            blackboard=self.blackboard,
+            config=config or {},
+            robot=robot,
+            rate_hz=tree.rate_hz,
         )
         self.ticks = 0
         self.overruns = 0

@@ -1,0 +1,1 @@
+"""GelSight Mini as a camera: source resolution, crop/resize, the capture-thread driver."""

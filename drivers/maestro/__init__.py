@@ -1,0 +1,1 @@
+"""Finger actuators on a Pololu Maestro: compact-protocol codec, calibration, driver."""

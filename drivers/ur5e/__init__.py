@@ -1,0 +1,1 @@
+"""UR5e through ur_rtde: unit conversions, configuration, the Arm driver."""

@@ -1,0 +1,1 @@
+"""Weiss WSG 32 gripper: frame codec (protocol), TCP link, command client, gripper driver."""
