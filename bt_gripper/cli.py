@@ -28,6 +28,7 @@ from .runner import EXIT_DEVICE, EXIT_FAILURE, EXIT_INPUT, EXIT_INTERRUPTED, EXI
 log = logging.getLogger("bt_gripper")
 
 BUILTIN = ("run", "validate", "show", "skills", "schema")
+_CHECKS_REGISTERED: list[bool] = []
 
 
 def _extension_commands() -> dict[str, str]:
@@ -108,7 +109,28 @@ _DESCRIPTIONS = {
 }
 
 
+def _register_section_checks() -> None:
+    """Checks of the config sections other layers own (cheap, no I/O), run by load_config."""
+    from bt_gripper.control.mpc_config import MpcConfig
+    from bt_gripper.control.rub import RubConfig
+    from bt_gripper.perception.config import TactileConfig
+    from drivers.real import check_config as check_real
+
+    from .config import register_section_check
+
+    def parsed(data: dict[str, Any]) -> list[tuple[str, str]]:
+        for parse in (MpcConfig.from_config, TactileConfig.from_config, RubConfig.from_config):
+            parse(data)  # raises ConfigFieldError(key, message), reported located
+        return []
+
+    register_section_check(parsed)
+    register_section_check(check_real)
+
+
 def _load_config(args: argparse.Namespace) -> Config:
+    if not _CHECKS_REGISTERED:
+        _register_section_checks()
+        _CHECKS_REGISTERED.append(True)
     overrides: dict[str, Any] = {}
     if args.seed is not None:
         overrides["seed"] = args.seed

@@ -17,18 +17,18 @@ def write(path: Path, text: str) -> Path:
 
 def test_include_then_file_then_later_files_then_set(tmp_path: Path) -> None:
     write(
-        tmp_path / "base.yaml", "rate_hz: 30\nmpc: {horizon: 10, q: 1.0}\nposes: {home: [0, 0, 1, 0, 0, 0]}\n"
+        tmp_path / "base.yaml", "rate_hz: 30\nctl: {horizon: 10, q: 1.0}\nposes: {home: [0, 0, 1, 0, 0, 0]}\n"
     )
-    main = write(tmp_path / "main.yaml", "include: [base.yaml]\nbackend: sim\nmpc: {horizon: 12}\n")
+    main = write(tmp_path / "main.yaml", "include: [base.yaml]\nbackend: sim\nctl: {horizon: 12}\n")
     extra = write(tmp_path / "extra.yaml", "poses: {home: [1, 1, 1, 0, 0, 0]}\n")
-    cfg = load_config([main, extra], ["mpc.q=2.5", "records.dir=/tmp/r"], {"seed": 7})
+    cfg = load_config([main, extra], ["ctl.q=2.5", "records.dir=/tmp/r"], {"seed": 7})
     assert cfg.data["rate_hz"] == 30
-    assert cfg.data["mpc"] == {"horizon": 12, "q": 2.5}
+    assert cfg.data["ctl"] == {"horizon": 12, "q": 2.5}
     assert cfg.data["poses"]["home"] == [1, 1, 1, 0, 0, 0]  # lists replace, they do not merge
     assert cfg.data["records"]["dir"] == "/tmp/r" and cfg.data["seed"] == 7
-    assert cfg.locate("mpc.horizon").file.endswith("main.yaml") and cfg.locate("mpc.horizon").line == 3
+    assert cfg.locate("ctl.horizon").file.endswith("main.yaml") and cfg.locate("ctl.horizon").line == 3
     assert cfg.locate("rate_hz").file.endswith("base.yaml")
-    assert cfg.locate("mpc.q").file.startswith("--set")
+    assert cfg.locate("ctl.q").file.startswith("--set")
 
 
 def test_errors_are_located_in_the_file_that_set_the_value(tmp_path: Path) -> None:

@@ -114,7 +114,9 @@ def test_mpc_grasp_halt_stops_the_gripper() -> None:
     assert gripper.state().width_mm == pytest.approx(width, abs=0.3)
 
 
-RUB = GRASP + """\
+RUB = (
+    GRASP
+    + """\
     - parallel:
         success: one
         children:
@@ -123,6 +125,7 @@ RUB = GRASP + """\
           - skill: rub
             with: {cycles: 2}
 """
+)
 
 
 def test_rub_runs_while_the_grip_is_held() -> None:

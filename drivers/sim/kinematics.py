@@ -6,7 +6,6 @@ import math
 from collections.abc import Sequence
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from drivers.base import Pose
 
@@ -29,6 +28,8 @@ def ur5e_tcp_pose(q_deg: Sequence[float], tool_length_mm: float = 0.0) -> Pose:
                           [st, ct * ca, -ct * sa, a * st],
                           [0.0, sa, ca, d],
                           [0.0, 0.0, 0.0, 1.0]])
+    from scipy.spatial.transform import Rotation  # slow to import; joint moves are rare
+
     tip = t @ np.array([0.0, 0.0, tool_length_mm, 1.0])
     rotvec = Rotation.from_matrix(t[:3, :3]).as_rotvec(degrees=True)
     return Pose(float(tip[0]), float(tip[1]), float(tip[2]), *(float(v) for v in rotvec))
