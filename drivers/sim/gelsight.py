@@ -119,6 +119,8 @@ class GelSightRenderer:
         self._markers = self._make_markers() if cfg.markers else None
         ys, xs = np.mgrid[0:cfg.height_px, 0:cfg.width_px].astype(np.float32)
         self._grid_x, self._grid_y = xs, ys
+        # How far the gel's smoothing carries a press: two box blurs, a Gaussian, the Sobel.
+        self._reach_px = 2 * max(cfg.gel_skirt_px, 1) + math.ceil(4 * cfg.gel_blur_sigma_px) + 2
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -154,22 +156,32 @@ class GelSightRenderer:
     def _shaded(self, height_mm: np.ndarray) -> np.ndarray:
         cfg = self.config
         h = np.asarray(height_mm, dtype=np.float32)
-        if not np.any(h > 0.0):
-            img = self._background.copy()
+        img = self._background.copy()
+        rows = np.flatnonzero(np.any(h > 0.0, axis=1))
+        if rows.size == 0:
             if self._markers is not None:
                 self._apply_markers(img, None)
             return img
-        h_px = np.maximum(h, 0.0) * np.float32(1.0 / cfg.mm_per_px)
+        # Only the contact and the reach of the gel's smoothing differ from the background:
+        # shade that window (a ball covers a tenth of the frame), the rest stays flat gel.
+        cols = np.flatnonzero(np.any(h[rows[0]:rows[-1] + 1] > 0.0, axis=0))
+        pad = self._reach_px
+        win = (slice(max(0, rows[0] - pad), min(h.shape[0], rows[-1] + 1 + pad)),
+               slice(max(0, cols[0] - pad), min(h.shape[1], cols[-1] + 1 + pad)))
+        h_px = np.maximum(h[win], 0.0) * np.float32(1.0 / cfg.mm_per_px)
         gel = self._smooth(h_px)
         gx = cv2.Sobel(gel, cv2.CV_32F, 1, 0, ksize=3, scale=0.125)
         gy = cv2.Sobel(gel, cv2.CV_32F, 0, 1, ksize=3, scale=0.125)
         inv = 1.0 / np.sqrt(1.0 + gx * gx + gy * gy)
         # cv2.transform has a fast path for 3 input channels only; the depth term is added after.
-        img = cv2.transform(cv2.merge([gx * inv, gy * inv, inv]), self._shade)
-        img += (gel * np.float32(cfg.mm_per_px * cfg.depth_shade_per_mm))[:, :, None]
-        img += self._background
+        part = cv2.transform(cv2.merge([gx * inv, gy * inv, inv]), self._shade)
+        part += (gel * np.float32(cfg.mm_per_px * cfg.depth_shade_per_mm))[:, :, None]
+        img[win] += part
         if self._markers is not None:
-            self._apply_markers(img, (gx, gy))
+            full_gx = np.zeros(h.shape, np.float32)
+            full_gy = np.zeros(h.shape, np.float32)
+            full_gx[win], full_gy[win] = gx, gy
+            self._apply_markers(img, (full_gx, full_gy))
         return img
 
     def _smooth(self, h_px: np.ndarray) -> np.ndarray:
