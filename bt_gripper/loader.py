@@ -144,7 +144,7 @@ def describe_node(node: behaviour.Behaviour) -> dict[str, Any]:
     if kind == "guard":
         body["condition"] = describe_node(kids[0])
         body["child"] = describe_node(kids[1])
-    elif kind in DECORATORS or kind == "subtree":
+    elif kind in DECORATORS:
         body["child"] = describe_node(kids[0])
     elif kids:
         body["children"] = [describe_node(c) for c in kids]
@@ -500,7 +500,8 @@ class TreeLoader:
             node = self._leaf(kind, y, scope, name)
         if node is not None:
             node.path = path  # type: ignore[attr-defined]
-            node.kind = kind  # type: ignore[attr-defined]
+            if kind != "subtree":  # an expanded subtree is its root node, of the root's kind
+                node.kind = kind  # type: ignore[attr-defined]
         return node
 
     def _body(self, kind: str, y: YMap, allowed: tuple[str, ...]) -> YMap | None:
@@ -890,25 +891,20 @@ class TreeLoader:
             if file.doc is owner:
                 self._err(file.doc.mark, "missing 'root' (exactly one node)")
             return None
+        # The subtree's root takes the instance's name and place: paths read
+        # `singulate/grasp/mpc_grasp`, not `singulate/grasp/sequence/mpc_grasp`.
         root_y = owner["root"]
-        inner = self._node(
-            root_y,
-            owner.value_mark("root"),
-            child_scope,
-            self._default_name(root_y, 0, [root_y]),
-            path,
-            depth + 1,
-        )
+        parent_path = path.rpartition("/")[0]
+        inner = self._node(root_y, owner.value_mark("root"), child_scope, name, parent_path, depth)
         if inner is None:
             return None
-        node = nodes.SubtreeNode(name, inner)
-        spec: dict[str, Any] = {"use": use}
+        info: dict[str, Any] = {"use": use}
         if declared:
-            spec["with"] = dict(declared)
+            info["with"] = dict(declared)
         if remap_table:
-            spec["remap"] = dict(remap_table)
-        node.spec = spec
-        return node
+            info["remap"] = dict(remap_table)
+        inner.spec = {"subtree": info, **getattr(inner, "spec", {})}  # type: ignore[attr-defined]
+        return inner
 
     def _resolve_subtree(self, use: str, mark: Mark, scope: _Scope) -> tuple[YMap, _File, str] | None:
         file = scope.file

@@ -59,11 +59,12 @@ class ArmMoveSkill(Skill):
     def target_pose(self) -> Pose:
         raise NotImplementedError
 
+    def speed_mm_s(self) -> float:
+        return float(self.params["speed_mm_s"])
+
     def on_start(self) -> Status | None:
         self.target = self.target_pose()
-        self.robot.arm.move_linear(
-            self.target, float(self.params["speed_mm_s"]), arm_accel_mm_s2(self.config)
-        )
+        self.robot.arm.move_linear(self.target, self.speed_mm_s(), arm_accel_mm_s2(self.config))
         self.feedback_message = f"moving to {_fmt(self.target)}"
         return None
 

@@ -134,7 +134,7 @@ def test_local_subtree_params_and_remap() -> None:
     assert run.bb["left.done"] is True and run.bb["right_done"] is True
     assert run.bb["left.typed.depth_mm"] == 7
     assert run.bb["typed.depth_mm"] == 1  # the second instance is not remapped for typed.*
-    assert run.tree.paths()[:3] == ["sequence", "sequence/probe", "sequence/probe/sequence"]
+    assert run.tree.paths()[:3] == ["sequence", "sequence/probe", "sequence/probe/typed"]
 
 
 def test_nested_subtree_remaps_compose() -> None:

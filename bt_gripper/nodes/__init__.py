@@ -10,7 +10,6 @@ from .decorators import (
     OneShot,
     Repeat,
     Retry,
-    SubtreeNode,
     Timeout,
 )
 from .leaves import Check, SetValue, Wait
@@ -36,7 +35,6 @@ __all__ = [
     "Selector",
     "Sequence",
     "SetValue",
-    "SubtreeNode",
     "Timeout",
     "Wait",
     "tick_child",

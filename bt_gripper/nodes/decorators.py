@@ -202,10 +202,3 @@ class OneShot(_Decorator):
 
     def decide(self) -> Status:
         return tick_child(self.decorated)
-
-
-class SubtreeNode(_Decorator):
-    """The root of an expanded subtree: passes its child's status through, names the scope."""
-
-    def decide(self) -> Status:
-        return tick_child(self.decorated)
