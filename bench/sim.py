@@ -6,9 +6,8 @@ Prints, each as median and p99 over many repetitions:
    embossed card, and the ball with markers;
 2. one world step without rendering (goal <= 0.2 ms), with the arm, gripper and fingers moving
    and a ball in the hand;
-3. simulated seconds per wall second of a scripted sequence of moves and waits ticked at 60 Hz
-   (goal >= 50). This is a STAND-IN driven by a plain loop, not by the behaviour-tree engine;
-   the tree-based figure belongs with the runner.
+3. simulated seconds per wall second of a tree of moves and waits (skills, the runner, the
+   simulated cell, at 60 Hz on the virtual clock; goal >= 50).
 
 Run: ``python3 bench/sim.py`` (``--quick`` for fewer repetitions).
 """
@@ -30,8 +29,10 @@ import yaml
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from bt_gripper.harness import DryRun  # noqa: E402
+from bt_gripper.loader import TreeLoader  # noqa: E402
+from bt_gripper.registry import builtin_registry  # noqa: E402
 from drivers import make_robot  # noqa: E402
-from drivers.base import Pose  # noqa: E402
 from drivers.sim import contact  # noqa: E402
 from drivers.sim.gelsight import GelSightRenderer, GelSightSimConfig  # noqa: E402
 
@@ -111,77 +112,60 @@ def bench_step(repeats: int) -> None:
     _report("all moving, ball held (+ their polls)", _times_ms(busy, repeats), goal_ms=0.2)
 
 
-def _script(config: dict[str, Any]) -> list[tuple[str, Any]]:
-    poses = {name: Pose(*p) for name, p in config["poses"].items()}
-    low = poses["above_bin"]._replace(z_mm=60.0)
-    return [
-        ("move", (poses["above_bin"], 200.0)),
-        ("gripper", (60.0, 100.0)),
-        ("wait", 1.0),
-        ("move", (low, 50.0)),
-        ("gripper", (10.0, 40.0)),
-        ("wait", 2.0),
-        ("fingers", {"left_mm": 15.0, "right_mm": 0.0}),
-        ("wait", 2.0),
-        ("fingers", {"left_mm": 0.0, "right_mm": 15.0}),
-        ("wait", 2.0),
-        ("move", (poses["above_bin"], 100.0)),
-        ("move", (poses["place_a"], 200.0)),
-        ("gripper", (60.0, 100.0)),
-        ("wait", 1.0),
-        ("move", (poses["home"], 200.0)),
-    ]
+TREE = """\
+name: moves_and_waits
+root:
+  sequence:
+    children:
+      - skill: move_to
+        with: {pose: above_bin, speed_mm_s: 200}
+      - skill: open_gripper
+        with: {width_mm: 60, speed_mm_s: 100}
+      - wait: {seconds: 1}
+      - skill: move_relative
+        with: {dz_mm: 60, speed_mm_s: 50}
+      - skill: open_gripper
+        with: {width_mm: 20, speed_mm_s: 40}
+      - wait: {seconds: 2}
+      - skill: set_fingers
+        with: {left_mm: 15, right_mm: 0}
+      - wait: {seconds: 2}
+      - skill: set_fingers
+        with: {left_mm: 0, right_mm: 15}
+      - skill: move_to
+        with: {pose: place_a, speed_mm_s: 200}
+      - skill: open_gripper
+        with: {width_mm: 60, speed_mm_s: 100}
+      - wait: {seconds: 1}
+      - skill: move_to
+        with: {pose: home, speed_mm_s: 200}
+"""
 
 
-def run_script(config: dict[str, Any], *, read_tactile: bool) -> tuple[float, float, int]:
-    """Ticks a scripted move/wait sequence at 60 Hz; returns (sim s, wall s, ticks)."""
-    robot = make_robot(config, now=lambda: 0.0)
-    robot.connect()
-    steps = _script(config)
-    t_sim, ticks = 0.0, 0
+def run_tree(config: dict[str, Any]) -> tuple[float, float, int]:
+    """Runs TREE through the engine on the simulated cell; returns (sim s, wall s, ticks)."""
+    tree = TreeLoader(builtin_registry(), config).load_text(TREE, "<bench>")
+    run = DryRun.on_robot(tree, config)
     wall0 = time.perf_counter()
-    for kind, arg in steps:
-        if kind == "move":
-            robot.arm.move_linear(arg[0], arg[1], 800.0)
-        elif kind == "gripper":
-            robot.gripper.move(*arg)
-        elif kind == "fingers":
-            robot.fingers.set_targets(**arg)
-        until = t_sim + arg if kind == "wait" else None
-        while True:
-            robot.step(TICK_S)
-            t_sim += TICK_S
-            ticks += 1
-            if read_tactile:
-                robot.tactile.latest()
-            if until is not None:
-                if t_sim >= until - 1e-9:
-                    break
-            elif kind == "move":
-                if not robot.arm.is_moving():
-                    break
-            elif kind == "gripper":
-                if robot.gripper.state().grasp_state.name in ("IDLE", "HOLDING"):
-                    break
-            elif not robot.fingers.is_moving():
-                break
-    return t_sim, time.perf_counter() - wall0, ticks
+    result = run.run()
+    wall_s = time.perf_counter() - wall0
+    if result.outcome != "success":
+        why = result.failure.one_line() if result.failure else result.outcome
+        raise RuntimeError(f"bench tree failed: {why}")
+    return result.tree_time_s, wall_s, result.ticks
 
 
-def bench_script(repeats: int) -> None:
-    print("STAND-IN (plain loop, not the tree engine): scripted moves and waits at 60 Hz")
+def bench_tree(repeats: int) -> None:
+    print("a tree of moves and waits through the engine at 60 Hz (skills, runner, simulated cell)")
     config = _config()
-    config["sim"]["scene"] = [{"type": "sphere", "radius_mm": 8.0}]
-    for read in (False, True):
-        ratios = []
-        for _ in range(repeats):
-            sim_s, wall_s, ticks = run_script(copy.deepcopy(config), read_tactile=read)
-            ratios.append(sim_s / wall_s)
-        label = "reading a frame every tick" if read else "no frame reads"
-        med = statistics.median(ratios)
-        goal = "" if read else f"   goal >= 50: {'ok' if med >= 50 else 'MISSED'}"
-        print(f"  {label:<38} {sim_s:5.1f} sim s in {ticks} ticks: median "
-              f"{med:8.1f} sim s per wall s (min {min(ratios):.1f}){goal}")
+    run_tree(copy.deepcopy(config))  # warm-up: the first run also imports the skills' libraries
+    ratios = []
+    for _ in range(repeats):
+        sim_s, wall_s, ticks = run_tree(copy.deepcopy(config))
+        ratios.append(sim_s / wall_s)
+    med = statistics.median(ratios)
+    print(f"  {sim_s:5.1f} sim s in {ticks} ticks: median {med:8.1f} sim s per wall s "
+          f"(min {min(ratios):.1f})   goal >= 50: {'ok' if med >= 50 else 'MISSED'}")
 
 
 def main() -> int:
@@ -191,7 +175,7 @@ def main() -> int:
     n = 100 if args.quick else 500
     bench_render(n)
     bench_step(n * 4)
-    bench_script(3 if args.quick else 7)
+    bench_tree(3 if args.quick else 7)
     return 0
 
 
