@@ -195,3 +195,23 @@ def test_schema_from_manifests_checks_skill_parameters() -> None:
         "{skill: typed, with: {depth_mm: 3}, out: {lable: x}}",
     ):
         assert list(validator.iter_errors(yaml.safe_load(f"name: t\nroot: {bad}\n"))), bad
+
+
+def test_replay_prints_the_timeline_and_the_state_at_a_moment(
+    cell: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert main(["--tree", "good.yaml", "--config", "cfg.yaml", "--record", "rec"]) == 0
+    capsys.readouterr()
+    assert main(["replay", "rec"]) == 0
+    out = capsys.readouterr().out
+    assert out.startswith("good: success after 0.2 s tree time, 13 ticks")
+    assert "sequence/wait: INVALID -> RUNNING" in out and "sequence/set: INVALID -> SUCCESS" in out
+    assert main(["replay", "rec", "--at", "0.1"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[1:] == [
+        "state at 0.1 s:",
+        "sequence [RUNNING]",
+        "    wait [RUNNING] -- 0.20 s left",
+        "    set [INVALID]",
+    ]
+    assert main(["replay", "nowhere"]) == 2
