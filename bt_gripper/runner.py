@@ -120,6 +120,8 @@ class Runner:
         self._last: list[common.Status] = []
         self._wall_start = 0.0
         self._crash: FailureReport | None = None
+        self._anchor_s, self._anchor_tick = 0.0, 0  # tick k is due at anchor + (k - anchor_tick) * dt
+        self._last_tick_s = 0.0
         self._set_up = False
 
     # -- lifecycle --------------------------------------------------------------------------
@@ -151,16 +153,25 @@ class Runner:
 
     # -- one tick ---------------------------------------------------------------------------
     def step(self) -> common.Status:
-        """Tick once (at tree time ``ticks * dt``) and record what changed."""
+        """Tick once, one period after the last tick, and record what changed.
+
+        A late tick (an overrun on the wall clock) re-anchors the schedule at that moment, so
+        the ticks after it keep their period instead of bursting to catch up.
+        """
         self.setup()
-        if self.ticks > 0 and not self.clock.wait_until(self.ticks * self.dt_s):
-            self.overruns += 1
+        if self.ticks > 0:
+            target_s = self._anchor_s + (self.ticks - self._anchor_tick) * self.dt_s
+            if not self.clock.wait_until(target_s):
+                self.overruns += 1
+                self._anchor_s, self._anchor_tick = self.clock.now(), self.ticks
+        now_s = self.clock.now()
         self.ctx.tick = self.recorder.tick = self.ticks
-        self.recorder.time_s = self.clock.now()
+        self.recorder.time_s = now_s
         t0 = time.perf_counter()
         try:
             if self.robot is not None and self.ticks > 0 and hasattr(self.robot, "step"):
-                self.robot.step(self.dt_s)
+                self.robot.step(now_s - self._last_tick_s)  # the period, or longer after an overrun
+            self._last_tick_s = now_s
             status = tick_child(self.root)
         except Exception as exc:
             node = _failing_node(exc.__traceback__) or self.root

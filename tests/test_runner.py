@@ -249,3 +249,36 @@ def test_wall_clock_overruns_are_counted() -> None:
     result = Runner(load("name: t\nroot: {wait: {seconds: 0.1}}\n"), clock=LateClock()).run()
     assert result.outcome == "success"
     assert result.overruns == result.ticks - 1 > 0
+
+
+class OnceLateClock(WallClock):
+    """On time except one tick that comes 0.5 s late; records every deadline asked for."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.t = 0.0
+        self.deadlines: list[float] = []
+
+    def now(self) -> float:
+        return self.t
+
+    def wait_until(self, t_s: float) -> bool:
+        self.deadlines.append(t_s)
+        if len(self.deadlines) == 3:
+            self.t = t_s + 0.5
+            return False
+        self.t = t_s
+        return True
+
+
+def test_an_overrun_reanchors_the_schedule_instead_of_bursting() -> None:
+    clock = OnceLateClock()
+    robot = FakeRobot()
+    steps: list[float] = []
+    robot.step = steps.append  # type: ignore[method-assign]
+    result = Runner(
+        load("name: t\nrate_hz: 10\nroot: {wait: {seconds: 1}}\n"), robot=robot, clock=clock
+    ).run()
+    assert result.overruns == 1
+    assert clock.deadlines[:4] == pytest.approx([0.1, 0.2, 0.3, 0.9])  # late tick at 0.8, then 0.8 + 0.1
+    assert steps[:4] == pytest.approx([0.1, 0.1, 0.6, 0.1])  # the world is stepped by the time that passed
