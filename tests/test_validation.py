@@ -221,7 +221,8 @@ def test_nesting_deeper_than_64_nodes_is_refused(tmp_path: Path) -> None:
 
 def test_deep_yaml_is_refused_before_the_composer(tmp_path: Path) -> None:
     error = one_error(tmp_path, "name: t\nroot: " + "[" * 5000 + "\n")
-    assert "nesting deeper than" in error
+    # our depth check, or the pure-Python scanner's own limit where libyaml is absent
+    assert "nesting deeper than" in error or "exceeded maximum nesting depth" in error
 
 
 def test_subtree_with_unknown_parameter(tmp_path: Path) -> None:
