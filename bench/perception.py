@@ -1,0 +1,120 @@
+"""Tactile perception benchmark: per-frame cost at 320x240, ours vs a gs_sdk-style mask.
+
+    python bench/perception.py [--repeats 2000]
+
+Frames come from the simulated GelSight Mini (``drivers/sim``: sigma 1.5 grey levels of noise,
+with and without markers) with known ground truth. Printed, median and p99 per frame:
+
+- contact area (:class:`~bt_gripper.perception.contact.ContactDetector.measure`: mask, area,
+  centroid, ellipse) and, side by side in the same run on the same frames, the gs_sdk-style
+  colour-distance mask (:func:`~bt_gripper.perception.colour_distance.colour_distance_mask`,
+  mask and pixel count only), with the ratio, and both masks' area error against the truth;
+- card edges (:meth:`~bt_gripper.perception.card.CardDetector.edges`) and, for information,
+  digit presence (:meth:`~bt_gripper.perception.card.CardDetector.digits`), which integrates a
+  relief and is called once per card flip, not per frame.
+
+Goals (issue 4): contact area <= 0.3 ms median, card edges <= 0.5 ms median.
+"""
+
+from __future__ import annotations
+
+import argparse
+import platform
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+from bt_gripper.perception.card import CardDetector  # noqa: E402
+from bt_gripper.perception.colour_distance import colour_distance_mask  # noqa: E402
+from bt_gripper.perception.config import TactileConfig  # noqa: E402
+from bt_gripper.perception.contact import ContactDetector  # noqa: E402
+from bt_gripper.perception.reference import Reference  # noqa: E402
+from drivers.sim import contact as shapes  # noqa: E402
+from drivers.sim.gelsight import GelSightRenderer, GelSightSimConfig  # noqa: E402
+
+EMPTY = np.zeros((240, 320), np.float32)
+
+
+def presses() -> dict[str, np.ndarray]:
+    return {
+        "ball r4 0.5": shapes.sphere(4.0, 0.5, (1.0, -0.5)),
+        "ball r10 1.0": shapes.sphere(10.0, 1.0, (1.0, -1.0)),
+        "seed ellipsoid": shapes.ellipsoid((6.0, 3.0, 5.0), 0.6, (1.0, -1.0), 30.0),
+        "rounded box": shapes.box((6.0, 4.0), 0.4, edge_radius_mm=0.5),
+        "empty": EMPTY,
+    }
+
+
+def timed(function: Callable[[np.ndarray], object], frames: list[np.ndarray],
+          repeats: int) -> np.ndarray:
+    """Per-call wall time in microseconds, cycling through ``frames``."""
+    for frame in frames:   # warm-up: buffers, caches
+        function(frame)
+    out = np.empty(repeats)
+    for i in range(repeats):
+        frame = frames[i % len(frames)]
+        start = time.perf_counter_ns()
+        function(frame)
+        out[i] = (time.perf_counter_ns() - start) / 1e3
+    return out
+
+
+def line(name: str, us: np.ndarray) -> str:
+    return f"{name:34s} median {np.median(us):7.1f} us  p99 {np.percentile(us, 99):7.1f} us"
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeats", type=int, default=2000, help="timed calls per figure")
+    args = parser.parse_args()
+    config = TactileConfig()
+    print(f"tactile perception bench: 320x240 frames; Python {platform.python_version()}, "
+          f"OpenCV {cv2.__version__} ({cv2.getNumThreads()} threads), numpy {np.__version__}")
+    for markers in (False, True):
+        renderer = GelSightRenderer(GelSightSimConfig(markers=markers, noise_sigma=1.5), seed=3)
+        reference = Reference.from_frames([renderer.render(EMPTY) for _ in range(10)])
+        contact = ContactDetector(reference, config.contact, mm_per_px=config.mm_per_px)
+        card = CardDetector(reference, config.card)
+        cases = presses()
+        frames = {name: renderer.render(height) for name, height in cases.items()}
+        print(f"\n{'with' if markers else 'without'} markers")
+
+        print("  area vs truth (ours | gs_sdk-style mask):")
+        for name, height in cases.items():
+            true_px = int(np.count_nonzero(height > 0))
+            ours = contact.measure(frames[name]).area_px
+            theirs = cv2.countNonZero(colour_distance_mask(frames[name], reference))
+            if true_px:
+                print(f"    {name:16s} true {true_px:6d} px: ours {ours:6d} "
+                      f"({100 * (ours - true_px) / true_px:+5.1f} %) | baseline {theirs:6d} "
+                      f"({100 * (theirs - true_px) / true_px:+5.1f} %)")
+            else:
+                print(f"    {name:16s} true      0 px: ours {ours:6d} | baseline {theirs:6d}")
+
+        press_frames = list(frames.values())
+        ours_us = timed(contact.measure, press_frames, args.repeats)
+        base_us = timed(lambda f, r=reference: cv2.countNonZero(colour_distance_mask(f, r)),
+                        press_frames, args.repeats)
+        print("  " + line("contact area (ours)", ours_us))
+        print("  " + line("gs_sdk-style colour-distance mask", base_us))
+        print(f"  ratio baseline / ours: median {np.median(base_us) / np.median(ours_us):.1f}x,"
+              f" p99 {np.percentile(base_us, 99) / np.percentile(ours_us, 99):.1f}x")
+
+        card_frames = [renderer.render(shapes.embossed_card(face, (dx, 0.0)))
+                       for face in ("digits", "back") for dx in (-20.0, 0.0, 20.0)]
+        edges_us = timed(card.edges, card_frames, args.repeats)
+        digits_us = timed(card.digits, card_frames, max(50, args.repeats // 20))
+        print("  " + line("card edges", edges_us))
+        print("  " + line("digit presence (edges + relief)", digits_us))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

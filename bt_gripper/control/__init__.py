@@ -1,0 +1,16 @@
+"""Pure control algorithms (numpy, scipy, OSQP; no I/O): the tactile MPC and the rub law.
+
+- :class:`~bt_gripper.control.tactile_mpc.TactileMpc`: the 60 Hz controller (estimate, solve,
+  fallback, WSG goal), configured by :class:`~bt_gripper.control.mpc_config.MpcConfig`.
+- :class:`~bt_gripper.control.mpc_solver.TactileMpcSolver`: the paper's eq. 2-5 (closed form,
+  OSQP), :class:`~bt_gripper.control.condensed_mpc.CondensedMpcSolver`: the LeTac-style form.
+- :func:`~bt_gripper.control.rub.rub_plan`: the rub law, :class:`~bt_gripper.control.rub.RubConfig`.
+- :class:`~bt_gripper.control.contact_plant.ContactPlant`: a reference plant for tests and benches.
+"""
+
+from .mpc_config import MpcConfig
+from .rub import RubConfig, RubPlan, rub_plan
+from .tactile_mpc import GripperGoal, MpcStep, TactileMpc
+
+__all__ = ["GripperGoal", "MpcConfig", "MpcStep", "RubConfig", "RubPlan", "TactileMpc",
+           "rub_plan"]

@@ -1,0 +1,101 @@
+"""The rub law of the paper's singulation: actuator stroke from the stable grip width.
+
+After the tactile MPC has settled the WSG at ``p_stable`` (mm), the linear actuators rub with a
+movement range ``L = kp * p_stable + b`` (mm), clamped to the actuators' stroke, so that small
+objects get short strokes and large ones long strokes. For objects narrower than
+``small_object_width_mm`` (15 mm in the paper) the rotation servos also turn inward by a fixed
+angle so the object cannot fall out between the fingertips.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+from .fields import FieldReader
+
+SERVO_RANGE_DEG = 45.0  # RDS3235 working range during finger contact (paper)
+
+
+@dataclass(frozen=True)
+class RubConfig:
+    """Parameters of the rub law (``rub:`` section of the config)."""
+
+    kp: float = 0.4
+    b_mm: float = 2.0
+    stroke_max_mm: float = 30.0
+    small_object_width_mm: float = 15.0
+    small_object_servo_deg: float = 10.0
+
+    @classmethod
+    def from_mapping(cls, section: Mapping[str, Any] | None, prefix: str = "rub") -> RubConfig:
+        """Parse the ``rub:`` mapping; errors carry ``prefix.<field>`` as the key."""
+        reader = FieldReader(section, prefix)
+        config = cls(
+            kp=reader.number("kp", cls.kp),
+            b_mm=reader.number("b_mm", cls.b_mm),
+            stroke_max_mm=reader.number("stroke_max_mm", cls.stroke_max_mm, gt=0.0),
+            small_object_width_mm=reader.number("small_object_width_mm", cls.small_object_width_mm, ge=0.0),
+            small_object_servo_deg=reader.number(
+                "small_object_servo_deg", cls.small_object_servo_deg, ge=0.0, le=SERVO_RANGE_DEG
+            ),
+        )
+        reader.finish()
+        return config
+
+    @classmethod
+    def from_config(cls, config: Mapping[str, Any]) -> RubConfig:
+        """Parse ``config["rub"]`` from the whole configuration."""
+        return cls.from_mapping(config.get("rub"), "rub")
+
+
+@dataclass(frozen=True)
+class RubPlan:
+    """What the rub law decided.
+
+    Attributes:
+        stroke_mm: the actuators' movement range L, within ``[0, stroke limit]``.
+        servo_inward_deg: how far each servo turns toward the other finger (0 = straight).
+        raw_stroke_mm: ``kp * p_stable + b`` before clamping.
+        clamped: True if the stroke limit (or zero) cut the raw stroke.
+        small_object: True if the grip is narrower than ``small_object_width_mm``.
+    """
+
+    stroke_mm: float
+    servo_inward_deg: float
+    raw_stroke_mm: float
+    clamped: bool
+    small_object: bool
+
+
+def rub_plan(p_stable_mm: float, config: RubConfig, *, stroke_limit_mm: float | None = None) -> RubPlan:
+    """Apply the rub law to the settled grip width.
+
+    Args:
+        p_stable_mm: the WSG width once the grasp is stable.
+        config: the law's parameters.
+        stroke_limit_mm: the stroke actually available (e.g. from the device limits);
+            defaults to ``config.stroke_max_mm``; the smaller of the two is used.
+
+    Raises:
+        ValueError: a width that is negative or not finite, or a stroke limit <= 0.
+    """
+    if not math.isfinite(p_stable_mm) or p_stable_mm < 0.0:
+        raise ValueError(f"p_stable_mm: expected a finite width >= 0, got {p_stable_mm!r}")
+    limit = config.stroke_max_mm
+    if stroke_limit_mm is not None:
+        if not math.isfinite(stroke_limit_mm) or stroke_limit_mm <= 0.0:
+            raise ValueError(f"stroke_limit_mm: expected a number > 0, got {stroke_limit_mm!r}")
+        limit = min(limit, stroke_limit_mm)
+    raw = config.kp * p_stable_mm + config.b_mm
+    stroke = min(max(raw, 0.0), limit)
+    small = p_stable_mm < config.small_object_width_mm
+    return RubPlan(
+        stroke_mm=stroke,
+        servo_inward_deg=config.small_object_servo_deg if small else 0.0,
+        raw_stroke_mm=raw,
+        clamped=stroke != raw,
+        small_object=small,
+    )

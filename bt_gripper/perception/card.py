@@ -1,0 +1,203 @@
+"""Card perception: contact edges of the embossed digits, their extent, and which face it is.
+
+**Edges** (the paper's recipe): the raw difference image against the no-contact reference
+(:mod:`bt_gripper.perception.difference`), Gaussian-blurred over ``blur_px``, Canny with
+``canny_low``/``canny_high``, then a closing over ``close_px`` that joins the two flanks of
+each embossed stroke. Straight horizontal or vertical runs of at least ``outline_min_px``
+(longer than any character: ISO 7811 characters are 4 mm = 63 px tall) are the card's border
+and are set apart. The exploration reads the characters' edges' extent along the sensor's axes
+(x right, y down, pixels): ``top_px`` is the upper contact edge, ``left_px``/``right_px`` the
+first and last digit's edges. Extents are robust: the first and last ``extent_fraction`` of the
+edge pixels along each axis are ignored, so a speck does not move them.
+
+**Digit presence.** Edges alone cannot tell the digit face (characters raised toward the gel)
+from the back of an embossed card (the same characters recessed, mirrored). The face is told
+by the sign of the relief: the gel's slopes are estimated from the colour change using the
+LED directions read off the reference's illumination gradient
+(:meth:`~bt_gripper.perception.reference.Reference.light_directions`), integrated to a height
+(Poisson, DCT, at half resolution), high-passed, and the skewness of that height is the score:
+raised characters make a few high pixels (positive skew), recessed ones a few low pixels
+(negative), a flat face nothing. ``digit_polarity: -1`` flips the sign for a sensor whose LEDs
+darken, rather than brighten, their own side. Digits are present when there are at least
+``min_edge_px`` edge pixels and the score reaches ``digit_score_threshold``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+import scipy.fft
+
+from .config import CardParams
+from .difference import DifferenceImage
+from .reference import Reference
+
+_HIGH_PASS_SIGMA_PX = 6.0  # at half resolution: about twice an embossed stroke's width
+_MIN_RELIEF = 1e-6
+_OUTLINE_SCALE = 4  # the border's long lines are looked for at 1/4 resolution
+
+
+@dataclass(frozen=True)
+class CardEdges:
+    """The contact edges in one frame.
+
+    Attributes:
+        edges: uint8 HxW, 255 on a contact edge (after the closing).
+        outline: uint8 HxW, the part of ``edges`` on long straight lines (the card's border).
+        edge_px: how many edge pixels off the outline (the characters' edges).
+        left_px, right_px, top_px, bottom_px: robust extent of the characters' edges (None
+            without any).
+    """
+
+    edges: np.ndarray
+    outline: np.ndarray
+    edge_px: int
+    left_px: int | None
+    right_px: int | None
+    top_px: int | None
+    bottom_px: int | None
+
+    @property
+    def upper_edge_y_px(self) -> int | None:
+        """Row of the upper contact edge (the exploration's y position)."""
+        return self.top_px
+
+
+@dataclass(frozen=True)
+class DigitPresence:
+    """Whether the digit face touches the sensor.
+
+    Attributes:
+        present: raised characters are in contact.
+        confidence: 0..1, how clearly the evidence is on the reported side.
+        score: relief skewness times ``digit_polarity`` (> 0: raised, < 0: recessed).
+        edge_px: edge pixels the decision saw.
+    """
+
+    present: bool
+    confidence: float
+    score: float
+    edge_px: int
+
+
+class CardDetector:
+    """Card edges and digit presence against one reference (one detector per thread)."""
+
+    def __init__(self, reference: Reference, params: CardParams, *, drift_compensation: bool = True) -> None:
+        self.reference = reference
+        self.params = params
+        self.difference = DifferenceImage(reference, drift_compensation=drift_compensation)
+        h, w, _ = reference.shape
+        self._blurred = np.empty((h, w), np.uint8)
+        self._canny = np.empty((h, w), np.uint8)
+        self._close_kernel = cv2.getStructuringElement(cv2.MORPH_RECT, (params.close_px, params.close_px))
+        line = max(3, params.outline_min_px // _OUTLINE_SCALE)
+        self._line_kernels = (
+            cv2.getStructuringElement(cv2.MORPH_RECT, (line, 1)),
+            cv2.getStructuringElement(cv2.MORPH_RECT, (1, line)),
+        )
+        self._slope_from_bgr = np.linalg.pinv(reference.light_directions()).astype(np.float32)
+        self._poisson_denominator = _poisson_denominator((h // 2, w // 2))
+
+    # ---------------------------------------------------------------- edges
+
+    def edges(self, frame: np.ndarray) -> CardEdges:
+        """Canny contact edges of ``frame`` and their extent."""
+        params = self.params
+        magnitude = self.difference.magnitude(frame)
+        if params.blur_px > 1:
+            magnitude = cv2.GaussianBlur(magnitude, (params.blur_px, params.blur_px), 0, dst=self._blurred)
+        canny = cv2.Canny(magnitude, params.canny_low, params.canny_high, edges=self._canny)
+        edges = cv2.morphologyEx(canny, cv2.MORPH_CLOSE, self._close_kernel)
+        outline = self._outline(edges)
+        characters = cv2.subtract(edges, outline)
+        rows = cv2.reduce(characters, 1, cv2.REDUCE_SUM, dtype=cv2.CV_32S).ravel() // 255
+        count = int(rows.sum())
+        if count == 0:
+            return CardEdges(edges, outline, 0, None, None, None, None)
+        cols = cv2.reduce(characters, 0, cv2.REDUCE_SUM, dtype=cv2.CV_32S).ravel() // 255
+        top, bottom = _robust_extent(rows, params.extent_fraction)
+        left, right = _robust_extent(cols, params.extent_fraction)
+        return CardEdges(edges, outline, count, left, right, top, bottom)
+
+    def _outline(self, edges: np.ndarray) -> np.ndarray:
+        """Edge pixels on straight horizontal or vertical runs of ``outline_min_px`` or more.
+
+        Found at a quarter of the resolution (16 times fewer pixels to open with long lines),
+        then scaled back and grown by the closing's size to cover the full-resolution line.
+        """
+        h, w = edges.shape
+        small = cv2.resize(edges, (w // _OUTLINE_SCALE, h // _OUTLINE_SCALE), interpolation=cv2.INTER_AREA)
+        small = cv2.compare(small, 0, cv2.CMP_GT)
+        lines = cv2.bitwise_or(
+            cv2.morphologyEx(small, cv2.MORPH_OPEN, self._line_kernels[0]),
+            cv2.morphologyEx(small, cv2.MORPH_OPEN, self._line_kernels[1]),
+        )
+        if cv2.countNonZero(lines) == 0:
+            return np.zeros_like(edges)
+        grown = cv2.dilate(cv2.resize(lines, (w, h), interpolation=cv2.INTER_NEAREST), self._close_kernel)
+        return cv2.bitwise_and(edges, grown)
+
+    # ---------------------------------------------------------------- digits
+
+    def relief_score(self, frame: np.ndarray) -> float:
+        """Skewness of the high-passed relief, times ``digit_polarity`` (see the module doc)."""
+        diff = self.difference.signed(frame)
+        h, w = self._poisson_denominator.shape
+        half = cv2.resize(diff, (w, h), interpolation=cv2.INTER_AREA)
+        slopes = cv2.transform(half, self._slope_from_bgr)  # (gx, gy) per pixel
+        height = _integrate(slopes[:, :, 0], slopes[:, :, 1], self._poisson_denominator)
+        relief = height - cv2.GaussianBlur(height, (0, 0), _HIGH_PASS_SIGMA_PX)
+        spread = float(relief.std())
+        if spread < _MIN_RELIEF:
+            return 0.0
+        skew = float(np.mean((relief / spread) ** 3))
+        return skew * self.params.digit_polarity
+
+    def digits(self, frame: np.ndarray, edges: CardEdges | None = None) -> DigitPresence:
+        """Whether the digit face is in contact (``edges`` reuses a result of :meth:`edges`)."""
+        params = self.params
+        found = edges if edges is not None else self.edges(frame)
+        score = self.relief_score(frame)
+        enough_edges = found.edge_px >= params.min_edge_px
+        threshold = params.digit_score_threshold
+        present = enough_edges and score >= threshold
+        if present:
+            confidence = min(1.0, (score - threshold) / threshold)
+        elif enough_edges:
+            confidence = min(1.0, (threshold - score) / threshold)
+        else:
+            confidence = 1.0 - found.edge_px / params.min_edge_px
+        return DigitPresence(present, max(0.0, confidence), score, found.edge_px)
+
+
+def _robust_extent(counts: np.ndarray, fraction: float) -> tuple[int, int]:
+    """First and last index once ``fraction`` of the total is cut from each end."""
+    cumulative = np.cumsum(counts)
+    total = cumulative[-1]
+    cut = fraction * total
+    first = int(np.searchsorted(cumulative, cut, side="right"))
+    last = int(np.searchsorted(cumulative, total - cut, side="left"))
+    return first, max(first, last)
+
+
+def _poisson_denominator(shape: tuple[int, int]) -> np.ndarray:
+    """Eigenvalues of the Neumann Laplacian in the DCT-II basis (the (0, 0) term set to 1)."""
+    h, w = shape
+    ky = 2.0 * (np.cos(np.pi * np.arange(h) / h) - 1.0)
+    kx = 2.0 * (np.cos(np.pi * np.arange(w) / w) - 1.0)
+    denominator = ky[:, None] + kx[None, :]
+    denominator[0, 0] = 1.0
+    return denominator
+
+
+def _integrate(gx: np.ndarray, gy: np.ndarray, denominator: np.ndarray) -> np.ndarray:
+    """Least-squares height from its gradient (Neumann boundary), mean zero."""
+    divergence = np.zeros_like(gx)
+    divergence[:, 1:] += gx[:, 1:] - gx[:, :-1]
+    divergence[1:, :] += gy[1:, :] - gy[:-1, :]
+    spectrum = scipy.fft.dctn(divergence, norm="ortho") / denominator
+    spectrum[0, 0] = 0.0
+    return scipy.fft.idctn(spectrum, norm="ortho").astype(np.float32)

@@ -1,0 +1,124 @@
+"""The ``tactile`` CLI command on saved frames."""
+
+from __future__ import annotations
+
+import argparse
+import re
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from bt_gripper.commands import tactile
+from drivers.sim import contact as shapes
+from drivers.sim.gelsight import GelSightRenderer, GelSightSimConfig
+
+EMPTY = np.zeros((240, 320), np.float32)
+
+
+@pytest.fixture(scope="module")
+def frames(tmp_path_factory) -> dict[str, Path]:
+    folder = tmp_path_factory.mktemp("frames")
+    renderer = GelSightRenderer(GelSightSimConfig(noise_sigma=1.5), seed=31)
+    paths: dict[str, Path] = {}
+    for i in range(3):
+        paths[f"ref{i}"] = folder / "refs" / f"ref{i}.png"
+    (folder / "refs").mkdir()
+    heights = {"ref0": EMPTY, "ref1": EMPTY, "ref2": EMPTY, "ball": shapes.sphere(5.0, 0.6),
+               "card": shapes.embossed_card("digits"), "empty": EMPTY}
+    for name, height in heights.items():
+        path = paths.get(name, folder / f"{name}.png")
+        cv2.imwrite(str(path), renderer.render(height))
+        paths[name] = path
+    paths["small"] = folder / "small.png"
+    cv2.imwrite(str(paths["small"]), np.zeros((120, 160, 3), np.uint8))
+    paths["text"] = folder / "notes.png"
+    paths["text"].write_text("not an image")
+    return paths
+
+
+def run(argv: list[str], config: dict | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="tactile")
+    tactile.configure_parser(parser)
+    return tactile.run(parser.parse_args(argv), config or {})
+
+
+def test_prints_area_and_ellipse(frames, capsys):
+    refs = [str(frames[f"ref{i}"]) for i in range(3)]
+    status = run([str(frames["ball"]), str(frames["empty"]), "--reference", *refs])
+    out = capsys.readouterr().out
+    assert status == 0
+    assert "reference: 3 frame(s), 320x240 px" in out
+    ball = re.search(r"ball.png: contact (\d+) px = ([\d.]+) mm\^2, .*ellipse ([\d.]+) x "
+                     r"([\d.]+) px", out)
+    assert ball is not None
+    true_px = np.count_nonzero(shapes.sphere(5.0, 0.6) > 0)
+    assert int(ball.group(1)) == pytest.approx(true_px, rel=0.1)
+    assert float(ball.group(2)) == pytest.approx(int(ball.group(1)) * 0.0634**2, abs=0.01)
+    assert float(ball.group(3)) == pytest.approx(float(ball.group(4)), rel=0.1)
+    assert "empty.png: no contact" in out
+
+
+def test_images_after_a_separator_and_a_reference_folder(frames, capsys):
+    status = run(["--reference", str(frames["ref0"].parent), "--", str(frames["ball"])])
+    assert status == 0
+    assert "reference: 3 frame(s)" in capsys.readouterr().out
+
+
+def test_card_report(frames, capsys):
+    status = run([str(frames["card"]), "--card", "--reference", str(frames["ref0"])])
+    out = capsys.readouterr().out
+    assert status == 0
+    assert re.search(r"card: \d+ edge px, x \d+\.\.\d+ px, y \d+\.\.\d+ px .* digits present",
+                     out)
+
+
+def test_save_mask_writes_mask_and_overlay(frames, tmp_path):
+    out_dir = tmp_path / "masks"
+    status = run([str(frames["ball"]), "--card", "--reference", str(frames["ref0"]),
+                  "--save-mask", str(out_dir)])
+    assert status == 0
+    mask = cv2.imread(str(out_dir / "ball_mask.png"), cv2.IMREAD_GRAYSCALE)
+    overlay = cv2.imread(str(out_dir / "ball_overlay.png"))
+    assert mask is not None and overlay is not None
+    assert set(np.unique(mask)) == {0, 255} and overlay.shape == (240, 320, 3)
+
+
+def test_thresholds_come_from_the_config(frames, capsys):
+    strict = {"tactile": {"contact": {"threshold_grey": 250.0}}}
+    assert run([str(frames["ball"]), "--reference", str(frames["ref0"])], strict) == 0
+    assert "ball.png: no contact" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize(("argv", "message"), [
+    (["--reference", "REF"], "no images to measure"),
+    (["IMG", "--reference", "/nonexistent/ref.png"], "no such file"),
+    (["TEXT", "--reference", "REF"], "not an image"),
+    (["SMALL", "--reference", "REF"], "differs from the reference"),
+])
+def test_bad_input_exits_2(frames, capsys, argv, message):
+    names = {"REF": str(frames["ref0"]), "IMG": str(frames["ball"]),
+             "TEXT": str(frames["text"]), "SMALL": str(frames["small"])}
+    status = run([names.get(a, a) for a in argv])
+    assert status == 2
+    assert message in capsys.readouterr().err
+
+
+def test_bad_config_exits_2(frames, capsys):
+    bad = {"tactile": {"contact": {"relative_threshold": 3}}}
+    assert run([str(frames["ball"]), "--reference", str(frames["ref0"])], bad) == 2
+    assert "tactile.contact.relative_threshold" in capsys.readouterr().err
+
+
+def test_main_entry_point_runs_the_command(frames):
+    """``python main.py tactile`` reaches this command through the CLI's discovery."""
+    import subprocess
+    import sys
+
+    root = Path(__file__).resolve().parents[1]
+    result = subprocess.run([sys.executable, "main.py", "tactile", str(frames["ball"]),
+                             "--reference", str(frames["ref0"])], cwd=root,
+                            capture_output=True, text=True, timeout=60, check=False)
+    assert result.returncode == 0, result.stderr
+    assert "ball.png: contact" in result.stdout
