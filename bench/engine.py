@@ -24,16 +24,17 @@ from bt_gripper.records import Recorder  # noqa: E402
 from bt_gripper.registry import SkillRegistry  # noqa: E402
 from bt_gripper.runner import Runner  # noqa: E402
 
-BRANCHES = 11
+BRANCHES = 9
 
 
 def branch(i: int) -> str:
-    """Nine nodes that are all ticked on every tick: conditions, decorators, a running wait."""
+    """Eleven nodes that are all ticked on every tick: conditions, decorators, a running wait."""
     return f"""
       - reactive_sequence:
           name: branch_{i}
           children:
             - check: {{key: cell.ready, equals: true}}
+            - check: {{key: cell.level, greater: 0}}
             - inverter: {{child: {{check: {{key: cell.estop, equals: true}}}}}}
             - timeout:
                 seconds: 1000
