@@ -28,14 +28,26 @@ _MOVE_TIMEOUT_S = 10.0
 
 def configure_parser(parser: argparse.ArgumentParser) -> None:
     """Adds --move, --only and --sample-s."""
-    parser.add_argument("--move", action="store_true",
-                        help="also move each device a little and back (gripper 5 mm, fingers "
-                             "2 mm and 5 deg, arm 5 mm up): nothing moves without it")
-    parser.add_argument("--only", action="append", choices=DEVICES, metavar="DEVICE",
-                        help=f"check only this device (repeatable; one of {', '.join(DEVICES)})")
-    parser.add_argument("--sample-s", type=float, default=1.0, metavar="S",
-                        help="how long to watch the tactile stream for its frame rate "
-                             "(default 1.0)")
+    parser.add_argument(
+        "--move",
+        action="store_true",
+        help="also move each device a little and back (gripper 5 mm, fingers "
+        "2 mm and 5 deg, arm 5 mm up): nothing moves without it",
+    )
+    parser.add_argument(
+        "--only",
+        action="append",
+        choices=DEVICES,
+        metavar="DEVICE",
+        help=f"check only this device (repeatable; one of {', '.join(DEVICES)})",
+    )
+    parser.add_argument(
+        "--sample-s",
+        type=float,
+        default=1.0,
+        metavar="S",
+        help="how long to watch the tactile stream for its frame rate (default 1.0)",
+    )
 
 
 class _Pacer:
@@ -69,8 +81,9 @@ def run(args: argparse.Namespace, config: dict[str, Any]) -> int:
         return EXIT_BAD_INPUT
     pacer.step = devices.step
     events: list[dict[str, Any]] = []
-    arm, gripper, fingers = guard_devices(devices.arm, devices.gripper, devices.fingers, limits,
-                                          events.append)
+    arm, gripper, fingers = guard_devices(
+        devices.arm, devices.gripper, devices.fingers, limits, events.append
+    )
     checks: dict[str, tuple[Any, Any, Callable[..., None]]] = {
         "arm": (devices.arm, arm, _check_arm),
         "gripper": (devices.gripper, gripper, _check_gripper),
@@ -147,11 +160,15 @@ def _check_arm(raw: Any, arm: Any, args: argparse.Namespace, pacer: _Pacer) -> N
 
 def _check_gripper(raw: Any, gripper: Any, args: argparse.Namespace, pacer: _Pacer) -> None:
     limits = gripper.limits()
-    print(f"  device limits: width [{limits.min_width_mm:g}, {limits.max_width_mm:g}] mm, "
-          f"speed <= {limits.max_speed_mm_s:g} mm/s, force <= {limits.max_force_n:g} N")
+    print(
+        f"  device limits: width [{limits.min_width_mm:g}, {limits.max_width_mm:g}] mm, "
+        f"speed <= {limits.max_speed_mm_s:g} mm/s, force <= {limits.max_force_n:g} N"
+    )
     state = gripper.state()
-    print(f"  state: width {state.width_mm:.2f} mm, speed {state.speed_mm_s:.2f} mm/s, "
-          f"force {state.force_n:.2f} N, {state.grasp_state.name}")
+    print(
+        f"  state: width {state.width_mm:.2f} mm, speed {state.speed_mm_s:.2f} mm/s, "
+        f"force {state.force_n:.2f} N, {state.grasp_state.name}"
+    )
     if not args.move:
         return
     width = state.width_mm
@@ -175,34 +192,44 @@ def _check_fingers(raw: Any, fingers: Any, args: argparse.Namespace, pacer: _Pac
     for side in ("left", "right"):
         reading = getattr(state, side)
         kind = "measured" if reading.measured else "estimated"
-        print(f"  {side}: extension {reading.extension_mm:.2f} mm, angle "
-              f"{reading.angle_deg:.2f} deg ({kind})")
+        print(
+            f"  {side}: extension {reading.extension_mm:.2f} mm, angle {reading.angle_deg:.2f} deg ({kind})"
+        )
     if not args.move:
         return
     left, right = state.left, state.right
     offset_mm = 2.0 if max(left.extension_mm, right.extension_mm) + 2.0 <= 30.0 else -2.0
     offset_deg = 5.0 if max(left.angle_deg, right.angle_deg) + 5.0 <= 45.0 else -5.0
     print(f"  moving both fingers {offset_mm:+g} mm and {offset_deg:+g} deg and back")
-    fingers.set_targets(left_mm=left.extension_mm + offset_mm,
-                        right_mm=right.extension_mm + offset_mm,
-                        left_deg=left.angle_deg + offset_deg,
-                        right_deg=right.angle_deg + offset_deg)
+    fingers.set_targets(
+        left_mm=left.extension_mm + offset_mm,
+        right_mm=right.extension_mm + offset_mm,
+        left_deg=left.angle_deg + offset_deg,
+        right_deg=right.angle_deg + offset_deg,
+    )
     _wait_still(fingers.is_moving, "fingers", pacer)
-    fingers.set_targets(left_mm=left.extension_mm, right_mm=right.extension_mm,
-                        left_deg=left.angle_deg, right_deg=right.angle_deg)
+    fingers.set_targets(
+        left_mm=left.extension_mm,
+        right_mm=right.extension_mm,
+        left_deg=left.angle_deg,
+        right_deg=right.angle_deg,
+    )
     _wait_still(fingers.is_moving, "fingers", pacer)
 
 
 def _check_tactile(raw: Any, tactile: Any, args: argparse.Namespace, pacer: _Pacer) -> None:
     frame = tactile.latest()
     image = np.asarray(frame.image)
-    means = image.reshape(-1, image.shape[-1]).mean(axis=0) if image.ndim == 3 else [
-        image.mean()]
-    print(f"  frame #{frame.frame_number}: shape {image.shape}, dtype {image.dtype}, "
-          f"min {int(image.min())}, max {int(image.max())}, mean BGR "
-          f"{', '.join(f'{m:.1f}' for m in means)}, std {image.std():.2f}")
-    print(f"  nominal: {tactile.resolution[0]}x{tactile.resolution[1]} px, "
-          f"{tactile.mm_per_px:g} mm/px, {tactile.fps:g} fps")
+    means = image.reshape(-1, image.shape[-1]).mean(axis=0) if image.ndim == 3 else [image.mean()]
+    print(
+        f"  frame #{frame.frame_number}: shape {image.shape}, dtype {image.dtype}, "
+        f"min {int(image.min())}, max {int(image.max())}, mean BGR "
+        f"{', '.join(f'{m:.1f}' for m in means)}, std {image.std():.2f}"
+    )
+    print(
+        f"  nominal: {tactile.resolution[0]}x{tactile.resolution[1]} px, "
+        f"{tactile.mm_per_px:g} mm/px, {tactile.fps:g} fps"
+    )
     first = frame.frame_number
     start_s = pacer.now()
     sample_s = max(0.05, args.sample_s)
