@@ -1,0 +1,20 @@
+"""Tactile object classification: features of the contact, models, data folders, evaluation.
+
+- :mod:`.features`: contact mask and feature vector of a frame against its reference;
+- :mod:`.model`: the JSON feature model (numpy inference) and :func:`~.model.load_model`,
+  which also loads ONNX models (:mod:`.onnx_model`, OpenCV dnn);
+- :mod:`.dataset`: folders of labelled frames (one sub-folder per label);
+- :mod:`.train`: fitting with scikit-learn (needed for training only);
+- :mod:`.report`: confusion matrix, per-class table, PNG.
+
+Pure: numpy, OpenCV and (for training) scikit-learn; files are touched only by the explicit
+load/save/read/write functions. Nothing heavy is imported by this package module itself, so
+that skills can name it without slowing down ``validate``.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+DEFAULT_MODEL = Path(__file__).resolve().parent / "models" / "default.json"
+"""The shipped model for the ten objects of the paper's Table I (rendered by the simulated cell)."""

@@ -1,0 +1,195 @@
+"""ONNX image classifiers (e.g. a MobileNetV2 as in the paper) run through OpenCV's dnn module.
+
+A model is two files side by side: ``NAME.onnx`` and the sidecar ``NAME.onnx.json`` that says
+what the network expects and what its outputs mean::
+
+    {
+      "class_names": ["almond", "golf_ball", ...],     # required: output order
+      "input": {                                      # optional, defaults shown
+        "width": 224, "height": 224,                  # the frame is resized to this (INTER_AREA)
+        "channels": "rgb",                            # "rgb", "bgr" or "gray" (the frame is BGR)
+        "source": "frame",                            # "frame": the raw tactile frame;
+                                                      # "difference": 128 + (frame - reference),
+                                                      #   clipped to 0..255 (per channel)
+        "scale": 0.00392156862745098,                 # pixel * scale (1/255: values in 0..1) ...
+        "mean": [0.485, 0.456, 0.406],                # ... - mean, per channel in "channels" order
+        "std": [0.229, 0.224, 0.225]                  # ... / std  (ImageNet statistics)
+      },
+      "output": "logits",                             # "logits" (softmax applied) or "probabilities"
+      "features": {...}                               # optional contact-mask parameters
+    }
+
+The input tensor is float32 NCHW ``(1, C, height, width)``. The network must have one output
+of ``len(class_names)`` values. The contact check (no contact visible: NoContactError) is the
+same as for feature models (:func:`~bt_gripper.classify.features.contact_mask`), so a tree
+behaves the same whichever model it loads.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+
+from .features import FeatureParams, as_bgr_image, contact_mask, difference, require_contact
+from .model import ModelError, Prediction, prediction_from, softmax
+
+_IMAGENET_MEAN = (0.485, 0.456, 0.406)
+_IMAGENET_STD = (0.229, 0.224, 0.225)
+
+
+@dataclass(frozen=True)
+class OnnxInput:
+    """How a tactile frame becomes the network's input tensor (see the module docstring)."""
+
+    width: int = 224
+    height: int = 224
+    channels: str = "rgb"
+    source: str = "frame"
+    scale: float = 1.0 / 255.0
+    mean: tuple[float, ...] = _IMAGENET_MEAN
+    std: tuple[float, ...] = _IMAGENET_STD
+
+    @classmethod
+    def parse(cls, data: Any, where: str) -> OnnxInput:
+        if data is None:
+            data = {}
+        if not isinstance(data, dict):
+            raise ModelError(f"{where}: expected a JSON object")
+        unknown = sorted(set(data) - set(cls.__dataclass_fields__))
+        if unknown:
+            raise ModelError(
+                f"{where}.{unknown[0]}: unknown key (known: {', '.join(cls.__dataclass_fields__)})"
+            )
+        channels = data.get("channels", "rgb")
+        if channels not in ("rgb", "bgr", "gray"):
+            raise ModelError(f"{where}.channels: expected 'rgb', 'bgr' or 'gray', got {channels!r}")
+        n = 1 if channels == "gray" else 3
+        default_mean = (float(np.mean(_IMAGENET_MEAN)),) if n == 1 else _IMAGENET_MEAN
+        default_std = (float(np.mean(_IMAGENET_STD)),) if n == 1 else _IMAGENET_STD
+        source = data.get("source", "frame")
+        if source not in ("frame", "difference"):
+            raise ModelError(f"{where}.source: expected 'frame' or 'difference', got {source!r}")
+        size = {}
+        for key in ("width", "height"):
+            v = data.get(key, 224)
+            if isinstance(v, bool) or not isinstance(v, int) or not 1 <= v <= 4096:
+                raise ModelError(f"{where}.{key}: expected an integer in [1, 4096], got {v!r}")
+            size[key] = v
+        scale = data.get("scale", 1.0 / 255.0)
+        if isinstance(scale, bool) or not isinstance(scale, (int, float)) or not scale > 0:
+            raise ModelError(f"{where}.scale: expected a number > 0, got {scale!r}")
+        mean = _vector(data.get("mean", default_mean), n, f"{where}.mean")
+        std = _vector(data.get("std", default_std), n, f"{where}.std")
+        if min(std) <= 0:
+            raise ModelError(f"{where}.std: every entry must be > 0, got {list(std)}")
+        return cls(size["width"], size["height"], channels, source, float(scale), mean, std)
+
+    def tensor(self, frame: np.ndarray, reference: np.ndarray) -> np.ndarray:
+        """The float32 NCHW input for one frame."""
+        if self.source == "difference":
+            image = np.clip(difference(frame, reference) + 128.0, 0.0, 255.0)
+        else:
+            image = as_bgr_image(frame, "frame")
+        image = cv2.resize(image, (self.width, self.height), interpolation=cv2.INTER_AREA)
+        if self.channels == "rgb":
+            image = image[:, :, ::-1]
+        elif self.channels == "gray":
+            image = cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)[:, :, None]
+        mean, std = np.asarray(self.mean, np.float32), np.asarray(self.std, np.float32)
+        x = (image * np.float32(self.scale) - mean) / std
+        return np.ascontiguousarray(x.transpose(2, 0, 1)[None], dtype=np.float32)
+
+
+def _vector(raw: Any, n: int, where: str) -> tuple[float, ...]:
+    if (
+        not isinstance(raw, (list, tuple))
+        or len(raw) != n
+        or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in raw)
+    ):
+        raise ModelError(f"{where}: expected a list of {n} numbers, got {raw!r}")
+    return tuple(float(v) for v in raw)
+
+
+@dataclass
+class OnnxModel:
+    """An ONNX network loaded with ``cv2.dnn.readNetFromONNX`` (CPU)."""
+
+    net: Any
+    class_names: tuple[str, ...]
+    input: OnnxInput
+    output: str = "logits"
+    feature_params: FeatureParams = field(default_factory=FeatureParams)
+    source: str = "<memory>"
+
+    @classmethod
+    def load(cls, path: str | Path) -> OnnxModel:
+        """Reads ``path`` (``.onnx``) and its sidecar ``path.json``; ModelError if either is wrong."""
+        p = Path(path)
+        sidecar = p.with_name(p.name + ".json")
+        if not p.is_file():
+            raise ModelError(f"{p}: model file not found")
+        if not sidecar.is_file():
+            raise ModelError(
+                f"{sidecar}: the sidecar of {p.name} is missing (class_names and the "
+                f"input format; see bt_gripper/classify/onnx_model.py)"
+            )
+        try:
+            meta = json.loads(sidecar.read_text(encoding="utf-8"))
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+            raise ModelError(f"{sidecar}: cannot read: {exc}") from None
+        if not isinstance(meta, dict):
+            raise ModelError(f"{sidecar}: expected a JSON object")
+        names = meta.get("class_names")
+        if (
+            not isinstance(names, list)
+            or len(names) < 2
+            or not all(isinstance(n, str) and n for n in names)
+            or len(set(names)) != len(names)
+        ):
+            raise ModelError(f"{sidecar}: class_names: expected a list of at least two distinct names")
+        spec = OnnxInput.parse(meta.get("input"), f"{sidecar}: input")
+        output = meta.get("output", "logits")
+        if output not in ("logits", "probabilities"):
+            raise ModelError(f"{sidecar}: output: expected 'logits' or 'probabilities', got {output!r}")
+        try:
+            params = FeatureParams.from_dict(meta.get("features") or {})
+        except ValueError as exc:
+            raise ModelError(f"{sidecar}: {exc}") from None
+        try:
+            net = cv2.dnn.readNetFromONNX(str(p))
+        except cv2.error as exc:
+            raise ModelError(f"{p}: OpenCV cannot load this ONNX model: {str(exc).strip()}") from None
+        model = cls(net, tuple(names), spec, output, params, str(p))
+        model._check_output()
+        return model
+
+    def _check_output(self) -> None:
+        blank = np.zeros((self.input.height, self.input.width, 3), np.uint8)
+        out = self._forward(self.input.tensor(blank, blank))
+        if out.size != len(self.class_names):
+            raise ModelError(
+                f"{self.source}: the network gives {out.size} outputs for {len(self.class_names)} class_names"
+            )
+
+    def _forward(self, tensor: np.ndarray) -> np.ndarray:
+        self.net.setInput(tensor)
+        return np.asarray(self.net.forward(), np.float64).ravel()
+
+    def classify(self, frame: np.ndarray, reference: np.ndarray) -> Prediction:
+        """Runs the network on one frame; NoContactError when nothing touches the gel."""
+        require_contact(contact_mask(frame, reference, self.feature_params), self.feature_params)
+        out = self._forward(self.input.tensor(frame, reference))
+        probs = softmax(out) if self.output == "logits" else out / max(float(out.sum()), 1e-12)
+        return prediction_from(probs, self.class_names)
+
+    def describe(self) -> str:
+        i = self.input
+        return (
+            f"ONNX network ({i.width}x{i.height} {i.channels} {i.source}), "
+            f"{len(self.class_names)} classes ({self.source})"
+        )

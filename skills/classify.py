@@ -1,0 +1,159 @@
+"""The ``classify`` skill: which object is held, from the tactile frame against its reference."""
+
+from __future__ import annotations
+
+import datetime as dt
+import logging
+from pathlib import Path
+from typing import Any
+
+from py_trees import common
+
+from bt_gripper.registry import Manifest, Param, Port, register
+from bt_gripper.skill import Skill
+
+Status = common.Status
+log = logging.getLogger(__name__)
+
+REPO_ROOT = Path(__file__).resolve().parent.parent
+DEFAULT_MODEL_PARAM = "bt_gripper/classify/models/default.json"
+
+# Loaded models by (resolved path, modification time): trials in one process load each once.
+_MODELS: dict[tuple[str, int], Any] = {}
+
+
+def resolve_path(text: str) -> Path:
+    """``text`` as a path; a relative one is taken from the repository root."""
+    path = Path(text).expanduser()
+    return path if path.is_absolute() else REPO_ROOT / path
+
+
+def load_cached(path: Path) -> Any:
+    """The model at ``path`` (feature ``.json`` or ``.onnx``), loaded once per file version."""
+    from bt_gripper.classify.model import ModelError, load_model  # heavy: only when a tree runs
+
+    try:
+        key = (str(path.resolve()), path.stat().st_mtime_ns)
+    except OSError:
+        raise ModelError(f"{path}: model file not found") from None
+    model = _MODELS.get(key)
+    if model is None:
+        model = _MODELS[key] = load_model(path)
+        log.info("classify: loaded %s", model.describe())
+    return model
+
+
+def reference_image(value: Any) -> Any:
+    """The reference as an image array: accepts an array (uint8 or float BGR) or an object
+    with a ``mean_bgr`` array (a perception Reference)."""
+    return getattr(value, "mean_bgr", value)
+
+
+@register
+class Classify(Skill):
+    """Classifies the grasped object from the latest tactile frame against ``tactile.reference``.
+
+    Loads ``model`` at its first start (a JSON feature model from ``train-classifier``, or an
+    ONNX network with its ``.onnx.json`` sidecar), then classifies in one tick. Writes
+    ``classification.label``, ``classification.confidence`` (the label's probability) and
+    ``classification.probabilities`` (label -> probability), also when the confidence is too
+    low, so a record shows what it saw. With ``save_dir`` the frame and its reference are saved
+    as a data set sample (``save_dir/<save_label or the predicted label>/<stamp>.png`` plus
+    ``<stamp>.reference.png``), which is how frames of real sessions are collected.
+
+    Returns SUCCESS with a label whose confidence is at least ``min_confidence``; FAILURE when
+    the confidence is lower, no contact is visible, there is no reference, or the model cannot
+    be loaded (the reason says which).
+    """
+
+    MANIFEST = Manifest(
+        "classify",
+        "classifies the grasped object from the tactile image",
+        params={
+            "model": Param(
+                "string",
+                "model file: .json (train-classifier) or .onnx with a .onnx.json sidecar; "
+                "relative to the repository root",
+                default=DEFAULT_MODEL_PARAM,
+            ),
+            "min_confidence": Param(
+                "number", "least probability of the label for SUCCESS", default=0.0, minimum=0, maximum=1
+            ),
+            "save_dir": Param(
+                "string",
+                "if set, save each classified frame and its reference into this data folder "
+                "(relative to the repository root)",
+                default="",
+            ),
+            "save_label": Param(
+                "string", "label folder for save_dir (default: the predicted label)", default=""
+            ),
+        },
+        inputs={"reference": Port("tactile.reference", "no-contact frame (capture_reference)")},
+        outputs={
+            "label": Port("classification.label", "the object's label"),
+            "confidence": Port("classification.confidence", "probability of the label, 0..1"),
+            "probabilities": Port("classification.probabilities", "every label's probability"),
+        },
+    )
+
+    def check_devices(self, robot: Any) -> None:
+        if robot is not None and getattr(robot, "tactile", None) is None:
+            raise ValueError("classify needs a tactile sensor (robot.tactile)")
+
+    def on_start(self) -> Status | None:
+        from bt_gripper.classify.features import NoContactError
+        from bt_gripper.classify.model import ModelError
+
+        path = resolve_path(str(self.params["model"]))
+        try:
+            model = load_cached(path)
+        except ModelError as exc:
+            return self.fail(f"cannot load the classifier model: {exc}")
+        reference = self.read("reference")
+        if reference is None:
+            return self.fail(
+                f"no no-contact reference on the blackboard ({self.input_key('reference')}): "
+                f"run capture_reference before classify"
+            )
+        reference = reference_image(reference)
+        frame = self.robot.tactile.latest()
+        try:
+            prediction = model.classify(frame.image, reference)
+        except NoContactError as exc:
+            return self.fail(str(exc))
+        except ValueError as exc:  # a reference of another size or type than the frame
+            return self.fail(
+                f"cannot compare frame #{frame.frame_number} with {self.input_key('reference')}: {exc}"
+            )
+        self.write("label", prediction.label)
+        self.write("confidence", prediction.confidence)
+        self.write("probabilities", prediction.probabilities)
+        if self.params["save_dir"]:
+            self._save(frame, reference, prediction.label)
+        least = float(self.params["min_confidence"])
+        if prediction.confidence < least:
+            return self.fail(
+                f"not sure what it holds: {prediction.label} at "
+                f"{prediction.confidence:.2f} confidence, below min_confidence {least:g}"
+            )
+        self.feedback_message = f"{prediction.label} ({prediction.confidence:.2f})"
+        return Status.SUCCESS
+
+    def on_running(self) -> Status:  # pragma: no cover - on_start always finishes
+        return self.status
+
+    def _save(self, frame: Any, reference: Any, predicted: str) -> None:
+        from bt_gripper.classify.dataset import save_sample
+
+        label = str(self.params["save_label"]) or predicted
+        # Wall time in the name only keeps files of separate sessions apart; no logic uses it.
+        stamp = dt.datetime.now(dt.timezone.utc).strftime("%Y%m%dT%H%M%S%fZ")
+        path = save_sample(
+            resolve_path(str(self.params["save_dir"])),
+            label,
+            f"{stamp}_{frame.frame_number:06d}",
+            frame.image,
+            reference,
+        )
+        log.info("classify: saved %s", path)

@@ -1,0 +1,166 @@
+"""The ``classify`` skill in the simulated cell, tick by tick (DryRun on a virtual clock).
+
+The cell holds an 8 mm ball between the fingers; the tree waits 1 s with the gripper open (the
+test averages the no-contact frames of that second into ``tactile.reference``, as
+``capture_reference`` does), squeezes to 14.5 mm, and classifies. The model is trained here
+on rendered presses of that ball and of an elliptical nut.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from bt_gripper.classify import DEFAULT_MODEL
+from bt_gripper.classify.dataset import scan
+from bt_gripper.classify.features import FeatureParams
+from bt_gripper.classify.train import feature_matrix, fit
+from bt_gripper.config import load_config
+from bt_gripper.harness import RUNNING, SUCCESS, DryRun
+from bt_gripper.runner import RunResult
+from drivers import make_robot
+from drivers.sim import contact
+from drivers.sim.gelsight import GelSightRenderer
+from skills.classify import DEFAULT_MODEL_PARAM, resolve_path
+
+SHAPE = (240, 320)
+
+
+def _press(label: str, seed: int) -> tuple[str, np.ndarray, np.ndarray]:
+    rng = np.random.default_rng(seed)
+    renderer = GelSightRenderer(seed=seed)
+    center = (float(rng.uniform(-2, 2)), float(rng.uniform(-2, 2)))
+    depth = float(rng.uniform(0.4, 1.2))
+    if label == "ball_8mm":
+        h = contact.sphere(8.0, depth, center)
+    else:
+        h = contact.ellipsoid((7.0, 4.0, 5.0), depth, center, float(rng.uniform(0, 180)))
+    return label, renderer.render(h), renderer.render(np.zeros(SHAPE, np.float32))
+
+
+@pytest.fixture(scope="module")
+def model_path(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    triples = [_press(label, seed) for label in ("ball_8mm", "nut") for seed in range(12)]
+    x, labels = feature_matrix(triples, FeatureParams())
+    path = tmp_path_factory.mktemp("skill_model") / "ball_or_nut.json"
+    fit(x, labels).save(path)
+    return path
+
+
+def dry_run(model: str, *, width_mm: float = 14.5, extra: str = "", out: str = "") -> DryRun:
+    cfg = load_config(None, [], {"sim.scene": [{"type": "sphere", "radius_mm": 8.0}], "sim.object": None})
+    robot = make_robot(cfg.data, now=lambda: 0.0)
+    robot.connect()
+    text = textwrap.dedent(f"""\
+        name: classify_test
+        root:
+          sequence:
+            children:
+              - delay:
+                  seconds: 1.0
+                  child: {{skill: open_gripper, with: {{width_mm: {width_mm}, speed_mm_s: 50}}}}
+              - skill: classify
+                with: {{model: "{model}"{extra}}}
+                {out}
+        """)
+    return DryRun.from_text(text, config=cfg.data, robot=robot)
+
+
+def capture_reference(run: DryRun, dtype: Any = np.float32) -> None:
+    """Averages the no-contact frames between 0.5 s and 0.9 s, as capture_reference does."""
+    frames = []
+    while run.time < 0.9:
+        assert run.tick() is RUNNING
+        if run.time >= 0.5:
+            frames.append(run.runner.robot.tactile.latest().image.astype(np.float32))
+    mean = np.mean(frames, axis=0)
+    run.bb.set("tactile.reference", mean.astype(np.float32) if dtype is np.float32 else
+               np.clip(np.rint(mean), 0, 255).astype(np.uint8))
+
+
+def failed_in_classify(result: RunResult) -> bool:
+    return result.outcome == "failure" and result.failure is not None and result.failure.skill == "classify"
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.uint8])
+def test_classify_names_the_held_ball(model_path: Path, dtype: Any) -> None:
+    run = dry_run(str(model_path), out="out: {label: result.label}")
+    capture_reference(run, dtype)
+    run.run_until("classify", SUCCESS, max_ticks=300)
+    assert run.status() is SUCCESS
+    assert run.bb["result.label"] == "ball_8mm"
+    confidence = run.bb["classification.confidence"]
+    assert 0.5 < confidence <= 1.0
+    probs = run.bb["classification.probabilities"]
+    assert set(probs) == {"ball_8mm", "nut"}
+    assert probs["ball_8mm"] == pytest.approx(confidence)
+    assert "ball_8mm" in run.feedback("classify")
+
+
+def test_without_a_reference_it_fails_and_says_what_to_run(model_path: Path) -> None:
+    run = dry_run(str(model_path))
+    assert failed_in_classify(run.run())
+    assert "run capture_reference before classify" in run.failure_line()
+    assert not run.bb.exists("classification.label")
+
+
+def test_with_nothing_on_the_gel_it_fails_with_no_contact(model_path: Path) -> None:
+    run = dry_run(str(model_path), width_mm=30.0)
+    capture_reference(run)
+    assert failed_in_classify(run.run())
+    assert "no contact visible in the tactile frame" in run.failure_line()
+
+
+def test_low_confidence_fails_but_records_the_guess(model_path: Path) -> None:
+    run = dry_run(str(model_path), extra=", min_confidence: 1.0")
+    capture_reference(run)
+    assert failed_in_classify(run.run())
+    assert "below min_confidence 1" in run.failure_line()
+    assert run.bb["classification.label"] == "ball_8mm"
+
+
+def test_a_missing_model_fails_at_start(tmp_path: Path) -> None:
+    run = dry_run(str(tmp_path / "absent.json"))
+    capture_reference(run)
+    assert failed_in_classify(run.run())
+    assert "cannot load the classifier model" in run.failure_line()
+    assert "absent.json: model file not found" in run.failure_line()
+
+
+def test_save_dir_collects_a_data_set_sample(model_path: Path, tmp_path: Path) -> None:
+    run = dry_run(str(model_path), extra=f', save_dir: "{tmp_path / "data"}", save_label: golf_ball')
+    capture_reference(run)
+    assert run.run().outcome == "success", run.failure_line()
+    samples = scan(tmp_path / "data")
+    assert [s.label for s in samples] == ["golf_ball"]
+    assert samples[0].reference_path.name.endswith(".reference.png")
+
+
+def test_onnx_model_runs_through_the_same_skill(tmp_path: Path) -> None:
+    onnx_test = pytest.importorskip("test_classify_onnx")
+    path = onnx_test.build_onnx(tmp_path / "const.onnx", np.zeros((3, 2)), np.array([0.0, np.log(3.0)]))
+    meta = {**onnx_test.BLUE_RED, "class_names": ["ball_8mm", "nut"]}
+    path.with_name(path.name + ".json").write_text(json.dumps(meta))
+    run = dry_run(str(path))
+    capture_reference(run)
+    assert run.run().outcome == "success", run.failure_line()
+    assert run.bb["classification.label"] == "nut"
+    assert run.bb["classification.confidence"] == pytest.approx(0.75, abs=1e-6)
+
+
+def test_default_model_parameter_is_the_shipped_file() -> None:
+    assert resolve_path(DEFAULT_MODEL_PARAM) == DEFAULT_MODEL
+
+
+def test_importing_the_skill_loads_no_heavy_library() -> None:
+    code = "import sys, skills.classify; print(sorted(m for m in ('cv2', 'sklearn') if m in sys.modules))"
+    root = Path(__file__).resolve().parent.parent
+    out = subprocess.run([sys.executable, "-c", code], cwd=root, capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "[]"
