@@ -64,8 +64,8 @@ tactile:
 
 # ---- rub law: L = kp * p_stable + b (paper, singulation) ----
 rub:
-  kp: 0.4                     # stroke per mm of stable grip width, mm/mm (tuned; not in the paper)
-  b_mm: 2.0                   # stroke offset, mm (tuned; not in the paper)
+  kp: 0.2                     # stroke per mm of stable grip width, mm/mm (not in the paper: chosen so that
+  b_mm: 2.0                   #   the contact stays on the gel, L/2 <= 5 mm even at a 41 mm grip)
   stroke_max_mm: 30.0         # longest stroke, mm (L12-R travel)
   small_object_width_mm: 15.0 # grips narrower than this also turn the servos inward, mm (paper)
   small_object_servo_deg: 10.0  # that inward turn of each servo, deg (<= 45)

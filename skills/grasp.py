@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+from collections import deque
 from typing import Any
 
 from py_trees import common
@@ -23,8 +24,8 @@ class MpcGrasp(Skill):
     cost would creep: it prices speed against an area error it cannot yet see change). From the
     first contact, every tick: the contact area of a new GelSight frame (25 Hz; predicted by the
     MPC in between), the measured width, one MPC step, and its goal sent to the WSG. The grasp
-    is stable once the area stays within ``tolerance`` (relative) of ``c_desired`` for
-    ``settle_s``; then ``grasp.width_mm`` (p_stable) is written.
+    is stable once the areas of the last ``settle_s`` average within ``tolerance`` (relative) of
+    ``c_desired``; then ``grasp.width_mm`` (p_stable, the mean width over that time) is written.
 
     Returns RUNNING while closing; SUCCESS once stable (with ``hold: false``); with
     ``hold: true`` stays RUNNING and keeps regulating until halted. FAILURE when the gripper
@@ -105,7 +106,8 @@ class MpcGrasp(Skill):
         self.c_desired = cfg.c_desired_px
         self.mpc = TactileMpc(cfg)
         self.contact = ContactReader(self.robot.tactile, self.read("reference"), self.config)
-        self.in_band_since: float | None = None
+        self.window: deque[tuple[float, int, float]] = deque()  # (t, area, width) of the last settle_s
+        self.first_contact_s: float | None = None
         self.stable = False
         self.touched = False
         self.robot.gripper.move(float(self.params["min_width_mm"]), float(self.params["approach_speed_mm_s"]))
@@ -130,6 +132,7 @@ class MpcGrasp(Skill):
                 return Status.RUNNING
         if not self.touched:
             self.touched = True
+            self.first_contact_s = self.now()
             self.mpc.reset(width_mm=width_mm, contact_area_px=float(area), speed_mm_s=gripper.speed_mm_s)
             sample = None  # that frame is the reset state
         if sample is not None:
@@ -138,26 +141,31 @@ class MpcGrasp(Skill):
         else:
             step = self.mpc.step(width_mm=width_mm)
         self.robot.gripper.move(step.goal.width_mm, step.goal.speed_mm_s)
-        in_band = abs(area - self.c_desired) <= p["tolerance"] * self.c_desired
         now = self.now()
-        if not in_band:
-            self.in_band_since = None
-        elif self.in_band_since is None:
-            self.in_band_since = now
+        if sample is not None:
+            self.window.append((now, sample.area_px, width_mm))
+        while self.window and now - self.window[0][0] > p["settle_s"] + 1e-9:
+            self.window.popleft()
         self.feedback_message = f"{area} px (target {self.c_desired:.0f} px), width {width_mm:.1f} mm"
-        if (
-            not self.stable
-            and self.in_band_since is not None
-            and now - self.in_band_since >= p["settle_s"] - 1e-9
-        ):
+        if not self.stable and self._settled(now):
             self.stable = True
-            self.write("width", width_mm)
+            self.write("width", sum(w for _, _, w in self.window) / len(self.window))
         if self.stable and not p["hold"]:
             self.feedback_message = f"stable at {width_mm:.1f} mm, {area} px"
             return Status.SUCCESS
         if self.stable:
             self.feedback_message = "holding: " + self.feedback_message
         return Status.RUNNING
+
+    def _settled(self, now: float) -> bool:
+        """The areas measured over the last ``settle_s`` average within the band (a textured or
+        grain-covered contact flickers by more than the band from frame to frame)."""
+        if self.first_contact_s is None or now - self.first_contact_s < self.params["settle_s"] - 1e-9:
+            return False
+        if len(self.window) < 2:
+            return False
+        mean = sum(a for _, a, _ in self.window) / len(self.window)
+        return abs(mean - self.c_desired) <= self.params["tolerance"] * self.c_desired
 
     def on_halted(self) -> None:
         self.robot.gripper.stop()

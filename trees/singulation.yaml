@@ -9,7 +9,7 @@ description: Retrieve, singulate and classify one object buried in rice.
 rate_hz: 60
 
 params:
-  depth_mm: 20                # fingertip depth below the rice surface, reaching the object's centre
+  depth_mm: 12                # fingertip depth below the rice surface: level with the object's centre
   open_mm: 50                 # WSG opening for the insertion, wide enough for a golf ball
   c_desired: $config.mpc.c_desired_px   # contact-area setpoint of the MPC, px (Table II)
   rub_cycles: 3               # back-and-forth rubs of the linear actuators
