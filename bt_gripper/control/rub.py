@@ -23,7 +23,7 @@ SERVO_RANGE_DEG = 45.0  # RDS3235 working range during finger contact (paper)
 class RubConfig:
     """Parameters of the rub law (``rub:`` section of the config)."""
 
-    kp: float = 0.4
+    kp: float = 0.2
     b_mm: float = 2.0
     stroke_max_mm: float = 30.0
     small_object_width_mm: float = 15.0

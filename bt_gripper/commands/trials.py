@@ -1,0 +1,246 @@
+"""Run seeded trials of a tree over objects and write a Table I-style report.
+
+    python main.py trials --tree singulation.yaml --n 15 --object all [--seed S] [--jobs J]
+                          [--compare singulation_no_hold.yaml] [--out DIR] [--records failed]
+
+In the simulated cell, trial i of object o runs with a seed derived from (--seed, o, i), in
+parallel over --jobs worker processes; the results do not depend on the number of jobs. On the
+real backend (``backend: real``) the trials run one by one with the operator in the loop: the
+command asks to reset the scene before each trial and to confirm the outcome after it.
+
+The run directory (``runs/<UTC stamp>-trials-<tree>/`` or --out) receives report.md, table.md,
+table.csv, confusion-<tree>.csv/.png, failures.md/.csv, trials.jsonl and summary.json.
+
+Exit status: 0 every trial ran (whatever its outcome); 1 a trial broke (outcome ``error``,
+listed in the report); 2 bad input; 130 interrupted (the report covers the finished trials).
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime as dt
+import os
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+from ..errors import InputError
+from ..runner import EXIT_FAILURE, EXIT_INPUT, EXIT_INTERRUPTED, EXIT_SUCCESS
+
+DEFAULT_MAX_SECONDS = 180.0  # tree time per trial before it is stopped (a singulation takes ~30 s)
+
+
+def _cores() -> int:
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # not on Linux
+        return max(1, os.cpu_count() or 1)
+
+
+def configure_parser(parser: argparse.ArgumentParser) -> None:
+    """Adds --tree, --n, --jobs, --compare, --out, --records (--object and --seed are common options)."""
+    parser.add_argument("--tree", required=True, help="tree file: a name in trees/ or a path")
+    parser.add_argument("--n", type=int, default=15, metavar="N", help="trials per object (default 15)")
+    parser.add_argument(
+        "--jobs",
+        type=int,
+        default=None,
+        metavar="J",
+        help=f"worker processes in the simulated cell (default: the cores, here {_cores()}); "
+        "the real backend always runs one trial at a time",
+    )
+    parser.add_argument(
+        "--compare",
+        metavar="TREE",
+        help="a second tree (e.g. the no-hold variant) run on the same seeds, shown side by side",
+    )
+    parser.add_argument(
+        "--out", metavar="DIR", help="write the report into DIR (default runs/<stamp>-trials-<tree>)"
+    )
+    parser.add_argument(
+        "--records",
+        choices=("none", "failed", "all"),
+        default="none",
+        help="also keep each trial's run record under DIR/records/ (default none)",
+    )
+    parser.epilog = (
+        "--object takes 'all' (the config's objects: catalogue, the default), a name, or a comma-separated "
+        "list; --seed seeds the series; --max-seconds limits each trial's tree time "
+        f"(default {DEFAULT_MAX_SECONDS:g} s)."
+    )
+
+
+def _bad(message: str) -> int:
+    print(f"trials: error: {message}", file=sys.stderr)
+    return EXIT_INPUT
+
+
+def _tree_name(tree: str, config: dict[str, Any]) -> str:
+    from ..loader import TreeLoader
+    from ..registry import builtin_registry
+
+    return TreeLoader(builtin_registry(), config).load(tree).name
+
+
+def _out_dir(args: argparse.Namespace, config: dict[str, Any], label: str) -> Path | None:
+    """The report folder: --out (or --record), else a fresh runs/<stamp>-<label>; None with --no-record.
+
+    Raises FileExistsError when --out already holds a trials report.
+    """
+    from ..records import new_run_dir
+
+    if args.no_record:
+        return None
+    target = args.out or args.record
+    if target:
+        path = Path(target)
+        if (path / "trials.jsonl").exists():
+            raise FileExistsError(str(path))
+        path.mkdir(parents=True, exist_ok=True)
+        return path
+    return new_run_dir(Path((config.get("records") or {}).get("dir", "runs")), label)
+
+
+def run(args: argparse.Namespace, config: dict[str, Any]) -> int:
+    """Plan, run and report the trials; returns the exit status (module docstring)."""
+    from ..trials.plan import PlanError, plan_trials, select_objects
+
+    if args.step:
+        return _bad("--step is not available for trials (run one trial with main.py --tree ... --step)")
+    if args.n < 1:
+        return _bad(f"--n: expected an integer >= 1, got {args.n}")
+    if args.jobs is not None and args.jobs < 1:
+        return _bad(f"--jobs: expected an integer >= 1, got {args.jobs}")
+    backend = str(config.get("backend", "sim"))
+    real = backend == "real"
+    try:
+        objects = select_objects(args.object, config.get("objects"))
+    except PlanError as exc:
+        return _bad(str(exc))
+    try:
+        trees = [(args.tree, _tree_name(args.tree, config))]
+        if args.compare:
+            trees.append((args.compare, _tree_name(args.compare, config)))
+    except InputError as exc:
+        print(exc, file=sys.stderr)
+        return EXIT_INPUT
+    if len(trees) == 2 and trees[0][1] == trees[1][1]:
+        return _bad(f"--compare {args.compare}: that tree has the same name '{trees[0][1]}' as --tree")
+    label = "trials-" + "-vs-".join(name for _, name in trees)
+    try:
+        out = _out_dir(args, config, label)
+    except FileExistsError:
+        where = args.out or args.record
+        return _bad(f"--out {where}: that folder already holds a trials report; choose another")
+    jobs = 1 if real else min(args.jobs or _cores(), args.n * len(objects) * len(trees))
+    overrides: dict[str, Any] = {}
+    if getattr(args, "fault", None):  # --fault entries the CLI added to the loaded config
+        overrides["faults"] = list(config.get("faults") or [])
+    series_seed = int(config.get("seed", 0))
+    try:
+        specs = plan_trials(
+            trees,
+            objects,
+            args.n,
+            series_seed,
+            config_paths=tuple(args.config or ()),
+            sets=tuple(args.sets or ()),
+            overrides=overrides,
+            max_seconds=args.max_seconds if args.max_seconds is not None else DEFAULT_MAX_SECONDS,
+            record_root=str(out / "records") if out is not None else None,
+            record_mode=args.records if out is not None else "none",
+            wall_clock=real or bool(args.realtime),
+            sim_object=not real,
+        )
+    except PlanError as exc:
+        return _bad(str(exc))
+    print(
+        f"trials: {' vs '.join(repr(n) for _, n in trees)} on the {backend} backend: "
+        f"{len(objects)} object(s) x {args.n} trial(s){' x 2 trees' if len(trees) == 2 else ''} "
+        f"= {len(specs)} trials, "
+        + ("operator in the loop" if real else f"{jobs} job(s)")
+        + f", series seed {series_seed}"
+        + (f", report {out}" if out is not None else "")
+    )
+    return _execute(
+        specs, trees, objects, out, jobs=jobs, real=real, n=args.n, seed=series_seed, backend=backend
+    )
+
+
+def _execute(
+    specs: list[Any],
+    trees: list[tuple[str, str]],
+    objects: list[str],
+    out: Path | None,
+    *,
+    jobs: int,
+    real: bool,
+    n: int,
+    seed: int,
+    backend: str,
+) -> int:
+    import json
+
+    from ..trials.operator import run_with_operator
+    from ..trials.pool import run_series
+    from ..trials.progress import ProgressBar
+    from ..trials.report import table_markdown, write_report
+
+    started = dt.datetime.now(dt.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ")
+    t0 = time.monotonic()  # reported wall time of the series, not logic
+    partial = open(out / "trials.partial.jsonl", "w", encoding="utf-8") if out is not None else None  # noqa: SIM115
+    bar = None if real else ProgressBar(len(specs))
+
+    def on_result(spec: Any, result: Any) -> None:
+        if partial is not None:  # kept as trials finish, so that a killed series leaves its results
+            partial.write(json.dumps(result.to_json(), separators=(",", ":")) + "\n")
+            partial.flush()
+        if bar is not None:
+            bar.update(result.held)
+
+    try:
+        if real:
+            outcome = run_with_operator(specs, on_result=on_result)
+        else:
+            outcome = run_series(specs, jobs=jobs, on_result=on_result)
+    finally:
+        if bar is not None:
+            bar.close()
+        if partial is not None:
+            partial.close()
+    names = [name for _, name in trees]
+    meta = {
+        "command": " ".join(sys.argv),
+        "tree_files": [t for t, _ in trees],
+        "n": n,
+        "seed": seed,
+        "backend": backend,
+        "jobs": jobs,
+        "started_utc": started,
+        "wall_time_s": round(time.monotonic() - t0, 3),
+        "interrupted": outcome.interrupted,
+        "trials_planned": len(specs),
+        "trials_finished": len(outcome.results),
+    }
+    if out is not None:
+        table = write_report(out, outcome.results, names, objects, meta)
+        (out / "trials.partial.jsonl").unlink(missing_ok=True)
+    else:
+        table = table_markdown(outcome.results, names, objects)
+    print()
+    print(table, end="")
+    errors = [r for r in outcome.results if r.outcome == "error"]
+    held = sum(r.held for r in outcome.results if r.counted)
+    counted = sum(r.counted for r in outcome.results)
+    print(f"\n{held}/{counted} trials held the object through the rub; {meta['wall_time_s']:.1f} s wall")
+    if out is not None:
+        print(f"report: {out / 'report.md'}")
+    for r in errors[:5]:
+        print(f"error: {r.trial_id}: {r.reason}", file=sys.stderr)
+    if len(errors) > 5:
+        print(f"... and {len(errors) - 5} more broken trial(s), see failures.md", file=sys.stderr)
+    if outcome.interrupted:
+        print(f"interrupted: {len(outcome.results)} of {len(specs)} trials finished", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    return EXIT_FAILURE if errors else EXIT_SUCCESS
