@@ -21,3 +21,11 @@ def clean_blackboard() -> Iterator[None]:
     Blackboard.reset()
     yield
     Blackboard.reset()
+
+
+@pytest.fixture(autouse=True)
+def loopback_only(monkeypatch: pytest.MonkeyPatch) -> None:
+    """No test may open a connection beyond 127.0.0.0/8 (never the cell's 192.168.x)."""
+    from drivers.fakes.netguard import loopback_only as guard
+
+    guard(monkeypatch)

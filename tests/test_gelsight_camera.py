@@ -6,9 +6,9 @@ import time
 
 import numpy as np
 import pytest
+from peers import Clock, eventually
 
 from drivers.base import DeviceDisconnectedError, DeviceTimeoutError, StaleSensorError
-from drivers.fakes.netguard import loopback_only
 from drivers.fakes.recorded_camera import synthetic_frames, write_image_folder, write_video
 from drivers.gelsight_camera.config import GelSightConfig
 from drivers.gelsight_camera.driver import GelSightMini
@@ -16,28 +16,6 @@ from drivers.gelsight_camera.processing import crop_and_resize
 from drivers.gelsight_camera.source import SourceNotFoundError, resolve_source
 
 RAW_SIZE = (410, 308)  # a quarter of the Mini's 3280 x 2464 in each direction, same aspect
-
-
-@pytest.fixture(autouse=True)
-def _loopback_only(monkeypatch):
-    loopback_only(monkeypatch)
-
-
-class Clock:
-    def __init__(self) -> None:
-        self.t = 0.0
-
-    def __call__(self) -> float:
-        return self.t
-
-
-def eventually(predicate, timeout_s=2.0):
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        if predicate():
-            return True
-        time.sleep(0.005)
-    return predicate()
 
 
 @pytest.fixture(scope="module")

@@ -5,10 +5,10 @@ from __future__ import annotations
 import time
 
 import pytest
+from peers import Clock, eventually
 
 from drivers.base import DeviceDisconnectedError, DeviceError, DeviceTimeoutError, SafetyLimitError
 from drivers.fakes.maestro_pty import FakeMaestro
-from drivers.fakes.netguard import loopback_only
 from drivers.maestro import protocol as mp
 from drivers.maestro.calibration import LinearCalibration, ServoCalibration, us_to_quarter_us
 from drivers.maestro.config import MaestroConfig
@@ -16,28 +16,6 @@ from drivers.maestro.driver import MaestroFingers
 
 IO_TIMEOUT_S = 0.2
 SLACK_S = 0.5
-
-
-@pytest.fixture(autouse=True)
-def _loopback_only(monkeypatch):
-    loopback_only(monkeypatch)
-
-
-class Clock:
-    def __init__(self) -> None:
-        self.t = 0.0
-
-    def __call__(self) -> float:
-        return self.t
-
-
-def eventually(predicate, timeout_s=1.0):
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        if predicate():
-            return True
-        time.sleep(0.005)
-    return predicate()
 
 
 @pytest.fixture

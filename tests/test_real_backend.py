@@ -10,31 +10,17 @@ from pathlib import Path
 
 import pytest
 import yaml
+from peers import eventually
 
 from drivers import make_robot
 from drivers.base import GraspState, Pose, SafetyLimitError
 from drivers.fakes.cell import FakeCell
-from drivers.fakes.netguard import loopback_only
 from drivers.real import build_devices
 from drivers.wsg.protocol import CommandId
 
 ROOT = Path(__file__).resolve().parent.parent
 HARDWARE = ROOT / "configs" / "hardware.yaml"
 DEFAULT = ROOT / "configs" / "default.yaml"
-
-
-@pytest.fixture(autouse=True)
-def _loopback_only(monkeypatch):
-    loopback_only(monkeypatch)
-
-
-def eventually(predicate, timeout_s=2.0):
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        if predicate():
-            return True
-        time.sleep(0.005)
-    return predicate()
 
 
 @pytest.fixture(scope="module")

@@ -12,7 +12,6 @@ import yaml
 
 from bt_gripper.cli import main
 from drivers.fakes.cell import FakeCell
-from drivers.fakes.netguard import loopback_only
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -31,11 +30,6 @@ root:
         with: {frames: 3}
       - set: {key: result.done, value: true}
 """
-
-
-@pytest.fixture(autouse=True)
-def _loopback_only(monkeypatch: pytest.MonkeyPatch) -> None:
-    loopback_only(monkeypatch)
 
 
 @pytest.fixture

@@ -8,6 +8,7 @@ import threading
 import time
 
 import pytest
+from peers import Clock
 from scipy.spatial.transform import Rotation
 
 from drivers.base import (
@@ -21,25 +22,11 @@ from drivers.base import (
     StaleSensorError,
 )
 from drivers.fakes import ur_rtde_standin as standin
-from drivers.fakes.netguard import loopback_only
 from drivers.ur5e import conversions as cv
 from drivers.ur5e.config import UR5eConfig
 from drivers.ur5e.driver import ArmCommandRefusedError, UR5eArm
 
 HOST = "127.0.0.1"
-
-
-@pytest.fixture(autouse=True)
-def _loopback_only(monkeypatch):
-    loopback_only(monkeypatch)
-
-
-class Clock:
-    def __init__(self) -> None:
-        self.t = 0.0
-
-    def __call__(self) -> float:
-        return self.t
 
 
 @pytest.fixture

@@ -11,6 +11,7 @@ import socket
 import time
 
 import pytest
+from peers import Clock, eventually
 
 from drivers.base import (
     DeviceDisconnectedError,
@@ -19,7 +20,7 @@ from drivers.base import (
     SafetyLimitError,
     StaleSensorError,
 )
-from drivers.fakes.netguard import NonLoopbackConnectError, loopback_only
+from drivers.fakes.netguard import NonLoopbackConnectError
 from drivers.fakes.wsg_server import FakeWsgServer
 from drivers.wsg import protocol as p
 from drivers.wsg.client import WsgClient
@@ -31,11 +32,6 @@ from drivers.wsg.protocol import CommandId, Status, SystemFlag
 
 IO_TIMEOUT_S = 0.2
 SLACK_S = 0.5  # scheduling slack on a shared 2-core machine
-
-
-@pytest.fixture(autouse=True)
-def _loopback_only(monkeypatch):
-    loopback_only(monkeypatch)
 
 
 @pytest.fixture
@@ -57,32 +53,12 @@ def client(link):
     return WsgClient(link, motion_timeout_s=0.5)
 
 
-class Clock:
-    """Virtual tree time for the driver's timestamps."""
-
-    def __init__(self) -> None:
-        self.t = 0.0
-
-    def __call__(self) -> float:
-        return self.t
-
-
 def make_gripper(server, clock=None, **overrides: object) -> WsgGripper:
     settings = {"host": "127.0.0.1", "port": server.port, "io_timeout_s": IO_TIMEOUT_S,
                 "connect_timeout_s": 0.5, "motion_timeout_s": 2.0, "command_mode": "move",
                 "goal_rate_hz": 200.0, "stale_after_s": 0.5}
     settings.update(overrides)
     return WsgGripper(WsgConfig.from_mapping(settings), now=clock or Clock())
-
-
-def eventually(predicate, timeout_s=1.0):
-    """Polls a condition that other threads make true (the driver's reader and worker)."""
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        if predicate():
-            return True
-        time.sleep(0.005)
-    return predicate()
 
 
 def run_motion(server, client, start):

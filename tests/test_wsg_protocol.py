@@ -6,15 +6,8 @@ import struct
 
 import pytest
 
-from drivers.fakes.netguard import loopback_only
 from drivers.wsg import protocol as p
 from drivers.wsg.protocol import CommandId, CorruptFrame, Frame, FrameDecoder, Status
-
-
-@pytest.fixture(autouse=True)
-def _loopback_only(monkeypatch):
-    loopback_only(monkeypatch)
-
 
 # (frame without CRC, CRC bytes on the wire) from hardware.md section 1.3.
 CRC_VECTORS = [

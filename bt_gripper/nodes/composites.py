@@ -41,7 +41,43 @@ class _CompositeMixin(NodeMixin):
         return status
 
 
-class Sequence(_CompositeMixin, composites.Sequence):
+class _InOrder(_CompositeMixin):
+    """Ticks children in order while they return ``PASS``; the first child that neither passes
+    nor runs ends it with ``DECIDED``; when every child passed, it returns ``PASS``.
+
+    A sequence passes on SUCCESS (and fails at the first failure), a selector passes on
+    FAILURE (and succeeds at the first success).
+    """
+
+    PASS: Status
+    DECIDED: Status
+    memory: bool
+    _index: int
+
+    def tick_fast(self) -> Status:
+        if self.status is not RUNNING:
+            self._restart()
+            self._index = 0
+        start = self._index if self.memory else 0
+        children = self.children
+        for i in range(start, len(children)):
+            child = children[i]
+            status = tick_child(child)
+            if status is self.PASS:
+                continue
+            self.current_child = child
+            if not self.memory:
+                self._halt_running(i + 1)
+            if status is RUNNING:
+                self._index = i
+                self.status = RUNNING
+                return RUNNING
+            return self._finish(self.DECIDED)
+        self.current_child = children[-1] if children else None
+        return self._finish(self.PASS)
+
+
+class Sequence(_InOrder, composites.Sequence):
     """Children in order; FAILURE at the first failure, SUCCESS when all succeed.
 
     With memory (``sequence``), a running child is resumed on the next tick. Without memory
@@ -49,35 +85,15 @@ class Sequence(_CompositeMixin, composites.Sequence):
     running and is no longer reached is halted.
     """
 
+    PASS, DECIDED = SUCCESS, FAILURE
+
     def __init__(self, name: str, *, memory: bool, children: list[behaviour.Behaviour]) -> None:
         super().__init__(name=name, memory=memory, children=children)
         self.spec = {}
         self._index = 0
 
-    def tick_fast(self) -> Status:
-        if self.status is not RUNNING:
-            self._restart()
-            self._index = 0
-        start = self._index if self.memory else 0
-        children = self.children
-        for i in range(start, len(children)):
-            child = children[i]
-            status = tick_child(child)
-            if status is SUCCESS:
-                continue
-            self.current_child = child
-            if not self.memory:
-                self._halt_running(i + 1)
-            if status is RUNNING:
-                self._index = i
-                self.status = RUNNING
-                return RUNNING
-            return self._finish(FAILURE)
-        self.current_child = children[-1] if children else None
-        return self._finish(SUCCESS)
 
-
-class Selector(_CompositeMixin, composites.Selector):
+class Selector(_InOrder, composites.Selector):
     """Children in order until one does not fail (``selector`` / ``fallback``).
 
     FAILURE when every child failed. Without memory (``reactive_selector``), higher-priority
@@ -85,32 +101,12 @@ class Selector(_CompositeMixin, composites.Selector):
     a higher one runs or succeeds.
     """
 
+    PASS, DECIDED = FAILURE, SUCCESS
+
     def __init__(self, name: str, *, memory: bool, children: list[behaviour.Behaviour]) -> None:
         super().__init__(name=name, memory=memory, children=children)
         self.spec = {}
         self._index = 0
-
-    def tick_fast(self) -> Status:
-        if self.status is not RUNNING:
-            self._restart()
-            self._index = 0
-        start = self._index if self.memory else 0
-        children = self.children
-        for i in range(start, len(children)):
-            child = children[i]
-            status = tick_child(child)
-            if status is FAILURE:
-                continue
-            self.current_child = child
-            if not self.memory:
-                self._halt_running(i + 1)
-            if status is RUNNING:
-                self._index = i
-                self.status = RUNNING
-                return RUNNING
-            return self._finish(SUCCESS)
-        self.current_child = children[-1] if children else None
-        return self._finish(FAILURE)
 
 
 class Parallel(_CompositeMixin, composites.Parallel):
