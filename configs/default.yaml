@@ -1,6 +1,6 @@
 # The simulated cell: used when no --config is given, so a fresh clone runs with no hardware.
 # Files named under `include:` are merged first (paths relative to this file); keys here win.
-include: [mpc.yaml]
+include: [mpc.yaml, objects.yaml]
 
 backend: sim            # sim | real
 rate_hz: 60             # default tick rate of trees that do not set rate_hz
@@ -95,4 +95,28 @@ sim:
       slot_mm: [56.0, 1.5]         # slot length (along the reader's x) and width
       body_mm: [90.0, 30.0, 60.0]  # reader block below the opening (x, y, z)
   scene: []                        # scene objects, e.g. [{type: sphere, radius_mm: 8}]
-  object: null                     # --object NAME: one more scene object of that type, defaults
+  # object: the object buried in the bin (--object NAME; none = empty bin): an entry of the
+  #   objects: catalogue (objects.yaml, which sets the default) or a scene type with its defaults
+
+# ---- granular media (the singulation task's rice bin; owned by the task physics) ----
+# surface_z_mm is what the skills use (insert_into_media); the rest describes the rice for the
+# simulated cell (drivers/sim/objects/singulation.py). The sim refuses a surface_z_mm more than
+# 1 mm away from its bin (sim.cell: table_z_mm + bin.wall_mm + bin.rice_depth_mm = 32 mm).
+media:
+  surface_z_mm: 32.0               # rice surface in the base frame, mm (on hardware: measured once)
+  grain_size_mm: [6.5, 2.5, 2.0]   # long-grain rice, length x width x thickness, mm (typical milled grain)
+  grain_relief_mm: 0.5             # how far a stuck grain stands proud of the object's surface into
+                                   #   the gel, mm (a quarter of its thickness: the rest sinks into the
+                                   #   soft gel and the object's surface film; estimate)
+  grain_friction: 0.35             # friction through a layer of grains (they roll and slide), dimensionless
+                                   #   (rice on smooth surfaces ~0.3-0.4, angle of repose ~20 deg)
+  grain_packing: 0.5               # share of the trap area the grains of a full layer cover (random
+                                   #   2D packing of elongated grains ~0.5-0.6), dimensionless
+  bulk_density_kg_m3: 800.0        # raw rice bulk density 750-850 kg/m^3
+  drag_coefficient: 3.0            # granular drag F = c * rho * g * depth * area on an object pulled
+                                   #   up slowly (intrusion experiments: c ~ 2-5), dimensionless
+  rub_removal_rate: 2.0            # a stroke of L mm on an object w mm wide dislodges a grain with
+                                   #   probability 1 - exp(-rate * L / w) (times 1 - grain_adhesion):
+                                   #   a stroke of half the width rolls the contact past most grains
+  placement_jitter_mm: 3.0         # the object lies within this radius of the bin centre, mm (seeded)
+  depth_jitter_mm: 1.0             # and its burial depth varies by +- this, mm (seeded)

@@ -128,12 +128,30 @@ def parse_sim_config(config: Mapping[str, Any]) -> SimConfig:
         contact=_contact(sim.child("contact", optional=True)),
         tactile=_tactile(sim.child("tactile", optional=True)),
         cell=_cell(sim.child("cell", optional=True)),
-        scene=_scene(sim),
+        scene=_scene(sim, config),
         faults=faults,
         poses=poses,
     )
     sim.finish()
+    _check_media(root, cfg.cell)
     return cfg
+
+
+def _check_media(root: ConfigReader, cell: CellConfig) -> None:
+    """``media.surface_z_mm`` (what the skills take as the rice surface) must match the bin."""
+    if not root.has("media"):
+        return
+    media = ConfigReader(root.raw("media") or {}, "media")
+    if not media.has("surface_z_mm"):
+        return
+    surface = media.number("surface_z_mm")
+    b = cell.bin
+    sim_surface = cell.table_z_mm + b.wall_mm + b.rice_depth_mm
+    if abs(surface - sim_surface) > 1.0:
+        raise DeviceConfigError(media.key("surface_z_mm"),
+                                f"{surface:g} mm does not match the simulated bin's rice "
+                                f"surface at {sim_surface:g} mm (sim.cell: table_z_mm + "
+                                f"bin.wall_mm + bin.rice_depth_mm); allowed difference 1 mm")
 
 
 def _arm(r: ConfigReader, poses: Mapping[str, Pose]) -> ArmSimConfig:
@@ -245,9 +263,10 @@ def _cell(r: ConfigReader) -> CellConfig:
     return out
 
 
-def _scene(sim: ConfigReader) -> tuple[Mapping[str, Any], ...]:
-    """``sim.scene`` plus ``sim.object`` (``--object NAME``: one more object of type NAME with
-    that type's default parameters)."""
+def _scene(sim: ConfigReader, config: Mapping[str, Any]) -> tuple[Mapping[str, Any], ...]:
+    """``sim.scene`` plus ``sim.object`` (``--object NAME``: one more object: what a resolver
+    makes of NAME, e.g. an ``objects:`` catalogue entry, else the scene type NAME with its
+    defaults; ``none`` or null: nothing)."""
     items = sim.raw("scene", []) or []
     if not isinstance(items, list):
         raise DeviceConfigError(sim.key("scene"), f"expected a list of objects, got {items!r}")
@@ -256,14 +275,20 @@ def _scene(sim: ConfigReader) -> tuple[Mapping[str, Any], ...]:
             raise DeviceConfigError(f"{sim.key('scene')}[{i}]",
                                     f"expected a mapping with a 'type', got {item!r}")
     name = sim.raw("object", None)
-    if name is None:
+    if name is None or name == "none":
         return tuple(items)
     if not isinstance(name, str) or not name:
         raise DeviceConfigError(sim.key("object"), f"expected a scene object type name, "
                                                    f"got {name!r}")
-    from drivers.sim.scene import object_types
+    from drivers.sim.scene import object_types, resolve_object
 
+    resolved = resolve_object(config, name)
+    if resolved is not None:
+        return (*items, resolved)
     if name not in object_types():
-        raise DeviceConfigError(sim.key("object"), f"unknown scene object type {name!r}; "
-                                                   f"known types: {', '.join(object_types())}")
+        catalogue = config.get("objects")
+        names = sorted(catalogue) if isinstance(catalogue, Mapping) else []
+        raise DeviceConfigError(sim.key("object"), f"unknown object {name!r}; catalogue "
+                                                   f"(objects:): {', '.join(names) or 'none'}; "
+                                                   f"scene types: {', '.join(object_types())}")
     return (*items, {"type": name})

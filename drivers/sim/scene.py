@@ -18,7 +18,10 @@ not know any of them; each one implements :class:`SceneObject`:
   combined with ``np.maximum``.
 
 New object types register a factory under a name; the config's ``sim.scene`` list creates
-them, e.g. ``{type: sphere, radius_mm: 8}``. Modules in the package :mod:`drivers.sim.objects`
+them, e.g. ``{type: sphere, radius_mm: 8}``. ``sim.object: NAME`` adds one more: an object of
+type NAME with its defaults, or what a registered *resolver* makes of NAME from the whole
+config (``register_object_resolver``: e.g. an entry of an object catalogue); ``none`` adds
+nothing. Modules in the package :mod:`drivers.sim.objects`
 are imported automatically, so a task issue adds a file there and edits nothing else::
 
     @register_object_type("buried_object")
@@ -45,6 +48,8 @@ GelSource = Callable[[], np.ndarray]
 """Returns an indentation map captured earlier (see :meth:`SceneObject.gel_source`)."""
 
 ObjectFactory = Callable[[ConfigReader], "SceneObject"]
+ObjectResolver = Callable[[Mapping[str, Any], str], "Mapping[str, Any] | None"]
+"""``resolver(config, name)``: the scene item for ``sim.object: name``, or None if not its."""
 
 
 class SceneObject:
@@ -69,6 +74,7 @@ class SceneObject:
 
 
 _TYPES: dict[str, ObjectFactory] = {}
+_RESOLVERS: list[ObjectResolver] = []
 _plugins_loaded = False
 
 
@@ -82,6 +88,23 @@ def register_object_type(name: str) -> Callable[[ObjectFactory], ObjectFactory]:
         return factory
 
     return deco
+
+
+def register_object_resolver(resolver: ObjectResolver) -> ObjectResolver:
+    """Decorator registering a resolver of ``sim.object`` names (see the module docstring)."""
+    if resolver not in _RESOLVERS:
+        _RESOLVERS.append(resolver)
+    return resolver
+
+
+def resolve_object(config: Mapping[str, Any], name: str) -> Mapping[str, Any] | None:
+    """The scene item a resolver makes of ``sim.object: name``, or None if none knows it."""
+    _load_plugins()
+    for resolver in _RESOLVERS:
+        item = resolver(config, name)
+        if item is not None:
+            return item
+    return None
 
 
 def object_types() -> list[str]:
