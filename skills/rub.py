@@ -56,11 +56,11 @@ class Rub(Skill):
                 nullable=True,
             ),
             "speed_mm_s": Param(
-                "number", "actuator speed", unit="mm/s", default=8.0, exclusive_minimum=0, maximum=50
+                "number", "actuator speed", unit="mm/s", default=4.0, exclusive_minimum=0, maximum=50
             ),
             "centre_mm": Param(
                 "number",
-                "extension the strokes are centred on (null: middle of the stroke)",
+                "extension the strokes are centred on (null: the nearest to where the fingers are)",
                 unit="mm",
                 default=None,
                 minimum=0,

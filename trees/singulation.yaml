@@ -13,6 +13,8 @@ params:
   open_mm: 50                 # WSG opening for the insertion, wide enough for a golf ball
   c_desired: $config.mpc.c_desired_px   # contact-area setpoint of the MPC, px (Table II)
   rub_cycles: 3               # back-and-forth rubs of the linear actuators
+  rub_speed_mm_s: 4           # actuator speed of the rub: slow enough that the MPC (10 mm/s, 30 mm/s^2,
+                              #   ~80 ms from frame to finger) follows a rolling nut's changing width
   hold_during_rub: true       # keep the MPC regulating the grip while rubbing (the paper's method)
   lift_mm: 60                 # out of the rice
   place_a_labels: [pla_ball_1, pla_ball_2, pla_ball_3, golf_ball, soft_ball]  # the rest go to place_b
@@ -54,7 +56,7 @@ subtrees:
 
   rub:
     description: Strip the grains off; with the MPC holding the grip unless the tree says not to.
-    params: {cycles: 3, c_desired: 5500}
+    params: {cycles: 3, speed_mm_s: 4, c_desired: 5500}
     root:
       selector:
         name: rub
@@ -71,13 +73,13 @@ subtrees:
                         name: hold_grip
                         with: {c_desired: $params.c_desired, hold: true}
                       - skill: rub
-                        with: {cycles: $params.cycles}
+                        with: {cycles: $params.cycles, speed_mm_s: $params.speed_mm_s}
           - sequence:
               name: rub_fixed_grip
               children:
                 - check: {key: task.hold_during_rub, equals: false}
                 - skill: rub
-                  with: {cycles: $params.cycles}
+                  with: {cycles: $params.cycles, speed_mm_s: $params.speed_mm_s}
 
   place:
     description: Drop the object off by its class.
@@ -118,7 +120,9 @@ root:
               with: {c_desired: $params.c_desired, hold: true}
             - skill: lift
               with: {height_mm: $params.lift_mm, speed_mm_s: 30}
-      - subtree: {use: rub, with: {cycles: $params.rub_cycles, c_desired: $params.c_desired}}
+      - subtree:
+          use: rub
+          with: {cycles: $params.rub_cycles, speed_mm_s: $params.rub_speed_mm_s, c_desired: $params.c_desired}
       - skill: classify
       - set: {key: result.label, value: "{classification.label}"}
       - subtree: {use: place, with: {place_a_labels: $params.place_a_labels}}
