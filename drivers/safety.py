@@ -152,22 +152,29 @@ class _Guard:
         self.emit({"kind": "command", "device": self.device, "op": op, "args": args})
 
 
-class SafeArm(Arm):
-    """An :class:`Arm` whose commands are checked against :class:`ArmLimits` first."""
+class _Checked:
+    """What the three checked devices share: the wrapped device, its limits, the guard."""
 
-    def __init__(self, inner: Arm, limits: ArmLimits, emit: EventListener) -> None:
+    def __init__(self, inner: Any, limits: Any, emit: EventListener) -> None:
         self._inner = inner
         self._limits = limits
         self.name = inner.name
         self._guard = _Guard(inner.name, emit)
 
     def connect(self) -> None:
-        """Connects the arm."""
+        """Connects the wrapped device."""
         self._inner.connect()
 
     def close(self) -> None:
-        """Closes the arm."""
+        """Closes the wrapped device."""
         self._inner.close()
+
+
+class SafeArm(_Checked, Arm):
+    """An :class:`Arm` whose commands are checked against :class:`ArmLimits` first."""
+
+    _inner: Arm
+    _limits: ArmLimits
 
     def move_linear(self, pose: Pose, speed_mm_s: float, accel_mm_s2: float) -> None:
         """Starts a linear move if the goal lies in the workspace and speed/accel are allowed."""
@@ -227,23 +234,11 @@ class SafeArm(Arm):
         return self._inner.safety_state()
 
 
-class SafeGripper(ParallelGripper):
+class SafeGripper(_Checked, ParallelGripper):
     """A :class:`ParallelGripper` whose goals are checked against the gripper limits first."""
 
-    def __init__(self, inner: ParallelGripper, limits: GripperSafetyLimits,
-                 emit: EventListener) -> None:
-        self._inner = inner
-        self._limits = limits
-        self.name = inner.name
-        self._guard = _Guard(inner.name, emit)
-
-    def connect(self) -> None:
-        """Connects the gripper."""
-        self._inner.connect()
-
-    def close(self) -> None:
-        """Closes the gripper."""
-        self._inner.close()
+    _inner: ParallelGripper
+    _limits: GripperSafetyLimits
 
     def move(self, width_mm: float, speed_mm_s: float) -> None:
         """Sends the goal if width and speed are allowed (speed 0 is allowed: hold)."""
@@ -273,23 +268,11 @@ class SafeGripper(ParallelGripper):
         return self._inner.limits()
 
 
-class SafeFingers(FingerActuators):
+class SafeFingers(_Checked, FingerActuators):
     """A :class:`FingerActuators` whose targets are checked against stroke and angle first."""
 
-    def __init__(self, inner: FingerActuators, limits: FingerSafetyLimits,
-                 emit: EventListener) -> None:
-        self._inner = inner
-        self._limits = limits
-        self.name = inner.name
-        self._guard = _Guard(inner.name, emit)
-
-    def connect(self) -> None:
-        """Connects the finger controller."""
-        self._inner.connect()
-
-    def close(self) -> None:
-        """Closes the finger controller."""
-        self._inner.close()
+    _inner: FingerActuators
+    _limits: FingerSafetyLimits
 
     def set_targets(self, *, left_mm: float | None = None, right_mm: float | None = None,
                     left_deg: float | None = None, right_deg: float | None = None) -> None:
