@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+import copy
 import sys
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import pytest
+import yaml
 
 ROOT = Path(__file__).resolve().parent.parent
 for p in (ROOT, ROOT / "tests"):
@@ -29,3 +32,15 @@ def loopback_only(monkeypatch: pytest.MonkeyPatch) -> None:
     from drivers.fakes.netguard import loopback_only as guard
 
     guard(monkeypatch)
+
+
+@pytest.fixture(scope="session")
+def base_config() -> dict[str, Any]:
+    """configs/default.yaml as written (without its includes): the simulated cell's sections."""
+    return yaml.safe_load((ROOT / "configs" / "default.yaml").read_text(encoding="utf-8"))
+
+
+@pytest.fixture
+def config(base_config: dict[str, Any]) -> dict[str, Any]:
+    """A copy of :func:`base_config` that a test may change."""
+    return copy.deepcopy(base_config)

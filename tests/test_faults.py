@@ -8,7 +8,6 @@ from typing import Any
 
 import numpy as np
 import pytest
-import yaml
 
 from drivers import make_robot
 from drivers.base import (
@@ -26,16 +25,6 @@ from drivers.sim.faults import FAULT_KINDS, parse_fault_arg
 CONFIG_PATH = Path(__file__).resolve().parents[1] / "configs" / "default.yaml"
 DT = 1 / 60
 AT_S = 1.0
-
-
-@pytest.fixture(scope="module")
-def base_config() -> dict[str, Any]:
-    return yaml.safe_load(CONFIG_PATH.read_text())
-
-
-@pytest.fixture
-def config(base_config) -> dict[str, Any]:
-    return copy.deepcopy(base_config)
 
 
 class Session:

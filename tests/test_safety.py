@@ -2,13 +2,11 @@
 
 from __future__ import annotations
 
-import copy
 import math
 from pathlib import Path
 from typing import Any
 
 import pytest
-import yaml
 
 from drivers.base import (
     Arm,
@@ -104,16 +102,6 @@ class RecordingFingers(FingerActuators):
 
     def is_moving(self) -> bool:
         return False
-
-
-@pytest.fixture(scope="module")
-def base_config() -> dict[str, Any]:
-    return yaml.safe_load(CONFIG_PATH.read_text())
-
-
-@pytest.fixture
-def config(base_config) -> dict[str, Any]:
-    return copy.deepcopy(base_config)
 
 
 @pytest.fixture

@@ -2,14 +2,12 @@
 
 from __future__ import annotations
 
-import copy
 import sys
 import types
 from pathlib import Path
 from typing import Any
 
 import pytest
-import yaml
 
 from drivers import factory, make_robot
 from drivers.base import (
@@ -23,16 +21,6 @@ from drivers.safety import SafeArm, SafeFingers, SafeGripper
 from drivers.sim.world import SimWorld
 
 CONFIG_PATH = Path(__file__).resolve().parents[1] / "configs" / "default.yaml"
-
-
-@pytest.fixture(scope="module")
-def base_config() -> dict[str, Any]:
-    return yaml.safe_load(CONFIG_PATH.read_text())
-
-
-@pytest.fixture
-def config(base_config) -> dict[str, Any]:
-    return copy.deepcopy(base_config)
 
 
 @pytest.fixture

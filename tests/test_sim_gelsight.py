@@ -9,7 +9,6 @@ from typing import Any
 
 import numpy as np
 import pytest
-import yaml
 
 from drivers import make_robot
 from drivers.sim import build_devices, contact
@@ -30,16 +29,6 @@ def diff_area_px(frame: np.ndarray, reference: np.ndarray, threshold: int = 10) 
 @pytest.fixture(scope="module")
 def renderer() -> GelSightRenderer:
     return GelSightRenderer(seed=7)
-
-
-@pytest.fixture(scope="module")
-def base_config() -> dict[str, Any]:
-    return yaml.safe_load(CONFIG_PATH.read_text())
-
-
-@pytest.fixture
-def config(base_config) -> dict[str, Any]:
-    return copy.deepcopy(base_config)
 
 
 # --------------------------------------------------------------------------- height maps

@@ -2,14 +2,12 @@
 
 from __future__ import annotations
 
-import copy
 import math
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pytest
-import yaml
 
 from drivers.base import (
     DeviceConfigError,
@@ -25,16 +23,6 @@ from drivers.sim.scene import SceneObject, object_types, register_object_type
 from drivers.sim.world import SimWorld
 
 CONFIG_PATH = Path(__file__).resolve().parents[1] / "configs" / "default.yaml"
-
-
-@pytest.fixture(scope="module")
-def base_config() -> dict[str, Any]:
-    return yaml.safe_load(CONFIG_PATH.read_text())
-
-
-@pytest.fixture
-def config(base_config) -> dict[str, Any]:
-    return copy.deepcopy(base_config)
 
 
 def make(config: dict[str, Any]):
