@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import copy
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -22,7 +21,6 @@ from drivers.base import (
 )
 from drivers.sim.faults import FAULT_KINDS, parse_fault_arg
 
-CONFIG_PATH = Path(__file__).resolve().parents[1] / "configs" / "default.yaml"
 DT = 1 / 60
 AT_S = 1.0
 

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-from pathlib import Path
 from typing import Any
 
 import pytest
@@ -24,7 +23,6 @@ from drivers.base import (
 )
 from drivers.safety import SafetyLimits, guard_devices
 
-CONFIG_PATH = Path(__file__).resolve().parents[1] / "configs" / "default.yaml"
 INSIDE = Pose(-300.0, -400.0, 300.0, 180.0, 0.0, 0.0)
 
 

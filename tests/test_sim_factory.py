@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import sys
 import types
-from pathlib import Path
 from typing import Any
 
 import pytest
@@ -19,8 +18,6 @@ from drivers.base import (
 )
 from drivers.safety import SafeArm, SafeFingers, SafeGripper
 from drivers.sim.world import SimWorld
-
-CONFIG_PATH = Path(__file__).resolve().parents[1] / "configs" / "default.yaml"
 
 
 @pytest.fixture

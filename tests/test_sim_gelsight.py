@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import copy
 import math
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -14,7 +13,6 @@ from drivers import make_robot
 from drivers.sim import build_devices, contact
 from drivers.sim.gelsight import GelSightRenderer, GelSightSimConfig
 
-CONFIG_PATH = Path(__file__).resolve().parents[1] / "configs" / "default.yaml"
 MM_PER_PX = 0.0634
 PX_AREA_MM2 = MM_PER_PX**2
 ZERO = np.zeros((240, 320), np.float32)

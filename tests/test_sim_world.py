@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -21,8 +20,6 @@ from drivers.sim import build_devices
 from drivers.sim.kinematics import ur5e_tcp_pose
 from drivers.sim.scene import SceneObject, object_types, register_object_type
 from drivers.sim.world import SimWorld
-
-CONFIG_PATH = Path(__file__).resolve().parents[1] / "configs" / "default.yaml"
 
 
 def make(config: dict[str, Any]):
