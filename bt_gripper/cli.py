@@ -22,7 +22,7 @@ from typing import Any
 
 from . import commands as _commands_pkg
 from .config import Config, load_config
-from .errors import InputError
+from .errors import Diagnostic, InputError
 from .runner import EXIT_DEVICE, EXIT_FAILURE, EXIT_INPUT, EXIT_INTERRUPTED, EXIT_SUCCESS
 
 log = logging.getLogger("bt_gripper")
@@ -145,7 +145,7 @@ def _load_config(args: argparse.Namespace) -> Config:
             try:
                 faults.append(parse_fault_arg(text))
             except ValueError as exc:
-                raise InputError([cfg.locate("faults").error(f"--fault {text}: {exc}")]) from None
+                raise InputError([Diagnostic("--fault", 1, 1, f"--fault {text}: {exc}")]) from None
         cfg.data["faults"] = faults
     return cfg
 
