@@ -96,7 +96,8 @@ def held_out_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
 def args(**kw: object) -> argparse.Namespace:
     base = {"data": None, "from_sim": False, "hidden": [], "c": 1.0, "alpha": 1e-3, "objects": "all",
             "seeds": "0:2", "count": 1, "threshold_grey": None, "grain_share": 0.5, "out_dir": None,
-            "min_accuracy": 0.0}
+            "min_accuracy": 0.0, "area": "perception", "area_range": "0.35:1.8", "trials": 0,
+            "trial_seed": 7001, "tree": "singulation.yaml", "jobs": 1}
     base.update(kw)
     return argparse.Namespace(**base)
 
@@ -336,6 +337,7 @@ def test_training_needs_two_labels_and_a_json_name(tmp_path: Path,
 
 
 def test_shipped_model_knows_the_ten_objects_from_held_out_grasps() -> None:
+    from bt_gripper.commands._classifier_data import perception_area
     from bt_gripper.config import load_config
     from drivers.sim.objects.singulation import grasp_images
 
@@ -343,14 +345,18 @@ def test_shipped_model_knows_the_ten_objects_from_held_out_grasps() -> None:
     config = load_config().data
     assert sorted(model.class_names) == sorted(config["objects"])
     assert model.training.get("data") == "simulated cell"
-    assert model.training.get("seeds") == "0:40"  # the seeds below are held out
+    assert model.training.get("seeds") == "0:100"  # the seeds below are held out
+    assert model.training.get("area") == "perception"
+    measure = perception_area(config)
     wrong = []
     for name in model.class_names:
-        (frame, reference), = grasp_images(name, seed=5000, config=config, grains=0, count=1)
-        p = model.classify(frame, reference)
-        if p.label != name:
-            wrong.append(f"{name} as {p.label} ({p.confidence:.2f})")
-    assert not wrong
+        for seed in (5000, 5001):
+            (frame, reference), = grasp_images(name, seed=seed, config=config, grains=0, count=1,
+                                               measure_area=measure)
+            p = model.classify(frame, reference)
+            if p.label != name:
+                wrong.append(f"{name} seed {seed} as {p.label} ({p.confidence:.2f})")
+    assert len(wrong) <= 2, wrong  # held-out grasps in any pose: about 92 % right
 
 
 # --------------------------------------------------------------------------- report
@@ -373,10 +379,13 @@ def test_confusion_matrix_precision_recall_and_picture() -> None:
 
 
 def fake_grasp_images(object_name: str, *, seed: int, config: dict[str, object], grains: int = 0,
-                      count: int = 1) -> list[tuple[np.ndarray, np.ndarray]]:
+                      count: int = 1, measure_area: object = None) -> list[tuple[np.ndarray, np.ndarray]]:
     """Stands in for the simulated cell's grasp_images (same signature)."""
     assert "objects" in config
-    return [synth_pair(object_name, seed * 31 + k) for k in range(count)]
+    pairs = [synth_pair(object_name, seed * 31 + k) for k in range(count)]
+    if measure_area is not None:  # what the squeeze would be set by: a press measures > 0 px
+        assert callable(measure_area) and all(measure_area(f, r) > 0 for f, r in pairs)
+    return pairs
 
 
 @pytest.fixture

@@ -17,4 +17,7 @@ from __future__ import annotations
 from pathlib import Path
 
 DEFAULT_MODEL = Path(__file__).resolve().parent / "models" / "default.json"
-"""The shipped model for the ten objects of the paper's Table I (rendered by the simulated cell)."""
+"""The shipped model for the ten objects of the paper's Table I, trained on frames of the
+simulated cell: grasps squeezed to the contact area the perception measures, and the frames
+``classify`` reads at the end of singulation trials. Regenerated, byte for byte, with
+``python main.py train-classifier --from-sim --out bt_gripper/classify/models/default.json``."""

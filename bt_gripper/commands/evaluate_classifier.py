@@ -1,15 +1,21 @@
 """Evaluate a tactile classifier on labelled frames: accuracy, per-class table, confusion PNG.
 
     python main.py evaluate-classifier --data DIR --model MODEL [--out-dir DIR] [--min-accuracy A]
-    python main.py evaluate-classifier --from-sim --seeds 1000:1010 --model MODEL [--out-dir DIR]
+    python main.py evaluate-classifier --from-sim --model MODEL [--seeds 1000:1010] [--trials 15]
+                                       [--trial-seed 0] [--jobs J] [--out-dir DIR]
 
 ``--data DIR`` follows the layout of bt_gripper/classify/dataset.py (rendered or real frames);
-``--from-sim`` renders frames with the simulated cell like ``render-dataset`` (use seeds the
-model was not trained on). ``MODEL`` is a ``.json`` feature model or an ``.onnx`` network with
-its ``.onnx.json`` sidecar. A frame without visible contact counts as wrong and is listed.
+``--from-sim`` renders frames with the simulated cell like ``render-dataset``: grasp frames of
+``--seeds`` and the classify frames of ``--trials`` singulation trials per object of series seed
+``--trial-seed`` (by default 15 trials with series seed 0: the scenes of ``trials --n 15``, so the
+trial frames' confusion is the one that command reports for the trials that held the object).
+Use seeds the model was not trained on (the shipped model: grasp seeds 0:100, series 7001).
+``MODEL`` is a ``.json`` feature model or an ``.onnx`` network with its ``.onnx.json``
+sidecar. A frame without visible contact counts as wrong and is listed.
 
-Prints the accuracy and a per-class precision/recall table, and writes ``confusion.png`` and
-``evaluation.json`` (accuracy, labels, matrix, misclassified frames) into ``--out-dir``, by
+Prints the accuracy (and, for simulated frames, that of each kind) and a per-class table, and
+writes ``confusion.png`` and ``evaluation.json`` (accuracy, labels, matrix, misclassified
+frames, and per kind of simulated frame its matrix) into ``--out-dir``, by
 default next to the model as ``<model name>.confusion.png`` and ``<model name>.evaluation.json``.
 Exit status: 0 done, 1 accuracy below ``--min-accuracy``, 2 bad input.
 """
@@ -24,10 +30,20 @@ from typing import Any
 
 import numpy as np
 
-from ._classifier_data import SimDataError, add_sim_arguments, folder_triples, sim_request, sim_triples
+from ._classifier_data import (
+    SOURCES,
+    SimDataError,
+    add_sim_arguments,
+    folder_triples,
+    print_missing,
+    sim_request,
+    sim_triples,
+)
 
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT = 0, 1, 2
 DEFAULT_HELD_OUT_SEEDS = "1000:1010"
+DEFAULT_HELD_OUT_TRIALS = 15
+DEFAULT_HELD_OUT_TRIAL_SEED = 0
 NO_CONTACT = "(no contact)"
 
 
@@ -53,7 +69,12 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
         metavar="A",
         help="exit 1 when the accuracy (0..1) is below this (default 0)",
     )
-    add_sim_arguments(parser, DEFAULT_HELD_OUT_SEEDS)
+    add_sim_arguments(
+        parser,
+        DEFAULT_HELD_OUT_SEEDS,
+        default_trials=DEFAULT_HELD_OUT_TRIALS,
+        default_trial_seed=DEFAULT_HELD_OUT_TRIAL_SEED,
+    )
 
 
 def run(args: argparse.Namespace, config: dict[str, Any]) -> int:
@@ -70,13 +91,17 @@ def run(args: argparse.Namespace, config: dict[str, Any]) -> int:
     true: list[str] = []
     predicted: list[str] = []
     missing: list[dict[str, Any]] = []
+    sources: list[str] = []
+    no_frame: list[tuple[str, str]] = []
     try:
         model = load_model(model_path)
         print(f"evaluate-classifier: {model.describe()}")
         if args.from_sim:
             request = sim_request(args, config)
             print(f"evaluate-classifier: rendering {request.describe()}")
-            triples = sim_triples(request, config, names)
+            triples = sim_triples(
+                request, config, names, sources=sources, on_missing=lambda n, why: no_frame.append((n, why))
+            )
         else:
             triples = folder_triples(Path(args.data), names, "evaluate-classifier")
         for label, frame, reference in triples:
@@ -104,6 +129,10 @@ def run(args: argparse.Namespace, config: dict[str, Any]) -> int:
     without = f"; {len(missing)} without visible contact count as wrong" if missing else ""
     summary = f"accuracy {100 * accuracy:.1f}% ({correct} of {len(true)} frames{without})"
     print(summary)
+    by_source = _accuracy_by_source(true, predicted, sources)
+    for source, (right, total) in by_source.items():
+        print(f"  {source} frames: {100 * right / total:.1f}% ({right} of {total})")
+    print_missing(no_frame)
     print(ev.table())
     unknown = sorted(set(true) - set(model.class_names))
     if unknown:
@@ -127,6 +156,14 @@ def run(args: argparse.Namespace, config: dict[str, Any]) -> int:
         "matrix": ev.matrix.tolist(),
         "precision": _nan_none(ev.precision()),
         "recall": _nan_none(ev.recall()),
+        "by_source": {
+            kind: {
+                "correct": right,
+                "frames": total,
+                "matrix": _matrix_of(kind, true, predicted, sources, labels),
+            }
+            for kind, (right, total) in by_source.items()
+        },
         "misclassified": wrong,
         "no_contact": missing,
     }
@@ -140,6 +177,32 @@ def run(args: argparse.Namespace, config: dict[str, Any]) -> int:
         )
         return EXIT_FAILED
     return EXIT_OK
+
+
+def _accuracy_by_source(
+    true: list[str], predicted: list[str], sources: list[str]
+) -> dict[str, tuple[int, int]]:
+    """(correct, frames) per kind of simulated frame, when there are frames of several kinds."""
+    if len(sources) != len(true) or len(set(sources)) < 2:
+        return {}
+    out = {}
+    for kind in SOURCES:
+        pairs = [(t, p) for t, p, s in zip(true, predicted, sources, strict=True) if s == kind]
+        if pairs:
+            out[kind] = (sum(t == p for t, p in pairs), len(pairs))
+    return out
+
+
+def _matrix_of(
+    kind: str, true: list[str], predicted: list[str], sources: list[str], labels: list[str]
+) -> list[list[int]]:
+    """The confusion matrix (rows true, columns predicted, in ``labels`` order) of one kind of frame."""
+    index = {label: i for i, label in enumerate(labels)}
+    matrix = np.zeros((len(labels), len(labels)), int)
+    for t, p, s in zip(true, predicted, sources, strict=True):
+        if s == kind and p in index:
+            matrix[index[t], index[p]] += 1
+    return matrix.tolist()
 
 
 def _nan_none(values: np.ndarray) -> list[float | None]:

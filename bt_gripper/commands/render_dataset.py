@@ -1,15 +1,20 @@
 """Render labelled tactile frames of the simulated cell's objects into a data folder.
 
-    python main.py render-dataset --out DIR [--objects all|NAME,NAME] [--seeds 0:40]
-                                  [--count 2] [--grain-share 0.5]
+    python main.py render-dataset --out DIR [--objects all|NAME,NAME] [--seeds 0:100]
+                                  [--count 1] [--grain-share 0.5] [--area perception]
+                                  [--trials 20] [--trial-seed 7001] [--jobs J]
 
 For each object of the catalogue (``objects:`` in configs/objects.yaml) and each seed of the
-range (Python-style ``START:STOP``, STOP excluded), the simulated cell grasps the object
-(``drivers.sim.objects`` ``grasp_images``) and renders ``--count`` frames with their
-no-contact references; in a ``--grain-share`` of the grasps (chosen by seed, deterministic)
-residual rice grains stay between gel and object, as after a short rub. The folder follows the
-layout of :mod:`bt_gripper.classify.dataset` (``DIR/<object>/s<seed>_<k>.png`` plus
-``.reference.png``), so ``train-classifier --data`` and ``evaluate-classifier --data`` read it.
+range (Python-style ``START:STOP``, STOP excluded, or ``none``), the simulated cell grasps the
+object (``drivers.sim.objects`` ``grasp_images``) and renders ``--count`` frames with their
+no-contact references, squeezed until the contact area the perception measures reaches the
+MPC's setpoint; in a ``--grain-share`` of the grasps (chosen by seed, deterministic) residual
+rice grains stay between gel and object. With ``--trials N`` it also runs N singulation trials
+per object and keeps the frame ``classify`` reads in each trial that held the object (see
+bt_gripper/commands/_classifier_data.py). The folder follows the layout of
+:mod:`bt_gripper.classify.dataset` (``DIR/<object>/s<seed>_<k>.png`` for grasp frames,
+``DIR/<object>/t<trial>_<seed>.png`` for trial frames, each with its ``.reference.png``), so
+``train-classifier --data`` and ``evaluate-classifier --data`` read it.
 Exit status: 0 done, 2 bad input.
 
 The same frames feed ``train-classifier --from-sim`` directly (without files), which is how the
@@ -27,9 +32,10 @@ from ._classifier_data import (
     DEFAULT_TRAIN_SEEDS,
     SimDataError,
     add_sim_arguments,
+    print_missing,
     print_progress,
+    sim_frames,
     sim_request,
-    sim_samples,
 )
 
 EXIT_OK, EXIT_BAD_INPUT = 0, 2
@@ -50,13 +56,17 @@ def run(args: argparse.Namespace, config: dict[str, Any]) -> int:
         out = Path(args.out)
         print(f"render-dataset: {request.describe()} -> {out}")
         counts: dict[str, int] = {}
-        for label, seed, k, frame, reference in sim_samples(request, config, progress=print_progress):
-            save_sample(out, label, f"s{seed:05d}_{k}", frame, reference)
-            counts[label] = counts.get(label, 0) + 1
+        missing: list[tuple[str, str]] = []
+        for item in sim_frames(
+            request, config, progress=print_progress, on_missing=lambda n, why: missing.append((n, why))
+        ):
+            save_sample(out, item.label, item.stem, item.frame, item.reference)
+            counts[item.label] = counts.get(item.label, 0) + 1
     except (SimDataError, ValueError, OSError) as exc:
         print(f"render-dataset: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
     _print_counts(counts)
+    print_missing(missing)
     return EXIT_OK
 
 

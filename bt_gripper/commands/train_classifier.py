@@ -1,20 +1,29 @@
 """Train the tactile object classifier from labelled frames and write the model file.
 
     python main.py train-classifier --data DIR --out MODEL.json [--hidden 32] [--c 1.0]
-    python main.py train-classifier --from-sim --out MODEL.json [--objects all] [--seeds 0:40]
+    python main.py train-classifier --from-sim --out MODEL.json [--objects all] [--seeds 0:100]
+                                    [--trials 20] [--trial-seed 7001] [--jobs J]
 
 ``--data DIR``: a folder with one sub-folder of frames per label and their no-contact
 references (layout: bt_gripper/classify/dataset.py), rendered or from the real GelSight Mini.
-``--from-sim``: frames rendered by the simulated cell for the object catalogue (as
-``render-dataset`` would write them, without the files). Frames without visible contact are
-skipped and counted. The model is multinomial logistic regression on the tactile features
-(``--hidden N [N ...]`` adds ReLU layers); it is a JSON file that loading never executes.
+``--from-sim``: frames of the simulated cell for the object catalogue (as ``render-dataset``
+would write them, without the files): grasp frames squeezed to the contact area the perception
+measures (as the MPC regulates it), and the frames ``classify`` reads at the end of
+singulation trials (after the rub: grains left, object rolled, fingers displaced); see
+bt_gripper/commands/_classifier_data.py. Frames without visible contact are skipped and
+counted. The model is multinomial logistic regression on the tactile features (``--hidden N
+[N ...]`` adds ReLU layers); it is a JSON file that loading never executes.
 ``--threshold-grey`` sets the contact threshold stored in the model (raise it for a real sensor
 that is noisier than the 1.2 grey levels of the simulated one).
 
 The shipped default model is regenerated, byte for byte, with
 
     python main.py train-classifier --from-sim --out bt_gripper/classify/models/default.json
+
+(the defaults: grasp seeds 0:100 x 1 frame squeezed to 0.35..1.8 x the setpoint of the
+perception's contact area, and 20 trials per object with series seed 7001; about 3 minutes on
+two cores). Evaluate it in trials with any other series seed,
+e.g. ``trials --seed 0`` or ``evaluate-classifier --from-sim`` (series seed 0 by default).
 
 Exit status: 0 trained, 1 too little data (fewer than two labels with contact frames), 2 bad
 input (folder layout, unreadable image, options).
@@ -35,6 +44,7 @@ from ._classifier_data import (
     SimDataError,
     add_sim_arguments,
     folder_triples,
+    print_missing,
     print_progress,
     sim_request,
     sim_triples,
@@ -105,19 +115,20 @@ def run(args: argparse.Namespace, config: dict[str, Any]) -> int:
         return EXIT_BAD_INPUT
     skipped: list[str] = []
     names: list[str] = []  # of each frame, in order, for the skipped-frame report
+    missing: list[tuple[str, str]] = []
     started = time.perf_counter()
     try:
         if args.from_sim:
             request = sim_request(args, config)
             print(f"train-classifier: rendering {request.describe()}")
-            triples = sim_triples(request, config, names, progress=print_progress)
-            training: dict[str, Any] = {
-                "data": "simulated cell",
-                "objects": list(request.objects),
-                "seeds": f"{request.seeds.start}:{request.seeds.stop}",
-                "count": request.count,
-                "grain_share": request.grain_share,
-            }
+            triples = sim_triples(
+                request,
+                config,
+                names,
+                progress=print_progress,
+                on_missing=lambda name, why: missing.append((name, why)),
+            )
+            training: dict[str, Any] = request.training_metadata()
         else:
             triples = folder_triples(Path(args.data), names, "train-classifier")
             training = {"data": Path(args.data).name}
@@ -137,6 +148,8 @@ def run(args: argparse.Namespace, config: dict[str, Any]) -> int:
             file=sys.stderr,
         )
         return EXIT_FAILED
+    if isinstance(training.get("trials"), dict):
+        training["trials"]["without_frame"] = len(missing)
     model = fit(x, labels, params=params, hidden=args.hidden, c=args.c, alpha=args.alpha, training=training)
     out.parent.mkdir(parents=True, exist_ok=True)
     model.save(out)
@@ -150,6 +163,7 @@ def run(args: argparse.Namespace, config: dict[str, Any]) -> int:
     )
     for name, n in model.training["samples_per_class"].items():
         print(f"  {name}: {n}")
+    print_missing(missing)
     for line in skipped[:10]:
         print(f"  skipped {line}")
     if len(skipped) > 10:
