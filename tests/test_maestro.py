@@ -101,6 +101,8 @@ def test_calibration_refuses_out_of_range(cal, value):
 
 def test_connect_clears_errors_and_sends_initial_targets(fingers, maestro):
     assert maestro.commands(mp.Command.GET_ERRORS)
+    # the fake reads the pty in its own thread: the targets may land a moment after connect()
+    assert eventually(lambda: len(maestro.commands(mp.Command.SET_TARGET)) >= 4)
     targets = {c.channel: c.value for c in maestro.commands(mp.Command.SET_TARGET)}
     # initial 0 mm -> 1000 us, 0 deg -> 1500 us, in quarter-microseconds
     assert targets == {0: 4000, 1: 4000, 2: 6000, 3: 6000}
@@ -126,7 +128,7 @@ def test_targets_become_the_right_bytes(fingers, maestro, targets, channel, puls
                                      {"left_deg": 46.0}, {"right_deg": float("nan")},
                                      {"left_mm": 10.0, "right_deg": -60.0}])
 def test_out_of_range_targets_never_reach_the_port(fingers, maestro, targets):
-    time.sleep(0.06)  # let the start-up traffic settle
+    assert eventually(lambda: len(maestro.commands(mp.Command.SET_TARGET)) >= 4)  # start-up targets in
     sent_targets = len(maestro.commands(mp.Command.SET_TARGET))
     with pytest.raises(SafetyLimitError) as err:
         fingers.set_targets(**targets)
