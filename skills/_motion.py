@@ -43,6 +43,14 @@ def tool_offset(pose: Pose, dx_mm: float, dy_mm: float, dz_mm: float) -> Pose:
     return pose._replace(x_mm=pose.x_mm + dx, y_mm=pose.y_mm + dy, z_mm=pose.z_mm + dz)
 
 
+def hold_fingers(fingers: Any) -> None:
+    """Holds both fingers' actuators and servos where they are now (a halt)."""
+    state = fingers.state()
+    fingers.set_targets(
+        left_mm=state.left_mm, right_mm=state.right_mm, left_deg=state.left_deg, right_deg=state.right_deg
+    )
+
+
 def distance_mm(a: Pose, b: Pose) -> float:
     return math.dist(a[:3], b[:3])
 

@@ -8,10 +8,9 @@ from bt_gripper.registry import REQUIRED, Manifest, Param, register
 from drivers.base import Pose
 
 from ._motion import (
-    ARRIVED_MM,
     WIDTH_TOL_MM,
     ArmMoveSkill,
-    distance_mm,
+    hold_fingers,
     resolve_pose,
     skill_settings,
     tool_offset,
@@ -134,14 +133,10 @@ class Home(ArmMoveSkill):
         if abs(width - self.width_mm) > WIDTH_TOL_MM or self.robot.fingers.is_moving():
             self.feedback_message = f"arm home; gripper at {width:.1f} mm, fingers moving"
             return Status.RUNNING
-        left = distance_mm(self.robot.arm.tcp_pose(), self.target)
-        self.feedback_message = f"home (arm within {max(left, 0):.1f} of {ARRIVED_MM} mm)"
+        self.feedback_message = "home"
         return Status.SUCCESS
 
     def on_halted(self) -> None:
         super().on_halted()
         self.robot.gripper.stop()
-        state = self.robot.fingers.state()
-        self.robot.fingers.set_targets(
-            left_mm=state.left_mm, right_mm=state.right_mm, left_deg=state.left_deg, right_deg=state.right_deg
-        )
+        hold_fingers(self.robot.fingers)

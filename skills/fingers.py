@@ -7,6 +7,8 @@ from py_trees import common
 from bt_gripper.registry import Manifest, Param, register
 from bt_gripper.skill import Skill
 
+from ._motion import hold_fingers
+
 Status = common.Status
 
 
@@ -60,7 +62,4 @@ class SetFingers(Skill):
         return Status.SUCCESS
 
     def on_halted(self) -> None:
-        state = self.robot.fingers.state()
-        self.robot.fingers.set_targets(
-            left_mm=state.left_mm, right_mm=state.right_mm, left_deg=state.left_deg, right_deg=state.right_deg
-        )
+        hold_fingers(self.robot.fingers)

@@ -9,6 +9,7 @@ from py_trees import common
 from bt_gripper.registry import Manifest, Param, Port, register
 from bt_gripper.skill import Skill
 
+from ._motion import hold_fingers
 from ._tactile import ContactReader
 
 Status = common.Status
@@ -149,7 +150,4 @@ class Rub(Skill):
         return Status.RUNNING
 
     def on_halted(self) -> None:
-        state = self.robot.fingers.state()
-        self.robot.fingers.set_targets(
-            left_mm=state.left_mm, right_mm=state.right_mm, left_deg=state.left_deg, right_deg=state.right_deg
-        )
+        hold_fingers(self.robot.fingers)
