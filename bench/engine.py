@@ -19,10 +19,10 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from bt_gripper.loader import TreeLoader  # noqa: E402
-from bt_gripper.records import Recorder  # noqa: E402
-from bt_gripper.registry import SkillRegistry  # noqa: E402
-from bt_gripper.runner import Runner  # noqa: E402
+from bt_gripper.engine.loader import TreeLoader  # noqa: E402
+from bt_gripper.engine.records import Recorder  # noqa: E402
+from bt_gripper.engine.registry import SkillRegistry  # noqa: E402
+from bt_gripper.engine.runner import Runner  # noqa: E402
 
 BRANCHES = 9
 

@@ -29,9 +29,9 @@ import yaml
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from bt_gripper.harness import DryRun  # noqa: E402
-from bt_gripper.loader import TreeLoader  # noqa: E402
-from bt_gripper.registry import builtin_registry  # noqa: E402
+from bt_gripper.engine.harness import DryRun  # noqa: E402
+from bt_gripper.engine.loader import TreeLoader  # noqa: E402
+from bt_gripper.engine.registry import builtin_registry  # noqa: E402
 from drivers import make_robot  # noqa: E402
 from drivers.sim import contact  # noqa: E402
 from drivers.sim.gelsight import GelSightRenderer, GelSightSimConfig  # noqa: E402

@@ -9,13 +9,13 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from .clock import VirtualClock, WallClock
-from .config import Config, located
-from .context import FailureReport, describe_exception
+from .engine.clock import VirtualClock, WallClock
+from .engine.config import Config, located
+from .engine.context import FailureReport, describe_exception
+from .engine.loader import LoadedTree
+from .engine.records import Recorder, new_run_dir
+from .engine.runner import EXIT_DEVICE, Runner, RunResult
 from .errors import InputError
-from .loader import LoadedTree
-from .records import Recorder, new_run_dir
-from .runner import EXIT_DEVICE, Runner, RunResult
 
 
 def make_robot(cfg: Config, now: Any) -> Any:

@@ -21,9 +21,9 @@ from pathlib import Path
 from typing import Any
 
 from . import commands as _commands_pkg
-from .config import Config, load_config
+from .engine.config import Config, load_config
+from .engine.runner import EXIT_DEVICE, EXIT_FAILURE, EXIT_INPUT, EXIT_INTERRUPTED, EXIT_SUCCESS
 from .errors import Diagnostic, InputError
-from .runner import EXIT_DEVICE, EXIT_FAILURE, EXIT_INPUT, EXIT_INTERRUPTED, EXIT_SUCCESS
 
 log = logging.getLogger("bt_gripper")
 
@@ -116,7 +116,7 @@ def _register_section_checks() -> None:
     from bt_gripper.perception.config import TactileConfig
     from drivers.real import check_config as check_real
 
-    from .config import register_section_check
+    from .engine.config import register_section_check
 
     def parsed(data: dict[str, Any]) -> list[tuple[str, str]]:
         for parse in (MpcConfig.from_config, TactileConfig.from_config, RubConfig.from_config):
@@ -151,8 +151,8 @@ def _load_config(args: argparse.Namespace) -> Config:
 
 
 def _loader(cfg: Config) -> Any:
-    from .loader import TreeLoader
-    from .registry import builtin_registry
+    from .engine.loader import TreeLoader
+    from .engine.registry import builtin_registry
 
     return TreeLoader(builtin_registry(), cfg.data)
 
@@ -245,11 +245,11 @@ def cmd_show(args: argparse.Namespace, cfg: Config) -> int:
 
 
 def cmd_skills(args: argparse.Namespace, cfg: Config) -> int:
-    from .registry import builtin_registry, format_manifest
+    from .engine.registry import builtin_registry, format_manifest
 
     reg = builtin_registry()
     if args.format == "json":
-        from .records import jsonable
+        from .engine.records import jsonable
 
         print(json.dumps([jsonable(m) for m in reg.manifests()], indent=2, default=str))
         return EXIT_SUCCESS
@@ -267,8 +267,8 @@ def cmd_skills(args: argparse.Namespace, cfg: Config) -> int:
 
 
 def cmd_schema(args: argparse.Namespace, cfg: Config) -> int:
-    from .registry import builtin_registry
-    from .schema import tree_schema
+    from .engine.registry import builtin_registry
+    from .engine.schema import tree_schema
 
     text = json.dumps(tree_schema(builtin_registry()), indent=2)
     if args.output:

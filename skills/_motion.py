@@ -8,7 +8,7 @@ from typing import Any
 import numpy as np
 from py_trees import common
 
-from bt_gripper.skill import Skill
+from bt_gripper.engine.skill import Skill
 from drivers.base import Pose
 
 Status = common.Status

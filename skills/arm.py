@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from py_trees import common
 
-from bt_gripper.registry import REQUIRED, Manifest, Param, register
+from bt_gripper.engine.registry import REQUIRED, Manifest, Param, register
 from drivers.base import Pose
 
 from ._motion import (

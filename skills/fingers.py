@@ -4,8 +4,8 @@ from __future__ import annotations
 
 from py_trees import common
 
-from bt_gripper.registry import Manifest, Param, register
-from bt_gripper.skill import Skill
+from bt_gripper.engine.registry import Manifest, Param, register
+from bt_gripper.engine.skill import Skill
 
 from ._motion import hold_fingers
 

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from bt_gripper.registry import Manifest, Param, register
+from bt_gripper.engine.registry import Manifest, Param, register
 
 from ._motion import GripperWidthSkill
 

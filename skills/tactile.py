@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 from py_trees import common
 
-from bt_gripper.registry import Manifest, Param, Port, register
-from bt_gripper.skill import Skill
+from bt_gripper.engine.registry import Manifest, Param, Port, register
+from bt_gripper.engine.skill import Skill
 
 from ._tactile import is_dark
 

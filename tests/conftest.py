@@ -16,7 +16,7 @@ for p in (ROOT, ROOT / "tests"):
     if str(p) not in sys.path:
         sys.path.insert(0, str(p))
 
-from bt_gripper.blackboard import Blackboard  # noqa: E402
+from bt_gripper.engine.blackboard import Blackboard  # noqa: E402
 
 
 @pytest.fixture(autouse=True)

@@ -6,8 +6,8 @@ from typing import Any
 
 from py_trees import common
 
-from bt_gripper.registry import REQUIRED, Manifest, Param, Port, SkillRegistry
-from bt_gripper.skill import Skill
+from bt_gripper.engine.registry import REQUIRED, Manifest, Param, Port, SkillRegistry
+from bt_gripper.engine.skill import Skill
 
 Status = common.Status
 CODES = {"R": Status.RUNNING, "S": Status.SUCCESS, "F": Status.FAILURE}

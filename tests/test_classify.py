@@ -338,7 +338,7 @@ def test_training_needs_two_labels_and_a_json_name(tmp_path: Path,
 
 def test_shipped_model_knows_the_ten_objects_from_held_out_grasps() -> None:
     from bt_gripper.commands._classifier_data import perception_area
-    from bt_gripper.config import load_config
+    from bt_gripper.engine.config import load_config
     from drivers.sim.objects.singulation import grasp_images
 
     model = load_model(DEFAULT_MODEL)

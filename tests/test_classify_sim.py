@@ -19,7 +19,7 @@ from bt_gripper.classify import DEFAULT_MODEL
 from bt_gripper.classify.model import load_model
 from bt_gripper.commands import _classifier_data as data
 from bt_gripper.commands import evaluate_classifier, render_dataset, train_classifier
-from bt_gripper.config import load_config
+from bt_gripper.engine.config import load_config
 from drivers.sim import contact
 from drivers.sim.gelsight import GelSightRenderer
 
@@ -213,11 +213,11 @@ def test_render_dataset_names_trial_frames_apart(fake_sim: dict[str, object], tm
 def test_the_captured_frame_is_the_one_classify_reads(config: dict[str, object]) -> None:
     """The stand-in takes exactly the frame and reference the real classify skill sees."""
     from bt_gripper import app
-    from bt_gripper.clock import VirtualClock
-    from bt_gripper.config import Config
-    from bt_gripper.loader import TreeLoader
-    from bt_gripper.records import Recorder
-    from bt_gripper.registry import builtin_registry
+    from bt_gripper.engine.clock import VirtualClock
+    from bt_gripper.engine.config import Config
+    from bt_gripper.engine.loader import TreeLoader
+    from bt_gripper.engine.records import Recorder
+    from bt_gripper.engine.registry import builtin_registry
 
     seed = 31337
     run = dict(config, seed=seed, sim={**config["sim"], "object": "pla_ball_1"})  # type: ignore[dict-item]

@@ -22,9 +22,9 @@ from bt_gripper.classify import DEFAULT_MODEL
 from bt_gripper.classify.dataset import scan
 from bt_gripper.classify.features import FeatureParams
 from bt_gripper.classify.train import feature_matrix, fit
-from bt_gripper.config import load_config
-from bt_gripper.harness import RUNNING, SUCCESS, DryRun
-from bt_gripper.runner import RunResult
+from bt_gripper.engine.config import load_config
+from bt_gripper.engine.harness import RUNNING, SUCCESS, DryRun
+from bt_gripper.engine.runner import RunResult
 from drivers import make_robot
 from drivers.sim import contact
 from drivers.sim.gelsight import GelSightRenderer

@@ -179,7 +179,7 @@ def test_schema_from_manifests_checks_skill_parameters() -> None:
     import yaml
     from doubles import registry
 
-    from bt_gripper.schema import tree_schema
+    from bt_gripper.engine.schema import tree_schema
 
     validator = jsonschema.Draft7Validator(tree_schema(registry()))
     ok = yaml.safe_load(

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-from bt_gripper.config import load_config, register_section_check
+from bt_gripper.engine.config import load_config, register_section_check
 from bt_gripper.errors import InputError
 
 
@@ -90,7 +90,7 @@ def test_section_checks_of_other_layers_report_through_the_same_format(tmp_path:
             load_config([main])
         assert str(info.value).endswith("c.yaml:2:12: error: widget.size_mm: expected a number > 0, got -1")
     finally:
-        from bt_gripper import config
+        from bt_gripper.engine import config
 
         config._SECTION_CHECKS.remove(check)
 

@@ -9,8 +9,8 @@ import pytest
 from doubles import registry
 from py_trees import common
 
-from bt_gripper.harness import DryRun
-from bt_gripper.loader import TreeLoader
+from bt_gripper.engine.harness import DryRun
+from bt_gripper.engine.loader import TreeLoader
 
 S, F = common.Status.SUCCESS, common.Status.FAILURE
 CONFIG = {"poses": {"home": [0, 0, 300, 180, 0, 0]}, "mpc": {"c_desired": 5500}, "rate_hz": 50}

@@ -9,7 +9,7 @@ import pytest
 from doubles import JOURNAL, registry
 from py_trees import common
 
-from bt_gripper.harness import DryRun
+from bt_gripper.engine.harness import DryRun
 
 R, S, F, INV = common.Status.RUNNING, common.Status.SUCCESS, common.Status.FAILURE, common.Status.INVALID
 

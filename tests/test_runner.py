@@ -14,11 +14,11 @@ from doubles import JOURNAL, FakeRobot, registry
 from py_trees import behaviour, common
 from py_trees.blackboard import Blackboard as PyTreesBlackboard
 
-from bt_gripper.clock import WallClock
-from bt_gripper.harness import DryRun
-from bt_gripper.loader import TreeLoader
-from bt_gripper.records import Recorder, read_events
-from bt_gripper.runner import Runner
+from bt_gripper.engine.clock import WallClock
+from bt_gripper.engine.harness import DryRun
+from bt_gripper.engine.loader import TreeLoader
+from bt_gripper.engine.records import Recorder, read_events
+from bt_gripper.engine.runner import Runner
 
 R, S, F, INV = common.Status.RUNNING, common.Status.SUCCESS, common.Status.FAILURE, common.Status.INVALID
 

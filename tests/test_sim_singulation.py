@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from bt_gripper.config import load_config
+from bt_gripper.engine.config import load_config
 from bt_gripper.perception.config import ContactParams
 from bt_gripper.perception.contact import ContactDetector
 from bt_gripper.perception.reference import Reference

@@ -7,10 +7,10 @@ from typing import Any
 import pytest
 from py_trees import common
 
-from bt_gripper.config import load_config
-from bt_gripper.harness import DryRun
-from bt_gripper.loader import TreeLoader
-from bt_gripper.registry import builtin_registry
+from bt_gripper.engine.config import load_config
+from bt_gripper.engine.harness import DryRun
+from bt_gripper.engine.loader import TreeLoader
+from bt_gripper.engine.registry import builtin_registry
 
 R, S, F, INV = common.Status.RUNNING, common.Status.SUCCESS, common.Status.FAILURE, common.Status.INVALID
 

@@ -22,8 +22,8 @@ from doubles import FakeRobot
 
 import bt_gripper.app
 from bt_gripper.cli import main
-from bt_gripper.loader import TreeLoader
-from bt_gripper.registry import builtin_registry
+from bt_gripper.engine.loader import TreeLoader
+from bt_gripper.engine.registry import builtin_registry
 from bt_gripper.trials import report
 from bt_gripper.trials.confusion import NO_LABEL, confusion
 from bt_gripper.trials.operator import run_with_operator
@@ -178,7 +178,7 @@ def test_run_trial_collects_outcome_reason_label_and_times(cell: Path) -> None:
 
 
 def test_trial_config_is_load_config_with_the_trial_overrides(cell: Path) -> None:
-    from bt_gripper.config import load_config
+    from bt_gripper.engine.config import load_config
     from bt_gripper.trials.trial import trial_config
 
     spec = _specs(cell)[3]

@@ -8,8 +8,8 @@ from pathlib import Path
 import pytest
 from doubles import registry
 
+from bt_gripper.engine.loader import TreeLoader
 from bt_gripper.errors import InputError
-from bt_gripper.loader import TreeLoader
 
 CONFIG = {
     "poses": {"home": [0, 0, 300, 180, 0, 0], "above_bin": [400, 0, 200, 180, 0, 0]},

@@ -322,9 +322,9 @@ def sim_request(args: argparse.Namespace, config: dict[str, Any]) -> SimRequest:
 
 def _check_tree(tree: str, config: dict[str, Any]) -> None:
     """The trial frames' tree must load and contain a ``classify`` skill (SimDataError if not)."""
+    from bt_gripper.engine.loader import TreeLoader
+    from bt_gripper.engine.registry import builtin_registry
     from bt_gripper.errors import InputError
-    from bt_gripper.loader import TreeLoader
-    from bt_gripper.registry import builtin_registry
 
     try:
         loaded = TreeLoader(builtin_registry(), config).load(tree)
@@ -435,7 +435,7 @@ def _capture_registry() -> Any:
     """The built-in skills with ``classify`` replaced by a stand-in that captures its frame."""
     if _REGISTRY:
         return _REGISTRY[0]
-    from bt_gripper.registry import SkillRegistry, builtin_registry
+    from bt_gripper.engine.registry import SkillRegistry, builtin_registry
     from skills.classify import Classify, reference_image
 
     class CaptureFrame(Classify):
@@ -464,10 +464,10 @@ def _capture_registry() -> Any:
 def _run_trial(config: dict[str, Any], task: _Trial) -> tuple[list[SimFrame], str | None]:
     """The classify frame of one trial, or ([], why there is none)."""
     from bt_gripper import app
-    from bt_gripper.clock import VirtualClock
-    from bt_gripper.config import Config
-    from bt_gripper.loader import TreeLoader
-    from bt_gripper.records import Recorder
+    from bt_gripper.engine.clock import VirtualClock
+    from bt_gripper.engine.config import Config
+    from bt_gripper.engine.loader import TreeLoader
+    from bt_gripper.engine.records import Recorder
 
     data = copy.deepcopy(config)
     data["seed"] = task.seed

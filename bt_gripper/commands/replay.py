@@ -13,7 +13,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from bt_gripper.records import read_events
+from bt_gripper.engine.records import read_events
 
 
 def configure_parser(parser: argparse.ArgumentParser) -> None:

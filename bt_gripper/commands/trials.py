@@ -25,8 +25,8 @@ import time
 from pathlib import Path
 from typing import Any
 
+from ..engine.runner import EXIT_FAILURE, EXIT_INPUT, EXIT_INTERRUPTED, EXIT_SUCCESS
 from ..errors import InputError
-from ..runner import EXIT_FAILURE, EXIT_INPUT, EXIT_INTERRUPTED, EXIT_SUCCESS
 
 DEFAULT_MAX_SECONDS = 180.0  # tree time per trial before it is stopped (a singulation takes ~30 s)
 
@@ -77,8 +77,8 @@ def _bad(message: str) -> int:
 
 
 def _tree_name(tree: str, config: dict[str, Any]) -> str:
-    from ..loader import TreeLoader
-    from ..registry import builtin_registry
+    from ..engine.loader import TreeLoader
+    from ..engine.registry import builtin_registry
 
     return TreeLoader(builtin_registry(), config).load(tree).name
 
@@ -88,7 +88,7 @@ def _out_dir(args: argparse.Namespace, config: dict[str, Any], label: str) -> Pa
 
     Raises FileExistsError when --out already holds a trials report.
     """
-    from ..records import new_run_dir
+    from ..engine.records import new_run_dir
 
     if args.no_record:
         return None

@@ -21,7 +21,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
-from ..records import jsonable
+from ..engine.records import jsonable
 from .plan import TrialSpec
 
 log = logging.getLogger(__name__)
@@ -173,9 +173,9 @@ def trial_config(spec: TrialSpec) -> Any:
     process (a series reads the same files for every trial) and only the overrides and the
     validation are redone per trial.
     """
-    from ..config import Config, load_config, validate_config
+    from ..engine.config import Config, load_config, validate_config
+    from ..engine.yamlsrc import Mark
     from ..errors import InputError
-    from ..yamlsrc import Mark
 
     key = (_files_key(spec.config_paths), spec.sets)
     base = _BASE_CONFIGS.get(key)
@@ -197,10 +197,10 @@ def trial_config(spec: TrialSpec) -> Any:
 
 def _run(spec: TrialSpec, clock: Any) -> TrialResult:
     from .. import app
-    from ..clock import VirtualClock, WallClock
-    from ..loader import TreeLoader
-    from ..records import Recorder
-    from ..registry import builtin_registry
+    from ..engine.clock import VirtualClock, WallClock
+    from ..engine.loader import TreeLoader
+    from ..engine.records import Recorder
+    from ..engine.registry import builtin_registry
 
     cfg = trial_config(spec)
     tree = TreeLoader(builtin_registry(), cfg.data).load(spec.tree)
@@ -250,7 +250,7 @@ def _run(spec: TrialSpec, clock: Any) -> TrialResult:
 
 def _write_record(path: Path, tree: Any, config: dict[str, Any], recorder: Any, done: Any) -> None:
     """The run record of a trial that was kept in memory (``--records failed``)."""
-    from ..records import Recorder
+    from ..engine.records import Recorder
 
     out = Recorder(path)
     try:

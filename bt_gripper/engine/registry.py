@@ -180,7 +180,7 @@ class SkillRegistry:
         """Register ``cls`` under ``cls.MANIFEST.name``; usable as a class decorator."""
         manifest = getattr(cls, "MANIFEST", None)
         if not isinstance(manifest, Manifest):
-            raise TypeError(f"{cls.__name__} has no MANIFEST (a bt_gripper.registry.Manifest)")
+            raise TypeError(f"{cls.__name__} has no MANIFEST (a bt_gripper.engine.registry.Manifest)")
         if manifest.name in self._skills:
             raise ValueError(
                 f"skill '{manifest.name}' is already registered "

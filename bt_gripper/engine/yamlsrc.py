@@ -14,7 +14,7 @@ from typing import Any
 
 import yaml
 
-from .errors import Diagnostic
+from ..errors import Diagnostic
 
 MAX_FILE_BYTES = 1 << 20
 MAX_YAML_DEPTH = 256  # collections; protects the recursive composer. Tree depth is checked apart.

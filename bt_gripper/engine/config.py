@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from .errors import ConfigFieldError, Diagnostic, InputError
+from ..errors import ConfigFieldError, Diagnostic, InputError
 from .registry import did_you_mean
 from .yamlsrc import Mark, YList, YMap, display_path, parse_file, parse_text, plain
 
@@ -27,7 +27,7 @@ SectionCheck = Callable[[dict[str, Any]], list[tuple[str, str]]]
 
 
 def default_config_path() -> Path:
-    return Path(__file__).resolve().parent.parent / "configs" / "default.yaml"
+    return Path(__file__).resolve().parents[2] / "configs" / "default.yaml"
 
 
 @dataclass

@@ -20,8 +20,8 @@ from typing import Any
 import yaml
 from py_trees import behaviour
 
+from ..errors import Diagnostic, InputError
 from . import nodes
-from .errors import Diagnostic, InputError
 from .nodes.base import Ref, has_refs
 from .nodes.leaves import CHECK_OPS
 from .registry import SkillRegistry, check_value, did_you_mean
@@ -178,7 +178,7 @@ class _Scope:
 
 
 def repo_root() -> Path:
-    return Path(__file__).resolve().parent.parent
+    return Path(__file__).resolve().parents[2]
 
 
 class TreeLoader:

@@ -6,7 +6,7 @@
     run.run_until("lift", SUCCESS, max_ticks=600)
     assert run.bb["grasp.width_mm"] == pytest.approx(12.0, abs=0.5)
 
-Everything runs on a virtual clock through the same :class:`~bt_gripper.runner.Runner` as a
+Everything runs on a virtual clock through the same :class:`~bt_gripper.engine.runner.Runner` as a
 real run, so what passes here is what the command line does.
 """
 
