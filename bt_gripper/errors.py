@@ -9,6 +9,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from .fields import ConfigFieldError, DeviceError
+
+__all__ = ["BtGripperError", "ConfigFieldError", "DeviceError", "Diagnostic", "InputError"]
+
 
 class BtGripperError(Exception):
     """Base class of every error raised by bt-gripper itself."""
@@ -34,19 +38,6 @@ class InputError(BtGripperError):
         self.diagnostics = list(diagnostics)
         super().__init__("\n".join(str(d) for d in self.diagnostics))
 
-
-class ConfigFieldError(BtGripperError, ValueError):
-    """A configuration value is missing or wrong.
-
-    Args:
-        key: dotted path from the config root, e.g. ``mpc.horizon``.
-        message: what is wrong, with the value, e.g. ``expected an int >= 1, got 0``.
-    """
-
-    def __init__(self, key: str, message: str) -> None:
-        self.key = key
-        self.message = message
-        super().__init__(f"{key}: {message}")
 
 
 class SkillExecutionError(BtGripperError):

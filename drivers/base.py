@@ -26,6 +26,8 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from bt_gripper.fields import DeviceError
+
 log = logging.getLogger(__name__)
 
 EventListener = Callable[[dict[str, Any]], None]
@@ -33,15 +35,6 @@ EventListener = Callable[[dict[str, Any]], None]
 
 
 # --------------------------------------------------------------------------- exceptions
-
-
-class DeviceError(Exception):
-    """A device could not do what it was asked; ``device`` names it (e.g. ``"gripper"``)."""
-
-    def __init__(self, device: str, message: str) -> None:
-        self.device = device
-        self.message = message
-        super().__init__(f"{device}: {message}")
 
 
 class DeviceDisconnectedError(DeviceError):

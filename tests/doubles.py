@@ -8,6 +8,7 @@ from py_trees import common
 
 from bt_gripper.engine.registry import REQUIRED, Manifest, Param, Port, SkillRegistry
 from bt_gripper.engine.skill import Skill
+from bt_gripper.fields import DeviceError
 
 Status = common.Status
 CODES = {"R": Status.RUNNING, "S": Status.SUCCESS, "F": Status.FAILURE}
@@ -129,14 +130,6 @@ class Boom(Skill):
         JOURNAL.add("halt", self.name)
         if self.params["where"] == "halt":
             raise RuntimeError("boom while halting")
-
-
-class DeviceError(Exception):
-    """Looks like drivers.base.DeviceError to the engine (same class name in the MRO)."""
-
-    def __init__(self, device: str, message: str) -> None:
-        super().__init__(message)
-        self.device = device
 
 
 class Faulty(Skill):

@@ -13,7 +13,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
-from .fields import FieldReader
+from ..fields import FieldReader
 
 
 @dataclass(frozen=True)

@@ -14,7 +14,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
-from .fields import FieldReader
+from ..fields import FieldReader
 
 SERVO_RANGE_DEG = 45.0  # RDS3235 working range during finger contact (paper)
 

@@ -9,6 +9,7 @@ from typing import Any
 
 from py_trees import behaviour
 
+from ..fields import DeviceError
 from .blackboard import Blackboard
 from .clock import Clock, VirtualClock
 
@@ -90,10 +91,10 @@ class RunContext:
 
 
 def is_device_error(exc: BaseException) -> bool:
-    """A device fault (drivers.base.DeviceError and subclasses; the engine does not import drivers)."""
-    return any(c.__name__ == "DeviceError" for c in type(exc).__mro__)
+    """A device fault: a :class:`bt_gripper.fields.DeviceError` (drivers raise its subclasses)."""
+    return isinstance(exc, DeviceError)
 
 
 def describe_exception(exc: BaseException) -> str:
     text = str(exc) or type(exc).__name__
-    return text if type(exc).__module__.startswith("drivers") else f"{type(exc).__name__}: {text}"
+    return text if isinstance(exc, DeviceError) else f"{type(exc).__name__}: {text}"

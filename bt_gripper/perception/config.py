@@ -11,7 +11,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
-from bt_gripper.control.fields import FieldReader
+from bt_gripper.fields import FieldReader
 
 
 @dataclass(frozen=True)

@@ -1,4 +1,8 @@
-"""Typed reading of one config section with errors located by dotted key path.
+"""Typed configuration fields and the device error base: a leaf module that imports nothing of ours.
+
+Every layer (engine, skills, control, perception, drivers) reads its configuration through
+:class:`FieldReader` and reports a bad value as :class:`ConfigFieldError`, located by its dotted
+key; every device fault is a :class:`DeviceError`, so no layer matches exception names as text.
 
 The MPC, rub-law and perception parameters are parsed from plain nested dicts (loaded from
 YAML) into frozen dataclasses. :class:`FieldReader` checks each value's type and range and raises
@@ -13,7 +17,31 @@ import math
 from collections.abc import Mapping
 from typing import Any
 
-from bt_gripper.errors import ConfigFieldError
+
+class ConfigFieldError(ValueError):
+    """A configuration value is missing or wrong.
+
+    Args:
+        key: dotted path from the config root, e.g. ``mpc.horizon``.
+        message: what is wrong, with the value, e.g. ``expected an int >= 1, got 0``.
+    """
+
+    def __init__(self, key: str, message: str) -> None:
+        self.key = key
+        self.message = message
+        super().__init__(f"{key}: {message}")
+
+
+class DeviceError(Exception):
+    """A device could not do what it was asked; ``device`` names it (e.g. ``"gripper"``).
+
+    A device fault ends a run (exit status 3): no tree branch may drive a device after it.
+    """
+
+    def __init__(self, device: str, message: str) -> None:
+        self.device = device
+        self.message = message
+        super().__init__(f"{device}: {message}")
 
 
 class FieldReader:
