@@ -24,7 +24,7 @@ def make_robot(cfg: Config, now: Any) -> Any:
 
     try:
         return drivers.make_robot(cfg.data, now=now)
-    except ValueError as exc:  # DeviceConfigError and kin: a bad config value, located
+    except ValueError as exc:  # ConfigFieldError and kin: a bad config value, located
         if getattr(exc, "key", None):
             raise located(cfg, exc) from None
         raise

@@ -123,8 +123,10 @@ def _register_section_checks() -> None:
             parse(data)  # raises ConfigFieldError(key, message), reported located
         return []
 
-    register_section_check(parsed)
-    register_section_check(check_real)
+    register_section_check(parsed, ("mpc", "tactile", "rub"))
+    register_section_check(check_real, ("real",))
+    # Read when the robot is built (drivers) or a skill starts: owned, checked there.
+    register_section_check(lambda data: [], ("limits", "poses", "sim", "objects", "media", "skills"))
 
 
 def _load_config(args: argparse.Namespace) -> Config:

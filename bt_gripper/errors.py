@@ -1,8 +1,8 @@
-"""One error taxonomy for bt-gripper (dependency-free leaf module).
+"""One error taxonomy for bt-gripper (depends only on the leaf module :mod:`bt_gripper.fields`).
 
 - :class:`InputError`: bad input from a person (tree file, config, arguments); exit status 2.
 - :class:`ConfigFieldError`: a bad configuration value, located by its dotted key path.
-- :class:`SkillExecutionError`: a failure inside a running node, carrying the node path.
+- :class:`DeviceError`: a device fault (from :mod:`bt_gripper.fields`); exit status 3.
 """
 
 from __future__ import annotations
@@ -37,17 +37,3 @@ class InputError(BtGripperError):
     def __init__(self, diagnostics: list[Diagnostic]) -> None:
         self.diagnostics = list(diagnostics)
         super().__init__("\n".join(str(d) for d in self.diagnostics))
-
-
-
-class SkillExecutionError(BtGripperError):
-    """A node failed while running; carries where and why."""
-
-    def __init__(
-        self, node_path: str, reason: str, *, skill: str | None = None, device: str | None = None
-    ) -> None:
-        self.node_path = node_path
-        self.reason = reason
-        self.skill = skill
-        self.device = device
-        super().__init__(f"{node_path}: {reason}")

@@ -14,7 +14,7 @@ documented default; unknown keys are refused (a misspelt key must not silently k
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 
@@ -44,122 +44,199 @@ class DeviceError(Exception):
         super().__init__(f"{device}: {message}")
 
 
+REQUIRED: Any = object()
+"""The default of a field that must be given."""
+
+
+def describe_range(
+    *, gt: float | None = None, ge: float | None = None, le: float | None = None, lt: float | None = None
+) -> str:
+    """The bounds in words: ``> 0``, ``<= 30``, ``in (0, 1000]``, or an empty string."""
+    lo, lo_open = (gt, True) if gt is not None else (ge, False)
+    hi, hi_open = (lt, True) if lt is not None else (le, False)
+    if lo is not None and hi is not None:
+        return f"in {'(' if lo_open else '['}{lo:g}, {hi:g}{')' if hi_open else ']'}"
+    if lo is not None:
+        return f"{'>' if lo_open else '>='} {lo:g}"
+    if hi is not None:
+        return f"{'<' if hi_open else '<='} {hi:g}"
+    return ""
+
+
+def check_number(
+    value: Any,
+    key: str,
+    *,
+    gt: float | None = None,
+    ge: float | None = None,
+    le: float | None = None,
+    lt: float | None = None,
+    integer: bool = False,
+) -> float:
+    """``value`` as a finite number within the bounds (an int if ``integer``); else raises.
+
+    Raises:
+        ConfigFieldError: at ``key``, naming the expected kind, the bound and the value.
+    """
+    kind = "an integer" if integer else "a number"
+    bounds = describe_range(gt=gt, ge=ge, le=le, lt=lt)
+    expected = f"{kind} {bounds}" if bounds else kind
+    if (
+        isinstance(value, bool)
+        or not isinstance(value, (int, float))
+        or (integer and not float(value).is_integer())
+    ):
+        raise ConfigFieldError(key, f"expected {expected}, got {value!r}")
+    if not math.isfinite(value):
+        raise ConfigFieldError(key, f"expected a finite number, got {value!r}")
+    ok = (
+        (gt is None or value > gt)
+        and (ge is None or value >= ge)
+        and (le is None or value <= le)
+        and (lt is None or value < lt)
+    )
+    if not ok:
+        raise ConfigFieldError(key, f"expected {expected}, got {value!r}")
+    return int(value) if integer else float(value)
+
+
 class FieldReader:
-    """Reads the fields of one mapping; call :meth:`finish` after the last field."""
+    """Reads the fields of one mapping of the configuration, every error located by dotted key.
+
+    ``FieldReader(config["limits"], "limits").child("gripper").number("max_speed_mm_s", gt=0)``
+    returns the number or raises ``ConfigFieldError("limits.gripper.max_speed_mm_s", ...)``. A
+    missing (or null) field takes its default; a field without one is required. Call
+    :meth:`finish` after the last field: keys that no field read are refused, so that a misspelt
+    key never silently keeps a default.
+    """
 
     def __init__(self, mapping: Mapping[str, Any] | None, prefix: str) -> None:
         if mapping is None:
             mapping = {}
         if not isinstance(mapping, Mapping):
-            raise ConfigFieldError(prefix, f"expected a mapping, got {mapping!r}")
-        self._mapping = mapping
-        self._prefix = prefix
+            raise ConfigFieldError(prefix or "<root>", f"expected a mapping, got {mapping!r}")
+        self.mapping = mapping
+        self.path = prefix
         self._seen: set[str] = set()
 
     def key(self, name: str) -> str:
         """The dotted path of field ``name``."""
-        return f"{self._prefix}.{name}" if self._prefix else name
+        return f"{self.path}.{name}" if self.path else name
 
-    def _raw(self, name: str) -> Any:
+    def has(self, name: str) -> bool:
+        """True if ``name`` is given (and marks it as read)."""
         self._seen.add(name)
-        return self._mapping.get(name)
+        return self.mapping.get(name) is not None
+
+    def raw(self, name: str, default: Any = REQUIRED) -> Any:
+        """The value of ``name`` as given, or ``default``; raises if required and missing."""
+        self._seen.add(name)
+        value = self.mapping.get(name)
+        if value is None:
+            if default is REQUIRED:
+                raise ConfigFieldError(self.key(name), "missing required key")
+            return default
+        return value
 
     def number(
         self,
         name: str,
-        default: float,
+        default: Any = REQUIRED,
         *,
         gt: float | None = None,
         ge: float | None = None,
         le: float | None = None,
         lt: float | None = None,
+        integer: bool = False,
     ) -> float:
-        """A finite real number within the given bounds."""
-        value = self._raw(name)
-        if value is None:
-            return float(default)
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise ConfigFieldError(self.key(name), f"expected a number, got {value!r}")
-        result = float(value)
-        if not math.isfinite(result):
-            raise ConfigFieldError(self.key(name), f"expected a finite number, got {value!r}")
-        self._check_range(name, result, gt=gt, ge=ge, le=le, lt=lt)
-        return result
+        """A finite number (an int if ``integer``) within the given bounds."""
+        value = self.raw(name, default)
+        return check_number(value, self.key(name), gt=gt, ge=ge, le=le, lt=lt, integer=integer)
 
-    def integer(self, name: str, default: int, *, ge: int | None = None, le: int | None = None) -> int:
+    def integer(
+        self, name: str, default: Any = REQUIRED, *, ge: int | None = None, le: int | None = None
+    ) -> int:
         """An integer within the given bounds."""
-        value = self._raw(name)
-        if value is None:
-            return int(default)
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise ConfigFieldError(self.key(name), f"expected an integer, got {value!r}")
-        self._check_range(name, value, ge=ge, le=le)
-        return int(value)
+        return int(self.number(name, default, ge=ge, le=le, integer=True))
 
-    def odd_integer(self, name: str, default: int, *, ge: int = 1, le: int | None = None) -> int:
+    def odd_integer(self, name: str, default: Any = REQUIRED, *, ge: int = 1, le: int | None = None) -> int:
         """An odd integer (a kernel size) within the given bounds."""
         value = self.integer(name, default, ge=ge, le=le)
         if value % 2 == 0:
             raise ConfigFieldError(self.key(name), f"expected an odd integer, got {value}")
         return value
 
-    def boolean(self, name: str, default: bool) -> bool:
+    def boolean(self, name: str, default: Any = REQUIRED) -> bool:
         """A YAML boolean."""
-        value = self._raw(name)
-        if value is None:
-            return default
+        value = self.raw(name, default)
         if not isinstance(value, bool):
             raise ConfigFieldError(self.key(name), f"expected true or false, got {value!r}")
         return value
 
-    def interval(self, name: str, default: tuple[float, float]) -> tuple[float, float]:
-        """A ``[low, high]`` pair of finite numbers with low < high."""
-        value = self._raw(name)
-        if value is None:
-            return (float(default[0]), float(default[1]))
-        if (
-            not isinstance(value, (list, tuple))
-            or len(value) != 2
-            or any(isinstance(v, bool) or not isinstance(v, (int, float)) for v in value)
-            or not all(math.isfinite(float(v)) for v in value)
-        ):
-            raise ConfigFieldError(self.key(name), f"expected [low, high] numbers, got {value!r}")
-        low, high = float(value[0]), float(value[1])
-        if not low < high:
-            raise ConfigFieldError(self.key(name), f"expected low < high, got {value!r}")
-        return (low, high)
+    def optional_number(self, name: str, **bounds: float) -> float | None:
+        """A number within ``bounds`` (``gt``, ``ge``, ``le``, ``lt``), or None if absent or null."""
+        return self.number(name, **bounds) if self.has(name) else None  # type: ignore[arg-type]
 
-    def section(self, name: str) -> FieldReader:
-        """A reader for the nested mapping ``name`` (empty when absent)."""
-        return FieldReader(self._raw(name), self.key(name))
+    def string(self, name: str, default: Any = REQUIRED) -> str:
+        """A non-empty string."""
+        value = self.raw(name, default)
+        if not isinstance(value, str) or not value:
+            raise ConfigFieldError(self.key(name), f"expected a non-empty string, got {value!r}")
+        return value
+
+    def choice(self, name: str, options: Sequence[str], default: Any = REQUIRED) -> str:
+        """One of ``options``."""
+        value = self.raw(name, default)
+        if value not in options:
+            raise ConfigFieldError(self.key(name), f"expected one of {', '.join(options)}, got {value!r}")
+        return str(value)
+
+    def numbers(
+        self,
+        name: str,
+        length: int,
+        default: Any = REQUIRED,
+        *,
+        gt: float | None = None,
+        ge: float | None = None,
+    ) -> tuple[float, ...]:
+        """A list of exactly ``length`` finite numbers."""
+        value = self.raw(name, default)
+        key = self.key(name)
+        if isinstance(value, (str, bytes)) or not isinstance(value, Sequence) or len(value) != length:
+            raise ConfigFieldError(key, f"expected a list of {length} numbers, got {value!r}")
+        return tuple(check_number(v, f"{key}[{i}]", gt=gt, ge=ge) for i, v in enumerate(value))
+
+    def interval(self, name: str, default: Any = REQUIRED, *, strict: bool = False) -> tuple[float, float]:
+        """``[low, high]`` with ``low <= high`` (``low < high`` if ``strict``)."""
+        low, high = self.numbers(name, 2, default)
+        if low > high or (strict and low == high):
+            relation = "<" if strict else "<="
+            raise ConfigFieldError(
+                self.key(name), f"expected [low, high] with low {relation} high, got [{low:g}, {high:g}]"
+            )
+        return low, high
+
+    def child(self, name: str, *, optional: bool = False) -> FieldReader:
+        """A reader for the nested mapping ``name`` (an empty one if ``optional`` and missing)."""
+        return FieldReader(self.raw(name, {} if optional else REQUIRED), self.key(name))
 
     def fail(self, name: str, message: str) -> ConfigFieldError:
         """An error located at field ``name`` (for checks across fields)."""
         return ConfigFieldError(self.key(name), message)
 
+    def reject_unknown(self, allowed: Sequence[str]) -> None:
+        """Refuse keys outside ``allowed`` (for a section read in parts by several readers)."""
+        known = set(allowed)
+        for name in self.mapping:
+            if name not in known:
+                raise ConfigFieldError(
+                    self.key(str(name)), f"unknown key; expected one of {', '.join(sorted(known))}"
+                )
+
     def finish(self) -> None:
         """Refuse keys that no field read (typos would otherwise keep a default silently)."""
-        unknown = sorted(str(k) for k in self._mapping if k not in self._seen)
+        unknown = sorted(str(k) for k in self.mapping if k not in self._seen)
         if unknown:
-            known = ", ".join(sorted(self._seen))
-            raise ConfigFieldError(self.key(unknown[0]), f"unknown key; expected one of: {known}")
-
-    def _check_range(
-        self,
-        name: str,
-        value: float,
-        *,
-        gt: float | None = None,
-        ge: float | None = None,
-        le: float | None = None,
-        lt: float | None = None,
-    ) -> None:
-        checks = (
-            (gt, lambda b: value > b, ">"),
-            (ge, lambda b: value >= b, ">="),
-            (le, lambda b: value <= b, "<="),
-            (lt, lambda b: value < b, "<"),
-        )
-        for bound, ok, symbol in checks:
-            if bound is not None and not ok(bound):
-                raise ConfigFieldError(self.key(name), f"expected a value {symbol} {bound:g}, got {value:g}")
+            known = ", ".join(sorted(self._seen)) or "none"
+            raise ConfigFieldError(self.key(unknown[0]), f"unknown key (known keys here: {known})")

@@ -1,7 +1,7 @@
 """Backend factory: ``backend: sim | real`` in the config builds the :class:`Robot`.
 
 A backend is a module with ``build_devices(config, *, now) -> drivers.base.Devices``; the
-registry maps names to module paths and imports a backend only when it is chosen, so the
+table maps names to module paths and imports a backend only when it is chosen, so the
 simulated cell never imports device libraries and the real drivers may be absent. The raw
 devices are wrapped in the one safety layer (:mod:`drivers.safety`) before anyone sees them.
 """
@@ -13,15 +13,10 @@ from collections.abc import Callable, Mapping
 from types import ModuleType
 from typing import Any
 
-from drivers.base import ConfigReader, DeviceConfigError, Devices, Robot, named_poses
+from drivers.base import ConfigFieldError, Devices, FieldReader, Robot, named_poses
 from drivers.safety import SafetyLimits, guard_devices
 
 _BACKENDS: dict[str, str] = {"sim": "drivers.sim", "real": "drivers.real"}
-
-
-def register_backend(name: str, module: str) -> None:
-    """Registers (or replaces) backend ``name`` as the importable module path ``module``."""
-    _BACKENDS[name] = module
 
 
 def backends() -> list[str]:
@@ -30,24 +25,24 @@ def backends() -> list[str]:
 
 
 def load_backend(name: str) -> ModuleType:
-    """Imports backend ``name``; raises DeviceConfigError (key ``backend``) if it cannot."""
+    """Imports backend ``name``; raises ConfigFieldError (key ``backend``) if it cannot."""
     if name not in _BACKENDS:
-        raise DeviceConfigError("backend", f"unknown backend {name!r}; known backends: "
+        raise ConfigFieldError("backend", f"unknown backend {name!r}; known backends: "
                                            f"{', '.join(backends())}")
     path = _BACKENDS[name]
     try:
         module = importlib.import_module(path)
     except ModuleNotFoundError as exc:
         if exc.name is not None and (path == exc.name or path.startswith(f"{exc.name}.")):
-            raise DeviceConfigError("backend", f"backend {name!r} is not available: module "
+            raise ConfigFieldError("backend", f"backend {name!r} is not available: module "
                                                f"{path} does not exist") from exc
-        raise DeviceConfigError("backend", f"backend {name!r} ({path}) cannot be loaded: "
+        raise ConfigFieldError("backend", f"backend {name!r} ({path}) cannot be loaded: "
                                            f"{exc}") from exc
     except ImportError as exc:
-        raise DeviceConfigError("backend", f"backend {name!r} ({path}) cannot be loaded: "
+        raise ConfigFieldError("backend", f"backend {name!r} ({path}) cannot be loaded: "
                                            f"{exc}") from exc
     if not callable(getattr(module, "build_devices", None)):
-        raise DeviceConfigError("backend", f"backend {name!r} ({path}) has no "
+        raise ConfigFieldError("backend", f"backend {name!r} ({path}) has no "
                                            f"build_devices(config, *, now)")
     return module
 
@@ -56,12 +51,12 @@ def make_robot(config: Mapping[str, Any], *, now: Callable[[], float]) -> Robot:
     """Builds the configured backend's devices behind the safety layer, not yet connected.
 
     Validates ``backend``, ``limits`` and that every named pose lies in the workspace, then
-    lets the backend parse its own keys. Raises DeviceConfigError for a bad value.
+    lets the backend parse its own keys. Raises ConfigFieldError for a bad value.
     """
-    root = ConfigReader(config, "")
+    root = FieldReader(config, "")
     name = root.raw("backend", "sim")
     if not isinstance(name, str):
-        raise DeviceConfigError("backend", f"expected a backend name ({', '.join(backends())})"
+        raise ConfigFieldError("backend", f"expected a backend name ({', '.join(backends())})"
                                            f", got {name!r}")
     limits = SafetyLimits.from_config(config)
     limits.check_poses(named_poses(config))

@@ -4,7 +4,7 @@
 configs/hardware.yaml) and returns the four drivers, unconnected. Driver modules are imported
 here, lazily, so the simulated backend never loads ur_rtde, pyserial or capture code.
 
-:class:`ConfigSection` is the small typed reader the real drivers' config dataclasses use
+:class:`FieldReader` is the small typed reader the real drivers' config dataclasses use
 (every error names the dotted key from the config root), :class:`FaultReporter` the mixin
 through which they report faults to the Robot's listeners.
 """
@@ -12,67 +12,13 @@ through which they report faults to the Robot's listeners.
 from __future__ import annotations
 
 import logging
-from collections.abc import Callable, Iterable, Mapping
+from collections.abc import Callable, Mapping
 from typing import Any
 
-from drivers.base import ConfigReader, DeviceConfigError, Devices, EventListener
+from drivers.base import ConfigFieldError, Devices, EventListener, FieldReader
 
 log = logging.getLogger(__name__)
 
-_MISSING: Any = object()
-
-
-class ConfigSection(ConfigReader):
-    """drivers.base.ConfigReader plus what the real drivers' sections need: an absent or null
-    section reads as empty, a null value as its default, strings, optional numbers, ``lt``
-    bounds, sub-sections and an explicit list of allowed keys."""
-
-    def __init__(self, mapping: Any, path: str) -> None:
-        super().__init__({} if mapping is None else mapping, path)
-
-    def raw(self, name: str, default: Any = _MISSING) -> Any:
-        """The value at ``name``; a null value counts as absent."""
-        if self.mapping.get(name) is None and name in self.mapping:
-            if default is _MISSING:
-                raise DeviceConfigError(self.key(name), "required value is null")
-            return default
-        return super().raw(name) if default is _MISSING else super().raw(name, default)
-
-    def has(self, name: str) -> bool:
-        """True if ``name`` is present and not null."""
-        return super().has(name) and self.mapping[name] is not None
-
-    def section(self, name: str) -> ConfigSection:
-        """The sub-mapping ``name`` (empty if absent or null)."""
-        return ConfigSection(self.raw(name, None), self.key(name))
-
-    def number(self, name: str, default: Any = _MISSING, *, gt: float | None = None,
-               ge: float | None = None, le: float | None = None, integer: bool = False,
-               lt: float | None = None) -> float:
-        """A finite number within the bounds (``lt``: strictly below)."""
-        value = super().number(name, default, gt=gt, ge=ge, le=le, integer=integer)
-        if lt is not None and not value < lt:
-            raise DeviceConfigError(self.key(name), f"expected a number < {lt:g}, got {value!r}")
-        return value
-
-    def optional_number(self, name: str, **bounds: float) -> float | None:
-        """A number within bounds, or None if absent or null."""
-        return self.number(name, **bounds) if self.has(name) else None
-
-    def string(self, name: str, default: Any = _MISSING) -> str:
-        """A non-empty string."""
-        value = self.raw(name, default)
-        if not isinstance(value, str) or not value:
-            raise DeviceConfigError(self.key(name), f"expected a non-empty string, got {value!r}")
-        return value
-
-    def reject_unknown(self, allowed: Iterable[str]) -> None:
-        """Raises on keys this section does not define (catches typos in the YAML)."""
-        known = set(allowed)
-        for name in self.mapping:
-            if name not in known:
-                raise DeviceConfigError(self.key(str(name)),
-                                        f"unknown key; expected one of {', '.join(sorted(known))}")
 
 
 class FaultReporter:
@@ -104,7 +50,7 @@ def check_config(config: Mapping[str, Any]) -> list[tuple[str, str]]:
         return []
     try:
         build_devices(config, now=lambda: 0.0)
-    except DeviceConfigError as exc:
+    except ConfigFieldError as exc:
         return [(exc.key, exc.message)]
     return []
 
@@ -116,14 +62,14 @@ def build_devices(config: Mapping[str, Any], *, now: Callable[[], float]) -> Dev
     from drivers.ur5e.driver import UR5eArm
     from drivers.wsg.driver import WsgGripper
 
-    real = ConfigSection(config.get("real"), "real")
+    real = FieldReader(config.get("real"), "real")
     real.reject_unknown(("arm", "gripper", "fingers", "tactile"))
-    arm = UR5eArm.from_config(real.section("arm").mapping, now=now, key=real.key("arm"))
-    gripper = WsgGripper.from_config(real.section("gripper").mapping, now=now,
+    arm = UR5eArm.from_config(real.child("arm", optional=True).mapping, now=now, key=real.key("arm"))
+    gripper = WsgGripper.from_config(real.child("gripper", optional=True).mapping, now=now,
                                      key=real.key("gripper"))
-    fingers = MaestroFingers.from_config(real.section("fingers").mapping, now=now,
+    fingers = MaestroFingers.from_config(real.child("fingers", optional=True).mapping, now=now,
                                          key=real.key("fingers"))
-    tactile = GelSightMini.from_config(real.section("tactile").mapping, now=now,
+    tactile = GelSightMini.from_config(real.child("tactile", optional=True).mapping, now=now,
                                        key=real.key("tactile"))
     drivers = (arm, gripper, fingers, tactile)
 

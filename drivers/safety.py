@@ -19,9 +19,9 @@ from typing import Any
 
 from drivers.base import (
     Arm,
-    ConfigReader,
-    DeviceConfigError,
+    ConfigFieldError,
     EventListener,
+    FieldReader,
     FingerActuators,
     FingerState,
     GripperLimits,
@@ -75,8 +75,8 @@ class SafetyLimits:
 
     @classmethod
     def from_config(cls, config: Mapping[str, Any]) -> SafetyLimits:
-        """Parses ``limits`` of the whole config; raises DeviceConfigError at the bad key."""
-        r = ConfigReader(config, "").child("limits")
+        """Parses ``limits`` of the whole config; raises ConfigFieldError at the bad key."""
+        r = FieldReader(config, "").child("limits")
         a = r.child("arm")
         box = a.child("workspace_mm")
         arm = ArmLimits(
@@ -101,13 +101,13 @@ class SafetyLimits:
         return cls(arm, gripper, fingers)
 
     def check_poses(self, poses: Mapping[str, Pose]) -> None:
-        """Raises DeviceConfigError (``poses.NAME``) for a named pose outside the workspace."""
+        """Raises ConfigFieldError (``poses.NAME``) for a named pose outside the workspace."""
         a = self.arm
         for name, pose in poses.items():
             for axis, value, (lo, hi) in (("x", pose.x_mm, a.x_mm), ("y", pose.y_mm, a.y_mm),
                                           ("z", pose.z_mm, a.z_mm)):
                 if not lo <= value <= hi:
-                    raise DeviceConfigError(
+                    raise ConfigFieldError(
                         f"poses.{name}", f"{axis}_mm={value:g} is outside "
                                          f"limits.arm.workspace_mm.{axis} {_closed(lo, hi)}")
 

@@ -2,12 +2,27 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
 
+from bt_gripper.engine import config
 from bt_gripper.engine.config import load_config, register_section_check
 from bt_gripper.errors import InputError
+
+
+@pytest.fixture(autouse=True)
+def engine_sections_only() -> Iterator[None]:
+    """The engine's own checks and sections, whatever other tests registered before."""
+    saved = list(config._SECTION_CHECKS), set(config._SECTIONS)
+    config._SECTION_CHECKS.clear()
+    config._SECTIONS.clear()
+    config._SECTIONS.update(config.ENGINE_SECTIONS)
+    yield
+    config._SECTION_CHECKS[:] = saved[0]
+    config._SECTIONS.clear()
+    config._SECTIONS.update(saved[1])
 
 
 def write(path: Path, text: str) -> Path:
@@ -84,15 +99,19 @@ def test_section_checks_of_other_layers_report_through_the_same_format(tmp_path:
             else []
         )
 
-    register_section_check(check)
-    try:
-        with pytest.raises(InputError) as info:
-            load_config([main])
-        assert str(info.value).endswith("c.yaml:2:12: error: widget.size_mm: expected a number > 0, got -1")
-    finally:
-        from bt_gripper.engine import config
+    register_section_check(check, ("widget",))
+    with pytest.raises(InputError) as info:
+        load_config([main])
+    assert str(info.value).endswith("c.yaml:2:12: error: widget.size_mm: expected a number > 0, got -1")
 
-        config._SECTION_CHECKS.remove(check)
+
+def test_an_unknown_top_level_key_is_an_error_with_a_did_you_mean(tmp_path: Path) -> None:
+    register_section_check(lambda data: [], ("limits", "poses"))
+    main = write(tmp_path / "c.yaml", "rate_hz: 60\nlimit: {arm: {}}\nposes: {}\n")
+    with pytest.raises(InputError) as info:
+        load_config([main])
+    message = "c.yaml:2:8: error: limit: unknown config section (did you mean 'limits'?)"
+    assert str(info.value).endswith(message)
 
 
 def test_yaml_tag_in_a_config_is_refused(tmp_path: Path) -> None:

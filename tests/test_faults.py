@@ -10,7 +10,7 @@ import pytest
 
 from drivers import make_robot
 from drivers.base import (
-    DeviceConfigError,
+    ConfigFieldError,
     DeviceDisconnectedError,
     DeviceTimeoutError,
     Pose,
@@ -100,7 +100,7 @@ def test_unknown_kind_error_lists_every_known_kind():
 ])
 def test_bad_fault_config_names_the_key(config, faults, key):
     config["faults"] = faults
-    with pytest.raises(DeviceConfigError) as info:
+    with pytest.raises(ConfigFieldError) as info:
         make_robot(config, now=lambda: 0.0)
     assert info.value.key == key
 

@@ -9,7 +9,7 @@ import pytest
 
 from drivers.base import (
     Arm,
-    DeviceConfigError,
+    ConfigFieldError,
     FingerActuators,
     FingerReading,
     FingerState,
@@ -230,7 +230,7 @@ def test_bad_limit_config_names_the_key(config, path, value, key, says):
     for part in path[:-1]:
         node = node[part]
     node[path[-1]] = value
-    with pytest.raises(DeviceConfigError) as info:
+    with pytest.raises(ConfigFieldError) as info:
         SafetyLimits.from_config(config)
     assert info.value.key == key
     assert says in info.value.message
@@ -238,7 +238,7 @@ def test_bad_limit_config_names_the_key(config, path, value, key, says):
 
 def test_missing_limit_is_reported(config):
     del config["limits"]["gripper"]["width_mm"]
-    with pytest.raises(DeviceConfigError) as info:
+    with pytest.raises(ConfigFieldError) as info:
         SafetyLimits.from_config(config)
     assert info.value.key == "limits.gripper.width_mm"
     assert "missing" in info.value.message
@@ -247,7 +247,7 @@ def test_missing_limit_is_reported(config):
 def test_named_pose_outside_workspace_is_a_config_error(config):
     limits = SafetyLimits.from_config(config)
     limits.check_poses({"home": INSIDE})
-    with pytest.raises(DeviceConfigError) as info:
+    with pytest.raises(ConfigFieldError) as info:
         limits.check_poses({"place_a": _pose(y_mm=-900.0)})
     assert info.value.key == "poses.place_a"
     assert "limits.arm.workspace_mm.y" in info.value.message

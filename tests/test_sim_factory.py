@@ -10,7 +10,7 @@ import pytest
 
 from drivers import factory, make_robot
 from drivers.base import (
-    DeviceConfigError,
+    ConfigFieldError,
     DeviceDisconnectedError,
     Devices,
     Robot,
@@ -84,16 +84,16 @@ def test_failing_listener_does_not_break_commands(config):
 ])
 def test_bad_backend_is_a_config_error(config, backend, says):
     config["backend"] = backend
-    with pytest.raises(DeviceConfigError) as info:
+    with pytest.raises(ConfigFieldError) as info:
         make_robot(config, now=lambda: 0.0)
     assert info.value.key == "backend"
     assert says in info.value.message
 
 
 def test_missing_backend_module_gives_a_clear_error(config, registry):
-    registry.register_backend("ghost", "drivers.ghost_backend_that_does_not_exist")
+    registry._BACKENDS["ghost"] = "drivers.ghost_backend_that_does_not_exist"
     config["backend"] = "ghost"
-    with pytest.raises(DeviceConfigError) as info:
+    with pytest.raises(ConfigFieldError) as info:
         make_robot(config, now=lambda: 0.0)
     assert info.value.key == "backend"
     assert "not available" in info.value.message
@@ -111,7 +111,7 @@ def test_backend_is_imported_only_when_chosen(config, registry, monkeypatch):
     module = types.ModuleType("fake_backend_for_test")
     module.build_devices = build_devices  # type: ignore[attr-defined]
     monkeypatch.setitem(sys.modules, "fake_backend_for_test", module)
-    registry.register_backend("fake", "fake_backend_for_test")
+    registry._BACKENDS["fake"] = "fake_backend_for_test"
     config["backend"] = "fake"
 
     def clock() -> float:
@@ -124,7 +124,7 @@ def test_backend_is_imported_only_when_chosen(config, registry, monkeypatch):
 
 def test_bad_pose_in_config_is_reported_before_building(config):
     config["poses"]["home"] = [0.0, 0.0, 300.0, 180.0, 0.0]
-    with pytest.raises(DeviceConfigError) as info:
+    with pytest.raises(ConfigFieldError) as info:
         make_robot(config, now=lambda: 0.0)
     assert info.value.key == "poses.home"
 

@@ -20,7 +20,7 @@ from bt_gripper.perception.config import ContactParams
 from bt_gripper.perception.contact import ContactDetector
 from bt_gripper.perception.reference import Reference
 from drivers import make_robot
-from drivers.base import DeviceConfigError, Pose
+from drivers.base import ConfigFieldError, Pose
 from drivers.sim.objects import geometry as geo
 from drivers.sim.objects.catalogue import catalogue_names, object_spec, parse_media
 from drivers.sim.objects.singulation import BuriedObject, grasp_images
@@ -174,7 +174,7 @@ def test_default_object_is_a_sphere_and_media_match_the_bin(base_config):
     (["sim.object=teapot"], "sim.object"),
 ])
 def test_bad_catalogue_or_media_value_names_the_key(sets, key):
-    with pytest.raises(DeviceConfigError) as info:
+    with pytest.raises(ConfigFieldError) as info:
         make_robot(load_config(None, sets).data, now=lambda: 0.0)
     assert info.value.key == key
 
@@ -186,7 +186,7 @@ def test_scene_types_still_resolve_next_to_the_catalogue():
 
 
 def test_unknown_object_lists_the_catalogue():
-    with pytest.raises(DeviceConfigError) as info:
+    with pytest.raises(ConfigFieldError) as info:
         make_robot(full_config(sim={"object": "teapot"}), now=lambda: 0.0)
     assert "golf_ball" in info.value.message and "sphere" in info.value.message
 
@@ -521,7 +521,7 @@ def test_grasp_images_with_grains_and_a_measured_area(base_config):
                                 measure_area=measured)
     assert not np.array_equal(clean, grainy)
     assert measured(grainy, ref) == pytest.approx(5500, rel=0.1)
-    with pytest.raises(DeviceConfigError):
+    with pytest.raises(ConfigFieldError):
         grasp_images("teapot", seed=0, config=base_config)
 
 

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from drivers.base import (
-    DeviceConfigError,
+    ConfigFieldError,
     DeviceDisconnectedError,
     GraspState,
     Pose,
@@ -312,14 +312,14 @@ def test_bad_sim_config_names_the_key(config, path, value, key):
     for part in path[:-1]:
         node = node[part]
     node[path[-1]] = value
-    with pytest.raises(DeviceConfigError) as info:
+    with pytest.raises(ConfigFieldError) as info:
         build_devices(config, now=lambda: 0.0)
     assert info.value.key == key
 
 
 def test_unknown_scene_type_lists_the_known_types(config):
     config["sim"]["scene"] = [{"type": "teapot"}]
-    with pytest.raises(DeviceConfigError) as info:
+    with pytest.raises(ConfigFieldError) as info:
         build_devices(config, now=lambda: 0.0)
     assert {"sphere", "ellipsoid", "box"} <= set(object_types())
     assert "sphere" in info.value.message

@@ -22,6 +22,7 @@ from doubles import FakeRobot
 
 import bt_gripper.app
 from bt_gripper.cli import main
+from bt_gripper.engine import config
 from bt_gripper.engine.loader import TreeLoader
 from bt_gripper.engine.registry import builtin_registry
 from bt_gripper.trials import report
@@ -92,6 +93,8 @@ def cell(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
     (tmp_path / "no_hold.yaml").write_text(FAKE_NO_HOLD, encoding="utf-8")
     monkeypatch.setattr(bt_gripper.app, "make_robot", lambda cfg, now: FakeRobot())
     monkeypatch.chdir(tmp_path)
+    # FakeRobot's own section (drop and confusion seeds); the real cell has no such section.
+    monkeypatch.setattr(config, "_SECTIONS", config._SECTIONS | {"test"})
     return tmp_path
 
 

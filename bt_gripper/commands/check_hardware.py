@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from drivers.base import DeviceConfigError, DeviceError, Devices, Pose
+from drivers.base import ConfigFieldError, DeviceError, Devices, Pose
 from drivers.factory import load_backend
 from drivers.safety import SafetyLimits, guard_devices
 
@@ -76,7 +76,7 @@ def run(args: argparse.Namespace, config: dict[str, Any]) -> int:
         limits = SafetyLimits.from_config(config)
         backend = load_backend(str(config.get("backend", "sim")))
         devices: Devices = backend.build_devices(config, now=pacer.now)
-    except (DeviceConfigError, ValueError) as exc:
+    except (ConfigFieldError, ValueError) as exc:
         print(f"check-hardware: bad configuration: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
     pacer.step = devices.step

@@ -27,7 +27,7 @@ class MpcLimits:
 
     @classmethod
     def parse(cls, reader: FieldReader) -> MpcLimits:
-        width = reader.interval("width_mm", (cls.width_min_mm, cls.width_max_mm))
+        width = reader.interval("width_mm", (cls.width_min_mm, cls.width_max_mm), strict=True)
         if width[0] < 0.0:
             raise reader.fail("width_mm", f"expected a low bound >= 0, got {width[0]:g}")
         limits = cls(
@@ -136,9 +136,9 @@ class MpcConfig:
             area_unit_px=reader.number("area_unit_px", cls.area_unit_px, gt=0.0),
             goal_lookahead_s=reader.number("goal_lookahead_s", cls.goal_lookahead_s, gt=0.0),
             goal_speed_floor_mm_s=reader.number("goal_speed_floor_mm_s", cls.goal_speed_floor_mm_s, ge=0.0),
-            limits=MpcLimits.parse(reader.section("limits")),
-            solver=SolverSettings.parse(reader.section("solver")),
-            adaptation=StiffnessAdaptation.parse(reader.section("adaptation")),
+            limits=MpcLimits.parse(reader.child("limits", optional=True)),
+            solver=SolverSettings.parse(reader.child("solver", optional=True)),
+            adaptation=StiffnessAdaptation.parse(reader.child("adaptation", optional=True)),
         )
         horizon_s = config.horizon / config.rate_hz
         if config.goal_lookahead_s > horizon_s:

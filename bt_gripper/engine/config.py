@@ -15,7 +15,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from ..errors import ConfigFieldError, Diagnostic, InputError
+from ..errors import Diagnostic, InputError
+from ..fields import ConfigFieldError, FieldReader
 from .registry import did_you_mean
 from .yamlsrc import Mark, YList, YMap, display_path, parse_file, parse_text, plain
 
@@ -190,51 +191,56 @@ def _set_dotted(data: dict[str, Any], key: str, value: Any) -> None:
 
 
 _SECTION_CHECKS: list[SectionCheck] = []
+#: The top-level keys the engine reads itself.
+ENGINE_SECTIONS = ("include", "backend", "rate_hz", "seed", "records", "trees", "faults")
+_SECTIONS: set[str] = set(ENGINE_SECTIONS)
 
 
-def register_section_check(fn: SectionCheck) -> SectionCheck:
-    """Add a check of a config section owned by another layer (drivers, control)."""
+def register_section_check(fn: SectionCheck, sections: Iterable[str] = ()) -> SectionCheck:
+    """Add a check of config sections owned by another layer (drivers, control, skills).
+
+    ``sections`` names the top-level keys that layer owns; a top-level key that no layer owns
+    is an error with a did-you-mean.
+    """
     _SECTION_CHECKS.append(fn)
+    _SECTIONS.update(sections)
     return fn
 
 
-def _is_number(v: Any) -> bool:
-    return isinstance(v, (int, float)) and not isinstance(v, bool)
-
-
 def engine_checks(data: dict[str, Any]) -> list[tuple[str, str]]:
-    """The engine's own keys: backend, rate_hz, seed, records, trees, faults."""
+    """The engine's own keys (backend, rate_hz, seed, records, trees, faults) and unknown sections."""
     out: list[tuple[str, str]] = []
-    backend = data.get("backend", "sim")
-    if backend not in BACKENDS:
-        out.append(
-            (
-                "backend",
-                f"expected one of {', '.join(BACKENDS)}, got {backend!r}"
-                f"{did_you_mean(str(backend), BACKENDS)}",
-            )
-        )
-    rate = data.get("rate_hz", 60)
-    if not _is_number(rate) or not 0 < rate <= 1000:
-        out.append(("rate_hz", f"expected a number in (0, 1000], got {rate!r}"))
-    seed = data.get("seed", 0)
-    if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
-        out.append(("seed", f"expected an integer >= 0, got {seed!r}"))
-    records = data.get("records", {})
-    if not isinstance(records, dict):
-        out.append(("records", "expected a mapping"))
-    elif not isinstance(records.get("dir", "runs"), str):
-        out.append(("records.dir", f"expected a folder name, got {records.get('dir')!r}"))
-    trees = data.get("trees", {})
-    if not isinstance(trees, dict):
-        out.append(("trees", "expected a mapping"))
-    else:
-        path = trees.get("path", ["trees"])
-        if not isinstance(path, list) or not path or not all(isinstance(p, str) for p in path):
-            out.append(("trees.path", f"expected a non-empty list of folders, got {path!r}"))
-    if not isinstance(data.get("faults", []), list):
-        out.append(("faults", "expected a list of faults"))
+    root = FieldReader(data, "")
+    for read in (
+        lambda: root.choice("backend", BACKENDS, "sim"),
+        lambda: root.number("rate_hz", 60, gt=0, le=1000),
+        lambda: root.integer("seed", 0, ge=0),
+        lambda: root.child("records", optional=True).string("dir", "runs"),
+        lambda: _tree_path(root.child("trees", optional=True)),
+        lambda: _faults(root.raw("faults", [])),
+    ):
+        try:
+            read()
+        except ConfigFieldError as exc:
+            if exc.key == "backend":
+                exc = ConfigFieldError(exc.key, exc.message + did_you_mean(str(data["backend"]), BACKENDS))
+            out.append((exc.key, exc.message))
+    if len(_SECTIONS) > len(ENGINE_SECTIONS):  # the other layers have said what they own
+        for key in data:
+            if key not in _SECTIONS:
+                out.append((str(key), "unknown config section" + did_you_mean(str(key), _SECTIONS)))
     return out
+
+
+def _tree_path(trees: FieldReader) -> None:
+    path = trees.raw("path", ["trees"])
+    if not isinstance(path, list) or not path or not all(isinstance(p, str) and p for p in path):
+        raise trees.fail("path", f"expected a non-empty list of folders, got {path!r}")
+
+
+def _faults(faults: Any) -> None:
+    if not isinstance(faults, list):
+        raise ConfigFieldError("faults", "expected a list of faults")
 
 
 def validate_config(cfg: Config) -> list[Diagnostic]:
@@ -249,10 +255,8 @@ def validate_config(cfg: Config) -> list[Diagnostic]:
 
 
 def _field_problem(exc: Exception) -> tuple[str, str]:
-    key = getattr(exc, "key", None)
-    message = getattr(exc, "message", None)
-    if isinstance(key, str) and isinstance(message, str):
-        return key, message
+    if isinstance(exc, ConfigFieldError):
+        return exc.key, exc.message
     return "config", str(exc)
 
 

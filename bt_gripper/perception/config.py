@@ -108,8 +108,8 @@ class TactileConfig:
         config = cls(
             mm_per_px=reader.number("mm_per_px", cls.mm_per_px, gt=0.0),
             reference_frames=reader.integer("reference_frames", cls.reference_frames, ge=1),
-            contact=ContactParams.parse(reader.section("contact")),
-            card=CardParams.parse(reader.section("card")),
+            contact=ContactParams.parse(reader.child("contact", optional=True)),
+            card=CardParams.parse(reader.child("card", optional=True)),
         )
         reader.finish()
         return config

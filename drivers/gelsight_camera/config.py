@@ -6,8 +6,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
-from drivers.base import DeviceConfigError
-from drivers.real import ConfigSection
+from drivers.base import ConfigFieldError, FieldReader
 
 
 @dataclass(frozen=True)
@@ -39,19 +38,19 @@ class GelSightConfig:
     @classmethod
     def from_mapping(cls, mapping: Mapping[str, Any] | None,
                      key: str = "real.tactile") -> GelSightConfig:
-        """Parses the section; raises DeviceConfigError naming the dotted key on bad values."""
-        s = ConfigSection(mapping, key)
+        """Parses the section; raises ConfigFieldError naming the dotted key on bad values."""
+        s = FieldReader(mapping, key)
         s.reject_unknown(cls.FIELDS)
         d = cls(source=0)
         raw_source = s.mapping.get("source")
         if isinstance(raw_source, bool) or not isinstance(raw_source, (int, str)) or (
                 isinstance(raw_source, int) and raw_source < 0) or raw_source == "":
-            raise DeviceConfigError(s.key("source"), "expected a device index >= 0, a "
+            raise ConfigFieldError(s.key("source"), "expected a device index >= 0, a "
                                     f"/dev/v4l/by-id name, a video file or a folder, got "
                                     f"{raw_source!r}")
         fourcc = s.mapping.get("fourcc", d.fourcc)
         if fourcc is not None and (not isinstance(fourcc, str) or len(fourcc) != 4):
-            raise DeviceConfigError(s.key("fourcc"), f"expected 4 characters, got {fourcc!r}")
+            raise ConfigFieldError(s.key("fourcc"), f"expected 4 characters, got {fourcc!r}")
         return cls(
             source=raw_source,
             width_px=s.integer("width_px", d.width_px, ge=16, le=4096),

@@ -6,10 +6,9 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
-from drivers.base import DeviceConfigError
+from drivers.base import ConfigFieldError, FieldReader
 from drivers.maestro.calibration import LinearCalibration, ServoCalibration
 from drivers.maestro.protocol import MAX_CHANNEL
-from drivers.real import ConfigSection
 
 
 @dataclass(frozen=True)
@@ -53,8 +52,8 @@ class MaestroConfig:
     @classmethod
     def from_mapping(cls, mapping: Mapping[str, Any] | None,
                      key: str = "real.fingers") -> MaestroConfig:
-        """Parses the section; raises DeviceConfigError naming the dotted key on bad values."""
-        s = ConfigSection(mapping, key)
+        """Parses the section; raises ConfigFieldError naming the dotted key on bad values."""
+        s = FieldReader(mapping, key)
         s.reject_unknown(cls.FIELDS)
         d = cls(port="", left=_default_finger(0, 2), right=_default_finger(1, 3))
         limit_deg = s.number("limit_deg", 45.0, gt=0, le=135)
@@ -62,12 +61,12 @@ class MaestroConfig:
         channel_max_us = s.number("channel_max_us", d.channel_max_us, gt=channel_min_us)
         fingers = {}
         for side, default in (("left", d.left), ("right", d.right)):
-            fingers[side] = _parse_finger(s.section(side), default, limit_deg,
+            fingers[side] = _parse_finger(s.child(side, optional=True), default, limit_deg,
                                           (channel_min_us, channel_max_us))
         channels = [fingers["left"].linear_channel, fingers["left"].rotation_channel,
                     fingers["right"].linear_channel, fingers["right"].rotation_channel]
         if len(set(channels)) != 4:
-            raise DeviceConfigError(s.key("left"), f"the four actuators need four different "
+            raise ConfigFieldError(s.key("left"), f"the four actuators need four different "
                                                    f"channels, got {channels}")
         config = cls(
             port=s.string("port"),
@@ -91,7 +90,7 @@ class MaestroConfig:
         for side in ("left", "right"):
             stroke = getattr(config, side).linear.stroke_mm
             if config.initial_mm > stroke:
-                raise DeviceConfigError(s.key("initial_mm"), f"{config.initial_mm} exceeds the "
+                raise ConfigFieldError(s.key("initial_mm"), f"{config.initial_mm} exceeds the "
                                                              f"{side} stroke of {stroke:g} mm")
         return config
 
@@ -101,10 +100,10 @@ def _default_finger(linear_channel: int, rotation_channel: int) -> FingerChannel
                           ServoCalibration())
 
 
-def _parse_finger(s: ConfigSection, default: FingerChannels, limit_deg: float,
+def _parse_finger(s: FieldReader, default: FingerChannels, limit_deg: float,
                   window_us: tuple[float, float]) -> FingerChannels:
     s.reject_unknown(("linear_channel", "rotation_channel", "linear", "rotation"))
-    lin_s, rot_s = s.section("linear"), s.section("rotation")
+    lin_s, rot_s = s.child("linear", optional=True), s.child("rotation", optional=True)
     lin_s.reject_unknown(("min_us", "max_us", "stroke_mm"))
     rot_s.reject_unknown(("centre_us", "us_per_deg", "sign"))
     min_us = lin_s.number("min_us", default.linear.min_us, gt=0)
@@ -115,7 +114,7 @@ def _parse_finger(s: ConfigSection, default: FingerChannels, limit_deg: float,
     )
     sign = rot_s.integer("sign", default.rotation.sign)
     if sign not in (1, -1):
-        raise DeviceConfigError(rot_s.key("sign"), f"expected 1 or -1, got {sign}")
+        raise ConfigFieldError(rot_s.key("sign"), f"expected 1 or -1, got {sign}")
     rotation = ServoCalibration(
         centre_us=rot_s.number("centre_us", default.rotation.centre_us, gt=0),
         us_per_deg=rot_s.number("us_per_deg", default.rotation.us_per_deg, gt=0),
@@ -129,7 +128,7 @@ def _parse_finger(s: ConfigSection, default: FingerChannels, limit_deg: float,
                         ("rotation (-limit_deg)", rotation.to_us(-limit_deg)),
                         ("rotation (+limit_deg)", rotation.to_us(limit_deg))):
         if not lo <= pulse <= hi:
-            raise DeviceConfigError(s.key(name.split(" ")[0]),
+            raise ConfigFieldError(s.key(name.split(" ")[0]),
                                     f"needs a {pulse:g} us pulse, outside the Maestro channel "
                                     f"window [{lo:g}, {hi:g}] us (channel_min_us/max_us)")
     return FingerChannels(

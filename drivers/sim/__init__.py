@@ -26,7 +26,7 @@ def build_devices(config: Mapping[str, Any], *, now: Callable[[], float]) -> Dev
     """Builds the simulated world and its four devices from the whole config.
 
     ``now`` is accepted for the backend contract; the sim's time is the world's own, advanced
-    by ``step``. Raises DeviceConfigError for a bad ``sim``/``faults``/``poses`` value.
+    by ``step``. Raises ConfigFieldError for a bad ``sim``/``faults``/``poses`` value.
     """
     sim_config = parse_sim_config(config)
     world = SimWorld(sim_config)

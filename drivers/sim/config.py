@@ -1,6 +1,6 @@
 """The simulated cell's configuration (``sim:`` of the config), parsed into frozen dataclasses.
 
-Every bad value raises :class:`drivers.base.DeviceConfigError` with its dotted key path.
+Every bad value raises :class:`drivers.base.ConfigFieldError` with its dotted key path.
 """
 
 from __future__ import annotations
@@ -9,7 +9,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
-from drivers.base import ConfigReader, DeviceConfigError, Pose, named_poses
+from drivers.base import ConfigFieldError, FieldReader, Pose, named_poses, read_pose
 from drivers.sim.faults import FaultSpec, parse_faults
 from drivers.sim.gelsight import GelSightSimConfig
 
@@ -115,7 +115,7 @@ class SimConfig:
 
 def parse_sim_config(config: Mapping[str, Any]) -> SimConfig:
     """Parses ``seed``, ``poses``, ``faults`` and ``sim`` of the whole config."""
-    root = ConfigReader(config, "")
+    root = FieldReader(config, "")
     seed = root.integer("seed", 0, ge=0)
     poses = named_poses(config)
     faults = tuple(parse_faults(root.raw("faults", []) or [], "faults"))
@@ -137,32 +137,32 @@ def parse_sim_config(config: Mapping[str, Any]) -> SimConfig:
     return cfg
 
 
-def _check_media(root: ConfigReader, cell: CellConfig) -> None:
+def _check_media(root: FieldReader, cell: CellConfig) -> None:
     """``media.surface_z_mm`` (what the skills take as the rice surface) must match the bin."""
     if not root.has("media"):
         return
-    media = ConfigReader(root.raw("media") or {}, "media")
+    media = FieldReader(root.raw("media") or {}, "media")
     if not media.has("surface_z_mm"):
         return
     surface = media.number("surface_z_mm")
     b = cell.bin
     sim_surface = cell.table_z_mm + b.wall_mm + b.rice_depth_mm
     if abs(surface - sim_surface) > 1.0:
-        raise DeviceConfigError(media.key("surface_z_mm"),
+        raise ConfigFieldError(media.key("surface_z_mm"),
                                 f"{surface:g} mm does not match the simulated bin's rice "
                                 f"surface at {sim_surface:g} mm (sim.cell: table_z_mm + "
                                 f"bin.wall_mm + bin.rice_depth_mm); allowed difference 1 mm")
 
 
-def _arm(r: ConfigReader, poses: Mapping[str, Pose]) -> ArmSimConfig:
+def _arm(r: FieldReader, poses: Mapping[str, Pose]) -> ArmSimConfig:
     start = r.raw("start_pose", "home")
     if isinstance(start, str):
         if start not in poses:
-            raise DeviceConfigError(r.key("start_pose"),
+            raise ConfigFieldError(r.key("start_pose"),
                                     f"unknown pose {start!r} (poses: {', '.join(poses) or 'none'})")
         pose = poses[start]
     else:
-        pose = r.pose("start_pose")
+        pose = read_pose(r, "start_pose")
     d = ArmSimConfig(pose)
     out = ArmSimConfig(pose, r.number("joint_lever_mm", d.joint_lever_mm, gt=0),
                        r.number("tool_length_mm", d.tool_length_mm, ge=0))
@@ -170,7 +170,7 @@ def _arm(r: ConfigReader, poses: Mapping[str, Pose]) -> ArmSimConfig:
     return out
 
 
-def _gripper(r: ConfigReader) -> GripperSimConfig:
+def _gripper(r: FieldReader) -> GripperSimConfig:
     d = GripperSimConfig()
     max_width = r.number("max_width_mm", d.max_width_mm, gt=0)
     out = GripperSimConfig(
@@ -185,7 +185,7 @@ def _gripper(r: ConfigReader) -> GripperSimConfig:
     return out
 
 
-def _fingers(r: ConfigReader) -> FingerSimConfig:
+def _fingers(r: FieldReader) -> FingerSimConfig:
     d = FingerSimConfig()
     out = FingerSimConfig(
         extension_speed_mm_s=r.number("extension_speed_mm_s", d.extension_speed_mm_s, gt=0),
@@ -197,7 +197,7 @@ def _fingers(r: ConfigReader) -> FingerSimConfig:
     return out
 
 
-def _contact(r: ConfigReader) -> ContactSimConfig:
+def _contact(r: FieldReader) -> ContactSimConfig:
     d = ContactSimConfig()
     out = ContactSimConfig(
         gel_stiffness_n_per_mm=r.number("gel_stiffness_n_per_mm", d.gel_stiffness_n_per_mm,
@@ -210,11 +210,11 @@ def _contact(r: ConfigReader) -> ContactSimConfig:
     return out
 
 
-def _tactile(r: ConfigReader) -> TactileSimConfig:
+def _tactile(r: FieldReader) -> TactileSimConfig:
     d, g = TactileSimConfig(), GelSightSimConfig()
     width, height = r.numbers("resolution_px", 2, [g.width_px, g.height_px], gt=7)
     if not (float(width).is_integer() and float(height).is_integer()):
-        raise DeviceConfigError(r.key("resolution_px"),
+        raise ConfigFieldError(r.key("resolution_px"),
                                 f"expected whole pixel counts, got [{width}, {height}]")
     render = GelSightSimConfig(
         width_px=int(width), height_px=int(height),
@@ -232,7 +232,7 @@ def _tactile(r: ConfigReader) -> TactileSimConfig:
     return out
 
 
-def _cell(r: ConfigReader) -> CellConfig:
+def _cell(r: FieldReader) -> CellConfig:
     d = CellConfig()
     b = r.child("bin", optional=True)
     bd = BinConfig()
@@ -249,9 +249,9 @@ def _cell(r: ConfigReader) -> CellConfig:
     slot = c.numbers("slot_mm", 2, list(cd.slot_mm), gt=0)
     body = c.numbers("body_mm", 3, list(cd.body_mm), gt=0)
     if slot[0] >= body[0] or slot[1] >= body[1]:
-        raise DeviceConfigError(c.key("slot_mm"), f"the slot {list(slot)} must fit inside the "
+        raise ConfigFieldError(c.key("slot_mm"), f"the slot {list(slot)} must fit inside the "
                                                   f"body {list(body[:2])}")
-    reader = CardReaderConfig(pose=c.pose("pose", cd.pose.as_list()),
+    reader = CardReaderConfig(pose=read_pose(c, "pose", cd.pose.as_list()),
                               slot_mm=slot, body_mm=body)  # type: ignore[arg-type]
     c.finish()
     out = CellConfig(
@@ -263,22 +263,22 @@ def _cell(r: ConfigReader) -> CellConfig:
     return out
 
 
-def _scene(sim: ConfigReader, config: Mapping[str, Any]) -> tuple[Mapping[str, Any], ...]:
+def _scene(sim: FieldReader, config: Mapping[str, Any]) -> tuple[Mapping[str, Any], ...]:
     """``sim.scene`` plus ``sim.object`` (``--object NAME``: one more object: what a resolver
     makes of NAME, e.g. an ``objects:`` catalogue entry, else the scene type NAME with its
     defaults; ``none`` or null: nothing)."""
     items = sim.raw("scene", []) or []
     if not isinstance(items, list):
-        raise DeviceConfigError(sim.key("scene"), f"expected a list of objects, got {items!r}")
+        raise ConfigFieldError(sim.key("scene"), f"expected a list of objects, got {items!r}")
     for i, item in enumerate(items):
         if not isinstance(item, Mapping) or "type" not in item:
-            raise DeviceConfigError(f"{sim.key('scene')}[{i}]",
+            raise ConfigFieldError(f"{sim.key('scene')}[{i}]",
                                     f"expected a mapping with a 'type', got {item!r}")
     name = sim.raw("object", None)
     if name is None or name == "none":
         return tuple(items)
     if not isinstance(name, str) or not name:
-        raise DeviceConfigError(sim.key("object"), f"expected a scene object type name, "
+        raise ConfigFieldError(sim.key("object"), f"expected a scene object type name, "
                                                    f"got {name!r}")
     from drivers.sim.scene import object_types, resolve_object
 
@@ -288,7 +288,7 @@ def _scene(sim: ConfigReader, config: Mapping[str, Any]) -> tuple[Mapping[str, A
     if name not in object_types():
         catalogue = config.get("objects")
         names = sorted(catalogue) if isinstance(catalogue, Mapping) else []
-        raise DeviceConfigError(sim.key("object"), f"unknown object {name!r}; catalogue "
+        raise ConfigFieldError(sim.key("object"), f"unknown object {name!r}; catalogue "
                                                    f"(objects:): {', '.join(names) or 'none'}; "
                                                    f"scene types: {', '.join(object_types())}")
     return (*items, {"type": name})

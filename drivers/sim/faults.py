@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from drivers.base import ConfigReader, DeviceConfigError
+from drivers.base import ConfigFieldError, FieldReader
 
 # Tree time is a sum of float ticks (60 x 1/60 s is 0.9999999999999999 s): a fault due at
 # 1.0 s must still start on that tick.
@@ -111,19 +111,19 @@ def _arg_number(value: str, what: str) -> float:
 
 
 def parse_faults(items: Any, key: str = "faults") -> list[FaultSpec]:
-    """Validates the config's fault list; raises DeviceConfigError at ``faults[i].field``."""
+    """Validates the config's fault list; raises ConfigFieldError at ``faults[i].field``."""
     if not isinstance(items, Sequence) or isinstance(items, (str, bytes)):
-        raise DeviceConfigError(key, f"expected a list of faults, got {items!r}")
+        raise ConfigFieldError(key, f"expected a list of faults, got {items!r}")
     specs: list[FaultSpec] = []
     for i, item in enumerate(items):
-        r = ConfigReader(item, f"{key}[{i}]")
+        r = FieldReader(item, f"{key}[{i}]")
         kind = r.raw("kind")
         if kind not in FAULT_KINDS:
-            raise DeviceConfigError(r.key("kind"),
+            raise ConfigFieldError(r.key("kind"),
                                     f"unknown fault kind {kind!r}; known kinds: {_known()}")
         has_at, has_p = r.has("at_s"), r.has("probability")
         if has_at == has_p:
-            raise DeviceConfigError(r.path, "give exactly one of at_s (seconds) or probability "
+            raise ConfigFieldError(r.path, "give exactly one of at_s (seconds) or probability "
                                             "(per second)")
         at_s = r.number("at_s", ge=0) if has_at else None
         rate = r.number("probability", ge=0) if has_p else None

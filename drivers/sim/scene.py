@@ -25,7 +25,7 @@ nothing. Modules in the package :mod:`drivers.sim.objects`
 are imported automatically, so a task issue adds a file there and edits nothing else::
 
     @register_object_type("buried_object")
-    def _make(r: ConfigReader) -> SceneObject:
+    def _make(r: FieldReader) -> SceneObject:
         return BuriedObject(radius_mm=r.number("radius_mm", gt=0))
 """
 
@@ -38,7 +38,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from drivers.base import ConfigReader, DeviceConfigError
+from drivers.base import ConfigFieldError, FieldReader
 
 if TYPE_CHECKING:
     from drivers.sim.gripper import GripLoad
@@ -47,7 +47,7 @@ if TYPE_CHECKING:
 GelSource = Callable[[], np.ndarray]
 """Returns an indentation map captured earlier (see :meth:`SceneObject.gel_source`)."""
 
-ObjectFactory = Callable[[ConfigReader], "SceneObject"]
+ObjectFactory = Callable[[FieldReader], "SceneObject"]
 ObjectResolver = Callable[[Mapping[str, Any], str], "Mapping[str, Any] | None"]
 """``resolver(config, name)``: the scene item for ``sim.object: name``, or None if not its."""
 
@@ -126,10 +126,10 @@ def _load_plugins() -> None:
 def build_object(item: Mapping[str, Any], key: str) -> SceneObject:
     """Creates one object from its config mapping (``type`` plus the type's own keys)."""
     _load_plugins()
-    r = ConfigReader(item, key)
+    r = FieldReader(item, key)
     kind = r.raw("type")
     if kind not in _TYPES:
-        raise DeviceConfigError(r.key("type"), f"unknown scene object type {kind!r}; known "
+        raise ConfigFieldError(r.key("type"), f"unknown scene object type {kind!r}; known "
                                                f"types: {', '.join(sorted(_TYPES))}")
     obj = _TYPES[kind](r)
     r.finish()

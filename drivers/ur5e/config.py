@@ -6,8 +6,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
-from drivers.base import DeviceConfigError
-from drivers.real import ConfigSection
+from drivers.base import ConfigFieldError, FieldReader
 
 # ur_rtde 1.6.5 RTDEControlInterface flags, by the names used in the config.
 CONTROL_FLAGS = {
@@ -60,13 +59,13 @@ class UR5eConfig:
     @classmethod
     def from_mapping(cls, mapping: Mapping[str, Any] | None,
                      key: str = "real.arm") -> UR5eConfig:
-        """Parses the section; raises DeviceConfigError naming the dotted key on bad values."""
-        s = ConfigSection(mapping, key)
+        """Parses the section; raises ConfigFieldError naming the dotted key on bad values."""
+        s = FieldReader(mapping, key)
         s.reject_unknown(cls.FIELDS)
         d = cls(host="")
         frequency = s.number("frequency_hz", d.frequency_hz)
         if frequency != -1.0 and not 0 < frequency <= 500:
-            raise DeviceConfigError(s.key("frequency_hz"),
+            raise ConfigFieldError(s.key("frequency_hz"),
                                     f"expected -1 (auto) or a rate in (0, 500], got {frequency}")
         return cls(
             host=s.string("host"),
@@ -87,15 +86,15 @@ class UR5eConfig:
         )
 
 
-def _names(s: ConfigSection, name: str, default: tuple[str, ...],
+def _names(s: FieldReader, name: str, default: tuple[str, ...],
            allowed: Mapping[str, int] | None) -> tuple[str, ...]:
     value = s.mapping.get(name)
     if value is None:
         return default
     if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
-        raise DeviceConfigError(s.key(name), f"expected a list of names, got {value!r}")
+        raise ConfigFieldError(s.key(name), f"expected a list of names, got {value!r}")
     for i, item in enumerate(value):
         if allowed is not None and item not in allowed:
-            raise DeviceConfigError(f"{s.key(name)}[{i}]",
+            raise ConfigFieldError(f"{s.key(name)}[{i}]",
                                     f"expected one of {', '.join(allowed)}, got {item!r}")
     return tuple(value)

@@ -6,7 +6,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
-from drivers.real import ConfigSection
+from drivers.base import FieldReader
 from drivers.wsg.protocol import DEFAULT_SCRIPT_MEASURE_ID, DEFAULT_SCRIPT_POSITION_ID
 
 
@@ -45,8 +45,8 @@ class WsgConfig:
     @classmethod
     def from_mapping(cls, mapping: Mapping[str, Any] | None,
                      key: str = "real.gripper") -> WsgConfig:
-        """Parses the section; raises DeviceConfigError naming the dotted key on bad values."""
-        s = ConfigSection(mapping, key)
+        """Parses the section; raises ConfigFieldError naming the dotted key on bad values."""
+        s = FieldReader(mapping, key)
         s.reject_unknown(cls.FIELDS)
         d = cls(host="")
         return cls(

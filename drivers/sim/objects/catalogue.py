@@ -1,7 +1,7 @@
 """The object catalogue (``objects:`` of the config) and the granular medium (``media:``).
 
 Parses the physical description of each singulation object and of the rice into frozen
-dataclasses. Every bad value raises :class:`drivers.base.DeviceConfigError` with its dotted
+dataclasses. Every bad value raises :class:`drivers.base.ConfigFieldError` with its dotted
 key from the config root (``objects.almond.mass_g``, ``media.grain_size_mm``). The numbers
 themselves, with their units and sources, are documented in ``configs/objects.yaml`` and
 ``configs/default.yaml``.
@@ -13,7 +13,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
-from drivers.base import ConfigReader, DeviceConfigError
+from drivers.base import ConfigFieldError, FieldReader
 
 SHAPES = ("sphere", "ellipsoid")
 TEXTURES = ("smooth", "layer_lines", "bumps", "knurl", "dimples", "reticulate", "pits",
@@ -73,31 +73,31 @@ class MediaSpec:
     depth_jitter_mm: float = 1.0
 
 
-def parse_texture(r: ConfigReader) -> Texture:
+def parse_texture(r: FieldReader) -> Texture:
     d = Texture()
     out = Texture(kind=r.choice("kind", TEXTURES, d.kind),
                   pitch_mm=r.number("pitch_mm", d.pitch_mm, gt=0),
                   depth_mm=r.number("depth_mm", d.depth_mm),
                   feature_mm=r.number("feature_mm", d.feature_mm, gt=0))
     if abs(out.depth_mm) > 2.0:
-        raise DeviceConfigError(r.key("depth_mm"), f"expected a relief within +-2 mm, got "
+        raise ConfigFieldError(r.key("depth_mm"), f"expected a relief within +-2 mm, got "
                                                    f"{out.depth_mm:g}")
     r.finish()
     return out
 
 
-def parse_object(r: ConfigReader, name: str) -> ObjectSpec:
+def parse_object(r: FieldReader, name: str) -> ObjectSpec:
     """One catalogue entry (reader at ``objects.NAME``)."""
     shape = r.choice("shape", SHAPES)
     size = r.numbers("size_mm", 3, gt=0)
     if shape == "sphere" and len(set(size)) != 1:
-        raise DeviceConfigError(r.key("size_mm"), f"a sphere has three equal sizes, got "
+        raise ConfigFieldError(r.key("size_mm"), f"a sphere has three equal sizes, got "
                                                   f"{list(size)}")
     if list(size) != sorted(size, reverse=True):
-        raise DeviceConfigError(r.key("size_mm"), f"expected the sizes longest first, got "
+        raise ConfigFieldError(r.key("size_mm"), f"expected the sizes longest first, got "
                                                   f"{list(size)}")
     if size[0] > 60.0:
-        raise DeviceConfigError(r.key("size_mm"), f"expected an object that fits the WSG "
+        raise ConfigFieldError(r.key("size_mm"), f"expected an object that fits the WSG "
                                                   f"(longest axis <= 60 mm), got {size[0]:g}")
     spec = ObjectSpec(
         name=name, shape=shape, size_mm=size,  # type: ignore[arg-type]
@@ -115,7 +115,7 @@ def parse_object(r: ConfigReader, name: str) -> ObjectSpec:
 
 def parse_media(config: Mapping[str, Any]) -> MediaSpec:
     """The ``media:`` section of the whole config (``surface_z_mm`` is required)."""
-    r = ConfigReader(config, "").child("media")
+    r = FieldReader(config, "").child("media")
     d = MediaSpec(0.0)
     grain = r.numbers("grain_size_mm", 3, list(d.grain_size_mm), gt=0)
     out = MediaSpec(
@@ -132,7 +132,7 @@ def parse_media(config: Mapping[str, Any]) -> MediaSpec:
         depth_jitter_mm=r.number("depth_jitter_mm", d.depth_jitter_mm, ge=0, le=10),
     )
     if list(grain) != sorted(grain, reverse=True):
-        raise DeviceConfigError(r.key("grain_size_mm"), f"expected the sizes longest first, "
+        raise ConfigFieldError(r.key("grain_size_mm"), f"expected the sizes longest first, "
                                                         f"got {list(grain)}")
     r.finish()
     return out
@@ -146,9 +146,9 @@ def catalogue_names(config: Mapping[str, Any]) -> list[str]:
 
 def object_spec(config: Mapping[str, Any], name: str) -> ObjectSpec:
     """The catalogue entry ``name`` of the whole config, parsed."""
-    root = ConfigReader(config, "")
+    root = FieldReader(config, "")
     objects = root.child("objects")
     if name not in objects.mapping:
-        raise DeviceConfigError("objects", f"no object {name!r} in the catalogue (objects: "
+        raise ConfigFieldError("objects", f"no object {name!r} in the catalogue (objects: "
                                            f"{', '.join(catalogue_names(config)) or 'none'})")
     return parse_object(objects.child(name), name)

@@ -19,7 +19,7 @@ from __future__ import annotations
 import functools
 from typing import TYPE_CHECKING
 
-from drivers.base import ConfigReader
+from drivers.base import FieldReader
 from drivers.sim import contact
 from drivers.sim.scene import GelSource, SceneObject, register_object_type
 
@@ -80,7 +80,7 @@ class InHandShape(SceneObject):
                                  edge_radius_mm=self.edge_radius_mm, **kw)
 
 
-def _common(r: ConfigReader) -> dict[str, object]:
+def _common(r: FieldReader) -> dict[str, object]:
     return {
         "center_mm": r.numbers("center_mm", 2, [0.0, 0.0]),
         "angle_deg": r.number("angle_deg", 0.0),
@@ -90,18 +90,18 @@ def _common(r: ConfigReader) -> dict[str, object]:
 
 
 @register_object_type("sphere")
-def _sphere(r: ConfigReader) -> SceneObject:
+def _sphere(r: FieldReader) -> SceneObject:
     return InHandShape("sphere", (r.number("radius_mm", 8.0, gt=0),), **_common(r))  # type: ignore[arg-type]
 
 
 @register_object_type("ellipsoid")
-def _ellipsoid(r: ConfigReader) -> SceneObject:
+def _ellipsoid(r: FieldReader) -> SceneObject:
     return InHandShape("ellipsoid", r.numbers("semi_axes_mm", 3, [6.0, 4.0, 5.0], gt=0),
                        **_common(r))  # type: ignore[arg-type]
 
 
 @register_object_type("box")
-def _box(r: ConfigReader) -> SceneObject:
+def _box(r: FieldReader) -> SceneObject:
     size = r.numbers("size_mm", 3, [10.0, 6.0, 12.0], gt=0)
     edge = r.number("edge_radius_mm", 0.0, ge=0, le=min(size[:2]) / 2)
     return InHandShape("box", size, edge_radius_mm=edge, **_common(r))  # type: ignore[arg-type]

@@ -61,7 +61,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from drivers.base import ConfigReader, DeviceConfigError
+from drivers.base import ConfigFieldError, FieldReader
 from drivers.sim.objects import geometry as geo
 from drivers.sim.objects.catalogue import MediaSpec, ObjectSpec, object_spec, parse_media
 from drivers.sim.objects.gel_map import (
@@ -593,11 +593,11 @@ class BuriedObject(SceneObject):
 
 
 @register_object_type("buried_object")
-def _make(r: ConfigReader) -> SceneObject:
+def _make(r: FieldReader) -> SceneObject:
     """``{type: buried_object, spec: ObjectSpec, media: MediaSpec}`` as the resolver builds it."""
     spec, media = r.raw("spec"), r.raw("media")
     if not isinstance(spec, ObjectSpec) or not isinstance(media, MediaSpec):
-        raise DeviceConfigError(r.key("type"), "buried_object is created from the objects: "
+        raise ConfigFieldError(r.key("type"), "buried_object is created from the objects: "
                                                "catalogue with sim.object: NAME")
     return BuriedObject(spec, media)
 
@@ -633,7 +633,7 @@ def grasp_images(object_name: str, *, seed: int, config: Mapping[str, Any], grai
     :meth:`SimWorld.gel_height_mm` and the sensor's renderer with the config's noise.
     Deterministic in its arguments.
 
-    Raises DeviceConfigError for a name that is not in the ``objects:`` catalogue and
+    Raises ConfigFieldError for a name that is not in the ``objects:`` catalogue and
     ValueError for ``count < 1`` or ``grains < 0``.
     """
     from drivers.sim.gelsight import GelSightRenderer
@@ -649,7 +649,7 @@ def grasp_images(object_name: str, *, seed: int, config: Mapping[str, Any], grai
     sim["scene"] = []
     sim["object"] = object_name
     if not isinstance(cfg.get("objects"), Mapping) or object_name not in cfg["objects"]:
-        raise DeviceConfigError("sim.object", f"no object {object_name!r} in the objects: "
+        raise ConfigFieldError("sim.object", f"no object {object_name!r} in the objects: "
                                               f"catalogue")
     world = SimWorld.from_config(cfg)
     (obj,) = [o for o in world.objects if isinstance(o, BuriedObject)]
@@ -659,7 +659,7 @@ def grasp_images(object_name: str, *, seed: int, config: Mapping[str, Any], grai
     for n in range(10):
         ref_acc += renderer.render(empty, frame_number=n)
     reference = np.clip(np.rint(ref_acc / 10.0), 0, 255).astype(np.uint8)
-    target = ConfigReader(cfg, "").child("mpc", optional=True).number("c_desired_px", 5500.0,
+    target = FieldReader(cfg, "").child("mpc", optional=True).number("c_desired_px", 5500.0,
                                                                        gt=0)
     rng = np.random.default_rng([int(seed), zlib.crc32(object_name.encode()), 0x6A5D])
     out = []

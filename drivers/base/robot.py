@@ -1,0 +1,124 @@
+"""The device bundle a skill sees, and what a backend's factory returns before wrapping."""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+from .interfaces import Arm, Device, FingerActuators, ParallelGripper, TactileSensor
+
+log = logging.getLogger(__name__)
+
+EventListener = Callable[[dict[str, Any]], None]
+"""Receives device events: ``command``, ``refused`` and ``fault`` dicts (see :class:`Robot`)."""
+
+
+@dataclass
+class Devices:
+    """What a backend's ``build_devices(config, *, now)`` returns: raw (unchecked) devices.
+
+    ``step`` advances the simulated world (None on hardware). ``subscribe`` lets the
+    :class:`Robot` receive the backend's own events (faults); None if it has none.
+    ``sim_world`` is the simulated world for tests and dry-run tools (None on hardware);
+    skills never touch it.
+    """
+
+    arm: Arm
+    gripper: ParallelGripper
+    fingers: FingerActuators
+    tactile: TactileSensor
+    step: Callable[[float], None] | None = None
+    subscribe: Callable[[EventListener], None] | None = None
+    sim_world: Any | None = None
+
+
+class Robot:
+    """The bundle a skill sees: ``arm``, ``gripper``, ``fingers``, ``tactile``.
+
+    Built by :func:`drivers.make_robot`, which wraps each device in the safety layer. Events
+    go to the listeners added with :meth:`add_listener`:
+
+    - ``{"kind": "command", "device", "op", "args": {...}}``: a command passed the limits;
+    - ``{"kind": "refused", "device", "op", "limit", "value", "allowed"}``: it did not;
+    - ``{"kind": "fault", "device", "fault", "detail"}``: a device fault (real or injected).
+    """
+
+    def __init__(self, arm: Arm, gripper: ParallelGripper, fingers: FingerActuators,
+                 tactile: TactileSensor, *, step: Callable[[float], None] | None = None,
+                 sim_world: Any | None = None) -> None:
+        self.arm = arm
+        self.gripper = gripper
+        self.fingers = fingers
+        self.tactile = tactile
+        self.sim_world = sim_world
+        self._step = step
+        self._listeners: list[EventListener] = []
+        self._connected: list[Device] = []
+
+    @property
+    def devices(self) -> tuple[Device, ...]:
+        """The four devices in connect order."""
+        return (self.arm, self.gripper, self.fingers, self.tactile)
+
+    def add_listener(self, fn: EventListener) -> None:
+        """Adds a receiver of device events (called synchronously, in order of adding)."""
+        self._listeners.append(fn)
+
+    def remove_listener(self, fn: EventListener) -> None:
+        """Removes a listener added before; unknown listeners are ignored."""
+        if fn in self._listeners:
+            self._listeners.remove(fn)
+
+    def emit(self, event: dict[str, Any]) -> None:
+        """Delivers ``event`` to every listener; a failing listener is logged, not raised."""
+        for fn in list(self._listeners):
+            try:
+                fn(event)
+            except Exception:
+                log.exception("device event listener %r failed on %r", fn, event.get("kind"))
+
+    def connect(self) -> None:
+        """Connects every device; if one fails, closes those already open and re-raises."""
+        for device in self.devices:
+            if device in self._connected:
+                continue
+            try:
+                device.connect()
+            except Exception:
+                self.close()
+                raise
+            self._connected.append(device)
+
+    def close(self) -> None:
+        """Closes every device (last connected first); raises the first error after trying all."""
+        first: BaseException | None = None
+        for device in reversed(self.devices):
+            try:
+                device.close()
+            except Exception as exc:
+                log.warning("closing %s failed: %s", device.name, exc)
+                first = first or exc
+        self._connected.clear()
+        if first is not None:
+            raise first
+
+    def safe_stop(self) -> None:
+        """Stops every motion (arm, gripper, fingers hold where they are); never raises."""
+        for device, stop in ((self.arm, self.arm.stop), (self.gripper, self.gripper.stop)):
+            try:
+                stop()
+            except Exception as exc:
+                log.warning("safe_stop: %s.stop() failed: %s", device.name, exc)
+        try:
+            state = self.fingers.state()
+            self.fingers.set_targets(left_mm=state.left_mm, right_mm=state.right_mm,
+                                     left_deg=state.left_deg, right_deg=state.right_deg)
+        except Exception as exc:
+            log.warning("safe_stop: holding the fingers failed: %s", exc)
+
+    def step(self, dt_s: float) -> None:
+        """Advances the simulated world by ``dt_s`` seconds; a no-op on the real backend."""
+        if self._step is not None:
+            self._step(dt_s)
