@@ -1,1 +1,30 @@
-"""Skills: task behaviours registered by catalogue name with a manifest."""
+"""Skills: task behaviours registered by catalogue name with a manifest.
+
+The engine finds them through the ``bt_gripper.skills`` entry point that ``pyproject.toml``
+declares (``skill_classes``); it never imports this package by name.
+"""
+
+from __future__ import annotations
+
+import importlib
+import pkgutil
+from typing import Any
+
+
+def skill_classes() -> list[type[Any]]:
+    """Every skill class defined in this package's public modules (importing them)."""
+    from bt_gripper.engine.registry import Manifest
+
+    classes: list[type[Any]] = []
+    for info in sorted(pkgutil.iter_modules(__path__), key=lambda i: i.name):
+        if info.name.startswith("_"):
+            continue
+        module = importlib.import_module(f"{__name__}.{info.name}")
+        for obj in vars(module).values():
+            if (
+                isinstance(obj, type)
+                and obj.__module__ == module.__name__
+                and isinstance(obj.__dict__.get("MANIFEST"), Manifest)
+            ):
+                classes.append(obj)
+    return classes

@@ -101,9 +101,8 @@ def test_blackboard_reference_in_a_skill_is_read_and_checked_at_start() -> None:
         """)
     run.bb.set("plan.depth_mm", 99)
     assert run.tick() is F
-    assert "typed.depth_mm: expected a number in [0, 30], got 99 (read from {plan.depth_mm})" in run.feedback(
-        "typed"
-    )
+    expected = "typed.depth_mm: expected a number in [0, 30] mm, got 99 (read from {plan.depth_mm})"
+    assert expected in run.feedback("typed")
 
 
 def test_local_subtree_params_and_remap() -> None:

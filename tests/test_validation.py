@@ -74,7 +74,7 @@ CASES = {
     ),
     "timeout range": (
         "name: t\nroot:\n  timeout: {seconds: 0, child: {wait: {seconds: 1}}}\n",
-        "3:22: timeout.seconds: expected a number > 0, got 0",
+        "3:22: timeout.seconds: expected a number > 0 s, got 0",
     ),
     "repeat times": (
         "name: t\nroot:\n  repeat: {times: always, child: {wait: {seconds: 1}}}\n",
@@ -90,7 +90,7 @@ CASES = {
     ),
     "skill param range": (
         "name: t\nroot:\n  skill: typed\n  with: {depth_mm: 45}\n",
-        "4:20: typed.depth_mm: expected a number in [0, 30], got 45",
+        "4:20: typed.depth_mm: expected a number in [0, 30] mm, got 45",
     ),
     "skill param choice": (
         "name: t\nroot:\n  skill: typed\n  with: {depth_mm: 5, axis: z}\n",
