@@ -1,4 +1,9 @@
-"""A JSON Schema (draft-07) of tree files, generated from the node kinds and the skill manifests.
+"""A JSON Schema (draft-07) of tree files, generated from the node-type spec.
+
+Every built-in kind and every skill of the registry comes from :mod:`.spec`, as the loader's
+checks do, so that the schema accepts what the loader accepts. Two things only the loader can
+check: ``$params``/``$config`` values (resolved at load; the schema lets them stand for any
+value) and named poses (the configuration's ``poses:``).
 
 Editors use it through the YAML language server: put
 ``# yaml-language-server: $schema=../tree.schema.json`` at the top of a tree file.
@@ -8,50 +13,85 @@ from __future__ import annotations
 
 from typing import Any
 
-from .loader import COMPOSITES, DECORATORS, TREE_NAME_RE
-from .nodes.leaves import CHECK_OPS
-from .registry import Param, SkillRegistry
+from .loader import MAX_TREE_NAME_CHARS, TREE_NAME_RE
+from .loader.names import MAX_NAME_CHARS
+from .registry import SkillRegistry
+from .spec import BB_KEY_RE, Factory, Field, NodeSpec
 
-_REF = {"type": "string", "pattern": r"^(\$params\.[A-Za-z_]\w*|\$config(\.[A-Za-z_]\w*)+|\{[^{}]+\})$"}
+_KEY_PATTERN = BB_KEY_RE.pattern.strip("^$")
+#: ``"{a.b}"``, or the one-key mapping YAML makes of an unquoted ``{a.b}``
+_REF: dict[str, Any] = {
+    "anyOf": [
+        {"type": "string", "pattern": r"^\{\s*" + _KEY_PATTERN + r"\s*\}$"},
+        {
+            "type": "object",
+            "minProperties": 1,
+            "maxProperties": 1,
+            "propertyNames": {"pattern": "^" + _KEY_PATTERN + "$"},
+            "additionalProperties": {"type": "null"},
+        },
+    ]
+}
+#: resolved at load to a value the schema cannot see
+_LOAD_TIME = {"type": "string", "pattern": r"^(\$params\..+|\$config(\..+)+)$"}
 _NODE = {"$ref": "#/definitions/node"}
-_NAME = {"type": "string", "minLength": 1, "description": "unique among siblings"}
+_NAME = {
+    "type": "string",
+    "minLength": 1,
+    "maxLength": MAX_NAME_CHARS,
+    "pattern": "^[^/]+$",
+    "description": "unique among siblings",
+}
+_TYPES = {"number": "number", "integer": "integer", "boolean": "boolean", "string": "string", "list": "array"}
 
 
-def _param_schema(p: Param) -> dict[str, Any]:
+def _typed(f: Field) -> dict[str, Any]:
+    """The schema of a literal value of ``f``."""
     typed: dict[str, Any]
-    if p.type == "pose":
+    if f.type == "pose":
+        number = {"type": "number"}
+        items = {"anyOf": [number, _REF]} if f.refs else number
         typed = {
-            "anyOf": [
-                {"type": "string"},
-                {"type": "array", "items": {"type": "number"}, "minItems": 6, "maxItems": 6},
-            ]
+            "anyOf": [{"type": "string"}, {"type": "array", "items": items, "minItems": 6, "maxItems": 6}]
         }
+    elif f.type == "any":
+        typed = {}
+    elif f.type == "key":
+        typed = {"type": "string", "pattern": BB_KEY_RE.pattern}
     else:
-        typed = {
-            "type": {
-                "number": "number",
-                "integer": "integer",
-                "boolean": "boolean",
-                "string": "string",
-                "list": "array",
-            }[p.type]
-        }
+        typed = {"type": _TYPES[f.type]}
+        if f.type == "string" and not f.refs:
+            typed["not"] = _REF["anyOf"][0]  # "{x}" is a reference, not a string, to the loader
     for ours, theirs in (
         ("minimum", "minimum"),
         ("maximum", "maximum"),
         ("exclusive_minimum", "exclusiveMinimum"),
         ("exclusive_maximum", "exclusiveMaximum"),
     ):
-        if getattr(p, ours) is not None:
-            typed[theirs] = getattr(p, ours)
-    if p.choices is not None:
-        typed["enum"] = list(p.choices)
-    if p.nullable:
-        typed = {"anyOf": [typed, {"type": "null"}]}
-    desc = p.description + (f" [{p.unit}]" if p.unit else "")
-    out: dict[str, Any] = {"description": desc, "anyOf": [typed, _REF]}
-    if not p.required and p.default is not None:
-        out["default"] = p.default
+        if getattr(f, ours) is not None:
+            typed[theirs] = getattr(f, ours)
+    if f.choices is not None:
+        typed["enum"] = list(f.choices)
+    alternatives = [typed]
+    if f.also:
+        alternatives.append({"enum": list(f.also)})
+    if f.nullable:
+        alternatives.append({"type": "null"})
+    return alternatives[0] if len(alternatives) == 1 else {"anyOf": alternatives}
+
+
+def field_schema(f: Field) -> dict[str, Any]:
+    """The schema of a field's value: a literal, ``$params``/``$config``, a reference where allowed."""
+    options = [_typed(f), _LOAD_TIME]
+    if f.refs and f.type != "any":
+        options.append(_REF)
+    desc = f.description + (f" [{f.unit}]" if f.unit else "")
+    rng = f.describe_range()
+    if rng:
+        desc += f" ({rng})"
+    out: dict[str, Any] = {"description": desc, "anyOf": options}
+    if not f.required and f.default is not None:
+        out["default"] = f.default
     return out
 
 
@@ -60,137 +100,109 @@ def _kind(kind: str, body: dict[str, Any], extra: dict[str, Any] | None = None) 
     return {"type": "object", "required": [kind], "properties": props, "additionalProperties": False}
 
 
-def tree_schema(registry: SkillRegistry) -> dict[str, Any]:
-    """The schema of a tree file for the skills in ``registry``."""
+def _builtin(spec: NodeSpec) -> dict[str, Any]:
+    """The schema of one built-in kind's node mapping."""
+    props: dict[str, Any] = {"name": _NAME, **{n: field_schema(f) for n, f in spec.fields.items()}}
+    required = [n for n, f in spec.fields.items() if f.required and n not in spec.one_of]
     children = {"type": "array", "minItems": 1, "items": _NODE}
-    defs: dict[str, Any] = {}
-    for kind in COMPOSITES:
-        props: dict[str, Any] = {"name": _NAME, "children": children}
-        if kind in ("sequence", "selector", "fallback"):
-            props["memory"] = {"type": "boolean", "default": True}
-        if kind == "parallel":
-            props["success"] = {"enum": ["all", "one"], "default": "all"}
-        body = {
-            "anyOf": [
-                {
-                    "type": "object",
-                    "required": ["children"],
-                    "properties": props,
-                    "additionalProperties": False,
-                },
-                children,
-            ]
-        }
-        defs[kind] = _kind(kind, body)
-    dparams: dict[str, dict[str, Any]] = {
-        "retry": {"attempts": {"type": "integer", "minimum": 1}},
-        "repeat": {"times": {"anyOf": [{"type": "integer", "minimum": 1}, {"const": "forever"}]}},
-        "timeout": {"seconds": {"type": "number", "exclusiveMinimum": 0, "description": "tree time"}},
-        "delay": {"seconds": {"type": "number", "minimum": 0, "description": "tree time"}},
-        "guard": {"condition": _NODE},
+    if spec.children == "list":
+        props["children"] = children
+        required.insert(0, "children")
+    elif spec.children == "one":
+        props["child"] = _NODE
+        required.insert(0, "child")
+    elif spec.children == "guard":
+        props["condition"] = _NODE
+        props["child"] = _NODE
+        required[:0] = ["condition", "child"]
+    body: dict[str, Any] = {
+        "type": "object",
+        "required": required,
+        "properties": props,
+        "additionalProperties": False,
     }
-    for kind in DECORATORS:
-        ps = {k: {"anyOf": [v, _REF]} if k != "condition" else v for k, v in dparams.get(kind, {}).items()}
-        body = {
-            "type": "object",
-            "required": ["child", *ps],
-            "properties": {"name": _NAME, "child": _NODE, **ps},
-            "additionalProperties": False,
-        }
-        defs[kind] = _kind(kind, body if ps else {"anyOf": [body, _NODE]})
-    ops: dict[str, Any] = {op: {} for op in CHECK_OPS}
-    ops["exists"] = {"type": "boolean"}
-    ops["in"] = {"anyOf": [{"type": "array"}, _REF]}
-    defs["check"] = _kind(
-        "check",
-        {
-            "type": "object",
-            "required": ["key"],
-            "minProperties": 2,
-            "maxProperties": 3,
-            "properties": {"key": {"type": "string"}, "name": _NAME, **ops},
-            "additionalProperties": False,
-        },
-    )
-    defs["set"] = _kind(
-        "set",
-        {
-            "type": "object",
-            "required": ["key", "value"],
-            "properties": {"key": {"type": "string"}, "value": {}, "name": _NAME},
-            "additionalProperties": False,
-        },
-    )
-    defs["wait"] = _kind(
-        "wait",
-        {
-            "type": "object",
-            "required": ["seconds"],
-            "properties": {"seconds": {"anyOf": [{"type": "number", "minimum": 0}, _REF]}, "name": _NAME},
-            "additionalProperties": False,
-        },
-    )
-    mapping = {"type": "object"}
-    defs["subtree"] = _kind(
-        "subtree",
-        {
-            "anyOf": [
-                {"type": "string"},
-                {
-                    "type": "object",
-                    "required": ["use"],
-                    "additionalProperties": False,
-                    "properties": {
-                        "use": {"type": "string"},
-                        "with": mapping,
-                        "remap": {"type": "object", "additionalProperties": {"type": "string"}},
-                        "name": _NAME,
-                    },
-                },
-            ]
-        },
-        {"with": mapping, "remap": {"type": "object", "additionalProperties": {"type": "string"}}},
-    )
+    if spec.one_of:
+        body["oneOf"] = [{"required": [op]} for op in spec.one_of]
+    if spec.children == "list":
+        body = {"anyOf": [body, children]}  # `sequence: [child, ...]`
+    elif spec.children == "one" and not spec.fields:
+        body = {"anyOf": [body, _NODE]}  # `inverter: {skill: x}`
+    out = _kind(spec.kind, body)
+    out["description"] = spec.description
+    return out
+
+
+def _skills(factory: Factory) -> dict[str, Any]:
     conditions = []
-    for m in registry.manifests():
-        with_props = {name: _param_schema(p) for name, p in m.params.items()}
-        required = [name for name, p in m.params.items() if p.required]
+    for spec in factory.skills():
         with_schema: dict[str, Any] = {
             "type": "object",
-            "properties": with_props,
+            "properties": {n: field_schema(f) for n, f in spec.fields.items()},
             "additionalProperties": False,
         }
         then: dict[str, Any] = {"properties": {"with": with_schema}}
+        required = [n for n, f in spec.fields.items() if f.required]
         if required:
             with_schema["required"] = required
             then["required"] = ["with"]
-        outs = [*m.outputs, *(port.key for port in m.outputs.values())]
+        outs = [*spec.outputs, *(port.key for port in spec.outputs.values())]
         then["properties"]["out"] = {
             "type": "object",
             "propertyNames": {"enum": outs},
-            "additionalProperties": {"type": "string"},
+            "additionalProperties": {"type": "string", "pattern": BB_KEY_RE.pattern},
         }
         conditions.append(
-            {"if": {"properties": {"skill": {"const": m.name}}}, "then": then, "description": m.description}
+            {
+                "if": {"properties": {"skill": {"const": spec.kind}}},
+                "then": then,
+                "description": spec.description,
+            }
         )
-    defs["skill"] = {
+    out: dict[str, Any] = {
         "type": "object",
         "required": ["skill"],
         "additionalProperties": False,
         "properties": {
             "skill": {
-                "enum": registry.names(),
+                "enum": factory.skill_names(),
                 "description": "a skill of the catalogue (`python main.py skills`)",
             },
             "name": _NAME,
-            "with": mapping,
-            "out": mapping,
+            "with": {"type": "object"},
+            "out": {"type": "object"},
         },
     }
     if conditions:
-        defs["skill"]["allOf"] = conditions
-    kinds = [*COMPOSITES, *DECORATORS, "skill", "check", "set", "wait", "subtree"]
-    defs["node"] = {"oneOf": [{"$ref": f"#/definitions/{k}"} for k in kinds]}
+        out["allOf"] = conditions
+    return out
+
+
+def _subtree() -> dict[str, Any]:
+    mapping = {"type": "object"}
+    remap = {"type": "object", "additionalProperties": {"type": "string", "pattern": BB_KEY_RE.pattern}}
+    body = {
+        "type": "object",
+        "required": ["use"],
+        "additionalProperties": False,
+        "properties": {
+            "use": {"type": "string", "minLength": 1},
+            "with": mapping,
+            "remap": remap,
+            "name": _NAME,
+        },
+    }
+    return _kind(
+        "subtree", {"anyOf": [{"type": "string", "minLength": 1}, body]}, {"with": mapping, "remap": remap}
+    )
+
+
+def tree_schema(registry: SkillRegistry) -> dict[str, Any]:
+    """The schema of a tree file for the skills in ``registry``."""
+    factory = Factory(registry)
+    defs: dict[str, Any] = {spec.kind: _builtin(spec) for spec in factory.builtins.values()}
+    defs["skill"] = _skills(factory)
+    defs["subtree"] = _subtree()
+    defs["node"] = {"oneOf": [{"$ref": f"#/definitions/{k}"} for k in factory.kinds]}
     return {
         "$schema": "http://json-schema.org/draft-07/schema#",
         "title": "bt-gripper behaviour tree",
@@ -198,7 +210,7 @@ def tree_schema(registry: SkillRegistry) -> dict[str, Any]:
         "required": ["name", "root"],
         "additionalProperties": False,
         "properties": {
-            "name": {"type": "string", "pattern": TREE_NAME_RE.pattern},
+            "name": {"type": "string", "pattern": TREE_NAME_RE.pattern, "maxLength": MAX_TREE_NAME_CHARS},
             "description": {"type": "string"},
             "rate_hz": {"type": "number", "exclusiveMinimum": 0, "maximum": 1000},
             "params": {"type": "object", "description": "tree parameters and their defaults"},
