@@ -123,8 +123,14 @@ def _register_section_checks() -> None:
             parse(data)  # raises ConfigFieldError(key, message), reported located
         return []
 
+    def skill_settings(data: dict[str, Any]) -> list[tuple[str, str]]:
+        from .engine.registry import builtin_registry, skill_settings_problems
+
+        return skill_settings_problems(builtin_registry(), data)
+
     register_section_check(parsed)
     register_section_check(check_real)
+    register_section_check(skill_settings)
 
 
 def _load_config(args: argparse.Namespace) -> Config:
@@ -154,7 +160,11 @@ def _loader(cfg: Config) -> Any:
     from .engine.loader import TreeLoader
     from .engine.registry import builtin_registry
 
-    return TreeLoader(builtin_registry(), cfg.data)
+    # The command line refuses reads of keys no earlier node writes (a tree run from here has
+    # nobody else to fill the blackboard) and prints the warnings of keys written in some branches.
+    return TreeLoader(
+        builtin_registry(), cfg.data, strict_dataflow=True, on_warning=lambda w: print(w, file=sys.stderr)
+    )
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -18,6 +18,28 @@ from ._motion import (
 
 Status = common.Status
 SPEED = Param("number", "TCP speed", unit="mm/s", default=100.0, exclusive_minimum=0, maximum=1000)
+#: config ``skills.arm_accel_mm_s2``, read by every arm motion
+ARM_SETTINGS = {
+    "arm_accel_mm_s2": Param(
+        "number",
+        "TCP acceleration of arm motions",
+        unit="mm/s^2",
+        default=500.0,
+        exclusive_minimum=0,
+        maximum=5000,
+    )
+}
+#: config ``skills.home.*``: where home puts the gripper and the fingers
+HOME_SETTINGS = {
+    "width_mm": Param("number", "gripper opening at home", unit="mm", default=60.0, minimum=0, maximum=68),
+    "gripper_speed_mm_s": Param(
+        "number", "gripper speed to home", unit="mm/s", default=100.0, exclusive_minimum=0, maximum=400
+    ),
+    "left_mm": Param("number", "left extension at home", unit="mm", default=0.0, minimum=0, maximum=30),
+    "right_mm": Param("number", "right extension at home", unit="mm", default=0.0, minimum=0, maximum=30),
+    "left_deg": Param("number", "left rotation at home", unit="deg", default=0.0, minimum=-45, maximum=45),
+    "right_deg": Param("number", "right rotation at home", unit="deg", default=0.0, minimum=-45, maximum=45),
+}
 
 
 @register
@@ -34,6 +56,7 @@ class MoveTo(ArmMoveSkill):
             "pose": Param("pose", "target pose: a name under poses: or a list", default=REQUIRED),
             "speed_mm_s": SPEED,
         },
+        shared_settings=ARM_SETTINGS,
     )
 
     def target_pose(self) -> Pose:
@@ -67,6 +90,7 @@ class MoveRelative(ArmMoveSkill):
             ),
             "speed_mm_s": SPEED,
         },
+        shared_settings=ARM_SETTINGS,
     )
 
     def target_pose(self) -> Pose:
@@ -92,6 +116,7 @@ class Lift(ArmMoveSkill):
                 "number", "TCP speed", unit="mm/s", default=30.0, exclusive_minimum=0, maximum=1000
             ),
         },
+        shared_settings=ARM_SETTINGS,
     )
 
     def target_pose(self) -> Pose:
@@ -108,7 +133,13 @@ class Home(ArmMoveSkill):
     gripper stops short. Halting stops every axis.
     """
 
-    MANIFEST = Manifest("home", "all axes to the configured home", params={"speed_mm_s": SPEED})
+    MANIFEST = Manifest(
+        "home",
+        "all axes to the configured home",
+        params={"speed_mm_s": SPEED},
+        settings=HOME_SETTINGS,
+        shared_settings=ARM_SETTINGS,
+    )
 
     def target_pose(self) -> Pose:
         return resolve_pose("home", self.config)

@@ -8,6 +8,7 @@ from bt_gripper.engine.registry import Manifest, Param, register
 from drivers.base import Pose
 
 from ._motion import ARRIVED_MM, ArmMoveSkill
+from .arm import ARM_SETTINGS
 
 Status = common.Status
 
@@ -58,6 +59,7 @@ class InsertIntoMedia(ArmMoveSkill):
                 maximum=500,
             ),
         },
+        shared_settings=ARM_SETTINGS,
     )
 
     def _surface_z_mm(self) -> float:

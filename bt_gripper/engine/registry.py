@@ -102,9 +102,9 @@ class SkillRegistry:
         if not isinstance(manifest, Manifest):
             raise TypeError(f"{cls.__name__} has no MANIFEST (a bt_gripper.engine.registry.Manifest)")
         if manifest.name in self._skills:
+            first = self._skills[manifest.name]
             raise ValueError(
-                f"skill '{manifest.name}' is already registered "
-                f"(by {self._skills[manifest.name].__qualname__})"
+                f"skill '{manifest.name}' is already registered by {first.__module__}.{first.__qualname__}"
             )
         self._skills[manifest.name] = cls
         return cls
@@ -144,7 +144,7 @@ def _add(registry: SkillRegistry, obj: Any, source: str) -> None:
     import types
 
     if isinstance(obj, types.ModuleType):
-        return  # importing it registered its skills into SKILLS (see discover_registry)
+        return  # a module: loading it ran its @register decorators (see discover_registry)
     if isinstance(obj, type):
         items: Any = [obj]
     elif callable(obj):
@@ -192,6 +192,54 @@ def builtin_registry() -> SkillRegistry:
         if registry.get(cls.MANIFEST.name) is not cls:
             registry.register(cls)
     return registry
+
+
+def skill_settings_problems(registry: SkillRegistry, data: dict[str, Any]) -> list[tuple[str, str]]:
+    """(dotted key, message) for every bad value under the config's ``skills:`` section.
+
+    ``skills.<skill>.<setting>`` is checked against that skill's ``Manifest.settings`` and
+    ``skills.<setting>`` against the ``shared_settings`` of the skills, with the same field
+    check as tree parameters; unknown keys are errors with a did-you-mean.
+    """
+    section = data.get("skills")
+    if section is None:
+        return []
+    if not isinstance(section, dict):
+        return [("skills", "expected a mapping of skill name to settings")]
+    per_skill = {m.name: m.settings for m in registry.manifests() if m.settings}
+    shared: dict[str, Param] = {}
+    for m in registry.manifests():
+        shared.update(m.shared_settings)
+    problems: list[tuple[str, str]] = []
+    for name, value in section.items():
+        key = f"skills.{name}"
+        if name in shared:
+            why = check_field(shared[name], value)
+            if why:
+                problems.append((key, why))
+        elif name in per_skill:
+            if not isinstance(value, dict):
+                known_names = ", ".join(per_skill[name])
+                problems.append((key, f"expected a mapping of setting to value ({known_names})"))
+                continue
+            for sname, svalue in value.items():
+                known = per_skill[name]
+                if sname not in known:
+                    hint = did_you_mean(sname, known)
+                    message = f"unknown setting{hint} (settings: {', '.join(known)})"
+                    problems.append((f"{key}.{sname}", message))
+                    continue
+                why = check_field(known[sname], svalue)
+                if why:
+                    problems.append((f"{key}.{sname}", why))
+        else:
+            names = [*per_skill, *shared]
+            hint = did_you_mean(name, names)
+            if isinstance(value, dict) and value:  # located where its first value was written
+                key = f"{key}.{next(iter(value))}"
+                hint = f" '{name}'{hint}"
+            problems.append((key, f"unknown skill setting{hint} (known: {', '.join(names) or 'none'})"))
+    return problems
 
 
 def format_manifest(m: Manifest, *, width: int = 100) -> list[str]:

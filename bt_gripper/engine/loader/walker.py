@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import difflib
 import re
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any, NamedTuple
 
@@ -66,6 +67,7 @@ class TreeLoader:
         strict_dataflow: a read of a key that no earlier node writes is a load error (the
             command line); otherwise it is kept in :attr:`LoadedTree.dataflow_errors` (tests
             and tools that fill the blackboard themselves).
+        on_warning: called with each warning of a loaded tree (the command line prints them).
     """
 
     def __init__(
@@ -75,6 +77,7 @@ class TreeLoader:
         search_path: list[Path] | None = None,
         *,
         strict_dataflow: bool = False,
+        on_warning: Callable[[Diagnostic], None] | None = None,
     ) -> None:
         self.registry = registry
         self.factory = Factory(registry)
@@ -84,6 +87,7 @@ class TreeLoader:
             search_path = [Path(p) if Path(p).is_absolute() else repo_root() / p for p in raw]
         self.search_path = [p.resolve() for p in search_path]
         self.strict_dataflow = strict_dataflow
+        self.on_warning = on_warning
         rate = self.config.get("rate_hz", 60)
         self.default_rate_hz = float(rate) if is_number(rate) and rate > 0 else 60.0
         self._errors: list[Diagnostic] = []
@@ -126,6 +130,9 @@ class TreeLoader:
             raise InputError(
                 errors or [Diagnostic(file.display if file else "<tree>", 1, 1, "tree could not be loaded")]
             )
+        if self.on_warning is not None:
+            for warning in tree.warnings:
+                self.on_warning(warning)
         return tree
 
     def _build_tree(self, file: TreeFile) -> LoadedTree | None:
