@@ -14,6 +14,8 @@ import argparse
 import importlib
 import json
 import logging
+import math
+import os
 import pkgutil
 import shutil
 import sys
@@ -38,6 +40,17 @@ def _extension_commands() -> dict[str, str]:
         for info in pkgutil.iter_modules(_commands_pkg.__path__)
         if not info.name.startswith("_")
     }
+
+
+def _positive_seconds(text: str) -> float:
+    """A finite duration > 0 (argparse turns the ValueError into a usage error, exit 2)."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number of seconds, got '{text}'") from None
+    if not math.isfinite(value) or value <= 0:
+        raise argparse.ArgumentTypeError(f"expected a finite number of seconds > 0, got '{text}'")
+    return value
 
 
 def _common(parser: argparse.ArgumentParser) -> None:
@@ -68,7 +81,9 @@ def _common(parser: argparse.ArgumentParser) -> None:
     )
     g.add_argument("--record", metavar="DIR", help="write the run record into DIR")
     g.add_argument("--no-record", action="store_true", help="write no run record")
-    g.add_argument("--max-seconds", type=float, metavar="S", help="stop after S seconds of tree time")
+    g.add_argument(
+        "--max-seconds", type=_positive_seconds, metavar="S", help="stop after S seconds of tree time (> 0)"
+    )
     g.add_argument(
         "--realtime", action="store_true", help="tick on the wall clock even in the simulated cell"
     )
@@ -91,7 +106,12 @@ def _parser(command: str) -> argparse.ArgumentParser:
     elif command == "show":
         p.add_argument("tree", metavar="TREE")
         p.add_argument("--format", choices=("ascii", "unicode", "dot", "png", "svg"), default="unicode")
-        p.add_argument("--output", metavar="FILE", help="where png/svg/dot go (default: TREE_NAME.FORMAT)")
+        p.add_argument(
+            "--output",
+            metavar="FILE",
+            help="where the rendering goes: dot to standard output unless given; png and svg to "
+            "FILE (default: TREE_NAME.FORMAT in the working folder)",
+        )
     elif command == "skills":
         p.add_argument("--format", choices=("text", "markdown", "json"), default="text")
     elif command == "schema":
@@ -198,6 +218,30 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
+    except BrokenPipeError:
+        return _reader_went_away()
+
+
+def _reader_went_away() -> int:
+    """``main.py skills | head``: the reader closed the pipe; stop quietly, as other tools do."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())  # the interpreter's final flush must not fail again
+    except (OSError, ValueError):
+        pass
+    return EXIT_SUCCESS
+
+
+def _write(path: Path, data: str | bytes, what: str) -> None:
+    """Write an output file; a place that cannot be written is an input error (exit 2)."""
+    try:
+        if isinstance(data, bytes):
+            path.write_bytes(data)
+        else:
+            path.write_text(data, encoding="utf-8")
+    except OSError as exc:
+        reason = exc.strerror or str(exc)
+        raise InputError([Diagnostic(str(path), 1, 1, f"cannot write {what}: {reason}")]) from None
 
 
 # -- commands ------------------------------------------------------------------------------
@@ -218,13 +262,40 @@ def cmd_validate(args: argparse.Namespace, cfg: Config) -> int:
     return EXIT_SUCCESS
 
 
+_LEGEND = (
+    ("sequence_with_memory", "sequence"),
+    ("sequence_without_memory", "reactive sequence"),
+    ("selector_with_memory", "selector"),
+    ("selector_without_memory", "reactive selector"),
+    ("parallel", "parallel"),
+    ("decorator", "decorator"),
+    ("behaviour", "leaf (skill, check, set, wait)"),
+)
+
+
+def show_legend(symbols: dict[Any, str]) -> str:
+    """What the symbols of a text rendering mean (py_trees' own symbol table)."""
+    import py_trees
+
+    status = py_trees.common.Status
+    kinds = ", ".join(f"{symbols[key]} {words}" for key, words in _LEGEND)
+    states = ", ".join(
+        f"[{symbols[s]}] {w}"
+        for s, w in ((status.SUCCESS, "success"), (status.FAILURE, "failure"), (status.RUNNING, "running"))
+    )
+    return f"legend: {kinds}; status: {states}, [{symbols[status.INVALID]}] not run yet"
+
+
 def cmd_show(args: argparse.Namespace, cfg: Config) -> int:
     import py_trees
 
     tree = _loader(cfg).load(args.tree)
     if args.format in ("ascii", "unicode"):
-        render = py_trees.display.ascii_tree if args.format == "ascii" else py_trees.display.unicode_tree
+        ascii_ = args.format == "ascii"
+        render = py_trees.display.ascii_tree if ascii_ else py_trees.display.unicode_tree
         print(render(tree.root, show_status=True))
+        symbols = py_trees.display.ascii_symbols if ascii_ else py_trees.display.unicode_symbols
+        print(show_legend(symbols))
         return EXIT_SUCCESS
     try:
         import pydot  # noqa: F401
@@ -234,14 +305,15 @@ def cmd_show(args: argparse.Namespace, cfg: Config) -> int:
         )
         return EXIT_INPUT
     graph = py_trees.display.dot_tree(tree.root, collapse_decorators=False)
-    out = Path(args.output or f"{tree.name}.{args.format}")
+    graph.set_name(tree.name)  # `digraph singulation {`: tree names are valid DOT identifiers
     if args.format == "dot":
         if args.output:
-            out.write_text(graph.to_string(), encoding="utf-8")
-            print(f"wrote {out}")
+            _write(Path(args.output), graph.to_string(), "the graph")
+            print(f"wrote {args.output}")
         else:
             print(graph.to_string())
         return EXIT_SUCCESS
+    out = Path(args.output or f"{tree.name}.{args.format}")
     if shutil.which("dot") is None:
         print(
             f"error: {args.format} output needs Graphviz's 'dot' program, which is not installed "
@@ -249,30 +321,26 @@ def cmd_show(args: argparse.Namespace, cfg: Config) -> int:
             file=sys.stderr,
         )
         return EXIT_INPUT
-    out.write_bytes(graph.create(format=args.format))
+    _write(out, graph.create(format=args.format), "the rendering")
     print(f"wrote {out}")
     return EXIT_SUCCESS
 
 
 def cmd_skills(args: argparse.Namespace, cfg: Config) -> int:
-    from .engine.registry import builtin_registry, format_manifest
+    from .engine.registry import builtin_registry, catalogue_json, catalogue_markdown, format_manifest
 
     reg = builtin_registry()
     if args.format == "json":
-        from .engine.records import jsonable
-
-        print(json.dumps([jsonable(m) for m in reg.manifests()], indent=2, default=str))
+        print(json.dumps(catalogue_json(reg), indent=2))
+        return EXIT_SUCCESS
+    if args.format == "markdown":
+        print(catalogue_markdown(reg), end="")
         return EXIT_SUCCESS
     if not len(reg):
         print("no skills registered")
         return EXIT_SUCCESS
     for m in reg.manifests():
-        lines = format_manifest(m)
-        if args.format == "markdown":
-            print(f"### `{m.name}`\n\n{m.description}\n")
-            print("\n".join(f"- {line.strip()}" for line in lines[1:]) + "\n")
-        else:
-            print("\n".join(lines))
+        print("\n".join(format_manifest(m)))
     return EXIT_SUCCESS
 
 
@@ -282,7 +350,7 @@ def cmd_schema(args: argparse.Namespace, cfg: Config) -> int:
 
     text = json.dumps(tree_schema(builtin_registry()), indent=2)
     if args.output:
-        Path(args.output).write_text(text + "\n", encoding="utf-8")
+        _write(Path(args.output), text + "\n", "the schema")
         print(f"wrote {args.output}")
     else:
         print(text)

@@ -256,3 +256,128 @@ def format_manifest(m: Manifest, *, width: int = 100) -> list[str]:
     for sname, p in m.shared_settings.items():
         lines.append(f"    config skills.{sname}: {p.describe()} - {p.description}")
     return lines
+
+
+# -- the catalogue, generated from the spec (``skills --format``, docs/skills.md) -------------------
+def field_json(f: Field) -> dict[str, Any]:
+    """A field as plain data: what a tool needs to offer and check a value."""
+    out: dict[str, Any] = {"type": f.type, "description": f.description, "required": f.required}
+    if not f.required:
+        out["default"] = f.default
+    for name in ("unit", "minimum", "maximum", "exclusive_minimum", "exclusive_maximum"):
+        if getattr(f, name) is not None:
+            out[name] = getattr(f, name)
+    if f.choices is not None:
+        out["choices"] = list(f.choices)
+    if f.also:
+        out["also"] = list(f.also)
+    if f.nullable:
+        out["nullable"] = True
+    out["references"] = f.refs
+    return out
+
+
+def catalogue_json(registry: SkillRegistry) -> list[dict[str, Any]]:
+    """Every skill's spec entry as plain data (``skills --format json``)."""
+    out = []
+    for m in registry.manifests():
+        out.append(
+            {
+                "name": m.name,
+                "description": m.description,
+                "params": {n: field_json(p) for n, p in m.params.items()},
+                "inputs": {
+                    n: {"key": p.key, "description": p.description, "required": p.required}
+                    for n, p in m.inputs.items()
+                },
+                "outputs": {n: {"key": p.key, "description": p.description} for n, p in m.outputs.items()},
+                "settings": {f"skills.{m.name}.{n}": field_json(p) for n, p in m.settings.items()}
+                | {f"skills.{n}": field_json(p) for n, p in m.shared_settings.items()},
+            }
+        )
+    return out
+
+
+def _md(text: str) -> str:
+    return text.replace("|", "\\|")
+
+
+_NONE = "-"
+
+
+def _field_row(name: str, f: Field) -> str:
+    rng = f.describe_range()
+    if f.also:
+        rng = " or ".join(x for x in (rng, ", ".join(map(str, f.also))) if x)
+    default = "required" if f.required else f"`{f.default!r}`" if f.default is not None else _NONE
+    ref = "yes" if f.refs else "no"
+    cells = [f"`{name}`", f.type, f.unit or _NONE, _md(rng) or _NONE, default, ref, _md(f.description)]
+    return "| " + " | ".join(cells) + " |"
+
+
+_FIELD_HEADER = (
+    "| parameter | type | unit | range | default | `{key}` | description |\n|---|---|---|---|---|---|---|"
+)
+
+
+def catalogue_markdown(registry: SkillRegistry) -> str:
+    """``docs/skills.md``: every node kind and every skill of the spec, as Markdown."""
+    from .spec import BUILTIN_SPECS
+
+    lines = [
+        "# Node kinds and skills",
+        "",
+        "<!-- Generated from the node-type spec by `python main.py skills --format markdown`;",
+        "     do not edit by hand (tests/test_docs.py fails when this file is stale). -->",
+        "",
+        "Every parameter is checked when a tree loads: type, unit, range, required or default.",
+        'The `{key}` column says whether a `"{bb.key}"` reference (read when the node starts) may stand',
+        "for the value; `$params.NAME` and `$config.A.B` may stand for any value.",
+        "",
+        "## Built-in node kinds",
+        "",
+    ]
+    shapes = {
+        "list": "`children:` (a non-empty list)",
+        "one": "`child:` (one node)",
+        "guard": "`condition:` and `child:`",
+    }
+    for category in ("composite", "decorator", "leaf"):
+        lines += [f"### {category.capitalize()}s", ""]
+        for spec in BUILTIN_SPECS:
+            if spec.category != category:
+                continue
+            alias = f" (another name of `{spec.alias_of}`)" if spec.alias_of else ""
+            lines.append(f"#### `{spec.kind}`{alias}")
+            lines += ["", spec.description[0].upper() + spec.description[1:] + ".", ""]
+            if spec.children in shapes:
+                lines += [f"Children: {shapes[spec.children]}.", ""]
+            if spec.one_of:
+                lines += [f"Exactly one of: {', '.join(f'`{o}`' for o in spec.one_of)}.", ""]
+            if spec.fields:
+                lines += [_FIELD_HEADER, *(_field_row(n, f) for n, f in spec.fields.items()), ""]
+    lines += [
+        "## Skills",
+        "",
+        "`skill: NAME`, with parameters under `with:` and output renames under `out:`.",
+        "",
+    ]
+    for m in registry.manifests():
+        lines += [f"### `{m.name}`", "", m.description[0].upper() + m.description[1:] + ".", ""]
+        if m.params:
+            lines += [_FIELD_HEADER, *(_field_row(n, p) for n, p in m.params.items()), ""]
+        for title, ports in (("Reads", m.inputs), ("Writes", m.outputs)):
+            if ports:
+                lines.append(f"{title}:")
+                lines.append("")
+                for pname, port in ports.items():
+                    optional = " (optional)" if title == "Reads" and not port.required else ""
+                    lines.append(f"- `{port.key}` (`{pname}`){optional}: {port.description}")
+                lines.append("")
+        settings = [(f"skills.{m.name}.{n}", p) for n, p in m.settings.items()]
+        settings += [(f"skills.{n}", p) for n, p in m.shared_settings.items()]
+        if settings:
+            lines += ["Configuration:", ""]
+            lines += [f"- `{key}`: {p.describe()}: {p.description}" for key, p in settings]
+            lines.append("")
+    return "\n".join(lines).rstrip() + "\n"

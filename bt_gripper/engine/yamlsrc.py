@@ -18,6 +18,9 @@ from ..errors import Diagnostic
 
 MAX_FILE_BYTES = 1 << 20
 MAX_YAML_DEPTH = 256  # collections; protects the recursive composer. Tree depth is checked apart.
+#: values a document may hold with every alias expanded: far above any tree or config, far below
+#: what an alias bomb ("billion laughs") expands to, and walked by the loader in well under a second
+MAX_EXPANDED_VALUES = 200_000
 
 _Loader: Any = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
 _TAG = "tag:yaml.org,2002:"
@@ -97,18 +100,71 @@ def _tag_message(tag: str) -> str:
     return f"YAML tags are not allowed: '{shown}'"
 
 
+class _TooLarge(Exception):
+    def __init__(self, mark: Mark) -> None:
+        self.mark = mark
+
+
 class _Converter:
+    """Composed nodes to YMap/YList/scalars, with the size of every value counted expanded.
+
+    Aliases share composed nodes: each is converted once (so conversion stays linear), but its
+    size counts at every use, because everything after parsing (``$params`` resolution, config
+    merging, records) walks the value as if expanded. A document whose expanded size passes
+    :data:`MAX_EXPANDED_VALUES` is refused, so no later walk can be made to take for ever.
+    """
+
     def __init__(self, file: str) -> None:
         self.file = file
         self.errors: list[Diagnostic] = []
         self._constructor = yaml.constructor.SafeConstructor()
         self._memo: dict[int, Any] = {}
+        self._sizes: dict[int, int] = {}
+        self._open: set[int] = set()
+        self.total = 0
+
+    def convert_root(self, node: yaml.Node) -> Any:
+        try:
+            value = self.convert(node)
+        except _TooLarge as exc:
+            self.errors.append(
+                exc.mark.error(
+                    f"the document expands to more than {MAX_EXPANDED_VALUES} values through "
+                    "YAML aliases (an alias bomb?)"
+                )
+            )
+            return None
+        return value
+
+    def size(self, node: yaml.Node) -> int:
+        return self._sizes.get(id(node), 1)
 
     def convert(self, node: yaml.Node) -> Any:
-        # Aliases share composed nodes: convert each once, so that alias bombs stay linear.
         done = self._memo.get(id(node))
         if done is not None:
+            self._count(self._sizes[id(node)], node)
             return done
+        if id(node) in self._open:
+            self.errors.append(mark_of(node, self.file).error("a YAML alias refers to a value that contains it"))
+            return INVALID_VALUE
+        before = self.total
+        self._open.add(id(node))
+        try:
+            out = self._convert(node)
+        finally:
+            self._open.discard(id(node))
+        if isinstance(out, (YMap, YList)):
+            self._memo[id(node)] = out
+            self._sizes[id(node)] = self.total - before
+        return out
+
+    def _count(self, n: int, node: yaml.Node) -> None:
+        self.total += n
+        if self.total > MAX_EXPANDED_VALUES:
+            raise _TooLarge(mark_of(node, self.file))
+
+    def _convert(self, node: yaml.Node) -> Any:
+        self._count(1, node)
         mark = mark_of(node, self.file)
         tag = node.tag or ""
         if isinstance(node, (yaml.MappingNode, yaml.SequenceNode)) and tag not in (_MAP, _SEQ):
@@ -124,8 +180,6 @@ class _Converter:
                 out.item_marks.append(mark_of(item, self.file))
         else:
             out = self._scalar(node, mark, tag)
-        if isinstance(out, (YMap, YList)):
-            self._memo[id(node)] = out
         return out
 
     def _scalar(self, node: yaml.Node, mark: Mark, tag: str) -> Any:
@@ -138,6 +192,10 @@ class _Converter:
             return self._constructor.construct_object(node, deep=True)
         except yaml.YAMLError as exc:
             self.errors.append(mark.error(f"bad {tag.removeprefix(_TAG)} value '{node.value}': {exc}"))
+            return INVALID_VALUE
+        except ValueError:  # Python refuses to convert integers of more than 4300 digits
+            digits = sum(c.isdigit() for c in str(node.value))
+            self.errors.append(mark.error(f"number too long: {digits} digits"))
             return INVALID_VALUE
 
     def _mapping(self, node: yaml.MappingNode, mark: Mark) -> YMap:
@@ -198,7 +256,9 @@ def parse_text(text: str, file: str) -> tuple[Any, list[Diagnostic]]:
     if root is None:
         return None, [Diagnostic(file, 1, 1, "file is empty")]
     conv = _Converter(file)
-    value = conv.convert(root)
+    value = conv.convert_root(root)
+    if value is None:
+        return None, conv.errors
     return value, conv.errors
 
 
