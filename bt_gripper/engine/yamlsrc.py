@@ -100,7 +100,7 @@ def _tag_message(tag: str) -> str:
     return f"YAML tags are not allowed: '{shown}'"
 
 
-class _TooLarge(Exception):
+class _TooLargeError(Exception):
     def __init__(self, mark: Mark) -> None:
         self.mark = mark
 
@@ -126,7 +126,7 @@ class _Converter:
     def convert_root(self, node: yaml.Node) -> Any:
         try:
             value = self.convert(node)
-        except _TooLarge as exc:
+        except _TooLargeError as exc:
             self.errors.append(
                 exc.mark.error(
                     f"the document expands to more than {MAX_EXPANDED_VALUES} values through "
@@ -145,7 +145,8 @@ class _Converter:
             self._count(self._sizes[id(node)], node)
             return done
         if id(node) in self._open:
-            self.errors.append(mark_of(node, self.file).error("a YAML alias refers to a value that contains it"))
+            mark = mark_of(node, self.file)
+            self.errors.append(mark.error("a YAML alias refers to a value that contains it"))
             return INVALID_VALUE
         before = self.total
         self._open.add(id(node))
@@ -161,7 +162,7 @@ class _Converter:
     def _count(self, n: int, node: yaml.Node) -> None:
         self.total += n
         if self.total > MAX_EXPANDED_VALUES:
-            raise _TooLarge(mark_of(node, self.file))
+            raise _TooLargeError(mark_of(node, self.file))
 
     def _convert(self, node: yaml.Node) -> Any:
         self._count(1, node)
