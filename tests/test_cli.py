@@ -215,3 +215,64 @@ def test_replay_prints_the_timeline_and_the_state_at_a_moment(
         "    set [INVALID]",
     ]
     assert main(["replay", "nowhere"]) == 2
+
+
+@pytest.mark.parametrize(
+    "command", [["skills"], ["skills", "--format", "markdown"], ["schema"], ["show", "singulation"]]
+)
+def test_piping_into_head_prints_no_traceback(command: list[str]) -> None:
+    main_py = str(ROOT / "main.py")
+    proc = subprocess.run(
+        f"{sys.executable} {main_py} {' '.join(command)} | head -n 1",
+        shell=True,
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        timeout=60,
+    )
+    assert proc.stderr == "" and len(proc.stdout.splitlines()) == 1
+
+
+def test_show_prints_a_legend_and_dot_names_the_graph_after_the_tree(
+    cell: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert main(["show", "good.yaml", "--config", "cfg.yaml", "--format", "ascii"]) == 0
+    out = capsys.readouterr().out
+    assert out.splitlines()[-1].startswith("legend: {-} sequence, [-] reactive sequence, {o} selector")
+    assert "[o] success, [x] failure, [*] running, [-] not run yet" in out
+    assert main(["show", "good.yaml", "--config", "cfg.yaml", "--format", "dot", "--output", "g.dot"]) == 0
+    assert (cell / "g.dot").read_text(encoding="utf-8").startswith("digraph good {")
+
+
+def test_skill_settings_in_the_config_are_checked_like_any_section(
+    cell: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    for setting, expected in (
+        ("skills.home.width_mm=banana", "skills.home.width_mm: expected a number in [0, 68], got 'banana'"),
+        ("skills.home.width_mm=90", "skills.home.width_mm: expected a number in [0, 68] mm, got 90"),
+        ("skills.home.widht_mm=3", "skills.home.widht_mm: unknown setting (did you mean 'width_mm'?)"),
+        (
+            "skills.arm_accel_mm_s2=.nan",
+            "skills.arm_accel_mm_s2: expected a finite number in (0, 5000], got nan",
+        ),
+        ("mpc.horizon=banana", "mpc.horizon: expected an integer"),
+    ):
+        assert main(["validate", "good.yaml", "--config", "cfg.yaml", "--set", setting]) == 2
+        err = capsys.readouterr().err
+        assert err.startswith(f"--set {setting}:1:") and expected in err, err
+    assert main(["validate", "good.yaml", "--config", "cfg.yaml", "--set", "skills.home.width_mm=40"]) == 0
+
+
+def test_skills_json_and_markdown_come_from_the_spec(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["skills", "--format", "json"]) == 0
+    skills = {s["name"]: s for s in json.loads(capsys.readouterr().out)}
+    width = skills["open_gripper"]["params"]["width_mm"]
+    assert width["unit"] == "mm" and width["maximum"] == 68 and width["references"] is True
+    assert skills["mpc_grasp"]["inputs"]["reference"] == {
+        "key": "tactile.reference",
+        "description": skills["mpc_grasp"]["inputs"]["reference"]["description"],
+        "required": True,
+    }
+    assert main(["skills", "--format", "markdown"]) == 0
+    md = capsys.readouterr().out
+    assert "#### `retry`" in md and "| `attempts` | integer | - | >= 1 | required | no |" in md
