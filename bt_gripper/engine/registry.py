@@ -13,6 +13,7 @@ import registers them with :func:`register`. The engine imports no skill package
 
 from __future__ import annotations
 
+import json
 import logging
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
@@ -305,11 +306,16 @@ def _md(text: str) -> str:
 _NONE = "-"
 
 
-def _field_row(name: str, f: Field) -> str:
+def _field_row(name: str, f: Field, alternative: bool = False) -> str:
     rng = f.describe_range()
     if f.also:
         rng = " or ".join(x for x in (rng, ", ".join(map(str, f.also))) if x)
-    default = "required" if f.required else f"`{f.default!r}`" if f.default is not None else _NONE
+    if alternative:
+        default = "one of these"
+    elif f.required:
+        default = "required"
+    else:
+        default = f"`{json.dumps(f.default)}`" if f.default is not None else "`null`"
     ref = "yes" if f.refs else "no"
     cells = [f"`{name}`", f.type, f.unit or _NONE, _md(rng) or _NONE, default, ref, _md(f.description)]
     return "| " + " | ".join(cells) + " |"
@@ -355,7 +361,8 @@ def catalogue_markdown(registry: SkillRegistry) -> str:
             if spec.one_of:
                 lines += [f"Exactly one of: {', '.join(f'`{o}`' for o in spec.one_of)}.", ""]
             if spec.fields:
-                lines += [_FIELD_HEADER, *(_field_row(n, f) for n, f in spec.fields.items()), ""]
+                rows = [_field_row(n, f, n in spec.one_of) for n, f in spec.fields.items()]
+                lines += [_FIELD_HEADER, *rows, ""]
     lines += [
         "## Skills",
         "",
