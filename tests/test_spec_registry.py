@@ -7,11 +7,21 @@ import sys
 import textwrap
 from pathlib import Path
 
+import py_trees
 import pytest
 
+from bt_gripper.engine.harness import DryRun
 from bt_gripper.engine.loader import TreeLoader
-from bt_gripper.engine.registry import ENTRY_POINT_GROUP, builtin_registry, discover_registry
+from bt_gripper.engine.registry import (
+    ENTRY_POINT_GROUP,
+    Manifest,
+    Param,
+    SkillRegistry,
+    builtin_registry,
+    discover_registry,
+)
 from bt_gripper.engine.spec import Factory
+from bt_gripper.errors import InputError
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -107,3 +117,67 @@ def test_validate_in_a_fresh_interpreter_does_not_import_skills_by_name() -> Non
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, cwd=ROOT)
     assert out.stdout.strip() == "False"
+
+
+class Counter(py_trees.behaviour.Behaviour):
+    """A py_trees behaviour as py_trees' docs teach it: RUNNING for ``ticks`` ticks, then SUCCESS."""
+
+    def __init__(self, name: str, ticks: int = 2) -> None:
+        super().__init__(name)
+        self.ticks = ticks
+        self.count = 0
+
+    def initialise(self) -> None:
+        self.count = 0
+
+    def update(self) -> py_trees.common.Status:
+        self.count += 1
+        if self.count >= self.ticks:
+            return py_trees.common.Status.SUCCESS
+        return py_trees.common.Status.RUNNING
+
+
+COUNTER = Manifest(
+    "counter",
+    "a plain py_trees behaviour",
+    params={"ticks": Param("integer", "ticks until SUCCESS", default=2, minimum=1)},
+)
+WRAPPERS = {
+    "sequence": "sequence: [{skill: counter, with: {ticks: 3}}]",
+    "reactive_sequence": "reactive_sequence: [{skill: counter, with: {ticks: 3}}]",
+    "selector": "selector: [{skill: counter, with: {ticks: 3}}]",
+    "reactive_selector": "reactive_selector: [{skill: counter, with: {ticks: 3}}]",
+    "parallel": "parallel: [{skill: counter, with: {ticks: 3}}, {skill: counter, name: other}]",
+    "retry": "retry: {attempts: 2, child: {skill: counter, with: {ticks: 3}}}",
+    "repeat": "repeat: {times: 2, child: {skill: counter, with: {ticks: 3}}}",
+    "timeout": "timeout: {seconds: 5, child: {skill: counter, with: {ticks: 3}}}",
+    "delay": "delay: {seconds: 0, child: {skill: counter, with: {ticks: 3}}}",
+    "inverter": "inverter: {inverter: {skill: counter, with: {ticks: 3}}}",
+    "force_success": "force_success: {skill: counter, with: {ticks: 3}}",
+    "force_failure": "inverter: {force_failure: {skill: counter, with: {ticks: 3}}}",
+    "oneshot": "oneshot: {skill: counter, with: {ticks: 3}}",
+    "guard": "guard: {condition: {skill: counter, name: cond, with: {ticks: 1}}, child: {skill: counter}}",
+}
+
+
+@pytest.mark.parametrize("kind", list(WRAPPERS))
+def test_a_plain_py_trees_behaviour_registered_as_a_skill_runs_in_every_composite_and_decorator(
+    kind: str,
+) -> None:
+    registry = SkillRegistry()
+    registry.register(Counter, COUNTER)
+    tree = TreeLoader(registry, {}, search_path=[]).load_text(f"name: t\nroot:\n  {WRAPPERS[kind]}\n")
+    counters = [n for n in tree.iter_nodes() if isinstance(n, Counter)]
+    assert counters and all(c.ticks in (1, 2, 3) for c in counters)
+    assert {c.ticks for c in counters if c.name == "counter"} <= {2, 3}
+    result = DryRun(tree, config={}).run(max_ticks=50)
+    assert result.outcome == "success", result.failure
+
+
+def test_a_plain_behaviour_takes_no_blackboard_references() -> None:
+    registry = SkillRegistry()
+    registry.register(Counter, COUNTER)
+    with pytest.raises(InputError, match="counter: a plain py_trees behaviour takes its parameters at load"):
+        TreeLoader(registry, {}, search_path=[]).load_text(
+            "name: t\nblackboard: {n: 2}\nroot: {skill: counter, with: {ticks: '{n}'}}\n"
+        )

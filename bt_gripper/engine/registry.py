@@ -92,36 +92,49 @@ def check_value(param: Field, value: Any, poses: Iterable[str] | None = None) ->
 
 
 class SkillRegistry:
-    """Skill classes by catalogue name; a duplicate name is an error."""
+    """Skill classes by catalogue name, with their manifests; a duplicate name is an error.
+
+    A skill is a subclass of :class:`~.skill.Skill` with a ``MANIFEST``, or any py_trees
+    behaviour registered with a manifest (``register(cls, manifest)``): the loader builds the
+    latter as ``cls(name=NAME, **parameters)``, as py_trees' own behaviours are written.
+    """
 
     def __init__(self) -> None:
-        self._skills: dict[str, type[Skill]] = {}
+        self._skills: dict[str, type[Any]] = {}
+        self._manifests: dict[str, Manifest] = {}
 
-    def register(self, cls: type[Skill]) -> type[Skill]:
-        """Register ``cls`` under ``cls.MANIFEST.name``; usable as a class decorator."""
-        manifest = getattr(cls, "MANIFEST", None)
+    def register(self, cls: type[Any], manifest: Manifest | None = None) -> type[Any]:
+        """Register ``cls`` under its manifest's name; usable as a class decorator."""
+        manifest = manifest if manifest is not None else getattr(cls, "MANIFEST", None)
         if not isinstance(manifest, Manifest):
-            raise TypeError(f"{cls.__name__} has no MANIFEST (a bt_gripper.engine.registry.Manifest)")
+            raise TypeError(
+                f"{cls.__name__} has no MANIFEST (a bt_gripper.engine.registry.Manifest); "
+                "give one: registry.register(cls, Manifest(...))"
+            )
         if manifest.name in self._skills:
             first = self._skills[manifest.name]
             raise ValueError(
                 f"skill '{manifest.name}' is already registered by {first.__module__}.{first.__qualname__}"
             )
         self._skills[manifest.name] = cls
+        self._manifests[manifest.name] = manifest
         return cls
 
-    def get(self, name: str) -> type[Skill] | None:
+    def get(self, name: str) -> type[Any] | None:
         return self._skills.get(name)
+
+    def manifest(self, name: str) -> Manifest | None:
+        return self._manifests.get(name)
 
     def names(self) -> list[str]:
         return sorted(self._skills)
 
-    def classes(self) -> list[type[Skill]]:
+    def classes(self) -> list[type[Any]]:
         return [self._skills[n] for n in self.names()]
 
     def manifests(self) -> Iterator[Manifest]:
         for name in self.names():
-            yield self._skills[name].MANIFEST
+            yield self._manifests[name]
 
     def __contains__(self, name: object) -> bool:
         return name in self._skills
@@ -157,7 +170,7 @@ def _add(registry: SkillRegistry, obj: Any, source: str) -> None:
     else:
         items = obj
     for cls in items or ():
-        if registry.get(cls.MANIFEST.name) is not cls:
+        if registry.get(cls.MANIFEST.name) is not cls:  # classes listed must carry their MANIFEST
             try:
                 registry.register(cls)
             except ValueError as exc:
@@ -175,10 +188,15 @@ def discover_registry(group: str = ENTRY_POINT_GROUP) -> SkillRegistry:
     for ep in sorted(entry_points(group=group), key=lambda e: (e.name, e.value)):
         source = f"'{ep.name} = {ep.value}' ({group})"
         _add(registry, ep.load(), source)
-    for cls in SKILLS.classes():
-        if registry.get(cls.MANIFEST.name) is not cls:
-            registry.register(cls)
+    _merge(registry, SKILLS)
     return registry
+
+
+def _merge(registry: SkillRegistry, other: SkillRegistry) -> None:
+    for name in other.names():
+        cls, manifest = other.get(name), other.manifest(name)
+        if registry.get(name) is not cls:
+            registry.register(cls, manifest)  # type: ignore[arg-type]
 
 
 _DISCOVERED: list[SkillRegistry] = []
@@ -189,9 +207,7 @@ def builtin_registry() -> SkillRegistry:
     if not _DISCOVERED:
         _DISCOVERED.append(discover_registry())
     registry = _DISCOVERED[0]
-    for cls in SKILLS.classes():  # registered by an import since the discovery
-        if registry.get(cls.MANIFEST.name) is not cls:
-            registry.register(cls)
+    _merge(registry, SKILLS)  # registered by an import since the discovery
     return registry
 
 

@@ -532,9 +532,9 @@ STRUCTURAL_KINDS = ("skill", "subtree")
 NODE_EXTRA_KEYS = {"skill": ("name", "with", "out"), "subtree": ("name", "with", "remap")}
 
 
-def skill_spec(cls: type) -> NodeSpec:
-    """The spec entry of a skill class (from its manifest)."""
-    m = cls.MANIFEST  # type: ignore[attr-defined]
+def skill_spec(cls: type, manifest: Any = None) -> NodeSpec:
+    """The spec entry of a skill class (from its manifest, by default its ``MANIFEST``)."""
+    m = manifest if manifest is not None else cls.MANIFEST  # type: ignore[attr-defined]
 
     def build(name: str, v: dict[str, Any], kids: list[behaviour.Behaviour]) -> behaviour.Behaviour:
         raise TypeError("skills are built by the loader with their inputs and outputs")
@@ -563,7 +563,7 @@ class Factory:
             for name in registry.names():
                 cls = registry.get(name)
                 if cls is not None:
-                    self._skills[name] = skill_spec(cls)
+                    self._skills[name] = skill_spec(cls, registry.manifest(name))
 
     @property
     def kinds(self) -> tuple[str, ...]:
