@@ -22,9 +22,6 @@ from typing import TYPE_CHECKING, Any
 
 from py_trees import behaviour
 
-from . import nodes
-from .nodes.leaves import CHECK_OPS
-
 if TYPE_CHECKING:
     from .registry import Port, SkillRegistry
 
@@ -37,6 +34,15 @@ FLOWS = ("sequence", "selector", "parallel", "pass", "unsure", "leaf")
 BB_KEY_RE = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*(\.[A-Za-z_][A-Za-z0-9_]*)*$")
 #: integers beyond this are refused: no count, index or duration of a tree needs more
 MAX_INT = 2**63 - 1
+#: the operators of ``check`` (as ``nodes.leaves.CHECK_OPS``; a test keeps the two equal)
+CHECK_OPS = ("equals", "not_equals", "in", "less", "greater", "exists")
+
+
+def _nodes() -> Any:
+    """The node classes, imported when a tree is built, so that nodes may import this module."""
+    from . import nodes
+
+    return nodes
 
 
 class _Required:
@@ -313,61 +319,65 @@ _MEMORY = Field("boolean", "remember the running child across ticks", default=Tr
 
 def _sequence(memory: bool | None) -> Builder:
     def build(name: str, v: dict[str, Any], kids: list[behaviour.Behaviour]) -> behaviour.Behaviour:
-        return nodes.Sequence(name, memory=v.get("memory", True) if memory is None else memory, children=kids)
+        return _nodes().Sequence(
+            name, memory=v.get("memory", True) if memory is None else memory, children=kids
+        )
 
     return build
 
 
 def _selector(memory: bool | None) -> Builder:
     def build(name: str, v: dict[str, Any], kids: list[behaviour.Behaviour]) -> behaviour.Behaviour:
-        return nodes.Selector(name, memory=v.get("memory", True) if memory is None else memory, children=kids)
+        return _nodes().Selector(
+            name, memory=v.get("memory", True) if memory is None else memory, children=kids
+        )
 
     return build
 
 
 def _parallel(name: str, v: dict[str, Any], kids: list[behaviour.Behaviour]) -> behaviour.Behaviour:
-    return nodes.Parallel(name, success_on_all=v.get("success", "all") != "one", children=kids)
+    return _nodes().Parallel(name, success_on_all=v.get("success", "all") != "one", children=kids)
 
 
 def _guard(name: str, v: dict[str, Any], kids: list[behaviour.Behaviour]) -> behaviour.Behaviour:
-    return nodes.Guard(name, condition=kids[0], child=kids[1])
+    return _nodes().Guard(name, condition=kids[0], child=kids[1])
 
 
 def _retry(name: str, v: dict[str, Any], kids: list[behaviour.Behaviour]) -> behaviour.Behaviour:
-    return nodes.Retry(name, kids[0], attempts=int(v["attempts"]))
+    return _nodes().Retry(name, kids[0], attempts=int(v["attempts"]))
 
 
 def _repeat(name: str, v: dict[str, Any], kids: list[behaviour.Behaviour]) -> behaviour.Behaviour:
     times = v["times"]
-    return nodes.Repeat(name, kids[0], times=None if times == "forever" else int(times))
+    return _nodes().Repeat(name, kids[0], times=None if times == "forever" else int(times))
 
 
 def _timeout(name: str, v: dict[str, Any], kids: list[behaviour.Behaviour]) -> behaviour.Behaviour:
-    return nodes.Timeout(name, kids[0], seconds=float(v["seconds"]))
+    return _nodes().Timeout(name, kids[0], seconds=float(v["seconds"]))
 
 
 def _delay(name: str, v: dict[str, Any], kids: list[behaviour.Behaviour]) -> behaviour.Behaviour:
-    return nodes.Delay(name, kids[0], seconds=float(v["seconds"]))
+    return _nodes().Delay(name, kids[0], seconds=float(v["seconds"]))
 
 
-def _mapping(cls: Any) -> Builder:
+def _mapping(cls_name: str) -> Builder:
     def build(name: str, v: dict[str, Any], kids: list[behaviour.Behaviour]) -> behaviour.Behaviour:
-        return cls(name, kids[0])  # type: ignore[no-any-return]
+        return getattr(_nodes(), cls_name)(name, kids[0])  # type: ignore[no-any-return]
 
     return build
 
 
 def _check(name: str, v: dict[str, Any], kids: list[behaviour.Behaviour]) -> behaviour.Behaviour:
     op = next(o for o in CHECK_OPS if o in v)
-    return nodes.Check(name, key=v["key"], op=op, operand=v[op])
+    return _nodes().Check(name, key=v["key"], op=op, operand=v[op])
 
 
 def _set(name: str, v: dict[str, Any], kids: list[behaviour.Behaviour]) -> behaviour.Behaviour:
-    return nodes.SetValue(name, key=v["key"], value=v["value"])
+    return _nodes().SetValue(name, key=v["key"], value=v["value"])
 
 
 def _wait(name: str, v: dict[str, Any], kids: list[behaviour.Behaviour]) -> behaviour.Behaviour:
-    return nodes.Wait(name, seconds=v["seconds"])
+    return _nodes().Wait(name, seconds=v["seconds"])
 
 
 _KEY = Field("key", "blackboard key", default=REQUIRED, refs=False)
@@ -479,18 +489,14 @@ BUILTIN_SPECS: tuple[NodeSpec, ...] = (
         {"seconds": Field("number", _SECONDS, REQUIRED, unit="s", minimum=0, refs=False)},
         _delay,
     ),
-    _decorator("inverter", "swaps SUCCESS and FAILURE", {}, _mapping(nodes.Inverter), "unsure"),
-    _decorator(
-        "force_success", "SUCCESS once the child finished", {}, _mapping(nodes.ForceSuccess), "unsure"
-    ),
-    _decorator(
-        "force_failure", "FAILURE once the child finished", {}, _mapping(nodes.ForceFailure), "unsure"
-    ),
+    _decorator("inverter", "swaps SUCCESS and FAILURE", {}, _mapping("Inverter"), "unsure"),
+    _decorator("force_success", "SUCCESS once the child finished", {}, _mapping("ForceSuccess"), "unsure"),
+    _decorator("force_failure", "FAILURE once the child finished", {}, _mapping("ForceFailure"), "unsure"),
     _decorator(
         "oneshot",
         "after the child finished once, returns that result without ticking it again",
         {},
-        _mapping(nodes.OneShot),
+        _mapping("OneShot"),
     ),
     _decorator(
         "guard",
@@ -597,3 +603,22 @@ COMPOSITES = tuple(s.kind for s in BUILTIN_SPECS if s.category == "composite")
 DECORATORS = tuple(s.kind for s in BUILTIN_SPECS if s.category == "decorator")
 LEAVES = (*(s.kind for s in BUILTIN_SPECS if s.category == "leaf"), *STRUCTURAL_KINDS)
 KINDS = COMPOSITES + DECORATORS + LEAVES
+
+
+def builtin_field(kind: str, name: str) -> Field:
+    """The declaration of a built-in kind's parameter, e.g. ``builtin_field("wait", "seconds")``."""
+    for spec in BUILTIN_SPECS:
+        if spec.kind == kind:
+            return spec.fields[name]
+    raise KeyError(f"no built-in kind '{kind}'")
+
+
+def check_at_start(kind: str, name: str, value: Any, poses: Iterable[str] | None = None) -> None:
+    """Raise ``ValueError("kind.name: why")`` when a value read at node start is unacceptable.
+
+    For nodes whose parameters are ``{key}`` references: the same check as at load, applied
+    to the value the blackboard holds (NaN and infinity included).
+    """
+    why = check_field(builtin_field(kind, name), value, poses)
+    if why:
+        raise ValueError(f"{kind}.{name}: {why}")
