@@ -538,24 +538,45 @@ STRUCTURAL_KINDS = ("skill", "subtree")
 NODE_EXTRA_KEYS = {"skill": ("name", "with", "out"), "subtree": ("name", "with", "remap")}
 
 
+def build_skill(
+    spec: NodeSpec,
+    name: str,
+    params: dict[str, Any],
+    inputs: dict[str, str] | None = None,
+    outputs: dict[str, str] | None = None,
+) -> behaviour.Behaviour:
+    """A skill node: a :class:`~.skill.Skill` with its (remapped) ports, or a plain py_trees
+    behaviour built as ``cls(name=NAME, **parameters)`` with the manifest's defaults filled in."""
+    from .skill import Skill  # the skill base imports the registry, which imports this module
+
+    cls: Any = spec.skill
+    if issubclass(cls, Skill):
+        return cls(name, params=params, inputs=inputs, outputs=outputs)  # type: ignore[no-any-return]
+    return cls(name=name, **{**spec.defaults(), **params})  # type: ignore[no-any-return]
+
+
 def skill_spec(cls: type, manifest: Any = None) -> NodeSpec:
     """The spec entry of a skill class (from its manifest, by default its ``MANIFEST``)."""
     m = manifest if manifest is not None else cls.MANIFEST  # type: ignore[attr-defined]
+    entry: list[NodeSpec] = []
 
     def build(name: str, v: dict[str, Any], kids: list[behaviour.Behaviour]) -> behaviour.Behaviour:
-        raise TypeError("skills are built by the loader with their inputs and outputs")
+        return build_skill(entry[0], name, v)
 
-    return NodeSpec(
-        m.name,
-        "leaf",
-        m.description,
-        dict(m.params),
-        "none",
-        build,
-        skill=cls,
-        inputs=dict(m.inputs),
-        outputs=dict(m.outputs),
+    entry.append(
+        NodeSpec(
+            m.name,
+            "leaf",
+            m.description,
+            dict(m.params),
+            "none",
+            build,
+            skill=cls,
+            inputs=dict(m.inputs),
+            outputs=dict(m.outputs),
+        )
     )
+    return entry[0]
 
 
 class Factory:

@@ -21,7 +21,17 @@ from ...errors import Diagnostic, InputError
 from ..nodes.base import Ref, has_refs
 from ..registry import SkillRegistry
 from ..skill import Skill
-from ..spec import BB_KEY_RE, KINDS, NODE_EXTRA_KEYS, Factory, NodeSpec, check_field, did_you_mean, is_number
+from ..spec import (
+    BB_KEY_RE,
+    KINDS,
+    NODE_EXTRA_KEYS,
+    Factory,
+    NodeSpec,
+    build_skill,
+    check_field,
+    did_you_mean,
+    is_number,
+)
 from ..yamlsrc import INVALID_VALUE, Mark, YList, YMap, parse_text
 from . import names
 from .dataflow import Flow, FlowRead, check_dataflow
@@ -476,16 +486,13 @@ class TreeLoader:
             return None
         final_out = {p: scope.map_key(outputs.get(p, port.key)) for p, port in spec.outputs.items()}
         final_in = {p: scope.map_key(port.key) for p, port in spec.inputs.items()}
-        if issubclass(spec.skill, Skill):
-            node = spec.skill(name, params=params, inputs=final_in, outputs=final_out)
-        else:  # a plain py_trees behaviour: its parameters are keywords of its constructor
-            if any(_refs_in(v) for v in params.values()):
-                self._err(
-                    y.value_mark("skill"),
-                    f"{skill_name}: a plain py_trees behaviour takes its parameters at load, not as {{key}}",
-                )
-                return None
-            node = spec.skill(name=name, **{**spec.defaults(), **params})
+        if not issubclass(spec.skill, Skill) and any(_refs_in(v) for v in params.values()):
+            self._err(
+                y.value_mark("skill"),
+                f"{skill_name}: a plain py_trees behaviour takes its parameters at load, not as {{key}}",
+            )
+            return None
+        node = build_skill(spec, name, params, final_in, final_out)
         node_spec: dict[str, Any] = {"skill": skill_name, **params}
         if outputs:
             node_spec["out"] = {p: final_out[p] for p in outputs}
