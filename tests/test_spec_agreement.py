@@ -128,6 +128,8 @@ def cases() -> list[tuple[str, dict[str, Any], bool]]:
     for spec in BUILTIN_SPECS:
         out.append((f"{spec.kind}: valid", builtin_body(spec), True))
         out.append((f"{spec.kind}: unknown key", builtin_body(spec, {"bogus_key": 1}), False))
+        out.append((f"{spec.kind}: unknown node key", {**builtin_body(spec), "bogus_key": 1}, False))
+        out.append((f"{spec.kind}: explicit name", {**builtin_body(spec), "name": "mine"}, True))
         for name, f in spec.fields.items():
             out.append((f"{spec.kind}.{name}: valid", builtin_body(spec, {name: valid_value(f)}), True))
             out.append((f"{spec.kind}.{name}: reference", builtin_body(spec, {name: REF}), f.refs))
@@ -157,14 +159,32 @@ def cases() -> list[tuple[str, dict[str, Any], bool]]:
         out.append(
             (f"{spec.kind}: unknown out", {**skill_node(spec), "out": {"bogus_out": "result.x"}}, False)
         )
+    out += [
+        ("subtree: by name", {"subtree": "probe"}, True),
+        (
+            "subtree: use with remap",
+            {"subtree": {"use": "probe", "with": {"n": 2}, "remap": {"p": "q.r"}}},
+            True,
+        ),
+        ("subtree: with and remap beside", {"subtree": "probe", "with": {"n": 2}, "remap": {"p": "q"}}, True),
+        ("subtree: unknown key", {"subtree": {"use": "probe", "bogus_key": 1}}, False),
+        ("subtree: missing use", {"subtree": {"with": {"n": 2}}}, False),
+        ("subtree: remap to a number", {"subtree": {"use": "probe", "remap": {"p": 5}}}, False),
+        ("subtree: remap to a bad key", {"subtree": {"use": "probe", "remap": {"p": "a b"}}}, False),
+        ("subtree: not a name", {"subtree": 5}, False),
+    ]
     return out
 
 
 CASES = cases()
+#: a local subtree the subtree cases use
+SUBTREES = {"probe": {"params": {"n": 1}, "root": {"set": {"key": "p.out", "value": "$params.n"}}}}
 
 
 def tree_text(node: dict[str, Any]) -> str:
-    return json.dumps({"name": "t", "blackboard": INITIAL, "root": node})  # JSON is YAML
+    return json.dumps(
+        {"name": "t", "blackboard": INITIAL, "subtrees": SUBTREES, "root": node}
+    )  # JSON is YAML
 
 
 def loader_accepts(text: str) -> tuple[bool, str]:
@@ -177,7 +197,7 @@ def loader_accepts(text: str) -> tuple[bool, str]:
 
 def test_every_kind_and_every_skill_is_covered() -> None:
     ids = {case_id.split(":")[0].split(".")[0] for case_id, _, _ in CASES}
-    assert {s.kind for s in BUILTIN_SPECS} <= ids
+    assert {s.kind for s in BUILTIN_SPECS} | {"subtree"} <= ids
     assert set(FACTORY.skill_names()) <= ids
     assert {"move_to", "mpc_grasp", "rub", "typed"} <= ids
     assert len(CASES) > 300
