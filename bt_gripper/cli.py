@@ -357,9 +357,31 @@ def cmd_schema(args: argparse.Namespace, cfg: Config) -> int:
     return EXIT_SUCCESS
 
 
+def _check_record_dir(value: str) -> None:
+    """``--record DIR`` must name a folder that exists or can be made (a probe folder is made
+    and removed), so that a bad place is an input error before anything connects."""
+    import tempfile
+
+    where = f"--record {value}"
+    path = Path(value)
+    if path.exists() and not path.is_dir():
+        raise InputError([Diagnostic(where, 1, 1, f"'{value}' is a file, not a folder for the run record")])
+    ancestor = path if path.exists() else next((p for p in path.absolute().parents if p.exists()), Path("/"))
+    if not ancestor.is_dir():
+        raise InputError([Diagnostic(where, 1, 1, f"'{ancestor}' is a file, not a folder")])
+    try:
+        os.rmdir(tempfile.mkdtemp(prefix=".bt-gripper-probe-", dir=ancestor))
+    except OSError as exc:
+        reason = exc.strerror or str(exc)
+        message = f"cannot create the run record under '{ancestor}': {reason}"
+        raise InputError([Diagnostic(where, 1, 1, message)]) from None
+
+
 def cmd_run(args: argparse.Namespace, cfg: Config) -> int:
     from .app import run_tree
 
+    if args.record and not args.no_record:
+        _check_record_dir(args.record)
     return run_tree(args, cfg)
 
 

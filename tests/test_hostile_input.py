@@ -207,3 +207,14 @@ def test_the_expansion_bound_is_far_above_real_documents() -> None:
     value, errors = yamlsrc.parse_text(text, "singulation.yaml")
     assert not errors and value["name"] == "singulation"
     assert 100 * len(text.splitlines()) <= yamlsrc.MAX_EXPANDED_VALUES
+
+
+def test_record_pointing_at_a_file_or_an_impossible_place_is_a_located_error(
+    cell: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    (cell / "afile").write_text("", encoding="utf-8")
+    assert main(["--tree", "good.yaml", "--record", "afile"]) == 2
+    assert "--record afile:1:1: error: 'afile' is a file, not a folder" in capsys.readouterr().err
+    assert main(["--tree", "good.yaml", "--record", "afile/below"]) == 2
+    assert "is a file, not a folder" in capsys.readouterr().err
+    assert not list(cell.glob(".bt-gripper-probe-*"))
