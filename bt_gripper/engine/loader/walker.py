@@ -19,7 +19,7 @@ from py_trees import behaviour
 
 from ...errors import Diagnostic, InputError
 from ..nodes.base import Ref, has_refs
-from ..registry import SkillRegistry
+from ..registry import ENTRY_POINT_GROUP, SkillRegistry
 from ..skill import Skill
 from ..spec import (
     BB_KEY_RE,
@@ -451,10 +451,12 @@ class TreeLoader:
             return None
         spec = self.factory.skill(skill_name)
         if spec is None or spec.skill is None:
-            self._err(
-                y.value_mark("skill"),
-                f"unknown skill '{skill_name}'{did_you_mean(skill_name, self.factory.skill_names())}",
+            known = self.factory.skill_names()
+            hint = did_you_mean(skill_name, known) or (
+                "" if known else f" (no skills are registered: no installed package declares the "
+                f"'{ENTRY_POINT_GROUP}' entry point; pip install -e . declares the shipped ones)"
             )
+            self._err(y.value_mark("skill"), f"unknown skill '{skill_name}'{hint}")
             return None
         ok = True
         raw = y.get("with")
