@@ -10,7 +10,7 @@
 """
 
 from ..spec import BB_KEY_RE, COMPOSITES, DECORATORS, KINDS, LEAVES
-from .dataflow import Warning
+from .dataflow import DiagnosticWarning
 from .files import SUBTREE_KEYS, TOP_KEYS
 from .tree import LoadedTree, describe_node
 from .values import PARAM_NAME_RE, REF_RE
@@ -30,9 +30,9 @@ __all__ = [
     "SUBTREE_KEYS",
     "TOP_KEYS",
     "TREE_NAME_RE",
+    "DiagnosticWarning",
     "LoadedTree",
     "TreeLoader",
-    "Warning",
     "describe_node",
     "repo_root",
 ]

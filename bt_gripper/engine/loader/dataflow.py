@@ -20,7 +20,7 @@ from ..yamlsrc import Mark
 
 
 @dataclass(frozen=True)
-class Warning(Diagnostic):
+class DiagnosticWarning(Diagnostic):
     """A located finding that does not fail ``validate``."""
 
     def __str__(self) -> str:
@@ -76,7 +76,7 @@ class _Checker:
                 continue
             if _covered(r.key, maybe):
                 self.warnings.append(
-                    Warning(
+                    DiagnosticWarning(
                         r.mark.file,
                         r.mark.line,
                         r.mark.col,
