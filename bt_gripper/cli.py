@@ -143,19 +143,26 @@ def _register_section_checks() -> None:
             parse(data)  # raises ConfigFieldError(key, message), reported located
         return []
 
+    register_section_check(parsed)
+    register_section_check(check_real)
+
+
+def _register_skill_settings_check() -> None:
+    """``skills.*`` of the config, checked against the settings the skills' manifests declare."""
+    from .engine.config import register_section_check
+
     def skill_settings(data: dict[str, Any]) -> list[tuple[str, str]]:
         from .engine.registry import builtin_registry, skill_settings_problems
 
         return skill_settings_problems(builtin_registry(), data)
 
-    register_section_check(parsed)
-    register_section_check(check_real)
     register_section_check(skill_settings)
 
 
 def _load_config(args: argparse.Namespace) -> Config:
     if not _CHECKS_REGISTERED:
         _register_section_checks()
+        _register_skill_settings_check()
         _CHECKS_REGISTERED.append(True)
     overrides: dict[str, Any] = {}
     if args.seed is not None:
