@@ -156,6 +156,12 @@ def run_tree(args: argparse.Namespace, cfg: Config) -> int:
     if run_dir is not None:
         recorder.write_text("tree.yaml", tree.resolved_text())
         recorder.write_yaml("config.yaml", cfg.data)
+    # -- monitor and record extras (issue 13; bt_gripper/monitor) --
+    from .monitor import RunHooks
+
+    hooks = RunHooks.from_args(args, cfg.data, tree, recorder, run_dir, then=_Stepper() if args.step else None)
+    clock = hooks.clock(clock)
+    # -- end monitor --
     try:
         done = execute(
             tree,
@@ -163,9 +169,10 @@ def run_tree(args: argparse.Namespace, cfg: Config) -> int:
             clock=clock,
             recorder=recorder,
             max_seconds=args.max_seconds,
-            on_tick=_Stepper() if args.step else None,
+            on_tick=hooks.on_tick,
         )
     finally:
+        hooks.close()
         recorder.close()
     if done.runner is None:
         failure = done.result.failure

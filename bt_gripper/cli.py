@@ -75,6 +75,11 @@ def _common(parser: argparse.ArgumentParser) -> None:
     g.add_argument(
         "--step", action="store_true", help="tick interactively: Enter = one tick, c = continue, q = halt"
     )
+    g.add_argument(
+        "--monitor", nargs="?", type=int, const=8765, metavar="PORT",
+        help="serve a live page of the run on 127.0.0.1:PORT (default 8765; 0: any free port)",
+    )
+    g.add_argument("--monitor-host", metavar="ADDR", help="bind the monitor here instead (controls need a token)")
     g.add_argument("-v", "--verbose", action="count", default=0, help="more log output")
 
 

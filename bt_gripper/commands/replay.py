@@ -3,6 +3,7 @@
 python main.py replay runs/20261213T090000Z-singulation
 python main.py replay RUN --at 12.5             # every node's status at 12.5 s of tree time
 python main.py replay RUN --kind status,fault   # only these kinds of events
+python main.py replay RUN --monitor             # the monitor page with a time slider
 """
 
 from __future__ import annotations
@@ -80,6 +81,10 @@ def run(args: argparse.Namespace, config: dict[str, Any]) -> int:
     if not (folder / "events.jsonl").is_file():
         print(f"{folder}: error: not a run record (no events.jsonl)", file=sys.stderr)
         return 2
+    if getattr(args, "monitor", None) is not None:  # the page with a time slider (issue 13)
+        from bt_gripper.monitor.replay import serve_replay
+
+        return serve_replay(folder, args, config)
     events = read_events(folder)
     summary_file = folder / "summary.json"
     if summary_file.is_file():

@@ -1,0 +1,126 @@
+"""Live web monitor and replay of runs (``--monitor``), and the record's tick and tactile extras.
+
+:class:`RunHooks` is what a run attaches (``bt_gripper/app.py``): it always writes the record's
+``ticks.csv`` and ``tactile/`` frames when the run is recorded, and with ``--monitor`` serves a
+page on 127.0.0.1 showing the tree, blackboard, tactile image, plots and log, with pause, one
+tick, continue and halt. The server needs the ``monitor`` extra (starlette, uvicorn, websockets).
+"""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+from .adapter import RunTap, tree_model
+from .control import Gate, PausableWallClock
+
+INSTALL_HINT = "pip install -e '.[monitor]'"
+
+
+def server_available() -> bool:
+    try:
+        import starlette  # noqa: F401
+        import uvicorn  # noqa: F401
+        import websockets  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+class RunHooks:
+    """The monitor and the record extras of one run; ``on_tick`` goes to ``Runner.run``.
+
+    Args:
+        recorder: the run's recorder (its events are tapped from now on).
+        run_dir: the record folder (None: nothing extra is written).
+        config: the run's configuration.
+        tree: the loaded tree.
+        monitor_port: serve the page on this port (0: any free port; None: no monitor).
+        monitor_host: the address to bind (127.0.0.1 unless told otherwise).
+        then: another ``on_tick`` to call after the monitor's (the ``--step`` prompt).
+    """
+
+    def __init__(
+        self,
+        recorder: Any,
+        run_dir: Path | None,
+        config: dict[str, Any],
+        tree: Any,
+        *,
+        monitor_port: int | None = None,
+        monitor_host: str | None = None,
+        then: Callable[[Any], None] | None = None,
+        speed: float | None = 1.0,
+        start_paused: bool = False,
+        out: Any = None,
+    ) -> None:
+        self.out = out or sys.stdout
+        self.then = then
+        self.server: Any = None
+        self.gate: Gate | None = None
+        self.record_sink: Any = None
+        sinks: list[Callable[[Any], None]] = []
+        if run_dir is not None:
+            from .recording import RecordSink
+
+            self.record_sink = RecordSink(run_dir, config)
+            sinks.append(self.record_sink)
+        if monitor_port is not None:
+            from bt_gripper.errors import Diagnostic, InputError
+
+            if not server_available():
+                raise InputError(
+                    [Diagnostic("--monitor", 1, 1, f"--monitor needs starlette, uvicorn and websockets ({INSTALL_HINT})")]
+                )
+            from .server import MonitorData, MonitorServer
+
+            self.gate = Gate(speed=speed, start_paused=start_paused)
+            data = MonitorData(tree.name, float(tree.rate_hz), tree_model(tree, config), config)
+            self.server = MonitorServer(data, host=monitor_host or "127.0.0.1", port=monitor_port, gate=self.gate)
+            try:
+                url = self.server.start()
+            except OSError as exc:
+                raise InputError([Diagnostic("--monitor", 1, 1, f"--monitor: {exc}")]) from None
+            print(f"monitor: {url}", file=self.out, flush=True)
+            if self.server.token:
+                print(f"monitor: the controls need the token {self.server.token}", file=self.out, flush=True)
+            sinks.append(self.server.sink)
+        self.tap = RunTap(recorder, sinks) if sinks else None
+
+    @classmethod
+    def from_args(cls, args: Any, config: dict[str, Any], tree: Any, recorder: Any,
+                  run_dir: Path | None, then: Callable[[Any], None] | None = None) -> RunHooks:
+        """From the command line's ``--monitor [PORT]`` and ``--monitor-host``."""
+        return cls(recorder, run_dir, config, tree, monitor_port=getattr(args, "monitor", None),
+                   monitor_host=getattr(args, "monitor_host", None), then=then)
+
+    def clock(self, clock: Any) -> Any:
+        """The clock to run on: a wall clock becomes pausable when the monitor is on."""
+        if self.gate is not None and getattr(clock, "realtime", False):
+            return PausableWallClock()
+        return clock
+
+    def on_tick(self, runner: Any) -> None:
+        """After each tick: hand the snapshot over, then the controls (and ``--step``)."""
+        if self.tap is not None:
+            self.tap.on_tick(runner)
+        if self.gate is not None:
+            self.gate.after_tick(runner)
+        if self.then is not None:
+            self.then(runner)
+
+    def close(self) -> None:
+        """The run is over: finish the record extras, show the end on the page, stop serving."""
+        if self.tap is not None:
+            events = self.tap.pending_events()
+            self.tap.detach()
+            if self.server is not None:
+                self.server.finish(events)
+                self.server.close()
+        if self.record_sink is not None:
+            self.record_sink.close()
+
+
+__all__ = ["Gate", "PausableWallClock", "RunHooks", "RunTap", "server_available"]

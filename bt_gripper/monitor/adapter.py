@@ -1,0 +1,322 @@
+"""The one place the monitor touches the engine: what it reads of a run, and how.
+
+Everything else in :mod:`bt_gripper.monitor` works on the plain data made here, so when the
+runner or the loader change, only this module needs re-pointing. What it relies on:
+
+- a loaded tree: ``iter_nodes()`` (parents first), node attributes ``name``, ``path`` (or the
+  parent chain), ``kind``, ``spec``, ``children``, ``status``, ``feedback_message``;
+- a runner: ``tree``, ``ticks`` (ticks done), ``clock.now()``, ``tick_s`` (compute time of each
+  tick), ``overruns``, ``request_stop(reason)``, ``recorder.event(kind, **fields)`` and
+  ``robot``;
+- a robot: ``gripper.state()``, ``fingers.state()``, ``tactile.latest()``, ``sim_world``.
+
+Reading must never disturb the run. The tick thread only copies references here (statuses,
+feedback, the blackboard dict, the last tactile frame a skill read); JSON and image work happen
+on the monitor's thread. Device reads are taken from what the skills themselves read (a tap on
+``state()``/``latest()``): a real driver's ``state()`` hands a pending fault to its caller
+once, so a second reader could swallow it, and the simulated camera renders a frame when
+asked, which would change the run. Only in the simulated cell are gripper and fingers read
+directly each tick (side-effect free there).
+"""
+
+from __future__ import annotations
+
+import threading
+from collections import deque
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+from py_trees import behaviour
+
+# Device events the monitor's log shows; anything else is still kept by the state (defensive).
+TACTILE_PERIOD_S = 0.1  # frames handed to the monitor at most 10 Hz
+
+
+@dataclass
+class NodeInfo:
+    """A node of the tree as the page draws it."""
+
+    path: str
+    name: str
+    kind: str
+    depth: int
+    parent: str | None
+    skill: str | None = None
+    c_desired: float | None = None  # an mpc_grasp's setpoint (None: the config's)
+    params: dict[str, Any] = field(default_factory=dict)
+
+
+def node_path(node: behaviour.Behaviour) -> str:
+    path = getattr(node, "path", None)
+    if path:
+        return str(path)
+    names = []
+    cur: behaviour.Behaviour | None = node
+    while cur is not None:
+        names.append(cur.name)
+        cur = cur.parent
+    return "/".join(reversed(names))
+
+
+def tree_model(tree: Any, config: dict[str, Any] | None = None) -> list[NodeInfo]:
+    """The tree's nodes in drawing order, with what the page shows of each."""
+    default_c = float(((config or {}).get("mpc") or {}).get("c_desired_px", 0.0) or 0.0) or None
+    out: list[NodeInfo] = []
+    for node in tree.iter_nodes():
+        path = node_path(node)
+        parent = path.rpartition("/")[0] or None
+        spec = dict(getattr(node, "spec", {}) or {})
+        skill = spec.get("skill") if isinstance(spec.get("skill"), str) else None
+        kind = str(getattr(node, "kind", "") or type(node).__name__)
+        c_desired = None
+        if skill == "mpc_grasp":
+            value = spec.get("c_desired")
+            c_desired = float(value) if isinstance(value, (int, float)) else default_c
+        params = {k: v for k, v in spec.items() if k not in ("skill", "subtree") and _plain(v)}
+        out.append(NodeInfo(path, str(node.name), kind, path.count("/"), parent, skill, c_desired, params))
+    return out
+
+
+def tree_model_from_record(resolved: dict[str, Any], config: dict[str, Any] | None = None) -> list[NodeInfo]:
+    """The same from a run record's ``tree.yaml`` (the loader's ``resolved()`` data)."""
+    default_c = float(((config or {}).get("mpc") or {}).get("c_desired_px", 0.0) or 0.0) or None
+    out: list[NodeInfo] = []
+
+    def walk(node: dict[str, Any], parent: str | None) -> None:
+        ((kind, body),) = node.items()
+        path = f"{parent}/{body['name']}" if parent else str(body["name"])
+        skill = body.get("skill") if isinstance(body.get("skill"), str) else None
+        c_desired = None
+        if skill == "mpc_grasp":
+            value = body.get("c_desired")
+            c_desired = float(value) if isinstance(value, (int, float)) else default_c
+        params = {
+            k: v
+            for k, v in body.items()
+            if k not in ("name", "skill", "subtree", "child", "children", "condition") and _plain(v)
+        }
+        out.append(NodeInfo(path, str(body["name"]), kind, path.count("/"), parent, skill, c_desired, params))
+        for key in ("condition", "child"):
+            if isinstance(body.get(key), dict):
+                walk(body[key], path)
+        for child in body.get("children", []) or []:
+            walk(child, path)
+
+    walk(resolved["root"], None)
+    return out
+
+
+def _plain(v: Any) -> bool:
+    return v is None or isinstance(v, (bool, int, float, str)) or (
+        isinstance(v, list) and all(isinstance(x, (bool, int, float, str)) for x in v)
+    )
+
+
+@dataclass
+class Robot:
+    """Gripper and finger readings of one tick (NaN where unknown)."""
+
+    width_mm: float = float("nan")
+    left_mm: float = float("nan")
+    right_mm: float = float("nan")
+    left_deg: float = float("nan")
+    right_deg: float = float("nan")
+
+
+@dataclass
+class TickSnapshot:
+    """What the tick thread hands over after one tick: references and numbers only."""
+
+    tick: int
+    t: float
+    compute_s: float
+    overruns: int
+    statuses: list[Any]  # py_trees Status per node, in tree_model order
+    feedback: list[str]
+    blackboard: dict[str, Any]
+    events: list[dict[str, Any]]
+    robot: Robot
+    frame: Any = None  # the last TactileFrame a skill read, when due (<= 10 Hz)
+
+
+class RunTap:
+    """Collects a run's events and hands a snapshot per tick to each sink.
+
+    Made with the run's recorder before the run starts (so no event is missed); bound to the
+    runner at its first tick. Each sink is called on the tick thread with a
+    :class:`TickSnapshot` and must only store it (a ``deque.append``).
+    """
+
+    def __init__(self, recorder: Any, sinks: list[Callable[[TickSnapshot], None]]) -> None:
+        self.sinks = sinks
+        self._events: list[dict[str, Any]] = []
+        self._nodes: list[behaviour.Behaviour] = []
+        self._bound: Any = None
+        self._frame: Any = None
+        self._frame_sent_t = -1e9
+        self._last_frame_number: Any = -1
+        self._gripper_state: Any = None
+        self._fingers_state: Any = None
+        self._robot: Any = None
+        self._sim = False
+        self._unwrap: list[Callable[[], None]] = []
+        self._wrap_recorder(recorder)
+
+    # -- taps -------------------------------------------------------------------------------
+    def _wrap_recorder(self, recorder: Any) -> None:
+        """Every event the runner records also reaches the monitor (same kinds and fields)."""
+        original = recorder.event
+        events = self._events
+
+        def event(kind: str, **fields: Any) -> None:
+            original(kind, **fields)
+            events.append({"tick": recorder.tick, "t": recorder.time_s, "kind": kind, **fields})
+
+        recorder.event = event
+        self._unwrap.append(lambda: setattr(recorder, "event", original))
+
+    def bind(self, runner: Any) -> None:
+        """Start reading ``runner``: its nodes and its robot (once)."""
+        self._bound = runner
+        self._nodes = list(runner.tree.iter_nodes())
+        robot = getattr(runner, "robot", None)
+        self._robot = robot
+        self._sim = robot is not None and getattr(robot, "sim_world", None) is not None
+        if robot is not None:
+            self._tap_devices(robot)
+
+    def _tap_devices(self, robot: Any) -> None:
+        """Remember what the skills read from the tactile sensor (and, on real hardware, the
+        gripper and fingers) instead of reading the devices a second time."""
+        tap = self
+
+        def wrap(device: Any, method: str, store: str) -> None:
+            original = getattr(device, method, None)
+            if original is None:
+                return
+
+            def read(*args: Any, **kwargs: Any) -> Any:
+                value = original(*args, **kwargs)
+                setattr(tap, store, value)
+                return value
+
+            setattr(device, method, read)
+            self._unwrap.append(lambda: delattr(device, method))
+
+        wrap(getattr(robot, "tactile", None), "latest", "_frame")
+        if not self._sim:
+            wrap(getattr(robot, "gripper", None), "state", "_gripper_state")
+            wrap(getattr(robot, "fingers", None), "state", "_fingers_state")
+
+    def detach(self) -> None:
+        """Undo the taps (the recorder and devices behave as before)."""
+        for undo in reversed(self._unwrap):
+            try:
+                undo()
+            except AttributeError:
+                pass
+        self._unwrap.clear()
+
+    # -- per tick ---------------------------------------------------------------------------
+    def on_tick(self, runner: Any) -> None:
+        """Build this tick's snapshot (cheap: lists of references) and hand it to the sinks."""
+        if self._bound is not runner:
+            self.bind(runner)
+        nodes = self._nodes
+        events = self._events[:]
+        self._events.clear()
+        t = runner.clock.now()
+        frame = None
+        f = self._frame
+        if f is not None and t - self._frame_sent_t >= TACTILE_PERIOD_S - 1e-9:
+            number = getattr(f, "frame_number", None)
+            if number != self._last_frame_number:
+                frame, self._frame_sent_t, self._last_frame_number = f, t, number
+        tick_s = runner.tick_s
+        snap = TickSnapshot(
+            tick=runner.ticks - 1,
+            t=t,
+            compute_s=tick_s[-1] if tick_s else 0.0,
+            overruns=runner.overruns,
+            statuses=[n.status for n in nodes],
+            feedback=[n.feedback_message for n in nodes],
+            blackboard=dict(runner.blackboard._storage),
+            events=events,
+            robot=self._read_robot(),
+            frame=frame,
+        )
+        for sink in self.sinks:
+            sink(snap)
+
+    def pending_events(self) -> list[dict[str, Any]]:
+        """Events recorded after the last tick (halt, safe stop, end), taken once."""
+        events = self._events[:]
+        self._events.clear()
+        return events
+
+    def _read_robot(self) -> Robot:
+        out = Robot()
+        robot = self._robot
+        if robot is None:
+            return out
+        g, f = self._gripper_state, self._fingers_state
+        if self._sim:
+            try:
+                g = robot.gripper.state()
+            except Exception:  # a simulated fault: the tree sees it; the monitor shows NaN
+                g = None
+            try:
+                f = robot.fingers.state()
+            except Exception:
+                f = None
+        if g is not None:
+            out.width_mm = float(g.width_mm)
+        if f is not None:
+            out.left_mm, out.right_mm = float(f.left.extension_mm), float(f.right.extension_mm)
+            out.left_deg, out.right_deg = float(f.left.angle_deg), float(f.right.angle_deg)
+        return out
+
+
+def status_name(status: Any) -> str:
+    return str(getattr(status, "name", status))
+
+
+def request_stop(runner: Any, reason: str) -> None:
+    """Ask the run to end after the current tick (the monitor's halt)."""
+    runner.request_stop(reason)
+
+
+def blackboard_items(storage: dict[str, Any]) -> dict[str, Any]:
+    """Blackboard keys as the tree writes them (py_trees stores them with a leading slash)."""
+    return {k.lstrip("/"): v for k, v in storage.items()}
+
+
+def jsonable(value: Any) -> Any:
+    """The record's JSON rendering of a value (arrays summarised)."""
+    from bt_gripper.engine.records import jsonable as _jsonable
+
+    return _jsonable(value)
+
+
+def read_events(run_dir: Any) -> list[dict[str, Any]]:
+    from bt_gripper.engine.records import read_events as _read
+
+    return _read(run_dir)
+
+
+class SnapshotQueue:
+    """The hand-over between the tick thread and the monitor's thread (bounded)."""
+
+    def __init__(self, maxlen: int = 100_000) -> None:
+        self._q: deque[TickSnapshot] = deque(maxlen=maxlen)
+
+    def put(self, snap: TickSnapshot) -> None:
+        self._q.append(snap)
+
+    def drain(self) -> list[TickSnapshot]:
+        out = []
+        q = self._q
+        while q:
+            out.append(q.popleft())
+        return out

@@ -1,0 +1,212 @@
+"""The monitor page in a real browser (Debian's chromium driven by Playwright) during a run.
+
+A simulated singulation runs with ``--monitor 0``; the page must show node statuses changing,
+the tactile image updating and the area plot growing; pause must stop the tree clock and one
+tick advance it by exactly one tick. Outside CI the test skips when chromium or Playwright is
+missing (the reason says how to install them); with ``CI=true`` it fails instead.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+CHROMIUM = Path("/usr/bin/chromium")
+INSTALL = "apt-get update && apt-get install -y chromium; pip install -e '.[test]'"
+LAUNCH_ARGS = [
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-quic",
+    "--no-first-run",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+]
+DT_S = 1.0 / 60.0
+
+
+def _need(condition: bool, what: str) -> None:
+    if condition:
+        return
+    if os.environ.get("CI") == "true":
+        pytest.fail(f"{what} is missing in CI (.ci/run installs it: {INSTALL})")
+    pytest.skip(f"{what} is missing; install with: {INSTALL}")
+
+
+@pytest.fixture
+def browser_page(tmp_path: Path):
+    _need(CHROMIUM.is_file(), f"the browser {CHROMIUM}")
+    try:
+        from playwright.sync_api import sync_playwright
+    except ImportError:
+        _need(False, "Playwright for Python")
+    from bt_gripper.monitor import server_available
+
+    _need(server_available(), "the monitor extra (starlette, uvicorn, websockets)")
+    with sync_playwright() as pw:
+        context = pw.chromium.launch_persistent_context(
+            str(tmp_path / "profile"),
+            executable_path=str(CHROMIUM),
+            headless=True,
+            args=LAUNCH_ARGS,
+            viewport={"width": 1500, "height": 900},
+        )
+        try:
+            page = context.new_page()
+            page.on("dialog", lambda dialog: dialog.accept())
+            yield page
+        finally:
+            context.close()
+
+
+def _start_run(tmp_path: Path, *extra: str) -> tuple[subprocess.Popen[str], str]:
+    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+    proc = subprocess.Popen(
+        [sys.executable, str(ROOT / "main.py"), "--tree", "singulation", "--monitor", "0", *extra],
+        cwd=tmp_path,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+        env=env,
+    )
+    deadline = time.monotonic() + 60
+    assert proc.stdout is not None
+    seen = []
+    while time.monotonic() < deadline:
+        line = proc.stdout.readline()
+        if not line:
+            break
+        seen.append(line)
+        match = re.match(r"monitor: (http://\S+)", line)
+        if match:
+            return proc, match.group(1)
+    proc.kill()
+    raise AssertionError("the run printed no monitor URL:\n" + "".join(seen))
+
+
+def _tick(page) -> tuple[int, float]:
+    return int(page.locator("#tick").get_attribute("data-tick")), float(
+        page.locator("#tree-time").get_attribute("data-t")
+    )
+
+
+def _wait(predicate, timeout_s: float, what: str) -> None:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if predicate():
+            return
+        time.sleep(0.05)
+    raise AssertionError(f"timed out waiting for {what}")
+
+
+def test_monitor_page_follows_a_singulation_run(browser_page, tmp_path: Path) -> None:
+    page = browser_page
+    proc, url = _start_run(tmp_path, "--record", str(tmp_path / "run"), "--max-seconds", "25")
+    try:
+        page.goto(url)
+        page.wait_for_selector('#tree li[data-path="singulate/grasp/timeout/mpc_grasp"]', timeout=15_000)
+
+        def status(path: str) -> str:
+            return page.locator(f'#tree li[data-path="{path}"]').get_attribute("data-status")
+
+        # statuses change: the approach runs, then succeeds, and the grasp starts
+        _wait(lambda: status("singulate/approach") in ("RUNNING", "SUCCESS"), 20, "the approach to start")
+        _wait(lambda: status("singulate/approach") == "SUCCESS", 20, "the approach to succeed")
+        _wait(lambda: status("singulate/grasp/timeout/mpc_grasp") == "RUNNING", 20, "the MPC grasp to run")
+        assert page.locator("#tree li.on-path").count() >= 3  # the running path is marked
+
+        # the tactile image updates and the area plot grows
+        seq0 = int(page.locator("#tactile").get_attribute("data-seq"))
+        _wait(lambda: int(page.locator("#tactile").get_attribute("data-seq")) > seq0 + 2, 10, "new tactile frames")
+        assert (page.locator("#tactile").get_attribute("src") or "").startswith("data:image/jpeg;base64,")
+        _wait(lambda: int(page.locator("#plot-area").get_attribute("data-points") or 0) > 0, 10, "area points")
+        n0 = int(page.locator("#plot-area").get_attribute("data-points"))
+        _wait(lambda: int(page.locator("#plot-area").get_attribute("data-points")) > n0 + 20, 10, "the plot to grow")
+
+        # pause stops the tree clock
+        page.click("#btn-pause")
+        _wait(lambda: page.locator("#run-state").get_attribute("data-paused") == "true", 5, "paused")
+        time.sleep(0.4)  # the tick in flight lands; then nothing moves
+        tick0, t0 = _tick(page)
+        time.sleep(0.8)
+        assert _tick(page) == (tick0, t0), "the tree clock moved while paused"
+        page.screenshot(path=str(tmp_path / "monitor.png"), full_page=True)
+
+        # one tick advances it by exactly one tick, then it stays paused
+        page.click("#btn-step")
+        _wait(lambda: _tick(page)[0] != tick0, 5, "one tick")
+        tick1, t1 = _tick(page)
+        assert tick1 == tick0 + 1
+        assert t1 == pytest.approx(t0 + DT_S, abs=1e-6)
+        time.sleep(0.6)
+        assert _tick(page) == (tick1, t1)
+
+        # continue runs on; halt ends the run as the --step prompt's q does
+        page.click("#btn-continue")
+        _wait(lambda: _tick(page)[0] > tick1 + 5, 5, "ticks after continue")
+        page.click("#btn-halt")
+        _wait(lambda: (page.locator("#run-state").text_content() or "").startswith("ended"), 10, "the end")
+        assert page.locator("#log li.end").count() == 1
+        page.screenshot(path=str(tmp_path / "monitor_end.png"), full_page=True)
+        out, _ = proc.communicate(timeout=30)
+        assert proc.returncode == 130, out
+        assert "INTERRUPTED" in out
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert (tmp_path / "monitor.png").stat().st_size > 10_000
+    # the record holds what the replay needs: per-tick readings and decimated tactile frames
+    assert (tmp_path / "run" / "ticks.csv").is_file()
+    assert (tmp_path / "run" / "tactile" / "index.csv").is_file()
+
+
+def test_replay_page_scrubs_a_recorded_run(browser_page, tmp_path: Path) -> None:
+    page = browser_page
+    run_dir = tmp_path / "rec"
+    subprocess.run(
+        [sys.executable, str(ROOT / "main.py"), "--tree", "singulation", "--record", str(run_dir),
+         "--max-seconds", "12"],
+        cwd=tmp_path, check=False, capture_output=True, timeout=120,
+    )
+    proc = subprocess.Popen(
+        [sys.executable, str(ROOT / "main.py"), "replay", str(run_dir), "--monitor", "0"],
+        cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+        env={**os.environ, "PYTHONUNBUFFERED": "1"},
+    )
+    try:
+        assert proc.stdout is not None
+        url = None
+        for _ in range(50):
+            line = proc.stdout.readline()
+            match = re.match(r"monitor: (http://\S+)", line)
+            if match:
+                url = match.group(1)
+                break
+        assert url, "replay printed no monitor URL"
+        page.goto(url)
+        page.wait_for_selector("#replay:not([hidden])", timeout=15_000)
+        _wait(lambda: _tick(page)[1] > 11.9, 10, "the replay at its end")
+        end_points = int(page.locator("#plot-area").get_attribute("data-points") or 0)
+        assert end_points > 50
+        grasp = '#tree li[data-path="singulate/grasp/timeout/mpc_grasp"]'
+        assert page.locator(grasp).get_attribute("data-status") == "SUCCESS"
+        # scrub back into the grasp: the tree, the plot and the tactile frame follow
+        page.locator("#slider").fill("8")
+        _wait(lambda: abs(_tick(page)[1] - 8.0) < 0.02, 10, "the seek to 8 s")
+        assert page.locator(grasp).get_attribute("data-status") == "RUNNING"
+        points = lambda: int(page.locator("#plot-area").get_attribute("data-points"))  # noqa: E731
+        _wait(lambda: 0 < points() < end_points, 5, "the area plot to be cut back to 8 s")
+        assert float(page.locator("#tactile").get_attribute("data-seq")) >= 0
+        page.screenshot(path=str(tmp_path / "replay.png"), full_page=True)
+    finally:
+        proc.terminate()
+        proc.wait(timeout=10)
