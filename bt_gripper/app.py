@@ -159,7 +159,8 @@ def run_tree(args: argparse.Namespace, cfg: Config) -> int:
     # -- monitor and record extras (issue 13; bt_gripper/monitor) --
     from .monitor import RunHooks
 
-    hooks = RunHooks.from_args(args, cfg.data, tree, recorder, run_dir, then=_Stepper() if args.step else None)
+    stepper = _Stepper() if args.step else None
+    hooks = RunHooks.from_args(args, cfg.data, tree, recorder, run_dir, then=stepper)
     clock = hooks.clock(clock)
     # -- end monitor --
     try:

@@ -79,7 +79,9 @@ def _common(parser: argparse.ArgumentParser) -> None:
         "--monitor", nargs="?", type=int, const=8765, metavar="PORT",
         help="serve a live page of the run on 127.0.0.1:PORT (default 8765; 0: any free port)",
     )
-    g.add_argument("--monitor-host", metavar="ADDR", help="bind the monitor here instead (controls need a token)")
+    g.add_argument(
+        "--monitor-host", metavar="ADDR", help="bind the monitor here instead (controls need a token)"
+    )
     g.add_argument("-v", "--verbose", action="count", default=0, help="more log output")
 
 
@@ -95,7 +97,9 @@ def _parser(command: str) -> argparse.ArgumentParser:
         p.add_argument("trees", nargs="+", metavar="TREE", help="tree files to check")
     elif command == "show":
         p.add_argument("tree", metavar="TREE")
-        p.add_argument("--format", choices=("ascii", "unicode", "dot", "png", "svg"), default="unicode")
+        p.add_argument(
+            "--format", choices=("ascii", "unicode", "dot", "png", "svg", "btcpp"), default="unicode"
+        )
         p.add_argument("--output", metavar="FILE", help="where png/svg/dot go (default: TREE_NAME.FORMAT)")
     elif command == "skills":
         p.add_argument("--format", choices=("text", "markdown", "json"), default="text")
@@ -218,6 +222,10 @@ def cmd_validate(args: argparse.Namespace, cfg: Config) -> int:
 def cmd_show(args: argparse.Namespace, cfg: Config) -> int:
     import py_trees
 
+    if args.format == "btcpp":  # BehaviorTree.CPP v4 XML for Groot2 (bt_gripper/btcpp.py)
+        from .btcpp import write_btcpp
+
+        return write_btcpp(args, lambda: _loader(cfg))
     tree = _loader(cfg).load(args.tree)
     if args.format in ("ascii", "unicode"):
         render = py_trees.display.ascii_tree if args.format == "ascii" else py_trees.display.unicode_tree

@@ -125,11 +125,21 @@ def test_monitor_page_follows_a_singulation_run(browser_page, tmp_path: Path) ->
 
         # the tactile image updates and the area plot grows
         seq0 = int(page.locator("#tactile").get_attribute("data-seq"))
-        _wait(lambda: int(page.locator("#tactile").get_attribute("data-seq")) > seq0 + 2, 10, "new tactile frames")
+        _wait(
+            lambda: int(page.locator("#tactile").get_attribute("data-seq")) > seq0 + 2,
+            10,
+            "new tactile frames",
+        )
         assert (page.locator("#tactile").get_attribute("src") or "").startswith("data:image/jpeg;base64,")
-        _wait(lambda: int(page.locator("#plot-area").get_attribute("data-points") or 0) > 0, 10, "area points")
+        _wait(
+            lambda: int(page.locator("#plot-area").get_attribute("data-points") or 0) > 0, 10, "area points"
+        )
         n0 = int(page.locator("#plot-area").get_attribute("data-points"))
-        _wait(lambda: int(page.locator("#plot-area").get_attribute("data-points")) > n0 + 20, 10, "the plot to grow")
+        _wait(
+            lambda: int(page.locator("#plot-area").get_attribute("data-points")) > n0 + 20,
+            10,
+            "the plot to grow",
+        )
 
         # pause stops the tree clock
         page.click("#btn-pause")
@@ -173,13 +183,27 @@ def test_replay_page_scrubs_a_recorded_run(browser_page, tmp_path: Path) -> None
     page = browser_page
     run_dir = tmp_path / "rec"
     subprocess.run(
-        [sys.executable, str(ROOT / "main.py"), "--tree", "singulation", "--record", str(run_dir),
-         "--max-seconds", "12"],
-        cwd=tmp_path, check=False, capture_output=True, timeout=120,
+        [
+            sys.executable,
+            str(ROOT / "main.py"),
+            "--tree",
+            "singulation",
+            "--record",
+            str(run_dir),
+            "--max-seconds",
+            "12",
+        ],
+        cwd=tmp_path,
+        check=False,
+        capture_output=True,
+        timeout=120,
     )
     proc = subprocess.Popen(
         [sys.executable, str(ROOT / "main.py"), "replay", str(run_dir), "--monitor", "0"],
-        cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+        cwd=tmp_path,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
         env={**os.environ, "PYTHONUNBUFFERED": "1"},
     )
     try:

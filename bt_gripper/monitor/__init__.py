@@ -72,13 +72,22 @@ class RunHooks:
 
             if not server_available():
                 raise InputError(
-                    [Diagnostic("--monitor", 1, 1, f"--monitor needs starlette, uvicorn and websockets ({INSTALL_HINT})")]
+                    [
+                        Diagnostic(
+                            "--monitor",
+                            1,
+                            1,
+                            f"--monitor needs starlette, uvicorn and websockets ({INSTALL_HINT})",
+                        )
+                    ]
                 )
             from .server import MonitorData, MonitorServer
 
             self.gate = Gate(speed=speed, start_paused=start_paused)
             data = MonitorData(tree.name, float(tree.rate_hz), tree_model(tree, config), config)
-            self.server = MonitorServer(data, host=monitor_host or "127.0.0.1", port=monitor_port, gate=self.gate)
+            self.server = MonitorServer(
+                data, host=monitor_host or "127.0.0.1", port=monitor_port, gate=self.gate
+            )
             try:
                 url = self.server.start()
             except OSError as exc:
@@ -90,11 +99,25 @@ class RunHooks:
         self.tap = RunTap(recorder, sinks) if sinks else None
 
     @classmethod
-    def from_args(cls, args: Any, config: dict[str, Any], tree: Any, recorder: Any,
-                  run_dir: Path | None, then: Callable[[Any], None] | None = None) -> RunHooks:
+    def from_args(
+        cls,
+        args: Any,
+        config: dict[str, Any],
+        tree: Any,
+        recorder: Any,
+        run_dir: Path | None,
+        then: Callable[[Any], None] | None = None,
+    ) -> RunHooks:
         """From the command line's ``--monitor [PORT]`` and ``--monitor-host``."""
-        return cls(recorder, run_dir, config, tree, monitor_port=getattr(args, "monitor", None),
-                   monitor_host=getattr(args, "monitor_host", None), then=then)
+        return cls(
+            recorder,
+            run_dir,
+            config,
+            tree,
+            monitor_port=getattr(args, "monitor", None),
+            monitor_host=getattr(args, "monitor_host", None),
+            then=then,
+        )
 
     def clock(self, clock: Any) -> Any:
         """The clock to run on: a wall clock becomes pausable when the monitor is on."""

@@ -21,7 +21,7 @@ directly each tick (side-effect free there).
 
 from __future__ import annotations
 
-import threading
+import contextlib
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -108,8 +108,10 @@ def tree_model_from_record(resolved: dict[str, Any], config: dict[str, Any] | No
 
 
 def _plain(v: Any) -> bool:
-    return v is None or isinstance(v, (bool, int, float, str)) or (
-        isinstance(v, list) and all(isinstance(x, (bool, int, float, str)) for x in v)
+    return (
+        v is None
+        or isinstance(v, (bool, int, float, str))
+        or (isinstance(v, list) and all(isinstance(x, (bool, int, float, str)) for x in v))
     )
 
 
@@ -212,10 +214,8 @@ class RunTap:
     def detach(self) -> None:
         """Undo the taps (the recorder and devices behave as before)."""
         for undo in reversed(self._unwrap):
-            try:
+            with contextlib.suppress(AttributeError):
                 undo()
-            except AttributeError:
-                pass
         self._unwrap.clear()
 
     # -- per tick ---------------------------------------------------------------------------

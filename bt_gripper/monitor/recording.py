@@ -31,7 +31,17 @@ log = logging.getLogger(__name__)
 
 FRAME_RATE_HZ = 5.0
 MAX_FRAMES = 900  # 3 minutes at 5 Hz, about 20 MB
-TICK_COLUMNS = ("tick", "t", "compute_ms", "overruns", "width_mm", "left_mm", "right_mm", "left_deg", "right_deg")
+TICK_COLUMNS = (
+    "tick",
+    "t",
+    "compute_ms",
+    "overruns",
+    "width_mm",
+    "left_mm",
+    "right_mm",
+    "left_deg",
+    "right_deg",
+)
 FLUSH_EVERY_TICKS = 60
 
 
@@ -55,7 +65,17 @@ class RecordSink:
     def __call__(self, snap: TickSnapshot) -> None:
         r = snap.robot
         self._rows.append(
-            (snap.tick, snap.t, snap.compute_s, snap.overruns, r.width_mm, r.left_mm, r.right_mm, r.left_deg, r.right_deg)
+            (
+                snap.tick,
+                snap.t,
+                snap.compute_s,
+                snap.overruns,
+                r.width_mm,
+                r.left_mm,
+                r.right_mm,
+                r.left_deg,
+                r.right_deg,
+            )
         )
         if len(self._rows) >= FLUSH_EVERY_TICKS:
             self.flush()
@@ -113,8 +133,17 @@ class RecordSink:
                 if mask is not None:
                     mask_name = f"{name}_mask.png"
                     cv2.imwrite(str(folder / mask_name), mask)
-                index.writerow((n, tick, f"{t:.6f}", frame.frame_number, "" if area is None else area,
-                                f"{name}.jpg", mask_name))
+                index.writerow(
+                    (
+                        n,
+                        tick,
+                        f"{t:.6f}",
+                        frame.frame_number,
+                        "" if area is None else area,
+                        f"{name}.jpg",
+                        mask_name,
+                    )
+                )
                 fh.flush()
                 n += 1
             except Exception as exc:  # recording frames is best effort; the run goes on

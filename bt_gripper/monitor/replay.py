@@ -51,7 +51,9 @@ def serve_replay(folder: Path, args: Any, config: dict[str, Any]) -> int:
         return 2
     from .server import MonitorServer
 
-    server = MonitorServer(load_record(folder, config), host=args.monitor_host or "127.0.0.1", port=args.monitor)
+    server = MonitorServer(
+        load_record(folder, config), host=args.monitor_host or "127.0.0.1", port=args.monitor
+    )
     try:
         url = server.start()
     except OSError as exc:

@@ -115,7 +115,12 @@ class MonitorServer:
         import uvicorn
 
         config = uvicorn.Config(
-            self._app(), host=self.host, port=self.port, log_level="warning", lifespan="on", ws="websockets-sansio"
+            self._app(),
+            host=self.host,
+            port=self.port,
+            log_level="warning",
+            lifespan="on",
+            ws="websockets-sansio",
         )
         self._server = uvicorn.Server(config)
         self._thread = threading.Thread(target=self._server.run, name="monitor-server", daemon=True)
@@ -159,8 +164,9 @@ class MonitorServer:
             if self.token is not None and not secrets.compare_digest(
                 str(body.get("token") or request.headers.get("x-monitor-token") or ""), self.token
             ):
-                return JSONResponse({"error": "the controls need the token printed in the terminal"},
-                                    status_code=403)
+                return JSONResponse(
+                    {"error": "the controls need the token printed in the terminal"}, status_code=403
+                )
             if self.gate is None:
                 return JSONResponse({"error": "a replay has no controls"}, status_code=409)
             try:
@@ -272,12 +278,19 @@ class MonitorServer:
             client.series_sent += len(rows)
         entries = state.log[client.log_sent :]
         if entries:
-            out.append({"type": "log", "reset": client.log_sent == 0,
-                        "items": [dataclasses.asdict(e) for e in entries]})
+            out.append(
+                {
+                    "type": "log",
+                    "reset": client.log_sent == 0,
+                    "items": [dataclasses.asdict(e) for e in entries],
+                }
+            )
             client.log_sent += len(entries)
         tac = self._tactile
         if tac.seq != client.tactile_sent and tac.jpg_b64:
-            out.append({"type": "tactile", "seq": tac.seq, "t": tac.t, "area_px": tac.area_px, "jpg": tac.jpg_b64})
+            out.append(
+                {"type": "tactile", "seq": tac.seq, "t": tac.t, "area_px": tac.area_px, "jpg": tac.jpg_b64}
+            )
             client.tactile_sent = tac.seq
         for msg in out:
             await client.ws.send_text(json.dumps(msg, default=str))
@@ -300,8 +313,15 @@ class MonitorServer:
             image = cv2.imread(str(frame.image))
             mask = cv2.imread(str(frame.mask), cv2.IMREAD_GRAYSCALE) if frame.mask else None
             if image is not None:
-                msgs.append({"type": "tactile", "seq": frame.tick, "t": frame.t, "area_px": frame.area_px,
-                             "jpg": base64.b64encode(jpeg(draw(image, mask))).decode()})
+                msgs.append(
+                    {
+                        "type": "tactile",
+                        "seq": frame.tick,
+                        "t": frame.t,
+                        "area_px": frame.area_px,
+                        "jpg": base64.b64encode(jpeg(draw(image, mask))).decode(),
+                    }
+                )
         else:
             msgs.append({"type": "tactile", "seq": -1, "t": t, "area_px": None, "jpg": ""})
         for msg in msgs:

@@ -124,13 +124,20 @@ class RunState:
             self.log.append(LogEntry(tick, t, "fault", f"{where}{e.get('fault', '')} {e.get('detail', '')}"))
         elif kind == "safe_stop":
             err = e.get("error")
-            self.log.append(LogEntry(tick, t, "safe_stop", f"safe stop failed: {err}" if err else "safe stop"))
+            self.log.append(
+                LogEntry(tick, t, "safe_stop", f"safe stop failed: {err}" if err else "safe stop")
+            )
         elif kind == "end":
             self.ended = True
             self.outcome = str(e.get("outcome"))
             self.reason = e.get("reason")
             self.log.append(
-                LogEntry(tick, t, "end", f"run ended: {self.outcome}" + (f" ({self.reason})" if self.reason else ""))
+                LogEntry(
+                    tick,
+                    t,
+                    "end",
+                    f"run ended: {self.outcome}" + (f" ({self.reason})" if self.reason else ""),
+                )
             )
 
     def _mpc_running(self) -> bool:

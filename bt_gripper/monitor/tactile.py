@@ -63,7 +63,9 @@ def draw(image: np.ndarray, mask: np.ndarray | None) -> np.ndarray:
         tint = out.copy()
         tint[mask > 0] = MASK_BGR
         cv2.addWeighted(tint, 0.35, out, 0.65, 0, dst=out)
-        contours, _ = cv2.findContours((mask > 0).astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+        contours, _ = cv2.findContours(
+            (mask > 0).astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE
+        )
         cv2.drawContours(out, contours, -1, MASK_BGR, 1)
     return out
 
