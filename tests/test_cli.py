@@ -63,7 +63,9 @@ def test_run_success_prints_result_and_writes_a_complete_record(
     assert "running 'good'" in out and "SUCCESS" in out and "result.label = almond" in out
     (run_dir,) = (cell / "runs").iterdir()
     assert run_dir.name.endswith("-good")
-    assert {p.name for p in run_dir.iterdir()} == {"events.jsonl", "summary.json", "tree.yaml", "config.yaml"}
+    # ticks.csv (per-tick readings) and tactile/ (decimated frames, when a skill read any): issue 13
+    names = {p.name for p in run_dir.iterdir()} - {"tactile"}
+    assert names == {"events.jsonl", "summary.json", "tree.yaml", "config.yaml", "ticks.csv"}
     summary = json.loads((run_dir / "summary.json").read_text())
     assert (
         summary["outcome"] == "success"

@@ -68,7 +68,7 @@ class RecordSink:
             (
                 snap.tick,
                 snap.t,
-                snap.compute_s,
+                snap.compute_s * 1e3,
                 snap.overruns,
                 r.width_mm,
                 r.left_mm,
@@ -154,7 +154,7 @@ class RecordSink:
 
 def _fmt(v: Any) -> str:
     if isinstance(v, float):
-        return "" if not math.isfinite(v) else f"{v:.6g}"
+        return "" if not math.isfinite(v) else f"{v:.9g}"
     return str(v)
 
 

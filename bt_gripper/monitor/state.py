@@ -157,7 +157,7 @@ class RunState:
         self.series.append(
             [
                 t,
-                self._area,
+                self._area if mpc else NAN,  # the area is measured only while the MPC runs
                 self._c_desired(),
                 r.width_mm,
                 self._target if mpc else NAN,
