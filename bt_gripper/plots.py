@@ -20,8 +20,8 @@ import matplotlib
 
 matplotlib.use("Agg")  # before pyplot: never a window, also without a display
 
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
 
 PHASE_COLOURS = ("#dfe8f6", "#f6efdc", "#e3f1e3", "#f4e1e7", "#ebe3f4", "#e1f0f2", "#f2ebe1")
 BAND_REL = 0.05
@@ -139,7 +139,9 @@ def phases(events: Sequence[Mapping[str, Any]], resolved: Mapping[str, Any]) -> 
 
 
 def _shade(ax: Any, phase_list: Sequence[Phase], *, label: bool) -> None:
-    total = max((p.end_s for p in phase_list), default=0.0) - min((p.start_s for p in phase_list), default=0.0)
+    total = max((p.end_s for p in phase_list), default=0.0) - min(
+        (p.start_s for p in phase_list), default=0.0
+    )
     for i, p in enumerate(phase_list):
         ax.axvspan(p.start_s, p.end_s, color=PHASE_COLOURS[i % len(PHASE_COLOURS)], zorder=0, lw=0)
         if label and p.end_s - p.start_s > 0.02 * total:  # too short to name: a tick or two
@@ -168,8 +170,9 @@ def run_figure(series: RunSeries) -> Any:
 
     ax = axes[0]
     c = s.c_desired_px
-    ax.fill_between(s.t, c * (1 - BAND_REL), c * (1 + BAND_REL), color="#2e9d48", alpha=0.25, lw=0,
-                    label="c_desired ±5 %")
+    ax.fill_between(
+        s.t, c * (1 - BAND_REL), c * (1 + BAND_REL), color="#2e9d48", alpha=0.25, lw=0, label="c_desired ±5 %"
+    )
     ax.plot(s.t, c, color="#2e9d48", lw=1, ls="--", label="c_desired")
     ax.plot(s.t, s.area_px, color="#1f6fd1", lw=1.2, label="contact area")
     ax.set_ylabel("contact area (px)")
@@ -194,10 +197,17 @@ def run_figure(series: RunSeries) -> Any:
 
     ax = axes[3]
     ax.plot(s.t, s.compute_ms, color="#444444", lw=0.8, label="tick compute time")
-    ax.axhline(1e3 / s.rate_hz, color="#d23b3b", lw=1, ls="--", label=f"tick period ({1e3 / s.rate_hz:.1f} ms)")
+    ax.axhline(
+        1e3 / s.rate_hz, color="#d23b3b", lw=1, ls="--", label=f"tick period ({1e3 / s.rate_hz:.1f} ms)"
+    )
     if len(s.overrun_t):
-        ax.plot(s.overrun_t, np.full(len(s.overrun_t), 1e3 / s.rate_hz), "v", color="#d23b3b",
-                label=f"overruns ({len(s.overrun_t)})")
+        ax.plot(
+            s.overrun_t,
+            np.full(len(s.overrun_t), 1e3 / s.rate_hz),
+            "v",
+            color="#d23b3b",
+            label=f"overruns ({len(s.overrun_t)})",
+        )
     finite = s.compute_ms[np.isfinite(s.compute_ms)]
     if len(finite) and finite.max() > 0:
         ax.set_yscale("log")
@@ -240,8 +250,10 @@ def success_bars(
         paper: object -> (successes, trials) of the paper's Table I (objects missing: no bar).
     """
     objects = list(per_object)
-    trees = sorted({t for v in per_object.values() for t in v}, key=lambda t: list(
-        dict.fromkeys(t2 for v in per_object.values() for t2 in v)).index(t))
+    trees = sorted(
+        {t for v in per_object.values() for t in v},
+        key=lambda t: list(dict.fromkeys(t2 for v in per_object.values() for t2 in v)).index(t),
+    )
     groups = [*trees, *(["paper (Table I)"] if paper else [])]
     width = 0.8 / max(1, len(groups))
     x = np.arange(len(objects))
@@ -261,8 +273,15 @@ def success_bars(
         bars = ax.bar(x + (gi - (len(groups) - 1) / 2) * width, rates, width, label=group, color=colour)
         for bar, text in zip(bars, labels, strict=True):
             if text:
-                ax.text(bar.get_x() + bar.get_width() / 2, bar.get_height() + 1, text, ha="center",
-                        va="bottom", fontsize=6.5, rotation=90)
+                ax.text(
+                    bar.get_x() + bar.get_width() / 2,
+                    bar.get_height() + 1,
+                    text,
+                    ha="center",
+                    va="bottom",
+                    fontsize=6.5,
+                    rotation=90,
+                )
     ax.set_xticks(x, objects, rotation=30, ha="right")
     ax.set_ylim(0, 119)
     ax.set_yticks(range(0, 101, 20))
@@ -283,8 +302,15 @@ def confusion_figure(rows: Sequence[str], cols: Sequence[str], counts: Any, *, t
     for i in range(m.shape[0]):
         for j in range(m.shape[1]):
             if m[i, j]:
-                ax.text(j, i, str(int(m[i, j])), ha="center", va="center", fontsize=8,
-                        color="white" if share[i, j] > 0.6 else "black")
+                ax.text(
+                    j,
+                    i,
+                    str(int(m[i, j])),
+                    ha="center",
+                    va="center",
+                    fontsize=8,
+                    color="white" if share[i, j] > 0.6 else "black",
+                )
     ax.set_xticks(range(len(cols)), cols, rotation=45, ha="right", fontsize=8)
     ax.set_yticks(range(len(rows)), rows, fontsize=8)
     ax.set_xlabel("predicted label")
@@ -307,11 +333,19 @@ def write_trials_figures(
     written = _save(success_bars(per_object, paper), run_dir, "successes", formats)
     for tree, (rows, cols, counts) in confusions.items():
         total = int(np.asarray(counts).sum())
-        correct = sum(int(np.asarray(counts)[i, list(cols).index(r)]) for i, r in enumerate(rows) if r in cols)
+        correct = sum(
+            int(np.asarray(counts)[i, list(cols).index(r)]) for i, r in enumerate(rows) if r in cols
+        )
         fig = confusion_figure(rows, cols, counts, title=f"{tree}: {correct}/{total} labelled correctly")
         written += _save(fig, run_dir, f"confusion-{tree}", formats)
     return written
 
 
-__all__ = ["confusion_figure", "load_run", "run_figure", "success_bars", "write_run_plots",
-           "write_trials_figures"]
+__all__ = [
+    "confusion_figure",
+    "load_run",
+    "run_figure",
+    "success_bars",
+    "write_run_plots",
+    "write_trials_figures",
+]

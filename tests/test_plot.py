@@ -69,10 +69,18 @@ def test_trials_figures_from_plain_data(tmp_path: Path) -> None:
     paper = {"almond": (10, 15), "golf_ball": (14, 15)}
     counts = np.array([[8, 1, 0], [0, 15, 0]])
     written = write_trials_figures(
-        tmp_path, per_object, paper, {"singulation": (("almond", "golf_ball"), ("almond", "golf_ball", "peanut"),
-                                                      counts)}, formats=("png", "svg"))
-    assert {p.name for p in written} == {"successes.png", "successes.svg", "confusion-singulation.png",
-                                         "confusion-singulation.svg"}
+        tmp_path,
+        per_object,
+        paper,
+        {"singulation": (("almond", "golf_ball"), ("almond", "golf_ball", "peanut"), counts)},
+        formats=("png", "svg"),
+    )
+    assert {p.name for p in written} == {
+        "successes.png",
+        "successes.svg",
+        "confusion-singulation.png",
+        "confusion-singulation.svg",
+    }
     svg = (tmp_path / "successes.svg").read_text(encoding="utf-8")
     assert "paper (Table I)" in svg and "9/15" in svg and "14/15" in svg
     assert "23/24 labelled correctly" in (tmp_path / "confusion-singulation.svg").read_text(encoding="utf-8")

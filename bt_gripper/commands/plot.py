@@ -20,9 +20,7 @@ FORMATS = ("png", "svg")
 def configure_parser(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("run", metavar="RUN_DIR", help="a run record folder (runs/<stamp>-<tree>)")
     parser.add_argument("--out", metavar="DIR", help="where the figures go (default: RUN_DIR/plots)")
-    parser.add_argument(
-        "--format", default="png,svg", help="comma-separated: png, svg (default: both)"
-    )
+    parser.add_argument("--format", default="png,svg", help="comma-separated: png, svg (default: both)")
 
 
 def run(args: argparse.Namespace, config: dict[str, Any]) -> int:
