@@ -1,0 +1,307 @@
+"""The monitor without a browser: controls on the virtual clock, no effect on the run, the
+record's extras, the state the page shows, the server's token."""
+
+from __future__ import annotations
+
+import asyncio
+import csv
+import json
+import math
+import threading
+import time
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from bt_gripper.engine.loader import TreeLoader
+from bt_gripper.engine.records import Recorder
+from bt_gripper.engine.registry import SkillRegistry
+from bt_gripper.engine.runner import Runner
+from bt_gripper.monitor import PausableWallClock, RunHooks, server_available
+from bt_gripper.monitor.control import Gate
+from bt_gripper.monitor.state import RunState
+
+DT = 1.0 / 60.0
+WAIT_TREE = "name: w\nrate_hz: 60\nroot:\n  sequence:\n    children:\n      - wait: {seconds: 100000}\n"
+
+
+def _until(predicate: Any, timeout_s: float = 5.0) -> None:
+    deadline = time.monotonic() + timeout_s
+    while not predicate():
+        assert time.monotonic() < deadline, "timed out"
+        time.sleep(0.005)
+
+
+def _runner(text: str = WAIT_TREE) -> Runner:
+    tree = TreeLoader(SkillRegistry(), {}).load_text(text)
+    return Runner(tree, recorder=Recorder())
+
+
+def test_pause_holds_the_tree_clock_and_one_tick_moves_it_by_exactly_one_tick() -> None:
+    runner = _runner()
+    gate = Gate(start_paused=True, speed=None)
+    done: list[Any] = []
+    thread = threading.Thread(target=lambda: done.append(runner.run(on_tick=gate.after_tick)), daemon=True)
+    thread.start()
+    _until(lambda: gate.blocked)
+    assert runner.ticks == 1 and runner.clock.now() == 0.0  # held after the first tick
+    time.sleep(0.1)
+    assert runner.ticks == 1 and runner.clock.now() == 0.0
+    for k in (1, 2, 3):
+        gate.command("step")
+        _until(lambda k=k: gate.blocked and runner.ticks == k + 1)
+        assert runner.clock.now() == pytest.approx(k * DT, abs=1e-12)
+        time.sleep(0.05)
+        assert runner.ticks == k + 1  # exactly one tick per step
+    gate.command("continue")
+    _until(lambda: runner.ticks > 60)
+    gate.command("halt")
+    thread.join(5)
+    result = done[0]
+    assert result.outcome == "interrupted" and result.exit_code == 130
+    assert runner.stop_reason == "interrupted from the monitor (halt)"
+
+
+def test_pause_then_continue_does_not_burst_and_pacing_follows_real_time() -> None:
+    runner = _runner()
+    gate = Gate(speed=1.0)
+    thread = threading.Thread(target=lambda: runner.run(on_tick=gate.after_tick), daemon=True)
+    t0 = time.perf_counter()
+    thread.start()
+    _until(lambda: runner.ticks >= 15)  # a quarter second of tree time takes about that long
+    assert time.perf_counter() - t0 > 0.2
+    gate.command("pause")
+    _until(lambda: gate.blocked)
+    held = runner.ticks
+    time.sleep(0.3)
+    assert runner.ticks == held
+    gate.command("continue")
+    time.sleep(0.1)
+    assert runner.ticks - held < 15  # re-anchored after the pause: no catching up
+    gate.command("halt")
+    thread.join(5)
+
+
+def test_pausable_wall_clock_leaves_the_pause_out() -> None:
+    clock = PausableWallClock()
+    time.sleep(0.02)
+    clock.pause()
+    a = clock.now()
+    time.sleep(0.1)
+    assert clock.now() == a
+    clock.resume()
+    assert clock.now() - a < 0.02
+
+
+def test_unknown_control_is_refused() -> None:
+    with pytest.raises(ValueError, match="unknown action"):
+        Gate().command("jump")
+
+
+def _singulation(tmp_path: Path, name: str, **hooks: Any) -> list[dict[str, Any]]:
+    from bt_gripper.cli import main
+
+    run_dir = tmp_path / name
+    argv = ["--tree", "singulation", "--record", str(run_dir), "--max-seconds", "12", "--seed", "5"]
+    if hooks.get("monitor"):
+        argv += ["--monitor", "0"]
+    main(argv)
+    return [json.loads(line) for line in (run_dir / "events.jsonl").read_text().splitlines()]
+
+
+@pytest.mark.skipif(not server_available(), reason="needs the monitor extra: pip install -e '.[monitor]'")
+def test_a_monitored_run_records_exactly_what_an_unmonitored_one_does(tmp_path: Path, monkeypatch) -> None:
+    # pacing off, so that the test takes no real time; the taps and the server stay on
+    monkeypatch.setitem(RunHooks.__init__.__kwdefaults__, "speed", None)
+    plain = _singulation(tmp_path, "plain")
+    watched = _singulation(tmp_path, "watched", monitor=True)
+    assert watched == plain
+    rows = list(csv.DictReader((tmp_path / "watched" / "ticks.csv").open()))
+    assert len(rows) == 721 and float(rows[-1]["t"]) == pytest.approx(12.0)
+
+
+def test_record_frames_are_decimated_and_bounded(tmp_path: Path) -> None:
+    from bt_gripper.cli import main
+    from bt_gripper.monitor import recording
+
+    assert main(["--tree", "singulation", "--record", str(tmp_path / "r"), "--max-seconds", "12"]) in (0, 1)
+    frames = recording.read_frames(tmp_path / "r")
+    assert len(frames) > 20
+    gaps = [b.t - a.t for a, b in zip(frames, frames[1:], strict=False)]
+    assert min(gaps) >= 1 / recording.FRAME_RATE_HZ - 1e-6  # at most 5 Hz
+    assert all(f.image.is_file() for f in frames)
+    assert (tmp_path / "r" / "tactile" / "reference.png").is_file()
+    # with contact, the mask was measured on the writer thread and saved beside the frame
+    touching = [f for f in frames if f.area_px and f.area_px > 1000]
+    assert touching and touching[-1].mask is not None and touching[-1].mask.is_file()
+
+
+def test_record_frames_stop_at_the_bound(tmp_path: Path, monkeypatch) -> None:
+    from bt_gripper.cli import main
+    from bt_gripper.monitor import recording
+
+    monkeypatch.setattr(recording, "MAX_FRAMES", 5)
+    main(["--tree", "singulation", "--record", str(tmp_path / "r"), "--max-seconds", "10"])
+    assert len(recording.read_frames(tmp_path / "r")) == 5
+
+
+def test_state_logs_faults_refusals_halts_and_the_end() -> None:
+    from bt_gripper.monitor.adapter import NodeInfo
+
+    nodes = [
+        NodeInfo("r", "r", "sequence", 0, None),
+        NodeInfo("r/g", "g", "skill", 1, "r", "mpc_grasp", 5000.0),
+    ]
+    state = RunState(nodes)
+    state.apply_events(
+        [
+            {"tick": 1, "t": 0.1, "kind": "status", "node": "r/g", "old": "INVALID", "new": "RUNNING"},
+            {
+                "tick": 1,
+                "t": 0.1,
+                "kind": "command",
+                "device": "gripper",
+                "op": "move",
+                "args": {"width_mm": 20.0},
+            },
+            {
+                "tick": 2,
+                "t": 0.2,
+                "kind": "refused",
+                "device": "arm",
+                "op": "move_linear",
+                "limit": "z",
+                "value": -5,
+                "allowed": "[0, 500]",
+            },
+            {
+                "tick": 3,
+                "t": 0.3,
+                "kind": "fault",
+                "device": "gripper",
+                "fault": "link_drop",
+                "detail": "lost",
+            },
+            {"tick": 3, "t": 0.3, "kind": "status", "node": "r/g", "old": "RUNNING", "new": "INVALID"},
+            {"tick": 3, "t": 0.3, "kind": "something_new", "x": 1},
+            {"tick": 3, "kind": "status"},  # malformed: skipped
+            {"tick": 3, "t": 0.3, "kind": "end", "outcome": "device_fault", "reason": "gripper lost"},
+        ]
+    )
+    kinds = [e.kind for e in state.log]
+    assert kinds == ["refused", "fault", "halt", "end"]
+    assert "arm.move_linear refused" in state.log[0].text and state.ended and state.outcome == "device_fault"
+
+
+def test_state_series_has_the_setpoint_and_target_only_while_the_mpc_runs() -> None:
+    from bt_gripper.monitor.adapter import NodeInfo, Robot, TickSnapshot
+
+    nodes = [NodeInfo("g", "g", "skill", 0, None, "mpc_grasp", 5000.0)]
+    state = RunState(nodes)
+
+    def snap(tick: int, status: str, events: list[dict[str, Any]]) -> TickSnapshot:
+        return TickSnapshot(tick, tick * DT, 1e-4, 0, None, None, None, events, Robot(30.0))  # type: ignore[arg-type]
+
+    state.apply(snap(0, "INVALID", []))
+    state.apply(
+        snap(
+            1,
+            "RUNNING",
+            [
+                {"kind": "status", "node": "g", "old": "INVALID", "new": "RUNNING", "tick": 1, "t": DT},
+                {"kind": "bb", "key": "grasp.contact_area", "value": 4900, "tick": 1, "t": DT},
+                {
+                    "kind": "command",
+                    "device": "gripper",
+                    "op": "move",
+                    "args": {"width_mm": 28.5},
+                    "tick": 1,
+                    "t": DT,
+                },
+            ],
+        )
+    )
+    first, second = state.series
+    assert all(math.isnan(v) for v in (first[1], first[2], first[4]))  # unknown before the grasp
+    assert first[3] == 30.0
+    assert second[1] == 4900 and second[2] == 5000.0 and second[3] == 30.0 and second[4] == 28.5
+    assert second[9] == pytest.approx(0.1)  # compute time in ms
+
+
+@pytest.mark.skipif(not server_available(), reason="needs the monitor extra: pip install -e '.[monitor]'")
+def test_controls_need_the_token_off_loopback_and_not_on_it(tmp_path: Path) -> None:
+    import http.client
+
+    from bt_gripper.monitor.server import MonitorData, MonitorServer
+
+    def post(server: MonitorServer, body: dict[str, Any]) -> tuple[int, dict[str, Any]]:
+        conn = http.client.HTTPConnection(server.host, server.port, timeout=5)
+        conn.request("POST", "/api/control", json.dumps(body), {"Content-Type": "application/json"})
+        resp = conn.getresponse()
+        return resp.status, json.loads(resp.read())
+
+    data = MonitorData("t", 60.0, [], {})
+    local = MonitorServer(data, host="127.0.0.1", port=0, gate=Gate())
+    other = MonitorServer(data, host="127.0.0.2", port=0, gate=Gate())  # not "loopback" by name
+    local.start()
+    try:
+        other.start()
+    except OSError:
+        local.close()
+        pytest.skip("cannot bind 127.0.0.2 here")
+    try:
+        assert local.token is None and post(local, {"action": "pause"}) == (200, {"ok": True, "paused": True})
+        assert other.token and f"?token={other.token}" in other.url
+        status, body = post(other, {"action": "pause"})
+        assert status == 403 and "token" in body["error"] and not other.gate.paused
+        assert post(other, {"action": "pause", "token": "wrong"})[0] == 403
+        assert post(other, {"action": "pause", "token": other.token})[0] == 200 and other.gate.paused
+        assert post(local, {"action": "fly"})[0] == 400
+    finally:
+        local.close()
+        other.close()
+
+
+@pytest.mark.skipif(not server_available(), reason="needs the monitor extra: pip install -e '.[monitor]'")
+def test_replay_server_seeks(tmp_path: Path) -> None:
+    import websockets
+
+    from bt_gripper.cli import main
+    from bt_gripper.monitor.replay import load_record
+    from bt_gripper.monitor.server import MonitorServer
+
+    main(["--tree", "singulation", "--record", str(tmp_path / "r"), "--max-seconds", "9"])
+    server = MonitorServer(load_record(tmp_path / "r"), port=0)
+    server.start()
+
+    async def talk() -> dict[str, Any]:
+        async with websockets.connect(f"ws://127.0.0.1:{server.port}/ws") as ws:
+            got: dict[str, Any] = {}
+            hello = json.loads(await ws.recv())
+            assert hello["mode"] == "replay" and hello["duration_s"] == pytest.approx(9.0)
+            for _ in range(4):
+                m = json.loads(await ws.recv())
+                got[m["type"]] = m
+            await ws.send(json.dumps({"seek": 3.0}))
+            for _ in range(4):
+                m = json.loads(await ws.recv())
+                got["seek_" + m["type"]] = m
+            return got
+
+    try:
+        got = asyncio.run(talk())
+    finally:
+        server.close()
+    assert got["state"]["t"] == pytest.approx(9.0) and got["seek_state"]["t"] == pytest.approx(3.0)
+    assert got["seek_state"]["status"]["singulate/grasp/insert_into_media"] == "RUNNING"
+    assert len(got["seek_series"]["rows"]) == 181 < len(got["series"]["rows"])
+    assert got["tactile"]["jpg"] and got["seek_tactile"]["t"] <= 3.0
+
+
+def test_hooks_without_monitor_or_record_do_nothing() -> None:
+    runner = _runner("name: w\nroot:\n  wait: {seconds: 0.05}\n")
+    hooks = RunHooks(runner.recorder, None, {}, runner.tree)
+    assert hooks.tap is None and hooks.clock(runner.clock) is runner.clock
+    assert runner.run(on_tick=hooks.on_tick).outcome == "success"
+    hooks.close()
