@@ -9,12 +9,16 @@ Prints median and p99 of each figure. Goals (issue 2): tick median <= 200 us, lo
 from __future__ import annotations
 
 import argparse
+import contextlib
+import itertools
+import os
 import statistics
 import subprocess
 import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
@@ -104,7 +108,130 @@ def main() -> None:
         f"`python main.py validate` wall time: median {statistics.median(starts):.3f} s,"
         f" max {max(starts):.3f} s  (goal <= 1 s)"
     )
+    bench_monitor()  # issue 13: the monitor's tick cost and jitter (function below)
 
 
 if __name__ == "__main__":
     main()
+
+
+# -- monitor overhead (issue 13; self-contained: bench_monitor and its helpers) ---------------
+def _ws_client(port: int, stop: Any) -> None:
+    """A page's websocket, reading everything the monitor sends, so the server does real work."""
+    import asyncio
+
+    import websockets
+
+    async def read() -> None:
+        async with websockets.connect(f"ws://127.0.0.1:{port}/ws", max_size=None) as ws:
+            while not stop.is_set():
+                with contextlib.suppress(asyncio.TimeoutError):
+                    await asyncio.wait_for(ws.recv(), 0.2)
+
+    asyncio.run(read())
+
+
+def _monitored(runner: Any, tree: Any, config: dict[str, Any], on: bool) -> tuple[Any, Any, Any]:
+    """(on_tick, closer, client stop event) of a run with the monitor on (page connected) or off."""
+    import threading
+
+    from bt_gripper.monitor import RunHooks
+
+    if not on:
+        return None, lambda: None, None
+    quiet = open(os.devnull, "w")  # noqa: SIM115  (the URL line)
+    hooks = RunHooks(runner.recorder, None, config, tree, monitor_port=0, speed=None, out=quiet)
+    stop = threading.Event()
+    client = threading.Thread(target=_ws_client, args=(hooks.server.port, stop), daemon=True)
+    client.start()
+    time.sleep(0.3)
+
+    def close() -> None:
+        stop.set()
+        client.join(2)
+        hooks.close()
+
+    return hooks.on_tick, close, stop
+
+
+def _sim_runner(clock: Any) -> tuple[Any, Any, dict[str, Any]]:
+    import drivers
+    from bt_gripper.engine.config import load_config
+    from bt_gripper.engine.registry import builtin_registry
+
+    cfg = load_config(None, [], {"seed": 7}).data
+    tree = TreeLoader(builtin_registry(), cfg).load("singulation")
+    robot = drivers.make_robot(cfg, now=clock.now)
+    robot.connect()
+    return Runner(tree, config=cfg, robot=robot, clock=clock, recorder=Recorder()), tree, cfg
+
+
+def bench_monitor(ticks: int = 1500, jitter_ticks: int = 240) -> None:
+    """The monitor's cost on the tick thread, side by side with the monitor off (same run).
+
+    1. The simulated singulation on the virtual clock: the median time of what the monitor adds
+       after each tick (its ``on_tick``: the snapshot hand-over; pacing off), and the median of
+       step + on_tick against step alone, with a page connected to the server.
+    2. Tick jitter of the 100-node tree at 60 Hz on the wall clock, monitor off and on.
+    """
+    from bt_gripper.engine.clock import VirtualClock, WallClock
+    from bt_gripper.monitor import server_available
+
+    if not server_available():
+        print("monitor: skipped (pip install -e '.[monitor]')")
+        return
+    added: list[float] = []
+    step_s: dict[bool, list[float]] = {False: [], True: []}
+    for on in (False, True, False, True):
+        runner, tree, cfg = _sim_runner(VirtualClock())
+        on_tick, close, _ = _monitored(runner, tree, cfg, on)
+        runner.setup()
+        for _ in range(ticks // 2):
+            t0 = time.perf_counter()
+            runner.step()
+            t1 = time.perf_counter()
+            if on_tick is not None:
+                on_tick(runner)
+                added.append(time.perf_counter() - t1)
+            step_s[on].append(time.perf_counter() - t0)
+        runner.finish()
+        runner.robot.close()
+        close()
+    print(
+        f"monitor on_tick (snapshot hand-over), singulation on the sim:"
+        f" median {statistics.median(added) * 1e6:.1f} us,"
+        f" p99 {pct(added, 0.99) * 1e6:.1f} us  (goal median <= 20 us)"
+    )
+    off, on_ = statistics.median(step_s[False]), statistics.median(step_s[True])
+    print(
+        f"tick incl. monitor: median {on_ * 1e6:.1f} us on vs {off * 1e6:.1f} us off"
+        f" (+{(on_ - off) * 1e6:.1f} us, ratio {on_ / off:.2f})"
+    )
+    dev: dict[bool, list[float]] = {False: [], True: []}
+    overruns = {False: 0, True: 0}
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "bench.yaml"
+        path.write_text(tree_text(), encoding="utf-8")
+        for on in (False, True, False, True):  # interleaved: the machine's load hits both alike
+            tree = TreeLoader(SkillRegistry(), {}).load(str(path))
+            runner = Runner(tree, recorder=Recorder(), clock=WallClock())
+            on_tick, close, _ = _monitored(runner, tree, {}, on)
+            starts: list[float] = []
+
+            def mark(r: Any, on_tick: Any = on_tick, starts: list[float] = starts) -> None:
+                starts.append(time.perf_counter())
+                if on_tick is not None:
+                    on_tick(r)
+                if len(starts) >= jitter_ticks:
+                    r.request_stop("bench done")
+
+            runner.run(on_tick=mark)
+            close()
+            dev[on] += [abs((b - a) - 1 / 60) for a, b in itertools.pairwise(starts)]
+            overruns[on] += runner.overruns
+    for on in (False, True):
+        print(
+            f"60 Hz wall clock, monitor {'on ' if on else 'off'}: tick interval deviation median"
+            f" {statistics.median(dev[on]) * 1e6:.0f} us, p99 {pct(dev[on], 0.99) * 1e6:.0f} us,"
+            f" overruns {overruns[on]} in {2 * jitter_ticks} ticks"
+        )

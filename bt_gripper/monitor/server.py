@@ -15,6 +15,7 @@ import dataclasses
 import json
 import logging
 import secrets
+import sys
 import threading
 import time
 from dataclasses import dataclass, field
@@ -114,6 +115,9 @@ class MonitorServer:
         """Start serving in a thread; returns the page's URL (with the token if one is needed)."""
         import uvicorn
 
+        # The tick thread, waking from its sleep, waits for the GIL while this thread holds it;
+        # a short switch interval bounds that wait to ~1 ms (Python's default is 5 ms).
+        sys.setswitchinterval(min(sys.getswitchinterval(), 0.001))
         config = uvicorn.Config(
             self._app(),
             host=self.host,
