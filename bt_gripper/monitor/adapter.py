@@ -6,8 +6,8 @@ runner or the loader change, only this module needs re-pointing. What it relies 
 - a loaded tree: ``iter_nodes()`` (parents first), node attributes ``name``, ``path`` (or the
   parent chain), ``kind``, ``spec``, ``children``, ``status``, ``feedback_message``;
 - a runner: ``tree``, ``ticks`` (ticks done), ``clock.now()``, ``tick_s`` (compute time of each
-  tick), ``overruns``, ``request_stop(reason)``, ``recorder.event(kind, **fields)`` and
-  ``robot``;
+  tick), ``overruns``, ``blackboard._storage``, ``request_stop(reason)``, ``robot``, and its
+  recorder's ``event(kind, **fields)``, ``tick`` and ``time_s`` (the tick's tree time);
 - a robot: ``gripper.state()``, ``fingers.state()``, ``tactile.latest()``, ``sim_world``.
 
 Reading must never disturb the run. The tick thread only copies references here (statuses,
@@ -226,7 +226,8 @@ class RunTap:
         nodes = self._nodes
         events = self._events[:]
         self._events.clear()
-        t = runner.clock.now()
+        # the tick's own tree time (on a wall clock, now() has moved on by the compute time)
+        t = float(getattr(runner.recorder, "time_s", runner.clock.now()))
         frame = None
         f = self._frame
         if f is not None and t - self._frame_sent_t >= TACTILE_PERIOD_S - 1e-9:
