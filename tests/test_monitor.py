@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import asyncio
 import csv
+import itertools
 import json
 import math
 import threading
@@ -128,7 +129,7 @@ def test_record_frames_are_decimated_and_bounded(tmp_path: Path) -> None:
     assert main(["--tree", "singulation", "--record", str(tmp_path / "r"), "--max-seconds", "12"]) in (0, 1)
     frames = recording.read_frames(tmp_path / "r")
     assert len(frames) > 20
-    gaps = [b.t - a.t for a, b in zip(frames, frames[1:], strict=False)]
+    gaps = [b.t - a.t for a, b in itertools.pairwise(frames)]
     assert min(gaps) >= 1 / recording.FRAME_RATE_HZ - 1e-6  # at most 5 Hz
     assert all(f.image.is_file() for f in frames)
     assert (tmp_path / "r" / "tactile" / "reference.png").is_file()
