@@ -9,7 +9,6 @@ Prints median and p99 of each figure. Goals (issue 2): tick median <= 200 us, lo
 from __future__ import annotations
 
 import argparse
-import contextlib
 import itertools
 import os
 import statistics
@@ -111,47 +110,40 @@ def main() -> None:
     bench_monitor()  # issue 13: the monitor's tick cost and jitter (function below)
 
 
-if __name__ == "__main__":
-    main()
-
 
 # -- monitor overhead (issue 13; self-contained: bench_monitor and its helpers) ---------------
-def _ws_client(port: int, stop: Any) -> None:
-    """A page's websocket, reading everything the monitor sends, so the server does real work."""
-    import asyncio
+_CLIENT = """
+import asyncio, sys, websockets
+async def read():
+    async with websockets.connect(f"ws://127.0.0.1:{sys.argv[1]}/ws", max_size=None) as ws:
+        async for _ in ws:
+            pass
+asyncio.run(read())
+"""
 
-    import websockets
 
-    async def read() -> None:
-        async with websockets.connect(f"ws://127.0.0.1:{port}/ws", max_size=None) as ws:
-            while not stop.is_set():
-                with contextlib.suppress(asyncio.TimeoutError):
-                    await asyncio.wait_for(ws.recv(), 0.2)
-
-    asyncio.run(read())
+def _ws_client(port: int) -> subprocess.Popen[bytes]:
+    """A page's websocket in another process (as a browser is), reading all the monitor sends."""
+    return subprocess.Popen([sys.executable, "-c", _CLIENT, str(port)], stderr=subprocess.DEVNULL)
 
 
 def _monitored(runner: Any, tree: Any, config: dict[str, Any], on: bool) -> tuple[Any, Any, Any]:
-    """(on_tick, closer, client stop event) of a run with the monitor on (page connected) or off."""
-    import threading
-
+    """(on_tick, closer, client process) of a run with the monitor on (page connected) or off."""
     from bt_gripper.monitor import RunHooks
 
     if not on:
         return None, lambda: None, None
     quiet = open(os.devnull, "w")  # noqa: SIM115  (the URL line)
     hooks = RunHooks(runner.recorder, None, config, tree, monitor_port=0, speed=None, out=quiet)
-    stop = threading.Event()
-    client = threading.Thread(target=_ws_client, args=(hooks.server.port, stop), daemon=True)
-    client.start()
-    time.sleep(0.3)
+    client = _ws_client(hooks.server.port)
+    time.sleep(0.5)
 
     def close() -> None:
-        stop.set()
-        client.join(2)
         hooks.close()
+        client.terminate()
+        client.wait(5)
 
-    return hooks.on_tick, close, stop
+    return hooks.on_tick, close, client
 
 
 def _sim_runner(clock: Any) -> tuple[Any, Any, dict[str, Any]]:
@@ -166,7 +158,7 @@ def _sim_runner(clock: Any) -> tuple[Any, Any, dict[str, Any]]:
     return Runner(tree, config=cfg, robot=robot, clock=clock, recorder=Recorder()), tree, cfg
 
 
-def bench_monitor(ticks: int = 1500, jitter_ticks: int = 240) -> None:
+def bench_monitor(ticks: int = 1500, jitter_ticks: int = 120, jitter_blocks: int = 4) -> None:
     """The monitor's cost on the tick thread, side by side with the monitor off (same run).
 
     1. The simulated singulation on the virtual clock: the median time of what the monitor adds
@@ -208,18 +200,20 @@ def bench_monitor(ticks: int = 1500, jitter_ticks: int = 240) -> None:
         f" (+{(on_ - off) * 1e6:.1f} us, ratio {on_ / off:.2f})"
     )
     dev: dict[bool, list[float]] = {False: [], True: []}
+    block_medians: dict[bool, list[float]] = {False: [], True: []}
     overruns = {False: 0, True: 0}
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "bench.yaml"
         path.write_text(tree_text(), encoding="utf-8")
-        for on in (False, True, False, True):  # interleaved: the machine's load hits both alike
+        # interleaved blocks, so that the machine's changing load hits both alike
+        for on in (False, True) * jitter_blocks:
             tree = TreeLoader(SkillRegistry(), {}).load(str(path))
             runner = Runner(tree, recorder=Recorder(), clock=WallClock())
             on_tick, close, _ = _monitored(runner, tree, {}, on)
             starts: list[float] = []
 
             def mark(r: Any, on_tick: Any = on_tick, starts: list[float] = starts) -> None:
-                starts.append(time.perf_counter())
+                starts.append(r.recorder.time_s)  # when this tick started, on the wall clock
                 if on_tick is not None:
                     on_tick(r)
                 if len(starts) >= jitter_ticks:
@@ -227,11 +221,17 @@ def bench_monitor(ticks: int = 1500, jitter_ticks: int = 240) -> None:
 
             runner.run(on_tick=mark)
             close()
-            dev[on] += [abs((b - a) - 1 / 60) for a, b in itertools.pairwise(starts)]
+            block = [abs((b - a) - 1 / 60) for a, b in itertools.pairwise(starts)]
+            dev[on] += block
+            block_medians[on].append(statistics.median(block))
             overruns[on] += runner.overruns
     for on in (False, True):
+        lo, hi = min(block_medians[on]), max(block_medians[on])
         print(
-            f"60 Hz wall clock, monitor {'on ' if on else 'off'}: tick interval deviation median"
-            f" {statistics.median(dev[on]) * 1e6:.0f} us, p99 {pct(dev[on], 0.99) * 1e6:.0f} us,"
-            f" overruns {overruns[on]} in {2 * jitter_ticks} ticks"
+            f"60 Hz wall clock, monitor {'on ' if on else 'off'}: tick start deviation median"
+            f" {statistics.median(dev[on]) * 1e6:.0f} us (blocks {lo * 1e6:.0f}-{hi * 1e6:.0f}),"
+            f" p99 {pct(dev[on], 0.99) * 1e6:.0f} us, overruns {overruns[on]} in {len(dev[on])} ticks"
         )
+
+if __name__ == "__main__":
+    main()

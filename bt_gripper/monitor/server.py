@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import asyncio
 import base64
+import contextlib
 import dataclasses
 import json
 import logging
@@ -87,6 +88,10 @@ class MonitorServer:
         self.gate = gate
         self.token = None if host in LOOPBACK else secrets.token_urlsafe(12)
         self.queue = SnapshotQueue()
+        self._ticks_per_push = max(1, round(data.rate_hz * PUSH_PERIOD_S))
+        self._since_push = 0
+        self._aloop: asyncio.AbstractEventLoop | None = None
+        self._wake: asyncio.Event | None = None
         self.state = RunState(list(data.nodes))
         self._overlay = ContactOverlay(data.config)
         self._tactile = _Tactile()
@@ -100,8 +105,17 @@ class MonitorServer:
 
     # -- tick thread ------------------------------------------------------------------------
     def sink(self, snap: TickSnapshot) -> None:
-        """Called on the tick thread: store the snapshot, nothing else."""
+        """Called on the tick thread: store the snapshot; every ~0.1 s of ticks, wake the server.
+
+        The server does its work right after a tick, while the tick thread has most of a period
+        ahead of it, so that the two rarely want the GIL at the same moment (a tick waking
+        from its sleep while the server thread holds the GIL would start late).
+        """
         self.queue.put(snap)
+        self._since_push += 1
+        if self._since_push >= self._ticks_per_push and self._aloop is not None:
+            self._since_push = 0
+            self._aloop.call_soon_threadsafe(self._wake.set)
 
     def finish(self, events: list[dict[str, Any]], *, wait_s: float = 1.0) -> None:
         """The run is over: fold its last events (halt, safe stop, end) and let pages see them."""
@@ -238,6 +252,8 @@ class MonitorServer:
 
     # -- live -------------------------------------------------------------------------------
     async def _loop(self) -> None:
+        self._wake = asyncio.Event()
+        self._aloop = asyncio.get_running_loop()
         while True:
             try:
                 self._fold()
@@ -251,7 +267,10 @@ class MonitorServer:
                     self._flushed.set()
             except Exception:
                 log.exception("monitor: update failed")
-            await asyncio.sleep(PUSH_PERIOD_S)
+            # woken by the tick thread after a tick; on its own while paused or slow
+            with contextlib.suppress(asyncio.TimeoutError):
+                await asyncio.wait_for(self._wake.wait(), 2 * PUSH_PERIOD_S)
+            self._wake.clear()
 
     def _fold(self) -> None:
         snaps = self.queue.drain()

@@ -51,7 +51,7 @@ class RunState:
     status: dict[str, str] = field(default_factory=dict)
     feedback: dict[str, str] = field(default_factory=dict)
     blackboard: dict[str, Any] = field(default_factory=dict)
-    series: list[list[float]] = field(default_factory=list)
+    series: list[tuple[float, ...]] = field(default_factory=list)
     log: list[LogEntry] = field(default_factory=list)
     overruns: int = 0
     ended: bool = False
@@ -154,8 +154,9 @@ class RunState:
         if not mpc:
             self._target = NAN
         r = robot or Robot()
+        # a tuple of floats: untracked by the cyclic GC, so a long run's rows cost no collection time
         self.series.append(
-            [
+            (
                 t,
                 self._area if mpc else NAN,  # the area is measured only while the MPC runs
                 self._c_desired(),
@@ -166,7 +167,7 @@ class RunState:
                 r.left_deg,
                 r.right_deg,
                 NAN if compute_s is None else compute_s * 1e3,
-            ]
+            )
         )
 
     # -- views ------------------------------------------------------------------------------
@@ -199,6 +200,6 @@ def _short(value: Any) -> Any:
     return value
 
 
-def clean(row: list[float]) -> list[float | None]:
+def clean(row: tuple[float, ...]) -> list[float | None]:
     """A plot row for JSON (NaN as null)."""
     return [None if (isinstance(v, float) and not math.isfinite(v)) else round(v, 4) for v in row]
