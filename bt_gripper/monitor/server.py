@@ -271,6 +271,7 @@ class MonitorServer:
             with contextlib.suppress(asyncio.TimeoutError):
                 await asyncio.wait_for(self._wake.wait(), 2 * PUSH_PERIOD_S)
             self._wake.clear()
+            await asyncio.sleep(0.002)  # let the tick thread finish its tick and go to sleep first
 
     def _fold(self) -> None:
         snaps = self.queue.drain()
