@@ -306,3 +306,18 @@ def test_hooks_without_monitor_or_record_do_nothing() -> None:
     assert hooks.tap is None and hooks.clock(runner.clock) is runner.clock
     assert runner.run(on_tick=hooks.on_tick).outcome == "success"
     hooks.close()
+
+
+def test_a_failing_monitor_never_ends_the_run(tmp_path: Path, monkeypatch, caplog) -> None:
+    from bt_gripper.monitor import adapter
+
+    def broken(self: Any, runner: Any) -> None:
+        raise RuntimeError("monitor bug")
+
+    monkeypatch.setattr(adapter.RunTap, "on_tick", broken)
+    runner = _runner("name: w\nroot:\n  wait: {seconds: 0.1}\n")
+    (tmp_path / "r").mkdir()
+    hooks = RunHooks(runner.recorder, tmp_path / "r", {}, runner.tree)
+    assert runner.run(on_tick=hooks.on_tick).outcome == "success"
+    hooks.close()
+    assert hooks.tap is None and "monitor bug" in caplog.text

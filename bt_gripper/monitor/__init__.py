@@ -8,6 +8,7 @@ tick, continue and halt. The server needs the ``monitor`` extra (starlette, uvic
 
 from __future__ import annotations
 
+import logging
 import sys
 from collections.abc import Callable
 from pathlib import Path
@@ -17,6 +18,7 @@ from .adapter import RunTap, tree_model
 from .control import Gate, PausableWallClock
 
 INSTALL_HINT = "pip install -e '.[monitor]'"
+log = logging.getLogger(__name__)
 
 
 def server_available() -> bool:
@@ -126,9 +128,18 @@ class RunHooks:
         return clock
 
     def on_tick(self, runner: Any) -> None:
-        """After each tick: hand the snapshot over, then the controls (and ``--step``)."""
+        """After each tick: hand the snapshot over, then the controls (and ``--step``).
+
+        A failure of the monitor or the record extras is logged once and switches them off:
+        it never ends the run.
+        """
         if self.tap is not None:
-            self.tap.on_tick(runner)
+            try:
+                self.tap.on_tick(runner)
+            except Exception:
+                log.exception("monitor: reading the run failed; the monitor and record extras stop")
+                self.tap.detach()
+                self.tap = None
         if self.gate is not None:
             self.gate.after_tick(runner)
         if self.then is not None:

@@ -234,15 +234,15 @@ class RunTap:
             number = getattr(f, "frame_number", None)
             if number != self._last_frame_number:
                 frame, self._frame_sent_t, self._last_frame_number = f, t, number
-        tick_s = runner.tick_s
+        tick_s = getattr(runner, "tick_s", None)
         snap = TickSnapshot(
             tick=runner.ticks - 1,
             t=t,
             compute_s=tick_s[-1] if tick_s else 0.0,
-            overruns=runner.overruns,
+            overruns=getattr(runner, "overruns", 0),
             statuses=[n.status for n in nodes],
             feedback=[n.feedback_message for n in nodes],
-            blackboard=dict(runner.blackboard._storage),
+            blackboard=_storage(runner),
             events=events,
             robot=self._read_robot(),
             frame=frame,
@@ -277,6 +277,15 @@ class RunTap:
             out.left_mm, out.right_mm = float(f.left.extension_mm), float(f.right.extension_mm)
             out.left_deg, out.right_deg = float(f.left.angle_deg), float(f.right.angle_deg)
         return out
+
+
+def _storage(runner: Any) -> dict[str, Any]:
+    """A shallow copy of the blackboard's entries (py_trees keys, with a leading slash)."""
+    bb = runner.blackboard
+    storage = getattr(bb, "_storage", None)
+    if isinstance(storage, dict):
+        return dict(storage)
+    return {"/" + k: v for k, v in bb.snapshot().items()}  # slower, but any blackboard has it
 
 
 def status_name(status: Any) -> str:
