@@ -156,6 +156,13 @@ def run_tree(args: argparse.Namespace, cfg: Config) -> int:
     if run_dir is not None:
         recorder.write_text("tree.yaml", tree.resolved_text())
         recorder.write_yaml("config.yaml", cfg.data)
+    # -- monitor and record extras (issue 13; bt_gripper/monitor) --
+    from .monitor import RunHooks
+
+    stepper = _Stepper() if args.step else None
+    hooks = RunHooks.from_args(args, cfg.data, tree, recorder, run_dir, then=stepper)
+    clock = hooks.clock(clock)
+    # -- end monitor --
     try:
         done = execute(
             tree,
@@ -163,9 +170,10 @@ def run_tree(args: argparse.Namespace, cfg: Config) -> int:
             clock=clock,
             recorder=recorder,
             max_seconds=args.max_seconds,
-            on_tick=_Stepper() if args.step else None,
+            on_tick=hooks.on_tick,
         )
     finally:
+        hooks.close()
         recorder.close()
     if done.runner is None:
         failure = done.result.failure
