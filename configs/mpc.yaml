@@ -39,18 +39,23 @@ mpc:
 tactile:
   mm_per_px: 0.0634           # gel mm per image px at 320x240 (GelSight Mini)
   reference_frames: 10        # no-contact frames averaged into the reference, count
-  contact:                    # contact mask from the colour change (see perception/contact.py)
-    threshold_grey: 12.0      # lowest magnitude in contact, grey levels summed over B, G, R
-    relative_threshold: 0.45  # fraction of the local peak magnitude still in contact, 0..1
+  contact:                    # contact mask (see perception/contact.py and docs/tactile.md)
+    method: difference        # difference (no calibration) or depth (needs calibration:)
+    # calibration: default    # colour-to-slope table for method depth: a .npz made by
+                              #   calibrate-tactile, or default (the shipped GelSight Mini one)
+    threshold_grey: 7.0       # lowest smoothed magnitude in contact, grey levels summed over B, G, R
+    noise_factor: 4.0         # noise floor: lower quartile + this many times its spread to the 5th pct
+    relative_threshold: 0.4   # fraction of the local peak magnitude still in contact, 0..1
     local_max_px: 25          # window of that local peak, px (odd)
-    smoothing_px: 1           # box smoothing of the magnitude, px (odd; 1 = none)
-    open_px: 1                # opening that removes specks, px (odd; 1 = none: min_blob_px does)
-    boundary_erode_px: 0      # erosion of the filled mask, px
-    min_blob_px: 40           # smallest contact region kept, px
-    drift_compensation: true  # subtract the frame's uniform per-channel change first
-    markers: true             # ignore the gel's dark markers (no effect on a gel without them)
-    marker_max_grey: 70       # reference pixels this dark or darker are markers, grey level
-    marker_dilate_px: 3       # growth of the marker mask to cover their shift, px (odd)
+    smoothing_px: 2.0         # Gaussian sigma of the signed difference before the magnitude, px
+    close_px: 9               # closing that joins rim fragments before filling, px (odd)
+    min_blob_px: 240          # smallest contact region kept, px
+    drift_compensation: true  # remove a robust quadratic illumination drift per channel first
+    markers: true             # fill the gel's dark markers (no effect on a gel without them)
+    marker_contrast_grey: 20  # a marker is this much darker than its surroundings, grey levels
+    marker_size_px: 21        # window of that comparison: a little over a marker's size, px (odd)
+    marker_dilate_px: 5       # growth of each image's marker mask over the dots' halo, px (odd)
+    depth_threshold_mm: 0.25  # method depth: indentation from which a pixel is in contact, mm
   card:                       # card edges and digit presence (see perception/card.py)
     blur_px: 5                # Gaussian blur of the raw difference image, px (odd)
     canny_low: 20.0           # Canny hysteresis low threshold, grey levels

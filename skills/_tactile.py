@@ -35,14 +35,15 @@ class ContactReader:
     """Measures the contact area of each new frame of ``tactile`` against ``reference``."""
 
     def __init__(self, tactile: Any, reference: np.ndarray, config: dict[str, Any]) -> None:
+        from bt_gripper.commands._tactile_io import contact_detector
         from bt_gripper.perception.config import TactileConfig
-        from bt_gripper.perception.contact import ContactDetector
         from bt_gripper.perception.reference import Reference
 
         params = TactileConfig.from_config(config)
         ref = Reference(reference_image(reference), 1)
         self.tactile = tactile
-        self.detector = ContactDetector(ref, params.contact, mm_per_px=float(tactile.mm_per_px))
+        # The configured method (method: depth loads its calibration file).
+        self.detector = contact_detector(ref, params.contact, mm_per_px=float(tactile.mm_per_px))
         self.last_frame = -1
         self.latest: ContactSample | None = None
 

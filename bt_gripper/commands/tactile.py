@@ -1,15 +1,20 @@
 """``tactile``: measure contact in saved tactile images, to tune the ``tactile:`` thresholds.
 
-    python main.py tactile --reference REF.png [REF2.png ...] -- IMG.png [IMG2.png ...]
-    python main.py tactile IMG.png ... --reference REF.png [REF2.png ...] [--save-mask DIR]
+    python main.py tactile --reference REF.png IMG.png [IMG2.png ...]
+    python main.py tactile IMG.png ... --reference REF.png [--reference REF2.png] [--save-mask DIR]
+    python main.py tactile --reference REF_DIR -- IMG.png ...
 
-The reference images (no contact) are averaged; for every image it prints the contact area in
-pixels and mm^2, the centroid and the moment ellipse, with ``--card`` also the card edges'
-extent and whether the digit face is in contact. ``--save-mask DIR`` writes, per image,
-``<name>_mask.png`` (the contact mask) and ``<name>_overlay.png`` (the image with the contact
-outline, the ellipse and, with ``--card``, the card edges). Thresholds come from the
-configuration (``--set tactile.contact.threshold_grey=15`` etc.). Exit status: 0 done, 2 bad
-input (unreadable image, sizes that differ, bad configuration).
+``--reference`` takes one no-contact image or a folder of them; repeat it for more (all are
+averaged). Images may come before or after it: the first value after ``--reference`` is the
+reference, any further ones are images. For every image it prints the contact area in pixels
+and mm^2, the centroid and the moment ellipse (and, with ``tactile.contact.method: depth``, the
+deepest indentation), with ``--card`` also the card edges' extent and whether the digit face
+is in contact. ``--save-mask DIR`` writes, per image, ``<name>_mask.png`` (the contact mask)
+and ``<name>_overlay.png`` (the image with the contact outline, the ellipse and, with
+``--card``, the card edges); images of the same name from different folders get their
+folder's name in front (``<folder>_<name>_mask.png``), so no mask overwrites another.
+Thresholds come from the configuration (``--set tactile.contact.threshold_grey=15`` etc.).
+Exit status: 0 done, 2 bad input (unreadable image, sizes that differ, bad configuration).
 """
 
 from __future__ import annotations
@@ -25,8 +30,10 @@ import numpy as np
 from bt_gripper.errors import ConfigFieldError
 from bt_gripper.perception.card import CardDetector, CardEdges
 from bt_gripper.perception.config import TactileConfig
-from bt_gripper.perception.contact import ContactDetector, ContactMeasurement
+from bt_gripper.perception.contact import ContactMeasurement
 from bt_gripper.perception.reference import Reference
+
+from ._tactile_io import contact_detector
 
 EXIT_OK, EXIT_BAD_INPUT = 0, 2
 _IMAGE_SUFFIXES = {".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff"}
@@ -34,6 +41,18 @@ _IMAGE_SUFFIXES = {".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff"}
 
 class _BadInputError(Exception):
     """A file or argument problem, reported on stderr with exit status 2."""
+
+
+class _ReferenceAction(argparse.Action):
+    """``--reference REF [IMG ...]``: the first value is a reference, the rest are images."""
+
+    def __call__(self, parser: argparse.ArgumentParser, namespace: argparse.Namespace,
+                 values: Any, option_string: str | None = None) -> None:
+        refs = list(getattr(namespace, self.dest, None) or [])
+        refs.append(values[0])
+        setattr(namespace, self.dest, refs)
+        extra = list(getattr(namespace, "images_after_reference", None) or [])
+        namespace.images_after_reference = extra + list(values[1:])
 
 
 def configure_parser(parser: argparse.ArgumentParser) -> None:
@@ -44,11 +63,11 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--reference",
         nargs="+",
-        action="extend",
+        action=_ReferenceAction,
         required=True,
         metavar="REF",
-        help="no-contact image(s) or a folder of them, averaged "
-        "into the reference; put the images before --reference or after --",
+        help="a no-contact image or a folder of them (repeat for more; all averaged); "
+        "values after the first are images to measure",
     )
     parser.add_argument(
         "--card", action="store_true", help="also report card edges and whether the digit face touches"
@@ -66,14 +85,15 @@ def run(args: argparse.Namespace, config: dict[str, Any]) -> int:
         print(f"tactile: bad configuration: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
     try:
-        if not args.images:
+        names = [*args.images, *(getattr(args, "images_after_reference", None) or [])]
+        if not names:
             raise _BadInputError(
                 "no images to measure: give them before --reference or after "
                 "'--' (e.g. --reference ref.png -- img.png)"
             )
         reference_paths = _expand(args.reference)
         reference = Reference.from_frames([_read(path) for path in reference_paths])
-        images = [(Path(name), _read(Path(name))) for name in args.images]
+        images = [(Path(name), _read(Path(name))) for name in names]
         for path, image in images:
             if image.shape != reference.shape:
                 raise _BadInputError(
@@ -94,7 +114,12 @@ def run(args: argparse.Namespace, config: dict[str, Any]) -> int:
             f"note: mm/px {tactile.mm_per_px:g} is for 320x240 frames "
             f"(tactile.mm_per_px); these are {width}x{height}"
         )
-    contact = ContactDetector(reference, tactile.contact, mm_per_px=tactile.mm_per_px)
+    try:
+        contact = contact_detector(reference, tactile.contact, mm_per_px=tactile.mm_per_px)
+    except ValueError as exc:
+        print(f"tactile: tactile.contact.calibration: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    stems = _output_stems([path for path, _ in images])
     card = CardDetector(reference, tactile.card, drift_compensation=tactile.contact.drift_compensation)
     for path, image in images:
         measurement = contact.measure(image)
@@ -111,16 +136,37 @@ def run(args: argparse.Namespace, config: dict[str, Any]) -> int:
             )
             print(
                 f"  card: {edges.edge_px} edge px, {extent}; digits "
-                f"{'present' if digits.present else 'absent'} (confidence "
+                f"{'present' if digits.present else 'absent'}"
+                f"{' (a round, filled contact: a ball, not a card)' if digits.dome else ''} (confidence "
                 f"{digits.confidence:.2f}, score {digits.score:+.2f})"
             )
         if out_dir is not None:
             try:
-                _save(out_dir, path, image, measurement, edges)
+                _save(out_dir, stems[path], image, measurement, edges)
             except OSError as exc:
                 print(f"tactile: {exc}", file=sys.stderr)
                 return EXIT_BAD_INPUT
     return EXIT_OK
+
+
+def _output_stems(paths: list[Path]) -> dict[Path, str]:
+    """File stem per image for ``--save-mask``: the image's stem, with its folder's name in
+    front when another image has the same stem (and a counter if even that repeats)."""
+    by_stem: dict[str, list[Path]] = {}
+    for path in paths:
+        by_stem.setdefault(path.stem, []).append(path)
+    stems: dict[Path, str] = {}
+    taken: set[str] = set()
+    for path in paths:
+        stem = path.stem
+        if len({p.resolve() for p in by_stem[stem]}) > 1:
+            stem = f"{path.resolve().parent.name}_{stem}"
+        unique, k = stem, 2
+        while unique in taken:
+            unique, k = f"{stem}_{k}", k + 1
+        taken.add(unique)
+        stems[path] = unique
+    return stems
 
 
 def _expand(names: list[str]) -> list[Path]:
@@ -155,13 +201,13 @@ def _describe(m: ContactMeasurement) -> str:
         f"contact {m.area_px} px = {m.area_mm2:.2f} mm^2, centre ({cx:.1f}, {cy:.1f}) px, "
         f"ellipse {e.axes_px[0]:.1f} x {e.axes_px[1]:.1f} px at {e.angle_deg:.1f} deg, "
         f"{regions}, peak change {m.peak_grey:.0f} grey levels"
+        + ("" if m.max_depth_mm is None else f", deepest {m.max_depth_mm:.2f} mm")
     )
 
 
 def _save(
-    out_dir: Path, path: Path, image: np.ndarray, m: ContactMeasurement, edges: CardEdges | None
+    out_dir: Path, stem: str, image: np.ndarray, m: ContactMeasurement, edges: CardEdges | None
 ) -> None:
-    stem = path.stem
     overlay = image.copy()
     if edges is not None:
         overlay[edges.edges > 0] = (255, 0, 255)

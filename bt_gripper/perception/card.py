@@ -20,6 +20,13 @@ raised characters make a few high pixels (positive skew), recessed ones a few lo
 (negative), a flat face nothing. ``digit_polarity: -1`` flips the sign for a sensor whose LEDs
 darken, rather than brighten, their own side. Digits are present when there are at least
 ``min_edge_px`` edge pixels and the score reaches ``digit_score_threshold``.
+
+**Not a card.** A ball with a textured surface (a golf ball's dimples leave thin raised lands
+between them) can show as many edges and a positive relief skew as a digit face. A card's
+characters make an elongated row of strokes; a ball makes one round, filled contact. So
+digits are absent whenever the contact (:class:`~bt_gripper.perception.contact.ContactDetector`)
+is one region whose moment ellipse has a minor/major ratio of at least ``_DOME_ROUNDNESS`` and
+which fills at least ``_DOME_FILL`` of that ellipse.
 """
 
 from __future__ import annotations
@@ -28,15 +35,20 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
-import scipy.fft
 
-from .config import CardParams
+from .config import CardParams, ContactParams
+from .contact import ContactDetector
 from .difference import DifferenceImage
+from .poisson import integrate, poisson_denominator
 from .reference import Reference
 
 _HIGH_PASS_SIGMA_PX = 6.0  # at half resolution: about twice an embossed stroke's width
 _MIN_RELIEF = 1e-6
 _OUTLINE_SCALE = 4  # the border's long lines are looked for at 1/4 resolution
+# A round, filled, single contact is a dome (a ball), never a row of characters: on rendered
+# and real frames a digit row's ellipse ratio is 0.2-0.3, a ball's 0.95-1.0.
+_DOME_ROUNDNESS = 0.7
+_DOME_FILL = 0.8
 
 
 @dataclass(frozen=True)
@@ -74,12 +86,14 @@ class DigitPresence:
         confidence: 0..1, how clearly the evidence is on the reported side.
         score: relief skewness times ``digit_polarity`` (> 0: raised, < 0: recessed).
         edge_px: edge pixels the decision saw.
+        dome: the contact is one round, filled region (a ball, not a card): never present.
     """
 
     present: bool
     confidence: float
     score: float
     edge_px: int
+    dome: bool = False
 
 
 class CardDetector:
@@ -99,7 +113,9 @@ class CardDetector:
             cv2.getStructuringElement(cv2.MORPH_RECT, (1, line)),
         )
         self._slope_from_bgr = np.linalg.pinv(reference.light_directions()).astype(np.float32)
-        self._poisson_denominator = _poisson_denominator((h // 2, w // 2))
+        self._poisson_denominator = poisson_denominator((h // 2, w // 2))
+        self._contact = ContactDetector(reference, ContactParams(drift_compensation=drift_compensation),
+                                        mm_per_px=1.0)
 
     # ---------------------------------------------------------------- edges
 
@@ -148,7 +164,7 @@ class CardDetector:
         h, w = self._poisson_denominator.shape
         half = cv2.resize(diff, (w, h), interpolation=cv2.INTER_AREA)
         slopes = cv2.transform(half, self._slope_from_bgr)  # (gx, gy) per pixel
-        height = _integrate(slopes[:, :, 0], slopes[:, :, 1], self._poisson_denominator)
+        height = integrate(slopes[:, :, 0], slopes[:, :, 1], self._poisson_denominator)
         relief = height - cv2.GaussianBlur(height, (0, 0), _HIGH_PASS_SIGMA_PX)
         spread = float(relief.std())
         if spread < _MIN_RELIEF:
@@ -161,6 +177,8 @@ class CardDetector:
         params = self.params
         found = edges if edges is not None else self.edges(frame)
         score = self.relief_score(frame)
+        if self.is_dome(frame):
+            return DigitPresence(False, 1.0, score, found.edge_px, dome=True)
         enough_edges = found.edge_px >= params.min_edge_px
         threshold = params.digit_score_threshold
         present = enough_edges and score >= threshold
@@ -173,6 +191,18 @@ class CardDetector:
         return DigitPresence(present, max(0.0, confidence), score, found.edge_px)
 
 
+    def is_dome(self, frame: np.ndarray) -> bool:
+        """True if the contact is one round, filled region (see the module doc)."""
+        contact = self._contact.measure(frame)
+        if contact.blobs != 1 or contact.ellipse is None:
+            return False
+        major, minor = contact.ellipse.axes_px
+        if major <= 0.0:
+            return False
+        fill = contact.area_px / (np.pi * major * minor / 4.0)
+        return minor / major >= _DOME_ROUNDNESS and fill >= _DOME_FILL
+
+
 def _robust_extent(counts: np.ndarray, fraction: float) -> tuple[int, int]:
     """First and last index once ``fraction`` of the total is cut from each end."""
     cumulative = np.cumsum(counts)
@@ -181,23 +211,3 @@ def _robust_extent(counts: np.ndarray, fraction: float) -> tuple[int, int]:
     first = int(np.searchsorted(cumulative, cut, side="right"))
     last = int(np.searchsorted(cumulative, total - cut, side="left"))
     return first, max(first, last)
-
-
-def _poisson_denominator(shape: tuple[int, int]) -> np.ndarray:
-    """Eigenvalues of the Neumann Laplacian in the DCT-II basis (the (0, 0) term set to 1)."""
-    h, w = shape
-    ky = 2.0 * (np.cos(np.pi * np.arange(h) / h) - 1.0)
-    kx = 2.0 * (np.cos(np.pi * np.arange(w) / w) - 1.0)
-    denominator = ky[:, None] + kx[None, :]
-    denominator[0, 0] = 1.0
-    return denominator
-
-
-def _integrate(gx: np.ndarray, gy: np.ndarray, denominator: np.ndarray) -> np.ndarray:
-    """Least-squares height from its gradient (Neumann boundary), mean zero."""
-    divergence = np.zeros_like(gx)
-    divergence[:, 1:] += gx[:, 1:] - gx[:, :-1]
-    divergence[1:, :] += gy[1:, :] - gy[:-1, :]
-    spectrum = scipy.fft.dctn(divergence, norm="ortho") / denominator
-    spectrum[0, 0] = 0.0
-    return scipy.fft.idctn(spectrum, norm="ortho").astype(np.float32)

@@ -13,40 +13,78 @@ from typing import Any
 
 from bt_gripper.fields import FieldReader
 
+CONTACT_METHODS = ("difference", "depth")
+
 
 @dataclass(frozen=True)
 class ContactParams:
-    """Contact mask: where the gel surface is steep, relative to the local peak, then filled."""
+    """Contact mask (see :mod:`bt_gripper.perception.contact`); sizes in px of the 320x240 frame.
 
-    threshold_grey: float = 12.0
-    relative_threshold: float = 0.45
+    ``method: difference`` (the default) needs no calibration; ``method: depth`` thresholds
+    the depth reconstructed with the colour-to-slope ``calibration`` (a ``.npz`` made by
+    ``calibrate-tactile``; ``default`` is the one shipped for the GelSight Mini).
+    """
+
+    method: str = "difference"
+    calibration: str | None = None
+    threshold_grey: float = 7.0
+    noise_factor: float = 4.0
+    relative_threshold: float = 0.4
     local_max_px: int = 25
-    smoothing_px: int = 1
-    open_px: int = 1
-    boundary_erode_px: int = 0
-    min_blob_px: int = 40
+    smoothing_px: float = 2.0
+    close_px: int = 9
+    min_blob_px: int = 240
     drift_compensation: bool = True
     markers: bool = True
-    marker_max_grey: int = 70
-    marker_dilate_px: int = 3
+    marker_contrast_grey: int = 20
+    marker_size_px: int = 21
+    marker_dilate_px: int = 5
+    depth_threshold_mm: float = 0.25
 
     @classmethod
     def parse(cls, reader: FieldReader) -> ContactParams:
+        method = _choice(reader, "method", cls.method, CONTACT_METHODS)
+        calibration = _text(reader, "calibration", cls.calibration)
         params = cls(
+            method=method,
+            calibration=calibration,
             threshold_grey=reader.number("threshold_grey", cls.threshold_grey, gt=0.0),
+            noise_factor=reader.number("noise_factor", cls.noise_factor, ge=0.0),
             relative_threshold=reader.number("relative_threshold", cls.relative_threshold, ge=0.0, lt=1.0),
             local_max_px=reader.odd_integer("local_max_px", cls.local_max_px, ge=3, le=101),
-            smoothing_px=reader.odd_integer("smoothing_px", cls.smoothing_px, ge=1, le=31),
-            open_px=reader.odd_integer("open_px", cls.open_px, ge=1, le=31),
-            boundary_erode_px=reader.integer("boundary_erode_px", cls.boundary_erode_px, ge=0, le=10),
+            smoothing_px=reader.number("smoothing_px", cls.smoothing_px, ge=0.0, le=20.0),
+            close_px=reader.odd_integer("close_px", cls.close_px, ge=1, le=61),
             min_blob_px=reader.integer("min_blob_px", cls.min_blob_px, ge=0),
             drift_compensation=reader.boolean("drift_compensation", cls.drift_compensation),
             markers=reader.boolean("markers", cls.markers),
-            marker_max_grey=reader.integer("marker_max_grey", cls.marker_max_grey, ge=0, le=255),
+            marker_contrast_grey=reader.integer("marker_contrast_grey", cls.marker_contrast_grey,
+                                                ge=1, le=255),
+            marker_size_px=reader.odd_integer("marker_size_px", cls.marker_size_px, ge=5, le=61),
             marker_dilate_px=reader.odd_integer("marker_dilate_px", cls.marker_dilate_px, ge=1, le=31),
+            depth_threshold_mm=reader.number("depth_threshold_mm", cls.depth_threshold_mm, gt=0.0),
         )
+        if method == "depth" and calibration is None:
+            raise reader.fail("calibration", "method: depth needs a calibration (a .npz made by "
+                                             "calibrate-tactile, or 'default')")
         reader.finish()
         return params
+
+
+def _text(reader: FieldReader, name: str, default: str | None) -> str | None:
+    # FieldReader has no text field; _raw marks the key as read so finish() accepts it.
+    value = reader._raw(name)
+    if value is None:
+        return default
+    if not isinstance(value, str) or not value.strip():
+        raise reader.fail(name, f"expected a non-empty text, got {value!r}")
+    return value
+
+
+def _choice(reader: FieldReader, name: str, default: str, choices: tuple[str, ...]) -> str:
+    value = _text(reader, name, default)
+    if value not in choices:
+        raise reader.fail(name, f"expected one of {', '.join(choices)}, got {value!r}")
+    return value  # type: ignore[return-value]
 
 
 @dataclass(frozen=True)

@@ -1,35 +1,45 @@
 """Contact mask, area, centroid and ellipse of a GelSight frame against its reference.
 
-**What the contact area is measured from.** A GelSight image changes where the gel surface is
-tilted: each coloured LED brightens the slopes that face it, so the colour change against the
-no-contact reference (:mod:`bt_gripper.perception.difference`: the sum over B, G, R of the
-absolute change, in grey levels) is, to first order, proportional to the surface slope. Where
-an object presses in, the gel follows the object up to the contact edge, where its slope is
-steepest; outside, the gel sags back to flat with a gentler slope (the "skirt"). The contact
-region is therefore taken as the region *enclosed by the steep rim*:
+Two methods, chosen by ``tactile.contact.method``:
 
-1. the colour-change magnitude, with uniform illumination drift removed, optionally
-   box-smoothed over ``smoothing_px`` (sensor noise of sigma 1.5 grey levels per channel gives
-   a magnitude of about 3.6, far below ``threshold_grey``);
-2. optionally the gel's dark markers (grey <= ``marker_max_grey`` in the reference, dilated by
-   ``marker_dilate_px`` to cover their shift under load: moving dots change the image by ~100
-   grey levels) are replaced by the largest marker-free magnitude around them;
-3. pixels above both ``threshold_grey`` and ``relative_threshold`` times the largest magnitude
-   within ``local_max_px`` (this drops the skirt next to a steep rim, whatever the press depth);
-4. every outer contour enclosing at least ``min_blob_px`` is filled (the flat top of a press
-   shows little change but is in contact; smaller specks are noise), optionally after an
-   opening over ``open_px`` and before an erosion by ``boundary_erode_px``.
+``difference`` (the default; no calibration). Tuned on real GelSight Mini frames (balls,
+an embossed digit, a flat cuboid on a marker gel) and on rendered ones:
 
-On rendered presses with known ground truth this is within a few per cent of the true area for
-spheres and ellipsoids (the rim's crest lies inside their contact edge, the relative threshold
-crossing close to it); for flat faces with sharp edges the rim is a narrow peak centred on the
-edge, so the mask runs one to two pixels past it (+5 % on a 12x8 mm face, +7 % on a 6x4 mm
-face with 0.5 mm rounded edges, +15 % on a sharp 5x3 mm face).
-No depth is reconstructed (that needs a per-sensor colour-to-slope calibration); the area is
-the pixel count of the mask, in pixels of the frame and in mm^2 via ``mm_per_px``.
-Centroid and ellipse come from the mask's first and second moments: a filled ellipse with
-semi-axes a, b has second central moments a^2/4 and b^2/4, so the axes are exact for
-elliptic contacts.
+1. Frame and reference are shrunk to half size (160x120, area averaging: it halves the
+   sensor noise and quarters the work).
+2. **Markers** (``markers``): dark dots are found in the reference *and* in the frame, each on
+   its own, as small dark blobs (a black top-hat over ``marker_size_px`` above
+   ``marker_contrast_grey``: a broad dark slope is no blob), grown by ``marker_dilate_px`` to
+   cover their halo, and filled in each image from the colour around them (normalised
+   Gaussian convolution). Markers thus never count as contact, even when they moved with the
+   gel or the reference comes from another session with shifted markers.
+3. **Difference** ``frame - reference`` per channel, minus the illumination drift
+   (``drift_compensation``): a quadratic surface per channel fitted robustly to a sparse grid
+   (samples far off the fit are contact and are dropped, three rounds), which follows LEDs
+   warming up, a reference a few grey levels off and a gentle gradient across the gel.
+4. The signed difference is Gaussian-smoothed over ``smoothing_px`` (noise averages out before
+   the magnitude is taken) and the magnitude is the sum of the absolute B, G, R changes.
+5. **Threshold**: a pixel is in contact where the magnitude exceeds ``threshold_grey``, the
+   frame's own noise floor (the lower quartile of the magnitude plus ``noise_factor`` times its
+   spread down to the 5th percentile, so a reference that fits poorly raises the bar instead
+   of reading everywhere, while contact over up to three quarters of the frame does not)
+   and ``relative_threshold`` times the largest magnitude within ``local_max_px`` (this cuts
+   the gel's gentle sag around a small, sharp press at its steep rim).
+6. A closing over ``close_px`` joins rim fragments; every outer contour of at least
+   ``min_blob_px`` is filled, so the flat, low-contrast top of a press counts with its rim:
+   a rigid imprint reads its whole extent.
+
+``depth`` (the paper's method): the same marker filling and drift removal, then a per-sensor
+colour-to-slope table (:class:`~bt_gripper.perception.depth.DepthCalibration`, made by
+``calibrate-tactile`` from presses of a ball of known size) turns the difference into surface
+slopes, a DCT Poisson solve integrates them to a depth map in mm, and contact is
+``depth > depth_threshold_mm``, filled and cleaned as above.
+
+The area is the pixel count of the full-size (320x240) mask, so it is in pixels of the
+delivered frame whatever the working size (``c_desired`` keeps its meaning), and in mm^2 via
+``mm_per_px``. Centroid and ellipse come from the mask's first and second moments: a filled
+ellipse with semi-axes a, b has second central moments a^2/4 and b^2/4, so the axes are exact
+for elliptic contacts.
 """
 
 from __future__ import annotations
@@ -41,8 +51,16 @@ import cv2
 import numpy as np
 
 from .config import ContactParams
-from .difference import DifferenceImage
-from .reference import Reference
+from .depth import DepthCalibration, DepthReconstructor
+from .reference import Reference, check_frame
+
+WORK_SCALE = 2  # the frame is processed at 1/2 size
+_DRIFT_STEP = 6  # drift samples every 6 px of the half-size image (~530 samples)
+_DRIFT_ROUNDS = 3
+_DRIFT_TRIM_FLOOR_GREY = 6.0  # samples off the fit by more than this (or 2.5 MADs) are contact
+_DRIFT_START_GREY = 24.0  # first drift round: samples changed less than this (B+G+R)
+_INPAINT_SIGMA = 3.0  # px of the half-size image: a little wider than a dilated marker
+_MIN_MARKERS = 4  # fewer dark blobs than this in the reference: a gel without markers
 
 
 @dataclass(frozen=True)
@@ -66,13 +84,14 @@ class ContactMeasurement:
     """The contact found in one frame.
 
     Attributes:
-        mask: uint8 HxW, 255 in contact.
-        area_px: pixels in contact.
+        mask: uint8 HxW (the frame's size), 255 in contact.
+        area_px: pixels in contact, at the frame's size.
         area_mm2: the same on the gel.
         centroid_px: ``(x, y)`` of the contact, None without contact.
         ellipse: the moment ellipse of the contact, None without contact.
         blobs: how many separate contact regions were kept.
-        peak_grey: the largest colour-change magnitude (grey levels).
+        peak_grey: the largest (smoothed) colour-change magnitude, grey levels.
+        max_depth_mm: the deepest indentation (``depth`` method only, else None).
     """
 
     mask: np.ndarray
@@ -82,114 +101,258 @@ class ContactMeasurement:
     ellipse: Ellipse | None
     blobs: int
     peak_grey: float
+    max_depth_mm: float | None = None
 
 
-def _square(size_px: int) -> np.ndarray:
-    return cv2.getStructuringElement(cv2.MORPH_RECT, (size_px, size_px))
+def _ellipse_kernel(size_px: int) -> np.ndarray:
+    size = max(1, int(size_px))
+    return cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (size, size))
+
+
+def _half_odd(size_px: int) -> int:
+    """A full-size odd kernel size at the working scale (odd, at least 1)."""
+    return max(1, (size_px // WORK_SCALE) | 1)
+
+
+class MarkerFiller:
+    """Finds a gel's dark markers in a half-size image and fills them from their surroundings."""
+
+    def __init__(self, params: ContactParams) -> None:
+        self._tophat = _ellipse_kernel(_half_odd(params.marker_size_px))
+        self._grow = _ellipse_kernel(_half_odd(params.marker_dilate_px))
+        self._contrast = params.marker_contrast_grey
+
+    def mask(self, image_u8: np.ndarray) -> np.ndarray:
+        """uint8 mask (255) of the markers in a BGR uint8 image, grown to cover their halo."""
+        grey = cv2.cvtColor(image_u8, cv2.COLOR_BGR2GRAY)
+        hat = cv2.morphologyEx(grey, cv2.MORPH_BLACKHAT, self._tophat)
+        dark = cv2.compare(hat, self._contrast, cv2.CMP_GT)
+        return cv2.dilate(dark, self._grow)
+
+    @staticmethod
+    def fill(image: np.ndarray, mask: np.ndarray) -> np.ndarray:
+        """``image`` (float32 HxWx3) with the masked pixels replaced by the colour around them."""
+        valid = cv2.compare(mask, 0, cv2.CMP_EQ)
+        weight = valid.astype(np.float32) * np.float32(1.0 / 255.0)
+        total = cv2.GaussianBlur(image * weight[:, :, None], (0, 0), _INPAINT_SIGMA)
+        norm = cv2.GaussianBlur(weight, (0, 0), _INPAINT_SIGMA)
+        filled = total / np.maximum(norm, 1e-3)[:, :, None]
+        return np.where(valid[:, :, None] > 0, image, filled)
+
+    @staticmethod
+    def count(mask: np.ndarray) -> int:
+        return cv2.connectedComponents(mask)[0] - 1
+
+
+class _Drift:
+    """Robust quadratic illumination drift per channel, fitted on a sparse grid."""
+
+    def __init__(self, shape: tuple[int, int]) -> None:
+        h, w = shape
+        half = _DRIFT_STEP // 2
+        self._sample = (slice(half, h, _DRIFT_STEP), slice(half, w, _DRIFT_STEP))
+        ys, xs = np.mgrid[self._sample]
+        self._design = _quadratic(xs.ravel() / w - 0.5, ys.ravel() / h - 0.5).astype(np.float64)
+        # Coarse grid whose bilinear resize to (w, h) samples the same u, v as the pixels.
+        ch, cw = max(2, h // 8), max(2, w // 8)
+        cy = ((np.arange(ch) + 0.5) * h / ch - 0.5) / h - 0.5
+        cx = ((np.arange(cw) + 0.5) * w / cw - 0.5) / w - 0.5
+        gy, gx = np.meshgrid(cy, cx, indexing="ij")
+        self._coarse = _quadratic(gx.ravel(), gy.ravel()).astype(np.float64)
+        self._coarse_shape = (ch, cw, 3)
+        self._size = (w, h)
+
+    def remove(self, diff: np.ndarray, excluded: np.ndarray | None) -> np.ndarray:
+        """``diff`` minus its fitted drift (in place)."""
+        samples = diff[self._sample].reshape(-1, 3).astype(np.float64)
+        design = self._design
+        if excluded is not None:
+            keep = excluded[self._sample].ravel() == 0
+            samples, design = samples[keep], design[keep]
+        if len(samples) < 12:
+            return diff
+        # Start from the samples that changed little (drift is a few grey levels; contact
+        # more), so that contact over most of the frame does not become the "drift"; only if
+        # too few are quiet (a badly matching reference) start from all of them.
+        use = np.abs(samples).sum(axis=1) < _DRIFT_START_GREY
+        if use.sum() < len(samples) // 4:
+            use[:] = True
+        coef = np.zeros((6, 3))
+        for _ in range(_DRIFT_ROUNDS):
+            chosen = design[use]
+            if len(chosen) < 12:
+                break
+            # Normal equations of a 6-term fit (cheaper than lstsq's SVD, well conditioned).
+            coef = np.linalg.solve(chosen.T @ chosen + 1e-6 * np.eye(6), chosen.T @ samples[use])
+            residual = np.abs(samples - design @ coef).sum(axis=1)
+            spread = float(np.median(residual[use]))
+            use = residual < max(_DRIFT_TRIM_FLOOR_GREY, 2.5 * spread)
+        # The quadratic is evaluated on a coarse grid and interpolated (bilinear: exact to a
+        # hundredth of a grey level for a surface this smooth, and far cheaper than per pixel).
+        coarse = (self._coarse @ coef).astype(np.float32).reshape(self._coarse_shape)
+        drift = cv2.resize(coarse, self._size, interpolation=cv2.INTER_LINEAR)
+        return cv2.subtract(diff, drift, dst=diff)
+        return diff
+
+
+def _quadratic(u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    return np.column_stack([np.ones_like(u), u, v, u * u, u * v, v * v]).astype(np.float32)
 
 
 class ContactDetector:
     """Measures contact in frames of one sensor against a fixed reference.
 
-    Holds work buffers reused by every call: one detector per thread.
+    Holds work buffers reused by every call: one detector per thread. ``calibration`` is
+    needed (and only used) with ``params.method == "depth"``.
     """
 
-    def __init__(self, reference: Reference, params: ContactParams, *, mm_per_px: float) -> None:
+    def __init__(self, reference: Reference, params: ContactParams, *, mm_per_px: float,
+                 calibration: DepthCalibration | None = None) -> None:
         if not mm_per_px > 0:
             raise ValueError(f"mm_per_px: expected a value > 0, got {mm_per_px!r}")
+        if params.method == "depth" and calibration is None:
+            raise ValueError("method depth: a calibration (calibrate-tactile) is needed")
         self.reference = reference
         self.params = params
         self.mm_per_px = mm_per_px
-        dark = cv2.compare(reference.grey, params.marker_max_grey, cv2.CMP_LE)
-        dark = cv2.dilate(dark, _square(params.marker_dilate_px))
-        self._markers = dark if params.markers and cv2.countNonZero(dark) else None
-        self._marker_fill = np.empty(dark.shape, np.uint8)
-        self._local_max_kernel = _square(params.local_max_px)
-        self._open_kernel = _square(params.open_px)
-        # Wide enough to reach the middle of a dilated marker from its rim.
-        self._fill_kernel = _square(3 * params.marker_dilate_px)
-        self._erode_kernel = _square(3)
-        self.difference = DifferenceImage(reference, drift_compensation=params.drift_compensation)
         h, w, _ = reference.shape
-        self._local_max, self._relative, self._mask, self._opened = (
-            np.empty((h, w), np.uint8) for _ in range(4))
-        floor = math.floor(params.threshold_grey) + 1   # "> threshold" on integer levels
-        self._threshold_lut = np.array(
-            [min(255, max(floor, math.ceil(level * params.relative_threshold)))
-             for level in range(256)], np.uint8)
+        self._full = (w, h)
+        self._half = (max(8, w // WORK_SCALE), max(8, h // WORK_SCALE))
+        ref_u8 = np.clip(np.rint(reference.mean_bgr), 0, 255).astype(np.uint8)
+        ref_half_u8 = cv2.resize(ref_u8, self._half, interpolation=cv2.INTER_AREA)
+        self._ref_half = cv2.resize(reference.mean_bgr, self._half, interpolation=cv2.INTER_AREA)
+        self._markers: MarkerFiller | None = None
+        self._ref_markers: np.ndarray | None = None
+        if params.markers:
+            filler = MarkerFiller(params)
+            dots = filler.mask(ref_half_u8)
+            if filler.count(dots) >= _MIN_MARKERS:
+                self._markers, self._ref_markers = filler, dots
+                self._ref_half = filler.fill(self._ref_half, dots)
+        smooth = cv2.GaussianBlur(self._ref_half, (0, 0), 8.0)
+        self._gain = (smooth.reshape(-1, 3).mean(axis=0) / np.maximum(smooth, 8.0)).astype(np.float32)
+        self._drift = _Drift((self._half[1], self._half[0])) if params.drift_compensation else None
+        size = _half_odd(params.local_max_px)
+        self._local_max = cv2.getStructuringElement(cv2.MORPH_RECT, (size, size))
+        self._close = _ellipse_kernel(_half_odd(params.close_px))
+        self._sigma = params.smoothing_px / WORK_SCALE
+        self._min_blob = params.min_blob_px / (WORK_SCALE * WORK_SCALE)
+        self._depth = (DepthReconstructor(calibration, self._half, mm_per_px * w / self._half[0])
+                       if params.method == "depth" and calibration is not None else None)
+
+    @property
+    def illumination_gain(self) -> np.ndarray:
+        """Per-pixel, per-channel factor that evens out the LEDs' falloff across the gel
+        (the reference's mean brightness over its local brightness, float32 HxWx3 at the
+        working size): a slope changes the colour in proportion to the light reaching it."""
+        return self._gain
+
+    @property
+    def marker_gel(self) -> bool:
+        """True when the reference shows markers (they are filled before measuring)."""
+        return self._markers is not None
+
+    def difference(self, frame: np.ndarray) -> np.ndarray:
+        """The half-size signed difference (float32 BGR), markers filled, drift removed."""
+        check_frame(frame, "frame", self.reference.shape)
+        small = cv2.resize(frame, self._half, interpolation=cv2.INTER_AREA)
+        image = small.astype(np.float32)
+        excluded = None
+        if self._markers is not None and self._ref_markers is not None:
+            dots = self._markers.mask(small)
+            image = self._markers.fill(image, dots)
+            excluded = cv2.bitwise_or(dots, self._ref_markers)
+        diff = cv2.subtract(image, self._ref_half)
+        if self._drift is not None:
+            diff = self._drift.remove(diff, excluded)
+        return diff
 
     def magnitude(self, frame: np.ndarray) -> np.ndarray:
-        """The (smoothed) colour-change magnitude in grey levels (a new uint8 HxW array)."""
-        return self._magnitude(frame).copy()
+        """The smoothed colour-change magnitude (float32, half size), grey levels summed over B, G, R."""
+        return self._magnitude(self.difference(frame))
 
-    def _magnitude(self, frame: np.ndarray) -> np.ndarray:
-        magnitude = self.difference.magnitude(frame)
-        if self.params.smoothing_px > 1:
-            size = self.params.smoothing_px
-            magnitude = cv2.blur(magnitude, (size, size), dst=magnitude)
-        return magnitude
+    def _magnitude(self, diff: np.ndarray) -> np.ndarray:
+        if self._sigma > 0:
+            diff = cv2.GaussianBlur(diff, (0, 0), self._sigma)
+        return cv2.transform(np.abs(diff), np.ones((1, 3), np.float32))
+
+    def depth_mm(self, frame: np.ndarray) -> np.ndarray:
+        """The reconstructed indentation (float32 mm, half size); ``depth`` method only."""
+        if self._depth is None:
+            raise ValueError("depth_mm: the detector was not made with method depth")
+        diff = self.difference(frame)
+        magnitude = self._magnitude(diff)
+        return self._depth.depth_mm(diff * self._gain, magnitude > self._floor(magnitude))
 
     def measure(self, frame: np.ndarray) -> ContactMeasurement:
         """The contact in ``frame`` (HxWx3 uint8 BGR of the reference's shape)."""
+        diff = self.difference(frame)
+        magnitude = self._magnitude(diff)
+        peak = float(magnitude.max())
+        max_depth = None
+        if self._depth is not None:
+            depth = self._depth.depth_mm(diff * self._gain, magnitude > self._floor(magnitude))
+            max_depth = float(depth.max())
+            raw = cv2.compare(depth, self.params.depth_threshold_mm, cv2.CMP_GT)
+        else:
+            raw = self._difference_mask(magnitude)
+        return self._measurement(raw, peak, max_depth)
+
+    def _floor(self, magnitude: np.ndarray) -> float:
+        """The lowest magnitude that is contact: the absolute floor or the frame's noise floor.
+
+        The noise floor is read off the quiet part of the frame, the lower quartile of the
+        magnitude and its spread below it: it holds while contact covers up to three quarters
+        of the frame.
+        """
+        sample = magnitude[::4, ::4].ravel()
+        n = sample.size
+        low, quartile = np.partition(sample, (n // 20, n // 4))[[n // 20, n // 4]]
+        noise = float(quartile) + self.params.noise_factor * float(quartile - low)
+        return max(self.params.threshold_grey, noise)
+
+    def _difference_mask(self, magnitude: np.ndarray) -> np.ndarray:
         params = self.params
-        magnitude = self._without_markers(self._magnitude(frame))
-        local_max = cv2.dilate(magnitude, self._local_max_kernel, dst=self._local_max)
-        # One table holds both thresholds: max(relative * local peak, absolute floor).
-        threshold = cv2.LUT(local_max, self._threshold_lut, dst=self._relative)
-        mask = cv2.compare(magnitude, threshold, cv2.CMP_GE, dst=self._mask)
-        if params.open_px > 1:
-            mask = cv2.morphologyEx(mask, cv2.MORPH_OPEN, self._open_kernel, dst=self._opened)
-        contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
-        kept = [c for c in contours if cv2.contourArea(c) >= params.min_blob_px]
-        filled = np.zeros(mask.shape, np.uint8)
-        if kept:
-            cv2.drawContours(filled, kept, -1, 255, thickness=cv2.FILLED)
-            if params.boundary_erode_px > 0:
-                filled = cv2.erode(filled, self._erode_kernel, iterations=params.boundary_erode_px)
-        area_px = cv2.countNonZero(filled)
-        centroid, ellipse = _moment_ellipse(kept) if area_px > 0 else (None, None)
+        floor = self._floor(magnitude)
+        local = cv2.dilate(magnitude, self._local_max)
+        above = cv2.compare(magnitude, floor, cv2.CMP_GT)
+        steep = cv2.compare(magnitude, local * np.float32(params.relative_threshold), cv2.CMP_GE)
+        return cv2.bitwise_and(above, steep)
+
+    def _measurement(self, raw: np.ndarray, peak: float, max_depth: float | None) -> ContactMeasurement:
+        if self.params.close_px > 1:
+            raw = cv2.morphologyEx(raw, cv2.MORPH_CLOSE, self._close)
+        contours, _ = cv2.findContours(raw, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+        kept = [c for c in contours if cv2.contourArea(c) >= self._min_blob]
+        w, h = self._full
+        if not kept:
+            return ContactMeasurement(np.zeros((h, w), np.uint8), 0, 0.0, None, None, 0, peak, max_depth)
+        small = np.zeros(raw.shape, np.uint8)
+        cv2.drawContours(small, kept, -1, 255, thickness=cv2.FILLED)
+        full = cv2.resize(small, self._full, interpolation=cv2.INTER_LINEAR)
+        mask = cv2.compare(full, 127, cv2.CMP_GT)
+        area_px = cv2.countNonZero(mask)
+        centroid, ellipse = _moment_ellipse(mask) if area_px else (None, None)
         return ContactMeasurement(
-            mask=filled,
+            mask=mask,
             area_px=int(area_px),
             area_mm2=float(area_px) * self.mm_per_px * self.mm_per_px,
             centroid_px=centroid,
             ellipse=ellipse,
             blobs=len(kept),
-            peak_grey=float(cv2.minMaxLoc(magnitude)[1]),
+            peak_grey=peak,
+            max_depth_mm=max_depth,
         )
 
-    def _without_markers(self, magnitude: np.ndarray) -> np.ndarray:
-        """Replace the magnitude on and around the markers by the largest one nearby.
 
-        Markers are the reference's dark dots, dilated to cover their shift under load (a
-        dark pixel in the frame itself may be a steep slope facing away from the LEDs).
-        Filling with the local maximum keeps a contact rim closed where a marker sits on it.
-        """
-        if self._markers is None:
-            return magnitude
-        cv2.subtract(magnitude, self._markers, dst=magnitude)  # saturates to 0 on markers
-        filled = cv2.dilate(magnitude, self._fill_kernel, dst=self._marker_fill)
-        cv2.copyTo(filled, self._markers, magnitude)
-        return magnitude
-
-
-def _moment_ellipse(contours: list[np.ndarray]) -> tuple[tuple[float, float] | None, Ellipse | None]:
-    """Centroid and moment ellipse of the union of filled contours."""
-    m00 = m10 = m01 = m20 = m02 = m11 = 0.0
-    for contour in contours:
-        m = cv2.moments(contour)
-        m00 += m["m00"]
-        m10 += m["m10"]
-        m01 += m["m01"]
-        m20 += m["m20"]
-        m02 += m["m02"]
-        m11 += m["m11"]
+def _moment_ellipse(mask: np.ndarray) -> tuple[tuple[float, float] | None, Ellipse | None]:
+    """Centroid and moment ellipse of a binary mask."""
+    m = cv2.moments(mask, binaryImage=True)
+    m00 = m["m00"]
     if m00 <= 0.0:
         return None, None
-    cx, cy = m10 / m00, m01 / m00
-    mu20 = m20 / m00 - cx * cx
-    mu02 = m02 / m00 - cy * cy
-    mu11 = m11 / m00 - cx * cy
+    cx, cy = m["m10"] / m00, m["m01"] / m00
+    mu20, mu02, mu11 = m["mu20"] / m00, m["mu02"] / m00, m["mu11"] / m00
     spread = math.hypot(mu20 - mu02, 2.0 * mu11)
     major = 4.0 * math.sqrt(max(0.5 * (mu20 + mu02 + spread), 0.0))
     minor = 4.0 * math.sqrt(max(0.5 * (mu20 + mu02 - spread), 0.0))
