@@ -112,25 +112,33 @@ def test_slow_illumination_drift(sensor, offset_bgr, gradient_grey):
     assert pressed.area_px == pytest.approx(np.count_nonzero(ball > 0), rel=0.10)
 
 
+def stepped(frame: np.ndarray, grey: float) -> np.ndarray:
+    """The frame with the right half brighter by ``grey``: drift no smooth model follows."""
+    out = frame.astype(np.float32)
+    out[:, frame.shape[1] // 2:] += np.float32(grey)
+    return np.clip(np.rint(out), 0, 255).astype(np.uint8)
+
+
 def test_adapted_reference_follows_drift_outside_contact():
     renderer = make_renderer(False, seed=5)
     reference = Reference.from_frames([renderer.render(EMPTY) for _ in range(10)])
     ball = shapes.sphere(6.0, 0.5)
     contact = ((ball > 0) * 255).astype(np.uint8)
-    frame = drifted(renderer.render(ball), (0.0, 0.0, 0.0), 16.0)
+    frame = stepped(renderer.render(ball), 12.0)
     adapted = reference
     for _ in range(6):
         adapted = adapted.adapted(frame, rate=0.5, contact_mask=contact)
     change = adapted.mean_bgr - reference.mean_bgr
-    assert change[:, -5:].mean() > 5.0 and change[:, :5].mean() < -5.0
+    assert change[:, -5:].mean() > 10.0 and abs(change[:, :5].mean()) < 1.0
     assert np.abs(change[contact > 0]).max() == 0.0
     assert reference.mean_bgr.flags.writeable is False
-    # Strong drift reads as contact against the old reference, not against the adapted one.
-    drifted_empty = drifted(renderer.render(EMPTY), (0.0, 0.0, 0.0), 16.0)
+    # A step in the lighting (a smooth drift model cannot remove it) reads as contact against
+    # the old reference, not against the adapted one.
+    stepped_empty = stepped(renderer.render(EMPTY), 12.0)
     stale = ContactDetector(reference, ContactParams(), mm_per_px=MM_PER_PX)
     fresh = ContactDetector(adapted, ContactParams(), mm_per_px=MM_PER_PX)
-    assert stale.measure(drifted_empty).area_px > 0.01 * FRAME_PX
-    assert fresh.measure(drifted_empty).area_px < 0.01 * FRAME_PX
+    assert stale.measure(stepped_empty).area_px > 0.01 * FRAME_PX
+    assert fresh.measure(stepped_empty).area_px < 0.01 * FRAME_PX
 
 
 def test_centroid_and_ellipse_of_a_turned_ellipsoid():
@@ -170,6 +178,9 @@ def test_bad_frames_are_refused():
     ({"contact": {"relative_threshold": 1.5}}, "tactile.contact.relative_threshold"),
     ({"contact": {"local_max_px": 24}}, "tactile.contact.local_max_px"),
     ({"contact": {"markers": 1}}, "tactile.contact.markers"),
+    ({"contact": {"method": "deep"}}, "tactile.contact.method"),
+    ({"contact": {"method": "depth"}}, "tactile.contact.calibration"),
+    ({"contact": {"calibration": 3}}, "tactile.contact.calibration"),
     ({"card": {"canny_low": 50, "canny_high": 40}}, "tactile.card.canny_low"),
     ({"card": {"digit_polarity": 0}}, "tactile.card.digit_polarity"),
     ({"mm_per_px": -1}, "tactile.mm_per_px"),

@@ -4,8 +4,10 @@ from __future__ import annotations
 
 import copy
 import math
+from pathlib import Path
 from typing import Any
 
+import cv2
 import numpy as np
 import pytest
 
@@ -16,6 +18,7 @@ from drivers.sim.gelsight import GelSightRenderer, GelSightSimConfig
 MM_PER_PX = 0.0634
 PX_AREA_MM2 = MM_PER_PX**2
 ZERO = np.zeros((240, 320), np.float32)
+REAL = Path(__file__).parent / "data" / "real_gelsight"
 
 
 def diff_area_px(frame: np.ndarray, reference: np.ndarray, threshold: int = 10) -> int:
@@ -105,7 +108,8 @@ def test_no_contact_frame_is_background_plus_noise(renderer):
     assert abs(residual.mean()) < 0.1
     assert residual.std() == pytest.approx(GelSightSimConfig().noise_sigma, rel=0.15)
     mean_bgr = frame.reshape(-1, 3).mean(axis=0)
-    assert mean_bgr == pytest.approx((68, 144, 140), abs=10)
+    real = cv2.imread(str(REAL / "gelslam_balls" / "reference.png")).reshape(-1, 3).mean(axis=0)
+    assert mean_bgr == pytest.approx(real, abs=6)
 
 
 def test_wrong_shape_is_rejected(renderer):
@@ -156,9 +160,9 @@ def test_card_edge_and_digits_are_visible(renderer):
 def test_markers_are_dark_dots_only_when_enabled():
     plain = GelSightRenderer(seed=0).render(ZERO)
     marked = GelSightRenderer(GelSightSimConfig(markers=True), seed=0).render(ZERO)
-    assert np.count_nonzero(plain.max(axis=2) <= 70) == 0
-    dark = np.count_nonzero(marked.max(axis=2) <= 70)
-    assert 7 * 9 * 10 < dark < 7 * 9 * 40
+    assert marker_blobs(plain)[0] == 0
+    count, radius_px, _ = marker_blobs(marked)
+    assert count == 7 * 9 and radius_px > 5.0
 
 
 # --------------------------------------------------------------------------- device
@@ -264,3 +268,115 @@ def test_same_seed_gives_byte_identical_streams(config):
     a, b, c = _stream(config, 3), _stream(config, 3), _stream(config, 4)
     assert a == b
     assert a[1:] != c[1:] and all(x != y for x, y in zip(a[1:], c[1:], strict=True))
+
+
+# --------------------------------------------------------------------------- rendered vs real
+# The same statistics on rendered frames and on real GelSight Mini frames (tests/data/
+# real_gelsight, see SOURCES.md), with the bounds they must agree within.
+
+
+def read_real(*parts: str) -> np.ndarray:
+    image = cv2.imread(str(REAL.joinpath(*parts)), cv2.IMREAD_COLOR)
+    assert image is not None, parts
+    return image
+
+
+def noise_sigma(frame: np.ndarray) -> np.ndarray:
+    """Per-channel spread of what is left after removing the image's low frequencies (the same
+    statistic on both, so the Gaussian's own small share of the noise cancels)."""
+    f = frame.astype(np.float32)
+    residual = f - cv2.GaussianBlur(f, (0, 0), 2.0)
+    return residual[20:-20, 20:-20].std(axis=(0, 1))
+
+
+def quadratic_fit(frame: np.ndarray) -> np.ndarray:
+    """Per-channel least-squares quadratic in (u, v) (-0.5..0.5): rows 1, u, v, u^2, u v, v^2."""
+    h, w = frame.shape[:2]
+    ys, xs = np.mgrid[0:h:4, 0:w:4]
+    u, v = xs.ravel() / w - 0.5, ys.ravel() / h - 0.5
+    design = np.column_stack([np.ones_like(u), u, v, u * u, u * v, v * v])
+    return np.linalg.lstsq(design, frame[::4, ::4].reshape(-1, 3).astype(float), rcond=None)[0]
+
+
+def marker_blobs(frame: np.ndarray) -> tuple[int, float, float]:
+    """Dark dots: count, median area-equivalent radius (px), median depth below the gel (grey)."""
+    grey = cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY)
+    hat = cv2.morphologyEx(grey, cv2.MORPH_BLACKHAT, np.ones((25, 25), np.uint8))
+    count, labels, stats, _ = cv2.connectedComponentsWithStats((hat > 25).astype(np.uint8))
+    areas = stats[1:, cv2.CC_STAT_AREA]
+    keep = [i + 1 for i, a in enumerate(areas) if a >= 20]
+    if not keep:
+        return 0, 0.0, 0.0
+    radius = float(np.sqrt(np.median(areas[np.asarray(keep) - 1]) / np.pi))
+    depth = float(np.median([hat[labels == i].max() for i in keep]))
+    return len(keep), radius, depth
+
+
+def imprint_contrast(frame: np.ndarray, reference: np.ndarray, mask: np.ndarray) -> tuple[float, float]:
+    """(interior median change, rim 99th percentile change) of a contact, B+G+R grey levels."""
+    change = np.abs(frame.astype(np.float32) - reference.astype(np.float32)).sum(axis=2)
+    change = cv2.GaussianBlur(change, (0, 0), 2.0)
+    inner = cv2.erode(mask, np.ones((15, 15), np.uint8))
+    return float(np.median(change[inner > 0])), float(np.percentile(change[mask > 0], 99))
+
+
+def contact_mask(frame: np.ndarray, reference: np.ndarray) -> np.ndarray:
+    from bt_gripper.perception.config import ContactParams
+    from bt_gripper.perception.contact import ContactDetector
+    from bt_gripper.perception.reference import Reference
+
+    detector = ContactDetector(Reference.from_frames([reference]), ContactParams(), mm_per_px=0.0634)
+    return detector.measure(frame).mask
+
+
+def test_rendered_noise_matches_the_real_sensor():
+    real = noise_sigma(read_real("gelslam_balls", "reference.png"))
+    rendered = noise_sigma(GelSightRenderer(seed=2).render(ZERO))
+    # Real: 0.9-1.2 grey levels per channel; within 0.4 of each channel.
+    assert np.all(np.abs(rendered - real) < 0.4), (rendered, real)
+
+
+def test_rendered_background_has_the_real_low_frequency_shape():
+    real = quadratic_fit(read_real("gelslam_balls", "reference.png"))
+    rendered = quadratic_fit(GelSightRenderer(seed=2).render(ZERO))
+    # Colour at the centre within 6 grey levels, the bowl (u^2, v^2 terms: centre-to-rim
+    # falloff) within 20 %, per channel.
+    assert np.all(np.abs(rendered[0] - real[0]) < 6.0), (rendered[0], real[0])
+    for row in (3, 5):
+        assert np.all(np.abs(rendered[row] - real[row]) < 0.2 * np.abs(real[row])), (rendered[row], real[row])
+
+
+def test_rendered_markers_look_like_real_ones():
+    real_count, real_radius, real_depth = marker_blobs(read_real("feats_markers", "reference_other_session.png"))
+    count, radius, depth = marker_blobs(GelSightRenderer(GelSightSimConfig(markers=True), seed=2).render(ZERO))
+    assert count == real_count == 63  # the 9 x 7 grid
+    assert radius == pytest.approx(real_radius, rel=0.15)
+    assert depth == pytest.approx(real_depth, rel=0.2)
+
+
+def test_rendered_imprint_contrast_matches_real_small_and_broad_imprints():
+    # Small, sharp: a 6.31 mm steel ball pressed about 1 mm (the real set's presses).
+    real_ref = read_real("gelslam_balls", "reference.png")
+    real_balls = []
+    for name in ("ball_6.310mm_14.png", "ball_6.310mm_18.png", "ball_6.310mm_24.png"):
+        frame = read_real("gelslam_balls", name)
+        real_balls.append(imprint_contrast(frame, real_ref, contact_mask(frame, real_ref)))
+    renderer = GelSightRenderer(seed=2)
+    empty = renderer.render(ZERO)
+    sim_balls = []
+    for center in ((-3.0, 1.0), (2.0, -1.0), (0.0, 2.0)):
+        frame = renderer.render(contact.sphere(3.155, 1.0, center))
+        sim_balls.append(imprint_contrast(frame, empty, contact_mask(frame, empty)))
+    real_in, real_rim = np.median(real_balls, axis=0)
+    sim_in, sim_rim = np.median(sim_balls, axis=0)
+    assert sim_rim == pytest.approx(real_rim, rel=0.3)
+    assert sim_in / sim_rim == pytest.approx(real_in / real_rim, abs=0.15)
+    # Broad, flat: the embossed digit's stroke (a raised print pressed flat) against a flat
+    # bar of the same size pressed 0.2-0.4 mm: the interior's change relative to the rim.
+    digit_ref = read_real("tactile_mnist_digit", "nocontact_00.png")
+    digit = read_real("tactile_mnist_digit", "contact_42.png")
+    d_in, d_rim = imprint_contrast(digit, digit_ref, contact_mask(digit, digit_ref))
+    for indent_mm in (0.2, 0.4):
+        frame = renderer.render(contact.box((5.0, 14.0), indent_mm, edge_radius_mm=0.3))
+        s_in, s_rim = imprint_contrast(frame, empty, contact_mask(frame, empty))
+        assert s_in / s_rim == pytest.approx(d_in / d_rim, abs=0.15), indent_mm

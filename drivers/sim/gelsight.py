@@ -10,9 +10,19 @@ lights), reduced to what a 320x240 frame needs in a few milliseconds:
 2. Surface slopes by Sobel; per light the change of ``n . l`` relative to the flat gel, all
    lights and colour channels in one ``cv2.transform``; plus a small term proportional to the
    indentation, which keeps flat contacts visible (as the gel thins under a flat press).
-3. Added to a precomputed background (mean BGR of an empty real frame, lit from the sides,
-   with vignetting), optional dark marker dots displaced outward by the indentation, and
-   Gaussian noise of about 1.2 grey levels (the real sensor's figure).
+3. Added to a precomputed background, optional dark marker dots displaced outward by the
+   indentation, and Gaussian noise.
+
+**Matched to real GelSight Mini frames** (tests/data/real_gelsight, measured by
+tests/test_sim_gelsight.py with the same statistics on both): the background's mean colour
+and its bowl-shaped falloff (the quadratic terms of a per-channel quadratic fitted to a real
+no-contact frame: violet centre, teal rim) come from the real frame, while its tilt (the
+linear terms) stays tied to this model's lights, so that perception reading the LEDs'
+directions off the reference still finds them; the noise (1.2 grey levels, real: 0.9-1.2
+after removing the image's low frequencies); the markers (radius 6.3 px, 71 grey levels darker than the gel around them, on a
+9x7 grid, as on a real marker gel); the contrast of a broad flat imprint's interior against its
+rim (real: the interior's median change is about 0.6 of the rim's 99th percentile, as for a
+ball), which sets ``depth_shade_per_mm``.
 
 Noise: a bank of seeded Gaussian samples (a few frames long) is drawn once; each frame adds
 a window of it at an offset hashed from ``(seed, frame)``. Every pixel of every frame thus gets
@@ -46,9 +56,9 @@ def _default_lights() -> tuple[LightSource, ...]:
     # TACTO's layout (30/150/270 deg, red/green/blue); gains chosen so a 1 mm ball press
     # changes the image by a few tens of grey levels, as on the real Mini.
     return (
-        LightSource(30.0, 35.0, (0.0, 0.0, 110.0)),
-        LightSource(150.0, 35.0, (0.0, 110.0, 0.0)),
-        LightSource(270.0, 35.0, (110.0, 0.0, 0.0)),
+        LightSource(30.0, 35.0, (0.0, 0.0, 95.0)),
+        LightSource(150.0, 35.0, (0.0, 95.0, 0.0)),
+        LightSource(270.0, 35.0, (95.0, 0.0, 0.0)),
     )
 
 
@@ -64,24 +74,31 @@ class GelSightSimConfig:
     markers: bool = False
     marker_rows: int = 7
     marker_cols: int = 9
-    marker_radius_px: float = 3.0
-    marker_grey: float = 35.0
-    """Grey level at a marker's centre (real marker masks use grey <= 70)."""
+    marker_radius_px: float = 6.3
+    """Measured on a real 9x7 marker gel (area-equivalent radius of the dark dots)."""
+    marker_grey: float = 29.0
+    """Grey level at a marker's centre: 71 below the gel around it, as measured on the real frame."""
     marker_shift_gain: float = 2.0
     """Outward marker displacement in px per unit slope of the smoothed gel surface."""
-    background_bgr: tuple[float, float, float] = (68.0, 144.0, 140.0)
-    """Mean colour of an empty frame (measured on LeTac's real GelSight Mini images)."""
+    background_bgr: tuple[float, float, float] = (136.8, 111.4, 118.9)
+    """Colour at the centre of an empty frame (the constant term of a per-channel quadratic
+    fitted to a real GelSight Mini no-contact frame, tests/data/real_gelsight/gelslam_balls)."""
+    background_bowl_bgr: tuple[tuple[float, float, float], ...] = (
+        (-189.8, -125.0, -250.7), (-7.1, -1.7, 7.0), (-191.5, -75.3, -243.9))
+    """Quadratic terms (u^2, u v, v^2; u, v from -0.5 to 0.5 across the frame) of the same fit,
+    per B, G, R: the bright centre and darker rim of the real sensor's illumination."""
     background_side_gain: float = 14.0
     """Brightening in grey levels at the image border on the side of each light."""
-    vignette: float = 0.18
-    """Fractional darkening at the image corners."""
+    vignette: float = 0.0
+    """Fractional darkening at the image corners (the measured bowl already holds it)."""
     gel_skirt_px: int = 15
     """Box-filter size of the gel's sag around a contact; 0 disables it."""
     gel_skirt_gain: float = 0.5
     gel_blur_sigma_px: float = 1.2
     """Gaussian sigma of the gel's/optics' resolution; 0 disables it."""
-    depth_shade_per_mm: float = 14.0
-    """Uniform brightening in grey levels per mm of indentation (keeps flat contacts visible)."""
+    depth_shade_per_mm: float = 55.0
+    """Uniform brightening in grey levels per mm of indentation: a broad flat imprint's
+    interior shows, as on the real sensor, about 0.6 of its rim's contrast at 0.2-0.4 mm."""
     lights: tuple[LightSource, ...] = field(default_factory=_default_lights)
 
     def __post_init__(self) -> None:
@@ -247,6 +264,10 @@ class GelSightRenderer:
             total = max(sum(light.bgr), 1e-9)
             for c in range(3):
                 bg[:, :, c] += cfg.background_side_gain * side * (light.bgr[c] / total)
+        # The measured bowl in the fit's coordinates (u, v in -0.5..0.5, v down).
+        fu, fv = u / 2.0, -v / 2.0
+        for term, (b, g, r) in zip((fu * fu, fu * fv, fv * fv), cfg.background_bowl_bgr, strict=True):
+            bg += term[:, :, None] * np.asarray((b, g, r), np.float32)
         r2 = (u * u + v * v) / 2.0
         bg *= (1.0 - cfg.vignette * r2)[:, :, None]
         return bg

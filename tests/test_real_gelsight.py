@@ -1,0 +1,234 @@
+"""Contact measurement on real GelSight Mini frames (tests/data/real_gelsight, see SOURCES.md).
+
+Ground truth comes from outside the measured pipeline: a ball's saturated core (raw colour
+change, no smoothing, no drift model) for where a press lies, the ball's known diameter and the
+calibrated depth for how large it should be.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+from dataclasses import replace
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from bt_gripper.commands import calibrate_tactile
+from bt_gripper.commands._tactile_io import read_calibration
+from bt_gripper.perception.calibration import find_press
+from bt_gripper.perception.config import ContactParams
+from bt_gripper.perception.contact import ContactDetector, MarkerFiller
+from bt_gripper.perception.reference import Reference
+
+DATA = Path(__file__).parent / "data" / "real_gelsight"
+BALLS = DATA / "gelslam_balls"
+DIGIT = DATA / "tactile_mnist_digit"
+MARKERS = DATA / "feats_markers"
+MM_PER_PX = 0.0634
+FRAME_PX = 320 * 240
+DEPTH = replace(ContactParams(), method="depth", calibration="default")
+
+
+def read(path: Path) -> np.ndarray:
+    image = cv2.imread(str(path), cv2.IMREAD_COLOR)
+    assert image is not None, path
+    return image
+
+
+def ball_radius_mm(path: Path) -> float:
+    return float(path.stem.split("_")[1].removesuffix("mm")) / 2.0
+
+
+@pytest.fixture(scope="module")
+def ball_reference() -> Reference:
+    return Reference.from_frames([read(BALLS / "reference.png")])
+
+
+@pytest.fixture(scope="module")
+def default(ball_reference) -> ContactDetector:
+    return ContactDetector(ball_reference, ContactParams(), mm_per_px=MM_PER_PX)
+
+
+@pytest.fixture(scope="module")
+def depth(ball_reference) -> ContactDetector:
+    return ContactDetector(ball_reference, DEPTH, mm_per_px=MM_PER_PX, calibration=read_calibration("default"))
+
+
+@pytest.fixture(scope="module")
+def presses(default) -> dict[str, list[Path]]:
+    """Ball frames split into fully-on-gel presses and those partly off the gel."""
+    out: dict[str, list[Path]] = {"on": [], "partial": []}
+    for path in sorted(BALLS.glob("ball_*.png")):
+        circle = find_press(default, read(path))
+        assert circle is not None, f"{path.name}: no press found"
+        out["on" if circle.on_gel else "partial"].append(path)
+    assert len(out["on"]) >= 10 and len(out["partial"]) >= 4
+    return out
+
+
+def core_centre(frame: np.ndarray, reference: Reference) -> tuple[float, float]:
+    """Centroid of the press's saturated core: a large raw colour change."""
+    change = np.abs(frame.astype(np.float32) - reference.mean_bgr).sum(axis=2)
+    ys, xs = np.nonzero(change > 0.5 * change.max())
+    return float(xs.mean()), float(ys.mean())
+
+
+def test_every_ball_press_is_found_at_its_place(default, ball_reference, presses):
+    for path in sorted(BALLS.glob("ball_*.png")):
+        frame = read(path)
+        measured = default.measure(frame)
+        assert measured.area_px > 0.02 * FRAME_PX, path.name
+        cx, cy = core_centre(frame, ball_reference)
+        # The core lies inside the contact ...
+        assert measured.mask[round(cy), round(cx)] == 255, path.name
+        assert measured.centroid_px is not None
+        if path in presses["on"]:
+            # ... and a press fully on the gel is centred on it.
+            radius_px = math.sqrt(measured.area_px / math.pi)
+            assert math.dist(measured.centroid_px, (cx, cy)) < 0.3 * radius_px, path.name
+
+
+def test_on_gel_presses_have_the_calibrated_area(default, depth, presses):
+    """Default-method area against the spherical cap of the calibrated depth."""
+    ratios = []
+    for path in presses["on"]:
+        frame = read(path)
+        d = depth.measure(frame).max_depth_mm
+        r = ball_radius_mm(path)
+        cap_px = math.pi * (2 * r * d - d * d) / MM_PER_PX**2
+        ratios.append(default.measure(frame).area_px / cap_px)
+    ratios = np.asarray(ratios)
+    assert abs(np.median(ratios) - 1.0) < 0.10, ratios.round(2)
+    # Half the presses within 15 %, all within 65 %: where the LEDs light the gel's sag on one
+    # side of the ball strongly, the mask takes in a bulge of it (see docs/tactile.md).
+    assert np.mean(np.abs(ratios - 1.0) < 0.15) >= 0.5, ratios.round(2)
+    assert np.all(np.abs(ratios - 1.0) < 0.65), ratios.round(2)
+
+
+def test_depth_contact_radius_matches_the_cap_of_its_depth(depth, presses):
+    ratios = []
+    for path in presses["on"]:
+        measured = depth.measure(read(path))
+        d = measured.max_depth_mm
+        assert d is not None and 0.3 < d < 2.0, path.name
+        r = ball_radius_mm(path)
+        cap_radius_px = math.sqrt(2 * r * d - d * d) / MM_PER_PX
+        ratios.append(math.sqrt(measured.area_px / math.pi) / cap_radius_px)
+    ratios = np.asarray(ratios)
+    assert abs(np.median(ratios) - 1.0) < 0.10, ratios.round(3)
+    assert np.mean(np.abs(ratios - 1.0) < 0.10) >= 0.6, ratios.round(3)
+    assert np.all(np.abs(ratios - 1.0) < 0.15), ratios.round(3)
+
+
+def test_partial_presses_read_a_partial_area(default, presses):
+    for path in presses["partial"]:
+        size = path.stem.split("_")[1]
+        on_gel = max(default.measure(read(p)).area_px for p in presses["on"] if size in p.name)
+        mask = default.measure(read(path)).mask
+        touches = mask[0].any() or mask[-1].any() or mask[:, 0].any() or mask[:, -1].any()
+        assert touches, path.name
+        assert 0.02 * FRAME_PX < np.count_nonzero(mask) < 1.3 * on_gel, path.name
+
+
+@pytest.fixture(scope="module")
+def digit() -> ContactDetector:
+    reference = Reference.from_frames([read(DIGIT / f"nocontact_0{i}.png") for i in range(3)])
+    return ContactDetector(reference, ContactParams(), mm_per_px=MM_PER_PX)
+
+
+def test_digit_stroke_is_found_and_no_contact_reads_nothing(digit):
+    pressed = digit.measure(read(DIGIT / "contact_42.png"))
+    # The stroke: a tall band on the left of the frame (about 1/5 of it, by eye 40..140 px wide).
+    assert 0.12 * FRAME_PX < pressed.area_px < 0.30 * FRAME_PX
+    assert pressed.centroid_px is not None and pressed.centroid_px[0] < 110
+    assert pressed.ellipse is not None and pressed.ellipse.axes_px[0] > 200
+    pressing = digit.measure(read(DIGIT / "transition_34.png"))
+    assert 0.02 * FRAME_PX < pressing.area_px < pressed.area_px
+    for name in ("nocontact_03.png", "nocontact_55.png"):
+        assert digit.measure(read(DIGIT / name)).area_px < 0.01 * FRAME_PX
+
+
+def test_no_contact_reads_nothing_against_a_ball_reference_with_drift(default, ball_reference):
+    frame = np.clip(ball_reference.mean_bgr + np.float32([4.0, -3.0, 5.0]), 0, 255).astype(np.uint8)
+    assert default.measure(frame).area_px < 0.01 * FRAME_PX
+
+
+def drifted(frame: np.ndarray, offset_bgr: tuple[float, float, float], gain_ramp: float) -> np.ndarray:
+    """Illumination drift: a per-channel offset and a left-to-right gain ramp (LEDs warming)."""
+    ramp = np.linspace(1.0 - gain_ramp / 2, 1.0 + gain_ramp / 2, frame.shape[1], dtype=np.float32)
+    out = frame.astype(np.float32) * ramp[None, :, None] + np.float32(offset_bgr)
+    return np.clip(np.rint(out), 0, 255).astype(np.uint8)
+
+
+@pytest.mark.parametrize(("offset_bgr", "gain_ramp"), [((4.0, -3.0, 6.0), 0.0), ((-5.0, -5.0, -5.0), 0.06),
+                                                        ((3.0, 3.0, 3.0), 0.03)])
+def test_marker_gel_no_contact_stays_under_one_percent_with_drift(offset_bgr, gain_ramp):
+    other = read(MARKERS / "reference_other_session.png")
+    detector = ContactDetector(Reference.from_frames([other]), ContactParams(), mm_per_px=MM_PER_PX)
+    assert detector.marker_gel
+    assert detector.measure(drifted(other, offset_bgr, gain_ramp)).area_px < 0.01 * FRAME_PX
+
+
+def test_marker_gel_with_markers_moved_reads_no_contact():
+    """The same gel with every marker 4 px off (sheared gel): moved markers are not contact."""
+    other = read(MARKERS / "reference_other_session.png")
+    detector = ContactDetector(Reference.from_frames([other]), ContactParams(), mm_per_px=MM_PER_PX)
+    # The gel without its dots (filled from around them), then the dots pasted 4 px right, 3 down.
+    dots = cv2.dilate(cv2.compare(cv2.morphologyEx(cv2.cvtColor(other, cv2.COLOR_BGR2GRAY), cv2.MORPH_BLACKHAT,
+                                                   np.ones((25, 25), np.uint8)), 20, cv2.CMP_GT),
+                      np.ones((7, 7), np.uint8))
+    gel = MarkerFiller.fill(other.astype(np.float32), dots)
+    shift = np.float32([[1, 0, 4], [0, 1, 3]])
+    moved_dots = cv2.warpAffine(dots, shift, (320, 240))
+    moved_image = cv2.warpAffine(other, shift, (320, 240), borderMode=cv2.BORDER_REPLICATE)
+    moved = np.where(moved_dots[:, :, None] > 0, moved_image, np.clip(np.rint(gel), 0, 255)).astype(np.uint8)
+    assert detector.measure(drifted(moved, (2.0, -2.0, 2.0), 0.02)).area_px < 0.01 * FRAME_PX
+
+
+# The cuboid's imprint spans about x 95..225, y 55..165 px (read off the frame).
+CUBOID_BOX = (95, 55, 225, 165)
+
+
+@pytest.mark.xfail(strict=True, reason="against a reference of another session the broad, low-contrast "
+                   "cuboid reads in patches, not as one region covering it (see docs/tactile.md)")
+def test_cuboid_on_the_marker_gel_reads_as_one_region_covering_it():
+    reference = Reference.from_frames([read(MARKERS / "reference_other_session.png")])
+    detector = ContactDetector(reference, ContactParams(), mm_per_px=MM_PER_PX)
+    measured = detector.measure(read(MARKERS / "cuboid_pressed.png"))
+    x0, y0, x1, y1 = CUBOID_BOX
+    assert measured.blobs == 1
+    assert np.count_nonzero(measured.mask[y0:y1, x0:x1]) > 0.8 * (x1 - x0) * (y1 - y0)
+
+
+def test_calibrate_tactile_command_makes_a_usable_table(tmp_path, capsys, presses):
+    out = tmp_path / "cal.npz"
+    parser = argparse.ArgumentParser()
+    calibrate_tactile.configure_parser(parser)
+    args = parser.parse_args(["--reference", str(BALLS / "reference.png"), "--balls", str(BALLS),
+                              "--pattern", "ball_6.310mm_*", "--diameter-mm", "6.31", "--out", str(out)])
+    assert calibrate_tactile.run(args, {}) == 0
+    printed = capsys.readouterr().out
+    assert "partly off the gel, skipped" in printed and f"wrote {out}" in printed
+    calibration = read_calibration(str(out))
+    reference = Reference.from_frames([read(BALLS / "reference.png")])
+    detector = ContactDetector(reference, DEPTH, mm_per_px=MM_PER_PX, calibration=calibration)
+    # A 9.5 mm press it never saw: its depth and contact agree with that ball's cap.
+    path = presses["on"][-1]
+    assert path.name.startswith("ball_9.500mm")
+    measured = detector.measure(read(path))
+    d = measured.max_depth_mm
+    cap_radius_px = math.sqrt(2 * 4.75 * d - d * d) / MM_PER_PX
+    assert math.sqrt(measured.area_px / math.pi) == pytest.approx(cap_radius_px, rel=0.15)
+
+
+def test_calibrate_tactile_refuses_too_few_presses(tmp_path, capsys):
+    parser = argparse.ArgumentParser()
+    calibrate_tactile.configure_parser(parser)
+    args = parser.parse_args(["--reference", str(BALLS / "reference.png"), "--balls",
+                              str(BALLS / "ball_6.310mm_00.png"), "--diameter-mm", "6.31",
+                              "--out", str(tmp_path / "c.npz")])
+    assert calibrate_tactile.run(args, {}) == 2
+    assert "at least 3 are needed" in capsys.readouterr().err
