@@ -85,7 +85,9 @@ def test_last_digit_edge_follows_the_exploration_step(sensor, shift_mm):
         shapes.embossed_card("digits", (start[0] + shift_mm, 0.0))))
     assert base.right_px is not None and moved.right_px is not None
     assert base.right_px < 300
-    assert moved.right_px - base.right_px == pytest.approx(shift_mm / MM_PER_PX, abs=4.0)
+    # On a marker gel the filled dots blur the edge a little: 0.45 mm instead of 0.25 mm.
+    tolerance_px = 7.0 if detector.marker_gel else 4.0
+    assert moved.right_px - base.right_px == pytest.approx(shift_mm / MM_PER_PX, abs=tolerance_px)
 
 
 def test_no_contact_has_no_edges(sensor):

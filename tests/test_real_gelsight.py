@@ -20,7 +20,7 @@ from bt_gripper.commands import calibrate_tactile
 from bt_gripper.commands._tactile_io import read_calibration
 from bt_gripper.perception.calibration import find_press
 from bt_gripper.perception.config import ContactParams
-from bt_gripper.perception.contact import ContactDetector, MarkerFiller
+from bt_gripper.perception.contact import ContactDetector, fill_masked
 from bt_gripper.perception.reference import Reference
 
 DATA = Path(__file__).parent / "data" / "real_gelsight"
@@ -180,7 +180,7 @@ def test_marker_gel_with_markers_moved_reads_no_contact():
     dots = cv2.dilate(cv2.compare(cv2.morphologyEx(cv2.cvtColor(other, cv2.COLOR_BGR2GRAY), cv2.MORPH_BLACKHAT,
                                                    np.ones((25, 25), np.uint8)), 20, cv2.CMP_GT),
                       np.ones((7, 7), np.uint8))
-    gel = MarkerFiller.fill(other.astype(np.float32), dots)
+    gel = fill_masked(other.astype(np.float32), dots, 6.0)
     shift = np.float32([[1, 0, 4], [0, 1, 3]])
     moved_dots = cv2.warpAffine(dots, shift, (320, 240))
     moved_image = cv2.warpAffine(other, shift, (320, 240), borderMode=cv2.BORDER_REPLICATE)

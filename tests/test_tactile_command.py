@@ -46,7 +46,8 @@ def run(argv: list[str], config: dict | None = None) -> int:
 
 def test_prints_area_and_ellipse(frames, capsys):
     refs = [str(frames[f"ref{i}"]) for i in range(3)]
-    status = run([str(frames["ball"]), str(frames["empty"]), "--reference", *refs])
+    status = run([str(frames["ball"]), str(frames["empty"]), "--reference", refs[0],
+                  "--reference", refs[1], "--reference", refs[2]])
     out = capsys.readouterr().out
     assert status == 0
     assert "reference: 3 frame(s), 320x240 px" in out
@@ -122,3 +123,73 @@ def test_main_entry_point_runs_the_command(frames):
                             capture_output=True, text=True, timeout=60, check=False)
     assert result.returncode == 0, result.stderr
     assert "ball.png: contact" in result.stdout
+
+
+def test_images_after_the_reference(frames, capsys):
+    """``--reference REF IMG ...``: the first value is the reference, the rest are measured."""
+    status = run(["--reference", str(frames["ref0"]), str(frames["ball"]), str(frames["empty"])])
+    out = capsys.readouterr().out
+    assert status == 0
+    assert "reference: 1 frame(s)" in out
+    assert "ball.png: contact" in out and "empty.png: no contact" in out
+
+
+def test_save_mask_keeps_same_named_images_from_other_folders_apart(frames, tmp_path):
+    first, second = tmp_path / "a" / "press.png", tmp_path / "b" / "press.png"
+    for path, source in ((first, frames["ball"]), (second, frames["empty"])):
+        path.parent.mkdir()
+        path.write_bytes(source.read_bytes())
+    out_dir = tmp_path / "masks"
+    assert run([str(first), str(second), "--reference", str(frames["ref0"]), "--save-mask", str(out_dir)]) == 0
+    ball = cv2.imread(str(out_dir / "a_press_mask.png"), cv2.IMREAD_GRAYSCALE)
+    empty = cv2.imread(str(out_dir / "b_press_mask.png"), cv2.IMREAD_GRAYSCALE)
+    assert ball is not None and empty is not None
+    assert np.count_nonzero(ball) > 1000 and np.count_nonzero(empty) == 0
+
+
+def test_card_report_says_no_digits_on_a_golf_ball(frames, tmp_path, capsys):
+    from drivers.sim.objects.catalogue import Texture
+    from drivers.sim.objects.textures import tile
+
+    dimples = tile(Texture("dimples", 3.9, -0.25, 3.6), 0.0634, "golf_ball")[:240, :320]
+    ball = shapes.sphere(20.5, 0.8)
+    golf = np.where(ball > 0, np.clip(ball + dimples, 0.0, None), 0.0).astype(np.float32)
+    renderer = GelSightRenderer(GelSightSimConfig(noise_sigma=1.5), seed=31)
+    path = tmp_path / "golf.png"
+    cv2.imwrite(str(path), renderer.render(golf))
+    assert run([str(path), "--card", "--reference", str(frames["ref0"])]) == 0
+    out = capsys.readouterr().out
+    assert "digits absent (a round, filled contact: a ball, not a card)" in out
+
+
+def test_calibrate_the_simulated_sensor_then_measure_with_depth(frames, tmp_path, capsys):
+    """calibrate-tactile on rendered presses of a 6.31 mm ball, then ``method: depth``."""
+    from bt_gripper.commands import calibrate_tactile
+
+    renderer = GelSightRenderer(GelSightSimConfig(noise_sigma=1.5), seed=32)
+    balls = tmp_path / "balls"
+    balls.mkdir()
+    for i, (x, y, d) in enumerate([(-5, -3, 0.6), (4, 2, 0.8), (0, 0, 1.0), (-3, 3, 0.7), (5, -3, 0.9),
+                                   (-6, 1, 0.5), (2, -4, 0.8), (6, 3, 1.1)]):
+        cv2.imwrite(str(balls / f"ball_{i}.png"), renderer.render(shapes.sphere(3.155, d, (x, y))))
+    parser = argparse.ArgumentParser()
+    calibrate_tactile.configure_parser(parser)
+    cal = tmp_path / "sim.npz"
+    args = parser.parse_args(["--reference", str(frames["ref0"]), "--balls", str(balls),
+                              "--diameter-mm", "6.31", "--out", str(cal)])
+    assert calibrate_tactile.run(args, {}) == 0
+    capsys.readouterr()
+    config = {"tactile": {"contact": {"method": "depth", "calibration": str(cal)}}}
+    assert run([str(frames["ball"]), "--reference", str(frames["ref0"])], config) == 0
+    found = re.search(r"ball.png: contact (\d+) px .* deepest ([\d.]+) mm", capsys.readouterr().out)
+    assert found is not None
+    # frames["ball"] is a 5 mm sphere pressed 0.6 mm: its depth, and the region deeper than
+    # the threshold (depth_threshold_mm, 0.3 mm).
+    assert float(found.group(2)) == pytest.approx(0.6, rel=0.3)
+    assert int(found.group(1)) == pytest.approx(np.count_nonzero(shapes.sphere(5.0, 0.6) > 0.3), rel=0.2)
+
+
+def test_missing_calibration_file_exits_2(frames, capsys):
+    config = {"tactile": {"contact": {"method": "depth", "calibration": "/nonexistent/cal.npz"}}}
+    assert run([str(frames["ball"]), "--reference", str(frames["ref0"])], config) == 2
+    assert "not a readable tactile calibration" in capsys.readouterr().err

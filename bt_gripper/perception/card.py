@@ -37,7 +37,7 @@ import cv2
 import numpy as np
 
 from .config import CardParams, ContactParams
-from .contact import ContactDetector
+from .contact import ContactDetector, MarkerFiller
 from .difference import DifferenceImage
 from .poisson import integrate, poisson_denominator
 from .reference import Reference
@@ -49,6 +49,8 @@ _OUTLINE_SCALE = 4  # the border's long lines are looked for at 1/4 resolution
 # and real frames a digit row's ellipse ratio is 0.2-0.3, a ball's 0.95-1.0.
 _DOME_ROUNDNESS = 0.7
 _DOME_FILL = 0.8
+_MIN_MARKERS = 4
+_MARKER_GAP_PX = 8  # a filled marker can break a border line for about this long, px
 
 
 @dataclass(frozen=True)
@@ -102,6 +104,16 @@ class CardDetector:
     def __init__(self, reference: Reference, params: CardParams, *, drift_compensation: bool = True) -> None:
         self.reference = reference
         self.params = params
+        # A marker gel's dots (which move with the gel) are filled in frame and reference alike
+        # before the difference, as for the contact (they would make edges of their own).
+        self._markers: MarkerFiller | None = None
+        filler = MarkerFiller(ContactParams(marker_dilate_px=3), scale=1)
+        dots = filler.mask(np.clip(np.rint(reference.mean_bgr), 0, 255).astype(np.uint8))
+        if filler.count(dots) >= _MIN_MARKERS:
+            self._markers = filler
+            filled = filler.fill(reference.mean_bgr, dots).astype(np.float32)
+            filled.setflags(write=False)
+            reference = Reference(filled, reference.frames)
         self.difference = DifferenceImage(reference, drift_compensation=drift_compensation)
         h, w, _ = reference.shape
         self._blurred = np.empty((h, w), np.uint8)
@@ -111,6 +123,11 @@ class CardDetector:
         self._line_kernels = (
             cv2.getStructuringElement(cv2.MORPH_RECT, (line, 1)),
             cv2.getStructuringElement(cv2.MORPH_RECT, (1, line)),
+        )
+        gap = _MARKER_GAP_PX // _OUTLINE_SCALE + 1 if self._markers is not None else 1
+        self._gap_kernels = (
+            cv2.getStructuringElement(cv2.MORPH_RECT, (gap, 1)),
+            cv2.getStructuringElement(cv2.MORPH_RECT, (1, gap)),
         )
         self._slope_from_bgr = np.linalg.pinv(reference.light_directions()).astype(np.float32)
         self._poisson_denominator = poisson_denominator((h // 2, w // 2))
@@ -122,7 +139,7 @@ class CardDetector:
     def edges(self, frame: np.ndarray) -> CardEdges:
         """Canny contact edges of ``frame`` and their extent."""
         params = self.params
-        magnitude = self.difference.magnitude(frame)
+        magnitude = self.difference.magnitude(self._without_markers(frame))
         if params.blur_px > 1:
             magnitude = cv2.GaussianBlur(magnitude, (params.blur_px, params.blur_px), 0, dst=self._blurred)
         canny = cv2.Canny(magnitude, params.canny_low, params.canny_high, edges=self._canny)
@@ -138,6 +155,17 @@ class CardDetector:
         left, right = _robust_extent(cols, params.extent_fraction)
         return CardEdges(edges, outline, count, left, right, top, bottom)
 
+    @property
+    def marker_gel(self) -> bool:
+        """True when the reference shows markers (filled before the difference)."""
+        return self._markers is not None
+
+    def _without_markers(self, frame: np.ndarray) -> np.ndarray:
+        if self._markers is None:
+            return frame
+        filled = self._markers.fill(frame.astype(np.float32), self._markers.mask(frame))
+        return np.clip(np.rint(filled), 0, 255).astype(np.uint8)
+
     def _outline(self, edges: np.ndarray) -> np.ndarray:
         """Edge pixels on straight horizontal or vertical runs of ``outline_min_px`` or more.
 
@@ -147,9 +175,13 @@ class CardDetector:
         h, w = edges.shape
         small = cv2.resize(edges, (w // _OUTLINE_SCALE, h // _OUTLINE_SCALE), interpolation=cv2.INTER_AREA)
         small = cv2.compare(small, 0, cv2.CMP_GT)
+        # Gaps of up to a marker's width along a line (where a filled marker sat) are bridged
+        # first, so a border crossing a row of markers still counts as one long line.
         lines = cv2.bitwise_or(
-            cv2.morphologyEx(small, cv2.MORPH_OPEN, self._line_kernels[0]),
-            cv2.morphologyEx(small, cv2.MORPH_OPEN, self._line_kernels[1]),
+            cv2.morphologyEx(cv2.morphologyEx(small, cv2.MORPH_CLOSE, self._gap_kernels[0]),
+                             cv2.MORPH_OPEN, self._line_kernels[0]),
+            cv2.morphologyEx(cv2.morphologyEx(small, cv2.MORPH_CLOSE, self._gap_kernels[1]),
+                             cv2.MORPH_OPEN, self._line_kernels[1]),
         )
         if cv2.countNonZero(lines) == 0:
             return np.zeros_like(edges)
@@ -160,7 +192,7 @@ class CardDetector:
 
     def relief_score(self, frame: np.ndarray) -> float:
         """Skewness of the high-passed relief, times ``digit_polarity`` (see the module doc)."""
-        diff = self.difference.signed(frame)
+        diff = self.difference.signed(self._without_markers(frame))
         h, w = self._poisson_denominator.shape
         half = cv2.resize(diff, (w, h), interpolation=cv2.INTER_AREA)
         slopes = cv2.transform(half, self._slope_from_bgr)  # (gx, gy) per pixel

@@ -115,12 +115,16 @@ def _half_odd(size_px: int) -> int:
 
 
 class MarkerFiller:
-    """Finds a gel's dark markers in a half-size image and fills them from their surroundings."""
+    """Finds a gel's dark markers in an image shrunk by ``scale`` and fills them from around them."""
 
-    def __init__(self, params: ContactParams) -> None:
-        self._tophat = _ellipse_kernel(_half_odd(params.marker_size_px))
-        self._grow = _ellipse_kernel(_half_odd(params.marker_dilate_px))
+    def __init__(self, params: ContactParams, *, scale: int = WORK_SCALE) -> None:
+        def size(px: int) -> int:
+            return max(1, (px // scale) | 1)
+
+        self._tophat = _ellipse_kernel(size(params.marker_size_px))
+        self._grow = _ellipse_kernel(size(params.marker_dilate_px))
         self._contrast = params.marker_contrast_grey
+        self._sigma = _INPAINT_SIGMA * WORK_SCALE / scale
 
     def mask(self, image_u8: np.ndarray) -> np.ndarray:
         """uint8 mask (255) of the markers in a BGR uint8 image, grown to cover their halo."""
@@ -129,19 +133,24 @@ class MarkerFiller:
         dark = cv2.compare(hat, self._contrast, cv2.CMP_GT)
         return cv2.dilate(dark, self._grow)
 
-    @staticmethod
-    def fill(image: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    def fill(self, image: np.ndarray, mask: np.ndarray) -> np.ndarray:
         """``image`` (float32 HxWx3) with the masked pixels replaced by the colour around them."""
-        valid = cv2.compare(mask, 0, cv2.CMP_EQ)
-        weight = valid.astype(np.float32) * np.float32(1.0 / 255.0)
-        total = cv2.GaussianBlur(image * weight[:, :, None], (0, 0), _INPAINT_SIGMA)
-        norm = cv2.GaussianBlur(weight, (0, 0), _INPAINT_SIGMA)
-        filled = total / np.maximum(norm, 1e-3)[:, :, None]
-        return np.where(valid[:, :, None] > 0, image, filled)
+        return fill_masked(image, mask, self._sigma)
 
     @staticmethod
     def count(mask: np.ndarray) -> int:
         return cv2.connectedComponents(mask)[0] - 1
+
+
+def fill_masked(image: np.ndarray, mask: np.ndarray, sigma_px: float = _INPAINT_SIGMA) -> np.ndarray:
+    """``image`` (float32 HxWx3) with the pixels under ``mask`` filled by normalised Gaussian
+    convolution of the others (the colour around them)."""
+    valid = cv2.compare(mask, 0, cv2.CMP_EQ)
+    weight = valid.astype(np.float32) * np.float32(1.0 / 255.0)
+    total = cv2.GaussianBlur(image * weight[:, :, None], (0, 0), sigma_px)
+    norm = cv2.GaussianBlur(weight, (0, 0), sigma_px)
+    filled = total / np.maximum(norm, 1e-3)[:, :, None]
+    return np.where(valid[:, :, None] > 0, image, filled)
 
 
 class _Drift:
