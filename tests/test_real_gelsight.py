@@ -54,7 +54,8 @@ def default(ball_reference) -> ContactDetector:
 
 @pytest.fixture(scope="module")
 def depth(ball_reference) -> ContactDetector:
-    return ContactDetector(ball_reference, DEPTH, mm_per_px=MM_PER_PX, calibration=read_calibration("default"))
+    calibration = read_calibration("default")
+    return ContactDetector(ball_reference, DEPTH, mm_per_px=MM_PER_PX, calibration=calibration)
 
 
 @pytest.fixture(scope="module")
@@ -177,9 +178,9 @@ def test_marker_gel_with_markers_moved_reads_no_contact():
     other = read(MARKERS / "reference_other_session.png")
     detector = ContactDetector(Reference.from_frames([other]), ContactParams(), mm_per_px=MM_PER_PX)
     # The gel without its dots (filled from around them), then the dots pasted 4 px right, 3 down.
-    dots = cv2.dilate(cv2.compare(cv2.morphologyEx(cv2.cvtColor(other, cv2.COLOR_BGR2GRAY), cv2.MORPH_BLACKHAT,
-                                                   np.ones((25, 25), np.uint8)), 20, cv2.CMP_GT),
-                      np.ones((7, 7), np.uint8))
+    grey = cv2.cvtColor(other, cv2.COLOR_BGR2GRAY)
+    hat = cv2.morphologyEx(grey, cv2.MORPH_BLACKHAT, np.ones((25, 25), np.uint8))
+    dots = cv2.dilate(cv2.compare(hat, 20, cv2.CMP_GT), np.ones((7, 7), np.uint8))
     gel = fill_masked(other.astype(np.float32), dots, 6.0)
     shift = np.float32([[1, 0, 4], [0, 1, 3]])
     moved_dots = cv2.warpAffine(dots, shift, (320, 240))

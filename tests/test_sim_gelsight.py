@@ -302,7 +302,7 @@ def marker_blobs(frame: np.ndarray) -> tuple[int, float, float]:
     """Dark dots: count, median area-equivalent radius (px), median depth below the gel (grey)."""
     grey = cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY)
     hat = cv2.morphologyEx(grey, cv2.MORPH_BLACKHAT, np.ones((25, 25), np.uint8))
-    count, labels, stats, _ = cv2.connectedComponentsWithStats((hat > 25).astype(np.uint8))
+    _, labels, stats, _ = cv2.connectedComponentsWithStats((hat > 25).astype(np.uint8))
     areas = stats[1:, cv2.CC_STAT_AREA]
     keep = [i + 1 for i, a in enumerate(areas) if a >= 20]
     if not keep:
@@ -347,8 +347,10 @@ def test_rendered_background_has_the_real_low_frequency_shape():
 
 
 def test_rendered_markers_look_like_real_ones():
-    real_count, real_radius, real_depth = marker_blobs(read_real("feats_markers", "reference_other_session.png"))
-    count, radius, depth = marker_blobs(GelSightRenderer(GelSightSimConfig(markers=True), seed=2).render(ZERO))
+    real = read_real("feats_markers", "reference_other_session.png")
+    real_count, real_radius, real_depth = marker_blobs(real)
+    rendered = GelSightRenderer(GelSightSimConfig(markers=True), seed=2).render(ZERO)
+    count, radius, depth = marker_blobs(rendered)
     assert count == real_count == 63  # the 9 x 7 grid
     assert radius == pytest.approx(real_radius, rel=0.15)
     assert depth == pytest.approx(real_depth, rel=0.2)

@@ -140,7 +140,8 @@ def test_save_mask_keeps_same_named_images_from_other_folders_apart(frames, tmp_
         path.parent.mkdir()
         path.write_bytes(source.read_bytes())
     out_dir = tmp_path / "masks"
-    assert run([str(first), str(second), "--reference", str(frames["ref0"]), "--save-mask", str(out_dir)]) == 0
+    argv = [str(first), str(second), "--reference", str(frames["ref0"]), "--save-mask", str(out_dir)]
+    assert run(argv) == 0
     ball = cv2.imread(str(out_dir / "a_press_mask.png"), cv2.IMREAD_GRAYSCALE)
     empty = cv2.imread(str(out_dir / "b_press_mask.png"), cv2.IMREAD_GRAYSCALE)
     assert ball is not None and empty is not None

@@ -19,7 +19,8 @@ and its bowl-shaped falloff (the quadratic terms of a per-channel quadratic fitt
 no-contact frame: violet centre, teal rim) come from the real frame, while its tilt (the
 linear terms) stays tied to this model's lights, so that perception reading the LEDs'
 directions off the reference still finds them; the noise (1.2 grey levels, real: 0.9-1.2
-after removing the image's low frequencies); the markers (radius 6.3 px, 71 grey levels darker than the gel around them, on a
+after removing the image's low frequencies); the markers (radius 6.3 px, 71 grey levels
+darker than the gel around them, on a
 9x7 grid, as on a real marker gel); the contrast of a broad flat imprint's interior against its
 rim (real: the interior's median change is about 0.6 of the rim's 99th percentile, as for a
 ball), which sets ``depth_shade_per_mm``.
