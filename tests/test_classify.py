@@ -28,6 +28,7 @@ from bt_gripper.classify.features import (
 from bt_gripper.classify.model import FeatureModel, ModelError, load_model
 from bt_gripper.classify.report import confusion_image, evaluate
 from bt_gripper.classify.train import feature_matrix, fit
+from bt_gripper.commands import _sim_frames as sim_frames_module
 from bt_gripper.commands import evaluate_classifier, train_classifier
 from drivers.sim import contact
 from drivers.sim.gelsight import GelSightRenderer
@@ -390,9 +391,8 @@ def fake_grasp_images(object_name: str, *, seed: int, config: dict[str, object],
 
 @pytest.fixture
 def fake_sim(monkeypatch: pytest.MonkeyPatch) -> dict[str, object]:
-    from bt_gripper.commands import _classifier_data
 
-    monkeypatch.setattr(_classifier_data, "grasp_images_function", lambda: fake_grasp_images)
+    monkeypatch.setattr(sim_frames_module, "grasp_images_function", lambda: fake_grasp_images)
     return {"objects": {label: {} for label in LABELS}}
 
 

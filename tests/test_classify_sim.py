@@ -18,6 +18,8 @@ from test_classify import LABELS, args, fake_grasp_images, synth_pair
 from bt_gripper.classify import DEFAULT_MODEL
 from bt_gripper.classify.model import load_model
 from bt_gripper.commands import _classifier_data as data
+from bt_gripper.commands import _sim_frames as sim_frames_module
+from bt_gripper.commands import _sim_request as sim_request_module
 from bt_gripper.commands import evaluate_classifier, render_dataset, train_classifier
 from bt_gripper.engine.config import load_config
 from drivers.sim import contact
@@ -32,15 +34,15 @@ def config() -> dict[str, object]:
 @pytest.fixture
 def fake_sim(monkeypatch: pytest.MonkeyPatch) -> dict[str, object]:
     """Fake grasp frames, and fake trials: odd trial indices drop the object (no frame)."""
-    def fake_trial(config: dict[str, object], task: data._Trial) -> tuple[list[data.SimFrame], str | None]:
+    def fake_trial(config: dict[str, object], task: sim_frames_module._Trial) -> tuple[list[data.SimFrame], str | None]:
         if task.index % 2:
             return [], "rub [rub]: object dropped during rub stroke 3"
         frame, reference = synth_pair(task.label, 500 + task.index)
         return [data.SimFrame(task.label, "trial", task.seed, task.index, frame, reference)], None
 
-    monkeypatch.setattr(data, "grasp_images_function", lambda: fake_grasp_images)
-    monkeypatch.setattr(data, "_run_trial", fake_trial)
-    monkeypatch.setattr(data, "_check_tree", lambda tree, config: None)
+    monkeypatch.setattr(sim_frames_module, "grasp_images_function", lambda: fake_grasp_images)
+    monkeypatch.setattr(sim_frames_module, "_run_trial", fake_trial)
+    monkeypatch.setattr(sim_request_module, "_check_tree", lambda tree, config: None)
     return {"objects": {label: {} for label in LABELS}}
 
 
@@ -83,7 +85,7 @@ def test_grasp_frames_are_squeezed_to_the_chosen_area(monkeypatch: pytest.Monkey
         calls.append(callable(kw.get("measure_area")))
         return fake_grasp_images(object_name, **kw)  # type: ignore[arg-type]
 
-    monkeypatch.setattr(data, "grasp_images_function", lambda: spy)
+    monkeypatch.setattr(sim_frames_module, "grasp_images_function", lambda: spy)
     frames = list(data.sim_frames(request(objects=("nut",), area=area), {"objects": {"nut": {}}}))
     assert [f.seed for f in frames] == [0, 1, 2]
     assert calls == [passed] * 3
@@ -96,7 +98,7 @@ def test_grasp_setpoints_spread_over_the_area_range(monkeypatch: pytest.MonkeyPa
         setpoints.append(config["mpc"]["c_desired_px"])
         return fake_grasp_images(object_name, config=config, **kw)  # type: ignore[arg-type]
 
-    monkeypatch.setattr(data, "grasp_images_function", lambda: spy)
+    monkeypatch.setattr(sim_frames_module, "grasp_images_function", lambda: spy)
     config = {"objects": {"nut": {}}, "mpc": {"c_desired_px": 4000.0}}
     list(data.sim_frames(request(objects=("nut",), seeds=range(40), area_range=(0.5, 2.0)), config))
     assert config["mpc"]["c_desired_px"] == 4000.0  # the caller's config is left alone
@@ -155,9 +157,9 @@ def test_a_tree_without_classify_is_refused(config: dict[str, object], tmp_path:
     tree = tmp_path / "no_classify.yaml"
     tree.write_text("name: no_classify\nroot:\n  skill: home\n", encoding="utf-8")
     with pytest.raises(data.SimDataError, match="has no classify skill"):
-        data._check_tree(str(tree), config)
+        sim_request_module._check_tree(str(tree), config)
     with pytest.raises(data.SimDataError, match=r"--tree absent\.yaml"):
-        data._check_tree("absent.yaml", config)
+        sim_request_module._check_tree("absent.yaml", config)
 
 
 # --------------------------------------------------------------------------- the commands
@@ -225,7 +227,8 @@ def test_the_captured_frame_is_the_one_classify_reads(config: dict[str, object])
     done = app.execute(tree, Config(run), clock=VirtualClock(), recorder=Recorder(None), max_seconds=120)
     probabilities = done.runner.blackboard.get("classification.probabilities")
     assert probabilities is not None, done.result.failure
-    (frame,), why = data._run_trial(config, data._Trial("pla_ball_1", 0, seed, data.DEFAULT_TREE))
+    task = sim_frames_module._Trial("pla_ball_1", 0, seed, data.DEFAULT_TREE)
+    (frame,), why = sim_frames_module._run_trial(config, task)
     assert why is None and frame.source == "trial"
     again = load_model(DEFAULT_MODEL).classify(frame.frame, frame.reference).probabilities
     assert again == pytest.approx(probabilities, abs=1e-12)

@@ -1,8 +1,10 @@
-"""Evaluate a tactile classifier on labelled frames: accuracy, per-class table, confusion PNG.
+"""Evaluate a tactile classifier on labelled frames: accuracy next to a plain baseline's,
+per-class table, confusion PNG.
 
-    python main.py evaluate-classifier --data DIR --model MODEL [--out-dir DIR] [--min-accuracy A]
+    python main.py evaluate-classifier --data DIR --model MODEL [--train DIR] [--out DIR]
+                                       [--min-accuracy A]
     python main.py evaluate-classifier --from-sim --model MODEL [--seeds 1000:1010] [--trials 15]
-                                       [--trial-seed 0] [--jobs J] [--out-dir DIR]
+                                       [--trial-seed 0] [--jobs J] [--out DIR]
 
 ``--data DIR`` follows the layout of bt_gripper/classify/dataset.py (rendered or real frames);
 ``--from-sim`` renders frames with the simulated cell like ``render-dataset``: grasp frames of
@@ -13,11 +15,16 @@ Use seeds the model was not trained on (the shipped model: grasp seeds 0:100, se
 ``MODEL`` is a ``.json`` feature model or an ``.onnx`` network with its ``.onnx.json``
 sidecar. A frame without visible contact counts as wrong and is listed.
 
-Prints the accuracy (and, for simulated frames, that of each kind) and a per-class table, and
-writes ``confusion.png`` and ``evaluation.json`` (accuracy, labels, matrix, misclassified
-frames, and per kind of simulated frame its matrix) into ``--out-dir``, by
-default next to the model as ``<model name>.confusion.png`` and ``<model name>.evaluation.json``.
-Exit status: 0 done, 1 accuracy below ``--min-accuracy``, 2 bad input.
+Prints the accuracy (and, for simulated frames, that of each kind) and, beside it, that of a
+plain baseline (:mod:`bt_gripper.classify.baseline`: PCA and logistic regression on the
+downsampled difference pixels): trained on ``--train DIR`` (give the folder the model was
+trained on: the same split), or else cross-validated on the evaluated frames themselves (two
+folds, each trial or session folder wholly in one fold), which favours the baseline. Then a
+per-class table. Writes ``confusion.png`` and ``evaluation.json`` (accuracy, the baseline's,
+labels, matrix, misclassified frames, and per kind of simulated frame its matrix) into
+``--out DIR``, by default into a new run folder ``runs/<UTC stamp>-evaluate-classifier``
+(``records.dir``), never next to the model. Exit status: 0 done, 1 accuracy below
+``--min-accuracy``, 2 bad input.
 """
 
 from __future__ import annotations
@@ -29,6 +36,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from bt_gripper.classify.dataset import DatasetError
 
 from ._classifier_data import (
     SOURCES,
@@ -58,9 +67,17 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--model", required=True, metavar="MODEL", help="model file (.json or .onnx)")
     parser.add_argument(
+        "--out",
         "--out-dir",
+        dest="out_dir",
         metavar="DIR",
-        help="where confusion.png and evaluation.json go (default: next to the model)",
+        help="where confusion.png and evaluation.json go (default: a new run folder under runs/)",
+    )
+    parser.add_argument(
+        "--train",
+        metavar="DIR",
+        help="labelled frames to train the pixel baseline on (the model's training folder); "
+        "default: cross-validate it on the evaluated frames",
     )
     parser.add_argument(
         "--min-accuracy",
@@ -81,7 +98,6 @@ def run(args: argparse.Namespace, config: dict[str, Any]) -> int:
     """Evaluates the model; 0 done, 1 below --min-accuracy, 2 bad input."""
     import cv2
 
-    from bt_gripper.classify.dataset import DatasetError
     from bt_gripper.classify.features import NoContactError
     from bt_gripper.classify.model import ModelError, load_model
     from bt_gripper.classify.report import confusion_image, evaluate
@@ -93,6 +109,7 @@ def run(args: argparse.Namespace, config: dict[str, Any]) -> int:
     missing: list[dict[str, Any]] = []
     sources: list[str] = []
     no_frame: list[tuple[str, str]] = []
+    kept: list[tuple[str, np.ndarray, np.ndarray]] = []
     try:
         model = load_model(model_path)
         print(f"evaluate-classifier: {model.describe()}")
@@ -105,6 +122,7 @@ def run(args: argparse.Namespace, config: dict[str, Any]) -> int:
         else:
             triples = folder_triples(Path(args.data), names, "evaluate-classifier")
         for label, frame, reference in triples:
+            kept.append((label, frame, reference))
             try:
                 guess = model.classify(frame, reference).label
             except NoContactError as exc:
@@ -129,6 +147,18 @@ def run(args: argparse.Namespace, config: dict[str, Any]) -> int:
     without = f"; {len(missing)} without visible contact count as wrong" if missing else ""
     summary = f"accuracy {100 * accuracy:.1f}% ({correct} of {len(true)} frames{without})"
     print(summary)
+    try:
+        baseline_accuracy, baseline_how = _baseline(args, kept, names)
+    except (DatasetError, ValueError) as exc:
+        print(f"evaluate-classifier: baseline: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    if baseline_accuracy is None:
+        print(f"  baseline (PCA + logistic regression on pixels): {baseline_how}")
+    else:
+        better = accuracy > baseline_accuracy
+        verdict = "the model is better" if better else "the baseline is as good or better"
+        print(f"  baseline (PCA + logistic regression on pixels, {baseline_how}): "
+              f"{100 * baseline_accuracy:.1f}% -> {verdict}")
     by_source = _accuracy_by_source(true, predicted, sources)
     for source, (right, total) in by_source.items():
         print(f"  {source} frames: {100 * right / total:.1f}% ({right} of {total})")
@@ -137,9 +167,14 @@ def run(args: argparse.Namespace, config: dict[str, Any]) -> int:
     unknown = sorted(set(true) - set(model.class_names))
     if unknown:
         print(f"labels the model does not know (always wrong): {', '.join(unknown)}")
-    out_dir = Path(args.out_dir) if args.out_dir else model_path.parent
-    prefix = "" if args.out_dir else f"{model_path.name}."
-    out_dir.mkdir(parents=True, exist_ok=True)
+    if args.out_dir:
+        out_dir = Path(args.out_dir)
+        out_dir.mkdir(parents=True, exist_ok=True)
+    else:
+        from bt_gripper.engine.records import new_run_dir
+
+        out_dir = new_run_dir(Path((config.get("records") or {}).get("dir", "runs")), "evaluate-classifier")
+    prefix = ""
     png = out_dir / f"{prefix}confusion.png"
     title = f"{model_path.name} on {'simulated frames' if args.from_sim else Path(args.data).name}"
     cv2.imwrite(str(png), confusion_image(ev, title, summary))
@@ -151,6 +186,7 @@ def run(args: argparse.Namespace, config: dict[str, Any]) -> int:
     report = {
         "model": str(model_path),
         "accuracy": accuracy,
+        "baseline": {"accuracy": baseline_accuracy, "how": baseline_how},
         "frames": len(true),
         "labels": labels,
         "matrix": ev.matrix.tolist(),
@@ -177,6 +213,53 @@ def run(args: argparse.Namespace, config: dict[str, Any]) -> int:
         )
         return EXIT_FAILED
     return EXIT_OK
+
+
+def _baseline(args: argparse.Namespace, frames: list[tuple[str, np.ndarray, np.ndarray]],
+              names: list[str]) -> tuple[float | None, str]:
+    """The pixel baseline's accuracy on ``frames`` and how it was trained."""
+    from bt_gripper.classify.baseline import PixelBaseline
+
+    if getattr(args, "train", None):
+        train = list(folder_triples(Path(args.train), [], "evaluate-classifier"))
+        baseline = PixelBaseline.fit(train)
+        guesses = baseline.predict([(f, r) for _, f, r in frames])
+        right = sum(g == label for g, (label, _, _) in zip(guesses, frames, strict=True))
+        return right / len(frames), f"trained on {args.train}"
+    groups = [_group(name) for name in names]
+    folds = _two_folds(groups, [label for label, _, _ in frames])
+    if folds is None:
+        return None, "too few frames or trials per label to cross-validate"
+    right = 0
+    for held in (0, 1):
+        train = [t for t, fold in zip(frames, folds, strict=True) if fold != held]
+        test = [t for t, fold in zip(frames, folds, strict=True) if fold == held]
+        if len({label for label, _, _ in train}) < 2:
+            return None, "too few labels in a fold to cross-validate"
+        guesses = PixelBaseline.fit(train).predict([(f, r) for _, f, r in test])
+        right += sum(g == label for g, (label, _, _) in zip(guesses, test, strict=True))
+    return right / len(frames), "2-fold cross-validated on these frames, split by trial"
+
+
+def _group(name: str) -> str:
+    """The trial or session a frame belongs to: its folder, or a simulated frame's seed."""
+    path = Path(name)
+    stem = path.stem.split("_")[0]
+    return f"{path.parent}/{stem}" if path.parent != Path(".") else stem
+
+
+def _two_folds(groups: list[str], labels: list[str]) -> list[int] | None:
+    """Fold 0 or 1 per frame; every group wholly in one fold, alternating within each label."""
+    fold_of: dict[tuple[str, str], int] = {}
+    count: dict[str, int] = {}
+    for group, label in zip(groups, labels, strict=True):
+        key = (label, group)
+        if key not in fold_of:
+            fold_of[key] = count.get(label, 0) % 2
+            count[label] = count.get(label, 0) + 1
+    if any(n < 2 for n in count.values()):
+        return None
+    return [fold_of[(label, group)] for group, label in zip(groups, labels, strict=True)]
 
 
 def _accuracy_by_source(
