@@ -34,7 +34,8 @@ def config() -> dict[str, object]:
 @pytest.fixture
 def fake_sim(monkeypatch: pytest.MonkeyPatch) -> dict[str, object]:
     """Fake grasp frames, and fake trials: odd trial indices drop the object (no frame)."""
-    def fake_trial(config: dict[str, object], task: sim_frames_module._Trial) -> tuple[list[data.SimFrame], str | None]:
+    def fake_trial(config: dict[str, object],
+                   task: sim_frames_module._Trial) -> tuple[list[data.SimFrame], str | None]:
         if task.index % 2:
             return [], "rub [rub]: object dropped during rub stroke 3"
         frame, reference = synth_pair(task.label, 500 + task.index)
