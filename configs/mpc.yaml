@@ -62,7 +62,7 @@ tactile:
     canny_high: 40.0          # Canny hysteresis high threshold, grey levels
     close_px: 5               # closing that joins a stroke's two flanks, px (odd)
     outline_min_px: 91        # straight edge runs this long are the card's border, px (odd)
-    min_edge_px: 1200         # edge pixels needed before digits can be present, px
+    min_edge_px: 1000         # edge pixels needed before digits can be present, px
     extent_fraction: 0.01     # edge pixels ignored at each end of an extent, fraction
     digit_score_threshold: 0.5  # relief skewness from which the digit face is in contact
     digit_polarity: 1         # -1 if the LEDs darken their own side of the image

@@ -50,6 +50,7 @@ _OUTLINE_SCALE = 4  # the border's long lines are looked for at 1/4 resolution
 _DOME_ROUNDNESS = 0.7
 _DOME_FILL = 0.8
 _MIN_MARKERS = 4
+_FILL_SIGMA_PX = 6.0  # Gaussian of the marker fill at full size: a little over a dot's radius
 _MARKER_GAP_PX = 8  # a filled marker can break a border line for about this long, px
 
 
@@ -111,7 +112,7 @@ class CardDetector:
         dots = filler.mask(np.clip(np.rint(reference.mean_bgr), 0, 255).astype(np.uint8))
         if filler.count(dots) >= _MIN_MARKERS:
             self._markers = filler
-            filled = filler.fill(reference.mean_bgr, dots).astype(np.float32)
+            filled = _fill_smooth(reference.mean_bgr.astype(np.float32), dots)
             filled.setflags(write=False)
             reference = Reference(filled, reference.frames)
         self.difference = DifferenceImage(reference, drift_compensation=drift_compensation)
@@ -163,7 +164,7 @@ class CardDetector:
     def _without_markers(self, frame: np.ndarray) -> np.ndarray:
         if self._markers is None:
             return frame
-        filled = self._markers.fill(frame.astype(np.float32), self._markers.mask(frame))
+        filled = _fill_smooth(frame.astype(np.float32), self._markers.mask(frame))
         return np.clip(np.rint(filled), 0, 255).astype(np.uint8)
 
     def _outline(self, edges: np.ndarray) -> np.ndarray:
@@ -233,6 +234,19 @@ class CardDetector:
             return False
         fill = contact.area_px / (np.pi * major * minor / 4.0)
         return minor / major >= _DOME_ROUNDNESS and fill >= _DOME_FILL
+
+
+def _fill_smooth(image: np.ndarray, mask: np.ndarray, sigma_px: float = _FILL_SIGMA_PX) -> np.ndarray:
+    """Masked pixels filled by Gaussian-weighted normalised convolution of the others: smoother
+    than the contact's block fill, so an edge crossing a marker stays in place."""
+    valid = cv2.compare(mask, 0, cv2.CMP_EQ)
+    weight = cv2.cvtColor(valid, cv2.COLOR_GRAY2BGR).astype(np.float32)
+    weight *= np.float32(1.0 / 255.0)
+    total = cv2.GaussianBlur(cv2.multiply(image, weight), (0, 0), sigma_px)
+    norm = cv2.max(cv2.GaussianBlur(weight, (0, 0), sigma_px), 1e-3)
+    out = image.copy()
+    cv2.copyTo(cv2.divide(total, norm), mask, out)
+    return out
 
 
 def _robust_extent(counts: np.ndarray, fraction: float) -> tuple[int, int]:

@@ -96,7 +96,7 @@ class CardParams:
     canny_high: float = 40.0
     close_px: int = 5
     outline_min_px: int = 91
-    min_edge_px: int = 1200
+    min_edge_px: int = 1000
     extent_fraction: float = 0.01
     digit_score_threshold: float = 0.5
     digit_polarity: int = 1

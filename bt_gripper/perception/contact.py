@@ -15,7 +15,7 @@ an embossed digit, a flat cuboid on a marker gel) and on rendered ones:
    gel or the reference comes from another session with shifted markers.
 3. **Difference** ``frame - reference`` per channel, minus the illumination drift
    (``drift_compensation``): a quadratic surface per channel fitted robustly to a sparse grid
-   (samples far off the fit are contact and are dropped, three rounds), which follows LEDs
+   (samples far off the fit are contact and are dropped, two rounds), which follows LEDs
    warming up, a reference a few grey levels off and a gentle gradient across the gel.
 4. The signed difference is Gaussian-smoothed over ``smoothing_px`` (noise averages out before
    the magnitude is taken) and the magnitude is the sum of the absolute B, G, R changes.
@@ -55,8 +55,8 @@ from .depth import DepthCalibration, DepthReconstructor
 from .reference import Reference, check_frame
 
 WORK_SCALE = 2  # the frame is processed at 1/2 size
-_DRIFT_STEP = 6  # drift samples every 6 px of the half-size image (~530 samples)
-_DRIFT_ROUNDS = 3
+_DRIFT_STEP = 8  # drift samples: means of 8x8 blocks of the half-size image (20x15 of them)
+_DRIFT_ROUNDS = 2
 _DRIFT_TRIM_FLOOR_GREY = 6.0  # samples off the fit by more than this (or 2.5 MADs) are contact
 _DRIFT_START_GREY = 24.0  # first drift round: samples changed less than this (B+G+R)
 _INPAINT_SIGMA = 3.0  # px of the half-size image: a little wider than a dilated marker
@@ -121,7 +121,9 @@ class MarkerFiller:
         def size(px: int) -> int:
             return max(1, (px // scale) | 1)
 
-        self._tophat = _ellipse_kernel(size(params.marker_size_px))
+        # A square window (separable, so cheap) finds round dots as well as a disc would.
+        n = size(params.marker_size_px)
+        self._tophat = cv2.getStructuringElement(cv2.MORPH_RECT, (n, n))
         self._grow = _ellipse_kernel(size(params.marker_dilate_px))
         self._contrast = params.marker_contrast_grey
         self._sigma = _INPAINT_SIGMA * WORK_SCALE / scale
@@ -143,40 +145,50 @@ class MarkerFiller:
 
 
 def fill_masked(image: np.ndarray, mask: np.ndarray, sigma_px: float = _INPAINT_SIGMA) -> np.ndarray:
-    """``image`` (float32 HxWx3) with the pixels under ``mask`` filled by normalised Gaussian
-    convolution of the others (the colour around them)."""
+    """``image`` (float32 HxWx3) with the pixels under ``mask`` filled by the mean colour of the
+    unmasked pixels around them (normalised convolution over blocks about 1.3 sigma wide)."""
     valid = cv2.compare(mask, 0, cv2.CMP_EQ)
-    weight = valid.astype(np.float32) * np.float32(1.0 / 255.0)
-    total = cv2.GaussianBlur(image * weight[:, :, None], (0, 0), sigma_px)
-    norm = cv2.GaussianBlur(weight, (0, 0), sigma_px)
-    filled = total / np.maximum(norm, 1e-3)[:, :, None]
-    return np.where(valid[:, :, None] > 0, image, filled)
+    weight = cv2.cvtColor(valid, cv2.COLOR_GRAY2BGR).astype(np.float32)
+    weight *= np.float32(1.0 / 255.0)
+    # Normalised convolution on a grid of blocks sigma wide (area averaging), then
+    # interpolated back: the same fill for a dot's few pixels as a Gaussian window, at a tenth
+    # of the cost (OpenCV arithmetic throughout: numpy broadcasting over 3 channels is slow).
+    h, w = mask.shape
+    block = max(2, round(sigma_px))
+    grid = (max(2, w // block), max(2, h // block))
+    # Each block also pools its 8 neighbours (a 3x3 box on the small grid): the window, three
+    # blocks wide, always reaches past a marker to the gel around it.
+    total = cv2.blur(cv2.resize(cv2.multiply(image, weight), grid, interpolation=cv2.INTER_AREA), (3, 3))
+    norm = cv2.max(cv2.blur(cv2.resize(weight, grid, interpolation=cv2.INTER_AREA), (3, 3)), 1e-3)
+    filled = cv2.resize(cv2.divide(total, norm), (w, h), interpolation=cv2.INTER_LINEAR)
+    out = image.copy()
+    cv2.copyTo(filled, mask, out)
+    return out
 
 
 class _Drift:
-    """Robust quadratic illumination drift per channel, fitted on a sparse grid."""
+    """Robust quadratic illumination drift per channel, fitted on a coarse grid of block means."""
 
     def __init__(self, shape: tuple[int, int]) -> None:
         h, w = shape
-        half = _DRIFT_STEP // 2
-        self._sample = (slice(half, h, _DRIFT_STEP), slice(half, w, _DRIFT_STEP))
-        ys, xs = np.mgrid[self._sample]
-        self._design = _quadratic(xs.ravel() / w - 0.5, ys.ravel() / h - 0.5).astype(np.float64)
-        # Coarse grid whose bilinear resize to (w, h) samples the same u, v as the pixels.
-        ch, cw = max(2, h // 8), max(2, w // 8)
-        cy = ((np.arange(ch) + 0.5) * h / ch - 0.5) / h - 0.5
-        cx = ((np.arange(cw) + 0.5) * w / cw - 0.5) / w - 0.5
+        # Block means (area averaging) are the samples: less noise than single pixels, and
+        # one resize instead of a strided gather.
+        self._grid = (max(4, w // _DRIFT_STEP), max(3, h // _DRIFT_STEP))
+        gw, gh = self._grid
+        cy = (np.arange(gh) + 0.5) / gh - 0.5
+        cx = (np.arange(gw) + 0.5) / gw - 0.5
         gy, gx = np.meshgrid(cy, cx, indexing="ij")
-        self._coarse = _quadratic(gx.ravel(), gy.ravel()).astype(np.float64)
-        self._coarse_shape = (ch, cw, 3)
+        self._design = _quadratic(gx.ravel(), gy.ravel()).astype(np.float64)
         self._size = (w, h)
 
     def remove(self, diff: np.ndarray, excluded: np.ndarray | None) -> np.ndarray:
         """``diff`` minus its fitted drift (in place)."""
-        samples = diff[self._sample].reshape(-1, 3).astype(np.float64)
+        samples = cv2.resize(diff, self._grid, interpolation=cv2.INTER_AREA).reshape(-1, 3).astype(np.float64)
         design = self._design
         if excluded is not None:
-            keep = excluded[self._sample].ravel() == 0
+            # Blocks mostly covered by markers are left out (their fill is an interpolation).
+            cover = cv2.resize(excluded, self._grid, interpolation=cv2.INTER_AREA).ravel()
+            keep = cover < 128
             samples, design = samples[keep], design[keep]
         if len(samples) < 12:
             return diff
@@ -188,20 +200,23 @@ class _Drift:
             use[:] = True
         coef = np.zeros((6, 3))
         for _ in range(_DRIFT_ROUNDS):
-            chosen = design[use]
-            if len(chosen) < 12:
+            n = int(use.sum())
+            if n < 12:
                 break
-            # Normal equations of a 6-term fit (cheaper than lstsq's SVD, well conditioned).
-            coef = np.linalg.solve(chosen.T @ chosen + 1e-6 * np.eye(6), chosen.T @ samples[use])
+            # Normal equations of the 6-term fit over the samples in use (Cholesky; far
+            # cheaper than an SVD at this size, and well conditioned).
+            weighted = design * use[:, None]
+            gram = weighted.T @ design
+            gram[np.diag_indices(6)] += 1e-6
+            coef = cv2.solve(gram, weighted.T @ samples, flags=cv2.DECOMP_CHOLESKY)[1]
             residual = np.abs(samples - design @ coef).sum(axis=1)
-            spread = float(np.median(residual[use]))
+            spread = float(np.partition(residual[use], n // 2)[n // 2])
             use = residual < max(_DRIFT_TRIM_FLOOR_GREY, 2.5 * spread)
-        # The quadratic is evaluated on a coarse grid and interpolated (bilinear: exact to a
+        # The fitted surface at the grid's own points, interpolated up (bilinear: exact to a
         # hundredth of a grey level for a surface this smooth, and far cheaper than per pixel).
-        coarse = (self._coarse @ coef).astype(np.float32).reshape(self._coarse_shape)
+        coarse = (self._design @ coef).astype(np.float32).reshape(self._grid[1], self._grid[0], 3)
         drift = cv2.resize(coarse, self._size, interpolation=cv2.INTER_LINEAR)
         return cv2.subtract(diff, drift, dst=diff)
-        return diff
 
 
 def _quadratic(u: np.ndarray, v: np.ndarray) -> np.ndarray:
@@ -338,10 +353,11 @@ class ContactDetector:
             return ContactMeasurement(np.zeros((h, w), np.uint8), 0, 0.0, None, None, 0, peak, max_depth)
         small = np.zeros(raw.shape, np.uint8)
         cv2.drawContours(small, kept, -1, 255, thickness=cv2.FILLED)
-        full = cv2.resize(small, self._full, interpolation=cv2.INTER_LINEAR)
-        mask = cv2.compare(full, 127, cv2.CMP_GT)
-        area_px = cv2.countNonZero(mask)
-        centroid, ellipse = _moment_ellipse(mask) if area_px else (None, None)
+        # Each working pixel stands for a 2x2 block of the frame: the full-size mask is the
+        # nearest-neighbour enlargement, its area four times the working count (exactly).
+        mask = cv2.resize(small, self._full, interpolation=cv2.INTER_NEAREST)
+        area_px = WORK_SCALE * WORK_SCALE * cv2.countNonZero(small)
+        centroid, ellipse = _moment_ellipse(small, WORK_SCALE)
         return ContactMeasurement(
             mask=mask,
             area_px=int(area_px),
@@ -354,14 +370,22 @@ class ContactDetector:
         )
 
 
-def _moment_ellipse(mask: np.ndarray) -> tuple[tuple[float, float] | None, Ellipse | None]:
-    """Centroid and moment ellipse of a binary mask."""
+def _moment_ellipse(mask: np.ndarray, scale: int = 1) -> tuple[tuple[float, float] | None, Ellipse | None]:
+    """Centroid and moment ellipse of a binary mask, in pixels of a frame ``scale`` times larger.
+
+    A working pixel ``i`` covers frame pixels ``scale i .. scale i + scale - 1``: its centre is
+    ``scale (i + 0.5) - 0.5``; a uniform block adds ``(scale^2 - 1) / 12`` to the variance.
+    """
     m = cv2.moments(mask, binaryImage=True)
     m00 = m["m00"]
     if m00 <= 0.0:
         return None, None
-    cx, cy = m["m10"] / m00, m["m01"] / m00
-    mu20, mu02, mu11 = m["mu20"] / m00, m["mu02"] / m00, m["mu11"] / m00
+    cx = scale * (m["m10"] / m00 + 0.5) - 0.5
+    cy = scale * (m["m01"] / m00 + 0.5) - 0.5
+    block = (scale * scale - 1) / 12.0
+    mu20 = scale * scale * m["mu20"] / m00 + block
+    mu02 = scale * scale * m["mu02"] / m00 + block
+    mu11 = scale * scale * m["mu11"] / m00
     spread = math.hypot(mu20 - mu02, 2.0 * mu11)
     major = 4.0 * math.sqrt(max(0.5 * (mu20 + mu02 + spread), 0.0))
     minor = 4.0 * math.sqrt(max(0.5 * (mu20 + mu02 - spread), 0.0))
