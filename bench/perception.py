@@ -1,9 +1,16 @@
-"""Tactile perception benchmark: per-frame cost at 320x240, ours vs a gs_sdk-style mask.
+"""Tactile perception benchmark: per-frame cost at 320x240 on real and simulated GelSight frames.
 
     python bench/perception.py [--repeats 2000]
 
-Frames come from the simulated GelSight Mini (``drivers/sim``: sigma 1.5 grey levels of noise,
-with and without markers) with known ground truth. Printed, median and p99 per frame:
+**Real frames** first (tests/data/real_gelsight: ball presses and a no-contact frame without
+markers, the embossed digit, the cuboid on a marker gel against a reference of another
+session): median and p99 of the default contact method and of the depth path (the shipped
+Mini calibration: colour-to-slope table, DCT Poisson solve, depth > threshold), with the
+gs_sdk-style colour-distance mask side by side. Goals (issue 11): default method <= 0.5 ms
+median, depth path <= 3 ms median (gs_sdk's DCT Poisson alone takes about 3.4 ms).
+
+Then **simulated frames** (``drivers/sim``: sigma 1.5 grey levels of noise, with and without
+markers) with known ground truth. Printed, median and p99 per frame:
 
 - contact area (:class:`~bt_gripper.perception.contact.ContactDetector.measure`: mask, area,
   centroid, ellipse) and, side by side in the same run on the same frames, the gs_sdk-style
@@ -13,7 +20,8 @@ with and without markers) with known ground truth. Printed, median and p99 per f
   digit presence (:meth:`~bt_gripper.perception.card.CardDetector.digits`), which integrates a
   relief and is called once per card flip, not per frame.
 
-Goals (issue 4): contact area <= 0.3 ms median, card edges <= 0.5 ms median.
+Goals (issue 4): contact area <= 0.3 ms median (now 0.5 ms: issue 11's method), card edges
+<= 0.5 ms median.
 """
 
 from __future__ import annotations
@@ -31,6 +39,9 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
+from dataclasses import replace  # noqa: E402
+
+from bt_gripper.commands._tactile_io import read_calibration  # noqa: E402
 from bt_gripper.perception.card import CardDetector  # noqa: E402
 from bt_gripper.perception.colour_distance import colour_distance_mask  # noqa: E402
 from bt_gripper.perception.config import TactileConfig  # noqa: E402
@@ -40,6 +51,53 @@ from drivers.sim import contact as shapes  # noqa: E402
 from drivers.sim.gelsight import GelSightRenderer, GelSightSimConfig  # noqa: E402
 
 EMPTY = np.zeros((240, 320), np.float32)
+REAL = ROOT / "tests" / "data" / "real_gelsight"
+
+
+def real_sets() -> list[tuple[str, np.ndarray, list[np.ndarray]]]:
+    """(name, reference, frames) of the real frames shipped for the tests."""
+    def read(path: Path) -> np.ndarray:
+        image = cv2.imread(str(path), cv2.IMREAD_COLOR)
+        if image is None:
+            raise SystemExit(f"bench: cannot read {path}")
+        return image
+
+    balls = REAL / "gelslam_balls"
+    digit = REAL / "tactile_mnist_digit"
+    markers = REAL / "feats_markers"
+    return [
+        ("balls (no markers)", read(balls / "reference.png"),
+         [read(p) for p in sorted(balls.glob("ball_*.png"))] + [read(balls / "reference.png")]),
+        ("embossed digit", read(digit / "nocontact_00.png"),
+         [read(digit / n) for n in ("contact_42.png", "transition_34.png", "nocontact_55.png")]),
+        ("cuboid, marker gel", read(markers / "reference_other_session.png"),
+         [read(markers / "cuboid_pressed.png")]),
+    ]
+
+
+def real_frames(config: TactileConfig, repeats: int) -> None:
+    depth_params = replace(config.contact, method="depth", calibration="default")
+    calibration = read_calibration("default")
+    print("\nreal GelSight Mini frames (tests/data/real_gelsight)")
+    all_default, all_depth = [], []
+    for name, ref_image, frames in real_sets():
+        reference = Reference.from_frames([ref_image])
+        default = ContactDetector(reference, config.contact, mm_per_px=config.mm_per_px)
+        depth = ContactDetector(reference, depth_params, mm_per_px=config.mm_per_px, calibration=calibration)
+        default_us = timed(default.measure, frames, repeats)
+        depth_us = timed(depth.measure, frames, max(100, repeats // 4))
+        base_us = timed(lambda f, r=reference: cv2.countNonZero(colour_distance_mask(f, r)),
+                        frames, repeats)
+        all_default.append(default_us)
+        all_depth.append(depth_us)
+        print(f"  {name} ({len(frames)} frames)")
+        print("    " + line("default method (difference)", default_us))
+        print("    " + line("depth path (calibrated)", depth_us))
+        print("    " + line("gs_sdk-style colour-distance mask", base_us))
+    default_all, depth_all = np.concatenate(all_default), np.concatenate(all_depth)
+    print("  all real frames:")
+    print("    " + line("default method", default_all) + "   (goal <= 500 us median)")
+    print("    " + line("depth path", depth_all) + "   (goal <= 3000 us median)")
 
 
 def presses() -> dict[str, np.ndarray]:
@@ -77,6 +135,8 @@ def main() -> int:
     config = TactileConfig()
     print(f"tactile perception bench: 320x240 frames; Python {platform.python_version()}, "
           f"OpenCV {cv2.__version__} ({cv2.getNumThreads()} threads), numpy {np.__version__}")
+    real_frames(config, args.repeats)
+    print("\nsimulated frames (drivers/sim)")
     for markers in (False, True):
         renderer = GelSightRenderer(GelSightSimConfig(markers=markers, noise_sigma=1.5), seed=3)
         reference = Reference.from_frames([renderer.render(EMPTY) for _ in range(10)])

@@ -225,6 +225,9 @@ def test_trained_model_classifies_held_out_frames(trained_model: Path, held_out_
     assert report["frames"] == 24
     assert report["labels"] == list(LABELS)
     assert "precision  recall" in out and "accuracy" in out
+    # The pixel baseline beside the model, cross-validated on the same frames.
+    assert "baseline (PCA + logistic regression on pixels" in out
+    assert report["baseline"]["how"]
     png = cv2.imread(str(tmp_path / "confusion.png"))
     assert png is not None and png.shape[0] > 100
 
@@ -235,11 +238,15 @@ def test_evaluation_below_min_accuracy_fails(trained_model: Path, tmp_path: Path
     for label, seed in (("nut", 1), ("pebble", 2), ("small_ball", 3)):
         frame, reference = synth_pair("nut" if label == "pebble" else label, seed)
         save_sample(data, label, "x", frame, reference)
-    status = evaluate_classifier.run(args(data=str(data), model=str(trained_model), min_accuracy=0.9), {})
+    runs = tmp_path / "runs"
+    status = evaluate_classifier.run(args(data=str(data), model=str(trained_model), min_accuracy=0.9),
+                                     {"records": {"dir": str(runs)}})
     assert status == 1
-    # Default output place: next to the model.
-    assert (trained_model.parent / "model.json.confusion.png").is_file()
-    report = json.loads((trained_model.parent / "model.json.evaluation.json").read_text())
+    # Default output place: a new run folder, never next to the model.
+    assert not list(trained_model.parent.glob("*.confusion.png"))
+    (run,) = runs.glob("*-evaluate-classifier")
+    assert (run / "confusion.png").is_file()
+    report = json.loads((run / "evaluation.json").read_text())
     assert "pebble" in report["labels"]
     assert any(m["true"] == "pebble" for m in report["misclassified"])
 
@@ -460,3 +467,15 @@ def test_the_command_line_runs_evaluate_classifier(trained_model: Path, held_out
     missing = str(tmp_path / "x.onnx")
     assert main(["evaluate-classifier", "--data", str(held_out_dir), "--model", missing]) == 2
     assert "model file not found" in capsys.readouterr().err
+
+
+def test_baseline_trained_on_the_training_folder(trained_model: Path, train_dir: Path, held_out_dir: Path,
+                                                  tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    status = evaluate_classifier.run(args(data=str(held_out_dir), model=str(trained_model),
+                                          train=str(train_dir), out_dir=str(tmp_path)), {})
+    out = capsys.readouterr().out
+    assert status == 0, out
+    report = json.loads((tmp_path / "evaluation.json").read_text())
+    assert report["baseline"]["how"] == f"trained on {train_dir}"
+    assert 0.0 <= report["baseline"]["accuracy"] <= 1.0
+    assert f"trained on {train_dir})" in out
