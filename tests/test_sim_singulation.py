@@ -358,7 +358,11 @@ def test_sphere_keeps_its_width_as_it_rolls_an_ellipsoid_does_not():
     widths = {}
     for name, seed in (("pla_ball_1", 1), ("peanut", 0)):
         cell = Cell(name, seed=seed)
-        cell.grasp_in_rice()
+        cell.approach_and_reference()
+        cell.insert()
+        # A firm grip, so the peanut comes up out of the rice (the perception reads a textured
+        # shell's whole contact, and 5500 px of it is a light hold).
+        cell.close_on(7000.0)
         cell.lift(30.0)
         cell.stroke(15.0, 15.0)
         cell.obj.grains.clear()
