@@ -479,3 +479,16 @@ def test_baseline_trained_on_the_training_folder(trained_model: Path, train_dir:
     assert report["baseline"]["how"] == f"trained on {train_dir}"
     assert 0.0 <= report["baseline"]["accuracy"] <= 1.0
     assert f"trained on {train_dir})" in out
+
+
+def test_baseline_folds_keep_each_trial_together() -> None:
+    from bt_gripper.commands.evaluate_classifier import _group, _two_folds
+
+    names = ["golf_ball seed 7 frame 0", "golf_ball seed 7 frame 1", "golf_ball seed 8 frame 0",
+             "golf_ball trial 2 (seed 99)", "d/nut/s3_0.png", "d/nut/s3_1.png", "d/nut/t4_9.png"]
+    groups = [_group(n) for n in names]
+    assert groups[0] == groups[1] != groups[2] and groups[4] == groups[5] != groups[6]
+    folds = _two_folds(groups, ["golf"] * 4 + ["nut"] * 3)
+    assert folds is not None
+    assert folds[0] == folds[1] and folds[4] == folds[5]
+    assert set(folds[:4]) == {0, 1} and set(folds[4:]) == {0, 1}

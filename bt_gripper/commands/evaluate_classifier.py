@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import re
 import sys
 from pathlib import Path
 from typing import Any
@@ -242,10 +243,16 @@ def _baseline(args: argparse.Namespace, frames: list[tuple[str, np.ndarray, np.n
 
 
 def _group(name: str) -> str:
-    """The trial or session a frame belongs to: its folder, or a simulated frame's seed."""
+    """The trial or session a frame belongs to: a simulated grasp's object and seed, a
+    simulated trial, or a file's folder plus its ``s<seed>``/``t<trial>`` prefix (the names
+    render-dataset writes); any other file is its own group."""
+    if " frame " in name:
+        return name.split(" frame ")[0]
+    if " trial " in name:
+        return name
     path = Path(name)
-    stem = path.stem.split("_")[0]
-    return f"{path.parent}/{stem}" if path.parent != Path(".") else stem
+    prefix = path.stem.split("_")[0] if re.fullmatch(r"[st]\d+_\d+", path.stem) else path.stem
+    return f"{path.parent}/{prefix}"
 
 
 def _two_folds(groups: list[str], labels: list[str]) -> list[int] | None:
