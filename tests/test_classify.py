@@ -28,6 +28,7 @@ from bt_gripper.classify.features import (
 from bt_gripper.classify.model import FeatureModel, ModelError, load_model
 from bt_gripper.classify.report import confusion_image, evaluate
 from bt_gripper.classify.train import feature_matrix, fit
+from bt_gripper.commands import _sim_frames as sim_frames_module
 from bt_gripper.commands import evaluate_classifier, train_classifier
 from drivers.sim import contact
 from drivers.sim.gelsight import GelSightRenderer
@@ -224,6 +225,9 @@ def test_trained_model_classifies_held_out_frames(trained_model: Path, held_out_
     assert report["frames"] == 24
     assert report["labels"] == list(LABELS)
     assert "precision  recall" in out and "accuracy" in out
+    # The pixel baseline beside the model, cross-validated on the same frames.
+    assert "baseline (PCA + logistic regression on pixels" in out
+    assert report["baseline"]["how"]
     png = cv2.imread(str(tmp_path / "confusion.png"))
     assert png is not None and png.shape[0] > 100
 
@@ -234,11 +238,15 @@ def test_evaluation_below_min_accuracy_fails(trained_model: Path, tmp_path: Path
     for label, seed in (("nut", 1), ("pebble", 2), ("small_ball", 3)):
         frame, reference = synth_pair("nut" if label == "pebble" else label, seed)
         save_sample(data, label, "x", frame, reference)
-    status = evaluate_classifier.run(args(data=str(data), model=str(trained_model), min_accuracy=0.9), {})
+    runs = tmp_path / "runs"
+    status = evaluate_classifier.run(args(data=str(data), model=str(trained_model), min_accuracy=0.9),
+                                     {"records": {"dir": str(runs)}})
     assert status == 1
-    # Default output place: next to the model.
-    assert (trained_model.parent / "model.json.confusion.png").is_file()
-    report = json.loads((trained_model.parent / "model.json.evaluation.json").read_text())
+    # Default output place: a new run folder, never next to the model.
+    assert not list(trained_model.parent.glob("*.confusion.png"))
+    (run,) = runs.glob("*-evaluate-classifier")
+    assert (run / "confusion.png").is_file()
+    report = json.loads((run / "evaluation.json").read_text())
     assert "pebble" in report["labels"]
     assert any(m["true"] == "pebble" for m in report["misclassified"])
 
@@ -339,7 +347,7 @@ def test_training_needs_two_labels_and_a_json_name(tmp_path: Path,
 def test_shipped_model_knows_the_ten_objects_from_held_out_grasps() -> None:
     from bt_gripper.commands._classifier_data import perception_area
     from bt_gripper.engine.config import load_config
-    from drivers.sim.objects.singulation import grasp_images
+    from drivers.sim.objects.grasp_dataset import grasp_images
 
     model = load_model(DEFAULT_MODEL)
     config = load_config().data
@@ -390,9 +398,8 @@ def fake_grasp_images(object_name: str, *, seed: int, config: dict[str, object],
 
 @pytest.fixture
 def fake_sim(monkeypatch: pytest.MonkeyPatch) -> dict[str, object]:
-    from bt_gripper.commands import _classifier_data
 
-    monkeypatch.setattr(_classifier_data, "grasp_images_function", lambda: fake_grasp_images)
+    monkeypatch.setattr(sim_frames_module, "grasp_images_function", lambda: fake_grasp_images)
     return {"objects": {label: {} for label in LABELS}}
 
 
@@ -460,3 +467,28 @@ def test_the_command_line_runs_evaluate_classifier(trained_model: Path, held_out
     missing = str(tmp_path / "x.onnx")
     assert main(["evaluate-classifier", "--data", str(held_out_dir), "--model", missing]) == 2
     assert "model file not found" in capsys.readouterr().err
+
+
+def test_baseline_trained_on_the_training_folder(trained_model: Path, train_dir: Path, held_out_dir: Path,
+                                                  tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    status = evaluate_classifier.run(args(data=str(held_out_dir), model=str(trained_model),
+                                          train=str(train_dir), out_dir=str(tmp_path)), {})
+    out = capsys.readouterr().out
+    assert status == 0, out
+    report = json.loads((tmp_path / "evaluation.json").read_text())
+    assert report["baseline"]["how"] == f"trained on {train_dir}"
+    assert 0.0 <= report["baseline"]["accuracy"] <= 1.0
+    assert f"trained on {train_dir})" in out
+
+
+def test_baseline_folds_keep_each_trial_together() -> None:
+    from bt_gripper.commands.evaluate_classifier import _group, _two_folds
+
+    names = ["golf_ball seed 7 frame 0", "golf_ball seed 7 frame 1", "golf_ball seed 8 frame 0",
+             "golf_ball trial 2 (seed 99)", "d/nut/s3_0.png", "d/nut/s3_1.png", "d/nut/t4_9.png"]
+    groups = [_group(n) for n in names]
+    assert groups[0] == groups[1] != groups[2] and groups[4] == groups[5] != groups[6]
+    folds = _two_folds(groups, ["golf"] * 4 + ["nut"] * 3)
+    assert folds is not None
+    assert folds[0] == folds[1] and folds[4] == folds[5]
+    assert set(folds[:4]) == {0, 1} and set(folds[4:]) == {0, 1}
