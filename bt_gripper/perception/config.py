@@ -43,8 +43,8 @@ class ContactParams:
 
     @classmethod
     def parse(cls, reader: FieldReader) -> ContactParams:
-        method = _choice(reader, "method", cls.method, CONTACT_METHODS)
-        calibration = _text(reader, "calibration", cls.calibration)
+        method = reader.choice("method", CONTACT_METHODS, cls.method)
+        calibration = reader.string("calibration") if reader.has("calibration") else cls.calibration
         params = cls(
             method=method,
             calibration=calibration,
@@ -68,23 +68,6 @@ class ContactParams:
                                              "calibrate-tactile, or 'default')")
         reader.finish()
         return params
-
-
-def _text(reader: FieldReader, name: str, default: str | None) -> str | None:
-    # FieldReader has no text field; _raw marks the key as read so finish() accepts it.
-    value = reader._raw(name)
-    if value is None:
-        return default
-    if not isinstance(value, str) or not value.strip():
-        raise reader.fail(name, f"expected a non-empty text, got {value!r}")
-    return value
-
-
-def _choice(reader: FieldReader, name: str, default: str, choices: tuple[str, ...]) -> str:
-    value = _text(reader, name, default)
-    if value not in choices:
-        raise reader.fail(name, f"expected one of {', '.join(choices)}, got {value!r}")
-    return value  # type: ignore[return-value]
 
 
 @dataclass(frozen=True)
