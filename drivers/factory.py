@@ -14,7 +14,7 @@ from types import ModuleType
 from typing import Any
 
 from drivers.base import ConfigFieldError, Devices, FieldReader, Robot, named_poses
-from drivers.safety import SafetyLimits, guard_devices
+from drivers.safety import SafeTactile, SafetyLatch, SafetyLimits, guard_devices
 
 _BACKENDS: dict[str, str] = {"sim": "drivers.sim", "real": "drivers.real"}
 
@@ -69,10 +69,11 @@ def make_robot(config: Mapping[str, Any], *, now: Callable[[], float]) -> Robot:
     def emit(event: dict[str, Any]) -> None:
         robot.emit(event)
 
+    latch = SafetyLatch(emit)
     arm, gripper, fingers = guard_devices(devices.arm, devices.gripper, devices.fingers,
-                                          limits, emit)
-    robot = Robot(arm, gripper, fingers, devices.tactile, step=devices.step,
-                  sim_world=devices.sim_world)
+                                          limits, emit, latch=latch, now=now)
+    robot = Robot(arm, gripper, fingers, SafeTactile(devices.tactile, latch),
+                  step=devices.step, sim_world=devices.sim_world, latch=latch)
     if devices.subscribe is not None:
         devices.subscribe(robot.emit)
     return robot

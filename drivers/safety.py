@@ -7,19 +7,29 @@ that passes emits a ``command`` event, every refusal a ``refused`` event.
 
 Checked: arm TCP goal inside the workspace box, TCP speed and acceleration, joint goals,
 joint speed and acceleration; gripper width and speed; finger extension (actuator stroke)
-and angle (servo range). Readings (``state()``, ``latest()`` ...) pass through unchanged.
+and angle (servo range); the gripper's reading age (``limits.gripper.max_reading_age_s``).
+
+The :class:`SafetyLatch` ends a run at its first safety event: a change of the arm's safety
+state (protective stop, emergency stop, violation, fault: watched on every arm call and once
+per tick through :meth:`SafetyLatch.watch`) or any device fault raised by a device. From then
+on every call on every device, command or reading, raises that fault (a ``refused`` event
+names it), except the commands of :meth:`drivers.base.Robot.safe_stop`, which run inside
+:meth:`SafetyLatch.safe_stopping` and are recorded with ``"safe_stop": true``.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, TypeVar
 
 from drivers.base import (
     Arm,
     ConfigFieldError,
+    DeviceError,
+    EmergencyStopError,
     EventListener,
     FieldReader,
     FingerActuators,
@@ -28,9 +38,15 @@ from drivers.base import (
     GripperState,
     ParallelGripper,
     Pose,
+    ProtectiveStopError,
     SafetyLimitError,
     SafetyState,
+    StaleSensorError,
+    TactileFrame,
+    TactileSensor,
 )
+
+T = TypeVar("T")
 
 Interval = tuple[float, float]
 
@@ -55,6 +71,8 @@ class GripperSafetyLimits:
 
     width_mm: Interval
     max_speed_mm_s: float
+    max_reading_age_s: float = 0.5
+    """A gripper reading older than this is stale (StaleSensorError), never a stall."""
 
 
 @dataclass(frozen=True)
@@ -91,7 +109,9 @@ class SafetyLimits:
         a.finish()
         g = r.child("gripper")
         gripper = GripperSafetyLimits(width_mm=g.interval("width_mm"),
-                                      max_speed_mm_s=g.number("max_speed_mm_s", gt=0))
+                                      max_speed_mm_s=g.number("max_speed_mm_s", gt=0),
+                                      max_reading_age_s=g.number("max_reading_age_s", 0.5,
+                                                                 gt=0))
         g.finish()
         f = r.child("fingers")
         fingers = FingerSafetyLimits(stroke_mm=f.interval("stroke_mm"),
@@ -125,16 +145,93 @@ def _is_number(value: Any) -> bool:
             and math.isfinite(value))
 
 
+_STOP_KINDS: dict[SafetyState, tuple[type[DeviceError], str]] = {
+    SafetyState.PROTECTIVE_STOP: (ProtectiveStopError, "protective stop"),
+    SafetyState.EMERGENCY_STOP: (EmergencyStopError, "emergency stop"),
+    SafetyState.FAULT: (EmergencyStopError, "safety fault"),
+}
+
+
+class SafetyLatch:
+    """The run's first safety event, latched: afterwards only the safe stop drives a device.
+
+    :meth:`trip` latches a device fault (the first one wins) and emits one ``fault`` event with
+    ``"latched": true``; :meth:`check` raises the latched fault for any later device call;
+    :meth:`watch` turns an arm safety state other than NORMAL into a latched fault.
+    """
+
+    def __init__(self, emit: EventListener) -> None:
+        self.emit = emit
+        self.fault: DeviceError | None = None
+        self.safe_stop_active = False
+
+    def trip(self, exc: DeviceError) -> None:
+        """Latches ``exc`` unless a fault is latched already."""
+        if self.fault is not None:
+            return
+        self.fault = exc
+        self.emit({"kind": "fault", "device": exc.device, "fault": type(exc).__name__,
+                   "detail": exc.message, "latched": True})
+
+    def check(self, device: str, op: str) -> None:
+        """Raises the latched fault for a call ``device.op`` (no-op in the safe stop)."""
+        fault = self.fault
+        if fault is None or self.safe_stop_active:
+            return
+        self.emit({"kind": "refused", "device": device, "op": op, "limit": "safety_latch",
+                   "value": None, "allowed": f"nothing after {fault}"})
+        raise _like(fault, f"{device}.{op} refused: the run is stopped by {fault.device}: "
+                           f"{fault.message}")
+
+    def watch(self, arm_state: SafetyState, device: str = "arm", detail: str = "") -> None:
+        """Latches and raises a fault if ``arm_state`` is not NORMAL."""
+        if arm_state is SafetyState.NORMAL:
+            return
+        cls, what = _STOP_KINDS.get(arm_state, (EmergencyStopError, arm_state.value))
+        exc = cls(device, f"{what}{': ' + detail if detail else ''}")
+        self.trip(exc)
+        if not self.safe_stop_active:
+            raise exc
+
+    def call(self, device: str, op: str, fn: Callable[[], T]) -> T:
+        """Runs one device call behind the latch; a device fault it raises is latched."""
+        self.check(device, op)
+        try:
+            return fn()
+        except DeviceError as exc:
+            self.trip(exc)
+            raise
+
+    @contextmanager
+    def safe_stopping(self) -> Iterator[None]:
+        """Lets the safe stop's commands through (they are recorded as ``safe_stop``)."""
+        previous, self.safe_stop_active = self.safe_stop_active, True
+        try:
+            yield
+        finally:
+            self.safe_stop_active = previous
+
+
+def _like(fault: DeviceError, message: str) -> DeviceError:
+    """A fault of the same type as ``fault`` (same device) with another message."""
+    cls = type(fault)
+    if cls.__init__ is DeviceError.__init__:
+        return cls(fault.device, message)
+    return DeviceError(fault.device, message)
+
+
 class _Guard:
     """Checks values for one device and reports commands and refusals."""
 
-    def __init__(self, device: str, emit: EventListener) -> None:
+    def __init__(self, device: str, emit: EventListener, latch: SafetyLatch) -> None:
         self.device = device
         self.emit = emit
+        self.latch = latch
 
     def refuse(self, op: str, limit: str, value: Any, allowed: str) -> SafetyLimitError:
         self.emit({"kind": "refused", "device": self.device, "op": op, "limit": limit,
                    "value": value, "allowed": allowed})
+        # Not latched: the command never reached the device (the run ends on it all the same).
         return SafetyLimitError(self.device, limit, value, allowed,
                                 f"{op} refused: {limit}: {value!r} is outside {allowed}")
 
@@ -149,36 +246,64 @@ class _Guard:
             raise self.refuse(op, limit, value, _closed(0, hi) if zero_ok else _half_open(hi))
 
     def command(self, op: str, **args: Any) -> None:
-        self.emit({"kind": "command", "device": self.device, "op": op, "args": args})
+        event: dict[str, Any] = {"kind": "command", "device": self.device, "op": op,
+                                 "args": args}
+        if self.latch.safe_stop_active:
+            event["safe_stop"] = True
+        self.emit(event)
 
 
 class _Checked:
-    """What the three checked devices share: the wrapped device, its limits, the guard."""
+    """What the checked devices share: the wrapped device, its limits, the guard, the latch."""
 
-    def __init__(self, inner: Any, limits: Any, emit: EventListener) -> None:
+    def __init__(self, inner: Any, limits: Any, emit: EventListener,
+                 latch: SafetyLatch | None = None) -> None:
         self._inner = inner
         self._limits = limits
         self.name = inner.name
-        self._guard = _Guard(inner.name, emit)
+        self._latch = latch or SafetyLatch(emit)
+        self._guard = _Guard(inner.name, emit, self._latch)
+
+    def _call(self, op: str, fn: Callable[[], T]) -> T:
+        return self._latch.call(self.name, op, fn)
 
     def connect(self) -> None:
         """Connects the wrapped device."""
-        self._inner.connect()
+        self._call("connect", self._inner.connect)
 
     def close(self) -> None:
-        """Closes the wrapped device."""
+        """Closes the wrapped device (always allowed)."""
         self._inner.close()
 
 
 class SafeArm(_Checked, Arm):
-    """An :class:`Arm` whose commands are checked against :class:`ArmLimits` first."""
+    """An :class:`Arm` whose commands are checked against :class:`ArmLimits` first.
+
+    Every call also reads the arm's safety state: a protective or emergency stop latches.
+    """
 
     _inner: Arm
     _limits: ArmLimits
 
+    def _watch(self) -> None:
+        if self._latch.fault is None:
+            self._latch.watch(self._call("safety_state", self._inner.safety_state), self.name,
+                              self._stop_detail())
+
+    def _stop_detail(self) -> str:
+        return str(getattr(self._inner, "stop_detail", lambda: "")() or "")
+
+    def watch(self) -> None:
+        """Raises (and latches) if the arm is not in its normal safety state, or if a fault is
+        latched already; called once per tick by :meth:`drivers.base.Robot.step`."""
+        self._latch.check(self.name, "watch")
+        self._watch()
+
     def move_linear(self, pose: Pose, speed_mm_s: float, accel_mm_s2: float) -> None:
         """Starts a linear move if the goal lies in the workspace and speed/accel are allowed."""
         g, lim, op = self._guard, self._limits, "move_linear"
+        self._latch.check(self.name, op)
+        self._watch()
         values = list(pose) if isinstance(pose, Sequence) else []
         if len(values) != 6:
             raise g.refuse(op, "pose", pose, "[x_mm, y_mm, z_mm, rx_deg, ry_deg, rz_deg]")
@@ -193,7 +318,8 @@ class SafeArm(_Checked, Arm):
         goal = Pose(*(float(v) for v in values))
         g.command(op, pose=goal.as_list(), speed_mm_s=float(speed_mm_s),
                   accel_mm_s2=float(accel_mm_s2))
-        self._inner.move_linear(goal, float(speed_mm_s), float(accel_mm_s2))
+        self._call(op, lambda: self._inner.move_linear(goal, float(speed_mm_s),
+                                                       float(accel_mm_s2)))
 
     def move_joint(self, q_deg: Sequence[float], speed_deg_s: float,
                    accel_deg_s2: float) -> None:
@@ -203,6 +329,8 @@ class SafeArm(_Checked, Arm):
         kinematics and calibration, which this layer does not model.
         """
         g, lim, op = self._guard, self._limits, "move_joint"
+        self._latch.check(self.name, op)
+        self._watch()
         values = list(q_deg) if isinstance(q_deg, Sequence) else []
         if len(values) != 6:
             raise g.refuse(op, "q_deg", q_deg, "6 joint angles")
@@ -214,58 +342,85 @@ class SafeArm(_Checked, Arm):
                    lim.max_joint_accel_deg_s2)
         q = [float(v) for v in values]
         g.command(op, q_deg=q, speed_deg_s=float(speed_deg_s), accel_deg_s2=float(accel_deg_s2))
-        self._inner.move_joint(q, float(speed_deg_s), float(accel_deg_s2))
+        self._call(op, lambda: self._inner.move_joint(q, float(speed_deg_s),
+                                                      float(accel_deg_s2)))
 
     def stop(self) -> None:
-        """Stops the arm (always allowed)."""
+        """Stops the arm (allowed whatever the limits; after a latched fault only in the safe
+        stop)."""
+        self._latch.check(self.name, "stop")
         self._guard.command("stop")
-        self._inner.stop()
+        self._call("stop", self._inner.stop)
 
     def is_moving(self) -> bool:
-        """Passes through."""
-        return self._inner.is_moving()
+        """Passes through (after checking the safety state)."""
+        moving = self._call("is_moving", self._inner.is_moving)
+        self._watch()
+        return moving
 
     def tcp_pose(self) -> Pose:
-        """Passes through."""
-        return self._inner.tcp_pose()
+        """Passes through (after checking the safety state)."""
+        pose = self._call("tcp_pose", self._inner.tcp_pose)
+        self._watch()
+        return pose
 
     def safety_state(self) -> SafetyState:
-        """Passes through."""
-        return self._inner.safety_state()
+        """Passes through (a stop reported here is not latched: :meth:`watch` does that)."""
+        return self._call("safety_state", self._inner.safety_state)
 
 
 class SafeGripper(_Checked, ParallelGripper):
-    """A :class:`ParallelGripper` whose goals are checked against the gripper limits first."""
+    """A :class:`ParallelGripper` whose goals are checked against the gripper limits first,
+    and whose readings must be fresh (``limits.gripper.max_reading_age_s``)."""
 
     _inner: ParallelGripper
     _limits: GripperSafetyLimits
 
+    def __init__(self, inner: Any, limits: Any, emit: EventListener,
+                 latch: SafetyLatch | None = None, *,
+                 now: Callable[[], float] | None = None) -> None:
+        super().__init__(inner, limits, emit, latch)
+        self._now = now
+
     def move(self, width_mm: float, speed_mm_s: float) -> None:
         """Sends the goal if width and speed are allowed (speed 0 is allowed: hold)."""
         g, lim = self._guard, self._limits
+        self._latch.check(self.name, "move")
         g.within("move", "limits.gripper.width_mm", width_mm, *lim.width_mm)
         g.positive("move", "limits.gripper.max_speed_mm_s", speed_mm_s, lim.max_speed_mm_s,
                    zero_ok=True)
         g.command("move", width_mm=float(width_mm), speed_mm_s=float(speed_mm_s))
-        self._inner.move(float(width_mm), float(speed_mm_s))
+        self._call("move", lambda: self._inner.move(float(width_mm), float(speed_mm_s)))
 
     def stop(self) -> None:
-        """Stops the gripper (always allowed)."""
+        """Stops the gripper (allowed whatever the limits)."""
+        self._latch.check(self.name, "stop")
         self._guard.command("stop")
-        self._inner.stop()
+        self._call("stop", self._inner.stop)
 
     def home(self) -> None:
-        """Homes the gripper (always allowed)."""
+        """Homes the gripper (allowed whatever the limits)."""
+        self._latch.check(self.name, "home")
         self._guard.command("home")
-        self._inner.home()
+        self._call("home", self._inner.home)
 
     def state(self) -> GripperState:
-        """Passes through."""
-        return self._inner.state()
+        """The device's reading; raises StaleSensorError if it is older than allowed."""
+        state = self._call("state", self._inner.state)
+        if self._now is not None:
+            age_s = self._now() - state.timestamp_s
+            limit_s = self._limits.max_reading_age_s
+            if age_s > limit_s:
+                exc = StaleSensorError(self.name, f"newest reading is {age_s:.3f} s old "
+                                                  f"(limits.gripper.max_reading_age_s "
+                                                  f"{limit_s:g} s)")
+                self._latch.trip(exc)
+                raise exc
+        return state
 
     def limits(self) -> GripperLimits:
         """The device's own limits (the safety limits are in ``SafetyLimits.gripper``)."""
-        return self._inner.limits()
+        return self._call("limits", self._inner.limits)
 
 
 class SafeFingers(_Checked, FingerActuators):
@@ -278,6 +433,7 @@ class SafeFingers(_Checked, FingerActuators):
                     left_deg: float | None = None, right_deg: float | None = None) -> None:
         """Sends the targets if all given ones are allowed; otherwise sends none of them."""
         g, lim, op = self._guard, self._limits, "set_targets"
+        self._latch.check(self.name, op)
         targets = {"left_mm": left_mm, "right_mm": right_mm, "left_deg": left_deg,
                    "right_deg": right_deg}
         for axis, value in targets.items():
@@ -289,21 +445,67 @@ class SafeFingers(_Checked, FingerActuators):
                 g.within(op, "limits.fingers.angle_deg", value, *lim.angle_deg)
         given = {k: float(v) for k, v in targets.items() if v is not None}
         g.command(op, **given)
-        self._inner.set_targets(**given)
+        self._call(op, lambda: self._inner.set_targets(**given))
 
     def state(self) -> FingerState:
         """Passes through."""
-        return self._inner.state()
+        return self._call("state", self._inner.state)
 
     def is_moving(self) -> bool:
         """Passes through."""
-        return self._inner.is_moving()
+        return self._call("is_moving", self._inner.is_moving)
+
+
+class SafeTactile(TactileSensor):
+    """A :class:`TactileSensor` behind the latch (frames are checked by the backend's
+    :mod:`drivers.frame_health` guard; a fault it raises is latched here)."""
+
+    def __init__(self, inner: TactileSensor, latch: SafetyLatch) -> None:
+        self._inner = inner
+        self._latch = latch
+        self.name = inner.name
+
+    def connect(self) -> None:
+        """Connects the wrapped sensor."""
+        self._latch.call(self.name, "connect", self._inner.connect)
+
+    def close(self) -> None:
+        """Closes the wrapped sensor."""
+        self._inner.close()
+
+    def latest(self) -> TactileFrame:
+        """Passes through behind the latch."""
+        return self._latch.call(self.name, "latest", self._inner.latest)
+
+    @property
+    def resolution(self) -> tuple[int, int]:
+        """The wrapped sensor's frame size."""
+        return self._inner.resolution
+
+    @property
+    def mm_per_px(self) -> float:
+        """The wrapped sensor's scale."""
+        return self._inner.mm_per_px
+
+    @property
+    def fps(self) -> float:
+        """The wrapped sensor's frame rate."""
+        return self._inner.fps
+
+    def __getattr__(self, name: str) -> Any:
+        if name.startswith("__") or name in ("_inner", "_latch"):
+            raise AttributeError(name)
+        # Tools (render-dataset, tests) reach the sim sensor's renderer and counters.
+        return getattr(self._inner, name)
 
 
 def guard_devices(arm: Arm, gripper: ParallelGripper, fingers: FingerActuators,
                   limits: SafetyLimits,
-                  emit: Callable[[dict[str, Any]], None]
+                  emit: Callable[[dict[str, Any]], None], *,
+                  latch: SafetyLatch | None = None, now: Callable[[], float] | None = None
                   ) -> tuple[SafeArm, SafeGripper, SafeFingers]:
-    """Wraps the three commanded devices in the safety layer."""
-    return (SafeArm(arm, limits.arm, emit), SafeGripper(gripper, limits.gripper, emit),
-            SafeFingers(fingers, limits.fingers, emit))
+    """Wraps the three commanded devices in the safety layer, behind one latch."""
+    latch = latch or SafetyLatch(emit)
+    return (SafeArm(arm, limits.arm, emit, latch),
+            SafeGripper(gripper, limits.gripper, emit, latch, now=now),
+            SafeFingers(fingers, limits.fingers, emit, latch))

@@ -19,6 +19,7 @@ from drivers.base import (
     SafetyState,
     StaleSensorError,
 )
+from drivers.sim import build_devices
 from drivers.sim.faults import FAULT_KINDS, parse_fault_arg
 
 DT = 1 / 60
@@ -26,11 +27,17 @@ AT_S = 1.0
 
 
 class Session:
-    """A connected sim robot ticked at 60 Hz, with its events."""
+    """The sim's raw devices (no safety layer, whose latch would stop everything at the first
+    fault: tests/test_safety_latch.py covers that), ticked at 60 Hz, with their events."""
 
     def __init__(self, config: dict[str, Any]) -> None:
         self.t_s = 0.0
-        self.robot: Robot = make_robot(config, now=lambda: self.t_s)
+        make_robot(config, now=lambda: self.t_s)  # validates the config as a run would
+        d = build_devices(config, now=lambda: self.t_s)
+        self.robot = Robot(d.arm, d.gripper, d.fingers, d.tactile, step=d.step,
+                           sim_world=d.sim_world)
+        assert d.subscribe is not None
+        d.subscribe(self.robot.emit)
         self.events: list[dict[str, Any]] = []
         self.robot.add_listener(self.events.append)
         self.robot.connect()

@@ -205,10 +205,19 @@ def test_protective_and_emergency_stops(arm, controller):
 
 @pytest.mark.parametrize(("mode", "state"), [(1, SafetyState.NORMAL), (2, SafetyState.NORMAL),
                                              (5, SafetyState.PROTECTIVE_STOP),
-                                             (9, SafetyState.EMERGENCY_STOP)])
+                                             (7, SafetyState.EMERGENCY_STOP),
+                                             (8, SafetyState.FAULT),
+                                             (9, SafetyState.FAULT)])
 def test_safety_modes_map_to_states(arm, controller, mode, state):
     controller.safety_mode = mode
     assert arm.safety_state() is state
+
+
+@pytest.mark.parametrize("robot_mode", [3, 5, 6])
+def test_robot_mode_other_than_running_is_a_fault(arm, controller, robot_mode):
+    controller.set_modes(robot_mode=robot_mode)
+    assert arm.safety_state() is SafetyState.FAULT
+    assert f"robot_mode {robot_mode}" in arm.stop_detail()
 
 
 def test_stopped_control_script_explains_the_refusal(arm, controller):

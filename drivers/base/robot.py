@@ -42,18 +42,23 @@ class Robot:
 
     - ``{"kind": "command", "device", "op", "args": {...}}``: a command passed the limits;
     - ``{"kind": "refused", "device", "op", "limit", "value", "allowed"}``: it did not;
-    - ``{"kind": "fault", "device", "fault", "detail"}``: a device fault (real or injected).
+    - ``{"kind": "fault", "device", "fault", "detail"}``: a device fault (real or injected);
+      the safety layer's latch adds ``"latched": true`` to the one that stopped the run.
+
+    After a latched safety event every device call raises it; :meth:`safe_stop` alone still
+    commands the devices (its commands carry ``"safe_stop": true``).
     """
 
     def __init__(self, arm: Arm, gripper: ParallelGripper, fingers: FingerActuators,
                  tactile: TactileSensor, *, step: Callable[[float], None] | None = None,
-                 sim_world: Any | None = None) -> None:
+                 sim_world: Any | None = None, latch: Any | None = None) -> None:
         self.arm = arm
         self.gripper = gripper
         self.fingers = fingers
         self.tactile = tactile
         self.sim_world = sim_world
         self._step = step
+        self.latch = latch  # drivers.safety.SafetyLatch: the run's first safety event
         self._listeners: list[EventListener] = []
         self._connected: list[Device] = []
 
@@ -105,7 +110,17 @@ class Robot:
             raise first
 
     def safe_stop(self) -> None:
-        """Stops every motion (arm, gripper, fingers hold where they are); never raises."""
+        """Stops every motion (arm, gripper, fingers hold where they are); never raises.
+
+        Runs past a latched safety event (the one thing allowed after it).
+        """
+        if self.latch is not None:
+            with self.latch.safe_stopping():
+                self._safe_stop()
+        else:
+            self._safe_stop()
+
+    def _safe_stop(self) -> None:
         for device, stop in ((self.arm, self.arm.stop), (self.gripper, self.gripper.stop)):
             try:
                 stop()
@@ -119,6 +134,11 @@ class Robot:
             log.warning("safe_stop: holding the fingers failed: %s", exc)
 
     def step(self, dt_s: float) -> None:
-        """Advances the simulated world by ``dt_s`` seconds; a no-op on the real backend."""
+        """Advances the simulated world by ``dt_s`` seconds (a no-op on the real backend), then
+        watches the arm's safety state: a stop raises (and latches) its fault here, before the
+        tree ticks, so no node drives a device after it."""
         if self._step is not None:
             self._step(dt_s)
+        watch = getattr(self.arm, "watch", None)
+        if watch is not None:
+            watch()

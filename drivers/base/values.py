@@ -57,6 +57,8 @@ class SafetyState(enum.Enum):
     NORMAL = "normal"
     PROTECTIVE_STOP = "protective_stop"
     EMERGENCY_STOP = "emergency_stop"
+    FAULT = "fault"
+    """A safety violation or fault, or the robot no longer running (power off, idle ...)."""
 
 
 class GraspState(enum.IntEnum):

@@ -89,6 +89,7 @@ class FakeURController:
         self.tcp_force = np.zeros(6)
         self.timestamp_s = 0.0
         self.safety_mode = SAFETY_NORMAL
+        self.robot_mode = ROBOT_MODE_RUNNING
         self.protective_stopped = False
         self.emergency_stopped = False
         self.script_running = False
@@ -153,11 +154,23 @@ class FakeURController:
             self.safety_mode = SAFETY_ROBOT_EMERGENCY_STOP
             self._halt()
 
+    def set_modes(self, *, safety_mode: int | None = None, robot_mode: int | None = None) -> None:
+        """Puts the controller into another safety / robot mode (a violation, power off ...);
+        anything but normal and running halts the motion."""
+        with self._lock:
+            if safety_mode is not None:
+                self.safety_mode = safety_mode
+            if robot_mode is not None:
+                self.robot_mode = robot_mode
+            if self.safety_mode != SAFETY_NORMAL or self.robot_mode != ROBOT_MODE_RUNNING:
+                self._halt()
+
     def unlock(self) -> None:
         """Clears protective and emergency stops (the pendant's unlock / release)."""
         with self._lock:
             self.protective_stopped = self.emergency_stopped = False
             self.safety_mode = SAFETY_NORMAL
+            self.robot_mode = ROBOT_MODE_RUNNING
 
     def drop_connection(self) -> None:
         """Every interface loses the robot (``isConnected()`` becomes False)."""
@@ -478,7 +491,7 @@ class RTDEReceiveInterface:
     def getRobotMode(self) -> int:  # noqa: N802
         """UR robot mode (7 running)."""
         self._get("robot_mode")
-        return ROBOT_MODE_RUNNING
+        return self._c.robot_mode
 
     def isConnected(self) -> bool:  # noqa: N802
         """True while connected."""

@@ -199,6 +199,10 @@ class SimArm(Arm):
         self._check()
         return self._model.safety
 
+    def stop_detail(self) -> str:
+        """Why the arm stopped (empty while it runs normally)."""
+        return self._model.stop_reason
+
     def unlock_protective_stop(self) -> None:
         """Clears a protective stop, like the dashboard's unlock; raises while its cause lasts."""
         self._check()

@@ -42,7 +42,17 @@ MAX_JOINT_ACCEL_DEG_S2 = math.degrees(40.0)
 
 # UR safety modes (getSafetyMode) that stop the robot.
 _PROTECTIVE_MODES = {3, 5, 12, 13}  # protective, safeguard, auto-mode safeguard, 3-position
-_EMERGENCY_MODES = {6, 7, 8, 9}  # system / robot emergency stop, violation, fault
+_EMERGENCY_MODES = {6, 7}  # system / robot emergency stop
+_FAULT_MODES = {8, 9}  # violation, fault
+SAFETY_MODE_NAMES = {1: "normal", 2: "reduced", 3: "protective stop", 4: "recovery",
+                     5: "safeguard stop", 6: "system emergency stop",
+                     7: "robot emergency stop", 8: "violation", 9: "fault",
+                     10: "validate joint id", 11: "undefined safety mode",
+                     12: "automatic mode safeguard stop", 13: "three-position enabling stop"}
+ROBOT_MODE_RUNNING = 7
+ROBOT_MODE_NAMES = {-1: "no controller", 0: "disconnected", 1: "confirm safety", 2: "booting",
+                    3: "power off", 4: "power on", 5: "idle", 6: "backdrive", 7: "running",
+                    8: "updating firmware"}
 
 
 class ArmCommandRefusedError(DeviceError):
@@ -225,7 +235,8 @@ class UR5eArm(FaultReporter, Arm):
         return cv.joints_from_rtde(self._read("getActualQ", lambda r: r.getActualQ()))
 
     def safety_state(self) -> SafetyState:
-        """NORMAL, PROTECTIVE_STOP (protective or safeguard stop) or EMERGENCY_STOP."""
+        """NORMAL, PROTECTIVE_STOP (protective or safeguard stop), EMERGENCY_STOP, or FAULT
+        (a safety violation or fault, or the robot mode no longer "running")."""
         receive = self._require_receive()
         if self._call("isEmergencyStopped", receive.isEmergencyStopped):
             return SafetyState.EMERGENCY_STOP
@@ -236,7 +247,22 @@ class UR5eArm(FaultReporter, Arm):
             return SafetyState.EMERGENCY_STOP
         if mode in _PROTECTIVE_MODES:
             return SafetyState.PROTECTIVE_STOP
+        if mode in _FAULT_MODES:
+            return SafetyState.FAULT
+        if int(self._call("getRobotMode", receive.getRobotMode)) != ROBOT_MODE_RUNNING:
+            return SafetyState.FAULT
         return SafetyState.NORMAL
+
+    def stop_detail(self) -> str:
+        """The controller's safety and robot modes in words, for a failure report."""
+        try:
+            receive = self._require_receive()
+            safety = int(self._call("getSafetyMode", receive.getSafetyMode))
+            robot = int(self._call("getRobotMode", receive.getRobotMode))
+        except DeviceError as exc:
+            return f"modes unreadable: {exc.message}"
+        return (f"safety_mode {safety} ({SAFETY_MODE_NAMES.get(safety, 'unknown')}), "
+                f"robot_mode {robot} ({ROBOT_MODE_NAMES.get(robot, 'unknown')})")
 
     def describe(self) -> dict[str, Any]:
         """What check-hardware prints: address, modes, pose, joints, force."""
@@ -318,6 +344,9 @@ class UR5eArm(FaultReporter, Arm):
         if state is SafetyState.PROTECTIVE_STOP:
             raise ProtectiveStopError(self.name, "the arm is in a protective stop; unlock it "
                                                  "on the teach pendant")
+        if state is SafetyState.FAULT:
+            raise EmergencyStopError(self.name, f"the controller is not running normally: "
+                                                f"{self.stop_detail()}")
 
     def _refusal(self, op: str) -> DeviceError:
         """Why ur_rtde returned False: the stop that explains it, or a plain refusal."""
