@@ -14,7 +14,7 @@ from drivers.base import Pose
 Status = common.Status
 ARRIVED_MM = 1.0  # the arm is at its target when the TCP is this close and has stopped
 WIDTH_TOL_MM = 0.5  # the gripper reached its width within this
-STALL_S = 0.3  # a gripper that has not moved for this long short of its goal has stopped
+STALL_S = 0.3  # a gripper whose fresh readings span this long without motion has stopped
 
 
 def skill_settings(config: dict[str, Any], name: str) -> dict[str, Any]:
@@ -96,7 +96,13 @@ def _fmt(pose: Pose) -> str:
 
 
 class GripperWidthSkill(Skill):
-    """Moves the WSG to ``self.goal_mm``; SUCCESS there, FAILURE when it stalls short of it."""
+    """Moves the WSG to ``self.goal_mm``; SUCCESS there, FAILURE when it stalls short of it.
+
+    A stall is concluded from the readings' own timestamps: only readings that span
+    ``STALL_S`` without motion count, so a gripper that stops answering (whose newest reading
+    does not advance) is never taken for a stalled one. Its readings turn stale instead and
+    ``state()`` raises StaleSensorError (a device fault), in the driver or the safety layer.
+    """
 
     goal_mm: float
 
@@ -107,7 +113,7 @@ class GripperWidthSkill(Skill):
         self.goal_mm = self.goal_width_mm()
         self.robot.gripper.move(self.goal_mm, float(self.params["speed_mm_s"]))
         self._last_width = math.nan
-        self._still_since = self.now()
+        self._still_since = math.nan  # reading time of the first reading at the current width
         return None
 
     def on_running(self) -> Status:
@@ -116,10 +122,10 @@ class GripperWidthSkill(Skill):
         if off_mm <= WIDTH_TOL_MM:
             self.feedback_message = f"at {state.width_mm:.1f} mm"
             return Status.SUCCESS
-        if not math.isnan(self._last_width) and abs(state.width_mm - self._last_width) > 0.01:
-            self._still_since = self.now()
+        if math.isnan(self._still_since) or abs(state.width_mm - self._last_width) > 0.01:
+            self._still_since = state.timestamp_s
         self._last_width = state.width_mm
-        if self.now() - self._still_since >= STALL_S:
+        if state.timestamp_s - self._still_since >= STALL_S - 1e-9:
             return self.fail(f"gripper stopped at {state.width_mm:.1f} mm, short of {self.goal_mm:.1f} mm")
         self.feedback_message = f"{state.width_mm:.1f} mm, going to {self.goal_mm:.1f} mm"
         return Status.RUNNING

@@ -31,6 +31,8 @@ _TIME_EPS_S = 1e-9
 FAULT_KINDS: dict[str, tuple[str, str]] = {
     "gripper_link_drop": ("gripper", "the gripper's link drops: it fast-stops and every call "
                                      "raises DeviceDisconnectedError until reconnected"),
+    "gripper_silent": ("gripper", "the gripper stops answering: its newest reading stops "
+                                  "advancing and goals are lost; the reading turns stale"),
     "finger_serial_timeout": ("fingers", "the finger controller stops answering: the actuators "
                                          "stop and every call raises DeviceTimeoutError"),
     "camera_stall": ("tactile", "no new frames: latest() returns the last one, then raises "

@@ -150,6 +150,22 @@ class SimGripper(ParallelGripper):
         self._world = world
         self._model = world.gripper
         self._connected = False
+        self._last: GripperState | None = None
+        world.on_step(self._on_step)
+
+    def _on_step(self, t_s: float) -> None:
+        # The newest reading the gripper sent: taken every step until it falls silent.
+        if self._connected and not self._silent():
+            self._last = self._reading()
+
+    def _reading(self) -> GripperState:
+        m = self._model
+        return GripperState(m.width_mm, m.speed_mm_s, m.force_n, m.grasp_state(),
+                            self._world.time_s)
+
+    def _silent(self) -> bool:
+        return (self._world.faults.specs != []
+                and self._world.faults.active("gripper_silent", self._world.time_s) is not None)
 
     def _check(self) -> None:
         if not self._connected:
@@ -173,24 +189,29 @@ class SimGripper(ParallelGripper):
     def move(self, width_mm: float, speed_mm_s: float) -> None:
         """Stores a new goal; applied at the next command instant."""
         self._check()
-        self._model.command(width_mm, speed_mm_s)
+        if not self._silent():  # a hung gripper loses its goals
+            self._model.command(width_mm, speed_mm_s)
 
     def stop(self) -> None:
         """Stops the fingers where they are."""
         self._check()
-        self._model.halt()
+        if not self._silent():
+            self._model.halt()
 
     def home(self) -> None:
         """Opens fully at maximum speed (the reference run of the real gripper)."""
         self._check()
-        self._model.command(self._model.config.max_width_mm, self._model.config.max_speed_mm_s)
+        if not self._silent():
+            self._model.command(self._model.config.max_width_mm,
+                                self._model.config.max_speed_mm_s)
 
     def state(self) -> GripperState:
         """Width, speed, force and grasp state now."""
         self._check()
-        m = self._model
-        return GripperState(m.width_mm, m.speed_mm_s, m.force_n, m.grasp_state(),
-                            self._world.time_s)
+        if self._silent() and self._last is not None:
+            return self._last  # no new reading arrives: the newest one ages
+        self._last = self._reading()
+        return self._last
 
     def limits(self) -> GripperLimits:
         """The model's stroke, speed and force limit."""

@@ -51,6 +51,7 @@ class SimWorld:
         self.cell = Cell(config.cell)
         self.faults = FaultInjector(config.faults, self.rng("faults"))
         self.gripper_link_lost = False
+        self.gripper_silent_since_s: float | None = None
         self.grip_object: SceneObject | None = None
         self.objects: list[SceneObject] = []
         self._listeners: list[EventListener] = []
@@ -178,6 +179,7 @@ class SimWorld:
     def _register_fault_effects(self) -> None:
         f = self.faults
         f.on_start("gripper_link_drop", self._drop_gripper_link)
+        f.on_start("gripper_silent", self._silence_gripper)
         f.on_start("finger_serial_timeout", self._finger_timeout)
         f.on_start("arm_protective_stop", self._protective_stop)
         f.on_start("camera_stall", lambda _: "no new frames from the camera")
@@ -188,6 +190,10 @@ class SimWorld:
         self.gripper.halt()
         self.gripper_link_lost = True
         return f"gripper link dropped; fast stop at {self.gripper.width_mm:.2f} mm"
+
+    def _silence_gripper(self, fault: ActiveFault) -> str:
+        self.gripper_silent_since_s = fault.start_s
+        return f"gripper stopped answering at {self.gripper.width_mm:.2f} mm"
 
     def _finger_timeout(self, fault: ActiveFault) -> str:
         self.fingers.halt()
