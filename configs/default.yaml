@@ -82,6 +82,13 @@ sim:
     stale_after_s: 0.2             # latest() raises StaleSensorError beyond this frame age
     noise_sigma: 1.2               # grey levels, like the real sensor
     markers: false                 # dark marker dots on the gel
+    frame_health:                  # camera faults (drivers/frame_health.py): after `periods`
+      periods: 5                   #   frame periods of frozen, black or saturated frames the
+      startup_frames: 15           #   camera is a device fault; dark frames below frame
+      dark_mean_grey: 8.0          #   #startup_frames are the normal start-up frames
+      saturated_grey: 250.0        # a pixel at or above this grey level is saturated
+      saturated_fraction: 0.9      # a frame with more saturated pixels than this is saturated
+      frozen_diff_grey: 0.05       # mean |difference| to the previous frame below this: frozen
   cell:
     table_z_mm: 0.0                # table plane in the base frame
     collision_margin_mm: 2.0       # penetration into a solid that trips a protective stop

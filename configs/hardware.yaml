@@ -148,3 +148,10 @@ real:
     fourcc: MJPG                   # capture format requested from the camera
     capture_width_px: null         # requested capture size (the Mini ignores it)
     capture_height_px: null        # likewise for the height
+    frame_health:                  # camera faults (drivers/frame_health.py), in frame periods
+      periods: 5                   # frozen (same number or same image), black or saturated
+      startup_frames: 15           # dark frames numbered below this are start-up frames
+      dark_mean_grey: 8.0          # mean grey below this: a black frame
+      saturated_grey: 250.0        # a pixel at or above this is saturated
+      saturated_fraction: 0.9      # more saturated pixels than this: a saturated frame
+      frozen_diff_grey: 0.05       # mean |difference| to the previous frame at most this: frozen

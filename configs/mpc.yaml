@@ -34,6 +34,9 @@ mpc:
     max_ratio: 4.0            # highest true / modelled gain accepted, dimensionless
     min_change_px: 1500.0     # modelled area change between two frames before they count, px
     min_contact_px: 300.0     # both frames need at least this contact area, px
+  plausibility:               # measured areas that cannot be a contact are ignored (and counted)
+    max_area_px: 40000.0      # more than this is most of the 76,800 px gel: a black/saturated frame, px
+    max_rate_px_s: 1000000.0  # a change from the last accepted area faster than this, px/s
 
 # ---- tactile perception (GelSight Mini, 320x240 frames) ----
 tactile:

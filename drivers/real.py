@@ -57,6 +57,7 @@ def check_config(config: Mapping[str, Any]) -> list[tuple[str, str]]:
 
 def build_devices(config: Mapping[str, Any], *, now: Callable[[], float]) -> Devices:
     """Builds the real drivers from ``config["real"]`` (no I/O: ``connect()`` opens links)."""
+    from drivers.frame_health import FrameHealthGuard
     from drivers.gelsight_camera.driver import GelSightMini
     from drivers.maestro.driver import MaestroFingers
     from drivers.ur5e.driver import UR5eArm
@@ -69,9 +70,10 @@ def build_devices(config: Mapping[str, Any], *, now: Callable[[], float]) -> Dev
                                      key=real.key("gripper"))
     fingers = MaestroFingers.from_config(real.child("fingers", optional=True).mapping, now=now,
                                          key=real.key("fingers"))
-    tactile = GelSightMini.from_config(real.child("tactile", optional=True).mapping, now=now,
-                                       key=real.key("tactile"))
-    drivers = (arm, gripper, fingers, tactile)
+    camera = GelSightMini.from_config(real.child("tactile", optional=True).mapping, now=now,
+                                      key=real.key("tactile"))
+    drivers = (arm, gripper, fingers, camera)
+    tactile = FrameHealthGuard(camera, camera.config.frame_health, now)
 
     def subscribe(listener: EventListener) -> None:
         for driver in drivers:

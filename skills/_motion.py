@@ -9,7 +9,7 @@ import numpy as np
 from py_trees import common
 
 from bt_gripper.engine.skill import Skill
-from drivers.base import Pose
+from drivers.base import DeviceTimeoutError, Pose
 
 Status = common.Status
 ARRIVED_MM = 1.0  # the arm is at its target when the TCP is this close and has stopped
@@ -21,6 +21,41 @@ def skill_settings(config: dict[str, Any], name: str) -> dict[str, Any]:
     """``config["skills"][name]`` (empty when absent): per-skill settings of the cell."""
     section = (config.get("skills") or {}).get(name) or {}
     return dict(section)
+
+
+FRAME_WAIT_S = 1.0  # default of skills.frame_wait_s
+
+
+def frame_wait_s(config: dict[str, Any]) -> float:
+    """``skills.frame_wait_s``: the longest a skill waits for a new (usable) tactile frame."""
+    value = (config.get("skills") or {}).get("frame_wait_s", FRAME_WAIT_S)
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not (
+            math.isfinite(value) and value > 0):
+        raise ValueError(f"skills.frame_wait_s: expected a number of seconds > 0, got {value!r}")
+    return float(value)
+
+
+class FrameWait:
+    """Bounds a skill's wait for new tactile frames, in tree time.
+
+    :meth:`saw` is called every tick with whether a new, usable frame arrived; when none has
+    for ``limit_s`` it raises DeviceTimeoutError (a device fault of the tactile sensor).
+    """
+
+    def __init__(self, now: Any, limit_s: float, what: str) -> None:
+        self._now = now
+        self.limit_s = limit_s
+        self.what = what
+        self.last_s = now()
+
+    def saw(self, new: bool) -> None:
+        now_s = self._now()
+        if new:
+            self.last_s = now_s
+        elif now_s - self.last_s > self.limit_s + 1e-9:
+            raise DeviceTimeoutError("tactile", f"{self.what}: no new usable frame for "
+                                                f"{now_s - self.last_s:.2f} s (skills.frame_wait_s "
+                                                f"{self.limit_s:g} s)")
 
 
 def arm_accel_mm_s2(config: dict[str, Any]) -> float:

@@ -11,6 +11,7 @@ from py_trees import common
 from bt_gripper.engine.registry import Manifest, Param, Port, register
 from bt_gripper.engine.skill import Skill
 
+from ._motion import FrameWait, frame_wait_s
 from ._tactile import ContactReader
 
 Status = common.Status
@@ -26,6 +27,11 @@ class MpcGrasp(Skill):
     MPC in between), the measured width, one MPC step, and its goal sent to the WSG. The grasp
     is stable once the areas of the last ``settle_s`` average within ``tolerance`` (relative) of
     ``c_desired``; then ``grasp.width_mm`` (p_stable, the mean width over that time) is written.
+
+    Frames are screened first (:meth:`TactileMpc.plausible`): an area the gel cannot show (the
+    whole frame, or a jump faster than ``mpc.plausibility.max_rate_px_s``) is ignored and
+    counted, never acted on. No new frame for ``skills.frame_wait_s`` (tree time) raises
+    DeviceTimeoutError.
 
     Returns RUNNING while closing; SUCCESS once stable (with ``hold: false``); with
     ``hold: true`` stays RUNNING and keeps regulating until halted. FAILURE when the gripper
@@ -108,19 +114,25 @@ class MpcGrasp(Skill):
         self.contact = ContactReader(self.robot.tactile, self.read("reference"), self.config)
         self.window: deque[tuple[float, int, float]] = deque()  # (t, area, width) of the last settle_s
         self.first_contact_s: float | None = None
+        self.good = None  # the newest plausible sample
         self.stable = False
         self.touched = False
+        self.wait = FrameWait(self.now, frame_wait_s(self.config), "mpc_grasp")
         self.robot.gripper.move(float(self.params["min_width_mm"]), float(self.params["approach_speed_mm_s"]))
         return None
 
     def on_running(self) -> Status:
         p = self.params
         sample = self.contact.poll()
+        if sample is not None and not self.mpc.screen(float(sample.area_px)):
+            sample = None  # not a contact: the MPC predicts over it as between frames
+        self.wait.saw(sample is not None)
         gripper = self.robot.gripper.state()
         width_mm = gripper.width_mm
         if sample is not None:
+            self.good = sample
             self.write("contact_area", sample.area_px)
-        area = self.contact.latest.area_px if self.contact.latest is not None else 0
+        area = self.good.area_px if self.good is not None else 0
         if area < p["contact_px"]:
             if width_mm <= p["min_width_mm"] + 0.05:
                 self.robot.gripper.stop()
@@ -147,6 +159,8 @@ class MpcGrasp(Skill):
         while self.window and now - self.window[0][0] > p["settle_s"] + 1e-9:
             self.window.popleft()
         self.feedback_message = f"{area} px (target {self.c_desired:.0f} px), width {width_mm:.1f} mm"
+        if self.mpc.implausible:
+            self.feedback_message += f", {self.mpc.implausible} implausible frame(s) ignored"
         if not self.stable and self._settled(now):
             self.stable = True
             self.write("width", sum(w for _, _, w in self.window) / len(self.window))

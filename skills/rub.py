@@ -9,7 +9,7 @@ from py_trees import common
 from bt_gripper.engine.registry import Manifest, Param, Port, register
 from bt_gripper.engine.skill import Skill
 
-from ._motion import hold_fingers
+from ._motion import FrameWait, frame_wait_s, hold_fingers
 from ._tactile import ContactReader
 
 Status = common.Status
@@ -21,12 +21,17 @@ DROP_FRAMES = 2  # this many new frames in a row without contact: the object has
 class Rub(Skill):
     """Rubs the held object between the fingertips to strip residue off it.
 
-    The stroke range is the paper's law L = kp * p_stable + b (p_stable from ``grasp.width_mm``),
-    clamped to the actuators' stroke. Around a centre extension, each stroke drives the left
-    actuator to centre + L/2 and the right one to centre - L/2, the next stroke the reverse,
-    at ``speed_mm_s`` (targets are stepped every tick, so any backend keeps that speed); one
-    cycle is two strokes. For objects under ``rub.small_object_width_mm`` both servos first turn
-    inward by ``rub.small_object_servo_deg`` so the object cannot fall out.
+    The stroke range is the paper's law L = kp * p_stable + b (p_stable from ``grasp.width_mm``).
+    A stroke that does not fit the actuators (L outside ``[0, limits.fingers.stroke_mm]``, or
+    an explicit ``centre_mm`` whose strokes would leave that range) is refused at node start
+    with the limit named: FAILURE, nothing moves; nothing is clamped. Around a centre
+    extension, each stroke drives the left actuator to centre + L/2 and the right one to
+    centre - L/2, the next stroke the reverse, at ``speed_mm_s`` (targets are stepped every
+    tick, so any backend keeps that speed); one cycle is two strokes. For objects under
+    ``rub.small_object_width_mm`` both servos first turn inward by
+    ``rub.small_object_servo_deg`` so the object cannot fall out.
+
+    No new tactile frame for ``skills.frame_wait_s`` (tree time) raises DeviceTimeoutError.
 
     Returns RUNNING while rubbing, SUCCESS after ``cycles`` cycles (``rub.cycles_done`` counts
     them), FAILURE "object dropped during rub stroke N" when the contact vanishes. Halting holds
@@ -96,19 +101,40 @@ class Rub(Skill):
             import dataclasses
 
             cfg = dataclasses.replace(cfg, **overrides)
-        stroke_limit = float(
-            (self.config.get("limits") or {}).get("fingers", {}).get("stroke_mm", [0, 30])[1]
+        stroke_lo, stroke_hi = (
+            float(v) for v in (self.config.get("limits") or {}).get("fingers", {}).get("stroke_mm", [0, 30])
         )
-        plan = rub_plan(float(self.read("p_stable")), cfg, stroke_limit_mm=stroke_limit)
+        span = stroke_hi - stroke_lo
+        plan = rub_plan(float(self.read("p_stable")), cfg, stroke_limit_mm=max(span, 1e-9))
+        p_stable = float(self.read("p_stable"))
+        if plan.clamped:
+            limit = "limits.fingers.stroke_mm" if span <= cfg.stroke_max_mm else "rub.stroke_max_mm"
+            return self.fail(
+                f"rub stroke L = kp*p_stable + b = {cfg.kp:g}*{p_stable:.1f} + {cfg.b_mm:g} = "
+                f"{plan.raw_stroke_mm:.1f} mm is outside [0, {min(span, cfg.stroke_max_mm):g}] mm "
+                f"({limit}); refused, not clamped"
+            )
         self.half = plan.stroke_mm / 2.0
         state = self.robot.fingers.state()
         self.cmd = [state.left_mm, state.right_mm]
-        centre = self.params["centre_mm"] if self.params["centre_mm"] is not None else sum(self.cmd) / 2.0
-        self.centre = min(max(float(centre), self.half), stroke_limit - self.half)
+        lo_c, hi_c = stroke_lo + self.half, stroke_hi - self.half
+        if self.params["centre_mm"] is not None:
+            centre = float(self.params["centre_mm"])
+            if not lo_c - 1e-9 <= centre <= hi_c + 1e-9:
+                return self.fail(
+                    f"rub centre_mm {centre:g} with a {plan.stroke_mm:.1f} mm stroke reaches "
+                    f"[{centre - self.half:.1f}, {centre + self.half:.1f}] mm, outside "
+                    f"limits.fingers.stroke_mm [{stroke_lo:g}, {stroke_hi:g}]; refused, not moved"
+                )
+        else:
+            # No centre given: the one nearest to where the fingers are that fits the stroke.
+            centre = min(max(sum(self.cmd) / 2.0, lo_c), hi_c)
+        self.centre = centre
         self.inward_deg = plan.servo_inward_deg
         self.contact = ContactReader(self.robot.tactile, self.read("reference"), self.config)
         self.stroke = 0  # 0: moving to the centre; k >= 1: stroke k
         self.misses = 0
+        self.wait = FrameWait(self.now, frame_wait_s(self.config), "rub")
         self.write("cycles_done", 0)
         self.robot.fingers.set_targets(left_deg=self.inward_deg, right_deg=-self.inward_deg)
         self.feedback_message = f"stroke range {plan.stroke_mm:.1f} mm around {self.centre:.1f} mm"
@@ -122,6 +148,7 @@ class Rub(Skill):
 
     def on_running(self) -> Status:
         sample = self.contact.poll()
+        self.wait.saw(sample is not None)
         if sample is not None:
             self.misses = self.misses + 1 if sample.area_px < self.params["contact_px"] else 0
             if self.misses >= DROP_FRAMES:

@@ -8,6 +8,7 @@ from py_trees import common
 from bt_gripper.engine.registry import Manifest, Param, Port, register
 from bt_gripper.engine.skill import Skill
 
+from ._motion import FrameWait, frame_wait_s
 from ._tactile import is_dark
 
 Status = common.Status
@@ -18,7 +19,9 @@ class CaptureReference(Skill):
     """Averages ``frames`` new no-contact GelSight frames into the reference image.
 
     Skips the camera's dark start-up frames. Returns RUNNING while collecting, SUCCESS once the
-    reference (float32 HxWx3 BGR) is on the blackboard.
+    reference (float32 HxWx3 BGR) is on the blackboard. The wait is bounded: dark start-up
+    frames may last ``skills.frame_wait_s`` (tree time) at most, and so may the gap between
+    two new frames; beyond it raises DeviceTimeoutError (a device fault of the camera).
     """
 
     MANIFEST = Manifest(
@@ -32,13 +35,17 @@ class CaptureReference(Skill):
         self.sum: np.ndarray | None = None
         self.count = 0
         self.last_frame = -1
+        self.wait = FrameWait(self.now, frame_wait_s(self.config), "capture_reference")
         return None
 
     def on_running(self) -> Status:
         frame = self.robot.tactile.latest()
-        if frame.frame_number != self.last_frame:
+        new = frame.frame_number != self.last_frame
+        usable = new and not is_dark(frame.image)
+        self.wait.saw(usable)
+        if new:
             self.last_frame = frame.frame_number
-            if is_dark(frame.image):
+            if not usable:
                 self.feedback_message = "waiting for the camera (dark start-up frames)"
                 return Status.RUNNING
             image = frame.image.astype(np.float32)

@@ -97,6 +97,28 @@ class StiffnessAdaptation:
 
 
 @dataclass(frozen=True)
+class AreaPlausibility:
+    """Which measured contact areas are physically possible (others are ignored, counted).
+
+    A frame whose area exceeds ``max_area_px`` (most of the gel: a black, saturated or
+    re-lit frame, not a contact) or that differs from the last accepted area by more than
+    ``max_rate_px_s`` per second of tree time is not a measurement of the contact.
+    """
+
+    max_area_px: float = 40000.0
+    max_rate_px_s: float = 1_000_000.0
+
+    @classmethod
+    def parse(cls, reader: FieldReader) -> AreaPlausibility:
+        out = cls(
+            max_area_px=reader.number("max_area_px", cls.max_area_px, gt=0.0),
+            max_rate_px_s=reader.number("max_rate_px_s", cls.max_rate_px_s, gt=0.0),
+        )
+        reader.finish()
+        return out
+
+
+@dataclass(frozen=True)
 class MpcConfig:
     """Everything the tactile MPC needs; defaults are the paper's Table II."""
 
@@ -114,6 +136,7 @@ class MpcConfig:
     limits: MpcLimits = field(default_factory=MpcLimits)
     solver: SolverSettings = field(default_factory=SolverSettings)
     adaptation: StiffnessAdaptation = field(default_factory=StiffnessAdaptation)
+    plausibility: AreaPlausibility = field(default_factory=AreaPlausibility)
 
     @property
     def dt_s(self) -> float:
@@ -139,6 +162,7 @@ class MpcConfig:
             limits=MpcLimits.parse(reader.child("limits", optional=True)),
             solver=SolverSettings.parse(reader.child("solver", optional=True)),
             adaptation=StiffnessAdaptation.parse(reader.child("adaptation", optional=True)),
+            plausibility=AreaPlausibility.parse(reader.child("plausibility", optional=True)),
         )
         horizon_s = config.horizon / config.rate_hz
         if config.goal_lookahead_s > horizon_s:

@@ -25,6 +25,12 @@ previous plan shifted by the ticks since it was made, if that plan still respect
 limit from the current state, else to braking (decelerate to rest at the acceleration limit).
 Every fallback is counted in :attr:`TactileMpc.stats`.
 
+**Implausible areas** (``mpc.plausibility``) are ignored: an area above ``max_area_px`` (the
+whole gel, as a black or saturated frame reads) or one that moved from the last accepted area
+faster than ``max_rate_px_s``. Such a tick runs on the model's prediction, as between frames,
+so the width is never driven by them; :attr:`TactileMpc.implausible` counts them (across
+resets) and :meth:`TactileMpc.plausible` screens an area before the grasp starts.
+
 The output is a goal for a WSG in script mode, which applies the newest goal only 20-30 times a
 second: the width the plan reaches ``goal_lookahead_s`` ahead (one goal period), and the speed
 that covers that distance in that time. A goal width is always inside the width box and a goal
@@ -85,6 +91,7 @@ class MpcStats:
     closed_form: int = 0
     osqp: int = 0
     fallbacks: int = 0
+    implausible: int = 0
     osqp_iterations: int = 0
     last_failure: str = ""
 
@@ -104,6 +111,9 @@ class TactileMpc:
         self._kappa = 1.0
         self._anchor: tuple[float, float] | None = None  # (area_px, width_mm) of a frame
         self._ready = False
+        self._accepted: tuple[float, int] | None = None  # last accepted area, tick it came
+        self._ticks = 0
+        self.implausible = 0
 
     # ---------------------------------------------------------------- setup
 
@@ -124,6 +134,8 @@ class TactileMpc:
         self._anchor = None
         self.stats = MpcStats()
         self._ready = True
+        self._ticks = 0
+        self._accepted = (float(contact_area_px), 0)
 
     @property
     def c_desired_px(self) -> float:
@@ -148,6 +160,27 @@ class TactileMpc:
         """The estimated true / modelled contact gain (1 without adaptation)."""
         return self._kappa
 
+    def plausible(self, area_px: float) -> bool:
+        """False for an area that cannot be a contact: non-finite, above ``max_area_px``, or
+        changed faster than ``max_rate_px_s`` from the last accepted one (as of the next
+        tick)."""
+        rule = self.config.plausibility
+        ok = math.isfinite(area_px) and 0.0 <= area_px <= rule.max_area_px
+        if ok and self._accepted is not None:
+            last_px, tick = self._accepted
+            elapsed_s = max(self._ticks + 1 - tick, 1) * self.config.dt_s
+            ok = abs(area_px - last_px) <= rule.max_rate_px_s * elapsed_s
+        return ok
+
+    def screen(self, area_px: float) -> bool:
+        """:meth:`plausible`, counting an implausible area in :attr:`implausible` and the
+        stats (for a caller that screens frames before or between steps)."""
+        if self.plausible(area_px):
+            return True
+        self.implausible += 1
+        self.stats.implausible += 1
+        return False
+
     # ---------------------------------------------------------------- the tick
 
     def step(
@@ -169,8 +202,13 @@ class TactileMpc:
         self._widths[1:] = self._widths[:-1]
         self._widths[0] = self._state[1]
         if contact_area_px is not None:
-            _check_finite("contact_area_px", contact_area_px)
+            _check_finite("contact_area_px", contact_area_px)  # NaN is a bug, not a frame
+        if contact_area_px is not None and not self.screen(contact_area_px):
+            contact_area_px = None  # predicted, as between frames
+        self._ticks += 1
+        if contact_area_px is not None:
             _check_finite("area_age_s", area_age_s)
+            self._accepted = (float(contact_area_px), self._ticks)
             self._measure(contact_area_px, max(area_age_s, 0.0))
 
         c, p, v = self.state

@@ -3,10 +3,11 @@
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 from drivers.base import ConfigFieldError, FieldReader
+from drivers.frame_health import FrameHealthConfig
 
 
 @dataclass(frozen=True)
@@ -29,11 +30,12 @@ class GelSightConfig:
     fourcc: str | None = "MJPG"
     capture_width_px: int | None = None
     capture_height_px: int | None = None
+    frame_health: FrameHealthConfig = field(default_factory=FrameHealthConfig)
 
     FIELDS = ("source", "width_px", "height_px", "crop_fraction", "crop_extra_top_px",
               "discard_frames", "fps", "mm_per_px", "stale_after_s", "open_timeout_s",
               "max_read_failures", "loop", "pace", "fourcc", "capture_width_px",
-              "capture_height_px")
+              "capture_height_px", "frame_health")
 
     @classmethod
     def from_mapping(cls, mapping: Mapping[str, Any] | None,
@@ -70,4 +72,5 @@ class GelSightConfig:
                               if s.has("capture_width_px") else None),
             capture_height_px=(s.integer("capture_height_px", ge=1)
                                if s.has("capture_height_px") else None),
+            frame_health=FrameHealthConfig.from_reader(s.child("frame_health", optional=True)),
         )

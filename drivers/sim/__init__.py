@@ -8,10 +8,12 @@ world's time equals the tree time.
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable, Mapping
 from typing import Any
 
 from drivers.base import Devices
+from drivers.frame_health import FrameHealthGuard
 from drivers.sim.arm import SimArm
 from drivers.sim.config import parse_sim_config
 from drivers.sim.fingers import SimFingers
@@ -30,11 +32,16 @@ def build_devices(config: Mapping[str, Any], *, now: Callable[[], float]) -> Dev
     """
     sim_config = parse_sim_config(config)
     world = SimWorld(sim_config)
+    health = sim_config.tactile.frame_health
+    if sim_config.tactile.render.noise_sigma == 0:
+        # A noise-free synthetic camera repeats a still scene exactly: not a frozen stream.
+        health = dataclasses.replace(health, frozen_diff_grey=-1.0)
+    camera = SimGelSight(world, sim_config.tactile, seed=sim_config.seed)
     return Devices(
         arm=SimArm(world),
         gripper=SimGripper(world),
         fingers=SimFingers(world),
-        tactile=SimGelSight(world, sim_config.tactile, seed=sim_config.seed),
+        tactile=FrameHealthGuard(camera, health, lambda: world.time_s),
         step=world.step,
         subscribe=world.subscribe,
         sim_world=world,

@@ -10,6 +10,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from drivers.base import ConfigFieldError, FieldReader, Pose, named_poses, read_pose
+from drivers.frame_health import FrameHealthConfig
 from drivers.sim.faults import FaultSpec, parse_faults
 from drivers.sim.gelsight import GelSightSimConfig
 
@@ -63,6 +64,7 @@ class TactileSimConfig:
     dark_frames: int = 10
     stale_after_s: float = 0.2
     render: GelSightSimConfig = field(default_factory=GelSightSimConfig)
+    frame_health: FrameHealthConfig = field(default_factory=FrameHealthConfig)
 
 
 @dataclass(frozen=True)
@@ -227,6 +229,7 @@ def _tactile(r: FieldReader) -> TactileSimConfig:
         dark_frames=r.integer("dark_frames", d.dark_frames, ge=0),
         stale_after_s=r.number("stale_after_s", d.stale_after_s, gt=0),
         render=render,
+        frame_health=FrameHealthConfig.from_reader(r.child("frame_health", optional=True)),
     )
     r.finish()
     return out

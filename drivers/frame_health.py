@@ -1,0 +1,182 @@
+"""Frame health of a camera-based tactile sensor, shared by the real and the simulated camera.
+
+:class:`FrameHealthGuard` wraps a :class:`drivers.base.TactileSensor` and checks every frame
+it hands out:
+
+- **frozen by sequence**: ``frame_number`` has not advanced for ``periods`` frame periods
+  (tree time) -> :class:`drivers.base.StaleSensorError`;
+- **frozen by content**: new frame numbers whose image is identical or nearly so (mean
+  absolute difference below ``frozen_diff_grey`` on a subsample; a live sensor's noise alone
+  is about 1.2 grey levels) for ``periods`` frame periods -> StaleSensorError;
+- **black** (mean grey below ``dark_mean_grey``) or **saturated** (more than
+  ``saturated_fraction`` of the pixels at or above ``saturated_grey``) for ``periods`` frame
+  periods -> :class:`FrameFaultError`. Dark frames numbered below ``startup_frames`` are the
+  camera's normal start-up frames and do not count.
+
+Configured by ``frame_health:`` in ``sim.tactile`` and ``real.tactile`` (see
+configs/default.yaml); every fault is a :class:`bt_gripper.fields.DeviceError`, so it ends
+the run (exit 3).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from drivers.base import DeviceError, FieldReader, StaleSensorError, TactileFrame, TactileSensor
+
+_SUBSAMPLE = 4  # every 4th pixel in each direction: 80x60 of a 320x240 frame
+
+
+class FrameFaultError(DeviceError):
+    """The camera delivers frames that cannot be images of the gel (black, saturated)."""
+
+
+@dataclass(frozen=True)
+class FrameHealthConfig:
+    """Thresholds of :class:`FrameHealthGuard` (``frame_health:`` of a tactile section)."""
+
+    periods: int = 5
+    startup_frames: int = 15
+    dark_mean_grey: float = 8.0
+    saturated_grey: float = 250.0
+    saturated_fraction: float = 0.9
+    frozen_diff_grey: float = 0.05
+
+    FIELDS = ("periods", "startup_frames", "dark_mean_grey", "saturated_grey",
+              "saturated_fraction", "frozen_diff_grey")
+
+    @classmethod
+    def from_reader(cls, r: FieldReader) -> FrameHealthConfig:
+        """Parses a ``frame_health`` section (absent: the defaults); errors name the key."""
+        d = cls()
+        r.reject_unknown(cls.FIELDS)
+        return cls(
+            periods=r.integer("periods", d.periods, ge=1, le=1000),
+            startup_frames=r.integer("startup_frames", d.startup_frames, ge=0),
+            dark_mean_grey=r.number("dark_mean_grey", d.dark_mean_grey, ge=0, le=255),
+            saturated_grey=r.number("saturated_grey", d.saturated_grey, gt=0, le=255),
+            saturated_fraction=r.number("saturated_fraction", d.saturated_fraction, gt=0, le=1),
+            frozen_diff_grey=r.number("frozen_diff_grey", d.frozen_diff_grey, ge=0, le=255),
+        )
+
+
+@dataclass
+class _Run:
+    """A run of consecutive bad frames: the first one's number and time."""
+
+    first_number: int = -1
+    first_s: float = 0.0
+
+    def start(self, frame: TactileFrame) -> None:
+        if self.first_number < 0:
+            self.first_number, self.first_s = frame.frame_number, frame.timestamp_s
+
+    def clear(self) -> None:
+        self.first_number = -1
+
+    def periods(self, frame: TactileFrame) -> int:
+        return frame.frame_number - self.first_number + 1 if self.first_number >= 0 else 0
+
+
+class FrameHealthGuard(TactileSensor):
+    """A tactile sensor whose frames are checked (see the module docstring); ``now`` is tree
+    time, for the frame number that does not advance."""
+
+    def __init__(self, inner: TactileSensor, config: FrameHealthConfig,
+                 now: Callable[[], float]) -> None:
+        self._inner = inner
+        self.config = config
+        self._now = now
+        self.name = inner.name
+        self._reset()
+
+    def _reset(self) -> None:
+        self._last_number = -1
+        self._last_new_s = 0.0
+        self._last_sample: np.ndarray | None = None
+        self._dark, self._saturated, self._frozen = _Run(), _Run(), _Run()
+
+    def connect(self) -> None:
+        """Connects the camera and starts watching afresh."""
+        self._inner.connect()
+        self._reset()
+        self._last_new_s = self._now()
+
+    def close(self) -> None:
+        """Closes the camera."""
+        self._inner.close()
+
+    @property
+    def resolution(self) -> tuple[int, int]:
+        """The camera's frame size."""
+        return self._inner.resolution
+
+    @property
+    def mm_per_px(self) -> float:
+        """The camera's scale."""
+        return self._inner.mm_per_px
+
+    @property
+    def fps(self) -> float:
+        """The camera's frame rate."""
+        return self._inner.fps
+
+    def __getattr__(self, name: str) -> Any:
+        if name.startswith("__") or name == "_inner":
+            raise AttributeError(name)
+        return getattr(self._inner, name)  # describe(), renderer ... of the wrapped camera
+
+    def latest(self) -> TactileFrame:
+        """The newest frame if the stream is healthy; raises StaleSensorError (frozen) or
+        FrameFaultError (black, saturated) once a fault has lasted ``periods`` frame periods."""
+        frame = self._inner.latest()
+        if frame.frame_number == self._last_number:
+            self._check_sequence()
+            return frame
+        self._last_number = frame.frame_number
+        self._last_new_s = self._now()
+        self._check_content(frame)
+        return frame
+
+    def _limit_s(self) -> float:
+        return self.config.periods / float(self._inner.fps)
+
+    def _check_sequence(self) -> None:
+        waited_s = self._now() - self._last_new_s
+        if waited_s >= self._limit_s() - 1e-9:
+            raise StaleSensorError(self.name, f"frozen stream: frame #{self._last_number} has "
+                                              f"not advanced for {waited_s:.3f} s "
+                                              f"({self.config.periods} frame periods)")
+
+    def _check_content(self, frame: TactileFrame) -> None:
+        c = self.config
+        sample = np.asarray(frame.image)[::_SUBSAMPLE, ::_SUBSAMPLE]
+        mean = float(sample.mean())
+        dark = mean < c.dark_mean_grey and frame.frame_number >= c.startup_frames
+        saturated = float(np.count_nonzero(sample >= c.saturated_grey)) > (
+            c.saturated_fraction * sample.size)
+        previous, self._last_sample = self._last_sample, sample
+        frozen = (previous is not None and previous.shape == sample.shape and mean >= c.dark_mean_grey
+                  and float(np.abs(sample.astype(np.int16) - previous).mean())
+                  <= c.frozen_diff_grey)
+        for run, bad, what, cls in (
+                (self._dark, dark, f"black frames (mean grey {mean:.1f})", FrameFaultError),
+                (self._saturated, saturated, "saturated frames", FrameFaultError),
+                (self._frozen, frozen, "frozen frames (identical images under new frame "
+                                       "numbers)", StaleSensorError)):
+            if not bad:
+                run.clear()
+                continue
+            if run is self._frozen:
+                # The first repeat shows that the frame before it is the frozen image.
+                if run.first_number < 0:
+                    run.first_number, run.first_s = frame.frame_number - 1, frame.timestamp_s
+            else:
+                run.start(frame)
+            if run.periods(frame) >= c.periods:
+                raise cls(self.name, f"{what} since frame #{run.first_number} "
+                                     f"({run.periods(frame)} frame periods; limit {c.periods})")
