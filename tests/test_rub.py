@@ -77,3 +77,40 @@ def test_shipped_yaml_matches_the_defaults():
     """configs/mpc.yaml documents the defaults: the file and the dataclass must agree."""
     path = Path(__file__).resolve().parents[1] / "configs" / "mpc.yaml"
     assert RubConfig.from_config(yaml.safe_load(path.read_text())) == RubConfig()
+
+
+# --------------------------------------------------------------------------- the rub skill
+
+
+def _rub_run(params: str):
+    import textwrap
+
+    import numpy as np
+
+    from bt_gripper.engine.config import load_config
+    from bt_gripper.engine.harness import DryRun
+    from bt_gripper.engine.loader import TreeLoader
+    from bt_gripper.engine.registry import builtin_registry
+
+    config = load_config(None, ["sim.object=null", "sim.scene=[]"]).data
+    text = f"name: t\nroot:\n  skill: rub\n  with: {{{params}}}\n"
+    tree = TreeLoader(builtin_registry(), config).load_text(textwrap.dedent(text), "<test>")
+    run = DryRun.on_robot(tree, config)
+    run.runner.setup()
+    run.bb.set("grasp.width_mm", 20.0)
+    run.bb.set("tactile.reference", np.zeros((240, 320, 3), np.float32))
+    return run
+
+
+@pytest.mark.parametrize(("params", "says"), [
+    ("kp: 5, b_mm: 30, centre_mm: 30", "limits.fingers.stroke_mm"),  # L = 130 mm
+    ("kp: 0, b_mm: -3", "outside [0, 30] mm"),  # a negative stroke
+    ("kp: 0.2, b_mm: 2, centre_mm: 29", "centre_mm 29"),  # 6 mm strokes reach 32 mm
+])
+def test_rub_refuses_a_stroke_outside_the_actuators_at_start(params, says):
+    run = _rub_run(params)
+    result = run.run(max_ticks=5)
+    assert result.outcome == "failure"
+    assert says in result.failure.reason and "refused" in result.failure.reason
+    assert not any(e["kind"] == "command" and e["device"] == "fingers" and not e.get("safe_stop")
+                   for e in run.events)
