@@ -11,6 +11,7 @@ __all__ = [
     "DeviceError",
     "DeviceTimeoutError",
     "EmergencyStopError",
+    "ImplausibleReadingError",
     "ProtectiveStopError",
     "SafetyLimitError",
     "StaleSensorError",
@@ -35,6 +36,11 @@ class EmergencyStopError(DeviceError):
 
 class StaleSensorError(DeviceError):
     """The sensor's newest sample is older than its allowed age (stalled stream)."""
+
+
+class ImplausibleReadingError(DeviceError):
+    """The device reported a value that cannot be right (NaN, infinity, out of its range, or
+    bytes that do not parse): never passed on as a reading."""
 
 
 class SafetyLimitError(DeviceError):

@@ -51,6 +51,7 @@ class FakeMaestro:
         self.raw = bytearray()
         self.home_requests = 0
         self._silent = False
+        self.reply_suffix = b""  # appended to every reply: a stream that does not parse
         self._decoder = mp.CommandDecoder()
         self._cond = threading.Condition(threading.RLock())
         self._master: int | None = None
@@ -208,6 +209,8 @@ class FakeMaestro:
                 for command in decoded:
                     self.received.append(command)
                     reply = self._execute(command)
+                    if reply:
+                        reply += self.reply_suffix
                     if reply and not self._silent and self._master is not None:
                         with contextlib.suppress(OSError):
                             os.write(self._master, reply)

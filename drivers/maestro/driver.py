@@ -24,6 +24,7 @@ from drivers.base import (
     FingerActuators,
     FingerReading,
     FingerState,
+    ImplausibleReadingError,
     SafetyLimitError,
 )
 from drivers.maestro import protocol as mp
@@ -33,6 +34,9 @@ from drivers.maestro.link import MaestroLink
 from drivers.real import FaultReporter
 
 log = logging.getLogger(__name__)
+
+_DEFINED_ERROR_BITS = int(sum(bit.value for bit in mp.ErrorBit))
+_PULSE_SLACK_QUS = 4  # the Maestro reports pulses in quarter-us; allow 1 us of rounding
 
 
 @dataclass
@@ -111,7 +115,7 @@ class MaestroFingers(FaultReporter, FingerActuators):
         self._error = None
         self._link.open()
         try:
-            errors = mp.decode_u16(self._link.query(mp.get_errors(), 2))
+            errors = self._checked_errors(mp.decode_u16(self._link.query(mp.get_errors(), 2)))
             if errors:
                 log.warning("%s: Maestro error bits at connect: %s (cleared)", self.name,
                         mp.error_names(errors))
@@ -125,7 +129,8 @@ class MaestroFingers(FaultReporter, FingerActuators):
             targets = {"left_mm": cfg.initial_mm, "right_mm": cfg.initial_mm,
                        "left_deg": cfg.initial_deg, "right_deg": cfg.initial_deg}
             for axis, channel in self._channels().items():
-                pulse_qus = mp.decode_u16(self._link.query(mp.get_position(channel), 2))
+                pulse_qus = self._checked_pulse(
+                    channel, mp.decode_u16(self._link.query(mp.get_position(channel), 2)))
                 self.positions_qus[channel] = pulse_qus
                 estimate = self._estimates[axis]
                 if pulse_qus:
@@ -139,6 +144,15 @@ class MaestroFingers(FaultReporter, FingerActuators):
                 estimate.stamp_s = now_s
                 estimate.target = estimate.position
             self._link.write(self._target_bytes(self._retarget(targets, now_s)))
+            # A stream that answered more than was asked does not parse as the Maestro's:
+            # every later reply would be read out of step.
+            self._checked_errors(mp.decode_u16(self._link.query(mp.get_errors(), 2)))
+            extra = self._link.unread_bytes()
+            if extra:
+                raise ImplausibleReadingError(
+                    self.name, f"{self.config.port} sent {extra} byte(s) nobody asked for: the "
+                               "stream does not parse as a Maestro's (wrong device or baud "
+                               "rate?); refused at connect")
         except Exception:
             self._link.close()
             raise
@@ -274,6 +288,26 @@ class MaestroFingers(FaultReporter, FingerActuators):
         if not self._link.is_open:
             raise DeviceDisconnectedError(self.name, f"{self.config.port} is closed")
 
+    def _checked_errors(self, bits: int) -> int:
+        """The error register if only defined bits are set; ImplausibleReadingError if not."""
+        undefined = bits & ~_DEFINED_ERROR_BITS
+        if undefined:
+            raise ImplausibleReadingError(
+                self.name, f"the error register reads 0x{bits:04x}, with undefined bits "
+                           f"0x{undefined:04x}: not a Maestro's answer")
+        return bits
+
+    def _checked_pulse(self, channel: int, pulse_qus: int) -> int:
+        """A channel's pulse (quarter-us) if 0 (off) or inside the channel window."""
+        lo = round(self.config.channel_min_us * 4) - _PULSE_SLACK_QUS
+        hi = round(self.config.channel_max_us * 4) + _PULSE_SLACK_QUS
+        if pulse_qus and not lo <= pulse_qus <= hi:
+            raise ImplausibleReadingError(
+                self.name, f"channel {channel} reports a pulse of {pulse_qus / 4:g} us, outside "
+                           f"its window [{self.config.channel_min_us:g}, "
+                           f"{self.config.channel_max_us:g}] us (channel_min_us/max_us)")
+        return pulse_qus
+
     def _work_loop(self) -> None:
         period_s = 1.0 / self.config.poll_hz
         while not self._closing.is_set():
@@ -286,7 +320,8 @@ class MaestroFingers(FaultReporter, FingerActuators):
             try:
                 if pending:
                     self._link.write(self._target_bytes(pending))
-                errors = mp.ErrorBit(mp.decode_u16(self._link.query(mp.get_errors(), 2)))
+                errors = mp.ErrorBit(self._checked_errors(
+                    mp.decode_u16(self._link.query(mp.get_errors(), 2))))
                 self.last_errors = errors
                 if errors:
                     # Any Maestro error sends the outputs to their home/off settings.
@@ -294,8 +329,8 @@ class MaestroFingers(FaultReporter, FingerActuators):
                                                  f"{mp.error_names(errors)}; its outputs went "
                                                  "to their home settings")
                 for channel in self._channels().values():
-                    self.positions_qus[channel] = mp.decode_u16(
-                        self._link.query(mp.get_position(channel), 2))
+                    self.positions_qus[channel] = self._checked_pulse(
+                        channel, mp.decode_u16(self._link.query(mp.get_position(channel), 2)))
             except DeviceError as exc:
                 log.warning("%s", exc)
                 with self._lock:

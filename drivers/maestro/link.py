@@ -74,6 +74,15 @@ class MaestroLink:
                                  f"{request.hex(' ')} within {self.io_timeout_s} s")
             return reply
 
+    def unread_bytes(self) -> int:
+        """How many received bytes wait unread (0 when every reply was asked for)."""
+        with self._lock:
+            port = self._port()
+            try:
+                return int(port.in_waiting)
+            except (serial.SerialException, OSError) as exc:
+                raise self._lost(f"read failed: {exc}") from exc
+
     def _port(self) -> serial.SerialBase:
         if self._serial is None:
             raise DeviceDisconnectedError(self.device, f"{self.port} is not open")

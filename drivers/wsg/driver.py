@@ -11,6 +11,7 @@ background thread is kept and raised by the next call.
 from __future__ import annotations
 
 import logging
+import math
 import threading
 import time
 from collections.abc import Callable, Mapping
@@ -23,6 +24,7 @@ from drivers.base import (
     DeviceTimeoutError,
     GripperLimits,
     GripperState,
+    ImplausibleReadingError,
     ParallelGripper,
     SafetyLimitError,
     StaleSensorError,
@@ -129,7 +131,7 @@ class WsgGripper(FaultReporter, ParallelGripper):
     def _setup(self) -> None:
         client, cfg = self.client, self.config
         self.info = client.system_info()
-        self.system_limits = client.system_limits()
+        self.system_limits = _checked_limits(self.name, client.system_limits())
         flags = client.get_system_state()
         if flags & SystemFlag.FAST_STOP:
             if not cfg.acknowledge_fast_stop_on_connect:
@@ -144,9 +146,13 @@ class WsgGripper(FaultReporter, ParallelGripper):
             client.set_force_limit(cfg.force_limit_n)
         stamp = self._now()
         self._flags = flags
-        self._width = (client.get_width(), stamp)
-        self._speed = client.get_speed()
-        self._force = client.get_force()
+        width, speed, force = client.get_width(), client.get_speed(), client.get_force()
+        bad = self._bad_reading(width, speed, force)
+        if bad is not None:
+            raise bad
+        self._width = (width, stamp)
+        self._speed = speed
+        self._force = force
         self._grasp = client.get_grasp_state()
         self._script_active = False
         if cfg.command_mode == "script":
@@ -332,7 +338,34 @@ class WsgGripper(FaultReporter, ParallelGripper):
             "flags": p.flag_names(self.system_flags()),
         }
 
+    def _bad_reading(self, width_mm: float | None = None, speed_mm_s: float | None = None,
+                     force_n: float | None = None) -> ImplausibleReadingError | None:
+        """Why a reading cannot be right (NaN, infinite, width outside the stroke), or None."""
+        stroke = self.system_limits.stroke_mm if self.system_limits is not None else math.inf
+        for what, value, lo, hi in (("width_mm", width_mm, -_WIDTH_SLACK_MM,
+                                     stroke + _WIDTH_SLACK_MM),
+                                    ("speed_mm_s", speed_mm_s, -math.inf, math.inf),
+                                    ("force_n", force_n, -math.inf, math.inf)):
+            if value is None:
+                continue
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and lo <= value <= hi):
+                return ImplausibleReadingError(
+                    self.name, f"the gripper reported {what} = {value!r}, outside "
+                               f"[{lo:g}, {hi:g}]: not a reading")
+        return None
+
+    def _accept(self, **values: float) -> bool:
+        """False (and the error kept for the next call) if a reading is implausible."""
+        bad = self._bad_reading(**values)
+        if bad is not None:
+            self._keep_error(bad)
+            return False
+        return True
+
     def _apply_script_reading(self, reading: p.ScriptReading) -> None:
+        if not self._accept(width_mm=reading.width_mm, speed_mm_s=reading.speed_mm_s,
+                            force_n=reading.force_n):
+            return
         with self._lock:
             self._width = (reading.width_mm, self._now())
             self._speed = reading.speed_mm_s
@@ -344,18 +377,24 @@ class WsgGripper(FaultReporter, ParallelGripper):
 
     def _on_width(self, frame: Frame) -> None:
         if frame.payload[:2] == b"\x00\x00" and len(frame.values) >= 4:
-            with self._lock:
-                self._width = (p.parse_f32(frame.values), self._now())
+            width = p.parse_f32(frame.values)
+            if self._accept(width_mm=width):
+                with self._lock:
+                    self._width = (width, self._now())
 
     def _on_speed(self, frame: Frame) -> None:
         if frame.payload[:2] == b"\x00\x00" and len(frame.values) >= 4:
-            with self._lock:
-                self._speed = p.parse_f32(frame.values)
+            speed = p.parse_f32(frame.values)
+            if self._accept(speed_mm_s=speed):
+                with self._lock:
+                    self._speed = speed
 
     def _on_force(self, frame: Frame) -> None:
         if frame.payload[:2] == b"\x00\x00" and len(frame.values) >= 4:
-            with self._lock:
-                self._force = p.parse_f32(frame.values)
+            force = p.parse_f32(frame.values)
+            if self._accept(force_n=force):
+                with self._lock:
+                    self._force = force
 
     def _on_grasp(self, frame: Frame) -> None:
         if frame.payload[:2] == b"\x00\x00" and frame.values:
@@ -555,6 +594,30 @@ class WsgGripper(FaultReporter, ParallelGripper):
             except DeviceError as exc:
                 self._keep_error(exc)
                 continue
+            if not self._accept(width_mm=width, speed_mm_s=speed, force_n=force):
+                continue
             with self._lock:
                 self._width = (width, self._now())
                 self._speed, self._force, self._grasp, self._flags = speed, force, grasp, flags
+
+
+_WIDTH_SLACK_MM = 1.0  # a width reading may pass the stroke's ends by this much (calibration)
+
+
+def _checked_limits(device: str, lim: p.SystemLimits) -> p.SystemLimits:
+    """The 0x53 limits if they are plausible; ImplausibleReadingError otherwise."""
+    values = vars(lim)
+    for name, value in values.items():
+        if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
+            raise ImplausibleReadingError(device, f"the gripper's limits (0x53) report {name} = "
+                                                  f"{value!r}: refused at connect")
+    if not 0 < lim.stroke_mm <= 1000:
+        raise ImplausibleReadingError(device, f"the gripper's limits (0x53) report a stroke of "
+                                              f"{lim.stroke_mm!r} mm: refused at connect")
+    for lo, hi in (("min_speed_mm_s", "max_speed_mm_s"), ("min_accel_mm_s2", "max_accel_mm_s2"),
+                   ("min_force_n", "nominal_force_n")):
+        if values[lo] > values[hi] or values[hi] <= 0:
+            raise ImplausibleReadingError(device, f"the gripper's limits (0x53) report {lo} = "
+                                                  f"{values[lo]!r} and {hi} = {values[hi]!r}: "
+                                                  f"refused at connect")
+    return lim
