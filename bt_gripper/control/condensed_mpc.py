@@ -54,6 +54,8 @@ class CondensedMpcSolver:
         self._width = (limits.width_min_mm * ones, limits.width_max_mm * ones)
         s0 = np.array([config.c_desired_px, 0.5 * (limits.width_min_mm + limits.width_max_mm), 0.0])
         low, high = self._bounds(s0)
+        self.last_dual: np.ndarray | None = None  # the multipliers of the last SOLVED answer
+        self._eps = (eps_abs, eps_rel)
         self._qp = osqp.OSQP()
         self._qp.setup(
             sp.csc_matrix(np.triu(hessian)),
@@ -67,6 +69,11 @@ class CondensedMpcSolver:
             eps_abs=eps_abs,
             eps_rel=eps_rel,
         )
+
+    def tighten(self, eps: float | None) -> None:
+        """Solves with both tolerances at ``eps`` from now on (None: back to the set-up ones)."""
+        eps_abs, eps_rel = self._eps if eps is None else (eps, eps)
+        self._qp.update_settings(eps_abs=eps_abs, eps_rel=eps_rel)
 
     def _q(self, s0: np.ndarray, c_desired_px: float) -> np.ndarray:
         return 2.0 * self._qg @ (self._phi @ s0 - c_desired_px * self._reference)
@@ -89,7 +96,9 @@ class CondensedMpcSolver:
         info = result.info
         horizon = self.config.horizon
         if info.status_val != osqp.SolverStatus.OSQP_SOLVED or not np.all(np.isfinite(result.x)):
+            self.last_dual = None
             return failed_plan(horizon, str(info.status), int(info.iter))
+        self.last_dual = np.array(result.y)
         accel = np.clip(result.x, -self._accel, self._accel)
         states = (self._phi @ s0 + self._gamma @ accel).reshape(horizon, STATE_DIM)
         return MpcPlan(accel, states, True, "osqp", str(info.status), int(info.iter))

@@ -37,12 +37,25 @@ from it on the condensed or state-stacked forms. Contact areas are in ``area_uni
    horizon (e.g. taking over a gripper that closes fast), its identity constraint rows suit
    OSQP better than the flat form's difference rows (``path="osqp_condensed"``). An
    infeasible problem, or a second failure, gives ``path="failed"``.
+
+**Every accepted OSQP plan is certified optimal.** OSQP's "solved" only means its residuals
+are below ``eps_abs``/``eps_rel``; a warm-started instance can stop there with a cost several
+times the optimum when the optimum itself is small (near the setpoint). Each OSQP answer is
+therefore checked with a duality gap: for the problem's strictly convex Hessian ``H`` and any
+dual vector ``w``, ``g(w) = -(q + A'w)' H^-1 (q + A'w) / 2 - u'max(w, 0) - l'min(w, 0)`` is a
+lower bound on the optimum, so ``cost(x) - g(w) <= OPTIMALITY_GAP * g(w)`` proves the plan's
+cost within that fraction of the exact optimum (both costs with the constant term of the
+state, i.e. the whole MPC cost). The condensed form has the same constraint rows in the same
+physical units and the same objective, so its duals are checked the same way. A plan that
+fails the check is solved again with tighter tolerances (``GAP_RETRY_EPS``); if it still
+fails, the next formulation is tried, and then the tick falls back (``path="failed"``).
 """
 
 from __future__ import annotations
 
 import logging
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import osqp
@@ -57,6 +70,8 @@ from .mpc_plan import MpcPlan, failed_plan
 log = logging.getLogger(__name__)
 
 _FEASIBLE_SLACK = 1e-9  # bound violation below this is rounding, not an active constraint
+OPTIMALITY_GAP = 1e-3  # an accepted plan's cost is within this fraction of the optimum
+GAP_RETRY_EPS = 1e-7  # OSQP tolerances of the re-solve of a plan that failed the gap check
 _INFEASIBLE = {
     osqp.SolverStatus.OSQP_PRIMAL_INFEASIBLE,
     osqp.SolverStatus.OSQP_PRIMAL_INFEASIBLE_INACCURATE,
@@ -153,7 +168,17 @@ class TactileMpcSolver:
             + cfg.q_a * (accel_y.T @ accel_z)
         )
         constraints = sp.vstack([accel_y, speed_y, width_y]).tocsc()
+        # Dense copies for the optimality check (N = 30: small products beat sparse overhead).
+        self._constraints_t = constraints.T.toarray()
+        self._hessian = hessian.toarray()
+        # The whole cost at y = 0 (the free response) is a quadratic form in z: r(z) = z' R z.
+        self._cost_of_z = (
+            area_err_z.T @ (w_area[:, None] * area_err_z)
+            + speed_z.T @ (w_speed[:, None] * speed_z)
+            + cfg.q_a * (accel_z.T @ accel_z)
+        )
         self._bound_of_z = np.vstack([accel_z, speed_z, width_z])
+        self._free = free
         ones = np.ones(horizon)
         self._low = np.concatenate(
             [-limits.accel_max_mm_s2 * ones, -limits.speed_max_mm_s * ones, limits.width_min_mm * ones]
@@ -164,7 +189,9 @@ class TactileMpcSolver:
 
         # Closed form: y* = -H^-1 q(z); every output is then linear in z.
         dense_hessian = hessian.toarray()
-        y_of_z = -scipy.linalg.cho_solve(scipy.linalg.cho_factor(dense_hessian), self._q_of_z)
+        cho = scipy.linalg.cho_factor(dense_hessian)
+        self._hessian_inv = scipy.linalg.cho_solve(cho, np.eye(horizon))
+        y_of_z = -scipy.linalg.cho_solve(cho, self._q_of_z)
         outputs_y = sp.vstack([accel_y, area_y, width_y, speed_y])
         outputs_z = np.vstack([accel_z, area_z, width_z, speed_z])
         self._outputs_y = outputs_y.tocsr()
@@ -198,9 +225,12 @@ class TactileMpcSolver:
             polishing=settings.polishing,
             warm_starting=settings.warm_starting,
         )
+        self._eps = (settings.eps_abs, settings.eps_rel)
+        self._polish = settings.polishing
         self._condensed = CondensedMpcSolver(
             cfg, max_iter=settings.condensed_max_iter, eps_abs=settings.eps_abs, eps_rel=settings.eps_rel
         )
+        self.gap_retries = 0  # solves re-run with tighter tolerances after a failed gap check
 
     # ---------------------------------------------------------------- solving
 
@@ -226,35 +256,111 @@ class TactileMpcSolver:
         """The same problem, always through OSQP (to check the closed form against)."""
         return self._solve_qp(self._z(contact_area_px, width_mm, speed_mm_s, c_desired_px))
 
-    def _solve_qp(self, z: np.ndarray) -> MpcPlan:
-        horizon = self.config.horizon
+    def optimality_gap(self, z: np.ndarray, x: np.ndarray, dual: np.ndarray) -> tuple[float, float]:
+        """``(cost of the flat decisions x, dual lower bound from multipliers dual)``, both
+        whole MPC costs from the scaled state ``z`` (see the module docstring)."""
+        q = self._q_of_z @ z
+        offset = self._bound_of_z @ z
+        low, high = self._low - offset, self._high - offset
+        constant = float(z @ self._cost_of_z @ z)
+        cost = float(0.5 * x @ (self._hessian @ x) + q @ x) + constant
+        w = q + self._constraints_t @ dual
+        bound = (-0.5 * float(w @ (self._hessian_inv @ w))
+                 - float(high @ np.maximum(dual, 0.0)) - float(low @ np.minimum(dual, 0.0))
+                 + constant)
+        return cost, bound
+
+    def _certified(self, z: np.ndarray, x: np.ndarray, dual: np.ndarray) -> bool:
+        cost, bound = self.optimality_gap(z, x, dual)
+        return bool(np.isfinite(cost) and np.isfinite(bound)
+                    and cost - bound <= OPTIMALITY_GAP * max(bound, 0.0) + 1e-12)
+
+    def _flat_of_plan(self, z: np.ndarray, states: np.ndarray) -> np.ndarray:
+        """The flat decisions (areas c_2 .. c_{N+1} from the free response) of a plan."""
+        k_c, dt = self.model.k_c_unit_per_mm, self.model.dt_s
+        areas = states[:, 0] / self._unit  # c_1 .. c_N
+        last = areas[-1] - k_c * dt * states[-1, 2]  # c_{N+1}
+        c = np.concatenate([areas[1:], [last]])
+        return np.asarray(c - (self._free[2:] @ z))
+
+    def _solve_flat(self, z: np.ndarray) -> tuple[Any, int]:
+        """OSQP on the flat form: ``(result, iterations)``; a SOLVED result that fails the
+        optimality check is solved again with tighter tolerances, and None is returned if it
+        still fails."""
         offset = self._bound_of_z @ z
         self._qp.update(q=self._q_of_z @ z, l=self._low - offset, u=self._high - offset)
         result = self._qp.solve(raise_error=False)
+        iterations = int(result.info.iter)
+        if result.info.status_val != osqp.SolverStatus.OSQP_SOLVED or self._certified(z, result.x, result.y):
+            return result, iterations
+        # Not certified: first OSQP's polish (a direct solve on the guessed active set, from
+        # the warm start: a few tens of microseconds), then tighter tolerances.
+        self.gap_retries += 1
+        for settings, restore in (({"polishing": True}, {"polishing": self._polish}),
+                                  ({"eps_abs": GAP_RETRY_EPS, "eps_rel": GAP_RETRY_EPS},
+                                   {"eps_abs": self._eps[0], "eps_rel": self._eps[1]})):
+            self._qp.update_settings(**settings)
+            try:
+                result = self._qp.solve(raise_error=False)
+            finally:
+                self._qp.update_settings(**restore)
+            iterations += int(result.info.iter)
+            if result.info.status_val != osqp.SolverStatus.OSQP_SOLVED:
+                return result, iterations
+            if self._certified(z, result.x, result.y):
+                return result, iterations
+        return None, iterations
+
+    def _solve_qp(self, z: np.ndarray) -> MpcPlan:
+        horizon = self.config.horizon
+        result, iterations = self._solve_flat(z)
+        if result is None:
+            return self._solve_condensed(z, iterations, "flat plan failed the optimality check")
         info = result.info
         # A failed solve leaves finite garbage in x; only a SOLVED status makes it a plan.
         if info.status_val != osqp.SolverStatus.OSQP_SOLVED or not np.all(np.isfinite(result.x)):
             log.debug("OSQP failed: %s after %d iterations", info.status, info.iter)
             if info.status_val in _INFEASIBLE:
-                return failed_plan(horizon, str(info.status), int(info.iter))
+                return failed_plan(horizon, str(info.status), iterations)
             # Not converged: long saturated stretches slow ADMM down on the difference rows;
             # the condensed form (identity rows on a) converges there.
-            second = self._condensed.solve(z[0] * self._unit, z[1], z[2], z[3] * self._unit)
-            iterations = int(info.iter) + second.iterations
-            if not second.ok:
-                return failed_plan(horizon, second.status, iterations)
-            return MpcPlan(
-                second.accel_mm_s2, second.states, True, "osqp_condensed", second.status, iterations
-            )
+            return self._solve_condensed(z, iterations, str(info.status))
         outputs = self._outputs_z @ z + self._outputs_y @ result.x
         limit = self.config.limits.accel_max_mm_s2
         accel = outputs[:horizon]
         if np.max(np.abs(accel)) > limit * (1.0 + 1e-2) + 1e-3:
             log.debug("OSQP solution leaves the acceleration box: %g", np.max(np.abs(accel)))
-            return failed_plan(horizon, "solution outside the box", int(info.iter))
+            return failed_plan(horizon, "solution outside the box", iterations)
         # Clip the solver's tolerance-sized excursions so the plan honours the box exactly.
         outputs[:horizon] = np.clip(accel, -limit, limit)
-        return self._plan(outputs, "osqp", str(info.status), int(info.iter))
+        return self._plan(outputs, "osqp", str(info.status), iterations)
+
+    def _solve_condensed(self, z: np.ndarray, iterations: int, why: str) -> MpcPlan:
+        horizon = self.config.horizon
+        condensed = self._condensed
+        second = condensed.solve(z[0] * self._unit, z[1], z[2], z[3] * self._unit)
+        iterations += second.iterations
+
+        def certified(plan: MpcPlan) -> bool:
+            dual = condensed.last_dual
+            return dual is not None and self._certified(z, self._flat_of_plan(z, plan.states), dual)
+
+        if second.ok and not certified(second):
+            self.gap_retries += 1
+            condensed.tighten(GAP_RETRY_EPS)
+            try:
+                second = condensed.solve(z[0] * self._unit, z[1], z[2], z[3] * self._unit)
+            finally:
+                condensed.tighten(None)
+            iterations += second.iterations
+            if second.ok and not certified(second):
+                return failed_plan(horizon, f"{why}; condensed plan failed the optimality check",
+                                   iterations)
+        if not second.ok:
+            return failed_plan(horizon, second.status, iterations)
+        return MpcPlan(
+            second.accel_mm_s2, second.states, True, "osqp_condensed", second.status, iterations
+        )
 
     def _plan(self, outputs: np.ndarray, path: str, status: str, iterations: int) -> MpcPlan:
         horizon = self.config.horizon

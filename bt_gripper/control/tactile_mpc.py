@@ -90,6 +90,7 @@ class MpcStats:
     steps: int = 0
     closed_form: int = 0
     osqp: int = 0
+    condensed: int = 0
     fallbacks: int = 0
     implausible: int = 0
     osqp_iterations: int = 0
@@ -221,6 +222,8 @@ class TactileMpc:
             self._plan, self._plan_age = accel, 0
             if path == "osqp":
                 self.stats.osqp += 1
+            elif path == "osqp_condensed":
+                self.stats.condensed += 1
             else:
                 self.stats.closed_form += 1
         else:
