@@ -3,8 +3,13 @@
 For every device (arm, gripper, fingers, tactile): connect, print its identity (versions,
 addresses), limits and current state, and for the tactile sensor one frame's statistics and
 the measured frame rate. With ``--move`` each commanded device makes a small motion and comes
-back, through the same safety layer a tree uses. Exits 0 if every device answered, 3 naming
-the devices that failed, 2 on a bad configuration.
+back, through the same safety layer a tree uses.
+
+It says first which backend it checks: the real cell (``backend: real``, the addresses in the
+config) or the simulated cell, which is a simulation and checks no hardware. Device details go
+to stdout; each failure is printed once, to stderr, with what was tried and what to check.
+Exit status as in README: 0 every device answered, 2 bad configuration, 3 a device failed or
+the arm is in a safety stop (protective or emergency stop), 130 interrupted (Ctrl-C).
 """
 
 from __future__ import annotations
@@ -17,11 +22,19 @@ from typing import Any
 
 import numpy as np
 
-from drivers.base import ConfigFieldError, DeviceError, Devices, Pose
+from drivers.base import (
+    ConfigFieldError,
+    DeviceError,
+    Devices,
+    EmergencyStopError,
+    Pose,
+    ProtectiveStopError,
+    SafetyState,
+)
 from drivers.factory import load_backend
 from drivers.safety import SafetyLimits, guard_devices
 
-EXIT_OK, EXIT_BAD_INPUT, EXIT_DEVICE = 0, 2, 3
+EXIT_OK, EXIT_BAD_INPUT, EXIT_DEVICE, EXIT_INTERRUPTED = 0, 2, 3, 130
 DEVICES = ("arm", "gripper", "fingers", "tactile")
 _MOVE_TIMEOUT_S = 10.0
 
@@ -69,17 +82,58 @@ class _Pacer:
         self._t_s += dt_s
 
 
+def _what(backend: str) -> str:
+    if backend == "sim":
+        return "the simulated cell (backend: sim): a simulation, no hardware is contacted"
+    if backend == "real":
+        return "the real cell (backend: real)"
+    return f"backend {backend!r}"
+
+
+def _hint(name: str, raw: Any, exc: BaseException) -> str:
+    """What was tried and what to check, for a device that did not answer at connect."""
+    cfg = getattr(raw, "config", None)
+    if name == "arm" and hasattr(cfg, "host"):
+        return (f"no RTDE answer from {cfg.host}:30004 ({exc}): is the controller on, in remote "
+                f"control, reachable from this host?")
+    if name == "gripper" and hasattr(cfg, "host"):
+        return (f"no answer from the WSG at {cfg.host}:{cfg.port} ({exc}): is it powered, is "
+                f"the address right (real.gripper.host/port), reachable from this host, and "
+                f"no other client connected?")
+    if name == "fingers" and hasattr(cfg, "port"):
+        return (f"cannot talk to the Maestro on {cfg.port} ({exc}): is it plugged in, is the "
+                f"port right (real.fingers.port; ls /dev/serial/by-id), is it in USB Dual Port "
+                f"mode, and may this user open it (dialout group)?")
+    if name == "tactile" and hasattr(cfg, "source"):
+        return (f"no frames from camera source {cfg.source!r} ({exc}): is the GelSight Mini "
+                f"plugged in, is real.tactile.source right (ls /dev/v4l/by-id), and is no "
+                f"other program using it?")
+    return str(exc)
+
+
 def run(args: argparse.Namespace, config: dict[str, Any]) -> int:
-    """Checks the devices; returns 0 (all answered), 2 (bad config) or 3 (a device failed)."""
+    """Checks the devices; returns 0 (all answered), 2 (bad config), 3 (a device failed or
+    the arm is in a safety stop) or 130 (interrupted)."""
     pacer = _Pacer()
+    backend_name = str(config.get("backend", "sim"))
     try:
         limits = SafetyLimits.from_config(config)
-        backend = load_backend(str(config.get("backend", "sim")))
+        backend = load_backend(backend_name)
         devices: Devices = backend.build_devices(config, now=pacer.now)
     except (ConfigFieldError, ValueError) as exc:
         print(f"check-hardware: bad configuration: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
     pacer.step = devices.step
+    print(f"check-hardware: checking {_what(backend_name)}")
+    try:
+        return _check_all(args, devices, limits, pacer, backend_name)
+    except KeyboardInterrupt:
+        print("check-hardware: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+
+
+def _check_all(args: argparse.Namespace, devices: Devices, limits: SafetyLimits, pacer: _Pacer,
+               backend_name: str) -> int:
     events: list[dict[str, Any]] = []
     arm, gripper, fingers = guard_devices(
         devices.arm, devices.gripper, devices.fingers, limits, events.append
@@ -98,7 +152,10 @@ def run(args: argparse.Namespace, config: dict[str, Any]) -> int:
             raw, safe, check = checks[name]
             print(f"{name}:")
             try:
-                raw.connect()
+                try:
+                    raw.connect()
+                except (DeviceError, OSError) as exc:
+                    raise _UnreachableError(_hint(name, raw, exc)) from exc
                 connected.append(raw)
                 describe = getattr(raw, "describe", None)
                 if describe is not None:
@@ -106,8 +163,8 @@ def run(args: argparse.Namespace, config: dict[str, Any]) -> int:
                         print(f"  {key}: {_fmt(value)}")
                 check(raw, safe, args, pacer)
                 print("  OK")
-            except (DeviceError, OSError) as exc:
-                print(f"  FAILED: {exc}")
+            except (DeviceError, OSError, _UnreachableError) as exc:
+                # Once, on stderr: the stdout listing stops at the device that failed.
                 print(f"check-hardware: {name} failed: {exc}", file=sys.stderr)
                 failed.append(name)
     finally:
@@ -119,11 +176,17 @@ def run(args: argparse.Namespace, config: dict[str, Any]) -> int:
     for event in events:
         if event.get("kind") == "refused":
             print(f"check-hardware: refused by the safety layer: {event}", file=sys.stderr)
+    where = "the simulated cell: a simulation, no hardware checked" if backend_name == "sim" else (
+        "the real cell" if backend_name == "real" else f"backend {backend_name!r}")
     if failed:
-        print(f"check-hardware: FAILED: {', '.join(failed)}", file=sys.stderr)
+        print(f"check-hardware: FAILED: {', '.join(failed)} ({where})", file=sys.stderr)
         return EXIT_DEVICE
-    print("check-hardware: all devices answered")
+    print(f"check-hardware: all devices answered ({where})")
     return EXIT_OK
+
+
+class _UnreachableError(Exception):
+    """A device did not answer at connect; the message says what was tried and what to check."""
 
 
 def _fmt(value: Any) -> str:
@@ -145,9 +208,15 @@ def _wait_still(is_moving: Callable[[], bool], what: str, pacer: _Pacer) -> None
 
 def _check_arm(raw: Any, arm: Any, args: argparse.Namespace, pacer: _Pacer) -> None:
     pose = arm.tcp_pose()
+    state = arm.safety_state()
     if not hasattr(raw, "describe"):  # the real driver's description already has both
         print(f"  tcp_pose: {_fmt(pose.as_list())}")
-        print(f"  safety_state: {arm.safety_state().value}")
+        print(f"  safety_state: {state.value}")
+    if state is not SafetyState.NORMAL:
+        detail = getattr(raw, "stop_detail", lambda: "")()
+        cls = ProtectiveStopError if state is SafetyState.PROTECTIVE_STOP else EmergencyStopError
+        raise cls("arm", f"the arm is in a safety stop ({state.value}"
+                         f"{': ' + detail if detail else ''}); release it on the teach pendant")
     if not args.move:
         return
     up = Pose(pose.x_mm, pose.y_mm, pose.z_mm + 5.0, pose.rx_deg, pose.ry_deg, pose.rz_deg)
