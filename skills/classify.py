@@ -22,10 +22,50 @@ DEFAULT_MODEL_PARAM = "bt_gripper/classify/models/default.json"
 _MODELS: dict[tuple[str, int], Any] = {}
 
 
+MODEL_ROOTS = ("bt_gripper/classify/models", "models")  # where model files may be read from
+SAVE_ROOTS = ("data",)  # where frames may be saved, besides the run records' folder
+
+
 def resolve_path(text: str) -> Path:
     """``text`` as a path; a relative one is taken from the repository root."""
     path = Path(text).expanduser()
     return path if path.is_absolute() else REPO_ROOT / path
+
+
+def allowed_roots(config: dict[str, Any], what: str) -> list[Path]:
+    """The folders ``model`` (``what="model"``) or ``save_dir`` (``what="save"``) must lie in:
+    the shipped ones (MODEL_ROOTS; SAVE_ROOTS and ``records.dir``, the run records' folder)
+    and those the config names in ``skills.classify.model_roots`` / ``save_roots``."""
+    section = (config.get("skills") or {}).get("classify") or {}
+    key = f"{what}_roots"
+    extra = section.get(key, []) if isinstance(section, dict) else []
+    if not isinstance(extra, list) or not all(isinstance(r, str) and r for r in extra):
+        raise ValueError(f"skills.classify.{key}: expected a list of folder paths, got {extra!r}")
+    names = list(MODEL_ROOTS if what == "model" else SAVE_ROOTS) + list(extra)
+    roots = [resolve_path(name) for name in names]
+    if what == "save":
+        records = str((config.get("records") or {}).get("dir", "runs"))
+        roots += [resolve_path(records), Path(records).expanduser().absolute()]
+    return [root.resolve() for root in roots]
+
+
+def confined(config: dict[str, Any], param: str, text: str, what: str) -> Path | str:
+    """The resolved path of parameter ``param`` if it lies inside its allowed roots, else the
+    reason it does not (naming the parameter, the path and the roots)."""
+    path = resolve_path(text).resolve()
+    roots = allowed_roots(config, what)
+    if any(path.is_relative_to(root) for root in roots):
+        return path
+    shown = ", ".join(_shown(root) for root in dict.fromkeys(roots))
+    return (f"classify.{param} '{text}' is outside the allowed folders ({shown}); name another "
+            f"folder in skills.classify.{what}_roots to allow it")
+
+
+def _shown(path: Path) -> str:
+    try:
+        return str(path.relative_to(REPO_ROOT))
+    except ValueError:
+        return str(path)
 
 
 def load_cached(path: Path) -> Any:
@@ -60,6 +100,11 @@ class Classify(Skill):
     low, so a record shows what it saw. With ``save_dir`` the frame and its reference are saved
     as a data set sample (``save_dir/<save_label or the predicted label>/<stamp>.png`` plus
     ``<stamp>.reference.png``), which is how frames of real sessions are collected.
+
+    ``model`` must lie in the model folders (``bt_gripper/classify/models``, ``models``) and
+    ``save_dir`` in ``data`` or the run records' folder (``records.dir``), or in folders the
+    config names (``skills.classify.model_roots`` / ``save_roots``), as subtree files must lie
+    in the trees search path; a path outside fails at start, naming the path and the folders.
 
     Returns SUCCESS with a label whose confidence is at least ``min_confidence``; FAILURE when
     the confidence is lower, no contact is visible, there is no reference, or the model cannot
@@ -105,7 +150,15 @@ class Classify(Skill):
         from bt_gripper.classify.features import NoContactError
         from bt_gripper.classify.model import ModelError
 
-        path = resolve_path(str(self.params["model"]))
+        path = confined(self.config, "model", str(self.params["model"]), "model")
+        if isinstance(path, str):
+            return self.fail(path)
+        save_dir: Path | None = None
+        if self.params["save_dir"]:
+            where = confined(self.config, "save_dir", str(self.params["save_dir"]), "save")
+            if isinstance(where, str):
+                return self.fail(where)
+            save_dir = where
         try:
             model = load_cached(path)
         except ModelError as exc:
@@ -129,8 +182,8 @@ class Classify(Skill):
         self.write("label", prediction.label)
         self.write("confidence", prediction.confidence)
         self.write("probabilities", prediction.probabilities)
-        if self.params["save_dir"]:
-            self._save(frame, reference, prediction.label)
+        if save_dir is not None:
+            self._save(save_dir, frame, reference, prediction.label)
         least = float(self.params["min_confidence"])
         if prediction.confidence < least:
             return self.fail(
@@ -143,14 +196,14 @@ class Classify(Skill):
     def on_running(self) -> Status:  # pragma: no cover - on_start always finishes
         return self.status
 
-    def _save(self, frame: Any, reference: Any, predicted: str) -> None:
+    def _save(self, save_dir: Path, frame: Any, reference: Any, predicted: str) -> None:
         from bt_gripper.classify.dataset import save_sample
 
         label = str(self.params["save_label"]) or predicted
         # Wall time in the name only keeps files of separate sessions apart; no logic uses it.
         stamp = dt.datetime.now(dt.timezone.utc).strftime("%Y%m%dT%H%M%S%fZ")
         path = save_sample(
-            resolve_path(str(self.params["save_dir"])),
+            save_dir,
             label,
             f"{stamp}_{frame.frame_number:06d}",
             frame.image,

@@ -54,8 +54,14 @@ def model_path(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return path
 
 
-def dry_run(model: str, *, width_mm: float = 14.5, extra: str = "", out: str = "") -> DryRun:
-    cfg = load_config(None, [], {"sim.scene": [{"type": "sphere", "radius_mm": 8.0}], "sim.object": None})
+def dry_run(model: str, *, width_mm: float = 14.5, extra: str = "", out: str = "",
+            roots: tuple[str, ...] = ()) -> DryRun:
+    # classify reads models and saves frames only inside allowed folders: this test's own
+    # temporary folders are named as roots (skills.classify.*_roots).
+    allowed = [str(Path(model).parent), *roots]
+    cfg = load_config(None, [], {"sim.scene": [{"type": "sphere", "radius_mm": 8.0}], "sim.object": None,
+                                 "skills.classify.model_roots": allowed,
+                                 "skills.classify.save_roots": allowed})
     robot = make_robot(cfg.data, now=lambda: 0.0)
     robot.connect()
     text = textwrap.dedent(f"""\
@@ -135,7 +141,8 @@ def test_a_missing_model_fails_at_start(tmp_path: Path) -> None:
 
 
 def test_save_dir_collects_a_data_set_sample(model_path: Path, tmp_path: Path) -> None:
-    run = dry_run(str(model_path), extra=f', save_dir: "{tmp_path / "data"}", save_label: golf_ball')
+    run = dry_run(str(model_path), extra=f', save_dir: "{tmp_path / "data"}", save_label: golf_ball',
+                  roots=(str(tmp_path),))
     capture_reference(run)
     assert run.run().outcome == "success", run.failure_line()
     samples = scan(tmp_path / "data")
@@ -164,3 +171,28 @@ def test_importing_the_skill_loads_no_heavy_library() -> None:
     root = Path(__file__).resolve().parent.parent
     out = subprocess.run([sys.executable, "-c", code], cwd=root, capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "[]"
+
+
+@pytest.mark.parametrize(("param", "value"), [
+    ("model", "/etc/hostname"),
+    ("model", "bt_gripper/classify/models/../../../pyproject.toml"),
+    ("save_dir", "/tmp"),
+    ("save_dir", "../outside"),
+])
+def test_model_and_save_dir_are_confined_to_their_folders(model_path: Path, param: str,
+                                                          value: str) -> None:
+    cfg = load_config(None, [], {"sim.scene": [{"type": "sphere", "radius_mm": 8.0}],
+                                 "sim.object": None}).data
+    robot = make_robot(cfg, now=lambda: 0.0)
+    robot.connect()
+    model = DEFAULT_MODEL_PARAM if param == "save_dir" else value
+    extra = f', save_dir: "{value}"' if param == "save_dir" else ""
+    text = f'name: t\nroot:\n  skill: classify\n  with: {{model: "{model}"{extra}}}\n'
+    run = DryRun.from_text(text, config=cfg, robot=robot)
+    run.runner.setup()
+    run.bb.set("tactile.reference", np.zeros((240, 320, 3), np.float32))
+    result = run.run(max_ticks=3)
+    assert result.outcome == "failure" and result.failure is not None
+    reason = result.failure.reason
+    assert f"classify.{param} '{value}' is outside the allowed folders" in reason
+    assert f"skills.classify.{'model' if param == 'model' else 'save'}_roots" in reason
