@@ -100,6 +100,11 @@ class FrameHealthGuard(TactileSensor):
         self._last_sample: np.ndarray | None = None
         self._dark, self._saturated, self._frozen = _Run(), _Run(), _Run()
 
+    @property
+    def camera(self) -> TactileSensor:
+        """The wrapped, unchecked camera."""
+        return self._inner
+
     def connect(self) -> None:
         """Connects the camera and starts watching afresh."""
         self._inner.connect()

@@ -10,8 +10,10 @@ joint speed and acceleration; gripper width and speed; finger extension (actuato
 and angle (servo range); the gripper's reading age (``limits.gripper.max_reading_age_s``).
 
 The :class:`SafetyLatch` ends a run at its first safety event: a change of the arm's safety
-state (protective stop, emergency stop, violation, fault: watched on every arm call and once
-per tick through :meth:`SafetyLatch.watch`) or any device fault raised by a device. From then
+state (protective stop, emergency stop, violation, fault: watched on every arm call) or any
+device fault raised by a device. Once per tick, before the tree ticks, the Robot calls every
+device's ``watch()`` (arm safety state, a gripper and a finger reading, the newest frame), so
+a fault is found on the tick it appears, whether or not a skill uses that device. From then
 on every call on every device, command or reading, raises that fault (a ``refused`` event
 names it), except the commands of :meth:`drivers.base.Robot.safe_stop`, which run inside
 :meth:`SafetyLatch.safe_stopping` and are recorded with ``"safe_stop": true``.
@@ -422,6 +424,10 @@ class SafeGripper(_Checked, ParallelGripper):
         """The device's own limits (the safety limits are in ``SafetyLimits.gripper``)."""
         return self._call("limits", self._inner.limits)
 
+    def watch(self) -> None:
+        """Reads the gripper once (a silent, lost or implausible gripper raises here)."""
+        self.state()
+
 
 class SafeFingers(_Checked, FingerActuators):
     """A :class:`FingerActuators` whose targets are checked against stroke and angle first."""
@@ -455,6 +461,10 @@ class SafeFingers(_Checked, FingerActuators):
         """Passes through."""
         return self._call("is_moving", self._inner.is_moving)
 
+    def watch(self) -> None:
+        """Reads the fingers once (a controller that stopped answering raises here)."""
+        self.state()
+
 
 class SafeTactile(TactileSensor):
     """A :class:`TactileSensor` behind the latch (frames are checked by the backend's
@@ -476,6 +486,11 @@ class SafeTactile(TactileSensor):
     def latest(self) -> TactileFrame:
         """Passes through behind the latch."""
         return self._latch.call(self.name, "latest", self._inner.latest)
+
+    def watch(self) -> None:
+        """Reads the newest frame once, so the frame-health checks see the stream even while
+        no skill uses the camera (a frozen or black camera raises here)."""
+        self.latest()
 
     @property
     def resolution(self) -> tuple[int, int]:

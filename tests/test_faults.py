@@ -34,7 +34,8 @@ class Session:
         self.t_s = 0.0
         make_robot(config, now=lambda: self.t_s)  # validates the config as a run would
         d = build_devices(config, now=lambda: self.t_s)
-        self.robot = Robot(d.arm, d.gripper, d.fingers, d.tactile, step=d.step,
+        camera = getattr(d.tactile, "camera", d.tactile)  # without the frame-health guard
+        self.robot = Robot(d.arm, d.gripper, d.fingers, camera, step=d.step,
                            sim_world=d.sim_world)
         assert d.subscribe is not None
         d.subscribe(self.robot.emit)

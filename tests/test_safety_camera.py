@@ -126,12 +126,13 @@ def run(tmp_path: Path, *args: str) -> tuple[int, dict[str, Any]]:
     return code, json.loads((record / "summary.json").read_text())
 
 
-def test_black_frames_from_the_start_end_capture_reference_with_a_fault(tmp_path: Path) -> None:
+def test_black_frames_from_the_start_are_a_fault_after_the_start_up_frames(tmp_path: Path) -> None:
     code, summary = run(tmp_path, "--fault", "black_frames@0")
     assert code == 3 and summary["outcome"] == "device_fault"
-    assert summary["failure"]["device"] == "tactile"
-    assert "capture_reference" in summary["failure"]["node"]
-    assert summary["tree_time_s"] < 5.0
+    assert summary["failure"]["device"] == "tactile" and "black" in summary["failure"]["reason"]
+    # 15 start-up frames plus 5 frame periods at 25 fps: found by the per-tick watch, before
+    # capture_reference would wait on them.
+    assert summary["tree_time_s"] <= (15 + 5) / FPS + 0.05
 
 
 def test_frozen_frames_during_the_mpc_are_a_fault_within_frame_periods(tmp_path: Path) -> None:

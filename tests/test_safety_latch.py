@@ -96,8 +96,11 @@ def test_a_device_fault_latches_for_the_other_devices(config: dict[str, Any]) ->
     config["faults"] = [{"kind": "gripper_link_drop", "at_s": 0.05}]
     robot = make_robot(config, now=lambda: 0.1)
     robot.connect()
-    for _ in range(6):
-        robot.step(1 / 60)
+    robot.step(1 / 60)
+    robot.step(1 / 60)
+    with pytest.raises(DeviceError) as watched:
+        robot.step(1 / 60)  # the per-tick watch reads the gripper: the lost link raises
+    assert watched.value.device == "gripper"
     with pytest.raises(DeviceError):
         robot.gripper.state()
     with pytest.raises(DeviceError) as info:

@@ -135,10 +135,16 @@ class Robot:
 
     def step(self, dt_s: float) -> None:
         """Advances the simulated world by ``dt_s`` seconds (a no-op on the real backend), then
-        watches the arm's safety state: a stop raises (and latches) its fault here, before the
-        tree ticks, so no node drives a device after it."""
+        watches every device once (:meth:`watch`)."""
         if self._step is not None:
             self._step(dt_s)
-        watch = getattr(self.arm, "watch", None)
-        if watch is not None:
-            watch()
+        self.watch()
+
+    def watch(self) -> None:
+        """Calls each device's ``watch()`` (the safety layer's devices have one): the arm's
+        safety state, a gripper and a finger reading, the newest tactile frame. A fault raises
+        (and latches) here, before the tree ticks, so no node drives a device after it."""
+        for device in self.devices:
+            watch = getattr(device, "watch", None)
+            if watch is not None:
+                watch()
