@@ -84,6 +84,7 @@ sim:
     markers: false                 # dark marker dots on the gel
     frame_health:                  # camera faults (drivers/frame_health.py): after `periods`
       periods: 5                   #   frame periods of frozen, black or saturated frames the
+      watch_periods: 5             # unread camera: one frame checked every this many periods
       startup_frames: 15           #   camera is a device fault; dark frames below frame
       dark_mean_grey: 8.0          #   #startup_frames are the normal start-up frames
       saturated_grey: 250.0        # a pixel at or above this grey level is saturated

@@ -150,6 +150,7 @@ real:
     capture_height_px: null        # likewise for the height
     frame_health:                  # camera faults (drivers/frame_health.py), in frame periods
       periods: 5                   # frozen (same number or same image), black or saturated
+      watch_periods: 5             # while no skill reads the camera: one frame every N periods
       startup_frames: 15           # dark frames numbered below this are start-up frames
       dark_mean_grey: 8.0          # mean grey below this: a black frame
       saturated_grey: 250.0        # a pixel at or above this is saturated

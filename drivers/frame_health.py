@@ -8,6 +8,8 @@ it hands out:
 - **frozen by content**: new frame numbers whose image is identical or nearly so (mean
   absolute difference below ``frozen_diff_grey`` on a subsample; a live sensor's noise alone
   is about 1.2 grey levels) for ``periods`` frame periods -> StaleSensorError;
+- checked on every read, and by :meth:`FrameHealthGuard.watch` (once per tick from the
+  Robot) on one frame every ``watch_periods`` frame periods while no skill reads the camera;
 - **black** (mean grey below ``dark_mean_grey``) or **saturated** (more than
   ``saturated_fraction`` of the pixels at or above ``saturated_grey``) for ``periods`` frame
   periods -> :class:`FrameFaultError`. Dark frames numbered below ``startup_frames`` are the
@@ -40,13 +42,16 @@ class FrameHealthConfig:
     """Thresholds of :class:`FrameHealthGuard` (``frame_health:`` of a tactile section)."""
 
     periods: int = 5
+    watch_periods: int = 5
+    """While no one reads the camera, :meth:`FrameHealthGuard.watch` reads one frame every
+    this many frame periods (the simulated camera renders only what is read)."""
     startup_frames: int = 15
     dark_mean_grey: float = 8.0
     saturated_grey: float = 250.0
     saturated_fraction: float = 0.9
     frozen_diff_grey: float = 0.05
 
-    FIELDS = ("periods", "startup_frames", "dark_mean_grey", "saturated_grey",
+    FIELDS = ("periods", "watch_periods", "startup_frames", "dark_mean_grey", "saturated_grey",
               "saturated_fraction", "frozen_diff_grey")
 
     @classmethod
@@ -56,6 +61,7 @@ class FrameHealthConfig:
         r.reject_unknown(cls.FIELDS)
         return cls(
             periods=r.integer("periods", d.periods, ge=1, le=1000),
+            watch_periods=r.integer("watch_periods", d.watch_periods, ge=1, le=1000),
             startup_frames=r.integer("startup_frames", d.startup_frames, ge=0),
             dark_mean_grey=r.number("dark_mean_grey", d.dark_mean_grey, ge=0, le=255),
             saturated_grey=r.number("saturated_grey", d.saturated_grey, gt=0, le=255),
@@ -95,6 +101,7 @@ class FrameHealthGuard(TactileSensor):
         self._reset()
 
     def _reset(self) -> None:
+        self._last_read_s = -float("inf")
         self._last_number = -1
         self._last_new_s = 0.0
         self._last_sample: np.ndarray | None = None
@@ -139,6 +146,7 @@ class FrameHealthGuard(TactileSensor):
         """The newest frame if the stream is healthy; raises StaleSensorError (frozen) or
         FrameFaultError (black, saturated) once a fault has lasted ``periods`` frame periods."""
         frame = self._inner.latest()
+        self._last_read_s = self._now()
         if frame.frame_number == self._last_number:
             self._check_sequence()
             return frame
@@ -146,6 +154,12 @@ class FrameHealthGuard(TactileSensor):
         self._last_new_s = self._now()
         self._check_content(frame)
         return frame
+
+    def watch(self) -> None:
+        """The checks of :meth:`latest` for a camera no one reads: one frame every
+        ``watch_periods`` frame periods (nothing while skills read it)."""
+        if self._now() - self._last_read_s >= self.config.watch_periods / float(self._inner.fps) - 1e-9:
+            self.latest()
 
     def _limit_s(self) -> float:
         return self.config.periods / float(self._inner.fps)

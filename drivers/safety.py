@@ -488,9 +488,10 @@ class SafeTactile(TactileSensor):
         return self._latch.call(self.name, "latest", self._inner.latest)
 
     def watch(self) -> None:
-        """Reads the newest frame once, so the frame-health checks see the stream even while
-        no skill uses the camera (a frozen or black camera raises here)."""
-        self.latest()
+        """Lets the frame-health checks see the stream even while no skill uses the camera (a
+        frozen or black camera raises here): the guard's own ``watch()``, else a read."""
+        watch = getattr(self._inner, "watch", None)
+        self._latch.call(self.name, "watch", watch if watch is not None else self._inner.latest)
 
     @property
     def resolution(self) -> tuple[int, int]:

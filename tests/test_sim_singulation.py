@@ -465,9 +465,10 @@ def test_world_steps_render_nothing_until_a_frame_is_read():
     cell = Cell("pla_ball_1", seed=1)
     cell.grasp_in_rice()
     tactile = cell.robot.tactile  # the simulated GelSight counts what it renders
-    before = tactile.renders
     cell.stroke(15.0, 15.0)
-    cell.step(120)
+    before = tactile.renders
+    for _ in range(120):  # the world alone (Robot.step also watches the camera's health)
+        cell.robot.sim_world.step(DT_S)
     assert tactile.renders == before
     cell.robot.tactile.latest()
     cell.robot.tactile.latest()
