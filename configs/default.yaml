@@ -106,6 +106,16 @@ sim:
   # object: the object buried in the bin (--object NAME; none = empty bin): an entry of the
   #   objects: catalogue (objects.yaml, which sets the default) or a scene type with its defaults
 
+# ---- skills: settings shared by skills, and per-skill sections skills.<name> ----
+skills:
+  frame_wait_s: 1.0                # longest wait for a new usable tactile frame (capture_reference,
+                                   #   mpc_grasp, rub), tree time, s; beyond it: a device fault
+  classify:
+    model_roots: []                # more folders classify may read models from (besides
+                                   #   bt_gripper/classify/models and models)
+    save_roots: []                 # more folders classify may save frames into (besides data
+                                   #   and records.dir)
+
 # ---- granular media (the singulation task's rice bin; owned by the task physics) ----
 # surface_z_mm is what the skills use (insert_into_media); the rest describes the rice for the
 # simulated cell (drivers/sim/objects/singulation.py). The sim refuses a surface_z_mm more than
