@@ -38,7 +38,8 @@ def phases(tmp_path_factory: pytest.TempPathFactory) -> dict[str, float]:
     for line in (record / "events.jsonl").read_text().splitlines():
         event = json.loads(line)
         node = str(event.get("node", ""))
-        if event["kind"] == "status" and event["new"] == "RUNNING" and node.count("/") == 1:
+        # A phase starts at its first status change (classify finishes in its first tick).
+        if event["kind"] == "status" and node.count("/") == 1:
             starts.setdefault(node.split("/")[1], float(event["t"]))
     assert {"home", "approach", "grasp", "lift_holding", "rub", "classify", "place",
             "back_home"} <= set(starts)

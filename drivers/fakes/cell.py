@@ -70,7 +70,10 @@ class FakeCell:
         gripper = dict(real.get("gripper") or {})
         gripper.update(host=LOOPBACK, port=self.wsg.port)
         fingers = dict(real.get("fingers") or {})
-        fingers.update(port=self.maestro.port)
+        # The fake answers from a thread of this process: on a loaded machine (a test run next
+        # to others) it can take longer than the real board's 0.2 s deadline.
+        fingers.update(port=self.maestro.port,
+                       io_timeout_s=max(float(fingers.get("io_timeout_s") or 0.0), 1.0))
         tactile = dict(real.get("tactile") or {})
         tactile.update(source=str(self.recording), loop=True, discard_frames=2)
         real.update(arm=arm, gripper=gripper, fingers=fingers, tactile=tactile)
