@@ -215,8 +215,15 @@ def sweep(all_cases: list[Case], jobs: int) -> list[Outcome]:
         _init_worker()
         return [run_case(c) for c in all_cases]
     ctx = multiprocessing.get_context("spawn")
+    outcomes: list[Outcome] = []
     with ctx.Pool(jobs, initializer=_init_worker, maxtasksperchild=100) as pool:
-        return list(pool.imap_unordered(run_case, all_cases, chunksize=4))
+        for outcome in pool.imap_unordered(run_case, all_cases, chunksize=4):
+            outcomes.append(outcome)
+            if len(outcomes) % 50 == 0:
+                escapes = sum(bool(o.problems) for o in outcomes)
+                print(f"  {len(outcomes)}/{len(all_cases)} runs, {escapes} escapes so far",
+                      file=sys.stderr, flush=True)
+    return outcomes
 
 
 def report(outcomes: list[Outcome]) -> int:
