@@ -13,7 +13,8 @@ tick, the state its solver is handed is also given, in the same process and orde
 baseline (:class:`~bt_gripper.control.condensed_mpc.CondensedMpcSolver`: the LeTac-MPC build,
 condensed over the accelerations, contact area in pixels, warm-started OSQP, every tick
 solved by OSQP) at the same horizon. Printed per plant: update+solve median / p99 / max for
-both and their ratio, OSQP iterations, fallbacks (a solve that is not SOLVED), the solution
+both and their ratio, OSQP iterations, fallbacks (a solve that is not SOLVED), re-solves of
+plans that failed the optimality (duality-gap) check, the solution
 paths, how far each first acceleration is from the exact optimum, and the grasp quality. Goals (issue 4):
 ours median <= 100 us, p99 <= 500 us, zero fallbacks, faster than the baseline.
 """
@@ -161,7 +162,9 @@ def run_plant(config: MpcConfig, stiffness_factor: float, steps: int, seed: int)
 
     ours, base = side.ours_t, side.base_t
     print(f"\nplant stiffness {stiffness_factor:g} x K_c: {done} steps, {episode} grasps")
-    for name, timing, extra in (("ours (flat QP + closed form)", ours, f"fallbacks {fallbacks}"),
+    retries = side.ours.gap_retries
+    for name, timing, extra in (("ours (flat QP + closed form)", ours,
+                                 f"fallbacks {fallbacks}, optimality re-solves {retries}"),
                                 ("LeTac-style condensed", base,
                                  f"failed solves {base.failures}")):
         us = np.array(timing.ns) / 1e3
