@@ -380,7 +380,9 @@ def test_driver_stop_and_safe_commands(server):
         with pytest.raises(SafetyLimitError):
             gripper.move(30.0, 1000.0)
         time.sleep(0.05)
-        assert len(server.received) == sent  # nothing reached the wire
+        # Neither refused goal reached the wire (the driver's own reads may still arrive).
+        late = [f.command_id for f in server.received[sent:]]
+        assert CommandId.MOVE not in late, late
     finally:
         gripper.close()
 
