@@ -82,6 +82,14 @@ sim:
     stale_after_s: 0.2             # latest() raises StaleSensorError beyond this frame age
     noise_sigma: 1.2               # grey levels, like the real sensor
     markers: false                 # dark marker dots on the gel
+    frame_health:                  # camera faults (drivers/frame_health.py): after `periods`
+      periods: 5                   #   frame periods of frozen, black or saturated frames the
+      watch_periods: 5             # unread camera: one frame checked every this many periods
+      startup_frames: 15           #   camera is a device fault; dark frames below frame
+      dark_mean_grey: 8.0          #   #startup_frames are the normal start-up frames
+      saturated_grey: 250.0        # a pixel at or above this grey level is saturated
+      saturated_fraction: 0.9      # a frame with more saturated pixels than this is saturated
+      frozen_diff_grey: 0.05       # mean |difference| to the previous frame below this: frozen
   cell:
     table_z_mm: 0.0                # table plane in the base frame
     collision_margin_mm: 2.0       # penetration into a solid that trips a protective stop
@@ -97,6 +105,16 @@ sim:
   scene: []                        # scene objects, e.g. [{type: sphere, radius_mm: 8}]
   # object: the object buried in the bin (--object NAME; none = empty bin): an entry of the
   #   objects: catalogue (objects.yaml, which sets the default) or a scene type with its defaults
+
+# ---- skills: settings shared by skills, and per-skill sections skills.<name> ----
+skills:
+  frame_wait_s: 1.0                # longest wait for a new usable tactile frame (capture_reference,
+                                   #   mpc_grasp, rub), tree time, s; beyond it: a device fault
+  classify:
+    model_roots: []                # more folders classify may read models from (besides
+                                   #   bt_gripper/classify/models and models)
+    save_roots: []                 # more folders classify may save frames into (besides data
+                                   #   and records.dir)
 
 # ---- granular media (the singulation task's rice bin; owned by the task physics) ----
 # surface_z_mm is what the skills use (insert_into_media); the rest describes the rice for the
