@@ -8,6 +8,7 @@ from typing import Any
 import numpy as np
 from py_trees import common
 
+from bt_gripper.engine.registry import Param
 from bt_gripper.engine.skill import Skill
 from drivers.base import DeviceTimeoutError, Pose
 
@@ -24,6 +25,17 @@ def skill_settings(config: dict[str, Any], name: str) -> dict[str, Any]:
 
 
 FRAME_WAIT_S = 1.0  # default of skills.frame_wait_s
+FRAME_SETTINGS = {
+    "frame_wait_s": Param(
+        "number",
+        "longest wait for a new usable tactile frame, tree time; beyond it a device fault",
+        unit="s",
+        default=FRAME_WAIT_S,
+        exclusive_minimum=0,
+        maximum=60,
+    )
+}
+"""Settings shared by the skills that wait for tactile frames (``skills.frame_wait_s``)."""
 
 
 def frame_wait_s(config: dict[str, Any]) -> float:

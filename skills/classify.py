@@ -135,6 +135,10 @@ class Classify(Skill):
             ),
         },
         inputs={"reference": Port("tactile.reference", "no-contact frame (capture_reference)")},
+        settings={
+            "model_roots": Param("list", "more folders models may be read from", default=[]),
+            "save_roots": Param("list", "more folders frames may be saved into", default=[]),
+        },
         outputs={
             "label": Port("classification.label", "the object's label"),
             "confidence": Port("classification.confidence", "probability of the label, 0..1"),

@@ -11,7 +11,7 @@ from py_trees import common
 from bt_gripper.engine.registry import Manifest, Param, Port, register
 from bt_gripper.engine.skill import Skill
 
-from ._motion import FrameWait, frame_wait_s
+from ._motion import FRAME_SETTINGS, FrameWait, frame_wait_s
 from ._tactile import ContactReader
 
 Status = common.Status
@@ -86,6 +86,7 @@ class MpcGrasp(Skill):
             "width": Port("grasp.width_mm", "gripper width when the grasp became stable (p_stable)"),
             "contact_area": Port("grasp.contact_area", "latest measured contact area in px"),
         },
+        shared_settings=FRAME_SETTINGS,
     )
 
     def check_devices(self, robot: Any) -> None:

@@ -9,7 +9,7 @@ from py_trees import common
 from bt_gripper.engine.registry import Manifest, Param, Port, register
 from bt_gripper.engine.skill import Skill
 
-from ._motion import FrameWait, frame_wait_s, hold_fingers
+from ._motion import FRAME_SETTINGS, FrameWait, frame_wait_s, hold_fingers
 from ._tactile import ContactReader
 
 Status = common.Status
@@ -82,6 +82,7 @@ class Rub(Skill):
             "reference": Port("tactile.reference", "no-contact reference image"),
         },
         outputs={"cycles_done": Port("rub.cycles_done", "rub cycles completed")},
+        shared_settings=FRAME_SETTINGS,
     )
 
     def on_start(self) -> Status | None:

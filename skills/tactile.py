@@ -8,7 +8,7 @@ from py_trees import common
 from bt_gripper.engine.registry import Manifest, Param, Port, register
 from bt_gripper.engine.skill import Skill
 
-from ._motion import FrameWait, frame_wait_s
+from ._motion import FRAME_SETTINGS, FrameWait, frame_wait_s
 from ._tactile import is_dark
 
 Status = common.Status
@@ -29,6 +29,7 @@ class CaptureReference(Skill):
         "averages no-contact GelSight frames",
         params={"frames": Param("integer", "frames to average", default=10, minimum=1, maximum=200)},
         outputs={"reference": Port("tactile.reference", "the no-contact image (float32 HxWx3 BGR)")},
+        shared_settings=FRAME_SETTINGS,
     )
 
     def on_start(self) -> Status | None:
