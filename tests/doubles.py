@@ -72,12 +72,16 @@ class Mirror(Skill):
         params={"key": Param("string", "blackboard key holding R, S or F", default=REQUIRED)},
     )
 
+    def blackboard_keys(self) -> tuple[set[str], set[str]]:
+        reads, writes = super().blackboard_keys()
+        return reads | {self._raw_params["key"]}, writes  # a key named by a parameter
+
     def on_start(self) -> None:
         JOURNAL.add("start", self.name)
 
     def on_running(self) -> Status:
         JOURNAL.add("tick", self.name)
-        status = CODES[self.ctx.blackboard.get(self.params["key"], "R")]
+        status = CODES[self.bb.get(self.params["key"], "R")]
         return self.fail("mirrored failure") if status is Status.FAILURE else status
 
     def on_halted(self) -> None:

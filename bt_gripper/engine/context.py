@@ -62,6 +62,8 @@ class RunContext:
     failures: list[FailureReport] = field(default_factory=list)
     device_fault: FailureReport | None = None
     snapshot_blackboard: Callable[[], dict[str, Any]] | None = None
+    raised_by: behaviour.Behaviour | None = None  # the node whose device fault ended the tick
+    visit: Callable[[behaviour.Behaviour], None] | None = None  # the tree's visitors (restarts)
 
     def now(self) -> float:
         return self.clock.now()
@@ -88,6 +90,14 @@ class RunContext:
         if exc is not None and is_device_error(exc) and self.device_fault is None:
             self.device_fault = report
         return report
+
+
+    def raise_through(self, node: behaviour.Behaviour, exc: BaseException) -> None:
+        """Note a device fault of ``node`` (the run's fault report) before it is re-raised."""
+        if self.raised_by is None:
+            self.raised_by = node
+        if self.device_fault is None:
+            self.note_failure(node, describe_exception(exc), exc=exc)
 
 
 def is_device_error(exc: BaseException) -> bool:

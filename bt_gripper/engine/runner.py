@@ -2,14 +2,18 @@
 
 One tick: the clock moves to ``tick * dt`` (a virtual clock jumps there, a wall clock sleeps
 until then and counts an overrun when it is already late), the robot's world is stepped
-(simulated cell only), then the tree is ticked. After each tick the status changes are
-recorded and the record is flushed.
+(simulated cell only), then ``py_trees.trees.BehaviourTree.tick()`` ticks the tree. Its pre-tick
+handler stamps the record with the tick and time; its visitor sees every node that was ticked;
+its post-tick handler records the blackboard writes (from py_trees' activity stream) and the
+status changes (of the nodes visited, and of those whose last status was not INVALID, since a
+halt stops a node without ticking it), then flushes the record.
 
 A run ends when the root succeeds or fails, at ``max_seconds`` of tree time, on SIGINT or
 SIGTERM, or on a device fault. Whatever ends it, the tree is halted (running nodes get
 ``terminate(INVALID)``, children before their parents) and the robot's ``safe_stop()`` is
 called. An exception anywhere in a node becomes FAILURE with a failure report; it never
-escapes :meth:`Runner.run`.
+escapes :meth:`Runner.run`. A device fault ends the tick where it is raised: the node that
+raised it recorded itself on the run context, and no other branch is ticked after it.
 """
 
 from __future__ import annotations
@@ -18,23 +22,24 @@ import logging
 import signal
 import statistics
 import time
-import types
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
-from py_trees import behaviour, common
+from py_trees import behaviour, common, trees, visitors
 
-from .blackboard import Blackboard
+from .blackboard import Blackboard, drain_writes, enable_activity_stream
 from .clock import Clock, VirtualClock
-from .context import FailureReport, RunContext, describe_exception, node_path
+from .context import FailureReport, RunContext, describe_exception, is_device_error, node_path
 from .loader import LoadedTree
-from .nodes.base import FAILURE, INVALID, RUNNING, SUCCESS, halt, tick_child
+from .nodes.base import FAILURE, INVALID, RUNNING, SUCCESS, NodeMixin, contain_plain, halt, iter_nodes
+from .nodes.composites import Parallel
 from .records import Recorder, jsonable
 
 log = logging.getLogger(__name__)
 
 EXIT_SUCCESS, EXIT_FAILURE, EXIT_INPUT, EXIT_DEVICE, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
+EXIT_TERMINATED = 143  # SIGTERM: 128 + 15, as a shell reports a process ended by it
 
 
 @dataclass
@@ -63,15 +68,20 @@ def _percentile(sorted_values: list[float], q: float) -> float:
     return sorted_values[index]
 
 
-def _failing_node(tb: types.TracebackType | None) -> behaviour.Behaviour | None:
-    """The innermost behaviour whose method was running when the exception was raised."""
-    found = None
-    while tb is not None:
-        owner = tb.tb_frame.f_locals.get("self")
-        if isinstance(owner, behaviour.Behaviour):
-            found = owner
-        tb = tb.tb_next
-    return found
+class _TickVisitor(visitors.VisitorBase):
+    """Notes every node ``BehaviourTree.tick`` yields, and tells a parallel when a child of it
+    has been ticked (so that it can hold back the rest once its outcome is decided)."""
+
+    def __init__(self) -> None:
+        super().__init__(full=False)
+        self.seen: dict[behaviour.Behaviour, None] = {}
+        self.parallel_of: dict[behaviour.Behaviour, Parallel] = {}
+
+    def run(self, node: behaviour.Behaviour) -> None:
+        self.seen[node] = None
+        parallel = self.parallel_of.get(node)
+        if parallel is not None:
+            parallel.child_done(node)
 
 
 class Runner:
@@ -115,9 +125,14 @@ class Runner:
         self.overruns = 0
         self.tick_s: list[float] = []
         self.stop_reason: str | None = None  # set by a signal or a caller to end the run
+        self.stop_signal: int | None = None
         self.result: RunResult | None = None
-        self._nodes: list[behaviour.Behaviour] = []
-        self._last: list[common.Status] = []
+        self.behaviour_tree = trees.BehaviourTree(self.root)
+        self._visitor = _TickVisitor()
+        self.behaviour_tree.add_visitor(self._visitor)
+        self.behaviour_tree.add_pre_tick_handler(self._before_tick)
+        self.behaviour_tree.add_post_tick_handler(self._after_tick)
+        self._last: dict[behaviour.Behaviour, common.Status] = {}  # last recorded, not INVALID
         self._wall_start = 0.0
         self._crash: FailureReport | None = None
         self._anchor_s, self._anchor_tick = 0.0, 0  # tick k is due at anchor + (k - anchor_tick) * dt
@@ -126,26 +141,38 @@ class Runner:
 
     # -- lifecycle --------------------------------------------------------------------------
     def setup(self) -> None:
-        """Start from a clean blackboard, write the initial values, set up every node."""
+        """Start from a clean blackboard, write the initial values, set up every node.
+
+        Every node gets the run context through py_trees' setup (``BehaviourTree.setup``) and
+        registers its blackboard client then; a plain py_trees leaf gets exception containment.
+        """
         if self._set_up:
             return
         self._set_up = True
         Blackboard.reset()
-        self.blackboard.listeners.append(self._on_write)
+        enable_activity_stream()
         if self.robot is not None and hasattr(self.robot, "add_listener"):
             self.robot.add_listener(self.recorder.device_event)
         self.recorder.time_s = self.clock.now()
         self.recorder.event("start", tree=self.tree.name, rate_hz=self.tree.rate_hz)
         for key, value in self.tree.blackboard:
             self.blackboard.set(key, value)
-        self._nodes = list(self.tree.iter_nodes())
-        self._last = [n.status for n in self._nodes]
-        for node in self._nodes:
-            node.setup(ctx=self.ctx)
+        self.ctx.visit = self._visitor.run
+        self.behaviour_tree.setup(ctx=self.ctx)
+        for node in iter_nodes(self.root):
+            if not isinstance(node, NodeMixin):
+                contain_plain(node, self.ctx)
+            if isinstance(node, Parallel):
+                for child in node.children:
+                    self._visitor.parallel_of[child] = node
+            if node.status is not INVALID:
+                self._last[node] = node.status
+        self._record_writes()
         self._wall_start = time.perf_counter()
 
-    def _on_write(self, key: str, value: Any) -> None:
-        self.recorder.event("bb", key=key, value=jsonable(value))
+    def _record_writes(self) -> None:
+        for key, value in drain_writes():
+            self.recorder.event("bb", key=key, value=jsonable(value))
 
     def request_stop(self, reason: str) -> None:
         """Ask the run to stop at the end of the current tick (signals, the ``--step`` prompt)."""
@@ -164,40 +191,71 @@ class Runner:
             if not self.clock.wait_until(target_s):
                 self.overruns += 1
                 self._anchor_s, self._anchor_tick = self.clock.now(), self.ticks
-        now_s = self.clock.now()
-        self.ctx.tick = self.recorder.tick = self.ticks
-        self.recorder.time_s = now_s
         t0 = time.perf_counter()
         try:
-            if self.robot is not None and self.ticks > 0 and hasattr(self.robot, "step"):
-                self.robot.step(now_s - self._last_tick_s)  # the period, or longer after an overrun
-            self._last_tick_s = now_s
-            status = tick_child(self.root)
+            self.behaviour_tree.tick()
+            status = self.root.status
         except Exception as exc:
-            node = _failing_node(exc.__traceback__) or self.root
-            self._crash = self.ctx.note_failure(node, describe_exception(exc), exc=exc)
-            status = FAILURE
+            status = self._tick_ended_by(exc)
         self.tick_s.append(time.perf_counter() - t0)
-        self._record_changes()
-        self.recorder.flush()
         self.ticks += 1
         return status
 
+    def _before_tick(self, tree: trees.BehaviourTree) -> None:
+        """Stamp the record with this tick and step the robot's world (simulated cell)."""
+        now_s = self.clock.now()
+        self.ctx.tick = self.recorder.tick = self.ticks
+        self.recorder.time_s = now_s
+        if self.robot is not None and self.ticks > 0 and hasattr(self.robot, "step"):
+            step_s, self._last_tick_s = now_s - self._last_tick_s, now_s
+            self.robot.step(step_s)  # the period, or longer after an overrun
+        self._last_tick_s = now_s
+
+    def _after_tick(self, tree: trees.BehaviourTree | None) -> None:
+        self._record_writes()
+        self._record_changes()
+        self.recorder.flush()
+
+    def _tick_ended_by(self, exc: Exception) -> common.Status:
+        """An exception left the tick: a device fault (noted by the node that raised it) or a
+        failure outside any node's hooks (noted here)."""
+        node = self.ctx.raised_by or self.root
+        if is_device_error(exc):
+            if self.ctx.device_fault is None:
+                self.ctx.note_failure(node, describe_exception(exc), exc=exc)
+        else:
+            self._crash = self.ctx.note_failure(node, describe_exception(exc), exc=exc)
+        self._after_tick(None)
+        return FAILURE
+
     def _record_changes(self) -> None:
+        """A ``status`` event for every node whose status changed since it was last recorded:
+        the nodes ticked (visited) and those last seen not INVALID (a halt ticks nothing)."""
         last = self._last
-        for i, node in enumerate(self._nodes):
-            status = node.status
-            if status is not last[i]:
-                self.recorder.event(
-                    "status",
-                    node=node_path(node),
-                    old=last[i].name,
-                    new=status.name,
-                    msg=node.feedback_message or "",
-                )
-                if status is FAILURE and not node.children and not hasattr(node, "tick_fast"):
-                    self.ctx.note_failure(node, node.feedback_message or "failed")
-                last[i] = status
+        seen = self._visitor.seen
+        for node in seen:
+            self._diff(node, last)
+        for node in [n for n in last if n not in seen]:
+            self._diff(node, last)
+        seen.clear()
+
+    def _diff(self, node: behaviour.Behaviour, last: dict[behaviour.Behaviour, common.Status]) -> None:
+        status = node.status
+        old = last.get(node, INVALID)
+        if status is old:
+            return
+        self.recorder.event(
+            "status", node=node_path(node), old=old.name, new=status.name, msg=node.feedback_message or ""
+        )
+        if status is INVALID:
+            del last[node]
+        else:
+            last[node] = status
+        if status is FAILURE and not node.children and not isinstance(node, NodeMixin):
+            path = node_path(node)
+            noted = any(f.node == path for f in reversed(self.ctx.failures) if f.tick == self.ctx.tick)
+            if not noted:  # a plain py_trees leaf that failed without a word
+                self.ctx.note_failure(node, node.feedback_message or "failed")
 
     # -- whole run --------------------------------------------------------------------------
     def run(self, on_tick: Callable[[Runner], None] | None = None) -> RunResult:
@@ -219,12 +277,13 @@ class Runner:
 
     def halt(self) -> None:
         """Halt every running node (children first); exceptions there are noted, not raised."""
-        if self.root.status is RUNNING or any(n.status is RUNNING for n in self._nodes):
+        nodes = list(iter_nodes(self.root))
+        if any(n.status is RUNNING for n in nodes):
             try:
                 halt(self.root, self.ctx)
             except Exception as exc:
                 self.ctx.note_failure(self.root, f"while halting: {describe_exception(exc)}", exc=exc)
-            for node in self._nodes:  # whatever a failed halt left behind
+            for node in nodes:  # whatever a failed halt left behind
                 node.status = INVALID if node.status is RUNNING else node.status
 
     def finish(self) -> RunResult:
@@ -243,6 +302,7 @@ class Runner:
                 safe_stop_error = describe_exception(exc)
                 self.recorder.event("safe_stop", error=safe_stop_error)
                 log.error("safe stop failed: %s", safe_stop_error)
+        self._record_writes()
         self._record_changes()
         outcome, code, failure = self._outcome(final)
         self.recorder.event(
@@ -277,8 +337,8 @@ class Runner:
             return "success", EXIT_SUCCESS, None
         if final is FAILURE:
             return "failure", EXIT_FAILURE, self._root_cause()
-        if self.stop_reason and self.stop_reason.startswith("interrupted"):
-            return "interrupted", EXIT_INTERRUPTED, None
+        if self.stop_signal is not None:
+            return "interrupted", interrupted_exit(self.stop_signal), None
         return "max_seconds" if self.stop_reason else "stopped", EXIT_FAILURE, None
 
     def _root_cause(self) -> FailureReport:
@@ -312,6 +372,11 @@ class Runner:
         }
 
 
+def interrupted_exit(signum: int) -> int:
+    """The exit status of a run ended by ``signum``: 130 for SIGINT, 143 for SIGTERM."""
+    return EXIT_TERMINATED if signum == signal.SIGTERM else EXIT_INTERRUPTED
+
+
 class _StopOnSignals:
     """SIGINT/SIGTERM ask the runner to stop at the end of the tick (main thread only)."""
 
@@ -328,6 +393,7 @@ class _StopOnSignals:
         return self
 
     def _handle(self, signum: int, frame: Any) -> None:
+        self.runner.stop_signal = signum
         self.runner.request_stop(f"interrupted by {signal.Signals(signum).name}")
 
     def __exit__(self, *exc: object) -> None:
@@ -341,6 +407,8 @@ __all__ = [
     "EXIT_INPUT",
     "EXIT_INTERRUPTED",
     "EXIT_SUCCESS",
+    "EXIT_TERMINATED",
     "RunResult",
     "Runner",
+    "interrupted_exit",
 ]

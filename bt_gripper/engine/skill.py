@@ -10,15 +10,21 @@ A skill subclass sets ``MANIFEST`` and implements the asynchronous lifecycle:
   halted while running).
 
 Parameters arrive validated in ``self.params``; ``{key}`` values are read from the blackboard at
-start and checked against the manifest then. Blackboard outputs go through :meth:`write`, which
-applies the tree's ``out:`` renames and subtree remaps.
+start and checked against the manifest then. Blackboard inputs and outputs go through
+:meth:`read` / :meth:`write` and the skill's py_trees blackboard client, registered with the
+manifest's inputs (READ) and outputs (WRITE) under the tree's ``out:`` renames and subtree
+remaps; any other key is an error naming the node and the key.
+
+Own py_trees subclass (of :class:`~bt_gripper.engine.nodes.Leaf`) because a skill needs the run's
+devices, config and validated parameters; it catches every exception in its py_trees hooks
+(``initialise``/``update``/``terminate``) and records a failure report.
 """
 
 from __future__ import annotations
 
 from typing import Any, ClassVar
 
-from .nodes.base import INVALID, RUNNING, Leaf, Status, has_refs, resolve_refs
+from .nodes.base import INVALID, Leaf, Status, has_refs, ref_keys, resolve_refs
 from .registry import Manifest, check_value
 
 
@@ -74,17 +80,14 @@ class Skill(Leaf):
 
     def read(self, port: str, default: Any = None) -> Any:
         """The blackboard value of input ``port`` (under its possibly remapped key)."""
-        assert self.ctx is not None
-        return self.ctx.blackboard.get(self._inputs[port], default)
+        return self.bb.get(self._inputs[port], default)
 
     def has(self, port: str) -> bool:
-        assert self.ctx is not None
-        return self.ctx.blackboard.exists(self._inputs[port])
+        return self.bb.exists(self._inputs[port])
 
     def write(self, port: str, value: Any) -> None:
         """Write output ``port`` to the blackboard (under its possibly renamed key)."""
-        assert self.ctx is not None
-        self.ctx.blackboard.set(self._outputs[port], value)
+        self.bb.set(self._outputs[port], value)
 
     def output_key(self, port: str) -> str:
         return self._outputs[port]
@@ -93,18 +96,24 @@ class Skill(Leaf):
         return self._inputs[port]
 
     # -- lifecycle --------------------------------------------------------------------------
+    def blackboard_keys(self) -> tuple[set[str], set[str]]:
+        """Inputs (READ) and outputs (WRITE) from the manifest, under their resolved keys, and
+        the keys of ``{key}`` parameters (READ)."""
+        reads = set(self._inputs.values()) | ref_keys(self._raw_params)
+        return reads, set(self._outputs.values())
+
     def setup(self, **kwargs: Any) -> None:
         super().setup(**kwargs)
         if self.ctx is not None:
             self.check_devices(self.ctx.robot)
 
-    def initialise(self) -> None:
+    def begin(self) -> None:
         assert self.ctx is not None
         self._started = False
         params = {}
         poses = self.ctx.config.get("poses")
         for pname, raw in self._raw_params.items():
-            value = resolve_refs(raw, self.ctx)
+            value = resolve_refs(raw, self.bb)
             if has_refs(raw):
                 why = check_value(
                     self.MANIFEST.params[pname], value, poses if isinstance(poses, dict) else None
@@ -115,7 +124,7 @@ class Skill(Leaf):
         self.params = params
         self.feedback_message = ""
 
-    def update(self) -> Status:
+    def poll(self) -> Status:
         if not self._started:
             self._started = True
             status = self.on_start()
@@ -133,7 +142,7 @@ class Skill(Leaf):
                 exc.__context__ = halt_exc
         return super().contain(exc)
 
-    def terminate(self, new_status: Status) -> None:
+    def end(self, new_status: Status) -> None:
         started, self._started = self._started, False
-        if new_status is INVALID and started and self.status is RUNNING:
+        if new_status is INVALID and started:
             self.on_halted()

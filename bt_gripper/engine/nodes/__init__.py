@@ -1,6 +1,7 @@
-"""The node kinds of the tree language, as py_trees behaviours ticked on the tree clock."""
+"""The node kinds of the tree language: py_trees behaviours (py_trees' own where they fit),
+ticked by ``py_trees.trees.BehaviourTree`` on the tree clock."""
 
-from .base import FAILURE, INVALID, RUNNING, SUCCESS, Leaf, NodeMixin, Ref, tick_child
+from .base import FAILURE, INVALID, RUNNING, SUCCESS, Leaf, NodeMixin, Ref
 from .composites import Guard, Parallel, Selector, Sequence
 from .decorators import (
     Delay,
@@ -37,5 +38,4 @@ __all__ = [
     "SetValue",
     "Timeout",
     "Wait",
-    "tick_child",
 ]

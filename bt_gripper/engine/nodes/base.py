@@ -1,23 +1,30 @@
-"""Shared machinery of our nodes: a direct (non-generator) tick, contained exceptions, refs.
+"""What our nodes share: the run context, blackboard clients, gates, contained exceptions, refs.
 
-py_trees ticks through generators and logs on every call; our nodes keep the py_trees classes
-(so display, visitors and ``tick_once`` work) but tick through :meth:`NodeMixin.tick_fast`,
-which composites call directly. A plain py_trees behaviour inside our composites is ticked
-through its own generator.
+py_trees ticks every node (``BehaviourTree.tick``); our classes only fill in py_trees'
+``initialise``/``update``/``terminate`` hooks, so a plain py_trees behaviour runs inside our
+composites and decorators, and ours inside py_trees'.
+
+Gates: a parallel whose outcome is decided, a timeout that has expired and a delay that is still
+waiting must keep the nodes below them from working in this tick, but py_trees' composites and
+decorators tick their children regardless. Such a node offers ``gate_status()``; a leaf below it
+asks its gates first, and while one is closed it does nothing and returns the gate's status
+(RUNNING: it is halted later in this tick; INVALID: it has not started).
 """
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from typing import Any
 
 from py_trees import behaviour, common
 
-from ..context import RunContext, describe_exception, is_device_error
+from ..blackboard import KeyAccess
+from ..context import RunContext, describe_exception, is_device_error, node_path
 
 Status = common.Status
 RUNNING, SUCCESS, FAILURE, INVALID = Status.RUNNING, Status.SUCCESS, Status.FAILURE, Status.INVALID
+_RESULTS = (RUNNING, SUCCESS, FAILURE)
 
 
 @dataclass(frozen=True)
@@ -34,16 +41,20 @@ class MissingKeyError(LookupError):
     """A ``{key}`` reference names a blackboard key that is not set."""
 
 
-def resolve_refs(value: Any, ctx: RunContext) -> Any:
-    """``value`` with every :class:`Ref` replaced by its blackboard value."""
+_UNSET = object()
+
+
+def resolve_refs(value: Any, bb: KeyAccess) -> Any:
+    """``value`` with every :class:`Ref` replaced by its blackboard value (read through ``bb``)."""
     if isinstance(value, Ref):
-        if not ctx.blackboard.exists(value.key):
+        found = bb.get(value.key, _UNSET)
+        if found is _UNSET:
             raise MissingKeyError(f"blackboard key '{value.key}' is not set")
-        return ctx.blackboard.get(value.key)
+        return found
     if isinstance(value, list):
-        return [resolve_refs(v, ctx) for v in value]
+        return [resolve_refs(v, bb) for v in value]
     if isinstance(value, dict):
-        return {k: resolve_refs(v, ctx) for k, v in value.items()}
+        return {k: resolve_refs(v, bb) for k, v in value.items()}
     return value
 
 
@@ -57,18 +68,38 @@ def has_refs(value: Any) -> bool:
     return False
 
 
-def tick_child(child: behaviour.Behaviour) -> Status:
-    """Tick ``child`` once and return its status."""
-    fast = getattr(child, "tick_fast", None)
-    if fast is not None:
-        return fast()  # type: ignore[no-any-return]
-    for _ in child.tick():
-        pass
-    return child.status
+def ref_keys(value: Any) -> set[str]:
+    """The blackboard keys that the refs in ``value`` read."""
+    if isinstance(value, Ref):
+        return {value.key}
+    if isinstance(value, list):
+        return set().union(*(ref_keys(v) for v in value)) if value else set()
+    if isinstance(value, dict):
+        return set().union(*(ref_keys(v) for v in value.values())) if value else set()
+    return set()
+
+
+def gates_of(node: behaviour.Behaviour) -> tuple[Any, ...]:
+    """The ancestors of ``node`` that can hold it back (see the module docstring), nearest first."""
+    found = []
+    parent = node.parent
+    while parent is not None:
+        if hasattr(parent, "gate_status"):
+            found.append(parent)
+        parent = parent.parent
+    return tuple(found)
+
+
+def closed_gate(gates: tuple[Any, ...]) -> Status | None:
+    for gate in gates:
+        status = gate.gate_status()
+        if status is not None:
+            return status  # type: ignore[no-any-return]
+    return None
 
 
 def halt(node: behaviour.Behaviour, ctx: RunContext | None) -> None:
-    """Stop ``node`` with INVALID (a halt); an exception in its terminate is noted, not raised."""
+    """Stop ``node`` with INVALID (a halt; py_trees stops its children first)."""
     if node.status is INVALID:
         return
     try:
@@ -81,27 +112,34 @@ def halt(node: behaviour.Behaviour, ctx: RunContext | None) -> None:
 
 
 class NodeMixin:
-    """What every node of ours has: a stable path, its resolved spec, the run context."""
+    """What every node of ours has: a stable path, its resolved spec, the run context, a client.
+
+    The run hands the context to every node through ``setup(ctx=...)`` (py_trees' setup); the
+    node then registers its blackboard keys (:meth:`blackboard_keys`) with a client of its own.
+    """
 
     path: str = ""
     kind: str = ""
     spec: dict[str, Any]
     ctx: RunContext | None = None
+    bb: KeyAccess
     feedback_message: str
     status: Status
+    name: str
+    blackboards: list[Any]
+
+    def blackboard_keys(self) -> tuple[set[str], set[str]]:
+        """(keys read, keys written) by this node; the client allows these and no others."""
+        return set(), set()
 
     def setup(self, **kwargs: Any) -> None:
-        """Receive the run context (``ctx``); no I/O here."""
+        """Receive the run context (``ctx``) and register the blackboard keys; no I/O here."""
         ctx = kwargs.get("ctx")
         if ctx is not None:
             self.ctx = ctx
-
-    def tick(self) -> Iterator[behaviour.Behaviour]:
-        self.tick_fast()
-        yield self  # type: ignore[misc]
-
-    def tick_fast(self) -> Status:
-        raise NotImplementedError
+        reads, writes = self.blackboard_keys()
+        self.bb = KeyAccess(node_path(self), reads, writes)  # type: ignore[arg-type]
+        self.blackboards = [self.bb.client]
 
     def now(self) -> float:
         return self.ctx.now() if self.ctx is not None else 0.0
@@ -116,47 +154,159 @@ class NodeMixin:
     def contain(self, exc: Exception) -> Status:
         """An exception in this node: it fails with a report; the exception goes no further.
 
-        A device fault is not contained: it ends the tick, and the runner stops the run (no
-        fallback may drive a faulty device).
+        A device fault is not contained: the node records itself as its source and re-raises, the
+        tick ends there (no other branch is ticked) and the runner ends the run.
         """
+        if self.ctx is None:
+            raise exc
         if is_device_error(exc):
+            self.ctx.raise_through(self, exc)  # type: ignore[arg-type]
             raise exc
         reason = describe_exception(exc)
         self.feedback_message = reason
-        if self.ctx is None:
-            raise exc
         self.ctx.note_failure(self, reason, exc=exc)  # type: ignore[arg-type]
         return FAILURE
 
 
 class Leaf(NodeMixin, behaviour.Behaviour):
-    """A leaf: ``initialise`` on start, ``update`` every tick, ``terminate`` on finish or halt.
+    """A leaf in py_trees' lifecycle, with every exception turned into FAILURE and a report.
 
-    An exception in any of them becomes FAILURE with a failure report.
+    Subclasses implement :meth:`begin` (the work of starting; runs at the top of the first
+    ``update`` so that a node held back by a gate starts nothing), :meth:`poll` (every tick;
+    returns RUNNING, SUCCESS or FAILURE) and :meth:`end` (on success, failure or a halt).
     """
 
     def __init__(self, name: str) -> None:
         super().__init__(name=name)
         self.spec = {}
+        self._gates: tuple[Any, ...] = ()
+        self._pending = False  # started by py_trees (initialise) but begin() not run yet
 
-    def tick_fast(self) -> Status:
-        try:
-            if self.status is not RUNNING:
-                self.initialise()
-            status = self.update()
-            if status not in (RUNNING, SUCCESS, FAILURE):
-                raise TypeError(f"update() returned {status!r}, not a Status")
-        except Exception as exc:
-            status = self.contain(exc)
-        if status is not RUNNING:
-            self.stop(status)
-        self.status = status
-        return status
+    def setup(self, **kwargs: Any) -> None:
+        super().setup(**kwargs)
+        self._gates = gates_of(self)
 
-    def stop(self, new_status: Status = INVALID) -> None:
+    # -- for subclasses ---------------------------------------------------------------------
+    def begin(self) -> None:
+        """Begin an activation (read references, send commands)."""
+
+    def poll(self) -> Status:
+        raise NotImplementedError
+
+    def end(self, new_status: Status) -> None:
+        """End an activation: ``new_status`` is SUCCESS, FAILURE, or INVALID for a halt."""
+
+    # -- py_trees hooks ---------------------------------------------------------------------
+    def initialise(self) -> None:
+        self._pending = True
+
+    def update(self) -> Status:
+        if self._gates:
+            held = closed_gate(self._gates)
+            if held is not None:
+                return held
         try:
-            self.terminate(new_status)
+            if self._pending:
+                self._pending = False
+                self.begin()
+            status = self.poll()
+            if status not in _RESULTS:
+                raise TypeError(f"{type(self).__name__}.poll() returned {status!r}, not a Status")
+            return status
         except Exception as exc:
-            self.status = new_status
-            self.contain(exc)
-        self.status = new_status
+            return self.contain(exc)
+
+    def terminate(self, new_status: Status) -> None:
+        if self._pending:  # never started (held back by a gate): nothing to end
+            self._pending = False
+            return
+        try:
+            self.end(new_status)
+        except Exception as exc:
+            if new_status is not INVALID:
+                self.contain(exc)
+            elif self.ctx is not None:  # a halt goes on: note the failure, halt the rest
+                self.ctx.note_failure(self, f"while halting: {describe_exception(exc)}", exc=exc)
+            else:
+                raise
+
+
+def contain_plain(node: behaviour.Behaviour, ctx: RunContext) -> None:
+    """Give a plain py_trees leaf (not one of ours) the run's exception containment and gates.
+
+    Its own ``initialise``/``update``/``terminate`` are wrapped on the instance: an exception
+    there becomes FAILURE with a failure report naming the node (a device fault is re-raised),
+    and a closed gate above it holds it back like our leaves. Its class and its tick are left
+    alone.
+    """
+    if getattr(node, "_bt_contained", False) or node.children:
+        return
+    initialise, update, terminate = node.initialise, node.update, node.terminate
+    gates = gates_of(node)
+    state = {"error": None, "held": False}
+
+    def note(exc: Exception) -> Status:
+        if is_device_error(exc):
+            ctx.raise_through(node, exc)
+            raise exc
+        node.feedback_message = describe_exception(exc)
+        ctx.note_failure(node, node.feedback_message, exc=exc)
+        return FAILURE
+
+    def wrapped_initialise() -> None:
+        state["error"], state["held"] = None, bool(gates) and closed_gate(gates) is not None
+        if state["held"]:
+            return
+        try:
+            initialise()
+        except Exception as exc:
+            state["error"] = exc
+
+    def wrapped_update() -> Status:
+        if gates:
+            held = closed_gate(gates)
+            if held is not None:
+                return held
+        if state["held"]:  # held back when it started: start it now
+            wrapped_initialise()
+        if state["error"] is not None:
+            exc, state["error"] = state["error"], None
+            return note(exc)  # type: ignore[arg-type]
+        try:
+            return update()
+        except Exception as exc:
+            return note(exc)
+
+    def wrapped_terminate(new_status: Status) -> None:
+        if state["held"]:
+            state["held"] = False
+            return
+        try:
+            terminate(new_status)
+        except Exception as exc:
+            if new_status is not INVALID:
+                note(exc)
+            else:
+                ctx.note_failure(node, f"while halting: {describe_exception(exc)}", exc=exc)
+
+    node.initialise = wrapped_initialise  # type: ignore[method-assign]
+    node.update = wrapped_update  # type: ignore[method-assign]
+    node.terminate = wrapped_terminate  # type: ignore[method-assign]
+    node._bt_contained = True  # type: ignore[attr-defined]
+
+
+def tick_again(node: behaviour.Behaviour, visit: Callable[[behaviour.Behaviour], None] | None) -> None:
+    """Tick ``node`` once more within this tick (a retry's next attempt), showing the tree's
+    visitors every node it ticks, as ``BehaviourTree.tick`` would."""
+    for ticked in node.tick():
+        if visit is not None:
+            visit(ticked)
+
+
+def iter_nodes(root: behaviour.Behaviour) -> Iterable[behaviour.Behaviour]:
+    """``root`` and its descendants, parents first."""
+    stack = [root]
+    while stack:
+        node = stack.pop()
+        yield node
+        stack.extend(reversed(node.children))

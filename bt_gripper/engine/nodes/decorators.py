@@ -1,204 +1,172 @@
-"""Decorators: retry, repeat, timeout, delay, inverter, force_*, oneshot, and subtree roots.
+"""Decorators: retry, repeat, timeout, delay, inverter, force_*, oneshot (py_trees' where they fit).
 
 Timeouts and delays run on the tree clock of the run context, never on wall time.
 """
 
 from __future__ import annotations
 
-from py_trees import behaviour, decorators
+from py_trees import behaviour, common, decorators
 
 from ..context import EPS_S
-from .base import FAILURE, INVALID, RUNNING, SUCCESS, NodeMixin, Status, halt, tick_child
+from .base import FAILURE, INVALID, RUNNING, SUCCESS, NodeMixin, Status, halt, tick_again
+
+# A retry restarts a child that failed at once at most this many times within one tick; the next
+# attempt then starts on the next tick. Bounds a tick's work (a retry with 10**23 attempts)
+# while an attempt that fails right away still leads into the next one in the same tick.
+MAX_RESTARTS_PER_TICK = 8
 
 
-class _Decorator(NodeMixin, decorators.Decorator):
-    """Base: ``initialise`` on start, then :meth:`decide` ticks the child and gives the status."""
-
-    def __init__(self, name: str, child: behaviour.Behaviour) -> None:
-        super().__init__(name=name, child=child)
-        self.spec = {}
-
-    def decide(self) -> Status:
-        raise NotImplementedError
-
-    def update(self) -> Status:
-        return self.status
-
-    def tick_fast(self) -> Status:
-        if self.status is not RUNNING:
-            self.initialise()
-        status = self.decide()
-        if status is not RUNNING:
-            self.stop(status)
-        self.status = status
-        return status
-
-    def stop(self, new_status: Status = INVALID) -> None:
-        if self.decorated.status is RUNNING:
-            halt(self.decorated, self.ctx)
-        if new_status is INVALID:
-            self.decorated.status = INVALID
-        self.terminate(new_status)
-        self.status = new_status
-
-
-class Retry(_Decorator):
+class Retry(NodeMixin, decorators.Retry):
     """Re-runs a failing child, up to ``attempts`` runs in all; the next run starts in the same tick.
 
-    Returns SUCCESS when a run succeeds, FAILURE when the last run failed, RUNNING otherwise.
+    Own subclass because py_trees' Retry starts the next attempt on the next tick. At most
+    :data:`MAX_RESTARTS_PER_TICK` attempts are started inside one tick; any further attempt
+    starts on the next tick. Returns SUCCESS when a run succeeds, FAILURE when the last run
+    failed, RUNNING otherwise.
     """
 
     def __init__(self, name: str, child: behaviour.Behaviour, *, attempts: int) -> None:
-        super().__init__(name, child)
+        super().__init__(name=name, child=child, num_failures=attempts)
+        self.spec = {}
         self.attempts = attempts
-        self.failures = 0
 
-    def initialise(self) -> None:
-        self.failures = 0
-
-    def decide(self) -> Status:
-        while True:
-            status = tick_child(self.decorated)
-            if status is not FAILURE:
-                self.feedback_message = f"attempt {self.failures + 1}/{self.attempts}"
-                return status
+    def update(self) -> Status:
+        restarts = 0
+        child = self.decorated
+        while child.status is FAILURE:
             self.failures += 1
             if self.failures >= self.attempts:
                 return self.fail(
-                    f"failed {self.attempts} attempt(s): "
-                    f"{self.decorated.feedback_message or self.decorated.name}"
+                    f"failed {self.attempts} attempt(s): {child.feedback_message or child.name}"
                 )
+            if restarts >= MAX_RESTARTS_PER_TICK:
+                self.feedback_message = f"attempt {self.failures + 1}/{self.attempts} next tick"
+                return RUNNING  # the failed child restarts when it is ticked next
+            restarts += 1
+            tick_again(child, self.ctx.visit if self.ctx is not None else None)
+        self.feedback_message = f"attempt {self.failures + 1}/{self.attempts}"
+        return child.status
 
 
-class Repeat(_Decorator):
-    """Re-runs a succeeding child ``times`` runs in all (None: forever), one run per tick at most.
-
-    Returns SUCCESS after the last run, FAILURE as soon as a run fails, RUNNING otherwise.
-    """
-
-    def __init__(self, name: str, child: behaviour.Behaviour, *, times: int | None) -> None:
-        super().__init__(name, child)
-        self.times = times
-        self.done = 0
-
-    def initialise(self) -> None:
-        self.done = 0
-
-    def decide(self) -> Status:
-        status = tick_child(self.decorated)
-        if status is SUCCESS:
-            self.done += 1
-            if self.times is not None and self.done >= self.times:
-                self.feedback_message = f"{self.done} run(s) done"
-                return SUCCESS
-            self.feedback_message = f"run {self.done + 1}" + (f"/{self.times}" if self.times else "")
-            return RUNNING
-        return status
+def Repeat(name: str, child: behaviour.Behaviour, *, times: int | None) -> decorators.Repeat:  # noqa: N802
+    """Re-runs a succeeding child ``times`` runs in all (None: forever), one run per tick at most
+    (py_trees' Repeat). Returns SUCCESS after the last run, FAILURE as soon as a run fails,
+    RUNNING otherwise."""
+    node = decorators.Repeat(name=name, child=child, num_success=-1 if times is None else times)
+    node.spec = {}  # type: ignore[attr-defined]
+    return node
 
 
-class Timeout(_Decorator):
+class Timeout(NodeMixin, decorators.Timeout):
     """FAILURE, halting the child, once it is still RUNNING after ``seconds`` of tree time.
 
+    Own subclass because py_trees' Timeout reads wall time (``time.monotonic``), and ticks the
+    child once more after the deadline; here nothing below it acts in the tick it expires.
     Otherwise returns the child's status.
     """
 
     def __init__(self, name: str, child: behaviour.Behaviour, *, seconds: float) -> None:
-        super().__init__(name, child)
+        super().__init__(name=name, child=child, duration=seconds)
+        self.spec = {}
         self.seconds = seconds
         self.deadline_s = 0.0
 
+    def _expired(self) -> bool:
+        return self.now() >= self.deadline_s - EPS_S
+
+    def gate_status(self) -> Status | None:
+        return RUNNING if self.status is RUNNING and self._expired() else None
+
     def initialise(self) -> None:
         self.deadline_s = self.now() + self.seconds
+        self.feedback_message = ""
 
-    def decide(self) -> Status:
-        if self.decorated.status is RUNNING and self.now() >= self.deadline_s - EPS_S:
-            child_msg = self.decorated.feedback_message
-            halt(self.decorated, self.ctx)
+    def update(self) -> Status:
+        child = self.decorated
+        if child.status is RUNNING and self._expired():
+            child_msg = child.feedback_message
+            halt(child, self.ctx)
             return self.fail(
-                f"timed out after {self.seconds:g} s"
-                + (f" ({self.decorated.name}: {child_msg})" if child_msg else "")
+                f"timed out after {self.seconds:g} s" + (f" ({child.name}: {child_msg})" if child_msg else "")
             )
-        status = tick_child(self.decorated)
+        status = child.status
         self.feedback_message = (
             f"{max(0.0, self.deadline_s - self.now()):.2f} s left" if status is RUNNING else ""
         )
         return status
 
 
-class Delay(_Decorator):
-    """RUNNING for ``seconds`` of tree time, then ticks the child and returns its status."""
+class Delay(NodeMixin, decorators.Decorator):
+    """RUNNING for ``seconds`` of tree time, then ticks the child and returns its status.
+
+    Own class because py_trees has no delay decorator. While it waits, the child is held back
+    (it stays INVALID and starts nothing).
+    """
 
     def __init__(self, name: str, child: behaviour.Behaviour, *, seconds: float) -> None:
-        super().__init__(name, child)
+        super().__init__(name=name, child=child)
+        self.spec = {}
         self.seconds = seconds
         self.start_at_s = 0.0
+        self.waiting = False
+
+    def gate_status(self) -> Status | None:
+        if self.waiting and self.now() < self.start_at_s - EPS_S:
+            return INVALID
+        self.waiting = False
+        return None
 
     def initialise(self) -> None:
         self.start_at_s = self.now() + self.seconds
+        self.waiting = True
 
-    def decide(self) -> Status:
-        if self.decorated.status is not RUNNING and self.now() < self.start_at_s - EPS_S:
+    def update(self) -> Status:
+        if self.gate_status() is not None:
             self.feedback_message = f"delay: {self.start_at_s - self.now():.2f} s left"
             return RUNNING
         self.feedback_message = ""
-        return tick_child(self.decorated)
+        status = self.decorated.status
+        return RUNNING if status is INVALID else status
 
 
-class _Map(_Decorator):
-    """Maps the finished child's result; RUNNING passes through."""
+class Inverter(NodeMixin, decorators.Inverter):
+    """SUCCESS when the child failed, FAILURE when it succeeded (py_trees', with a failure report)."""
 
-    table: dict[Status, Status] = {}
+    def __init__(self, name: str, child: behaviour.Behaviour) -> None:
+        super().__init__(name=name, child=child)
+        self.spec = {}
 
-    def decide(self) -> Status:
-        status = tick_child(self.decorated)
-        return self.table.get(status, status)
-
-
-class Inverter(_Map):
-    """SUCCESS when the child failed, FAILURE when it succeeded."""
-
-    table = {SUCCESS: FAILURE, FAILURE: SUCCESS}
-
-    def decide(self) -> Status:
-        status = super().decide()
+    def update(self) -> Status:
+        status = super().update()
         if status is FAILURE:
             return self.fail(f"inverted: {self.decorated.name} succeeded")
         return status
 
 
-class ForceSuccess(_Map):
-    """SUCCESS whatever the finished child returned."""
+def ForceSuccess(name: str, child: behaviour.Behaviour) -> decorators.FailureIsSuccess:  # noqa: N802
+    """SUCCESS whatever the finished child returned (py_trees' FailureIsSuccess)."""
+    node = decorators.FailureIsSuccess(name=name, child=child)
+    node.spec = {}  # type: ignore[attr-defined]
+    return node
 
-    table = {FAILURE: SUCCESS}
 
+class ForceFailure(NodeMixin, decorators.SuccessIsFailure):
+    """FAILURE whatever the finished child returned (py_trees' SuccessIsFailure, with a report)."""
 
-class ForceFailure(_Map):
-    """FAILURE whatever the finished child returned."""
+    def __init__(self, name: str, child: behaviour.Behaviour) -> None:
+        super().__init__(name=name, child=child)
+        self.spec = {}
 
-    table = {SUCCESS: FAILURE}
-
-    def decide(self) -> Status:
-        status = super().decide()
-        if status is FAILURE:
+    def update(self) -> Status:
+        status = super().update()
+        if status is FAILURE and self.decorated.status is SUCCESS:
             return self.fail(f"forced failure after {self.decorated.name}")
         return status
 
 
-class OneShot(_Decorator):
-    """Runs the child to completion once; afterwards returns that result without ticking it."""
-
-    def __init__(self, name: str, child: behaviour.Behaviour) -> None:
-        super().__init__(name, child)
-        self.result: Status | None = None
-
-    def tick_fast(self) -> Status:
-        if self.result is not None:
-            self.status = self.result
-            return self.result
-        status = super().tick_fast()
-        if status is not RUNNING:
-            self.result = status
-        return status
-
-    def decide(self) -> Status:
-        return tick_child(self.decorated)
+def OneShot(name: str, child: behaviour.Behaviour) -> decorators.OneShot:  # noqa: N802
+    """Runs the child to completion once; afterwards returns that result without ticking it
+    (py_trees' OneShot, on completion)."""
+    node = decorators.OneShot(name=name, child=child, policy=common.OneShotPolicy.ON_COMPLETION)
+    node.spec = {}  # type: ignore[attr-defined]
+    return node

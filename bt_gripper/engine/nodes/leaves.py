@@ -1,13 +1,19 @@
-"""Engine leaves: ``check``, ``set`` and ``wait``."""
+"""Engine leaves: ``check``, ``set`` and ``wait``.
+
+Own classes because py_trees' blackboard behaviours (``CheckBlackboardVariableValue``,
+``SetBlackboardVariable``) split dotted keys into attribute access and know no ``{key}``
+references, and its ``Timer`` runs on wall time.
+"""
 
 from __future__ import annotations
 
+import math
 import operator
 from collections.abc import Callable
 from typing import Any
 
 from ..context import EPS_S
-from .base import RUNNING, SUCCESS, Leaf, Status, resolve_refs
+from .base import RUNNING, SUCCESS, Leaf, Status, ref_keys, resolve_refs
 
 _COMPARE: dict[str, Callable[[Any, Any], bool]] = {
     "equals": operator.eq,
@@ -17,10 +23,11 @@ _COMPARE: dict[str, Callable[[Any, Any], bool]] = {
     "greater": operator.gt,
 }
 CHECK_OPS = (*_COMPARE, "exists")
+_UNSET = object()
 
 
 class Check(Leaf):
-    """SUCCESS when the blackboard value satisfies the test, else FAILURE.
+    """SUCCESS when the blackboard value satisfies the test, else FAILURE (a READ client).
 
     A missing key fails, except for ``exists: false``.
     """
@@ -29,10 +36,12 @@ class Check(Leaf):
         super().__init__(name)
         self.key, self.op, self.operand = key, op, operand
 
-    def update(self) -> Status:
-        assert self.ctx is not None
-        bb = self.ctx.blackboard
-        present = bb.exists(self.key)
+    def blackboard_keys(self) -> tuple[set[str], set[str]]:
+        return {self.key} | ref_keys(self.operand), set()
+
+    def poll(self) -> Status:
+        value = self.bb.get(self.key, _UNSET)
+        present = value is not _UNSET
         if self.op == "exists":
             if present == bool(self.operand):
                 self.feedback_message = f"'{self.key}' {'is' if present else 'is not'} set"
@@ -40,8 +49,7 @@ class Check(Leaf):
             return self.fail(f"'{self.key}' {'is set' if present else 'is not set'}")
         if not present:
             return self.fail(f"'{self.key}' is not set")
-        value = bb.get(self.key)
-        operand = resolve_refs(self.operand, self.ctx)
+        operand = resolve_refs(self.operand, self.bb)
         try:
             ok = bool(_COMPARE[self.op](value, operand))
         except TypeError:
@@ -53,16 +61,18 @@ class Check(Leaf):
 
 
 class SetValue(Leaf):
-    """Writes ``value`` (refs read at start) to the blackboard key; SUCCESS."""
+    """Writes ``value`` (refs read at start) to the blackboard key; SUCCESS (a WRITE client)."""
 
     def __init__(self, name: str, *, key: str, value: Any) -> None:
         super().__init__(name)
         self.key, self.value = key, value
 
-    def update(self) -> Status:
-        assert self.ctx is not None
-        value = resolve_refs(self.value, self.ctx)
-        self.ctx.blackboard.set(self.key, value)
+    def blackboard_keys(self) -> tuple[set[str], set[str]]:
+        return ref_keys(self.value), {self.key}
+
+    def poll(self) -> Status:
+        value = resolve_refs(self.value, self.bb)
+        self.bb.set(self.key, value)
         self.feedback_message = f"{self.key} = {value!r}"
         return SUCCESS
 
@@ -75,14 +85,21 @@ class Wait(Leaf):
         self.seconds = seconds
         self.until_s = 0.0
 
-    def initialise(self) -> None:
-        assert self.ctx is not None
-        seconds = resolve_refs(self.seconds, self.ctx)
-        if isinstance(seconds, bool) or not isinstance(seconds, (int, float)) or seconds < 0:
-            raise ValueError(f"wait.seconds: expected a number >= 0, got {seconds!r}")
+    def blackboard_keys(self) -> tuple[set[str], set[str]]:
+        return ref_keys(self.seconds), set()
+
+    def begin(self) -> None:
+        seconds = resolve_refs(self.seconds, self.bb)
+        if (
+            isinstance(seconds, bool)
+            or not isinstance(seconds, (int, float))
+            or not math.isfinite(seconds)
+            or seconds < 0
+        ):
+            raise ValueError(f"wait.seconds: expected a finite number >= 0, got {seconds!r}")
         self.until_s = self.now() + float(seconds)
 
-    def update(self) -> Status:
+    def poll(self) -> Status:
         remaining_s = self.until_s - self.now()
         if remaining_s <= EPS_S:
             self.feedback_message = "done"
