@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -16,6 +17,7 @@ from .engine.loader import LoadedTree
 from .engine.records import Recorder, new_run_dir
 from .engine.runner import EXIT_DEVICE, Runner, RunResult
 from .errors import InputError
+from .interrupts import Interrupted, exit_status, raising, signal_of
 
 
 def make_robot(cfg: Config, now: Any) -> Any:
@@ -73,11 +75,39 @@ class _Stepper:
 
 @dataclass
 class Execution:
-    """What :func:`execute` gives back: the result, and the runner (None if connecting failed)."""
+    """What :func:`execute` gives back: the result, and the runner (None if it never ran).
+
+    ``connect_error`` says why connecting failed (a device fault, or a signal).
+    """
 
     result: RunResult
     runner: Runner | None
     connect_error: str | None = None
+
+
+def _interrupted(
+    recorder: Recorder, tree: str, file: str, phase: str, signum: int, *, safe_stopped: bool = False
+) -> RunResult:
+    """Record a run that a signal ended before it ticked: the end event and its summary."""
+    reason = f"interrupted by {signal.Signals(signum).name} while {phase}"
+    code = exit_status(signum)
+    recorder.event("end", outcome="interrupted", reason=reason)
+    recorder.write_json(
+        "summary.json",
+        {
+            "tree": tree,
+            "file": file,
+            "outcome": "interrupted",
+            "exit_code": code,
+            "reason": reason,
+            "failure": None,
+            "phase": phase,
+            "ticks": 0,
+            "safe_stop": safe_stopped,
+        },
+    )
+    recorder.flush()
+    return RunResult(outcome="interrupted", exit_code=code, ticks=0, tree_time_s=0.0, wall_time_s=0.0)
 
 
 def execute(
@@ -92,8 +122,9 @@ def execute(
     """Build and connect the configured robot, run ``tree`` on it, close it.
 
     The one place that runs a tree on a robot (the run command and the trials use it). A device
-    that cannot connect gives outcome ``device_fault`` without ticking; devices are closed on
-    every path.
+    that cannot connect gives outcome ``device_fault`` without ticking; a signal while
+    connecting gives ``interrupted`` after a safe stop of what is connected; devices are closed
+    on every path.
     """
     robot = None
     try:
@@ -102,6 +133,14 @@ def execute(
             robot.connect()
         except InputError:
             raise
+        except (Interrupted, KeyboardInterrupt) as exc:
+            stopped = False
+            if robot is not None:
+                stopped = _safe_stop_quietly(robot)
+                recorder.event("safe_stop", **({} if stopped else {"error": "safe stop failed"}))
+            signum = signal_of(exc)
+            result = _interrupted(recorder, tree.name, tree.file, "connecting", signum, safe_stopped=stopped)
+            return Execution(result, None, f"interrupted by {signal.Signals(signum).name} while connecting")
         except Exception as exc:
             device = getattr(exc, "device", None)
             detail = describe_exception(exc)
@@ -134,29 +173,59 @@ def execute(
     finally:
         recorder.flush()
         if robot is not None:
-            try:
-                robot.close()
-            except Exception as exc:
-                print(f"warning: closing the devices failed: {exc}", file=sys.stderr)
+            _close(robot)
+
+
+def _close(robot: Any) -> None:
+    try:
+        robot.close()
+    except Exception as exc:
+        print(f"warning: closing the devices failed: {exc}", file=sys.stderr)
 
 
 def run_tree(args: argparse.Namespace, cfg: Config) -> int:
-    """``main.py --tree TREE``: load, connect, run, record, report; returns the exit status."""
+    """``main.py --tree TREE``: load, connect, run, record, report; returns the exit status.
+
+    SIGINT and SIGTERM end it in every phase with exit status 130 and 143: while loading or
+    connecting with a record of that outcome (and a safe stop of what is connected), while
+    ticking at the end of the tick (halt, safe stop, record), while shutting down at once.
+    """
+    with raising():
+        try:
+            return _run_tree(args, cfg)
+        except (Interrupted, KeyboardInterrupt) as exc:  # shutting down: the record is written
+            print(f"INTERRUPTED while shutting down ({signal.Signals(signal_of(exc)).name})", file=sys.stderr)
+            return exit_status(signal_of(exc))
+
+
+def _run_tree(args: argparse.Namespace, cfg: Config) -> int:
     from .cli import _loader
 
-    tree = _loader(cfg).load(args.tree)
+    try:
+        tree = _loader(cfg).load(args.tree)
+    except (Interrupted, KeyboardInterrupt) as exc:
+        name = Path(str(args.tree)).stem or "tree"
+        run_dir = _run_dir(args, cfg, name)
+        recorder = Recorder(run_dir)
+        try:
+            result = _interrupted(recorder, name, str(args.tree), "loading the tree", signal_of(exc))
+        finally:
+            recorder.close()
+        print(f"INTERRUPTED while loading the tree {args.tree}" + (f", record {run_dir}" if run_dir else ""))
+        return result.exit_code
     backend = cfg.data.get("backend", "sim")
     clock: Any = WallClock() if (args.realtime or backend == "real") else VirtualClock()
     run_dir = _run_dir(args, cfg, tree.name)
     recorder = Recorder(run_dir)
-    print(
-        f"bt-gripper: running '{tree.name}' ({tree.file}) on the {backend} backend at {tree.rate_hz:g} Hz"
-        + (f", record {run_dir}" if run_dir else "")
-    )
-    if run_dir is not None:
-        recorder.write_text("tree.yaml", tree.resolved_text())
-        recorder.write_yaml("config.yaml", cfg.data)
     try:
+        print(
+            f"bt-gripper: running '{tree.name}' ({tree.file}) on the {backend} backend at {tree.rate_hz:g} Hz"
+            + (f", record {run_dir}" if run_dir else ""),
+            flush=True,
+        )
+        if run_dir is not None:
+            recorder.write_text("tree.yaml", tree.resolved_text())
+            recorder.write_yaml("config.yaml", cfg.data)
         done = execute(
             tree,
             cfg,
@@ -165,9 +234,16 @@ def run_tree(args: argparse.Namespace, cfg: Config) -> int:
             max_seconds=args.max_seconds,
             on_tick=_Stepper() if args.step else None,
         )
+    except (Interrupted, KeyboardInterrupt) as exc:  # before connecting
+        result = _interrupted(recorder, tree.name, tree.file, "starting", signal_of(exc))
+        print("INTERRUPTED before the run started")
+        return result.exit_code
     finally:
         recorder.close()
     if done.runner is None:
+        if done.result.outcome == "interrupted":
+            print(f"INTERRUPTED: {done.connect_error}")
+            return done.result.exit_code
         failure = done.result.failure
         device = failure.device if failure else None
         print(
@@ -179,11 +255,13 @@ def run_tree(args: argparse.Namespace, cfg: Config) -> int:
     return done.result.exit_code
 
 
-def _safe_stop_quietly(robot: Any) -> None:
+def _safe_stop_quietly(robot: Any) -> bool:
     try:
         robot.safe_stop()
+        return True
     except Exception as exc:
         print(f"warning: safe stop failed: {exc}", file=sys.stderr)
+        return False
 
 
 def _report(result: RunResult, runner: Runner) -> None:

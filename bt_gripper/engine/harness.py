@@ -39,7 +39,7 @@ class DryRun:
         tree: a loaded tree.
         config: the configuration (plain dict).
         robot: the device bundle, e.g. the simulated cell (None for device-free trees).
-        recorder: where events go (default: kept in memory, see :attr:`events`).
+        recorder: where events go (default: all kept in memory, see :attr:`events`).
     """
 
     def __init__(
@@ -58,7 +58,7 @@ class DryRun:
             config=config,
             robot=robot,
             clock=clock,
-            recorder=recorder or Recorder(),
+            recorder=recorder or Recorder(keep_in_memory=True),
             max_seconds=max_seconds,
         )
         self.runner.setup()

@@ -7,6 +7,7 @@ leaves everything up to its last tick on disk.
 
 from __future__ import annotations
 
+import collections
 import dataclasses
 import datetime as dt
 import enum
@@ -18,6 +19,7 @@ from typing import IO, Any
 import yaml
 
 MAX_LIST_ITEMS = 64
+RECENT_EVENTS = 256  # what a recorder without a folder (``--no-record``) keeps: the latest only
 
 
 def jsonable(value: Any, depth: int = 0) -> Any:
@@ -67,15 +69,20 @@ def new_run_dir(root: Path, tree_name: str) -> Path:
 
 
 class Recorder:
-    """Collects events of a run; writes them to ``run_dir`` (None: keeps them in memory only).
+    """Collects events of a run and writes them to ``run_dir``.
 
-    Events are buffered during a tick and written and flushed by :meth:`flush`.
+    Events are buffered during a tick and written and flushed by :meth:`flush`. With
+    ``keep_in_memory`` every event is also kept in :attr:`events` (tests, ``--records failed``);
+    otherwise :attr:`events` holds only the latest :data:`RECENT_EVENTS`, so a long run without
+    a folder (``--no-record``) does not grow without bound.
     """
 
     def __init__(self, run_dir: Path | None = None, *, keep_in_memory: bool = False) -> None:
         self.run_dir = run_dir
-        self.keep = keep_in_memory or run_dir is None
-        self.events: list[dict[str, Any]] = []
+        self.keep = keep_in_memory
+        self._events: collections.deque[dict[str, Any]] | list[dict[str, Any]] = (
+            [] if keep_in_memory else collections.deque(maxlen=RECENT_EVENTS)
+        )
         self._pending: list[str] = []
         self._fh: IO[str] | None = None
         self.tick = 0
@@ -86,10 +93,14 @@ class Recorder:
 
     def event(self, kind: str, **fields: Any) -> None:
         record = {"tick": self.tick, "t": round(self.time_s, 6), "kind": kind, **fields}
-        if self.keep:
-            self.events.append(record)
+        self._events.append(record)
         if self._fh is not None:
             self._pending.append(json.dumps(jsonable(record), separators=(",", ":")))
+
+    @property
+    def events(self) -> list[dict[str, Any]]:
+        """The events kept in memory (all of them with ``keep_in_memory``, else the latest)."""
+        return self._events if isinstance(self._events, list) else list(self._events)
 
     def device_event(self, event: dict[str, Any]) -> None:
         """A listener for the robot's device events (commands, refusals, faults)."""

@@ -293,6 +293,8 @@ class Runner:
         self.setup()
         final = self.root.status
         self.halt()
+        self._record_writes()
+        self._record_changes()  # the halts, before the safe stop
         safe_stop_error = None
         if self.robot is not None:
             try:
@@ -339,6 +341,8 @@ class Runner:
             return "failure", EXIT_FAILURE, self._root_cause()
         if self.stop_signal is not None:
             return "interrupted", interrupted_exit(self.stop_signal), None
+        if self.stop_reason and self.stop_reason.startswith("interrupted"):  # e.g. the --step prompt
+            return "interrupted", EXIT_INTERRUPTED, None
         return "max_seconds" if self.stop_reason else "stopped", EXIT_FAILURE, None
 
     def _root_cause(self) -> FailureReport:

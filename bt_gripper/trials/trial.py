@@ -205,7 +205,10 @@ def _run(spec: TrialSpec, clock: Any) -> TrialResult:
     cfg = trial_config(spec)
     tree = TreeLoader(builtin_registry(), cfg.data).load(spec.tree)
     record = spec.record_path()
-    recorder = Recorder(Path(record) if record and spec.record_mode == "all" else None)
+    recorder = Recorder(
+        Path(record) if record and spec.record_mode == "all" else None,
+        keep_in_memory=bool(record) and spec.record_mode == "failed",  # written if it failed
+    )
     if recorder.run_dir is not None:
         recorder.write_text("tree.yaml", tree.resolved_text())
         recorder.write_yaml("config.yaml", cfg.data)
