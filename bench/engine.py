@@ -1,14 +1,19 @@
-"""Engine benchmark: tick overhead of a generated 100-node tree, load+validate time, CLI start-up.
+"""Engine benchmark: our tick against a bare py_trees tree of the same shape, load+validate, start-up.
 
     python bench/engine.py [--ticks 20000]
 
-Prints median and p99 of each figure. Goals (issue 2): tick median <= 200 us, load+validate
-<= 50 ms, `python main.py validate` <= 1 s.
+1. The tick of a generated 100-node tree (every node active every tick) through our runner
+   (``Runner.step``: clock, ``BehaviourTree.tick``, blackboard clients and activity stream,
+   status changes and events), and side by side, interleaved in the same run, a bare
+   ``py_trees.trees.BehaviourTree`` of the same shape built from py_trees' own behaviours.
+   Median and p99 of each, and the ratio of the medians. Goal (issue 9): ours <= 1.10 x bare.
+2. Load+validate of the file (goal <= 50 ms) and ``python main.py validate`` (goal <= 1 s).
 """
 
 from __future__ import annotations
 
 import argparse
+import operator
 import statistics
 import subprocess
 import sys
@@ -18,6 +23,10 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
+
+import py_trees  # noqa: E402
+from py_trees import behaviours, common, composites, decorators  # noqa: E402
+from py_trees.blackboard import Blackboard as PyTreesBlackboard  # noqa: E402
 
 from bt_gripper.engine.loader import TreeLoader  # noqa: E402
 from bt_gripper.engine.records import Recorder  # noqa: E402
@@ -54,6 +63,51 @@ def tree_text() -> str:
     )
 
 
+def _check(name: str, key: str, value: object, op: object) -> behaviours.CheckBlackboardVariableValue:
+    return behaviours.CheckBlackboardVariableValue(
+        name=name, check=common.ComparisonExpression(variable=key, value=value, operator=op)
+    )
+
+
+def bare_tree() -> py_trees.trees.BehaviourTree:
+    """The same shape from py_trees' own behaviours (py_trees keys: no dots, which it splits)."""
+    branches = []
+    for i in range(BRANCHES):
+        work = composites.Parallel(
+            name="parallel",
+            policy=common.ParallelPolicy.SuccessOnAll(synchronise=True),
+            children=[
+                behaviours.SetBlackboardVariable(
+                    name="set", variable_name=f"branch_{i}_tick", variable_value=True, overwrite=True
+                ),
+                behaviours.Running(name="wait"),
+                decorators.FailureIsSuccess(
+                    name="force_success", child=_check("check", "cell_level", 10, operator.lt)
+                ),
+            ],
+        )
+        branches.append(
+            composites.Sequence(
+                name=f"branch_{i}",
+                memory=False,
+                children=[
+                    _check("check", "cell_ready", True, operator.eq),
+                    _check("check", "cell_level", 0, operator.gt),
+                    decorators.Inverter(
+                        name="inverter", child=_check("check", "cell_estop", True, operator.eq)
+                    ),
+                    decorators.Timeout(name="timeout", child=work, duration=1000.0),
+                ],
+            )
+        )
+    root = composites.Parallel(
+        name="all", policy=common.ParallelPolicy.SuccessOnAll(synchronise=True), children=branches
+    )
+    tree = py_trees.trees.BehaviourTree(root)
+    tree.setup()
+    return tree
+
+
 def pct(values: list[float], q: float) -> float:
     ordered = sorted(values)
     return ordered[min(len(ordered) - 1, round(q * (len(ordered) - 1)))]
@@ -74,12 +128,30 @@ def main() -> None:
         nodes = sum(1 for _ in tree.iter_nodes())
         runner = Runner(tree, recorder=Recorder())
         runner.setup()
-        ticks = []
-        for _ in range(args.ticks):
+        # Both trees share py_trees' (global) blackboard under different keys; the activity
+        # stream, which our runner records from, is on only while ours ticks (a bare py_trees
+        # user has it off).
+        stream = PyTreesBlackboard.activity_stream
+        bare = bare_tree()
+        bare_nodes = sum(1 for _ in bare.root.iterate())
+        for key, value in (("cell_ready", True), ("cell_estop", False), ("cell_level", 3)):
+            PyTreesBlackboard.storage["/" + key] = value
+        ours, base = [], []
+        for _ in range(args.ticks):  # interleaved, so that load on the machine hits both alike
+            PyTreesBlackboard.activity_stream = stream
             t0 = time.perf_counter()
             runner.step()
-            ticks.append(time.perf_counter() - t0)
+            t1 = time.perf_counter()
+            PyTreesBlackboard.activity_stream = None
+            t2 = time.perf_counter()
+            bare.tick()
+            t3 = time.perf_counter()
+            ours.append(t1 - t0)
+            base.append(t3 - t2)
+        PyTreesBlackboard.activity_stream = stream
         ticked = sum(1 for n in tree.iter_nodes() if n.status.name != "INVALID")
+        bare_ticked = sum(1 for n in bare.root.iterate() if n.status.name != "INVALID")
+        events = len(runner.recorder.events)
         starts = []
         for _ in range(5):
             t0 = time.perf_counter()
@@ -90,12 +162,20 @@ def main() -> None:
                 cwd=tmp,
             )
             starts.append(time.perf_counter() - t0)
-    print(f"tree: {nodes} nodes, {ticked} active each tick, {args.ticks} ticks")
     print(
-        f"tick overhead (runner.step, incl. status diff and events):"
-        f" median {statistics.median(ticks) * 1e6:.1f} us, p99 {pct(ticks, 0.99) * 1e6:.1f} us"
-        f"  (goal median <= 200 us)"
+        f"tree: {nodes} nodes, {ticked} active each tick; bare py_trees tree: {bare_nodes} nodes,"
+        f" {bare_ticked} active; {args.ticks} ticks each, interleaved ({events} recent events kept)"
     )
+    ratio = statistics.median(ours) / statistics.median(base)
+    print(
+        f"our tick (runner.step, incl. handlers, visitor, clients, events):"
+        f" median {statistics.median(ours) * 1e6:.1f} us, p99 {pct(ours, 0.99) * 1e6:.1f} us"
+    )
+    print(
+        f"bare py_trees BehaviourTree.tick:"
+        f" median {statistics.median(base) * 1e6:.1f} us, p99 {pct(base, 0.99) * 1e6:.1f} us"
+    )
+    print(f"ratio of medians: {ratio:.3f}  (goal <= 1.10)")
     print(
         f"load+validate of the file: median {statistics.median(loads) * 1e3:.2f} ms,"
         f" p99 {pct(loads, 0.99) * 1e3:.2f} ms  (goal <= 50 ms)"

@@ -1,16 +1,19 @@
-"""The run's blackboard: py_trees' blackboard, read and written through py_trees clients.
+"""The run's blackboard: py_trees' blackboard, accessed through py_trees clients.
 
 Our keys are dot paths (``grasp.width_mm``) that each name one entry. py_trees reads a dot in
 a name as attribute access (``Client.get("grasp.width_mm")`` would look up key ``grasp``), so
-every access here goes through the client's attribute protocol with the absolute name
-(``getattr(client, "/grasp.width_mm")``): py_trees checks the client's READ/WRITE
-registration, applies no attribute split, stores the entry as ``/grasp.width_mm`` and reports
-writes to its activity stream, from which the runner records ``bb`` events.
+nothing here passes a dotted name to those methods: keys are registered and written under
+their absolute name (``register_key("/grasp.width_mm", ...)``, ``setattr(client,
+"/grasp.width_mm", v)``), which py_trees stores as the one entry ``/grasp.width_mm`` and reports
+to its activity stream; the runner records the ``bb`` events from that stream.
 
-- :class:`KeyAccess` is one node's client: the keys it declared, with their access; any other
-  key is an :class:`UndeclaredKeyError` that names the node and the key.
+- :class:`KeyAccess` is one node's client, registered with the keys the node declared (READ or
+  WRITE). Any other key is an :class:`UndeclaredKeyError` naming the node and the key. A read is
+  checked against the client's registration and then taken from the storage, rather than
+  through ``Client.__getattr__``: that would push a READ item to the activity stream for every
+  read of every tick, which the record does not use and which cost more than the tick itself.
 - :class:`Blackboard` is the run's own view (the runner, tests, reports): it reads the storage
-  directly and writes through a client of its own, so its writes reach the record too.
+  and writes through a client of its own, so its writes reach the record too.
 """
 
 from __future__ import annotations
@@ -58,8 +61,9 @@ class KeyAccess:
             self._client.register_key("/" + key, access=_READ)
         for key in sorted(writes):
             self._client.register_key("/" + key, access=_WRITE)
-        self._readable = frozenset("/" + k for k in reads | writes)
-        self._writable = frozenset("/" + k for k in writes)
+        # py_trees' own registration sets of the client (a written key may be read too)
+        self._readable = self._client.read | self._client.write
+        self._writable = self._client.write
 
     @property
     def client(self) -> Client:
@@ -70,12 +74,12 @@ class KeyAccess:
         name = "/" + key
         if name not in self._readable:
             raise UndeclaredKeyError(self.node, key, "reads")
-        try:
-            return getattr(self._client, name)
-        except KeyError:
+        value = _PyTreesBlackboard.storage.get(name, _MISSING)
+        if value is _MISSING:
             if default is _MISSING:
-                raise KeyError(key) from None
+                raise KeyError(key)
             return default
+        return value
 
     def exists(self, key: str) -> bool:
         if "/" + key not in self._readable:
@@ -128,6 +132,10 @@ class Blackboard:
 
     def __contains__(self, key: object) -> bool:
         return isinstance(key, str) and self.exists(key)
+
+    def raw(self) -> dict[str, Any]:
+        """A copy of the storage as py_trees keeps it (keys with a leading slash); cheap."""
+        return dict(_PyTreesBlackboard.storage)
 
     def snapshot(self) -> dict[str, Any]:
         """A copy of every entry, keyed without the leading slash."""

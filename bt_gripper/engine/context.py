@@ -8,6 +8,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from py_trees import behaviour
+from py_trees.blackboard import Blackboard as _PyTreesBlackboard
 
 from ..fields import DeviceError
 from .blackboard import Blackboard
@@ -29,7 +30,7 @@ def node_path(node: behaviour.Behaviour) -> str:
     return "/".join(reversed(names))
 
 
-@dataclass
+@dataclass(slots=True)
 class FailureReport:
     """Why a node failed: where, what, when, and the blackboard at that moment."""
 
@@ -42,6 +43,11 @@ class FailureReport:
     exception: str | None = None
     traceback: str | None = None
     blackboard: dict[str, Any] = field(default_factory=dict)
+
+    def plain(self) -> FailureReport:
+        """This report with the blackboard keyed as the tree writes it (no leading slash)."""
+        self.blackboard = {k[1:] if k.startswith("/") else k: v for k, v in sorted(self.blackboard.items())}
+        return self
 
     def one_line(self) -> str:
         where = self.node + (f" [{self.skill}]" if self.skill else "")
@@ -64,6 +70,9 @@ class RunContext:
     snapshot_blackboard: Callable[[], dict[str, Any]] | None = None
     raised_by: behaviour.Behaviour | None = None  # the node whose device fault ended the tick
     visit: Callable[[behaviour.Behaviour], None] | None = None  # the tree's visitors (restarts)
+    closed_gates: int = 0  # parallels decided, timeouts expired, delays waiting, in this tick
+    _snap_key: tuple[int, int] = (-1, -1)
+    _snap: dict[str, Any] = field(default_factory=dict)
 
     def now(self) -> float:
         return self.clock.now()
@@ -72,25 +81,35 @@ class RunContext:
         self, node: behaviour.Behaviour, reason: str, *, exc: BaseException | None = None
     ) -> FailureReport:
         """Record that ``node`` failed (an exception or a reason it gave)."""
-        device = getattr(exc, "device", None) if exc is not None else None
-        skill = getattr(getattr(node, "MANIFEST", None), "name", None)
-        snap = self.snapshot_blackboard() if self.snapshot_blackboard else self.blackboard.snapshot()
-        report = FailureReport(
-            node=node_path(node),
-            reason=reason,
-            tick=self.tick,
-            time_s=round(self.now(), 6),
-            skill=skill,
-            device=str(device) if device else None,
-            exception=type(exc).__name__ if exc is not None else None,
-            traceback="".join(traceback.format_exception(exc)) if exc is not None else None,
-            blackboard=snap,
-        )
+        # A copy as stored (keys with py_trees' leading slash): a failing check under a selector
+        # notes one every tick, so the plain-key form is made only for the report that is kept
+        # (:meth:`FailureReport.plain`).
+        snap = self.snapshot_blackboard() if self.snapshot_blackboard else self._blackboard_copy()
+        failures = self.failures
+        if failures and failures[-1].tick != self.tick:
+            del failures[:-1]  # a run needs this tick's notes and the latest before: bounded
+        manifest = getattr(node, "MANIFEST", None)
+        skill = manifest.name if manifest is not None else None
+        report = FailureReport(node_path(node), reason, self.tick, round(self.clock.now(), 6), skill)
+        report.blackboard = snap
+        if exc is not None:
+            device = getattr(exc, "device", None)
+            report.device = str(device) if device else None
+            report.exception = type(exc).__name__
+            report.traceback = "".join(traceback.format_exception(exc))
         self.failures.append(report)
         if exc is not None and is_device_error(exc) and self.device_fault is None:
             self.device_fault = report
         return report
 
+
+    def _blackboard_copy(self) -> dict[str, Any]:
+        """The storage as it is now; one copy is shared by the notes of a tick until a write."""
+        stream = _PyTreesBlackboard.activity_stream
+        key = (self.tick, len(stream.data) if stream is not None else -1)
+        if key != self._snap_key or stream is None:
+            self._snap, self._snap_key = self.blackboard.raw(), key
+        return self._snap
 
     def raise_through(self, node: behaviour.Behaviour, exc: BaseException) -> None:
         """Note a device fault of ``node`` (the run's fault report) before it is re-raised."""

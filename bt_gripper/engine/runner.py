@@ -32,7 +32,17 @@ from .blackboard import Blackboard, drain_writes, enable_activity_stream
 from .clock import Clock, VirtualClock
 from .context import FailureReport, RunContext, describe_exception, is_device_error, node_path
 from .loader import LoadedTree
-from .nodes.base import FAILURE, INVALID, RUNNING, SUCCESS, NodeMixin, contain_plain, halt, iter_nodes
+from .nodes.base import (
+    FAILURE,
+    INVALID,
+    RUNNING,
+    SUCCESS,
+    Gate,
+    NodeMixin,
+    contain_plain,
+    halt,
+    iter_nodes,
+)
 from .nodes.composites import Parallel
 from .records import Recorder, jsonable
 
@@ -74,14 +84,17 @@ class _TickVisitor(visitors.VisitorBase):
 
     def __init__(self) -> None:
         super().__init__(full=False)
-        self.seen: dict[behaviour.Behaviour, None] = {}
+        self.seen: list[behaviour.Behaviour] = []
         self.parallel_of: dict[behaviour.Behaviour, Parallel] = {}
+        seen, parallel_of = self.seen.append, self.parallel_of.get
 
-    def run(self, node: behaviour.Behaviour) -> None:
-        self.seen[node] = None
-        parallel = self.parallel_of.get(node)
-        if parallel is not None:
-            parallel.child_done(node)
+        def run(node: behaviour.Behaviour) -> None:  # called for every node of every tick: lean
+            seen(node)
+            parallel = parallel_of(node)
+            if parallel is not None:
+                parallel.child_done(node)
+
+        self.run = run  # type: ignore[method-assign]
 
 
 class Runner:
@@ -133,6 +146,7 @@ class Runner:
         self.behaviour_tree.add_pre_tick_handler(self._before_tick)
         self.behaviour_tree.add_post_tick_handler(self._after_tick)
         self._last: dict[behaviour.Behaviour, common.Status] = {}  # last recorded, not INVALID
+        self._clocked: list[Any] = []  # timeouts and delays: their gates follow the tree clock
         self._wall_start = 0.0
         self._crash: FailureReport | None = None
         self._anchor_s, self._anchor_tick = 0.0, 0  # tick k is due at anchor + (k - anchor_tick) * dt
@@ -162,6 +176,10 @@ class Runner:
         for node in iter_nodes(self.root):
             if not isinstance(node, NodeMixin):
                 contain_plain(node, self.ctx)
+            if isinstance(node, Gate):
+                node.closed = False
+                if hasattr(node, "before_tick"):
+                    self._clocked.append(node)
             if isinstance(node, Parallel):
                 for child in node.children:
                     self._visitor.parallel_of[child] = node
@@ -206,6 +224,8 @@ class Runner:
         now_s = self.clock.now()
         self.ctx.tick = self.recorder.tick = self.ticks
         self.recorder.time_s = now_s
+        for node in self._clocked:
+            node.before_tick(now_s)
         if self.robot is not None and self.ticks > 0 and hasattr(self.robot, "step"):
             step_s, self._last_tick_s = now_s - self._last_tick_s, now_s
             self.robot.step(step_s)  # the period, or longer after an overrun
@@ -232,25 +252,23 @@ class Runner:
         """A ``status`` event for every node whose status changed since it was last recorded:
         the nodes ticked (visited) and those last seen not INVALID (a halt ticks nothing)."""
         last = self._last
-        seen = self._visitor.seen
-        for node in seen:
-            self._diff(node, last)
-        for node in [n for n in last if n not in seen]:
-            self._diff(node, last)
-        seen.clear()
+        for node in self._visitor.seen:
+            if node not in last and node.status is not INVALID:
+                self._changed(node, INVALID)
+        del self._visitor.seen[:]  # the same list: run() holds its append
+        for node, old in list(last.items()):
+            if node.status is not old:
+                self._changed(node, old)
 
-    def _diff(self, node: behaviour.Behaviour, last: dict[behaviour.Behaviour, common.Status]) -> None:
+    def _changed(self, node: behaviour.Behaviour, old: common.Status) -> None:
         status = node.status
-        old = last.get(node, INVALID)
-        if status is old:
-            return
         self.recorder.event(
             "status", node=node_path(node), old=old.name, new=status.name, msg=node.feedback_message or ""
         )
         if status is INVALID:
-            del last[node]
+            del self._last[node]
         else:
-            last[node] = status
+            self._last[node] = status
         if status is FAILURE and not node.children and not isinstance(node, NodeMixin):
             path = node_path(node)
             noted = any(f.node == path for f in reversed(self.ctx.failures) if f.tick == self.ctx.tick)
@@ -332,13 +350,13 @@ class Runner:
 
     def _outcome(self, final: common.Status) -> tuple[str, int, FailureReport | None]:
         if self.ctx.device_fault is not None:
-            return "device_fault", EXIT_DEVICE, self.ctx.device_fault
+            return "device_fault", EXIT_DEVICE, self.ctx.device_fault.plain()
         if self._crash is not None:
-            return "failure", EXIT_FAILURE, self._crash
+            return "failure", EXIT_FAILURE, self._crash.plain()
         if final is SUCCESS:
             return "success", EXIT_SUCCESS, None
         if final is FAILURE:
-            return "failure", EXIT_FAILURE, self._root_cause()
+            return "failure", EXIT_FAILURE, self._root_cause().plain()
         if self.stop_signal is not None:
             return "interrupted", interrupted_exit(self.stop_signal), None
         if self.stop_reason and self.stop_reason.startswith("interrupted"):  # e.g. the --step prompt

@@ -6,9 +6,10 @@ composites and decorators, and ours inside py_trees'.
 
 Gates: a parallel whose outcome is decided, a timeout that has expired and a delay that is still
 waiting must keep the nodes below them from working in this tick, but py_trees' composites and
-decorators tick their children regardless. Such a node offers ``gate_status()``; a leaf below it
-asks its gates first, and while one is closed it does nothing and returns the gate's status
-(RUNNING: it is halted later in this tick; INVALID: it has not started).
+decorators tick their children regardless. Such a node is a :class:`Gate`; while it is closed,
+a leaf below it does nothing and returns the gate's ``hold`` status (RUNNING: it is halted later
+in this tick; INVALID: it has not started). The run context counts the closed gates, so a leaf
+looks further only while one is closed.
 """
 
 from __future__ import annotations
@@ -79,22 +80,42 @@ def ref_keys(value: Any) -> set[str]:
     return set()
 
 
-def gates_of(node: behaviour.Behaviour) -> tuple[Any, ...]:
-    """The ancestors of ``node`` that can hold it back (see the module docstring), nearest first."""
+class Gate:
+    """A node that can hold back the nodes below it (see the module docstring)."""
+
+    hold: Status = RUNNING
+    closed: bool = False
+    ctx: RunContext | None
+
+    def close_gate(self) -> None:
+        if not self.closed:
+            self.closed = True
+            if self.ctx is not None:
+                self.ctx.closed_gates += 1
+
+    def open_gate(self) -> None:
+        if self.closed:
+            self.closed = False
+            if self.ctx is not None:
+                self.ctx.closed_gates -= 1
+
+
+def gates_of(node: behaviour.Behaviour) -> tuple[Gate, ...]:
+    """The ancestors of ``node`` that can hold it back, nearest first."""
     found = []
     parent = node.parent
     while parent is not None:
-        if hasattr(parent, "gate_status"):
+        if isinstance(parent, Gate):
             found.append(parent)
         parent = parent.parent
     return tuple(found)
 
 
-def closed_gate(gates: tuple[Any, ...]) -> Status | None:
+def closed_gate(gates: tuple[Gate, ...]) -> Status | None:
+    """The hold status of the first closed gate, or None when all are open."""
     for gate in gates:
-        status = gate.gate_status()
-        if status is not None:
-            return status  # type: ignore[no-any-return]
+        if gate.closed:
+            return gate.hold
     return None
 
 
@@ -179,7 +200,7 @@ class Leaf(NodeMixin, behaviour.Behaviour):
     def __init__(self, name: str) -> None:
         super().__init__(name=name)
         self.spec = {}
-        self._gates: tuple[Any, ...] = ()
+        self._gates: tuple[Gate, ...] = ()
         self._pending = False  # started by py_trees (initialise) but begin() not run yet
 
     def setup(self, **kwargs: Any) -> None:
@@ -201,7 +222,8 @@ class Leaf(NodeMixin, behaviour.Behaviour):
         self._pending = True
 
     def update(self) -> Status:
-        if self._gates:
+        ctx = self.ctx
+        if ctx is not None and ctx.closed_gates and self._gates:
             held = closed_gate(self._gates)
             if held is not None:
                 return held
@@ -254,7 +276,8 @@ def contain_plain(node: behaviour.Behaviour, ctx: RunContext) -> None:
         return FAILURE
 
     def wrapped_initialise() -> None:
-        state["error"], state["held"] = None, bool(gates) and closed_gate(gates) is not None
+        state["error"] = None
+        state["held"] = bool(ctx.closed_gates and gates) and closed_gate(gates) is not None
         if state["held"]:
             return
         try:
@@ -263,7 +286,7 @@ def contain_plain(node: behaviour.Behaviour, ctx: RunContext) -> None:
             state["error"] = exc
 
     def wrapped_update() -> Status:
-        if gates:
+        if ctx.closed_gates and gates:
             held = closed_gate(gates)
             if held is not None:
                 return held

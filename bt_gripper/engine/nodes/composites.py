@@ -11,7 +11,7 @@ from typing import Any
 
 from py_trees import behaviour, common, composites
 
-from .base import FAILURE, RUNNING, SUCCESS, NodeMixin, Status
+from .base import FAILURE, SUCCESS, Gate, NodeMixin, Status
 
 
 def Sequence(name: str, *, memory: bool, children: list[behaviour.Behaviour]) -> composites.Sequence:  # noqa: N802
@@ -38,7 +38,7 @@ def Selector(name: str, *, memory: bool, children: list[behaviour.Behaviour]) ->
     return node
 
 
-class Parallel(NodeMixin, composites.Parallel):
+class Parallel(Gate, NodeMixin, composites.Parallel):
     """py_trees' parallel, but no child is ticked once the outcome is decided in a tick.
 
     Own subclass because py_trees' ticks every child before it decides, so a child after a
@@ -58,26 +58,23 @@ class Parallel(NodeMixin, composites.Parallel):
         super().__init__(name=name, policy=policy, children=children)
         self.spec = {}
         self.success_on_all = success_on_all
-        self.decided = False
 
     def setup(self, **kwargs: Any) -> None:
         NodeMixin.setup(self, **kwargs)
         composites.Parallel.setup(self, **kwargs)
 
     def child_done(self, child: behaviour.Behaviour) -> None:
-        """Called by the run's visitor when ``child`` has been ticked."""
+        """Called by the run's visitor when ``child`` has been ticked: a decided outcome closes
+        the gate (RUNNING) for the children after it, until the parallel finishes."""
         status = child.status
         if status is FAILURE or (status is SUCCESS and not self.success_on_all):
-            self.decided = True
-
-    def gate_status(self) -> Status | None:
-        return RUNNING if self.decided else None
+            self.close_gate()
 
     def initialise(self) -> None:
-        self.decided = False
+        self.open_gate()
 
     def terminate(self, new_status: Status) -> None:
-        self.decided = False
+        self.open_gate()
 
 
 class Guard(NodeMixin, composites.Sequence):

@@ -8,7 +8,7 @@ from __future__ import annotations
 from py_trees import behaviour, common, decorators
 
 from ..context import EPS_S
-from .base import FAILURE, INVALID, RUNNING, SUCCESS, NodeMixin, Status, halt, tick_again
+from .base import FAILURE, INVALID, RUNNING, SUCCESS, Gate, NodeMixin, Status, halt, tick_again
 
 # A retry restarts a child that failed at once at most this many times within one tick; the next
 # attempt then starts on the next tick. Bounds a tick's work (a retry with 10**23 attempts)
@@ -57,7 +57,7 @@ def Repeat(name: str, child: behaviour.Behaviour, *, times: int | None) -> decor
     return node
 
 
-class Timeout(NodeMixin, decorators.Timeout):
+class Timeout(Gate, NodeMixin, decorators.Timeout):
     """FAILURE, halting the child, once it is still RUNNING after ``seconds`` of tree time.
 
     Own subclass because py_trees' Timeout reads wall time (``time.monotonic``), and ticks the
@@ -71,19 +71,22 @@ class Timeout(NodeMixin, decorators.Timeout):
         self.seconds = seconds
         self.deadline_s = 0.0
 
-    def _expired(self) -> bool:
-        return self.now() >= self.deadline_s - EPS_S
-
-    def gate_status(self) -> Status | None:
-        return RUNNING if self.status is RUNNING and self._expired() else None
+    def before_tick(self, now_s: float) -> None:
+        """The run's pre-tick handler: an expired timeout closes its gate before its child ticks."""
+        if self.status is RUNNING and now_s >= self.deadline_s - EPS_S:
+            self.close_gate()
 
     def initialise(self) -> None:
+        self.open_gate()
         self.deadline_s = self.now() + self.seconds
         self.feedback_message = ""
 
+    def terminate(self, new_status: Status) -> None:
+        self.open_gate()
+
     def update(self) -> Status:
         child = self.decorated
-        if child.status is RUNNING and self._expired():
+        if child.status is RUNNING and (self.closed or self.now() >= self.deadline_s - EPS_S):
             child_msg = child.feedback_message
             halt(child, self.ctx)
             return self.fail(
@@ -96,7 +99,7 @@ class Timeout(NodeMixin, decorators.Timeout):
         return status
 
 
-class Delay(NodeMixin, decorators.Decorator):
+class Delay(Gate, NodeMixin, decorators.Decorator):
     """RUNNING for ``seconds`` of tree time, then ticks the child and returns its status.
 
     Own class because py_trees has no delay decorator. While it waits, the child is held back
@@ -108,21 +111,27 @@ class Delay(NodeMixin, decorators.Decorator):
         self.spec = {}
         self.seconds = seconds
         self.start_at_s = 0.0
-        self.waiting = False
+        self.hold = INVALID
 
-    def gate_status(self) -> Status | None:
-        if self.waiting and self.now() < self.start_at_s - EPS_S:
-            return INVALID
-        self.waiting = False
-        return None
+    def before_tick(self, now_s: float) -> None:
+        """The run's pre-tick handler: the delay opens its gate in the tick it ends."""
+        if self.closed and now_s >= self.start_at_s - EPS_S:
+            self.open_gate()
 
     def initialise(self) -> None:
         self.start_at_s = self.now() + self.seconds
-        self.waiting = True
+        if self.seconds > EPS_S:
+            self.close_gate()
+
+    def terminate(self, new_status: Status) -> None:
+        self.open_gate()
 
     def update(self) -> Status:
-        if self.gate_status() is not None:
-            self.feedback_message = f"delay: {self.start_at_s - self.now():.2f} s left"
+        if self.closed:
+            left_s = self.start_at_s - self.now()
+            if left_s <= EPS_S:  # ticked without the run's pre-tick handler: open from the next tick
+                self.open_gate()
+            self.feedback_message = f"delay: {max(0.0, left_s):.2f} s left"
             return RUNNING
         self.feedback_message = ""
         status = self.decorated.status
