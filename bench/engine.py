@@ -80,7 +80,7 @@ def bare_tree() -> py_trees.trees.BehaviourTree:
                 behaviours.SetBlackboardVariable(
                     name="set", variable_name=f"branch_{i}_tick", variable_value=True, overwrite=True
                 ),
-                behaviours.Running(name="wait"),
+                py_trees.timers.Timer(name="wait", duration=1000.0),
                 decorators.FailureIsSuccess(
                     name="force_success", child=_check("check", "cell_level", 10, operator.lt)
                 ),
@@ -137,17 +137,25 @@ def main() -> None:
         for key, value in (("cell_ready", True), ("cell_estop", False), ("cell_level", 3)):
             PyTreesBlackboard.storage["/" + key] = value
         ours, base = [], []
-        for _ in range(args.ticks):  # interleaved, so that load on the machine hits both alike
+
+        def tick_ours() -> None:
             PyTreesBlackboard.activity_stream = stream
             t0 = time.perf_counter()
             runner.step()
-            t1 = time.perf_counter()
+            ours.append(time.perf_counter() - t0)
+
+        def tick_bare() -> None:
             PyTreesBlackboard.activity_stream = None
-            t2 = time.perf_counter()
+            t0 = time.perf_counter()
             bare.tick()
-            t3 = time.perf_counter()
-            ours.append(t1 - t0)
-            base.append(t3 - t2)
+            base.append(time.perf_counter() - t0)
+
+        # Interleaved, so that load on the machine hits both alike, and in alternating order, so
+        # that neither always runs with the caches the other left.
+        for n in range(args.ticks):
+            first, second = (tick_ours, tick_bare) if n % 2 == 0 else (tick_bare, tick_ours)
+            first()
+            second()
         PyTreesBlackboard.activity_stream = stream
         ticked = sum(1 for n in tree.iter_nodes() if n.status.name != "INVALID")
         bare_ticked = sum(1 for n in bare.root.iterate() if n.status.name != "INVALID")

@@ -251,14 +251,14 @@ class Runner:
     def _record_changes(self) -> None:
         """A ``status`` event for every node whose status changed since it was last recorded:
         the nodes ticked (visited) and those last seen not INVALID (a halt ticks nothing)."""
-        last = self._last
-        for node in self._visitor.seen:
-            if node not in last and node.status is not INVALID:
+        last, seen = self._last, self._visitor.seen
+        started = [n for n in seen if n.status is not INVALID and n not in last]
+        del seen[:]  # the same list: run() holds its append
+        for node in started:
+            if node not in last:  # a node visited twice in the tick
                 self._changed(node, INVALID)
-        del self._visitor.seen[:]  # the same list: run() holds its append
-        for node, old in list(last.items()):
-            if node.status is not old:
-                self._changed(node, old)
+        for node, old in [(n, old) for n, old in last.items() if n.status is not old]:
+            self._changed(node, old)
 
     def _changed(self, node: behaviour.Behaviour, old: common.Status) -> None:
         status = node.status
