@@ -8,7 +8,7 @@ from collections.abc import Iterator
 from typing import Any
 
 import pytest
-from doubles import JOURNAL, registry
+from doubles import JOURNAL, FakeRobot, registry
 from py_trees import behaviour, common, trees
 
 from bt_gripper.engine.harness import DryRun
@@ -17,6 +17,7 @@ from bt_gripper.engine.records import RECENT_EVENTS, Recorder
 from bt_gripper.engine.registry import Manifest, SkillRegistry
 from bt_gripper.engine.runner import Runner
 from bt_gripper.engine.skill import Skill
+from bt_gripper.fields import DeviceError
 
 Status = common.Status
 R, S, F, INV = Status.RUNNING, Status.SUCCESS, Status.FAILURE, Status.INVALID
@@ -212,3 +213,21 @@ def test_a_record_without_a_folder_keeps_only_the_latest_events() -> None:
     kept = Recorder(None, keep_in_memory=True)
     Runner(tree, recorder=kept, max_seconds=60).run()
     assert len(kept.events) > 3 * RECENT_EVENTS
+
+
+def test_a_device_fault_in_a_plain_behaviour_ends_the_run_before_any_other_branch() -> None:
+    class Unplugged(behaviour.Behaviour):
+        def update(self) -> Status:
+            raise DeviceError("fingers", "servo controller unplugged")
+
+    tree = DryRun.from_text(
+        "name: t\nroot: {parallel: {children: [{wait: {seconds: 1}}, {skill: scripted, name: later}]}}\n",
+        registry=registry(),
+    ).tree
+    tree.root.insert_child(Unplugged(name="plain"), 1)  # between the wait and the scripted skill
+    robot = FakeRobot()
+    result = Runner(tree, robot=robot).run()
+    assert result.outcome == "device_fault" and result.exit_code == 3
+    assert result.failure is not None
+    assert (result.failure.node, result.failure.device) == ("parallel/plain", "fingers")
+    assert JOURNAL.of("start") == [] and robot.safe_stops == 1  # the later branch never ran
