@@ -231,3 +231,44 @@ def test_a_device_fault_in_a_plain_behaviour_ends_the_run_before_any_other_branc
     assert result.failure is not None
     assert (result.failure.node, result.failure.device) == ("parallel/plain", "fingers")
     assert JOURNAL.of("start") == [] and robot.safe_stops == 1  # the later branch never ran
+
+
+def test_the_recorded_status_changes_give_every_node_status_after_every_tick() -> None:
+    run = dry(
+        """
+        sequence:
+          children:
+            - repeat:
+                times: 3
+                child:
+                  reactive_sequence:
+                    children:
+                      - check: {key: ok, equals: true}
+                      - selector:
+                          children:
+                            - {skill: scripted, name: fails, with: {script: RF}}
+                            - parallel:
+                                children:
+                                  - {skill: scripted, name: slow, with: {script: RRS}}
+                                  - retry: {attempts: 2, child: {skill: flaky, with: {failures: 1}}}
+                                  - {wait: {seconds: 0.02}}
+            - timeout: {seconds: 0.05, child: {skill: scripted, name: stuck, with: {script: R, then: R}}}
+            - {skill: scripted, name: never}
+        """
+    )
+    nodes = list(run.tree.iter_nodes())
+
+    def recorded_equals_actual() -> bool:
+        recorded = {e["node"]: e["new"] for e in run.events if e["kind"] == "status"}
+        actual = {n.path: n.status.name for n in nodes}
+        return {p: recorded.get(p, "INVALID") for p in actual} == actual
+
+    for _ in range(40):
+        status = run.tick()
+        assert recorded_equals_actual(), f"tick {run.ticks}"
+        if status is not R:
+            break
+    assert status is F and run.status("never") is INV
+    assert JOURNAL.of("start").count("slow") == 3 and ("halt", "stuck") in JOURNAL.entries
+    run.finish()
+    assert recorded_equals_actual()

@@ -105,7 +105,7 @@ class Runner:
         config: the configuration (handed to the nodes).
         robot: the device bundle (None for trees that use no device).
         clock: the tree clock; a :class:`VirtualClock` by default.
-        recorder: where events go (None: kept in memory).
+        recorder: where events go (None: only the latest few kept in memory).
         max_seconds: stop after this much tree time (None: no limit).
     """
 
@@ -248,17 +248,36 @@ class Runner:
         self._after_tick(None)
         return FAILURE
 
-    def _record_changes(self) -> None:
-        """A ``status`` event for every node whose status changed since it was last recorded:
-        the nodes ticked (visited) and those last seen not INVALID (a halt ticks nothing)."""
+    def _record_changes(self, everything: bool = False) -> None:
+        """A ``status`` event for every node whose status changed since it was last recorded.
+
+        The candidates come from the visitor, not from polling the tree: the nodes ticked in
+        this tick, and below them the nodes a stop reached without ticking them (a halt, a
+        composite's reset), followed down from each visited or changed node through the
+        children last recorded as not INVALID (an unchanged node's subtree was not stopped).
+        ``everything`` adds every node last recorded as not INVALID (the end of the run).
+        """
         last, seen = self._last, self._visitor.seen
-        started = [n for n in seen if n.status is not INVALID and n not in last]
+        queue = list(dict.fromkeys(seen))  # in visiting order, each once
         del seen[:]  # the same list: run() holds its append
-        for node in started:
-            if node not in last:  # a node visited twice in the tick
-                self._changed(node, INVALID)
-        for node, old in [(n, old) for n, old in last.items() if n.status is not old]:
-            self._changed(node, old)
+        visited = set(queue)
+        if everything:
+            queue += [n for n in last if n not in visited]
+            visited.update(queue)
+        n_visited = len(queue)
+        i = 0
+        while i < len(queue):
+            node = queue[i]
+            old = last.get(node, INVALID)
+            changed = node.status is not old
+            if changed:
+                self._changed(node, old)
+            if changed or i < n_visited:
+                for child in node.children:
+                    if child not in visited and child in last:
+                        visited.add(child)
+                        queue.append(child)
+            i += 1
 
     def _changed(self, node: behaviour.Behaviour, old: common.Status) -> None:
         status = node.status
@@ -312,7 +331,7 @@ class Runner:
         final = self.root.status
         self.halt()
         self._record_writes()
-        self._record_changes()  # the halts, before the safe stop
+        self._record_changes(everything=True)  # the halts, before the safe stop
         safe_stop_error = None
         if self.robot is not None:
             try:
@@ -323,7 +342,7 @@ class Runner:
                 self.recorder.event("safe_stop", error=safe_stop_error)
                 log.error("safe stop failed: %s", safe_stop_error)
         self._record_writes()
-        self._record_changes()
+        self._record_changes(everything=True)
         outcome, code, failure = self._outcome(final)
         self.recorder.event(
             "end", outcome=outcome, reason=failure.one_line() if failure else self.stop_reason
