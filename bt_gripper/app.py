@@ -218,15 +218,20 @@ def _run_tree(args: argparse.Namespace, cfg: Config) -> int:
     run_dir = _run_dir(args, cfg, tree.name)
     recorder = Recorder(run_dir)
     try:
-        print(
-            f"bt-gripper: running '{tree.name}' ({tree.file}) on the {backend} backend at {tree.rate_hz:g} Hz"
-            + (f", record {run_dir}" if run_dir else ""),
-            flush=True,
-        )
-        if run_dir is not None:
-            recorder.write_text("tree.yaml", tree.resolved_text())
-            recorder.write_yaml("config.yaml", cfg.data)
-        done = execute(
+        try:
+            print(
+                f"bt-gripper: running '{tree.name}' ({tree.file}) on the {backend} backend"
+                f" at {tree.rate_hz:g} Hz" + (f", record {run_dir}" if run_dir else ""),
+                flush=True,
+            )
+            if run_dir is not None:
+                recorder.write_text("tree.yaml", tree.resolved_text())
+                recorder.write_yaml("config.yaml", cfg.data)
+        except (Interrupted, KeyboardInterrupt) as exc:  # before connecting
+            result = _interrupted(recorder, tree.name, tree.file, "starting", signal_of(exc))
+            print("INTERRUPTED before the run started")
+            return result.exit_code
+        done = execute(  # a signal while it closes the devices reaches run_tree (shutting down)
             tree,
             cfg,
             clock=clock,
@@ -234,10 +239,6 @@ def _run_tree(args: argparse.Namespace, cfg: Config) -> int:
             max_seconds=args.max_seconds,
             on_tick=_Stepper() if args.step else None,
         )
-    except (Interrupted, KeyboardInterrupt) as exc:  # before connecting
-        result = _interrupted(recorder, tree.name, tree.file, "starting", signal_of(exc))
-        print("INTERRUPTED before the run started")
-        return result.exit_code
     finally:
         recorder.close()
     if done.runner is None:

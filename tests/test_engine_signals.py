@@ -44,16 +44,21 @@ elif phase == "load":
         pause("load")
         return load(self, name)
     loader.TreeLoader.load = slow_load
-elif phase == "connect":
+elif phase in ("connect", "close"):
     import bt_gripper.app as app
     make_robot = app.make_robot
     def make(cfg, now):
         robot = make_robot(cfg, now)
-        connect = robot.connect
+        connect, close = robot.connect, robot.close
         def slow_connect():
             connect()
-            pause("connect")
-        robot.connect = slow_connect
+            if phase == "connect":
+                pause("connect")
+        def slow_close():
+            if phase == "close":
+                pause("close")
+            close()
+        robot.connect, robot.close = slow_connect, slow_close
         return robot
     app.make_robot = make
 runpy.run_path("main.py", run_name="__main__")
@@ -127,6 +132,18 @@ def test_sigint_while_connecting_safe_stops_and_records(tmp_path: Path) -> None:
     summary = json.loads((record / "summary.json").read_text())
     assert summary["outcome"] == "interrupted" and summary["safe_stop"] is True
     assert "while connecting" in summary["reason"]
+
+
+def test_sigint_while_closing_the_devices_exits_at_once_after_the_record(tmp_path: Path) -> None:
+    record = tmp_path / "rec"
+    (tmp_path / "short.yaml").write_text("name: short\nroot: {wait: {seconds: 0.05}}\n", encoding="utf-8")
+    tree = str(tmp_path / "short.yaml")
+    cmd = [sys.executable, "-c", PRELUDE, "close", "--tree", tree, "--record", str(record)]
+    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    wait_for_line(proc, "PAUSED close")
+    code, err, _ = finish(proc, signal.SIGINT)
+    assert code == 130 and "Traceback" not in err and "while shutting down" in err
+    assert json.loads((record / "summary.json").read_text())["outcome"] == "success"  # written before
 
 
 def test_sigterm_while_ticking_halts_safe_stops_and_exits_143(tmp_path: Path) -> None:

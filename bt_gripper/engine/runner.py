@@ -258,26 +258,29 @@ class Runner:
         ``everything`` adds every node last recorded as not INVALID (the end of the run).
         """
         last, seen = self._last, self._visitor.seen
-        queue = list(dict.fromkeys(seen))  # in visiting order, each once
+        visited_nodes = seen[:]  # in visiting order (a node ticked twice is compared twice)
         del seen[:]  # the same list: run() holds its append
-        visited = set(queue)
         if everything:
-            queue += [n for n in last if n not in visited]
-            visited.update(queue)
-        n_visited = len(queue)
-        i = 0
-        while i < len(queue):
-            node = queue[i]
-            old = last.get(node, INVALID)
-            changed = node.status is not old
-            if changed:
-                self._changed(node, old)
-            if changed or i < n_visited:
+            visited_nodes += last
+        visited = set(visited_nodes)
+        below: list[behaviour.Behaviour] = []  # reached by a stop, not ticked: grows as it goes
+        get, changed = last.get, self._changed
+        for node in visited_nodes:
+            old = get(node, INVALID)
+            if node.status is not old:
+                changed(node, old)
+            for child in node.children:
+                if child not in visited and child in last:
+                    visited.add(child)
+                    below.append(child)
+        for node in below:
+            old = last[node]
+            if node.status is not old:
+                changed(node, old)
                 for child in node.children:
                     if child not in visited and child in last:
                         visited.add(child)
-                        queue.append(child)
-            i += 1
+                        below.append(child)
 
     def _changed(self, node: behaviour.Behaviour, old: common.Status) -> None:
         status = node.status
