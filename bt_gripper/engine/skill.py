@@ -29,7 +29,11 @@ from .registry import Manifest, check_value
 
 
 class Skill(Leaf):
-    """A registered task behaviour (see the module docstring for the lifecycle)."""
+    """A registered task behaviour (see the module docstring for the lifecycle).
+
+    Own py_trees subclass because py_trees has no notion of a skill: manifest, validated
+    parameters, devices, and a failure report for every exception.
+    """
 
     MANIFEST: ClassVar[Manifest]
 

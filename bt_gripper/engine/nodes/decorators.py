@@ -139,7 +139,11 @@ class Delay(Gate, NodeMixin, decorators.Decorator):
 
 
 class Inverter(NodeMixin, decorators.Inverter):
-    """SUCCESS when the child failed, FAILURE when it succeeded (py_trees', with a failure report)."""
+    """SUCCESS when the child failed, FAILURE when it succeeded (py_trees' Inverter).
+
+    Own subclass only to note a failure report when it fails: py_trees' notes none, and the run
+    reports the first failure of its last tick as the cause.
+    """
 
     def __init__(self, name: str, child: behaviour.Behaviour) -> None:
         super().__init__(name=name, child=child)
@@ -160,7 +164,11 @@ def ForceSuccess(name: str, child: behaviour.Behaviour) -> decorators.FailureIsS
 
 
 class ForceFailure(NodeMixin, decorators.SuccessIsFailure):
-    """FAILURE whatever the finished child returned (py_trees' SuccessIsFailure, with a report)."""
+    """FAILURE whatever the finished child returned (py_trees' SuccessIsFailure).
+
+    Own subclass only to note a failure report when it turns a success into a failure (py_trees'
+    notes none).
+    """
 
     def __init__(self, name: str, child: behaviour.Behaviour) -> None:
         super().__init__(name=name, child=child)

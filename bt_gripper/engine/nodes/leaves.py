@@ -29,7 +29,8 @@ _UNSET = object()
 class Check(Leaf):
     """SUCCESS when the blackboard value satisfies the test, else FAILURE (a READ client).
 
-    A missing key fails, except for ``exists: false``.
+    Own class because py_trees' CheckBlackboardVariableValue splits a dotted key into attribute
+    access and reads no ``{key}`` operand. A missing key fails, except for ``exists: false``.
     """
 
     def __init__(self, name: str, *, key: str, op: str, operand: Any) -> None:
@@ -61,7 +62,10 @@ class Check(Leaf):
 
 
 class SetValue(Leaf):
-    """Writes ``value`` (refs read at start) to the blackboard key; SUCCESS (a WRITE client)."""
+    """Writes ``value`` (refs read at start) to the blackboard key; SUCCESS (a WRITE client).
+
+    Own class because py_trees' SetBlackboardVariable splits a dotted key and reads no refs.
+    """
 
     def __init__(self, name: str, *, key: str, value: Any) -> None:
         super().__init__(name)
@@ -78,7 +82,10 @@ class SetValue(Leaf):
 
 
 class Wait(Leaf):
-    """RUNNING for ``seconds`` of tree time from its start, then SUCCESS."""
+    """RUNNING for ``seconds`` of tree time from its start, then SUCCESS.
+
+    Own class because py_trees' Timer runs on wall time, not on the tree clock.
+    """
 
     def __init__(self, name: str, *, seconds: Any) -> None:
         super().__init__(name)
