@@ -272,3 +272,14 @@ def test_the_recorded_status_changes_give_every_node_status_after_every_tick() -
     assert JOURNAL.of("start").count("slow") == 3 and ("halt", "stuck") in JOURNAL.entries
     run.finish()
     assert recorded_equals_actual()
+
+
+def test_a_long_run_keeps_its_tick_times_in_bounded_memory(monkeypatch: pytest.MonkeyPatch) -> None:
+    import bt_gripper.engine.runner as runner_module
+
+    monkeypatch.setattr(runner_module, "TICK_SAMPLES", 16)
+    tree = DryRun.from_text("name: t\nroot: {wait: {seconds: 100}}\n", registry=registry()).tree
+    runner = Runner(tree, max_seconds=10)
+    result = runner.run()
+    assert result.ticks == 601 and len(runner.tick_s) < 16
+    assert result.tick_ms["max"] >= result.tick_ms["p99"] >= result.tick_ms["median"] > 0

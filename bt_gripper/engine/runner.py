@@ -49,6 +49,7 @@ from .records import Recorder, jsonable
 log = logging.getLogger(__name__)
 
 EXIT_SUCCESS, EXIT_FAILURE, EXIT_INPUT, EXIT_DEVICE, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
+TICK_SAMPLES = 1 << 16  # tick times kept for the summary (a long run thins them evenly)
 EXIT_TERMINATED = 143  # SIGTERM: 128 + 15, as a shell reports a process ended by it
 
 
@@ -136,7 +137,8 @@ class Runner:
         )
         self.ticks = 0
         self.overruns = 0
-        self.tick_s: list[float] = []
+        self.tick_s: list[float] = []  # compute time of the ticks, evenly thinned (bounded)
+        self._tick_stride, self._max_tick_s = 1, 0.0
         self.stop_reason: str | None = None  # set by a signal or a caller to end the run
         self.stop_signal: int | None = None
         self.result: RunResult | None = None
@@ -215,9 +217,19 @@ class Runner:
             status = self.root.status
         except Exception as exc:
             status = self._tick_ended_by(exc)
-        self.tick_s.append(time.perf_counter() - t0)
+        self._note_tick_time(time.perf_counter() - t0)
         self.ticks += 1
         return status
+
+    def _note_tick_time(self, took_s: float) -> None:
+        """Keep tick times for the summary's median and p99 in bounded memory: every
+        ``stride``-th tick, and when :data:`TICK_SAMPLES` are kept, every other one of them."""
+        self._max_tick_s = max(self._max_tick_s, took_s)
+        if self.ticks % self._tick_stride == 0:
+            self.tick_s.append(took_s)
+            if len(self.tick_s) >= TICK_SAMPLES:
+                del self.tick_s[1::2]
+                self._tick_stride *= 2
 
     def _before_tick(self, tree: trees.BehaviourTree) -> None:
         """Stamp the record with this tick and step the robot's world (simulated cell)."""
@@ -355,7 +367,7 @@ class Runner:
         ms = {
             "median": statistics.median(ordered) * 1e3 if ordered else 0.0,
             "p99": _percentile(ordered, 0.99) * 1e3,
-            "max": (ordered[-1] if ordered else 0.0) * 1e3,
+            "max": self._max_tick_s * 1e3,
         }
         self.result = RunResult(
             outcome=outcome,
