@@ -192,16 +192,18 @@ class NodeMixin:
 class Leaf(NodeMixin, behaviour.Behaviour):
     """A leaf in py_trees' lifecycle, with every exception turned into FAILURE and a report.
 
-    Subclasses implement :meth:`begin` (the work of starting; runs at the top of the first
-    ``update`` so that a node held back by a gate starts nothing), :meth:`poll` (every tick;
-    returns RUNNING, SUCCESS or FAILURE) and :meth:`end` (on success, failure or a halt).
+    Subclasses implement :meth:`begin` (the work of starting, run by ``initialise``; while a gate
+    above holds the node back it is deferred to the first ``update`` after the gate opens),
+    :meth:`poll` (run by ``update`` every tick; returns RUNNING, SUCCESS or FAILURE) and
+    :meth:`end` (run by ``terminate``: on success, failure, or INVALID for a halt).
     """
 
     def __init__(self, name: str) -> None:
         super().__init__(name=name)
         self.spec = {}
         self._gates: tuple[Gate, ...] = ()
-        self._pending = False  # started by py_trees (initialise) but begin() not run yet
+        self._pending = False  # started by py_trees (initialise) but begin() deferred by a gate
+        self._error: Exception | None = None  # raised by begin(), reported by update()
 
     def setup(self, **kwargs: Any) -> None:
         super().setup(**kwargs)
@@ -218,19 +220,39 @@ class Leaf(NodeMixin, behaviour.Behaviour):
         """End an activation: ``new_status`` is SUCCESS, FAILURE, or INVALID for a halt."""
 
     # -- py_trees hooks ---------------------------------------------------------------------
+    def _held(self) -> Status | None:
+        ctx = self.ctx
+        if ctx is not None and ctx.closed_gates and self._gates:
+            return closed_gate(self._gates)
+        return None
+
+    def _begin(self) -> None:
+        self._pending, self._error = False, None
+        try:
+            self.begin()
+        except Exception as exc:
+            if is_device_error(exc):
+                self.contain(exc)  # re-raises: a device fault ends the tick here
+            self._error = exc
+
     def initialise(self) -> None:
-        self._pending = True
+        if self._held() is not None:
+            self._pending = True
+            return
+        self._begin()
 
     def update(self) -> Status:
         ctx = self.ctx
-        if ctx is not None and ctx.closed_gates and self._gates:
+        if ctx is not None and ctx.closed_gates and self._gates:  # inline: every leaf, every tick
             held = closed_gate(self._gates)
             if held is not None:
                 return held
+        if self._pending:
+            self._begin()
+        if self._error is not None:
+            exc, self._error = self._error, None
+            return self.contain(exc)
         try:
-            if self._pending:
-                self._pending = False
-                self.begin()
             status = self.poll()
             if status not in _RESULTS:
                 raise TypeError(f"{type(self).__name__}.poll() returned {status!r}, not a Status")
