@@ -132,6 +132,27 @@ def halt(node: behaviour.Behaviour, ctx: RunContext | None) -> None:
         ctx.note_failure(node, f"while halting: {describe_exception(exc)}", exc=exc)
 
 
+class TimeLeftFeedback:
+    """``feedback_message`` as "0.42 s left" from :attr:`time_left_s`, formatted only when read.
+
+    A wait or a timeout has new words every tick, but they are read only when a status changes
+    (the record) or a person looks (``--step``); formatting them every tick cost more than the
+    rest of the node.
+    """
+
+    time_left_s: float | None = None
+    _feedback = ""
+
+    @property
+    def feedback_message(self) -> str:
+        left_s = self.time_left_s
+        return self._feedback if left_s is None else f"{max(0.0, left_s):.2f} s left"
+
+    @feedback_message.setter
+    def feedback_message(self, text: str) -> None:
+        self._feedback, self.time_left_s = text, None
+
+
 class NodeMixin:
     """What every node of ours has: a stable path, its resolved spec, the run context, a client.
 

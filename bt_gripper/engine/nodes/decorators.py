@@ -8,7 +8,18 @@ from __future__ import annotations
 from py_trees import behaviour, common, decorators
 
 from ..context import EPS_S
-from .base import FAILURE, INVALID, RUNNING, SUCCESS, Gate, NodeMixin, Status, halt, tick_again
+from .base import (
+    FAILURE,
+    INVALID,
+    RUNNING,
+    SUCCESS,
+    Gate,
+    NodeMixin,
+    Status,
+    TimeLeftFeedback,
+    halt,
+    tick_again,
+)
 
 # A retry restarts a child that failed at once at most this many times within one tick; the next
 # attempt then starts on the next tick. Bounds a tick's work (a retry with 10**23 attempts)
@@ -57,7 +68,7 @@ def Repeat(name: str, child: behaviour.Behaviour, *, times: int | None) -> decor
     return node
 
 
-class Timeout(Gate, NodeMixin, decorators.Timeout):
+class Timeout(TimeLeftFeedback, Gate, NodeMixin, decorators.Timeout):
     """FAILURE, halting the child, once it is still RUNNING after ``seconds`` of tree time.
 
     Own subclass because py_trees' Timeout reads wall time (``time.monotonic``), and ticks the
@@ -93,9 +104,10 @@ class Timeout(Gate, NodeMixin, decorators.Timeout):
                 f"timed out after {self.seconds:g} s" + (f" ({child.name}: {child_msg})" if child_msg else "")
             )
         status = child.status
-        self.feedback_message = (
-            f"{max(0.0, self.deadline_s - self.now()):.2f} s left" if status is RUNNING else ""
-        )
+        if status is RUNNING:
+            self.time_left_s = self.deadline_s - self.now()  # "0.42 s left", formatted when read
+        else:
+            self.feedback_message = ""
         return status
 
 

@@ -13,7 +13,7 @@ from collections.abc import Callable
 from typing import Any
 
 from ..context import EPS_S
-from .base import RUNNING, SUCCESS, Leaf, Status, ref_keys, resolve_refs
+from .base import RUNNING, SUCCESS, Leaf, Status, TimeLeftFeedback, has_refs, ref_keys, resolve_refs
 
 _COMPARE: dict[str, Callable[[Any, Any], bool]] = {
     "equals": operator.eq,
@@ -36,6 +36,10 @@ class Check(Leaf):
     def __init__(self, name: str, *, key: str, op: str, operand: Any) -> None:
         super().__init__(name)
         self.key, self.op, self.operand = key, op, operand
+        self._compare = _COMPARE.get(op)
+        self._has_refs = has_refs(operand)
+        self._seen: tuple[Any, Any, bool] | None = None  # (value, operand, ok) of the last message
+        self._message = ""
 
     def blackboard_keys(self) -> tuple[set[str], set[str]]:
         return {self.key} | ref_keys(self.operand), set()
@@ -43,22 +47,31 @@ class Check(Leaf):
     def poll(self) -> Status:
         value = self.bb.get(self.key, _UNSET)
         present = value is not _UNSET
-        if self.op == "exists":
+        if self._compare is None:  # exists
             if present == bool(self.operand):
                 self.feedback_message = f"'{self.key}' {'is' if present else 'is not'} set"
                 return SUCCESS
             return self.fail(f"'{self.key}' {'is set' if present else 'is not set'}")
         if not present:
             return self.fail(f"'{self.key}' is not set")
-        operand = resolve_refs(self.operand, self.bb)
+        operand = resolve_refs(self.operand, self.bb) if self._has_refs else self.operand
         try:
-            ok = bool(_COMPARE[self.op](value, operand))
+            ok = bool(self._compare(value, operand))
         except TypeError:
             return self.fail(f"cannot compare '{self.key}' = {value!r} {self.op} {operand!r}")
+        seen = self._seen
+        if seen is None or seen[0] is not value or seen[1] is not operand or seen[2] is not ok:
+            # the same objects give the same words: a check re-ticked every tick formats once
+            self._seen = (value, operand, ok)
+            self._message = (
+                f"'{self.key}' = {value!r} {self.op} {operand!r}"
+                if ok
+                else f"'{self.key}' = {value!r}, not {self.op} {operand!r}"
+            )
         if ok:
-            self.feedback_message = f"'{self.key}' = {value!r} {self.op} {operand!r}"
+            self.feedback_message = self._message
             return SUCCESS
-        return self.fail(f"'{self.key}' = {value!r}, not {self.op} {operand!r}")
+        return self.fail(self._message)
 
 
 class SetValue(Leaf):
@@ -81,7 +94,7 @@ class SetValue(Leaf):
         return SUCCESS
 
 
-class Wait(Leaf):
+class Wait(TimeLeftFeedback, Leaf):
     """RUNNING for ``seconds`` of tree time from its start, then SUCCESS.
 
     Own class because py_trees' Timer runs on wall time, not on the tree clock.
@@ -111,5 +124,5 @@ class Wait(Leaf):
         if remaining_s <= EPS_S:
             self.feedback_message = "done"
             return SUCCESS
-        self.feedback_message = f"{remaining_s:.2f} s left"
+        self.time_left_s = remaining_s  # the feedback "0.42 s left", formatted when read
         return RUNNING
