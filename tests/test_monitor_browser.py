@@ -222,6 +222,10 @@ def test_replay_page_scrubs_a_recorded_run(browser_page, tmp_path: Path) -> None
         end_points = int(page.locator("#plot-area").get_attribute("data-points") or 0)
         assert end_points > 50
         grasp = '#tree li[data-path="singulate/grasp/timeout/mpc_grasp"]'
+        # the run was halted at --max-seconds: py_trees' stop leaves every node INVALID
+        assert page.locator(grasp).get_attribute("data-status") == "INVALID"
+        page.locator("#slider").fill("11.5")  # the grasp succeeded at 11.2 s
+        _wait(lambda: abs(_tick(page)[1] - 11.5) < 0.02, 10, "the seek to 11.5 s")
         assert page.locator(grasp).get_attribute("data-status") == "SUCCESS"
         # scrub back into the grasp: the tree, the plot and the tactile frame follow
         page.locator("#slider").fill("8")

@@ -2,14 +2,18 @@
 
 One tick: the clock moves to ``tick * dt`` (a virtual clock jumps there, a wall clock sleeps
 until then and counts an overrun when it is already late), the robot's world is stepped
-(simulated cell only), then the tree is ticked. After each tick the status changes are
-recorded and the record is flushed.
+(simulated cell only), then ``py_trees.trees.BehaviourTree.tick()`` ticks the tree. Its pre-tick
+handler stamps the record with the tick and time; its visitor sees every node that was ticked;
+its post-tick handler records the blackboard writes (from py_trees' activity stream) and the
+status changes (of the nodes visited, and of those whose last status was not INVALID, since a
+halt stops a node without ticking it), then flushes the record.
 
 A run ends when the root succeeds or fails, at ``max_seconds`` of tree time, on SIGINT or
 SIGTERM, or on a device fault. Whatever ends it, the tree is halted (running nodes get
 ``terminate(INVALID)``, children before their parents) and the robot's ``safe_stop()`` is
 called. An exception anywhere in a node becomes FAILURE with a failure report; it never
-escapes :meth:`Runner.run`.
+escapes :meth:`Runner.run`. A device fault ends the tick where it is raised: the node that
+raised it recorded itself on the run context, and no other branch is ticked after it.
 """
 
 from __future__ import annotations
@@ -18,23 +22,35 @@ import logging
 import signal
 import statistics
 import time
-import types
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
-from py_trees import behaviour, common
+from py_trees import behaviour, common, trees, visitors
 
-from .blackboard import Blackboard
+from .blackboard import Blackboard, drain_writes, enable_activity_stream
 from .clock import Clock, VirtualClock
-from .context import FailureReport, RunContext, describe_exception, node_path
+from .context import FailureReport, RunContext, describe_exception, is_device_error, node_path
 from .loader import LoadedTree
-from .nodes.base import FAILURE, INVALID, RUNNING, SUCCESS, halt, tick_child
+from .nodes.base import (
+    FAILURE,
+    INVALID,
+    RUNNING,
+    SUCCESS,
+    Gate,
+    NodeMixin,
+    contain_plain,
+    halt,
+    iter_nodes,
+)
+from .nodes.composites import Parallel
 from .records import Recorder, jsonable
 
 log = logging.getLogger(__name__)
 
 EXIT_SUCCESS, EXIT_FAILURE, EXIT_INPUT, EXIT_DEVICE, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
+TICK_SAMPLES = 1 << 16  # tick times kept for the summary (a long run thins them evenly)
+EXIT_TERMINATED = 143  # SIGTERM: 128 + 15, as a shell reports a process ended by it
 
 
 @dataclass
@@ -63,15 +79,23 @@ def _percentile(sorted_values: list[float], q: float) -> float:
     return sorted_values[index]
 
 
-def _failing_node(tb: types.TracebackType | None) -> behaviour.Behaviour | None:
-    """The innermost behaviour whose method was running when the exception was raised."""
-    found = None
-    while tb is not None:
-        owner = tb.tb_frame.f_locals.get("self")
-        if isinstance(owner, behaviour.Behaviour):
-            found = owner
-        tb = tb.tb_next
-    return found
+class _TickVisitor(visitors.VisitorBase):
+    """Notes every node ``BehaviourTree.tick`` yields, and tells a parallel when a child of it
+    has been ticked (so that it can hold back the rest once its outcome is decided)."""
+
+    def __init__(self) -> None:
+        super().__init__(full=False)
+        self.seen: list[behaviour.Behaviour] = []
+        self.parallel_of: dict[behaviour.Behaviour, Parallel] = {}
+        seen, parallel_of = self.seen.append, self.parallel_of.get
+
+        def run(node: behaviour.Behaviour) -> None:  # called for every node of every tick: lean
+            seen(node)
+            parallel = parallel_of(node)
+            if parallel is not None:
+                parallel.child_done(node)
+
+        self.run = run  # type: ignore[method-assign]
 
 
 class Runner:
@@ -82,7 +106,7 @@ class Runner:
         config: the configuration (handed to the nodes).
         robot: the device bundle (None for trees that use no device).
         clock: the tree clock; a :class:`VirtualClock` by default.
-        recorder: where events go (None: kept in memory).
+        recorder: where events go (None: only the latest few kept in memory).
         max_seconds: stop after this much tree time (None: no limit).
     """
 
@@ -113,11 +137,18 @@ class Runner:
         )
         self.ticks = 0
         self.overruns = 0
-        self.tick_s: list[float] = []
+        self.tick_s: list[float] = []  # compute time of the ticks, evenly thinned (bounded)
+        self._tick_stride, self._max_tick_s = 1, 0.0
         self.stop_reason: str | None = None  # set by a signal or a caller to end the run
+        self.stop_signal: int | None = None
         self.result: RunResult | None = None
-        self._nodes: list[behaviour.Behaviour] = []
-        self._last: list[common.Status] = []
+        self.behaviour_tree = trees.BehaviourTree(self.root)
+        self._visitor = _TickVisitor()
+        self.behaviour_tree.add_visitor(self._visitor)
+        self.behaviour_tree.add_pre_tick_handler(self._before_tick)
+        self.behaviour_tree.add_post_tick_handler(self._after_tick)
+        self._last: dict[behaviour.Behaviour, common.Status] = {}  # last recorded, not INVALID
+        self._clocked: list[Any] = []  # timeouts and delays: their gates follow the tree clock
         self._wall_start = 0.0
         self._crash: FailureReport | None = None
         self._anchor_s, self._anchor_tick = 0.0, 0  # tick k is due at anchor + (k - anchor_tick) * dt
@@ -126,26 +157,42 @@ class Runner:
 
     # -- lifecycle --------------------------------------------------------------------------
     def setup(self) -> None:
-        """Start from a clean blackboard, write the initial values, set up every node."""
+        """Start from a clean blackboard, write the initial values, set up every node.
+
+        Every node gets the run context through py_trees' setup (``BehaviourTree.setup``) and
+        registers its blackboard client then; a plain py_trees leaf gets exception containment.
+        """
         if self._set_up:
             return
         self._set_up = True
         Blackboard.reset()
-        self.blackboard.listeners.append(self._on_write)
+        enable_activity_stream()
         if self.robot is not None and hasattr(self.robot, "add_listener"):
             self.robot.add_listener(self.recorder.device_event)
         self.recorder.time_s = self.clock.now()
         self.recorder.event("start", tree=self.tree.name, rate_hz=self.tree.rate_hz)
         for key, value in self.tree.blackboard:
             self.blackboard.set(key, value)
-        self._nodes = list(self.tree.iter_nodes())
-        self._last = [n.status for n in self._nodes]
-        for node in self._nodes:
-            node.setup(ctx=self.ctx)
+        self.ctx.visit = self._visitor.run
+        self.behaviour_tree.setup(ctx=self.ctx)
+        for node in iter_nodes(self.root):
+            if not isinstance(node, NodeMixin):
+                contain_plain(node, self.ctx)
+            if isinstance(node, Gate):
+                node.closed = False
+                if hasattr(node, "before_tick"):
+                    self._clocked.append(node)
+            if isinstance(node, Parallel):
+                for child in node.children:
+                    self._visitor.parallel_of[child] = node
+            if node.status is not INVALID:
+                self._last[node] = node.status
+        self._record_writes()
         self._wall_start = time.perf_counter()
 
-    def _on_write(self, key: str, value: Any) -> None:
-        self.recorder.event("bb", key=key, value=jsonable(value))
+    def _record_writes(self) -> None:
+        for key, value in drain_writes():
+            self.recorder.event("bb", key=key, value=jsonable(value))
 
     def request_stop(self, reason: str) -> None:
         """Ask the run to stop at the end of the current tick (signals, the ``--step`` prompt)."""
@@ -164,40 +211,103 @@ class Runner:
             if not self.clock.wait_until(target_s):
                 self.overruns += 1
                 self._anchor_s, self._anchor_tick = self.clock.now(), self.ticks
-        now_s = self.clock.now()
-        self.ctx.tick = self.recorder.tick = self.ticks
-        self.recorder.time_s = now_s
         t0 = time.perf_counter()
         try:
-            if self.robot is not None and self.ticks > 0 and hasattr(self.robot, "step"):
-                self.robot.step(now_s - self._last_tick_s)  # the period, or longer after an overrun
-            self._last_tick_s = now_s
-            status = tick_child(self.root)
+            self.behaviour_tree.tick()
+            status = self.root.status
         except Exception as exc:
-            node = _failing_node(exc.__traceback__) or self.root
-            self._crash = self.ctx.note_failure(node, describe_exception(exc), exc=exc)
-            status = FAILURE
-        self.tick_s.append(time.perf_counter() - t0)
-        self._record_changes()
-        self.recorder.flush()
+            status = self._tick_ended_by(exc)
+        self._note_tick_time(time.perf_counter() - t0)
         self.ticks += 1
         return status
 
-    def _record_changes(self) -> None:
-        last = self._last
-        for i, node in enumerate(self._nodes):
-            status = node.status
-            if status is not last[i]:
-                self.recorder.event(
-                    "status",
-                    node=node_path(node),
-                    old=last[i].name,
-                    new=status.name,
-                    msg=node.feedback_message or "",
-                )
-                if status is FAILURE and not node.children and not hasattr(node, "tick_fast"):
-                    self.ctx.note_failure(node, node.feedback_message or "failed")
-                last[i] = status
+    def _note_tick_time(self, took_s: float) -> None:
+        """Keep tick times for the summary's median and p99 in bounded memory: every
+        ``stride``-th tick, and when :data:`TICK_SAMPLES` are kept, every other one of them."""
+        self._max_tick_s = max(self._max_tick_s, took_s)
+        if self.ticks % self._tick_stride == 0:
+            self.tick_s.append(took_s)
+            if len(self.tick_s) >= TICK_SAMPLES:
+                del self.tick_s[1::2]
+                self._tick_stride *= 2
+
+    def _before_tick(self, tree: trees.BehaviourTree) -> None:
+        """Stamp the record with this tick and step the robot's world (simulated cell)."""
+        now_s = self.clock.now()
+        self.ctx.tick = self.recorder.tick = self.ticks
+        self.recorder.time_s = now_s
+        for node in self._clocked:
+            node.before_tick(now_s)
+        if self.robot is not None and self.ticks > 0 and hasattr(self.robot, "step"):
+            step_s, self._last_tick_s = now_s - self._last_tick_s, now_s
+            self.robot.step(step_s)  # the period, or longer after an overrun
+        self._last_tick_s = now_s
+
+    def _after_tick(self, tree: trees.BehaviourTree | None) -> None:
+        self._record_writes()
+        self._record_changes()
+        self.recorder.flush()
+
+    def _tick_ended_by(self, exc: Exception) -> common.Status:
+        """An exception left the tick: a device fault (noted by the node that raised it) or a
+        failure outside any node's hooks (noted here)."""
+        node = self.ctx.raised_by or self.root
+        if is_device_error(exc):
+            if self.ctx.device_fault is None:
+                self.ctx.note_failure(node, describe_exception(exc), exc=exc)
+        else:
+            self._crash = self.ctx.note_failure(node, describe_exception(exc), exc=exc)
+        self._after_tick(None)
+        return FAILURE
+
+    def _record_changes(self, everything: bool = False) -> None:
+        """A ``status`` event for every node whose status changed since it was last recorded.
+
+        The candidates come from the visitor, not from polling the tree: the nodes ticked in
+        this tick, and below them the nodes a stop reached without ticking them (a halt, a
+        composite's reset), followed down from each visited or changed node through the
+        children last recorded as not INVALID (an unchanged node's subtree was not stopped).
+        ``everything`` adds every node last recorded as not INVALID (the end of the run).
+        """
+        last, seen = self._last, self._visitor.seen
+        visited_nodes = seen[:]  # in visiting order (a node ticked twice is compared twice)
+        del seen[:]  # the same list: run() holds its append
+        if everything:
+            visited_nodes += last
+        visited = set(visited_nodes)
+        below: list[behaviour.Behaviour] = []  # reached by a stop, not ticked: grows as it goes
+        get, changed = last.get, self._changed
+        for node in visited_nodes:
+            old = get(node, INVALID)
+            if node.status is not old:
+                changed(node, old)
+            for child in node.children:
+                if child not in visited and child in last:
+                    visited.add(child)
+                    below.append(child)
+        for node in below:
+            old = last[node]
+            if node.status is not old:
+                changed(node, old)
+                for child in node.children:
+                    if child not in visited and child in last:
+                        visited.add(child)
+                        below.append(child)
+
+    def _changed(self, node: behaviour.Behaviour, old: common.Status) -> None:
+        status = node.status
+        self.recorder.event(
+            "status", node=node_path(node), old=old.name, new=status.name, msg=node.feedback_message or ""
+        )
+        if status is INVALID:
+            del self._last[node]
+        else:
+            self._last[node] = status
+        if status is FAILURE and not node.children and not isinstance(node, NodeMixin):
+            path = node_path(node)
+            noted = any(f.node == path for f in reversed(self.ctx.failures) if f.tick == self.ctx.tick)
+            if not noted:  # a plain py_trees leaf that failed without a word
+                self.ctx.note_failure(node, node.feedback_message or "failed")
 
     # -- whole run --------------------------------------------------------------------------
     def run(self, on_tick: Callable[[Runner], None] | None = None) -> RunResult:
@@ -219,12 +329,13 @@ class Runner:
 
     def halt(self) -> None:
         """Halt every running node (children first); exceptions there are noted, not raised."""
-        if self.root.status is RUNNING or any(n.status is RUNNING for n in self._nodes):
+        nodes = list(iter_nodes(self.root))
+        if any(n.status is RUNNING for n in nodes):
             try:
                 halt(self.root, self.ctx)
             except Exception as exc:
                 self.ctx.note_failure(self.root, f"while halting: {describe_exception(exc)}", exc=exc)
-            for node in self._nodes:  # whatever a failed halt left behind
+            for node in nodes:  # whatever a failed halt left behind
                 node.status = INVALID if node.status is RUNNING else node.status
 
     def finish(self) -> RunResult:
@@ -234,6 +345,8 @@ class Runner:
         self.setup()
         final = self.root.status
         self.halt()
+        self._record_writes()
+        self._record_changes(everything=True)  # the halts, before the safe stop
         safe_stop_error = None
         if self.robot is not None:
             try:
@@ -243,7 +356,8 @@ class Runner:
                 safe_stop_error = describe_exception(exc)
                 self.recorder.event("safe_stop", error=safe_stop_error)
                 log.error("safe stop failed: %s", safe_stop_error)
-        self._record_changes()
+        self._record_writes()
+        self._record_changes(everything=True)
         outcome, code, failure = self._outcome(final)
         self.recorder.event(
             "end", outcome=outcome, reason=failure.one_line() if failure else self.stop_reason
@@ -253,7 +367,7 @@ class Runner:
         ms = {
             "median": statistics.median(ordered) * 1e3 if ordered else 0.0,
             "p99": _percentile(ordered, 0.99) * 1e3,
-            "max": (ordered[-1] if ordered else 0.0) * 1e3,
+            "max": self._max_tick_s * 1e3,
         }
         self.result = RunResult(
             outcome=outcome,
@@ -270,14 +384,16 @@ class Runner:
 
     def _outcome(self, final: common.Status) -> tuple[str, int, FailureReport | None]:
         if self.ctx.device_fault is not None:
-            return "device_fault", EXIT_DEVICE, self.ctx.device_fault
+            return "device_fault", EXIT_DEVICE, self.ctx.device_fault.plain()
         if self._crash is not None:
-            return "failure", EXIT_FAILURE, self._crash
+            return "failure", EXIT_FAILURE, self._crash.plain()
         if final is SUCCESS:
             return "success", EXIT_SUCCESS, None
         if final is FAILURE:
-            return "failure", EXIT_FAILURE, self._root_cause()
-        if self.stop_reason and self.stop_reason.startswith("interrupted"):
+            return "failure", EXIT_FAILURE, self._root_cause().plain()
+        if self.stop_signal is not None:
+            return "interrupted", interrupted_exit(self.stop_signal), None
+        if self.stop_reason and self.stop_reason.startswith("interrupted"):  # e.g. the --step prompt
             return "interrupted", EXIT_INTERRUPTED, None
         return "max_seconds" if self.stop_reason else "stopped", EXIT_FAILURE, None
 
@@ -312,6 +428,11 @@ class Runner:
         }
 
 
+def interrupted_exit(signum: int) -> int:
+    """The exit status of a run ended by ``signum``: 130 for SIGINT, 143 for SIGTERM."""
+    return EXIT_TERMINATED if signum == signal.SIGTERM else EXIT_INTERRUPTED
+
+
 class _StopOnSignals:
     """SIGINT/SIGTERM ask the runner to stop at the end of the tick (main thread only)."""
 
@@ -328,6 +449,7 @@ class _StopOnSignals:
         return self
 
     def _handle(self, signum: int, frame: Any) -> None:
+        self.runner.stop_signal = signum
         self.runner.request_stop(f"interrupted by {signal.Signals(signum).name}")
 
     def __exit__(self, *exc: object) -> None:
@@ -341,6 +463,8 @@ __all__ = [
     "EXIT_INPUT",
     "EXIT_INTERRUPTED",
     "EXIT_SUCCESS",
+    "EXIT_TERMINATED",
     "RunResult",
     "Runner",
+    "interrupted_exit",
 ]

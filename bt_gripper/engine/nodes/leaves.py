@@ -1,13 +1,19 @@
-"""Engine leaves: ``check``, ``set`` and ``wait``."""
+"""Engine leaves: ``check``, ``set`` and ``wait``.
+
+Own classes because py_trees' blackboard behaviours (``CheckBlackboardVariableValue``,
+``SetBlackboardVariable``) split dotted keys into attribute access and know no ``{key}``
+references, and its ``Timer`` runs on wall time.
+"""
 
 from __future__ import annotations
 
+import math
 import operator
 from collections.abc import Callable
 from typing import Any
 
 from ..context import EPS_S
-from .base import RUNNING, SUCCESS, Leaf, Status, resolve_refs
+from .base import RUNNING, SUCCESS, Leaf, Status, TimeLeftFeedback, has_refs, ref_keys, resolve_refs
 
 _COMPARE: dict[str, Callable[[Any, Any], bool]] = {
     "equals": operator.eq,
@@ -17,75 +23,106 @@ _COMPARE: dict[str, Callable[[Any, Any], bool]] = {
     "greater": operator.gt,
 }
 CHECK_OPS = (*_COMPARE, "exists")
+_UNSET = object()
 
 
 class Check(Leaf):
-    """SUCCESS when the blackboard value satisfies the test, else FAILURE.
+    """SUCCESS when the blackboard value satisfies the test, else FAILURE (a READ client).
 
-    A missing key fails, except for ``exists: false``.
+    Own class because py_trees' CheckBlackboardVariableValue splits a dotted key into attribute
+    access and reads no ``{key}`` operand. A missing key fails, except for ``exists: false``.
     """
 
     def __init__(self, name: str, *, key: str, op: str, operand: Any) -> None:
         super().__init__(name)
         self.key, self.op, self.operand = key, op, operand
+        self._compare = _COMPARE.get(op)
+        self._has_refs = has_refs(operand)
+        self._seen: tuple[Any, Any, bool] | None = None  # (value, operand, ok) of the last message
+        self._message = ""
 
-    def update(self) -> Status:
-        assert self.ctx is not None
-        bb = self.ctx.blackboard
-        present = bb.exists(self.key)
-        if self.op == "exists":
+    def blackboard_keys(self) -> tuple[set[str], set[str]]:
+        return {self.key} | ref_keys(self.operand), set()
+
+    def poll(self) -> Status:
+        value = self.bb.get(self.key, _UNSET)
+        present = value is not _UNSET
+        if self._compare is None:  # exists
             if present == bool(self.operand):
                 self.feedback_message = f"'{self.key}' {'is' if present else 'is not'} set"
                 return SUCCESS
             return self.fail(f"'{self.key}' {'is set' if present else 'is not set'}")
         if not present:
             return self.fail(f"'{self.key}' is not set")
-        value = bb.get(self.key)
-        operand = resolve_refs(self.operand, self.ctx)
+        operand = resolve_refs(self.operand, self.bb) if self._has_refs else self.operand
         try:
-            ok = bool(_COMPARE[self.op](value, operand))
+            ok = bool(self._compare(value, operand))
         except TypeError:
             return self.fail(f"cannot compare '{self.key}' = {value!r} {self.op} {operand!r}")
+        seen = self._seen
+        if seen is None or seen[0] is not value or seen[1] is not operand or seen[2] is not ok:
+            # the same objects give the same words: a check re-ticked every tick formats once
+            self._seen = (value, operand, ok)
+            self._message = (
+                f"'{self.key}' = {value!r} {self.op} {operand!r}"
+                if ok
+                else f"'{self.key}' = {value!r}, not {self.op} {operand!r}"
+            )
         if ok:
-            self.feedback_message = f"'{self.key}' = {value!r} {self.op} {operand!r}"
+            self.feedback_message = self._message
             return SUCCESS
-        return self.fail(f"'{self.key}' = {value!r}, not {self.op} {operand!r}")
+        return self.fail(self._message)
 
 
 class SetValue(Leaf):
-    """Writes ``value`` (refs read at start) to the blackboard key; SUCCESS."""
+    """Writes ``value`` (refs read at start) to the blackboard key; SUCCESS (a WRITE client).
+
+    Own class because py_trees' SetBlackboardVariable splits a dotted key and reads no refs.
+    """
 
     def __init__(self, name: str, *, key: str, value: Any) -> None:
         super().__init__(name)
         self.key, self.value = key, value
 
-    def update(self) -> Status:
-        assert self.ctx is not None
-        value = resolve_refs(self.value, self.ctx)
-        self.ctx.blackboard.set(self.key, value)
+    def blackboard_keys(self) -> tuple[set[str], set[str]]:
+        return ref_keys(self.value), {self.key}
+
+    def poll(self) -> Status:
+        value = resolve_refs(self.value, self.bb)
+        self.bb.set(self.key, value)
         self.feedback_message = f"{self.key} = {value!r}"
         return SUCCESS
 
 
-class Wait(Leaf):
-    """RUNNING for ``seconds`` of tree time from its start, then SUCCESS."""
+class Wait(TimeLeftFeedback, Leaf):
+    """RUNNING for ``seconds`` of tree time from its start, then SUCCESS.
+
+    Own class because py_trees' Timer runs on wall time, not on the tree clock.
+    """
 
     def __init__(self, name: str, *, seconds: Any) -> None:
         super().__init__(name)
         self.seconds = seconds
         self.until_s = 0.0
 
-    def initialise(self) -> None:
-        assert self.ctx is not None
-        seconds = resolve_refs(self.seconds, self.ctx)
-        if isinstance(seconds, bool) or not isinstance(seconds, (int, float)) or seconds < 0:
-            raise ValueError(f"wait.seconds: expected a number >= 0, got {seconds!r}")
+    def blackboard_keys(self) -> tuple[set[str], set[str]]:
+        return ref_keys(self.seconds), set()
+
+    def begin(self) -> None:
+        seconds = resolve_refs(self.seconds, self.bb)
+        if (
+            isinstance(seconds, bool)
+            or not isinstance(seconds, (int, float))
+            or not math.isfinite(seconds)
+            or seconds < 0
+        ):
+            raise ValueError(f"wait.seconds: expected a finite number >= 0, got {seconds!r}")
         self.until_s = self.now() + float(seconds)
 
-    def update(self) -> Status:
+    def poll(self) -> Status:
         remaining_s = self.until_s - self.now()
         if remaining_s <= EPS_S:
             self.feedback_message = "done"
             return SUCCESS
-        self.feedback_message = f"{remaining_s:.2f} s left"
+        self.time_left_s = remaining_s  # the feedback "0.42 s left", formatted when read
         return RUNNING
