@@ -1,6 +1,6 @@
 # The simulated cell: used when no --config is given, so a fresh clone runs with no hardware.
 # Files named under `include:` are merged first (paths relative to this file); keys here win.
-include: [mpc.yaml, objects.yaml]
+include: [mpc.yaml, objects.yaml, card.yaml]
 
 backend: sim            # sim | real
 rate_hz: 60             # default tick rate of trees that do not set rate_hz

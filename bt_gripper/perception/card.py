@@ -201,3 +201,19 @@ def _integrate(gx: np.ndarray, gy: np.ndarray, denominator: np.ndarray) -> np.nd
     spectrum = scipy.fft.dctn(divergence, norm="ortho") / denominator
     spectrum[0, 0] = 0.0
     return scipy.fft.idctn(spectrum, norm="ortho").astype(np.float32)
+
+
+def contact_shift_px(before: np.ndarray, after: np.ndarray, reference: Reference) -> tuple[float, float]:
+    """How far the contact pattern moved on the gel between two frames, ``(dx, dy)`` px.
+
+    Phase correlation of the two frames' colour change against the reference (grey, so the
+    unchanged background does not anchor it): a held card that slides in the grasp moves its
+    whole imprint, which this measures to a fraction of a pixel. Zero without any contact.
+    """
+    ref = reference.mean_bgr.astype(np.float32, copy=False).sum(axis=2)
+    a = np.abs(before.astype(np.float32).sum(axis=2) - ref)
+    b = np.abs(after.astype(np.float32).sum(axis=2) - ref)
+    if float(a.max()) < 1e-3 or float(b.max()) < 1e-3:
+        return 0.0, 0.0
+    (dx, dy), _ = cv2.phaseCorrelate(a, b)
+    return float(dx), float(dy)

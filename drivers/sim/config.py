@@ -10,6 +10,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from drivers.base import ConfigFieldError, FieldReader, Pose, named_poses, read_pose
+from drivers.sim.card.config import CardSimConfig, parse_card
 from drivers.sim.faults import FaultSpec, parse_faults
 from drivers.sim.gelsight import GelSightSimConfig
 
@@ -111,6 +112,8 @@ class SimConfig:
     scene: tuple[Mapping[str, Any], ...] = ()
     faults: tuple[FaultSpec, ...] = ()
     poses: Mapping[str, Pose] = field(default_factory=dict)
+    # --- card task hook (drivers/sim/card): the card fixture's parameters, sim.card
+    card: CardSimConfig = field(default_factory=CardSimConfig)
 
 
 def parse_sim_config(config: Mapping[str, Any]) -> SimConfig:
@@ -131,6 +134,7 @@ def parse_sim_config(config: Mapping[str, Any]) -> SimConfig:
         scene=_scene(sim, config),
         faults=faults,
         poses=poses,
+        card=parse_card(sim.child("card", optional=True)),  # card task hook
     )
     sim.finish()
     _check_media(root, cfg.cell)

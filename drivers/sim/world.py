@@ -63,6 +63,14 @@ class SimWorld:
         self._register_fault_effects()
         for obj in build_scene(config.scene):
             self.add_object(obj)
+        # --- card task hook (drivers/sim/card): the card is a fixture of the cell, not one of
+        # `objects`; it joins their grip loads, gel sources and steps through _all_objects().
+        self.card: SceneObject | None = None
+        if config.card.present:
+            from drivers.sim.card.model import Card
+
+            self.card = Card(config.card)
+            self.card.attach(self)
 
     @classmethod
     def from_config(cls, config: Mapping[str, Any]) -> SimWorld:
@@ -79,6 +87,10 @@ class SimWorld:
         """Adds a scene object (see :mod:`drivers.sim.scene`)."""
         self.objects.append(obj)
         obj.attach(self)
+
+    def _all_objects(self) -> list[SceneObject]:
+        """The scene objects and the card fixture (card task hook)."""
+        return self.objects if self.card is None else [*self.objects, self.card]
 
     def remove_object(self, obj: SceneObject) -> None:
         """Removes a scene object."""
@@ -104,7 +116,7 @@ class SimWorld:
     def gel_sources(self) -> tuple[GelSource, ...]:
         """Captures of everything touching the gel now (cheap: nothing is rendered)."""
         out = []
-        for obj in self.objects:
+        for obj in self._all_objects():
             source = obj.gel_source(self)
             if source is not None:
                 out.append(source)
@@ -157,7 +169,7 @@ class SimWorld:
                            "detail": f"t={t1:.3f} s: collision: {hit}"})
         self.gripper.step(t0, dt_s, self._grip_load())
         self.fingers.step(dt_s)
-        for obj in self.objects:
+        for obj in self._all_objects():
             obj.step(self, dt_s)
         self.time_s = t1
         self.steps += 1
@@ -167,7 +179,7 @@ class SimWorld:
     def _grip_load(self) -> GripLoad | None:
         best: GripLoad | None = None
         self.grip_object = None
-        for obj in self.objects:
+        for obj in self._all_objects():
             load = obj.grip_load(self)
             if load is not None and (best is None or load.width_mm > best.width_mm):
                 best, self.grip_object = load, obj

@@ -1,0 +1,13 @@
+"""The credit card of the paper's second task (section IV-B, V-B) in the simulated cell.
+
+:mod:`~drivers.sim.card.physics` holds the scoop's free-body model (eqs. 7 to 10),
+:mod:`~drivers.sim.card.model` the card itself, :mod:`~drivers.sim.card.config` its parameters
+(``sim.card``, documented in ``configs/card.yaml``). The world adds the card as a fixture when
+``sim.card.present`` is true.
+"""
+
+from drivers.sim.card.config import CardSimConfig, parse_card
+from drivers.sim.card.model import Card
+from drivers.sim.card.physics import ScoopForces, scoop_coefficients, scoop_forces
+
+__all__ = ["Card", "CardSimConfig", "ScoopForces", "parse_card", "scoop_coefficients", "scoop_forces"]
