@@ -26,6 +26,7 @@ Status = common.Status
 STEPS_MM = (8.0, 4.0, 2.0)
 """The paper's exploration steps (Fig. 6): s_x, s_y in {2, 4, 8} mm."""
 HOLDING = (GraspState.HOLDING, GraspState.GRASPING)
+TURN_STEP_DEG = 30.0  # the flip's wrist turn is made of steps this large
 STILL_S = 0.25  # the gripper counts as stopped when its width has not changed for this long
 EDGES = ("left", "right", "top", "bottom")
 REFERENCE = Port("tactile.reference", "no-contact reference image (capture_reference)")
@@ -126,7 +127,7 @@ class Scoop(Skill):
     the fingers. Writes ``card.grasped``.
 
     Returns RUNNING while turning the finger, lowering and closing; SUCCESS when the gripper
-    holds something no wider than ``max_card_mm`` that the gel feels; FAILURE when the jaws
+    comes to rest holding something no wider than ``max_card_mm``; FAILURE when the jaws
     close on nothing (no card under the nail), stall on a card that stayed flat, or when the
     GelSight finger moves during the scoop. Halting stops the arm and the gripper and holds the
     fingers.
@@ -146,18 +147,12 @@ class Scoop(Skill):
                                         default=20.0, exclusive_minimum=0, maximum=200),
             "max_card_mm": Param("number", "a grip this narrow holds the turned-up card", unit="mm", default=3.0,
                                  exclusive_minimum=0, maximum=20),
-            "contact_px": Param("number", "contact area that shows the card on the gel", unit="px", default=300,
-                                minimum=1),
         },
         inputs={"reference": REFERENCE},
         outputs={"grasped": Port("card.grasped", "true once the card stands between the fingers")},
     )
 
     def on_start(self) -> Status | None:
-        missing = _need_reference(self)
-        if missing is not None:
-            return missing
-        self.sense = _CardSense(self.robot.tactile, self.read("reference"), self.config)
         settings = skill_settings(self.config, "scoop")
         table = float(settings.get("table_z_mm", 0.0))
         below = float(settings.get("nail_tip_below_tcp_mm", 1.5))
@@ -205,14 +200,10 @@ class Scoop(Skill):
             self.robot.gripper.move(0.0, float(self.params["speed_mm_s"]))
             return Status.RUNNING
         grip = self.robot.gripper.state()
-        image = self.sense.fresh()
         still = self.gripper.still()
         if grip.width_mm <= float(self.params["max_card_mm"]) and _holding(grip) and still:
-            if image is None:
-                self.feedback_message = f"holding at {grip.width_mm:.1f} mm, waiting for a frame"
-                return Status.RUNNING
-            if not self.sense.touching(image, float(self.params["contact_px"])):
-                return self._fail(f"the gripper holds at {grip.width_mm:.1f} mm but the gel feels no card")
+            # The gripper's force is the evidence: the back of a card is flat and may show
+            # little on the gel, which the side detection then reads as "back".
             self.write("grasped", True)
             self.feedback_message = f"card scooped: standing between the fingers ({grip.width_mm:.1f} mm)"
             return Status.SUCCESS
@@ -241,22 +232,20 @@ class Scoop(Skill):
 class DetectCardSide(Skill):
     """Tells from the tactile image which face of the held card touches the gel.
 
-    Over ``frames`` new frames, each judged by the digit perception (raised characters in
-    contact) or, without digits, by whether there is contact at all (the back: a flat
-    contact). Writes ``card.side``: ``digits`` or ``back``, the majority of the frames.
+    Over ``frames`` new frames, each judged by the digit perception
+    (:meth:`~bt_gripper.perception.card.CardDetector.digits`: raised characters in contact).
+    Without digits the face at the gel is the back (a flat contact, or hardly any: the paper
+    reads the absence of the digits' feedback as the back). Writes ``card.side``: ``digits``
+    or ``back``, the majority of the frames.
 
-    Returns RUNNING until the frames are in; SUCCESS with the side; FAILURE when the gel feels
-    no card. Halting has no motion to stop.
+    Returns RUNNING until the frames are in; SUCCESS with the side; FAILURE when the gripper
+    holds nothing. Halting has no motion to stop.
     """
 
     MANIFEST = Manifest(
         "detect_card_side",
         "tells from the tactile image whether the embossed digits face the sensor",
-        params={
-            "frames": Param("integer", "new frames to judge", default=3, minimum=1, maximum=25),
-            "contact_px": Param("number", "contact area that shows a card on the gel", unit="px", default=300,
-                                minimum=1),
-        },
+        params={"frames": Param("integer", "new frames to judge", default=3, minimum=1, maximum=25)},
         inputs={"reference": REFERENCE},
         outputs={"side": Port("card.side", "digits or back")},
     )
@@ -265,6 +254,9 @@ class DetectCardSide(Skill):
         missing = _need_reference(self)
         if missing is not None:
             return missing
+        grip = self.robot.gripper.state()
+        if not _holding(grip):
+            return self.fail(f"no card in the grasp: the gripper holds nothing at {grip.width_mm:.1f} mm")
         self.sense = _CardSense(self.robot.tactile, self.read("reference"), self.config)
         self.sense.fresh()  # the frame of this instant may predate the grip: judge newer ones
         self.votes: list[str] = []
@@ -273,19 +265,12 @@ class DetectCardSide(Skill):
     def on_running(self) -> Status:
         image = self.sense.fresh()
         if image is not None:
-            found = self.sense.cards.edges(image)
-            if self.sense.cards.digits(image, found).present:
-                self.votes.append("digits")
-            elif self.sense.touching(image, float(self.params["contact_px"])):
-                self.votes.append("back")
-            else:
-                self.votes.append("none")
+            present = self.sense.cards.digits(image).present
+            self.votes.append("digits" if present else "back")
         if len(self.votes) < self.params["frames"]:
             self.feedback_message = f"{len(self.votes)}/{self.params['frames']} frames"
             return Status.RUNNING
-        side = max(("digits", "back", "none"), key=self.votes.count)
-        if side == "none":
-            return self.fail("no card against the sensor: the gel feels no contact")
+        side = max(("digits", "back"), key=self.votes.count)
         self.write("side", side)
         self.feedback_message = f"the {side} face the sensor ({self.votes.count(side)}/{len(self.votes)} frames)"
         return Status.SUCCESS
@@ -336,16 +321,20 @@ class Flip(Skill):
                     return self.fail(f"the gripper stopped at {grip.width_mm:.1f} mm opening for the flip")
                 self.feedback_message = f"opening: {grip.width_mm:.1f} mm"
                 return Status.RUNNING
-            self.target = _turned(arm.tcp_pose(), 180.0)
-            arm.move_linear(self.target, float(self.params["turn_speed_deg_s"]), arm_accel_mm_s2(self.config))
+            self.start = arm.tcp_pose()
+            self.turned = 0
+            self._next_turn()
             self.phase = "turn"
             return Status.RUNNING
         if self.phase == "turn":
             if arm.is_moving():
-                self.feedback_message = "turning the wrist about the card"
+                self.feedback_message = f"turning the wrist about the card: {self.turned * TURN_STEP_DEG:.0f} deg"
                 return Status.RUNNING
             if distance_mm(arm.tcp_pose(), self.target) > ARRIVED_MM:
                 return self.fail("the arm stopped short while turning the wrist")
+            if self.turned * TURN_STEP_DEG < 180.0 - 1e-6:
+                self._next_turn()
+                return Status.RUNNING
             self.phase = "close"
             self.robot.gripper.move(0.0, float(self.params["speed_mm_s"]))
             self.gripper = _Gripper(self)
@@ -357,6 +346,13 @@ class Flip(Skill):
             return self.fail(f"lost the card in the flip: the gripper closed to {grip.width_mm:.1f} mm on nothing")
         self.feedback_message = f"closing: {grip.width_mm:.1f} mm"
         return Status.RUNNING
+
+    def _next_turn(self) -> None:
+        # In steps, so that an arm interpolating its orientation's rotation vector (rather than
+        # turning about the tool's axis) keeps the tool pointing down on the way.
+        self.turned += 1
+        self.target = _turned(self.start, self.turned * TURN_STEP_DEG)
+        self.robot.arm.move_linear(self.target, float(self.params["turn_speed_deg_s"]), arm_accel_mm_s2(self.config))
 
     def on_halted(self) -> None:
         self.robot.arm.stop()

@@ -2,11 +2,16 @@
 
     python main.py trials --tree singulation.yaml --n 15 --object all [--seed S] [--jobs J]
                           [--compare singulation_no_hold.yaml] [--out DIR] [--records failed]
+    python main.py trials --tree card_insertion.yaml --n 10 [--compare card_insertion_no_explore.yaml]
 
 In the simulated cell, trial i of object o runs with a seed derived from (--seed, o, i), in
 parallel over --jobs worker processes; the results do not depend on the number of jobs. On the
 real backend (``backend: real``) the trials run one by one with the operator in the loop: the
 command asks to reset the scene before each trial and to confirm the outcome after it.
+
+A tree with card skills (``scoop``, ``insert_card``: the card insertion) runs on the one object
+``card`` (the seed draws its start pose and side, the rice bin stays empty) and its report adds
+the tree time per phase and the pushes per exploration axis.
 
 The run directory (``runs/<UTC stamp>-trials-<tree>/`` or --out) receives report.md, table.md,
 table.csv, confusion-<tree>.csv/.png, failures.md/.csv, trials.jsonl and summary.json.
@@ -76,11 +81,24 @@ def _bad(message: str) -> int:
     return EXIT_INPUT
 
 
-def _tree_name(tree: str, config: dict[str, Any]) -> str:
+CARD_SKILLS = frozenset({"scoop", "insert_card"})
+CARD_OBJECT = "card"
+
+
+def _load(tree: str, config: dict[str, Any]) -> Any:
     from ..engine.loader import TreeLoader
     from ..engine.registry import builtin_registry
 
-    return TreeLoader(builtin_registry(), config).load(tree).name
+    return TreeLoader(builtin_registry(), config).load(tree)
+
+
+def _tree_name(tree: str, config: dict[str, Any]) -> str:
+    return _load(tree, config).name
+
+
+def is_card_tree(loaded: Any) -> bool:
+    """True for a tree of the card task (it uses a card skill)."""
+    return any(getattr(getattr(n, "MANIFEST", None), "name", None) in CARD_SKILLS for n in loaded.iter_nodes())
 
 
 def _out_dir(args: argparse.Namespace, config: dict[str, Any], label: str) -> Path | None:
@@ -115,16 +133,23 @@ def run(args: argparse.Namespace, config: dict[str, Any]) -> int:
     backend = str(config.get("backend", "sim"))
     real = backend == "real"
     try:
-        objects = select_objects(args.object, config.get("objects"))
-    except PlanError as exc:
-        return _bad(str(exc))
-    try:
-        trees = [(args.tree, _tree_name(args.tree, config))]
+        first = _load(args.tree, config)
+        trees = [(args.tree, first.name)]
         if args.compare:
             trees.append((args.compare, _tree_name(args.compare, config)))
     except InputError as exc:
         print(exc, file=sys.stderr)
         return EXIT_INPUT
+    card = is_card_tree(first)
+    try:
+        if card:
+            if args.object not in (None, "all", CARD_OBJECT):
+                raise PlanError(f"--object {args.object}: the card insertion has one object, '{CARD_OBJECT}'")
+            objects = [CARD_OBJECT]
+        else:
+            objects = select_objects(args.object, config.get("objects"))
+    except PlanError as exc:
+        return _bad(str(exc))
     if len(trees) == 2 and trees[0][1] == trees[1][1]:
         return _bad(f"--compare {args.compare}: that tree has the same name '{trees[0][1]}' as --tree")
     label = "trials-" + "-vs-".join(name for _, name in trees)
@@ -137,6 +162,8 @@ def run(args: argparse.Namespace, config: dict[str, Any]) -> int:
     overrides: dict[str, Any] = {}
     if getattr(args, "fault", None):  # --fault entries the CLI added to the loaded config
         overrides["faults"] = list(config.get("faults") or [])
+    if card and not real:
+        overrides["sim.object"] = "none"  # the card lies on the table; the rice bin stays empty
     series_seed = int(config.get("seed", 0))
     try:
         specs = plan_trials(
@@ -151,7 +178,7 @@ def run(args: argparse.Namespace, config: dict[str, Any]) -> int:
             record_root=str(out / "records") if out is not None else None,
             record_mode=args.records if out is not None else "none",
             wall_clock=real or bool(args.realtime),
-            sim_object=not real,
+            sim_object=not real and not card,
         )
     except PlanError as exc:
         return _bad(str(exc))
@@ -164,7 +191,7 @@ def run(args: argparse.Namespace, config: dict[str, Any]) -> int:
         + (f", report {out}" if out is not None else "")
     )
     return _execute(
-        specs, trees, objects, out, jobs=jobs, real=real, n=args.n, seed=series_seed, backend=backend
+        specs, trees, objects, out, jobs=jobs, real=real, n=args.n, seed=series_seed, backend=backend, card=card
     )
 
 
@@ -179,6 +206,7 @@ def _execute(
     n: int,
     seed: int,
     backend: str,
+    card: bool = False,
 ) -> int:
     import json
 
@@ -222,6 +250,7 @@ def _execute(
         "interrupted": outcome.interrupted,
         "trials_planned": len(specs),
         "trials_finished": len(outcome.results),
+        "task": "card" if card else "singulation",
     }
     if out is not None:
         table = write_report(out, outcome.results, names, objects, meta)
@@ -233,7 +262,14 @@ def _execute(
     errors = [r for r in outcome.results if r.outcome == "error"]
     held = sum(r.held for r in outcome.results if r.counted)
     counted = sum(r.counted for r in outcome.results)
-    print(f"\n{held}/{counted} trials held the object through the rub; {meta['wall_time_s']:.1f} s wall")
+    if card:
+        from ..trials.report import card_markdown
+
+        print()
+        print(card_markdown(outcome.results, names), end="")
+        print(f"\n{held}/{counted} trials inserted the card; {meta['wall_time_s']:.1f} s wall")
+    else:
+        print(f"\n{held}/{counted} trials held the object through the rub; {meta['wall_time_s']:.1f} s wall")
     if out is not None:
         print(f"report: {out / 'report.md'}")
     for r in errors[:5]:

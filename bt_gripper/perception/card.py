@@ -206,14 +206,21 @@ def _integrate(gx: np.ndarray, gy: np.ndarray, denominator: np.ndarray) -> np.nd
 def contact_shift_px(before: np.ndarray, after: np.ndarray, reference: Reference) -> tuple[float, float]:
     """How far the contact pattern moved on the gel between two frames, ``(dx, dy)`` px.
 
-    Phase correlation of the two frames' colour change against the reference (grey, so the
-    unchanged background does not anchor it): a held card that slides in the grasp moves its
-    whole imprint, which this measures to a fraction of a pixel. Zero without any contact.
+    Phase correlation of the two frames' change against the reference (grey, at half
+    resolution; the unchanged background would anchor it at zero): a held card that slides in
+    the grasp moves its whole imprint, which this measures to about a pixel. Zero without any
+    contact.
     """
-    ref = reference.mean_bgr.astype(np.float32, copy=False).sum(axis=2)
-    a = np.abs(before.astype(np.float32).sum(axis=2) - ref)
-    b = np.abs(after.astype(np.float32).sum(axis=2) - ref)
+    h, w = before.shape[:2]
+    size = (w // 2, h // 2)
+    ref = cv2.resize(reference.grey(), size, interpolation=cv2.INTER_AREA).astype(np.float32)
+
+    def change(frame: np.ndarray) -> np.ndarray:
+        grey = cv2.cvtColor(cv2.resize(frame, size, interpolation=cv2.INTER_AREA), cv2.COLOR_BGR2GRAY)
+        return cv2.absdiff(grey.astype(np.float32), ref)
+
+    a, b = change(before), change(after)
     if float(a.max()) < 1e-3 or float(b.max()) < 1e-3:
         return 0.0, 0.0
     (dx, dy), _ = cv2.phaseCorrelate(a, b)
-    return float(dx), float(dy)
+    return 2.0 * float(dx), 2.0 * float(dy)

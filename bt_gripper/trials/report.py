@@ -10,6 +10,11 @@ Files:
   failing node and its reason;
 - ``trials.jsonl``: one line per trial (:class:`TrialResult`), in plan order;
 - ``report.md``: all of the above for a person; ``summary.json``: the counts and the settings.
+
+For the card insertion (``meta["task"] == "card"``) the one object is ``card``, success is the
+card inserted into the reader, and instead of the confusion matrices the report shows the tree
+time per phase, the pushes per exploration axis and the side the card showed first
+(``card.md``), next to the paper's 10/10.
 """
 
 from __future__ import annotations
@@ -25,6 +30,11 @@ from typing import Any
 from . import confusion as cm
 from .plan import GROUPS, TABLE_I, TABLE_I_NOTE, TABLE_I_TRIALS, shape_group
 from .trial import TrialResult
+
+
+#: Other published figures, by object: the card insertion's 10 consecutive successes (V-B).
+PAPER_OTHER: dict[str, tuple[int, int]] = {"card": (10, 10)}
+PAPER_OTHER_NOTE = "paper (V-B): the card insertion succeeded in 10 of 10 consecutive trials."
 
 
 @dataclass(frozen=True)
@@ -75,6 +85,8 @@ def paper_count(scope: str, name: str, objects: Sequence[str]) -> Count | None:
         members = [o for o in objects if shape_group(o) == name]
     else:
         members = list(objects)
+    if members and all(o in PAPER_OTHER for o in members):
+        return Count(sum(PAPER_OTHER[o][0] for o in members), sum(PAPER_OTHER[o][1] for o in members))
     if not members or any(o not in TABLE_I for o in members):
         return None
     return Count(sum(TABLE_I[o][1] for o in members), TABLE_I_TRIALS * len(members))
@@ -92,13 +104,14 @@ def fisher_p(a: Count, b: Count) -> float | None:
 
 def table_markdown(results: Sequence[TrialResult], trees: Sequence[str], objects: Sequence[str]) -> str:
     rows = table_rows(results, trees, objects)
-    with_paper = any(o in TABLE_I for o in objects)
+    other = bool(objects) and all(o in PAPER_OTHER for o in objects)
+    with_paper = other or any(o in TABLE_I for o in objects)
     compare = len(trees) == 2
     head = ["object", "class", "shape", *trees]
     if compare:
         head += [f"Δ {trees[0]} - {trees[1]}", "p (Fisher)"]
     if with_paper:
-        head.append("paper (Table I)")
+        head.append("paper (V-B)" if other else "paper (Table I)")
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for scope, name, klass, counts in rows:
         shown = name if scope == "object" else f"**{name}**"
@@ -114,8 +127,50 @@ def table_markdown(results: Sequence[TrialResult], trees: Sequence[str], objects
             cells.append(paper.cell() if paper else "-")
         lines.append("| " + " | ".join(cells) + " |")
     if with_paper:
-        lines += ["", f"_{TABLE_I_NOTE}_"]
+        lines += ["", f"_{PAPER_OTHER_NOTE if other else TABLE_I_NOTE}_"]
     return "\n".join(lines) + "\n"
+
+
+def _stats(values: Sequence[float]) -> str:
+    if not values:
+        return "-"
+    ordered = sorted(values)
+    median = ordered[len(ordered) // 2] if len(ordered) % 2 else 0.5 * (
+        ordered[len(ordered) // 2 - 1] + ordered[len(ordered) // 2])
+    return f"{median:.1f} ({ordered[0]:.1f}-{ordered[-1]:.1f})"
+
+
+def card_markdown(results: Sequence[TrialResult], trees: Sequence[str]) -> str:
+    """Per tree: tree time per phase, pushes per exploration axis, and success by the side the
+    card showed first (median (min-max) over the finished trials)."""
+    lines: list[str] = []
+    for tree in trees:
+        mine = [r for r in results if r.counted and r.tree == tree]
+        if not mine:
+            continue
+        phases: dict[str, list[float]] = {}
+        axes: dict[str, list[float]] = {}
+        for r in mine:
+            for name, t in (r.phases_s or {}).items():
+                phases.setdefault(name, []).append(t)
+            for axis, n in (r.explore_steps or {}).items():
+                axes.setdefault(axis, []).append(float(n))
+        lines += [f"**{tree}** ({len(mine)} trials)", ""]
+        lines += ["| phase | tree time, s: median (min-max) | trials |", "|---|---|---|"]
+        lines += [f"| {name} | {_stats(ts)} | {len(ts)} |" for name, ts in phases.items()]
+        lines.append("")
+        if axes:
+            lines += ["| exploration axis | pushes: median (min-max) | total |", "|---|---|---|"]
+            lines += [f"| {axis} | {_stats(ns)} | {int(sum(ns))} |" for axis, ns in sorted(axes.items())]
+            lines.append("")
+        sides = sorted({r.card_side for r in mine if r.card_side})
+        if sides:
+            cells = []
+            for side in sides:
+                group = [r for r in mine if r.card_side == side]
+                cells.append(f"{side} first: {sum(r.held for r in group)}/{len(group)} inserted")
+            lines += ["; ".join(cells) + ".", ""]
+    return "\n".join(lines) + ("\n" if lines else "")
 
 
 def table_csv(results: Sequence[TrialResult], trees: Sequence[str], objects: Sequence[str]) -> str:
@@ -149,7 +204,9 @@ def _item(r: TrialResult) -> str:
 
 def failures_markdown(results: Sequence[TrialResult]) -> str:
     bad = failures(results)
-    lines = [_item(r) for r in bad] or ["No failures: every trial held its object through the rub."]
+    lines = [_item(r) for r in bad] or ["No failures: every trial succeeded."
+                                        if results and all(r.object in PAPER_OTHER for r in results) else
+                                        "No failures: every trial held its object through the rub."]
     later = failed_after_rub(results)
     if later:
         lines += ["", "Held through the rub (a success above), but the tree failed afterwards:", ""]
@@ -243,8 +300,9 @@ def write_report(
     (run_dir / "failures.md").write_text(failures_markdown(results), encoding="utf-8")
     (run_dir / "failures.csv").write_text(failures_csv(results), encoding="utf-8")
     write_jsonl(run_dir / "trials.jsonl", results)
+    card = meta.get("task") == "card"
     classification = []
-    for tree in trees:
+    for tree in [] if card else trees:
         matrix = confusion_of(results, tree, objects)
         (run_dir / f"confusion-{tree}.csv").write_text(cm.to_csv(matrix), encoding="utf-8")
         title = f"{tree}: {matrix.correct}/{matrix.total} held trials labelled correctly"
@@ -260,17 +318,31 @@ def write_report(
             "trials that finished.",
             "",
         ]
-    lines += [
-        "Success: the object stayed held through the rub (the rub reached its cycle count).",
-        "",
-        table,
-        "## Classification of the trials that held the object",
-        "",
-        *classification,
-        "",
-        "## Failures",
-        "",
-    ]
+    if card:
+        details = card_markdown(results, trees)
+        (run_dir / "card.md").write_text(details, encoding="utf-8")
+        lines += [
+            "Success: the card went into the reader (the tree succeeded).",
+            "",
+            table,
+            "## Phases and exploration steps",
+            "",
+            details,
+            "## Failures",
+            "",
+        ]
+    else:
+        lines += [
+            "Success: the object stayed held through the rub (the rub reached its cycle count).",
+            "",
+            table,
+            "## Classification of the trials that held the object",
+            "",
+            *classification,
+            "",
+            "## Failures",
+            "",
+        ]
     causes = reason_markdown(results, trees)
     if causes:
         lines += [causes]

@@ -8,7 +8,11 @@ A trial counts as a success for Table I when the object **stayed held through th
   ``cycles`` parameter. The rub fails as soon as the contact vanishes (a drop or a
   squeeze-out), so reaching the count means the object was held through every stroke; what
   the tree does afterwards (classify, place) does not change it;
-- if the tree has no ``rub`` skill (test trees, other tasks), when the tree succeeded.
+- if the tree has no ``rub`` skill (test trees, other tasks), when the tree succeeded; for the
+  card insertion (a tree with card skills) that means the card went into the reader.
+
+Every trial also notes the tree time of each phase (each child of the root, by its name) and,
+for the card, the pushes each ``explore_push`` made per axis and the side the card showed.
 """
 
 from __future__ import annotations
@@ -54,6 +58,9 @@ class TrialResult:
     rub_cycles_done: int | None = None
     rub_cycles_requested: int | None = None
     operator: dict[str, Any] | None = None  # the operator's answers (real backend)
+    phases_s: dict[str, float] | None = None  # tree time of each child of the root that ran
+    explore_steps: dict[str, int] | None = None  # pushes per exploration axis (card insertion)
+    card_side: str | None = None  # the face detect_card_side first saw (card insertion)
 
     @property
     def counted(self) -> bool:
@@ -111,6 +118,53 @@ def held_through_rub(tree: Any, blackboard: dict[str, Any], succeeded: bool) -> 
         return succeeded
     done, requested = progress
     return done is not None and requested is not None and done >= requested
+
+
+def phase_times(tree: Any, events: list[dict[str, Any]]) -> dict[str, float]:
+    """Tree time from start to end of each child of the root (by its path below the root), in
+    the order they ran; a phase still running at the end counts until the last event."""
+    root = tree.root
+    prefix = f"{root.name}/"
+    children = {f"{prefix}{c.name}": c.name for c in getattr(root, "children", [])}
+    start: dict[str, float] = {}
+    out: dict[str, float] = {}
+    last_t = 0.0
+    for e in events:
+        last_t = max(last_t, float(e.get("t", 0.0)))
+        if e.get("kind") != "status" or e.get("node") not in children:
+            continue
+        name = children[e["node"]]
+        if e["new"] == "RUNNING" and name not in start:
+            start[name] = float(e["t"])
+        elif e["new"] in ("SUCCESS", "FAILURE"):
+            begun = start.get(name, float(e["t"]))
+            out[name] = round(float(e["t"]) - begun, 3)
+    for name, begun in start.items():
+        out.setdefault(name, round(last_t - begun, 3))
+    return out
+
+
+def exploration_steps(tree: Any) -> dict[str, int] | None:
+    """Pushes made per axis by the tree's ``explore_push`` nodes (None without any)."""
+    nodes = _skill_nodes(tree, "explore_push")
+    if not nodes:
+        return None
+    out: dict[str, int] = {}
+    for node in nodes:
+        axis = (getattr(node, "params", None) or {}).get("axis")
+        if axis is not None:
+            out[str(axis)] = out.get(str(axis), 0) + int(getattr(node, "pushes", 0))
+    return out
+
+
+def _card_side(tree: Any, blackboard: dict[str, Any]) -> str | None:
+    nodes = _skill_nodes(tree, "detect_card_side")
+    if not nodes:
+        return None
+    if any(hasattr(node, "phase") for node in _skill_nodes(tree, "flip")):
+        return "back"  # a flip started: the back faced the sensor first
+    side = blackboard.get(_output_key(nodes[0], "side", "card.side"))
+    return None if side is None else str(side)
 
 
 def _classification(tree: Any, blackboard: dict[str, Any]) -> tuple[str | None, float | None]:
@@ -242,6 +296,9 @@ def _run(spec: TrialSpec, clock: Any) -> TrialResult:
         confidence=confidence,
         rub_cycles_done=progress[0],
         rub_cycles_requested=progress[1],
+        phases_s=phase_times(tree, recorder.events),
+        explore_steps=exploration_steps(tree),
+        card_side=_card_side(tree, snapshot),
     )
     if record and spec.record_mode == "failed" and not result.held:
         _write_record(Path(record), tree, cfg.data, recorder, done)

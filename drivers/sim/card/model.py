@@ -77,6 +77,11 @@ def rotation(rotvec_deg: tuple[float, float, float] | list[float]) -> np.ndarray
     return np.eye(3) + math.sin(angle) * kx + (1.0 - math.cos(angle)) * (kx @ kx)
 
 
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    # np.cross costs ten times this on 3-vectors (axis handling), and it runs every step.
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
+
+
 def _wrap_deg(a: float) -> float:
     return (a + 180.0) % 360.0 - 180.0
 
@@ -109,6 +114,7 @@ class Card(SceneObject):
         self._slip = 0.0
         self._last_tcp: np.ndarray | None = None
         self._rng: np.random.Generator | None = None
+        self._tool_cache: tuple[tuple[float, ...], np.ndarray, np.ndarray] | None = None
 
     # ------------------------------------------------------------------ set-up
 
@@ -135,8 +141,11 @@ class Card(SceneObject):
     # ------------------------------------------------------------------ geometry
 
     def _tool(self, world: SimWorld) -> tuple[np.ndarray, np.ndarray]:
-        pose = world.arm.pose
-        return np.array(pose[:3], float), rotation(pose[3:])
+        """TCP position and rotation now (cached while the pose stays the same)."""
+        pose = tuple(world.arm.pose)
+        if self._tool_cache is None or self._tool_cache[0] != pose:
+            self._tool_cache = (pose, np.array(pose[:3], float), rotation(pose[3:]))
+        return self._tool_cache[1], self._tool_cache[2]
 
     @property
     def _t(self) -> float:
@@ -172,7 +181,7 @@ class Card(SceneObject):
         asks that the card's plane faces the jaws (to be gripped). A card standing loose
         between opened fingers stays there while the wrist turns about it (the flip)."""
         tcp, rot = self._tool(world)
-        normal = np.cross(self.ex, self.ey)
+        normal = _cross(self.ex, self.ey)
         if aligned and abs(float(normal @ rot[:, 1])) < 0.95:
             return False
         gel = tcp - rot[:, 2] * self.config.gel_center_above_tcp_mm
