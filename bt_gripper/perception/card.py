@@ -213,7 +213,7 @@ def contact_shift_px(before: np.ndarray, after: np.ndarray, reference: Reference
     """
     h, w = before.shape[:2]
     size = (w // 2, h // 2)
-    ref = cv2.resize(reference.grey(), size, interpolation=cv2.INTER_AREA).astype(np.float32)
+    ref = cv2.resize(reference.grey, size, interpolation=cv2.INTER_AREA).astype(np.float32)
 
     def change(frame: np.ndarray) -> np.ndarray:
         grey = cv2.cvtColor(cv2.resize(frame, size, interpolation=cv2.INTER_AREA), cv2.COLOR_BGR2GRAY)
