@@ -30,8 +30,8 @@ class ScoopForces:
 
     @property
     def turns(self) -> bool:
-        """True when the card turns up (M_all > 0, the finger pushes, the table still bears)."""
-        return self.moment_n_mm > 0.0 and self.f_l_n >= 0.0 and self.f_by_n >= 0.0
+        """True when the card turns up: M_all > 0 (with the GelSight finger pushing, F_L >= 0)."""
+        return self.moment_n_mm > 0.0 and self.f_l_n >= 0.0
 
 
 def scoop_forces(f_rx_n: float, *, theta_deg: float, d_mm: float, length_mm: float,
