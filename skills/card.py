@@ -141,7 +141,7 @@ class Scoop(Skill):
                              default=0.5, minimum=0, maximum=5),
             "angle_deg": Param("number", "GelSight finger's servo angle: its push's angle to the table (theta)",
                                unit="deg", default=20.0, minimum=0, maximum=45),
-            "speed_mm_s": Param("number", "closing speed of the jaws", unit="mm/s", default=8.0,
+            "speed_mm_s": Param("number", "closing speed of the jaws", unit="mm/s", default=15.0,
                                 exclusive_minimum=0, maximum=100),
             "descend_speed_mm_s": Param("number", "speed of the last descent to the table", unit="mm/s",
                                         default=20.0, exclusive_minimum=0, maximum=200),
@@ -556,7 +556,7 @@ class RotateCard(Skill):
     def on_running(self) -> Status:
         p = self.params
         arm, gripper = self.robot.arm, self.robot.gripper
-        image = self.sense.fresh()
+        image = self.sense.fresh() if self.phase in ("swing", "lower") else None
         if self.phase == "lift":
             if arm.is_moving():
                 self.feedback_message = "lifting the card"
@@ -669,13 +669,13 @@ class InsertCard(Skill):
     def on_running(self) -> Status:
         p = self.params
         arm = self.robot.arm
-        image = self.sense.fresh()
         if self.phase == "approach":
             if arm.is_moving():
                 self.feedback_message = "moving over the slot"
                 return Status.RUNNING
             if distance_mm(arm.tcp_pose(), self.above) > ARRIVED_MM:
                 return self.fail("the arm stopped short of the pose over the slot")
+            image = self.sense.fresh()
             if image is None:
                 return Status.RUNNING
             self.before = image
@@ -689,6 +689,7 @@ class InsertCard(Skill):
             return Status.RUNNING
         assert self.before is not None
         mm_per_px = float(self.robot.tactile.mm_per_px)
+        image = self.sense.fresh()
         if image is not None:
             slide = self.sense.shift_px(self.before, image)
             if slide >= float(p["slide_px"]):

@@ -34,7 +34,8 @@ from .config import CardParams
 from .difference import DifferenceImage
 from .reference import Reference
 
-_HIGH_PASS_SIGMA_PX = 6.0  # at half resolution: about twice an embossed stroke's width
+_RELIEF_SCALE = 4  # the relief is integrated at a quarter of the resolution (16 times fewer pixels)
+_HIGH_PASS_SIGMA_PX = 3.0  # at that resolution: about twice an embossed stroke's width
 _MIN_RELIEF = 1e-6
 _OUTLINE_SCALE = 4  # the border's long lines are looked for at 1/4 resolution
 
@@ -99,7 +100,12 @@ class CardDetector:
             cv2.getStructuringElement(cv2.MORPH_RECT, (1, line)),
         )
         self._slope_from_bgr = np.linalg.pinv(reference.light_directions()).astype(np.float32)
-        self._poisson_denominator = _poisson_denominator((h // 2, w // 2))
+        small = (w // _RELIEF_SCALE, h // _RELIEF_SCALE)
+        self._poisson_denominator = _poisson_denominator((small[1], small[0]))
+        # The frame is shrunk before the subtraction (an area average commutes with it), so the
+        # reference is shrunk once here.
+        self._small_reference = cv2.resize(reference.mean_bgr.astype(np.float32), small,
+                                           interpolation=cv2.INTER_AREA)
 
     # ---------------------------------------------------------------- edges
 
@@ -144,16 +150,20 @@ class CardDetector:
 
     def relief_score(self, frame: np.ndarray) -> float:
         """Skewness of the high-passed relief, times ``digit_polarity`` (see the module doc)."""
-        diff = self.difference.signed(frame)
         h, w = self._poisson_denominator.shape
-        half = cv2.resize(diff, (w, h), interpolation=cv2.INTER_AREA)
-        slopes = cv2.transform(half, self._slope_from_bgr)  # (gx, gy) per pixel
+        small = cv2.resize(frame, (w, h), interpolation=cv2.INTER_AREA)
+        diff = cv2.subtract(small, self._small_reference, dtype=cv2.CV_32F)
+        if self.difference.drift_compensation:
+            drift = self.difference.drift_bgr(frame)
+            diff = cv2.subtract(diff, (float(drift[0]), float(drift[1]), float(drift[2]), 0.0))
+        slopes = cv2.transform(diff, self._slope_from_bgr)  # (gx, gy) per pixel
         height = _integrate(slopes[:, :, 0], slopes[:, :, 1], self._poisson_denominator)
         relief = height - cv2.GaussianBlur(height, (0, 0), _HIGH_PASS_SIGMA_PX)
-        spread = float(relief.std())
+        spread = float(cv2.meanStdDev(relief)[1][0, 0])
         if spread < _MIN_RELIEF:
             return 0.0
-        skew = float(np.mean((relief / spread) ** 3))
+        z = relief * np.float32(1.0 / spread)
+        skew = float(cv2.mean(z * z * z)[0])  # not ** 3: numpy's generic power is 20 times slower
         return skew * self.params.digit_polarity
 
     def digits(self, frame: np.ndarray, edges: CardEdges | None = None) -> DigitPresence:

@@ -77,6 +77,16 @@ def rotation(rotvec_deg: tuple[float, float, float] | list[float]) -> np.ndarray
     return np.eye(3) + math.sin(angle) * kx + (1.0 - math.cos(angle)) * (kx @ kx)
 
 
+@functools.lru_cache(maxsize=16)
+def _card_map(face: str, centre: tuple[float, float], angle_deg: float, press_mm: float,
+              size_mm: tuple[float, float], shape: tuple[int, int], mm_per_px: float) -> np.ndarray:
+    """The card's indentation map (read-only; shared by the frames of a card held still)."""
+    out = contact.embossed_card(face, centre, angle_deg, press_mm, recess_mm=0.0, card_size_mm=size_mm,
+                                shape=shape, mm_per_px=mm_per_px)
+    out.setflags(write=False)
+    return out
+
+
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     # np.cross costs ten times this on 3-vectors (axis handling), and it runs every step.
     return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
@@ -251,9 +261,10 @@ class Card(SceneObject):
             press = PINNED_PRESS_MM
         else:
             return None  # the flat back, held off the gel
-        return functools.partial(contact.embossed_card, face, centre, -phi, press, recess_mm=0.0,
-                                 card_size_mm=self.config.size_mm, shape=world.sensor_shape,
-                                 mm_per_px=world.mm_per_px)
+        # Rounded to 1 um and 0.001 deg: a card that stays put in the grasp reuses its map.
+        return functools.partial(_card_map, face, (round(centre[0], 3), round(centre[1], 3)),
+                                 round(-phi, 3), press, self.config.size_mm, world.sensor_shape,
+                                 world.mm_per_px)
 
     def step(self, world: SimWorld, dt_s: float) -> None:
         """Advances the card (see the module docstring)."""
