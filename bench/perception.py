@@ -9,11 +9,14 @@ with and without markers) with known ground truth. Printed, median and p99 per f
   centroid, ellipse) and, side by side in the same run on the same frames, the gs_sdk-style
   colour-distance mask (:func:`~bt_gripper.perception.colour_distance.colour_distance_mask`,
   mask and pixel count only), with the ratio, and both masks' area error against the truth;
-- card edges (:meth:`~bt_gripper.perception.card.CardDetector.edges`) and, for information,
-  digit presence (:meth:`~bt_gripper.perception.card.CardDetector.digits`), which integrates a
-  relief and is called once per card flip, not per frame.
+- card edges (:meth:`~bt_gripper.perception.card.CardDetector.edges`) and digit presence
+  (:meth:`~bt_gripper.perception.card.CardDetector.digits`: edges plus the integrated relief),
+  with, side by side on the same frames, the relief as issue 4 computed it (half resolution,
+  from the full-resolution difference; :func:`baseline_relief_score`) plus the same edges, and
+  the ratio.
 
-Goals (issue 4): contact area <= 0.3 ms median, card edges <= 0.5 ms median.
+Goals (issue 4): contact area <= 0.3 ms median, card edges <= 0.5 ms median; (issue 12): digit
+presence <= 1 ms median (it was 2.4 ms).
 """
 
 from __future__ import annotations
@@ -31,7 +34,9 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from bt_gripper.perception.card import CardDetector  # noqa: E402
+import scipy.fft  # noqa: E402
+
+from bt_gripper.perception.card import CardDetector, _integrate, _poisson_denominator  # noqa: E402
 from bt_gripper.perception.colour_distance import colour_distance_mask  # noqa: E402
 from bt_gripper.perception.config import TactileConfig  # noqa: E402
 from bt_gripper.perception.contact import ContactDetector  # noqa: E402
@@ -50,6 +55,26 @@ def presses() -> dict[str, np.ndarray]:
         "rounded box": shapes.box((6.0, 4.0), 0.4, edge_radius_mm=0.5),
         "empty": EMPTY,
     }
+
+
+def baseline_relief_score(card: CardDetector, frame: np.ndarray) -> float:
+    """The relief score as issue 4 computed it: the signed full-resolution difference shrunk to
+    half resolution, Poisson-integrated there, high-passed with sigma 6 px, numpy's skewness."""
+    diff = card.difference.signed(frame)
+    h, w = frame.shape[0] // 2, frame.shape[1] // 2
+    half = cv2.resize(diff, (w, h), interpolation=cv2.INTER_AREA)
+    slopes = cv2.transform(half, card._slope_from_bgr)
+    denominator = _BASELINE_DENOMINATOR.setdefault((h, w), _poisson_denominator((h, w)))
+    height = _integrate(slopes[:, :, 0], slopes[:, :, 1], denominator)
+    relief = height - cv2.GaussianBlur(height, (0, 0), 6.0)
+    spread = float(relief.std())
+    if spread < 1e-6:
+        return 0.0
+    return float(np.mean((relief / spread) ** 3)) * card.params.digit_polarity
+
+
+_BASELINE_DENOMINATOR: dict[tuple[int, int], np.ndarray] = {}
+assert scipy.fft  # the baseline's DCT, imported before timing
 
 
 def timed(function: Callable[[np.ndarray], object], frames: list[np.ndarray],
@@ -110,9 +135,16 @@ def main() -> int:
         card_frames = [renderer.render(shapes.embossed_card(face, (dx, 0.0)))
                        for face in ("digits", "back") for dx in (-20.0, 0.0, 20.0)]
         edges_us = timed(card.edges, card_frames, args.repeats)
-        digits_us = timed(card.digits, card_frames, max(50, args.repeats // 20))
+        digits_us = timed(card.digits, card_frames, max(200, args.repeats // 4))
+        base_digits_us = timed(lambda f, c=card: (c.edges(f), baseline_relief_score(c, f)), card_frames,
+                               max(200, args.repeats // 4))
         print("  " + line("card edges", edges_us))
         print("  " + line("digit presence (edges + relief)", digits_us))
+        print("  " + line("  baseline: edges + issue 4's relief", base_digits_us))
+        print(f"  ratio baseline / ours: median {np.median(base_digits_us) / np.median(digits_us):.1f}x"
+              f" (goal: digit presence <= 1000 us median)")
+        same = all((baseline_relief_score(card, f) > 0) == (card.relief_score(f) > 0) for f in card_frames)
+        print(f"  same sign of the relief score as the baseline on every card frame: {same}")
     return 0
 
 

@@ -1,21 +1,30 @@
-"""Trials benchmark: wall time of singulation trials in the simulated cell, one by one and as a table.
+"""Trials benchmark: wall time of singulation and card trials in the simulated cell, one by one and
+as a table.
 
     python bench/trials.py [--tree singulation.yaml] [--object golf_ball] [--single 10]
-                           [--n 15] [--jobs 2] [--no-table]
+                           [--n 15] [--jobs 2] [--no-table] [--card-single 5] [--card-n 10]
+                           [--only singulation|card]
 
 1. ``--single`` trials of one object, one after the other (``--jobs 1``): wall time per trial
    (config, tree, robot, run; everything but the process start-up), median and p99.
 2. The full table: ``main.py trials --n 15 --object all --jobs 2`` as a process, its total
    wall time, and the median and p99 of its trials.
 
-Both go through the ``trials`` command exactly as a user runs it, into a temporary folder.
-Goals (issue 6): <= 1.5 s per trial; <= 3 minutes for the 150-trial table with --jobs 2.
+3. The card insertion (``card_insertion.yaml``): ``--card-single`` trials one after the other,
+   then the ``--card-n`` trial table with ``--jobs``.
+
+All go through the ``trials`` command exactly as a user runs it, into a temporary folder. The
+process's CPU time is printed next to the wall time: on a shared machine the wall time also
+holds the waits for a core.
+Goals (issue 6): <= 1.5 s per singulation trial; <= 3 minutes for the 150-trial table with
+--jobs 2. (issue 12): <= 2 s per card trial; <= 30 s for the 10-trial card table with --jobs 2.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import statistics
 import subprocess
 import sys
@@ -27,6 +36,8 @@ from typing import Any
 ROOT = Path(__file__).resolve().parent.parent
 GOAL_TRIAL_S = 1.5
 GOAL_TABLE_S = 180.0
+GOAL_CARD_TRIAL_S = 2.0
+GOAL_CARD_TABLE_S = 30.0
 
 
 def pct(values: list[float], q: float) -> float:
@@ -34,26 +45,33 @@ def pct(values: list[float], q: float) -> float:
     return ordered[min(len(ordered) - 1, round(q * (len(ordered) - 1)))]
 
 
+LAST_CPU_S = 0.0
+
+
 def run_command(args: list[str], out: Path) -> tuple[float, list[dict[str, Any]]]:
     """Run ``main.py trials ARGS --out OUT``; (wall seconds, the trials of trials.jsonl)."""
+    global LAST_CPU_S
     cmd = [sys.executable, str(ROOT / "main.py"), "trials", *args, "--out", str(out)]
+    before = os.times()
     t0 = time.perf_counter()
     proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, check=False)
     wall_s = time.perf_counter() - t0
+    after = os.times()
+    LAST_CPU_S = after.children_user + after.children_system - before.children_user - before.children_system
     if proc.returncode not in (0, 1):
         sys.exit(f"{' '.join(cmd)} exited {proc.returncode}:\n{proc.stderr[-2000:]}")
     with open(out / "trials.jsonl", encoding="utf-8") as fh:
         return wall_s, [json.loads(line) for line in fh if line.strip()]
 
 
-def describe(label: str, trials: list[dict[str, Any]]) -> None:
+def describe(label: str, trials: list[dict[str, Any]], goal_s: float = GOAL_TRIAL_S) -> None:
     walls = [float(t["wall_time_s"]) for t in trials]
     tree = [float(t["tree_time_s"]) for t in trials]
     held = sum(bool(t["held"]) for t in trials)
-    verdict = "ok" if statistics.median(walls) <= GOAL_TRIAL_S else "ABOVE GOAL"
+    verdict = "ok" if statistics.median(walls) <= goal_s else "ABOVE GOAL"
     print(
         f"{label}: {len(trials)} trials, wall per trial median {statistics.median(walls):.3f} s, "
-        f"p99 {pct(walls, 0.99):.3f} s, max {max(walls):.3f} s (goal <= {GOAL_TRIAL_S} s: {verdict}); "
+        f"p99 {pct(walls, 0.99):.3f} s, max {max(walls):.3f} s (goal <= {goal_s} s: {verdict}); "
         f"tree time median {statistics.median(tree):.1f} s; held {held}/{len(trials)}"
     )
 
@@ -66,8 +84,36 @@ def main() -> None:
     p.add_argument("--n", type=int, default=15, help="trials per object of the table")
     p.add_argument("--jobs", type=int, default=2, help="worker processes of the table")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--no-table", action="store_true", help="only the single-trial measurement")
+    p.add_argument("--no-table", action="store_true", help="only the single-trial measurements")
+    p.add_argument("--card-single", type=int, default=5, help="card trials of the single-trial measurement")
+    p.add_argument("--card-n", type=int, default=10, help="card trials of the card table")
+    p.add_argument("--only", choices=("singulation", "card"), help="measure only one task")
     args = p.parse_args()
+    if args.only != "card":
+        singulation(args)
+    if args.only != "singulation":
+        card(args)
+
+
+def card(args: argparse.Namespace) -> None:
+    common = ["--tree", "card_insertion.yaml", "--seed", str(args.seed)]
+    with tempfile.TemporaryDirectory() as tmp:
+        single = ["--n", str(args.card_single), "--jobs", "1"]
+        wall_s, trials = run_command([*common, *single], Path(tmp) / "single")
+        describe("one card trial (sequential)", trials, GOAL_CARD_TRIAL_S)
+        print(f"  (the process took {wall_s:.1f} s wall, {LAST_CPU_S:.1f} s CPU, start-up included: "
+              f"{LAST_CPU_S / max(1, len(trials)):.2f} s CPU per trial)")
+        if args.no_table:
+            return
+        table = ["--n", str(args.card_n), "--jobs", str(args.jobs)]
+        wall_s, trials = run_command([*common, *table], Path(tmp) / "table")
+        verdict = "ok" if wall_s <= GOAL_CARD_TABLE_S else "ABOVE GOAL"
+        print(f"card table ({len(trials)} trials, --jobs {args.jobs}): {wall_s:.1f} s wall in all, "
+              f"{LAST_CPU_S:.1f} s CPU (goal <= {GOAL_CARD_TABLE_S:.0f} s: {verdict})")
+        describe("  its trials", trials, GOAL_CARD_TRIAL_S)
+
+
+def singulation(args: argparse.Namespace) -> None:
     common = ["--tree", args.tree, "--seed", str(args.seed)]
     with tempfile.TemporaryDirectory() as tmp:
         single = ["--n", str(args.single), "--object", args.object, "--jobs", "1"]

@@ -19,7 +19,15 @@ from bt_gripper.engine.registry import REQUIRED, Manifest, Param, Port, register
 from bt_gripper.engine.skill import Skill
 from drivers.base import GraspState, Pose
 
-from ._motion import ARRIVED_MM, arm_accel_mm_s2, distance_mm, hold_fingers, resolve_pose, skill_settings, tool_offset
+from ._motion import (
+    ARRIVED_MM,
+    arm_accel_mm_s2,
+    distance_mm,
+    hold_fingers,
+    resolve_pose,
+    skill_settings,
+    tool_offset,
+)
 from ._tactile import is_dark, reference_image
 
 Status = common.Status
@@ -88,7 +96,8 @@ class _CardSense:
 def _need_reference(skill: Skill) -> Status | None:
     if not skill.has("reference"):
         return skill.fail(
-            f"no tactile reference on the blackboard ('{skill.input_key('reference')}'): run capture_reference first"
+            f"no tactile reference on the blackboard ('{skill.input_key('reference')}'): "
+            "run capture_reference first"
         )
     return None
 
@@ -137,16 +146,46 @@ class Scoop(Skill):
         "scoop",
         "fingernail scoop of a thin flat object lying on the table",
         params={
-            "nail_mm": Param("number", "height of the nail's tip over the table while it pushes (d)", unit="mm",
-                             default=0.5, minimum=0, maximum=5),
-            "angle_deg": Param("number", "GelSight finger's servo angle: its push's angle to the table (theta)",
-                               unit="deg", default=20.0, minimum=0, maximum=45),
-            "speed_mm_s": Param("number", "closing speed of the jaws", unit="mm/s", default=15.0,
-                                exclusive_minimum=0, maximum=100),
-            "descend_speed_mm_s": Param("number", "speed of the last descent to the table", unit="mm/s",
-                                        default=20.0, exclusive_minimum=0, maximum=200),
-            "max_card_mm": Param("number", "a grip this narrow holds the turned-up card", unit="mm", default=3.0,
-                                 exclusive_minimum=0, maximum=20),
+            "nail_mm": Param(
+                "number",
+                "height of the nail's tip over the table while it pushes (d)",
+                unit="mm",
+                default=0.5,
+                minimum=0,
+                maximum=5,
+            ),
+            "angle_deg": Param(
+                "number",
+                "GelSight finger's servo angle: its push's angle to the table (theta)",
+                unit="deg",
+                default=20.0,
+                minimum=0,
+                maximum=45,
+            ),
+            "speed_mm_s": Param(
+                "number",
+                "closing speed of the jaws",
+                unit="mm/s",
+                default=15.0,
+                exclusive_minimum=0,
+                maximum=100,
+            ),
+            "descend_speed_mm_s": Param(
+                "number",
+                "speed of the last descent to the table",
+                unit="mm/s",
+                default=20.0,
+                exclusive_minimum=0,
+                maximum=200,
+            ),
+            "max_card_mm": Param(
+                "number",
+                "a grip this narrow holds the turned-up card",
+                unit="mm",
+                default=3.0,
+                exclusive_minimum=0,
+                maximum=20,
+            ),
         },
         inputs={"reference": REFERENCE},
         outputs={"grasped": Port("card.grasped", "true once the card stands between the fingers")},
@@ -178,8 +217,9 @@ class Scoop(Skill):
                 return Status.RUNNING
             self.finger = (state.left_mm, state.left_deg)
             self.phase = "descend"
-            self.robot.arm.move_linear(self.target, float(self.params["descend_speed_mm_s"]),
-                                       arm_accel_mm_s2(self.config))
+            self.robot.arm.move_linear(
+                self.target, float(self.params["descend_speed_mm_s"]), arm_accel_mm_s2(self.config)
+            )
         assert self.finger is not None
         moved_mm, moved_deg = abs(state.left_mm - self.finger[0]), abs(state.left_deg - self.finger[1])
         if moved_mm > 0.2 or moved_deg > 1.0:
@@ -272,7 +312,9 @@ class DetectCardSide(Skill):
             return Status.RUNNING
         side = max(("digits", "back"), key=self.votes.count)
         self.write("side", side)
-        self.feedback_message = f"the {side} face the sensor ({self.votes.count(side)}/{len(self.votes)} frames)"
+        self.feedback_message = (
+            f"the {side} face the sensor ({self.votes.count(side)}/{len(self.votes)} frames)"
+        )
         return Status.SUCCESS
 
 
@@ -297,12 +339,25 @@ class Flip(Skill):
         "flip",
         "in-hand reorientation that turns the held card over",
         params={
-            "open_mm": Param("number", "opening while the wrist turns", unit="mm", default=3.0, exclusive_minimum=0,
-                             maximum=68),
-            "turn_speed_deg_s": Param("number", "wrist speed (as TCP speed, 1 deg = 1 mm)", unit="mm/s",
-                                      default=120.0, exclusive_minimum=0, maximum=250),
-            "speed_mm_s": Param("number", "gripper speed", unit="mm/s", default=20.0, exclusive_minimum=0,
-                                maximum=400),
+            "open_mm": Param(
+                "number",
+                "opening while the wrist turns",
+                unit="mm",
+                default=3.0,
+                exclusive_minimum=0,
+                maximum=68,
+            ),
+            "turn_speed_deg_s": Param(
+                "number",
+                "wrist speed (as TCP speed, 1 deg = 1 mm)",
+                unit="mm/s",
+                default=120.0,
+                exclusive_minimum=0,
+                maximum=250,
+            ),
+            "speed_mm_s": Param(
+                "number", "gripper speed", unit="mm/s", default=20.0, exclusive_minimum=0, maximum=400
+            ),
         },
     )
 
@@ -328,7 +383,9 @@ class Flip(Skill):
             return Status.RUNNING
         if self.phase == "turn":
             if arm.is_moving():
-                self.feedback_message = f"turning the wrist about the card: {self.turned * TURN_STEP_DEG:.0f} deg"
+                self.feedback_message = (
+                    f"turning the wrist about the card: {self.turned * TURN_STEP_DEG:.0f} deg"
+                )
                 return Status.RUNNING
             if distance_mm(arm.tcp_pose(), self.target) > ARRIVED_MM:
                 return self.fail("the arm stopped short while turning the wrist")
@@ -343,7 +400,9 @@ class Flip(Skill):
             self.feedback_message = f"holding the card's other face ({grip.width_mm:.1f} mm)"
             return Status.SUCCESS
         if self.gripper.still():
-            return self.fail(f"lost the card in the flip: the gripper closed to {grip.width_mm:.1f} mm on nothing")
+            return self.fail(
+                f"lost the card in the flip: the gripper closed to {grip.width_mm:.1f} mm on nothing"
+            )
         self.feedback_message = f"closing: {grip.width_mm:.1f} mm"
         return Status.RUNNING
 
@@ -352,7 +411,9 @@ class Flip(Skill):
         # turning about the tool's axis) keeps the tool pointing down on the way.
         self.turned += 1
         self.target = _turned(self.start, self.turned * TURN_STEP_DEG)
-        self.robot.arm.move_linear(self.target, float(self.params["turn_speed_deg_s"]), arm_accel_mm_s2(self.config))
+        self.robot.arm.move_linear(
+            self.target, float(self.params["turn_speed_deg_s"]), arm_accel_mm_s2(self.config)
+        )
 
     def on_halted(self) -> None:
         self.robot.arm.stop()
@@ -394,25 +455,54 @@ class ExplorePush(Skill):
         "explore_push",
         "grasp, read the contact edge, release, push by 2/4/8 mm; repeat until the edge reaches the target",
         params={
-            "axis": Param("string", "the card's edge explored: x (long edge) or y (short edge)", default=REQUIRED,
-                          choices=("x", "y")),
-            "target_px": Param("number", "image position the contact edge must reach", unit="px", default=REQUIRED,
-                               minimum=0, maximum=2000),
+            "axis": Param(
+                "string",
+                "the card's edge explored: x (long edge) or y (short edge)",
+                default=REQUIRED,
+                choices=("x", "y"),
+            ),
+            "target_px": Param(
+                "number",
+                "image position the contact edge must reach",
+                unit="px",
+                default=REQUIRED,
+                minimum=0,
+                maximum=2000,
+            ),
             "max_steps": Param("integer", "pushes allowed", default=12, minimum=0, maximum=100),
-            "tolerance_px": Param("number", "the edge has reached the target this close", unit="px", default=16.0,
-                                  exclusive_minimum=0, maximum=500),
-            "edge": Param("string", "which extent of the digits' edges is read (null: by axis)", default=None,
-                          nullable=True, choices=EDGES),
-            "release_mm": Param("number", "opening while pushing", unit="mm", default=3.0, exclusive_minimum=0,
-                                maximum=68),
-            "push_speed_mm_s": Param("number", "arm speed of a push", unit="mm/s", default=20.0, exclusive_minimum=0,
-                                     maximum=250),
-            "grip_speed_mm_s": Param("number", "gripper speed", unit="mm/s", default=20.0, exclusive_minimum=0,
-                                     maximum=400),
-            "settle_frames": Param("integer", "new frames to wait after the grip settles", default=2, minimum=1,
-                                   maximum=25),
-            "image_sign": Param("integer", "+1: a tool move along +x moves the imprint to smaller image x",
-                                default=1, choices=(-1, 1)),
+            "tolerance_px": Param(
+                "number",
+                "the edge has reached the target this close",
+                unit="px",
+                default=16.0,
+                exclusive_minimum=0,
+                maximum=500,
+            ),
+            "edge": Param(
+                "string",
+                "which extent of the digits' edges is read (null: by axis)",
+                default=None,
+                nullable=True,
+                choices=EDGES,
+            ),
+            "release_mm": Param(
+                "number", "opening while pushing", unit="mm", default=3.0, exclusive_minimum=0, maximum=68
+            ),
+            "push_speed_mm_s": Param(
+                "number", "arm speed of a push", unit="mm/s", default=20.0, exclusive_minimum=0, maximum=250
+            ),
+            "grip_speed_mm_s": Param(
+                "number", "gripper speed", unit="mm/s", default=20.0, exclusive_minimum=0, maximum=400
+            ),
+            "settle_frames": Param(
+                "integer", "new frames to wait after the grip settles", default=2, minimum=1, maximum=25
+            ),
+            "image_sign": Param(
+                "integer",
+                "+1: a tool move along +x moves the imprint to smaller image x",
+                default=1,
+                choices=(-1, 1),
+            ),
         },
         inputs={"reference": REFERENCE},
         outputs={"edge_px": Port("card.edge_px", "the contact edge's image position at the last reading")},
@@ -444,8 +534,10 @@ class ExplorePush(Skill):
                 self.feedback_message = f"closing on the card: {grip.width_mm:.1f} mm"
                 return Status.RUNNING
             if not _holding(grip):
-                return self.fail(f"lost the card: the gripper closed to {grip.width_mm:.1f} mm on nothing "
-                                 f"after {self.pushes} push(es)")
+                return self.fail(
+                    f"lost the card: the gripper closed to {grip.width_mm:.1f} mm on nothing "
+                    f"after {self.pushes} push(es)"
+                )
             self.phase = "read"
             self.sense.fresh()
         if self.phase == "read":
@@ -459,14 +551,20 @@ class ExplorePush(Skill):
                 return self.fail(f"no digits under the sensor: no contact edge to follow along {p['axis']}")
             self.write("edge_px", edge)
             remaining_px = float(edge) - float(p["target_px"])
-            step = exploration_step_mm(remaining_px * self.mm_per_px, float(p["tolerance_px"]) * self.mm_per_px)
+            step = exploration_step_mm(
+                remaining_px * self.mm_per_px, float(p["tolerance_px"]) * self.mm_per_px
+            )
             if step == 0.0:
-                self.feedback_message = (f"{p['axis']}: edge at {edge} px, target {p['target_px']:.0f} px, "
-                                         f"after {self.pushes} push(es)")
+                self.feedback_message = (
+                    f"{p['axis']}: edge at {edge} px, target {p['target_px']:.0f} px, "
+                    f"after {self.pushes} push(es)"
+                )
                 return Status.SUCCESS
             if self.pushes >= p["max_steps"]:
-                return self.fail(f"the {p['axis']} edge is at {edge} px after {self.pushes} pushes, "
-                                 f"{abs(remaining_px):.0f} px from the target {p['target_px']:.0f} px")
+                return self.fail(
+                    f"the {p['axis']} edge is at {edge} px after {self.pushes} pushes, "
+                    f"{abs(remaining_px):.0f} px from the target {p['target_px']:.0f} px"
+                )
             self.step_mm = step
             self.phase = "release"
             self.robot.gripper.move(float(p["release_mm"]), float(p["grip_speed_mm_s"]))
@@ -522,18 +620,40 @@ class RotateCard(Skill):
         "rotate_card",
         "in-hand rotation by the parallel DoF so the short edge meets the table",
         params={
-            "lift_mm": Param("number", "lift before the swing", unit="mm", default=70.0, exclusive_minimum=0,
-                             maximum=300),
-            "open_mm": Param("number", "opening that lets the card pivot while pinned", unit="mm", default=1.5,
-                             exclusive_minimum=0, maximum=68),
+            "lift_mm": Param(
+                "number", "lift before the swing", unit="mm", default=70.0, exclusive_minimum=0, maximum=300
+            ),
+            "open_mm": Param(
+                "number",
+                "opening that lets the card pivot while pinned",
+                unit="mm",
+                default=1.5,
+                exclusive_minimum=0,
+                maximum=68,
+            ),
             "settle_s": Param("number", "time for the swing", unit="s", default=0.6, minimum=0, maximum=10),
-            "lower_speed_mm_s": Param("number", "speed of the descent to the table", unit="mm/s", default=10.0,
-                                      exclusive_minimum=0, maximum=100),
-            "slide_px": Param("number", "imprint slide that shows the table contact", unit="px", default=4.0,
-                              exclusive_minimum=0, maximum=100),
-            "contact_px": Param("number", "contact area that shows the card on the gel", unit="px", default=300,
-                                minimum=1),
-            "speed_mm_s": Param("number", "lift speed", unit="mm/s", default=40.0, exclusive_minimum=0, maximum=250),
+            "lower_speed_mm_s": Param(
+                "number",
+                "speed of the descent to the table",
+                unit="mm/s",
+                default=10.0,
+                exclusive_minimum=0,
+                maximum=100,
+            ),
+            "slide_px": Param(
+                "number",
+                "imprint slide that shows the table contact",
+                unit="px",
+                default=4.0,
+                exclusive_minimum=0,
+                maximum=100,
+            ),
+            "contact_px": Param(
+                "number", "contact area that shows the card on the gel", unit="px", default=300, minimum=1
+            ),
+            "speed_mm_s": Param(
+                "number", "lift speed", unit="mm/s", default=40.0, exclusive_minimum=0, maximum=250
+            ),
         },
         inputs={"reference": REFERENCE},
     )
@@ -546,7 +666,9 @@ class RotateCard(Skill):
         pose = self.robot.arm.tcp_pose()
         self.start_z = pose.z_mm
         self.target = pose._replace(z_mm=pose.z_mm + float(self.params["lift_mm"]))
-        self.robot.arm.move_linear(self.target, float(self.params["speed_mm_s"]), arm_accel_mm_s2(self.config))
+        self.robot.arm.move_linear(
+            self.target, float(self.params["speed_mm_s"]), arm_accel_mm_s2(self.config)
+        )
         self.phase = "lift"
         return None
 
@@ -591,8 +713,10 @@ class RotateCard(Skill):
                     self.phase = "grip"
                     return Status.RUNNING
             if not arm.is_moving():
-                return self.fail(f"the card never met the table: lowered {p['lift_mm']:.0f} mm back to where "
-                                 "the lift began without its edge touching down")
+                return self.fail(
+                    f"the card never met the table: lowered {p['lift_mm']:.0f} mm back to where "
+                    "the lift began without its edge touching down"
+                )
             self.feedback_message = "lowering the card onto its short edge"
             return Status.RUNNING
         grip = gripper.state()
@@ -632,22 +756,51 @@ class InsertCard(Skill):
         "moves the held card into the reader slot",
         params={
             "pose": Param("pose", "pose above the slot: a name under poses: or a list", default=REQUIRED),
-            "depth_mm": Param("number", "descent into the slot", unit="mm", default=30.0, exclusive_minimum=0,
-                              maximum=200),
-            "speed_mm_s": Param("number", "insertion speed", unit="mm/s", default=10.0, exclusive_minimum=0,
-                                maximum=100),
-            "approach_speed_mm_s": Param("number", "speed to the pose", unit="mm/s", default=100.0,
-                                         exclusive_minimum=0, maximum=250),
-            "slide_px": Param("number", "imprint slide that means a jam", unit="px", default=4.0,
-                              exclusive_minimum=0, maximum=100),
-            "aligned_px": Param("number", "image position of the edge when the card is centred on the slot",
-                                unit="px", default=None, nullable=True, minimum=0, maximum=2000),
-            "edge": Param("string", "which extent of the digits' edges aligned_px refers to", default="left",
-                          choices=EDGES),
-            "clearance_mm": Param("number", "the slot's play either side, for the report", unit="mm", default=1.0,
-                                  minimum=0, maximum=20),
+            "depth_mm": Param(
+                "number", "descent into the slot", unit="mm", default=30.0, exclusive_minimum=0, maximum=200
+            ),
+            "speed_mm_s": Param(
+                "number", "insertion speed", unit="mm/s", default=10.0, exclusive_minimum=0, maximum=100
+            ),
+            "approach_speed_mm_s": Param(
+                "number", "speed to the pose", unit="mm/s", default=100.0, exclusive_minimum=0, maximum=250
+            ),
+            "slide_px": Param(
+                "number",
+                "imprint slide that means a jam",
+                unit="px",
+                default=4.0,
+                exclusive_minimum=0,
+                maximum=100,
+            ),
+            "aligned_px": Param(
+                "number",
+                "image position of the edge when the card is centred on the slot",
+                unit="px",
+                default=None,
+                nullable=True,
+                minimum=0,
+                maximum=2000,
+            ),
+            "edge": Param(
+                "string",
+                "which extent of the digits' edges aligned_px refers to",
+                default="left",
+                choices=EDGES,
+            ),
+            "clearance_mm": Param(
+                "number",
+                "the slot's play either side, for the report",
+                unit="mm",
+                default=1.0,
+                minimum=0,
+                maximum=20,
+            ),
         },
-        inputs={"reference": REFERENCE, "side": Port("card.side", "the face at the sensor (detect_card_side)")},
+        inputs={
+            "reference": REFERENCE,
+            "side": Port("card.side", "the face at the sensor (detect_card_side)"),
+        },
     )
 
     def on_start(self) -> Status | None:
@@ -655,12 +808,14 @@ class InsertCard(Skill):
         if missing is not None:
             return missing
         if self.has("side") and self.read("side") != "digits":
-            return self.fail("the back of the card faces the sensor: the reader needs the digits this side; "
-                             "flip it first")
+            return self.fail(
+                "the back of the card faces the sensor: the reader needs the digits this side; flip it first"
+            )
         self.sense = _CardSense(self.robot.tactile, self.read("reference"), self.config)
         self.above = resolve_pose(self.params["pose"], self.config)
-        self.robot.arm.move_linear(self.above, float(self.params["approach_speed_mm_s"]),
-                                   arm_accel_mm_s2(self.config))
+        self.robot.arm.move_linear(
+            self.above, float(self.params["approach_speed_mm_s"]), arm_accel_mm_s2(self.config)
+        )
         self.phase = "approach"
         self.before: np.ndarray | None = None
         self.offset_mm: float | None = None
@@ -697,10 +852,14 @@ class InsertCard(Skill):
                 depth = self.above.z_mm - arm.tcp_pose().z_mm
                 off = ""
                 if self.offset_mm is not None:
-                    off = (f"; by the tactile image its centre was {abs(self.offset_mm):.1f} mm off the slot's "
-                           f"centre (clearance +-{p['clearance_mm']:.1f} mm)")
-                return self.fail(f"the card jammed on the slot's edge {depth:.1f} mm down: it slid "
-                                 f"{slide * mm_per_px:.1f} mm in the grasp{off}")
+                    off = (
+                        f"; by the tactile image its centre was {abs(self.offset_mm):.1f} mm off the slot's "
+                        f"centre (clearance +-{p['clearance_mm']:.1f} mm)"
+                    )
+                return self.fail(
+                    f"the card jammed on the slot's edge {depth:.1f} mm down: it slid "
+                    f"{slide * mm_per_px:.1f} mm in the grasp{off}"
+                )
         if arm.is_moving():
             self.feedback_message = f"inserting: {self.above.z_mm - arm.tcp_pose().z_mm:.1f} mm"
             return Status.RUNNING

@@ -3,6 +3,7 @@ cell: the scoop's moment, the flip, the exploration's steps, the reader's cleara
 
 from __future__ import annotations
 
+import itertools
 from typing import Any
 
 import pytest
@@ -67,7 +68,9 @@ def cell(*sets: str) -> dict[str, Any]:
 def dry(text_or_name: str, *sets: str) -> DryRun:
     config = cell(*sets)
     loader = TreeLoader(builtin_registry(), config)
-    tree = loader.load_text(text_or_name, "<test>", None) if "\n" in text_or_name else loader.load(text_or_name)
+    tree = (
+        loader.load_text(text_or_name, "<test>", None) if "\n" in text_or_name else loader.load(text_or_name)
+    )
     return DryRun.on_robot(tree, config)
 
 
@@ -81,22 +84,34 @@ def scoop_tree(nail_mm: float, angle_deg: float = 20.0) -> str:
 
 def moment(config: dict[str, Any], nail_mm: float, angle_deg: float = 20.0) -> float:
     c = config["sim"]["card"]
-    return scoop_forces(20.0, theta_deg=angle_deg, d_mm=nail_mm, length_mm=54.0, thickness_mm=c["thickness_mm"],
-                        mu_nail=c["mu_nail"], mu_table=c["mu_table"], mass_g=c["mass_g"]).moment_n_mm
+    return scoop_forces(
+        20.0,
+        theta_deg=angle_deg,
+        d_mm=nail_mm,
+        length_mm=54.0,
+        thickness_mm=c["thickness_mm"],
+        mu_nail=c["mu_nail"],
+        mu_table=c["mu_table"],
+        mass_g=c["mass_g"],
+    ).moment_n_mm
 
 
 # --------------------------------------------------------------------------- the scoop
 
 
-@pytest.mark.parametrize(("mu_nail", "nail_mm", "angle_deg", "positive"), [
-    (0.3, 0.5, 20.0, True),     # the PLA nail of the config
-    (0.05, 0.2, 0.0, True),     # a little friction at the nail is enough, low on the edge
-    (0.0, 0.75, 45.0, True),    # a frictionless nail: only high on the edge with a steep finger
-    (0.0, 0.75, 20.0, False),
-    (0.0, 0.4, 45.0, False),
-])
-def test_the_scoop_succeeds_only_where_the_moment_is_positive(mu_nail: float, nail_mm: float, angle_deg: float,
-                                                              positive: bool) -> None:
+@pytest.mark.parametrize(
+    ("mu_nail", "nail_mm", "angle_deg", "positive"),
+    [
+        (0.3, 0.5, 20.0, True),  # the PLA nail of the config
+        (0.05, 0.2, 0.0, True),  # a little friction at the nail is enough, low on the edge
+        (0.0, 0.75, 45.0, True),  # a frictionless nail: only high on the edge with a steep finger
+        (0.0, 0.75, 20.0, False),
+        (0.0, 0.4, 45.0, False),
+    ],
+)
+def test_the_scoop_succeeds_only_where_the_moment_is_positive(
+    mu_nail: float, nail_mm: float, angle_deg: float, positive: bool
+) -> None:
     sets = (f"sim.card.mu_nail={mu_nail}",)
     assert (moment(cell(*sets), nail_mm, angle_deg) > 0) is positive
     run = dry(scoop_tree(nail_mm, angle_deg), *sets)
@@ -124,8 +139,11 @@ def test_a_frictionless_nail_needs_a_high_contact_and_a_steep_finger() -> None:
     assert moment(cell(), 0.2) > 0  # with the PLA nail's friction it turns even low on the edge
 
 
-@pytest.mark.parametrize("sets", [("sim.card.present=false",), ("sim.card.start_center_mm=[-150,-580]",)],
-                         ids=["no_card", "card_not_under_the_fingers"])
+@pytest.mark.parametrize(
+    "sets",
+    [("sim.card.present=false",), ("sim.card.start_center_mm=[-150,-580]",)],
+    ids=["no_card", "card_not_under_the_fingers"],
+)
 def test_the_scoop_fails_without_a_card_under_the_nail(sets: tuple[str, ...]) -> None:
     run = dry(scoop_tree(0.5), *sets)
     result = run.run(max_ticks=3000)
@@ -175,15 +193,29 @@ def test_the_flip_happens_only_for_the_back(digits_up: float, flips: bool) -> No
 
 def test_the_step_rule_is_the_papers_8_4_2_mm() -> None:
     assert [exploration_step_mm(r, 1.0) for r in (20.0, 8.5, 7.5, 6.0, 3.5, 2.5, 1.5, 0.9, -0.5)] == [
-        8.0, 8.0, 8.0, 4.0, 4.0, 2.0, 2.0, 0.0, 0.0]
+        8.0,
+        8.0,
+        8.0,
+        4.0,
+        4.0,
+        2.0,
+        2.0,
+        0.0,
+        0.0,
+    ]
     assert exploration_step_mm(-6.0, 1.0) == -4.0
 
 
 def test_explore_push_picks_8_then_4_then_2_mm_as_the_edge_nears_the_target() -> None:
     # The grasp 13 mm short of the target along the long edge (the last digit still out of view:
     # the reading at the image border gives over 8 mm), a fixed 5 % slip per push.
-    run = dry("card_insertion", "sim.card.digits_up_probability=1.0", "sim.card.start_center_mm=[-173,-520]",
-              "sim.card.start_range_mm=[0,0]", "sim.card.push_slip=[0.05,0.05]")
+    run = dry(
+        "card_insertion",
+        "sim.card.digits_up_probability=1.0",
+        "sim.card.start_center_mm=[-173,-520]",
+        "sim.card.start_range_mm=[0,0]",
+        "sim.card.push_slip=[0.05,0.05]",
+    )
     path = "card_insertion/grasp_pose/by_touch/find_grasp/explore_x"
     run.run_until(path, R, max_ticks=4000)
     node = run.node(path)
@@ -198,7 +230,7 @@ def test_explore_push_picks_8_then_4_then_2_mm_as_the_edge_nears_the_target() ->
         if node.phase == "grasp" and abs(world.arm.pose[0] - xs[-1]) > 0.5 and not world.arm.moving:
             xs.append(world.arm.pose[0])
     assert node.steps_mm == [8.0, 4.0, 2.0]
-    assert [round(b - a, 1) for a, b in zip(xs, xs[1:])] == [8.0, 4.0, 2.0]
+    assert [round(b - a, 1) for a, b in itertools.pairwise(xs)] == [8.0, 4.0, 2.0]
     assert edges == sorted(edges, reverse=True) and abs(edges[-1] - 148) <= 16
     assert run.status(path) is S
 
@@ -216,7 +248,9 @@ def test_the_whole_task_inserts_the_card() -> None:
 
 def test_an_insertion_off_by_more_than_the_clearance_jams() -> None:
     # Without the exploration the card hangs ~5 mm off its centre line: beyond the 1 mm clearance.
-    run = dry("card_insertion_no_explore", "sim.card.settle_lift_mm=[2,2]", "sim.card.digits_up_probability=1.0")
+    run = dry(
+        "card_insertion_no_explore", "sim.card.settle_lift_mm=[2,2]", "sim.card.digits_up_probability=1.0"
+    )
     result = run.run(max_ticks=6000)
     assert result.outcome == "failure" and result.failure is not None
     assert result.failure.skill == "insert_card"
@@ -243,21 +277,30 @@ def _halt_in(run: DryRun, path: str, phase: str) -> Any:
     return run.runner.robot.sim_world
 
 
-@pytest.mark.parametrize(("path", "phase"), [
-    ("card_insertion/pick_up/scoop", "descend"),
-    ("card_insertion/pick_up/scoop", "close"),
-    ("card_insertion/grasp_pose/by_touch/find_grasp/explore_x", "push"),
-    ("card_insertion/grasp_pose/by_touch/find_grasp/explore_x", "release"),
-    ("card_insertion/grasp_pose/by_touch/find_grasp/rotate_card", "lift"),
-    ("card_insertion/grasp_pose/by_touch/find_grasp/rotate_card", "lower"),
-    ("card_insertion/insert/insert_card", "insert"),
-])
+@pytest.mark.parametrize(
+    ("path", "phase"),
+    [
+        ("card_insertion/pick_up/scoop", "descend"),
+        ("card_insertion/pick_up/scoop", "close"),
+        ("card_insertion/grasp_pose/by_touch/find_grasp/explore_x", "push"),
+        ("card_insertion/grasp_pose/by_touch/find_grasp/explore_x", "release"),
+        ("card_insertion/grasp_pose/by_touch/find_grasp/rotate_card", "lift"),
+        ("card_insertion/grasp_pose/by_touch/find_grasp/rotate_card", "lower"),
+        ("card_insertion/insert/insert_card", "insert"),
+    ],
+)
 def test_each_skills_halt_stops_its_motion(path: str, phase: str) -> None:
-    run = dry("card_insertion", "sim.card.digits_up_probability=1.0", "sim.card.start_center_mm=[-160,-520]",
-              "sim.card.start_range_mm=[0,0]")
+    run = dry(
+        "card_insertion",
+        "sim.card.digits_up_probability=1.0",
+        "sim.card.start_center_mm=[-160,-520]",
+        "sim.card.start_range_mm=[0,0]",
+    )
     world = _halt_in(run, path, phase)
     assert world.arm.goal is None  # braking, no target left
-    assert world.gripper.pending_goal is None and world.gripper.held_goal_mm == pytest.approx(world.gripper.width_mm)
+    assert world.gripper.pending_goal is None and world.gripper.held_goal_mm == pytest.approx(
+        world.gripper.width_mm
+    )
 
 
 def test_the_flips_halt_stops_the_wrist() -> None:

@@ -98,7 +98,8 @@ def _tree_name(tree: str, config: dict[str, Any]) -> str:
 
 def is_card_tree(loaded: Any) -> bool:
     """True for a tree of the card task (it uses a card skill)."""
-    return any(getattr(getattr(n, "MANIFEST", None), "name", None) in CARD_SKILLS for n in loaded.iter_nodes())
+    names = (getattr(getattr(n, "MANIFEST", None), "name", None) for n in loaded.iter_nodes())
+    return any(name in CARD_SKILLS for name in names)
 
 
 def _out_dir(args: argparse.Namespace, config: dict[str, Any], label: str) -> Path | None:
@@ -191,7 +192,8 @@ def run(args: argparse.Namespace, config: dict[str, Any]) -> int:
         + (f", report {out}" if out is not None else "")
     )
     return _execute(
-        specs, trees, objects, out, jobs=jobs, real=real, n=args.n, seed=series_seed, backend=backend, card=card
+        specs, trees, objects, out, jobs=jobs, real=real, n=args.n, seed=series_seed, backend=backend,
+        card=card,
     )
 
 

@@ -31,7 +31,6 @@ from . import confusion as cm
 from .plan import GROUPS, TABLE_I, TABLE_I_NOTE, TABLE_I_TRIALS, shape_group
 from .trial import TrialResult
 
-
 #: Other published figures, by object: the card insertion's 10 consecutive successes (V-B).
 PAPER_OTHER: dict[str, tuple[int, int]] = {"card": (10, 10)}
 PAPER_OTHER_NOTE = "paper (V-B): the card insertion succeeded in 10 of 10 consecutive trials."

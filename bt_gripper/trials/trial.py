@@ -145,14 +145,15 @@ def phase_times(tree: Any, events: list[dict[str, Any]]) -> dict[str, float]:
 
 
 def exploration_steps(tree: Any) -> dict[str, int] | None:
-    """Pushes made per axis by the tree's ``explore_push`` nodes (None without any)."""
+    """Pushes made per axis by the tree's ``explore_push`` nodes that ran (None without any such
+    node; empty when none ran)."""
     nodes = _skill_nodes(tree, "explore_push")
     if not nodes:
         return None
     out: dict[str, int] = {}
     for node in nodes:
         axis = (getattr(node, "params", None) or {}).get("axis")
-        if axis is not None:
+        if axis is not None and hasattr(node, "pushes"):
             out[str(axis)] = out.get(str(axis), 0) + int(getattr(node, "pushes", 0))
     return out
 

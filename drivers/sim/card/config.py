@@ -50,7 +50,7 @@ def parse_card(r: FieldReader) -> CardSimConfig:
     lift = r.interval("settle_lift_mm", list(d.settle_lift_mm))
     if lift[0] < 0:
         raise r.fail("settle_lift_mm", f"expected lifts >= 0, got {list(lift)}")
-    if not (0.0 <= slip[0] and slip[1] < 1.0):
+    if not (slip[0] >= 0.0 and slip[1] < 1.0):
         raise r.fail("push_slip", f"expected shares in [0, 1), got {list(slip)}")
     out = CardSimConfig(
         present=r.boolean("present", d.present),
@@ -61,15 +61,13 @@ def parse_card(r: FieldReader) -> CardSimConfig:
         mu_nail=r.number("mu_nail", d.mu_nail, ge=0, le=2),
         mu_table=r.number("mu_table", d.mu_table, ge=0, le=2),
         nail_tip_below_tcp_mm=r.number("nail_tip_below_tcp_mm", d.nail_tip_below_tcp_mm, ge=0, le=20),
-        gel_center_above_tcp_mm=r.number("gel_center_above_tcp_mm", d.gel_center_above_tcp_mm, ge=0,
-                                         le=60),
+        gel_center_above_tcp_mm=r.number("gel_center_above_tcp_mm", d.gel_center_above_tcp_mm, ge=0, le=60),
         start_center_mm=tuple(r.numbers("start_center_mm", 2, list(d.start_center_mm))),  # type: ignore[arg-type]
         start_range_mm=tuple(r.numbers("start_range_mm", 2, list(d.start_range_mm), ge=0)),  # type: ignore[arg-type]
         digits_up_probability=r.number("digits_up_probability", d.digits_up_probability, ge=0, le=1),
         settle_lift_mm=lift,
         finger_move_tolerance_mm=r.number("finger_move_tolerance_mm", d.finger_move_tolerance_mm, gt=0),
-        finger_move_tolerance_deg=r.number("finger_move_tolerance_deg", d.finger_move_tolerance_deg,
-                                           gt=0),
+        finger_move_tolerance_deg=r.number("finger_move_tolerance_deg", d.finger_move_tolerance_deg, gt=0),
         pin_gap_mm=r.number("pin_gap_mm", d.pin_gap_mm, gt=0, le=5),
         stand_gap_mm=r.number("stand_gap_mm", d.stand_gap_mm, gt=0, le=20),
         push_slip=slip,

@@ -78,11 +78,26 @@ def rotation(rotvec_deg: tuple[float, float, float] | list[float]) -> np.ndarray
 
 
 @functools.lru_cache(maxsize=16)
-def _card_map(face: str, centre: tuple[float, float], angle_deg: float, press_mm: float,
-              size_mm: tuple[float, float], shape: tuple[int, int], mm_per_px: float) -> np.ndarray:
+def _card_map(
+    face: str,
+    centre: tuple[float, float],
+    angle_deg: float,
+    press_mm: float,
+    size_mm: tuple[float, float],
+    shape: tuple[int, int],
+    mm_per_px: float,
+) -> np.ndarray:
     """The card's indentation map (read-only; shared by the frames of a card held still)."""
-    out = contact.embossed_card(face, centre, angle_deg, press_mm, recess_mm=0.0, card_size_mm=size_mm,
-                                shape=shape, mm_per_px=mm_per_px)
+    out = contact.embossed_card(
+        face,
+        centre,
+        angle_deg,
+        press_mm,
+        recess_mm=0.0,
+        card_size_mm=size_mm,
+        shape=shape,
+        mm_per_px=mm_per_px,
+    )
     out.setflags(write=False)
     return out
 
@@ -136,13 +151,15 @@ class Card(SceneObject):
         dy = float(rng.uniform(-c.start_range_mm[1], c.start_range_mm[1]))
         self.digits_up = bool(rng.random() < c.digits_up_probability)
         table = world.cell.table_z_mm
-        self.P = np.array([c.start_center_mm[0] + dx, c.start_center_mm[1] + dy,
-                           table + c.thickness_mm / 2])
+        self.P = np.array([c.start_center_mm[0] + dx, c.start_center_mm[1] + dy, table + c.thickness_mm / 2])
         # Turned over about its short axis when the back is up, so the printed x reverses.
         self.ex = np.array([1.0, 0.0, 0.0]) if self.digits_up else np.array([-1.0, 0.0, 0.0])
         self.ey = np.array([0.0, -1.0, 0.0])
-        self._note(world, f"on the table at [{self.P[0]:.1f}, {self.P[1]:.1f}] mm, "
-                          f"{'digits' if self.digits_up else 'back'} up")
+        self._note(
+            world,
+            f"on the table at [{self.P[0]:.1f}, {self.P[1]:.1f}] mm, "
+            f"{'digits' if self.digits_up else 'back'} up",
+        )
 
     def _note(self, world: SimWorld, what: str) -> None:
         self.log.append((world.time_s, what))
@@ -164,8 +181,7 @@ class Card(SceneObject):
     def corners(self) -> np.ndarray:
         """The card's four corners in the base frame (4 x 3)."""
         hl, hw = self.config.size_mm[0] / 2, self.config.size_mm[1] / 2
-        return np.array([self.P + sx * hl * self.ex + sy * hw * self.ey
-                         for sx in (-1, 1) for sy in (-1, 1)])
+        return np.array([self.P + sx * hl * self.ex + sy * hw * self.ey for sx in (-1, 1) for sy in (-1, 1)])
 
     def image_pose(self, world: SimWorld) -> tuple[tuple[float, float], float, int]:
         """``(centre_mm, phi_deg, m)``: the card as the gel sees it. Image x is the tool's x,
@@ -228,10 +244,16 @@ class Card(SceneObject):
             return r.pose.z_mm - r.body_mm[2]
         self.jammed = True
         self.miss_mm = max(lateral, across)
-        where = (f"its edge is {centre:+.2f} mm off the slot's centre, {lateral:.2f} mm beyond the "
-                 f"slot's end" if lateral > 0 else f"{across:.2f} mm off across the slot")
-        self._note(world, f"jammed on the slot's edge: {where} "
-                          f"(clearance +-{half_len - self.config.size_mm[1] / 2:.2f} mm)")
+        where = (
+            f"its edge is {centre:+.2f} mm off the slot's centre, {lateral:.2f} mm beyond the slot's end"
+            if lateral > 0
+            else f"{across:.2f} mm off across the slot"
+        )
+        self._note(
+            world,
+            f"jammed on the slot's edge: {where} "
+            f"(clearance +-{half_len - self.config.size_mm[1] / 2:.2f} mm)",
+        )
         return r.pose.z_mm
 
     # ------------------------------------------------------------------ SceneObject
@@ -262,9 +284,16 @@ class Card(SceneObject):
         else:
             return None  # the flat back, held off the gel
         # Rounded to 1 um and 0.001 deg: a card that stays put in the grasp reuses its map.
-        return functools.partial(_card_map, face, (round(centre[0], 3), round(centre[1], 3)),
-                                 round(-phi, 3), press, self.config.size_mm, world.sensor_shape,
-                                 world.mm_per_px)
+        return functools.partial(
+            _card_map,
+            face,
+            (round(centre[0], 3), round(centre[1], 3)),
+            round(-phi, 3),
+            press,
+            self.config.size_mm,
+            world.sensor_shape,
+            world.mm_per_px,
+        )
 
     def step(self, world: SimWorld, dt_s: float) -> None:
         """Advances the card (see the module docstring)."""
@@ -308,31 +337,48 @@ class Card(SceneObject):
         self.P = self.P - across * rot[:, 1]
         p = world.fingers.position
         self._fingers0 = (p["left_mm"], p["left_deg"])
-        forces = scoop_forces(world.gripper.config.grasp_force_n, theta_deg=abs(p["left_deg"]), d_mm=d,
-                              length_mm=c.size_mm[1], thickness_mm=c.thickness_mm,
-                              mu_nail=c.mu_nail, mu_table=c.mu_table, mass_g=c.mass_g)
+        forces = scoop_forces(
+            world.gripper.config.grasp_force_n,
+            theta_deg=abs(p["left_deg"]),
+            d_mm=d,
+            length_mm=c.size_mm[1],
+            thickness_mm=c.thickness_mm,
+            mu_nail=c.mu_nail,
+            mu_table=c.mu_table,
+            mass_g=c.mass_g,
+        )
         self.moment_n_mm = forces.moment_n_mm
         self._phi = 0.0
         if forces.turns:
             self.mode = "turning"
-            self._note(world, f"the nail pushes at d = {d:.2f} mm: M_all = {forces.moment_n_mm:+.2f} N mm"
-                              " > 0, the card turns up")
+            self._note(
+                world,
+                f"the nail pushes at d = {d:.2f} mm: M_all = {forces.moment_n_mm:+.2f} N mm"
+                " > 0, the card turns up",
+            )
         else:
             self.mode = "clamped"
-            self._note(world, f"the nail pushes at d = {d:.2f} mm: M_all = {forces.moment_n_mm:+.2f} N mm"
-                              " <= 0, the card stays flat between the jaws")
+            self._note(
+                world,
+                f"the nail pushes at d = {d:.2f} mm: M_all = {forces.moment_n_mm:+.2f} N mm"
+                " <= 0, the card stays flat between the jaws",
+            )
 
     def _scoop(self, world: SimWorld) -> None:
         c = self.config
         p = world.fingers.position
-        if (abs(p["left_mm"] - self._fingers0[0]) > c.finger_move_tolerance_mm
-                or abs(p["left_deg"] - self._fingers0[1]) > c.finger_move_tolerance_deg):
-            tcp, rot = self._tool(world)
+        if (
+            abs(p["left_mm"] - self._fingers0[0]) > c.finger_move_tolerance_mm
+            or abs(p["left_deg"] - self._fingers0[1]) > c.finger_move_tolerance_deg
+        ):
+            _, rot = self._tool(world)
             self.P = self.P + (c.size_mm[1] / 2 + 20.0) * rot[:, 1]
             self.P[2] = world.cell.table_z_mm + c.thickness_mm / 2
             self.mode, self.slid = "flat", True
-            self._note(world, "the GelSight finger moved during the scoop: the card slid out from "
-                              "between the fingers")
+            self._note(
+                world,
+                "the GelSight finger moved during the scoop: the card slid out from between the fingers",
+            )
             return
         if self.mode == "clamped":
             return
@@ -362,9 +408,12 @@ class Card(SceneObject):
         self.level = "held"
         self._grab(world)
         a, b = self.grasp_point_mm(world)
-        self._note(world, f"scooped: standing between the fingers, "
-                          f"{'digits' if self.digits_up else 'back'} toward the gel, grasped at "
-                          f"[{a:.1f}, {b:.1f}] mm from its centre")
+        self._note(
+            world,
+            f"scooped: standing between the fingers, "
+            f"{'digits' if self.digits_up else 'back'} toward the gel, grasped at "
+            f"[{a:.1f}, {b:.1f}] mm from its centre",
+        )
 
     # ------------------------------------------------------------------ in hand
 
@@ -438,7 +487,6 @@ class Card(SceneObject):
 
     def _swing(self, world: SimWorld, dt_s: float) -> None:
         """Pinned in the air: the card turns about the gel's centre toward hanging straight."""
-        tcp, rot = self._tool(world)
         g = self.config.gel_center_above_tcp_mm
         pivot = np.array([0.0, 0.0, -g])
         rel = self._t_P - pivot

@@ -34,8 +34,17 @@ class ScoopForces:
         return self.moment_n_mm > 0.0 and self.f_l_n >= 0.0
 
 
-def scoop_forces(f_rx_n: float, *, theta_deg: float, d_mm: float, length_mm: float,
-                 thickness_mm: float, mu_nail: float, mu_table: float, mass_g: float) -> ScoopForces:
+def scoop_forces(
+    f_rx_n: float,
+    *,
+    theta_deg: float,
+    d_mm: float,
+    length_mm: float,
+    thickness_mm: float,
+    mu_nail: float,
+    mu_table: float,
+    mass_g: float,
+) -> ScoopForces:
     """Eqs. 8 and 9 for the forces, eq. 7 for M_all, at the nail's push ``f_rx_n``.
 
     ``length_mm`` is the card's extent across the fingers (the paper's ``l``), ``thickness_mm``
@@ -44,21 +53,39 @@ def scoop_forces(f_rx_n: float, *, theta_deg: float, d_mm: float, length_mm: flo
     """
     th = math.radians(theta_deg)
     mg = mass_g * 1e-3 * G_M_S2
-    l, h, d = length_mm, thickness_mm, d_mm
+    length, h, d = length_mm, thickness_mm, d_mm
     f_l = (f_rx_n * (1.0 + mu_nail * mu_table) - mu_table * mg) / (mu_table * math.sin(th) + math.cos(th))
     f_ry = mu_nail * f_rx_n
     f_by = f_l * math.sin(th) - f_ry + mg
     f_bx = mu_table * f_by
-    moment = 0.5 * (-(h - 2.0 * d) * f_rx_n + l * f_ry) + 0.5 * (h * f_bx - l * f_by) \
-        + 0.5 * (l * math.tan(th) - h) * f_l * math.cos(th)
+    moment = (
+        0.5 * (-(h - 2.0 * d) * f_rx_n + length * f_ry)
+        + 0.5 * (h * f_bx - length * f_by)
+        + 0.5 * (length * math.tan(th) - h) * f_l * math.cos(th)
+    )
     return ScoopForces(f_rx_n, f_ry, f_l, f_bx, f_by, moment)
 
 
-def scoop_coefficients(*, theta_deg: float, d_mm: float, length_mm: float, thickness_mm: float,
-                       mu_nail: float, mu_table: float, mass_g: float) -> tuple[float, float]:
+def scoop_coefficients(
+    *,
+    theta_deg: float,
+    d_mm: float,
+    length_mm: float,
+    thickness_mm: float,
+    mu_nail: float,
+    mu_table: float,
+    mass_g: float,
+) -> tuple[float, float]:
     """``(K1, K2)`` of eq. 10 (M_all = K1 F_Rx + K2), in mm and N mm."""
-    kw = {"theta_deg": theta_deg, "d_mm": d_mm, "length_mm": length_mm,
-          "thickness_mm": thickness_mm, "mu_nail": mu_nail, "mu_table": mu_table, "mass_g": mass_g}
+    kw = {
+        "theta_deg": theta_deg,
+        "d_mm": d_mm,
+        "length_mm": length_mm,
+        "thickness_mm": thickness_mm,
+        "mu_nail": mu_nail,
+        "mu_table": mu_table,
+        "mass_g": mass_g,
+    }
     k2 = scoop_forces(0.0, **kw).moment_n_mm
     k1 = scoop_forces(1.0, **kw).moment_n_mm - k2
     return k1, k2
