@@ -636,7 +636,7 @@ class RotateCard(Skill):
                 "number",
                 "speed of the descent to the table",
                 unit="mm/s",
-                default=10.0,
+                default=5.0,
                 exclusive_minimum=0,
                 maximum=100,
             ),

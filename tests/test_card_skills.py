@@ -212,7 +212,7 @@ def test_explore_push_picks_8_then_4_then_2_mm_as_the_edge_nears_the_target() ->
     run = dry(
         "card_insertion",
         "sim.card.digits_up_probability=1.0",
-        "sim.card.start_center_mm=[-173,-520]",
+        "sim.card.start_center_mm=[-170,-520]",
         "sim.card.start_range_mm=[0,0]",
         "sim.card.push_slip=[0.05,0.05]",
     )
@@ -231,7 +231,7 @@ def test_explore_push_picks_8_then_4_then_2_mm_as_the_edge_nears_the_target() ->
             xs.append(world.arm.pose[0])
     assert node.steps_mm == [8.0, 4.0, 2.0]
     assert [round(b - a, 1) for a, b in itertools.pairwise(xs)] == [8.0, 4.0, 2.0]
-    assert edges == sorted(edges, reverse=True) and abs(edges[-1] - 148) <= 16
+    assert edges == sorted(edges, reverse=True) and abs(edges[-1] - 195) <= 16
     assert run.status(path) is S
 
 

@@ -13,8 +13,8 @@ rate_hz: 60
 params:
   nail_mm: 0.5          # the nail's tip over the table while it pushes the card's edge (d in eq. 7), mm
   angle_deg: 20         # the GelSight finger's angle theta during the scoop (eq. 7 to 10), deg
-  target_x_px: 148      # where the last digit's edge must lie in the image: the grasp at the card's
-                        #   far right end (about 7 mm from it), px
+  target_x_px: 195      # where the last digit's edge must lie in the image: the grasp at the card's
+                        #   far right end (about 10 mm from it), px
   target_y_px: 184      # where the digits' upper edge must lie after the rotation: the grasp on the
                         #   card's centre line, which the reader's slot needs within +-1 mm, px
   explore: true         # find the grasp by touch (false: insert at the nominal pose)
@@ -61,7 +61,7 @@ subtrees:
 
   find_grasp:
     description: Tactile exploration along the long edge, the rotation, then along the short edge.
-    params: {target_x_px: 148, target_y_px: 184, max_steps: 14}
+    params: {target_x_px: 195, target_y_px: 184, max_steps: 14}
     root:
       sequence:
         name: find_grasp
