@@ -739,11 +739,13 @@ class RotateCard(Skill):
 class InsertCard(Skill):
     """Moves the held card into the reader's slot.
 
-    Moves to ``pose`` (above the slot), then straight down by ``depth_mm`` at ``speed_mm_s``.
+    Moves to ``pose`` (above the slot), then down by ``depth_mm`` at ``speed_mm_s``. If
+    ``aligned_px`` is given, the imprint's ``edge`` there tells how far the card's centre is off
+    the slot along the tool's x (``(edge - aligned_px)`` px); the descent makes up for it, by at
+    most ``max_shift_mm`` (the exploration's half step of 1 mm: what its 2 mm steps cannot).
     A card that meets the slot's edge instead of the slot stops while the arm goes on: it
     slides in the grasp, which the gel shows as its imprint moving; past ``slide_px`` the arm
-    stops. If ``aligned_px`` is given, the imprint's ``edge`` at the start tells how far the
-    card's centre is off the slot (``(edge - aligned_px)`` px), which the failure reports.
+    stops, and the failure reports how far off the card was.
 
     Returns RUNNING while moving; SUCCESS at depth with the card still; FAILURE when the card
     jams (with how far it slid and, with ``aligned_px``, how far off it was), when
@@ -787,6 +789,20 @@ class InsertCard(Skill):
                 "which extent of the digits' edges aligned_px refers to",
                 default="left",
                 choices=EDGES,
+            ),
+            "max_shift_mm": Param(
+                "number",
+                "largest sideways correction from the tactile estimate (0: none)",
+                unit="mm",
+                default=1.0,
+                minimum=0,
+                maximum=10,
+            ),
+            "image_sign": Param(
+                "integer",
+                "+1: a tool move along +x moves the imprint to smaller image x",
+                default=1,
+                choices=(-1, 1),
             ),
             "clearance_mm": Param(
                 "number",
@@ -838,6 +854,21 @@ class InsertCard(Skill):
                 edge = self.sense.edge_px(image, p["edge"])
                 if edge is not None:
                     self.offset_mm = (edge - float(p["aligned_px"])) * float(self.robot.tactile.mm_per_px)
+            shift = 0.0
+            if self.offset_mm is not None:
+                # The card sits offset_mm along the tool's x from where it should: the arm makes
+                # up what is left of it, at most max_shift_mm (the exploration's half step).
+                limit = float(p["max_shift_mm"])
+                shift = max(-limit, min(limit, -self.offset_mm * float(p["image_sign"])))
+            # Sideways first, then straight down: a card moving sideways into the slot would catch.
+            self.above = tool_offset(self.above, shift, 0.0, 0.0)
+            arm.move_linear(self.above, float(p["speed_mm_s"]), arm_accel_mm_s2(self.config))
+            self.phase = "align"
+            return Status.RUNNING
+        if self.phase == "align":
+            if arm.is_moving():
+                self.feedback_message = "centring the card over the slot"
+                return Status.RUNNING
             self.target = self.above._replace(z_mm=self.above.z_mm - float(p["depth_mm"]))
             arm.move_linear(self.target, float(p["speed_mm_s"]), arm_accel_mm_s2(self.config))
             self.phase = "insert"
@@ -852,9 +883,11 @@ class InsertCard(Skill):
                 depth = self.above.z_mm - arm.tcp_pose().z_mm
                 off = ""
                 if self.offset_mm is not None:
+                    left = abs(self.offset_mm) - float(p["max_shift_mm"])
                     off = (
                         f"; by the tactile image its centre was {abs(self.offset_mm):.1f} mm off the slot's "
-                        f"centre (clearance +-{p['clearance_mm']:.1f} mm)"
+                        f"centre, {max(0.0, left):.1f} mm after the arm's correction "
+                        f"(clearance +-{p['clearance_mm']:.1f} mm)"
                     )
                 return self.fail(
                     f"the card jammed on the slot's edge {depth:.1f} mm down: it slid "

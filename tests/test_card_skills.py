@@ -247,15 +247,21 @@ def test_the_whole_task_inserts_the_card() -> None:
 
 
 def test_an_insertion_off_by_more_than_the_clearance_jams() -> None:
-    # Without the exploration the card hangs ~5 mm off its centre line: beyond the 1 mm clearance.
+    # Without the exploration, scooped 32 mm right of its centre (about where the exploration puts
+    # the grasp along x) but some 3 mm off its centre line: beyond the slot's clearance even after
+    # insert_card's correction of at most 1 mm.
     run = dry(
-        "card_insertion_no_explore", "sim.card.settle_lift_mm=[2,2]", "sim.card.digits_up_probability=1.0"
+        "card_insertion_no_explore",
+        "sim.card.start_center_mm=[-182,-520]",
+        "sim.card.start_range_mm=[0,0]",
+        "sim.card.digits_up_probability=1.0",
     )
     result = run.run(max_ticks=6000)
     assert result.outcome == "failure" and result.failure is not None
     assert result.failure.skill == "insert_card"
     assert result.failure.reason.startswith("the card jammed on the slot's edge")
-    assert "off the slot's centre (clearance +-1.0 mm)" in result.failure.reason
+    assert "mm off the slot's centre" in result.failure.reason
+    assert "after the arm's correction (clearance +-1.0 mm)" in result.failure.reason
     card = card_of(run)
     assert card.jammed and card.mode != "inserted" and card.miss_mm is not None and card.miss_mm > 1.0
     assert any(what.startswith("jammed on the slot's edge") for _, what in card.log)

@@ -23,9 +23,8 @@ axis ``ey`` (toward the bottom edge, below the number line). Its life:
   ``t`` (embossed): ``w < t`` held (the card moves with the tool; the table or the reader's top
   push it up in the grasp); ``w <= t + pin_gap_mm`` pinned (it pivots about the gel's centre:
   in the air it swings under gravity until its centre of mass hangs below the grasp point, and
-  landing on the table squares it onto an edge, turning about the corner that touched down
-  and sliding in the grip, if it is tilted by at most ``settle_max_tilt_deg``; else it tips
-  over); ``w <= t + stand_gap_mm`` loose (it stands on
+  landing on the table squares it onto an edge, if it is tilted by at most
+  ``settle_max_tilt_deg``, else it tips over); ``w <= t + stand_gap_mm`` loose (it stands on
   the table, leaning on the fingers; in the air it falls); wider, it falls over.
 - **pushes:** while the card stands loose or pinned between the fingers, the fingers slide along
   it as the arm moves and drag it by a seeded share ``push_slip`` of the motion: the grasp
@@ -521,12 +520,10 @@ class Card(SceneObject):
         if abs(residual) > self.config.settle_max_tilt_deg:
             self._drop(world, f"landed on its corner tilted {abs(residual):.0f} deg and fell over")
             return False
-        # It turns about the corner that touched down, sliding in the pinned grip: the grasp
-        # point moves across the card by about the corner's distance times the tilt.
-        tcp, rot = self._tool(world)
-        corners = self.corners()
-        corner = rot.T @ (corners[int(np.argmin(corners[:, 2]))] - tcp)
-        self._rotate_in_plane(math.radians(-residual), corner)
+        # Squared about the grasp point: the pinned fingers hold the card's place on the gel while
+        # it settles onto its edge (then it slides down onto the surface in the grip).
+        g = self.config.gel_center_above_tcp_mm
+        self._rotate_in_plane(math.radians(-residual), np.array([0.0, 0.0, -g]))
         self._follow(world)
         self.P = self.P + np.array([0.0, 0.0, floor - float(self.corners()[:, 2].min())])
         self._grab(world)
