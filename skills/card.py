@@ -36,6 +36,7 @@ STEPS_MM = (8.0, 4.0, 2.0)
 HOLDING = (GraspState.HOLDING, GraspState.GRASPING)
 TURN_STEP_DEG = 30.0  # the flip's wrist turn is made of steps this large
 STILL_S = 0.25  # the gripper counts as stopped when its width has not changed for this long
+SLIDE_JITTER_PX = 0.5  # frame-to-frame imprint shifts below this are noise, not a slide
 EDGES = ("left", "right", "top", "bottom")
 REFERENCE = Port("tactile.reference", "no-contact reference image (capture_reference)")
 
@@ -694,7 +695,7 @@ class RotateCard(Skill):
                 return self.fail("lost the card while it swung: the gel feels nothing")
             if image is None:
                 return Status.RUNNING
-            self.before = image
+            self.before, self.slid_px = image, 0.0
             # Back down to where the lift began: the card hangs longer now, so its short edge meets
             # the table before the arm gets there.
             self.target = arm.tcp_pose()._replace(z_mm=self.start_z)
@@ -706,7 +707,7 @@ class RotateCard(Skill):
                 if self._lost(image):
                     arm.stop()
                     return self.fail("lost the card while lowering it: it tipped over on landing")
-                if self.sense.shift_px(self.before, image) >= float(p["slide_px"]):
+                if self._slide(image) >= float(p["slide_px"]):
                     arm.stop()
                     gripper.move(0.0, 20.0)
                     self.gripper = _Gripper(self)
@@ -726,6 +727,16 @@ class RotateCard(Skill):
             return self.fail(f"lost the card: the gripper closed to {grip.width_mm:.1f} mm on nothing")
         self.feedback_message = "the card stands on its short edge"
         return Status.SUCCESS
+
+    def _slide(self, image: np.ndarray) -> float:
+        """How far the imprint has slid since ``self.before`` was taken, px: summed from frame to
+        frame (a card sliding along its number line repeats every digit, which would alias one
+        long comparison), ignoring sub-pixel jitter."""
+        step = self.sense.shift_px(self.before, image)
+        self.before = image
+        if step >= SLIDE_JITTER_PX:
+            self.slid_px += step
+        return self.slid_px
 
     def on_halted(self) -> None:
         self.robot.arm.stop()
@@ -849,7 +860,7 @@ class InsertCard(Skill):
             image = self.sense.fresh()
             if image is None:
                 return Status.RUNNING
-            self.before = image
+            self.before, self.slid_px = image, 0.0
             if p["aligned_px"] is not None:
                 edge = self.sense.edge_px(image, p["edge"])
                 if edge is not None:
@@ -877,7 +888,7 @@ class InsertCard(Skill):
         mm_per_px = float(self.robot.tactile.mm_per_px)
         image = self.sense.fresh()
         if image is not None:
-            slide = self.sense.shift_px(self.before, image)
+            slide = self._slide(image)
             if slide >= float(p["slide_px"]):
                 arm.stop()
                 depth = self.above.z_mm - arm.tcp_pose().z_mm
@@ -900,6 +911,16 @@ class InsertCard(Skill):
             return self.fail("the arm stopped short in the slot")
         self.feedback_message = f"card inserted {p['depth_mm']:.0f} mm into the slot"
         return Status.SUCCESS
+
+    def _slide(self, image: np.ndarray) -> float:
+        """How far the imprint has slid since ``self.before`` was taken, px: summed from frame to
+        frame (a card sliding along its number line repeats every digit, which would alias one
+        long comparison), ignoring sub-pixel jitter."""
+        step = self.sense.shift_px(self.before, image)
+        self.before = image
+        if step >= SLIDE_JITTER_PX:
+            self.slid_px += step
+        return self.slid_px
 
     def on_halted(self) -> None:
         self.robot.arm.stop()
