@@ -75,7 +75,7 @@ subtrees:
             with: {axis: y, target_px: $params.target_y_px, max_steps: $params.max_steps}
 
   insert:
-    description: Over the reader, the card down into its slot, let go, home.
+    description: Over the reader, centred on the slot by the tactile estimate (at most 1 mm), down into it, let go, home.
     params: {target_y_px: 184}
     root:
       sequence:
