@@ -42,7 +42,8 @@ from .difference import DifferenceImage
 from .poisson import integrate, poisson_denominator
 from .reference import Reference
 
-_HIGH_PASS_SIGMA_PX = 6.0  # at half resolution: about twice an embossed stroke's width
+_RELIEF_SCALE = 4  # the relief is integrated at a quarter of the resolution (16 times fewer pixels)
+_HIGH_PASS_SIGMA_PX = 3.0  # at that resolution: about twice an embossed stroke's width
 _MIN_RELIEF = 1e-6
 _OUTLINE_SCALE = 4  # the border's long lines are looked for at 1/4 resolution
 # A round, filled, single contact is a dome (a ball), never a row of characters: on rendered
@@ -131,7 +132,13 @@ class CardDetector:
             cv2.getStructuringElement(cv2.MORPH_RECT, (1, gap)),
         )
         self._slope_from_bgr = np.linalg.pinv(reference.light_directions()).astype(np.float32)
-        self._poisson_denominator = poisson_denominator((h // 2, w // 2))
+        small = (w // _RELIEF_SCALE, h // _RELIEF_SCALE)
+        self._poisson_denominator = poisson_denominator((small[1], small[0]))
+        # The frame is shrunk before the subtraction (an area average commutes with it), so the
+        # reference is shrunk once here.
+        self._small_reference = cv2.resize(
+            self.difference.reference.mean_bgr.astype(np.float32), small, interpolation=cv2.INTER_AREA
+        )
         self._contact = ContactDetector(reference, ContactParams(drift_compensation=drift_compensation),
                                         mm_per_px=1.0)
 
@@ -193,16 +200,21 @@ class CardDetector:
 
     def relief_score(self, frame: np.ndarray) -> float:
         """Skewness of the high-passed relief, times ``digit_polarity`` (see the module doc)."""
-        diff = self.difference.signed(self._without_markers(frame))
+        frame = self._without_markers(frame)
         h, w = self._poisson_denominator.shape
-        half = cv2.resize(diff, (w, h), interpolation=cv2.INTER_AREA)
-        slopes = cv2.transform(half, self._slope_from_bgr)  # (gx, gy) per pixel
+        small = cv2.resize(frame, (w, h), interpolation=cv2.INTER_AREA)
+        diff = cv2.subtract(small, self._small_reference, dtype=cv2.CV_32F)
+        if self.difference.drift_compensation:
+            drift = self.difference.drift_bgr(frame)
+            diff = cv2.subtract(diff, (float(drift[0]), float(drift[1]), float(drift[2]), 0.0))
+        slopes = cv2.transform(diff, self._slope_from_bgr)  # (gx, gy) per pixel
         height = integrate(slopes[:, :, 0], slopes[:, :, 1], self._poisson_denominator)
         relief = height - cv2.GaussianBlur(height, (0, 0), _HIGH_PASS_SIGMA_PX)
-        spread = float(relief.std())
+        spread = float(cv2.meanStdDev(relief)[1][0, 0])
         if spread < _MIN_RELIEF:
             return 0.0
-        skew = float(np.mean((relief / spread) ** 3))
+        z = relief * np.float32(1.0 / spread)
+        skew = float(cv2.mean(z * z * z)[0])  # not ** 3: numpy's generic power is 20 times slower
         return skew * self.params.digit_polarity
 
     def digits(self, frame: np.ndarray, edges: CardEdges | None = None) -> DigitPresence:
@@ -257,3 +269,26 @@ def _robust_extent(counts: np.ndarray, fraction: float) -> tuple[int, int]:
     first = int(np.searchsorted(cumulative, cut, side="right"))
     last = int(np.searchsorted(cumulative, total - cut, side="left"))
     return first, max(first, last)
+
+
+def contact_shift_px(before: np.ndarray, after: np.ndarray, reference: Reference) -> tuple[float, float]:
+    """How far the contact pattern moved on the gel between two frames, ``(dx, dy)`` px.
+
+    Phase correlation of the two frames' change against the reference (grey, at half
+    resolution; the unchanged background would anchor it at zero): a held card that slides in
+    the grasp moves its whole imprint, which this measures to about a pixel. Zero without any
+    contact.
+    """
+    h, w = before.shape[:2]
+    size = (w // 2, h // 2)
+    ref = cv2.resize(reference.grey, size, interpolation=cv2.INTER_AREA).astype(np.float32)
+
+    def change(frame: np.ndarray) -> np.ndarray:
+        grey = cv2.cvtColor(cv2.resize(frame, size, interpolation=cv2.INTER_AREA), cv2.COLOR_BGR2GRAY)
+        return cv2.absdiff(grey.astype(np.float32), ref)
+
+    a, b = change(before), change(after)
+    if float(a.max()) < 1e-3 or float(b.max()) < 1e-3:
+        return 0.0, 0.0
+    (dx, dy), _ = cv2.phaseCorrelate(a, b)
+    return 2.0 * float(dx), 2.0 * float(dy)
