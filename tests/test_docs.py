@@ -67,7 +67,7 @@ def _keys(value: Any, prefix: str = "") -> list[str]:
 def test_configuration_md_mentions_every_key_of_the_shipped_configs() -> None:
     text = (DOCS / "configuration.md").read_text(encoding="utf-8")
     keys: set[str] = set()
-    for name in ("default.yaml", "hardware.yaml", "mpc.yaml"):
+    for name in ("default.yaml", "hardware.yaml", "mpc.yaml", "card.yaml"):
         keys |= set(_keys(yaml.safe_load((ROOT / "configs" / name).read_text(encoding="utf-8"))))
     objects = yaml.safe_load((ROOT / "configs" / "objects.yaml").read_text(encoding="utf-8"))
     keys |= {f"objects.NAME.{field}" for entry in objects["objects"].values() for field in entry}
