@@ -26,8 +26,9 @@ from .plan import TrialSpec
 
 log = logging.getLogger(__name__)
 
-#: Outcomes that are not a finished trial: left out of every count.
-NOT_RUN = ("interrupted", "skipped")
+#: Outcomes that are not a finished trial: left out of every count (``infrastructure``: the
+#: worker process died on every attempt, see trials.executor).
+NOT_RUN = ("interrupted", "skipped", "infrastructure")
 
 
 @dataclass

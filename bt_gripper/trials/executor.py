@@ -1,0 +1,474 @@
+"""Where many trials run: this process, a local process pool, or a Dask distributed cluster.
+
+One layer under ``trials`` and ``sweep``:
+
+- ``jobs == 1`` and no cluster: one after the other in this process;
+- ``jobs > 1``: a process pool on this machine (the default of both commands);
+- ``--cluster local:N``: a Dask distributed cluster of N single-threaded worker processes
+  started here for the series and closed after it;
+- ``--cluster ADDRESS`` (``tcp://host:8786`` or ``host:8786``): an existing Dask scheduler
+  and its workers (docs/sweeps.md).
+
+Every worker process is started with :data:`START_METHOD` (spawn): the pool, the local
+cluster and the classifier's data pool alike, so that no code path works only because a
+forked child inherited its parent's state. A trial's result depends only on its spec, so the
+same specs give the same results on every executor and in any scheduling order.
+
+Trials are handed out in plan order and at most a few per worker are in flight, so that
+stopping is quick. A worker process that dies while running a trial costs that trial one
+attempt: it is run again once (in a fresh process of its own on the pool, so that the death of
+a neighbour is not held against it); if it dies again it is recorded with outcome
+:data:`INFRASTRUCTURE`, which is not a task outcome and is left out of every count.
+
+SIGINT (and SIGTERM) in the main thread stops the series: nothing more is scheduled, the trials
+in flight are waited for and kept; a second SIGINT cancels them. Ctrl-C at a terminal also
+reaches the pool's workers, whose runners then stop their trials cleanly (outcome
+``interrupted``, not kept). Either way the caller gets what finished with ``interrupted=True``.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+import contextlib
+import logging
+import multiprocessing
+import re
+import signal
+import sys
+from collections import deque
+from collections.abc import Callable, Iterator, Sequence
+from concurrent.futures.process import BrokenProcessPool
+from dataclasses import dataclass
+from typing import Any
+
+from .plan import TrialSpec
+from .trial import TrialResult, run_trial
+
+log = logging.getLogger(__name__)
+
+#: The start method of every worker process we start (pool, local cluster, classifier data).
+START_METHOD = "spawn"
+#: The outcome of a trial whose worker died on both attempts: the infrastructure failed, the
+#: task did not; such a trial enters no success count (``trial.NOT_RUN``).
+INFRASTRUCTURE = "infrastructure"
+#: Runs of a trial after its worker died under it.
+RETRIES = 1
+#: Trials queued per Dask worker thread beyond the one running (hides the scheduler's round trip).
+DASK_QUEUE_PER_SLOT = 1
+
+OnResult = Callable[[TrialSpec, TrialResult], None]
+Task = Callable[[TrialSpec], TrialResult]
+
+
+def process_context() -> Any:
+    """The multiprocessing context of every worker process (:data:`START_METHOD`)."""
+    return multiprocessing.get_context(START_METHOD)
+
+
+@dataclass
+class SeriesOutcome:
+    """The finished trials in spec order, and whether the series was cut short."""
+
+    results: list[TrialResult]
+    interrupted: bool
+
+
+# -- --cluster -----------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Cluster:
+    """``--cluster``: a local cluster of ``workers`` processes, or the scheduler at ``address``."""
+
+    address: str | None = None
+    workers: int = 0
+
+    @property
+    def local(self) -> bool:
+        return self.address is None
+
+    def describe(self) -> str:
+        if self.local:
+            return f"a local Dask cluster of {self.workers} worker(s)"
+        return f"the Dask cluster at {self.address}"
+
+
+_ADDRESS_RE = re.compile(r"^(?:(tcp|tls|ws|wss|ucx|inproc)://)?[\w.\-\[\]:]+:\d{1,5}$")
+
+
+def parse_cluster(text: str) -> Cluster:
+    """``local:N`` or a scheduler address; raises ValueError saying what is expected."""
+    value = text.strip()
+    if value.startswith("local"):
+        _, sep, count = value.partition(":")
+        if not sep or not count.isdigit() or int(count) < 1:
+            raise ValueError(f"--cluster {text}: expected local:N with N >= 1 workers, e.g. local:2")
+        return Cluster(None, int(count))
+    if not _ADDRESS_RE.match(value):
+        raise ValueError(
+            f"--cluster {text}: expected local:N or a Dask scheduler address like tcp://10.0.0.5:8786"
+        )
+    return Cluster(value if "://" in value else f"tcp://{value}", 0)
+
+
+def cluster_available() -> bool:
+    """Whether Dask distributed is installed (``pip install -e '.[cluster]'``)."""
+    try:
+        import distributed  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+# -- the worker side -------------------------------------------------------------------------------
+_PREPARED: list[bool] = []
+
+
+def _prepare_worker() -> None:
+    """What a fresh worker process needs before its first trial: the config section checks.
+
+    The CLI registers the checks of the sections other layers own (mpc, tactile, rub...) in the
+    process that parsed the command; a spawned worker starts without them.
+    """
+    if _PREPARED:
+        return
+    from .. import cli
+
+    if not cli._CHECKS_REGISTERED:
+        cli._register_section_checks()
+        cli._CHECKS_REGISTERED.append(True)
+    _PREPARED.append(True)
+
+
+def _ignore_sigint() -> None:
+    # Between trials a worker must not die of the terminal's Ctrl-C (that breaks the pool);
+    # during a trial the runner installs its own handler and stops the run cleanly.
+    with contextlib.suppress(ValueError):  # not the main thread (a Dask worker's task thread)
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def _pool_initializer() -> None:
+    _ignore_sigint()
+    _prepare_worker()
+
+
+def run_in_worker(task: Task, spec: TrialSpec) -> TrialResult:
+    """Run ``task(spec)`` in a worker process (prepared on first use); what the executors submit."""
+    _prepare_worker()
+    return task(spec)
+
+
+def _died(spec: TrialSpec, why: str, attempts: int) -> TrialResult:
+    return TrialResult(
+        tree=spec.tree_name,
+        object=spec.object_name,
+        index=spec.index,
+        seed=spec.seed,
+        outcome=INFRASTRUCTURE,
+        held=False,
+        reason=f"its worker process died on all {attempts} attempts ({why})",
+    )
+
+
+def _broken(spec: TrialSpec, why: str) -> TrialResult:
+    return TrialResult(
+        tree=spec.tree_name,
+        object=spec.object_name,
+        index=spec.index,
+        seed=spec.seed,
+        outcome="error",
+        held=False,
+        reason=why,
+    )
+
+
+# -- backends --------------------------------------------------------------------------------------
+class _Backend:
+    """Submit trials, wait for some, tell a result from a dead worker, cancel, close."""
+
+    capacity = 1  # trials in flight at most
+
+    def submit(self, spec: TrialSpec, attempt: int) -> Any:
+        raise NotImplementedError
+
+    def wait(self, futures: list[Any], timeout_s: float) -> list[Any]:
+        raise NotImplementedError
+
+    def outcome(self, future: Any) -> tuple[str, Any]:
+        """("ok", result), ("died", why) or ("error", why)."""
+        raise NotImplementedError
+
+    def cancel(self, futures: list[Any]) -> None:
+        raise NotImplementedError
+
+    def close(self) -> None:
+        raise NotImplementedError
+
+
+class _Pool(_Backend):
+    """A process pool; a trial that lost its worker runs again in a process of its own."""
+
+    def __init__(self, jobs: int, task: Task, context: Any) -> None:
+        self.capacity = jobs
+        self.task = task
+        self.context = context
+        self.shared = self._new(jobs)
+        self.isolated: dict[cf.Future[TrialResult], cf.ProcessPoolExecutor] = {}
+
+    def _new(self, workers: int) -> cf.ProcessPoolExecutor:
+        return cf.ProcessPoolExecutor(
+            max_workers=workers, mp_context=self.context, initializer=_pool_initializer
+        )
+
+    def submit(self, spec: TrialSpec, attempt: int) -> cf.Future[TrialResult]:
+        if attempt == 0:
+            if getattr(self.shared, "_broken", False):  # a worker died: the pool is gone
+                self.shared.shutdown(wait=True, cancel_futures=True)
+                self.shared = self._new(self.capacity)
+            return self.shared.submit(run_in_worker, self.task, spec)
+        alone = self._new(1)
+        future = alone.submit(run_in_worker, self.task, spec)
+        self.isolated[future] = alone
+        return future
+
+    def wait(self, futures: list[Any], timeout_s: float) -> list[Any]:
+        done, _ = cf.wait(futures, timeout=timeout_s, return_when=cf.FIRST_COMPLETED)
+        return [f for f in futures if f in done]
+
+    def outcome(self, future: cf.Future[TrialResult]) -> tuple[str, Any]:
+        alone = self.isolated.pop(future, None)
+        try:
+            return "ok", future.result()
+        except BrokenProcessPool as exc:
+            return "died", str(exc) or "the process pool broke"
+        except Exception as exc:  # run_trial never raises: this is the pickling of its result
+            return "error", f"{type(exc).__name__}: {exc}"
+        finally:
+            if alone is not None:
+                alone.shutdown(wait=True)
+
+    def cancel(self, futures: list[Any]) -> None:
+        for future in futures:
+            future.cancel()
+        for pool in (self.shared, *self.isolated.values()):
+            # The running trials are ended with their processes: nothing else stops them.
+            for proc in list((getattr(pool, "_processes", None) or {}).values()):
+                with contextlib.suppress(Exception):
+                    proc.terminate()
+
+    def close(self) -> None:
+        for pool in (self.shared, *self.isolated.values()):
+            with contextlib.suppress(Exception):
+                pool.shutdown(wait=True, cancel_futures=True)
+        self.isolated.clear()
+
+
+class _Dask(_Backend):
+    """A Dask distributed cluster: started here (``local:N``) or reached at an address."""
+
+    def __init__(self, cluster: Cluster, task: Task) -> None:
+        try:
+            import dask
+            from distributed import Client, LocalCluster
+        except ImportError:
+            raise RuntimeError(
+                "--cluster needs Dask distributed: pip install -e '.[cluster]'"
+            ) from None
+        self.task = task
+        self.local: Any = None
+        if cluster.local:
+            # A worker that dies under a trial makes the scheduler give up on it at once: the
+            # one retry is ours (the same rule as the pool's), not the scheduler's three.
+            with dask.config.set(
+                {
+                    "distributed.scheduler.allowed-failures": 0,
+                    "distributed.worker.multiprocessing-method": START_METHOD,
+                    "distributed.worker.daemon": False,
+                }
+            ):
+                self.local = LocalCluster(
+                    n_workers=cluster.workers,
+                    threads_per_worker=1,
+                    processes=True,
+                    dashboard_address=None,
+                    host="127.0.0.1",
+                    silence_logs=logging.ERROR,
+                )
+            self.client = Client(self.local)
+        else:
+            self.client = Client(cluster.address, timeout=30)
+        with contextlib.suppress(Exception):  # Ctrl-C at the terminal is the client's to handle
+            self.client.run(_ignore_sigint)
+        slots = sum(self.client.nthreads().values()) or 1
+        self.capacity = slots * (1 + DASK_QUEUE_PER_SLOT)
+
+    def submit(self, spec: TrialSpec, attempt: int) -> Any:
+        return self.client.submit(run_in_worker, self.task, spec, pure=False, retries=0)
+
+    def wait(self, futures: list[Any], timeout_s: float) -> list[Any]:
+        from distributed import wait
+
+        try:
+            wait(futures, timeout=timeout_s, return_when="FIRST_COMPLETED")
+        except TimeoutError:
+            return []
+        return [f for f in futures if f.done()]
+
+    def outcome(self, future: Any) -> tuple[str, Any]:
+        from distributed import KilledWorker
+
+        try:
+            return "ok", future.result()
+        except KilledWorker as exc:
+            return "died", f"KilledWorker: {exc}"
+        except Exception as exc:
+            return "error", f"{type(exc).__name__}: {exc}"
+
+    def cancel(self, futures: list[Any]) -> None:
+        with contextlib.suppress(Exception):
+            self.client.cancel(futures, force=True)
+
+    def close(self) -> None:
+        with contextlib.suppress(Exception):
+            self.client.close()
+        if self.local is not None:
+            with contextlib.suppress(Exception):
+                self.local.close()
+
+
+# -- stopping --------------------------------------------------------------------------------------
+class _Stop:
+    """SIGINT/SIGTERM: the first stops scheduling, the second cancels the trials in flight."""
+
+    def __init__(self) -> None:
+        self.requested = False
+        self.cancel = False
+
+    def _handle(self, signum: int, frame: Any) -> None:
+        if self.requested:
+            self.cancel = True
+            print("\nstopping now: cancelling the trials in flight", file=sys.stderr)
+            return
+        self.requested = True
+        print(
+            "\nstopping: no new trials; waiting for the ones in flight (Ctrl-C again cancels them)",
+            file=sys.stderr,
+        )
+
+    @contextlib.contextmanager
+    def installed(self) -> Iterator[_Stop]:
+        saved: dict[int, Any] = {}
+        try:
+            for sig in (signal.SIGINT, signal.SIGTERM):
+                saved[sig] = signal.signal(sig, self._handle)
+        except ValueError:  # not the main thread: the caller handles stopping
+            saved.clear()
+        try:
+            yield self
+        finally:
+            for sig, handler in saved.items():
+                signal.signal(sig, handler)
+
+
+# -- the series ------------------------------------------------------------------------------------
+def run_series(
+    specs: Sequence[TrialSpec],
+    *,
+    jobs: int = 1,
+    on_result: OnResult | None = None,
+    mp_context: Any = None,
+    cluster: Cluster | None = None,
+    task: Task = run_trial,
+    poll_s: float = 0.2,
+) -> SeriesOutcome:
+    """Run ``specs``; ``on_result(spec, result)`` is called as each trial finishes (any order).
+
+    ``jobs``: pool processes (1 and no ``cluster``: in this process); ``cluster``: run on Dask
+    instead (``jobs`` is then unused); ``task``: what runs a spec, a module-level function that
+    a worker can import (default :func:`run_trial`); ``mp_context``: the pool's multiprocessing
+    context (default :func:`process_context`; tests pass ``fork`` to hand patched state on).
+    Results come back in spec order. An exception from ``on_result`` stops the series (a
+    KeyboardInterrupt quietly, anything else is raised after the workers are shut down).
+    """
+    if cluster is None and (jobs <= 1 or len(specs) <= 1):
+        return _run_here(specs, on_result, task)
+    if not specs:
+        return SeriesOutcome([], False)
+    backend: _Backend
+    if cluster is not None:
+        backend = _Dask(cluster, task)
+    else:
+        backend = _Pool(min(jobs, len(specs)), task, mp_context or process_context())
+    return _drive(backend, specs, on_result, poll_s)
+
+
+def _run_here(specs: Sequence[TrialSpec], on_result: OnResult | None, task: Task) -> SeriesOutcome:
+    results: list[TrialResult] = []
+    try:
+        for spec in specs:
+            result = task(spec)
+            if result.outcome == "interrupted":
+                return SeriesOutcome(results, True)
+            results.append(result)
+            if on_result is not None:
+                on_result(spec, result)
+    except KeyboardInterrupt:  # between trials: nothing is running
+        return SeriesOutcome(results, True)
+    return SeriesOutcome(results, False)
+
+
+def _drive(
+    backend: _Backend, specs: Sequence[TrialSpec], on_result: OnResult | None, poll_s: float
+) -> SeriesOutcome:
+    waiting = deque(range(len(specs)))  # plan order; a retry goes to the front
+    deaths: dict[int, int] = {}
+    inflight: dict[Any, int] = {}
+    by_index: dict[int, TrialResult] = {}
+    interrupted = False
+    stop = _Stop()
+
+    def keep(i: int, result: TrialResult) -> None:
+        by_index[i] = result
+        if on_result is not None:
+            on_result(specs[i], result)
+
+    def settle(future: Any) -> None:
+        nonlocal interrupted
+        i = inflight.pop(future)
+        kind, value = backend.outcome(future)
+        if kind == "ok":
+            if value.outcome == "interrupted":  # a worker was signalled (Ctrl-C at the terminal)
+                interrupted = True
+                return
+            keep(i, value)
+        elif kind == "error":
+            keep(i, _broken(specs[i], value))
+        else:
+            deaths[i] = deaths.get(i, 0) + 1
+            log.warning("trial %s: its worker died (attempt %d): %s", specs[i].trial_id, deaths[i], value)
+            if deaths[i] > RETRIES:
+                keep(i, _died(specs[i], value, deaths[i]))
+            else:
+                waiting.appendleft(i)
+
+    try:
+        with stop.installed():
+            while waiting or inflight:
+                if stop.requested or interrupted:
+                    if stop.cancel or interrupted or not inflight:
+                        break
+                else:
+                    while waiting and len(inflight) < backend.capacity:
+                        i = waiting.popleft()
+                        inflight[backend.submit(specs[i], deaths.get(i, 0))] = i
+                for future in backend.wait(list(inflight), poll_s):
+                    settle(future)
+    except KeyboardInterrupt:  # from on_result, or a signal outside the main thread's handler
+        interrupted = True
+    finally:
+        try:
+            if inflight:
+                backend.cancel(list(inflight))
+        finally:
+            with contextlib.suppress(KeyboardInterrupt):
+                backend.close()
+    missing = len(by_index) < len(specs)
+    return SeriesOutcome([by_index[i] for i in sorted(by_index)], interrupted or (stop.requested and missing))
