@@ -269,9 +269,7 @@ class _Dask(_Backend):
             import dask
             from distributed import Client, LocalCluster
         except ImportError:
-            raise RuntimeError(
-                "--cluster needs Dask distributed: pip install -e '.[cluster]'"
-            ) from None
+            raise RuntimeError("--cluster needs Dask distributed: pip install -e '.[cluster]'") from None
         self.task = task
         self.local: Any = None
         if cluster.local:

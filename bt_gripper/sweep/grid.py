@@ -1,0 +1,420 @@
+"""The grid of a sweep: ``--grid KEY=V1,V2,...`` axes, their cells, and their checks.
+
+A KEY is, in this order of precedence:
+
+1. a parameter of the tree file (its top-level ``params:``), e.g. ``rub_speed_mm_s``;
+2. a dotted config key that the loaded config has, e.g. ``mpc.c_desired_px``;
+3. a bare name that is the last part of exactly one config key, e.g. ``kp`` for ``rub.kp``.
+
+Each value is YAML (``true``, ``4``, ``0.2``, ``text``) and must have the type of the key's
+default. Every cell (one value per axis) is then checked the way a run would check it: its
+config through the config readers (ranges of ``mpc``, ``rub``...) and its tree through the
+tree loader (the skills' manifests). Any problem is a located :class:`InputError` before a
+single trial runs: ``--grid rub_speed_mm_s=2,-1:1:18: error: ...``.
+
+A cell runs the tree through a small wrapper tree that includes it as a file subtree with the
+cell's parameters (``with:``), so the user's tree file is used unchanged (TREE_FORMAT.md: a
+subtree's ``with`` sets its ``params``); config values go into the trials' config overrides.
+"""
+
+from __future__ import annotations
+
+import copy
+import itertools
+import json
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from ..engine.config import Config, load_config, validate_config
+from ..engine.registry import did_you_mean
+from ..engine.yamlsrc import Mark, YMap, parse_file, parse_text, plain
+from ..errors import Diagnostic, InputError
+
+#: Config keys a sweep may not vary: they are the sweep's own axes or its run settings.
+RESERVED_CONFIG = ("seed", "sim.object", "backend", "include", "records", "trees", "faults", "objects")
+
+
+@dataclass(frozen=True)
+class Axis:
+    """One ``--grid``: the key as resolved, where it goes, its values and its default."""
+
+    key: str  # tree param name or dotted config key
+    kind: str  # "param" | "config"
+    values: tuple[Any, ...]
+    default: Any
+    text: str = ""  # the --grid argument as given (for located errors)
+    cols: tuple[int, ...] = ()  # 1-based column of each value in ``text``
+    asked: str = ""  # the key as the user wrote it (``kp`` for ``rub.kp``)
+
+    def mark(self, i: int | None = None) -> Mark:
+        col = self.cols[i] if i is not None and i < len(self.cols) else 1
+        return Mark(f"--grid {self.text}", 1, col)
+
+
+@dataclass(frozen=True)
+class Cell:
+    """One setting of every axis; ``baseline``: the tree's and config's defaults."""
+
+    id: str
+    settings: tuple[tuple[str, Any], ...]  # (axis key, value) in axis order
+    baseline: bool = False
+
+    def label(self) -> str:
+        return ", ".join(f"{k}={show(v)}" for k, v in self.settings)
+
+    def params(self, axes: Sequence[Axis]) -> dict[str, Any]:
+        kinds = {a.key: a.kind for a in axes}
+        return {k: v for k, v in self.settings if kinds[k] == "param"}
+
+    def config(self, axes: Sequence[Axis]) -> dict[str, Any]:
+        kinds = {a.key: a.kind for a in axes}
+        return {k: v for k, v in self.settings if kinds[k] == "config"}
+
+
+@dataclass
+class TreeInfo:
+    """What the grid needs of the tree file: its name, params (defaults resolved), rate, path."""
+
+    path: Path
+    use: str  # how a wrapper names it: a name in the search path, or the absolute path
+    name: str
+    root_name: str
+    rate_hz: Any
+    params: dict[str, Any] = field(default_factory=dict)
+    extra_search: list[str] = field(default_factory=list)  # its folder, when outside trees/
+
+
+def show(value: Any) -> str:
+    """A value as it is written in ``--grid`` (YAML/JSON scalars)."""
+    return json.dumps(value) if not isinstance(value, str) else value
+
+
+def tree_info(tree: str, config: dict[str, Any]) -> TreeInfo:
+    """Load ``tree`` (raising :class:`InputError` when it does not load) and read its params."""
+    from ..engine.loader import TreeLoader
+    from ..engine.registry import builtin_registry
+
+    loader = TreeLoader(builtin_registry(), config)
+    loaded = loader.load(tree)  # located errors of the tree itself come first
+    path = loader.find_tree(tree)
+    doc, _ = parse_file(str(path))
+    raw = doc.get("params") if isinstance(doc, YMap) else None
+    params: dict[str, Any] = {}
+    for name, default in (raw or {}).items():
+        params[str(name)] = _resolve_default(plain(default), config)
+    inside = next((folder for folder in loader.search_path if path.is_relative_to(folder)), None)
+    use = str(path.relative_to(inside)) if inside is not None else str(path)
+    return TreeInfo(
+        path=path,
+        use=use,
+        name=loaded.name,
+        root_name=loaded.root.name,
+        rate_hz=doc.get("rate_hz") if isinstance(doc, YMap) else None,
+        params=params,
+        extra_search=[] if inside is not None else [str(path.parent)],
+    )
+
+
+def _resolve_default(value: Any, config: dict[str, Any]) -> Any:
+    if isinstance(value, str) and value.startswith("$config."):
+        cur: Any = config
+        for part in value.split(".")[1:]:
+            if not isinstance(cur, dict) or part not in cur:
+                return None
+            cur = cur[part]
+        return cur
+    return value
+
+
+def _config_leaves(data: dict[str, Any], prefix: str = "") -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for k, v in data.items():
+        key = f"{prefix}.{k}" if prefix else str(k)
+        if isinstance(v, dict) and v:
+            out.update(_config_leaves(v, key))
+        else:
+            out[key] = v
+    return out
+
+
+def _lookup(data: dict[str, Any], dotted: str) -> tuple[bool, Any]:
+    cur: Any = data
+    for part in dotted.split("."):
+        if not isinstance(cur, dict) or part not in cur:
+            return False, None
+        cur = cur[part]
+    return True, cur
+
+
+def _type_name(value: Any) -> str:
+    if isinstance(value, bool):
+        return "a boolean (true/false)"
+    if isinstance(value, (int, float)):
+        return "a number"
+    if isinstance(value, str):
+        return "text"
+    if value is None:
+        return "null"
+    return f"a {type(value).__name__}"
+
+
+def _same_kind(default: Any, value: Any) -> bool:
+    if default is None:
+        return True
+    if isinstance(default, bool) or isinstance(value, bool):
+        return isinstance(default, bool) and isinstance(value, bool)
+    if isinstance(default, (int, float)):
+        return isinstance(value, (int, float))
+    return isinstance(value, type(default))
+
+
+def parse_axes(texts: Sequence[str], tree: TreeInfo, config: dict[str, Any]) -> list[Axis]:
+    """The axes of ``--grid`` arguments; raises :class:`InputError` with every problem found."""
+    errors: list[Diagnostic] = []
+    axes: list[Axis] = []
+    leaves = _config_leaves(config)
+    for text in texts:
+        where = f"--grid {text}"
+        key, sep, raw = text.partition("=")
+        key = key.strip()
+        if not sep or not key or not raw.strip():
+            errors.append(
+                Diagnostic(where, 1, 1, "expected KEY=VALUE[,VALUE...], e.g. --grid kp=0.1,0.2,0.4")
+            )
+            continue
+        resolved = _resolve_key(key, tree, config, leaves, where, errors)
+        if resolved is None:
+            continue
+        name, kind, default = resolved
+        values: list[Any] = []
+        cols: list[int] = []
+        col = len(key) + 2
+        ok = True
+        for part in raw.split(","):
+            stripped = part.strip()
+            at = col + (len(part) - len(part.lstrip()))
+            col += len(part) + 1
+            if not stripped:
+                errors.append(Diagnostic(where, 1, at, f"{key}: empty value"))
+                ok = False
+                continue
+            value, errs = parse_text(stripped, where)
+            if errs or isinstance(value, (YMap, list, dict)):
+                errors.append(Diagnostic(where, 1, at, f"{key}: expected a single value, got '{stripped}'"))
+                ok = False
+                continue
+            value = plain(value)
+            if isinstance(default, (list, dict)):
+                errors.append(
+                    Diagnostic(where, 1, at, f"{key}: a grid cannot vary a {type(default).__name__} value")
+                )
+                ok = False
+                break
+            if not _same_kind(default, value):
+                errors.append(
+                    Diagnostic(
+                        where,
+                        1,
+                        at,
+                        f"{key}: expected {_type_name(default)} like its default {show(default)}, "
+                        f"got {show(value)} ({_type_name(value)})",
+                    )
+                )
+                ok = False
+                continue
+            if value in values:
+                errors.append(Diagnostic(where, 1, at, f"{key}: value {show(value)} given twice"))
+                ok = False
+                continue
+            values.append(value)
+            cols.append(at)
+        if any(a.key == name for a in axes):
+            errors.append(Diagnostic(where, 1, 1, f"{name}: this key has a --grid already"))
+            continue
+        if ok:
+            axes.append(Axis(name, kind, tuple(values), default, text, tuple(cols), key))
+    if not texts:
+        errors.append(Diagnostic("--grid", 1, 1, "a sweep needs at least one --grid KEY=VALUE[,VALUE...]"))
+    if errors:
+        raise InputError(errors)
+    return axes
+
+
+def _resolve_key(
+    key: str,
+    tree: TreeInfo,
+    config: dict[str, Any],
+    leaves: dict[str, Any],
+    where: str,
+    errors: list[Diagnostic],
+) -> tuple[str, str, Any] | None:
+    if key in tree.params:
+        return key, "param", tree.params[key]
+    found, value = _lookup(config, key)
+    candidate = key
+    if not found and "." not in key:
+        matches = [k for k in leaves if k.rsplit(".", 1)[-1] == key]
+        if len(matches) > 1:
+            errors.append(
+                Diagnostic(
+                    where,
+                    1,
+                    1,
+                    f"'{key}' is ambiguous: it names {', '.join(sorted(matches))}; give the dotted key",
+                )
+            )
+            return None
+        if matches:
+            candidate = matches[0]
+            found, value = True, leaves[candidate]
+    if not found or isinstance(value, dict):
+        names = [*tree.params, *leaves]
+        hint = did_you_mean(key, names)
+        if not hint and "." not in key:  # a bare name close to the last part of a config key
+            close = [
+                k
+                for k in leaves
+                if did_you_mean(key, [k.rsplit(".", 1)[-1]]) or k.rsplit(".", 1)[-1].startswith(key + "_")
+            ]
+            if close:
+                hint = f" (did you mean '{close[0]}'?)"
+        if found:  # a section: name what is under it instead of guessing
+            hint = f" (keys under it: {', '.join(sorted(value)[:8])}{', ...' if len(value) > 8 else ''})"
+        what = (
+            "a config section, not a value" if found else "neither a parameter of the tree nor a config key"
+        )
+        errors.append(
+            Diagnostic(
+                where,
+                1,
+                1,
+                f"'{key}' is {what}{hint} (tree {tree.name} params: {', '.join(tree.params) or 'none'})",
+            )
+        )
+        return None
+    if candidate in RESERVED_CONFIG or any(candidate.startswith(r + ".") for r in RESERVED_CONFIG):
+        errors.append(
+            Diagnostic(
+                where,
+                1,
+                1,
+                f"'{candidate}' cannot be swept: objects, seeds and run settings "
+                "are the sweep's own options (--object, --n, --seed)",
+            )
+        )
+        return None
+    return candidate, "config", value
+
+
+def make_cells(axes: Sequence[Axis]) -> list[Cell]:
+    """Every combination, first axis slowest; plus a ``defaults`` cell when none is the defaults."""
+    cells: list[Cell] = []
+    defaults = tuple((a.key, a.default) for a in axes)
+    for i, combo in enumerate(itertools.product(*(a.values for a in axes)), 1):
+        settings = tuple(zip((a.key for a in axes), combo, strict=True))
+        cells.append(Cell(f"c{i:03d}", settings, baseline=settings == defaults))
+    if not any(c.baseline for c in cells):
+        cells.append(Cell("defaults", defaults, baseline=True))
+    return cells
+
+
+def wrapper_text(tree: TreeInfo, cell: Cell, axes: Sequence[Axis]) -> str:
+    """The tree of one cell: the user's tree as a file subtree with the cell's params."""
+    params = cell.params(axes)
+    lines = [
+        f"# sweep cell {cell.id}: {tree.use} with {cell.label() or 'its defaults'}",
+        f"name: {tree.name}",
+    ]
+    if tree.rate_hz is not None:
+        lines.append(f"rate_hz: {json.dumps(tree.rate_hz)}")
+    lines += [
+        "root:",
+        "  subtree:",
+        f"    name: {json.dumps(tree.root_name)}",
+        f"    use: {json.dumps(tree.use)}",
+    ]
+    if params:
+        lines.append("    with: {" + ", ".join(f"{k}: {json.dumps(v)}" for k, v in params.items()) + "}")
+    return "\n".join(lines) + "\n"
+
+
+def config_overrides(
+    tree: TreeInfo, cell: Cell, axes: Sequence[Axis], config: dict[str, Any]
+) -> dict[str, Any]:
+    """The cell's config values, plus the tree's folder on the search path when outside trees/."""
+    out = dict(cell.config(axes))
+    if tree.extra_search:
+        path = list((config.get("trees") or {}).get("path") or ["trees"])
+        out["trees.path"] = [*path, *tree.extra_search]
+    return out
+
+
+class CellChecker:
+    """Checks cells as a run would: config readers, then the tree loader against the manifests."""
+
+    def __init__(
+        self,
+        tree: TreeInfo,
+        axes: Sequence[Axis],
+        paths: Sequence[str],
+        sets: Sequence[str],
+        overrides: dict[str, Any],
+    ) -> None:
+        self.tree = tree
+        self.axes = list(axes)
+        self.base = load_config(list(paths) or None, list(sets), overrides)
+
+    def config(self, values: dict[str, Any]) -> Config:
+        cfg = Config(copy.deepcopy(self.base.data), dict(self.base.marks), list(self.base.files))
+        for dotted, value in values.items():
+            *parents, last = dotted.split(".")
+            node = cfg.data
+            for part in parents:
+                node = node.setdefault(part, {})
+            node[last] = copy.deepcopy(value)
+            cfg.marks[dotted] = Mark("--grid", 1, 1)
+        return cfg
+
+    def problems(self, cell: Cell) -> list[str]:
+        """What is wrong with ``cell`` (empty: it would run)."""
+        from ..engine.loader import TreeLoader
+        from ..engine.registry import builtin_registry
+
+        cfg = self.config(config_overrides(self.tree, cell, self.axes, self.base.data))
+        errors = validate_config(cfg)
+        if errors:
+            return [d.message for d in errors]
+        try:
+            TreeLoader(builtin_registry(), cfg.data).load_text(
+                wrapper_text(self.tree, cell, self.axes), f"cell {cell.id}", self.tree.path.parent
+            )
+        except InputError as exc:
+            return [f"{Path(d.file).name}:{d.line}:{d.col}: {d.message}" for d in exc.diagnostics]
+        return []
+
+
+def check_cells(checker: CellChecker, cells: Sequence[Cell]) -> None:
+    """Each grid value on its own (the other axes at their defaults), then every cell.
+
+    Raises :class:`InputError` located at the offending ``--grid`` value, or naming the cell
+    when only a combination fails.
+    """
+    axes = checker.axes
+    defaults = {a.key: a.default for a in axes}
+    errors: list[Diagnostic] = []
+    bad_values: set[tuple[str, Any]] = set()
+    for axis in axes:
+        for i, value in enumerate(axis.values):
+            settings = tuple((k, value if k == axis.key else v) for k, v in defaults.items())
+            for problem in checker.problems(Cell("check", settings)):
+                m = axis.mark(i)
+                errors.append(Diagnostic(m.file, m.line, m.col, f"{axis.asked}={show(value)}: {problem}"))
+                bad_values.add((axis.key, json.dumps(value)))
+    if not errors:
+        for cell in cells:
+            for problem in checker.problems(cell):
+                errors.append(Diagnostic("--grid", 1, 1, f"cell {cell.id} ({cell.label()}): {problem}"))
+    if errors:
+        raise InputError(errors)

@@ -1,0 +1,203 @@
+"""Plan a sweep (cells x objects x seeds), run what is missing, record each trial, report.
+
+A trial of cell C runs the cell's wrapper tree (:func:`.grid.wrapper_text`). The wrapper's
+text travels with the task (:class:`CellTask`) and is written into a cache folder of the worker
+machine, so that a worker on another node needs the repository and the config files at the
+same paths, not the sweep's folder: results come back to the process that runs ``sweep`` and
+land in its folder only.
+"""
+
+from __future__ import annotations
+
+import datetime as dt
+import hashlib
+import os
+import sys
+import tempfile
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any
+
+from ..trials.executor import Cluster, run_series
+from ..trials.plan import TrialSpec, trial_seed
+from ..trials.trial import TrialResult, run_trial
+from . import report, store
+from .grid import Axis, Cell, TreeInfo, config_overrides, show, wrapper_text
+
+CELL_PREFIX = "cell:"
+
+
+class CellTask:
+    """Run a sweep trial on a worker: its cell's wrapper tree from a local cache file, then the trial."""
+
+    def __init__(self, texts: dict[str, str]) -> None:
+        self.texts = texts
+
+    def __call__(self, spec: TrialSpec) -> TrialResult:
+        cell = spec.tree.removeprefix(CELL_PREFIX)
+        return run_trial(replace(spec, tree=str(_cached(self.texts[cell]))))
+
+
+def _cached(text: str) -> Path:
+    folder = Path(tempfile.gettempdir()) / "bt-gripper-sweep"
+    path = folder / f"{hashlib.blake2b(text.encode(), digest_size=10).hexdigest()}.yaml"
+    if not path.exists():
+        folder.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_suffix(f".{os.getpid()}.tmp")
+        tmp.write_text(text, encoding="utf-8")
+        os.replace(tmp, path)  # whole or absent: several workers may write it at once
+    return path
+
+
+@dataclass
+class SweepPlan:
+    """Everything a sweep runs; stored in ``sweep.json`` for ``--resume``."""
+
+    tree_arg: str
+    tree: TreeInfo
+    grid: list[str]  # the --grid arguments
+    axes: list[Axis]
+    cells: list[Cell]
+    objects: list[str]
+    n: int
+    seed: int
+    config_paths: tuple[str, ...]
+    sets: tuple[str, ...]
+    max_seconds: float
+    base_config: dict[str, Any]
+
+    def texts(self) -> dict[str, str]:
+        return {c.id: wrapper_text(self.tree, c, self.axes) for c in self.cells}
+
+    def specs(self) -> list[TrialSpec]:
+        """Cell-major, then object, then seed index; every cell on the same seeds."""
+        out = []
+        for c in self.cells:
+            overrides = config_overrides(self.tree, c, self.axes, self.base_config)
+            for obj in self.objects:
+                for i in range(self.n):
+                    out.append(
+                        TrialSpec(
+                            tree=CELL_PREFIX + c.id,
+                            tree_name=self.tree.name,
+                            object_name=obj,
+                            index=i,
+                            seed=trial_seed(self.seed, obj, i),
+                            config_paths=self.config_paths,
+                            sets=self.sets,
+                            overrides=overrides,
+                            max_seconds=self.max_seconds,
+                        )
+                    )
+        return out
+
+    def manifest(self, command: str) -> dict[str, Any]:
+        return {
+            "version": 1,
+            "command": command,
+            "created_utc": dt.datetime.now(dt.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ"),
+            "tree": self.tree_arg,
+            "tree_file": str(self.tree.path),
+            "tree_name": self.tree.name,
+            "grid": self.grid,
+            "axes": [
+                {
+                    "key": a.key,
+                    "kind": a.kind,
+                    "asked": a.asked,
+                    "values": list(a.values),
+                    "default": a.default,
+                }
+                for a in self.axes
+            ],
+            "cells": [{"id": c.id, "settings": dict(c.settings), "defaults": c.baseline} for c in self.cells],
+            "wrappers": self.texts(),
+            "objects": self.objects,
+            "n": self.n,
+            "seed": self.seed,
+            "config_paths": list(self.config_paths),
+            "sets": list(self.sets),
+            "max_seconds": self.max_seconds,
+        }
+
+
+def _row(cell: Cell, spec: TrialSpec, r: TrialResult) -> dict[str, Any]:
+    row: dict[str, Any] = {"cell": cell.id, **{f"grid.{k}": show(v) for k, v in cell.settings}}
+    for name in store.TRIAL_COLUMNS:
+        row[name] = r.counted if name == "counted" else getattr(r, name)
+    return row
+
+
+def execute(
+    plan: SweepPlan,
+    folder: Path,
+    *,
+    jobs: int,
+    cluster: Cluster | None,
+    executor: str,
+    task: Any = None,
+    quiet: bool = False,
+) -> tuple[report.Tally, bool, int]:
+    """Run the trials missing from ``folder/results.csv``, then write the report.
+
+    Returns (tally, interrupted, trials run now). ``task``: what runs a spec on a worker
+    (default :class:`CellTask`; tests wrap it to fake the robot).
+    """
+    from ..trials.progress import ProgressBar
+
+    cells = {c.id: c for c in plan.cells}
+    header = store.columns([a.key for a in plan.axes])
+    results_path = folder / store.RESULTS
+    done = {store.trial_key(r["cell"], r["object"], r["index"]) for r in store.read_results(results_path)}
+    specs = plan.specs()
+    todo = [
+        s
+        for s in specs
+        if store.trial_key(s.tree.removeprefix(CELL_PREFIX), s.object_name, s.index) not in done
+    ]
+    if not quiet:
+        print(
+            f"sweep: {len(plan.cells)} cells x {len(plan.objects)} object(s) x {plan.n} = {len(specs)} trials"
+            + (f", {len(done)} already in {results_path}" if done else "")
+            + f"; running {len(todo)} on {executor}; folder {folder}",
+            flush=True,
+        )
+    results = store.ResultsFile(results_path, header)
+    bar = ProgressBar(len(todo)) if todo and not quiet else None
+
+    def on_result(spec: TrialSpec, r: TrialResult) -> None:
+        results.append(_row(cells[spec.tree.removeprefix(CELL_PREFIX)], spec, r))
+        if bar is not None:
+            bar.update(r.held)
+
+    t0 = time.monotonic()  # reported wall time, not logic
+    try:
+        outcome = run_series(
+            todo, jobs=jobs, cluster=cluster, task=task or CellTask(plan.texts()), on_result=on_result
+        )
+    finally:
+        if bar is not None:
+            bar.close()
+        results.close()
+    rows = store.read_results(results_path)
+    meta = {
+        "tree": plan.tree_arg,
+        "tree_name": plan.tree.name,
+        "n": plan.n,
+        "seed": plan.seed,
+        "planned": len(specs),
+        "folder": str(folder),
+        "executor": executor,
+        "wall_time_s": round(time.monotonic() - t0, 3),
+        "ran_now": len(outcome.results),
+        "interrupted": outcome.interrupted,
+        "command": " ".join(sys.argv),
+    }
+    t = report.write(folder, rows, plan.cells, plan.axes, plan.objects, meta)
+    return t, outcome.interrupted, len(outcome.results)
+
+
+def describe_cells(cells: Sequence[Cell]) -> str:
+    return "; ".join(f"{c.id}: {c.label()}" for c in cells)
