@@ -20,6 +20,7 @@ from bt_gripper.classify.model import load_model
 from bt_gripper.commands import _classifier_data as data
 from bt_gripper.commands import evaluate_classifier, render_dataset, train_classifier
 from bt_gripper.engine.config import load_config
+from bt_gripper.trials import executor
 from drivers.sim import contact
 from drivers.sim.gelsight import GelSightRenderer
 
@@ -113,7 +114,11 @@ def test_area_range_parses(text: str, bounds: tuple[float, float]) -> None:
     assert data.parse_area_range(text) == bounds
 
 
-def test_frames_come_in_a_fixed_order_whatever_the_jobs(fake_sim: dict[str, object]) -> None:
+def test_frames_come_in_a_fixed_order_whatever_the_jobs(
+    fake_sim: dict[str, object], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # The fakes are monkeypatched here: forked workers inherit them (production pools spawn).
+    monkeypatch.setattr(executor, "START_METHOD", "fork")
     one = list(data.sim_frames(request(trials=4), fake_sim))
     two = list(data.sim_frames(request(trials=4, jobs=2), fake_sim))
     assert [f.name for f in one] == [f.name for f in two]

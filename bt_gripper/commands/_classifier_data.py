@@ -512,8 +512,13 @@ def _ordered(
             frames, why = _work(task, config)
             yield task, frames, why
         return
+    from bt_gripper.trials.executor import process_context  # one start method for every pool
+
     pool = ProcessPoolExecutor(
-        max_workers=min(jobs, len(tasks)), initializer=_init_worker, initargs=(config,)
+        max_workers=min(jobs, len(tasks)),
+        mp_context=process_context(),
+        initializer=_init_worker,
+        initargs=(config,),
     )
     window: deque[tuple[_Grasp | _Trial, Future[tuple[list[SimFrame], str | None]]]] = deque()
     pending = iter(tasks)

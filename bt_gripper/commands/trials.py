@@ -51,6 +51,12 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
         "the real backend always runs one trial at a time",
     )
     parser.add_argument(
+        "--cluster",
+        metavar="local:N|ADDRESS",
+        help="run the simulated trials on Dask distributed: a local cluster of N workers, or the "
+        "scheduler at ADDRESS (docs/sweeps.md)",
+    )
+    parser.add_argument(
         "--compare",
         metavar="TREE",
         help="a second tree (e.g. the no-hold variant) run on the same seeds, shown side by side",
@@ -114,6 +120,18 @@ def run(args: argparse.Namespace, config: dict[str, Any]) -> int:
         return _bad(f"--jobs: expected an integer >= 1, got {args.jobs}")
     backend = str(config.get("backend", "sim"))
     real = backend == "real"
+    cluster = None
+    if getattr(args, "cluster", None):
+        from ..trials.executor import cluster_available, parse_cluster
+
+        try:
+            cluster = parse_cluster(args.cluster)
+        except ValueError as exc:
+            return _bad(str(exc))
+        if real:
+            return _bad("--cluster runs simulated trials; the real backend runs one at a time")
+        if not cluster_available():
+            return _bad("--cluster needs Dask distributed: pip install -e '.[cluster]'")
     try:
         objects = select_objects(args.object, config.get("objects"))
     except PlanError as exc:
@@ -159,12 +177,13 @@ def run(args: argparse.Namespace, config: dict[str, Any]) -> int:
         f"trials: {' vs '.join(repr(n) for _, n in trees)} on the {backend} backend: "
         f"{len(objects)} object(s) x {args.n} trial(s){' x 2 trees' if len(trees) == 2 else ''} "
         f"= {len(specs)} trials, "
-        + ("operator in the loop" if real else f"{jobs} job(s)")
+        + ("operator in the loop" if real else cluster.describe() if cluster else f"{jobs} job(s)")
         + f", series seed {series_seed}"
         + (f", report {out}" if out is not None else "")
     )
     return _execute(
-        specs, trees, objects, out, jobs=jobs, real=real, n=args.n, seed=series_seed, backend=backend
+        specs, trees, objects, out, jobs=jobs, real=real, n=args.n, seed=series_seed, backend=backend,
+        cluster=cluster,
     )
 
 
@@ -179,6 +198,7 @@ def _execute(
     n: int,
     seed: int,
     backend: str,
+    cluster: Any = None,
 ) -> int:
     import json
 
@@ -203,7 +223,7 @@ def _execute(
         if real:
             outcome = run_with_operator(specs, on_result=on_result)
         else:
-            outcome = run_series(specs, jobs=jobs, on_result=on_result)
+            outcome = run_series(specs, jobs=jobs, on_result=on_result, cluster=cluster)
     finally:
         if bar is not None:
             bar.close()
