@@ -147,7 +147,7 @@ def run(args: argparse.Namespace, config: dict[str, Any]) -> int:
             except (OSError, ValueError) as exc:
                 return _bad(f"--resume {folder}: no readable sweep.json there ({exc})")
             plan = _plan(
-                m["tree"],
+                m["tree_file"],  # as found when the sweep began: --resume may run elsewhere
                 m["grid"],
                 ",".join(m["objects"]),
                 int(m["n"]),
@@ -156,6 +156,7 @@ def run(args: argparse.Namespace, config: dict[str, Any]) -> int:
                 int(m["seed"]),
                 float(m["max_seconds"]),
             )
+            plan.tree_arg = m["tree"]
             planned = [(c["id"], c["settings"]) for c in m["cells"]]
             now = [(c.id, dict(c.settings)) for c in plan.cells]
             if planned != now:

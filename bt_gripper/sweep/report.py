@@ -243,8 +243,7 @@ def heatmap_cells(t: Tally, cells: Sequence[Cell], objects: Sequence[str], path:
                 data[i, j] = v
     width = 2.8 + 0.95 * len(cols) + 0.06 * max(len(_short(c)) for c in cells)
     fig, ax = plt.subplots(figsize=(width, 1.6 + 0.36 * len(cells)), dpi=110)
-    cmap = plt.get_cmap("RdYlGn").copy()
-    cmap.set_bad("#dddddd")
+    cmap = plt.get_cmap("RdYlGn").with_extremes(bad="#dddddd")
     im = ax.imshow(np.ma.masked_invalid(data), cmap=cmap, vmin=0.0, vmax=1.0, aspect="auto")
     ax.set_xticks(range(len(cols)), cols, rotation=35, ha="right", fontsize=8)
     labels = [f"{c.id}  {_short(c)}" + ("  (defaults)" if c.baseline else "") for c in cells]
@@ -317,8 +316,7 @@ def heatmap_grid(t: Tally, cells: Sequence[Cell], axes: Sequence[Axis], path: Pa
                         fontsize=7,
                         color=ink,
                     )
-        cmap = plt.get_cmap("RdYlGn").copy()
-        cmap.set_bad("#dddddd")
+        cmap = plt.get_cmap("RdYlGn").with_extremes(bad="#dddddd")
         im = ax.imshow(np.ma.masked_invalid(data), cmap=cmap, vmin=0.0, vmax=1.0)
         ax.set_xticks(range(len(b.values)), [show(v) for v in b.values], fontsize=8)
         ax.set_yticks(range(len(a.values)), [show(v) for v in a.values], fontsize=8)

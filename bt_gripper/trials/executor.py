@@ -32,9 +32,12 @@ import concurrent.futures as cf
 import contextlib
 import logging
 import multiprocessing
+import os
 import re
 import signal
 import sys
+import threading
+import time
 from collections import deque
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures.process import BrokenProcessPool
@@ -53,8 +56,8 @@ START_METHOD = "spawn"
 INFRASTRUCTURE = "infrastructure"
 #: Runs of a trial after its worker died under it.
 RETRIES = 1
-#: Trials queued per Dask worker thread beyond the one running (hides the scheduler's round trip).
-DASK_QUEUE_PER_SLOT = 1
+#: How often the Dask backend asks the scheduler how many worker threads are up, s.
+DASK_SLOTS_EVERY_S = 1.0
 
 OnResult = Callable[[TrialSpec, TrialResult], None]
 Task = Callable[[TrialSpec], TrialResult]
@@ -130,12 +133,30 @@ def _prepare_worker() -> None:
     """
     if _PREPARED:
         return
+    _exit_with_parent()
     from .. import cli
 
     if not cli._CHECKS_REGISTERED:
         cli._register_section_checks()
         cli._CHECKS_REGISTERED.append(True)
     _PREPARED.append(True)
+
+
+def _exit_with_parent(period_s: float = 0.5) -> None:
+    """End this worker process when the process that started it is gone.
+
+    A killed ``sweep`` (SIGKILL, a crash) cannot shut its pool down, and a spawned worker
+    holds both ends of its task queue, so it would wait for work forever.
+    """
+    parent = os.getppid()
+
+    def watch() -> None:
+        while True:
+            time.sleep(period_s)
+            if os.getppid() != parent:
+                os._exit(1)
+
+    threading.Thread(target=watch, name="exit-with-parent", daemon=True).start()
 
 
 def _ignore_sigint() -> None:
@@ -274,10 +295,13 @@ class _Dask(_Backend):
         self.local: Any = None
         if cluster.local:
             # A worker that dies under a trial makes the scheduler give up on it at once: the
-            # one retry is ours (the same rule as the pool's), not the scheduler's three.
+            # one retry is ours (the same rule as the pool's), not the scheduler's three. A
+            # worker is handed one trial at a time (saturation 1.0: the rest wait on the
+            # scheduler), so that a death is charged to the trial that was running only.
             with dask.config.set(
                 {
                     "distributed.scheduler.allowed-failures": 0,
+                    "distributed.scheduler.worker-saturation": 1.0,
                     "distributed.worker.multiprocessing-method": START_METHOD,
                     "distributed.worker.daemon": False,
                 }
@@ -295,8 +319,20 @@ class _Dask(_Backend):
             self.client = Client(cluster.address, timeout=30)
         with contextlib.suppress(Exception):  # Ctrl-C at the terminal is the client's to handle
             self.client.run(_ignore_sigint)
-        slots = sum(self.client.nthreads().values()) or 1
-        self.capacity = slots * (1 + DASK_QUEUE_PER_SLOT)
+        self._slots = 1
+        self._asked_s = -DASK_SLOTS_EVERY_S
+
+    @property
+    def capacity(self) -> int:  # type: ignore[override]
+        """The worker threads up now: no more trials than that are handed to the scheduler, so
+        that none waits on a worker behind another trial (a death there would be charged to it
+        too) and a restarted worker is counted only once it is back."""
+        now = time.monotonic()
+        if now - self._asked_s >= DASK_SLOTS_EVERY_S:
+            self._asked_s = now
+            with contextlib.suppress(Exception):
+                self._slots = max(1, sum(self.client.nthreads().values()))
+        return self._slots
 
     def submit(self, spec: TrialSpec, attempt: int) -> Any:
         return self.client.submit(run_in_worker, self.task, spec, pure=False, retries=0)

@@ -1,0 +1,347 @@
+"""The sweep command: grid checks, the same results on the pool and a local Dask cluster, resume.
+
+The small grid runs in the simulated cell with a short tree of real skills (to the bin, open,
+reference, into the rice, MPC grasp under a timeout: about 0.3 s a trial), so that the physics
+and the seeds decide the outcomes. The resume test uses a tree of engine nodes only, whose
+outcome is set by a tree parameter and whose length by another.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import multiprocessing
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from bt_gripper.cli import main
+from bt_gripper.engine.loader import repo_root
+from bt_gripper.sweep.stats import Rate, best, wilson_interval
+from bt_gripper.trials.plan import TrialSpec, trial_seed
+from bt_gripper.trials.trial import run_trial
+
+SHORT_TREE = """\
+name: short_cell
+params: {speed_mm_s: 150, depth_mm: 12}
+root:
+  sequence:
+    name: short
+    children:
+      - skill: move_to
+        with: {pose: above_bin, speed_mm_s: $params.speed_mm_s}
+      - skill: open_gripper
+        with: {width_mm: 50, speed_mm_s: 100}
+      - skill: capture_reference
+        with: {frames: 3}
+      - skill: insert_into_media
+        with: {depth_mm: $params.depth_mm, speed_mm_s: 10}
+      - timeout:
+          seconds: 3
+          child: {skill: mpc_grasp, with: {c_desired: 5500}}
+"""
+
+# Held when `hold` is true; `pause_s` of tree time makes a trial last (~0.1 s wall per 10 s).
+PAUSE_TREE = """\
+name: pause_task
+params: {hold: true, pause_s: 2.0}
+blackboard:
+  task.hold: $params.hold
+root:
+  sequence:
+    children:
+      - wait: {seconds: $params.pause_s}
+      - selector:
+          name: rub
+          children:
+            - sequence:
+                children:
+                  - check: {key: task.hold, equals: true}
+                  - set: {key: rub.cycles_done, value: 3}
+            - set: {key: rub.cycles_done, value: 1}
+      - check: {key: rub.cycles_done, equals: 3}
+"""
+
+
+def _rows(folder: Path) -> list[dict[str, str]]:
+    return list(csv.DictReader(io.StringIO((folder / "results.csv").read_text(encoding="utf-8"))))
+
+
+def _by_trial(folder: Path) -> dict[tuple[str, str, str], dict[str, str]]:
+    return {
+        (r["cell"], r["object"], r["index"]): {k: v for k, v in r.items() if k != "wall_time_s"}
+        for r in _rows(folder)
+    }
+
+
+@pytest.fixture(autouse=True)
+def no_processes_left():
+    yield
+    deadline = time.monotonic() + 10
+    while multiprocessing.active_children() and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert not multiprocessing.active_children()
+
+
+# -- statistics --------------------------------------------------------------------------------
+def test_wilson_interval_and_best() -> None:
+    low, high = wilson_interval(8, 10) or (0, 0)
+    assert (round(low, 4), round(high, 4)) == (0.4902, 0.9433)
+    low, high = wilson_interval(0, 5) or (0, 0)
+    assert low == 0.0 and 0.4 < high < 0.45  # not empty at 0/n
+    low, high = wilson_interval(5, 5) or (0, 0)
+    assert 0.55 < low < 0.6 and high == 1.0
+    assert wilson_interval(0, 0) is None
+    # More trials at the same rate win the tie (a higher lower bound); then the first cell.
+    assert best([("a", Rate(4, 5)), ("b", Rate(12, 15)), ("c", Rate(3, 5))]) == ("b", Rate(12, 15), 0)
+    assert best([("a", Rate(2, 5)), ("b", Rate(2, 5))]) == ("a", Rate(2, 5), 1)
+
+
+# -- bad grids ---------------------------------------------------------------------------------
+@pytest.mark.parametrize(
+    ("grid", "message"),
+    [
+        (
+            ["kp2=0.1"],
+            "--grid kp2=0.1:1:1: error: 'kp2' is neither a parameter of the tree nor a config key "
+            "(did you mean 'rub.kp'?)",
+        ),
+        (["b=1"], "(did you mean 'rub.b_mm'?)"),
+        (
+            ["rub_speed_mm_s=2,fast"],
+            "--grid rub_speed_mm_s=2,fast:1:18: error: rub_speed_mm_s: expected a number",
+        ),
+        (
+            ["hold_during_rub=true,1"],
+            "--grid hold_during_rub=true,1:1:22: error: hold_during_rub: expected a boolean",
+        ),
+        (
+            ["rub_speed_mm_s=4,80"],
+            "--grid rub_speed_mm_s=4,80:1:18: error: rub_speed_mm_s=80: singulation.yaml:",
+        ),
+        (["rub_speed_mm_s=4,80"], "rub.speed_mm_s: expected a number in (0, 50], got 80"),
+        (
+            ["mpc.c_desired_px=4500,-1"],
+            "--grid mpc.c_desired_px=4500,-1:1:23: error: mpc.c_desired_px=-1: "
+            "mpc.c_desired_px: expected a number > 0",
+        ),
+        (
+            ["horizon=30,2.5"],
+            "--grid horizon=30,2.5:1:12: error: horizon=2.5: mpc.horizon: expected an integer in",
+        ),
+        (["seed=1,2"], "'seed' cannot be swept"),
+        (["mpc=1"], "'mpc' is a config section, not a value"),
+        (["kp=0.1,,0.2"], "--grid kp=0.1,,0.2:1:8: error: kp: empty value"),
+        (["kp=0.1,0.1"], "kp: value 0.1 given twice"),
+        (["kp=0.1", "rub.kp=0.2"], "rub.kp: this key has a --grid already"),
+        (["kp"], "expected KEY=VALUE[,VALUE...]"),
+        (["place_a_labels=x"], "a grid cannot vary a list value"),
+    ],
+)
+def test_bad_grids_are_located_errors_before_anything_runs(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], grid: list[str], message: str
+) -> None:
+    args = [
+        "sweep",
+        "--tree",
+        "singulation.yaml",
+        "--object",
+        "golf_ball",
+        "--n",
+        "1",
+        "--out",
+        str(tmp_path / "o"),
+    ]
+    for g in grid:
+        args += ["--grid", g]
+    assert main(args) == 2
+    err = capsys.readouterr().err
+    assert message in err
+    assert not (tmp_path / "o").exists()  # nothing planned, nothing run
+
+
+def test_bare_key_resolves_to_the_one_config_key_ending_in_it(tmp_path: Path) -> None:
+    from bt_gripper.engine.config import load_config
+    from bt_gripper.sweep import grid
+
+    cfg = load_config().data
+    tree = grid.tree_info("singulation.yaml", cfg)
+    axes = grid.parse_axes(["kp=0.1,0.2", "hold_during_rub=false"], tree, cfg)
+    assert [(a.key, a.kind, a.default) for a in axes] == [
+        ("rub.kp", "config", 0.2),
+        ("hold_during_rub", "param", True),
+    ]
+    cells = grid.make_cells(axes)  # the defaults (0.2, true) are not a cell: one is added
+    assert [c.id for c in cells] == ["c001", "c002", "defaults"] and cells[-1].baseline
+
+
+# -- the small grid on the pool and on a local cluster --------------------------------------------
+def test_small_grid_gives_the_same_trials_on_the_pool_and_on_a_local_cluster(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    tree = tmp_path / "short.yaml"
+    tree.write_text(SHORT_TREE, encoding="utf-8")
+    common = [
+        "sweep",
+        "--tree",
+        str(tree),
+        "--grid",
+        "speed_mm_s=100,150,200",
+        "--grid",
+        "depth_mm=8,12",
+        "--object",
+        "golf_ball,almond",
+        "--n",
+        "5",
+        "--seed",
+        "3",
+    ]
+    assert main([*common, "--jobs", "2", "--out", str(tmp_path / "pool")]) == 0
+    assert main([*common, "--cluster", "local:2", "--out", str(tmp_path / "cluster")]) == 0
+    pool, cluster = _by_trial(tmp_path / "pool"), _by_trial(tmp_path / "cluster")
+    assert len(pool) == 3 * 2 * 2 * 5 == len(_rows(tmp_path / "pool"))
+    assert pool == cluster  # trial by trial: outcome, reason, tree time, ticks...
+    assert len({r["outcome"] for r in pool.values()}) > 1  # the seeds and settings matter here
+    # Every cell met the same scenes.
+    seeds = {(o, i): s for (c, o, i), s in ((k, r["seed"]) for k, r in pool.items())}
+    assert all(s == str(trial_seed(3, o, int(i))) for (o, i), s in seeds.items())
+    # The defaults cell runs the tree exactly as the tree file does when run on its own.
+    spec = TrialSpec(str(tree), "short_cell", "almond", 1, trial_seed(3, "almond", 1), overrides={})
+    alone = run_trial(spec)
+    row = pool[("c004", "almond", "1")]
+    assert (row["grid.speed_mm_s"], row["grid.depth_mm"]) == ("150", "12")
+    assert (row["outcome"], row["ticks"], row["reason"]) == (
+        alone.outcome,
+        str(alone.ticks),
+        alone.reason or "",
+    )
+    # The report: cells pooled, best per object, heat maps.
+    folder = tmp_path / "pool"
+    report = (folder / "report.md").read_text(encoding="utf-8")
+    assert "| **c004** (defaults) | 150 | 12 |" in report and "## Best setting per object" in report
+    cells = list(csv.DictReader(io.StringIO((folder / "cells.csv").read_text(encoding="utf-8"))))
+    assert len(cells) == 6 * 3  # 6 cells x (2 objects + all)
+    for c in cells:
+        k, n = int(c["successes"]), int(c["trials"])
+        assert n == (10 if c["object"] == "all" else 5)
+        low, high = wilson_interval(k, n) or (0, 0)
+        assert (float(c["wilson_low"]), float(c["wilson_high"])) == (round(low, 4), round(high, 4))
+    assert sum(c["best"] == "true" for c in cells) == 3  # one per object and one for all
+    for image in ("heatmap.png", "heatmap-grid.png"):
+        assert (folder / image).stat().st_size > 5000
+    assert "c004 (defaults)" in capsys.readouterr().out
+
+
+# -- durable and resumable ---------------------------------------------------------------------
+def _start(args: list[str], cwd: Path) -> subprocess.Popen[str]:
+    env = {**os.environ, "PYTHONPATH": str(repo_root())}
+    return subprocess.Popen(
+        [sys.executable, str(repo_root() / "main.py"), *args],
+        cwd=cwd,
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )
+
+
+def _wait_for_rows(proc: subprocess.Popen[str], path: Path, rows: int, timeout_s: float = 60.0) -> int:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        have = len(path.read_text().splitlines()) - 1 if path.exists() else 0
+        if have >= rows:
+            return have
+        assert proc.poll() is None, proc.communicate()
+        time.sleep(0.02)
+    raise AssertionError(f"{path}: fewer than {rows} rows after {timeout_s} s")
+
+
+def _group_gone(pgid: int, timeout_s: float = 15.0) -> bool:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        try:
+            os.killpg(pgid, 0)
+        except ProcessLookupError:
+            return True
+        time.sleep(0.1)
+    return False
+
+
+def test_a_killed_sweep_resumes_without_rerunning_finished_trials(tmp_path: Path) -> None:
+    (tmp_path / "pause.yaml").write_text(PAUSE_TREE, encoding="utf-8")
+    out = tmp_path / "sweep"
+    args = [
+        "sweep",
+        "--tree",
+        "pause.yaml",
+        "--grid",
+        "hold=true,false",
+        "--grid",
+        "pause_s=30,40",
+        "--object",
+        "golf_ball,almond",
+        "--n",
+        "3",
+        "--out",
+        str(out),
+        "--jobs",
+        "2",
+    ]
+    planned = 5 * 2 * 3  # 4 cells and the defaults (pause_s 2.0 is in no cell), 2 objects, 3 seeds
+    results = out / "results.csv"
+
+    # 1. A crash: SIGKILL midway. What finished is on disk; the workers do not outlive it.
+    proc = _start(args, tmp_path)
+    _wait_for_rows(proc, results, 4)
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.communicate(timeout=30)
+    try:
+        assert _group_gone(proc.pid), "worker processes outlived the killed sweep"
+    finally:
+        with pytest.raises(ProcessLookupError):
+            os.killpg(proc.pid, signal.SIGKILL)
+    first = results.read_text()
+    done_first = len(first.splitlines()) - 1
+    assert 4 <= done_first < planned
+
+    # 2. Resumed, then stopped with SIGINT: the trials in flight finish, the report is written.
+    proc = _start(["sweep", "--resume", str(out), "--jobs", "2"], tmp_path)
+    _wait_for_rows(proc, results, done_first + 3)
+    os.kill(proc.pid, signal.SIGINT)
+    stdout, stderr = proc.communicate(timeout=60)
+    assert proc.returncode == 130, stderr
+    assert f"{done_first} already in" in stdout
+    assert "interrupted" in stderr and _group_gone(proc.pid)
+    second = results.read_text()
+    assert second.startswith(first)  # appended to, never rewritten
+    done_second = len(second.splitlines()) - 1
+    assert done_second < planned
+    report = (out / "report.md").read_text()
+    assert f"finished: {done_second} of {planned}; **interrupted**" in report
+    assert "interrupted" not in {r["outcome"] for r in _rows(out)}
+
+    # 3. Resumed to the end: only the missing trials run, each trial is in the file once.
+    assert main(["sweep", "--resume", str(out), "--jobs", "2"]) == 0
+    rows = _rows(out)
+    keys = [(r["cell"], r["object"], r["index"]) for r in rows]
+    assert len(keys) == len(set(keys)) == planned
+    assert results.read_text().startswith(second)
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["ran_now"] == planned - done_second and summary["finished"] == planned
+    held = {(r["grid.hold"], r["held"]) for r in rows}
+    assert held == {("true", "true"), ("false", "false")}  # the tree param reached the tree
+    assert "finished: 30 of 30" in (out / "report.md").read_text()
+
+
+def test_resume_refuses_a_plan_and_needs_a_sweep(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["sweep", "--resume", str(tmp_path)]) == 2
+    assert "no readable sweep.json" in capsys.readouterr().err
+    assert main(["sweep", "--resume", str(tmp_path), "--grid", "kp=1"]) == 2
+    assert "takes the tree, grid" in capsys.readouterr().err
