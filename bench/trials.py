@@ -10,6 +10,11 @@
 
 Both go through the ``trials`` command exactly as a user runs it, into a temporary folder.
 Goals (issue 6): <= 1.5 s per trial; <= 3 minutes for the 150-trial table with --jobs 2.
+
+3. ``--executors R``: the same trials on the local process pool (2 processes) and on a local
+   Dask cluster of 2 workers, R rounds side by side (pool, cluster, pool, ...): trials per
+   second with start-up included, the start-up (time to the first result), and the ratio of
+   the cluster's wall time to the pool's (goal, issue 14: <= 1.2).
 """
 
 from __future__ import annotations
@@ -58,6 +63,50 @@ def describe(label: str, trials: list[dict[str, Any]]) -> None:
     )
 
 
+GOAL_CLUSTER_RATIO = 1.2
+
+
+def executor_comparison(tree: str, objects: list[str], n: int, rounds: int, seed: int) -> None:
+    """Trials per second on the pool and on a local 2-worker Dask cluster, side by side."""
+    sys.path.insert(0, str(ROOT))
+    from bt_gripper.trials.executor import Cluster, run_series
+    from bt_gripper.trials.plan import plan_trials
+
+    specs = plan_trials([(tree, Path(tree).stem)], objects, n, seed)
+    runs: dict[str, list[tuple[float, float, list[float]]]] = {"pool": [], "cluster": []}
+    for _ in range(rounds):
+        for name, kw in (("pool", {"jobs": 2}), ("cluster", {"cluster": Cluster(None, 2)})):
+            first: list[float] = []
+            t0 = time.perf_counter()
+
+            def seen(spec: Any, result: Any, first: list[float] = first, t0: float = t0) -> None:
+                if not first:
+                    first.append(time.perf_counter() - t0)
+
+            out = run_series(specs, on_result=seen, **kw)  # type: ignore[arg-type]
+            wall_s = time.perf_counter() - t0
+            runs[name].append((wall_s, first[0] if first else wall_s, [r.wall_time_s for r in out.results]))
+    shown = ", ".join(objects)
+    print(f"executors: {len(specs)} trials ({shown} x {n}), {rounds} round(s) each, side by side")
+    for name, label in (("pool", "process pool, 2 processes"), ("cluster", "Dask local cluster, 2 workers")):
+        walls = [w for w, _, _ in runs[name]]
+        starts = [s for _, s, _ in runs[name]]
+        per_trial = [t for _, _, ts in runs[name] for t in ts]
+        print(
+            f"  {label:30s}: {len(specs) / statistics.median(walls):.2f} trials/s "
+            f"(wall median {statistics.median(walls):.1f} s, p99 {pct(walls, 0.99):.1f} s; "
+            f"first result after {statistics.median(starts):.1f} s; "
+            f"per trial median {statistics.median(per_trial):.2f} s, "
+            f"p99 {pct(per_trial, 0.99):.2f} s)"
+        )
+    ratios = [c[0] / p[0] for p, c in zip(runs["pool"], runs["cluster"], strict=True)]
+    verdict = "ok" if statistics.median(ratios) <= GOAL_CLUSTER_RATIO else "ABOVE GOAL"
+    print(
+        f"  cluster / pool wall time: median {statistics.median(ratios):.2f}, per round "
+        f"{', '.join(f'{r:.2f}' for r in ratios)} (goal <= {GOAL_CLUSTER_RATIO}: {verdict})"
+    )
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--tree", default="singulation.yaml")
@@ -67,7 +116,17 @@ def main() -> None:
     p.add_argument("--jobs", type=int, default=2, help="worker processes of the table")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--no-table", action="store_true", help="only the single-trial measurement")
+    p.add_argument(
+        "--executors",
+        type=int,
+        default=0,
+        metavar="R",
+        help="only the pool vs local Dask cluster comparison, R rounds (trials: --object x --n)",
+    )
     args = p.parse_args()
+    if args.executors:
+        executor_comparison(args.tree, args.object.split(","), args.n, args.executors, args.seed)
+        return
     common = ["--tree", args.tree, "--seed", str(args.seed)]
     with tempfile.TemporaryDirectory() as tmp:
         single = ["--n", str(args.single), "--object", args.object, "--jobs", "1"]

@@ -11,10 +11,12 @@ from __future__ import annotations
 
 import datetime as dt
 import hashlib
+import json
 import os
 import sys
 import tempfile
 import time
+import zlib
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -30,14 +32,27 @@ CELL_PREFIX = "cell:"
 
 
 class CellTask:
-    """Run a sweep trial on a worker: its cell's wrapper tree from a local cache file, then the trial."""
+    """Run a sweep trial on a worker: its cell's wrapper tree from a local cache file, then the trial.
+
+    It is sent with every trial: the wrappers, which differ in a few values only, travel
+    compressed (50 cells: about 2 kB instead of 15 kB).
+    """
 
     def __init__(self, texts: dict[str, str]) -> None:
-        self.texts = texts
+        self.packed = zlib.compress(json.dumps(texts, sort_keys=True).encode(), 9)
+
+    def texts(self) -> dict[str, str]:
+        texts = _UNPACKED.get(self.packed)
+        if texts is None:
+            texts = _UNPACKED[self.packed] = json.loads(zlib.decompress(self.packed))
+        return texts
 
     def __call__(self, spec: TrialSpec) -> TrialResult:
         cell = spec.tree.removeprefix(CELL_PREFIX)
-        return run_trial(replace(spec, tree=str(_cached(self.texts[cell]))))
+        return run_trial(replace(spec, tree=str(_cached(self.texts()[cell]))))
+
+
+_UNPACKED: dict[bytes, dict[str, str]] = {}
 
 
 def _cached(text: str) -> Path:

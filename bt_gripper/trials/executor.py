@@ -304,6 +304,9 @@ class _Dask(_Backend):
                     "distributed.scheduler.worker-saturation": 1.0,
                     "distributed.worker.multiprocessing-method": START_METHOD,
                     "distributed.worker.daemon": False,
+                    # Its sampling profiler walks the stacks every 10 ms and competes with the
+                    # trial, which holds the GIL, for it.
+                    "distributed.worker.profile.enabled": False,
                 }
             ):
                 self.local = LocalCluster(
