@@ -56,6 +56,14 @@ def test_parse_cluster() -> None:
             parse_cluster(bad)
 
 
+def test_trials_takes_cluster_and_says_what_is_wrong_with_it(capsys: pytest.CaptureFixture[str]) -> None:
+    from bt_gripper.cli import main
+
+    args = ["trials", "--tree", "singulation.yaml", "--n", "1", "--object", "golf_ball", "--no-record"]
+    assert main([*args, "--cluster", "local:0"]) == 2
+    assert "--cluster local:0: expected local:N with N >= 1 workers" in capsys.readouterr().err
+
+
 def test_one_start_method_for_every_pool() -> None:
     assert executor.START_METHOD == "spawn"
     assert executor.process_context().get_start_method() == "spawn"

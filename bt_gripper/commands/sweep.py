@@ -117,6 +117,8 @@ def run(args: argparse.Namespace, config: dict[str, Any]) -> int:
 
     if args.step:
         return _bad("--step is not available for sweeps")
+    if args.fault:
+        return _bad("--fault is not available for sweeps: put the faults under 'faults:' in a --config file")
     if args.n < 1:
         return _bad(f"--n: expected an integer >= 1, got {args.n}")
     if args.jobs is not None and args.jobs < 1:
@@ -233,7 +235,7 @@ def _print_summary(plan: Any, t: Any) -> None:
     from ..sweep.stats import best
 
     for c in plan.cells:
-        mark = " (defaults)" if c.baseline else ""
+        mark = " (defaults)" if c.baseline and c.id != "defaults" else ""
         print(f"  {c.id}{mark}: {c.label()}: {t.rates[(c.id, ALL)].cell()}")
     for o in (*plan.objects, ALL):
         top = best([(c.id, t.rates[(c.id, o)]) for c in plan.cells])
