@@ -345,3 +345,26 @@ def test_resume_refuses_a_plan_and_needs_a_sweep(tmp_path: Path, capsys: pytest.
     assert "no readable sweep.json" in capsys.readouterr().err
     assert main(["sweep", "--resume", str(tmp_path), "--grid", "kp=1"]) == 2
     assert "takes the tree, grid" in capsys.readouterr().err
+
+
+def test_a_sweep_runs_on_an_existing_cluster_by_its_address(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    import dask
+    from distributed import LocalCluster
+
+    (tmp_path / "pause.yaml").write_text(PAUSE_TREE, encoding="utf-8")
+    common = ["sweep", "--tree", str(tmp_path / "pause.yaml"), "--grid", "hold=true,false"]
+    common += ["--object", "golf_ball,almond", "--n", "2"]
+    assert main([*common, "--jobs", "1", "--out", str(tmp_path / "here")]) == 0
+    with LocalCluster(
+        n_workers=1, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None
+    ) as cluster:
+        address = cluster.scheduler_address
+        assert main([*common, "--cluster", address, "--out", str(tmp_path / "there")]) == 0
+    assert _by_trial(tmp_path / "here") == _by_trial(tmp_path / "there")
+    assert address in (tmp_path / "there" / "report.md").read_text()
+    capsys.readouterr()
+    with dask.config.set({"distributed.comm.timeouts.connect": "1s"}):
+        assert main([*common, "--cluster", "tcp://127.0.0.1:1", "--out", str(tmp_path / "nowhere")]) == 2
+    assert "--cluster tcp://127.0.0.1:1: " in capsys.readouterr().err

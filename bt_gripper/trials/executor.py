@@ -319,7 +319,8 @@ class _Dask(_Backend):
                 )
             self.client = Client(self.local)
         else:
-            self.client = Client(cluster.address, timeout=30)
+            # Waits distributed.comm.timeouts.connect (30 s) for the scheduler to answer.
+            self.client = Client(cluster.address)
         with contextlib.suppress(Exception):  # Ctrl-C at the terminal is the client's to handle
             self.client.run(_ignore_sigint)
         self._slots = 1
