@@ -103,6 +103,26 @@ def test_wilson_interval_and_best() -> None:
     assert best([("a", Rate(2, 5)), ("b", Rate(2, 5))]) == ("a", Rate(2, 5), 1)
 
 
+def test_infrastructure_failures_are_no_task_failures_in_the_tally() -> None:
+    from bt_gripper.sweep.grid import Cell
+    from bt_gripper.sweep.report import ALL, tally
+
+    cells = [Cell("c001", (("k", 1),), baseline=True)]
+
+    def row(index: int, outcome: str, held: bool, counted: bool) -> dict[str, str]:
+        flags = {"held": str(held).lower(), "counted": str(counted).lower()}
+        return {"cell": "c001", "object": "a", "index": str(index), "outcome": outcome, **flags}
+
+    rows = [
+        row(0, "success", True, True),
+        row(1, "failure", False, True),
+        row(2, "infrastructure", False, False),
+    ]
+    t = tally(rows, cells, ["a"])
+    assert t.rates[("c001", "a")] == Rate(1, 2) == t.rates[("c001", ALL)]
+    assert (t.infrastructure, t.errors, t.finished) == (1, 0, 3)
+
+
 # -- bad grids ---------------------------------------------------------------------------------
 @pytest.mark.parametrize(
     ("grid", "message"),

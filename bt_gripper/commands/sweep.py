@@ -117,6 +117,8 @@ def run(args: argparse.Namespace, config: dict[str, Any]) -> int:
 
     if args.step:
         return _bad("--step is not available for sweeps")
+    if args.realtime:
+        return _bad("--realtime is not available for sweeps: they tick on the virtual clock")
     if args.fault:
         return _bad("--fault is not available for sweeps: put the faults under 'faults:' in a --config file")
     if args.n < 1:
