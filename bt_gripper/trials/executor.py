@@ -318,11 +318,13 @@ class _Dask(_Backend):
                     silence_logs=logging.ERROR,
                 )
             self.client = Client(self.local)
+            # Ctrl-C at the terminal reaches these workers too: it is the client's to handle.
+            # (Workers of an existing cluster are left alone: their owner stops them so.)
+            with contextlib.suppress(Exception):
+                self.client.run(_ignore_sigint)
         else:
             # Waits distributed.comm.timeouts.connect (30 s) for the scheduler to answer.
             self.client = Client(cluster.address)
-        with contextlib.suppress(Exception):  # Ctrl-C at the terminal is the client's to handle
-            self.client.run(_ignore_sigint)
         self._slots = 1
         self._asked_s = -DASK_SLOTS_EVERY_S
 
