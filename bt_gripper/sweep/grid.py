@@ -404,14 +404,12 @@ def check_cells(checker: CellChecker, cells: Sequence[Cell]) -> None:
     axes = checker.axes
     defaults = {a.key: a.default for a in axes}
     errors: list[Diagnostic] = []
-    bad_values: set[tuple[str, Any]] = set()
     for axis in axes:
         for i, value in enumerate(axis.values):
             settings = tuple((k, value if k == axis.key else v) for k, v in defaults.items())
             for problem in checker.problems(Cell("check", settings)):
                 m = axis.mark(i)
                 errors.append(Diagnostic(m.file, m.line, m.col, f"{axis.asked}={show(value)}: {problem}"))
-                bad_values.add((axis.key, json.dumps(value)))
     if not errors:
         for cell in cells:
             for problem in checker.problems(cell):

@@ -14,8 +14,9 @@ cluster and the classifier's data pool alike, so that no code path works only be
 forked child inherited its parent's state. A trial's result depends only on its spec, so the
 same specs give the same results on every executor and in any scheduling order.
 
-Trials are handed out in plan order and at most a few per worker are in flight, so that
-stopping is quick. A worker process that dies while running a trial costs that trial one
+Trials are handed out in plan order, one per worker process at a time (the pool's processes,
+the cluster's worker threads), so that stopping is quick and a death is charged to the trial
+that was running. A worker process that dies while running a trial costs that trial one
 attempt: it is run again once (in a fresh process of its own on the pool, so that the death of
 a neighbour is not held against it); if it dies again it is recorded with outcome
 :data:`INFRASTRUCTURE`, which is not a task outcome and is left out of every count.
