@@ -308,6 +308,15 @@ class _Dask(_Backend):
                     # Its sampling profiler walks the stacks every 10 ms and competes with the
                     # trial, which holds the GIL, for it.
                     "distributed.worker.profile.enabled": False,
+                    # The event loops' housekeeping wakes every worker 50 times a second by
+                    # default (tick 20 ms) and samples the system twice a second; trials last
+                    # about a second each, so once a second is plenty.
+                    "distributed.admin.tick.interval": "1s",
+                    "distributed.admin.system-monitor.interval": "5s",
+                    # The workers get this process's environment, as the pool's do. Dask's
+                    # default sets MALLOC_TRIM_THRESHOLD_, which turns off glibc's adaptive
+                    # mmap threshold: every large image array is then mapped and unmapped anew.
+                    "distributed.nanny.pre-spawn-environ": {},
                 }
             ):
                 self.local = LocalCluster(
@@ -317,6 +326,7 @@ class _Dask(_Backend):
                     dashboard_address=None,
                     host="127.0.0.1",
                     silence_logs=logging.ERROR,
+                    memory_limit=0,  # no spilling or pausing: a trial holds a few tens of MB
                 )
             self.client = Client(self.local)
             # Ctrl-C at the terminal reaches these workers too: it is the client's to handle.
