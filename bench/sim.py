@@ -29,7 +29,7 @@ import yaml
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from bt_gripper.engine.harness import DryRun  # noqa: E402
+from bt_gripper.app import dry_run  # noqa: E402
 from bt_gripper.engine.loader import TreeLoader  # noqa: E402
 from bt_gripper.engine.registry import builtin_registry  # noqa: E402
 from drivers import make_robot  # noqa: E402
@@ -145,7 +145,7 @@ root:
 def run_tree(config: dict[str, Any]) -> tuple[float, float, int]:
     """Runs TREE through the engine on the simulated cell; returns (sim s, wall s, ticks)."""
     tree = TreeLoader(builtin_registry(), config).load_text(TREE, "<bench>")
-    run = DryRun.on_robot(tree, config)
+    run = dry_run(tree, config)
     wall0 = time.perf_counter()
     result = run.run()
     wall_s = time.perf_counter() - wall0

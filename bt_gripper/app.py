@@ -13,6 +13,7 @@ from typing import Any
 from .engine.clock import VirtualClock, WallClock
 from .engine.config import Config, located
 from .engine.context import FailureReport, describe_exception
+from .engine.harness import DryRun
 from .engine.loader import LoadedTree
 from .engine.records import Recorder, new_run_dir
 from .engine.runner import EXIT_DEVICE, Runner, RunResult
@@ -30,6 +31,17 @@ def make_robot(cfg: Config, now: Any) -> Any:
         if getattr(exc, "key", None):
             raise located(cfg, exc) from None
         raise
+
+
+def dry_run(tree: LoadedTree, config: dict[str, Any], **kwargs: Any) -> DryRun:
+    """A :class:`DryRun` of ``tree`` against the robot the config describes (the simulated cell
+    by default), built on the run's virtual clock and connected."""
+    import drivers
+
+    clock = VirtualClock()
+    robot = drivers.make_robot(config, now=clock.now)
+    robot.connect()
+    return DryRun(tree, config=config, robot=robot, clock=clock, **kwargs)
 
 
 def _run_dir(args: argparse.Namespace, cfg: Config, tree_name: str) -> Path | None:

@@ -9,6 +9,7 @@ from typing import Any
 import pytest
 from py_trees import common
 
+from bt_gripper.app import dry_run
 from bt_gripper.engine.config import load_config
 from bt_gripper.engine.harness import DryRun
 from bt_gripper.engine.loader import TreeLoader
@@ -71,7 +72,7 @@ def dry(text_or_name: str, *sets: str) -> DryRun:
     tree = (
         loader.load_text(text_or_name, "<test>", None) if "\n" in text_or_name else loader.load(text_or_name)
     )
-    return DryRun.on_robot(tree, config)
+    return dry_run(tree, config)
 
 
 def card_of(run: DryRun) -> Any:

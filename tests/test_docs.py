@@ -14,9 +14,9 @@ import numpy as np
 import pytest
 import yaml
 
+from bt_gripper.app import dry_run
 from bt_gripper.cli import main
 from bt_gripper.engine.config import load_config
-from bt_gripper.engine.harness import DryRun
 from bt_gripper.engine.loader import TreeLoader
 from bt_gripper.engine.registry import builtin_registry, catalogue_markdown
 
@@ -47,7 +47,7 @@ def test_each_example_of_the_guide_validates_and_runs_in_the_sim(
     cfg = load_config().data
     tree = TreeLoader(builtin_registry(), cfg, strict_dataflow=True).load(str(path))
     assert tree.name == name and not tree.warnings
-    result = DryRun.on_robot(tree, cfg).run(max_ticks=60 * 60)
+    result = dry_run(tree, cfg).run(max_ticks=60 * 60)
     assert result.outcome == expect, result.failure
 
 

@@ -7,6 +7,7 @@ from pathlib import Path
 import pytest
 import yaml
 
+from bt_gripper.app import dry_run
 from bt_gripper.control.rub import RubConfig, rub_plan
 from bt_gripper.errors import ConfigFieldError
 
@@ -88,14 +89,13 @@ def _rub_run(params: str):
     import numpy as np
 
     from bt_gripper.engine.config import load_config
-    from bt_gripper.engine.harness import DryRun
     from bt_gripper.engine.loader import TreeLoader
     from bt_gripper.engine.registry import builtin_registry
 
     config = load_config(None, ["sim.object=null", "sim.scene=[]"]).data
     text = f"name: t\nroot:\n  skill: rub\n  with: {{{params}}}\n"
     tree = TreeLoader(builtin_registry(), config).load_text(textwrap.dedent(text), "<test>")
-    run = DryRun.on_robot(tree, config)
+    run = dry_run(tree, config)
     run.runner.setup()
     run.bb.set("grasp.width_mm", 20.0)
     run.bb.set("tactile.reference", np.zeros((240, 320, 3), np.float32))

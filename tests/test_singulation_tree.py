@@ -7,6 +7,7 @@ from typing import Any
 import pytest
 from py_trees import common
 
+from bt_gripper.app import dry_run
 from bt_gripper.engine.config import load_config
 from bt_gripper.engine.harness import DryRun
 from bt_gripper.engine.loader import TreeLoader
@@ -18,7 +19,7 @@ R, S, F, INV = common.Status.RUNNING, common.Status.SUCCESS, common.Status.FAILU
 def singulation(*sets: str, tree: str = "singulation") -> DryRun:
     config = load_config(None, list(sets)).data
     loaded = TreeLoader(builtin_registry(), config).load(tree)
-    return DryRun.on_robot(loaded, config)
+    return dry_run(loaded, config)
 
 
 def test_the_mpc_converges_before_the_lift_and_holds_during_it() -> None:
@@ -116,7 +117,7 @@ def test_each_skill_halt_stops_its_motion(skill: str) -> None:
     config = load_config(None, ["sim.object=none"]).data
     indented = "\n".join("  " + line for line in body.splitlines())
     tree = TreeLoader(builtin_registry(), config).load_text(f"name: t\nroot:\n{indented}\n", "<test>")
-    run = DryRun.on_robot(tree, config)
+    run = dry_run(tree, config)
     run.run_until(skill, R, max_ticks=2000)
     assert run.tick(20) is R
     robot = run.runner.robot

@@ -8,6 +8,7 @@ from typing import Any
 import pytest
 from py_trees import common
 
+from bt_gripper.app import dry_run
 from bt_gripper.engine.config import load_config
 from bt_gripper.engine.harness import DryRun
 from bt_gripper.engine.loader import TreeLoader
@@ -23,7 +24,7 @@ def cell(*sets: str, **overrides: Any) -> dict[str, Any]:
 def dry(root: str, config: dict[str, Any]) -> DryRun:
     text = "name: t\nroot:\n" + textwrap.indent(textwrap.dedent(root).strip("\n"), "  ") + "\n"
     tree = TreeLoader(builtin_registry(), config).load_text(text, "<test>")
-    return DryRun.on_robot(tree, config)
+    return dry_run(tree, config)
 
 
 BALL = "sim.scene=[{type: sphere, radius_mm: 8}]"

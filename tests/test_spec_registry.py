@@ -97,7 +97,8 @@ def test_two_distributions_naming_the_same_skill_is_an_error(lab_dist: Path) -> 
 
 def test_the_engine_imports_no_skill_or_domain_package() -> None:
     engine = ROOT / "bt_gripper" / "engine"
-    forbidden = ("skills", "drivers", "bt_gripper.trials", "bt_gripper.commands", "bt_gripper.classify")
+    domain = ("trials", "commands", "classify", "control", "perception", "monitor", "sweep", "app", "cli")
+    forbidden = ("skills", "drivers", *(f"bt_gripper.{d}" for d in domain), *(f"..{d}" for d in domain))
     offenders = []
     for path in engine.rglob("*.py"):
         for n, line in enumerate(path.read_text(encoding="utf-8").splitlines(), 1):
@@ -106,8 +107,7 @@ def test_the_engine_imports_no_skill_or_domain_package() -> None:
                 target = words[1]
                 if any(target == f or target.startswith(f + ".") for f in forbidden):
                     offenders.append(f"{path.relative_to(ROOT)}:{n}: {line.strip()}")
-    # harness.DryRun.on_robot builds the simulated cell (owned by the harness's engineer)
-    assert [o for o in offenders if "harness.py" not in o] == []
+    assert offenders == []
 
 
 def test_validate_in_a_fresh_interpreter_does_not_import_skills_by_name() -> None:

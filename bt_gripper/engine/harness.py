@@ -64,17 +64,6 @@ class DryRun:
         self.runner.setup()
 
     @classmethod
-    def on_robot(cls, tree: LoadedTree, config: dict[str, Any], **kwargs: Any) -> DryRun:
-        """A dry run against the robot the config describes (the simulated cell by default),
-        built on this run's virtual clock and connected."""
-        import drivers
-
-        clock = VirtualClock()
-        robot = drivers.make_robot(config, now=clock.now)
-        robot.connect()
-        return cls(tree, config=config, robot=robot, clock=clock, **kwargs)
-
-    @classmethod
     def from_text(
         cls,
         text: str,
