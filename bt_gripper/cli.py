@@ -170,11 +170,16 @@ def _register_skill_settings_check() -> None:
     register_section_check(skill_settings)
 
 
-def _load_config(args: argparse.Namespace) -> Config:
+def register_config_checks() -> None:
+    """Register, once, the checks of the config sections the other layers own."""
     if not _CHECKS_REGISTERED:
         _register_section_checks()
         _register_skill_settings_check()
         _CHECKS_REGISTERED.append(True)
+
+
+def _load_config(args: argparse.Namespace) -> Config:
+    register_config_checks()
     overrides: dict[str, Any] = {}
     if args.seed is not None:
         overrides["seed"] = args.seed

@@ -21,7 +21,7 @@ import pytest
 from doubles import FakeRobot
 
 import bt_gripper.app
-from bt_gripper.cli import main
+from bt_gripper.cli import main, register_config_checks
 from bt_gripper.engine import config
 from bt_gripper.engine.loader import TreeLoader
 from bt_gripper.engine.registry import builtin_registry
@@ -94,6 +94,7 @@ def cell(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
     monkeypatch.setattr(bt_gripper.app, "make_robot", lambda cfg, now: FakeRobot())
     monkeypatch.chdir(tmp_path)
     # FakeRobot's own section (drop and confusion seeds); the real cell has no such section.
+    register_config_checks()
     monkeypatch.setattr(config, "_SECTIONS", config._SECTIONS | {"test"})
     return tmp_path
 
@@ -267,7 +268,8 @@ def test_trials_command_writes_the_table_i_report(cell: Path, capsys: pytest.Cap
     assert "4/6 trials held the object" in captured.out and "trials [" in captured.err
     assert {p.name for p in out.iterdir()} == {
         "report.md", "table.md", "table.csv", "failures.md", "failures.csv", "trials.jsonl", "summary.json",
-        "confusion-fake_singulation.csv", "confusion-fake_singulation.png",
+        "confusion-fake_singulation.csv", "confusion-fake_singulation.png", "confusion-fake_singulation.svg",
+        "successes.png", "successes.svg",
     }
     rows = {(r["scope"], r["name"]): r for r in _csv(out / "table.csv")}
     assert [n for s, n in rows if s == "object"] == ["almond", "strawberry", "golf_ball"]  # Table I order

@@ -284,6 +284,26 @@ def operator_notes(results: Sequence[TrialResult]) -> list[str]:
     return notes
 
 
+def _write_figures(
+    run_dir: Path,
+    results: Sequence[TrialResult],
+    trees: Sequence[str],
+    objects: Sequence[str],
+    matrices: dict[str, cm.Confusion],
+) -> None:
+    """``successes.png/svg`` (bars per object beside the paper's Table I) and the confusion
+    matrices as ``confusion-<tree>.png/svg`` (matplotlib)."""
+    from ..plots import write_trials_figures
+
+    per_object = {}
+    for o in objects:
+        counts = {t: count(results, t, [o]) for t in trees}
+        per_object[o] = {t: (c.successes, c.trials) for t, c in counts.items()}
+    paper = {o: (TABLE_I[o][1], TABLE_I_TRIALS) for o in objects if o in TABLE_I}
+    confusions = {t: (m.rows, m.cols, m.counts) for t, m in matrices.items()}
+    write_trials_figures(run_dir, per_object, paper, confusions)
+
+
 def write_report(
     run_dir: Path,
     results: Sequence[TrialResult],
@@ -301,11 +321,10 @@ def write_report(
     write_jsonl(run_dir / "trials.jsonl", results)
     card = meta.get("task") == "card"
     classification = []
-    for tree in [] if card else trees:
-        matrix = confusion_of(results, tree, objects)
+    matrices = {} if card else {tree: confusion_of(results, tree, objects) for tree in trees}
+    _write_figures(run_dir, results, trees, objects, matrices)
+    for tree, matrix in matrices.items():
         (run_dir / f"confusion-{tree}.csv").write_text(cm.to_csv(matrix), encoding="utf-8")
-        title = f"{tree}: {matrix.correct}/{matrix.total} held trials labelled correctly"
-        cm.write_png(str(run_dir / f"confusion-{tree}.png"), cm.render_png(matrix, title))
         accuracy = f"{100.0 * matrix.correct / matrix.total:.1f}%" if matrix.total else "-"
         classification.append(
             f"- {tree}: {matrix.correct}/{matrix.total} correct ({accuracy}), `confusion-{tree}.png`"
