@@ -265,7 +265,7 @@ def test_trials_command_writes_the_table_i_report(cell: Path, capsys: pytest.Cap
     assert main([*args, "--object", "all", "--out", "rep"]) == 0
     out = cell / "rep"
     captured = capsys.readouterr()
-    assert "4/6 trials held the object" in captured.out and "trials [" in captured.err
+    assert "4/6 trials held the object" in captured.out  # no progress bar into a pipe
     assert {p.name for p in out.iterdir()} == {
         "report.md", "table.md", "table.csv", "failures.md", "failures.csv", "trials.jsonl", "summary.json",
         "confusion-fake_singulation.csv", "confusion-fake_singulation.png", "confusion-fake_singulation.svg",
@@ -374,15 +374,17 @@ class _Tty(io.StringIO):
         return True
 
 
-@pytest.mark.parametrize(("stream", "lines"), [(io.StringIO(), 10), (_Tty(), 1)])
-def test_progress_bar(stream: io.StringIO, lines: int) -> None:
-    bar = ProgressBar(20, stream=stream)
-    for i in range(20):
-        bar.update(held=i % 4 != 0)
-    bar.close()
-    text = stream.getvalue()
-    assert len(text.strip().split("\n")) == lines
-    assert text.rstrip().endswith("20/20  ok 15  fail 5  0s")
+def test_progress_bar_is_drawn_on_a_terminal_and_silent_into_a_pipe() -> None:
+    for stream in (io.StringIO(), _Tty()):
+        bar = ProgressBar(20, stream=stream)
+        for i in range(20):
+            bar.update(held=i % 4 != 0)
+        bar.close()
+        text = stream.getvalue()
+        if isinstance(stream, _Tty):
+            assert "20/20" in text and "ok=15" in text and "fail=5" in text
+        else:
+            assert text == ""
 
 
 # -- the real backend: operator in the loop ----------------------------------------------------

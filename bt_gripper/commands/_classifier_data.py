@@ -42,7 +42,7 @@ concern: :mod:`._sim_request` (options, their parsing, the per-grasp draws),
 
 from __future__ import annotations
 
-from ._folder_data import folder_triples, print_missing, print_progress
+from ._folder_data import folder_triples, print_missing
 from ._sim_frames import (
     AreaMeasure,
     GraspImages,
@@ -82,5 +82,5 @@ __all__ = [
     "GRAINS_WHEN_PRESENT", "SOURCES", "TRIAL_MAX_SECONDS", "AreaMeasure", "GraspImages", "SimDataError",
     "SimFrame", "SimRequest", "add_sim_arguments", "area_factor_for", "catalogue", "folder_triples",
     "grains_for", "grasp_images_function", "parse_area_range", "parse_seeds", "perception_area",
-    "print_missing", "print_progress", "sim_frames", "sim_request", "sim_triples",
+    "print_missing", "sim_frames", "sim_request", "sim_triples",
 ]

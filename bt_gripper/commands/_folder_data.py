@@ -1,8 +1,7 @@
-"""Labelled frames from a data folder, and progress and missing-trial lines for a person."""
+"""Labelled frames from a data folder, and the missing-trial lines for a person."""
 
 from __future__ import annotations
 
-import sys
 from collections.abc import Iterable, Iterator
 from pathlib import Path
 
@@ -24,11 +23,6 @@ def folder_triples(
         names.append(str(sample.frame_path))
         frame, reference = cache.load(sample)
         yield sample.label, frame, reference
-
-
-def print_progress(text: str) -> None:
-    """Progress line on stderr."""
-    print(f"  {text} ...", file=sys.stderr, flush=True)
 
 
 def print_missing(missing: Iterable[tuple[str, str]], limit: int = 10) -> None:

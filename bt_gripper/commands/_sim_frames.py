@@ -18,6 +18,8 @@ from typing import Any
 
 import numpy as np
 
+from bt_gripper.trials.progress import progress_bar
+
 from ._sim_request import (
     DEFAULT_C_DESIRED_PX,
     TRIAL_MAX_SECONDS,
@@ -269,23 +271,28 @@ def sim_frames(
     request: SimRequest,
     config: dict[str, Any],
     *,
-    progress: Callable[[str], None] | None = None,
+    progress: bool = False,
     on_missing: Callable[[str, str], None] | None = None,
 ) -> Iterator[SimFrame]:
     """Every frame of the request, in a fixed order (module docstring).
 
-    ``progress(text)`` is told when a new object's frames of a kind begin; ``on_missing(name,
-    why)`` about each trial that gave no frame (the object was not held up to classify).
+    ``progress``: a progress bar on a terminal's stderr over the grasps and trials; ``on_missing(
+    name, why)`` is told about each trial that gave no frame (the object was not held up to
+    classify).
     """
-    last: tuple[str, str] | None = None
-    for task, frames, why in _ordered(_tasks(request), config, request.jobs):
-        kind = "trial" if isinstance(task, _Trial) else "grasp"
-        if progress is not None and (kind, task.label) != last:
-            progress(f"{task.label} ({kind} frames)")
-        last = (kind, task.label)
-        if why is not None and on_missing is not None and isinstance(task, _Trial):
-            on_missing(f"{task.label} trial {task.index} (seed {task.seed})", why)
-        yield from frames
+    tasks = _tasks(request)
+    bar = progress_bar(len(tasks), "frames", unit="task") if progress else None
+    try:
+        for task, frames, why in _ordered(tasks, config, request.jobs):
+            if bar is not None:
+                bar.set_postfix_str(f"{task.label} ({'trial' if isinstance(task, _Trial) else 'grasp'})")
+                bar.update(1)
+            if why is not None and on_missing is not None and isinstance(task, _Trial):
+                on_missing(f"{task.label} trial {task.index} (seed {task.seed})", why)
+            yield from frames
+    finally:
+        if bar is not None:
+            bar.close()
 
 
 def sim_triples(
@@ -294,7 +301,7 @@ def sim_triples(
     names: list[str],
     *,
     sources: list[str] | None = None,
-    progress: Callable[[str], None] | None = None,
+    progress: bool = False,
     on_missing: Callable[[str, str], None] | None = None,
 ) -> Iterator[tuple[str, np.ndarray, np.ndarray]]:
     """Simulated ``(label, frame, reference)``; appends each frame's name to ``names`` (and its

@@ -33,7 +33,6 @@ from ._classifier_data import (
     SimDataError,
     add_sim_arguments,
     print_missing,
-    print_progress,
     sim_frames,
     sim_request,
 )
@@ -58,7 +57,7 @@ def run(args: argparse.Namespace, config: dict[str, Any]) -> int:
         counts: dict[str, int] = {}
         missing: list[tuple[str, str]] = []
         for item in sim_frames(
-            request, config, progress=print_progress, on_missing=lambda n, why: missing.append((n, why))
+            request, config, progress=True, on_missing=lambda n, why: missing.append((n, why))
         ):
             save_sample(out, item.label, item.stem, item.frame, item.reference)
             counts[item.label] = counts.get(item.label, 0) + 1

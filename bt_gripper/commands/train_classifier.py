@@ -45,7 +45,6 @@ from ._classifier_data import (
     add_sim_arguments,
     folder_triples,
     print_missing,
-    print_progress,
     sim_request,
     sim_triples,
 )
@@ -125,7 +124,7 @@ def run(args: argparse.Namespace, config: dict[str, Any]) -> int:
                 request,
                 config,
                 names,
-                progress=print_progress,
+                progress=True,
                 on_missing=lambda name, why: missing.append((name, why)),
             )
             training: dict[str, Any] = request.training_metadata()
