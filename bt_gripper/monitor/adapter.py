@@ -262,13 +262,13 @@ class RunTap:
         if robot is None:
             return out
         g, f = self._gripper_state, self._fingers_state
-        if self._sim:
+        if self._sim:  # the simulated devices beneath the safety layer: a look, not a device call
             try:
-                g = robot.gripper.state()
+                g = getattr(robot.gripper, "_inner", robot.gripper).state()
             except Exception:  # a simulated fault: the tree sees it; the monitor shows NaN
                 g = None
             try:
-                f = robot.fingers.state()
+                f = getattr(robot.fingers, "_inner", robot.fingers).state()
             except Exception:
                 f = None
         if g is not None:
@@ -282,9 +282,9 @@ class RunTap:
 def _storage(runner: Any) -> dict[str, Any]:
     """A shallow copy of the blackboard's entries (py_trees keys, with a leading slash)."""
     bb = runner.blackboard
-    storage = getattr(bb, "_storage", None)
-    if isinstance(storage, dict):
-        return dict(storage)
+    raw = getattr(bb, "raw", None)
+    if callable(raw):
+        return dict(raw())
     return {"/" + k: v for k, v in bb.snapshot().items()}  # slower, but any blackboard has it
 
 
