@@ -104,18 +104,23 @@ def _need_reference(skill: Skill) -> Status | None:
 
 
 class _Gripper:
-    """Tracks when the gripper's width stopped changing (on the tree clock)."""
+    """Tracks when the gripper's width stopped changing, on the readings' own timestamps.
+
+    Only fresh readings that span ``STILL_S`` without motion make the gripper still: a gripper
+    that stopped answering (its reading's timestamp does not advance) is never taken for a
+    stopped one; its readings turn stale and the safety layer raises a device fault instead.
+    """
 
     def __init__(self, skill: Skill) -> None:
         self.skill = skill
         self.last = math.nan
-        self.since = skill.now()
+        self.since = math.nan
 
     def still(self) -> bool:
-        width = self.skill.robot.gripper.state().width_mm
-        if math.isnan(self.last) or abs(width - self.last) > 0.01:
-            self.last, self.since = width, self.skill.now()
-        return self.skill.now() - self.since >= STILL_S
+        state = self.skill.robot.gripper.state()
+        if math.isnan(self.last) or abs(state.width_mm - self.last) > 0.01:
+            self.last, self.since = state.width_mm, state.timestamp_s
+        return state.timestamp_s - self.since >= STILL_S
 
 
 def _holding(state: Any) -> bool:

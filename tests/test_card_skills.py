@@ -4,6 +4,8 @@ cell: the scoop's moment, the flip, the exploration's steps, the reader's cleara
 from __future__ import annotations
 
 import itertools
+import json
+from pathlib import Path
 from typing import Any
 
 import pytest
@@ -314,3 +316,19 @@ def test_the_flips_halt_stops_the_wrist() -> None:
     run = dry("card_insertion", "sim.card.digits_up_probability=0.0")
     world = _halt_in(run, "card_insertion/digits_to_sensor/turn_over/flip", "turn")
     assert world.arm.goal is None and world.gripper.pending_goal is None
+
+
+def test_a_gripper_falling_silent_during_the_scoop_is_a_device_fault_not_a_flat_card(
+    tmp_path: Path,
+) -> None:
+    """Found by the fault sweep: the card skills judged 'the jaws stopped' on tree time, so a
+    silent WSG read as a card that stayed flat. Stillness is judged on fresh readings only."""
+    from bt_gripper.cli import main
+
+    record = tmp_path / "record"
+    code = main(["--tree", "card_insertion.yaml", "--record", str(record), "--fault", "gripper_silent@5.07"])
+    summary = json.loads((record / "summary.json").read_text())
+    assert code == 3, summary["reason"]
+    assert summary["failure"]["device"] == "gripper"
+    assert summary["failure"]["exception"] == "StaleSensorError"
+    assert "did not turn up" not in summary["reason"]
