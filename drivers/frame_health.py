@@ -105,6 +105,7 @@ class FrameHealthGuard(TactileSensor):
         self._last_number = -1
         self._last_new_s = 0.0
         self._last_sample: np.ndarray | None = None
+        self._last_sample_number = -1  # the frame number of that sample
         self._dark, self._saturated, self._frozen = _Run(), _Run(), _Run()
 
     @property
@@ -179,6 +180,7 @@ class FrameHealthGuard(TactileSensor):
         saturated = float(np.count_nonzero(sample >= c.saturated_grey)) > (
             c.saturated_fraction * sample.size)
         previous, self._last_sample = self._last_sample, sample
+        previous_number, self._last_sample_number = self._last_sample_number, frame.frame_number
         frozen = (previous is not None and previous.shape == sample.shape and mean >= c.dark_mean_grey
                   and float(np.abs(sample.astype(np.int16) - previous).mean())
                   <= c.frozen_diff_grey)
@@ -191,9 +193,10 @@ class FrameHealthGuard(TactileSensor):
                 run.clear()
                 continue
             if run is self._frozen:
-                # The first repeat shows that the frame before it is the frozen image.
+                # The first repeat shows that the frame seen before it is the frozen image; when
+                # nothing reads the camera that one is several frame numbers back (watch_periods).
                 if run.first_number < 0:
-                    run.first_number, run.first_s = frame.frame_number - 1, frame.timestamp_s
+                    run.first_number, run.first_s = previous_number, frame.timestamp_s
             else:
                 run.start(frame)
             if run.periods(frame) >= c.periods:

@@ -100,6 +100,27 @@ def test_bad_frames_fault_after_the_configured_periods(make: Any, error: type,
     assert info.value.device == "tactile" and "4 frame periods" in str(info.value)
 
 
+def test_frozen_frames_seen_only_now_and_then_count_the_periods_since_the_frame_seen_before() -> None:
+    """Found by the fault sweep: while no skill reads the camera it is looked at one frame in
+    ``watch_periods``; a repeat of the frame seen before then spans all the periods between."""
+    s = Stream(periods=5, startup_frames=0)
+    for _ in range(20):
+        s.deliver(s.live())
+
+    def skip(n: int, image: np.ndarray) -> None:  # frames nobody reads
+        for _ in range(n):
+            s.t += 1 / FPS
+            s.number += 1
+        s.camera.frame = TactileFrame(image, s.t, s.number - 1)
+
+    frozen = s.live()
+    skip(5, frozen)
+    s.guard.latest()  # the first look at the frozen image: nothing to compare it with yet
+    skip(5, frozen)
+    with pytest.raises(StaleSensorError, match="6 frame periods"):
+        s.guard.latest()  # the second look, five frame numbers later: frozen for 6 periods
+
+
 def test_a_stream_whose_number_does_not_advance_is_stale() -> None:
     s = Stream(periods=5)
     s.deliver(s.live())
