@@ -62,27 +62,86 @@ def _run_dir(args: argparse.Namespace, cfg: Config, tree_name: str) -> Path | No
     return new_run_dir(Path((cfg.data.get("records") or {}).get("dir", "runs")), tree_name)
 
 
-class _Stepper:
-    """The ``--step`` prompt after each tick: Enter = one tick, ``c`` = continue, ``q`` = halt."""
+STEP_PROMPT = "[Enter] tick  [n N]  [until PATH]  [c] continue  [q] halt > "
+STEP_HELP = "Enter: one tick; n N: N ticks; until PATH: until that node changes; c: continue; q: halt"
 
-    def __init__(self) -> None:
+
+def parse_step(answer: str) -> tuple[str, Any]:
+    """One answer at the ``--step`` prompt: ``("tick", n)``, ``("until", path)``, ``("continue",
+    None)``, ``("halt", None)``, or ``("help", why)`` for anything else."""
+    words = answer.strip().split()
+    if not words:
+        return "tick", 1
+    key, rest = words[0].lower(), words[1:]
+    if key == "c" and not rest:
+        return "continue", None
+    if key == "q" and not rest:
+        return "halt", None
+    if key == "n" and len(rest) == 1 and rest[0].isdigit() and int(rest[0]) >= 1:
+        return "tick", int(rest[0])
+    if key == "until" and len(rest) == 1:
+        return "until", rest[0]
+    return "help", f"not understood: {answer.strip()!r}"
+
+
+class _Stepper:
+    """The ``--step`` prompt after each tick; prints the whole tree once, then only what changed.
+
+    The changes are the tick's ``status`` events from the record (the runner's visitor), not a
+    poll of the nodes.
+    """
+
+    def __init__(self, ask: Callable[[str], str] | None = None) -> None:
+        self.ask = ask or (lambda prompt: input(prompt))
         self.stepping = True
+        self.shown_tree = False
+        self.ticks_left = 0  # more ticks to run before the next prompt
+        self.until: str | None = None  # run until this node's status changes
 
     def __call__(self, runner: Runner) -> None:
         if not self.stepping:
             return
-        import py_trees
+        tick = runner.ticks - 1
+        changes = [e for e in runner.recorder.events if e.get("kind") == "status" and e.get("tick") == tick]
+        if self.until is not None:
+            if not any(e["node"] == self.until or e["node"].endswith("/" + self.until) for e in changes):
+                return
+            self.until = None
+        elif self.ticks_left > 0:
+            self.ticks_left -= 1
+            if self.ticks_left > 0:
+                return
+        if not self.shown_tree:
+            import py_trees
 
-        print(py_trees.display.unicode_tree(runner.root, show_status=True))
-        print(f"tick {runner.ticks - 1}  t = {runner.clock.now():.3f} s")
-        try:
-            answer = input("[Enter] tick  [c] continue  [q] halt > ").strip().lower()
-        except EOFError:
-            answer = "q"
-        if answer == "c":
+            print(py_trees.display.unicode_tree(runner.root, show_status=True))
+            self.shown_tree = True
+        else:
+            for e in changes:
+                msg = f"  ({e['msg']})" if e.get("msg") else ""
+                print(f"  {e['node']}: {e['old']} -> {e['new']}{msg}")
+        print(f"tick {tick}  t = {runner.clock.now():.3f} s")
+        while True:
+            try:
+                action, arg = parse_step(self.ask(STEP_PROMPT))
+            except EOFError:
+                action, arg = "halt", None
+            if action != "help":
+                break
+            print(f"{arg}; {STEP_HELP}")
+        if action == "continue":
             self.stepping = False
-        elif answer == "q":
+        elif action == "halt":
             runner.request_stop("interrupted at the --step prompt")
+        elif action == "until":
+            try:
+                runner.tree.find(arg)
+            except KeyError as exc:
+                print(f"until: {exc.args[0]}; stepping one tick")
+            else:
+                self.until = arg
+        else:
+            self.ticks_left = arg
 
 
 @dataclass

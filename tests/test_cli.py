@@ -104,6 +104,43 @@ def test_step_mode_ticks_on_enter_and_halts_on_q(
     assert "tick 2" in out and "tick 3" not in out and "INTERRUPTED" in out
 
 
+def _stepped(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str], *answers: str
+) -> tuple[int, str]:
+    replies = iter(answers)
+    monkeypatch.setattr("builtins.input", lambda prompt="": next(replies))
+    code = main(["--tree", "good.yaml", "--config", "cfg.yaml", "--no-record", "--step"])
+    return code, capsys.readouterr().out
+
+
+def _prompts(out: str) -> list[str]:
+    return [line.split()[1] for line in out.splitlines() if line.startswith("tick ")]
+
+
+def test_step_n_runs_n_ticks_before_the_next_prompt(
+    cell: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    code, out = _stepped(monkeypatch, capsys, "n 5", "q")
+    assert code == 130 and _prompts(out) == ["0", "5"]
+
+
+def test_step_until_runs_until_that_node_changes_and_prints_only_the_changes(
+    cell: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    code, out = _stepped(monkeypatch, capsys, "until set", "c")
+    assert code == 0 and _prompts(out) == ["0", "12"]  # the wait ends at 0.2 s, tick 12
+    assert "  sequence/set: INVALID -> SUCCESS" in out and "  sequence/wait: RUNNING -> SUCCESS" in out
+
+
+def test_step_unknown_answer_gets_a_one_line_help_and_asks_again(
+    cell: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    code, out = _stepped(monkeypatch, capsys, "x", "n zero", "q")
+    assert code == 130 and _prompts(out) == ["0"]
+    assert "not understood: 'x'; Enter: one tick; n N: N ticks; until PATH" in out
+    assert "not understood: 'n zero'" in out
+
+
 def test_max_seconds(cell: Path, capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["--tree", "good.yaml", "--config", "cfg.yaml", "--no-record", "--max-seconds", "0.1"]) == 1
     assert "stopped after --max-seconds 0.1" in capsys.readouterr().out
