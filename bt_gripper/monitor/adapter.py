@@ -29,6 +29,8 @@ from typing import Any
 
 from py_trees import behaviour
 
+from ..engine.context import node_path
+
 # Device events the monitor's log shows; anything else is still kept by the state (defensive).
 TACTILE_PERIOD_S = 0.1  # frames handed to the monitor at most 10 Hz
 
@@ -45,18 +47,6 @@ class NodeInfo:
     skill: str | None = None
     c_desired: float | None = None  # an mpc_grasp's setpoint (None: the config's)
     params: dict[str, Any] = field(default_factory=dict)
-
-
-def node_path(node: behaviour.Behaviour) -> str:
-    path = getattr(node, "path", None)
-    if path:
-        return str(path)
-    names = []
-    cur: behaviour.Behaviour | None = node
-    while cur is not None:
-        names.append(cur.name)
-        cur = cur.parent
-    return "/".join(reversed(names))
 
 
 def tree_model(tree: Any, config: dict[str, Any] | None = None) -> list[NodeInfo]:
