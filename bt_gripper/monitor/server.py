@@ -117,8 +117,9 @@ class MonitorServer:
             self._since_push = 0
             self._aloop.call_soon_threadsafe(self._wake.set)
 
-    def finish(self, events: list[dict[str, Any]], *, wait_s: float = 1.0) -> None:
-        """The run is over: fold its last events (halt, safe stop, end) and let pages see them."""
+    def finish(self, events: list[dict[str, Any]], *, wait_s: float = 5.0) -> None:
+        """The run is over: fold its last events (halt, safe stop, end) and let pages see them
+        (waits up to ``wait_s`` for a connected page to be sent them; a loaded machine is slow)."""
         self._final_events = list(events)
         self._finished.set()
         if self._clients:
