@@ -33,7 +33,7 @@ from bt_gripper.perception.config import TactileConfig
 from bt_gripper.perception.contact import ContactMeasurement
 from bt_gripper.perception.reference import Reference
 
-from ._tactile_io import contact_detector
+from ._tactile_io import contact_detector, read_image
 
 EXIT_OK, EXIT_BAD_INPUT = 0, 2
 _IMAGE_SUFFIXES = {".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff"}
@@ -184,12 +184,10 @@ def _expand(names: list[str]) -> list[Path]:
 
 
 def _read(path: Path) -> np.ndarray:
-    if not path.is_file():
-        raise _BadInputError(f"{path}: no such file")
-    image = cv2.imread(str(path), cv2.IMREAD_COLOR)
-    if image is None:
-        raise _BadInputError(f"{path}: not an image OpenCV can read")
-    return image
+    try:
+        return read_image(path)
+    except ValueError as exc:
+        raise _BadInputError(str(exc)) from None
 
 
 def _describe(m: ContactMeasurement) -> str:
