@@ -103,6 +103,25 @@ def _need_reference(skill: Skill) -> Status | None:
     return None
 
 
+class _SlideTracking:
+    """For the skills that watch the held card slide in the grasp (``sense``, ``before``,
+    ``slid_px`` set by the skill when it starts watching)."""
+
+    sense: _CardSense
+    before: np.ndarray
+    slid_px: float
+
+    def _slide(self, image: np.ndarray) -> float:
+        """How far the imprint has slid since ``self.before`` was taken, px: summed from frame to
+        frame (a card sliding along its number line repeats every digit, which would alias one
+        long comparison), ignoring sub-pixel jitter."""
+        step = self.sense.shift_px(self.before, image)
+        self.before = image
+        if step >= SLIDE_JITTER_PX:
+            self.slid_px += step
+        return self.slid_px
+
+
 class _Gripper:
     """Tracks when the gripper's width stopped changing, on the readings' own timestamps.
 
@@ -617,7 +636,7 @@ class ExplorePush(Skill):
 
 
 @register
-class RotateCard(Skill):
+class RotateCard(_SlideTracking, Skill):
     """In-hand rotation by the parallel DoF: the card turns about the grasp point under gravity
     until its short edge meets the table.
 
@@ -743,16 +762,6 @@ class RotateCard(Skill):
         self.feedback_message = "the card stands on its short edge"
         return Status.SUCCESS
 
-    def _slide(self, image: np.ndarray) -> float:
-        """How far the imprint has slid since ``self.before`` was taken, px: summed from frame to
-        frame (a card sliding along its number line repeats every digit, which would alias one
-        long comparison), ignoring sub-pixel jitter."""
-        step = self.sense.shift_px(self.before, image)
-        self.before = image
-        if step >= SLIDE_JITTER_PX:
-            self.slid_px += step
-        return self.slid_px
-
     def on_halted(self) -> None:
         self.robot.arm.stop()
         self.robot.gripper.stop()
@@ -762,7 +771,7 @@ class RotateCard(Skill):
 
 
 @register
-class InsertCard(Skill):
+class InsertCard(_SlideTracking, Skill):
     """Moves the held card into the reader's slot.
 
     Moves to ``pose`` (above the slot), then down by ``depth_mm`` at ``speed_mm_s``. If
@@ -926,16 +935,6 @@ class InsertCard(Skill):
             return self.fail("the arm stopped short in the slot")
         self.feedback_message = f"card inserted {p['depth_mm']:.0f} mm into the slot"
         return Status.SUCCESS
-
-    def _slide(self, image: np.ndarray) -> float:
-        """How far the imprint has slid since ``self.before`` was taken, px: summed from frame to
-        frame (a card sliding along its number line repeats every digit, which would alias one
-        long comparison), ignoring sub-pixel jitter."""
-        step = self.sense.shift_px(self.before, image)
-        self.before = image
-        if step >= SLIDE_JITTER_PX:
-            self.slid_px += step
-        return self.slid_px
 
     def on_halted(self) -> None:
         self.robot.arm.stop()

@@ -16,34 +16,23 @@ import threading
 import time
 from typing import Any
 
+from ..engine.clock import WallClock
 from .adapter import request_stop
 
 HALT_REASON = "interrupted from the monitor (halt)"  # as --step's q: outcome interrupted
 
 
-class PausableWallClock:
+class PausableWallClock(WallClock):
     """Monotonic wall time since construction, less the time spent paused (``--realtime``)."""
 
-    realtime = True
-
     def __init__(self) -> None:
-        self._t0 = time.monotonic()
+        super().__init__()
         self._paused_at: float | None = None
         self._paused_total = 0.0
 
     def now(self) -> float:
         end = self._paused_at if self._paused_at is not None else time.monotonic()
         return end - self._t0 - self._paused_total
-
-    def advance(self, dt_s: float) -> None:
-        """Wall time advances by itself."""
-
-    def wait_until(self, t_s: float) -> bool:
-        remaining_s = t_s - self.now()
-        if remaining_s <= 0.0:
-            return False
-        time.sleep(remaining_s)
-        return True
 
     def pause(self) -> None:
         if self._paused_at is None:
