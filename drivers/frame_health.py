@@ -24,11 +24,17 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 
-from drivers.base import DeviceError, FieldReader, StaleSensorError, TactileFrame, TactileSensor
+from drivers.base import (
+    DeviceError,
+    FieldReader,
+    StaleSensorError,
+    TactileFrame,
+    TactileSensor,
+    TactileSensorWrapper,
+)
 
 _SUBSAMPLE = 4  # every 4th pixel in each direction: 80x60 of a 320x240 frame
 
@@ -88,16 +94,15 @@ class _Run:
         return frame.frame_number - self.first_number + 1 if self.first_number >= 0 else 0
 
 
-class FrameHealthGuard(TactileSensor):
+class FrameHealthGuard(TactileSensorWrapper):
     """A tactile sensor whose frames are checked (see the module docstring); ``now`` is tree
     time, for the frame number that does not advance."""
 
     def __init__(self, inner: TactileSensor, config: FrameHealthConfig,
                  now: Callable[[], float]) -> None:
-        self._inner = inner
+        super().__init__(inner)
         self.config = config
         self._now = now
-        self.name = inner.name
         self._reset()
 
     def _reset(self) -> None:
@@ -118,30 +123,6 @@ class FrameHealthGuard(TactileSensor):
         self._inner.connect()
         self._reset()
         self._last_new_s = self._now()
-
-    def close(self) -> None:
-        """Closes the camera."""
-        self._inner.close()
-
-    @property
-    def resolution(self) -> tuple[int, int]:
-        """The camera's frame size."""
-        return self._inner.resolution
-
-    @property
-    def mm_per_px(self) -> float:
-        """The camera's scale."""
-        return self._inner.mm_per_px
-
-    @property
-    def fps(self) -> float:
-        """The camera's frame rate."""
-        return self._inner.fps
-
-    def __getattr__(self, name: str) -> Any:
-        if name.startswith("__") or name == "_inner":
-            raise AttributeError(name)
-        return getattr(self._inner, name)  # describe(), renderer ... of the wrapped camera
 
     def latest(self) -> TactileFrame:
         """The newest frame if the stream is healthy; raises StaleSensorError (frozen) or

@@ -46,6 +46,7 @@ from drivers.base import (
     StaleSensorError,
     TactileFrame,
     TactileSensor,
+    TactileSensorWrapper,
 )
 
 T = TypeVar("T")
@@ -466,22 +467,17 @@ class SafeFingers(_Checked, FingerActuators):
         self.state()
 
 
-class SafeTactile(TactileSensor):
+class SafeTactile(TactileSensorWrapper):
     """A :class:`TactileSensor` behind the latch (frames are checked by the backend's
     :mod:`drivers.frame_health` guard; a fault it raises is latched here)."""
 
     def __init__(self, inner: TactileSensor, latch: SafetyLatch) -> None:
-        self._inner = inner
+        super().__init__(inner)
         self._latch = latch
-        self.name = inner.name
 
     def connect(self) -> None:
         """Connects the wrapped sensor."""
         self._latch.call(self.name, "connect", self._inner.connect)
-
-    def close(self) -> None:
-        """Closes the wrapped sensor."""
-        self._inner.close()
 
     def latest(self) -> TactileFrame:
         """Passes through behind the latch."""
@@ -492,27 +488,6 @@ class SafeTactile(TactileSensor):
         frozen or black camera raises here): the guard's own ``watch()``, else a read."""
         watch = getattr(self._inner, "watch", None)
         self._latch.call(self.name, "watch", watch if watch is not None else self._inner.latest)
-
-    @property
-    def resolution(self) -> tuple[int, int]:
-        """The wrapped sensor's frame size."""
-        return self._inner.resolution
-
-    @property
-    def mm_per_px(self) -> float:
-        """The wrapped sensor's scale."""
-        return self._inner.mm_per_px
-
-    @property
-    def fps(self) -> float:
-        """The wrapped sensor's frame rate."""
-        return self._inner.fps
-
-    def __getattr__(self, name: str) -> Any:
-        if name.startswith("__") or name in ("_inner", "_latch"):
-            raise AttributeError(name)
-        # Tools (render-dataset, tests) reach the sim sensor's renderer and counters.
-        return getattr(self._inner, name)
 
 
 def guard_devices(arm: Arm, gripper: ParallelGripper, fingers: FingerActuators,

@@ -26,7 +26,7 @@ from .errors import (
     SafetyLimitError,
     StaleSensorError,
 )
-from .interfaces import Arm, Device, FingerActuators, ParallelGripper, TactileSensor
+from .interfaces import Arm, Device, FingerActuators, ParallelGripper, TactileSensor, TactileSensorWrapper
 from .robot import Devices, EventListener, Robot
 from .values import (
     FingerReading,
@@ -68,6 +68,7 @@ __all__ = [
     "StaleSensorError",
     "TactileFrame",
     "TactileSensor",
+    "TactileSensorWrapper",
     "check_number",
     "named_poses",
     "read_pose",

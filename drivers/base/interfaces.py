@@ -136,3 +136,40 @@ class TactileSensor(Device):
     @abstractmethod
     def fps(self) -> float:
         """Nominal frame rate in frames per second."""
+
+
+class TactileSensorWrapper(TactileSensor):
+    """A tactile sensor that wraps another and passes through what it does not change.
+
+    The frame size, scale, rate and ``close()`` are the wrapped sensor's; any other attribute
+    (``describe()``, the sim sensor's renderer and counters, which tools and tests reach) is
+    looked up on it too. Subclasses define ``connect()`` and ``latest()``.
+    """
+
+    def __init__(self, inner: TactileSensor) -> None:
+        self._inner = inner
+        self.name = inner.name
+
+    def close(self) -> None:
+        """Closes the wrapped sensor (always allowed)."""
+        self._inner.close()
+
+    @property
+    def resolution(self) -> tuple[int, int]:
+        """The wrapped sensor's frame size."""
+        return self._inner.resolution
+
+    @property
+    def mm_per_px(self) -> float:
+        """The wrapped sensor's scale."""
+        return self._inner.mm_per_px
+
+    @property
+    def fps(self) -> float:
+        """The wrapped sensor's frame rate."""
+        return self._inner.fps
+
+    def __getattr__(self, name: str) -> object:
+        if name.startswith("_"):  # private state of the wrapper itself, never the sensor's
+            raise AttributeError(name)
+        return getattr(self._inner, name)
