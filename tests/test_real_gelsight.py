@@ -7,7 +7,6 @@ calibrated depth for how large it should be.
 
 from __future__ import annotations
 
-import argparse
 import math
 from dataclasses import replace
 from pathlib import Path
@@ -16,7 +15,6 @@ import cv2
 import numpy as np
 import pytest
 
-from bt_gripper.commands import calibrate_tactile
 from bt_gripper.commands._tactile_io import read_calibration
 from bt_gripper.perception.calibration import find_press
 from bt_gripper.perception.config import ContactParams
@@ -109,21 +107,6 @@ def test_on_gel_presses_have_the_calibrated_area(default, depth, presses):
     assert np.all(np.abs(ratios - 1.0) < 0.65), ratios.round(2)
 
 
-def test_depth_contact_radius_matches_the_cap_of_its_depth(depth, presses):
-    ratios = []
-    for path in presses["on"]:
-        measured = depth.measure(read(path))
-        d = measured.max_depth_mm
-        assert d is not None and 0.3 < d < 2.0, path.name
-        r = ball_radius_mm(path)
-        cap_radius_px = math.sqrt(2 * r * d - d * d) / MM_PER_PX
-        ratios.append(math.sqrt(measured.area_px / math.pi) / cap_radius_px)
-    ratios = np.asarray(ratios)
-    assert abs(np.median(ratios) - 1.0) < 0.10, ratios.round(3)
-    assert np.mean(np.abs(ratios - 1.0) < 0.10) >= 0.6, ratios.round(3)
-    assert np.all(np.abs(ratios - 1.0) < 0.15), ratios.round(3)
-
-
 def test_partial_presses_read_a_partial_area(default, presses):
     for path in presses["partial"]:
         size = path.stem.split("_")[1]
@@ -202,34 +185,3 @@ def test_cuboid_on_the_marker_gel_reads_as_one_region_covering_it():
     x0, y0, x1, y1 = CUBOID_BOX
     assert measured.blobs == 1
     assert np.count_nonzero(measured.mask[y0:y1, x0:x1]) > 0.8 * (x1 - x0) * (y1 - y0)
-
-
-def test_calibrate_tactile_command_makes_a_usable_table(tmp_path, capsys, presses):
-    out = tmp_path / "cal.npz"
-    parser = argparse.ArgumentParser()
-    calibrate_tactile.configure_parser(parser)
-    args = parser.parse_args(["--reference", str(BALLS / "reference.png"), "--balls", str(BALLS),
-                              "--pattern", "ball_6.310mm_*", "--diameter-mm", "6.31", "--out", str(out)])
-    assert calibrate_tactile.run(args, {}) == 0
-    printed = capsys.readouterr().out
-    assert "partly off the gel, skipped" in printed and f"wrote {out}" in printed
-    calibration = read_calibration(str(out))
-    reference = Reference.from_frames([read(BALLS / "reference.png")])
-    detector = ContactDetector(reference, DEPTH, mm_per_px=MM_PER_PX, calibration=calibration)
-    # A 9.5 mm press it never saw: its depth and contact agree with that ball's cap.
-    path = presses["on"][-1]
-    assert path.name.startswith("ball_9.500mm")
-    measured = detector.measure(read(path))
-    d = measured.max_depth_mm
-    cap_radius_px = math.sqrt(2 * 4.75 * d - d * d) / MM_PER_PX
-    assert math.sqrt(measured.area_px / math.pi) == pytest.approx(cap_radius_px, rel=0.15)
-
-
-def test_calibrate_tactile_refuses_too_few_presses(tmp_path, capsys):
-    parser = argparse.ArgumentParser()
-    calibrate_tactile.configure_parser(parser)
-    args = parser.parse_args(["--reference", str(BALLS / "reference.png"), "--balls",
-                              str(BALLS / "ball_6.310mm_00.png"), "--diameter-mm", "6.31",
-                              "--out", str(tmp_path / "c.npz")])
-    assert calibrate_tactile.run(args, {}) == 2
-    assert "at least 3 are needed" in capsys.readouterr().err

@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from bt_gripper.commands import tactile
+from bt_gripper.perception.config import ContactParams
 from drivers.sim import contact as shapes
 from drivers.sim.gelsight import GelSightRenderer, GelSightSimConfig
 
@@ -185,9 +186,11 @@ def test_calibrate_the_simulated_sensor_then_measure_with_depth(frames, tmp_path
     found = re.search(r"ball.png: contact (\d+) px .* deepest ([\d.]+) mm", capsys.readouterr().out)
     assert found is not None
     # frames["ball"] is a 5 mm sphere pressed 0.6 mm: its depth, and the region deeper than
-    # the threshold (depth_threshold_mm, 0.3 mm).
+    # the threshold (depth_threshold_mm).
     assert float(found.group(2)) == pytest.approx(0.6, rel=0.3)
-    assert int(found.group(1)) == pytest.approx(np.count_nonzero(shapes.sphere(5.0, 0.6) > 0.3), rel=0.2)
+    threshold_mm = ContactParams().depth_threshold_mm
+    expected_px = np.count_nonzero(shapes.sphere(5.0, 0.6) > threshold_mm)
+    assert int(found.group(1)) == pytest.approx(expected_px, rel=0.2)
 
 
 def test_missing_calibration_file_exits_2(frames, capsys):

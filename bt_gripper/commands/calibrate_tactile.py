@@ -1,15 +1,15 @@
 """``calibrate-tactile``: fit a GelSight sensor's colour-to-slope table from ball presses.
 
     python main.py calibrate-tactile --reference BG.png --balls DIR --diameter-mm D --out CAL.npz
-                                     [--pattern 'ball_*.png'] [--shrink-px 2]
+                                     [--pattern 'ball_*.png'] [--shrink-px 1]
 
 ``--reference`` is a no-contact frame (or several, or a folder of them: averaged); ``--balls``
 a folder (or files) of presses of one ball of ``--diameter-mm``, at many places on the gel,
 each fully or partly on it (partial presses are skipped). The table goes to ``--out``; select
 it with ``tactile.contact.method: depth`` and ``tactile.contact.calibration: CAL.npz``. It
-prints every press's circle, and per press the reconstructed depth against the depth the
-circle implies. See docs/tactile.md. Exit status: 0 done, 2 bad input (unreadable images,
-too few usable presses).
+prints every press's contact circle, its reconstructed deepest point, and how far the depth
+falls from there to the circle against the ball's cap over the circle (1.00 is right). See
+docs/tactile.md. Exit status: 0 done, 2 bad input (unreadable images, too few usable presses).
 """
 
 from __future__ import annotations
@@ -40,8 +40,8 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", required=True, metavar="CAL.npz", help="calibration file to write")
     parser.add_argument("--pattern", default="*", metavar="GLOB",
                         help="only the images of --balls folders whose name matches (e.g. 'ball_6.310mm_*')")
-    parser.add_argument("--shrink-px", type=float, default=2.0, metavar="PX",
-                        help="labelled circles are shrunk by this much to stay on the ball (default 2)")
+    parser.add_argument("--shrink-px", type=float, default=1.0, metavar="PX",
+                        help="contact circles are shrunk by this much to stay on the ball (default 1)")
 
 
 def run(args: argparse.Namespace, config: dict[str, Any]) -> int:
@@ -72,7 +72,8 @@ def run(args: argparse.Namespace, config: dict[str, Any]) -> int:
     except (ValueError, OSError) as exc:
         print(f"calibrate-tactile: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
-    used = iter(result.depth_ratio)
+    checks = {c.index: (c, ratio, deepest) for c, ratio, deepest
+              in zip(result.contacts, result.depth_ratio, result.max_depth_mm, strict=True)}
     print(f"calibrate-tactile: {len(paths)} images, ball {args.diameter_mm:g} mm, "
           f"{tactile.mm_per_px:g} mm/px")
     found = {c.index: c for c in result.circles}
@@ -81,15 +82,18 @@ def run(args: argparse.Namespace, config: dict[str, Any]) -> int:
         if circle is None:
             print(f"  {path.name}: no press found")
             continue
-        (cx, cy), r = circle.center_px, circle.radius_px
-        where = f"circle ({cx:.1f}, {cy:.1f}) px, radius {r:.1f} px"
-        if circle.on_gel:
-            print(f"  {path.name}: {where}; depth {next(used):.2f} x the circle's cap")
-        else:
-            print(f"  {path.name}: {where}; partly off the gel, skipped")
+        if index not in checks:
+            (cx, cy), r = circle.center_px, circle.radius_px
+            print(f"  {path.name}: region ({cx:.1f}, {cy:.1f}) px, radius {r:.1f} px; "
+                  "partly off the gel, skipped")
+            continue
+        contact, ratio, deepest = checks[index]
+        (cx, cy), r = contact.center_px, contact.radius_px
+        print(f"  {path.name}: contact circle ({cx:.1f}, {cy:.1f}) px, radius {r:.1f} px; deepest "
+              f"{deepest:.2f} mm; depth drop to the circle {ratio:.2f} x the ball's cap")
     ratios = sorted(result.depth_ratio)
-    print(f"{result.calibration.presses} presses used; depth scale {result.scale:.3f}; reconstructed "
-          f"/ cap depth median {ratios[len(ratios) // 2]:.2f} (range {ratios[0]:.2f}..{ratios[-1]:.2f})")
+    print(f"{result.calibration.presses} presses used; depth drop / cap median "
+          f"{ratios[len(ratios) // 2]:.2f} (range {ratios[0]:.2f}..{ratios[-1]:.2f})")
     print(f"wrote {out}")
     return EXIT_OK
 

@@ -1,0 +1,171 @@
+"""The depth path on real GelSight Mini frames: the ball set of gelslam (see SOURCES.md).
+
+All 67 presses of the shared copy (../shared/data/real_gelsight/gelslam_balls) are used when it
+is there, else the 18 shipped in tests/data. The shipped calibration was fitted on the 6.31 mm
+presses only, so the 9.5 mm presses check it on a ball it never saw.
+
+Ground truth comes from the balls' geometry: the contact circle is measured on the raw frame
+(where the colour change falls steepest, :func:`contact_circle`), and inside it the gel has the
+ball's shape.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+from dataclasses import replace
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from bt_gripper.commands import calibrate_tactile
+from bt_gripper.commands._tactile_io import read_calibration
+from bt_gripper.perception.calibration import cap_drop_ratio, contact_circle, find_press
+from bt_gripper.perception.config import ContactParams
+from bt_gripper.perception.contact import ContactDetector
+from bt_gripper.perception.reference import Reference
+
+SHIPPED = Path(__file__).parent / "data" / "real_gelsight" / "gelslam_balls"
+SHARED = Path(__file__).resolve().parents[2] / "shared" / "data" / "real_gelsight" / "gelslam_balls"
+BALLS = SHARED if (SHARED / "reference.png").is_file() else SHIPPED
+MM_PER_PX = 0.0634
+DEPTH = replace(ContactParams(), method="depth", calibration="default")
+
+
+def read(path: Path) -> np.ndarray:
+    image = cv2.imread(str(path), cv2.IMREAD_COLOR)
+    assert image is not None, path
+    return image
+
+
+def ball_radius_mm(path: Path) -> float:
+    return float(path.stem.split("_")[1].removesuffix("mm")) / 2.0
+
+
+@pytest.fixture(scope="module")
+def reference() -> Reference:
+    return Reference.from_frames([read(BALLS / "reference.png")])
+
+
+@pytest.fixture(scope="module")
+def depth(reference) -> ContactDetector:
+    return ContactDetector(reference, DEPTH, mm_per_px=MM_PER_PX, calibration=read_calibration("default"))
+
+
+@pytest.fixture(scope="module")
+def on_gel(reference) -> list[Path]:
+    """The presses fully on the gel (the others leave the frame)."""
+    default = ContactDetector(reference, ContactParams(), mm_per_px=MM_PER_PX)
+    found = []
+    for path in sorted(BALLS.glob("ball_*.png")):
+        circle = find_press(default, read(path))
+        assert circle is not None, f"{path.name}: no press found"
+        if circle.on_gel:
+            found.append(path)
+    assert len(found) >= (25 if BALLS == SHARED else 10)
+    assert any("9.500mm" in p.name for p in found)
+    return found
+
+
+def test_depth_contact_radius_matches_the_cap_of_its_depth(depth, on_gel):
+    """The issue's rule: every on-gel press's contact radius within 10 % of the spherical cap
+    its deepest point implies, sqrt(2 R d - d^2). (Today 0.91..1.10, median 1.00: the 6.31 mm
+    ball reads high, the 9.5 mm one low; see docs/tactile.md.)"""
+    ratios = {}
+    for path in on_gel:
+        measured = depth.measure(read(path))
+        d = measured.max_depth_mm
+        assert d is not None and 0.3 < d < 2.0, path.name
+        r = ball_radius_mm(path)
+        cap_radius_px = math.sqrt(2 * r * d - d * d) / MM_PER_PX
+        ratios[path.name] = math.sqrt(measured.area_px / math.pi) / cap_radius_px
+    values = np.asarray(list(ratios.values()))
+    assert abs(np.median(values) - 1.0) < 0.05, ratios
+    off = {name: round(v, 3) for name, v in ratios.items() if abs(v - 1.0) >= 0.10}
+    assert not off, off
+
+
+def test_peak_depth_agrees_with_the_ball_geometry(reference, depth, on_gel):
+    """The depth itself, against the ball and the contact circle seen in the raw frame.
+
+    1. Inside the contact circle (radius a) the gel has the ball's shape, so the depth falls
+       from the apex to the circle by the ball's cap over it, R - sqrt(R^2 - a^2). Bound:
+       median within 10 %, nine presses in ten within 20 %, every one within 0.6..1.25 (a
+       2 px error of the circle alone moves the cap by about 13 %; the dim press in the
+       frame's lower right corner, 6.31 mm #01, reads 0.68).
+    2. The apex lies deeper than that cap by the gel's sag at the circle (the gel around the
+       ball is pulled down with it), and no deeper than an elastic half-space would sag
+       under a sphere with that contact (Hertz: d = a^2 / R); the gel, a thin layer on glass,
+       sags less. Bound: 0.9 x cap <= d <= 1.1 x a^2 / R (10 % for the circle's error).
+    """
+    default = ContactDetector(reference, ContactParams(), mm_per_px=MM_PER_PX)
+    drops = {}
+    for path in on_gel:
+        frame = read(path)
+        press = find_press(default, frame)
+        assert press is not None
+        contact = contact_circle(reference, frame, press)
+        r = ball_radius_mm(path)
+        drops[path.name] = cap_drop_ratio(depth.depth_mm(frame), contact, ball_radius_mm=r,
+                                          mm_per_px=MM_PER_PX)
+        a_mm = contact.radius_px * MM_PER_PX
+        cap_mm = r - math.sqrt(r * r - a_mm * a_mm)
+        d = depth.measure(frame).max_depth_mm
+        assert d is not None
+        assert 0.9 * cap_mm <= d <= 1.1 * a_mm * a_mm / r, (path.name, round(d, 3), round(cap_mm, 3))
+    values = np.asarray(list(drops.values()))
+    assert abs(np.median(values) - 1.0) < 0.10, drops
+    assert np.mean(np.abs(values - 1.0) < 0.20) >= 0.9, drops
+    assert np.all((values > 0.6) & (values < 1.25)), drops
+
+
+def test_contact_circle_is_the_ball_s_not_the_sag_around_it(reference, on_gel):
+    """The contact circle lies inside the difference method's region (which takes in the sag)
+    and its size follows the ball: the 9.5 mm ball's circles are larger than the 6.31 mm's."""
+    default = ContactDetector(reference, ContactParams(), mm_per_px=MM_PER_PX)
+    radii: dict[str, list[float]] = {"6.310mm": [], "9.500mm": []}
+    for path in on_gel:
+        frame = read(path)
+        press = find_press(default, frame)
+        assert press is not None
+        contact = contact_circle(reference, frame, press)
+        assert contact.on_gel, path.name
+        assert contact.radius_px < press.radius_px, path.name
+        assert math.dist(contact.center_px, press.center_px) < 0.3 * contact.radius_px, path.name
+        radii[path.stem.split("_")[1]].append(contact.radius_px)
+    assert max(radii["6.310mm"]) < 37 and min(radii["9.500mm"]) > 35, radii
+    assert np.median(radii["9.500mm"]) > 1.15 * np.median(radii["6.310mm"]), radii
+
+
+def test_calibrate_tactile_command_makes_a_usable_table(tmp_path, capsys):
+    out = tmp_path / "cal.npz"
+    parser = argparse.ArgumentParser()
+    calibrate_tactile.configure_parser(parser)
+    args = parser.parse_args(["--reference", str(SHIPPED / "reference.png"), "--balls", str(SHIPPED),
+                              "--pattern", "ball_6.310mm_*", "--diameter-mm", "6.31", "--out", str(out)])
+    assert calibrate_tactile.run(args, {}) == 0
+    printed = capsys.readouterr().out
+    assert "partly off the gel, skipped" in printed and f"wrote {out}" in printed
+    assert "x the ball's cap" in printed
+    calibration = read_calibration(str(out))
+    reference = Reference.from_frames([read(SHIPPED / "reference.png")])
+    detector = ContactDetector(reference, DEPTH, mm_per_px=MM_PER_PX, calibration=calibration)
+    # The 9.5 mm presses it never saw: their depth and contact agree with that ball's cap.
+    for name in ("ball_9.500mm_01.png", "ball_9.500mm_07.png", "ball_9.500mm_11.png", "ball_9.500mm_15.png"):
+        measured = detector.measure(read(SHIPPED / name))
+        d = measured.max_depth_mm
+        assert d is not None and 0.5 < d < 1.5, name
+        cap_radius_px = math.sqrt(2 * 4.75 * d - d * d) / MM_PER_PX
+        assert math.sqrt(measured.area_px / math.pi) == pytest.approx(cap_radius_px, rel=0.10), name
+
+
+def test_calibrate_tactile_refuses_too_few_presses(tmp_path, capsys):
+    parser = argparse.ArgumentParser()
+    calibrate_tactile.configure_parser(parser)
+    args = parser.parse_args(["--reference", str(SHIPPED / "reference.png"), "--balls",
+                              str(SHIPPED / "ball_6.310mm_00.png"), "--diameter-mm", "6.31",
+                              "--out", str(tmp_path / "c.npz")])
+    assert calibrate_tactile.run(args, {}) == 2
+    assert "at least 3 are needed" in capsys.readouterr().err
