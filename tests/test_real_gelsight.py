@@ -101,11 +101,10 @@ def test_on_gel_presses_have_the_calibrated_area(default, depth, presses):
         ratios.append(default.measure(frame).area_px / cap_px)
     ratios = np.asarray(ratios)
     assert abs(np.median(ratios) - 1.0) < 0.10, ratios.round(2)
-    # Half the presses within 15 %, all within 85 %: where the LEDs light the gel's sag on one
-    # side of the ball strongly, the mask takes in a bulge of it (see docs/tactile.md); the dim
-    # press in the lower right corner (6.31 mm #01) also reads shallow in the depth path.
+    # Half the presses within 15 %, all within 65 %: where the LEDs light the gel's sag on one
+    # side of the ball strongly, the mask takes in a bulge of it (see docs/tactile.md).
     assert np.mean(np.abs(ratios - 1.0) < 0.15) >= 0.5, ratios.round(2)
-    assert np.all(np.abs(ratios - 1.0) < 0.85), ratios.round(2)
+    assert np.all(np.abs(ratios - 1.0) < 0.65), ratios.round(2)
 
 
 def test_partial_presses_read_a_partial_area(default, presses):

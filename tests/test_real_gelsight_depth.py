@@ -21,7 +21,7 @@ import numpy as np
 import pytest
 
 from bt_gripper.commands import calibrate_tactile
-from bt_gripper.commands._tactile_io import read_calibration
+from bt_gripper.commands._tactile_io import read_calibration, write_calibration
 from bt_gripper.perception.calibration import cap_drop_ratio, contact_circle, find_press
 from bt_gripper.perception.config import ContactParams
 from bt_gripper.perception.contact import ContactDetector
@@ -71,8 +71,8 @@ def on_gel(reference) -> list[Path]:
 
 def test_depth_contact_radius_matches_the_cap_of_its_depth(depth, on_gel):
     """The issue's rule: every on-gel press's contact radius within 10 % of the spherical cap
-    its deepest point implies, sqrt(2 R d - d^2). (Today 0.91..1.10, median 1.00: the 6.31 mm
-    ball reads high, the 9.5 mm one low; see docs/tactile.md.)"""
+    its deepest point implies, sqrt(2 R d - d^2). (Today 0.91..1.08, median 1.01: the 6.31 mm
+    ball reads a little high, the 9.5 mm one a little low; see docs/tactile.md.)"""
     ratios = {}
     for path in on_gel:
         measured = depth.measure(read(path))
@@ -92,13 +92,14 @@ def test_peak_depth_agrees_with_the_ball_geometry(reference, depth, on_gel):
 
     1. Inside the contact circle (radius a) the gel has the ball's shape, so the depth falls
        from the apex to the circle by the ball's cap over it, R - sqrt(R^2 - a^2). Bound:
-       median within 10 %, nine presses in ten within 20 %, every one within 0.6..1.25 (a
-       2 px error of the circle alone moves the cap by about 13 %; the dim press in the
-       frame's lower right corner, 6.31 mm #01, reads 0.68).
-    2. The apex lies deeper than that cap by the gel's sag at the circle (the gel around the
-       ball is pulled down with it), and no deeper than an elastic half-space would sag
-       under a sphere with that contact (Hertz: d = a^2 / R); the gel, a thin layer on glass,
-       sags less. Bound: 0.9 x cap <= d <= 1.1 x a^2 / R (10 % for the circle's error).
+       median within 5 %, every press within 15 %: a 1 px error of the circle alone moves the
+       cap by about 6 %, and the 9.5 mm ball, which the fit never saw, reads up to 13 % high
+       (today 0.97..1.04 on the 6.31 mm presses, 1.06..1.13 on the 9.5 mm ones).
+    2. The apex lies deeper than that cap, by the gel's sag at the circle (the gel around the
+       ball is pulled down with it: the slopes just outside point away from the ball), and no
+       deeper than an elastic half-space would sag under a sphere with that contact (Hertz:
+       d = a^2 / R); the gel, a thin layer on glass, sags less. Bound: cap < d <= a^2 / R
+       (today 1.34..1.62 x cap, 0.75..0.91 x a^2 / R).
     """
     default = ContactDetector(reference, ContactParams(), mm_per_px=MM_PER_PX)
     drops = {}
@@ -114,11 +115,10 @@ def test_peak_depth_agrees_with_the_ball_geometry(reference, depth, on_gel):
         cap_mm = r - math.sqrt(r * r - a_mm * a_mm)
         d = depth.measure(frame).max_depth_mm
         assert d is not None
-        assert 0.9 * cap_mm <= d <= 1.1 * a_mm * a_mm / r, (path.name, round(d, 3), round(cap_mm, 3))
+        assert cap_mm < d <= a_mm * a_mm / r, (path.name, round(d, 3), round(cap_mm, 3))
     values = np.asarray(list(drops.values()))
-    assert abs(np.median(values) - 1.0) < 0.10, drops
-    assert np.mean(np.abs(values - 1.0) < 0.20) >= 0.9, drops
-    assert np.all((values > 0.6) & (values < 1.25)), drops
+    assert abs(np.median(values) - 1.0) < 0.05, drops
+    assert np.all(np.abs(values - 1.0) < 0.15), drops
 
 
 def test_contact_circle_is_the_ball_s_not_the_sag_around_it(reference, on_gel):
@@ -152,13 +152,14 @@ def test_calibrate_tactile_command_makes_a_usable_table(tmp_path, capsys):
     calibration = read_calibration(str(out))
     reference = Reference.from_frames([read(SHIPPED / "reference.png")])
     detector = ContactDetector(reference, DEPTH, mm_per_px=MM_PER_PX, calibration=calibration)
-    # The 9.5 mm presses it never saw: their depth and contact agree with that ball's cap.
+    # The 9.5 mm presses it never saw: their depth and contact agree with that ball's cap
+    # (within 15 %: a table from 8 presses; the shipped one, from 22, holds 10 % on every press).
     for name in ("ball_9.500mm_01.png", "ball_9.500mm_07.png", "ball_9.500mm_11.png", "ball_9.500mm_15.png"):
         measured = detector.measure(read(SHIPPED / name))
         d = measured.max_depth_mm
         assert d is not None and 0.5 < d < 1.5, name
         cap_radius_px = math.sqrt(2 * 4.75 * d - d * d) / MM_PER_PX
-        assert math.sqrt(measured.area_px / math.pi) == pytest.approx(cap_radius_px, rel=0.10), name
+        assert math.sqrt(measured.area_px / math.pi) == pytest.approx(cap_radius_px, rel=0.15), name
 
 
 def test_calibrate_tactile_refuses_too_few_presses(tmp_path, capsys):
@@ -169,3 +170,18 @@ def test_calibrate_tactile_refuses_too_few_presses(tmp_path, capsys):
                               "--out", str(tmp_path / "c.npz")])
     assert calibrate_tactile.run(args, {}) == 2
     assert "at least 3 are needed" in capsys.readouterr().err
+
+
+def test_slope_gain_is_saved_and_a_version_1_table_reads_with_none(tmp_path):
+    shipped = read_calibration("default")
+    gain = shipped.gain_map((160, 120))
+    # Brighter-lit middle, weaker colour for the same slope towards the rim: gain above 1 there.
+    assert gain[60, 80] < gain[110, 150] and gain.max() == pytest.approx(shipped.gain_range[1], rel=1e-6)
+    write_calibration(tmp_path / "again.npz", shipped)
+    again = read_calibration(str(tmp_path / "again.npz"))
+    assert np.allclose(again.gain_map((160, 120)), gain)
+    arrays = shipped.arrays()
+    arrays["version"] = np.array(1)
+    del arrays["gain_coef"], arrays["gain_range"]
+    np.savez(tmp_path / "v1.npz", **arrays)
+    assert np.all(read_calibration(str(tmp_path / "v1.npz")).gain_map((160, 120)) == 1.0)

@@ -23,11 +23,16 @@ Here every step is automatic:
    onto the table's bins (:class:`~bt_gripper.perception.depth.DepthCalibration`), so that
    run time is one lookup per pixel.
 
-No scale is fitted afterwards: the check of each press (:func:`cap_drop_ratio`) is how far
-its reconstructed depth falls from the apex to the contact circle against the ball's cap
-over that circle, ``R - sqrt(R^2 - a^2)``. The apex itself lies deeper than that cap by the
-gel's sag at the circle's edge, which the reconstruction keeps (the gel around a ball is
-pulled down with it; see docs/tactile.md).
+5. the *slope gain* (see :mod:`~bt_gripper.perception.depth`): the same slope shows a weaker
+   colour change towards the gel's rim, so the check of each press, :func:`cap_drop_ratio`,
+   is fitted as a smooth function of the press's place (least squares on its log, a few
+   rounds, since the depth follows the gain) and the slopes are multiplied by its inverse.
+
+The check: how far the reconstructed depth falls from the apex to the contact circle, against
+the ball's cap over that circle, ``R - sqrt(R^2 - a^2)`` (exact geometry: inside the circle the
+gel has the ball's shape). The apex itself lies deeper than that cap by the gel's sag at the
+circle's edge, which the reconstruction keeps (the gel around a ball is pulled down with it;
+see docs/tactile.md).
 """
 
 from __future__ import annotations
@@ -42,7 +47,7 @@ from sklearn.neighbors import KNeighborsRegressor
 
 from .config import ContactParams
 from .contact import WORK_SCALE, ContactDetector
-from .depth import DepthCalibration, DepthReconstructor
+from .depth import GAIN_TERMS, DepthCalibration, DepthReconstructor, gain_design
 from .reference import Reference
 
 BIN_GREY = 4.0
@@ -56,6 +61,8 @@ _EDGE_ANGLES = 180  # directions in which the contact circle's edge is looked fo
 _EDGE_STEP_PX = 0.5  # radial sampling step of that search
 _EDGE_RESIDUAL_PX = 2.0  # edge points this far off the fitted circle (or 3 sigma) are dropped
 _RING_ANGLES = 90  # samples of the depth along the contact circle
+_GAIN_ROUNDS = 3  # fits of the slope gain
+_MIN_GAIN_PRESSES = 6  # fewer presses fit one scale, not a shape across the frame
 
 
 @dataclass(frozen=True)
@@ -238,14 +245,42 @@ def fit_calibration(reference: Reference, presses: Sequence[np.ndarray], *, diam
     grid = np.stack(np.meshgrid(centres, centres, centres, indexing="ij"), axis=-1).reshape(-1, 3)
     table = model.predict(grid).astype(np.float32).reshape(n, n, n, 2)
     calibration = DepthCalibration(table, BIN_GREY, RANGE_GREY, mm_per_px, float(diameter_mm), len(used))
+    frame_h, frame_w = reference.shape[:2]
+    changed = []
+    for diff, _ in used:
+        magnitude = detector._magnitude(diff / detector.illumination_gain)
+        changed.append(magnitude > detector._floor(magnitude))
+    # The slope gain: the depth's fall to each contact circle against the ball's cap, as a
+    # smooth function of where the press lies (a few rounds: the fall follows the gain).
+    u = np.array([(c.center_px[0] + 0.5) / frame_w - 0.5 for _, c in used])
+    v = np.array([(c.center_px[1] + 0.5) / frame_h - 0.5 for _, c in used])
+    design = gain_design(u, v)
+    if len(used) < _MIN_GAIN_PRESSES:
+        design[:, 1:] = 0.0  # too few presses for a shape across the frame: one scale
+    coef = np.zeros(GAIN_TERMS)
+    for round_ in range(_GAIN_ROUNDS + 1):
+        ratios, deepest = _check(calibration, used, changed, diameter_mm, mm_per_px, frame_w)
+        if round_ == _GAIN_ROUNDS:
+            break
+        step = np.linalg.lstsq(design, -np.log(np.maximum(ratios, 1e-3)), rcond=None)[0]
+        coef = coef + step
+        at_presses = np.exp(design @ coef)
+        calibration = replace(calibration, gain_coef=coef,
+                              gain_range=(float(at_presses.min()), float(at_presses.max())))
+    return CalibrationResult(calibration, tuple(circles), tuple(c for _, c in used),
+                             tuple(float(r) for r in ratios), tuple(deepest))
+
+
+def _check(calibration: DepthCalibration, used: Sequence[tuple[np.ndarray, PressCircle]],
+           changed: Sequence[np.ndarray], diameter_mm: float, mm_per_px: float,
+           frame_w: int) -> tuple[np.ndarray, list[float]]:
+    """Per press: the :func:`cap_drop_ratio` and the deepest point of its depth."""
     half = (used[0][0].shape[1], used[0][0].shape[0])
     reconstructor = DepthReconstructor(calibration, half, mm_per_px * WORK_SCALE)
     ratios, deepest = [], []
-    for diff, contact in used:
-        magnitude = detector._magnitude(diff / detector.illumination_gain)
-        depth = reconstructor.depth_mm(diff, magnitude > detector._floor(magnitude))
+    for (diff, contact), moved in zip(used, changed, strict=True):
+        depth = reconstructor.depth_mm(diff, moved)
         deepest.append(float(depth.max()))
         ratios.append(cap_drop_ratio(depth, contact, ball_radius_mm=diameter_mm / 2.0, mm_per_px=mm_per_px,
-                                     frame_width_px=reference.shape[1]))
-    return CalibrationResult(calibration, tuple(circles), tuple(c for _, c in used), tuple(ratios),
-                             tuple(deepest))
+                                     frame_width_px=frame_w))
+    return np.asarray(ratios), deepest

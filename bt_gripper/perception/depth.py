@@ -11,19 +11,24 @@ height above the frame's median level (most of the gel is untouched), in mm.
 The table (:class:`DepthCalibration`) is indexed by the B, G, R change in bins of
 ``bin_grey`` over ``[-range_grey, range_grey)``; each cell holds the slopes ``(dz/dx, dz/dy)``
 (dimensionless: mm of depth per mm across the gel; z is the indentation, into the gel).
+The same slope shows a weaker colour change towards the gel's rim, where the LEDs light it at
+another angle, so the looked-up slopes are multiplied by a smooth *slope gain* across the
+frame, ``exp(c0 + c1 u + c2 v + c3 (u^2 + v^2))`` with u, v the position from the frame's
+centre in frame widths and heights, clipped to the range the calibration presses measured.
 """
 
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import cv2
 import numpy as np
 
 from .poisson import integrate, poisson_denominator
 
-CALIBRATION_VERSION = 1
+CALIBRATION_VERSION = 2  # 2: with the slope gain; version 1 files read with a gain of 1
+GAIN_TERMS = 4  # the slope gain's log: 1, u, v, u^2 + v^2
 _BASE_STEP = 6  # px of the working image between samples of the untouched gel's level
 _BASE_GROW_PX = 15  # samples this close to a changed pixel are left out of the level
 
@@ -39,6 +44,8 @@ class DepthCalibration:
         mm_per_px: the frame scale the calibration was made at (320x240 frame).
         ball_diameter_mm: the ball it was made with (for the record).
         presses: how many presses went into it.
+        gain_coef: float64 ``(GAIN_TERMS,)``: the slope gain's log-coefficients (zeros: 1).
+        gain_range: the slope gain is clipped to ``[low, high]``.
     """
 
     table: np.ndarray
@@ -47,11 +54,27 @@ class DepthCalibration:
     mm_per_px: float
     ball_diameter_mm: float
     presses: int
+    gain_coef: np.ndarray = field(default_factory=lambda: np.zeros(GAIN_TERMS))
+    gain_range: tuple[float, float] = (1.0, 1.0)
 
     def __post_init__(self) -> None:
         n = self.bins
         if self.table.shape != (n, n, n, 2):
             raise ValueError(f"calibration table: expected shape {(n, n, n, 2)}, got {self.table.shape}")
+        if np.shape(self.gain_coef) != (GAIN_TERMS,):
+            raise ValueError(f"calibration gain: expected {GAIN_TERMS} coefficients, "
+                             f"got shape {np.shape(self.gain_coef)}")
+        if not 0.0 < self.gain_range[0] <= self.gain_range[1]:
+            raise ValueError(f"calibration gain range: expected 0 < low <= high, got {self.gain_range}")
+
+    def gain_map(self, size_wh: tuple[int, int]) -> np.ndarray:
+        """The slope gain (float32 HxW) over a frame of ``size_wh`` (any scale of the frame)."""
+        w, h = size_wh
+        u = (np.arange(w, dtype=np.float64) + 0.5) / w - 0.5
+        v = (np.arange(h, dtype=np.float64) + 0.5) / h - 0.5
+        log_gain = gain_design(u[None, :], v[:, None]) @ np.asarray(self.gain_coef, np.float64)
+        low, high = self.gain_range
+        return np.clip(np.exp(log_gain), low, high).astype(np.float32)
 
     @property
     def bins(self) -> int:
@@ -77,6 +100,8 @@ class DepthCalibration:
             "mm_per_px": np.array(self.mm_per_px),
             "ball_diameter_mm": np.array(self.ball_diameter_mm),
             "presses": np.array(self.presses),
+            "gain_coef": np.asarray(self.gain_coef, np.float64),
+            "gain_range": np.asarray(self.gain_range, np.float64),
         }
 
     @classmethod
@@ -86,9 +111,11 @@ class DepthCalibration:
         if missing:
             raise ValueError(f"not a tactile calibration: missing {', '.join(missing)}")
         version = int(data["version"])
-        if version != CALIBRATION_VERSION:
+        if version not in (1, CALIBRATION_VERSION):
             raise ValueError(f"tactile calibration version {version}; this program reads "
                              f"{CALIBRATION_VERSION}: run calibrate-tactile again")
+        gain_coef = np.asarray(data["gain_coef"], np.float64) if "gain_coef" in data else np.zeros(GAIN_TERMS)
+        low, high = (float(v) for v in data["gain_range"]) if "gain_range" in data else (1.0, 1.0)
         return cls(
             table=np.ascontiguousarray(data["table"], np.float32),
             bin_grey=float(data["bin_grey"]),
@@ -96,7 +123,15 @@ class DepthCalibration:
             mm_per_px=float(data["mm_per_px"]),
             ball_diameter_mm=float(data.get("ball_diameter_mm", np.nan)),
             presses=int(data.get("presses", 0)),
+            gain_coef=gain_coef,
+            gain_range=(low, high),
         )
+
+
+def gain_design(u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """The slope gain's terms ``(..., GAIN_TERMS)`` at positions u, v (broadcast together)."""
+    u, v = np.broadcast_arrays(np.asarray(u, np.float64), np.asarray(v, np.float64))
+    return np.stack([np.ones_like(u), u, v, u * u + v * v], axis=-1)
 
 
 class DepthReconstructor:
@@ -119,6 +154,8 @@ class DepthReconstructor:
         self._coarse_shape = (ch, cw)
         self._size = (w, h)
         self._grow = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (_BASE_GROW_PX, _BASE_GROW_PX))
+        gain = calibration.gain_map(size_wh)
+        self._gain = None if np.all(gain == 1.0) else gain
 
     def depth_mm(self, diff: np.ndarray, changed: np.ndarray | None = None) -> np.ndarray:
         """Indentation depth (float32 mm, HxW) of a colour change (float32 HxWx3).
@@ -127,6 +164,8 @@ class DepthReconstructor:
         slope is taken as zero, so sensor noise does not integrate into a wavy baseline.
         """
         gx, gy = self.calibration.slopes(diff)
+        if self._gain is not None:
+            gx, gy = gx * self._gain, gy * self._gain
         if changed is not None:
             gx = np.where(changed, gx, np.float32(0.0))
             gy = np.where(changed, gy, np.float32(0.0))
