@@ -3,11 +3,14 @@
 :class:`RunHooks` is what a run attaches (``bt_gripper/app.py``): it always writes the record's
 ``ticks.csv`` and ``tactile/`` frames when the run is recorded, and with ``--monitor`` serves a
 page on 127.0.0.1 showing the tree, blackboard, tactile image, plots and log, with pause, one
-tick, continue and halt. The server needs the ``monitor`` extra (starlette, uvicorn, websockets).
+tick, continue and halt. The server runs in a process of its own (:mod:`.process`); the run's
+process only builds each tick's snapshot, hands it over and holds the run at the gate. The
+server needs the ``monitor`` extra (starlette, uvicorn, websockets).
 """
 
 from __future__ import annotations
 
+import importlib.util
 import logging
 import sys
 from collections.abc import Callable
@@ -22,13 +25,9 @@ log = logging.getLogger(__name__)
 
 
 def server_available() -> bool:
-    try:
-        import starlette  # noqa: F401
-        import uvicorn  # noqa: F401
-        import websockets  # noqa: F401
-    except ImportError:
-        return False
-    return True
+    """Whether the server's libraries are installed (found, not imported: the run's process
+    never loads them)."""
+    return all(importlib.util.find_spec(name) is not None for name in ("starlette", "uvicorn", "websockets"))
 
 
 class RunHooks:
@@ -83,13 +82,15 @@ class RunHooks:
                         )
                     ]
                 )
-            from .server import MonitorData, MonitorServer
+            from .process import ServerProcess
+            from .state import MonitorData
 
             self.gate = Gate(speed=speed, start_paused=start_paused)
-            data = MonitorData(tree.name, float(tree.rate_hz), tree_model(tree, config), config)
-            self.server = MonitorServer(
-                data, host=monitor_host or "127.0.0.1", port=monitor_port, gate=self.gate
+            data = MonitorData(
+                tree.name, float(tree.rate_hz), tree_model(tree, config), config, start_paused=start_paused
             )
+            host = monitor_host or "127.0.0.1"
+            self.server = ServerProcess(data, host=host, port=monitor_port, gate=self.gate)
             try:
                 url = self.server.start()
             except OSError as exc:
@@ -97,7 +98,7 @@ class RunHooks:
             print(f"monitor: {url}", file=self.out, flush=True)
             if self.server.token:
                 print(f"monitor: the controls need the token {self.server.token}", file=self.out, flush=True)
-            sinks.append(self.server.sink)
+            sinks.append(self.server.handover)  # called on the tick thread: a list append
         self.tap = RunTap(recorder, sinks) if sinks else None
 
     @classmethod
@@ -146,15 +147,19 @@ class RunHooks:
             self.then(runner)
 
     def close(self) -> None:
-        """The run is over: finish the record extras, show the end on the page, stop serving."""
-        if self.tap is not None:
-            events = self.tap.pending_events()
-            self.tap.detach()
+        """The run is over: finish the record extras, show the end on the page, end the server
+        process (joined with a timeout, then terminated)."""
+        try:
+            if self.tap is not None:
+                events = self.tap.pending_events()
+                self.tap.detach()
+                if self.server is not None:
+                    self.server.finish(events)
+        finally:
             if self.server is not None:
-                self.server.finish(events)
                 self.server.close()
-        if self.record_sink is not None:
-            self.record_sink.close()
+            if self.record_sink is not None:
+                self.record_sink.close()
 
 
 __all__ = ["Gate", "PausableWallClock", "RunHooks", "RunTap", "server_available"]

@@ -12,7 +12,7 @@ runner or the loader change, only this module needs re-pointing. What it relies 
 
 Reading must never disturb the run. The tick thread only copies references here (statuses,
 feedback, the blackboard dict, the last tactile frame a skill read); JSON and image work happen
-on the monitor's thread. Device reads are taken from what the skills themselves read (a tap on
+in the monitor's server process. Device reads are taken from what the skills themselves read (a tap on
 ``state()``/``latest()``): a real driver's ``state()`` hands a pending fault to its caller
 once, so a second reader could swallow it, and the simulated camera renders a frame when
 asked, which would change the run. Only in the simulated cell are gripper and fingers read
@@ -22,7 +22,6 @@ directly each tick (side-effect free there).
 from __future__ import annotations
 
 import contextlib
-from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
@@ -137,7 +136,7 @@ class RunTap:
 
     Made with the run's recorder before the run starts (so no event is missed); bound to the
     runner at its first tick. Each sink is called on the tick thread with a
-    :class:`TickSnapshot` and must only store it (a ``deque.append``).
+    :class:`TickSnapshot` and must only store it (a list append).
     """
 
     def __init__(self, recorder: Any, sinks: list[Callable[[TickSnapshot], None]]) -> None:
@@ -303,20 +302,3 @@ def read_events(run_dir: Any) -> list[dict[str, Any]]:
     from bt_gripper.engine.records import read_events as _read
 
     return _read(run_dir)
-
-
-class SnapshotQueue:
-    """The hand-over between the tick thread and the monitor's thread (bounded)."""
-
-    def __init__(self, maxlen: int = 100_000) -> None:
-        self._q: deque[TickSnapshot] = deque(maxlen=maxlen)
-
-    def put(self, snap: TickSnapshot) -> None:
-        self._q.append(snap)
-
-    def drain(self) -> list[TickSnapshot]:
-        out = []
-        q = self._q
-        while q:
-            out.append(q.popleft())
-        return out

@@ -1,7 +1,8 @@
 """Pause, one tick, continue and halt from the page, with the semantics of ``--step``.
 
-The gate runs on the tick thread after each tick (the runner's ``on_tick``). While paused it
-blocks there, so the tree clock does not move: a virtual clock moves only when the runner
+The gate runs on the tick thread after each tick (the runner's ``on_tick``); its commands come
+from the server process's page through a listener thread (:mod:`bt_gripper.monitor.process`).
+While paused it blocks there, so the tree clock does not move: a virtual clock moves only when the runner
 ticks, and a :class:`PausableWallClock` leaves the paused time out of tree time. One tick lets
 exactly one tick through and blocks again; continue unblocks; halt asks the runner to stop
 after the current tick (the tree is halted and the robot safe-stopped as on any stop).
@@ -20,6 +21,7 @@ from ..engine.clock import WallClock
 from .adapter import request_stop
 
 HALT_REASON = "interrupted from the monitor (halt)"  # as --step's q: outcome interrupted
+ACTIONS = ("pause", "step", "continue", "halt")
 
 
 class PausableWallClock(WallClock):
@@ -45,7 +47,11 @@ class PausableWallClock(WallClock):
 
 
 class Gate:
-    """The controls' state, shared by the server thread (commands) and the tick thread."""
+    """The controls' state, shared by the controls' listener thread and the tick thread.
+
+    ``before_hold``, when set, is called on the tick thread just before the gate holds the run
+    (the monitor sends the ticks it has gathered, so that the page shows the held tick).
+    """
 
     def __init__(self, *, start_paused: bool = False, speed: float | None = 1.0) -> None:
         self._cond = threading.Condition()
@@ -56,6 +62,7 @@ class Gate:
         self._pace_wall: float | None = None
         self._pace_tree = 0.0
         self.blocked = False  # the tick thread is waiting at the gate
+        self.before_hold: Any = None
 
     # -- commands (any thread) ---------------------------------------------------------------
     def command(self, action: str) -> None:
@@ -70,7 +77,14 @@ class Gate:
             elif action == "halt":
                 self._halt = True
             else:
-                raise ValueError(f"unknown action '{action}' (pause, step, continue, halt)")
+                raise ValueError(f"unknown action '{action}' ({', '.join(ACTIONS)})")
+            self._cond.notify_all()
+
+    def release(self) -> None:
+        """Nobody can command the gate any more (the server is gone): a held run goes on."""
+        with self._cond:
+            self.paused = False
+            self._step = False
             self._cond.notify_all()
 
     # -- the tick thread ---------------------------------------------------------------------
@@ -91,6 +105,8 @@ class Gate:
         self._pace(clock)
 
     def _block(self, runner: Any, clock: Any) -> None:
+        if self.before_hold is not None:
+            self.before_hold()
         if hasattr(clock, "pause"):
             clock.pause()
         self.blocked = True

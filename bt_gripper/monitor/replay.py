@@ -15,7 +15,7 @@ from .recording import read_frames, record_snapshots
 
 def load_record(folder: Path, config: dict[str, Any] | None = None) -> Any:
     """The record as the server shows it (tree, per-tick snapshots, tactile frames)."""
-    from .server import MonitorData
+    from .state import MonitorData
 
     summary = {}
     if (folder / "summary.json").is_file():

@@ -1,10 +1,12 @@
 """The monitor's web server: a page, a websocket of the run's state, and the controls.
 
-Starlette on uvicorn, in a thread of its own. The tick thread only appends snapshots to a
-queue (:class:`~bt_gripper.monitor.adapter.SnapshotQueue`); the server's loop folds them into a
-:class:`~bt_gripper.monitor.state.RunState` ten times a second, measures and draws the newest
-tactile frame, and sends each page what changed. Binds 127.0.0.1 unless told otherwise; on any
-other address the controls need the token printed in the terminal.
+Starlette on uvicorn. For a live run it runs in a process of its own
+(:mod:`bt_gripper.monitor.process`): batches of tick snapshots arrive from the run's process
+(:meth:`MonitorServer.feed`), and the server's loop folds them into a
+:class:`~bt_gripper.monitor.state.RunState`, measures and draws the newest tactile frame, and
+sends each page what changed, ten times a second. A replay serves from a thread of the
+``replay`` command. Binds 127.0.0.1 unless told otherwise; on any other address the controls
+need the token printed in the terminal.
 """
 
 from __future__ import annotations
@@ -16,25 +18,24 @@ import dataclasses
 import json
 import logging
 import secrets
+import socket
 import sys
 import threading
 import time
-from dataclasses import dataclass, field
+from collections import deque
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import cv2
 
-from .adapter import NodeInfo, SnapshotQueue, TickSnapshot
-from .control import Gate
-from .recording import RecordedFrame
-from .state import SERIES_COLUMNS, RunState, clean
+from .process import LOOPBACK, unwire_snapshot
+from .state import SERIES_COLUMNS, LogEntry, MonitorData, RunState, clean
 from .tactile import REFERENCE_KEY, ContactOverlay, draw, jpeg
 
 log = logging.getLogger(__name__)
 
 STATIC = Path(__file__).parent / "static"
-LOOPBACK = ("127.0.0.1", "localhost", "::1")
 PUSH_PERIOD_S = 0.1
 DEFAULT_PORT = 8765
 
@@ -57,18 +58,22 @@ class _Tactile:
     jpg_b64: str = ""
 
 
-@dataclass
-class MonitorData:
-    """What the server shows: the tree, its run (live) or its record (replay)."""
-
-    tree_name: str
-    rate_hz: float
-    nodes: list[NodeInfo]
-    config: dict[str, Any]
-    mode: str = "live"  # live | replay
-    snapshots: list[TickSnapshot] = field(default_factory=list)  # replay
-    frames: list[RecordedFrame] = field(default_factory=list)  # replay
-    summary: dict[str, Any] = field(default_factory=dict)
+def bind_socket(host: str, port: int) -> socket.socket:
+    """A TCP socket bound to ``host:port`` (port 0: any free port); OSError says why not."""
+    try:
+        infos = socket.getaddrinfo(host, port, type=socket.SOCK_STREAM, flags=socket.AI_PASSIVE)
+    except socket.gaierror as exc:
+        raise OSError(f"cannot listen on {host}:{port}: {exc.strerror or exc}") from None
+    family, kind, proto, _, address = infos[0]
+    sock = socket.socket(family, kind, proto)
+    try:
+        if sys.platform != "win32":  # on Windows the option would let a second server share the port
+            sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        sock.bind(address)
+    except OSError as exc:
+        sock.close()
+        raise OSError(f"cannot listen on {host}:{port}: {exc.strerror or exc}") from None
+    return sock
 
 
 class MonitorServer:
@@ -80,16 +85,17 @@ class MonitorServer:
         *,
         host: str = "127.0.0.1",
         port: int = DEFAULT_PORT,
-        gate: Gate | None = None,
+        gate: Any = None,
+        token: str | None = None,
     ) -> None:
         self.data = data
         self.host = host
         self.port = port
-        self.gate = gate
-        self.token = None if host in LOOPBACK else secrets.token_urlsafe(12)
-        self.queue = SnapshotQueue()
-        self._ticks_per_push = max(1, round(data.rate_hz * PUSH_PERIOD_S))
-        self._since_push = 0
+        self.gate = gate  # a Gate (in-process) or a RemoteGate (the server process); None: replay
+        self.token = token if token is not None else (None if host in LOOPBACK else secrets.token_urlsafe(12))
+        self.queue: deque[Any] = deque()  # batches from the run, appended by the reader thread
+        self.dropped_ticks = 0
+        self._big: dict[str, Any] = {}  # the blackboard's big arrays as last sent
         self._aloop: asyncio.AbstractEventLoop | None = None
         self._wake: asyncio.Event | None = None
         self.state = RunState(list(data.nodes))
@@ -103,54 +109,54 @@ class MonitorServer:
         self._final_events: list[dict[str, Any]] = []
         self.url = ""
 
-    # -- tick thread ------------------------------------------------------------------------
-    def sink(self, snap: TickSnapshot) -> None:
-        """Called on the tick thread: store the snapshot; every ~0.1 s of ticks, wake the server.
+    # -- the run's batches ------------------------------------------------------------------
+    def feed(self, batch: Any) -> None:
+        """A batch from the run (:class:`~bt_gripper.monitor.process.Handover`); any thread."""
+        self.queue.append(batch)
+        self._wake_loop()
 
-        The server does its work right after a tick, while the tick thread has most of a period
-        ahead of it, so that the two rarely want the GIL at the same moment (a tick waking
-        from its sleep while the server thread holds the GIL would start late).
-        """
-        self.queue.put(snap)
-        self._since_push += 1
-        if self._since_push >= self._ticks_per_push and self._aloop is not None:
-            self._since_push = 0
-            self._aloop.call_soon_threadsafe(self._wake.set)
+    def _wake_loop(self) -> None:
+        loop, wake = self._aloop, self._wake
+        if loop is not None and wake is not None:
+            with contextlib.suppress(RuntimeError):  # the loop has closed
+                loop.call_soon_threadsafe(wake.set)
 
     def finish(self, events: list[dict[str, Any]], *, wait_s: float = 5.0) -> None:
         """The run is over: fold its last events (halt, safe stop, end) and let pages see them
         (waits up to ``wait_s`` for a connected page to be sent them; a loaded machine is slow)."""
         self._final_events = list(events)
         self._finished.set()
+        self._wake_loop()
         if self._clients:
             self._flushed.wait(wait_s)
 
     # -- lifecycle --------------------------------------------------------------------------
     def start(self) -> str:
-        """Start serving in a thread; returns the page's URL (with the token if one is needed)."""
+        """Start serving in a thread; returns the page's URL (with the token if one is needed).
+
+        OSError when the address cannot be bound (in use, or not an address of this machine).
+        """
         import uvicorn
 
-        # The tick thread, waking from its sleep, waits for the GIL while this thread holds it;
-        # a short switch interval bounds that wait to ~1 ms (Python's default is 5 ms).
-        sys.setswitchinterval(min(sys.getswitchinterval(), 0.001))
+        sock = bind_socket(self.host, self.port)
         config = uvicorn.Config(
             self._app(),
-            host=self.host,
-            port=self.port,
             log_level="warning",
             lifespan="on",
             ws="websockets-sansio",
         )
         self._server = uvicorn.Server(config)
-        self._thread = threading.Thread(target=self._server.run, name="monitor-server", daemon=True)
+        self._thread = threading.Thread(
+            target=self._server.run, kwargs={"sockets": [sock]}, name="monitor-server", daemon=True
+        )
         self._thread.start()
-        deadline = time.monotonic() + 10
+        deadline = time.monotonic() + 30
         while not self._server.started:
             if not self._thread.is_alive() or time.monotonic() > deadline:
-                raise OSError(f"the monitor could not listen on {self.host}:{self.port}")
+                sock.close()
+                raise OSError(f"the monitor could not serve on {self.host}:{self.port}")
             time.sleep(0.01)
-        port = self._server.servers[0].sockets[0].getsockname()[1]
-        self.port = int(port)
+        self.port = int(sock.getsockname()[1])
         shown = f"[{self.host}]" if ":" in self.host else self.host
         self.url = f"http://{shown}:{self.port}/" + (f"?token={self.token}" if self.token else "")
         return self.url
@@ -257,6 +263,9 @@ class MonitorServer:
         self._aloop = asyncio.get_running_loop()
         while True:
             try:
+                # read before folding: the run's end is shown (and reported flushed) only once
+                # its last events were folded in and sent
+                finished = self._finished.is_set()
                 self._fold()
                 for client in list(self._clients):
                     try:
@@ -264,33 +273,49 @@ class MonitorServer:
                     except Exception:  # a closed page
                         if client in self._clients:
                             self._clients.remove(client)
-                if self._finished.is_set() and not self.queue._q:
+                if finished and not self.queue:
                     self._flushed.set()
             except Exception:
                 log.exception("monitor: update failed")
-            # woken by the tick thread after a tick; on its own while paused or slow
+            # woken by a batch from the run; on its own while the run is held or slow
             with contextlib.suppress(asyncio.TimeoutError):
                 await asyncio.wait_for(self._wake.wait(), 2 * PUSH_PERIOD_S)
             self._wake.clear()
-            await asyncio.sleep(0.002)  # let the tick thread finish its tick and go to sleep first
 
     def _fold(self) -> None:
-        snaps = self.queue.drain()
-        frame_snap = None
-        for snap in snaps:
-            self.state.apply(snap)
-            if snap.frame is not None:
-                frame_snap = snap
+        frame = None
+        blackboard: dict[str, Any] | None = None
+        while self.queue:
+            _, dropped, wired, bb, same, batch_frame = self.queue.popleft()
+            if dropped > self.dropped_ticks:  # the run dropped batches while this server was behind
+                t = wired[0][1] if wired else self.state.t
+                self.state.log.append(
+                    LogEntry(
+                        self.state.tick,
+                        t,
+                        "monitor",
+                        f"{dropped - self.dropped_ticks} ticks not shown (the monitor was behind)",
+                    )
+                )
+                self.dropped_ticks = dropped
+            blackboard = {k: self._big[k] for k in same if k in self._big} | bb
+            self._big = {k: v for k, v in blackboard.items() if getattr(v, "nbytes", 0) > 0}
+            for w in wired[:-1]:
+                self.state.apply(unwire_snapshot(w))
+            if wired:
+                self.state.apply(unwire_snapshot(wired[-1], blackboard))
+            if batch_frame is not None:
+                frame = batch_frame
         if self._finished.is_set() and self._final_events:
             self.state.apply_events(self._final_events)
             self._final_events = []
-        if frame_snap is not None:
-            reference = frame_snap.blackboard.get("/" + REFERENCE_KEY) if frame_snap.blackboard else None
+        if frame is not None:
+            _, t, _, image = frame
+            reference = (blackboard or {}).get("/" + REFERENCE_KEY)
             self._overlay.set_reference(reference)
-            image = frame_snap.frame.image
             mask, area = self._overlay.measure(image)
             self._tactile = _Tactile(
-                self._tactile.seq + 1, frame_snap.t, area, base64.b64encode(jpeg(draw(image, mask))).decode()
+                self._tactile.seq + 1, t, area, base64.b64encode(jpeg(draw(image, mask))).decode()
             )
 
     async def _push(self, client: _Client) -> None:

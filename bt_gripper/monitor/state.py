@@ -34,6 +34,25 @@ AREA_KEY = "grasp.contact_area"
 
 
 @dataclass
+class MonitorData:
+    """What the server shows: the tree, and its run (live) or its record (replay).
+
+    Plain data (it is pickled to the server's process): the tree's nodes, the configuration
+    (for the contact measurement), and for a replay the record's snapshots and frames.
+    """
+
+    tree_name: str
+    rate_hz: float
+    nodes: list[NodeInfo]
+    config: dict[str, Any]
+    mode: str = "live"  # live | replay
+    snapshots: list[TickSnapshot] = field(default_factory=list)  # replay
+    frames: list[Any] = field(default_factory=list)  # replay: recording.RecordedFrame
+    summary: dict[str, Any] = field(default_factory=dict)
+    start_paused: bool = False  # live: the run waits at its first tick
+
+
+@dataclass
 class LogEntry:
     tick: int
     t: float
