@@ -21,6 +21,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -119,7 +120,11 @@ def pct(values: list[float], q: float) -> float:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--ticks", type=int, default=20_000)
+    parser.add_argument("--monitor-only", action="store_true", help="only the monitor's figures (issue 13)")
     args = parser.parse_args()
+    if args.monitor_only:
+        bench_monitor()
+        return
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "bench.yaml"
         path.write_text(tree_text(), encoding="utf-8")
@@ -215,14 +220,14 @@ def _ws_client(port: int) -> subprocess.Popen[bytes]:
     return subprocess.Popen([sys.executable, "-c", _CLIENT, str(port)], stderr=subprocess.DEVNULL)
 
 
-def _monitored(runner: Any, tree: Any, config: dict[str, Any], on: bool) -> tuple[Any, Any, Any]:
-    """(on_tick, closer, client process) of a run with the monitor on (page connected) or off."""
+def _monitored(recorder: Any, tree: Any, config: dict[str, Any], on: bool) -> tuple[Any, Any]:
+    """(hooks, closer) of a run with the monitor on (a page connected) or off (None)."""
     from bt_gripper.monitor import RunHooks
 
     if not on:
-        return None, lambda: None, None
+        return None, lambda: None
     quiet = open(os.devnull, "w")  # noqa: SIM115  (the URL line)
-    hooks = RunHooks(runner.recorder, None, config, tree, monitor_port=0, speed=None, out=quiet)
+    hooks = RunHooks(recorder, None, config, tree, monitor_port=0, speed=None, out=quiet)
     client = _ws_client(hooks.server.port)
     time.sleep(0.5)
 
@@ -231,40 +236,101 @@ def _monitored(runner: Any, tree: Any, config: dict[str, Any], on: bool) -> tupl
         client.terminate()
         client.wait(5)
 
-    return hooks.on_tick, close, client
+    return hooks, close
 
 
-def _sim_runner(clock: Any) -> tuple[Any, Any, dict[str, Any]]:
-    import drivers
+def _sim_tree() -> tuple[Any, dict[str, Any]]:
     from bt_gripper.engine.config import load_config
     from bt_gripper.engine.registry import builtin_registry
 
     cfg = load_config(None, [], {"seed": 7}).data
-    tree = TreeLoader(builtin_registry(), cfg).load("singulation")
+    return TreeLoader(builtin_registry(), cfg).load("singulation"), cfg
+
+
+def _sim_runner(tree: Any, cfg: dict[str, Any], recorder: Any, clock: Any) -> Any:
+    """The simulated cell's runner (made after the monitor started: a wall clock starts now)."""
+    import drivers
+
     robot = drivers.make_robot(cfg, now=clock.now)
     robot.connect()
-    return Runner(tree, config=cfg, robot=robot, clock=clock, recorder=Recorder()), tree, cfg
+    return Runner(tree, config=cfg, robot=robot, clock=clock, recorder=recorder)
 
 
-def bench_monitor(ticks: int = 1500, jitter_ticks: int = 120, jitter_blocks: int = 4) -> None:
-    """The monitor's cost on the tick thread, side by side with the monitor off (same run).
+def _wall_block(
+    load: Callable[[], tuple[Any, dict[str, Any]]],
+    make: Callable[[Any, dict[str, Any], Any, Any], Any],
+    on: bool,
+    ticks: int,
+) -> tuple[list[float], list[float], int, int]:
+    """One run on the wall clock for ``ticks`` ticks: (tick start deviations from the period,
+    on_tick times, overruns, monitor ticks dropped)."""
+    from bt_gripper.engine.clock import WallClock
 
-    1. The simulated singulation on the virtual clock: the median time of what the monitor adds
-       after each tick (its ``on_tick``: the snapshot hand-over; pacing off), and the median of
-       step + on_tick against step alone, with a page connected to the server.
-    2. Tick jitter of the 100-node tree at 60 Hz on the wall clock, monitor off and on.
+    tree, cfg = load()
+    recorder = Recorder()
+    hooks, close = _monitored(recorder, tree, cfg, on)
+    runner = make(tree, cfg, recorder, WallClock())
+    starts: list[float] = []
+    added: list[float] = []
+
+    def mark(r: Any) -> None:
+        starts.append(r.recorder.time_s)  # when this tick started, on the wall clock
+        if hooks is not None:
+            t0 = time.perf_counter()
+            hooks.on_tick(r)
+            added.append(time.perf_counter() - t0)
+        if len(starts) >= ticks:
+            r.request_stop("bench done")
+
+    runner.run(on_tick=mark)
+    dropped = hooks.server.dropped_ticks if hooks is not None else 0
+    close()
+    if getattr(runner, "robot", None) is not None:
+        runner.robot.close()
+    period = 1.0 / float(tree.rate_hz)
+    return [abs((b - a) - period) for a, b in itertools.pairwise(starts)], added, runner.overruns, dropped
+
+
+def _unchanged(off: list[float], on: list[float], overruns_off: int, overruns_on: int) -> tuple[bool, str]:
+    """The rule "tick jitter is unchanged" is judged by (printed with the verdict)."""
+    p99_off, p99_on = pct(off, 0.99), pct(on, 0.99)
+    med_off, med_on = statistics.median(off), statistics.median(on)
+    ok = (
+        p99_on <= max(2 * p99_off, p99_off + 0.5e-3)
+        and med_on <= max(2 * med_off, med_off + 0.1e-3)
+        and overruns_on <= overruns_off
+    )
+    return ok, (
+        "p99 on <= max(2 x off, off + 0.5 ms), median on <= max(2 x off, off + 0.1 ms),"
+        " overruns on <= off"
+    )
+
+
+def bench_monitor(ticks: int = 1500, jitter_ticks: int = 150, jitter_blocks: int = 3) -> bool:
+    """The monitor's cost in the run's process, side by side with the monitor off (same run).
+
+    1. The simulated singulation on the virtual clock (pacing off, a page connected): the
+       median time of what the monitor adds after each tick (its ``on_tick``: the snapshot and
+       the hand-over), and step + on_tick against step alone.
+    2. Tick jitter at 60 Hz on the wall clock, in interleaved blocks with the monitor off and
+       on: the 100-node bench tree, and the simulated singulation (tactile frames, contact
+       masks and JPEG for the page, from 1.9 s on). Returns whether every verdict passed.
     """
-    from bt_gripper.engine.clock import VirtualClock, WallClock
+    from bt_gripper.engine.clock import VirtualClock
     from bt_gripper.monitor import server_available
 
     if not server_available():
         print("monitor: skipped (pip install -e '.[monitor]')")
-        return
+        return True
     added: list[float] = []
     step_s: dict[bool, list[float]] = {False: [], True: []}
+    dropped = 0
     for on in (False, True, False, True):
-        runner, tree, cfg = _sim_runner(VirtualClock())
-        on_tick, close, _ = _monitored(runner, tree, cfg, on)
+        tree, cfg = _sim_tree()
+        recorder = Recorder()
+        hooks, close = _monitored(recorder, tree, cfg, on)
+        on_tick = hooks.on_tick if hooks is not None else None
+        runner = _sim_runner(tree, cfg, recorder, VirtualClock())
         runner.setup()
         for _ in range(ticks // 2):
             t0 = time.perf_counter()
@@ -276,50 +342,67 @@ def bench_monitor(ticks: int = 1500, jitter_ticks: int = 120, jitter_blocks: int
             step_s[on].append(time.perf_counter() - t0)
         runner.finish()
         runner.robot.close()
+        if hooks is not None:
+            dropped += hooks.server.dropped_ticks
         close()
     print(
-        f"monitor on_tick (snapshot hand-over), singulation on the sim:"
-        f" median {statistics.median(added) * 1e6:.1f} us,"
-        f" p99 {pct(added, 0.99) * 1e6:.1f} us  (goal median <= 20 us)"
+        f"monitor on_tick (snapshot + hand-over), singulation on the virtual clock, {len(added)} ticks:"
+        f" median {statistics.median(added) * 1e6:.1f} us, mean {statistics.fmean(added) * 1e6:.1f} us,"
+        f" p99 {pct(added, 0.99) * 1e6:.1f} us  (goal median <= 20 us; {dropped} ticks dropped: the"
+        f" ticks come back to back here, far faster than 60 Hz)"
     )
     off, on_ = statistics.median(step_s[False]), statistics.median(step_s[True])
     print(
         f"tick incl. monitor: median {on_ * 1e6:.1f} us on vs {off * 1e6:.1f} us off"
         f" (+{(on_ - off) * 1e6:.1f} us, ratio {on_ / off:.2f})"
     )
-    dev: dict[bool, list[float]] = {False: [], True: []}
-    block_medians: dict[bool, list[float]] = {False: [], True: []}
-    overruns = {False: 0, True: 0}
+    all_ok = True
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "bench.yaml"
         path.write_text(tree_text(), encoding="utf-8")
-        # interleaved blocks, so that the machine's changing load hits both alike
-        for on in (False, True) * jitter_blocks:
-            tree = TreeLoader(SkillRegistry(), {}).load(str(path))
-            runner = Runner(tree, recorder=Recorder(), clock=WallClock())
-            on_tick, close, _ = _monitored(runner, tree, {}, on)
-            starts: list[float] = []
 
-            def mark(r: Any, on_tick: Any = on_tick, starts: list[float] = starts) -> None:
-                starts.append(r.recorder.time_s)  # when this tick started, on the wall clock
-                if on_tick is not None:
-                    on_tick(r)
-                if len(starts) >= jitter_ticks:
-                    r.request_stop("bench done")
+        def bench_tree() -> tuple[Any, dict[str, Any]]:
+            return TreeLoader(SkillRegistry(), {}).load(str(path)), {}
 
-            runner.run(on_tick=mark)
-            close()
-            block = [abs((b - a) - 1 / 60) for a, b in itertools.pairwise(starts)]
-            dev[on] += block
-            block_medians[on].append(statistics.median(block))
-            overruns[on] += runner.overruns
-    for on in (False, True):
-        lo, hi = min(block_medians[on]), max(block_medians[on])
-        print(
-            f"60 Hz wall clock, monitor {'on ' if on else 'off'}: tick start deviation median"
-            f" {statistics.median(dev[on]) * 1e6:.0f} us (blocks {lo * 1e6:.0f}-{hi * 1e6:.0f}),"
-            f" p99 {pct(dev[on], 0.99) * 1e6:.0f} us, overruns {overruns[on]} in {len(dev[on])} ticks"
+        def bench_runner(tree: Any, cfg: dict[str, Any], recorder: Any, clock: Any) -> Any:
+            return Runner(tree, recorder=recorder, clock=clock)
+
+        workloads = (
+            ("100-node tree", bench_tree, bench_runner, jitter_ticks, jitter_blocks),
+            ("singulation on the sim", _sim_tree, _sim_runner, 6 * 60, 2),
         )
+        for name, load, make, n, blocks in workloads:
+            dev: dict[bool, list[float]] = {False: [], True: []}
+            block_p99: dict[bool, list[float]] = {False: [], True: []}
+            overruns = {False: 0, True: 0}
+            wall_added: list[float] = []
+            wall_dropped = 0
+            for on in (False, True) * blocks:  # interleaved: the machine's load hits both alike
+                d, a, o, dr = _wall_block(load, make, on, n)
+                dev[on] += d
+                block_p99[on].append(pct(d, 0.99))
+                overruns[on] += o
+                wall_added += a
+                wall_dropped += dr
+            for on in (False, True):
+                lo, hi = min(block_p99[on]) * 1e6, max(block_p99[on]) * 1e6
+                med, p99 = statistics.median(dev[on]) * 1e6, pct(dev[on], 0.99) * 1e6
+                print(
+                    f"60 Hz wall clock, {name}, monitor {'on ' if on else 'off'}: tick start deviation"
+                    f" median {med:.0f} us, p99 {p99:.0f} us (blocks {lo:.0f}-{hi:.0f}),"
+                    f" overruns {overruns[on]} in {len(dev[on])} ticks"
+                )
+            med, mean = statistics.median(wall_added) * 1e6, statistics.fmean(wall_added) * 1e6
+            print(
+                f"  on_tick at 60 Hz: median {med:.1f} us, mean {mean:.1f} us,"
+                f" p99 {pct(wall_added, 0.99) * 1e6:.1f} us, max {max(wall_added) * 1e6:.0f} us;"
+                f" {wall_dropped} ticks dropped"
+            )
+            ok, rule = _unchanged(dev[False], dev[True], overruns[False], overruns[True])
+            all_ok = all_ok and ok
+            print(f"  jitter unchanged: {'PASS' if ok else 'FAIL'}  ({rule})")
+    return all_ok
+
 
 if __name__ == "__main__":
     main()

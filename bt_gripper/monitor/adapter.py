@@ -32,6 +32,7 @@ from ..engine.context import node_path
 
 # Device events the monitor's log shows; anything else is still kept by the state (defensive).
 TACTILE_PERIOD_S = 0.1  # frames handed to the monitor at most 10 Hz
+NAN = float("nan")
 
 
 @dataclass
@@ -151,6 +152,8 @@ class RunTap:
         self._fingers_state: Any = None
         self._robot: Any = None
         self._sim = False
+        self._sim_gripper: Any = None
+        self._sim_fingers: Any = None
         self._unwrap: list[Callable[[], None]] = []
         self._wrap_recorder(recorder)
 
@@ -174,6 +177,9 @@ class RunTap:
         robot = getattr(runner, "robot", None)
         self._robot = robot
         self._sim = robot is not None and getattr(robot, "sim_world", None) is not None
+        if self._sim:
+            self._sim_gripper = getattr(robot.gripper, "_inner", robot.gripper)
+            self._sim_fingers = getattr(robot.fingers, "_inner", robot.fingers)
         if robot is not None:
             self._tap_devices(robot)
 
@@ -216,7 +222,8 @@ class RunTap:
         events = self._events[:]
         self._events.clear()
         # the tick's own tree time (on a wall clock, now() has moved on by the compute time)
-        t = float(getattr(runner.recorder, "time_s", runner.clock.now()))
+        recorder = runner.recorder
+        t = float(recorder.time_s if hasattr(recorder, "time_s") else runner.clock.now())
         frame = None
         f = self._frame
         if f is not None and t - self._frame_sent_t >= TACTILE_PERIOD_S - 1e-9:
@@ -246,26 +253,31 @@ class RunTap:
         return events
 
     def _read_robot(self) -> Robot:
-        out = Robot()
         robot = self._robot
         if robot is None:
-            return out
+            return Robot()
         g, f = self._gripper_state, self._fingers_state
         if self._sim:  # the simulated devices beneath the safety layer: a look, not a device call
             try:
-                g = getattr(robot.gripper, "_inner", robot.gripper).state()
+                g = self._sim_gripper.state()
             except Exception:  # a simulated fault: the tree sees it; the monitor shows NaN
                 g = None
             try:
-                f = getattr(robot.fingers, "_inner", robot.fingers).state()
+                f = self._sim_fingers.state()
             except Exception:
                 f = None
-        if g is not None:
-            out.width_mm = float(g.width_mm)
-        if f is not None:
-            out.left_mm, out.right_mm = float(f.left.extension_mm), float(f.right.extension_mm)
-            out.left_deg, out.right_deg = float(f.left.angle_deg), float(f.right.angle_deg)
-        return out
+        nan = NAN
+        width = float(g.width_mm) if g is not None else nan
+        if f is None:
+            return Robot(width)
+        left, right = f.left, f.right
+        return Robot(
+            width,
+            float(left.extension_mm),
+            float(right.extension_mm),
+            float(left.angle_deg),
+            float(right.angle_deg),
+        )
 
 
 def _storage(runner: Any) -> dict[str, Any]:
