@@ -13,6 +13,7 @@
 from __future__ import annotations
 
 import argparse
+import gc
 import itertools
 import operator
 import os
@@ -205,6 +206,7 @@ def main() -> None:
 
 
 # -- monitor overhead (issue 13; self-contained: bench_monitor and its helpers) ---------------
+WARM_UP_TICKS = 30
 _CLIENT = """
 import asyncio, sys, websockets
 async def read():
@@ -262,8 +264,8 @@ def _wall_block(
     on: bool,
     ticks: int,
 ) -> tuple[list[float], list[float], int, int]:
-    """One run on the wall clock for ``ticks`` ticks: (tick start deviations from the period,
-    on_tick times, overruns, monitor ticks dropped)."""
+    """One run on the wall clock for ``ticks`` ticks after :data:`WARM_UP_TICKS`: (tick start
+    deviations from the period, on_tick times, overruns, monitor ticks dropped)."""
     from bt_gripper.engine.clock import WallClock
 
     tree, cfg = load()
@@ -272,6 +274,7 @@ def _wall_block(
     runner = make(tree, cfg, recorder, WallClock())
     starts: list[float] = []
     added: list[float] = []
+    overruns_before = [0]
 
     def mark(r: Any) -> None:
         starts.append(r.recorder.time_s)  # when this tick started, on the wall clock
@@ -279,16 +282,22 @@ def _wall_block(
             t0 = time.perf_counter()
             hooks.on_tick(r)
             added.append(time.perf_counter() - t0)
+        if r.ticks == WARM_UP_TICKS:  # the first ticks (first renders, caches) are late alike
+            overruns_before[0] = r.overruns
+            starts.clear()
+            added.clear()
         if len(starts) >= ticks:
             r.request_stop("bench done")
 
+    gc.collect()  # each block starts with the same garbage: none
     runner.run(on_tick=mark)
     dropped = hooks.server.dropped_ticks if hooks is not None else 0
     close()
     if getattr(runner, "robot", None) is not None:
         runner.robot.close()
     period = 1.0 / float(tree.rate_hz)
-    return [abs((b - a) - period) for a, b in itertools.pairwise(starts)], added, runner.overruns, dropped
+    deviations = [abs((b - a) - period) for a, b in itertools.pairwise(starts)]
+    return deviations, added, runner.overruns - overruns_before[0], dropped
 
 
 def _unchanged(off: list[float], on: list[float], overruns_off: int, overruns_on: int) -> tuple[bool, str]:
@@ -306,7 +315,7 @@ def _unchanged(off: list[float], on: list[float], overruns_off: int, overruns_on
     )
 
 
-def bench_monitor(ticks: int = 1500, jitter_ticks: int = 150, jitter_blocks: int = 3) -> bool:
+def bench_monitor(ticks: int = 1500, jitter_ticks: int = 150, jitter_blocks: int = 4) -> bool:
     """The monitor's cost in the run's process, side by side with the monitor off (same run).
 
     1. The simulated singulation on the virtual clock (pacing off, a page connected): the

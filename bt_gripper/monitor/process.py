@@ -26,6 +26,7 @@ from __future__ import annotations
 import contextlib
 import logging
 import multiprocessing
+import os
 import pickle
 import queue
 import signal
@@ -45,6 +46,7 @@ BIG_BYTES = 64 * 1024  # blackboard arrays at least this big are sent only when 
 START_TIMEOUT_S = 60.0  # a spawned interpreter importing the server on a loaded machine
 FLUSH_MARGIN_S = 2.0  # beyond the server's own wait for a page at the end of the run
 JOIN_TIMEOUT_S = 5.0
+SERVER_NICE = 10  # the server yields the CPU to the run (and to everything else) when they compete
 LOOPBACK = ("127.0.0.1", "localhost", "::1")
 
 
@@ -342,6 +344,9 @@ def serve(data: MonitorData, host: str, port: int, token: str | None, data_conn:
     """The server process: listen, report the port, then serve what the pipe brings until told
     to stop or until the run's end of the pipe closes."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # a Ctrl-C is the run's to handle; it tells us
+    if hasattr(os, "nice"):  # best effort: the page may lag, the ticks must not
+        with contextlib.suppress(OSError):
+            os.nice(SERVER_NICE)
     from .server import MonitorServer
 
     lock = threading.Lock()
