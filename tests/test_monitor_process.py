@@ -220,9 +220,9 @@ def _ended(m: dict[str, Any]) -> bool:  # the log of the run's last push (after 
 def test_across_the_process_boundary_every_tick_reaches_the_page_in_order_or_is_counted(
     speed: float | None, tmp_path: Path
 ) -> None:
-    # unpaced, 301 ticks take a few ms and most batches find the server behind (dropped,
-    # counted); paced at real time (5 s), normally none is dropped
-    runner = _runner("name: w\nrate_hz: 60\nroot:\n  wait: {seconds: 5}\n")
+    # unpaced, 121 ticks take a few ms and batches may find the server behind (dropped,
+    # counted); paced at real time (2 s), normally none is dropped
+    runner = _runner("name: w\nrate_hz: 60\nroot:\n  wait: {seconds: 2}\n")
     with open(os.devnull, "w") as quiet:
         hooks = RunHooks(runner.recorder, None, {}, runner.tree, monitor_port=0, speed=speed, out=quiet)
     got: list[dict[str, Any]] = []
@@ -234,12 +234,12 @@ def test_across_the_process_boundary_every_tick_reaches_the_page_in_order_or_is_
     finally:
         hooks.close()
     reader.join(20)
-    assert result.outcome == "success" and runner.ticks == 301
+    assert result.outcome == "success" and runner.ticks == 121
     rows = [r for m in got if m["type"] == "series" for r in m["rows"]]
     ticks = [round(r[0] / DT) for r in rows]
     assert ticks == sorted(ticks) and len(set(ticks)) == len(ticks)
-    assert len(ticks) + hooks.server.dropped_ticks == 301
-    assert ticks[-1] == 300  # the last ticks are always sent
+    assert len(ticks) + hooks.server.dropped_ticks == 121
+    assert ticks[-1] == 120  # the last ticks are always sent
     ended = [m for m in got if m["type"] == "state"][-1]
     assert ended["ended"] and ended["outcome"] == "success"  # the run's end reached the page
     assert not hooks.server.process.is_alive() and hooks.server.process.exitcode == 0

@@ -188,9 +188,9 @@ class ServerProcess:
     """The live monitor's server process, as the run's process sees it.
 
     :meth:`start` spawns it and waits until it listens (or reports why it cannot: OSError);
-    :meth:`sink` takes each tick's snapshot; :meth:`finish` sends the run's last events and
-    waits until a connected page got them; :meth:`close` ends the process (joined with a
-    timeout, then terminated).
+    :attr:`handover` (or :meth:`sink`) takes each tick's snapshot; :meth:`finish` sends the
+    run's last events and waits until a connected page got them; :meth:`close` ends the
+    process (joined with a timeout, then terminated).
     """
 
     def __init__(self, data: MonitorData, *, host: str, port: int, gate: Gate) -> None:

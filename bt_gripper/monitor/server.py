@@ -77,7 +77,7 @@ def bind_socket(host: str, port: int) -> socket.socket:
 
 
 class MonitorServer:
-    """Serves one run (live, fed by :meth:`sink`) or one record (replay)."""
+    """Serves one run (live, fed batches by :meth:`feed`) or one record (replay)."""
 
     def __init__(
         self,
@@ -261,7 +261,9 @@ class MonitorServer:
     async def _loop(self) -> None:
         self._wake = asyncio.Event()
         self._aloop = asyncio.get_running_loop()
+        loop = self._aloop
         while True:
+            pushed_at = loop.time()
             try:
                 # read before folding: the run's end is shown (and reported flushed) only once
                 # its last events were folded in and sent
@@ -281,6 +283,8 @@ class MonitorServer:
             with contextlib.suppress(asyncio.TimeoutError):
                 await asyncio.wait_for(self._wake.wait(), 2 * PUSH_PERIOD_S)
             self._wake.clear()
+            if not self._finished.is_set():  # at most ten pushes a second, however fast ticks come
+                await asyncio.sleep(max(0.0, pushed_at + PUSH_PERIOD_S - loop.time()))
 
     def _fold(self) -> None:
         frame = None
