@@ -263,9 +263,11 @@ def _wall_block(
     make: Callable[[Any, dict[str, Any], Any, Any], Any],
     on: bool,
     ticks: int,
+    computes: list[float],
 ) -> tuple[list[float], list[float], int, int]:
     """One run on the wall clock for ``ticks`` ticks after :data:`WARM_UP_TICKS`: (tick start
-    deviations from the period, on_tick times, overruns, monitor ticks dropped)."""
+    deviations from the period, on_tick times, overruns, monitor ticks dropped); the ticks'
+    compute times are appended to ``computes``."""
     from bt_gripper.engine.clock import WallClock
 
     tree, cfg = load()
@@ -297,6 +299,7 @@ def _wall_block(
         runner.robot.close()
     period = 1.0 / float(tree.rate_hz)
     deviations = [abs((b - a) - period) for a, b in itertools.pairwise(starts)]
+    computes.extend(runner.tick_s[WARM_UP_TICKS:])  # every tick's, in a run this short
     return deviations, added, runner.overruns - overruns_before[0], dropped
 
 
@@ -386,8 +389,9 @@ def bench_monitor(ticks: int = 1500, jitter_ticks: int = 150, jitter_blocks: int
             overruns = {False: 0, True: 0}
             wall_added: list[float] = []
             wall_dropped = 0
+            computes: dict[bool, list[float]] = {False: [], True: []}
             for on in (False, True) * blocks:  # interleaved: the machine's load hits both alike
-                d, a, o, dr = _wall_block(load, make, on, n)
+                d, a, o, dr = _wall_block(load, make, on, n, computes[on])
                 dev[on] += d
                 block_p99[on].append(pct(d, 0.99))
                 overruns[on] += o
@@ -402,10 +406,12 @@ def bench_monitor(ticks: int = 1500, jitter_ticks: int = 150, jitter_blocks: int
                     f" overruns {overruns[on]} in {len(dev[on])} ticks"
                 )
             med, mean = statistics.median(wall_added) * 1e6, statistics.fmean(wall_added) * 1e6
+            c_off, c_on = (statistics.median(computes[on]) * 1e6 for on in (False, True))
             print(
                 f"  on_tick at 60 Hz: median {med:.1f} us, mean {mean:.1f} us,"
                 f" p99 {pct(wall_added, 0.99) * 1e6:.1f} us, max {max(wall_added) * 1e6:.0f} us;"
-                f" {wall_dropped} ticks dropped"
+                f" {wall_dropped} ticks dropped (the tick itself, for scale: median {c_off:.0f} us off,"
+                f" {c_on:.0f} us on; after a sleep a tick runs on cold caches)"
             )
             ok, rule = _unchanged(dev[False], dev[True], overruns[False], overruns[True])
             all_ok = all_ok and ok

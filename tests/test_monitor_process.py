@@ -448,3 +448,24 @@ def test_encode_sends_frames_out_of_band() -> None:
     parts = encode(("batch", 0, [], {}, [], (1, 0.1, 7, image)))
     assert len(parts) == 2 and len(parts[0]) < 1000 and parts[1].nbytes == image.nbytes
     assert proc_mod.MAX_PENDING >= 2
+
+
+@needs_server
+def test_with_the_step_prompt_every_tick_is_sent_before_the_prompt_waits() -> None:
+    runner = _runner("name: w\nrate_hz: 60\nroot:\n  wait: {seconds: 0.2}\n")
+    waiting: list[int] = []
+
+    def prompt(r: Any) -> None:  # stands in for --step's terminal prompt
+        waiting.append(len(hooks.server.handover._snaps))
+
+    with open(os.devnull, "w") as quiet:
+        hooks = RunHooks(
+            runner.recorder, None, {}, runner.tree, monitor_port=0, speed=None, then=prompt, out=quiet
+        )
+    try:
+        assert runner.run(on_tick=hooks.on_tick).outcome == "success"
+    finally:
+        hooks.close()
+    handover = hooks.server.handover
+    assert waiting == [0] * runner.ticks  # nothing left waiting in the run's process
+    assert handover.batches_sent + handover.dropped_ticks == runner.ticks  # a batch per tick

@@ -144,6 +144,8 @@ class RunHooks:
         if self.gate is not None:
             self.gate.after_tick(runner)
         if self.then is not None:
+            if self.server is not None and self.server.handover is not None:
+                self.server.handover.push()  # the --step prompt waits: the page shows this tick
             self.then(runner)
 
     def close(self) -> None:

@@ -283,8 +283,10 @@ class MonitorServer:
             with contextlib.suppress(asyncio.TimeoutError):
                 await asyncio.wait_for(self._wake.wait(), 2 * PUSH_PERIOD_S)
             self._wake.clear()
-            if not self._finished.is_set():  # at most ten pushes a second, however fast ticks come
-                await asyncio.sleep(max(0.0, pushed_at + PUSH_PERIOD_S - loop.time()))
+            # at most 20 pushes a second however fast ticks come; at 60 Hz each batch (every
+            # 0.1 s) is pushed as it arrives, just after a tick, while the run sleeps
+            if not self._finished.is_set():
+                await asyncio.sleep(max(0.0, pushed_at + PUSH_PERIOD_S / 2 - loop.time()))
 
     def _fold(self) -> None:
         frame = None
