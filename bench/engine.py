@@ -211,6 +211,7 @@ _CLIENT = """
 import asyncio, sys, websockets
 async def read():
     async with websockets.connect(f"ws://127.0.0.1:{sys.argv[1]}/ws", max_size=None) as ws:
+        print("connected", flush=True)
         async for _ in ws:
             pass
 asyncio.run(read())
@@ -219,7 +220,12 @@ asyncio.run(read())
 
 def _ws_client(port: int) -> subprocess.Popen[bytes]:
     """A page's websocket in another process (as a browser is), reading all the monitor sends."""
-    return subprocess.Popen([sys.executable, "-c", _CLIENT, str(port)], stderr=subprocess.DEVNULL)
+    client = subprocess.Popen(
+        [sys.executable, "-c", _CLIENT, str(port)], stdout=subprocess.PIPE, stderr=subprocess.DEVNULL
+    )
+    assert client.stdout is not None
+    client.stdout.readline()  # connected: its start-up is over before the ticks are timed
+    return client
 
 
 def _monitored(recorder: Any, tree: Any, config: dict[str, Any], on: bool) -> tuple[Any, Any]:
@@ -231,7 +237,7 @@ def _monitored(recorder: Any, tree: Any, config: dict[str, Any], on: bool) -> tu
     quiet = open(os.devnull, "w")  # noqa: SIM115  (the URL line)
     hooks = RunHooks(recorder, None, config, tree, monitor_port=0, speed=None, out=quiet)
     client = _ws_client(hooks.server.port)
-    time.sleep(0.5)
+    time.sleep(0.3)
 
     def close() -> None:
         hooks.close()
