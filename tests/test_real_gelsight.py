@@ -193,15 +193,30 @@ def test_marker_gel_with_markers_moved_reads_no_contact():
 CUBOID_BOX = (95, 55, 225, 165)
 
 
-@pytest.mark.xfail(strict=True, reason="against a reference of another session the broad, low-contrast "
-                   "cuboid reads in patches, not as one region covering it (see docs/tactile.md)")
 def test_cuboid_on_the_marker_gel_reads_as_one_region_covering_it():
+    """Against a reference of another session (markers ~10 px off, other colours) the broad,
+    low-contrast imprint reads as one region over the cuboid, not in patches."""
     reference = Reference.from_frames([read(MARKERS / "reference_other_session.png")])
     detector = ContactDetector(reference, ContactParams(), mm_per_px=MM_PER_PX)
     measured = detector.measure(read(MARKERS / "cuboid_pressed.png"))
     x0, y0, x1, y1 = CUBOID_BOX
+    box_px = (x1 - x0) * (y1 - y0)
     assert measured.blobs == 1
-    assert np.count_nonzero(measured.mask[y0:y1, x0:x1]) > 0.8 * (x1 - x0) * (y1 - y0)
+    assert np.count_nonzero(measured.mask[y0:y1, x0:x1]) > 0.8 * box_px
+    # The region is the cuboid's, not the frame's: it spills past the box by less than half of it.
+    assert measured.area_px < 1.5 * box_px
+    assert measured.centroid_px is not None
+    assert math.dist(measured.centroid_px, ((x0 + x1) / 2, (y0 + y1) / 2)) < 25
+
+
+def test_without_the_texture_cue_the_cuboid_reads_in_patches():
+    """The texture cue is what finds the imprint whose mean colour matches the other session:
+    without it (texture_grey 0) the cuboid reads in patches."""
+    reference = Reference.from_frames([read(MARKERS / "reference_other_session.png")])
+    detector = ContactDetector(reference, replace(ContactParams(), texture_grey=0.0), mm_per_px=MM_PER_PX)
+    measured = detector.measure(read(MARKERS / "cuboid_pressed.png"))
+    x0, y0, x1, y1 = CUBOID_BOX
+    assert np.count_nonzero(measured.mask[y0:y1, x0:x1]) < 0.6 * (x1 - x0) * (y1 - y0)
 
 
 def test_calibrate_tactile_command_makes_a_usable_table(tmp_path, capsys, presses):

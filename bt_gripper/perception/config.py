@@ -39,6 +39,7 @@ class ContactParams:
     marker_contrast_grey: int = 20
     marker_size_px: int = 21
     marker_dilate_px: int = 5
+    texture_grey: float = 5.0
     depth_threshold_mm: float = 0.3
 
     @classmethod
@@ -61,6 +62,7 @@ class ContactParams:
                                                 ge=1, le=255),
             marker_size_px=reader.odd_integer("marker_size_px", cls.marker_size_px, ge=5, le=61),
             marker_dilate_px=reader.odd_integer("marker_dilate_px", cls.marker_dilate_px, ge=1, le=31),
+            texture_grey=reader.number("texture_grey", cls.texture_grey, ge=0.0),
             depth_threshold_mm=reader.number("depth_threshold_mm", cls.depth_threshold_mm, gt=0.0),
         )
         if method == "depth" and calibration is None:

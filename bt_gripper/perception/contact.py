@@ -61,6 +61,12 @@ _DRIFT_TRIM_FLOOR_GREY = 6.0  # samples off the fit by more than this (or 2.5 MA
 _DRIFT_START_GREY = 24.0  # first drift round: samples changed less than this (B+G+R)
 _INPAINT_SIGMA = 3.0  # px of the half-size image: a little wider than a dilated marker
 _MIN_MARKERS = 4  # fewer dark blobs than this in the reference: a gel without markers
+_TEXTURE_SIGMA = 2.0  # px of the half-size image: detail finer than this is texture
+_TEXTURE_WINDOW = 1.5  # px of the quarter-size image: the texture's averaging window
+_TEXTURE_GAIN = 1.8  # ... and at least this times the frame's typical (lower-quartile) texture
+_TEXTURE_SPREAD = 2.5  # ... plus this times its spread below
+_TEXTURE_BAND = 7  # quarter-size px: a rim's own high-pass response reaches this far (diameter)
+_TEXTURE_OPEN = 5  # quarter-size px: textured regions narrower than this are left out
 
 
 @dataclass(frozen=True)
@@ -196,8 +202,16 @@ class _Drift:
         # more), so that contact over most of the frame does not become the "drift"; only if
         # too few are quiet (a badly matching reference) start from all of them.
         use = np.abs(samples).sum(axis=1) < _DRIFT_START_GREY
-        if use.sum() < len(samples) // 4:
-            use[:] = True
+        if use.sum() < len(samples) // 2:
+            # Too few quiet samples: a reference of another session is off by more than a few
+            # grey levels nearly everywhere. Then the quiet ones are those near the typical
+            # (median) change, which is that session's offset, not contact; only if even
+            # those are few (a frame mostly in contact) start from all samples.
+            centred = np.abs(samples - np.median(samples, axis=0)).sum(axis=1) < _DRIFT_START_GREY
+            if centred.sum() > use.sum():
+                use = centred
+            if use.sum() < len(samples) // 4:
+                use[:] = True
         coef = np.zeros((6, 3))
         for _ in range(_DRIFT_ROUNDS):
             n = int(use.sum())
@@ -242,6 +256,10 @@ class ContactDetector:
         h, w, _ = reference.shape
         self._full = (w, h)
         self._half = (max(8, w // WORK_SCALE), max(8, h // WORK_SCALE))
+        self._quarter = (max(4, self._half[0] // 2), max(4, self._half[1] // 2))
+        self._texture_grow = _ellipse_kernel(3)
+        self._texture_band = _ellipse_kernel(_TEXTURE_BAND)
+        self._texture_open = _ellipse_kernel(_TEXTURE_OPEN)
         ref_u8 = np.clip(np.rint(reference.mean_bgr), 0, 255).astype(np.uint8)
         ref_half_u8 = cv2.resize(ref_u8, self._half, interpolation=cv2.INTER_AREA)
         self._ref_half = cv2.resize(reference.mean_bgr, self._half, interpolation=cv2.INTER_AREA)
@@ -278,6 +296,10 @@ class ContactDetector:
 
     def difference(self, frame: np.ndarray) -> np.ndarray:
         """The half-size signed difference (float32 BGR), markers filled, drift removed."""
+        return self._difference(frame)[0]
+
+    def _difference(self, frame: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
+        """The difference and the markers of frame and reference together (None: no markers)."""
         check_frame(frame, "frame", self.reference.shape)
         small = cv2.resize(frame, self._half, interpolation=cv2.INTER_AREA)
         image = small.astype(np.float32)
@@ -289,7 +311,41 @@ class ContactDetector:
         diff = cv2.subtract(image, self._ref_half)
         if self._drift is not None:
             diff = self._drift.remove(diff, excluded)
-        return diff
+        return diff, excluded
+
+    def texture(self, diff: np.ndarray, excluded: np.ndarray | None) -> np.ndarray:
+        """Local fine texture of the difference (float32, quarter size): the mean absolute
+        high-pass (detail finer than ``_TEXTURE_SIGMA``) summed over B, G, R, markers left out.
+
+        A smooth session or illumination change has none; a textured imprint (print lines,
+        a rough or patterned surface) has it even where its mean colour matches the reference.
+        """
+        if excluded is None:
+            detail = cv2.subtract(diff, cv2.GaussianBlur(diff, (0, 0), _TEXTURE_SIGMA))
+            energy = cv2.transform(cv2.absdiff(detail, 0.0), np.ones((1, 3), np.float32))
+            return cv2.GaussianBlur(cv2.resize(energy, self._quarter, interpolation=cv2.INTER_AREA), (0, 0),
+                                    _TEXTURE_WINDOW)
+        valid = cv2.compare(cv2.dilate(excluded, self._texture_grow), 0, cv2.CMP_EQ)
+        weight = valid.astype(np.float32) * np.float32(1.0 / 255.0)
+        norm = cv2.max(cv2.GaussianBlur(weight, (0, 0), _TEXTURE_SIGMA), 1e-3)
+        local = cv2.GaussianBlur(cv2.multiply(diff, cv2.merge([weight] * 3)), (0, 0), _TEXTURE_SIGMA)
+        detail = cv2.subtract(diff, cv2.divide(local, cv2.merge([norm] * 3)))
+        energy = cv2.transform(cv2.absdiff(detail, 0.0), np.ones((1, 3), np.float32))
+        energy = cv2.multiply(energy, weight)
+        # Quarter size by area averaging, then a normalised blur over a block's neighbours:
+        # blocks under a marker take the texture of the gel around them.
+        total = cv2.GaussianBlur(cv2.resize(energy, self._quarter, interpolation=cv2.INTER_AREA), (0, 0),
+                                 _TEXTURE_WINDOW)
+        share = cv2.GaussianBlur(cv2.resize(weight, self._quarter, interpolation=cv2.INTER_AREA), (0, 0),
+                                 _TEXTURE_WINDOW)
+        energy = cv2.divide(total, cv2.max(share, 0.05))
+        # Blocks (nearly) all under markers know no texture: the gel's typical one, so that
+        # they neither make contact nor bias the noise floor.
+        blind = cv2.compare(share, 0.02, cv2.CMP_LT)
+        if cv2.countNonZero(blind):
+            seen = energy[blind == 0]
+            energy[blind > 0] = float(np.median(seen)) if seen.size else 0.0
+        return energy
 
     def magnitude(self, frame: np.ndarray) -> np.ndarray:
         """The smoothed colour-change magnitude (float32, half size), grey levels summed over B, G, R."""
@@ -310,7 +366,7 @@ class ContactDetector:
 
     def measure(self, frame: np.ndarray) -> ContactMeasurement:
         """The contact in ``frame`` (HxWx3 uint8 BGR of the reference's shape)."""
-        diff = self.difference(frame)
+        diff, excluded = self._difference(frame)
         magnitude = self._magnitude(diff)
         peak = float(magnitude.max())
         max_depth = None
@@ -320,7 +376,33 @@ class ContactDetector:
             raw = cv2.compare(depth, self.params.depth_threshold_mm, cv2.CMP_GT)
         else:
             raw = self._difference_mask(magnitude)
+            if self.params.texture_grey > 0:
+                raw = cv2.bitwise_or(raw, self._texture_mask(diff, excluded, raw))
         return self._measurement(raw, peak, max_depth)
+
+    def _texture_mask(self, diff: np.ndarray, excluded: np.ndarray | None, raw: np.ndarray) -> np.ndarray:
+        """Broad textured regions away from the colour change's own contact (half size, uint8).
+
+        A contact's rim is a sharp colour step, which the high-pass also sees: a band about a
+        texture window wide on both sides of the rim. Texture within that band of ``raw`` is
+        left out; the rest, opened so that only regions wider than a rim band stay, is contact.
+        """
+        energy = self.texture(diff, excluded)
+        sample = energy.ravel()
+        n = sample.size
+        low, quartile = np.partition(sample, (n // 20, n // 4))[[n // 20, n // 4]]
+        floor = max(self.params.texture_grey, _TEXTURE_GAIN * float(quartile),
+                    float(quartile) + _TEXTURE_SPREAD * float(quartile - low))
+        textured = cv2.compare(energy, floor, cv2.CMP_GT)
+        # Only where most of a block reads contact (specks at marker edges do not count).
+        near = cv2.compare(cv2.resize(raw, self._quarter, interpolation=cv2.INTER_AREA), 127, cv2.CMP_GT)
+        near = cv2.dilate(near, self._texture_band)
+        seeds = cv2.bitwise_and(textured, cv2.compare(near, 0, cv2.CMP_EQ))
+        seeds = cv2.morphologyEx(seeds, cv2.MORPH_OPEN, self._texture_open)
+        # A broad region is grown back over the band (within the texture): it then meets the
+        # colour change's contact instead of stopping a band short of it.
+        grown = cv2.bitwise_and(cv2.dilate(seeds, self._texture_band), textured)
+        return cv2.resize(grown, self._half, interpolation=cv2.INTER_NEAREST)
 
     def _floor(self, magnitude: np.ndarray) -> float:
         """The lowest magnitude that is contact: the absolute floor or the frame's noise floor.
