@@ -194,3 +194,26 @@ def test_missing_calibration_file_exits_2(frames, capsys):
     config = {"tactile": {"contact": {"method": "depth", "calibration": "/nonexistent/cal.npz"}}}
     assert run([str(frames["ball"]), "--reference", str(frames["ref0"])], config) == 2
     assert "not a readable tactile calibration" in capsys.readouterr().err
+
+
+REAL = Path(__file__).parent / "data" / "real_gelsight"
+
+
+def test_card_report_says_no_digits_on_the_real_cuboid_against_another_session(capsys):
+    """A flat cuboid on a real marker gel against a reference of another session (markers ~10 px
+    off): its edges and relief alone would read as digits, but the contact is one compact,
+    filled region, not a row of characters."""
+    markers = REAL / "feats_markers"
+    argv = [str(markers / "cuboid_pressed.png"), "--card", "--reference",
+            str(markers / "reference_other_session.png")]
+    assert run(argv) == 0
+    out = capsys.readouterr().out
+    assert "digits absent" in out and "digits present" not in out
+    assert "1 region" in out
+
+
+def test_card_report_still_finds_the_real_embossed_digit(capsys):
+    """The dome test does not veto a real raised digit (one elongated stroke, not a round blob)."""
+    digit = REAL / "tactile_mnist_digit"
+    assert run([str(digit / "contact_42.png"), "--card", "--reference", str(digit / "nocontact_00.png")]) == 0
+    assert "digits present" in capsys.readouterr().out

@@ -90,7 +90,8 @@ class DigitPresence:
         confidence: 0..1, how clearly the evidence is on the reported side.
         score: relief skewness times ``digit_polarity`` (> 0: raised, < 0: recessed).
         edge_px: edge pixels the decision saw.
-        dome: the contact is one round, filled region (a ball, not a card): never present.
+        dome: the contact is one round, filled region (a ball, not a card), which overturned
+            edges and relief that read as digits (only looked at then).
     """
 
     present: bool
@@ -109,11 +110,15 @@ class CardDetector:
         # A marker gel's dots (which move with the gel) are filled in frame and reference alike
         # before the difference, as for the contact (they would make edges of their own).
         self._markers: MarkerFiller | None = None
+        # Found at full size: a coarser mask would open gaps in the card's border lines wider
+        # than the outline test bridges (``_MARKER_GAP_PX``).
         filler = MarkerFiller(ContactParams(marker_dilate_px=3), scale=1)
         dots = filler.mask(np.clip(np.rint(reference.mean_bgr), 0, 255).astype(np.uint8))
         if filler.count(dots) >= _MIN_MARKERS:
             self._markers = filler
-            filled = _fill_smooth(reference.mean_bgr.astype(np.float32), dots)
+            ref_u8 = np.clip(np.rint(reference.mean_bgr), 0, 255).astype(np.uint8)
+            filled = _fill_smooth(ref_u8, dots).astype(np.float32)
+            cv2.copyTo(reference.mean_bgr, cv2.bitwise_not(dots), filled)  # unmasked pixels as averaged
             filled.setflags(write=False)
             reference = Reference(filled, reference.frames)
         self.difference = DifferenceImage(reference, drift_compensation=drift_compensation)
@@ -139,15 +144,22 @@ class CardDetector:
         self._small_reference = cv2.resize(
             self.difference.reference.mean_bgr.astype(np.float32), small, interpolation=cv2.INTER_AREA
         )
-        self._contact = ContactDetector(reference, ContactParams(drift_compensation=drift_compensation),
+        # The contact is measured against the reference as captured: the detector finds and
+        # fills the markers of both images itself (on the filled reference it would take the
+        # frame's markers for contact and never see one compact region).
+        self._contact = ContactDetector(self.reference, ContactParams(drift_compensation=drift_compensation),
                                         mm_per_px=1.0)
 
     # ---------------------------------------------------------------- edges
 
     def edges(self, frame: np.ndarray) -> CardEdges:
         """Canny contact edges of ``frame`` and their extent."""
+        return self._edges(self._without_markers(frame))
+
+    def _edges(self, frame: np.ndarray) -> CardEdges:
+        """:meth:`edges` of a frame whose markers are already filled."""
         params = self.params
-        magnitude = self.difference.magnitude(self._without_markers(frame))
+        magnitude = self.difference.magnitude(frame)
         if params.blur_px > 1:
             magnitude = cv2.GaussianBlur(magnitude, (params.blur_px, params.blur_px), 0, dst=self._blurred)
         canny = cv2.Canny(magnitude, params.canny_low, params.canny_high, edges=self._canny)
@@ -171,8 +183,7 @@ class CardDetector:
     def _without_markers(self, frame: np.ndarray) -> np.ndarray:
         if self._markers is None:
             return frame
-        filled = _fill_smooth(frame.astype(np.float32), self._markers.mask(frame))
-        return np.clip(np.rint(filled), 0, 255).astype(np.uint8)
+        return _fill_smooth(frame, self._markers.mask(frame))
 
     def _outline(self, edges: np.ndarray) -> np.ndarray:
         """Edge pixels on straight horizontal or vertical runs of ``outline_min_px`` or more.
@@ -200,7 +211,10 @@ class CardDetector:
 
     def relief_score(self, frame: np.ndarray) -> float:
         """Skewness of the high-passed relief, times ``digit_polarity`` (see the module doc)."""
-        frame = self._without_markers(frame)
+        return self._relief_score(self._without_markers(frame))
+
+    def _relief_score(self, frame: np.ndarray) -> float:
+        """:meth:`relief_score` of a frame whose markers are already filled."""
         h, w = self._poisson_denominator.shape
         small = cv2.resize(frame, (w, h), interpolation=cv2.INTER_AREA)
         diff = cv2.subtract(small, self._small_reference, dtype=cv2.CV_32F)
@@ -220,13 +234,16 @@ class CardDetector:
     def digits(self, frame: np.ndarray, edges: CardEdges | None = None) -> DigitPresence:
         """Whether the digit face is in contact (``edges`` reuses a result of :meth:`edges`)."""
         params = self.params
-        found = edges if edges is not None else self.edges(frame)
-        score = self.relief_score(frame)
-        if self.is_dome(frame):
-            return DigitPresence(False, 1.0, score, found.edge_px, dome=True)
+        filled = self._without_markers(frame)  # once, for the edges and the relief
+        found = edges if edges is not None else self._edges(filled)
+        score = self._relief_score(filled)
         enough_edges = found.edge_px >= params.min_edge_px
         threshold = params.digit_score_threshold
         present = enough_edges and score >= threshold
+        # The dome test (a contact measurement, the dearest step) only matters when it would
+        # overturn a "present": a frame already read as absent skips it.
+        if present and self.is_dome(frame):
+            return DigitPresence(False, 1.0, score, found.edge_px, dome=True)
         if present:
             confidence = min(1.0, (score - threshold) / threshold)
         elif enough_edges:
@@ -234,7 +251,6 @@ class CardDetector:
         else:
             confidence = 1.0 - found.edge_px / params.min_edge_px
         return DigitPresence(present, max(0.0, confidence), score, found.edge_px)
-
 
     def is_dome(self, frame: np.ndarray) -> bool:
         """True if the contact is one round, filled region (see the module doc)."""
@@ -248,16 +264,22 @@ class CardDetector:
         return minor / major >= _DOME_ROUNDNESS and fill >= _DOME_FILL
 
 
-def _fill_smooth(image: np.ndarray, mask: np.ndarray, sigma_px: float = _FILL_SIGMA_PX) -> np.ndarray:
-    """Masked pixels filled by Gaussian-weighted normalised convolution of the others: smoother
-    than the contact's block fill, so an edge crossing a marker stays in place."""
+def _fill_smooth(image: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    """``image`` (uint8 BGR) with the masked pixels filled by Gaussian-weighted normalised
+    convolution of the others (sigma ``_FILL_SIGMA_PX``): smoother than the contact's block
+    fill, so an edge crossing a marker stays in place. The weighting is done at half size (the
+    fill is that smooth anyway), a tenth of the full-size cost."""
+    h, w = mask.shape
+    half = (w // 2, h // 2)
     valid = cv2.compare(mask, 0, cv2.CMP_EQ)
-    weight = cv2.cvtColor(valid, cv2.COLOR_GRAY2BGR).astype(np.float32)
-    weight *= np.float32(1.0 / 255.0)
-    total = cv2.GaussianBlur(cv2.multiply(image, weight), (0, 0), sigma_px)
-    norm = cv2.max(cv2.GaussianBlur(weight, (0, 0), sigma_px), 1e-3)
+    weight = cv2.resize(valid, half, interpolation=cv2.INTER_AREA).astype(np.float32)
+    total = cv2.resize(cv2.bitwise_and(image, image, mask=valid), half, interpolation=cv2.INTER_AREA)
+    sigma = _FILL_SIGMA_PX / 2.0
+    total = cv2.GaussianBlur(total.astype(np.float32), (0, 0), sigma)
+    norm = cv2.max(cv2.GaussianBlur(weight, (0, 0), sigma), 1e-1)
+    filled = cv2.convertScaleAbs(cv2.divide(total, cv2.merge([norm, norm, norm]), scale=255.0))
     out = image.copy()
-    cv2.copyTo(cv2.divide(total, norm), mask, out)
+    cv2.copyTo(cv2.resize(filled, (w, h), interpolation=cv2.INTER_LINEAR), mask, out)
     return out
 
 
