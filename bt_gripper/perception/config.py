@@ -39,7 +39,7 @@ class ContactParams:
     marker_contrast_grey: int = 20
     marker_size_px: int = 21
     marker_dilate_px: int = 5
-    texture_grey: float = 5.0
+    texture_grey: float = 6.0
     depth_threshold_mm: float = 0.3
 
     @classmethod

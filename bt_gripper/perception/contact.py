@@ -61,8 +61,7 @@ _DRIFT_TRIM_FLOOR_GREY = 6.0  # samples off the fit by more than this (or 2.5 MA
 _DRIFT_START_GREY = 24.0  # first drift round: samples changed less than this (B+G+R)
 _INPAINT_SIGMA = 3.0  # px of the half-size image: a little wider than a dilated marker
 _MIN_MARKERS = 4  # fewer dark blobs than this in the reference: a gel without markers
-_TEXTURE_SIGMA = 2.0  # px of the half-size image: detail finer than this is texture
-_TEXTURE_WINDOW = 1.5  # px of the quarter-size image: the texture's averaging window
+_STRONG_FACTOR = 2.0  # a region needs a pixel this many times the contact floor (or texture)
 _TEXTURE_GAIN = 1.8  # ... and at least this times the frame's typical (lower-quartile) texture
 _TEXTURE_SPREAD = 2.5  # ... plus this times its spread below
 _TEXTURE_BAND = 7  # quarter-size px: a rim's own high-pass response reaches this far (diameter)
@@ -154,19 +153,21 @@ def fill_masked(image: np.ndarray, mask: np.ndarray, sigma_px: float = _INPAINT_
     """``image`` (float32 HxWx3) with the pixels under ``mask`` filled by the mean colour of the
     unmasked pixels around them (normalised convolution over blocks about 1.3 sigma wide)."""
     valid = cv2.compare(mask, 0, cv2.CMP_EQ)
-    weight = cv2.cvtColor(valid, cv2.COLOR_GRAY2BGR).astype(np.float32)
-    weight *= np.float32(1.0 / 255.0)
     # Normalised convolution on a grid of blocks sigma wide (area averaging), then
     # interpolated back: the same fill for a dot's few pixels as a Gaussian window, at a tenth
     # of the cost (OpenCV arithmetic throughout: numpy broadcasting over 3 channels is slow).
+    # The weights are 0 or 1, so weighting is masking (no float multiply of 3 channels).
     h, w = mask.shape
     block = max(2, round(sigma_px))
     grid = (max(2, w // block), max(2, h // block))
     # Each block also pools its 8 neighbours (a 3x3 box on the small grid): the window, three
     # blocks wide, always reaches past a marker to the gel around it.
-    total = cv2.blur(cv2.resize(cv2.multiply(image, weight), grid, interpolation=cv2.INTER_AREA), (3, 3))
-    norm = cv2.max(cv2.blur(cv2.resize(weight, grid, interpolation=cv2.INTER_AREA), (3, 3)), 1e-3)
-    filled = cv2.resize(cv2.divide(total, norm), (w, h), interpolation=cv2.INTER_LINEAR)
+    total = cv2.blur(cv2.resize(cv2.bitwise_and(image, image, mask=valid), grid,
+                                interpolation=cv2.INTER_AREA), (3, 3))
+    norm = cv2.resize(valid, grid, interpolation=cv2.INTER_AREA).astype(np.float32)
+    norm = cv2.max(cv2.blur(norm, (3, 3)), 0.255)
+    filled = cv2.resize(cv2.divide(total, cv2.merge([norm, norm, norm]), scale=255.0), (w, h),
+                        interpolation=cv2.INTER_LINEAR)
     out = image.copy()
     cv2.copyTo(filled, mask, out)
     return out
@@ -202,6 +203,7 @@ class _Drift:
         gy, gx = np.meshgrid(cy, cx, indexing="ij")
         self._design = _quadratic(gx.ravel(), gy.ravel()).astype(np.float64)
         self._size = (w, h)
+        self._ridge = np.eye(6) * 1e-6
 
     def remove(self, diff: np.ndarray, excluded: np.ndarray | None) -> np.ndarray:
         """``diff`` minus its fitted drift (in place)."""
@@ -229,7 +231,7 @@ class _Drift:
             if use.sum() < len(samples) // 4:
                 use[:] = True
         coef = np.zeros((6, 3))
-        for _ in range(_DRIFT_ROUNDS):
+        for round_ in range(_DRIFT_ROUNDS):
             n = int(use.sum())
             if n < 12:
                 break
@@ -237,8 +239,10 @@ class _Drift:
             # cheaper than an SVD at this size, and well conditioned).
             weighted = design * use[:, None]
             gram = weighted.T @ design
-            gram[np.diag_indices(6)] += 1e-6
+            gram += self._ridge
             coef = cv2.solve(gram, weighted.T @ samples, flags=cv2.DECOMP_CHOLESKY)[1]
+            if round_ == _DRIFT_ROUNDS - 1:
+                break  # the last fit is kept: no trimming after it
             residual = np.abs(samples - design @ coef).sum(axis=1)
             spread = float(np.partition(residual[use], n // 2)[n // 2])
             use = residual < max(_DRIFT_TRIM_FLOOR_GREY, 2.5 * spread)
@@ -294,6 +298,9 @@ class ContactDetector:
         self._local_max = cv2.getStructuringElement(cv2.MORPH_RECT, (size, size))
         self._close = _ellipse_kernel(_half_odd(params.close_px))
         self._sigma = params.smoothing_px / WORK_SCALE
+        size = 2 * math.ceil(2.0 * self._sigma) + 1
+        self._smooth_kernel = (size, size)
+        self._sum_bgr = np.ones((1, 3), np.float32)
         self._min_blob = params.min_blob_px / (WORK_SCALE * WORK_SCALE)
         self._depth = (DepthReconstructor(calibration, self._half, mm_per_px * w / self._half[0])
                        if params.method == "depth" and calibration is not None else None)
@@ -331,46 +338,47 @@ class ContactDetector:
 
     def texture(self, diff: np.ndarray, excluded: np.ndarray | None) -> np.ndarray:
         """Local fine texture of the difference (float32, quarter size): the mean absolute
-        high-pass (detail finer than ``_TEXTURE_SIGMA``) summed over B, G, R, markers left out.
+        detail finer than one pyramid level (a 5-tap Gaussian down and up) summed over B, G, R,
+        markers left out.
 
         A smooth session or illumination change has none; a textured imprint (print lines,
         a rough or patterned surface) has it even where its mean colour matches the reference.
         """
+        h, w = diff.shape[:2]
+        low = cv2.pyrUp(cv2.pyrDown(diff), dstsize=(w, h))
+        energy = cv2.transform(cv2.absdiff(cv2.subtract(diff, low), 0.0), self._sum_bgr)
         if excluded is None:
-            detail = cv2.subtract(diff, cv2.GaussianBlur(diff, (0, 0), _TEXTURE_SIGMA))
-            energy = cv2.transform(cv2.absdiff(detail, 0.0), np.ones((1, 3), np.float32))
-            return cv2.GaussianBlur(cv2.resize(energy, self._quarter, interpolation=cv2.INTER_AREA), (0, 0),
-                                    _TEXTURE_WINDOW)
-        valid = cv2.compare(cv2.dilate(excluded, self._texture_grow), 0, cv2.CMP_EQ)
-        weight = valid.astype(np.float32) * np.float32(1.0 / 255.0)
-        norm = cv2.max(cv2.GaussianBlur(weight, (0, 0), _TEXTURE_SIGMA), 1e-3)
-        local = cv2.GaussianBlur(cv2.multiply(diff, cv2.merge([weight] * 3)), (0, 0), _TEXTURE_SIGMA)
-        detail = cv2.subtract(diff, cv2.divide(local, cv2.merge([norm] * 3)))
-        energy = cv2.transform(cv2.absdiff(detail, 0.0), np.ones((1, 3), np.float32))
-        energy = cv2.multiply(energy, weight)
-        # Quarter size by area averaging, then a normalised blur over a block's neighbours:
-        # blocks under a marker take the texture of the gel around them.
-        total = cv2.GaussianBlur(cv2.resize(energy, self._quarter, interpolation=cv2.INTER_AREA), (0, 0),
-                                 _TEXTURE_WINDOW)
-        share = cv2.GaussianBlur(cv2.resize(weight, self._quarter, interpolation=cv2.INTER_AREA), (0, 0),
-                                 _TEXTURE_WINDOW)
+            return cv2.blur(cv2.pyrDown(energy, dstsize=self._quarter), (3, 3))
+        weight = cv2.compare(cv2.dilate(excluded, self._texture_grow), 0, cv2.CMP_EQ).astype(np.float32)
+        weight *= np.float32(1.0 / 255.0)
+        # Quarter size (Gaussian pyramid), then a normalised 3x3 mean: blocks under a marker
+        # take the texture of the gel around them.
+        total = cv2.blur(cv2.pyrDown(cv2.multiply(energy, weight), dstsize=self._quarter), (3, 3))
+        share = cv2.blur(cv2.pyrDown(weight, dstsize=self._quarter), (3, 3))
         energy = cv2.divide(total, cv2.max(share, 0.05))
         # Blocks (nearly) all under markers know no texture: the gel's typical one, so that
         # they neither make contact nor bias the noise floor.
         blind = cv2.compare(share, 0.02, cv2.CMP_LT)
         if cv2.countNonZero(blind):
-            seen = energy[blind == 0]
-            energy[blind > 0] = float(np.median(seen)) if seen.size else 0.0
+            energy[blind > 0] = cv2.mean(energy, mask=cv2.bitwise_not(blind))[0]
         return energy
 
     def magnitude(self, frame: np.ndarray) -> np.ndarray:
         """The smoothed colour-change magnitude (float32, half size), grey levels summed over B, G, R."""
         return self._magnitude(self.difference(frame))
 
-    def _magnitude(self, diff: np.ndarray) -> np.ndarray:
+    def _smoothed(self, diff: np.ndarray) -> np.ndarray:
+        """The signed difference smoothed over ``smoothing_px`` (a kernel to 2 sigma: the
+        default 9-tap one costs twice as much for the same averaging of noise)."""
         if self._sigma > 0:
-            diff = cv2.GaussianBlur(diff, (0, 0), self._sigma)
-        return cv2.transform(np.abs(diff), np.ones((1, 3), np.float32))
+            return cv2.GaussianBlur(diff, self._smooth_kernel, self._sigma)
+        return diff
+
+    def _magnitude(self, diff: np.ndarray) -> np.ndarray:
+        return self._abs_sum(self._smoothed(diff))
+
+    def _abs_sum(self, smooth: np.ndarray) -> np.ndarray:
+        return cv2.transform(cv2.absdiff(smooth, 0.0), self._sum_bgr)
 
     def depth_mm(self, frame: np.ndarray) -> np.ndarray:
         """The reconstructed indentation (float32 mm, half size); ``depth`` method only."""
@@ -383,7 +391,8 @@ class ContactDetector:
     def measure(self, frame: np.ndarray) -> ContactMeasurement:
         """The contact in ``frame`` (HxWx3 uint8 BGR of the reference's shape)."""
         diff, excluded = self._difference(frame)
-        magnitude = self._magnitude(diff)
+        smooth = self._smoothed(diff)
+        magnitude = self._abs_sum(smooth)
         peak = float(magnitude.max())
         max_depth = None
         if self._depth is not None:
@@ -391,23 +400,38 @@ class ContactDetector:
             max_depth = float(depth.max())
             raw = cv2.compare(depth, self.params.depth_threshold_mm, cv2.CMP_GT)
         else:
-            raw = self._difference_mask(magnitude)
-            if self.params.texture_grey > 0:
-                raw = cv2.bitwise_or(raw, self._texture_mask(diff, excluded, raw))
+            floor = self._floor(magnitude)
+            raw = self._difference_mask(magnitude, floor)
+            strong = cv2.compare(magnitude, _STRONG_FACTOR * floor, cv2.CMP_GE)
+            # The texture cue is looked at only where the colour change is unreliable: when the
+            # frame's noise floor rises above threshold_grey (a reference of another session,
+            # heavy drift), an imprint whose mean colour matches the reference's shading can
+            # hide in it. With a matching reference the colour change sees every imprint.
+            textured = (self._texture_mask(diff, excluded, raw)
+                        if self.params.texture_grey > 0 and floor > self.params.threshold_grey else None)
+            if textured is not None:
+                raw = cv2.bitwise_or(raw, textured)
+                strong = cv2.bitwise_or(strong, textured)
+            return self._measurement(raw, peak, max_depth, strong)
         return self._measurement(raw, peak, max_depth)
 
-    def _texture_mask(self, diff: np.ndarray, excluded: np.ndarray | None, raw: np.ndarray) -> np.ndarray:
-        """Broad textured regions away from the colour change's own contact (half size, uint8).
+    def _texture_mask(self, diff: np.ndarray, excluded: np.ndarray | None,
+                      raw: np.ndarray) -> np.ndarray | None:
+        """Broad textured regions away from the colour change's own contact (half size, uint8;
+        None when nothing is textured enough, the usual case, which then costs no more).
 
         A contact's rim is a sharp colour step, which the high-pass also sees: a band about a
         texture window wide on both sides of the rim. Texture within that band of ``raw`` is
         left out; the rest, opened so that only regions wider than a rim band stay, is contact.
         """
         energy = self.texture(diff, excluded)
+        floor = self.params.texture_grey
+        if float(energy.max()) <= floor:
+            return None
         sample = energy.ravel()
         n = sample.size
         low, quartile = np.partition(sample, (n // 20, n // 4))[[n // 20, n // 4]]
-        floor = max(self.params.texture_grey, _TEXTURE_GAIN * float(quartile),
+        floor = max(floor, _TEXTURE_GAIN * float(quartile),
                     float(quartile) + _TEXTURE_SPREAD * float(quartile - low))
         textured = cv2.compare(energy, floor, cv2.CMP_GT)
         # Only where most of a block reads contact (specks at marker edges do not count).
@@ -433,20 +457,30 @@ class ContactDetector:
         noise = float(quartile) + self.params.noise_factor * float(quartile - low)
         return max(self.params.threshold_grey, noise)
 
-    def _difference_mask(self, magnitude: np.ndarray) -> np.ndarray:
+    def _difference_mask(self, magnitude: np.ndarray, floor: float | None = None) -> np.ndarray:
         params = self.params
-        floor = self._floor(magnitude)
+        if floor is None:
+            floor = self._floor(magnitude)
         local = cv2.dilate(magnitude, self._local_max)
         above = cv2.compare(magnitude, floor, cv2.CMP_GT)
         steep = cv2.compare(magnitude, local * np.float32(params.relative_threshold), cv2.CMP_GE)
         return cv2.bitwise_and(above, steep)
 
-    def _measurement(self, raw: np.ndarray, peak: float, max_depth: float | None) -> ContactMeasurement:
+    def _measurement(self, raw: np.ndarray, peak: float, max_depth: float | None,
+                     strong: np.ndarray | None = None) -> ContactMeasurement:
+        """Close, fill and clean ``raw`` (half size) into the measurement.
+
+        Regions smaller than ``min_blob_px`` are dropped, and so (when ``strong`` is given) are
+        regions without a single ``strong`` pixel: a contact has a clear core somewhere, while
+        a reference of another session leaves weak patches just above the floor.
+        """
         if self.params.close_px > 1:
             raw = cv2.morphologyEx(raw, cv2.MORPH_CLOSE, self._close)
         contours, _ = cv2.findContours(raw, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
         kept = [c for c in contours if cv2.contourArea(c) >= self._min_blob]
         w, h = self._full
+        if kept and strong is not None:
+            kept = self._seeded(kept, strong)
         if not kept:
             return ContactMeasurement(np.zeros((h, w), np.uint8), 0, 0.0, None, None, 0, peak, max_depth)
         small = np.zeros(raw.shape, np.uint8)
@@ -466,6 +500,23 @@ class ContactDetector:
             peak_grey=peak,
             max_depth_mm=max_depth,
         )
+
+    @staticmethod
+    def _seeded(contours: list[np.ndarray], strong: np.ndarray) -> list[np.ndarray]:
+        """The contours (filled) that hold at least one ``strong`` pixel."""
+        if len(contours) == 1 or len(contours) > 254:
+            # One region: a single overlap test. (Beyond 254 regions the labels below would
+            # not fit in 8 bits; such a frame keeps them all.)
+            if len(contours) > 254:
+                return contours
+            inside = np.zeros(strong.shape, np.uint8)
+            cv2.drawContours(inside, contours, -1, 255, thickness=cv2.FILLED)
+            return contours if cv2.countNonZero(cv2.bitwise_and(inside, strong)) else []
+        labels = np.zeros(strong.shape, np.uint8)
+        for index, contour in enumerate(contours):
+            cv2.drawContours(labels, [contour], -1, index + 1, thickness=cv2.FILLED)
+        hit = np.unique(labels[strong > 0])
+        return [contours[i - 1] for i in hit.tolist() if i > 0]
 
 
 def _moment_ellipse(mask: np.ndarray, scale: int = 1) -> tuple[tuple[float, float] | None, Ellipse | None]:
