@@ -96,13 +96,13 @@ def real_frames(config: TactileConfig, repeats: int) -> None:
         all_default.append(default_us)
         all_depth.append(depth_us)
         print(f"  {name} ({len(frames)} frames)")
-        print("    " + line("default method (difference)", default_us))
+        print("    " + line("default method (difference)", default_us) + goal(default_us, 500.0))
         print("    " + line("depth path (calibrated)", depth_us))
         print("    " + line("gs_sdk-style colour-distance mask", base_us))
     default_all, depth_all = np.concatenate(all_default), np.concatenate(all_depth)
     print("  all real frames:")
-    print("    " + line("default method", default_all) + "   (goal <= 500 us median)")
-    print("    " + line("depth path", depth_all) + "   (goal <= 3000 us median)")
+    print("    " + line("default method", default_all) + goal(default_all, 500.0))
+    print("    " + line("depth path", depth_all) + goal(depth_all, 3000.0))
 
 
 def presses() -> dict[str, np.ndarray]:
@@ -147,6 +147,11 @@ def timed(function: Callable[[np.ndarray], object], frames: list[np.ndarray],
         function(frame)
         out[i] = (time.perf_counter_ns() - start) / 1e3
     return out
+
+
+def goal(us: np.ndarray, limit_us: float) -> str:
+    """`` (goal <= N us median: met)`` or ``... NOT met``."""
+    return f"   (goal <= {limit_us:.0f} us median: {'met' if np.median(us) <= limit_us else 'NOT met'})"
 
 
 def line(name: str, us: np.ndarray) -> str:
@@ -198,11 +203,10 @@ def main() -> int:
         digits_us = timed(card.digits, card_frames, max(200, args.repeats // 4))
         base_digits_us = timed(lambda f, c=card: (c.edges(f), baseline_relief_score(c, f)), card_frames,
                                max(200, args.repeats // 4))
-        print("  " + line("card edges", edges_us))
-        print("  " + line("digit presence (edges + relief)", digits_us))
+        print("  " + line("card edges", edges_us) + goal(edges_us, 500.0))
+        print("  " + line("digit presence (edges + relief)", digits_us) + goal(digits_us, 1000.0))
         print("  " + line("  baseline: edges + issue 4's relief", base_digits_us))
-        print(f"  ratio baseline / ours: median {np.median(base_digits_us) / np.median(digits_us):.1f}x"
-              f" (goal: digit presence <= 1000 us median)")
+        print(f"  ratio baseline / ours: median {np.median(base_digits_us) / np.median(digits_us):.1f}x")
         same = all((baseline_relief_score(card, f) > 0) == (card.relief_score(f) > 0) for f in card_frames)
         print(f"  same sign of the relief score as the baseline on every card frame: {same}")
     return 0
