@@ -479,12 +479,15 @@ class ContactDetector:
         contours, _ = cv2.findContours(raw, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
         kept = [c for c in contours if cv2.contourArea(c) >= self._min_blob]
         w, h = self._full
-        if kept and strong is not None:
+        if len(kept) > 1 and strong is not None:
             kept = self._seeded(kept, strong)
+        small = np.zeros(raw.shape, np.uint8)
+        if kept:
+            cv2.drawContours(small, kept, -1, 255, thickness=cv2.FILLED)
+            if len(kept) == 1 and strong is not None and not cv2.countNonZero(cv2.bitwise_and(small, strong)):
+                kept = []
         if not kept:
             return ContactMeasurement(np.zeros((h, w), np.uint8), 0, 0.0, None, None, 0, peak, max_depth)
-        small = np.zeros(raw.shape, np.uint8)
-        cv2.drawContours(small, kept, -1, 255, thickness=cv2.FILLED)
         # Each working pixel stands for a 2x2 block of the frame: the full-size mask is the
         # nearest-neighbour enlargement, its area four times the working count (exactly).
         mask = cv2.resize(small, self._full, interpolation=cv2.INTER_NEAREST)
@@ -503,15 +506,10 @@ class ContactDetector:
 
     @staticmethod
     def _seeded(contours: list[np.ndarray], strong: np.ndarray) -> list[np.ndarray]:
-        """The contours (filled) that hold at least one ``strong`` pixel."""
-        if len(contours) == 1 or len(contours) > 254:
-            # One region: a single overlap test. (Beyond 254 regions the labels below would
-            # not fit in 8 bits; such a frame keeps them all.)
-            if len(contours) > 254:
-                return contours
-            inside = np.zeros(strong.shape, np.uint8)
-            cv2.drawContours(inside, contours, -1, 255, thickness=cv2.FILLED)
-            return contours if cv2.countNonZero(cv2.bitwise_and(inside, strong)) else []
+        """The contours (filled) that hold at least one ``strong`` pixel (several of them; one
+        is tested on the drawn mask itself)."""
+        if len(contours) > 254:
+            return contours  # the labels below would not fit in 8 bits: keep them all
         labels = np.zeros(strong.shape, np.uint8)
         for index, contour in enumerate(contours):
             cv2.drawContours(labels, [contour], -1, index + 1, thickness=cv2.FILLED)
@@ -525,7 +523,9 @@ def _moment_ellipse(mask: np.ndarray, scale: int = 1) -> tuple[tuple[float, floa
     A working pixel ``i`` covers frame pixels ``scale i .. scale i + scale - 1``: its centre is
     ``scale (i + 0.5) - 0.5``; a uniform block adds ``(scale^2 - 1) / 12`` to the variance.
     """
-    m = cv2.moments(mask, binaryImage=True)
+    # The 0/255 mask's plain moments are 255 times its binary ones (ratios unchanged) and four
+    # times cheaper to take.
+    m = cv2.moments(mask, binaryImage=False)
     m00 = m["m00"]
     if m00 <= 0.0:
         return None, None
