@@ -26,7 +26,14 @@ between them) can show as many edges and a positive relief skew as a digit face.
 characters make an elongated row of strokes; a ball makes one round, filled contact. So
 digits are absent whenever the contact (:class:`~bt_gripper.perception.contact.ContactDetector`)
 is one region whose moment ellipse has a minor/major ratio of at least ``_DOME_ROUNDNESS`` and
-which fills at least ``_DOME_FILL`` of that ellipse.
+which fills at least ``_DOME_FILL`` of that ellipse. The same holds for any compact, flat
+imprint (the real cuboid on a marker gel, whose edges and relief alone read as digits). The
+contact is measured against the reference as captured (markers and all: the detector fills
+them itself), and only when edges and relief say "present" (the measurement is the dearest
+step).
+
+**Markers** are found at full size and filled once per frame (Gaussian-weighted normalised
+convolution computed at half size), for the edges and the relief alike.
 """
 
 from __future__ import annotations

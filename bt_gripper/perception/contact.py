@@ -11,12 +11,14 @@ an embossed digit, a flat cuboid on a marker gel) and on rendered ones:
    its own, as small dark blobs (a black top-hat over ``marker_size_px`` above
    ``marker_contrast_grey``: a broad dark slope is no blob), grown by ``marker_dilate_px`` to
    cover their halo, and filled in each image from the colour around them (normalised
-   Gaussian convolution). Markers thus never count as contact, even when they moved with the
+   convolution over blocks). Markers thus never count as contact, even when they moved with the
    gel or the reference comes from another session with shifted markers.
 3. **Difference** ``frame - reference`` per channel, minus the illumination drift
    (``drift_compensation``): a quadratic surface per channel fitted robustly to a sparse grid
    (samples far off the fit are contact and are dropped, two rounds), which follows LEDs
-   warming up, a reference a few grey levels off and a gentle gradient across the gel.
+   warming up, a reference a few grey levels off and a gentle gradient across the gel. It
+   starts from the samples that changed little, or, when fewer than half did (a reference of
+   another session), from those near the median change: that session's offset, not contact.
 4. The signed difference is Gaussian-smoothed over ``smoothing_px`` (noise averages out before
    the magnitude is taken) and the magnitude is the sum of the absolute B, G, R changes.
 5. **Threshold**: a pixel is in contact where the magnitude exceeds ``threshold_grey``, the
@@ -25,9 +27,16 @@ an embossed digit, a flat cuboid on a marker gel) and on rendered ones:
    of reading everywhere, while contact over up to three quarters of the frame does not)
    and ``relative_threshold`` times the largest magnitude within ``local_max_px`` (this cuts
    the gel's gentle sag around a small, sharp press at its steep rim).
-6. A closing over ``close_px`` joins rim fragments; every outer contour of at least
-   ``min_blob_px`` is filled, so the flat, low-contrast top of a press counts with its rim:
-   a rigid imprint reads its whole extent.
+6. **Texture** (``texture_grey``; only when the noise floor of step 5 rose above
+   ``threshold_grey``, i.e. the reference fits the frame poorly): an imprint whose mean colour
+   matches another session's shading still shows its fine texture. The mean absolute detail
+   finer than one pyramid level (B, G, R summed, markers of both images left out, at quarter
+   size) above ``texture_grey`` and 1.8 times the frame's typical texture, in regions wider
+   than a contact rim's own band and away from that band, is contact too.
+7. A closing over ``close_px`` joins rim fragments; every outer contour of at least
+   ``min_blob_px`` that holds a pixel of twice the floor (or of texture) is filled, so the
+   flat, low-contrast top of a press counts with its rim: a rigid imprint reads its whole
+   extent, while the weak patches a poorly matching reference leaves are dropped.
 
 ``depth`` (the paper's method): the same marker filling and drift removal, then a per-sensor
 colour-to-slope table (:class:`~bt_gripper.perception.depth.DepthCalibration`, made by
