@@ -34,9 +34,10 @@ an embossed digit, a flat cuboid on a marker gel) and on rendered ones:
    size) above ``texture_grey`` and 1.8 times the frame's typical texture, in regions wider
    than a contact rim's own band and away from that band, is contact too.
 7. A closing over ``close_px`` joins rim fragments; every outer contour of at least
-   ``min_blob_px`` that holds a pixel of twice the floor (or of texture) is filled, so the
-   flat, low-contrast top of a press counts with its rim: a rigid imprint reads its whole
-   extent, while the weak patches a poorly matching reference leaves are dropped.
+   ``min_blob_px`` is filled, so the flat, low-contrast top of a press counts with its rim:
+   a rigid imprint reads its whole extent. When the reference fits poorly (as in step 6) a
+   region must also hold a pixel of twice the floor (or of texture): the weak patches such a
+   reference leaves are dropped.
 
 ``depth`` (the paper's method): the same marker filling and drift removal, then a per-sensor
 colour-to-slope table (:class:`~bt_gripper.perception.depth.DepthCalibration`, made by
@@ -411,13 +412,16 @@ class ContactDetector:
         else:
             floor = self._floor(magnitude)
             raw = self._difference_mask(magnitude, floor)
+            if floor <= self.params.threshold_grey:
+                return self._measurement(raw, peak, max_depth)
+            # The frame's noise floor rose above threshold_grey: the reference fits the frame
+            # poorly (one of another session, heavy drift). Then an imprint whose mean colour
+            # matches the reference's shading can hide in the colour change, so its texture is
+            # looked at too; and the weak patches such a reference leaves are told from contact
+            # by a clear core (a pixel of twice the floor, or texture). With a matching
+            # reference neither applies: a light first touch is weak everywhere and is contact.
             strong = cv2.compare(magnitude, _STRONG_FACTOR * floor, cv2.CMP_GE)
-            # The texture cue is looked at only where the colour change is unreliable: when the
-            # frame's noise floor rises above threshold_grey (a reference of another session,
-            # heavy drift), an imprint whose mean colour matches the reference's shading can
-            # hide in it. With a matching reference the colour change sees every imprint.
-            textured = (self._texture_mask(diff, excluded, raw)
-                        if self.params.texture_grey > 0 and floor > self.params.threshold_grey else None)
+            textured = self._texture_mask(diff, excluded, raw) if self.params.texture_grey > 0 else None
             if textured is not None:
                 raw = cv2.bitwise_or(raw, textured)
                 strong = cv2.bitwise_or(strong, textured)
