@@ -168,14 +168,15 @@ def fill_masked(image: np.ndarray, mask: np.ndarray, sigma_px: float = _INPAINT_
     # of the cost (OpenCV arithmetic throughout: numpy broadcasting over 3 channels is slow).
     # The weights are 0 or 1, so weighting is masking (no float multiply of 3 channels).
     h, w = mask.shape
-    block = max(2, round(sigma_px))
+    # Blocks of about 2/3 sigma (a whole fraction of the image: the fast area-averaging path),
+    # each pooling a 5x5 neighbourhood: a window about 3 sigma wide, which always reaches past
+    # a marker to the gel around it.
+    block = max(2, round(sigma_px / 1.5))
     grid = (max(2, w // block), max(2, h // block))
-    # Each block also pools its 8 neighbours (a 3x3 box on the small grid): the window, three
-    # blocks wide, always reaches past a marker to the gel around it.
     total = cv2.blur(cv2.resize(cv2.bitwise_and(image, image, mask=valid), grid,
-                                interpolation=cv2.INTER_AREA), (3, 3))
+                                interpolation=cv2.INTER_AREA), (5, 5))
     norm = cv2.resize(valid, grid, interpolation=cv2.INTER_AREA).astype(np.float32)
-    norm = cv2.max(cv2.blur(norm, (3, 3)), 0.255)
+    norm = cv2.max(cv2.blur(norm, (5, 5)), 0.255)
     filled = cv2.resize(cv2.divide(total, cv2.merge([norm, norm, norm]), scale=255.0), (w, h),
                         interpolation=cv2.INTER_LINEAR)
     out = image.copy()
