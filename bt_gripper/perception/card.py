@@ -275,15 +275,16 @@ def _fill_smooth(image: np.ndarray, mask: np.ndarray) -> np.ndarray:
     """``image`` (uint8 BGR) with the masked pixels filled by Gaussian-weighted normalised
     convolution of the others (sigma ``_FILL_SIGMA_PX``): smoother than the contact's block
     fill, so an edge crossing a marker stays in place. The weighting is done at half size (the
-    fill is that smooth anyway), a tenth of the full-size cost."""
+    fill is that smooth anyway), a tenth of the full-size cost; the kernel is cut at 2 sigma."""
     h, w = mask.shape
     half = (w // 2, h // 2)
     valid = cv2.compare(mask, 0, cv2.CMP_EQ)
     weight = cv2.resize(valid, half, interpolation=cv2.INTER_AREA).astype(np.float32)
     total = cv2.resize(cv2.bitwise_and(image, image, mask=valid), half, interpolation=cv2.INTER_AREA)
     sigma = _FILL_SIGMA_PX / 2.0
-    total = cv2.GaussianBlur(total.astype(np.float32), (0, 0), sigma)
-    norm = cv2.max(cv2.GaussianBlur(weight, (0, 0), sigma), 1e-1)
+    size = 2 * int(np.ceil(2.0 * sigma)) + 1
+    total = cv2.GaussianBlur(total.astype(np.float32), (size, size), sigma)
+    norm = cv2.max(cv2.GaussianBlur(weight, (size, size), sigma), 1e-1)
     filled = cv2.convertScaleAbs(cv2.divide(total, cv2.merge([norm, norm, norm]), scale=255.0))
     out = image.copy()
     cv2.copyTo(cv2.resize(filled, (w, h), interpolation=cv2.INTER_LINEAR), mask, out)
