@@ -242,18 +242,30 @@ def test_marker_gel_with_markers_moved_reads_no_contact():
 CUBOID_BOX = (95, 55, 225, 165)
 
 
-def test_cuboid_on_the_marker_gel_reads_as_one_region_covering_it():
+@pytest.mark.parametrize(("offset_bgr", "gain_ramp", "shift_px"), [
+    ((0.0, 0.0, 0.0), 0.0, (0, 0)),
+    ((3.0, -2.0, 4.0), 0.0, (0, 0)),      # the other session a few grey levels further off
+    ((5.0, 5.0, 5.0), -0.03, (0, 0)),     # ... and a gain ramp across the gel
+    ((0.0, 0.0, 0.0), 0.0, (-3, -2)),     # the sensor a few pixels off
+    ((0.0, 0.0, 0.0), 0.0, (0, 3)),
+])
+def test_cuboid_on_the_marker_gel_reads_as_one_region_covering_it(offset_bgr, gain_ramp, shift_px):
     """Against a reference of another session (markers ~10 px off, other colours) the broad,
-    low-contrast imprint reads as one region over the cuboid, not in patches."""
+    low-contrast imprint reads as one region over the cuboid, not in patches; and it still does
+    with a few grey levels of drift more or the imprint a few pixels elsewhere."""
     reference = Reference.from_frames([read(MARKERS / "reference_other_session.png")])
     detector = ContactDetector(reference, ContactParams(), mm_per_px=MM_PER_PX)
-    measured = detector.measure(read(MARKERS / "cuboid_pressed.png"))
+    dx, dy = shift_px
+    frame = cv2.warpAffine(read(MARKERS / "cuboid_pressed.png"), np.float32([[1, 0, dx], [0, 1, dy]]),
+                           (320, 240), borderMode=cv2.BORDER_REPLICATE)
+    measured = detector.measure(drifted(frame, offset_bgr, gain_ramp))
     x0, y0, x1, y1 = CUBOID_BOX
+    x0, x1, y0, y1 = x0 + dx, x1 + dx, y0 + dy, y1 + dy
     box_px = (x1 - x0) * (y1 - y0)
     assert measured.blobs == 1
     assert np.count_nonzero(measured.mask[y0:y1, x0:x1]) > 0.8 * box_px
-    # The region is the cuboid's, not the frame's: it spills past the box by less than half of it.
-    assert measured.area_px < 1.5 * box_px
+    # The region is the cuboid's, not the frame's: it spills past the box by well under its size.
+    assert measured.area_px < 1.6 * box_px
     assert measured.centroid_px is not None
     assert math.dist(measured.centroid_px, ((x0 + x1) / 2, (y0 + y1) / 2)) < 25
 

@@ -32,7 +32,8 @@ an embossed digit, a flat cuboid on a marker gel) and on rendered ones:
    matches another session's shading still shows its fine texture. The mean absolute detail
    finer than one pyramid level (B, G, R summed, markers of both images left out, at quarter
    size) above ``texture_grey`` and 1.8 times the frame's typical texture, in regions wider
-   than a contact rim's own band and away from that band, is contact too.
+   than a contact rim's own band and away from the band around the clear (twice the floor)
+   colour change, is contact too.
 7. A closing over ``close_px`` joins rim fragments; every outer contour of at least
    ``min_blob_px`` is filled, so the flat, low-contrast top of a press counts with its rim:
    a rigid imprint reads its whole extent. When the reference fits poorly (as in step 6) a
@@ -75,7 +76,7 @@ _STRONG_FACTOR = 2.0  # a region needs a pixel this many times the contact floor
 _TEXTURE_GAIN = 1.8  # ... and at least this times the frame's typical (lower-quartile) texture
 _TEXTURE_SPREAD = 2.5  # ... plus this times its spread below
 _TEXTURE_BAND = 7  # quarter-size px: a rim's own high-pass response reaches this far (diameter)
-_TEXTURE_OPEN = 5  # quarter-size px: textured regions narrower than this are left out
+_TEXTURE_OPEN = 7  # quarter-size px: textured regions narrower than this are left out
 
 
 @dataclass(frozen=True)
@@ -422,7 +423,7 @@ class ContactDetector:
             # by a clear core (a pixel of twice the floor, or texture). With a matching
             # reference neither applies: a light first touch is weak everywhere and is contact.
             strong = cv2.compare(magnitude, _STRONG_FACTOR * floor, cv2.CMP_GE)
-            textured = self._texture_mask(diff, excluded, raw) if self.params.texture_grey > 0 else None
+            textured = self._texture_mask(diff, excluded, strong) if self.params.texture_grey > 0 else None
             if textured is not None:
                 raw = cv2.bitwise_or(raw, textured)
                 strong = cv2.bitwise_or(strong, textured)
@@ -430,13 +431,15 @@ class ContactDetector:
         return self._measurement(raw, peak, max_depth)
 
     def _texture_mask(self, diff: np.ndarray, excluded: np.ndarray | None,
-                      raw: np.ndarray) -> np.ndarray | None:
-        """Broad textured regions away from the colour change's own contact (half size, uint8;
-        None when nothing is textured enough, the usual case, which then costs no more).
+                      rims: np.ndarray) -> np.ndarray | None:
+        """Broad textured regions away from the colour change's clear contact (half size,
+        uint8; None when nothing is textured enough).
 
         A contact's rim is a sharp colour step, which the high-pass also sees: a band about a
-        texture window wide on both sides of the rim. Texture within that band of ``raw`` is
-        left out; the rest, opened so that only regions wider than a rim band stay, is contact.
+        texture window wide on both sides of the rim. Texture within that band of ``rims``
+        (the pixels of a clearly strong colour change: a poorly matching reference's weak
+        patches, which wander with every grey level of drift, do not count) is left out; the
+        rest, opened so that only regions wider than a rim band stay, is contact.
         """
         energy = self.texture(diff, excluded)
         floor = self.params.texture_grey
@@ -448,8 +451,8 @@ class ContactDetector:
         floor = max(floor, _TEXTURE_GAIN * float(quartile),
                     float(quartile) + _TEXTURE_SPREAD * float(quartile - low))
         textured = cv2.compare(energy, floor, cv2.CMP_GT)
-        # Only where most of a block reads contact (specks at marker edges do not count).
-        near = cv2.compare(cv2.resize(raw, self._quarter, interpolation=cv2.INTER_AREA), 127, cv2.CMP_GT)
+        # Only where most of a block reads clear contact (specks at marker edges do not count).
+        near = cv2.compare(cv2.resize(rims, self._quarter, interpolation=cv2.INTER_AREA), 127, cv2.CMP_GT)
         near = cv2.dilate(near, self._texture_band)
         seeds = cv2.bitwise_and(textured, cv2.compare(near, 0, cv2.CMP_EQ))
         seeds = cv2.morphologyEx(seeds, cv2.MORPH_OPEN, self._texture_open)
