@@ -54,11 +54,11 @@ tactile:
     close_px: 9               # closing that joins rim fragments before filling, px (odd)
     min_blob_px: 240          # smallest contact region kept, px
     drift_compensation: true  # remove a robust quadratic illumination drift per channel first
+    texture_grey: 6.0         # least fine texture (mean |detail|, B+G+R) of a broad imprint; 0: off
     markers: true             # fill the gel's dark markers (no effect on a gel without them)
     marker_contrast_grey: 20  # a marker is this much darker than its surroundings, grey levels
     marker_size_px: 21        # window of that comparison: a little over a marker's size, px (odd)
     marker_dilate_px: 5       # growth of each image's marker mask over the dots' halo, px (odd)
-    texture_grey: 6.0         # least fine texture (mean |detail|, B+G+R) of a broad imprint; 0: off
     depth_threshold_mm: 0.3   # method depth: indentation from which a pixel is in contact, mm
   card:                       # card edges and digit presence (see perception/card.py)
     blur_px: 5                # Gaussian blur of the raw difference image, px (odd)

@@ -109,6 +109,31 @@ def test_on_gel_presses_have_the_calibrated_area(default, depth, presses):
     assert np.all(np.abs(ratios - 1.0) < 0.65), ratios.round(2)
 
 
+def test_depth_contact_radius_matches_the_cap_of_its_depth(depth, presses):
+    ratios = []
+    for path in presses["on"]:
+        measured = depth.measure(read(path))
+        d = measured.max_depth_mm
+        assert d is not None and 0.3 < d < 2.0, path.name
+        r = ball_radius_mm(path)
+        cap_radius_px = math.sqrt(2 * r * d - d * d) / MM_PER_PX
+        ratios.append(math.sqrt(measured.area_px / math.pi) / cap_radius_px)
+    ratios = np.asarray(ratios)
+    assert abs(np.median(ratios) - 1.0) < 0.10, ratios.round(3)
+    assert np.mean(np.abs(ratios - 1.0) < 0.10) >= 0.6, ratios.round(3)
+    assert np.all(np.abs(ratios - 1.0) < 0.15), ratios.round(3)
+
+
+def test_partial_presses_read_a_partial_area(default, presses):
+    for path in presses["partial"]:
+        size = path.stem.split("_")[1]
+        on_gel = max(default.measure(read(p)).area_px for p in presses["on"] if size in p.name)
+        mask = default.measure(read(path)).mask
+        touches = mask[0].any() or mask[-1].any() or mask[:, 0].any() or mask[:, -1].any()
+        assert touches, path.name
+        assert 0.02 * FRAME_PX < np.count_nonzero(mask) < 1.3 * on_gel, path.name
+
+
 @pytest.mark.xfail(strict=True, reason="fails on the calibrated depth's peaks, not on the mask: against the "
                    "raw frame's rim (rim_radius_px, 30 on-gel presses in shared/) the mask's radius reads a "
                    "median 1.05-1.07x, the depth cap's 1.12x (6.31 mm) and 1.15x (9.5 mm), scattered "
@@ -156,31 +181,6 @@ def test_on_gel_press_masks_end_at_the_rim_the_frame_shows(default, ball_referen
     ratios = np.asarray(ratios)
     assert 1.0 < np.median(ratios) < 1.12, ratios.round(3)
     assert np.all((ratios > 0.95) & (ratios < 1.35)), ratios.round(3)
-
-
-def test_depth_contact_radius_matches_the_cap_of_its_depth(depth, presses):
-    ratios = []
-    for path in presses["on"]:
-        measured = depth.measure(read(path))
-        d = measured.max_depth_mm
-        assert d is not None and 0.3 < d < 2.0, path.name
-        r = ball_radius_mm(path)
-        cap_radius_px = math.sqrt(2 * r * d - d * d) / MM_PER_PX
-        ratios.append(math.sqrt(measured.area_px / math.pi) / cap_radius_px)
-    ratios = np.asarray(ratios)
-    assert abs(np.median(ratios) - 1.0) < 0.10, ratios.round(3)
-    assert np.mean(np.abs(ratios - 1.0) < 0.10) >= 0.6, ratios.round(3)
-    assert np.all(np.abs(ratios - 1.0) < 0.15), ratios.round(3)
-
-
-def test_partial_presses_read_a_partial_area(default, presses):
-    for path in presses["partial"]:
-        size = path.stem.split("_")[1]
-        on_gel = max(default.measure(read(p)).area_px for p in presses["on"] if size in p.name)
-        mask = default.measure(read(path)).mask
-        touches = mask[0].any() or mask[-1].any() or mask[:, 0].any() or mask[:, -1].any()
-        assert touches, path.name
-        assert 0.02 * FRAME_PX < np.count_nonzero(mask) < 1.3 * on_gel, path.name
 
 
 @pytest.fixture(scope="module")
@@ -249,10 +249,10 @@ CUBOID_BOX = (95, 55, 225, 165)
     ((0.0, 0.0, 0.0), 0.0, (-3, -2)),     # the sensor a few pixels off
     ((0.0, 0.0, 0.0), 0.0, (0, 3)),
 ])
-def test_cuboid_on_the_marker_gel_reads_as_one_region_covering_it(offset_bgr, gain_ramp, shift_px):
-    """Against a reference of another session (markers ~10 px off, other colours) the broad,
-    low-contrast imprint reads as one region over the cuboid, not in patches; and it still does
-    with a few grey levels of drift more or the imprint a few pixels elsewhere."""
+def test_cuboid_reads_as_one_region_also_with_drift_or_shifted(offset_bgr, gain_ramp, shift_px):
+    """The cuboid against the other session's reference (the test below) with a few grey levels
+    of drift more or the imprint a few pixels elsewhere: still one region over the cuboid, and
+    the cuboid's, not the frame's (it spills past the box by well under its size)."""
     reference = Reference.from_frames([read(MARKERS / "reference_other_session.png")])
     detector = ContactDetector(reference, ContactParams(), mm_per_px=MM_PER_PX)
     dx, dy = shift_px
@@ -278,6 +278,15 @@ def test_without_the_texture_cue_the_cuboid_reads_in_patches():
     measured = detector.measure(read(MARKERS / "cuboid_pressed.png"))
     x0, y0, x1, y1 = CUBOID_BOX
     assert np.count_nonzero(measured.mask[y0:y1, x0:x1]) < 0.6 * (x1 - x0) * (y1 - y0)
+
+
+def test_cuboid_on_the_marker_gel_reads_as_one_region_covering_it():
+    reference = Reference.from_frames([read(MARKERS / "reference_other_session.png")])
+    detector = ContactDetector(reference, ContactParams(), mm_per_px=MM_PER_PX)
+    measured = detector.measure(read(MARKERS / "cuboid_pressed.png"))
+    x0, y0, x1, y1 = CUBOID_BOX
+    assert measured.blobs == 1
+    assert np.count_nonzero(measured.mask[y0:y1, x0:x1]) > 0.8 * (x1 - x0) * (y1 - y0)
 
 
 def test_calibrate_tactile_command_makes_a_usable_table(tmp_path, capsys, presses):

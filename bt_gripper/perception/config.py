@@ -35,11 +35,11 @@ class ContactParams:
     close_px: int = 9
     min_blob_px: int = 240
     drift_compensation: bool = True
+    texture_grey: float = 6.0
     markers: bool = True
     marker_contrast_grey: int = 20
     marker_size_px: int = 21
     marker_dilate_px: int = 5
-    texture_grey: float = 6.0
     depth_threshold_mm: float = 0.3
 
     @classmethod
@@ -57,12 +57,12 @@ class ContactParams:
             close_px=reader.odd_integer("close_px", cls.close_px, ge=1, le=61),
             min_blob_px=reader.integer("min_blob_px", cls.min_blob_px, ge=0),
             drift_compensation=reader.boolean("drift_compensation", cls.drift_compensation),
+            texture_grey=reader.number("texture_grey", cls.texture_grey, ge=0.0),
             markers=reader.boolean("markers", cls.markers),
             marker_contrast_grey=reader.integer("marker_contrast_grey", cls.marker_contrast_grey,
                                                 ge=1, le=255),
             marker_size_px=reader.odd_integer("marker_size_px", cls.marker_size_px, ge=5, le=61),
             marker_dilate_px=reader.odd_integer("marker_dilate_px", cls.marker_dilate_px, ge=1, le=31),
-            texture_grey=reader.number("texture_grey", cls.texture_grey, ge=0.0),
             depth_threshold_mm=reader.number("depth_threshold_mm", cls.depth_threshold_mm, gt=0.0),
         )
         if method == "depth" and calibration is None:
