@@ -134,10 +134,10 @@ def test_partial_presses_read_a_partial_area(default, presses):
         assert 0.02 * FRAME_PX < np.count_nonzero(mask) < 1.3 * on_gel, path.name
 
 
-@pytest.mark.xfail(strict=True, reason="fails on the calibrated depth's peaks, not on the mask: against the "
-                   "raw frame's rim (rim_radius_px, 30 on-gel presses in shared/) the mask's radius reads a "
-                   "median 1.05-1.07x, the depth cap's 1.12x (6.31 mm) and 1.15x (9.5 mm), scattered "
-                   "0.97..1.30 press to press; see docs/tactile.md")
+@pytest.mark.xfail(strict=True, reason="the cap of the calibrated depth's peak includes the gel's sag: "
+                   "it is 1.08x (6.31 mm) and 1.15x (9.5 mm) the radius of the rim the raw frame shows "
+                   "(rim_radius_px), the mask 1.06x; 8 of these 12 presses within 15 %, 0.82..1.33 "
+                   "(docs/tactile.md, limits)")
 def test_on_gel_presses_have_the_calibrated_area_within_15_percent(default, depth, presses):
     """The issue's rule: every fully-on-gel press within 15 % of its calibrated cap's area."""
     ratios = []
