@@ -87,7 +87,7 @@ def test_save_mask_writes_mask_and_overlay(frames, tmp_path):
 
 
 def test_thresholds_come_from_the_config(frames, capsys):
-    strict = {"tactile": {"contact": {"threshold_grey": 250.0, "texture_grey": 250.0}}}
+    strict = {"tactile": {"contact": {"threshold_grey": 250.0}}}
     assert run([str(frames["ball"]), "--reference", str(frames["ref0"])], strict) == 0
     assert "ball.png: no contact" in capsys.readouterr().out
 
