@@ -35,6 +35,7 @@ class ContactParams:
     close_px: int = 9
     min_blob_px: int = 240
     drift_compensation: bool = True
+    texture_grey: float = 6.0
     markers: bool = True
     marker_contrast_grey: int = 20
     marker_size_px: int = 21
@@ -56,6 +57,7 @@ class ContactParams:
             close_px=reader.odd_integer("close_px", cls.close_px, ge=1, le=61),
             min_blob_px=reader.integer("min_blob_px", cls.min_blob_px, ge=0),
             drift_compensation=reader.boolean("drift_compensation", cls.drift_compensation),
+            texture_grey=reader.number("texture_grey", cls.texture_grey, ge=0.0),
             markers=reader.boolean("markers", cls.markers),
             marker_contrast_grey=reader.integer("marker_contrast_grey", cls.marker_contrast_grey,
                                                 ge=1, le=255),

@@ -11,12 +11,14 @@ an embossed digit, a flat cuboid on a marker gel) and on rendered ones:
    its own, as small dark blobs (a black top-hat over ``marker_size_px`` above
    ``marker_contrast_grey``: a broad dark slope is no blob), grown by ``marker_dilate_px`` to
    cover their halo, and filled in each image from the colour around them (normalised
-   Gaussian convolution). Markers thus never count as contact, even when they moved with the
+   convolution over blocks). Markers thus never count as contact, even when they moved with the
    gel or the reference comes from another session with shifted markers.
 3. **Difference** ``frame - reference`` per channel, minus the illumination drift
    (``drift_compensation``): a quadratic surface per channel fitted robustly to a sparse grid
    (samples far off the fit are contact and are dropped, two rounds), which follows LEDs
-   warming up, a reference a few grey levels off and a gentle gradient across the gel.
+   warming up, a reference a few grey levels off and a gentle gradient across the gel. It
+   starts from the samples that changed little, or, when fewer than half did (a reference of
+   another session), from those near the median change: that session's offset, not contact.
 4. The signed difference is Gaussian-smoothed over ``smoothing_px`` (noise averages out before
    the magnitude is taken) and the magnitude is the sum of the absolute B, G, R changes.
 5. **Threshold**: a pixel is in contact where the magnitude exceeds ``threshold_grey``, the
@@ -25,9 +27,18 @@ an embossed digit, a flat cuboid on a marker gel) and on rendered ones:
    of reading everywhere, while contact over up to three quarters of the frame does not)
    and ``relative_threshold`` times the largest magnitude within ``local_max_px`` (this cuts
    the gel's gentle sag around a small, sharp press at its steep rim).
-6. A closing over ``close_px`` joins rim fragments; every outer contour of at least
+6. **Texture** (``texture_grey``; only when the noise floor of step 5 rose above
+   ``threshold_grey``, i.e. the reference fits the frame poorly): an imprint whose mean colour
+   matches another session's shading still shows its fine texture. The mean absolute detail
+   finer than one pyramid level (B, G, R summed, markers of both images left out, at quarter
+   size) above ``texture_grey`` and 1.8 times the frame's typical texture, in regions wider
+   than a contact rim's own band and away from the band around the clear (twice the floor)
+   colour change, is contact too.
+7. A closing over ``close_px`` joins rim fragments; every outer contour of at least
    ``min_blob_px`` is filled, so the flat, low-contrast top of a press counts with its rim:
-   a rigid imprint reads its whole extent.
+   a rigid imprint reads its whole extent. When the reference fits poorly (as in step 6) a
+   region must also hold a pixel of twice the floor (or of texture): the weak patches such a
+   reference leaves are dropped.
 
 ``depth`` (the paper's method): the same marker filling and drift removal, then a per-sensor
 colour-to-slope table (:class:`~bt_gripper.perception.depth.DepthCalibration`, made by
@@ -61,6 +72,11 @@ _DRIFT_TRIM_FLOOR_GREY = 6.0  # samples off the fit by more than this (or 2.5 MA
 _DRIFT_START_GREY = 24.0  # first drift round: samples changed less than this (B+G+R)
 _INPAINT_SIGMA = 3.0  # px of the half-size image: a little wider than a dilated marker
 _MIN_MARKERS = 4  # fewer dark blobs than this in the reference: a gel without markers
+_STRONG_FACTOR = 2.0  # a region needs a pixel this many times the contact floor (or texture)
+_TEXTURE_GAIN = 1.8  # ... and at least this times the frame's typical (lower-quartile) texture
+_TEXTURE_SPREAD = 2.5  # ... plus this times its spread below
+_TEXTURE_BAND = 7  # quarter-size px: a rim's own high-pass response reaches this far (diameter)
+_TEXTURE_OPEN = 7  # quarter-size px: textured regions narrower than this are left out
 
 
 @dataclass(frozen=True)
@@ -148,21 +164,40 @@ def fill_masked(image: np.ndarray, mask: np.ndarray, sigma_px: float = _INPAINT_
     """``image`` (float32 HxWx3) with the pixels under ``mask`` filled by the mean colour of the
     unmasked pixels around them (normalised convolution over blocks about 1.3 sigma wide)."""
     valid = cv2.compare(mask, 0, cv2.CMP_EQ)
-    weight = cv2.cvtColor(valid, cv2.COLOR_GRAY2BGR).astype(np.float32)
-    weight *= np.float32(1.0 / 255.0)
     # Normalised convolution on a grid of blocks sigma wide (area averaging), then
     # interpolated back: the same fill for a dot's few pixels as a Gaussian window, at a tenth
     # of the cost (OpenCV arithmetic throughout: numpy broadcasting over 3 channels is slow).
+    # The weights are 0 or 1, so weighting is masking (no float multiply of 3 channels).
     h, w = mask.shape
-    block = max(2, round(sigma_px))
+    # Blocks of about 2/3 sigma (a whole fraction of the image: the fast area-averaging path),
+    # each pooling a 5x5 neighbourhood: a window about 3 sigma wide, which always reaches past
+    # a marker to the gel around it.
+    block = max(2, round(sigma_px / 1.5))
     grid = (max(2, w // block), max(2, h // block))
-    # Each block also pools its 8 neighbours (a 3x3 box on the small grid): the window, three
-    # blocks wide, always reaches past a marker to the gel around it.
-    total = cv2.blur(cv2.resize(cv2.multiply(image, weight), grid, interpolation=cv2.INTER_AREA), (3, 3))
-    norm = cv2.max(cv2.blur(cv2.resize(weight, grid, interpolation=cv2.INTER_AREA), (3, 3)), 1e-3)
-    filled = cv2.resize(cv2.divide(total, norm), (w, h), interpolation=cv2.INTER_LINEAR)
+    total = cv2.blur(cv2.resize(cv2.bitwise_and(image, image, mask=valid), grid,
+                                interpolation=cv2.INTER_AREA), (5, 5))
+    norm = cv2.resize(valid, grid, interpolation=cv2.INTER_AREA).astype(np.float32)
+    norm = cv2.max(cv2.blur(norm, (5, 5)), 0.255)
+    filled = cv2.resize(cv2.divide(total, cv2.merge([norm, norm, norm]), scale=255.0), (w, h),
+                        interpolation=cv2.INTER_LINEAR)
     out = image.copy()
     cv2.copyTo(filled, mask, out)
+    return out
+
+
+def fill_masked_u8(image: np.ndarray, mask: np.ndarray, block_px: int) -> np.ndarray:
+    """:func:`fill_masked` of a uint8 BGR image, in uint8 where it can be (three times cheaper
+    at full size: the per-pixel passes stay 8-bit, only the coarse grid is float)."""
+    h, w = mask.shape
+    valid = cv2.compare(mask, 0, cv2.CMP_EQ)
+    grid = (max(2, w // block_px), max(2, h // block_px))
+    total = cv2.resize(cv2.bitwise_and(image, image, mask=valid), grid, interpolation=cv2.INTER_AREA)
+    share = cv2.resize(valid, grid, interpolation=cv2.INTER_AREA)
+    total = cv2.blur(total.astype(np.float32), (3, 3))
+    share = cv2.max(cv2.blur(share.astype(np.float32), (3, 3)), 0.25)
+    filled = cv2.convertScaleAbs(cv2.divide(total, cv2.merge([share, share, share]), scale=255.0))
+    out = image.copy()
+    cv2.copyTo(cv2.resize(filled, (w, h), interpolation=cv2.INTER_LINEAR), mask, out)
     return out
 
 
@@ -180,6 +215,7 @@ class _Drift:
         gy, gx = np.meshgrid(cy, cx, indexing="ij")
         self._design = _quadratic(gx.ravel(), gy.ravel()).astype(np.float64)
         self._size = (w, h)
+        self._ridge = np.eye(6) * 1e-6
 
     def remove(self, diff: np.ndarray, excluded: np.ndarray | None) -> np.ndarray:
         """``diff`` minus its fitted drift (in place)."""
@@ -196,10 +232,18 @@ class _Drift:
         # more), so that contact over most of the frame does not become the "drift"; only if
         # too few are quiet (a badly matching reference) start from all of them.
         use = np.abs(samples).sum(axis=1) < _DRIFT_START_GREY
-        if use.sum() < len(samples) // 4:
-            use[:] = True
+        if use.sum() < len(samples) // 2:
+            # Too few quiet samples: a reference of another session is off by more than a few
+            # grey levels nearly everywhere. Then the quiet ones are those near the typical
+            # (median) change, which is that session's offset, not contact; only if even
+            # those are few (a frame mostly in contact) start from all samples.
+            centred = np.abs(samples - np.median(samples, axis=0)).sum(axis=1) < _DRIFT_START_GREY
+            if centred.sum() > use.sum():
+                use = centred
+            if use.sum() < len(samples) // 4:
+                use[:] = True
         coef = np.zeros((6, 3))
-        for _ in range(_DRIFT_ROUNDS):
+        for round_ in range(_DRIFT_ROUNDS):
             n = int(use.sum())
             if n < 12:
                 break
@@ -207,8 +251,10 @@ class _Drift:
             # cheaper than an SVD at this size, and well conditioned).
             weighted = design * use[:, None]
             gram = weighted.T @ design
-            gram[np.diag_indices(6)] += 1e-6
+            gram += self._ridge
             coef = cv2.solve(gram, weighted.T @ samples, flags=cv2.DECOMP_CHOLESKY)[1]
+            if round_ == _DRIFT_ROUNDS - 1:
+                break  # the last fit is kept: no trimming after it
             residual = np.abs(samples - design @ coef).sum(axis=1)
             spread = float(np.partition(residual[use], n // 2)[n // 2])
             use = residual < max(_DRIFT_TRIM_FLOOR_GREY, 2.5 * spread)
@@ -242,6 +288,10 @@ class ContactDetector:
         h, w, _ = reference.shape
         self._full = (w, h)
         self._half = (max(8, w // WORK_SCALE), max(8, h // WORK_SCALE))
+        self._quarter = (max(4, self._half[0] // 2), max(4, self._half[1] // 2))
+        self._texture_grow = _ellipse_kernel(3)
+        self._texture_band = _ellipse_kernel(_TEXTURE_BAND)
+        self._texture_open = _ellipse_kernel(_TEXTURE_OPEN)
         ref_u8 = np.clip(np.rint(reference.mean_bgr), 0, 255).astype(np.uint8)
         ref_half_u8 = cv2.resize(ref_u8, self._half, interpolation=cv2.INTER_AREA)
         self._ref_half = cv2.resize(reference.mean_bgr, self._half, interpolation=cv2.INTER_AREA)
@@ -260,6 +310,9 @@ class ContactDetector:
         self._local_max = cv2.getStructuringElement(cv2.MORPH_RECT, (size, size))
         self._close = _ellipse_kernel(_half_odd(params.close_px))
         self._sigma = params.smoothing_px / WORK_SCALE
+        size = 2 * math.ceil(2.0 * self._sigma) + 1
+        self._smooth_kernel = (size, size)
+        self._sum_bgr = np.ones((1, 3), np.float32)
         self._min_blob = params.min_blob_px / (WORK_SCALE * WORK_SCALE)
         self._depth = (DepthReconstructor(calibration, self._half, mm_per_px * w / self._half[0])
                        if params.method == "depth" and calibration is not None else None)
@@ -278,6 +331,10 @@ class ContactDetector:
 
     def difference(self, frame: np.ndarray) -> np.ndarray:
         """The half-size signed difference (float32 BGR), markers filled, drift removed."""
+        return self._difference(frame)[0]
+
+    def _difference(self, frame: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
+        """The difference and the markers of frame and reference together (None: no markers)."""
         check_frame(frame, "frame", self.reference.shape)
         small = cv2.resize(frame, self._half, interpolation=cv2.INTER_AREA)
         image = small.astype(np.float32)
@@ -289,16 +346,51 @@ class ContactDetector:
         diff = cv2.subtract(image, self._ref_half)
         if self._drift is not None:
             diff = self._drift.remove(diff, excluded)
-        return diff
+        return diff, excluded
+
+    def texture(self, diff: np.ndarray, excluded: np.ndarray | None) -> np.ndarray:
+        """Local fine texture of the difference (float32, quarter size): the mean absolute
+        detail finer than one pyramid level (a 5-tap Gaussian down and up) summed over B, G, R,
+        markers left out.
+
+        A smooth session or illumination change has none; a textured imprint (print lines,
+        a rough or patterned surface) has it even where its mean colour matches the reference.
+        """
+        h, w = diff.shape[:2]
+        low = cv2.pyrUp(cv2.pyrDown(diff), dstsize=(w, h))
+        energy = cv2.transform(cv2.absdiff(cv2.subtract(diff, low), 0.0), self._sum_bgr)
+        if excluded is None:
+            return cv2.blur(cv2.pyrDown(energy, dstsize=self._quarter), (3, 3))
+        weight = cv2.compare(cv2.dilate(excluded, self._texture_grow), 0, cv2.CMP_EQ).astype(np.float32)
+        weight *= np.float32(1.0 / 255.0)
+        # Quarter size (Gaussian pyramid), then a normalised 3x3 mean: blocks under a marker
+        # take the texture of the gel around them.
+        total = cv2.blur(cv2.pyrDown(cv2.multiply(energy, weight), dstsize=self._quarter), (3, 3))
+        share = cv2.blur(cv2.pyrDown(weight, dstsize=self._quarter), (3, 3))
+        energy = cv2.divide(total, cv2.max(share, 0.05))
+        # Blocks (nearly) all under markers know no texture: the gel's typical one, so that
+        # they neither make contact nor bias the noise floor.
+        blind = cv2.compare(share, 0.02, cv2.CMP_LT)
+        if cv2.countNonZero(blind):
+            energy[blind > 0] = cv2.mean(energy, mask=cv2.bitwise_not(blind))[0]
+        return energy
 
     def magnitude(self, frame: np.ndarray) -> np.ndarray:
         """The smoothed colour-change magnitude (float32, half size), grey levels summed over B, G, R."""
         return self._magnitude(self.difference(frame))
 
-    def _magnitude(self, diff: np.ndarray) -> np.ndarray:
+    def _smoothed(self, diff: np.ndarray) -> np.ndarray:
+        """The signed difference smoothed over ``smoothing_px`` (a kernel to 2 sigma: the
+        default 9-tap one costs twice as much for the same averaging of noise)."""
         if self._sigma > 0:
-            diff = cv2.GaussianBlur(diff, (0, 0), self._sigma)
-        return cv2.transform(np.abs(diff), np.ones((1, 3), np.float32))
+            return cv2.GaussianBlur(diff, self._smooth_kernel, self._sigma)
+        return diff
+
+    def _magnitude(self, diff: np.ndarray) -> np.ndarray:
+        return self._abs_sum(self._smoothed(diff))
+
+    def _abs_sum(self, smooth: np.ndarray) -> np.ndarray:
+        return cv2.transform(cv2.absdiff(smooth, 0.0), self._sum_bgr)
 
     def depth_mm(self, frame: np.ndarray) -> np.ndarray:
         """The reconstructed indentation (float32 mm, half size); ``depth`` method only."""
@@ -310,8 +402,9 @@ class ContactDetector:
 
     def measure(self, frame: np.ndarray) -> ContactMeasurement:
         """The contact in ``frame`` (HxWx3 uint8 BGR of the reference's shape)."""
-        diff = self.difference(frame)
-        magnitude = self._magnitude(diff)
+        diff, excluded = self._difference(frame)
+        smooth = self._smoothed(diff)
+        magnitude = self._abs_sum(smooth)
         peak = float(magnitude.max())
         max_depth = None
         if self._depth is not None:
@@ -319,8 +412,54 @@ class ContactDetector:
             max_depth = float(depth.max())
             raw = cv2.compare(depth, self.params.depth_threshold_mm, cv2.CMP_GT)
         else:
-            raw = self._difference_mask(magnitude)
+            floor = self._floor(magnitude)
+            raw = self._difference_mask(magnitude, floor)
+            if floor <= self.params.threshold_grey:
+                return self._measurement(raw, peak, max_depth)
+            # The frame's noise floor rose above threshold_grey: the reference fits the frame
+            # poorly (one of another session, heavy drift). Then an imprint whose mean colour
+            # matches the reference's shading can hide in the colour change, so its texture is
+            # looked at too; and the weak patches such a reference leaves are told from contact
+            # by a clear core (a pixel of twice the floor, or texture). With a matching
+            # reference neither applies: a light first touch is weak everywhere and is contact.
+            strong = cv2.compare(magnitude, _STRONG_FACTOR * floor, cv2.CMP_GE)
+            textured = self._texture_mask(diff, excluded, strong) if self.params.texture_grey > 0 else None
+            if textured is not None:
+                raw = cv2.bitwise_or(raw, textured)
+                strong = cv2.bitwise_or(strong, textured)
+            return self._measurement(raw, peak, max_depth, strong)
         return self._measurement(raw, peak, max_depth)
+
+    def _texture_mask(self, diff: np.ndarray, excluded: np.ndarray | None,
+                      rims: np.ndarray) -> np.ndarray | None:
+        """Broad textured regions away from the colour change's clear contact (half size,
+        uint8; None when nothing is textured enough).
+
+        A contact's rim is a sharp colour step, which the high-pass also sees: a band about a
+        texture window wide on both sides of the rim. Texture within that band of ``rims``
+        (the pixels of a clearly strong colour change: a poorly matching reference's weak
+        patches, which wander with every grey level of drift, do not count) is left out; the
+        rest, opened so that only regions wider than a rim band stay, is contact.
+        """
+        energy = self.texture(diff, excluded)
+        floor = self.params.texture_grey
+        if float(energy.max()) <= floor:
+            return None
+        sample = energy.ravel()
+        n = sample.size
+        low, quartile = np.partition(sample, (n // 20, n // 4))[[n // 20, n // 4]]
+        floor = max(floor, _TEXTURE_GAIN * float(quartile),
+                    float(quartile) + _TEXTURE_SPREAD * float(quartile - low))
+        textured = cv2.compare(energy, floor, cv2.CMP_GT)
+        # Only where most of a block reads clear contact (specks at marker edges do not count).
+        near = cv2.compare(cv2.resize(rims, self._quarter, interpolation=cv2.INTER_AREA), 127, cv2.CMP_GT)
+        near = cv2.dilate(near, self._texture_band)
+        seeds = cv2.bitwise_and(textured, cv2.compare(near, 0, cv2.CMP_EQ))
+        seeds = cv2.morphologyEx(seeds, cv2.MORPH_OPEN, self._texture_open)
+        # A broad region is grown back over the band (within the texture): it then meets the
+        # colour change's contact instead of stopping a band short of it.
+        grown = cv2.bitwise_and(cv2.dilate(seeds, self._texture_band), textured)
+        return cv2.resize(grown, self._half, interpolation=cv2.INTER_NEAREST)
 
     def _floor(self, magnitude: np.ndarray) -> float:
         """The lowest magnitude that is contact: the absolute floor or the frame's noise floor.
@@ -335,24 +474,37 @@ class ContactDetector:
         noise = float(quartile) + self.params.noise_factor * float(quartile - low)
         return max(self.params.threshold_grey, noise)
 
-    def _difference_mask(self, magnitude: np.ndarray) -> np.ndarray:
+    def _difference_mask(self, magnitude: np.ndarray, floor: float | None = None) -> np.ndarray:
         params = self.params
-        floor = self._floor(magnitude)
+        if floor is None:
+            floor = self._floor(magnitude)
         local = cv2.dilate(magnitude, self._local_max)
         above = cv2.compare(magnitude, floor, cv2.CMP_GT)
         steep = cv2.compare(magnitude, local * np.float32(params.relative_threshold), cv2.CMP_GE)
         return cv2.bitwise_and(above, steep)
 
-    def _measurement(self, raw: np.ndarray, peak: float, max_depth: float | None) -> ContactMeasurement:
+    def _measurement(self, raw: np.ndarray, peak: float, max_depth: float | None,
+                     strong: np.ndarray | None = None) -> ContactMeasurement:
+        """Close, fill and clean ``raw`` (half size) into the measurement.
+
+        Regions smaller than ``min_blob_px`` are dropped, and so (when ``strong`` is given) are
+        regions without a single ``strong`` pixel: a contact has a clear core somewhere, while
+        a reference of another session leaves weak patches just above the floor.
+        """
         if self.params.close_px > 1:
             raw = cv2.morphologyEx(raw, cv2.MORPH_CLOSE, self._close)
         contours, _ = cv2.findContours(raw, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
         kept = [c for c in contours if cv2.contourArea(c) >= self._min_blob]
         w, h = self._full
+        if len(kept) > 1 and strong is not None:
+            kept = self._seeded(kept, strong)
+        small = np.zeros(raw.shape, np.uint8)
+        if kept:
+            cv2.drawContours(small, kept, -1, 255, thickness=cv2.FILLED)
+            if len(kept) == 1 and strong is not None and not cv2.countNonZero(cv2.bitwise_and(small, strong)):
+                kept = []
         if not kept:
             return ContactMeasurement(np.zeros((h, w), np.uint8), 0, 0.0, None, None, 0, peak, max_depth)
-        small = np.zeros(raw.shape, np.uint8)
-        cv2.drawContours(small, kept, -1, 255, thickness=cv2.FILLED)
         # Each working pixel stands for a 2x2 block of the frame: the full-size mask is the
         # nearest-neighbour enlargement, its area four times the working count (exactly).
         mask = cv2.resize(small, self._full, interpolation=cv2.INTER_NEAREST)
@@ -369,6 +521,18 @@ class ContactDetector:
             max_depth_mm=max_depth,
         )
 
+    @staticmethod
+    def _seeded(contours: list[np.ndarray], strong: np.ndarray) -> list[np.ndarray]:
+        """The contours (filled) that hold at least one ``strong`` pixel (several of them; one
+        is tested on the drawn mask itself)."""
+        if len(contours) > 254:
+            return contours  # the labels below would not fit in 8 bits: keep them all
+        labels = np.zeros(strong.shape, np.uint8)
+        for index, contour in enumerate(contours):
+            cv2.drawContours(labels, [contour], -1, index + 1, thickness=cv2.FILLED)
+        hit = np.unique(labels[strong > 0])
+        return [contours[i - 1] for i in hit.tolist() if i > 0]
+
 
 def _moment_ellipse(mask: np.ndarray, scale: int = 1) -> tuple[tuple[float, float] | None, Ellipse | None]:
     """Centroid and moment ellipse of a binary mask, in pixels of a frame ``scale`` times larger.
@@ -376,7 +540,9 @@ def _moment_ellipse(mask: np.ndarray, scale: int = 1) -> tuple[tuple[float, floa
     A working pixel ``i`` covers frame pixels ``scale i .. scale i + scale - 1``: its centre is
     ``scale (i + 0.5) - 0.5``; a uniform block adds ``(scale^2 - 1) / 12`` to the variance.
     """
-    m = cv2.moments(mask, binaryImage=True)
+    # The 0/255 mask's plain moments are 255 times its binary ones (ratios unchanged) and four
+    # times cheaper to take.
+    m = cv2.moments(mask, binaryImage=False)
     m00 = m["m00"]
     if m00 <= 0.0:
         return None, None
