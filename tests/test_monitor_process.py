@@ -469,3 +469,24 @@ def test_with_the_step_prompt_every_tick_is_sent_before_the_prompt_waits() -> No
     handover = hooks.server.handover
     assert waiting == [0] * runner.ticks  # nothing left waiting in the run's process
     assert handover.batches_sent + handover.dropped_ticks == runner.ticks  # a batch per tick
+
+
+@needs_server
+def test_the_page_gets_uncompressed_messages() -> None:
+    """permessage-deflate is declined: a page inflating every push (JPEGs in base64 that do not
+    compress) competed with the ticks for a core; measured in bench/engine.py."""
+    import websockets
+
+    runner = _runner()
+    with open(os.devnull, "w") as quiet:
+        hooks = RunHooks(runner.recorder, None, {}, runner.tree, monitor_port=0, speed=None, out=quiet)
+
+    async def extensions() -> tuple[str | None, str]:
+        # the client offers permessage-deflate, as browsers do
+        async with websockets.connect(f"ws://127.0.0.1:{hooks.server.port}/ws") as ws:
+            return ws.response.headers.get("Sec-WebSocket-Extensions"), json.loads(await ws.recv())["type"]
+
+    try:
+        assert asyncio.run(extensions()) == (None, "hello")
+    finally:
+        hooks.close()

@@ -144,6 +144,9 @@ class MonitorServer:
             log_level="warning",
             lifespan="on",
             ws="websockets-sansio",
+            # No permessage-deflate: the frames are mostly base64 JPEG, which does not
+            # compress, and a page inflating every push competed with the ticks for a core.
+            ws_per_message_deflate=False,
         )
         self._server = uvicorn.Server(config)
         self._thread = threading.Thread(

@@ -2,7 +2,7 @@
 
 A command byte has its MSB set, data bytes are 7-bit. Targets are in quarter-microseconds,
 sent low 7 bits first. Replies (Get Position, Get Errors) are plain 8-bit little-endian.
-Source of the facts: /work/shared/reference/hardware.md section 2.
+Source of the facts: the Pololu Maestro User's Guide (0J40), section 5 (serial interface).
 """
 
 from __future__ import annotations

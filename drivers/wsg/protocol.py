@@ -3,7 +3,7 @@
 A frame in either direction is ``AA AA AA | id (u8) | length (u16 LE) | payload | CRC16 (u16 LE)``;
 the CRC covers the preamble too. A response payload starts with a ``u16`` status code followed by
 the command's return values. Every number is little-endian; floats are IEEE-754 float32.
-Source of the facts: /work/shared/reference/hardware.md section 1.
+Source of the facts: Weiss Robotics' "WSG Command Set Reference Manual" (frames, CRC, Appendix D).
 """
 
 from __future__ import annotations
