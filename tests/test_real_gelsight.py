@@ -14,6 +14,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
+from gelsight_frames import DATA, DEPTH, MM_PER_PX, ball_radius_mm, read
 
 from bt_gripper.commands._tactile_io import read_calibration
 from bt_gripper.perception.calibration import find_press
@@ -21,23 +22,10 @@ from bt_gripper.perception.config import ContactParams
 from bt_gripper.perception.contact import ContactDetector, fill_masked
 from bt_gripper.perception.reference import Reference
 
-DATA = Path(__file__).parent / "data" / "real_gelsight"
 BALLS = DATA / "gelslam_balls"
 DIGIT = DATA / "tactile_mnist_digit"
 MARKERS = DATA / "feats_markers"
-MM_PER_PX = 0.0634
 FRAME_PX = 320 * 240
-DEPTH = replace(ContactParams(), method="depth", calibration="default")
-
-
-def read(path: Path) -> np.ndarray:
-    image = cv2.imread(str(path), cv2.IMREAD_COLOR)
-    assert image is not None, path
-    return image
-
-
-def ball_radius_mm(path: Path) -> float:
-    return float(path.stem.split("_")[1].removesuffix("mm")) / 2.0
 
 
 @pytest.fixture(scope="module")

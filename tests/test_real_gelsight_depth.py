@@ -13,12 +13,11 @@ from __future__ import annotations
 
 import argparse
 import math
-from dataclasses import replace
 from pathlib import Path
 
-import cv2
 import numpy as np
 import pytest
+from gelsight_frames import DATA, DEPTH, MM_PER_PX, ball_radius_mm, read
 
 from bt_gripper.commands import calibrate_tactile
 from bt_gripper.commands._tactile_io import read_calibration, write_calibration
@@ -27,21 +26,9 @@ from bt_gripper.perception.config import ContactParams
 from bt_gripper.perception.contact import ContactDetector
 from bt_gripper.perception.reference import Reference
 
-SHIPPED = Path(__file__).parent / "data" / "real_gelsight" / "gelslam_balls"
+SHIPPED = DATA / "gelslam_balls"
 SHARED = Path(__file__).resolve().parents[2] / "shared" / "data" / "real_gelsight" / "gelslam_balls"
 BALLS = SHARED if (SHARED / "reference.png").is_file() else SHIPPED
-MM_PER_PX = 0.0634
-DEPTH = replace(ContactParams(), method="depth", calibration="default")
-
-
-def read(path: Path) -> np.ndarray:
-    image = cv2.imread(str(path), cv2.IMREAD_COLOR)
-    assert image is not None, path
-    return image
-
-
-def ball_radius_mm(path: Path) -> float:
-    return float(path.stem.split("_")[1].removesuffix("mm")) / 2.0
 
 
 @pytest.fixture(scope="module")
