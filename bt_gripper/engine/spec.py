@@ -145,7 +145,8 @@ def is_number(v: Any) -> bool:
     return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
 
 
-def _got(v: Any) -> str:
+def describe_value(v: Any) -> str:
+    """A value as an error message names it (long strings and huge integers shortened)."""
     if isinstance(v, dict):
         return "a mapping"
     if isinstance(v, list):
@@ -201,7 +202,8 @@ def check_field(f: Field, value: Any, poses: Iterable[str] | None = None) -> str
             return None
         if isinstance(value, list) and len(value) == 6 and all(is_number(v) for v in value):
             return None
-        return f"expected a pose name or [x_mm, y_mm, z_mm, rx_deg, ry_deg, rz_deg], got {_got(value)}"
+        pose = "[x_mm, y_mm, z_mm, rx_deg, ry_deg, rz_deg]"
+        return f"expected a pose name or {pose}, got {describe_value(value)}"
     rng = f.describe_range()
     expected = _EXPECTED[kind]
     if f.also:  # `an integer >= 1 or forever`: the range belongs to the type's words
@@ -223,14 +225,14 @@ def check_field(f: Field, value: Any, poses: Iterable[str] | None = None) -> str
     else:  # list
         ok = isinstance(value, list)
         if ok and _has_non_finite(value):
-            return f"expected a list of finite values, got {_got(value)}"
+            return f"expected a list of finite values, got {describe_value(value)}"
     if not ok:
-        return f"expected {typed}, got {_got(value)}"
+        return f"expected {typed}, got {describe_value(value)}"
     if f.choices is not None and value not in f.choices:
-        return f"expected {rng}, got {_got(value)}"
+        return f"expected {rng}, got {describe_value(value)}"
     if kind in ("number", "integer") and not _in_range(f, value):
         unit = f" {f.unit}" if f.unit else ""
-        return f"expected {typed}{unit}, got {_got(value)}"
+        return f"expected {typed}{unit}, got {describe_value(value)}"
     return None
 
 

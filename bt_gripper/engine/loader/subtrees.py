@@ -12,8 +12,9 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from ..spec import BB_KEY_RE, did_you_mean
+from ..spec import describe_value as show
 from ..yamlsrc import YMap
-from .values import Scope, show
+from .values import Scope
 
 if TYPE_CHECKING:
     from .walker import Built, TreeLoader

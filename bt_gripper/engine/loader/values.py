@@ -117,12 +117,3 @@ def is_bad(v: Any) -> bool:
     return False
 
 
-def show(v: Any) -> str:
-    """A value as an error message names it."""
-    if isinstance(v, dict):
-        return "a mapping"
-    if isinstance(v, list):
-        return "a list"
-    if v is None:
-        return "nothing"
-    return f"'{v}'" if isinstance(v, str) else repr(v)

@@ -32,13 +32,14 @@ from ..spec import (
     did_you_mean,
     is_number,
 )
+from ..spec import describe_value as show
 from ..yamlsrc import INVALID_VALUE, Mark, YList, YMap, parse_text
 from . import names
 from .dataflow import Flow, FlowRead, check_dataflow
 from .files import FileReader, TreeFile, find_tree
 from .subtrees import expand_subtree
 from .tree import LoadedTree
-from .values import PARAM_NAME_RE, Scope, ValueResolver, is_bad, show
+from .values import PARAM_NAME_RE, Scope, ValueResolver, is_bad
 
 MAX_NODE_DEPTH = 64
 MAX_NODES = 20_000
