@@ -112,8 +112,8 @@ class DepthCalibration:
             raise ValueError(f"not a tactile calibration: missing {', '.join(missing)}")
         version = int(data["version"])
         if version not in (1, CALIBRATION_VERSION):
-            raise ValueError(f"tactile calibration version {version}; this program reads "
-                             f"{CALIBRATION_VERSION}: run calibrate-tactile again")
+            raise ValueError(f"tactile calibration version {version}; this program reads versions 1 "
+                             f"to {CALIBRATION_VERSION}: run calibrate-tactile again")
         gain_coef = np.asarray(data["gain_coef"], np.float64) if "gain_coef" in data else np.zeros(GAIN_TERMS)
         low, high = (float(v) for v in data["gain_range"]) if "gain_range" in data else (1.0, 1.0)
         return cls(
