@@ -12,9 +12,8 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
-from .adapter import NodeInfo, Robot, TickSnapshot, blackboard_items, jsonable, status_name
+from .adapter import NAN, NodeInfo, Robot, TickSnapshot, blackboard_items, jsonable, status_name
 
-NAN = float("nan")
 # One plot row: what the page's plots and `plot` draw, per tick.
 SERIES_COLUMNS = (
     "t",
