@@ -139,7 +139,8 @@ _DESCRIPTIONS = {
 
 
 def _register_section_checks() -> None:
-    """Checks of the config sections other layers own (cheap, no I/O), run by load_config."""
+    """Checks of the config sections other layers own (cheap; the only file read is a depth
+    calibration), run by load_config."""
     from bt_gripper.control.mpc_config import MpcConfig
     from bt_gripper.control.rub import RubConfig
     from bt_gripper.perception.config import TactileConfig
@@ -150,12 +151,26 @@ def _register_section_checks() -> None:
     def parsed(data: dict[str, Any]) -> list[tuple[str, str]]:
         for parse in (MpcConfig.from_config, TactileConfig.from_config, RubConfig.from_config):
             parse(data)  # raises ConfigFieldError(key, message), reported located
-        return []
+        return _calibration_problems(TactileConfig.from_config(data))
 
     register_section_check(parsed, ("mpc", "tactile", "rub"))
     register_section_check(check_real, ("real",))
     # Read when the robot is built (drivers) or a skill starts: owned, checked there.
     register_section_check(lambda data: [], ("limits", "poses", "sim", "objects", "media", "skills"))
+
+
+def _calibration_problems(tactile: Any) -> list[tuple[str, str]]:
+    """``method: depth``'s calibration file, read now: a bad one fails before a device moves
+    (a skill reads it again when it starts; the file is small)."""
+    if tactile.contact.method != "depth" or not tactile.contact.calibration:
+        return []
+    from .commands._tactile_io import check_calibration
+
+    try:
+        check_calibration(tactile.contact.calibration, tactile.mm_per_px)
+    except ValueError as exc:
+        return [("tactile.contact.calibration", str(exc))]
+    return []
 
 
 def _register_skill_settings_check() -> None:

@@ -172,3 +172,27 @@ def test_slope_gain_is_saved_and_a_version_1_table_reads_with_none(tmp_path):
     del arrays["gain_coef"], arrays["gain_range"]
     np.savez(tmp_path / "v1.npz", **arrays)
     assert np.all(read_calibration(str(tmp_path / "v1.npz")).gain_map((160, 120)) == 1.0)
+
+
+def test_calibrate_tactile_leaves_out_what_is_not_a_press_of_the_ball(tmp_path, capsys):
+    """Images that are not presses of the named ball (here a digit stroke, and a sensor's frames
+    against another sensor's reference, whose whole frame differs) are left out, with why,
+    instead of being fitted as a ball's slopes; with too few left, nothing is written."""
+    parser = argparse.ArgumentParser()
+    calibrate_tactile.configure_parser(parser)
+    out = tmp_path / "c.npz"
+    args = parser.parse_args(["--reference", str(SHIPPED / "reference.png"), "--balls",
+                              str(DATA / "tactile_mnist_digit"), "--diameter-mm", "5", "--out", str(out)])
+    assert calibrate_tactile.run(args, {}) == 2
+    err = capsys.readouterr().err
+    assert "more than 0.85 x the ball's 2.5 mm: not a press of this ball" in err
+    assert not out.exists()
+    # A right ball set with a few such images mixed in: those are named and skipped, the fit goes on.
+    mixed = [str(SHIPPED / f"ball_6.310mm_{n}.png") for n in ("08", "14", "18", "20", "24")]
+    mixed += [str(DATA / "tactile_mnist_digit" / "contact_42.png")]
+    args = parser.parse_args(["--reference", str(SHIPPED / "reference.png"), "--balls", *mixed,
+                              "--diameter-mm", "6.31", "--out", str(out)])
+    assert calibrate_tactile.run(args, {}) == 0
+    printed = capsys.readouterr().out
+    assert "contact_42.png: contact circle radius" in printed and "not a press of this ball" in printed
+    assert "5 presses used" in printed

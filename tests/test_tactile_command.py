@@ -196,7 +196,7 @@ def test_calibrate_the_simulated_sensor_then_measure_with_depth(frames, tmp_path
 def test_missing_calibration_file_exits_2(frames, capsys):
     config = {"tactile": {"contact": {"method": "depth", "calibration": "/nonexistent/cal.npz"}}}
     assert run([str(frames["ball"]), "--reference", str(frames["ref0"])], config) == 2
-    assert "not a readable tactile calibration" in capsys.readouterr().err
+    assert "/nonexistent/cal.npz: no such calibration file" in capsys.readouterr().err
 
 
 REAL = Path(__file__).parent / "data" / "real_gelsight"

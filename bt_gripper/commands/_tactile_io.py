@@ -7,6 +7,7 @@ The perception package is pure (no I/O); this module reads what it needs from di
 
 from __future__ import annotations
 
+import zipfile
 from pathlib import Path
 
 import cv2
@@ -17,6 +18,7 @@ from bt_gripper.perception.contact import ContactDetector
 from bt_gripper.perception.depth import DepthCalibration
 from bt_gripper.perception.reference import Reference
 
+SCALE_TOLERANCE = 0.01  # a calibration's mm/px may differ from the configured one by this share
 IMAGE_SUFFIXES = {".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff"}
 DEFAULT_CALIBRATION = (Path(__file__).resolve().parents[1] / "perception" / "calibrations"
                        / "gelsight_mini.npz")
@@ -30,11 +32,36 @@ def calibration_path(name: str) -> Path:
 def read_calibration(name: str) -> DepthCalibration:
     """The calibration at ``name``; ValueError (with the path) if it cannot be read."""
     path = calibration_path(name)
+    if not path.is_file():
+        raise ValueError(f"{path}: no such calibration file (make one with calibrate-tactile, "
+                         "or use 'default')")
+    not_npz = "not the .npz archive calibrate-tactile writes"
     try:
-        with np.load(path) as data:
-            return DepthCalibration.from_arrays({k: data[k] for k in data.files})
-    except (OSError, ValueError, KeyError) as exc:
+        # allow_pickle stays off: a calibration holds arrays only, and a pickle can run code.
+        loaded = np.load(path, allow_pickle=False)
+    except (ValueError, zipfile.BadZipFile, EOFError) as exc:  # not .npy/.npz, or cut short
+        raise ValueError(f"{path}: not a readable tactile calibration ({not_npz})") from exc
+    except OSError as exc:
         raise ValueError(f"{path}: not a readable tactile calibration ({exc})") from exc
+    if not isinstance(loaded, np.lib.npyio.NpzFile):
+        raise ValueError(f"{path}: not a readable tactile calibration ({not_npz})")
+    try:
+        with loaded as data:
+            return DepthCalibration.from_arrays({k: data[k] for k in data.files})
+    except (ValueError, KeyError, OSError, zipfile.BadZipFile, EOFError) as exc:
+        raise ValueError(f"{path}: not a readable tactile calibration ({exc})") from exc
+
+
+def check_calibration(name: str, mm_per_px: float) -> DepthCalibration:
+    """The calibration at ``name`` if it was made at ``mm_per_px``; ValueError (with the path)
+    if it cannot be read or was made at another scale."""
+    calibration = read_calibration(name)
+    # The table's slopes were paired with a sphere drawn at the calibration's scale.
+    if abs(calibration.mm_per_px / mm_per_px - 1.0) > SCALE_TOLERANCE:
+        raise ValueError(f"{calibration_path(name)}: made at {calibration.mm_per_px:g} mm/px, but "
+                         f"tactile.mm_per_px is {mm_per_px:g}: calibrate again at this scale "
+                         "(docs/tactile.md)")
+    return calibration
 
 
 def write_calibration(path: Path, calibration: DepthCalibration) -> None:
@@ -50,7 +77,7 @@ def contact_detector(reference: Reference, params: ContactParams, *, mm_per_px: 
     """The detector of ``params`` (loading the calibration of ``method: depth``)."""
     calibration = None
     if params.method == "depth" and params.calibration:
-        calibration = read_calibration(params.calibration)
+        calibration = check_calibration(params.calibration, mm_per_px)
     return ContactDetector(reference, params, mm_per_px=mm_per_px, calibration=calibration)
 
 

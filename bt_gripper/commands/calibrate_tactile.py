@@ -77,10 +77,14 @@ def run(args: argparse.Namespace, config: dict[str, Any]) -> int:
     print(f"calibrate-tactile: {len(paths)} images, ball {args.diameter_mm:g} mm, "
           f"{tactile.mm_per_px:g} mm/px")
     found = {c.index: c for c in result.circles}
+    rejected = dict(result.rejected)
     for index, path in enumerate(paths):
         circle = found.get(index)
         if circle is None:
             print(f"  {path.name}: no press found")
+            continue
+        if index in rejected:
+            print(f"  {path.name}: {rejected[index]}; skipped")
             continue
         if index not in checks:
             (cx, cy), r = circle.center_px, circle.radius_px

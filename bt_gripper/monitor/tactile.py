@@ -31,14 +31,15 @@ class ContactOverlay:
         """Use ``image`` (HxWx3, float or uint8) as the no-contact reference from now on."""
         if image is None or id(image) == self._reference_id:
             return
+        from bt_gripper.commands._tactile_io import contact_detector
         from bt_gripper.perception.config import TactileConfig
-        from bt_gripper.perception.contact import ContactDetector
         from bt_gripper.perception.reference import Reference
 
         try:
             params = TactileConfig.from_config(self.config)
             ref = Reference(np.asarray(image, np.float32), 1)
-            self._detector = ContactDetector(ref, params.contact, mm_per_px=params.mm_per_px)
+            # The configured method, as the skills measure it (method: depth loads its table).
+            self._detector = contact_detector(ref, params.contact, mm_per_px=params.mm_per_px)
             self._reference_id = id(image)
         except Exception as exc:  # a bad reference: frames are shown without a mask
             log.warning("monitor: no contact mask (%s)", exc)

@@ -63,6 +63,10 @@ _EDGE_RESIDUAL_PX = 2.0  # edge points this far off the fitted circle (or 3 sigm
 _RING_ANGLES = 90  # samples of the depth along the contact circle
 _GAIN_ROUNDS = 3  # fits of the slope gain
 _MIN_GAIN_PRESSES = 6  # fewer presses fit one scale, not a shape across the frame
+# A ball's contact circle stays well inside the ball's own radius (about 0.5-0.7 of it on the
+# Mini at a millimetre's depth); a wider one is not a press of that ball: another object, a
+# reference of another sensor or session, or a wrong --diameter-mm.
+_MAX_CONTACT_SHARE = 0.85
 
 
 @dataclass(frozen=True)
@@ -87,6 +91,7 @@ class CalibrationResult:
         depth_ratio: per used press, :func:`cap_drop_ratio` of its reconstructed depth
             (1.0 is perfect).
         max_depth_mm: per used press, its reconstructed deepest point.
+        rejected: presses on the gel left out, with why (index into the presses, reason).
     """
 
     calibration: DepthCalibration
@@ -94,6 +99,7 @@ class CalibrationResult:
     contacts: tuple[PressCircle, ...]
     depth_ratio: tuple[float, ...]
     max_depth_mm: tuple[float, ...]
+    rejected: tuple[tuple[int, str], ...] = ()
 
 
 def find_press(detector: ContactDetector, frame: np.ndarray, index: int = 0) -> PressCircle | None:
@@ -207,6 +213,8 @@ def fit_calibration(reference: Reference, presses: Sequence[np.ndarray], *, diam
     inputs: list[np.ndarray] = []
     targets: list[np.ndarray] = []
     used: list[tuple[np.ndarray, PressCircle]] = []
+    rejected: list[tuple[int, str]] = []
+    ball_radius_px = diameter_mm / 2.0 / mm_per_px
     for index, frame in enumerate(presses):
         circle = find_press(detector, frame, index)
         if circle is None:
@@ -216,6 +224,12 @@ def fit_calibration(reference: Reference, presses: Sequence[np.ndarray], *, diam
             continue
         contact = contact_circle(reference, frame, circle)
         if not contact.on_gel:
+            continue
+        if contact.radius_px > _MAX_CONTACT_SHARE * ball_radius_px:
+            a_mm = contact.radius_px * mm_per_px
+            rejected.append((index, f"contact circle radius {a_mm:.2f} mm, more than {_MAX_CONTACT_SHARE:g} "
+                                    f"x the ball's {diameter_mm / 2.0:g} mm: not a press of this ball "
+                                    "(wrong reference or --diameter-mm?)"))
             continue
         diff = detector.difference(frame) * detector.illumination_gain
         h, w = diff.shape[:2]
@@ -235,7 +249,9 @@ def fit_calibration(reference: Reference, presses: Sequence[np.ndarray], *, diam
             targets.append(np.zeros((pick.size, 2), np.float32))
         used.append((diff, contact))
     if len(used) < 3:
-        raise ValueError(f"only {len(used)} press(es) lie fully on the gel; at least 3 are needed")
+        why = f" ({len(rejected)} more left out: {rejected[0][1]})" if rejected else ""
+        raise ValueError(f"only {len(used)} press(es) of the ball lie fully on the gel; at least 3 are "
+                         f"needed{why}")
     x = np.concatenate(inputs).astype(np.float32)
     y = np.concatenate(targets).astype(np.float32)
     model = KNeighborsRegressor(n_neighbors=_NEIGHBOURS, weights="uniform")
@@ -268,7 +284,7 @@ def fit_calibration(reference: Reference, presses: Sequence[np.ndarray], *, diam
         calibration = replace(calibration, gain_coef=coef,
                               gain_range=(float(at_presses.min()), float(at_presses.max())))
     return CalibrationResult(calibration, tuple(circles), tuple(c for _, c in used),
-                             tuple(float(r) for r in ratios), tuple(deepest))
+                             tuple(float(r) for r in ratios), tuple(deepest), tuple(rejected))
 
 
 def _check(calibration: DepthCalibration, used: Sequence[tuple[np.ndarray, PressCircle]],

@@ -19,6 +19,7 @@ centre in frame widths and heights, clipped to the range the calibration presses
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 
@@ -58,9 +59,15 @@ class DepthCalibration:
     gain_range: tuple[float, float] = (1.0, 1.0)
 
     def __post_init__(self) -> None:
+        for name in ("bin_grey", "range_grey", "mm_per_px"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0):
+                raise ValueError(f"calibration {name}: expected a value > 0, got {value!r}")
         n = self.bins
         if self.table.shape != (n, n, n, 2):
             raise ValueError(f"calibration table: expected shape {(n, n, n, 2)}, got {self.table.shape}")
+        if not np.isfinite(self.table).all():
+            raise ValueError("calibration table: holds non-finite slopes (NaN or inf)")
         if np.shape(self.gain_coef) != (GAIN_TERMS,):
             raise ValueError(f"calibration gain: expected {GAIN_TERMS} coefficients, "
                              f"got shape {np.shape(self.gain_coef)}")

@@ -1,0 +1,119 @@
+"""Depth calibration files: a bad one is refused with its path and what is wrong, before a run
+moves a device; the monitor measures with the configured method, as the skills do."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from bt_gripper.cli import main
+from bt_gripper.commands._tactile_io import check_calibration, read_calibration, write_calibration
+from bt_gripper.monitor.tactile import ContactOverlay
+from drivers.sim import contact as shapes
+from drivers.sim.gelsight import GelSightRenderer, GelSightSimConfig
+
+MINI_MM_PER_PX = 0.0634
+
+
+def _table(**changes: object) -> dict[str, object]:
+    arrays: dict[str, object] = {"version": np.array(2), "table": np.zeros((48, 48, 48, 2), np.float32),
+                                 "bin_grey": 4.0, "range_grey": 96.0, "mm_per_px": MINI_MM_PER_PX}
+    arrays.update(changes)
+    return arrays
+
+
+def _write(path: Path, kind: str) -> None:
+    if kind == "text":
+        path.write_text("not a calibration")
+    elif kind == "one array":
+        with path.open("wb") as fh:
+            np.save(fh, np.zeros(3))
+    elif kind == "cut short":
+        path.write_bytes(read_calibration_bytes()[:100])
+    elif kind == "wrong keys":
+        np.savez(path, a=np.zeros(2))
+    elif kind == "object array":
+        np.savez(path, **_table(version=np.array([{"a": 1}], dtype=object)))
+    elif kind == "wrong shape":
+        np.savez(path, **_table(table=np.zeros((3, 3))))
+    elif kind == "NaN slopes":
+        np.savez(path, **_table(table=np.full((48, 48, 48, 2), np.nan)))
+    elif kind == "zero bin":
+        np.savez(path, **_table(bin_grey=0.0))
+    else:  # pragma: no cover - the parameters below
+        raise AssertionError(kind)
+
+
+def read_calibration_bytes() -> bytes:
+    from bt_gripper.commands._tactile_io import calibration_path
+
+    return calibration_path("default").read_bytes()
+
+
+@pytest.mark.parametrize(("kind", "reason"), [
+    ("text", "not the .npz archive calibrate-tactile writes"),
+    ("one array", "not the .npz archive calibrate-tactile writes"),
+    ("cut short", "not the .npz archive calibrate-tactile writes"),
+    ("wrong keys", "missing version, table"),
+    ("object array", "Object arrays cannot be loaded"),
+    ("wrong shape", "expected shape (48, 48, 48, 2), got (3, 3)"),
+    ("NaN slopes", "non-finite slopes"),
+    ("zero bin", "bin_grey: expected a value > 0, got 0.0"),
+])
+def test_a_bad_calibration_file_is_refused_with_its_path_and_reason(tmp_path, kind, reason):
+    path = tmp_path / "cal.npz"
+    _write(path, kind)
+    with pytest.raises(ValueError) as caught:
+        read_calibration(str(path))
+    assert str(caught.value).startswith(f"{path}: not a readable tactile calibration (")
+    assert reason in str(caught.value)
+
+
+def test_a_missing_calibration_file_says_how_to_make_one(tmp_path):
+    with pytest.raises(ValueError, match=r"no such calibration file .*calibrate-tactile"):
+        read_calibration(str(tmp_path / "none.npz"))
+
+
+def test_a_calibration_made_at_another_scale_is_refused(tmp_path):
+    shipped = read_calibration("default")
+    assert check_calibration("default", MINI_MM_PER_PX) is not None
+    assert check_calibration("default", MINI_MM_PER_PX * 1.005).table.shape == shipped.table.shape
+    expected = r"made at 0\.0634 mm/px, but tactile\.mm_per_px is 0\.1: calibrate again"
+    with pytest.raises(ValueError, match=expected):
+        check_calibration("default", 0.1)
+
+
+@pytest.mark.parametrize("kind", ["text", "other scale"])
+def test_a_run_with_a_bad_calibration_exits_2_at_the_config_key_before_the_tree_ticks(tmp_path, capsys, kind):
+    path = tmp_path / "cal.npz"
+    if kind == "text":
+        _write(path, "text")
+    else:
+        write_calibration(path, read_calibration("default"))
+    argv = ["--tree", "singulation.yaml", "--record", str(tmp_path / "runs"),
+            "--set", "tactile.contact.method=depth", "--set", f"tactile.contact.calibration={path}"]
+    if kind == "other scale":
+        argv += ["--set", "tactile.mm_per_px=0.05"]
+    assert main(argv) == 2
+    captured = capsys.readouterr()
+    assert "error: tactile.contact.calibration:" in captured.err
+    assert str(path) in captured.err
+    assert "running" not in captured.out  # refused at the config, before connecting
+    assert not (tmp_path / "runs").exists()
+
+
+@pytest.mark.parametrize("method", ["difference", "depth"])
+def test_the_monitor_masks_contact_with_the_configured_method(method):
+    renderer = GelSightRenderer(GelSightSimConfig(), seed=3)
+    reference = renderer.render(np.zeros((240, 320), np.float32))
+    ball = renderer.render(shapes.sphere(5.0, 0.6))
+    contact = {"method": method} if method == "difference" else {"method": method, "calibration": "default"}
+    overlay = ContactOverlay({"tactile": {"contact": contact}})
+    overlay.set_reference(reference)
+    mask, area = overlay.measure(ball)
+    assert mask is not None and area is not None
+    assert 1000 < area < 8000  # a 5 mm ball 0.6 mm deep: about 2500 px of the 320x240 frame
+    _, empty = overlay.measure(reference)
+    assert empty == 0
