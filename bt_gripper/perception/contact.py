@@ -155,6 +155,17 @@ class MarkerFiller:
         """``image`` (float32 HxWx3) with the masked pixels replaced by the colour around them."""
         return fill_masked(image, mask, self._sigma)
 
+    def fill_u8(self, image_u8: np.ndarray, mask: np.ndarray) -> np.ndarray:
+        """:meth:`fill` of ``image_u8.astype(float32)`` (the same values), without its float
+        masking pass and copy: the masking is done on the 8-bit image, and the fill goes
+        into the freshly converted image."""
+        valid = cv2.compare(mask, 0, cv2.CMP_EQ)
+        # 0/255 masking commutes with the exact uint8 -> float32 conversion.
+        masked = cv2.bitwise_and(image_u8, image_u8, mask=valid).astype(np.float32)
+        out = image_u8.astype(np.float32)
+        cv2.copyTo(_fill_values(masked, valid, self._sigma), mask, out)
+        return out
+
     @staticmethod
     def count(mask: np.ndarray) -> int:
         return cv2.connectedComponents(mask)[0] - 1
@@ -164,25 +175,29 @@ def fill_masked(image: np.ndarray, mask: np.ndarray, sigma_px: float = _INPAINT_
     """``image`` (float32 HxWx3) with the pixels under ``mask`` filled by the mean colour of the
     unmasked pixels around them (normalised convolution over blocks about 1.3 sigma wide)."""
     valid = cv2.compare(mask, 0, cv2.CMP_EQ)
+    out = image.copy()
+    cv2.copyTo(_fill_values(cv2.bitwise_and(image, image, mask=valid), valid, sigma_px), mask, out)
+    return out
+
+
+def _fill_values(masked: np.ndarray, valid: np.ndarray, sigma_px: float) -> np.ndarray:
+    """The fill colour at every pixel (float32 HxWx3): the mean of the ``valid`` pixels of
+    ``masked`` (the image, 0 where not valid) around it."""
     # Normalised convolution on a grid of blocks sigma wide (area averaging), then
     # interpolated back: the same fill for a dot's few pixels as a Gaussian window, at a tenth
     # of the cost (OpenCV arithmetic throughout: numpy broadcasting over 3 channels is slow).
     # The weights are 0 or 1, so weighting is masking (no float multiply of 3 channels).
-    h, w = mask.shape
+    h, w = valid.shape
     # Blocks of about 2/3 sigma (a whole fraction of the image: the fast area-averaging path),
     # each pooling a 5x5 neighbourhood: a window about 3 sigma wide, which always reaches past
     # a marker to the gel around it.
     block = max(2, round(sigma_px / 1.5))
     grid = (max(2, w // block), max(2, h // block))
-    total = cv2.blur(cv2.resize(cv2.bitwise_and(image, image, mask=valid), grid,
-                                interpolation=cv2.INTER_AREA), (5, 5))
+    total = cv2.blur(cv2.resize(masked, grid, interpolation=cv2.INTER_AREA), (5, 5))
     norm = cv2.resize(valid, grid, interpolation=cv2.INTER_AREA).astype(np.float32)
     norm = cv2.max(cv2.blur(norm, (5, 5)), 0.255)
-    filled = cv2.resize(cv2.divide(total, cv2.merge([norm, norm, norm]), scale=255.0), (w, h),
-                        interpolation=cv2.INTER_LINEAR)
-    out = image.copy()
-    cv2.copyTo(filled, mask, out)
-    return out
+    return cv2.resize(cv2.divide(total, cv2.merge([norm, norm, norm]), scale=255.0), (w, h),
+                      interpolation=cv2.INTER_LINEAR)
 
 
 def fill_masked_u8(image: np.ndarray, mask: np.ndarray, block_px: int) -> np.ndarray:
@@ -237,7 +252,7 @@ class _Drift:
             # grey levels nearly everywhere. Then the quiet ones are those near the typical
             # (median) change, which is that session's offset, not contact; only if even
             # those are few (a frame mostly in contact) start from all samples.
-            centred = np.abs(samples - np.median(samples, axis=0)).sum(axis=1) < _DRIFT_START_GREY
+            centred = np.abs(samples - _median_rows(samples)).sum(axis=1) < _DRIFT_START_GREY
             if centred.sum() > use.sum():
                 use = centred
             if use.sum() < len(samples) // 4:
@@ -263,6 +278,28 @@ class _Drift:
         coarse = (self._design @ coef).astype(np.float32).reshape(self._grid[1], self._grid[0], 3)
         drift = cv2.resize(coarse, self._size, interpolation=cv2.INTER_LINEAR)
         return cv2.subtract(diff, drift, dst=diff)
+
+
+def _median_rows(samples: np.ndarray) -> np.ndarray:
+    """``np.median(samples, axis=0)`` (the same values) from one sort: several times cheaper
+    for a few hundred rows."""
+    ordered = np.sort(samples, axis=0)
+    n = len(ordered)
+    if n % 2:
+        return ordered[n // 2]
+    return (ordered[n // 2 - 1] + ordered[n // 2]) / 2.0
+
+
+def _low_quantiles(sample: np.ndarray) -> tuple[float, float]:
+    """The 5th percentile and the lower quartile of ``sample`` (1-D): its ``n // 20``-th and
+    ``n // 4``-th smallest values.
+
+    Two single partitions (the second over the lower quarter only): numpy's partition with
+    two positions at once costs four times as much, for the same values.
+    """
+    n = sample.size
+    part = np.partition(sample, n // 4)
+    return float(np.partition(part[:n // 4], n // 20)[n // 20]), float(part[n // 4])
 
 
 def _quadratic(u: np.ndarray, v: np.ndarray) -> np.ndarray:
@@ -337,12 +374,13 @@ class ContactDetector:
         """The difference and the markers of frame and reference together (None: no markers)."""
         check_frame(frame, "frame", self.reference.shape)
         small = cv2.resize(frame, self._half, interpolation=cv2.INTER_AREA)
-        image = small.astype(np.float32)
         excluded = None
         if self._markers is not None and self._ref_markers is not None:
             dots = self._markers.mask(small)
-            image = self._markers.fill(image, dots)
+            image = self._markers.fill_u8(small, dots)
             excluded = cv2.bitwise_or(dots, self._ref_markers)
+        else:
+            image = small.astype(np.float32)
         diff = cv2.subtract(image, self._ref_half)
         if self._drift is not None:
             diff = self._drift.remove(diff, excluded)
@@ -361,8 +399,9 @@ class ContactDetector:
         energy = cv2.transform(cv2.absdiff(cv2.subtract(diff, low), 0.0), self._sum_bgr)
         if excluded is None:
             return cv2.blur(cv2.pyrDown(energy, dstsize=self._quarter), (3, 3))
-        weight = cv2.compare(cv2.dilate(excluded, self._texture_grow), 0, cv2.CMP_EQ).astype(np.float32)
-        weight *= np.float32(1.0 / 255.0)
+        # 0 or 1 (255 / 255 is exactly 1 here as in float32).
+        weight = cv2.multiply(cv2.compare(cv2.dilate(excluded, self._texture_grow), 0, cv2.CMP_EQ),
+                              1.0 / 255.0, dtype=cv2.CV_32F)
         # Quarter size (Gaussian pyramid), then a normalised 3x3 mean: blocks under a marker
         # take the texture of the gel around them.
         total = cv2.blur(cv2.pyrDown(cv2.multiply(energy, weight), dstsize=self._quarter), (3, 3))
@@ -445,11 +484,8 @@ class ContactDetector:
         floor = self.params.texture_grey
         if float(energy.max()) <= floor:
             return None
-        sample = energy.ravel()
-        n = sample.size
-        low, quartile = np.partition(sample, (n // 20, n // 4))[[n // 20, n // 4]]
-        floor = max(floor, _TEXTURE_GAIN * float(quartile),
-                    float(quartile) + _TEXTURE_SPREAD * float(quartile - low))
+        low, quartile = _low_quantiles(energy.ravel())
+        floor = max(floor, _TEXTURE_GAIN * quartile, quartile + _TEXTURE_SPREAD * (quartile - low))
         textured = cv2.compare(energy, floor, cv2.CMP_GT)
         # Only where most of a block reads clear contact (specks at marker edges do not count).
         near = cv2.compare(cv2.resize(rims, self._quarter, interpolation=cv2.INTER_AREA), 127, cv2.CMP_GT)
@@ -468,10 +504,8 @@ class ContactDetector:
         magnitude and its spread below it: it holds while contact covers up to three quarters
         of the frame.
         """
-        sample = magnitude[::4, ::4].ravel()
-        n = sample.size
-        low, quartile = np.partition(sample, (n // 20, n // 4))[[n // 20, n // 4]]
-        noise = float(quartile) + self.params.noise_factor * float(quartile - low)
+        low, quartile = _low_quantiles(magnitude[::4, ::4].ravel())
+        noise = quartile + self.params.noise_factor * (quartile - low)
         return max(self.params.threshold_grey, noise)
 
     def _difference_mask(self, magnitude: np.ndarray, floor: float | None = None) -> np.ndarray:
