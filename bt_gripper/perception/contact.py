@@ -241,25 +241,29 @@ class _Drift:
             cover = cv2.resize(excluded, self._grid, interpolation=cv2.INTER_AREA).ravel()
             keep = cover < 128
             samples, design = samples[keep], design[keep]
-        if len(samples) < 12:
+        count = len(samples)
+        if count < 12:
             return diff
         # Start from the samples that changed little (drift is a few grey levels; contact
         # more), so that contact over most of the frame does not become the "drift"; only if
         # too few are quiet (a badly matching reference) start from all of them.
+        # (count_nonzero: the boolean sums below are a tenth of the cost of .sum().)
         use = np.abs(samples).sum(axis=1) < _DRIFT_START_GREY
-        if use.sum() < len(samples) // 2:
+        quiet = np.count_nonzero(use)
+        if quiet < count // 2:
             # Too few quiet samples: a reference of another session is off by more than a few
             # grey levels nearly everywhere. Then the quiet ones are those near the typical
             # (median) change, which is that session's offset, not contact; only if even
             # those are few (a frame mostly in contact) start from all samples.
             centred = np.abs(samples - _median_rows(samples)).sum(axis=1) < _DRIFT_START_GREY
-            if centred.sum() > use.sum():
-                use = centred
-            if use.sum() < len(samples) // 4:
+            near_median = np.count_nonzero(centred)
+            if near_median > quiet:
+                use, quiet = centred, near_median
+            if quiet < count // 4:
                 use[:] = True
         coef = np.zeros((6, 3))
         for round_ in range(_DRIFT_ROUNDS):
-            n = int(use.sum())
+            n = int(np.count_nonzero(use))
             if n < 12:
                 break
             # Normal equations of the 6-term fit over the samples in use (Cholesky; far
@@ -452,9 +456,11 @@ class ContactDetector:
             raw = cv2.compare(depth, self.params.depth_threshold_mm, cv2.CMP_GT)
         else:
             floor = self._floor(magnitude)
-            raw = self._difference_mask(magnitude, floor)
             if floor <= self.params.threshold_grey:
-                return self._measurement(raw, peak, max_depth)
+                if peak <= floor:
+                    return self._empty(peak, max_depth)  # no pixel above the floor: no region
+                return self._measurement(self._difference_mask(magnitude, floor), peak, max_depth)
+            raw = self._difference_mask(magnitude, floor)
             # The frame's noise floor rose above threshold_grey: the reference fits the frame
             # poorly (one of another session, heavy drift). Then an imprint whose mean colour
             # matches the reference's shading can hide in the colour change, so its texture is
@@ -466,6 +472,8 @@ class ContactDetector:
             if textured is not None:
                 raw = cv2.bitwise_or(raw, textured)
                 strong = cv2.bitwise_or(strong, textured)
+            elif peak <= floor:
+                return self._empty(peak, max_depth)  # nothing above the floor, no texture
             return self._measurement(raw, peak, max_depth, strong)
         return self._measurement(raw, peak, max_depth)
 
@@ -492,6 +500,8 @@ class ContactDetector:
         near = cv2.dilate(near, self._texture_band)
         seeds = cv2.bitwise_and(textured, cv2.compare(near, 0, cv2.CMP_EQ))
         seeds = cv2.morphologyEx(seeds, cv2.MORPH_OPEN, self._texture_open)
+        if not cv2.countNonZero(seeds):
+            return None  # no broad textured region: nothing to grow back
         # A broad region is grown back over the band (within the texture): it then meets the
         # colour change's contact instead of stopping a band short of it.
         grown = cv2.bitwise_and(cv2.dilate(seeds, self._texture_band), textured)
@@ -529,7 +539,6 @@ class ContactDetector:
             raw = cv2.morphologyEx(raw, cv2.MORPH_CLOSE, self._close)
         contours, _ = cv2.findContours(raw, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
         kept = [c for c in contours if cv2.contourArea(c) >= self._min_blob]
-        w, h = self._full
         if len(kept) > 1 and strong is not None:
             kept = self._seeded(kept, strong)
         small = np.zeros(raw.shape, np.uint8)
@@ -538,7 +547,7 @@ class ContactDetector:
             if len(kept) == 1 and strong is not None and not cv2.countNonZero(cv2.bitwise_and(small, strong)):
                 kept = []
         if not kept:
-            return ContactMeasurement(np.zeros((h, w), np.uint8), 0, 0.0, None, None, 0, peak, max_depth)
+            return self._empty(peak, max_depth)
         # Each working pixel stands for a 2x2 block of the frame: the full-size mask is the
         # nearest-neighbour enlargement, its area four times the working count (exactly).
         mask = cv2.resize(small, self._full, interpolation=cv2.INTER_NEAREST)
@@ -554,6 +563,11 @@ class ContactDetector:
             peak_grey=peak,
             max_depth_mm=max_depth,
         )
+
+    def _empty(self, peak: float, max_depth: float | None) -> ContactMeasurement:
+        """The measurement of a frame without contact."""
+        w, h = self._full
+        return ContactMeasurement(np.zeros((h, w), np.uint8), 0, 0.0, None, None, 0, peak, max_depth)
 
     @staticmethod
     def _seeded(contours: list[np.ndarray], strong: np.ndarray) -> list[np.ndarray]:
