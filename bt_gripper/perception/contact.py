@@ -155,15 +155,21 @@ class MarkerFiller:
         """``image`` (float32 HxWx3) with the masked pixels replaced by the colour around them."""
         return fill_masked(image, mask, self._sigma)
 
-    def fill_u8(self, image_u8: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    def fill_u8(self, image_u8: np.ndarray, mask: np.ndarray, out: np.ndarray | None = None,
+                scratch: np.ndarray | None = None) -> np.ndarray:
         """:meth:`fill` of ``image_u8.astype(float32)`` (the same values), without its float
         masking pass and copy: the masking is done on the 8-bit image, and the fill goes
-        into the freshly converted image."""
+        into the converted image. ``out`` and ``scratch`` (float32 HxWx3, optional) are
+        work buffers: the result is written into ``out``; ``scratch`` is overwritten."""
+        if out is None:
+            out = np.empty(image_u8.shape, np.float32)
+        if scratch is None:
+            scratch = np.empty(image_u8.shape, np.float32)
         valid = cv2.compare(mask, 0, cv2.CMP_EQ)
         # 0/255 masking commutes with the exact uint8 -> float32 conversion.
-        masked = cv2.bitwise_and(image_u8, image_u8, mask=valid).astype(np.float32)
-        out = image_u8.astype(np.float32)
-        cv2.copyTo(_fill_values(masked, valid, self._sigma), mask, out)
+        np.copyto(scratch, cv2.bitwise_and(image_u8, image_u8, mask=valid))
+        np.copyto(out, image_u8)
+        cv2.copyTo(_fill_values(scratch, valid, self._sigma, scratch), mask, out)
         return out
 
     @staticmethod
@@ -180,9 +186,11 @@ def fill_masked(image: np.ndarray, mask: np.ndarray, sigma_px: float = _INPAINT_
     return out
 
 
-def _fill_values(masked: np.ndarray, valid: np.ndarray, sigma_px: float) -> np.ndarray:
-    """The fill colour at every pixel (float32 HxWx3): the mean of the ``valid`` pixels of
-    ``masked`` (the image, 0 where not valid) around it."""
+def _fill_values(masked: np.ndarray, valid: np.ndarray, sigma_px: float,
+                 out: np.ndarray | None = None) -> np.ndarray:
+    """The fill colour at every pixel (float32 HxWx3, into ``out`` if given, which may be
+    ``masked`` itself): the mean of the ``valid`` pixels of ``masked`` (the image, 0 where
+    not valid) around it."""
     # Normalised convolution on a grid of blocks sigma wide (area averaging), then
     # interpolated back: the same fill for a dot's few pixels as a Gaussian window, at a tenth
     # of the cost (OpenCV arithmetic throughout: numpy broadcasting over 3 channels is slow).
@@ -197,7 +205,7 @@ def _fill_values(masked: np.ndarray, valid: np.ndarray, sigma_px: float) -> np.n
     norm = cv2.resize(valid, grid, interpolation=cv2.INTER_AREA).astype(np.float32)
     norm = cv2.max(cv2.blur(norm, (5, 5)), 0.255)
     return cv2.resize(cv2.divide(total, cv2.merge([norm, norm, norm]), scale=255.0), (w, h),
-                      interpolation=cv2.INTER_LINEAR)
+                      dst=out, interpolation=cv2.INTER_LINEAR)
 
 
 def fill_masked_u8(image: np.ndarray, mask: np.ndarray, block_px: int) -> np.ndarray:
@@ -232,8 +240,10 @@ class _Drift:
         self._size = (w, h)
         self._ridge = np.eye(6) * 1e-6
 
-    def remove(self, diff: np.ndarray, excluded: np.ndarray | None) -> np.ndarray:
-        """``diff`` minus its fitted drift (in place)."""
+    def remove(self, diff: np.ndarray, excluded: np.ndarray | None,
+               scratch: np.ndarray | None = None) -> np.ndarray:
+        """``diff`` minus its fitted drift (in place; ``scratch``, a work buffer of diff's
+        shape and type, is overwritten)."""
         samples = cv2.resize(diff, self._grid, interpolation=cv2.INTER_AREA).reshape(-1, 3).astype(np.float64)
         design = self._design
         if excluded is not None:
@@ -280,7 +290,7 @@ class _Drift:
         # The fitted surface at the grid's own points, interpolated up (bilinear: exact to a
         # hundredth of a grey level for a surface this smooth, and far cheaper than per pixel).
         coarse = (self._design @ coef).astype(np.float32).reshape(self._grid[1], self._grid[0], 3)
-        drift = cv2.resize(coarse, self._size, interpolation=cv2.INTER_LINEAR)
+        drift = cv2.resize(coarse, self._size, dst=scratch, interpolation=cv2.INTER_LINEAR)
         return cv2.subtract(diff, drift, dst=diff)
 
 
@@ -354,6 +364,12 @@ class ContactDetector:
         size = 2 * math.ceil(2.0 * self._sigma) + 1
         self._smooth_kernel = (size, size)
         self._sum_bgr = np.ones((1, 3), np.float32)
+        # Work buffers of the working size, reused by every frame (fewer fresh allocations and
+        # a working set that stays in cache): the filled frame, the difference, the smoothed
+        # difference and one scratch image.
+        work = (self._half[1], self._half[0], 3)
+        self._image_buf, self._diff_buf, self._smooth_buf, self._work_buf = (
+            np.empty(work, np.float32) for _ in range(4))
         self._min_blob = params.min_blob_px / (WORK_SCALE * WORK_SCALE)
         self._depth = (DepthReconstructor(calibration, self._half, mm_per_px * w / self._half[0])
                        if params.method == "depth" and calibration is not None else None)
@@ -371,23 +387,26 @@ class ContactDetector:
         return self._markers is not None
 
     def difference(self, frame: np.ndarray) -> np.ndarray:
-        """The half-size signed difference (float32 BGR), markers filled, drift removed."""
-        return self._difference(frame)[0]
+        """The half-size signed difference (float32 BGR, a new array), markers filled, drift
+        removed."""
+        return self._difference(frame)[0].copy()
 
     def _difference(self, frame: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
-        """The difference and the markers of frame and reference together (None: no markers)."""
+        """The difference (in a work buffer, overwritten by the next call) and the markers of
+        frame and reference together (None: no markers)."""
         check_frame(frame, "frame", self.reference.shape)
         small = cv2.resize(frame, self._half, interpolation=cv2.INTER_AREA)
         excluded = None
+        image, diff, scratch = self._image_buf, self._diff_buf, self._work_buf
         if self._markers is not None and self._ref_markers is not None:
             dots = self._markers.mask(small)
-            image = self._markers.fill_u8(small, dots)
+            self._markers.fill_u8(small, dots, image, scratch)
             excluded = cv2.bitwise_or(dots, self._ref_markers)
         else:
-            image = small.astype(np.float32)
-        diff = cv2.subtract(image, self._ref_half)
+            np.copyto(image, small)
+        cv2.subtract(image, self._ref_half, dst=diff)
         if self._drift is not None:
-            diff = self._drift.remove(diff, excluded)
+            self._drift.remove(diff, excluded, scratch)
         return diff, excluded
 
     def texture(self, diff: np.ndarray, excluded: np.ndarray | None) -> np.ndarray:
@@ -399,8 +418,9 @@ class ContactDetector:
         a rough or patterned surface) has it even where its mean colour matches the reference.
         """
         h, w = diff.shape[:2]
-        low = cv2.pyrUp(cv2.pyrDown(diff), dstsize=(w, h))
-        energy = cv2.transform(cv2.absdiff(cv2.subtract(diff, low), 0.0), self._sum_bgr)
+        # |diff - low| in one pass (absdiff rounds the difference as subtract does).
+        low = cv2.pyrUp(cv2.pyrDown(diff), dst=self._work_buf, dstsize=(w, h))
+        energy = cv2.transform(cv2.absdiff(diff, low, dst=low), self._sum_bgr)
         if excluded is None:
             return cv2.blur(cv2.pyrDown(energy, dstsize=self._quarter), (3, 3))
         # 0 or 1 (255 / 255 is exactly 1 here as in float32).
@@ -420,26 +440,26 @@ class ContactDetector:
 
     def magnitude(self, frame: np.ndarray) -> np.ndarray:
         """The smoothed colour-change magnitude (float32, half size), grey levels summed over B, G, R."""
-        return self._magnitude(self.difference(frame))
+        return self._magnitude(self._difference(frame)[0])
 
     def _smoothed(self, diff: np.ndarray) -> np.ndarray:
         """The signed difference smoothed over ``smoothing_px`` (a kernel to 2 sigma: the
         default 9-tap one costs twice as much for the same averaging of noise)."""
         if self._sigma > 0:
-            return cv2.GaussianBlur(diff, self._smooth_kernel, self._sigma)
+            return cv2.GaussianBlur(diff, self._smooth_kernel, self._sigma, dst=self._smooth_buf)
         return diff
 
     def _magnitude(self, diff: np.ndarray) -> np.ndarray:
         return self._abs_sum(self._smoothed(diff))
 
     def _abs_sum(self, smooth: np.ndarray) -> np.ndarray:
-        return cv2.transform(cv2.absdiff(smooth, 0.0), self._sum_bgr)
+        return cv2.transform(cv2.absdiff(smooth, 0.0, dst=self._work_buf), self._sum_bgr)
 
     def depth_mm(self, frame: np.ndarray) -> np.ndarray:
         """The reconstructed indentation (float32 mm, half size); ``depth`` method only."""
         if self._depth is None:
             raise ValueError("depth_mm: the detector was not made with method depth")
-        diff = self.difference(frame)
+        diff = self._difference(frame)[0]
         magnitude = self._magnitude(diff)
         return self._depth.depth_mm(diff * self._gain, magnitude > self._floor(magnitude))
 
