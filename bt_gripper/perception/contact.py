@@ -167,7 +167,8 @@ class MarkerFiller:
             scratch = np.empty(image_u8.shape, np.float32)
         valid = cv2.compare(mask, 0, cv2.CMP_EQ)
         # 0/255 masking commutes with the exact uint8 -> float32 conversion.
-        np.copyto(scratch, cv2.bitwise_and(image_u8, image_u8, mask=valid))
+        # (An unmasked AND with the 3-channel mask: OpenCV's masked variant costs 3-6 times more.)
+        np.copyto(scratch, cv2.bitwise_and(image_u8, cv2.cvtColor(valid, cv2.COLOR_GRAY2BGR)))
         np.copyto(out, image_u8)
         cv2.copyTo(_fill_values(scratch, valid, self._sigma, scratch), mask, out)
         return out
@@ -204,7 +205,7 @@ def _fill_values(masked: np.ndarray, valid: np.ndarray, sigma_px: float,
     total = cv2.blur(cv2.resize(masked, grid, interpolation=cv2.INTER_AREA), (5, 5))
     norm = cv2.resize(valid, grid, interpolation=cv2.INTER_AREA).astype(np.float32)
     norm = cv2.max(cv2.blur(norm, (5, 5)), 0.255)
-    return cv2.resize(cv2.divide(total, cv2.merge([norm, norm, norm]), scale=255.0), (w, h),
+    return cv2.resize(cv2.divide(total, cv2.cvtColor(norm, cv2.COLOR_GRAY2BGR), scale=255.0), (w, h),
                       dst=out, interpolation=cv2.INTER_LINEAR)
 
 
