@@ -280,12 +280,14 @@ def _fill_smooth(image: np.ndarray, mask: np.ndarray) -> np.ndarray:
     half = (w // 2, h // 2)
     valid = cv2.compare(mask, 0, cv2.CMP_EQ)
     weight = cv2.resize(valid, half, interpolation=cv2.INTER_AREA).astype(np.float32)
-    total = cv2.resize(cv2.bitwise_and(image, image, mask=valid), half, interpolation=cv2.INTER_AREA)
+    # An unmasked AND with the 3-channel mask (OpenCV's masked AND is several times slower).
+    total = cv2.resize(cv2.bitwise_and(image, cv2.cvtColor(valid, cv2.COLOR_GRAY2BGR)), half,
+                       interpolation=cv2.INTER_AREA)
     sigma = _FILL_SIGMA_PX / 2.0
     size = 2 * int(np.ceil(2.0 * sigma)) + 1
     total = cv2.GaussianBlur(total.astype(np.float32), (size, size), sigma)
     norm = cv2.max(cv2.GaussianBlur(weight, (size, size), sigma), 1e-1)
-    filled = cv2.convertScaleAbs(cv2.divide(total, cv2.merge([norm, norm, norm]), scale=255.0))
+    filled = cv2.convertScaleAbs(cv2.divide(total, cv2.cvtColor(norm, cv2.COLOR_GRAY2BGR), scale=255.0))
     out = image.copy()
     cv2.copyTo(cv2.resize(filled, (w, h), interpolation=cv2.INTER_LINEAR), mask, out)
     return out
