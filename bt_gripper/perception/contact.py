@@ -56,7 +56,8 @@ for elliptic contacts.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from functools import cached_property
 
 import cv2
 import numpy as np
@@ -100,7 +101,9 @@ class ContactMeasurement:
     """The contact found in one frame.
 
     Attributes:
-        mask: uint8 HxW (the frame's size), 255 in contact.
+        working_mask: uint8, 255 in contact, at the working size (a whole fraction of the
+            frame's size, ``frame_size_px``).
+        frame_size_px: ``(width, height)`` of the frame.
         area_px: pixels in contact, at the frame's size.
         area_mm2: the same on the gel.
         centroid_px: ``(x, y)`` of the contact, None without contact.
@@ -110,7 +113,8 @@ class ContactMeasurement:
         max_depth_mm: the deepest indentation (``depth`` method only, else None).
     """
 
-    mask: np.ndarray
+    working_mask: np.ndarray = field(repr=False)
+    frame_size_px: tuple[int, int]
     area_px: int
     area_mm2: float
     centroid_px: tuple[float, float] | None
@@ -118,6 +122,21 @@ class ContactMeasurement:
     blobs: int
     peak_grey: float
     max_depth_mm: float | None = None
+
+    @cached_property
+    def mask(self) -> np.ndarray:
+        """uint8 HxW (the frame's size), 255 in contact.
+
+        Made on first use (then kept): the nearest-neighbour enlargement of
+        ``working_mask``, each working pixel a block of the frame. A control loop that reads
+        only the area, centroid or ellipse never pays for it.
+        """
+        w, h = self.frame_size_px
+        if self.working_mask.shape == (h, w):
+            return self.working_mask
+        if self.area_px == 0:
+            return np.zeros((h, w), np.uint8)
+        return cv2.resize(self.working_mask, (w, h), interpolation=cv2.INTER_NEAREST)
 
 
 def _ellipse_kernel(size_px: int) -> np.ndarray:
@@ -570,12 +589,13 @@ class ContactDetector:
         if not kept:
             return self._empty(peak, max_depth)
         # Each working pixel stands for a 2x2 block of the frame: the full-size mask is the
-        # nearest-neighbour enlargement, its area four times the working count (exactly).
-        mask = cv2.resize(small, self._full, interpolation=cv2.INTER_NEAREST)
+        # nearest-neighbour enlargement (made when asked for), its area four times the
+        # working count (exactly).
         area_px = WORK_SCALE * WORK_SCALE * cv2.countNonZero(small)
         centroid, ellipse = _moment_ellipse(small, WORK_SCALE)
         return ContactMeasurement(
-            mask=mask,
+            working_mask=small,
+            frame_size_px=self._full,
             area_px=int(area_px),
             area_mm2=float(area_px) * self.mm_per_px * self.mm_per_px,
             centroid_px=centroid,
@@ -587,8 +607,8 @@ class ContactDetector:
 
     def _empty(self, peak: float, max_depth: float | None) -> ContactMeasurement:
         """The measurement of a frame without contact."""
-        w, h = self._full
-        return ContactMeasurement(np.zeros((h, w), np.uint8), 0, 0.0, None, None, 0, peak, max_depth)
+        return ContactMeasurement(np.zeros((self._half[1], self._half[0]), np.uint8), self._full,
+                                  0, 0.0, None, None, 0, peak, max_depth)
 
     @staticmethod
     def _seeded(contours: list[np.ndarray], strong: np.ndarray) -> list[np.ndarray]:
