@@ -333,7 +333,8 @@ def _low_quantiles(sample: np.ndarray) -> tuple[float, float]:
     """
     n = sample.size
     part = np.partition(sample, n // 4)
-    return float(np.partition(part[:n // 4], n // 20)[n // 20]), float(part[n // 4])
+    # part[:n // 4 + 1] holds the n // 4 + 1 smallest values, so the n // 20-th among them.
+    return float(np.partition(part[:n // 4 + 1], n // 20)[n // 20]), float(part[n // 4])
 
 
 def _quadratic(u: np.ndarray, v: np.ndarray) -> np.ndarray:
@@ -422,9 +423,10 @@ class ContactDetector:
             dots = self._markers.mask(small)
             self._markers.fill_u8(small, dots, image, scratch)
             excluded = cv2.bitwise_or(dots, self._ref_markers)
+            cv2.subtract(image, self._ref_half, dst=diff)
         else:
-            np.copyto(image, small)
-        cv2.subtract(image, self._ref_half, dst=diff)
+            # Converted and subtracted in one pass (the uint8 values convert exactly).
+            cv2.subtract(small, self._ref_half, dst=diff, dtype=cv2.CV_32F)
         if self._drift is not None:
             self._drift.remove(diff, excluded, scratch)
         return diff, excluded
