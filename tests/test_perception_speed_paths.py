@@ -20,6 +20,7 @@ from bt_gripper.perception.contact import (
     _low_quantiles,
     _median_rows,
 )
+from bt_gripper.perception.difference import DifferenceImage
 from bt_gripper.perception.reference import Reference
 
 MARKERS = DATA / "feats_markers"
@@ -137,3 +138,18 @@ def test_every_real_frame_reads_as_the_full_path_reads_it():
             np.testing.assert_array_equal(measured.working_mask, full.working_mask, err_msg=path.name)
             assert (measured.area_px, measured.blobs, measured.centroid_px) == (
                 full.area_px, full.blobs, full.centroid_px), path.name
+
+
+@pytest.mark.parametrize("offset_bgr", [(4, -3, 5), (-6, -6, -6), (40, 0, -40)])
+def test_difference_magnitude_with_drift_equals_the_shifted_reference_sum(offset_bgr):
+    """The raw magnitude against the drift-shifted reference (a lookup table) is the plain
+    saturated sum |frame - (reference + offset)| over B, G, R."""
+    reference_image = read(BALLS / "reference.png")
+    image = DifferenceImage(Reference.from_frames([reference_image]))
+    frame = np.clip(read(BALLS / "ball_6.310mm_00.png").astype(np.int16) + np.int16(offset_bgr), 0, 255)
+    frame = frame.astype(np.uint8)
+    offset = np.rint(image.drift_bgr(frame)).astype(int)
+    assert np.any(offset)
+    shifted = cv2.add(reference_image, (int(offset[0]), int(offset[1]), int(offset[2]), 0))
+    expected = np.minimum(cv2.absdiff(frame, shifted).astype(np.int32).sum(axis=2), 255).astype(np.uint8)
+    np.testing.assert_array_equal(image.magnitude(frame), expected)

@@ -37,6 +37,7 @@ class DifferenceImage:
         self._trim_low = np.full(3, -limit, np.int16)
         self._trim_high = np.full(3, limit, np.int16)
         self._ref_shifted = np.empty((h, w, 3), np.uint8)
+        self._levels = np.arange(256)[:, None]
         self._diff = np.empty((h, w, 3), np.uint8)
         self._planes = [np.empty((h, w), np.uint8) for _ in range(3)]
         self._magnitude = np.empty((h, w), np.uint8)
@@ -68,9 +69,10 @@ class DifferenceImage:
         if self.drift_compensation:
             offset = np.rint(self.drift_bgr(frame)).astype(int)
             if np.any(offset):
-                reference = cv2.add(
-                    self._ref_u8, (int(offset[0]), int(offset[1]), int(offset[2]), 0), dst=self._ref_shifted
-                )
+                # reference + offset per channel, saturated, through a per-channel lookup table:
+                # the same values as cv2.add with a scalar, which costs over ten times as much.
+                table = np.clip(self._levels + offset, 0, 255).astype(np.uint8).reshape(256, 1, 3)
+                reference = cv2.LUT(self._ref_u8, table, dst=self._ref_shifted)
         # uint8 throughout (SIMD paths) into buffers allocated once: the float version costs
         # twice as much on a 320x240 frame, mostly in memory traffic.
         diff = cv2.absdiff(frame, reference, dst=self._diff)
