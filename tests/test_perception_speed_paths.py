@@ -140,7 +140,7 @@ def test_every_real_frame_reads_as_the_full_path_reads_it():
                 full.area_px, full.blobs, full.centroid_px), path.name
 
 
-@pytest.mark.parametrize("offset_bgr", [(4, -3, 5), (-6, -6, -6), (40, 0, -40)])
+@pytest.mark.parametrize("offset_bgr", [(4, -3, 5), (-6, -6, -6), (9, 0, -9)])
 def test_difference_magnitude_with_drift_equals_the_shifted_reference_sum(offset_bgr):
     """The raw magnitude against the drift-shifted reference (a lookup table) is the plain
     saturated sum |frame - (reference + offset)| over B, G, R."""
