@@ -153,3 +153,18 @@ def test_difference_magnitude_with_drift_equals_the_shifted_reference_sum(offset
     shifted = cv2.add(reference_image, (int(offset[0]), int(offset[1]), int(offset[2]), 0))
     expected = np.minimum(cv2.absdiff(frame, shifted).astype(np.int32).sum(axis=2), 255).astype(np.uint8)
     np.testing.assert_array_equal(image.magnitude(frame), expected)
+
+
+def test_difference_magnitude_stays_right_as_the_drift_wanders():
+    """Shifted references are kept per offset: more offsets than are kept, each seen twice in
+    turn, all read as the plain sum."""
+    reference_image = read(BALLS / "reference.png")
+    image = DifferenceImage(Reference.from_frames([reference_image]))
+    base = read(BALLS / "ball_9.500mm_07.png").astype(np.int16)
+    offsets = [(b, g, -b) for b in range(-6, 7, 2) for g in (-3, 4)]  # 14 offsets
+    for offset_bgr in offsets + offsets[::-1]:
+        frame = np.clip(base + np.int16(offset_bgr), 0, 255).astype(np.uint8)
+        offset = np.rint(image.drift_bgr(frame)).astype(int)
+        shifted = cv2.add(reference_image, (int(offset[0]), int(offset[1]), int(offset[2]), 0))
+        expected = np.minimum(cv2.absdiff(frame, shifted).astype(np.int32).sum(axis=2), 255).astype(np.uint8)
+        np.testing.assert_array_equal(image.magnitude(frame), expected, err_msg=str(offset_bgr))

@@ -22,6 +22,7 @@ from .reference import Reference, check_frame
 
 _DRIFT_STEP_PX = 16  # drift estimate from a sparse grid: 300 samples at 320x240
 _DRIFT_TRIM_GREY = 12  # a sample changed more than this in a channel is contact, not drift
+_SHIFTED_KEPT = 8  # drift-shifted references kept (8 x 230 kB at 320x240)
 
 
 class DifferenceImage:
@@ -36,8 +37,10 @@ class DifferenceImage:
         limit = _DRIFT_TRIM_GREY - 1
         self._trim_low = np.full(3, -limit, np.int16)
         self._trim_high = np.full(3, limit, np.int16)
-        self._ref_shifted = np.empty((h, w, 3), np.uint8)
-        self._levels = np.arange(256)[:, None]
+        # The reference shifted by a drift offset, per offset (whole grey levels): drift changes
+        # slowly, so the few recent offsets recur frame after frame, and adding a scalar to a
+        # uint8 image is one of OpenCV's slow paths (several times an image-image add).
+        self._shifted: dict[tuple[int, int, int], np.ndarray] = {}
         self._diff = np.empty((h, w, 3), np.uint8)
         self._planes = [np.empty((h, w), np.uint8) for _ in range(3)]
         self._magnitude = np.empty((h, w), np.uint8)
@@ -62,6 +65,18 @@ class DifferenceImage:
             diff = cv2.subtract(diff, (float(drift[0]), float(drift[1]), float(drift[2]), 0.0))
         return diff
 
+    def _shifted_reference(self, offset: tuple[int, int, int]) -> np.ndarray:
+        """The uint8 reference plus ``offset`` per channel (saturated), kept for the next
+        frames with the same offset (the last ``_SHIFTED_KEPT`` offsets)."""
+        shifted = self._shifted.pop(offset, None)
+        if shifted is None:
+            shifted = cv2.add(self._ref_u8, (*offset, 0))
+            shifted.setflags(write=False)
+            if len(self._shifted) >= _SHIFTED_KEPT:
+                del self._shifted[next(iter(self._shifted))]  # the least recently used
+        self._shifted[offset] = shifted  # (re)inserted last: the most recently used
+        return shifted
+
     def magnitude(self, frame: np.ndarray) -> np.ndarray:
         """The magnitude (uint8 HxW). The array is a buffer overwritten by the next call."""
         check_frame(frame, "frame", self.reference.shape)
@@ -69,10 +84,7 @@ class DifferenceImage:
         if self.drift_compensation:
             offset = np.rint(self.drift_bgr(frame)).astype(int)
             if np.any(offset):
-                # reference + offset per channel, saturated, through a per-channel lookup table:
-                # the same values as cv2.add with a scalar, which costs over ten times as much.
-                table = np.clip(self._levels + offset, 0, 255).astype(np.uint8).reshape(256, 1, 3)
-                reference = cv2.LUT(self._ref_u8, table, dst=self._ref_shifted)
+                reference = self._shifted_reference((int(offset[0]), int(offset[1]), int(offset[2])))
         # uint8 throughout (SIMD paths) into buffers allocated once: the float version costs
         # twice as much on a 320x240 frame, mostly in memory traffic.
         diff = cv2.absdiff(frame, reference, dst=self._diff)
