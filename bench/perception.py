@@ -1,6 +1,6 @@
 """Tactile perception benchmark: per-frame cost at 320x240 on real and simulated GelSight frames.
 
-    python bench/perception.py [--repeats 2000]
+    python bench/perception.py [--repeats 2000] [--profile]
 
 **Real frames** first (tests/data/real_gelsight: ball presses and a no-contact frame without
 markers, the embossed digit, the cuboid on a marker gel against a reference of another
@@ -24,6 +24,11 @@ markers) with known ground truth. Printed, median and p99 per frame:
 
 Goals (issue 4): contact area <= 0.3 ms median (now 0.5 ms: issue 11's method), card edges
 <= 0.5 ms median; (issue 12): digit presence <= 1 ms median (it was 2.4 ms).
+
+``--profile`` prints instead where the default method's time goes, stage by stage, on the
+cuboid of the marker gel against the other session's reference (the dearest real frame: all
+stages run) and on the simulated marker gel's presses: the median time of each stage as it runs
+inside ``measure`` (stages nest: the difference holds the marker and drift stages).
 """
 
 from __future__ import annotations
@@ -158,13 +163,71 @@ def line(name: str, us: np.ndarray) -> str:
     return f"{name:34s} median {np.median(us):7.1f} us  p99 {np.percentile(us, 99):7.1f} us"
 
 
+_STAGES = (  # (label, object attribute path, method): the stages of ContactDetector.measure
+    ("difference (all of it)", "", "_difference"),
+    ("  marker mask", "_markers", "mask"),
+    ("  marker fill", "_markers", "fill_u8"),
+    ("  drift", "_drift", "remove"),
+    ("smoothing", "", "_smoothed"),
+    ("magnitude", "", "_abs_sum"),
+    ("noise floor", "", "_floor"),
+    ("colour-change mask", "", "_difference_mask"),
+    ("texture cue (all of it)", "", "_texture_mask"),
+    ("  texture energy", "", "texture"),
+    ("regions (close, fill, moments)", "", "_measurement"),
+)
+
+
+def _stage_timer(function: Callable[..., object], out: list[float]) -> Callable[..., object]:
+    """``function``, appending each call's wall time (us) to ``out``."""
+    def timed_stage(*args: object) -> object:
+        start = time.perf_counter_ns()
+        result = function(*args)
+        out.append((time.perf_counter_ns() - start) / 1e3)
+        return result
+    return timed_stage
+
+
+def stage_profile(config: TactileConfig, repeats: int) -> None:
+    """Median time of each stage of ``measure`` as it runs there (the stages' methods wrapped
+    on one detector; the wrapping itself adds about a microsecond per stage)."""
+    markers = REAL / "feats_markers"
+    renderer = GelSightRenderer(GelSightSimConfig(markers=True, noise_sigma=1.5), seed=3)
+    cases = [
+        ("cuboid, marker gel, other session's reference",
+         Reference.from_frames([cv2.imread(str(markers / "reference_other_session.png"))]),
+         [cv2.imread(str(markers / "cuboid_pressed.png"))]),
+        ("simulated marker gel (the presses of the area figures)",
+         Reference.from_frames([renderer.render(EMPTY) for _ in range(10)]),
+         [renderer.render(height) for height in presses().values()]),
+    ]
+    for name, reference, frames in cases:
+        detector = ContactDetector(reference, config.contact, mm_per_px=config.mm_per_px)
+        spent: dict[str, list[float]] = {label: [] for label, _, _ in _STAGES}
+        for label, path, method in _STAGES:
+            owner = getattr(detector, path) if path else detector
+            if owner is not None:
+                setattr(owner, method, _stage_timer(getattr(owner, method), spent[label]))
+        total = timed(detector.measure, frames, repeats)
+        print(f"\n{name}: measure median {np.median(total):7.1f} us (stages wrapped)")
+        for label, values in spent.items():
+            if values:
+                calls = len(values) / (repeats + len(frames))
+                print(f"  {label:32s} median {np.median(values):7.1f} us  ({calls:.2f} per frame)")
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=2000, help="timed calls per figure")
+    parser.add_argument("--profile", action="store_true",
+                        help="only the default method's time per stage (cuboid and sim marker gel)")
     args = parser.parse_args()
     config = TactileConfig()
     print(f"tactile perception bench: 320x240 frames; Python {platform.python_version()}, "
           f"OpenCV {cv2.__version__} ({cv2.getNumThreads()} threads), numpy {np.__version__}")
+    if args.profile:
+        stage_profile(config, args.repeats)
+        return 0
     real_frames(config, args.repeats)
     print("\nsimulated frames (drivers/sim)")
     for markers in (False, True):
