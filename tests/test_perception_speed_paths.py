@@ -168,3 +168,20 @@ def test_difference_magnitude_stays_right_as_the_drift_wanders():
         shifted = cv2.add(reference_image, (int(offset[0]), int(offset[1]), int(offset[2]), 0))
         expected = np.minimum(cv2.absdiff(frame, shifted).astype(np.int32).sum(axis=2), 255).astype(np.uint8)
         np.testing.assert_array_equal(image.magnitude(frame), expected, err_msg=str(offset_bgr))
+
+
+def test_pyramid_step_of_the_texture_cue_is_opencvs_pyrdown(marker_detector):
+    """The texture cue's own pyramid step (a filter, not OpenCV's thread pool) is cv2.pyrDown
+    to float rounding, on the cuboid's difference (3 channels) and on its magnitude (1)."""
+    cuboid = read(MARKERS / "cuboid_pressed.png")
+    diff = marker_detector.difference(cuboid)
+    for image in (diff, marker_detector.magnitude(cuboid)):
+        expected = cv2.pyrDown(image)
+        got = marker_detector._pyr_down(image)
+        assert got.shape == expected.shape
+        np.testing.assert_allclose(got, expected, rtol=0, atol=1e-5 * float(np.abs(expected).max()))
+    # ... and the texture energy it gives is the one of OpenCV's pyramid.
+    h, w = diff.shape[:2]
+    low = cv2.pyrUp(cv2.pyrDown(diff), dstsize=(w, h))
+    energy = cv2.blur(cv2.pyrDown(cv2.transform(cv2.absdiff(diff, low), np.ones((1, 3), np.float32))), (3, 3))
+    np.testing.assert_allclose(marker_detector.texture(diff, None), energy, rtol=0, atol=1e-4)

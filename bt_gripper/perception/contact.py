@@ -385,6 +385,7 @@ class ContactDetector:
         size = 2 * math.ceil(2.0 * self._sigma) + 1
         self._smooth_kernel = (size, size)
         self._sum_bgr = np.ones((1, 3), np.float32)
+        self._pyr_kernel = np.float32([1, 4, 6, 4, 1]) / np.float32(16)
         # Work buffers of the working size, reused by every frame (fewer fresh allocations and
         # a working set that stays in cache): the filled frame, the difference, the smoothed
         # difference and one scratch image.
@@ -441,17 +442,17 @@ class ContactDetector:
         """
         h, w = diff.shape[:2]
         # |diff - low| in one pass (absdiff rounds the difference as subtract does).
-        low = cv2.pyrUp(cv2.pyrDown(diff), dst=self._work_buf, dstsize=(w, h))
+        low = cv2.pyrUp(self._pyr_down(diff), dst=self._work_buf, dstsize=(w, h))
         energy = cv2.transform(cv2.absdiff(diff, low, dst=low), self._sum_bgr)
         if excluded is None:
-            return cv2.blur(cv2.pyrDown(energy, dstsize=self._quarter), (3, 3))
+            return cv2.blur(self._pyr_down(energy), (3, 3))
         # 0 or 1 (255 / 255 is exactly 1 here as in float32).
         weight = cv2.multiply(cv2.compare(cv2.dilate(excluded, self._texture_grow), 0, cv2.CMP_EQ),
                               1.0 / 255.0, dtype=cv2.CV_32F)
         # Quarter size (Gaussian pyramid), then a normalised 3x3 mean: blocks under a marker
         # take the texture of the gel around them.
-        total = cv2.blur(cv2.pyrDown(cv2.multiply(energy, weight), dstsize=self._quarter), (3, 3))
-        share = cv2.blur(cv2.pyrDown(weight, dstsize=self._quarter), (3, 3))
+        total = cv2.blur(self._pyr_down(cv2.multiply(energy, weight)), (3, 3))
+        share = cv2.blur(self._pyr_down(weight), (3, 3))
         energy = cv2.divide(total, cv2.max(share, 0.05))
         # Blocks (nearly) all under markers know no texture: the gel's typical one, so that
         # they neither make contact nor bias the noise floor.
@@ -459,6 +460,16 @@ class ContactDetector:
         if cv2.countNonZero(blind):
             energy[blind > 0] = cv2.mean(energy, mask=cv2.bitwise_not(blind))[0]
         return energy
+
+    def _pyr_down(self, image: np.ndarray) -> np.ndarray:
+        """``cv2.pyrDown`` of a working-size image to quarter size, to float rounding: the
+        same 5-tap Gaussian with reflected border, then every second pixel.
+
+        OpenCV runs pyrDown on its thread pool whatever the size; waking the pool costs more
+        than this filter at 160x120 on a loaded machine (tens of microseconds per call)."""
+        k = self._pyr_kernel
+        blurred = cv2.sepFilter2D(image, -1, k, k, borderType=cv2.BORDER_REFLECT_101)
+        return cv2.resize(blurred, self._quarter, interpolation=cv2.INTER_NEAREST)
 
     def magnitude(self, frame: np.ndarray) -> np.ndarray:
         """The smoothed colour-change magnitude (float32, half size), grey levels summed over B, G, R."""
