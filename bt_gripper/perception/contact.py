@@ -259,6 +259,7 @@ class _Drift:
         self._design = _quadratic(gx.ravel(), gy.ravel()).astype(np.float64)
         self._size = (w, h)
         self._ridge = np.eye(6) * 1e-6
+        self._ones = np.ones(3)
 
     def remove(self, diff: np.ndarray, excluded: np.ndarray | None,
                scratch: np.ndarray | None = None) -> np.ndarray:
@@ -270,22 +271,25 @@ class _Drift:
             # Blocks mostly covered by markers are left out (their fill is an interpolation).
             cover = cv2.resize(excluded, self._grid, interpolation=cv2.INTER_AREA).ravel()
             keep = cover < 128
-            samples, design = samples[keep], design[keep]
+            if not keep.all():  # (boolean indexing costs several microseconds: only if needed)
+                samples, design = samples[keep], design[keep]
         count = len(samples)
         if count < 12:
             return diff
         # Start from the samples that changed little (drift is a few grey levels; contact
         # more), so that contact over most of the frame does not become the "drift"; only if
         # too few are quiet (a badly matching reference) start from all of them.
-        # (count_nonzero: the boolean sums below are a tenth of the cost of .sum().)
-        use = np.abs(samples).sum(axis=1) < _DRIFT_START_GREY
+        # (count_nonzero: the boolean sums below are a tenth of the cost of .sum(); the sums of
+        # |B|, |G|, |R| are products with ones: numpy's sum over a row of three costs 4 times.)
+        ones = self._ones
+        use = np.abs(samples) @ ones < _DRIFT_START_GREY
         quiet = np.count_nonzero(use)
         if quiet < count // 2:
             # Too few quiet samples: a reference of another session is off by more than a few
             # grey levels nearly everywhere. Then the quiet ones are those near the typical
             # (median) change, which is that session's offset, not contact; only if even
             # those are few (a frame mostly in contact) start from all samples.
-            centred = np.abs(samples - _median_rows(samples)).sum(axis=1) < _DRIFT_START_GREY
+            centred = np.abs(samples - _median_rows(samples)) @ ones < _DRIFT_START_GREY
             near_median = np.count_nonzero(centred)
             if near_median > quiet:
                 use, quiet = centred, near_median
@@ -304,7 +308,7 @@ class _Drift:
             coef = cv2.solve(gram, weighted.T @ samples, flags=cv2.DECOMP_CHOLESKY)[1]
             if round_ == _DRIFT_ROUNDS - 1:
                 break  # the last fit is kept: no trimming after it
-            residual = np.abs(samples - design @ coef).sum(axis=1)
+            residual = np.abs(samples - design @ coef) @ ones
             spread = float(np.partition(residual[use], n // 2)[n // 2])
             use = residual < max(_DRIFT_TRIM_FLOOR_GREY, 2.5 * spread)
         # The fitted surface at the grid's own points, interpolated up (bilinear: exact to a
