@@ -56,7 +56,8 @@ for elliptic contacts.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from functools import cached_property
 
 import cv2
 import numpy as np
@@ -100,7 +101,9 @@ class ContactMeasurement:
     """The contact found in one frame.
 
     Attributes:
-        mask: uint8 HxW (the frame's size), 255 in contact.
+        working_mask: uint8, 255 in contact, at the working size (a whole fraction of the
+            frame's size, ``frame_size_px``).
+        frame_size_px: ``(width, height)`` of the frame.
         area_px: pixels in contact, at the frame's size.
         area_mm2: the same on the gel.
         centroid_px: ``(x, y)`` of the contact, None without contact.
@@ -110,7 +113,8 @@ class ContactMeasurement:
         max_depth_mm: the deepest indentation (``depth`` method only, else None).
     """
 
-    mask: np.ndarray
+    working_mask: np.ndarray = field(repr=False)
+    frame_size_px: tuple[int, int]
     area_px: int
     area_mm2: float
     centroid_px: tuple[float, float] | None
@@ -118,6 +122,21 @@ class ContactMeasurement:
     blobs: int
     peak_grey: float
     max_depth_mm: float | None = None
+
+    @cached_property
+    def mask(self) -> np.ndarray:
+        """uint8 HxW (the frame's size), 255 in contact.
+
+        Made on first use (then kept): the nearest-neighbour enlargement of
+        ``working_mask``, each working pixel a block of the frame. A control loop that reads
+        only the area, centroid or ellipse never pays for it.
+        """
+        w, h = self.frame_size_px
+        if self.working_mask.shape == (h, w):
+            return self.working_mask
+        if self.area_px == 0:
+            return np.zeros((h, w), np.uint8)
+        return cv2.resize(self.working_mask, (w, h), interpolation=cv2.INTER_NEAREST)
 
 
 def _ellipse_kernel(size_px: int) -> np.ndarray:
@@ -155,6 +174,24 @@ class MarkerFiller:
         """``image`` (float32 HxWx3) with the masked pixels replaced by the colour around them."""
         return fill_masked(image, mask, self._sigma)
 
+    def fill_u8(self, image_u8: np.ndarray, mask: np.ndarray, out: np.ndarray | None = None,
+                scratch: np.ndarray | None = None) -> np.ndarray:
+        """:meth:`fill` of ``image_u8.astype(float32)`` (the same values), without its float
+        masking pass and copy: the masking is done on the 8-bit image, and the fill goes
+        into the converted image. ``out`` and ``scratch`` (float32 HxWx3, optional) are
+        work buffers: the result is written into ``out``; ``scratch`` is overwritten."""
+        if out is None:
+            out = np.empty(image_u8.shape, np.float32)
+        if scratch is None:
+            scratch = np.empty(image_u8.shape, np.float32)
+        valid = cv2.compare(mask, 0, cv2.CMP_EQ)
+        # 0/255 masking commutes with the exact uint8 -> float32 conversion.
+        # (An unmasked AND with the 3-channel mask: OpenCV's masked variant costs 3-6 times more.)
+        np.copyto(scratch, cv2.bitwise_and(image_u8, cv2.cvtColor(valid, cv2.COLOR_GRAY2BGR)))
+        np.copyto(out, image_u8)
+        cv2.copyTo(_fill_values(scratch, valid, self._sigma, scratch), mask, out)
+        return out
+
     @staticmethod
     def count(mask: np.ndarray) -> int:
         return cv2.connectedComponents(mask)[0] - 1
@@ -164,25 +201,31 @@ def fill_masked(image: np.ndarray, mask: np.ndarray, sigma_px: float = _INPAINT_
     """``image`` (float32 HxWx3) with the pixels under ``mask`` filled by the mean colour of the
     unmasked pixels around them (normalised convolution over blocks about 1.3 sigma wide)."""
     valid = cv2.compare(mask, 0, cv2.CMP_EQ)
+    out = image.copy()
+    cv2.copyTo(_fill_values(cv2.bitwise_and(image, image, mask=valid), valid, sigma_px), mask, out)
+    return out
+
+
+def _fill_values(masked: np.ndarray, valid: np.ndarray, sigma_px: float,
+                 out: np.ndarray | None = None) -> np.ndarray:
+    """The fill colour at every pixel (float32 HxWx3, into ``out`` if given, which may be
+    ``masked`` itself): the mean of the ``valid`` pixels of ``masked`` (the image, 0 where
+    not valid) around it."""
     # Normalised convolution on a grid of blocks sigma wide (area averaging), then
     # interpolated back: the same fill for a dot's few pixels as a Gaussian window, at a tenth
     # of the cost (OpenCV arithmetic throughout: numpy broadcasting over 3 channels is slow).
     # The weights are 0 or 1, so weighting is masking (no float multiply of 3 channels).
-    h, w = mask.shape
+    h, w = valid.shape
     # Blocks of about 2/3 sigma (a whole fraction of the image: the fast area-averaging path),
     # each pooling a 5x5 neighbourhood: a window about 3 sigma wide, which always reaches past
     # a marker to the gel around it.
     block = max(2, round(sigma_px / 1.5))
     grid = (max(2, w // block), max(2, h // block))
-    total = cv2.blur(cv2.resize(cv2.bitwise_and(image, image, mask=valid), grid,
-                                interpolation=cv2.INTER_AREA), (5, 5))
+    total = cv2.blur(cv2.resize(masked, grid, interpolation=cv2.INTER_AREA), (5, 5))
     norm = cv2.resize(valid, grid, interpolation=cv2.INTER_AREA).astype(np.float32)
     norm = cv2.max(cv2.blur(norm, (5, 5)), 0.255)
-    filled = cv2.resize(cv2.divide(total, cv2.merge([norm, norm, norm]), scale=255.0), (w, h),
-                        interpolation=cv2.INTER_LINEAR)
-    out = image.copy()
-    cv2.copyTo(filled, mask, out)
-    return out
+    return cv2.resize(cv2.divide(total, cv2.cvtColor(norm, cv2.COLOR_GRAY2BGR), scale=255.0), (w, h),
+                      dst=out, interpolation=cv2.INTER_LINEAR)
 
 
 def fill_masked_u8(image: np.ndarray, mask: np.ndarray, block_px: int) -> np.ndarray:
@@ -216,35 +259,45 @@ class _Drift:
         self._design = _quadratic(gx.ravel(), gy.ravel()).astype(np.float64)
         self._size = (w, h)
         self._ridge = np.eye(6) * 1e-6
+        self._ones = np.ones(3)
 
-    def remove(self, diff: np.ndarray, excluded: np.ndarray | None) -> np.ndarray:
-        """``diff`` minus its fitted drift (in place)."""
+    def remove(self, diff: np.ndarray, excluded: np.ndarray | None,
+               scratch: np.ndarray | None = None) -> np.ndarray:
+        """``diff`` minus its fitted drift (in place; ``scratch``, a work buffer of diff's
+        shape and type, is overwritten)."""
         samples = cv2.resize(diff, self._grid, interpolation=cv2.INTER_AREA).reshape(-1, 3).astype(np.float64)
         design = self._design
         if excluded is not None:
             # Blocks mostly covered by markers are left out (their fill is an interpolation).
             cover = cv2.resize(excluded, self._grid, interpolation=cv2.INTER_AREA).ravel()
             keep = cover < 128
-            samples, design = samples[keep], design[keep]
-        if len(samples) < 12:
+            if not keep.all():  # (boolean indexing costs several microseconds: only if needed)
+                samples, design = samples[keep], design[keep]
+        count = len(samples)
+        if count < 12:
             return diff
         # Start from the samples that changed little (drift is a few grey levels; contact
         # more), so that contact over most of the frame does not become the "drift"; only if
         # too few are quiet (a badly matching reference) start from all of them.
-        use = np.abs(samples).sum(axis=1) < _DRIFT_START_GREY
-        if use.sum() < len(samples) // 2:
+        # (count_nonzero: the boolean sums below are a tenth of the cost of .sum(); the sums of
+        # |B|, |G|, |R| are products with ones: numpy's sum over a row of three costs 4 times.)
+        ones = self._ones
+        use = np.abs(samples) @ ones < _DRIFT_START_GREY
+        quiet = np.count_nonzero(use)
+        if quiet < count // 2:
             # Too few quiet samples: a reference of another session is off by more than a few
             # grey levels nearly everywhere. Then the quiet ones are those near the typical
             # (median) change, which is that session's offset, not contact; only if even
             # those are few (a frame mostly in contact) start from all samples.
-            centred = np.abs(samples - np.median(samples, axis=0)).sum(axis=1) < _DRIFT_START_GREY
-            if centred.sum() > use.sum():
-                use = centred
-            if use.sum() < len(samples) // 4:
+            centred = np.abs(samples - _median_rows(samples)) @ ones < _DRIFT_START_GREY
+            near_median = np.count_nonzero(centred)
+            if near_median > quiet:
+                use, quiet = centred, near_median
+            if quiet < count // 4:
                 use[:] = True
         coef = np.zeros((6, 3))
         for round_ in range(_DRIFT_ROUNDS):
-            n = int(use.sum())
+            n = int(np.count_nonzero(use))
             if n < 12:
                 break
             # Normal equations of the 6-term fit over the samples in use (Cholesky; far
@@ -255,14 +308,37 @@ class _Drift:
             coef = cv2.solve(gram, weighted.T @ samples, flags=cv2.DECOMP_CHOLESKY)[1]
             if round_ == _DRIFT_ROUNDS - 1:
                 break  # the last fit is kept: no trimming after it
-            residual = np.abs(samples - design @ coef).sum(axis=1)
+            residual = np.abs(samples - design @ coef) @ ones
             spread = float(np.partition(residual[use], n // 2)[n // 2])
             use = residual < max(_DRIFT_TRIM_FLOOR_GREY, 2.5 * spread)
         # The fitted surface at the grid's own points, interpolated up (bilinear: exact to a
         # hundredth of a grey level for a surface this smooth, and far cheaper than per pixel).
         coarse = (self._design @ coef).astype(np.float32).reshape(self._grid[1], self._grid[0], 3)
-        drift = cv2.resize(coarse, self._size, interpolation=cv2.INTER_LINEAR)
+        drift = cv2.resize(coarse, self._size, dst=scratch, interpolation=cv2.INTER_LINEAR)
         return cv2.subtract(diff, drift, dst=diff)
+
+
+def _median_rows(samples: np.ndarray) -> np.ndarray:
+    """``np.median(samples, axis=0)`` (the same values) from one sort: several times cheaper
+    for a few hundred rows."""
+    ordered = np.sort(samples, axis=0)
+    n = len(ordered)
+    if n % 2:
+        return ordered[n // 2]
+    return (ordered[n // 2 - 1] + ordered[n // 2]) / 2.0
+
+
+def _low_quantiles(sample: np.ndarray) -> tuple[float, float]:
+    """The 5th percentile and the lower quartile of ``sample`` (1-D): its ``n // 20``-th and
+    ``n // 4``-th smallest values.
+
+    Two single partitions (the second over the lower quarter only): numpy's partition with
+    two positions at once costs four times as much, for the same values.
+    """
+    n = sample.size
+    part = np.partition(sample, n // 4)
+    # part[:n // 4 + 1] holds the n // 4 + 1 smallest values, so the n // 20-th among them.
+    return float(np.partition(part[:n // 4 + 1], n // 20)[n // 20]), float(part[n // 4])
 
 
 def _quadratic(u: np.ndarray, v: np.ndarray) -> np.ndarray:
@@ -313,6 +389,13 @@ class ContactDetector:
         size = 2 * math.ceil(2.0 * self._sigma) + 1
         self._smooth_kernel = (size, size)
         self._sum_bgr = np.ones((1, 3), np.float32)
+        self._pyr_kernel = np.float32([1, 4, 6, 4, 1]) / np.float32(16)
+        # Work buffers of the working size, reused by every frame (fewer fresh allocations and
+        # a working set that stays in cache): the filled frame, the difference, the smoothed
+        # difference and one scratch image.
+        work = (self._half[1], self._half[0], 3)
+        self._image_buf, self._diff_buf, self._smooth_buf, self._work_buf = (
+            np.empty(work, np.float32) for _ in range(4))
         self._min_blob = params.min_blob_px / (WORK_SCALE * WORK_SCALE)
         self._depth = (DepthReconstructor(calibration, self._half, mm_per_px * w / self._half[0])
                        if params.method == "depth" and calibration is not None else None)
@@ -330,22 +413,27 @@ class ContactDetector:
         return self._markers is not None
 
     def difference(self, frame: np.ndarray) -> np.ndarray:
-        """The half-size signed difference (float32 BGR), markers filled, drift removed."""
-        return self._difference(frame)[0]
+        """The half-size signed difference (float32 BGR, a new array), markers filled, drift
+        removed."""
+        return self._difference(frame)[0].copy()
 
     def _difference(self, frame: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
-        """The difference and the markers of frame and reference together (None: no markers)."""
+        """The difference (in a work buffer, overwritten by the next call) and the markers of
+        frame and reference together (None: no markers)."""
         check_frame(frame, "frame", self.reference.shape)
         small = cv2.resize(frame, self._half, interpolation=cv2.INTER_AREA)
-        image = small.astype(np.float32)
         excluded = None
+        image, diff, scratch = self._image_buf, self._diff_buf, self._work_buf
         if self._markers is not None and self._ref_markers is not None:
             dots = self._markers.mask(small)
-            image = self._markers.fill(image, dots)
+            self._markers.fill_u8(small, dots, image, scratch)
             excluded = cv2.bitwise_or(dots, self._ref_markers)
-        diff = cv2.subtract(image, self._ref_half)
+            cv2.subtract(image, self._ref_half, dst=diff)
+        else:
+            # Converted and subtracted in one pass (the uint8 values convert exactly).
+            cv2.subtract(small, self._ref_half, dst=diff, dtype=cv2.CV_32F)
         if self._drift is not None:
-            diff = self._drift.remove(diff, excluded)
+            self._drift.remove(diff, excluded, scratch)
         return diff, excluded
 
     def texture(self, diff: np.ndarray, excluded: np.ndarray | None) -> np.ndarray:
@@ -357,16 +445,18 @@ class ContactDetector:
         a rough or patterned surface) has it even where its mean colour matches the reference.
         """
         h, w = diff.shape[:2]
-        low = cv2.pyrUp(cv2.pyrDown(diff), dstsize=(w, h))
-        energy = cv2.transform(cv2.absdiff(cv2.subtract(diff, low), 0.0), self._sum_bgr)
+        # |diff - low| in one pass (absdiff rounds the difference as subtract does).
+        low = cv2.pyrUp(self._pyr_down(diff), dst=self._work_buf, dstsize=(w, h))
+        energy = cv2.transform(cv2.absdiff(diff, low, dst=low), self._sum_bgr)
         if excluded is None:
-            return cv2.blur(cv2.pyrDown(energy, dstsize=self._quarter), (3, 3))
-        weight = cv2.compare(cv2.dilate(excluded, self._texture_grow), 0, cv2.CMP_EQ).astype(np.float32)
-        weight *= np.float32(1.0 / 255.0)
+            return cv2.blur(self._pyr_down(energy), (3, 3))
+        # 0 or 1 (255 / 255 is exactly 1 here as in float32).
+        weight = cv2.multiply(cv2.compare(cv2.dilate(excluded, self._texture_grow), 0, cv2.CMP_EQ),
+                              1.0 / 255.0, dtype=cv2.CV_32F)
         # Quarter size (Gaussian pyramid), then a normalised 3x3 mean: blocks under a marker
         # take the texture of the gel around them.
-        total = cv2.blur(cv2.pyrDown(cv2.multiply(energy, weight), dstsize=self._quarter), (3, 3))
-        share = cv2.blur(cv2.pyrDown(weight, dstsize=self._quarter), (3, 3))
+        total = cv2.blur(self._pyr_down(cv2.multiply(energy, weight)), (3, 3))
+        share = cv2.blur(self._pyr_down(weight), (3, 3))
         energy = cv2.divide(total, cv2.max(share, 0.05))
         # Blocks (nearly) all under markers know no texture: the gel's typical one, so that
         # they neither make contact nor bias the noise floor.
@@ -375,28 +465,38 @@ class ContactDetector:
             energy[blind > 0] = cv2.mean(energy, mask=cv2.bitwise_not(blind))[0]
         return energy
 
+    def _pyr_down(self, image: np.ndarray) -> np.ndarray:
+        """``cv2.pyrDown`` of a working-size image to quarter size, to float rounding: the
+        same 5-tap Gaussian with reflected border, then every second pixel.
+
+        OpenCV runs pyrDown on its thread pool whatever the size; waking the pool costs more
+        than this filter at 160x120 on a loaded machine (tens of microseconds per call)."""
+        k = self._pyr_kernel
+        blurred = cv2.sepFilter2D(image, -1, k, k, borderType=cv2.BORDER_REFLECT_101)
+        return cv2.resize(blurred, self._quarter, interpolation=cv2.INTER_NEAREST)
+
     def magnitude(self, frame: np.ndarray) -> np.ndarray:
         """The smoothed colour-change magnitude (float32, half size), grey levels summed over B, G, R."""
-        return self._magnitude(self.difference(frame))
+        return self._magnitude(self._difference(frame)[0])
 
     def _smoothed(self, diff: np.ndarray) -> np.ndarray:
         """The signed difference smoothed over ``smoothing_px`` (a kernel to 2 sigma: the
         default 9-tap one costs twice as much for the same averaging of noise)."""
         if self._sigma > 0:
-            return cv2.GaussianBlur(diff, self._smooth_kernel, self._sigma)
+            return cv2.GaussianBlur(diff, self._smooth_kernel, self._sigma, dst=self._smooth_buf)
         return diff
 
     def _magnitude(self, diff: np.ndarray) -> np.ndarray:
         return self._abs_sum(self._smoothed(diff))
 
     def _abs_sum(self, smooth: np.ndarray) -> np.ndarray:
-        return cv2.transform(cv2.absdiff(smooth, 0.0), self._sum_bgr)
+        return cv2.transform(cv2.absdiff(smooth, 0.0, dst=self._work_buf), self._sum_bgr)
 
     def depth_mm(self, frame: np.ndarray) -> np.ndarray:
         """The reconstructed indentation (float32 mm, half size); ``depth`` method only."""
         if self._depth is None:
             raise ValueError("depth_mm: the detector was not made with method depth")
-        diff = self.difference(frame)
+        diff = self._difference(frame)[0]
         magnitude = self._magnitude(diff)
         return self._depth.depth_mm(diff * self._gain, magnitude > self._floor(magnitude))
 
@@ -413,9 +513,11 @@ class ContactDetector:
             raw = cv2.compare(depth, self.params.depth_threshold_mm, cv2.CMP_GT)
         else:
             floor = self._floor(magnitude)
-            raw = self._difference_mask(magnitude, floor)
             if floor <= self.params.threshold_grey:
-                return self._measurement(raw, peak, max_depth)
+                if peak <= floor:
+                    return self._empty(peak, max_depth)  # no pixel above the floor: no region
+                return self._measurement(self._difference_mask(magnitude, floor), peak, max_depth)
+            raw = self._difference_mask(magnitude, floor)
             # The frame's noise floor rose above threshold_grey: the reference fits the frame
             # poorly (one of another session, heavy drift). Then an imprint whose mean colour
             # matches the reference's shading can hide in the colour change, so its texture is
@@ -427,6 +529,8 @@ class ContactDetector:
             if textured is not None:
                 raw = cv2.bitwise_or(raw, textured)
                 strong = cv2.bitwise_or(strong, textured)
+            elif peak <= floor:
+                return self._empty(peak, max_depth)  # nothing above the floor, no texture
             return self._measurement(raw, peak, max_depth, strong)
         return self._measurement(raw, peak, max_depth)
 
@@ -445,17 +549,16 @@ class ContactDetector:
         floor = self.params.texture_grey
         if float(energy.max()) <= floor:
             return None
-        sample = energy.ravel()
-        n = sample.size
-        low, quartile = np.partition(sample, (n // 20, n // 4))[[n // 20, n // 4]]
-        floor = max(floor, _TEXTURE_GAIN * float(quartile),
-                    float(quartile) + _TEXTURE_SPREAD * float(quartile - low))
+        low, quartile = _low_quantiles(energy.ravel())
+        floor = max(floor, _TEXTURE_GAIN * quartile, quartile + _TEXTURE_SPREAD * (quartile - low))
         textured = cv2.compare(energy, floor, cv2.CMP_GT)
         # Only where most of a block reads clear contact (specks at marker edges do not count).
         near = cv2.compare(cv2.resize(rims, self._quarter, interpolation=cv2.INTER_AREA), 127, cv2.CMP_GT)
         near = cv2.dilate(near, self._texture_band)
         seeds = cv2.bitwise_and(textured, cv2.compare(near, 0, cv2.CMP_EQ))
         seeds = cv2.morphologyEx(seeds, cv2.MORPH_OPEN, self._texture_open)
+        if not cv2.countNonZero(seeds):
+            return None  # no broad textured region: nothing to grow back
         # A broad region is grown back over the band (within the texture): it then meets the
         # colour change's contact instead of stopping a band short of it.
         grown = cv2.bitwise_and(cv2.dilate(seeds, self._texture_band), textured)
@@ -468,10 +571,8 @@ class ContactDetector:
         magnitude and its spread below it: it holds while contact covers up to three quarters
         of the frame.
         """
-        sample = magnitude[::4, ::4].ravel()
-        n = sample.size
-        low, quartile = np.partition(sample, (n // 20, n // 4))[[n // 20, n // 4]]
-        noise = float(quartile) + self.params.noise_factor * float(quartile - low)
+        low, quartile = _low_quantiles(magnitude[::4, ::4].ravel())
+        noise = quartile + self.params.noise_factor * (quartile - low)
         return max(self.params.threshold_grey, noise)
 
     def _difference_mask(self, magnitude: np.ndarray, floor: float | None = None) -> np.ndarray:
@@ -495,7 +596,6 @@ class ContactDetector:
             raw = cv2.morphologyEx(raw, cv2.MORPH_CLOSE, self._close)
         contours, _ = cv2.findContours(raw, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
         kept = [c for c in contours if cv2.contourArea(c) >= self._min_blob]
-        w, h = self._full
         if len(kept) > 1 and strong is not None:
             kept = self._seeded(kept, strong)
         small = np.zeros(raw.shape, np.uint8)
@@ -504,14 +604,15 @@ class ContactDetector:
             if len(kept) == 1 and strong is not None and not cv2.countNonZero(cv2.bitwise_and(small, strong)):
                 kept = []
         if not kept:
-            return ContactMeasurement(np.zeros((h, w), np.uint8), 0, 0.0, None, None, 0, peak, max_depth)
+            return self._empty(peak, max_depth)
         # Each working pixel stands for a 2x2 block of the frame: the full-size mask is the
-        # nearest-neighbour enlargement, its area four times the working count (exactly).
-        mask = cv2.resize(small, self._full, interpolation=cv2.INTER_NEAREST)
+        # nearest-neighbour enlargement (made when asked for), its area four times the
+        # working count (exactly).
         area_px = WORK_SCALE * WORK_SCALE * cv2.countNonZero(small)
         centroid, ellipse = _moment_ellipse(small, WORK_SCALE)
         return ContactMeasurement(
-            mask=mask,
+            working_mask=small,
+            frame_size_px=self._full,
             area_px=int(area_px),
             area_mm2=float(area_px) * self.mm_per_px * self.mm_per_px,
             centroid_px=centroid,
@@ -520,6 +621,11 @@ class ContactDetector:
             peak_grey=peak,
             max_depth_mm=max_depth,
         )
+
+    def _empty(self, peak: float, max_depth: float | None) -> ContactMeasurement:
+        """The measurement of a frame without contact."""
+        return ContactMeasurement(np.zeros((self._half[1], self._half[0]), np.uint8), self._full,
+                                  0, 0.0, None, None, 0, peak, max_depth)
 
     @staticmethod
     def _seeded(contours: list[np.ndarray], strong: np.ndarray) -> list[np.ndarray]:
