@@ -12,8 +12,8 @@ median, depth path <= 3 ms median (gs_sdk's DCT Poisson alone takes about 3.4 ms
 Then **simulated frames** (``drivers/sim``: sigma 1.5 grey levels of noise, with and without
 markers) with known ground truth. Printed, median and p99 per frame:
 
-- contact area (:class:`~bt_gripper.perception.contact.ContactDetector.measure`: mask, area,
-  centroid, ellipse) and, side by side in the same run on the same frames, the gs_sdk-style
+- contact area (:class:`~bt_gripper.perception.contact.ContactDetector.measure`: the
+  half-size mask, area, centroid, ellipse; the full-size mask is made only when read) and, side by side in the same run on the same frames, the gs_sdk-style
   colour-distance mask (:func:`~bt_gripper.perception.colour_distance.colour_distance_mask`,
   mask and pixel count only), with the ratio, and both masks' area error against the truth;
 - card edges (:meth:`~bt_gripper.perception.card.CardDetector.edges`) and digit presence
