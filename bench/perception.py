@@ -13,9 +13,10 @@ Then **simulated frames** (``drivers/sim``: sigma 1.5 grey levels of noise, with
 markers) with known ground truth. Printed, median and p99 per frame:
 
 - contact area (:class:`~bt_gripper.perception.contact.ContactDetector.measure`: the
-  half-size mask, area, centroid, ellipse; the full-size mask is made only when read) and, side by side in the same run on the same frames, the gs_sdk-style
-  colour-distance mask (:func:`~bt_gripper.perception.colour_distance.colour_distance_mask`,
-  mask and pixel count only), with the ratio, and both masks' area error against the truth;
+  half-size mask, area, centroid, ellipse; the full-size mask is made only when read) and,
+  side by side in the same run on the same frames, the gs_sdk-style colour-distance mask
+  (:func:`~bt_gripper.perception.colour_distance.colour_distance_mask`, mask and pixel count
+  only), with the ratio, and both masks' area error against the truth;
 - card edges (:meth:`~bt_gripper.perception.card.CardDetector.edges`) and digit presence
   (:meth:`~bt_gripper.perception.card.CardDetector.digits`: edges plus the integrated relief),
   with, side by side on the same frames, the relief as issue 4 computed it (half resolution,
