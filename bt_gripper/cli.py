@@ -151,7 +151,7 @@ def _register_section_checks() -> None:
     def parsed(data: dict[str, Any]) -> list[tuple[str, str]]:
         for parse in (MpcConfig.from_config, TactileConfig.from_config, RubConfig.from_config):
             parse(data)  # raises ConfigFieldError(key, message), reported located
-        return _calibration_problems(TactileConfig.from_config(data))
+        return _calibration_problems(TactileConfig.from_config(data), data.get("backend", "sim"))
 
     register_section_check(parsed, ("mpc", "tactile", "rub"))
     register_section_check(check_real, ("real",))
@@ -159,17 +159,27 @@ def _register_section_checks() -> None:
     register_section_check(lambda data: [], ("limits", "poses", "sim", "objects", "media", "skills"))
 
 
-def _calibration_problems(tactile: Any) -> list[tuple[str, str]]:
+def _calibration_problems(tactile: Any, backend: Any) -> list[tuple[str, str]]:
     """``method: depth``'s calibration file, read now: a bad one fails before a device moves
-    (a skill reads it again when it starts; the file is small)."""
-    if tactile.contact.method != "depth" or not tactile.contact.calibration:
+    (a skill reads it again when it starts; the file is small). The shipped tables belong to
+    one sensor each: the real Mini's (``default``) reads the simulated sensor's frames wrong
+    (depth about half, centroids 10-20 px off), and the other way round."""
+    name = tactile.contact.calibration
+    if tactile.contact.method != "depth" or not name:
         return []
+    key = "tactile.contact.calibration"
+    if backend == "sim" and name == "default":
+        return [(key, "'default' is the real GelSight Mini's table; the simulated cell's sensor "
+                      "shades slopes with its own lights: use calibration: sim")]
+    if backend == "real" and name == "sim":
+        return [(key, "'sim' is the simulated sensor's table; the real cell needs its sensor's "
+                      "own (calibrate-tactile, docs/tactile.md) or 'default', the shipped Mini table")]
     from .commands._tactile_io import check_calibration
 
     try:
-        check_calibration(tactile.contact.calibration, tactile.mm_per_px)
+        check_calibration(name, tactile.mm_per_px)
     except ValueError as exc:
-        return [("tactile.contact.calibration", str(exc))]
+        return [(key, str(exc))]
     return []
 
 

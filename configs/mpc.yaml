@@ -45,7 +45,8 @@ tactile:
   contact:                    # contact mask (see perception/contact.py and docs/tactile.md)
     method: difference        # difference (no calibration) or depth (needs calibration:)
     # calibration: default    # colour-to-slope table for method depth: a .npz made by
-                              #   calibrate-tactile, or default (the shipped GelSight Mini one)
+                              #   calibrate-tactile, default (the shipped GelSight Mini one)
+                              #   or sim (the simulated sensor's; the sim backend needs it)
     threshold_grey: 7.0       # lowest smoothed magnitude in contact, grey levels summed over B, G, R
     noise_factor: 4.0         # noise floor: lower quartile + this many times its spread to the 5th pct
     relative_threshold: 0.4   # fraction of the local peak magnitude still in contact, 0..1

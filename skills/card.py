@@ -60,16 +60,17 @@ class _CardSense:
     """The card seen on new GelSight frames against the reference."""
 
     def __init__(self, tactile: Any, reference: np.ndarray, config: dict[str, Any]) -> None:
+        from bt_gripper.commands._tactile_io import contact_detector
         from bt_gripper.perception.card import CardDetector
         from bt_gripper.perception.config import TactileConfig
-        from bt_gripper.perception.contact import ContactDetector
         from bt_gripper.perception.reference import Reference
 
         params = TactileConfig.from_config(config)
         self.reference = Reference(reference_image(reference), 1)
         self.tactile = tactile
         self.cards = CardDetector(self.reference, params.card)
-        self.contact = ContactDetector(self.reference, params.contact, mm_per_px=float(tactile.mm_per_px))
+        # The configured method, as the singulation skills measure it (depth loads its table).
+        self.contact = contact_detector(self.reference, params.contact, mm_per_px=float(tactile.mm_per_px))
         self.last_frame = -1
 
     def fresh(self) -> np.ndarray | None:

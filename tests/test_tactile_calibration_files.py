@@ -108,12 +108,16 @@ def test_a_run_with_a_bad_calibration_exits_2_at_the_config_key_before_the_tree_
 def test_the_monitor_masks_contact_with_the_configured_method(method):
     renderer = GelSightRenderer(GelSightSimConfig(), seed=3)
     reference = renderer.render(np.zeros((240, 320), np.float32))
-    ball = renderer.render(shapes.sphere(5.0, 0.6))
-    contact = {"method": method} if method == "difference" else {"method": method, "calibration": "default"}
+    height = shapes.sphere(5.0, 0.6, (2.0, -1.5))
+    ball = renderer.render(height)
+    contact = {"method": method} if method == "difference" else {"method": method, "calibration": "sim"}
     overlay = ContactOverlay({"tactile": {"contact": contact}})
     overlay.set_reference(reference)
     mask, area = overlay.measure(ball)
     assert mask is not None and area is not None
-    assert 1000 < area < 8000  # a 5 mm ball 0.6 mm deep: about 2500 px of the 320x240 frame
+    # The region the method reads: the whole contact (difference), or deeper than its threshold.
+    inside = height > (0.0 if method == "difference" else 0.18)
+    assert area == pytest.approx(np.count_nonzero(inside), rel=0.15)
+    assert np.count_nonzero((mask > 0) & inside) > 0.85 * np.count_nonzero(inside)
     _, empty = overlay.measure(reference)
     assert empty == 0

@@ -20,13 +20,18 @@ from bt_gripper.perception.reference import Reference
 
 SCALE_TOLERANCE = 0.01  # a calibration's mm/px may differ from the configured one by this share
 IMAGE_SUFFIXES = {".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff"}
-DEFAULT_CALIBRATION = (Path(__file__).resolve().parents[1] / "perception" / "calibrations"
-                       / "gelsight_mini.npz")
+_SHIPPED = Path(__file__).resolve().parents[1] / "perception" / "calibrations"
+DEFAULT_CALIBRATION = _SHIPPED / "gelsight_mini.npz"
+SIM_CALIBRATION = _SHIPPED / "sim_gelsight.npz"
+# The shipped tables by name: the real GelSight Mini's, and the simulated sensor's (whose
+# lights shade slopes differently: each reads the other's frames wrong).
+SHIPPED_CALIBRATIONS = {"default": DEFAULT_CALIBRATION, "sim": SIM_CALIBRATION}
 
 
 def calibration_path(name: str) -> Path:
-    """The file of a ``calibration:`` value (``default`` is the shipped GelSight Mini table)."""
-    return DEFAULT_CALIBRATION if name == "default" else Path(name)
+    """The file of a ``calibration:`` value (``default``: the shipped GelSight Mini table;
+    ``sim``: the simulated sensor's; anything else: a path)."""
+    return SHIPPED_CALIBRATIONS.get(name, Path(name))
 
 
 def read_calibration(name: str) -> DepthCalibration:

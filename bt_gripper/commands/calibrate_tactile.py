@@ -2,13 +2,16 @@
 
     python main.py calibrate-tactile --reference BG.png --balls DIR --diameter-mm D --out CAL.npz
                                      [--pattern 'ball_*.png'] [--shrink-px 1]
+    python main.py calibrate-tactile --from-sim [--presses 40] [--seed S] --diameter-mm D --out CAL.npz
 
 ``--reference`` is a no-contact frame (or several, or a folder of them: averaged); ``--balls``
 a folder (or files) of presses of one ball of ``--diameter-mm``, at many places on the gel,
 each fully or partly on it (partial presses are skipped). The table goes to ``--out``; select
 it with ``tactile.contact.method: depth`` and ``tactile.contact.calibration: CAL.npz``. It
 prints every press's contact circle, its reconstructed deepest point, and how far the depth
-falls from there to the circle against the ball's cap over the circle (1.00 is right). See
+falls from there to the circle against the ball's cap over the circle (1.00 is right).
+``--from-sim`` renders the reference and the presses with the simulated cell's sensor (the
+``sim.tactile`` configuration) instead: the shipped ``calibration: sim`` is made so. See
 docs/tactile.md. Exit status: 0 done, 2 bad input (unreadable images, too few usable presses).
 """
 
@@ -18,6 +21,8 @@ import argparse
 import sys
 from pathlib import Path
 from typing import Any
+
+import numpy as np
 
 from bt_gripper.fields import ConfigFieldError
 from bt_gripper.perception.calibration import fit_calibration
@@ -31,10 +36,14 @@ EXIT_OK, EXIT_BAD_INPUT = 0, 2
 
 def configure_parser(parser: argparse.ArgumentParser) -> None:
     """Adds --reference, --balls, --diameter-mm, --out, --pattern and --shrink-px."""
-    parser.add_argument("--reference", nargs="+", required=True, metavar="BG",
+    parser.add_argument("--reference", nargs="+", metavar="BG",
                         help="no-contact frame(s) or a folder of them, averaged")
-    parser.add_argument("--balls", nargs="+", required=True, metavar="DIR",
+    parser.add_argument("--balls", nargs="+", metavar="DIR",
                         help="folder(s) or files of presses of the ball")
+    parser.add_argument("--from-sim", action="store_true",
+                        help="render the reference and the presses with the simulated sensor instead")
+    parser.add_argument("--presses", type=int, default=40, metavar="N",
+                        help="with --from-sim: how many presses to render (default 40)")
     parser.add_argument("--diameter-mm", type=float, required=True, metavar="D",
                         help="the ball's diameter, mm")
     parser.add_argument("--out", required=True, metavar="CAL.npz", help="calibration file to write")
@@ -54,16 +63,10 @@ def run(args: argparse.Namespace, config: dict[str, Any]) -> int:
     try:
         if not args.diameter_mm > 0:
             raise ValueError(f"--diameter-mm: expected a value > 0, got {args.diameter_mm:g}")
-        refs = [p for name in args.reference for p in image_files(Path(name))]
-        reference = Reference.from_frames([read_image(p) for p in refs])
-        paths = [p for name in args.balls for p in _matching(Path(name), args.pattern)]
-        if not paths:
-            raise ValueError(f"--balls: no images match {args.pattern!r}")
-        presses = [read_image(p) for p in paths]
-        for path, image in zip(paths, presses, strict=True):
-            if image.shape != reference.shape:
-                raise ValueError(f"{path}: size {image.shape[1]}x{image.shape[0]} differs from the "
-                                 f"reference's {reference.shape[1]}x{reference.shape[0]}")
+        if args.from_sim:
+            reference, paths, presses = _from_sim(args, config)
+        else:
+            reference, paths, presses = _from_files(args)
         result = fit_calibration(reference, presses, diameter_mm=args.diameter_mm,
                                  mm_per_px=tactile.mm_per_px, params=tactile.contact,
                                  shrink_px=args.shrink_px)
@@ -100,6 +103,42 @@ def run(args: argparse.Namespace, config: dict[str, Any]) -> int:
           f"{ratios[len(ratios) // 2]:.2f} (range {ratios[0]:.2f}..{ratios[-1]:.2f})")
     print(f"wrote {out}")
     return EXIT_OK
+
+
+def _from_files(args: argparse.Namespace) -> tuple[Reference, list[Path], list[np.ndarray]]:
+    for option, value in (("--reference", args.reference), ("--balls", args.balls)):
+        if not value:
+            raise ValueError(f"{option} is needed (or --from-sim)")
+    refs = [p for name in args.reference for p in image_files(Path(name))]
+    reference = Reference.from_frames([read_image(p) for p in refs])
+    paths = [p for name in args.balls for p in _matching(Path(name), args.pattern)]
+    if not paths:
+        raise ValueError(f"--balls: no images match {args.pattern!r}")
+    presses = [read_image(p) for p in paths]
+    for path, image in zip(paths, presses, strict=True):
+        if image.shape != reference.shape:
+            raise ValueError(f"{path}: size {image.shape[1]}x{image.shape[0]} differs from the "
+                             f"reference's {reference.shape[1]}x{reference.shape[0]}")
+    return reference, paths, presses
+
+
+def _from_sim(args: argparse.Namespace,
+              config: dict[str, Any]) -> tuple[Reference, list[Path], list[np.ndarray]]:
+    """The simulated sensor's reference and presses (named ``sim_press_NN`` in the printout)."""
+    from drivers.sim.ball_presses import ball_presses
+    from drivers.sim.config import parse_sim_config
+    from drivers.sim.gelsight import GelSightRenderer
+
+    if args.reference or args.balls:
+        raise ValueError("--from-sim renders its own frames: give no --reference or --balls")
+    if args.presses < 3:
+        raise ValueError(f"--presses: expected at least 3, got {args.presses}")
+    sim = parse_sim_config(config)  # the sim.tactile sensor, and the seed (--seed)
+    renderer = GelSightRenderer(sim.tactile.render, seed=sim.seed)
+    references, presses = ball_presses(renderer, diameter_mm=args.diameter_mm, count=args.presses,
+                                       seed=sim.seed)
+    paths = [Path(f"sim_press_{i:02d}") for i in range(len(presses))]
+    return Reference.from_frames(references), paths, presses
 
 
 def _matching(path: Path, pattern: str) -> list[Path]:
