@@ -163,7 +163,7 @@ def _calibration_problems(tactile: Any, backend: Any) -> list[tuple[str, str]]:
     """``method: depth``'s calibration file, read now: a bad one fails before a device moves
     (a skill reads it again when it starts; the file is small). The shipped tables belong to
     one sensor each: the real Mini's (``default``) reads the simulated sensor's frames wrong
-    (depth about half, centroids 10-20 px off), and the other way round."""
+    (depth about 0.6 of the truth, contact centres 20-40 px off), and the other way round."""
     name = tactile.contact.calibration
     if tactile.contact.method != "depth" or not name:
         return []

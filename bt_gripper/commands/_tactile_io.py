@@ -39,7 +39,7 @@ def read_calibration(name: str) -> DepthCalibration:
     path = calibration_path(name)
     if not path.is_file():
         raise ValueError(f"{path}: no such calibration file (make one with calibrate-tactile, "
-                         "or use 'default')")
+                         "or use a shipped one: 'default' for the GelSight Mini, 'sim' in the sim)")
     not_npz = "not the .npz archive calibrate-tactile writes"
     try:
         # allow_pickle stays off: a calibration holds arrays only, and a pickle can run code.

@@ -35,7 +35,8 @@ EXIT_OK, EXIT_BAD_INPUT = 0, 2
 
 
 def configure_parser(parser: argparse.ArgumentParser) -> None:
-    """Adds --reference, --balls, --diameter-mm, --out, --pattern and --shrink-px."""
+    """Adds --reference, --balls (or --from-sim, --presses), --diameter-mm, --out, --pattern
+    and --shrink-px."""
     parser.add_argument("--reference", nargs="+", metavar="BG",
                         help="no-contact frame(s) or a folder of them, averaged")
     parser.add_argument("--balls", nargs="+", metavar="DIR",
