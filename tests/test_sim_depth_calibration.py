@@ -108,3 +108,12 @@ def test_calibrate_tactile_source_options_are_checked(tmp_path, capsys, argv, er
     assert main(["calibrate-tactile", *argv, "--diameter-mm", "6.31", "--out", str(out)]) == 2
     assert error in capsys.readouterr().err
     assert not Path(out).exists()
+
+
+def test_from_sim_fits_at_the_scale_the_simulated_sensor_renders_at(tmp_path, capsys):
+    out = tmp_path / "fine.npz"
+    argv = ["calibrate-tactile", "--from-sim", "--presses", "12", "--diameter-mm", "6.31",
+            "--out", str(out), "--set", "sim.tactile.mm_per_px=0.05"]
+    assert main(argv) == 0
+    assert "0.05 mm/px" in capsys.readouterr().out
+    assert read_calibration(str(out)).mm_per_px == pytest.approx(0.05)

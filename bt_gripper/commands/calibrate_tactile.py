@@ -64,12 +64,13 @@ def run(args: argparse.Namespace, config: dict[str, Any]) -> int:
     try:
         if not args.diameter_mm > 0:
             raise ValueError(f"--diameter-mm: expected a value > 0, got {args.diameter_mm:g}")
+        mm_per_px = tactile.mm_per_px
         if args.from_sim:
-            reference, paths, presses = _from_sim(args, config)
+            reference, paths, presses, mm_per_px = _from_sim(args, config)
         else:
             reference, paths, presses = _from_files(args)
         result = fit_calibration(reference, presses, diameter_mm=args.diameter_mm,
-                                 mm_per_px=tactile.mm_per_px, params=tactile.contact,
+                                 mm_per_px=mm_per_px, params=tactile.contact,
                                  shrink_px=args.shrink_px)
         out = Path(args.out)
         write_calibration(out, result.calibration)
@@ -79,7 +80,7 @@ def run(args: argparse.Namespace, config: dict[str, Any]) -> int:
     checks = {c.index: (c, ratio, deepest) for c, ratio, deepest
               in zip(result.contacts, result.depth_ratio, result.max_depth_mm, strict=True)}
     print(f"calibrate-tactile: {len(paths)} images, ball {args.diameter_mm:g} mm, "
-          f"{tactile.mm_per_px:g} mm/px")
+          f"{mm_per_px:g} mm/px")
     found = {c.index: c for c in result.circles}
     rejected = dict(result.rejected)
     for index, path in enumerate(paths):
@@ -124,8 +125,9 @@ def _from_files(args: argparse.Namespace) -> tuple[Reference, list[Path], list[n
 
 
 def _from_sim(args: argparse.Namespace,
-              config: dict[str, Any]) -> tuple[Reference, list[Path], list[np.ndarray]]:
-    """The simulated sensor's reference and presses (named ``sim_press_NN`` in the printout)."""
+              config: dict[str, Any]) -> tuple[Reference, list[Path], list[np.ndarray], float]:
+    """The simulated sensor's reference, presses (named ``sim_press_NN`` in the printout) and
+    scale (``sim.tactile.mm_per_px``: the one it renders at)."""
     from drivers.sim.ball_presses import ball_presses
     from drivers.sim.config import parse_sim_config
     from drivers.sim.gelsight import GelSightRenderer
@@ -139,7 +141,7 @@ def _from_sim(args: argparse.Namespace,
     references, presses = ball_presses(renderer, diameter_mm=args.diameter_mm, count=args.presses,
                                        seed=sim.seed)
     paths = [Path(f"sim_press_{i:02d}") for i in range(len(presses))]
-    return Reference.from_frames(references), paths, presses
+    return Reference.from_frames(references), paths, presses, sim.tactile.render.mm_per_px
 
 
 def _matching(path: Path, pattern: str) -> list[Path]:
