@@ -78,8 +78,10 @@ def test_every_ball_press_is_found_at_its_place(default, ball_reference, presses
             assert math.dist(measured.centroid_px, (cx, cy)) < 0.3 * radius_px, path.name
 
 
-def test_on_gel_presses_have_the_calibrated_area(default, depth, presses):
-    """Default-method area against the spherical cap of the calibrated depth."""
+@pytest.fixture(scope="module")
+def cap_area_ratios(default, depth, presses) -> np.ndarray:
+    """Per fully-on-gel press: the default method's area over the spherical cap's area implied
+    by the calibrated depth's peak, pi (2 R d - d^2)."""
     ratios = []
     for path in presses["on"]:
         frame = read(path)
@@ -87,7 +89,12 @@ def test_on_gel_presses_have_the_calibrated_area(default, depth, presses):
         r = ball_radius_mm(path)
         cap_px = math.pi * (2 * r * d - d * d) / MM_PER_PX**2
         ratios.append(default.measure(frame).area_px / cap_px)
-    ratios = np.asarray(ratios)
+    return np.asarray(ratios)
+
+
+def test_on_gel_presses_have_the_calibrated_area(cap_area_ratios):
+    """Default-method area against the spherical cap of the calibrated depth."""
+    ratios = cap_area_ratios
     assert abs(np.median(ratios) - 1.0) < 0.10, ratios.round(2)
     # Half the presses within 15 %, all within 65 %: where the LEDs light the gel's sag on one
     # side of the ball strongly, the mask takes in a bulge of it (see docs/tactile.md).
@@ -109,15 +116,9 @@ def test_partial_presses_read_a_partial_area(default, presses):
                    "it is 1.08x (6.31 mm) and 1.15x (9.5 mm) the radius of the rim the raw frame shows "
                    "(rim_radius_px), the mask 1.06x; 8 of these 12 presses within 15 %, 0.82..1.33 "
                    "(docs/tactile.md, limits)")
-def test_on_gel_presses_have_the_calibrated_area_within_15_percent(default, depth, presses):
+def test_on_gel_presses_have_the_calibrated_area_within_15_percent(cap_area_ratios):
     """The issue's rule: every fully-on-gel press within 15 % of its calibrated cap's area."""
-    ratios = []
-    for path in presses["on"]:
-        frame = read(path)
-        d = depth.measure(frame).max_depth_mm
-        r = ball_radius_mm(path)
-        ratios.append(default.measure(frame).area_px / (math.pi * (2 * r * d - d * d) / MM_PER_PX**2))
-    assert np.all(np.abs(np.asarray(ratios) - 1.0) < 0.15), np.round(ratios, 2)
+    assert np.all(np.abs(cap_area_ratios - 1.0) < 0.15), cap_area_ratios.round(2)
 
 
 def rim_radius_px(frame: np.ndarray, reference: Reference) -> float:

@@ -188,7 +188,7 @@ class ServerProcess:
     """The live monitor's server process, as the run's process sees it.
 
     :meth:`start` spawns it and waits until it listens (or reports why it cannot: OSError);
-    :attr:`handover` (or :meth:`sink`) takes each tick's snapshot; :meth:`finish` sends the
+    :attr:`handover` takes each tick's snapshot; :meth:`finish` sends the
     run's last events and waits until a connected page got them; :meth:`close` ends the
     process (joined with a timeout, then terminated).
     """
@@ -259,11 +259,6 @@ class ServerProcess:
                 return ("error", f"the monitor's server process ended while starting (exit status {code})")
             if time.monotonic() > deadline:
                 return ("error", f"the monitor's server did not start within {timeout_s:g} s")
-
-    def sink(self, snap: TickSnapshot) -> None:
-        """The tick thread's hand-over (a list append; a pickle every ~0.1 s of ticks)."""
-        if self.handover is not None:
-            self.handover(snap)
 
     def _listen(self) -> None:
         """Controls from the page to the gate; the end of the pipe means the server is gone."""

@@ -205,16 +205,16 @@ def fit_calibration(reference: Reference, presses: Sequence[np.ndarray], *, diam
     if not diameter_mm > 0:
         raise ValueError(f"diameter_mm: expected a value > 0, got {diameter_mm!r}")
     base = params or ContactParams()
-    detector = ContactDetector(reference, ContactParams(**{**base.__dict__, "method": "difference",
-                                                           "calibration": None}), mm_per_px=mm_per_px)
+    detector = ContactDetector(reference, replace(base, method="difference", calibration=None),
+                               mm_per_px=mm_per_px)
     rng = np.random.default_rng(seed)
-    radius_ball_px = diameter_mm / 2.0 / mm_per_px / WORK_SCALE  # at the working size
     circles: list[PressCircle] = []
     inputs: list[np.ndarray] = []
     targets: list[np.ndarray] = []
     used: list[tuple[np.ndarray, PressCircle]] = []
     rejected: list[tuple[int, str]] = []
-    ball_radius_px = diameter_mm / 2.0 / mm_per_px
+    ball_radius_px = diameter_mm / 2.0 / mm_per_px  # full frame
+    radius_ball_px = ball_radius_px / WORK_SCALE  # at the working size
     for index, frame in enumerate(presses):
         circle = find_press(detector, frame, index)
         if circle is None:

@@ -120,10 +120,10 @@ class CardDetector:
         # Found at full size: a coarser mask would open gaps in the card's border lines wider
         # than the outline test bridges (``_MARKER_GAP_PX``).
         filler = MarkerFiller(ContactParams(marker_dilate_px=3), scale=1)
-        dots = filler.mask(np.clip(np.rint(reference.mean_bgr), 0, 255).astype(np.uint8))
+        ref_u8 = np.clip(np.rint(reference.mean_bgr), 0, 255).astype(np.uint8)
+        dots = filler.mask(ref_u8)
         if filler.count(dots) >= _MIN_MARKERS:
             self._markers = filler
-            ref_u8 = np.clip(np.rint(reference.mean_bgr), 0, 255).astype(np.uint8)
             filled = _fill_smooth(ref_u8, dots).astype(np.float32)
             cv2.copyTo(reference.mean_bgr, cv2.bitwise_not(dots), filled)  # unmasked pixels as averaged
             filled.setflags(write=False)

@@ -228,22 +228,6 @@ def _fill_values(masked: np.ndarray, valid: np.ndarray, sigma_px: float,
                       dst=out, interpolation=cv2.INTER_LINEAR)
 
 
-def fill_masked_u8(image: np.ndarray, mask: np.ndarray, block_px: int) -> np.ndarray:
-    """:func:`fill_masked` of a uint8 BGR image, in uint8 where it can be (three times cheaper
-    at full size: the per-pixel passes stay 8-bit, only the coarse grid is float)."""
-    h, w = mask.shape
-    valid = cv2.compare(mask, 0, cv2.CMP_EQ)
-    grid = (max(2, w // block_px), max(2, h // block_px))
-    total = cv2.resize(cv2.bitwise_and(image, image, mask=valid), grid, interpolation=cv2.INTER_AREA)
-    share = cv2.resize(valid, grid, interpolation=cv2.INTER_AREA)
-    total = cv2.blur(total.astype(np.float32), (3, 3))
-    share = cv2.max(cv2.blur(share.astype(np.float32), (3, 3)), 0.25)
-    filled = cv2.convertScaleAbs(cv2.divide(total, cv2.merge([share, share, share]), scale=255.0))
-    out = image.copy()
-    cv2.copyTo(cv2.resize(filled, (w, h), interpolation=cv2.INTER_LINEAR), mask, out)
-    return out
-
-
 class _Drift:
     """Robust quadratic illumination drift per channel, fitted on a coarse grid of block means."""
 
