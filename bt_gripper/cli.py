@@ -23,9 +23,10 @@ from pathlib import Path
 from typing import Any
 
 from . import commands as _commands_pkg
+from . import inputs
 from .engine.config import Config, load_config
 from .engine.runner import EXIT_DEVICE, EXIT_FAILURE, EXIT_INPUT, EXIT_INTERRUPTED, EXIT_SUCCESS
-from .errors import Diagnostic, InputError
+from .errors import InputError
 
 log = logging.getLogger("bt_gripper")
 
@@ -40,6 +41,14 @@ def _extension_commands() -> dict[str, str]:
         for info in pkgutil.iter_modules(_commands_pkg.__path__)
         if not info.name.startswith("_")
     }
+
+
+class Parser(argparse.ArgumentParser):
+    """argparse with its errors in one line (``main.py tactile: error: argument --x: ...``),
+    exit status 2, and the hint to ``--help`` instead of the usage text."""
+
+    def error(self, message: str) -> Any:  # argparse's hook; never returns
+        self.exit(EXIT_INPUT, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
 
 
 def _positive_seconds(text: str) -> float:
@@ -102,7 +111,7 @@ def _common(parser: argparse.ArgumentParser) -> None:
 
 def _parser(command: str) -> argparse.ArgumentParser:
     prog = "main.py" if command == "run" else f"main.py {command}"
-    p = argparse.ArgumentParser(prog=prog, description=_DESCRIPTIONS.get(command, ""))
+    p = Parser(prog=prog, description=_DESCRIPTIONS.get(command, ""))
     if command == "run":
         p.add_argument("--tree", required=True, help="tree file: a name in trees/ or a path")
         p.epilog = (
@@ -211,6 +220,7 @@ def _load_config(args: argparse.Namespace) -> Config:
     if args.object is not None:
         overrides["sim.object"] = args.object
     cfg = load_config(args.config or None, args.sets, overrides)
+    inputs.configure(cfg.data.get("inputs"))  # the caps of every file and count read from here on
     if args.fault:
         from drivers.sim.faults import parse_fault_arg
 
@@ -219,7 +229,7 @@ def _load_config(args: argparse.Namespace) -> Config:
             try:
                 faults.append(parse_fault_arg(text))
             except ValueError as exc:
-                raise InputError([Diagnostic("--fault", 1, 1, f"--fault {text}: {exc}")]) from None
+                raise InputError.at("--fault", f"--fault {text}: {exc}") from None
         cfg.data["faults"] = faults
     return cfg
 
@@ -243,7 +253,7 @@ def main(argv: list[str] | None = None) -> int:
     rest = argv[1:] if argv and argv[0] == command else argv
     if command in extensions:
         module = importlib.import_module(f"{_commands_pkg.__name__}.{extensions[command]}")
-        parser = argparse.ArgumentParser(
+        parser = Parser(
             prog=f"main.py {command}", description=(module.__doc__ or "").split("\n")[0]
         )
         module.configure_parser(parser)
@@ -289,7 +299,7 @@ def _write(path: Path, data: str | bytes, what: str) -> None:
             path.write_text(data, encoding="utf-8")
     except OSError as exc:
         reason = exc.strerror or str(exc)
-        raise InputError([Diagnostic(str(path), 1, 1, f"cannot write {what}: {reason}")]) from None
+        raise InputError.at(str(path), f"cannot write {what}: {reason}") from None
 
 
 # -- commands ------------------------------------------------------------------------------
@@ -417,16 +427,16 @@ def _check_record_dir(value: str) -> None:
     where = f"--record {value}"
     path = Path(value)
     if path.exists() and not path.is_dir():
-        raise InputError([Diagnostic(where, 1, 1, f"'{value}' is a file, not a folder for the run record")])
+        raise InputError.at(where, f"'{value}' is a file, not a folder for the run record")
     ancestor = path if path.exists() else next((p for p in path.absolute().parents if p.exists()), Path("/"))
     if not ancestor.is_dir():
-        raise InputError([Diagnostic(where, 1, 1, f"'{ancestor}' is a file, not a folder")])
+        raise InputError.at(where, f"'{ancestor}' is a file, not a folder")
     try:
         os.rmdir(tempfile.mkdtemp(prefix=".bt-gripper-probe-", dir=ancestor))
     except OSError as exc:
         reason = exc.strerror or str(exc)
         message = f"cannot create the run record under '{ancestor}': {reason}"
-        raise InputError([Diagnostic(where, 1, 1, message)]) from None
+        raise InputError.at(where, message) from None
 
 
 def cmd_run(args: argparse.Namespace, cfg: Config) -> int:

@@ -20,7 +20,11 @@ class BtGripperError(Exception):
 
 @dataclass(frozen=True)
 class Diagnostic:
-    """One located error in an input file, printed compiler style."""
+    """One located error, printed compiler style: ``FILE:LINE:COL: error: MESSAGE``.
+
+    ``line`` 0 means the place is not a position in a text (a whole file, a command-line
+    option such as ``--fault``): it prints as ``PLACE: error: MESSAGE``.
+    """
 
     file: str
     line: int
@@ -28,7 +32,14 @@ class Diagnostic:
     message: str
 
     def __str__(self) -> str:
+        if self.line <= 0:
+            return f"{self.file}: error: {self.message}"
         return f"{self.file}:{self.line}:{self.col}: error: {self.message}"
+
+    @classmethod
+    def at(cls, place: str, message: str) -> Diagnostic:
+        """An error at a place that has no line (an option, a whole file, a folder)."""
+        return cls(str(place), 0, 0, message)
 
 
 class InputError(BtGripperError):
@@ -37,3 +48,8 @@ class InputError(BtGripperError):
     def __init__(self, diagnostics: list[Diagnostic]) -> None:
         self.diagnostics = list(diagnostics)
         super().__init__("\n".join(str(d) for d in self.diagnostics))
+
+    @classmethod
+    def at(cls, place: str, message: str) -> InputError:
+        """One error at a place that has no line (see :meth:`Diagnostic.at`)."""
+        return cls([Diagnostic.at(place, message)])

@@ -20,6 +20,22 @@ trees:
 #   e.g. [{kind: camera_stall, at_s: 3.0, duration_s: 0.5}]; CLI: --fault camera_stall@3+0.5
 faults: []
 
+# Bounds of every file and count the commands read (checked before parsing or decoding);
+# an input above one is refused naming the key: raise it with --set inputs.KEY=N.
+inputs:
+  file_mib: 64           # JSON, JSONL, CSV files read whole (records, models, sweep results)
+  xml_mib: 8             # BehaviorTree.CPP XML (import-btcpp)
+  image_mib: 64          # an image file on disk
+  image_pixels: 25000000 # width x height of an image, from its header
+  array_mib: 256         # one array of an .npz archive, uncompressed
+  nesting: 100           # nested lists/objects in JSON, nested elements in XML
+  rows: 1000000          # rows of a CSV file, lines of a JSONL file
+  grid_cells: 10000      # cells of a sweep grid
+  trials: 100000         # trials of one trials or sweep command (cells x --n)
+  presses: 10000         # frames or presses one command renders
+  xml_elements: 20000    # elements of an XML file
+  xml_attribute_kib: 64  # one XML attribute's value
+
 # ---- device layer: limits, poses, simulated cell (owned by the device layer) ----
 
 # Safety limits: every command passes these before any driver sees it. A command outside

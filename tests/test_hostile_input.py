@@ -189,7 +189,7 @@ def test_output_to_an_unwritable_place_is_a_located_error(
     target = str(cell / "file" / "out.json")  # below a file: never writable, even as root
     assert main([*command, "--output", target]) == 2
     err = capsys.readouterr().err
-    assert err.startswith(f"{target}:1:1: error: cannot write") and "Traceback" not in err
+    assert err.startswith(f"{target}: error: cannot write") and "Traceback" not in err
 
 
 @pytest.mark.parametrize("value", ["nan", "inf", "0", "-1", "soon"])
@@ -214,7 +214,7 @@ def test_record_pointing_at_a_file_or_an_impossible_place_is_a_located_error(
 ) -> None:
     (cell / "afile").write_text("", encoding="utf-8")
     assert main(["--tree", "good.yaml", "--record", "afile"]) == 2
-    assert "--record afile:1:1: error: 'afile' is a file, not a folder" in capsys.readouterr().err
+    assert "--record afile: error: 'afile' is a file, not a folder" in capsys.readouterr().err
     assert main(["--tree", "good.yaml", "--record", "afile/below"]) == 2
     assert "is a file, not a folder" in capsys.readouterr().err
     assert not list(cell.glob(".bt-gripper-probe-*"))

@@ -17,6 +17,7 @@ from typing import Any
 
 from ..errors import Diagnostic, InputError
 from ..fields import ConfigFieldError, FieldReader
+from ..inputs import caps_problems
 from .registry import did_you_mean
 from .yamlsrc import Mark, YList, YMap, display_path, parse_file, parse_text, plain
 
@@ -192,7 +193,7 @@ def _set_dotted(data: dict[str, Any], key: str, value: Any) -> None:
 
 _SECTION_CHECKS: list[SectionCheck] = []
 #: The top-level keys the engine reads itself.
-ENGINE_SECTIONS = ("include", "backend", "rate_hz", "seed", "records", "trees", "faults")
+ENGINE_SECTIONS = ("include", "backend", "rate_hz", "seed", "records", "trees", "faults", "inputs")
 _SECTIONS: set[str] = set(ENGINE_SECTIONS)
 
 
@@ -225,6 +226,7 @@ def engine_checks(data: dict[str, Any]) -> list[tuple[str, str]]:
             if exc.key == "backend":
                 exc = ConfigFieldError(exc.key, exc.message + did_you_mean(str(data["backend"]), BACKENDS))
             out.append((exc.key, exc.message))
+    out += caps_problems(data.get("inputs"))
     if len(_SECTIONS) > len(ENGINE_SECTIONS):  # the other layers have said what they own
         for key in data:
             if key not in _SECTIONS:
