@@ -47,6 +47,10 @@ class DeviceError(Exception):
 REQUIRED: Any = object()
 """The default of a field that must be given."""
 
+KEYS_READ: set[str] = set()
+"""Every dotted key a :class:`FieldReader` has been asked for in this process (given or not):
+the documentation test checks that each one is in docs/configuration.md."""
+
 
 def describe_range(
     *, gt: float | None = None, ge: float | None = None, le: float | None = None, lt: float | None = None
@@ -126,11 +130,13 @@ class FieldReader:
     def has(self, name: str) -> bool:
         """True if ``name`` is given (and marks it as read)."""
         self._seen.add(name)
+        KEYS_READ.add(self.key(name))
         return self.mapping.get(name) is not None
 
     def raw(self, name: str, default: Any = REQUIRED) -> Any:
         """The value of ``name`` as given, or ``default``; raises if required and missing."""
         self._seen.add(name)
+        KEYS_READ.add(self.key(name))
         value = self.mapping.get(name)
         if value is None:
             if default is REQUIRED:

@@ -54,6 +54,7 @@ limits:
   gripper:
     width_mm: [0.0, 68.0]          # WSG 32 opening (stroke 68 mm)
     max_speed_mm_s: 400.0          # WSG 32 finger speed
+    max_reading_age_s: 0.5         # an older reading is a silent gripper (device fault, exit 3)
   fingers:
     stroke_mm: [0.0, 30.0]         # L12-R linear actuators, 30 mm stroke
     angle_deg: [-45.0, 45.0]       # RDS3235 servos, working range during contact

@@ -71,7 +71,7 @@ def make_robot(config: Mapping[str, Any], *, now: Callable[[], float]) -> Robot:
 
     latch = SafetyLatch(emit)
     arm, gripper, fingers = guard_devices(devices.arm, devices.gripper, devices.fingers,
-                                          limits, emit, latch=latch, now=now)
+                                          limits, emit, latch=latch, now=devices.clock or now)
     robot = Robot(arm, gripper, fingers, SafeTactile(devices.tactile, latch),
                   step=devices.step, sim_world=devices.sim_world, latch=latch)
     if devices.subscribe is not None:

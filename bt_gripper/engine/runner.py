@@ -152,7 +152,8 @@ class Runner:
         self._wall_start = 0.0
         self._crash: FailureReport | None = None
         self._anchor_s, self._anchor_tick = 0.0, 0  # tick k is due at anchor + (k - anchor_tick) * dt
-        self._last_tick_s = 0.0
+        self._world_s = 0.0  # tree time the robot's world has been stepped to (simulated cell)
+        self._worst_late_s = 0.0
         self._set_up = False
 
     # -- lifecycle --------------------------------------------------------------------------
@@ -206,11 +207,14 @@ class Runner:
         the ticks after it keep their period instead of bursting to catch up.
         """
         self.setup()
-        if self.ticks > 0:
+        if self.ticks == 0:  # the schedule starts at the first tick, whenever start-up ended
+            self._anchor_s = self.clock.now()
+        else:
             target_s = self._anchor_s + (self.ticks - self._anchor_tick) * self.dt_s
             if not self.clock.wait_until(target_s):
-                self.overruns += 1
-                self._anchor_s, self._anchor_tick = self.clock.now(), self.ticks
+                now_s = self.clock.now()
+                self._overrun(now_s - target_s)
+                self._anchor_s, self._anchor_tick = now_s, self.ticks
         t0 = time.perf_counter()
         try:
             self.behaviour_tree.tick()
@@ -220,6 +224,14 @@ class Runner:
         self._note_tick_time(time.perf_counter() - t0)
         self.ticks += 1
         return status
+
+    def _overrun(self, late_s: float) -> None:
+        """A tick that began after its moment: counted and recorded, never a device fault (the
+        simulated world is stepped over the gap; a real reading is judged by its own age)."""
+        self.overruns += 1
+        self._worst_late_s = max(self._worst_late_s, late_s)
+        self.recorder.time_s = self.clock.now()
+        self.recorder.event("overrun", tick=self.ticks, late_ms=round(late_s * 1e3, 3))
 
     def _note_tick_time(self, took_s: float) -> None:
         """Keep tick times for the summary's median and p99 in bounded memory: every
@@ -232,16 +244,20 @@ class Runner:
                 self._tick_stride *= 2
 
     def _before_tick(self, tree: trees.BehaviourTree) -> None:
-        """Stamp the record with this tick and step the robot's world (simulated cell)."""
+        """Stamp the record with this tick and bring the robot's world up to the clock.
+
+        The world is stepped by the time since its last step: the period, or longer after an
+        overrun or before a first tick that start-up delayed, so that it always stands at the
+        tick's time when the devices' readings are judged.
+        """
         now_s = self.clock.now()
         self.ctx.tick = self.recorder.tick = self.ticks
         self.recorder.time_s = now_s
         for node in self._clocked:
             node.before_tick(now_s)
-        if self.robot is not None and self.ticks > 0 and hasattr(self.robot, "step"):
-            step_s, self._last_tick_s = now_s - self._last_tick_s, now_s
-            self.robot.step(step_s)  # the period, or longer after an overrun
-        self._last_tick_s = now_s
+        if self.robot is not None and now_s > self._world_s and hasattr(self.robot, "step"):
+            self.robot.step(now_s - self._world_s)
+            self._world_s = now_s
 
     def _after_tick(self, tree: trees.BehaviourTree | None) -> None:
         self._record_writes()
@@ -422,6 +438,7 @@ class Runner:
             "wall_time_s": round(r.wall_time_s, 6),
             "tick_compute_ms": {k: round(v, 4) for k, v in r.tick_ms.items()},
             "overruns": r.overruns,
+            "worst_overrun_ms": round(self._worst_late_s * 1e3, 3),
             "realtime": bool(getattr(self.clock, "realtime", False)),
             "safe_stop_error": r.safe_stop_error,
             "blackboard": self.blackboard.snapshot(),

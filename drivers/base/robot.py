@@ -22,7 +22,10 @@ class Devices:
     ``step`` advances the simulated world (None on hardware). ``subscribe`` lets the
     :class:`Robot` receive the backend's own events (faults); None if it has none.
     ``sim_world`` is the simulated world for tests and dry-run tools (None on hardware);
-    skills never touch it.
+    skills never touch it. ``clock`` is the time the devices stamp their readings on, against
+    which the safety layer judges a reading's age: the simulated world's own time, so that a
+    tick that comes late never reads as a silent device (None: the run's clock, on which the
+    real drivers' reader threads stamp each reading as it arrives).
     """
 
     arm: Arm
@@ -32,6 +35,7 @@ class Devices:
     step: Callable[[float], None] | None = None
     subscribe: Callable[[EventListener], None] | None = None
     sim_world: Any | None = None
+    clock: Callable[[], float] | None = None
 
 
 class Robot:

@@ -2,8 +2,9 @@
 
 :func:`build_devices` is the backend entry point used by :func:`drivers.make_robot`. The
 world (:class:`drivers.sim.world.SimWorld`) keeps its own time, advanced only by
-``Robot.step(dt_s)``, which the runner calls with the clock's ``dt`` before every tick, so the
-world's time equals the tree time.
+``Robot.step(dt_s)``, which the runner calls before every tick with the time since the world's
+last step, so the world's time equals the tree time at every tick (on a wall clock too, where
+the first tick comes whenever start-up ends). Readings are judged on the world's time.
 """
 
 from __future__ import annotations
@@ -45,4 +46,5 @@ def build_devices(config: Mapping[str, Any], *, now: Callable[[], float]) -> Dev
         step=world.step,
         subscribe=world.subscribe,
         sim_world=world,
+        clock=lambda: world.time_s,
     )
