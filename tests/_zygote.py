@@ -10,6 +10,7 @@ it was killed at the timeout. The server itself is single-threaded, so forking i
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import resource
@@ -29,10 +30,10 @@ from bt_gripper import cli  # noqa: E402  (the imports every command needs, made
 
 def _warm_up() -> None:
     """Import what most commands import, by running two of them once (output thrown away)."""
-    import contextlib
     import io
 
     import cv2  # noqa: F401
+
     import drivers.sim  # noqa: F401
 
     with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
@@ -90,17 +91,13 @@ def _serve(req: dict) -> dict:
         ready, _, _ = select.select([fd], [], [], float(req["timeout_s"]))
         timed_out = not ready
         if timed_out:
-            try:
+            with contextlib.suppress(ProcessLookupError):
                 os.killpg(pid, signal.SIGKILL)
-            except ProcessLookupError:
-                pass
         _, status, usage = os.wait4(pid, 0)
     finally:
         os.close(fd)
-    try:  # whatever the case left behind in its group (server processes, workers)
+    with contextlib.suppress(ProcessLookupError, PermissionError):  # what the case left behind
         os.killpg(pid, signal.SIGKILL)
-    except (ProcessLookupError, PermissionError):
-        pass
     code = os.waitstatus_to_exitcode(status)
     return {"code": code, "seconds": time.monotonic() - start, "max_rss_kib": usage.ru_maxrss,
             "timed_out": timed_out}
