@@ -177,3 +177,26 @@ def test_shipped_yaml_matches_the_defaults():
     """configs/mpc.yaml documents the defaults: the file and the dataclass must agree."""
     path = Path(__file__).resolve().parents[1] / "configs" / "mpc.yaml"
     assert MpcConfig.from_config(yaml.safe_load(path.read_text())) == MpcConfig()
+
+
+def _polish_without_active_set() -> None:
+    import osqp
+    import scipy.sparse as sparse
+
+    qp = osqp.OSQP()
+    qp.setup(sparse.csc_matrix(np.eye(2)), np.ones(2), sparse.csc_matrix(np.eye(2)), -10 * np.ones(2),
+             10 * np.ones(2), verbose=False, polishing=True)
+    assert qp.solve(raise_error=False).info.status == "solved"
+
+
+def test_osqp_polish_prints_nothing_under_the_quiet_guard(capfd: pytest.CaptureFixture[str]) -> None:
+    from bt_gripper.control.mpc_solver import _osqp_polish_quiet
+
+    _polish_without_active_set()  # OSQP 1.x prints from C here (osqp/osqp#785)
+    assert "Polishing not needed" in capfd.readouterr().out  # the bug is still there to guard
+    print("before", flush=True)
+    with _osqp_polish_quiet():
+        _polish_without_active_set()
+        print("meanwhile")
+    print("after", flush=True)
+    assert capfd.readouterr().out == "before\nmeanwhile\nafter\n"

@@ -52,8 +52,12 @@ def test_the_shipped_sim_table_is_what_the_documented_command_makes(tmp_path, ca
     assert main(["calibrate-tactile", "--from-sim", "--diameter-mm", "6.31", "--out", str(out)]) == 0
     assert "sim_press_00" in capsys.readouterr().out
     made, shipped = read_calibration(str(out)), read_calibration(str(SIM_CALIBRATION))
-    np.testing.assert_array_equal(made.table, shipped.table)
-    np.testing.assert_array_equal(made.gain_coef, shipped.gain_coef)
+    # Equal up to the rounding of the numerical libraries' versions (a fit through numpy and
+    # scipy: releases differ in the last bits, ~1e-12 relative); 1e-6 is far below what moves
+    # a depth by a micrometre.
+    scale = float(np.abs(shipped.table).max())
+    np.testing.assert_allclose(made.table, shipped.table, rtol=1e-6, atol=1e-6 * scale)
+    np.testing.assert_allclose(made.gain_coef, shipped.gain_coef, rtol=1e-6, atol=1e-9)
     assert made.presses == shipped.presses
 
 

@@ -53,7 +53,11 @@ fails, the next formulation is tried, and then the tick falls back (``path="fail
 
 from __future__ import annotations
 
+import contextlib
+import io
 import logging
+import sys
+from collections.abc import Iterator
 from dataclasses import dataclass
 from typing import Any
 
@@ -78,6 +82,28 @@ _INFEASIBLE = {
     osqp.SolverStatus.OSQP_DUAL_INFEASIBLE,
     osqp.SolverStatus.OSQP_DUAL_INFEASIBLE_INACCURATE,
 }
+
+
+
+_OSQP_POLISH_NOTE = "Polishing not needed - no active set detected at optimal point"
+
+
+@contextlib.contextmanager
+def _osqp_polish_quiet() -> Iterator[None]:
+    """OSQP's polish note kept off standard output for the block.
+
+    OSQP 1.x writes "Polishing not needed - no active set detected at optimal point" to
+    ``sys.stdout`` whenever a polish finds no active constraint, whatever ``verbose`` says
+    (osqp/osqp#785, open); a run's output is the project's. Anything else written meanwhile
+    (another thread) is passed on afterwards.
+    """
+    caught = io.StringIO()
+    with contextlib.redirect_stdout(caught):
+        yield
+    rest = "".join(line for line in caught.getvalue().splitlines(keepends=True)
+                   if line.strip() != _OSQP_POLISH_NOTE)
+    if rest:
+        sys.stdout.write(rest)
 
 
 @dataclass(frozen=True)
@@ -301,7 +327,8 @@ class TactileMpcSolver:
                                    {"eps_abs": self._eps[0], "eps_rel": self._eps[1]})):
             self._qp.update_settings(**settings)
             try:
-                result = self._qp.solve(raise_error=False)
+                with _osqp_polish_quiet() if "polishing" in settings else contextlib.nullcontext():
+                    result = self._qp.solve(raise_error=False)
             finally:
                 self._qp.update_settings(**restore)
             iterations += int(result.info.iter)
