@@ -200,3 +200,12 @@ def test_osqp_polish_prints_nothing_under_the_quiet_guard(capfd: pytest.CaptureF
         print("meanwhile")
     print("after", flush=True)
     assert capfd.readouterr().out == "before\nmeanwhile\nafter\n"
+
+
+def test_the_solvers_polish_retry_prints_nothing(config, capfd, monkeypatch) -> None:
+    solver = TactileMpcSolver(config)
+    monkeypatch.setattr(TactileMpcSolver, "_certified", lambda self, z, x, y: False)  # every answer retried
+    for state in ACTIVE_STATES:
+        solver.solve_qp(*state)
+    assert solver.gap_retries >= len(ACTIVE_STATES)
+    assert capfd.readouterr().out == ""
