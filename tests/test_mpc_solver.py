@@ -205,7 +205,7 @@ def test_osqp_polish_prints_nothing_under_the_quiet_guard(capfd: pytest.CaptureF
 def test_the_solvers_polish_retry_prints_nothing(config, capfd, monkeypatch) -> None:
     solver = TactileMpcSolver(config)
     monkeypatch.setattr(TactileMpcSolver, "_certified", lambda self, z, x, y: False)  # every answer retried
-    for state in ACTIVE_STATES:
+    for state in INTERIOR_STATES + ACTIVE_STATES:  # interior: no active set for the polish
         solver.solve_qp(*state)
-    assert solver.gap_retries >= len(ACTIVE_STATES)
+    assert solver.gap_retries >= len(INTERIOR_STATES + ACTIVE_STATES)
     assert capfd.readouterr().out == ""
