@@ -56,6 +56,10 @@ def exploration_step_mm(remaining_mm: float, tolerance_mm: float) -> float:
     return math.copysign(step, remaining_mm)
 
 
+#: what _CardSense imports when a card skill starts (SciPy's FFT for the digits' relief)
+CARD_WARM_UP = ("bt_gripper.perception.card",)
+
+
 class _CardSense:
     """The card seen on new GelSight frames against the reference."""
 
@@ -318,6 +322,8 @@ class DetectCardSide(Skill):
     holds nothing. Halting has no motion to stop.
     """
 
+    WARM_UP = CARD_WARM_UP
+
     MANIFEST = Manifest(
         "detect_card_side",
         "tells from the tactile image whether the embossed digits face the sensor",
@@ -487,6 +493,8 @@ class ExplorePush(Skill):
     ``max_steps`` pushes did not bring the edge there. Halting stops the arm and the gripper.
     """
 
+    WARM_UP = CARD_WARM_UP
+
     MANIFEST = Manifest(
         "explore_push",
         "grasp, read the contact edge, release, push by 2/4/8 mm; repeat until the edge reaches the target",
@@ -652,6 +660,8 @@ class RotateCard(_SlideTracking, Skill):
     where the lift began. Halting stops the arm and the gripper.
     """
 
+    WARM_UP = CARD_WARM_UP
+
     MANIFEST = Manifest(
         "rotate_card",
         "in-hand rotation by the parallel DoF so the short edge meets the table",
@@ -788,6 +798,8 @@ class InsertCard(_SlideTracking, Skill):
     ``card.side`` says the back faces the sensor, or when the arm stops short. Halting stops the
     arm.
     """
+
+    WARM_UP = CARD_WARM_UP
 
     MANIFEST = Manifest(
         "insert_card",

@@ -89,6 +89,8 @@ class MpcGrasp(Skill):
         shared_settings=FRAME_SETTINGS,
     )
 
+    WARM_UP = ("bt_gripper.control.tactile_mpc",)  # OSQP and SciPy's sparse and linalg: ~120 ms
+
     def check_devices(self, robot: Any) -> None:
         mpc_rate = float((self.config.get("mpc") or {}).get("rate_hz", 60.0))
         assert self.ctx is not None

@@ -8,9 +8,5 @@
 - :class:`~bt_gripper.control.contact_plant.ContactPlant`: a reference plant for tests and benches.
 """
 
-from .mpc_config import MpcConfig
-from .rub import RubConfig, RubPlan, rub_plan
-from .tactile_mpc import GripperGoal, MpcStep, TactileMpc
-
-__all__ = ["GripperGoal", "MpcConfig", "MpcStep", "RubConfig", "RubPlan", "TactileMpc",
-           "rub_plan"]
+# The modules are imported where they are used (``from bt_gripper.control.mpc_config import
+# MpcConfig``), not here: checking a config must not load OSQP, SciPy's FFT or OpenCV.

@@ -18,9 +18,12 @@ raised it recorded itself on the run context, and no other branch is ticked afte
 
 from __future__ import annotations
 
+import importlib
 import logging
 import signal
 import statistics
+import sys
+import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -223,7 +226,28 @@ class Runner:
             status = self._tick_ended_by(exc)
         self._note_tick_time(time.perf_counter() - t0)
         self.ticks += 1
+        if self.ticks == 1 and getattr(self.clock, "realtime", False):
+            self._warm_up()
         return status
+
+    def _warm_up(self) -> None:
+        """Import the nodes' slow modules (``WARM_UP``) in a background thread: on a wall clock
+        the loop sleeps most of each period, so they load in that idle time instead of
+        stalling the tick of the skill that first needs them (which waits for the import if it
+        comes first). A virtual clock has no idle time: there the skill imports when it starts."""
+        modules = sorted({m for node in iter_nodes(self.root) for m in getattr(node, "WARM_UP", ())})
+        modules = [m for m in modules if m not in sys.modules]
+        if not modules:
+            return
+
+        def load() -> None:
+            for name in modules:
+                try:
+                    importlib.import_module(name)
+                except Exception:  # the skill's own import reports it when it starts
+                    log.debug("warm-up import of %s failed", name, exc_info=True)
+
+        threading.Thread(target=load, name="warm-up-imports", daemon=True).start()
 
     def _overrun(self, late_s: float) -> None:
         """A tick that began after its moment: counted and recorded, never a device fault (the

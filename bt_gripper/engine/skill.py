@@ -36,6 +36,10 @@ class Skill(Leaf):
     """
 
     MANIFEST: ClassVar[Manifest]
+    WARM_UP: ClassVar[tuple[str, ...]] = ()
+    """Modules the skill imports when it starts that are slow to import (OSQP, SciPy): a
+    real-time run imports them in the background after its first tick, while the tick loop
+    sleeps, so that neither start-up nor the skill's first tick waits for them."""
 
     def __init__(
         self,

@@ -9,11 +9,5 @@
 - :class:`~bt_gripper.perception.config.TactileConfig`: the ``tactile:`` configuration.
 """
 
-from .card import CardDetector, CardEdges, DigitPresence
-from .config import TactileConfig
-from .contact import ContactDetector, ContactMeasurement, Ellipse
-from .depth import DepthCalibration
-from .reference import Reference
-
-__all__ = ["CardDetector", "CardEdges", "ContactDetector", "ContactMeasurement", "DepthCalibration",
-           "DigitPresence", "Ellipse", "Reference", "TactileConfig"]
+# The modules are imported where they are used (``from bt_gripper.control.mpc_config import
+# MpcConfig``), not here: checking a config must not load OSQP, SciPy's FFT or OpenCV.

@@ -9,7 +9,6 @@ the gradient's divergence, a division by the Laplacian's eigenvalues and one inv
 from __future__ import annotations
 
 import numpy as np
-import scipy.fft
 
 
 def poisson_denominator(shape: tuple[int, int]) -> np.ndarray:
@@ -28,6 +27,8 @@ def integrate(gx: np.ndarray, gy: np.ndarray, denominator: np.ndarray) -> np.nda
     ``gx[y, x]`` is the height change from column x-1 to x (likewise ``gy`` along rows), in
     height units per pixel; ``denominator`` comes from :func:`poisson_denominator`.
     """
+    import scipy.fft  # here: SciPy's FFT takes 35 ms to import, and only the depth method needs it
+
     divergence = np.zeros(gx.shape, np.float32)
     divergence[:, 1:] += gx[:, 1:] - gx[:, :-1]
     divergence[1:, :] += gy[1:, :] - gy[:-1, :]

@@ -15,7 +15,6 @@ import math
 import zlib
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from drivers.sim.objects.catalogue import Texture
 
@@ -63,6 +62,8 @@ def tile(texture: Texture, mm_per_px: float, name: str) -> np.ndarray:
         # The peanut shell's net: ridges along the edges of a random cell pattern.
         count = max(4, round(size_mm * size_mm / (p * p)))
         seeds = rng.uniform(0.0, size_mm, (count, 2))
+        from scipy.spatial import cKDTree  # slow to import; only textured objects need it
+
         tree = cKDTree(seeds, boxsize=size_mm)
         pts = np.stack([u.ravel() % size_mm, v.ravel() % size_mm], axis=1)
         dist, _ = tree.query(pts, k=2)
@@ -95,6 +96,8 @@ def _hex_lattice(size_mm: float, pitch_mm: float) -> np.ndarray:
 def _caps(u: np.ndarray, v: np.ndarray, centres: np.ndarray, radius_mm: float, depth_mm: float,
           size_mm: float) -> np.ndarray:
     """Spherical caps (depth > 0: bumps, < 0: dimples) of footprint radius ``radius_mm``."""
+    from scipy.spatial import cKDTree
+
     tree = cKDTree(centres % size_mm, boxsize=size_mm)
     pts = np.stack([u.ravel() % size_mm, v.ravel() % size_mm], axis=1)
     dist, _ = tree.query(pts, k=1)
