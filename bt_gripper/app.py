@@ -367,5 +367,15 @@ def _report(result: RunResult, runner: Runner) -> None:
     if result.safe_stop_error:
         print(f"  safe stop failed: {result.safe_stop_error}", file=sys.stderr)
     results = {k: v for k, v in runner.blackboard.snapshot().items() if k.startswith("result.")}
+    truth = _simulated_object(runner.ctx.config)
     for key, value in results.items():
-        print(f"  {key} = {value}")
+        aside = f"  (the simulated cell's object: {truth})" if key == "result.label" and truth else ""
+        print(f"  {key} = {value}{aside}")
+
+
+def _simulated_object(config: dict[str, Any]) -> str | None:
+    """The object the simulated cell buried (``sim.object``), so a person can judge a label."""
+    if config.get("backend", "sim") != "sim":
+        return None
+    name = (config.get("sim") or {}).get("object")
+    return str(name) if name not in (None, "none") else None

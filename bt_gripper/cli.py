@@ -329,19 +329,46 @@ _LEGEND = (
     ("decorator", "decorator"),
     ("behaviour", "leaf (skill, check, set, wait)"),
 )
+_STATUS_WORDS = (("SUCCESS", "success"), ("FAILURE", "failure"), ("RUNNING", "running"),
+                 ("INVALID", "not run yet"))
+
+
+def text_symbols(ascii_: bool) -> dict[Any, str]:
+    """py_trees' text symbols, with the reactive composites in round brackets: py_trees draws
+    them ``[-]`` and ``[o]``, which are also how it marks a node not run yet and a success."""
+    import py_trees
+
+    symbols = dict(py_trees.display.ascii_symbols if ascii_ else py_trees.display.unicode_symbols)
+    symbols["sequence_without_memory"] = "(-)"
+    symbols["selector_without_memory"] = "(o)"
+    return symbols
 
 
 def show_legend(symbols: dict[Any, str]) -> str:
-    """What the symbols of a text rendering mean (py_trees' own symbol table)."""
+    """What each symbol of a text rendering means (one symbol, one meaning)."""
     import py_trees
 
-    status = py_trees.common.Status
     kinds = ", ".join(f"{symbols[key]} {words}" for key, words in _LEGEND)
-    states = ", ".join(
-        f"[{symbols[s]}] {w}"
-        for s, w in ((status.SUCCESS, "success"), (status.FAILURE, "failure"), (status.RUNNING, "running"))
-    )
-    return f"legend: {kinds}; status: {states}, [{symbols[status.INVALID]}] not run yet"
+    states = ", ".join(f"[{symbols[py_trees.common.Status[s]]}] {w}" for s, w in _STATUS_WORDS)
+    return f"legend: {kinds}; status: {states}"
+
+
+def _dot_graph(root: Any, name: str) -> Any:
+    """py_trees' Graphviz graph of the tree with a font every Graphviz has and labels in plain
+    text: py_trees marks memory with a circled M, which Times (its default font) lacks."""
+    import py_trees
+
+    graph = py_trees.display.dot_tree(root, collapse_decorators=False)
+    graph.set_name(name)  # `digraph singulation {`: tree names are valid DOT identifiers
+    memory = py_trees.display.unicode_symbols["memory"]
+    for attrs in (graph.get_graph_defaults(), graph.get_node_defaults(), graph.get_edge_defaults()):
+        for entry in attrs:
+            entry["fontname"] = "sans-serif"
+    for node in graph.get_nodes():
+        label = node.get("label")
+        if label and memory in label:
+            node.set("label", '"' + label.strip('"').replace(memory, "").strip() + '\\n(with memory)"')
+    return graph
 
 
 def cmd_show(args: argparse.Namespace, cfg: Config) -> int:
@@ -353,10 +380,8 @@ def cmd_show(args: argparse.Namespace, cfg: Config) -> int:
         return write_btcpp(args, lambda: _loader(cfg))
     tree = _loader(cfg).load(args.tree)
     if args.format in ("ascii", "unicode"):
-        ascii_ = args.format == "ascii"
-        render = py_trees.display.ascii_tree if ascii_ else py_trees.display.unicode_tree
-        print(render(tree.root, show_status=True))
-        symbols = py_trees.display.ascii_symbols if ascii_ else py_trees.display.unicode_symbols
+        symbols = text_symbols(args.format == "ascii")
+        print(py_trees.display._generate_text_tree(tree.root, show_status=True, symbols=symbols))
         print(show_legend(symbols))
         return EXIT_SUCCESS
     try:
@@ -366,8 +391,7 @@ def cmd_show(args: argparse.Namespace, cfg: Config) -> int:
             "error: dot/png/svg output needs the Python package 'pydot' (pip install pydot)", file=sys.stderr
         )
         return EXIT_INPUT
-    graph = py_trees.display.dot_tree(tree.root, collapse_decorators=False)
-    graph.set_name(tree.name)  # `digraph singulation {`: tree names are valid DOT identifiers
+    graph = _dot_graph(tree.root, tree.name)
     if args.format == "dot":
         if args.output:
             _write(Path(args.output), graph.to_string(), "the graph")

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 import shutil
 import subprocess
 import sys
@@ -277,7 +278,7 @@ def test_show_prints_a_legend_and_dot_names_the_graph_after_the_tree(
 ) -> None:
     assert main(["show", "good.yaml", "--config", "cfg.yaml", "--format", "ascii"]) == 0
     out = capsys.readouterr().out
-    assert out.splitlines()[-1].startswith("legend: {-} sequence, [-] reactive sequence, {o} selector")
+    assert out.splitlines()[-1].startswith("legend: {-} sequence, (-) reactive sequence, {o} selector")
     assert "[o] success, [x] failure, [*] running, [-] not run yet" in out
     assert main(["show", "good.yaml", "--config", "cfg.yaml", "--format", "dot", "--output", "g.dot"]) == 0
     assert (cell / "g.dot").read_text(encoding="utf-8").startswith("digraph good {")
@@ -315,3 +316,32 @@ def test_skills_json_and_markdown_come_from_the_spec(capsys: pytest.CaptureFixtu
     assert main(["skills", "--format", "markdown"]) == 0
     md = capsys.readouterr().out
     assert "#### `retry`" in md and "| `attempts` | integer | - | >= 1 | required | no |" in md
+
+
+@pytest.mark.parametrize("fmt", ["ascii", "unicode"])
+def test_each_symbol_of_the_text_legend_has_one_meaning(
+    cell: Path, capsys: pytest.CaptureFixture[str], fmt: str
+) -> None:
+    assert main(["show", "singulation", "--format", fmt]) == 0
+    legend = capsys.readouterr().out.splitlines()[-1]
+    kinds, states = legend.removeprefix("legend: ").split("; status: ")
+    symbols = re.findall(r"(?:^|, )([^\w\s]\S*) [a-z]", kinds) + re.findall(r"(?:^|, )(\[\S\]) ", states)
+    assert len(symbols) == 11 and len(set(symbols)) == len(symbols), legend
+
+
+def test_the_dot_rendering_uses_a_common_font_and_plain_labels(
+    cell: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    pytest.importorskip("pydot", reason="pip install pydot (the test extra has it)")
+    assert main(["show", "singulation", "--format", "dot"]) == 0
+    dot = capsys.readouterr().out
+    assert 'fontname="sans-serif"' in dot and "times-roman" not in dot
+    assert dot.isascii(), "a label Graphviz's fonts may lack: " + repr([c for c in dot if not c.isascii()])
+    assert 'label="singulate\\n(with memory)"' in dot
+
+
+def test_the_summary_names_the_simulated_object_beside_the_label(
+    cell: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert main(["--tree", "good.yaml", "--no-record", "--object", "golf_ball"]) == 0
+    assert "result.label = almond  (the simulated cell's object: golf_ball)" in capsys.readouterr().out
