@@ -18,6 +18,24 @@ for p in (ROOT, ROOT / "tests"):
 
 from bt_gripper.engine.blackboard import Blackboard  # noqa: E402
 
+#: Modules whose tests involve real time, signals, threads talking to fake peers or other
+#: processes. They carry the ``realtime`` mark; CI runs them a second time while busy-loop
+#: processes keep every core busy (.ci/run), so none may depend on an idle machine.
+REALTIME_MODULES = {
+    "test_engine_signals", "test_executor", "test_gelsight_camera", "test_hostile_input",
+    "test_maestro", "test_monitor", "test_monitor_browser", "test_monitor_process",
+    "test_real_backend", "test_real_tree", "test_realtime_runs", "test_safety_latch",
+    "test_safety_peers", "test_safety_stale", "test_startup", "test_sweep", "test_ur5e",
+    "test_ur_emulator", "test_wsg_driver",
+}
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    for item in items:
+        module = item.module.__name__.rpartition(".")[2] if item.module is not None else ""
+        if module in REALTIME_MODULES or module.startswith("test_hostile_"):
+            item.add_marker(pytest.mark.realtime)
+
 
 @pytest.fixture(autouse=True)
 def clean_blackboard() -> Iterator[None]:

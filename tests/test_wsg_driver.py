@@ -30,8 +30,9 @@ from drivers.wsg.errors import WsgProtocolError, WsgStatusError
 from drivers.wsg.link import WsgLink
 from drivers.wsg.protocol import CommandId, Status, SystemFlag
 
-IO_TIMEOUT_S = 0.2
+IO_TIMEOUT_S = 0.2  # the deadline the timeout tests measure
 SLACK_S = 0.5  # scheduling slack on a shared 2-core machine
+GENEROUS_IO_S = 5.0  # every other exchange: a loaded machine may take long, never this long
 
 
 @pytest.fixture
@@ -41,8 +42,13 @@ def server():
 
 
 @pytest.fixture
-def link(server):
-    link = WsgLink("127.0.0.1", server.port, connect_timeout_s=0.5, io_timeout_s=IO_TIMEOUT_S)
+def io_timeout_s() -> float:
+    return GENEROUS_IO_S
+
+
+@pytest.fixture
+def link(server, io_timeout_s):
+    link = WsgLink("127.0.0.1", server.port, connect_timeout_s=GENEROUS_IO_S, io_timeout_s=io_timeout_s)
     link.open()
     yield link
     link.close()
@@ -54,7 +60,7 @@ def client(link):
 
 
 def make_gripper(server, clock=None, **overrides: object) -> WsgGripper:
-    settings = {"host": "127.0.0.1", "port": server.port, "io_timeout_s": IO_TIMEOUT_S,
+    settings = {"host": "127.0.0.1", "port": server.port, "io_timeout_s": GENEROUS_IO_S,
                 "connect_timeout_s": 0.5, "motion_timeout_s": 2.0, "command_mode": "move",
                 "goal_rate_hz": 200.0, "stale_after_s": 0.5}
     settings.update(overrides)
@@ -234,6 +240,7 @@ def test_unannounced_disconnect_enters_fast_stop(server, link):
 # ----------------------------------------------------------------------------- faults
 
 
+@pytest.mark.parametrize("io_timeout_s", [IO_TIMEOUT_S])
 def test_bad_crc_gives_protocol_error_and_link_recovers(client, server):
     server.corrupt_next_replies(1)
     start = time.monotonic()
@@ -264,6 +271,7 @@ def test_error_status_is_a_typed_error(client, server):
     assert client.get_force() == 0.0
 
 
+@pytest.mark.parametrize("io_timeout_s", [IO_TIMEOUT_S])
 def test_silence_times_out_within_the_deadline(client, server):
     server.set_silent()
     start = time.monotonic()
@@ -275,6 +283,7 @@ def test_silence_times_out_within_the_deadline(client, server):
     assert client.get_width() == pytest.approx(40.0)
 
 
+@pytest.mark.parametrize("io_timeout_s", [IO_TIMEOUT_S])
 def test_dropped_connection_is_detected_while_waiting(client, server, link):
     server.disconnect_on_next(CommandId.GET_WIDTH)
     start = time.monotonic()
