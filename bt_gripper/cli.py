@@ -290,18 +290,6 @@ def _reader_went_away() -> int:
     return EXIT_SUCCESS
 
 
-def _write(path: Path, data: str | bytes, what: str) -> None:
-    """Write an output file; a place that cannot be written is an input error (exit 2)."""
-    try:
-        if isinstance(data, bytes):
-            path.write_bytes(data)
-        else:
-            path.write_text(data, encoding="utf-8")
-    except OSError as exc:
-        reason = exc.strerror or str(exc)
-        raise InputError.at(str(path), f"cannot write {what}: {reason}") from None
-
-
 # -- commands ------------------------------------------------------------------------------
 def cmd_validate(args: argparse.Namespace, cfg: Config) -> int:
     loader_errors = 0
@@ -374,6 +362,8 @@ def _dot_graph(root: Any, name: str) -> Any:
 def cmd_show(args: argparse.Namespace, cfg: Config) -> int:
     import py_trees
 
+    if args.output and args.format not in ("ascii", "unicode"):
+        inputs.writable_path(args.output, "rendering")  # a bad place fails before any work
     if args.format == "btcpp":  # BehaviorTree.CPP v4 XML for Groot2 (bt_gripper/btcpp.py)
         from .btcpp import write_btcpp
 
@@ -394,7 +384,7 @@ def cmd_show(args: argparse.Namespace, cfg: Config) -> int:
     graph = _dot_graph(tree.root, tree.name)
     if args.format == "dot":
         if args.output:
-            _write(Path(args.output), graph.to_string(), "the graph")
+            inputs.write_output(args.output, graph.to_string(), "graph")
             print(f"wrote {args.output}")
         else:
             print(graph.to_string())
@@ -407,7 +397,7 @@ def cmd_show(args: argparse.Namespace, cfg: Config) -> int:
             file=sys.stderr,
         )
         return EXIT_INPUT
-    _write(out, graph.create(format=args.format), "the rendering")
+    inputs.write_output(out, graph.create(format=args.format), "rendering")
     print(f"wrote {out}")
     return EXIT_SUCCESS
 
@@ -434,9 +424,11 @@ def cmd_schema(args: argparse.Namespace, cfg: Config) -> int:
     from .engine.registry import builtin_registry
     from .engine.schema import tree_schema
 
+    if args.output:
+        inputs.writable_path(args.output, "schema")
     text = json.dumps(tree_schema(builtin_registry()), indent=2)
     if args.output:
-        _write(Path(args.output), text + "\n", "the schema")
+        inputs.write_output(args.output, text + "\n", "schema")
         print(f"wrote {args.output}")
     else:
         print(text)

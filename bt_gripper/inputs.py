@@ -24,6 +24,7 @@ import os
 import re
 import tempfile
 import unicodedata
+import warnings
 import zipfile
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass
@@ -259,8 +260,14 @@ def image_size(path: str | Path, *, what: str = "image") -> tuple[int, int]:
         if size > read_bytes_limit:
             raise _fail(p, f"the {what} is {size / MIB:.1f} MiB, above the cap of {CAPS.image_mib:g} MiB "
                            f"({cap_hint('image_mib')})")
-        with Image.open(p) as im:
-            width, height = im.size
+        with warnings.catch_warnings():  # Pillow's bomb check is ours, made after reading the size
+            warnings.simplefilter("ignore", Image.DecompressionBombWarning)
+            saved, Image.MAX_IMAGE_PIXELS = Image.MAX_IMAGE_PIXELS, None
+            try:
+                with Image.open(p) as im:  # reads the header only
+                    width, height = im.size
+            finally:
+                Image.MAX_IMAGE_PIXELS = saved
     except OSError as exc:
         if isinstance(exc, UnidentifiedImageError):
             raise _fail(p, f"the {what} is not an image file that can be read") from None
@@ -416,11 +423,10 @@ def number_option(*, gt: float | None = None, ge: float | None = None, le: float
                 f"expected {'an integer' if integer else 'a number'}, got '{text}'") from None
         if not math.isfinite(value):
             raise argparse.ArgumentTypeError(f"expected a finite number, got '{text}'")
-        for bad, word in ((gt is not None and value <= gt, f"> {gt:g}"),
-                          (ge is not None and value < ge, f">= {ge:g}"),
-                          (le is not None and value > le, f"<= {le:g}")):
-            if bad:
-                raise argparse.ArgumentTypeError(f"expected a number {word}, got '{text}'")
+        for bound, bad, word in ((gt, lambda b: value <= b, ">"), (ge, lambda b: value < b, ">="),
+                                 (le, lambda b: value > b, "<=")):
+            if bound is not None and bad(bound):
+                raise argparse.ArgumentTypeError(f"expected a number {word} {bound:g}, got '{text}'")
         return value
 
     parse.__name__ = "integer" if integer else "number"
