@@ -50,14 +50,16 @@ class Config:
         return cur
 
     def locate(self, key: str) -> Mark:
-        """Where the value at ``key`` (or its nearest parent) was written."""
+        """Where the value at ``key`` (or its nearest parent, or else a key below it, such as
+        ``--set limts.x=1`` for the section ``limts``) was written."""
         parts = key.split(".")
         while parts:
             mark = self.marks.get(".".join(parts))
             if mark is not None:
                 return mark
             parts.pop()
-        return Mark(self.files[-1] if self.files else "<config>", 1, 1)
+        below = next((m for k, m in self.marks.items() if k.startswith(key + ".")), None)
+        return below or Mark(self.files[-1] if self.files else "<config>", 1, 1)
 
     def error(self, key: str, message: str) -> Diagnostic:
         return self.locate(key).error(f"{key}: {message}")
@@ -126,7 +128,7 @@ class _Reader:
     def apply_set(self, text: str) -> None:
         key, sep, raw = text.partition("=")
         key = key.strip()
-        mark = Mark("--set", 1, 1)
+        mark = Mark("--set", 0, 0)
         if not sep or not key or any(not p for p in key.split(".")):
             self.errors.append(mark.error(f"--set: expected KEY=VALUE with a dotted KEY, got '{text}'"))
             return
@@ -153,6 +155,10 @@ class _Reader:
         self.marks[key] = mark
 
 
+#: The command-line option behind each key ``overrides`` may set, for locating its errors.
+OVERRIDE_OPTIONS = {"seed": "--seed", "sim.object": "--object", "faults": "--fault"}
+
+
 def load_config(
     paths: Iterable[str | Path] | None = None,
     sets: Iterable[str] = (),
@@ -169,7 +175,8 @@ def load_config(
     for p in list(paths or []) or [default_config_path()]:
         path = Path(p)
         if not path.is_file():
-            reader.errors.append(Diagnostic(str(p), 1, 1, "config file not found"))
+            why = "is a folder, not a config file" if path.is_dir() else "config file not found"
+            reader.errors.append(Diagnostic.at(str(p), why))
             continue
         reader.read(path)
     for text in sets:
@@ -177,7 +184,7 @@ def load_config(
     cfg = Config(reader.data, reader.marks, reader.files)
     for key, value in (overrides or {}).items():
         _set_dotted(cfg.data, key, value)
-        cfg.marks[key] = Mark(f"--{key.replace('_', '-')}", 1, 1)
+        cfg.marks[key] = Mark(OVERRIDE_OPTIONS.get(key, "the command line"), 0, 0)
     errors = reader.errors or validate_config(cfg)
     if errors:
         raise InputError(errors)

@@ -223,7 +223,14 @@ class _Converter:
         return out
 
 
-def _syntax_error(exc: yaml.YAMLError, file: str) -> Diagnostic:
+def _syntax_error(exc: yaml.YAMLError, file: str, text: str = "") -> Diagnostic:
+    if isinstance(exc, yaml.reader.ReaderError):  # a character YAML refuses, at an offset
+        at = min(max(int(exc.position), 0), len(text))
+        line = text.count("\n", 0, at) + 1
+        col = at - (text.rfind("\n", 0, at) + 1) + 1
+        char = exc.character if isinstance(exc.character, str) else chr(exc.character)
+        return Diagnostic(file, line, col, f"YAML syntax error: the character {char!r} is not allowed "
+                                           f"({exc.reason})")
     mark = getattr(exc, "problem_mark", None) or getattr(exc, "context_mark", None)
     problem = getattr(exc, "problem", None) or str(exc)
     context = getattr(exc, "context", None)
@@ -253,7 +260,7 @@ def parse_text(text: str, file: str) -> tuple[Any, list[Diagnostic]]:
                 depth -= 1
         root = yaml.compose(text, Loader=_Loader)
     except yaml.YAMLError as exc:
-        return None, [_syntax_error(exc, file)]
+        return None, [_syntax_error(exc, file, text)]
     if root is None:
         return None, [Diagnostic(file, 1, 1, "file is empty")]
     conv = _Converter(file)
