@@ -26,7 +26,7 @@ import tempfile
 import unicodedata
 import warnings
 import zipfile
-from collections.abc import Iterator, Mapping
+from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -156,7 +156,7 @@ def read_text(path: str | Path, *, what: str = "file", cap: str = "file_mib") ->
     return decode_utf8(read_bytes(path, what=what, cap=cap), path, what)
 
 
-_JSON_STRING = re.compile(rb'"(?:[^"\\]|\\.)*"', re.DOTALL)
+_JSON_STRING = re.compile(rb'"[^"\\]*(?:\\.[^"\\]*)*"', re.DOTALL)  # unrolled: no backtracking
 _NOT_BRACKETS = bytes(b for b in range(256) if b not in b"[]{}")
 
 
@@ -209,9 +209,11 @@ class Lines:
         return f"{path}: warning: skipped {len(self.skipped)} unreadable line(s): line {first}{more}"
 
 
-def read_jsonl(path: str | Path, *, what: str = "file") -> Lines:
+def read_jsonl(path: str | Path, *, what: str = "file",
+               check: Callable[[dict[str, Any]], str | None] | None = None) -> Lines:
     """Every JSON object of a JSONL file, one per line; a line cut short by a crash, a garbage
-    line or a line that is not an object is skipped and counted, never fatal."""
+    line, a line that is not an object, or one that ``check`` says why to skip, is skipped and
+    counted with its line number, never fatal."""
     data = read_bytes(path, what=what)
     lines = data.split(b"\n")
     check_count(len(lines) - (1 if lines and not lines[-1] else 0), "rows", f"lines of the {what}", str(path))
@@ -235,6 +237,10 @@ def read_jsonl(path: str | Path, *, what: str = "file") -> Lines:
             continue
         if not isinstance(value, dict):
             skipped.append((number, f"a {type(value).__name__}, not an object"))
+            continue
+        why = check(value) if check is not None else None
+        if why:
+            skipped.append((number, why))
             continue
         items.append(value)
     return Lines(items, skipped)

@@ -33,7 +33,12 @@ def _warm_up() -> None:
     import io
 
     import cv2  # noqa: F401
+    import matplotlib
 
+    matplotlib.use("Agg")
+    import matplotlib.pyplot  # (0.45 s a case otherwise: plot, reports, confusion)
+
+    import bt_gripper.plots  # noqa: F401
     import drivers.sim  # noqa: F401
 
     with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
