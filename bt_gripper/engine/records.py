@@ -3,6 +3,11 @@
 ``events.jsonl`` holds one JSON object per line (status changes, blackboard writes, device
 commands and faults), flushed at the end of every tick, so that a run that is killed still
 leaves everything up to its last tick on disk.
+
+Reading a record back (:func:`read_record`) expects exactly that: a last line cut short, a
+missing ``summary.json``, a broken ``tree.yaml``. Such lines and files are skipped with one
+warning line each and the rest is read; every file goes through :mod:`bt_gripper.inputs`
+(JSON) or :mod:`bt_gripper.engine.yamlsrc` (YAML), bounded before it is parsed.
 """
 
 from __future__ import annotations
@@ -132,7 +137,256 @@ class Recorder:
             self._fh = None
 
 
+# -- reading a record back ----------------------------------------------------------------------
+#: The kinds of events a run writes (``replay --kind`` takes these).
+EVENT_KINDS = ("start", "status", "bb", "command", "refused", "fault", "card", "safe_stop", "end")
+#: The fields of ``summary.json`` the readers use, with the types they must have.
+SUMMARY_TYPES: dict[str, tuple[type, ...]] = {
+    "tree": (str,),
+    "file": (str,),
+    "outcome": (str,),
+    "reason": (str, type(None)),
+    "ticks": (int,),
+    "tree_time_s": (int, float),
+    "rate_hz": (int, float),
+    "overruns": (int,),
+}
+MAX_RATE_HZ = 10_000.0
+
+
+def _is_number(value: Any) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
+def finite_number(value: Any, limit: float = 1e300) -> bool:
+    """A number (no bool) within +-``limit``: not NaN or infinite, and an int that converts to
+    a float (``math.isfinite`` raises on ints too large for one)."""
+    return _is_number(value) and -limit < value < limit
+
+
+def _event_problem(event: dict[str, Any]) -> str | None:
+    """Why a JSON object of ``events.jsonl`` is no event the readers can place, or None."""
+    from ..inputs import CAPS
+
+    tick, t = event.get("tick"), event.get("t")
+    if not isinstance(tick, int) or isinstance(tick, bool) or not 0 <= tick <= CAPS.rows:
+        return f"no tick number from 0 to {CAPS.rows} (inputs.rows)"
+    if not finite_number(t):
+        return "no tree time 't'"
+    if not isinstance(event.get("kind"), str):
+        return "no 'kind'"
+    if event["kind"] == "status" and not all(isinstance(event.get(k), str) for k in ("node", "new")):
+        return "a status event without 'node' and 'new'"
+    return None
+
+
+def read_event_lines(run_dir: Path) -> Any:
+    """The events of ``run_dir/events.jsonl`` as :class:`bt_gripper.inputs.Lines`: a line cut
+    short by a crash, a garbage line, or an object that is no event (no tick, tree time or
+    kind) is skipped and counted, never fatal. A file above ``inputs.file_mib`` or with more
+    lines than ``inputs.rows`` is an :class:`InputError`."""
+    from .. import inputs
+
+    path = Path(run_dir) / "events.jsonl"
+    lines = inputs.read_jsonl(path, what="event log")
+    problems = [(i, why) for i, event in enumerate(lines.items) if (why := _event_problem(event))]
+    if not problems:
+        return lines
+    numbers = _item_line_numbers(path, lines.skipped)
+    bad = {i for i, _ in problems}
+    skipped = sorted([*lines.skipped, *((numbers[i], why) for i, why in problems)])
+    return inputs.Lines([e for i, e in enumerate(lines.items) if i not in bad], skipped)
+
+
+def _item_line_numbers(path: Path, skipped: list[tuple[int, str]]) -> list[int]:
+    """The line number of each object ``read_jsonl`` kept: every line not blank and not skipped
+    (read again only when some object turned out not to be an event)."""
+    from .. import inputs
+
+    gone = {n for n, _ in skipped}
+    data = inputs.read_bytes(path, what="event log")
+    return [n for n, raw in enumerate(data.split(b"\n"), 1) if raw.strip() and n not in gone]
+
+
 def read_events(run_dir: Path) -> list[dict[str, Any]]:
-    """The events of a recorded run, in order."""
-    with open(run_dir / "events.jsonl", encoding="utf-8") as fh:
-        return [json.loads(line) for line in fh if line.strip()]
+    """The events of a recorded run, in order (unreadable lines skipped: see
+    :func:`read_event_lines`, which counts them)."""
+    return read_event_lines(run_dir).items
+
+
+@dataclasses.dataclass
+class RunRecord:
+    """What a run record folder holds, read so that a crashed or damaged record still reads.
+
+    ``events.jsonl`` must be there (a folder without it is no run record); ``summary.json``,
+    ``tree.yaml`` and ``config.yaml`` may be missing, cut short or broken: each such file gives
+    one warning line in :attr:`notes` and the record goes on without it.
+    """
+
+    folder: Path
+    events: list[dict[str, Any]]
+    summary: dict[str, Any]  # the fields of SUMMARY_TYPES that have their type ({}: none)
+    tree: dict[str, Any] | None  # the resolved tree (None: missing or broken)
+    config: dict[str, Any]  # the configuration used ({}: missing or broken)
+    notes: list[str] = dataclasses.field(default_factory=list)
+
+    @property
+    def tree_name(self) -> str:
+        name = (self.tree or {}).get("name", self.summary.get("tree"))
+        return str(name) if isinstance(name, (str, int, float)) and name != "" else self.folder.name
+
+    @property
+    def rate_hz(self) -> float | None:
+        for value in (self.summary.get("rate_hz"), (self.tree or {}).get("rate_hz"), self.setting("rate_hz")):
+            if finite_number(value) and 0 < value <= MAX_RATE_HZ:
+                return float(value)
+        return None
+
+    def setting(self, dotted: str) -> Any:
+        """A value of the recorded configuration by its dotted key (None when absent)."""
+        node: Any = self.config
+        for part in dotted.split("."):
+            if not isinstance(node, dict):
+                return None
+            node = node.get(part)
+        return node
+
+    @property
+    def seed(self) -> int | None:
+        seed = self.setting("seed")
+        return seed if isinstance(seed, int) and not isinstance(seed, bool) else None
+
+    @property
+    def object_name(self) -> str | None:
+        """The simulated object (None on the real cell or when the config does not say)."""
+        name = self.setting("sim.object")
+        return name if self.setting("backend") in (None, "sim") and isinstance(name, str) else None
+
+    @property
+    def c_desired_px(self) -> float | None:
+        value = self.setting("mpc.c_desired_px")
+        return float(value) if finite_number(value, 1e12) and value > 0 else None
+
+    def warn(self) -> None:
+        """Print the notes (one warning line per damaged or missing file) on standard error."""
+        import sys
+
+        for note in self.notes:
+            print(note, file=sys.stderr)
+
+
+def _warning(place: Any, message: str) -> str:
+    return f"{place}: warning: {message}"
+
+
+def _diagnostic_warning(diagnostic: Any, consequence: str) -> str:
+    where = diagnostic.file + (f":{diagnostic.line}:{diagnostic.col}" if diagnostic.line else "")
+    return _warning(where, f"{diagnostic.message}; {consequence}")
+
+
+def check_record_folder(folder: Path) -> None:
+    """An :class:`InputError` unless ``folder`` is a run record folder (it has events.jsonl)."""
+    from ..errors import InputError
+
+    if not folder.exists():
+        raise InputError.at(str(folder), "no such folder (a run record is runs/<stamp>-<tree>)")
+    if not folder.is_dir():
+        raise InputError.at(str(folder), "not a folder: a run record is a folder (runs/<stamp>-<tree>)")
+    if (folder / "events.jsonl").exists():
+        return
+    if (folder / "trials.jsonl").is_file():
+        raise InputError.at(str(folder), "a trials report, not a run record: its figures are successes.png "
+                                         "and confusion-*.png; a trial's own record is under records/ "
+                                         "(trials --records all)")
+    raise InputError.at(str(folder), "not a run record (no events.jsonl)")
+
+
+def read_record(folder: str | Path) -> RunRecord:
+    """Read the run record in ``folder`` (see :class:`RunRecord`); an :class:`InputError` when
+    it is no record or its ``events.jsonl`` cannot be read at all (above its caps)."""
+    folder = Path(folder)
+    check_record_folder(folder)
+    lines = read_event_lines(folder)
+    notes = [note] if (note := lines.note(folder / "events.jsonl")) else []
+    summary = _read_summary(folder / "summary.json", notes)
+    tree = _read_yaml(folder / "tree.yaml", notes, "node names and phases come from the events alone")
+    problem = _tree_problem(tree) if tree is not None else None
+    if problem:
+        notes.append(_warning(folder / "tree.yaml", f"not a resolved tree ({problem}); node names and "
+                                                    "phases come from the events alone"))
+        tree = None
+    config = _read_yaml(folder / "config.yaml", notes, "object, seed and c_desired are unknown")
+    if config is not None and not isinstance(config, dict):
+        notes.append(_warning(folder / "config.yaml", "not a mapping of settings; object, seed and "
+                                                      "c_desired are unknown"))
+        config = None
+    return RunRecord(folder, lines.items, summary, tree, config or {}, notes)
+
+
+def _read_summary(path: Path, notes: list[str]) -> dict[str, Any]:
+    from .. import inputs
+    from ..errors import InputError
+
+    if not path.exists():
+        notes.append(_warning(path, "missing (the run did not finish: killed or crashed?); its outcome "
+                                    "is unknown"))
+        return {}
+    try:
+        value = inputs.load_json(path, what="summary")
+    except InputError as exc:
+        notes.append(_diagnostic_warning(exc.diagnostics[0], "the summary is not used"))
+        return {}
+    if not isinstance(value, dict):
+        notes.append(_warning(path, f"a JSON {type(value).__name__}, not an object; the summary is not used"))
+        return {}
+    kept, wrong = {}, []
+    for key, types in SUMMARY_TYPES.items():
+        if key not in value:
+            continue
+        item = value[key]
+        if isinstance(item, types) and not (isinstance(item, bool) and bool not in types):
+            kept[key] = item
+        else:
+            wrong.append(f"{key} ({type(item).__name__})")
+    if wrong:
+        notes.append(_warning(path, f"field(s) of the wrong type ignored: {', '.join(wrong)}"))
+    return kept
+
+
+def _read_yaml(path: Path, notes: list[str], consequence: str) -> Any:
+    """A record's YAML file through the bounded loader (size, nesting, aliases, tags); None
+    with a note when it is missing or broken."""
+    from .yamlsrc import parse_file, plain
+
+    if not path.exists():
+        notes.append(_warning(path, f"missing; {consequence}"))
+        return None
+    value, problems = parse_file(str(path))
+    if problems:
+        notes.append(_diagnostic_warning(problems[0], consequence))
+        return None
+    return plain(value)
+
+
+def _tree_problem(resolved: Any) -> str | None:
+    """What keeps ``resolved`` from being a resolved tree (``TreeLoader.resolved()``), or None."""
+    if not isinstance(resolved, dict) or not isinstance(resolved.get("root"), dict):
+        return "no 'root' node"
+    stack: list[tuple[str, Any]] = [("root", resolved["root"])]
+    while stack:
+        where, node = stack.pop()
+        if not isinstance(node, dict) or len(node) != 1 or not isinstance(next(iter(node.values())), dict):
+            return f"{where}: not a node (a mapping of one kind to its fields)"
+        body = next(iter(node.values()))
+        name = body.get("name")
+        if not isinstance(name, (str, int, float)) or isinstance(name, bool):
+            return f"{where}: no name"
+        c_desired = body.get("c_desired")
+        if _is_number(c_desired) and not finite_number(c_desired, 1e12):
+            return f"{where}: c_desired {c_desired!r} is not a finite number"
+        stack += [(f"{where}.{key}", body[key]) for key in ("condition", "child") if key in body]
+        children = body.get("children")
+        if children is not None and not isinstance(children, list):
+            return f"{where}.children: not a list"
+        stack += [(f"{where}.children[{i}]", child) for i, child in enumerate(children or [])]
+    return None

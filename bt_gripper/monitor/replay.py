@@ -2,57 +2,66 @@
 
 from __future__ import annotations
 
-import json
+import sys
 import threading
 from pathlib import Path
 from typing import Any
 
-import yaml
+from ..engine.records import RunRecord, read_record
+from ..errors import InputError
+from .adapter import NodeInfo, tree_model_from_record
+from .recording import read_frame_index, read_tick_table, record_snapshots
 
-from .adapter import tree_model_from_record
-from .recording import read_frames, record_snapshots
+
+def record_nodes(record: RunRecord) -> list[NodeInfo]:
+    """The tree's nodes of a record (none without a readable tree.yaml)."""
+    if record.tree is None:
+        return []
+    c_desired = record.c_desired_px
+    return tree_model_from_record(record.tree, {"mpc": {"c_desired_px": c_desired}} if c_desired else {})
 
 
-def load_record(folder: Path, config: dict[str, Any] | None = None) -> Any:
-    """The record as the server shows it (tree, per-tick snapshots, tactile frames)."""
+def load_record(folder: Path, config: dict[str, Any] | None = None, record: RunRecord | None = None) -> Any:
+    """The record as the server shows it (tree, per-tick snapshots, tactile frames); damaged
+    files are skipped with a warning line each on standard error."""
     from .state import MonitorData
 
-    summary = {}
-    if (folder / "summary.json").is_file():
-        summary = json.loads((folder / "summary.json").read_text(encoding="utf-8"))
-    recorded_config = config or {}
-    if (folder / "config.yaml").is_file():
-        recorded_config = yaml.safe_load((folder / "config.yaml").read_text(encoding="utf-8")) or {}
-    resolved = yaml.safe_load((folder / "tree.yaml").read_text(encoding="utf-8"))
-    rate_hz = float(summary.get("rate_hz") or resolved.get("rate_hz") or 60.0)
+    record = record or read_record(folder)
+    frames = read_frame_index(folder)
+    table = read_tick_table(folder)
+    notes = [*record.notes, *(n for n in (table.note() if table else None,
+                                          frames.note(folder / "tactile" / "index.csv")) if n)]
+    for note in notes:
+        print(note, file=sys.stderr)
+    rate_hz = record.rate_hz or 60.0
     return MonitorData(
-        tree_name=str(resolved.get("name", folder.name)),
+        tree_name=record.tree_name,
         rate_hz=rate_hz,
-        nodes=tree_model_from_record(resolved, recorded_config),
-        config=recorded_config,
+        nodes=record_nodes(record),
+        config=record.config or config or {},
         mode="replay",
-        snapshots=record_snapshots(folder, rate_hz),
-        frames=read_frames(folder),
-        summary={k: summary.get(k) for k in ("outcome", "reason", "ticks", "tree_time_s")},
+        snapshots=record_snapshots(folder, rate_hz, record.events, table),
+        frames=frames.items,
+        summary={k: record.summary.get(k) for k in ("outcome", "reason", "ticks", "tree_time_s")},
     )
 
 
 def serve_replay(folder: Path, args: Any, config: dict[str, Any]) -> int:
     """Serve the record until interrupted; returns the exit status."""
-    import sys
-
     from . import INSTALL_HINT, server_available
 
     if not server_available():
         print(f"error: --monitor needs starlette, uvicorn and websockets ({INSTALL_HINT})", file=sys.stderr)
         return 2
-    if not (folder / "tree.yaml").is_file():
-        print(f"{folder}: error: the record has no tree.yaml; the page needs the tree", file=sys.stderr)
-        return 2
+    record = read_record(folder)
+    if record.tree is None:
+        place = str(folder / "tree.yaml")
+        why = next((n.split(": warning: ", 1)[1] for n in record.notes if place in n), "broken")
+        raise InputError.at(place, f"the page needs the resolved tree: {why.split(';')[0]}")
     from .server import MonitorServer
 
     server = MonitorServer(
-        load_record(folder, config), host=args.monitor_host or "127.0.0.1", port=args.monitor
+        load_record(folder, config, record), host=args.monitor_host or "127.0.0.1", port=args.monitor
     )
     try:
         url = server.start()

@@ -5,6 +5,8 @@ Files:
 - ``table.md`` / ``table.csv``: successes/trials and % per object and tree (trees side by side
   when compared), with the paper's summary rows: the sphere-like objects (seeds, soft ball,
   PLA balls, golf ball), the non-spherical ones (nuts, strawberry) and all;
+- ``successes.png`` / ``.svg``: success rate per object and tree with its Wilson 95 % interval,
+  beside the paper's figure (Table I; for the card, V-B's 10/10);
 - ``confusion-<tree>.csv`` / ``.png``: true object vs label of the trials that held the object;
 - ``failures.md`` / ``failures.csv``: every trial that did not hold the object, with the
   failing node and its reason;
@@ -34,6 +36,7 @@ from .trial import TrialResult
 #: Other published figures, by object: the card insertion's 10 consecutive successes (V-B).
 PAPER_OTHER: dict[str, tuple[int, int]] = {"card": (10, 10)}
 PAPER_OTHER_NOTE = "paper (V-B): the card insertion succeeded in 10 of 10 consecutive trials."
+PAPER_LABEL, PAPER_LABEL_OTHER = "paper (Table I)", "paper (V-B)"
 
 
 @dataclass(frozen=True)
@@ -110,7 +113,7 @@ def table_markdown(results: Sequence[TrialResult], trees: Sequence[str], objects
     if compare:
         head += [f"Δ {trees[0]} - {trees[1]}", "p (Fisher)"]
     if with_paper:
-        head.append("paper (V-B)" if other else "paper (Table I)")
+        head.append(PAPER_LABEL_OTHER if other else PAPER_LABEL)
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for scope, name, klass, counts in rows:
         shown = name if scope == "object" else f"**{name}**"
@@ -291,8 +294,9 @@ def _write_figures(
     objects: Sequence[str],
     matrices: dict[str, cm.Confusion],
 ) -> None:
-    """``successes.png/svg`` (bars per object beside the paper's Table I) and the confusion
-    matrices as ``confusion-<tree>.png/svg`` (matplotlib)."""
+    """``successes.png/svg`` (bars per object with Wilson 95 % intervals, beside the paper's
+    Table I, or for the card its 10/10 of V-B) and the confusion matrices as
+    ``confusion-<tree>.png/svg`` (matplotlib)."""
     from ..plots import write_trials_figures
 
     per_object = {}
@@ -300,8 +304,12 @@ def _write_figures(
         counts = {t: count(results, t, [o]) for t in trees}
         per_object[o] = {t: (c.successes, c.trials) for t, c in counts.items()}
     paper = {o: (TABLE_I[o][1], TABLE_I_TRIALS) for o in objects if o in TABLE_I}
+    paper |= {o: PAPER_OTHER[o] for o in objects if o in PAPER_OTHER}
+    card = bool(objects) and all(o in PAPER_OTHER for o in objects)
+    title = "Card inserted into the reader" if card else "Held through the rub, per object"
     confusions = {t: (m.rows, m.cols, m.counts) for t, m in matrices.items()}
-    write_trials_figures(run_dir, per_object, paper, confusions)
+    write_trials_figures(run_dir, per_object, paper, confusions, paper_label=PAPER_LABEL_OTHER if card
+                         else PAPER_LABEL, title=title)
 
 
 def write_report(
