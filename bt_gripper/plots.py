@@ -27,11 +27,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import matplotlib
-
-matplotlib.use("Agg")  # before pyplot: never a window, also without a display
-
-import matplotlib.pyplot as plt
 import numpy as np
 
 from .engine.records import RunRecord, finite_number, read_record
@@ -53,6 +48,17 @@ RESULTS = (  # how a node's run ended -> (colour, legend label)
     ("INVALID", "#9e9e9e", "halted"),
     ("RUNNING", "#1f6fd1", "still running at the end"),
 )
+
+
+def _pyplot() -> Any:
+    """matplotlib's pyplot on the Agg backend (files only: never a window, also without a
+    display), imported when a figure is drawn: reading a record needs none of it."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
 
 
 @dataclass
@@ -136,7 +142,7 @@ def load_run(run_dir: Path) -> RunSeries:
     ev_ticks, ev_rows = _fold(record.events, nodes)
     columns = _columns(table, ev_ticks, ev_rows)
     task = _task(record, nodes)
-    if table is None or not len(table):
+    if table is None or not (len(table) or table.problem):  # a broken table has its own note
         notes.append(_no_ticks_note(record, table is None))
     times = columns["t"][np.isfinite(columns["t"])]
     t_end = max([*(times.max(initial=0.0),), *(float(e["t"]) for e in record.events)], default=0.0)
@@ -531,7 +537,9 @@ def _pushes(ax: Any, s: RunSeries) -> None:
             ax.plot(times, range(1, len(times) + 1), "o", color=colour, ms=4)
         top = max(top, len(times))
     ax.set_ylim(-0.3, top + 0.7)
-    ax.yaxis.set_major_locator(matplotlib.ticker.MaxNLocator(integer=True))
+    from matplotlib.ticker import MaxNLocator
+
+    ax.yaxis.set_major_locator(MaxNLocator(integer=True))
     ax.set_ylabel("pushes")
     _legend(ax, loc="upper left")
 
@@ -571,7 +579,7 @@ def run_figure(series: RunSeries) -> Any:
     if not panels:
         raise ValueError("nothing to draw")
     heights = [p.height for p in panels]
-    fig, axes = plt.subplots(len(panels), 1, figsize=(11, 1.4 + 2.3 * sum(heights)), sharex=True,
+    fig, axes = _pyplot().subplots(len(panels), 1, figsize=(11, 1.4 + 2.3 * sum(heights)), sharex=True,
                              constrained_layout=True, gridspec_kw={"height_ratios": heights}, squeeze=False)
     fig.suptitle(s.title, fontsize=12)
     for i, (panel, ax) in enumerate(zip(panels, axes[:, 0], strict=True)):
@@ -612,7 +620,7 @@ def _save(fig: Any, out_dir: Path, stem: str, formats: Sequence[str]) -> list[Pa
             fig.savefig(buf, format=fmt, dpi=110)
             written.append(write_output(out_dir / f"{stem}.{fmt}", buf.getvalue(), "figure"))
     finally:
-        plt.close(fig)
+        _pyplot().close(fig)
     return written
 
 
@@ -649,7 +657,7 @@ def success_bars(
     groups = [g for g, row in cells.items() if any(c is not None and c[1] > 0 for c in row)]
     width = 0.8 / max(1, len(groups))
     x = np.arange(len(objects))
-    fig, ax = plt.subplots(figsize=(max(6.5, 0.45 * len(objects) * max(1, len(groups)) + 4), 4.6),
+    fig, ax = _pyplot().subplots(figsize=(max(6.5, 0.45 * len(objects) * max(1, len(groups)) + 4), 4.6),
                            constrained_layout=True)
     colours = ["#1f6fd1", "#d2691e", "#2e9d48", "#8e44ad", "#7f8c8d"]
     interval_label = "Wilson 95 % interval"
@@ -697,7 +705,8 @@ def success_bars(
 def confusion_figure(rows: Sequence[str], cols: Sequence[str], counts: Any, *, title: str = "") -> Any:
     """A confusion matrix: true objects down, predicted labels across, counts in the cells."""
     m = np.asarray(counts, dtype=float)
-    fig, ax = plt.subplots(figsize=(0.55 * len(cols) + 3, 0.5 * len(rows) + 2.2), constrained_layout=True)
+    size = (0.55 * len(cols) + 3, 0.5 * len(rows) + 2.2)
+    fig, ax = _pyplot().subplots(figsize=size, constrained_layout=True)
     totals = m.sum(axis=1, keepdims=True)
     share = np.divide(m, totals, out=np.zeros_like(m), where=totals > 0)
     ax.imshow(share, cmap="Blues", vmin=0, vmax=1, aspect="auto")

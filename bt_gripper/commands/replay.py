@@ -14,6 +14,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -75,7 +76,7 @@ def state_at(events: list[dict[str, Any]], time_s: float) -> list[tuple[str, str
 
 
 def _summary_line(folder: Path, summary: dict[str, Any], events: int) -> str:
-    if "outcome" not in summary:
+    if not summary:
         return f"{folder.name}: no summary (the run did not finish); {events} events"
     s = {k: summary.get(k, "?") for k in ("tree", "outcome", "tree_time_s", "ticks")}
     reason = f" - {summary['reason']}" if summary.get("reason") else ""
@@ -89,10 +90,17 @@ def run(args: argparse.Namespace, config: dict[str, Any]) -> int:
         from bt_gripper.monitor.replay import serve_replay
 
         return serve_replay(folder, args, config)
+    from bt_gripper.monitor.recording import frames_and_note
+
     record = read_record(folder)
+    frames, frames_note = frames_and_note(folder)
     record.warn()
+    if frames_note:
+        print(frames_note, file=sys.stderr)
     events = record.events
     print(printable(_summary_line(folder, record.summary, len(events)), 400))
+    if frames:
+        print(f"tactile: {len(frames)} frame(s) saved, {frames[0].t:.2f}-{frames[-1].t:.2f} s")
     if args.at is not None:
         from bt_gripper.monitor.replay import record_nodes
 

@@ -298,6 +298,21 @@ def read_frames(run_dir: Path) -> list[RecordedFrame]:
     return read_frame_index(run_dir).items
 
 
+def frames_and_note(run_dir: Path) -> tuple[list[RecordedFrame], str | None]:
+    """The frames that can be shown, and one warning line about the rest (or None): the frames
+    are the record's extras, so an index that cannot be read at all is a warning too."""
+    from ..errors import InputError
+
+    path = Path(run_dir) / "tactile" / "index.csv"
+    try:
+        index = read_frame_index(run_dir)
+    except InputError as exc:
+        d = exc.diagnostics[0]
+        where = d.file + (f":{d.line}:{d.col}" if d.line else "")
+        return [], f"{where}: warning: {d.message}; no tactile frames are shown"
+    return index.items, index.note(path)
+
+
 def read_frame_index(run_dir: Path) -> Any:
     """The saved tactile frames of ``tactile/index.csv`` as :class:`bt_gripper.inputs.Lines` of
     :class:`RecordedFrame` (no index: none). A row naming a file that is missing, outside

@@ -10,7 +10,7 @@ from typing import Any
 from ..engine.records import RunRecord, read_record
 from ..errors import InputError
 from .adapter import NodeInfo, tree_model_from_record
-from .recording import read_frame_index, read_tick_table, record_snapshots
+from .recording import frames_and_note, read_tick_table, record_snapshots
 
 
 def record_nodes(record: RunRecord) -> list[NodeInfo]:
@@ -27,12 +27,11 @@ def load_record(folder: Path, config: dict[str, Any] | None = None, record: RunR
     from .state import MonitorData
 
     record = record or read_record(folder)
-    frames = read_frame_index(folder)
+    frames, frames_note = frames_and_note(folder)
     table = read_tick_table(folder)
-    notes = [*record.notes, *(n for n in (table.note() if table else None,
-                                          frames.note(folder / "tactile" / "index.csv")) if n)]
-    for note in notes:
-        print(note, file=sys.stderr)
+    for note in [*record.notes, table.note() if table else None, frames_note]:
+        if note:
+            print(note, file=sys.stderr)
     rate_hz = record.rate_hz or 60.0
     return MonitorData(
         tree_name=record.tree_name,
@@ -41,7 +40,7 @@ def load_record(folder: Path, config: dict[str, Any] | None = None, record: RunR
         config=record.config or config or {},
         mode="replay",
         snapshots=record_snapshots(folder, rate_hz, record.events, table),
-        frames=frames.items,
+        frames=frames,
         summary={k: record.summary.get(k) for k in ("outcome", "reason", "ticks", "tree_time_s")},
     )
 
