@@ -164,18 +164,17 @@ def finite_number(value: Any, limit: float = 1e300) -> bool:
     return _is_number(value) and -limit < value < limit
 
 
-def _event_problem(event: dict[str, Any]) -> str | None:
-    """Why a JSON object of ``events.jsonl`` is no event the readers can place, or None."""
-    from ..inputs import CAPS
-
-    tick, t = event.get("tick"), event.get("t")
-    if not isinstance(tick, int) or isinstance(tick, bool) or not 0 <= tick <= CAPS.rows:
-        return f"no tick number from 0 to {CAPS.rows} (inputs.rows)"
-    if not finite_number(t):
+def _event_problem(event: dict[str, Any], max_tick: int) -> str | None:
+    """Why a JSON object of ``events.jsonl`` is no event the readers can place, or None
+    (exact type checks: a bool is no tick number; run once per event, so kept cheap)."""
+    tick, t, kind = event.get("tick"), event.get("t"), event.get("kind")
+    if type(tick) is not int or not 0 <= tick <= max_tick:
+        return f"no tick number from 0 to {max_tick} (inputs.rows)"
+    if type(t) not in (int, float) or not -1e300 < t < 1e300:
         return "no tree time 't'"
-    if not isinstance(event.get("kind"), str):
+    if type(kind) is not str:
         return "no 'kind'"
-    if event["kind"] == "status" and not all(isinstance(event.get(k), str) for k in ("node", "new")):
+    if kind == "status" and not (type(event.get("node")) is str and type(event.get("new")) is str):
         return "a status event without 'node' and 'new'"
     return None
 
@@ -189,7 +188,8 @@ def read_event_lines(run_dir: Path) -> Any:
 
     path = Path(run_dir) / "events.jsonl"
     lines = inputs.read_jsonl(path, what="event log")
-    problems = [(i, why) for i, event in enumerate(lines.items) if (why := _event_problem(event))]
+    max_tick = inputs.CAPS.rows
+    problems = [(i, why) for i, event in enumerate(lines.items) if (why := _event_problem(event, max_tick))]
     if not problems:
         return lines
     numbers = _item_line_numbers(path, lines.skipped)
