@@ -145,7 +145,7 @@ def load_run(run_dir: Path) -> RunSeries:
     if table is None or not (len(table) or table.problem):  # a broken table has its own note
         notes.append(_no_ticks_note(record, table is None))
     times = columns["t"][np.isfinite(columns["t"])]
-    t_end = max([*(times.max(initial=0.0),), *(float(e["t"]) for e in record.events)], default=0.0)
+    t_end = max([times.max(initial=0.0), *(float(e["t"]) for e in record.events)])
     overrun_t, overruns = _overruns(columns["t"], columns.pop("overruns"))
     skills = _skill_spans(record, nodes, t_end)
     edge = [(float(e["t"]), float(e["value"])) for e in record.events
@@ -296,10 +296,7 @@ def _phases(record: RunRecord, nodes: list[Any], end_s: float) -> list[Phase]:
         paths = _status_paths(record)
         root = paths[0].split("/", 1)[0] if paths else ""
         children = {p for p in paths if p.count("/") == 1 and p.startswith(root + "/")}
-    spans = node_spans(record.events, children, end_s)
-    for p in spans:
-        p.name = p.path.rsplit("/", 1)[-1]
-    return spans
+    return node_spans(record.events, children, end_s)
 
 
 def _skill_spans(record: RunRecord, nodes: list[Any], end_s: float) -> list[Phase]:
@@ -476,12 +473,13 @@ def _timeline(ax: Any, s: RunSeries) -> None:
     names = [p.rsplit("/", 1)[-1] for p in rows]
     labels = [_name(p) if names.count(n) > 1 else n for p, n in zip(rows, names, strict=True)]
     least = 0.004 * max(s.end_s, 1e-9)  # a skill done within a tick still shows
+    bars: dict[tuple[str, str], list[tuple[float, float]]] = {}
+    for p in s.skills:
+        bars.setdefault((p.result, p.path), []).append((p.start_s, max(p.end_s - p.start_s, least)))
     for result, colour, text in RESULTS:
         for row, path in enumerate(rows):
-            spans = [(p.start_s, max(p.end_s - p.start_s, least)) for p in s.skills
-                     if p.path == path and p.result == result]
-            if spans:
-                ax.broken_barh(spans, (row - 0.35, 0.7), facecolors=colour, lw=0, label=text)
+            if (result, path) in bars:
+                ax.broken_barh(bars[result, path], (row - 0.35, 0.7), facecolors=colour, lw=0, label=text)
                 text = "_" + text  # one legend entry per result
     ax.set_yticks(range(len(rows)), labels, fontsize=7.5)
     ax.set_ylim(len(rows) - 0.5, -0.5)

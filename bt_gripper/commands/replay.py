@@ -31,7 +31,8 @@ def event_kinds(text: str) -> frozenset[str] | None:
         return None
     unknown = [k for k in kinds if k not in EVENT_KINDS]
     if unknown or not kinds:
-        shown = f"unknown kind '{printable(unknown[0], 40)}'" if unknown else f"no kind in '{text}'"
+        shown = f"unknown kind '{unknown[0]}'" if unknown else f"no kind in '{text}'"
+        shown = printable(shown, 80)
         raise argparse.ArgumentTypeError(f"{shown}; expected 'all' or some of {','.join(EVENT_KINDS)}")
     return frozenset(kinds)
 
@@ -75,6 +76,12 @@ def state_at(events: list[dict[str, Any]], time_s: float) -> list[tuple[str, str
     return [(path, s, msg) for path, (s, msg) in status.items()]
 
 
+def _shown(line: str, max_chars: int = 400) -> str:
+    """``line`` for the terminal: control characters from a record escaped (the check first:
+    a long timeline is mostly plain text)."""
+    return line[:max_chars] if line.isprintable() else printable(line, max_chars)
+
+
 def _summary_line(folder: Path, summary: dict[str, Any], events: int) -> str:
     if not summary:
         return f"{folder.name}: no summary (the run did not finish); {events} events"
@@ -98,7 +105,7 @@ def run(args: argparse.Namespace, config: dict[str, Any]) -> int:
     if frames_note:
         print(frames_note, file=sys.stderr)
     events = record.events
-    print(printable(_summary_line(folder, record.summary, len(events)), 400))
+    print(_shown(_summary_line(folder, record.summary, len(events))))
     if frames:
         print(f"tactile: {len(frames)} frame(s) saved, {frames[0].t:.2f}-{frames[-1].t:.2f} s")
     if args.at is not None:
@@ -110,10 +117,10 @@ def run(args: argparse.Namespace, config: dict[str, Any]) -> int:
         for path in paths:
             status, msg = seen.get(path, ("INVALID", ""))
             line = f"{'    ' * path.count('/')}{path.rsplit('/', 1)[-1]} [{status}]"
-            print(printable(line + (f" -- {msg}" if msg else ""), 400))
+            print(_shown(line + (f" -- {msg}" if msg else "")))
         return 0
     for event in events:
         if args.kind is None or event["kind"] in args.kind:
             line = f"{event['t']:9.3f} s  tick {event['tick']:>6}  {event['kind']:<9} {_describe(event)}"
-            print(printable(line, 400))
+            print(_shown(line))
     return 0

@@ -279,7 +279,8 @@ def _warning(place: Any, message: str) -> str:
     return f"{place}: warning: {message}"
 
 
-def _diagnostic_warning(diagnostic: Any, consequence: str) -> str:
+def diagnostic_warning(diagnostic: Any, consequence: str) -> str:
+    """A :class:`Diagnostic` as one warning line, with what follows from it."""
     where = diagnostic.file + (f":{diagnostic.line}:{diagnostic.col}" if diagnostic.line else "")
     return _warning(where, f"{diagnostic.message}; {consequence}")
 
@@ -334,7 +335,7 @@ def _read_summary(path: Path, notes: list[str]) -> dict[str, Any]:
     try:
         value = inputs.load_json(path, what="summary")
     except InputError as exc:
-        notes.append(_diagnostic_warning(exc.diagnostics[0], "the summary is not used"))
+        notes.append(diagnostic_warning(exc.diagnostics[0], "the summary is not used"))
         return {}
     if not isinstance(value, dict):
         notes.append(_warning(path, f"a JSON {type(value).__name__}, not an object; the summary is not used"))
@@ -363,7 +364,7 @@ def _read_yaml(path: Path, notes: list[str], consequence: str) -> Any:
         return None
     value, problems = parse_file(str(path))
     if problems:
-        notes.append(_diagnostic_warning(problems[0], consequence))
+        notes.append(diagnostic_warning(problems[0], consequence))
         return None
     return plain(value)
 

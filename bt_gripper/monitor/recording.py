@@ -301,15 +301,14 @@ def read_frames(run_dir: Path) -> list[RecordedFrame]:
 def frames_and_note(run_dir: Path) -> tuple[list[RecordedFrame], str | None]:
     """The frames that can be shown, and one warning line about the rest (or None): the frames
     are the record's extras, so an index that cannot be read at all is a warning too."""
+    from ..engine.records import diagnostic_warning
     from ..errors import InputError
 
     path = Path(run_dir) / "tactile" / "index.csv"
     try:
         index = read_frame_index(run_dir)
     except InputError as exc:
-        d = exc.diagnostics[0]
-        where = d.file + (f":{d.line}:{d.col}" if d.line else "")
-        return [], f"{where}: warning: {d.message}; no tactile frames are shown"
+        return [], diagnostic_warning(exc.diagnostics[0], "no tactile frames are shown")
     return index.items, index.note(path)
 
 
@@ -336,7 +335,9 @@ def read_frame_index(run_dir: Path) -> Any:
             area = int(row["area_px"]) if row.get("area_px") else None
             if not (0 <= tick <= CAPS.rows and math.isfinite(t)):
                 raise ValueError("tick or t out of range")
-            image, mask = _frame_file(folder, row["image"]), _frame_file(folder, row.get("mask"))
+            image, mask = _frame_file(folder, row.get("image")), _frame_file(folder, row.get("mask"))
+            if image is None:
+                raise ValueError("no image named")
             for file in (image, mask):
                 if file is not None:
                     width, height = image_size(file, what="tactile frame")
