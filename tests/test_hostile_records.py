@@ -724,10 +724,7 @@ def read_ok(outcome: Outcome, case: Read, cwd: Path) -> None:
 
 
 #: cases that fail for a reason outside the record readers, until it is fixed where it lies
-KNOWN = {
-    "events-10mb-value": "inputs.json_depth's string pattern takes 1.2 GB and 3 s on a 10 MB JSON string "
-    "(a backtracking group per character)",
-}
+KNOWN: dict[str, str] = {}  # cases that still fail, with why (strict xfail)
 
 
 @pytest.mark.parametrize(

@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
 from pathlib import Path
 from typing import Any
@@ -39,9 +38,8 @@ def event_kinds(text: str) -> frozenset[str] | None:
 
 def configure_parser(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("run", metavar="RUN_DIR", help="a run record folder (runs/<stamp>-<tree>)")
-    # every bound given: number_option formats all three eagerly, and a None one raises
-    at = number_option(gt=-math.inf, ge=0.0, le=math.inf)
-    parser.add_argument("--at", type=at, metavar="S", help="show every node's status at tree time S (>= 0)")
+    parser.add_argument("--at", type=number_option(ge=0.0), metavar="S",
+                        help="show every node's status at tree time S (>= 0)")
     parser.add_argument(
         "--kind",
         type=event_kinds,
