@@ -186,26 +186,9 @@ def read_event_lines(run_dir: Path) -> Any:
     lines than ``inputs.rows`` is an :class:`InputError`."""
     from .. import inputs
 
-    path = Path(run_dir) / "events.jsonl"
-    lines = inputs.read_jsonl(path, what="event log")
     max_tick = inputs.CAPS.rows
-    problems = [(i, why) for i, event in enumerate(lines.items) if (why := _event_problem(event, max_tick))]
-    if not problems:
-        return lines
-    numbers = _item_line_numbers(path, lines.skipped)
-    bad = {i for i, _ in problems}
-    skipped = sorted([*lines.skipped, *((numbers[i], why) for i, why in problems)])
-    return inputs.Lines([e for i, e in enumerate(lines.items) if i not in bad], skipped)
-
-
-def _item_line_numbers(path: Path, skipped: list[tuple[int, str]]) -> list[int]:
-    """The line number of each object ``read_jsonl`` kept: every line not blank and not skipped
-    (read again only when some object turned out not to be an event)."""
-    from .. import inputs
-
-    gone = {n for n, _ in skipped}
-    data = inputs.read_bytes(path, what="event log")
-    return [n for n, raw in enumerate(data.split(b"\n"), 1) if raw.strip() and n not in gone]
+    return inputs.read_jsonl(Path(run_dir) / "events.jsonl", what="event log",
+                             check=lambda event: _event_problem(event, max_tick))
 
 
 def read_events(run_dir: Path) -> list[dict[str, Any]]:
