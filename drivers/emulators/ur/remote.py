@@ -1,0 +1,180 @@
+"""The emulator in its own process, driven through a line protocol on stdin/stdout.
+
+ur_rtde's constructors hold Python's GIL while they wait for the controller, so the emulator
+can never share a process with the ur_rtde client it serves: its server threads would not run
+and the constructor would block forever. :class:`EmulatorProcess` therefore starts
+``python -m drivers.emulators ur --host H --control`` and talks to it:
+
+* the child prints ``ready <host> ...`` once it listens;
+* each command line (``state``, a fault name, ``quit``) gets one JSON line back:
+  ``{"ok": true, ...}`` or ``{"ok": false, "error": "..."}``;
+* end of stdin ends the child, so it cannot outlive its parent.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import queue
+import subprocess
+import sys
+import threading
+from pathlib import Path
+from types import TracebackType
+from typing import IO, Any
+
+from drivers.emulators.ur.emulator import UREmulator
+
+REPO_ROOT = Path(__file__).resolve().parents[3]
+STARTUP_TIMEOUT_S = 15.0
+REPLY_TIMEOUT_S = 5.0
+MAX_COMMAND_CHARS = 256
+
+# Commands without arguments -> the emulator method they call.
+FAULTS = {
+    "protective_stop": UREmulator.protective_stop,
+    "emergency_stop": UREmulator.emergency_stop,
+    "release_emergency_stop": UREmulator.release_emergency_stop,
+    "stop_script": UREmulator.stop_script,
+    "lose_connection": UREmulator.lose_connection,
+    "restore_connection": UREmulator.restore_connection,
+    "freeze_data": UREmulator.freeze_data,
+    "unfreeze_data": UREmulator.unfreeze_data,
+}
+
+
+def state_of(emulator: UREmulator) -> dict[str, Any]:
+    """What ``state`` answers: the last cycle's arm and controller state (ur_rtde units)."""
+    sample = emulator.sample()
+    arm = sample.arm
+    return {"time_s": sample.timestamp_s, "q_rad": list(arm.q_rad),
+            "qd_rad_s": list(arm.qd_rad_s), "tcp_pose": list(arm.tcp_pose),
+            "tcp_speed": list(arm.tcp_speed), "mode": arm.mode,
+            "runtime_state": sample.runtime_state, "safety_mode": sample.safety_mode,
+            "safety_status_bits": sample.safety_status_bits, "robot_mode": sample.robot_mode,
+            "connections": emulator.connection_count()}
+
+
+def handle_command(emulator: UREmulator, line: str) -> dict[str, Any]:
+    """The JSON reply to one command line."""
+    command = line.strip()
+    if len(command) > MAX_COMMAND_CHARS:
+        return {"ok": False, "error": "command too long"}
+    if command == "state":
+        return {"ok": True, **state_of(emulator)}
+    fault = FAULTS.get(command)
+    if fault is None:
+        return {"ok": False, "error": f"unknown command {command[:40]!r}; expected state, "
+                                      f"quit or one of {', '.join(FAULTS)}"}
+    fault(emulator)
+    return {"ok": True}
+
+
+def serve_control(emulator: UREmulator, stdin: IO[str], stdout: IO[str],
+                  done: threading.Event) -> None:
+    """Answers commands from ``stdin`` until ``quit`` or end of input, then sets ``done``."""
+    try:
+        for line in stdin:
+            if line.strip() == "quit":
+                break
+            try:
+                reply = handle_command(emulator, line)
+            except Exception as exc:  # report, keep serving
+                reply = {"ok": False, "error": f"{type(exc).__name__}: {exc}"}
+            stdout.write(json.dumps(reply) + "\n")
+            stdout.flush()
+    finally:
+        done.set()
+
+
+class EmulatorProcess:
+    """``python -m drivers.emulators ur --control`` as a child process, with its API."""
+
+    def __init__(self, host: str, *, unlock_delay_s: float = 5.0,
+                 python: str = sys.executable) -> None:
+        self.host = host
+        self.command = [python, "-m", "drivers.emulators", "ur", "--host", host, "--control",
+                        "--unlock-delay-s", str(unlock_delay_s)]
+        self.ready_line = ""
+        self._proc: subprocess.Popen[str] | None = None
+        self._lines: queue.Queue[str | None] = queue.Queue()
+        self._lock = threading.Lock()
+
+    def start(self, timeout_s: float = STARTUP_TIMEOUT_S) -> EmulatorProcess:
+        """Starts the child and waits for its ``ready`` line; RuntimeError if it fails."""
+        env = dict(os.environ)
+        env["PYTHONPATH"] = os.pathsep.join(p for p in (str(REPO_ROOT), env.get("PYTHONPATH"))
+                                            if p)
+        self._proc = subprocess.Popen(self.command, cwd=REPO_ROOT, env=env, text=True,
+                                      stdin=subprocess.PIPE, stdout=subprocess.PIPE, bufsize=1)
+        threading.Thread(target=self._read_stdout, name=f"ur-emu-remote-{self.host}",
+                         daemon=True).start()
+        line = self._next_line(timeout_s)
+        if line is None or not line.startswith("ready "):
+            self.close()
+            raise RuntimeError(f"UR emulator on {self.host} did not start "
+                               f"(got {line!r}, exit {self._proc.returncode})")
+        self.ready_line = line
+        return self
+
+    def _read_stdout(self) -> None:
+        assert self._proc is not None and self._proc.stdout is not None
+        for line in self._proc.stdout:
+            self._lines.put(line.rstrip("\n"))
+        self._lines.put(None)
+
+    def _next_line(self, timeout_s: float) -> str | None:
+        try:
+            return self._lines.get(timeout=timeout_s)
+        except queue.Empty:
+            return None
+
+    def request(self, command: str) -> dict[str, Any]:
+        """Sends one command; returns its JSON reply (RuntimeError on failure or timeout)."""
+        with self._lock:
+            proc = self._proc
+            if proc is None or proc.stdin is None or proc.poll() is not None:
+                raise RuntimeError(f"UR emulator on {self.host} is not running")
+            proc.stdin.write(command + "\n")
+            proc.stdin.flush()
+            line = self._next_line(REPLY_TIMEOUT_S)
+        if line is None:
+            raise RuntimeError(f"UR emulator on {self.host}: no reply to {command!r}")
+        reply: dict[str, Any] = json.loads(line)
+        if not reply.get("ok"):
+            raise RuntimeError(f"UR emulator on {self.host}: {reply.get('error')}")
+        return reply
+
+    def state(self) -> dict[str, Any]:
+        """The child's ``state`` reply (see :func:`state_of`)."""
+        return self.request("state")
+
+    def fault(self, name: str) -> None:
+        """Runs one of :data:`FAULTS` in the child."""
+        self.request(name)
+
+    def close(self, timeout_s: float = 3.0) -> int | None:
+        """Ends the child (end of stdin, then SIGTERM, then SIGKILL); returns its exit code."""
+        proc, self._proc = self._proc, None
+        if proc is None:
+            return None
+        if proc.stdin is not None:
+            with contextlib.suppress(OSError):
+                proc.stdin.close()
+        try:
+            return proc.wait(timeout_s)
+        except subprocess.TimeoutExpired:
+            proc.terminate()
+        try:
+            return proc.wait(timeout_s)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            return proc.wait()
+
+    def __enter__(self) -> EmulatorProcess:
+        return self.start()
+
+    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
+                 tb: TracebackType | None) -> None:
+        self.close()
