@@ -303,6 +303,7 @@ class UR5eArmModel:
     _active: _Active | None = field(init=False, default=None, repr=False)
     _next_id: int = field(init=False, default=1, repr=False)
     _fault: str = field(init=False, default="", repr=False)
+    _cached: ArmState | None = field(init=False, default=None, repr=False)
 
     def __post_init__(self) -> None:
         self._q = _vec6(self.start_q_rad, "start_q_rad")
@@ -313,6 +314,11 @@ class UR5eArmModel:
     # ------------------------------------------------------------------ ArmModel
 
     def state(self) -> ArmState:
+        if self._cached is None:  # computed once per change (FK and Jacobian)
+            self._cached = self._compute_state()
+        return self._cached
+
+    def _compute_state(self) -> ArmState:
         tip, jac = kin.forward_and_jacobian(self._q, self._offset)
         active = self._active
         return ArmState(
@@ -323,6 +329,7 @@ class UR5eArmModel:
             fault=self._fault)
 
     def command(self, cmd: ArmCommand) -> int:
+        self._cached = None
         if isinstance(cmd, SetTcp):
             self._offset = kin.pose_to_matrix(_vec6(cmd.offset, "tcp offset"))
             return self._active.motion_id if self._active else 0
@@ -336,6 +343,7 @@ class UR5eArmModel:
     def step(self, dt_s: float) -> None:
         if dt_s <= 0:
             return
+        self._cached = None
         active = self._active
         if active is None:
             self._qd = np.zeros(6)
@@ -356,6 +364,7 @@ class UR5eArmModel:
 
     def clear_fault(self) -> None:
         self._fault = ""
+        self._cached = None
 
     def inverse_kinematics(self, pose: Sequence[float], q_near: Sequence[float] | None = None,
                            ) -> Vector6:

@@ -107,7 +107,8 @@ class UREmulator:
 
     def _add_session(self, session: Session) -> None:
         with self._sessions_lock:
-            self._sessions = [s for s in self._sessions if s.is_alive()]
+            # Keep sessions not started yet (another listener's, about to start).
+            self._sessions = [s for s in self._sessions if s.ident is None or s.is_alive()]
             self._sessions.append(session)
 
     def _close_network(self, deadline: float) -> None:
@@ -123,12 +124,14 @@ class UREmulator:
 
     def _run_clock(self) -> None:
         offset_s = time.monotonic() - self.controller.time_s
-        while not self._clock_stop.wait(CYCLE_S / 2):
+        next_s = time.monotonic()
+        while not self._clock_stop.wait(max(0.0, next_s - time.monotonic())):
             try:
                 self.controller.advance_to(time.monotonic() - offset_s)
             except Exception:  # a model bug must not freeze the controller silently
                 log.exception("UR emulator: controller step failed")
                 offset_s = time.monotonic() - self.controller.time_s
+            next_s = max(next_s + CYCLE_S, time.monotonic())
 
     # ------------------------------------------------------------------ time and state
 
