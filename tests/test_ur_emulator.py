@@ -142,6 +142,8 @@ def test_real_ur_rtde_drives_the_cli_emulator(emulator, host):
         target = list(start)
         target[2] += 0.050
         assert c.moveL(target, 0.25, 1.2) is True
+        # (the receive stream may trail the control stream by a cycle or two)
+        assert eventually(lambda: abs(r.getActualTCPPose()[2] - target[2]) < 1e-5, 1.0)
         end = r.getActualTCPPose()
         assert end[2] - start[2] == pytest.approx(0.050, abs=1e-4)
         assert max(abs(end[i] - start[i]) for i in (0, 1)) < 1e-4
@@ -263,7 +265,7 @@ def test_reconnect_after_a_lost_connection(emulator, ur):
     pose = r.getActualTCPPose()
     pose[0] += 0.01
     assert c.moveL(pose, 0.25, 1.2) is True
-    assert r.getActualTCPPose()[0] == pytest.approx(pose[0], abs=1e-4)
+    assert eventually(lambda: abs(r.getActualTCPPose()[0] - pose[0]) < 1e-4, 1.0)
 
 
 def test_protective_stop_refuses_commands_until_unlocked(emulator, ur, host):
@@ -332,6 +334,22 @@ def test_stopped_script_and_reupload(emulator, ur):
     c.stopScript()  # 255: the script ends, runtime_state leaves 2
     assert not c.isProgramRunning()
     assert emulator.state()["runtime_state"] == RuntimeState.STOPPED
+
+
+def test_manual_clock_moves_only_when_told(host):
+    with EmulatorProcess(host, clock="manual") as proc:
+        r = rtde_receive.RTDEReceiveInterface(host)
+        try:
+            time.sleep(0.1)
+            assert r.getTimestamp() == 0.0  # the stream runs, controller time does not
+            state = proc.advance_to(0.5)
+            assert state["time_s"] == pytest.approx(0.5)
+            assert eventually(lambda: r.getTimestamp() == pytest.approx(0.5), 1.0)
+            assert proc.request("step 0.25")["time_s"] == pytest.approx(0.75)
+            with pytest.raises(RuntimeError, match="at most"):
+                proc.request("step 5")
+        finally:
+            release(r)
 
 
 def test_dashboard_answers(emulator, host):
@@ -438,13 +456,13 @@ def test_cli_ready_line_and_clean_exit(host, sig):
     assert ports_free(host, PORTS)
 
 
-def test_cli_refuses_non_loopback_and_busy_ports(emulator, host):
-    for bad in ("192.168.1.10", "10.0.0.5", "localhost", "0.0.0.0"):
+def test_cli_refuses_non_loopback_and_busy_ports(local, host):
+    for bad in ("192.168.1.10", "localhost"):  # more addresses in the in-process test
         proc = _cli("--host", bad)
         out, err = proc.communicate(timeout=10.0)
         assert proc.returncode == 2 and out == ""
         assert err.count("\n") == 1 and "loopback" in err
-    proc = _cli("--host", host)  # the emulator fixture holds this host's ports
+    proc = _cli("--host", host)  # the in-process emulator holds this host's ports
     out, err = proc.communicate(timeout=10.0)
     assert proc.returncode == 2 and out == ""
     assert err.count("\n") == 1 and "cannot serve" in err
@@ -507,7 +525,7 @@ def test_rtde_setup_replies_and_not_found(local, host):
         assert kind == rc.MessageType.DATA_PACKAGE and size == 3 + 1 + 8 + 4
         recipe = rc.Recipe(2, ("timestamp", "runtime_state"), ("DOUBLE", "UINT32"))
         timestamp, runtime_state = recipe.decode(_recv_exact(s, size - 3))
-        assert timestamp > 0 and runtime_state == RuntimeState.STOPPED
+        assert timestamp >= 0.0 and runtime_state == RuntimeState.STOPPED
         s.sendall(rc.encode_package(rc.MessageType.DATA_PACKAGE, b"\x01" + struct.pack(">id", 7, 1.5)))
         s.sendall(rc.encode_package(rc.MessageType.CONTROL_PACKAGE_PAUSE))
         while True:  # data packages already in flight, then the pause reply

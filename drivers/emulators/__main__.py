@@ -32,6 +32,9 @@ def _parser() -> argparse.ArgumentParser:
     ur.add_argument("--host", default="127.0.0.1", help="loopback address (127.0.0.0/8)")
     ur.add_argument("--unlock-delay-s", type=float, default=5.0,
                     help="protective stops unlock only after this long (UR: 5 s)")
+    ur.add_argument("--clock", choices=["realtime", "manual"], default="realtime",
+                    help="realtime: a thread advances the controller; manual: only the "
+                         "control channel's step / advance_to do (a world's clock)")
     ur.add_argument("--control", action="store_true",
                     help="read fault/state commands from stdin, answer JSON lines on stdout")
     ur.add_argument("--log-level", default="WARNING",
@@ -52,7 +55,8 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     from drivers.emulators.ur.emulator import UREmulator  # after the cheap checks
 
-    emulator = UREmulator(host, unlock_delay_s=args.unlock_delay_s)
+    emulator = UREmulator(host, unlock_delay_s=args.unlock_delay_s,
+                          realtime=args.clock == "realtime")
     try:
         emulator.start()
     except OSError as exc:

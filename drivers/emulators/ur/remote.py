@@ -6,7 +6,8 @@ and the constructor would block forever. :class:`EmulatorProcess` therefore star
 ``python -m drivers.emulators ur --host H --control`` and talks to it:
 
 * the child prints ``ready <host> ...`` once it listens;
-* each command line (``state``, a fault name, ``quit``) gets one JSON line back:
+* each command line (``state``, a fault name, ``step DT_S`` / ``advance_to T_S`` for a
+  manually clocked child, ``quit``) gets one JSON line back:
   ``{"ok": true, ...}`` or ``{"ok": false, "error": "..."}``;
 * end of stdin ends the child, so it cannot outlive its parent.
 """
@@ -15,6 +16,7 @@ from __future__ import annotations
 
 import contextlib
 import json
+import math
 import os
 import queue
 import subprocess
@@ -30,6 +32,7 @@ REPO_ROOT = Path(__file__).resolve().parents[3]
 STARTUP_TIMEOUT_S = 15.0
 REPLY_TIMEOUT_S = 5.0
 MAX_COMMAND_CHARS = 256
+MAX_STEP_S = 1.0
 
 # Commands without arguments -> the emulator method they call.
 FAULTS = {
@@ -63,12 +66,33 @@ def handle_command(emulator: UREmulator, line: str) -> dict[str, Any]:
         return {"ok": False, "error": "command too long"}
     if command == "state":
         return {"ok": True, **state_of(emulator)}
+    word, _, arg = command.partition(" ")
+    if word in ("step", "advance_to"):
+        return _clock_command(emulator, word, arg)
     fault = FAULTS.get(command)
     if fault is None:
         return {"ok": False, "error": f"unknown command {command[:40]!r}; expected state, "
-                                      f"quit or one of {', '.join(FAULTS)}"}
+                                      f"step DT_S, advance_to T_S, quit or one of "
+                                      f"{', '.join(FAULTS)}"}
     fault(emulator)
     return {"ok": True}
+
+
+def _clock_command(emulator: UREmulator, word: str, arg: str) -> dict[str, Any]:
+    # For a manually clocked emulator (--clock manual): the caller's world owns time.
+    try:
+        value = float(arg)
+    except ValueError:
+        return {"ok": False, "error": f"{word} needs a number of seconds, got {arg!r}"}
+    if not math.isfinite(value) or value < 0:
+        return {"ok": False, "error": f"{word}: {value!r} is not a time"}
+    if word == "step":
+        if value > MAX_STEP_S:
+            return {"ok": False, "error": f"step: at most {MAX_STEP_S} s at once"}
+        emulator.advance_to(emulator.sample().timestamp_s + value)
+    else:
+        emulator.advance_to(value)
+    return {"ok": True, **state_of(emulator)}
 
 
 def serve_control(emulator: UREmulator, stdin: IO[str], stdout: IO[str],
@@ -91,11 +115,11 @@ def serve_control(emulator: UREmulator, stdin: IO[str], stdout: IO[str],
 class EmulatorProcess:
     """``python -m drivers.emulators ur --control`` as a child process, with its API."""
 
-    def __init__(self, host: str, *, unlock_delay_s: float = 5.0,
+    def __init__(self, host: str, *, unlock_delay_s: float = 5.0, clock: str = "realtime",
                  python: str = sys.executable) -> None:
         self.host = host
         self.command = [python, "-m", "drivers.emulators", "ur", "--host", host, "--control",
-                        "--unlock-delay-s", str(unlock_delay_s)]
+                        "--unlock-delay-s", str(unlock_delay_s), "--clock", clock]
         self.ready_line = ""
         self._proc: subprocess.Popen[str] | None = None
         self._lines: queue.Queue[str | None] = queue.Queue()
@@ -149,6 +173,10 @@ class EmulatorProcess:
     def state(self) -> dict[str, Any]:
         """The child's ``state`` reply (see :func:`state_of`)."""
         return self.request("state")
+
+    def advance_to(self, t_s: float) -> dict[str, Any]:
+        """Runs the child's controller up to time ``t_s`` (``--clock manual``); its state."""
+        return self.request(f"advance_to {t_s!r}")
 
     def fault(self, name: str) -> None:
         """Runs one of :data:`FAULTS` in the child."""
