@@ -90,7 +90,10 @@ class Rtde:
         self.c = rtde_control.RTDEControlInterface(host)
 
     def release(self) -> None:
-        release(self.c, self.r)
+        for name in ("c", "r"):
+            if sys.getrefcount(getattr(self, name)) <= 2:  # only this attribute holds it
+                setattr(self, name, None)  # its destructor disconnects (0.5 s)
+        release(self.c, self.r)  # still referenced (a failed test's traceback): disconnect
         self.r = self.c = None
 
 
@@ -365,6 +368,10 @@ def test_dashboard_answers(emulator, host):
         dash.stop()
         dash.closePopup()
         assert dash.getRobotModel() == "UR5"
+        dash.loadURP("cell.urp")
+        assert dash.getLoadedProgram() == "Loaded program: cell.urp"
+        with pytest.raises(RuntimeError):
+            dash.play()  # nothing to play: the emulator runs only uploaded control scripts
     finally:
         dash.disconnect()
 

@@ -443,9 +443,12 @@ class UR5eArmModel:
             decel_joint, decel_tcp = HALT_DECEL_RAD_S2, HALT_DECEL_M_S2
         else:
             decel_joint = decel_tcp = _positive(cmd.decel, "deceleration")
-        if active.joint or active.linear:
-            path = (active.joint or active.linear).path  # type: ignore[union-attr]
-            path.stop_decel = decel_joint if active.joint else decel_tcp
+        if active.joint is not None:
+            active.joint.path.stop_decel = decel_joint
+            active.kind = "stop"
+            return
+        if active.linear is not None:
+            active.linear.path.stop_decel = decel_tcp
             active.kind = "stop"
             return
         # Speed and servo motions: keep the current velocity and ramp it down.

@@ -72,6 +72,7 @@ class URController:
         self.payload_kg = 0.0
         self.payload_cog_m = (0.0, 0.0, 0.0)
         self.stop_reason = ""
+        self.loaded_program = ""  # the dashboard's "load" (name only)
         self._script: ControlScript | None = None
         self._staged_script: str | None = None
         self._safety_stop_at_s = -math.inf

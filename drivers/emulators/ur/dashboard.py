@@ -62,7 +62,17 @@ def _running(c: URController, _arg: str) -> str:
 
 
 def _program_state(c: URController, _arg: str) -> str:
-    return f"{_PROGRAM_STATES[c.runtime_state]} <unnamed>"
+    return f"{_PROGRAM_STATES[c.runtime_state]} {c.loaded_program or '<unnamed>'}"
+
+
+def _load(c: URController, arg: str) -> str:
+    # Only the name is kept: the emulator runs uploaded rtde_control scripts, not .urp files.
+    c.loaded_program = arg
+    return f"Loading program: {arg}"
+
+
+def _loaded(c: URController, _arg: str) -> str:
+    return f"Loaded program: {c.loaded_program}" if c.loaded_program else "No program loaded"
 
 
 def _action(effect: Callable[[URController], None], text: str) -> Callable[[URController, str],
@@ -97,7 +107,7 @@ COMMANDS: dict[str, Callable[[URController, str], str]] = {
     "programstate": _program_state,
     "running": _running,
     "isprogramsaved": _fixed("true <unnamed>"),
-    "get loaded program": _fixed("No program loaded"),
+    "get loaded program": _loaded,
     "power on": _action(URController.power_on, "Powering on"),
     "power off": _action(URController.power_off, "Powering off"),
     "brake release": _action(URController.brake_release, "Brake releasing"),
@@ -108,7 +118,7 @@ COMMANDS: dict[str, Callable[[URController, str], str]] = {
 }
 # Commands that take an argument after the keyword.
 PREFIX_COMMANDS: dict[str, Callable[[URController, str], str]] = {
-    "load": lambda _c, arg: f"Loading program: {arg}",
+    "load": _load,
     "popup": _fixed("showing popup"),
     "addtolog": _fixed("Added log message"),
     "set operational mode": lambda _c, arg: f"Operational mode '{arg}' is set",

@@ -310,9 +310,14 @@ class Listener(threading.Thread):
                 if self._stop_flag.is_set():
                     conn.close()
                     break
-                conn.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
-                session = self._factory(conn, f"{addr[0]}:{addr[1]}")
-                self._on_session(session)
-                session.start()
+                try:
+                    conn.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+                    session = self._factory(conn, f"{addr[0]}:{addr[1]}")
+                    self._on_session(session)
+                    session.start()
+                except (OSError, RuntimeError) as exc:  # e.g. no thread could be started
+                    log.warning("listener %s:%d: dropping a connection: %s", self.host,
+                                self.port, exc)
+                    conn.close()
         finally:
             self.sock.close()
