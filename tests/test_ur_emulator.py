@@ -240,6 +240,33 @@ def test_servol_follows_a_dense_trajectory(emulator, ur):
     assert emulator.state()["mode"] == "idle"
 
 
+def test_move_paths_run_their_waypoints(emulator, ur):
+    r, c = ur.r, ur.c
+    p0 = r.getActualTCPPose()
+    p1 = list(p0)
+    p1[0] += 0.02
+    p2 = list(p1)
+    p2[1] += 0.02
+    # ur_rtde re-uploads the script with the waypoints injected, then sends movePath (45).
+    assert c.moveL([[*p1, 0.25, 1.2, 0.0], [*p2, 0.25, 1.2, 0.0]], False) is True
+    assert eventually(lambda: math.dist(r.getActualTCPPose()[:3], p2[:3]) < 1e-4, 1.0)
+
+    q0 = r.getActualQ()
+    q1 = list(q0)
+    q1[0] += 0.15
+    q2 = list(q1)
+    q2[5] += 0.15
+    assert c.moveJ([[*q1, 0.5, 2.0, 0.0], [*q2, 0.5, 2.0, 0.0]], True) is True
+    seen = set()
+    deadline = time.monotonic() + 5.0
+    while c.getAsyncOperationProgressEx().isAsyncOperationRunning() and time.monotonic() < deadline:
+        seen.add(c.getAsyncOperationProgress())  # the waypoint being run
+        time.sleep(0.01)
+    assert seen == {0, 1}
+    assert c.getAsyncOperationProgress() < 0  # finished
+    assert r.getActualQ() == pytest.approx(q2, abs=1e-5)
+
+
 def test_speed_limit_refused_by_ur_rtde_and_the_driver(emulator, ur, host):
     pose = ur.r.getActualTCPPose()
     with pytest.raises(ValueError, match="not within"):

@@ -21,8 +21,10 @@ ur_rtde's upper-range flag).
 from __future__ import annotations
 
 import logging
+import re
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any
 
 from drivers.emulators.ur import kinematics as kin
 from drivers.emulators.ur.arm_model import (
@@ -78,6 +80,7 @@ class Cmd:
     GET_TCP_OFFSET = 40
     GET_FORWARD_KINEMATICS_DEFAULT = 43
     GET_FORWARD_KINEMATICS_ARGS = 44
+    MOVE_PATH = 45
     GET_INVERSE_KINEMATICS_DEFAULT = 46
     IS_STEADY = 47
     GET_ACTUAL_TOOL_FLANGE_POSE = 58
@@ -101,6 +104,20 @@ class ScriptExit(Exception):  # noqa: N818 - a normal end, not an error
 
 class ScriptRuntimeError(RuntimeError):
     """What would be a URScript runtime error: the program stops."""
+
+
+# A step of a job: ("move", ArmCommand), ("progress", int) or ("fail", message).
+Step = tuple[str, Any]
+
+
+@dataclass
+class _Job:
+    """Motion the script waits for, in the main loop (sync) or in a move/stop thread: its
+    remaining steps, and the motion it waits on while the arm's mode is one of ``modes``."""
+
+    steps: list[Step]
+    modes: tuple[str, ...]
+    motion_id: int | None = None
 
 
 @dataclass
@@ -131,10 +148,11 @@ class ControlScript:
         self.registers = registers
         self.host = host
         self.offset = register_offset
+        self.path: list[Step] = []  # the moves ur_rtde injected for movePath (command 45)
         self._executing = False
-        self._blocked_on: int | None = None  # a sync move/stop the main loop waits for
-        self._move_thread: int | None = None  # motion id of the async move thread
-        self._stop_thread: int | None = None  # motion id of the async stop thread
+        self._blocking: _Job | None = None  # a sync move/stop the main loop waits in
+        self._move_thread: _Job | None = None  # the async move thread
+        self._stop_thread: _Job | None = None  # the async stop thread
         self._async_count = 0
         self._async_op_id = 0
         self.write_async_progress(-1)  # reset_async_progress()
@@ -179,12 +197,12 @@ class ControlScript:
     @property
     def blocked(self) -> bool:
         """True while the main loop waits in a synchronous move or stop."""
-        return self._blocked_on is not None
+        return self._blocking is not None
 
     def cycle(self) -> None:
         """One pass of the main loop (before the arm steps). Raises ScriptExit, or
         ScriptRuntimeError for what URScript would stop the program with."""
-        if self._blocked_on is not None:
+        if self._blocking is not None:
             return
         cmd = self.read_int(0)
         if cmd in REALTIME_COMMANDS:
@@ -198,29 +216,60 @@ class ControlScript:
             self._run(cmd)
 
     def after_step(self) -> None:
-        """Ends what finished during the arm's step: a blocking command answers done, a move
-        or stop thread marks its operation finished."""
-        state = self.arm.state()
-        if self._blocked_on is not None and not _running(state.motion_id, state.mode,
-                                                         self._blocked_on):
-            self._blocked_on = None
+        """Moves on what the arm's step finished: a blocking command answers done, a move or
+        stop thread ends its operation, a path starts its next move. Raises
+        ScriptRuntimeError for a path move the arm rejects."""
+        if self._blocking is not None and self._poll(self._blocking):
+            self._blocking = None
             self.write_int(0, DONE)
-        if self._move_thread is not None and not _running(state.motion_id, state.mode,
-                                                          self._move_thread, ("move",)):
+        if self._move_thread is not None and self._poll(self._move_thread):
             self._move_thread = None
             self.write_async_progress(-1)
-        if self._stop_thread is not None and not _running(state.motion_id, state.mode,
-                                                          self._stop_thread, ("stop",)):
+        if self._stop_thread is not None and self._poll(self._stop_thread):
             self._stop_thread = None
             self.write_async_progress(-1)
 
     def abort_motion(self) -> None:
         """The arm was halted from outside (a safety stop): end threads and blocking waits
         as killed threads do, without answering done."""
-        self._blocked_on = None
+        self._blocking = None
         if self._move_thread is not None or self._stop_thread is not None:
             self._move_thread = self._stop_thread = None
             self.write_async_progress(-1)
+
+    def _poll(self, job: _Job) -> bool:
+        """Runs ``job`` on: True once its last motion is over."""
+        while True:
+            if job.motion_id is not None:
+                state = self.arm.state()
+                if state.motion_id == job.motion_id and state.mode in job.modes:
+                    return False
+                job.motion_id = None
+            if not job.steps:
+                return True
+            kind, value = job.steps.pop(0)
+            if kind == "progress":
+                self.write_async_progress(value)
+            elif kind == "fail":
+                raise ScriptRuntimeError(value)
+            else:
+                job.motion_id = self._command(value)
+
+    def _run_job(self, steps: list[Step], asynchronous: bool,
+                 modes: tuple[str, ...] = ("move", "stop")) -> None:
+        # Like URScript: a sync job blocks the main loop, an async one runs in a thread
+        # whose start (and end) the progress word shows.
+        job = _Job(steps, modes)
+        if not asynchronous:
+            if not self._poll(job):
+                self._blocking = job
+            return
+        self.write_async_progress(0)
+        if modes == ("stop",):
+            self._stop_thread = job
+        else:
+            self._move_thread = job
+        self.after_step()
 
     # ------------------------------------------------------------------ commands
 
@@ -238,11 +287,11 @@ class ControlScript:
             log.info("control script: command %d is not emulated; answering done", cmd)
         else:
             handler(self)
-        if cmd not in REALTIME_COMMANDS and self._blocked_on is None:
+        if cmd not in REALTIME_COMMANDS and self._blocking is None:
             self.write_int(0, DONE)
 
     def _stop_async_move(self) -> None:
-        if self._move_thread is not None:
+        if self._move_thread is not None:  # killed: it cannot signal its own end
             self._move_thread = None
             self.write_async_progress(-1)
 
@@ -257,11 +306,14 @@ class ControlScript:
         arm_cmd: ArmCommand = (MoveJ(target, speed, accel) if cmd in (Cmd.MOVEJ, Cmd.MOVEJ_IK)
                                else MoveL(target, speed, accel))
         self._stop_async_move()
-        if asynchronous:
-            self.write_async_progress(0)
-            self._move_thread = self._command(arm_cmd)
-        else:
-            self._blocked_on = self._command(arm_cmd)
+        self._run_job([("move", arm_cmd)], asynchronous, ("move",) if asynchronous
+                      else ("move", "stop"))
+
+    def _move_path(self) -> None:
+        self._stop_async_move()
+        steps = list(self.path) or [("fail", "movePath: no path was injected in the script")]
+        asynchronous = self.read_int(1) == 1
+        self._run_job(steps, asynchronous, ("move",) if asynchronous else ("move", "stop"))
 
     def _stop(self) -> None:
         # exec_stopl_stopj: restart a running stop thread, or end the move thread; then stop.
@@ -272,21 +324,12 @@ class ControlScript:
             self.write_async_progress(-1)
         else:
             self._stop_async_move()
-        if not self.arm.state().moving and self.arm.state().mode == "idle":
-            if asynchronous:  # the stop thread starts and ends at once
-                self.write_async_progress(0)
-                self.write_async_progress(-1)
-            return
-        motion_id = self._command(Stop(decel))
-        if asynchronous:
-            self.write_async_progress(0)
-            self._stop_thread = motion_id
-        else:
-            self._blocked_on = motion_id
+        self._run_job([("move", Stop(decel))], asynchronous, ("stop",))
 
     def _speed_or_servo_stop(self) -> None:
-        if self.arm.state().mode in ("speed", "servo", "stop"):
-            self._blocked_on = self._command(Stop(self.read_double(0)))
+        # The script kills its speed/servo thread, then stopl / stopj: whatever moves stops.
+        if self.arm.state().mode != "idle":
+            self._run_job([("move", Stop(self.read_double(0)))], False, ("stop",))
 
     def _ik(self, pose: list[float], q_near: list[float] | None = None) -> tuple[float, ...]:
         try:
@@ -319,11 +362,6 @@ class ControlScript:
         self.host.set_payload(self.read_double(0), cog)
 
 
-def _running(motion_id: int, mode: str, wanted: int, modes: tuple[str, ...] = ("move", "stop"),
-             ) -> bool:
-    return motion_id == wanted and mode in modes
-
-
 def _flange_pose(script: ControlScript) -> None:
     state = script.arm.state()
     flange = kin.forward(state.q_rad)
@@ -341,6 +379,7 @@ _HANDLERS: dict[int, Callable[[ControlScript], None]] = {
     Cmd.SERVOL: lambda s: s._command(ServoL(s.read_vector(0), s.read_double(8))),
     Cmd.SPEED_STOP: ControlScript._speed_or_servo_stop,
     Cmd.SERVO_STOP: ControlScript._speed_or_servo_stop,
+    Cmd.MOVE_PATH: ControlScript._move_path,
     Cmd.STOPL: ControlScript._stop,
     Cmd.STOPJ: ControlScript._stop,
     Cmd.SET_TCP: lambda s: s._command(SetTcp(s.read_vector(0))),
@@ -383,3 +422,46 @@ def register_offset_of(script_text: str) -> int:
         digits += ch
     offset = int(digits) if digits else 0
     return offset if offset in (0, 24) else 0
+
+
+_PATH_MOVE = re.compile(r"^\s*(movel|movej)\((p?)\[([^\]]*)\]\s*,\s*a=([^,]+),\s*v=([^,]+),"
+                        r"\s*r=([^)]+)\)\s*$")
+_PATH_PROGRESS = re.compile(r"^\s*signal_async_progress\((\d+)\)\s*$")
+
+
+def parse_move_path(script_text: str, arm: ArmModel) -> list[Step]:
+    """The moves ur_rtde injected after ``# inject move path`` (moveL / moveJ with a path):
+    ``signal_async_progress(i)`` then ``movel(p[..], a=, v=, r=)`` or ``movej([..], ...)``.
+    Blend radii are ignored (the arm stops at each waypoint); a line that cannot be read
+    becomes a step that stops the program when reached."""
+    marker = "# inject move path\n"
+    at = script_text.find(marker)
+    if at < 0:
+        return []
+    steps: list[Step] = []
+    for line in script_text[at + len(marker):].splitlines():
+        if not line.strip():
+            continue
+        progress = _PATH_PROGRESS.match(line)
+        move = _PATH_MOVE.match(line)
+        if progress:
+            steps.append(("progress", int(progress.group(1))))
+        elif move:
+            steps.append(_path_move(move, arm))
+        else:
+            break  # the end of exec_move_path
+    return steps
+
+
+def _path_move(match: re.Match[str], arm: ArmModel) -> Step:
+    kind, is_pose, values, accel, speed = match.group(1, 2, 3, 4, 5)
+    try:
+        target = [float(v) for v in values.split(",")]
+        a, v = float(accel), float(speed)
+        if kind == "movel":
+            pose = target if is_pose else list(arm.forward_kinematics(target))
+            return ("move", MoveL(pose, v, a))
+        q = list(arm.inverse_kinematics(target)) if is_pose else target
+        return ("move", MoveJ(q, v, a))
+    except (ValueError, MotionRejectedError) as exc:
+        return ("fail", f"movePath: cannot run {match.group(0).strip()!r}: {exc}")

@@ -22,7 +22,7 @@ from __future__ import annotations
 import logging
 import math
 import threading
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
 from drivers.emulators.ur.arm_model import ArmModel, Halt, UR5eArmModel
@@ -39,6 +39,7 @@ from drivers.emulators.ur.control_script import (
     ScriptExit,
     ScriptHost,
     ScriptRuntimeError,
+    parse_move_path,
     register_offset_of,
 )
 from drivers.emulators.ur.rtde_fields import OutputSample
@@ -89,24 +90,25 @@ class URController:
             if self._staged_script is not None:
                 self._start_script(self._staged_script)
             self._check_watchdog()
-            script = self._script if self.runtime_state == RuntimeState.PLAYING else None
-            if script is not None:
-                try:
-                    script.cycle()
-                except ScriptExit:
-                    self._end_program("the control script ended (stopScript)", log.info)
-                    script = None
-                except ScriptRuntimeError as exc:
-                    self._end_program(f"runtime error in the control script: {exc}",
-                                      log.warning)
-                    script = None
+            self._run_script(ControlScript.cycle)
             self.arm.step(dt_s)
             fault = self.arm.state().fault
             if fault and self.safety_mode == SafetyMode.NORMAL:
                 self._safety_stop(SafetyMode.PROTECTIVE_STOP, fault)
-            elif script is not None and self.runtime_state == RuntimeState.PLAYING:
-                script.after_step()
+            self._run_script(ControlScript.after_step)
             self._sample = self._build_sample()
+
+    def _run_script(self, phase: Callable[[ControlScript], None]) -> None:
+        """One phase of the playing script; its end or a runtime error stops the program."""
+        script = self._script
+        if script is None or self.runtime_state != RuntimeState.PLAYING:
+            return
+        try:
+            phase(script)
+        except ScriptExit:
+            self._end_program("the control script ended (stopScript)", log.info)
+        except ScriptRuntimeError as exc:
+            self._end_program(f"runtime error in the control script: {exc}", log.warning)
 
     def advance_to(self, t_s: float) -> None:
         """Runs whole cycles until controller time reaches ``t_s`` (at most
@@ -167,6 +169,7 @@ class URController:
         host = ScriptHost(protective_stop=self.protective_stop, set_watchdog=self._set_watchdog,
                           set_payload=self._set_payload)
         self._script = ControlScript(self.arm, self.registers, host, register_offset_of(text))
+        self._script.path = parse_move_path(text, self.arm)
         self._watchdog_hz = 0.0
         self.runtime_state = RuntimeState.PLAYING
         self.stop_reason = ""
