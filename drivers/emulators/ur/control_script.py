@@ -12,7 +12,12 @@ is that loop, read from the script the 1.6.5 wheel uploads:
 * a synchronous move or stop blocks the loop until the arm is at rest, then answers done;
 * an asynchronous move runs in a "move thread" (progress word: running, progress 0) and
   answers done at once; stopL / stopJ kill that thread and decelerate (sync or async);
+* movePath (45) runs the waypoints ur_rtde injected into the uploaded script (moveL / moveJ
+  with a path), reporting the waypoint index as progress;
 * 255 ends the program without answering.
+
+Commands not listed in ``_HANDLERS`` (force mode, jogging, freedrive, contact detection, the
+dynamics getters, ...) are answered as done without effect, and logged.
 
 Register indices are relative to the offset the script was uploaded with (0, or 24 with
 ur_rtde's upper-range flag).
