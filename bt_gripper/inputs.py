@@ -22,6 +22,7 @@ import json
 import math
 import os
 import re
+import stat
 import tempfile
 import unicodedata
 import warnings
@@ -127,6 +128,8 @@ def read_bytes(path: str | Path, *, what: str = "file", cap: str = "file_mib") -
         st = p.stat()
         if p.is_dir():
             raise _fail(p, f"cannot read the {what}: it is a folder")
+        if stat.S_ISFIFO(st.st_mode) or stat.S_ISSOCK(st.st_mode):  # opening one would wait for a writer
+            raise _fail(p, f"cannot read the {what}: it is a pipe or a socket, not a file")
         if st.st_size > limit:
             raise _fail(p, f"the {what} is {st.st_size / MIB:.1f} MiB, above the cap of "
                            f"{getattr(CAPS, cap):g} MiB ({cap_hint(cap)})")

@@ -57,6 +57,12 @@ def test_a_folder_or_a_missing_file_is_one_line(tmp_path: Path, where: str, expe
     assert expected in one_error(exc) and one_error(exc).startswith(str(tmp_path / where))
 
 
+def test_a_fifo_is_refused_without_waiting_for_a_writer(tmp_path: Path) -> None:
+    os.mkfifo(tmp_path / "pipe")
+    with pytest.raises(InputError, match="it is a pipe or a socket, not a file"):
+        inputs.read_bytes(tmp_path / "pipe")
+
+
 def test_non_utf8_is_located_at_its_byte(tmp_path: Path) -> None:
     path = tmp_path / "t.csv"
     path.write_bytes(b"a,b\nok,\xff\xfe\n")
