@@ -7,13 +7,16 @@ build a result from the spec without running a tree, and die (``os._exit``) on c
 
 from __future__ import annotations
 
+import logging
 import os
 import signal
+import socket
 import time
 from pathlib import Path
 
 import pytest
 
+from bt_gripper.interrupts import Interrupted
 from bt_gripper.trials import executor
 from bt_gripper.trials.executor import INFRASTRUCTURE, Cluster, parse_cluster, run_series
 from bt_gripper.trials.plan import TrialSpec
@@ -51,17 +54,42 @@ def test_parse_cluster() -> None:
     assert parse_cluster("local:2") == Cluster(None, 2)
     assert parse_cluster("tcp://10.0.0.5:8786") == Cluster("tcp://10.0.0.5:8786", 0)
     assert parse_cluster("head-node:8786").address == "tcp://head-node:8786"
-    for bad in ("local", "local:0", "local:x", "nowhere", "http//x"):
+    assert parse_cluster("tls://[::1]:08786").address == "tls://[::1]:8786"
+    bad = ("local", "local:0", "local:-1", "local:abc", "local:257", "local:２", "nowhere", "http//x",
+           "http://x", "http://x:80", "tcp://x:0", "tcp://x:65536", "tcp://-x:1", "tcp://a b:1", "tcp://x:")
+    for text in bad:
         with pytest.raises(ValueError, match="--cluster"):
-            parse_cluster(bad)
+            parse_cluster(text)
 
 
 def test_trials_takes_cluster_and_says_what_is_wrong_with_it(capsys: pytest.CaptureFixture[str]) -> None:
     from bt_gripper.cli import main
 
     args = ["trials", "--tree", "singulation.yaml", "--n", "1", "--object", "golf_ball", "--no-record"]
-    assert main([*args, "--cluster", "local:0"]) == 2
-    assert "--cluster local:0: expected local:N with N >= 1 workers" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as exit_:
+        main([*args, "--cluster", "local:0"])
+    assert exit_.value.code == 2
+    err = capsys.readouterr().err
+    assert "argument --cluster: expected local:N with 1 <= N <= 256 workers" in err and len(err.splitlines()) == 1
+
+
+def test_an_unreachable_scheduler_is_one_line_within_the_timeout() -> None:
+    with pytest.raises(executor.ClusterError, match="cannot reach a Dask scheduler at tcp://127.0.0.1:1: "):
+        executor.DaskSession(Cluster("tcp://127.0.0.1:1"), timeout_s=30.0)  # refused: at once, not in 30 s
+    with socket.socket() as silent:  # accepts, says nothing
+        silent.bind(("127.0.0.1", 0))
+        silent.listen(1)
+        address = f"tcp://127.0.0.1:{silent.getsockname()[1]}"
+        with pytest.raises(executor.ClusterError, match=f"no Dask scheduler answered at {address} within 0.2 s"):
+            executor.DaskSession(Cluster(address), timeout_s=0.2)
+
+
+def test_dask_says_only_warnings_unless_verbose() -> None:
+    executor.quiet_dask_logs(verbose=False)
+    assert logging.getLogger("distributed.http.proxy").getEffectiveLevel() == logging.WARNING
+    executor.quiet_dask_logs(verbose=True)
+    assert logging.getLogger("distributed.scheduler").getEffectiveLevel() == logging.INFO
+    executor.quiet_dask_logs(verbose=False)
 
 
 def test_one_start_method_for_every_pool() -> None:
@@ -104,3 +132,30 @@ def test_sigint_stops_scheduling_and_keeps_the_trials_in_flight(tmp_path: Path) 
     assert all(r.outcome == "success" for r in out.results)  # in flight then, finished and kept
     started = {p.name.split("-")[1] for p in tmp_path.iterdir()}
     assert len(started) == len(out.results)  # nothing was started and then thrown away
+    assert out.signum == signal.SIGINT
+
+
+def test_sigterm_is_told_apart_from_sigint(tmp_path: Path) -> None:
+    """The command exits 143 for SIGTERM, 130 for SIGINT: the series says which signal stopped it."""
+    specs = _specs(tmp_path, ["fine"], n=6)
+
+    def term_once(spec: TrialSpec, result: TrialResult) -> None:
+        if not results:
+            os.kill(os.getpid(), signal.SIGTERM)
+        results.append(result)
+
+    results: list[TrialResult] = []
+    out = run_series(specs, jobs=2, task=scripted_task, on_result=term_once)
+    assert out.interrupted and out.signum == signal.SIGTERM
+
+    def terminated_between_trials(spec: TrialSpec) -> TrialResult:
+        if spec.index == 2:
+            raise Interrupted(signal.SIGTERM)  # main.py's handler, between two trials in this process
+        return TrialResult(spec.tree_name, spec.object_name, spec.index, spec.seed, "success", True)
+
+    here = run_series(specs, jobs=1, task=terminated_between_trials)
+    assert (len(here.results), here.interrupted, here.signum) == (2, True, signal.SIGTERM)
+    stopped = TrialResult("t", "o", 0, 1, "interrupted", False, reason="interrupted by SIGTERM")
+    here = run_series(specs, jobs=1, task=lambda spec: stopped)  # the runner stopped the trial
+    assert (here.results, here.interrupted, here.signum) == ([], True, signal.SIGTERM)
+    assert run_series(specs[:2], jobs=1, task=terminated_between_trials).signum == 0

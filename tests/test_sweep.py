@@ -73,6 +73,10 @@ def _rows(folder: Path) -> list[dict[str, str]]:
     return list(csv.DictReader(io.StringIO((folder / "results.csv").read_text(encoding="utf-8"))))
 
 
+def _rows_bytes(path: Path) -> list[bytes]:
+    return [line + b"\n" for line in path.read_bytes().split(b"\n")[1:-1]]
+
+
 def _by_trial(folder: Path) -> dict[tuple[str, str, str], dict[str, str]]:
     return {
         (r["cell"], r["object"], r["index"]): {k: v for k, v in r.items() if k != "wall_time_s"}
@@ -203,7 +207,7 @@ def test_bare_key_resolves_to_the_one_config_key_ending_in_it(tmp_path: Path) ->
 
 # -- the small grid on the pool and on a local cluster --------------------------------------------
 def test_small_grid_gives_the_same_trials_on_the_pool_and_on_a_local_cluster(
-    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], caplog: pytest.LogCaptureFixture
 ) -> None:
     tree = tmp_path / "short.yaml"
     tree.write_text(SHORT_TREE, encoding="utf-8")
@@ -223,7 +227,11 @@ def test_small_grid_gives_the_same_trials_on_the_pool_and_on_a_local_cluster(
         "3",
     ]
     assert main([*common, "--jobs", "2", "--out", str(tmp_path / "pool")]) == 0
+    caplog.clear()
     assert main([*common, "--cluster", "local:2", "--out", str(tmp_path / "cluster")]) == 0
+    # Dask's INFO lines (the scheduler's start, every worker, the jupyter-server-proxy hint): only with -v.
+    chatter = [r.getMessage() for r in caplog.records if r.name.startswith(("distributed", "dask"))]
+    assert not [m for m in chatter if "jupyter" in m or "Scheduler at" in m], chatter
     pool, cluster = _by_trial(tmp_path / "pool"), _by_trial(tmp_path / "cluster")
     assert len(pool) == 3 * 2 * 2 * 5 == len(_rows(tmp_path / "pool"))
     assert pool == cluster  # trial by trial: outcome, reason, tree time, ticks...
@@ -362,15 +370,15 @@ def test_a_killed_sweep_resumes_without_rerunning_finished_trials(tmp_path: Path
 
 def test_resume_refuses_a_plan_and_needs_a_sweep(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["sweep", "--resume", str(tmp_path)]) == 2
-    assert "no readable sweep.json" in capsys.readouterr().err
+    assert f"{tmp_path / 'sweep.json'}: error: --resume: no sweep plan here" in capsys.readouterr().err
     assert main(["sweep", "--resume", str(tmp_path), "--grid", "kp=1"]) == 2
-    assert "takes the tree, grid" in capsys.readouterr().err
+    assert "--resume: error: DIR takes the tree, grid" in capsys.readouterr().err
+    assert not list(tmp_path.iterdir())  # no lock file left in a folder that holds no sweep
 
 
 def test_a_sweep_runs_on_an_existing_cluster_by_its_address(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    import dask
     from distributed import LocalCluster
 
     (tmp_path / "pause.yaml").write_text(PAUSE_TREE, encoding="utf-8")
@@ -385,6 +393,184 @@ def test_a_sweep_runs_on_an_existing_cluster_by_its_address(
     assert _by_trial(tmp_path / "here") == _by_trial(tmp_path / "there")
     assert address in (tmp_path / "there" / "report.md").read_text()
     capsys.readouterr()
-    with dask.config.set({"distributed.comm.timeouts.connect": "1s"}):
-        assert main([*common, "--cluster", "tcp://127.0.0.1:1", "--out", str(tmp_path / "nowhere")]) == 2
-    assert "--cluster tcp://127.0.0.1:1: " in capsys.readouterr().err
+    assert main([*common, "--cluster", "tcp://127.0.0.1:1", "--out", str(tmp_path / "nowhere")]) == 2
+    err = capsys.readouterr().err
+    assert err == "--cluster: error: cannot reach a Dask scheduler at tcp://127.0.0.1:1: Connection refused\n"
+    assert not (tmp_path / "nowhere").exists()
+
+
+# -- a damaged results.csv, the lock, SIGTERM -------------------------------------------------------
+@pytest.fixture
+def counted(monkeypatch: pytest.MonkeyPatch) -> list[str]:
+    """Every trial run in this process (``--jobs 1``), as cell/object/index."""
+    from bt_gripper.sweep import run as sweep_run
+
+    runs: list[str] = []
+    real = sweep_run.CellTask.__call__
+
+    def counting(self: object, spec: TrialSpec) -> object:
+        runs.append(f"{spec.tree.removeprefix(sweep_run.CELL_PREFIX)}/{spec.object_name}/{spec.index}")
+        return real(self, spec)
+
+    monkeypatch.setattr(sweep_run.CellTask, "__call__", counting)
+    return runs
+
+
+def _pause_sweep(tmp_path: Path) -> list[str]:
+    """3 cells (pause_s 1, 2 = the defaults, 3) x golf_ball x 3 seeds = 9 trials, in this process."""
+    (tmp_path / "pause.yaml").write_text(PAUSE_TREE, encoding="utf-8")
+    return ["sweep", "--tree", str(tmp_path / "pause.yaml"), "--grid", "pause_s=1,2,3", "--object", "golf_ball",
+            "--n", "3", "--jobs", "1"]
+
+
+def test_a_corrupted_sweep_resumes_to_9_of_9_without_rerunning_what_finished(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], counted: list[str]
+) -> None:
+    """The issue's case: an unterminated quote hid every row after it (each --resume re-ran them
+    and said "finished: 2 of 9"), foreign rows were counted ("12 of 9"), a garbage row for a real
+    trial hid that trial for good."""
+    out = tmp_path / "s"
+    assert main([*_pause_sweep(tmp_path), "--out", str(out)]) == 0
+    assert len(counted) == 9
+    results = out / "results.csv"
+    lines = results.read_bytes().split(b"\n")[:-1]  # header + 9 rows (lines 2-10)
+    foreign = [lines[1].replace(b"c001,", b"c%03d," % k, 1) for k in (7, 8, 9)]
+    garbage = lines[5].split(b",")[0] + b",\x00\xffgarbage"  # line 6's trial (c002/golf_ball/1), destroyed
+    damaged = [lines[0], lines[1], b'c001,"1,golf_ball,1,', *lines[2:5], garbage, *lines[6:], *foreign, lines[3]]
+    results.write_bytes(b"\n".join(damaged) + b"\n")
+    capsys.readouterr()
+    counted.clear()
+
+    assert main(["sweep", "--resume", str(out)]) == 0
+    err = capsys.readouterr().err
+    assert counted == ["c002/golf_ball/1"]  # the trial whose row was destroyed, once; nothing else
+    assert "finished: 9 of 9" in (out / "report.md").read_text()
+    for number, why in ((3, "an unterminated quote"), (7, "a NUL byte"), (12, "not a trial of this sweep"),
+                        (15, "a second row of trial c001/golf_ball/2 (the first is line 5)")):
+        assert f"results.csv:{number}: warning: {why}" in err, err
+    rows = _rows(out)
+    assert sorted((r["cell"], r["index"]) for r in rows) == [(c, i) for c in ("c001", "c002", "c003") for i in "012"]
+    kept = b"".join(line + b"\n" for line in lines[1:] if line != lines[5])
+    assert results.read_bytes() == lines[0] + b"\n" + kept + _rows_bytes(results)[-1]  # the rest byte for byte
+    aside = (out / "results.rejected.txt").read_bytes()
+    assert all(line in aside for line in (b'c001,"1,golf_ball,1,', garbage, *foreign))
+
+    # Again: nothing runs, nothing is said, nothing changes.
+    before = results.read_bytes()
+    counted.clear()
+    assert main(["sweep", "--resume", str(out)]) == 0
+    assert counted == [] and "warning" not in capsys.readouterr().err
+    assert results.read_bytes() == before and "finished: 9 of 9" in (out / "report.md").read_text()
+
+
+def test_a_row_whose_reason_spans_lines_stays_one_line(tmp_path: Path) -> None:
+    from bt_gripper.sweep import store
+
+    header = store.columns(["k"])
+    path = tmp_path / "results.csv"
+    results = store.ResultsFile(path, header)
+    row = {c: "" for c in header} | {"cell": "c001", "grid.k": "1", "object": "o", "index": 0, "seed": 7,
+                                    "outcome": "failure", "held": False, "counted": True, "tree_time_s": 1.5,
+                                    "wall_time_s": 0.1, "ticks": 90, "reason": 'a "quoted", \nmulti-line\x00 text'}
+    written = results.append(row)
+    results.close()
+    assert len(path.read_bytes().splitlines()) == 2
+    found = store.read_results(path, header, {("c001", "o", 0): {"seed": "7", "grid.k": "1"}})
+    assert not found.rejected and found.rows[("c001", "o", 0)] == written
+    assert written["reason"] == 'a "quoted", \\nmulti-line\\x00 text'
+
+
+def test_a_lock_left_by_a_dead_process_is_taken_over_with_a_warning(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], counted: list[str]
+) -> None:
+    import socket
+
+    out = tmp_path / "s"
+    assert main([*_pause_sweep(tmp_path), "--n", "1", "--out", str(out)]) == 0
+    dead = subprocess.Popen(["true"])
+    dead.wait()
+    (out / "sweep.lock").write_text(json.dumps(
+        {"pid": dead.pid, "host": socket.gethostname(), "started_utc": "2026-01-02T03:04:05Z", "command": "x"}
+    ))
+    capsys.readouterr()
+    assert main(["sweep", "--resume", str(out)]) == 0
+    err = capsys.readouterr().err
+    assert f"sweep.lock: warning: took over the lock of pid {dead.pid} on host " in err
+    assert "that process is gone" in err
+    assert (out / "sweep.lock").read_text() == ""  # let go of at the end
+
+
+@pytest.mark.parametrize("jobs", ["1", "2"])
+def test_a_second_process_is_refused_while_a_sweep_runs_and_sigterm_ends_it_with_143(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], jobs: str
+) -> None:
+    (tmp_path / "pause.yaml").write_text(PAUSE_TREE, encoding="utf-8")
+    out = tmp_path / "sweep"
+    args = ["sweep", "--tree", "pause.yaml", "--grid", "pause_s=40,50", "--object", "golf_ball,almond",
+            "--n", "3", "--jobs", jobs, "--out", str(out)]
+    proc = _start(args, tmp_path)
+    _wait_for_rows(proc, out / "results.csv", 1)
+
+    # The same folder, from this process: refused, naming the holder, and nothing written.
+    before = (out / "results.csv").read_bytes()
+    assert main(["sweep", "--resume", str(out), "--jobs", "1"]) == 2
+    err = capsys.readouterr().err
+    assert f"sweep.lock: error: another process is working on this sweep: pid {proc.pid} on host " in err
+    assert (out / "results.csv").read_bytes().startswith(before)
+
+    os.kill(proc.pid, signal.SIGTERM)
+    stdout, stderr = proc.communicate(timeout=60)
+    assert proc.returncode == 143, stderr
+    assert "interrupted" in stderr and _group_gone(proc.pid)
+    done = len(_rows(out))
+    assert f"finished: {done} of 18; **interrupted**" in (out / "report.md").read_text()
+    assert main(["sweep", "--resume", str(out), "--jobs", "1"]) == 0  # the lock was let go of
+    assert "warning" not in capsys.readouterr().err and len(_rows(out)) == 18
+
+
+# -- checking a big grid --------------------------------------------------------------------------
+def _checker(grid: list[str]) -> tuple[object, list]:
+    from bt_gripper.engine.config import load_config
+    from bt_gripper.sweep import grid as g
+
+    cfg = load_config().data
+    tree = g.tree_info("singulation.yaml", cfg)
+    axes = g.parse_axes(grid, tree, cfg)
+    return g.CellChecker(tree, axes, (), (), {}), g.make_cells(axes)
+
+
+def test_a_grid_of_independent_axes_is_checked_value_by_value_not_cell_by_cell() -> None:
+    from bt_gripper.sweep import grid as g
+
+    def ten(start: float, step: float) -> str:
+        return ",".join(f"{start + i * step:g}" for i in range(10))
+
+    grid = [f"rub_speed_mm_s={ten(2, 2)}", f"kp={ten(0.1, 0.1)}", f"mpc.c_desired_px={ten(4000, 500)}",
+            f"lift_mm={ten(40, 5)}"]
+    checker, cells = _checker(grid)
+    assert len(cells) == 10_000
+    g.check_cells(checker, cells)
+    # The defaults once, then each value that is not its axis' default (4, 0.2, 5500 and 60 are).
+    assert checker.checks == 1 + 4 * 9
+
+
+def test_the_axes_that_meet_are_still_checked_in_combination() -> None:
+    from bt_gripper.errors import InputError
+    from bt_gripper.sweep import grid as g
+
+    # One section's reader compares them: goal_lookahead_s must fit in horizon / rate_hz.
+    checker, cells = _checker(["mpc.horizon=30,10", "mpc.goal_lookahead_s=0.04,0.3"])
+    with pytest.raises(InputError) as err:
+        g.check_cells(checker, cells)
+    assert str(err.value) == (
+        "--grid:1:1: error: cell c004 (mpc.horizon=10, mpc.goal_lookahead_s=0.3): mpc.goal_lookahead_s: "
+        "expected a value <= the horizon (10 steps = 0.166667 s), got 0.3"
+    )
+    # Both reach the rub node: their one combination off the defaults is loaded too.
+    checker, cells = _checker(["rub_speed_mm_s=2,4", "rub_cycles=2,3,4"])
+    g.check_cells(checker, cells)
+    assert checker.checks == 1 + 1 + 2 + 1 * 2
+    # A tree parameter and a config key of another section that no node reads: never combined.
+    checker, cells = _checker(["rub_speed_mm_s=2,4,6", "kp=0.1,0.2,0.3"])
+    g.check_cells(checker, cells)
+    assert checker.checks == 1 + 2 + 2

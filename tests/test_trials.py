@@ -320,7 +320,9 @@ def test_bad_input_exits_2(cell: Path, capsys: pytest.CaptureFixture[str]) -> No
     assert "same name" in capsys.readouterr().err
     assert main([*base, "--tree", "nope.yaml"]) == 2
     assert "tree file not found" in capsys.readouterr().err
-    assert main([*base, "--tree", "fake.yaml", "--n", "0"]) == 2
+    with pytest.raises(SystemExit) as exit_:  # argparse: one usage line
+        main([*base, "--tree", "fake.yaml", "--n", "0"])
+    assert exit_.value.code == 2 and "argument --n: expected a number >= 1" in capsys.readouterr().err
 
 
 def test_records_failed_keeps_the_run_record_of_failed_trials_only(cell: Path) -> None:

@@ -2,7 +2,7 @@
 
     python main.py sweep --tree singulation.yaml --grid rub_speed_mm_s=2,4,8 --grid kp=0.1,0.2,0.4
                          --grid hold_during_rub=true,false --object all --n 15
-                         [--jobs J | --cluster local:N | --cluster tcp://HOST:8786]
+                         [--jobs J | --cluster local:N | --cluster tcp://HOST:8786 [--cluster-timeout S]]
                          [--out DIR | --resume DIR] [--seed S] [--config FILE] [--set K=V]
 
 Each ``--grid KEY=V1,V2,...`` is a tree parameter (the tree file's ``params:``) or a config key
@@ -15,24 +15,28 @@ results.csv (one line per trial, written as each finishes), report.md, cells.csv
 heatmap-grid.png and summary.json. ``--resume DIR`` runs only the trials missing from DIR.
 
 Exit status: 0 every trial ran; 1 some trial broke (outcome error) or lost its worker twice
-(infrastructure); 2 bad input; 130 interrupted (the report covers the finished trials).
+(infrastructure); 2 bad input (a bad option, grid, sweep.json or results.csv header, a cluster
+that cannot be reached, another process working on the same folder); 130 interrupted by SIGINT,
+143 by SIGTERM (the report covers the finished trials).
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import datetime as dt
 import sys
 from pathlib import Path
 from typing import Any
 
-from ..engine.runner import EXIT_FAILURE, EXIT_INPUT, EXIT_INTERRUPTED, EXIT_SUCCESS
+from .. import inputs
+from ..engine.runner import EXIT_FAILURE, EXIT_SUCCESS, interrupted_exit
 from ..errors import InputError
-from .trials import DEFAULT_MAX_SECONDS, _cores
+from .trials import DEFAULT_MAX_SECONDS, _cores, add_cluster_options, jobs_option, number_option, open_cluster
 
 
 def configure_parser(parser: argparse.ArgumentParser) -> None:
-    """Adds --tree, --grid, --n, --jobs, --cluster, --out, --resume."""
+    """Adds --tree, --grid, --n, --jobs, --cluster, --cluster-timeout, --out, --resume."""
     parser.add_argument("--tree", help="tree file: a name in trees/ or a path (not with --resume)")
     parser.add_argument(
         "--grid",
@@ -41,19 +45,18 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
         metavar="KEY=V1,V2,...",
         help="a tree parameter or config key and its values (repeatable: the cells are every combination)",
     )
-    parser.add_argument("--n", type=int, default=15, metavar="N", help="seeds (trials) per object and cell")
+    parser.add_argument(
+        "--n", type=number_option(ge=1, integer=True), default=15, metavar="N",
+        help="seeds (trials) per object and cell",
+    )
     parser.add_argument(
         "--jobs",
-        type=int,
+        type=jobs_option(),
         default=None,
         metavar="J",
         help=f"worker processes of the local pool (default: the cores, here {_cores()})",
     )
-    parser.add_argument(
-        "--cluster",
-        metavar="local:N|ADDRESS",
-        help="run on Dask distributed: a local cluster of N workers, or the scheduler at ADDRESS",
-    )
+    add_cluster_options(parser, "run on Dask distributed")
     parser.add_argument("--out", metavar="DIR", help="the sweep's folder (default runs/<stamp>-sweep-<tree>)")
     parser.add_argument("--resume", metavar="DIR", help="run the trials missing from an earlier sweep's DIR")
     parser.epilog = (
@@ -63,9 +66,8 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
     )
 
 
-def _bad(message: str) -> int:
-    print(f"sweep: error: {message}", file=sys.stderr)
-    return EXIT_INPUT
+#: Where the sweep's counts come from, for located errors: options, or keys of sweep.json.
+CLI_PLACES = {"grid": "--grid", "n": "--n", "objects": "--object"}
 
 
 def _plan(
@@ -77,19 +79,34 @@ def _plan(
     sets: tuple[str, ...],
     seed: int | None,
     max_seconds: float,
+    places: dict[str, str],
 ) -> Any:
-    """The checked plan; raises InputError (located) or PlanError."""
+    """The checked plan; raises InputError (located at ``places`` for the counts and objects).
+
+    The cells are counted (the axes' lengths multiplied) and the trials (cells x objects x n)
+    before any cell is made or checked.
+    """
     from ..engine.config import load_config
     from ..sweep import grid as g
     from ..sweep.run import SweepPlan
-    from ..trials.plan import select_objects
+    from ..trials.plan import PlanError, select_objects
 
+    inputs.check_count(g.count_cells(grid), "grid_cells", "cells of the grid (the axes' lengths multiplied)",
+                       places["grid"])
     overrides = {"seed": seed} if seed is not None else {}
     cfg = load_config(list(paths) or None, list(sets), overrides)
-    objects = select_objects(objects_arg, cfg.data.get("objects"))
+    try:
+        objects = select_objects(objects_arg, cfg.data.get("objects"))
+    except PlanError as exc:  # "--object ...: why": the place is given here
+        why = str(exc).partition(": ")[2] if str(exc).startswith("--object") else str(exc)
+        raise InputError.at(places["objects"], why) from None
+    inputs.check_count(g.count_cells(grid) * len(objects) * n, "trials",
+                       f"trials (cells x {len(objects)} object(s) x n={n})", places["n"])
     tree = g.tree_info(tree_arg, cfg.data)
     axes = g.parse_axes(grid, tree, cfg.data)
     cells = g.make_cells(axes)
+    inputs.check_count(len(cells) * len(objects) * n, "trials",
+                       f"trials ({len(cells)} cells x {len(objects)} object(s) x n={n})", places["n"])
     g.check_cells(g.CellChecker(tree, axes, paths, sets, overrides), cells)
     return SweepPlan(
         tree_arg=tree_arg,
@@ -107,121 +124,127 @@ def _plan(
     )
 
 
+def _refuse_options(args: argparse.Namespace, config: dict[str, Any]) -> None:
+    for given, option, why in (
+        (args.step, "--step", "not available for sweeps"),
+        (args.realtime, "--realtime", "not available for sweeps: they tick on the virtual clock"),
+        (args.fault, "--fault",
+         "not available for sweeps: put the faults under 'faults:' in a --config file"),
+        (args.cluster is not None and args.jobs is not None, "--jobs",
+         "the local pool's; with --cluster the cluster's workers run the trials"),
+    ):
+        if given:
+            raise InputError.at(option, why)
+    if str(config.get("backend", "sim")) != "sim":
+        raise InputError.at("backend", "sweeps run in the simulated cell only (backend: sim)")
+
+
+def _resumed(args: argparse.Namespace) -> tuple[Any, Path]:
+    """The plan of ``--resume DIR``, re-made from DIR/sweep.json and compared with its cells."""
+    from ..sweep import store
+
+    if args.tree or args.grid or args.out:
+        raise InputError.at(
+            "--resume",
+            "DIR takes the tree, grid, objects and seeds from DIR/sweep.json; drop --tree, --grid and --out",
+        )
+    folder = Path(args.resume)
+    m = store.read_manifest(folder)
+    plan = _plan(
+        m["tree_file"],  # as found when the sweep began: --resume may run elsewhere
+        m["grid"],
+        ",".join(m["objects"]),
+        m["n"],
+        tuple(m["config_paths"]),
+        tuple(m["sets"]),
+        m["seed"],
+        float(m["max_seconds"]),
+        {key: m.place(key) for key in ("grid", "n", "objects")},
+    )
+    plan.tree_arg = m["tree"]
+    planned = [(c["id"], c["settings"]) for c in m["cells"]]
+    now = [(c.id, dict(c.settings)) for c in plan.cells]
+    if planned != now:
+        raise InputError.at(
+            m.place("cells"),
+            "the tree or the config changed since the sweep began: its cells were "
+            f"{inputs.printable(str(planned), 300)}, they are now {inputs.printable(str(now), 300)}",
+        )
+    return plan, folder
+
+
+def _check_out(folder: Path) -> None:
+    """``--out DIR`` can become the sweep's folder: no file in the way, no sweep there yet."""
+    from ..sweep import store
+
+    for place in (folder, *folder.parents):
+        if place.exists():
+            if not place.is_dir():
+                where = "it is a file" if place == folder else f"'{place}' is a file, not a folder"
+                raise InputError.at(str(folder), f"--out: cannot create the sweep's folder: {where}")
+            break
+    if (folder / store.MANIFEST).exists():
+        raise InputError.at(
+            str(folder), f"--out: that folder holds a sweep already; --resume {folder} completes it"
+        )
+
+
+def _new_folder(args: argparse.Namespace, config: dict[str, Any], plan: Any) -> Path:
+    from ..engine.records import new_run_dir
+
+    if args.out:
+        return inputs.make_folder(Path(args.out), "sweep's folder")
+    root = Path((config.get("records") or {}).get("dir", "runs"))
+    try:
+        return new_run_dir(root, f"sweep-{plan.tree.name}")
+    except OSError as exc:
+        why = exc.strerror or exc
+        raise InputError.at(str(root), f"cannot create the sweep's folder here: {why}") from None
+
+
 def run(args: argparse.Namespace, config: dict[str, Any]) -> int:
     """Check, plan, run and report the sweep; returns the exit status (module docstring)."""
-    from ..engine.records import new_run_dir
     from ..sweep import store
     from ..sweep.run import describe_cells, execute
-    from ..trials.executor import cluster_available, parse_cluster
-    from ..trials.plan import PlanError
 
-    if args.step:
-        return _bad("--step is not available for sweeps")
-    if args.realtime:
-        return _bad("--realtime is not available for sweeps: they tick on the virtual clock")
-    if args.fault:
-        return _bad("--fault is not available for sweeps: put the faults under 'faults:' in a --config file")
-    if args.n < 1:
-        return _bad(f"--n: expected an integer >= 1, got {args.n}")
-    if args.jobs is not None and args.jobs < 1:
-        return _bad(f"--jobs: expected an integer >= 1, got {args.jobs}")
-    if str(config.get("backend", "sim")) != "sim":
-        return _bad("sweeps run in the simulated cell only (backend: sim)")
-    cluster = None
-    if args.cluster:
-        try:
-            cluster = parse_cluster(args.cluster)
-        except ValueError as exc:
-            return _bad(str(exc))
-        if not cluster_available():
-            return _bad("--cluster needs Dask distributed: pip install -e '.[cluster]'")
-        if args.jobs is not None:
-            return _bad("--jobs is the local pool's; with --cluster the cluster's workers run the trials")
+    _refuse_options(args, config)
     max_seconds = args.max_seconds if args.max_seconds is not None else DEFAULT_MAX_SECONDS
-    try:
-        if args.resume:
-            folder = Path(args.resume)
-            if args.tree or args.grid or args.out:
-                return _bad(
-                    "--resume DIR takes the tree, grid, objects and seeds from DIR/sweep.json; "
-                    "drop --tree, --grid and --out"
-                )
-            try:
-                m = store.read_manifest(folder)
-            except (OSError, ValueError) as exc:
-                return _bad(f"--resume {folder}: no readable sweep.json there ({exc})")
-            plan = _plan(
-                m["tree_file"],  # as found when the sweep began: --resume may run elsewhere
-                m["grid"],
-                ",".join(m["objects"]),
-                int(m["n"]),
-                tuple(m["config_paths"]),
-                tuple(m["sets"]),
-                int(m["seed"]),
-                float(m["max_seconds"]),
-            )
-            plan.tree_arg = m["tree"]
-            planned = [(c["id"], c["settings"]) for c in m["cells"]]
-            now = [(c.id, dict(c.settings)) for c in plan.cells]
-            if planned != now:
-                return _bad(
-                    f"--resume {folder}: the tree or the config changed since the sweep began: "
-                    f"its cells were {planned}, they are now {now}"
-                )
-        else:
-            if not args.tree:
-                return _bad("--tree is required (or --resume DIR)")
-            paths = tuple(str(Path(p).resolve()) for p in args.config or ())
-            plan = _plan(
-                args.tree,
-                args.grid,
-                args.object,
-                args.n,
-                paths,
-                tuple(args.sets or ()),
-                args.seed,
-                max_seconds,
-            )
-            if args.out:
-                folder = Path(args.out)
-                if (folder / store.MANIFEST).exists():
-                    return _bad(
-                        f"--out {folder}: that folder holds a sweep already; --resume {folder} completes it"
-                    )
-                folder.mkdir(parents=True, exist_ok=True)
-            else:
-                folder = new_run_dir(
-                    Path((config.get("records") or {}).get("dir", "runs")), f"sweep-{plan.tree.name}"
-                )
-            store.write_manifest(folder, plan.manifest(" ".join(sys.argv)))
-    except PlanError as exc:
-        return _bad(str(exc))
-    except InputError as exc:
-        print(exc, file=sys.stderr)
-        return EXIT_INPUT
+    if args.resume:
+        plan, folder = _resumed(args)
+    else:
+        if not args.tree:
+            raise InputError.at("--tree", "a sweep needs --tree TREE (or --resume DIR)")
+        if args.out:
+            _check_out(Path(args.out))
+        paths = tuple(str(Path(p).resolve()) for p in args.config or ())
+        plan = _plan(args.tree, args.grid, args.object, args.n, paths, tuple(args.sets or ()), args.seed,
+                     max_seconds, CLI_PLACES)
     total = len(plan.cells) * len(plan.objects) * plan.n
-    jobs = 1 if cluster else min(args.jobs or _cores(), total)
-    executor = cluster.describe() if cluster else f"the local pool ({jobs} process{'es' if jobs > 1 else ''})"
-    print(f"sweep: cells {describe_cells(plan.cells)}")
-    started = dt.datetime.now(dt.timezone.utc)
-    try:
-        t, interrupted, ran = execute(plan, folder, jobs=jobs, cluster=cluster, executor=executor)
-    except RuntimeError as exc:  # the cluster could not be reached or started
-        return _bad(str(exc))
-    except OSError as exc:
-        if "Timed out" in str(exc) or "connect" in str(exc).lower():
-            return _bad(f"--cluster {args.cluster}: {exc}")
-        raise
+    # The cluster before the folder: a scheduler that is not there leaves nothing behind.
+    with open_cluster(args) or contextlib.nullcontext() as cluster:
+        jobs = 1 if cluster else min(args.jobs or _cores(), total)
+        pool = f"the local pool ({jobs} process{'es' if jobs > 1 else ''})"
+        executor = cluster.describe() if cluster else pool
+        if not args.resume:
+            folder = _new_folder(args, config, plan)
+        with store.locked(folder):
+            if not args.resume:
+                _check_out(folder)  # again, now that no other process can start a sweep there
+                store.write_manifest(folder, plan.manifest(" ".join(sys.argv)))
+            print(f"sweep: cells {describe_cells(plan.cells)}")
+            started = dt.datetime.now(dt.timezone.utc)
+            done = execute(plan, folder, jobs=jobs, cluster=cluster, executor=executor)
+    t = done.tally
     wall_s = (dt.datetime.now(dt.timezone.utc) - started).total_seconds()
     print()
     _print_summary(plan, t)
-    print(f"\n{ran} trial(s) run now in {wall_s:.1f} s; report: {folder / 'report.md'}")
-    if interrupted:
+    print(f"\n{done.ran} trial(s) run now in {wall_s:.1f} s; report: {folder / 'report.md'}")
+    if done.interrupted:
         print(
             f"interrupted: {t.finished} of {total} trials finished; --resume {folder} runs the rest",
             file=sys.stderr,
         )
-        return EXIT_INTERRUPTED
+        return interrupted_exit(done.signum)
     if t.errors or t.infrastructure:
         print(
             f"{t.errors} broken trial(s), {t.infrastructure} infrastructure failure(s): "

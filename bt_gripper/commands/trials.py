@@ -23,17 +23,23 @@ listed in the report); 2 bad input; 130 interrupted (the report covers the finis
 from __future__ import annotations
 
 import argparse
+import contextlib
 import datetime as dt
+import math
 import os
 import sys
 import time
 from pathlib import Path
 from typing import Any
 
+from .. import inputs
 from ..engine.runner import EXIT_FAILURE, EXIT_INPUT, EXIT_INTERRUPTED, EXIT_SUCCESS
 from ..errors import InputError
+from ..trials.executor import CONNECT_TIMEOUT_S, MAX_LOCAL_WORKERS, cluster_option
 
 DEFAULT_MAX_SECONDS = 180.0  # tree time per trial before it is stopped (a singulation takes ~30 s)
+#: Worker processes of --jobs at most (a typo of 10000 would start 10000 Python processes).
+MAX_JOBS = MAX_LOCAL_WORKERS
 
 
 def _cores() -> int:
@@ -46,21 +52,19 @@ def _cores() -> int:
 def configure_parser(parser: argparse.ArgumentParser) -> None:
     """Adds --tree, --n, --jobs, --compare, --out, --records (--object and --seed are common options)."""
     parser.add_argument("--tree", required=True, help="tree file: a name in trees/ or a path")
-    parser.add_argument("--n", type=int, default=15, metavar="N", help="trials per object (default 15)")
+    parser.add_argument(
+        "--n", type=number_option(ge=1, integer=True), default=15, metavar="N",
+        help="trials per object (default 15)",
+    )
     parser.add_argument(
         "--jobs",
-        type=int,
+        type=jobs_option(),
         default=None,
         metavar="J",
         help=f"worker processes in the simulated cell (default: the cores, here {_cores()}); "
         "the real backend always runs one trial at a time",
     )
-    parser.add_argument(
-        "--cluster",
-        metavar="local:N|ADDRESS",
-        help="run the simulated trials on Dask distributed: a local cluster of N workers, or the "
-        "scheduler at ADDRESS (docs/sweeps.md)",
-    )
+    add_cluster_options(parser, "run the simulated trials on Dask distributed")
     parser.add_argument(
         "--compare",
         metavar="TREE",
@@ -80,6 +84,56 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
         "list; --seed seeds the series; --max-seconds limits each trial's tree time "
         f"(default {DEFAULT_MAX_SECONDS:g} s)."
     )
+
+
+def number_option(
+    *, gt: float | None = None, ge: float | None = None, le: float | None = None, integer: bool = False
+) -> Any:
+    """:func:`inputs.number_option` with the bounds not given passed as infinities: it formats
+    every bound, and a None one raises TypeError (argparse then says "invalid integer value")."""
+    return inputs.number_option(
+        gt=-math.inf if gt is None else gt,
+        ge=-math.inf if ge is None else ge,
+        le=math.inf if le is None else le,
+        integer=integer,
+    )
+
+
+def jobs_option() -> Any:
+    """``--jobs``: an integer in 1..MAX_JOBS."""
+    return number_option(ge=1, le=MAX_JOBS, integer=True)
+
+
+def add_cluster_options(parser: argparse.ArgumentParser, what: str) -> None:
+    """``--cluster`` and ``--cluster-timeout`` (trials and sweep)."""
+    parser.add_argument(
+        "--cluster",
+        type=cluster_option,
+        metavar="local:N|ADDRESS",
+        help=f"{what}: a local cluster of N workers, or the scheduler at ADDRESS (docs/sweeps.md)",
+    )
+    parser.add_argument(
+        "--cluster-timeout",
+        type=number_option(gt=0, le=600),
+        default=CONNECT_TIMEOUT_S,
+        metavar="S",
+        help=f"seconds a Dask scheduler at ADDRESS has to answer (default {CONNECT_TIMEOUT_S:g})",
+    )
+
+
+def open_cluster(args: argparse.Namespace) -> Any:
+    """The Dask session of ``--cluster`` (None without it); an unreachable scheduler, a local
+    cluster that does not start or no Dask installed is an :class:`InputError` at ``--cluster``."""
+    from ..trials.executor import ClusterError, DaskSession, cluster_available
+
+    if args.cluster is None:
+        return None
+    if not cluster_available():
+        raise InputError.at("--cluster", "Dask distributed is not installed: pip install -e '.[cluster]'")
+    try:
+        return DaskSession(args.cluster, timeout_s=args.cluster_timeout, verbose=args.verbose > 0)
+    except ClusterError as exc:
+        raise InputError.at("--cluster", str(exc)) from None
 
 
 def _bad(message: str) -> int:
@@ -133,24 +187,10 @@ def run(args: argparse.Namespace, config: dict[str, Any]) -> int:
 
     if args.step:
         return _bad("--step is not available for trials (run one trial with main.py --tree ... --step)")
-    if args.n < 1:
-        return _bad(f"--n: expected an integer >= 1, got {args.n}")
-    if args.jobs is not None and args.jobs < 1:
-        return _bad(f"--jobs: expected an integer >= 1, got {args.jobs}")
     backend = str(config.get("backend", "sim"))
     real = backend == "real"
-    cluster = None
-    if getattr(args, "cluster", None):
-        from ..trials.executor import cluster_available, parse_cluster
-
-        try:
-            cluster = parse_cluster(args.cluster)
-        except ValueError as exc:
-            return _bad(str(exc))
-        if real:
-            return _bad("--cluster runs simulated trials; the real backend runs one at a time")
-        if not cluster_available():
-            return _bad("--cluster needs Dask distributed: pip install -e '.[cluster]'")
+    if args.cluster is not None and real:
+        return _bad("--cluster runs simulated trials; the real backend runs one at a time")
     try:
         first = _load(args.tree, config)
         trees = [(args.tree, first.name)]
@@ -171,49 +211,52 @@ def run(args: argparse.Namespace, config: dict[str, Any]) -> int:
         return _bad(str(exc))
     if len(trees) == 2 and trees[0][1] == trees[1][1]:
         return _bad(f"--compare {args.compare}: that tree has the same name '{trees[0][1]}' as --tree")
+    inputs.check_count(args.n * len(objects) * len(trees), "trials", "trials (objects x trees x --n)", "--n")
     label = "trials-" + "-vs-".join(name for _, name in trees)
-    try:
-        out = _out_dir(args, config, label)
-    except FileExistsError:
-        where = args.out or args.record
-        return _bad(f"--out {where}: that folder already holds a trials report; choose another")
-    jobs = 1 if real else min(args.jobs or _cores(), args.n * len(objects) * len(trees))
-    overrides: dict[str, Any] = {}
-    if getattr(args, "fault", None):  # --fault entries the CLI added to the loaded config
-        overrides["faults"] = list(config.get("faults") or [])
-    if card and not real:
-        overrides["sim.object"] = "none"  # the card lies on the table; the rice bin stays empty
-    series_seed = int(config.get("seed", 0))
-    try:
-        specs = plan_trials(
-            trees,
-            objects,
-            args.n,
-            series_seed,
-            config_paths=tuple(args.config or ()),
-            sets=tuple(args.sets or ()),
-            overrides=overrides,
-            max_seconds=args.max_seconds if args.max_seconds is not None else DEFAULT_MAX_SECONDS,
-            record_root=str(out / "records") if out is not None else None,
-            record_mode=args.records if out is not None else "none",
-            wall_clock=real or bool(args.realtime),
-            sim_object=not real and not card,
+    # The cluster before the report folder: a scheduler that is not there leaves nothing behind.
+    with open_cluster(args) or contextlib.nullcontext() as cluster:
+        try:
+            out = _out_dir(args, config, label)
+        except FileExistsError:
+            where = args.out or args.record
+            return _bad(f"--out {where}: that folder already holds a trials report; choose another")
+        jobs = 1 if real else min(args.jobs or _cores(), args.n * len(objects) * len(trees))
+        overrides: dict[str, Any] = {}
+        if getattr(args, "fault", None):  # --fault entries the CLI added to the loaded config
+            overrides["faults"] = list(config.get("faults") or [])
+        if card and not real:
+            overrides["sim.object"] = "none"  # the card lies on the table; the rice bin stays empty
+        series_seed = int(config.get("seed", 0))
+        try:
+            specs = plan_trials(
+                trees,
+                objects,
+                args.n,
+                series_seed,
+                config_paths=tuple(args.config or ()),
+                sets=tuple(args.sets or ()),
+                overrides=overrides,
+                max_seconds=args.max_seconds if args.max_seconds is not None else DEFAULT_MAX_SECONDS,
+                record_root=str(out / "records") if out is not None else None,
+                record_mode=args.records if out is not None else "none",
+                wall_clock=real or bool(args.realtime),
+                sim_object=not real and not card,
+            )
+        except PlanError as exc:
+            return _bad(str(exc))
+        print(
+            f"trials: {' vs '.join(repr(n) for _, n in trees)} on the {backend} backend: "
+            f"{len(objects)} object(s) x {args.n} trial(s){' x 2 trees' if len(trees) == 2 else ''} "
+            f"= {len(specs)} trials, "
+            + ("operator in the loop" if real else cluster.describe() if cluster else f"{jobs} job(s)")
+            + f", series seed {series_seed}"
+            + (f", report {out}" if out is not None else "")
         )
-    except PlanError as exc:
-        return _bad(str(exc))
-    print(
-        f"trials: {' vs '.join(repr(n) for _, n in trees)} on the {backend} backend: "
-        f"{len(objects)} object(s) x {args.n} trial(s){' x 2 trees' if len(trees) == 2 else ''} "
-        f"= {len(specs)} trials, "
-        + ("operator in the loop" if real else cluster.describe() if cluster else f"{jobs} job(s)")
-        + f", series seed {series_seed}"
-        + (f", report {out}" if out is not None else "")
-    )
-    return _execute(
-        specs, trees, objects, out, jobs=jobs, real=real, n=args.n, seed=series_seed, backend=backend,
-        card=card,
-        cluster=cluster,
-    )
+        return _execute(
+            specs, trees, objects, out, jobs=jobs, real=real, n=args.n, seed=series_seed, backend=backend,
+            card=card,
+            cluster=cluster,
+        )
 
 
 def _execute(

@@ -33,7 +33,9 @@ from ..engine.yamlsrc import Mark, YMap, parse_file, parse_text, plain
 from ..errors import Diagnostic, InputError
 
 #: Config keys a sweep may not vary: they are the sweep's own axes or its run settings.
-RESERVED_CONFIG = ("seed", "sim.object", "backend", "include", "records", "trees", "faults", "objects")
+RESERVED_CONFIG = (
+    "seed", "sim.object", "backend", "include", "records", "trees", "faults", "objects", "inputs"
+)
 
 
 @dataclass(frozen=True)
@@ -351,8 +353,16 @@ def config_overrides(
     return out
 
 
+def count_cells(texts: Sequence[str]) -> int:
+    """The cells of ``--grid`` arguments before they are parsed: their lengths multiplied."""
+    count = 1
+    for text in texts:
+        count *= max(1, text.partition("=")[2].count(",") + 1)
+    return count
+
+
 class CellChecker:
-    """Checks cells as a run would: config readers, then the tree loader against the manifests."""
+    """Checks settings as a run would: config readers, then the tree loader against the manifests."""
 
     def __init__(
         self,
@@ -365,6 +375,7 @@ class CellChecker:
         self.tree = tree
         self.axes = list(axes)
         self.base = load_config(list(paths) or None, list(sets), overrides)
+        self.checks = 0  # how many settings were checked (tests: the checks stay few)
 
     def config(self, values: dict[str, Any]) -> Config:
         cfg = Config(copy.deepcopy(self.base.data), dict(self.base.marks), list(self.base.files))
@@ -377,42 +388,159 @@ class CellChecker:
             cfg.marks[dotted] = Mark("--grid", 1, 1)
         return cfg
 
-    def problems(self, cell: Cell) -> list[str]:
-        """What is wrong with ``cell`` (empty: it would run)."""
+    def check(self, cell: Cell, *, tree: bool = True) -> tuple[list[str], dict[str, Any] | None]:
+        """What is wrong with ``cell`` (empty: it would run) and its tree as loaded (resolved;
+        None if it did not load or ``tree`` is False: the config only)."""
         from ..engine.loader import TreeLoader
         from ..engine.registry import builtin_registry
 
+        self.checks += 1
         cfg = self.config(config_overrides(self.tree, cell, self.axes, self.base.data))
         errors = validate_config(cfg)
         if errors:
-            return [d.message for d in errors]
+            return [d.message for d in errors], None
+        if not tree:
+            return [], None
         try:
-            TreeLoader(builtin_registry(), cfg.data).load_text(
+            loaded = TreeLoader(builtin_registry(), cfg.data).load_text(
                 wrapper_text(self.tree, cell, self.axes), f"cell {cell.id}", self.tree.path.parent
             )
         except InputError as exc:
-            return [f"{Path(d.file).name}:{d.line}:{d.col}: {d.message}" for d in exc.diagnostics]
-        return []
+            return [f"{Path(d.file).name}:{d.line}:{d.col}: {d.message}" for d in exc.diagnostics], None
+        return [], loaded.resolved()
+
+    def problems(self, cell: Cell) -> list[str]:
+        """What is wrong with ``cell`` (empty: it would run)."""
+        return self.check(cell)[0]
+
+
+#: In a reach: the value changed the tree's shape, a name or a text, so it may meet any other.
+ANYWHERE = ("*",)
+
+
+def _node_fields(resolved: dict[str, Any]) -> dict[tuple[Any, ...], Any]:
+    """Each node's own fields (not its children, not the subtree it came from) by its place in
+    the tree; the tree's own fields and its initial blackboard entries as places of their own."""
+    out: dict[tuple[Any, ...], Any] = {
+        ("tree",): {k: v for k, v in resolved.items() if k not in ("root", "blackboard")},
+    }
+    for key, value in (resolved.get("blackboard") or {}).items():
+        out[("blackboard", key)] = {"value": value}
+
+    def walk(node: dict[str, Any], place: tuple[Any, ...]) -> None:
+        ((kind, body),) = node.items()
+        own = {k: v for k, v in body.items() if k not in ("children", "child", "condition", "subtree")}
+        out[place] = {"kind": kind, **own}
+        kids = [body[k] for k in ("condition", "child") if k in body] + list(body.get("children") or [])
+        for i, kid in enumerate(kids):
+            walk(kid, (*place, i))
+
+    walk(resolved["root"], ("root",))
+    return out
+
+
+def _reach(base: dict[tuple[Any, ...], Any], other: dict[tuple[Any, ...], Any]) -> frozenset[tuple[Any, ...]]:
+    """The places whose numbers or booleans differ between two loads of the tree; ANYWHERE if
+    anything else differs (the shape, a kind, a name, a text, a list: keys and structure that the
+    checks of other nodes may depend on)."""
+    if base.keys() != other.keys():
+        return frozenset({ANYWHERE})
+    places = set()
+    for place, fields in base.items():
+        theirs = other[place]
+        if fields == theirs:
+            continue
+        if place == ("tree",) or fields.keys() != theirs.keys():
+            return frozenset({ANYWHERE})
+        for k, v in fields.items():
+            if v != theirs[k] and not (_scalar(v) and _scalar(theirs[k])):
+                return frozenset({ANYWHERE})
+        places.add(place)
+    return frozenset(places)
+
+
+def _scalar(v: Any) -> bool:
+    return isinstance(v, (bool, int, float)) or v is None
+
+
+def _groups(axes: Sequence[Axis], reach: dict[str, frozenset[tuple[Any, ...]]]) -> list[list[Axis]]:
+    """Axes whose checks may depend on each other's values: config keys of one section (its
+    reader checks fields against each other) and axes whose values reach one node of the tree
+    (a node checks its fields together)."""
+    parent = {a.key: a.key for a in axes}
+
+    def find(k: str) -> str:
+        while parent[k] != k:
+            k = parent[k]
+        return k
+
+    def join(a: Axis, b: Axis) -> None:
+        parent[find(a.key)] = find(b.key)
+
+    for i, a in enumerate(axes):
+        for b in axes[i + 1:]:
+            same_section = a.kind == b.kind == "config" and a.key.split(".")[0] == b.key.split(".")[0]
+            ra, rb = reach[a.key], reach[b.key]
+            meet = bool(ra and rb) and (ANYWHERE in ra or ANYWHERE in rb or bool(ra & rb))
+            if same_section or meet:
+                join(a, b)
+    groups: dict[str, list[Axis]] = {}
+    for a in axes:
+        groups.setdefault(find(a.key), []).append(a)
+    return [g for g in groups.values() if len(g) > 1]
 
 
 def check_cells(checker: CellChecker, cells: Sequence[Cell]) -> None:
-    """Each grid value on its own (the other axes at their defaults), then every cell.
+    """Every grid value on its own (the other axes at their defaults), then the combinations of
+    the axes whose checks may depend on each other (:func:`_groups`); a grid whose axes are
+    independent is checked in one pass over its values, not one check per cell.
 
-    Raises :class:`InputError` located at the offending ``--grid`` value, or naming the cell
+    Raises :class:`InputError` located at the offending ``--grid`` value, or naming the cells
     when only a combination fails.
     """
     axes = checker.axes
     defaults = {a.key: a.default for a in axes}
+
+    def at(values: dict[str, Any]) -> Cell:
+        return Cell("check", tuple((k, values.get(k, v)) for k, v in defaults.items()))
+
+    problems, base_tree = checker.check(at({}))
+    if problems:
+        raise InputError([Diagnostic("--grid", 1, 1, f"the defaults: {p}") for p in problems])
+    base = _node_fields(base_tree) if base_tree is not None else {}
     errors: list[Diagnostic] = []
+    reach: dict[str, frozenset[tuple[Any, ...]]] = {}
     for axis in axes:
+        places: set[tuple[Any, ...]] = set()
         for i, value in enumerate(axis.values):
-            settings = tuple((k, value if k == axis.key else v) for k, v in defaults.items())
-            for problem in checker.problems(Cell("check", settings)):
+            if value == axis.default and type(value) is type(axis.default):
+                continue
+            found, loaded = checker.check(at({axis.key: value}))
+            for problem in found:
                 m = axis.mark(i)
                 errors.append(Diagnostic(m.file, m.line, m.col, f"{axis.asked}={show(value)}: {problem}"))
-    if not errors:
-        for cell in cells:
-            for problem in checker.problems(cell):
-                errors.append(Diagnostic("--grid", 1, 1, f"cell {cell.id} ({cell.label()}): {problem}"))
+            if loaded is not None:
+                places |= _reach(base, _node_fields(loaded))
+        reach[axis.key] = frozenset(places)
     if errors:
         raise InputError(errors)
+    for group in _groups(axes, reach):
+        tree = any(reach[a.key] for a in group)
+        for combo in itertools.product(*(a.values for a in group)):
+            values = dict(zip((a.key for a in group), combo, strict=True))
+            if sum(v != defaults[k] for k, v in values.items()) < 2:
+                continue  # one value off the defaults: checked above
+            found, _ = checker.check(at(values), tree=tree)
+            if found:
+                errors += _combination_errors(cells, values, found)
+    if errors:
+        raise InputError(errors)
+
+
+def _combination_errors(
+    cells: Sequence[Cell], values: dict[str, Any], problems: list[str]
+) -> list[Diagnostic]:
+    ids = [c.id for c in cells if all(dict(c.settings).get(k) == v for k, v in values.items())]
+    shown = ", ".join(ids[:4]) + (f" and {len(ids) - 4} more" if len(ids) > 4 else "")
+    setting = ", ".join(f"{k}={show(v)}" for k, v in values.items())
+    return [Diagnostic("--grid", 1, 1, f"cell {shown} ({setting}): {p}") for p in problems]

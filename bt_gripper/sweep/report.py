@@ -225,6 +225,28 @@ def _pyplot() -> Any:
     return plt
 
 
+#: Perceptually uniform and readable with every common colour-vision deficiency (and in grey).
+CMAP = "viridis"
+RATE_LABEL = "held through the rub (share of trials)"
+
+
+def _cmap(plt: Any) -> Any:
+    return plt.get_cmap(CMAP).with_extremes(bad="#dddddd")  # no trials: light grey
+
+
+def _ink(value: float) -> str:
+    """Text colour on a cell of ``value``: white on viridis' dark blues and purples, black on its
+    greens and yellows."""
+    return "white" if value < 0.55 else "black"
+
+
+def _colorbar(fig: Any, im: Any, **where: Any) -> None:
+    bar = fig.colorbar(im, **where)
+    bar.set_label(RATE_LABEL, fontsize=8)
+    bar.set_ticks([0, 0.25, 0.5, 0.75, 1.0], labels=["0%", "25%", "50%", "75%", "100%"])
+    bar.ax.tick_params(labelsize=7)
+
+
 def _short(c: Cell) -> str:
     return ", ".join(f"{k.rsplit('.', 1)[-1]}={show(v)}" for k, v in c.settings)
 
@@ -243,8 +265,7 @@ def heatmap_cells(t: Tally, cells: Sequence[Cell], objects: Sequence[str], path:
                 data[i, j] = v
     width = 2.8 + 0.95 * len(cols) + 0.06 * max(len(_short(c)) for c in cells)
     fig, ax = plt.subplots(figsize=(width, 1.6 + 0.36 * len(cells)), dpi=110)
-    cmap = plt.get_cmap("RdYlGn").with_extremes(bad="#dddddd")
-    im = ax.imshow(np.ma.masked_invalid(data), cmap=cmap, vmin=0.0, vmax=1.0, aspect="auto")
+    im = ax.imshow(np.ma.masked_invalid(data), cmap=_cmap(plt), vmin=0.0, vmax=1.0, aspect="auto")
     ax.set_xticks(range(len(cols)), cols, rotation=35, ha="right", fontsize=8)
     labels = [f"{c.id}  {_short(c)}" + ("  (defaults)" if c.baseline else "") for c in cells]
     ax.set_yticks(range(len(cells)), labels, fontsize=8)
@@ -254,18 +275,18 @@ def heatmap_cells(t: Tally, cells: Sequence[Cell], objects: Sequence[str], path:
         for j, o in enumerate(cols):
             r = t.rates[(c.id, o)]
             text = "-" if not r.trials else f"{r.successes}/{r.trials}"
-            ink = "black" if np.isnan(data[i, j]) or 0.25 < data[i, j] < 0.8 else "white"
+            ink = "black" if np.isnan(data[i, j]) else _ink(data[i, j])
             ax.text(j, i, text, ha="center", va="center", fontsize=7, color=ink)
-    for j, o in enumerate(cols):  # the best cell of each column, outlined
+    for j, o in enumerate(cols):  # the best cell of each column, outlined black and white
         top = best([(c.id, t.rates[(c.id, o)]) for c in cells])
         if top is not None:
             i = [c.id for c in cells].index(top[0])
-            ax.add_patch(
-                plt.Rectangle((j - 0.5, i - 0.5), 1, 1, fill=False, edgecolor="black", linewidth=1.8)
-            )
+            for edge, width in (("black", 3.0), ("white", 1.2)):  # seen on dark and light cells
+                box = plt.Rectangle((j - 0.46, i - 0.46), 0.92, 0.92, fill=False, edgecolor=edge)
+                ax.add_patch(box).set_linewidth(width)
     ax.axvline(len(objects) - 0.5, color="white", linewidth=3)
     ax.set_title(title, fontsize=9)
-    fig.colorbar(im, ax=ax, fraction=0.04, pad=0.02, label="held through the rub")
+    _colorbar(fig, im, ax=ax, fraction=0.04, pad=0.02)
     fig.tight_layout()
     fig.savefig(path)
     plt.close(fig)
@@ -305,7 +326,7 @@ def heatmap_grid(t: Tally, cells: Sequence[Cell], axes: Sequence[Axis], path: Pa
                 r = t.rates[(cell.id, ALL)] if cell else None
                 if r is not None and r.trials:
                     data[i, j] = r.value
-                    ink = "black" if 0.25 < (r.value or 0) < 0.8 else "white"
+                    ink = _ink(r.value or 0.0)
                     mark = " *" if cell is not None and cell.baseline else ""
                     ax.text(
                         j,
@@ -316,8 +337,7 @@ def heatmap_grid(t: Tally, cells: Sequence[Cell], axes: Sequence[Axis], path: Pa
                         fontsize=7,
                         color=ink,
                     )
-        cmap = plt.get_cmap("RdYlGn").with_extremes(bad="#dddddd")
-        im = ax.imshow(np.ma.masked_invalid(data), cmap=cmap, vmin=0.0, vmax=1.0)
+        im = ax.imshow(np.ma.masked_invalid(data), cmap=_cmap(plt), vmin=0.0, vmax=1.0)
         ax.set_xticks(range(len(b.values)), [show(v) for v in b.values], fontsize=8)
         ax.set_yticks(range(len(a.values)), [show(v) for v in a.values], fontsize=8)
         ax.set_xlabel(b.key, fontsize=8)
@@ -330,7 +350,7 @@ def heatmap_grid(t: Tally, cells: Sequence[Cell], axes: Sequence[Axis], path: Pa
         grid[k // per_row][k % per_row].axis("off")
     fig.suptitle(title + "  (* = the defaults)", fontsize=9)
     if im is not None:
-        fig.colorbar(im, ax=grid.ravel().tolist(), fraction=0.04, pad=0.03, label="held through the rub")
+        _colorbar(fig, im, ax=grid.ravel().tolist(), fraction=0.04, pad=0.03)
     fig.savefig(path, bbox_inches="tight")
     plt.close(fig)
     return True

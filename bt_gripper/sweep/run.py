@@ -22,7 +22,7 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
-from ..trials.executor import Cluster, run_series
+from ..trials.executor import run_series
 from ..trials.plan import TrialSpec, trial_seed
 from ..trials.trial import TrialResult, run_trial
 from . import report, store
@@ -138,6 +138,17 @@ class SweepPlan:
         }
 
 
+    def expected(self) -> dict[store.TrialKey, dict[str, str]]:
+        """Each trial of the plan and the values its row in results.csv must hold."""
+        out = {}
+        for c in self.cells:
+            grid = {f"grid.{k}": store.text(show(v)) for k, v in c.settings}
+            for obj in self.objects:
+                for i in range(self.n):
+                    out[store.trial_key(c.id, obj, i)] = {"seed": str(trial_seed(self.seed, obj, i)), **grid}
+        return out
+
+
 def _row(cell: Cell, spec: TrialSpec, r: TrialResult) -> dict[str, Any]:
     row: dict[str, Any] = {"cell": cell.id, **{f"grid.{k}": show(v) for k, v in cell.settings}}
     for name in store.TRIAL_COLUMNS:
@@ -145,37 +156,55 @@ def _row(cell: Cell, spec: TrialSpec, r: TrialResult) -> dict[str, Any]:
     return row
 
 
+@dataclass
+class SweepRun:
+    """What :func:`execute` did: the tally of every finished trial, the trials run now, and
+    the signal that cut the run short (0: it was not)."""
+
+    tally: report.Tally
+    ran: int
+    interrupted: bool
+    signum: int
+
+
+def _key(spec: TrialSpec) -> store.TrialKey:
+    return store.trial_key(spec.tree.removeprefix(CELL_PREFIX), spec.object_name, spec.index)
+
+
 def execute(
     plan: SweepPlan,
     folder: Path,
     *,
     jobs: int,
-    cluster: Cluster | None,
+    cluster: Any = None,
     executor: str,
     task: Any = None,
     quiet: bool = False,
-) -> tuple[report.Tally, bool, int]:
+) -> SweepRun:
     """Run the trials missing from ``folder/results.csv``, then write the report.
 
-    Returns (tally, interrupted, trials run now). ``task``: what runs a spec on a worker
-    (default :class:`CellTask`; tests wrap it to fake the robot).
+    The caller holds the folder's lock (:func:`.store.locked`). The lines of results.csv that
+    are no finished trial of the plan are set aside first (:func:`.store.repair`, with a
+    warning naming each line); each trial of the plan then runs at most once. ``cluster``: a
+    :class:`~bt_gripper.trials.executor.DaskSession` or ``Cluster``; ``task``: what runs a
+    spec on a worker (default :class:`CellTask`; tests wrap it to fake the robot).
     """
     from ..trials.progress import ProgressBar
 
     cells = {c.id: c for c in plan.cells}
     header = store.columns([a.key for a in plan.axes])
     results_path = folder / store.RESULTS
-    done = {store.trial_key(r["cell"], r["object"], r["index"]) for r in store.read_results(results_path)}
+    found = store.read_results(results_path, header, plan.expected())
+    for line in store.notes(results_path, found):
+        print(line, file=sys.stderr)
+    store.repair(results_path, header, found)
+    rows = dict(found.rows)
     specs = plan.specs()
-    todo = [
-        s
-        for s in specs
-        if store.trial_key(s.tree.removeprefix(CELL_PREFIX), s.object_name, s.index) not in done
-    ]
+    todo = [s for s in specs if _key(s) not in rows]
     if not quiet:
         print(
             f"sweep: {len(plan.cells)} cells x {len(plan.objects)} object(s) x {plan.n} = {len(specs)} trials"
-            + (f", {len(done)} already in {results_path}" if done else "")
+            + (f", {len(rows)} already in {results_path}" if rows else "")
             + f"; running {len(todo)} on {executor}; folder {folder}",
             flush=True,
         )
@@ -183,7 +212,7 @@ def execute(
     bar = ProgressBar(len(todo)) if todo and not quiet else None
 
     def on_result(spec: TrialSpec, r: TrialResult) -> None:
-        results.append(_row(cells[spec.tree.removeprefix(CELL_PREFIX)], spec, r))
+        rows[_key(spec)] = results.append(_row(cells[spec.tree.removeprefix(CELL_PREFIX)], spec, r))
         if bar is not None:
             bar.update(r.held)
 
@@ -196,7 +225,6 @@ def execute(
         if bar is not None:
             bar.close()
         results.close()
-    rows = store.read_results(results_path)
     meta = {
         "tree": plan.tree_arg,
         "tree_name": plan.tree.name,
@@ -210,8 +238,8 @@ def execute(
         "interrupted": outcome.interrupted,
         "command": " ".join(sys.argv),
     }
-    t = report.write(folder, rows, plan.cells, plan.axes, plan.objects, meta)
-    return t, outcome.interrupted, len(outcome.results)
+    t = report.write(folder, list(rows.values()), plan.cells, plan.axes, plan.objects, meta)
+    return SweepRun(t, len(outcome.results), outcome.interrupted, outcome.signum)
 
 
 def describe_cells(cells: Sequence[Cell]) -> str:

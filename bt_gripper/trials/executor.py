@@ -71,10 +71,12 @@ def process_context() -> Any:
 
 @dataclass
 class SeriesOutcome:
-    """The finished trials in spec order, and whether the series was cut short."""
+    """The finished trials in spec order, and whether the series was cut short (by which
+    signal: SIGINT or SIGTERM, for the exit status 130 or 143)."""
 
     results: list[TrialResult]
     interrupted: bool
+    signum: int = 0
 
 
 # -- --cluster -----------------------------------------------------------------------------------
@@ -95,22 +97,49 @@ class Cluster:
         return f"the Dask cluster at {self.address}"
 
 
-_ADDRESS_RE = re.compile(r"^(?:(tcp|tls|ws|wss|ucx|inproc)://)?[\w.\-\[\]:]+:\d{1,5}$")
+#: Worker processes of ``local:N`` at most (each is a Python process of a few hundred MB).
+MAX_LOCAL_WORKERS = 256
+#: How long a scheduler has to answer by default, s (``--cluster-timeout``).
+CONNECT_TIMEOUT_S = 5.0
+_SCHEMES = ("tcp", "tls", "ws", "wss")
+_HOST_RE = re.compile(r"^(?:[A-Za-z0-9](?:[A-Za-z0-9.\-]{0,251}[A-Za-z0-9])?|\[[0-9A-Fa-f:.]+\])$")
 
 
 def parse_cluster(text: str) -> Cluster:
-    """``local:N`` or a scheduler address; raises ValueError saying what is expected."""
+    """``local:N`` or a scheduler address ``[SCHEME://]HOST:PORT``; raises ValueError saying
+    what is expected."""
     value = text.strip()
-    if value.startswith("local"):
-        _, sep, count = value.partition(":")
-        if not sep or not count.isdigit() or int(count) < 1:
-            raise ValueError(f"--cluster {text}: expected local:N with N >= 1 workers, e.g. local:2")
+    if value == "local" or value.startswith("local:"):
+        count = value.partition(":")[2]
+        if not (count.isdigit() and count.isascii()) or not 1 <= int(count) <= MAX_LOCAL_WORKERS:
+            raise ValueError(
+                f"--cluster {text}: expected local:N with 1 <= N <= {MAX_LOCAL_WORKERS} workers, e.g. local:2"
+            )
         return Cluster(None, int(count))
-    if not _ADDRESS_RE.match(value):
+    scheme, sep, rest = value.rpartition("://")
+    if sep and scheme not in _SCHEMES:
         raise ValueError(
-            f"--cluster {text}: expected local:N or a Dask scheduler address like tcp://10.0.0.5:8786"
+            f"--cluster {text}: '{scheme}://' is no Dask scheduler address; expected local:N or "
+            f"{'|'.join(_SCHEMES)}://HOST:PORT, e.g. tcp://10.0.0.5:8786"
         )
-    return Cluster(value if "://" in value else f"tcp://{value}", 0)
+    host, colon, port = rest.rpartition(":")
+    if not colon or not _HOST_RE.match(host) or not (port.isdigit() and port.isascii()):
+        raise ValueError(
+            f"--cluster {text}: expected local:N or a Dask scheduler address HOST:PORT like tcp://10.0.0.5:8786"
+        )
+    if not 1 <= int(port) <= 65535:
+        raise ValueError(f"--cluster {text}: the port must be in 1..65535, got {int(port)}")
+    return Cluster(f"{scheme or 'tcp'}://{host}:{int(port)}", 0)
+
+
+def cluster_option(text: str) -> Cluster:
+    """An argparse ``type=`` for ``--cluster`` (a bad value is one usage line, exit 2)."""
+    import argparse
+
+    try:
+        return parse_cluster(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc).removeprefix(f"--cluster {text}: ")) from None
 
 
 def cluster_available() -> bool:
@@ -283,16 +312,54 @@ class _Pool(_Backend):
         self.isolated.clear()
 
 
-class _Dask(_Backend):
-    """A Dask distributed cluster: started here (``local:N``) or reached at an address."""
+class ClusterError(RuntimeError):
+    """The cluster could not be started or reached; the message says which and why (one line)."""
 
-    def __init__(self, cluster: Cluster, task: Task) -> None:
+
+def quiet_dask_logs(verbose: bool) -> None:
+    """Dask's INFO lines (about 30 for a local cluster, among them a hint to install
+    jupyter-server-proxy) only with ``-v``; its warnings and errors always."""
+    for name in ("distributed", "dask"):
+        logging.getLogger(name).setLevel(logging.INFO if verbose else logging.WARNING)
+
+
+def _probe(address: str, timeout_s: float) -> None:
+    """One TCP connection to the scheduler's port, so that a refused or silent port is one line
+    within ``timeout_s`` (Dask itself retries a refused connection until its timeout, and waits
+    30 s for the handshake of a port that accepts and says nothing). A Dask scheduler speaks
+    first on plain TCP; over TLS and websockets the client does, so there only the connection
+    is tried."""
+    import socket
+
+    scheme, _, rest = address.partition("://")
+    host, _, port = rest.rpartition(":")
+    try:
+        with socket.create_connection((host.strip("[]"), int(port)), timeout=timeout_s) as sock:
+            if scheme == "tcp" and not sock.recv(1):
+                raise ClusterError(f"the server at {address} closed the connection: it is no Dask scheduler")
+    except TimeoutError:
+        raise ClusterError(f"no Dask scheduler answered at {address} within {timeout_s:g} s") from None
+    except OSError as exc:
+        raise ClusterError(f"cannot reach a Dask scheduler at {address}: {exc.strerror or exc}") from None
+
+
+class DaskSession:
+    """A Dask client, with the local cluster it runs on for ``local:N``; :meth:`close` ends both.
+
+    Commands open it before they create their output folder (a scheduler that is not there is
+    an input error, exit 2, and leaves nothing behind) and hand it to :func:`run_series`.
+    """
+
+    def __init__(
+        self, cluster: Cluster, *, timeout_s: float = CONNECT_TIMEOUT_S, verbose: bool = False
+    ) -> None:
         try:
             import dask
             from distributed import Client, LocalCluster
         except ImportError:
-            raise RuntimeError("--cluster needs Dask distributed: pip install -e '.[cluster]'") from None
-        self.task = task
+            raise ClusterError("--cluster needs Dask distributed: pip install -e '.[cluster]'") from None
+        quiet_dask_logs(verbose)
+        self.cluster = cluster
         self.local: Any = None
         if cluster.local:
             # A worker that dies under a trial makes the scheduler give up on it at once: the
@@ -317,25 +384,62 @@ class _Dask(_Backend):
                     # default sets MALLOC_TRIM_THRESHOLD_, which turns off glibc's adaptive
                     # mmap threshold: every large image array is then mapped and unmapped anew.
                     "distributed.nanny.pre-spawn-environ": {},
+                    # The worker processes log on their own; the same quiet as here.
+                    "logging.distributed": "info" if verbose else "warning",
                 }
             ):
-                self.local = LocalCluster(
-                    n_workers=cluster.workers,
-                    threads_per_worker=1,
-                    processes=True,
-                    dashboard_address=None,
-                    host="127.0.0.1",
-                    silence_logs=logging.ERROR,
-                    memory_limit=0,  # no spilling or pausing: a trial holds a few tens of MB
-                )
+                try:
+                    self.local = LocalCluster(
+                        n_workers=cluster.workers,
+                        threads_per_worker=1,
+                        processes=True,
+                        dashboard_address=None,
+                        host="127.0.0.1",
+                        silence_logs=logging.INFO if verbose else logging.ERROR,
+                        memory_limit=0,  # no spilling or pausing: a trial holds a few tens of MB
+                    )
+                except Exception as exc:
+                    raise ClusterError(f"the local Dask cluster did not start: {exc}") from None
             self.client = Client(self.local)
             # Ctrl-C at the terminal reaches these workers too: it is the client's to handle.
             # (Workers of an existing cluster are left alone: their owner stops them so.)
             with contextlib.suppress(Exception):
                 self.client.run(_ignore_sigint)
         else:
-            # Waits distributed.comm.timeouts.connect (30 s) for the scheduler to answer.
-            self.client = Client(cluster.address)
+            address = str(cluster.address)
+            _probe(address, timeout_s)  # every scheme taken (_SCHEMES) runs over TCP
+            try:
+                self.client = Client(address, timeout=timeout_s)
+            except (OSError, TimeoutError, ValueError) as exc:
+                raise ClusterError(
+                    f"no Dask scheduler answered at {address} within {timeout_s:g} s ({exc})"
+                ) from None
+
+    def describe(self) -> str:
+        return self.cluster.describe()
+
+    def close(self) -> None:
+        with contextlib.suppress(Exception):
+            self.client.close()
+        if self.local is not None:
+            with contextlib.suppress(Exception):
+                self.local.close()
+
+    def __enter__(self) -> DaskSession:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+class _Dask(_Backend):
+    """A Dask distributed cluster's workers, through an open :class:`DaskSession`."""
+
+    def __init__(self, session: DaskSession, task: Task, *, owned: bool) -> None:
+        self.session = session
+        self.client = session.client
+        self.owned = owned  # opened by run_series for this series: closed with it
+        self.task = task
         self._slots = 1
         self._asked_s = -DASK_SLOTS_EVERY_S
 
@@ -378,11 +482,8 @@ class _Dask(_Backend):
             self.client.cancel(futures, force=True)
 
     def close(self) -> None:
-        with contextlib.suppress(Exception):
-            self.client.close()
-        if self.local is not None:
-            with contextlib.suppress(Exception):
-                self.local.close()
+        if self.owned:
+            self.session.close()
 
 
 # -- stopping --------------------------------------------------------------------------------------
@@ -392,8 +493,10 @@ class _Stop:
     def __init__(self) -> None:
         self.requested = False
         self.cancel = False
+        self.signum = 0  # the first signal
 
     def _handle(self, signum: int, frame: Any) -> None:
+        self.signum = self.signum or signum
         if self.requested:
             self.cancel = True
             print("\nstopping now: cancelling the trials in flight", file=sys.stderr)
@@ -426,43 +529,54 @@ def run_series(
     jobs: int = 1,
     on_result: OnResult | None = None,
     mp_context: Any = None,
-    cluster: Cluster | None = None,
+    cluster: Cluster | DaskSession | None = None,
     task: Task = run_trial,
     poll_s: float = 0.2,
 ) -> SeriesOutcome:
     """Run ``specs``; ``on_result(spec, result)`` is called as each trial finishes (any order).
 
     ``jobs``: pool processes (1 and no ``cluster``: in this process); ``cluster``: run on Dask
-    instead (``jobs`` is then unused); ``task``: what runs a spec, a module-level function that
-    a worker can import (default :func:`run_trial`); ``mp_context``: the pool's multiprocessing
-    context (default :func:`process_context`; tests pass ``fork`` to hand patched state on).
-    Results come back in spec order. An exception from ``on_result`` stops the series (a
-    KeyboardInterrupt quietly, anything else is raised after the workers are shut down).
+    instead (``jobs`` is then unused): an open :class:`DaskSession` (left open), or a
+    :class:`Cluster` to connect to for this series; ``task``: what runs a spec, a module-level
+    function that a worker can import (default :func:`run_trial`); ``mp_context``: the pool's
+    multiprocessing context (default :func:`process_context`; tests pass ``fork`` to hand
+    patched state on). Results come back in spec order. An exception from ``on_result`` stops
+    the series (a KeyboardInterrupt quietly, anything else is raised after the workers are shut
+    down).
     """
     if cluster is None and (jobs <= 1 or len(specs) <= 1):
         return _run_here(specs, on_result, task)
     if not specs:
         return SeriesOutcome([], False)
     backend: _Backend
-    if cluster is not None:
-        backend = _Dask(cluster, task)
+    if isinstance(cluster, DaskSession):
+        backend = _Dask(cluster, task, owned=False)
+    elif cluster is not None:
+        backend = _Dask(DaskSession(cluster), task, owned=True)
     else:
         backend = _Pool(min(jobs, len(specs)), task, mp_context or process_context())
     return _drive(backend, specs, on_result, poll_s)
 
 
+def _signal_of_trial(result: TrialResult) -> int:
+    # The runner stops a trial on SIGINT or SIGTERM and says which in its stop reason.
+    return int(signal.SIGTERM) if "SIGTERM" in (result.reason or "") else int(signal.SIGINT)
+
+
 def _run_here(specs: Sequence[TrialSpec], on_result: OnResult | None, task: Task) -> SeriesOutcome:
+    from ..interrupts import Interrupted, signal_of
+
     results: list[TrialResult] = []
     try:
         for spec in specs:
             result = task(spec)
             if result.outcome == "interrupted":
-                return SeriesOutcome(results, True)
+                return SeriesOutcome(results, True, _signal_of_trial(result))
             results.append(result)
             if on_result is not None:
                 on_result(spec, result)
-    except KeyboardInterrupt:  # between trials: nothing is running
-        return SeriesOutcome(results, True)
+    except (KeyboardInterrupt, Interrupted) as exc:  # between trials: nothing is running
+        return SeriesOutcome(results, True, signal_of(exc))
     return SeriesOutcome(results, False)
 
 
@@ -473,7 +587,7 @@ def _drive(
     deaths: dict[int, int] = {}
     inflight: dict[Any, int] = {}
     by_index: dict[int, TrialResult] = {}
-    interrupted = False
+    interrupted = 0  # the signal behind it, once a worker's trial was interrupted
     stop = _Stop()
 
     def keep(i: int, result: TrialResult) -> None:
@@ -487,7 +601,7 @@ def _drive(
         kind, value = backend.outcome(future)
         if kind == "ok":
             if value.outcome == "interrupted":  # a worker was signalled (Ctrl-C at the terminal)
-                interrupted = True
+                interrupted = interrupted or _signal_of_trial(value)
                 return
             keep(i, value)
         elif kind == "error":
@@ -513,7 +627,7 @@ def _drive(
                 for future in backend.wait(list(inflight), poll_s):
                     settle(future)
     except KeyboardInterrupt:  # from on_result, or a signal outside the main thread's handler
-        interrupted = True
+        interrupted = interrupted or int(signal.SIGINT)
     finally:
         try:
             if inflight:
@@ -522,4 +636,7 @@ def _drive(
             with contextlib.suppress(KeyboardInterrupt):
                 backend.close()
     missing = len(by_index) < len(specs)
-    return SeriesOutcome([by_index[i] for i in sorted(by_index)], interrupted or (stop.requested and missing))
+    cut = bool(interrupted) or (stop.requested and missing)
+    return SeriesOutcome(
+        [by_index[i] for i in sorted(by_index)], cut, (stop.signum or interrupted) if cut else 0
+    )
