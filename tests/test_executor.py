@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import logging
 import os
+import re
 import signal
 import socket
 import time
@@ -55,8 +56,23 @@ def test_parse_cluster() -> None:
     assert parse_cluster("tcp://10.0.0.5:8786") == Cluster("tcp://10.0.0.5:8786", 0)
     assert parse_cluster("head-node:8786").address == "tcp://head-node:8786"
     assert parse_cluster("tls://[::1]:08786").address == "tls://[::1]:8786"
-    bad = ("local", "local:0", "local:-1", "local:abc", "local:257", "local:２", "nowhere", "http//x",
-           "http://x", "http://x:80", "tcp://x:0", "tcp://x:65536", "tcp://-x:1", "tcp://a b:1", "tcp://x:")
+    bad = (
+        "local",
+        "local:0",
+        "local:-1",
+        "local:abc",
+        "local:257",
+        "local:\uff12",  # a fullwidth digit
+        "nowhere",
+        "http//x",
+        "http://x",
+        "http://x:80",
+        "tcp://x:0",
+        "tcp://x:65536",
+        "tcp://-x:1",
+        "tcp://a b:1",
+        "tcp://x:",
+    )
     for text in bad:
         with pytest.raises(ValueError, match="--cluster"):
             parse_cluster(text)
@@ -70,17 +86,24 @@ def test_trials_takes_cluster_and_says_what_is_wrong_with_it(capsys: pytest.Capt
         main([*args, "--cluster", "local:0"])
     assert exit_.value.code == 2
     err = capsys.readouterr().err
-    assert "argument --cluster: expected local:N with 1 <= N <= 256 workers" in err and len(err.splitlines()) == 1
+    assert (
+        "argument --cluster: expected local:N with 1 <= N <= 256 workers" in err
+        and len(err.splitlines()) == 1
+    )
 
 
 def test_an_unreachable_scheduler_is_one_line_within_the_timeout() -> None:
-    with pytest.raises(executor.ClusterError, match="cannot reach a Dask scheduler at tcp://127.0.0.1:1: "):
+    with pytest.raises(
+        executor.ClusterError, match=re.escape("cannot reach a Dask scheduler at tcp://127.0.0.1:1: ")
+    ):
         executor.DaskSession(Cluster("tcp://127.0.0.1:1"), timeout_s=30.0)  # refused: at once, not in 30 s
     with socket.socket() as silent:  # accepts, says nothing
         silent.bind(("127.0.0.1", 0))
         silent.listen(1)
         address = f"tcp://127.0.0.1:{silent.getsockname()[1]}"
-        with pytest.raises(executor.ClusterError, match=f"no Dask scheduler answered at {address} within 0.2 s"):
+        with pytest.raises(
+            executor.ClusterError, match=re.escape(f"no Dask scheduler answered at {address} within 0.2 s")
+        ):
             executor.DaskSession(Cluster(address), timeout_s=0.2)
 
 

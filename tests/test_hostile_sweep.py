@@ -47,8 +47,22 @@ def base(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """A finished sweep: results.csv holds a header and the 4 trials (lines 2-5)."""
     home = tmp_path_factory.mktemp("sweep-base")
     (home / "pause.yaml").write_text(TREE, encoding="utf-8")
-    out = cli(home, "sweep", "--tree", str(home / "pause.yaml"), "--grid", "hold=true,false",
-              "--object", "golf_ball", "--n", "2", "--jobs", "1", "--out", str(home / "s"))
+    out = cli(
+        home,
+        "sweep",
+        "--tree",
+        str(home / "pause.yaml"),
+        "--grid",
+        "hold=true,false",
+        "--object",
+        "golf_ball",
+        "--n",
+        "2",
+        "--jobs",
+        "1",
+        "--out",
+        str(home / "s"),
+    )
     assert out.code == 0, out.describe()
     return home / "s"
 
@@ -66,7 +80,9 @@ def tree(base: Path) -> str:
     return str(base.parent / "pause.yaml")
 
 
-def new_sweep(tree: str, *extra: str, grid: tuple[str, ...] = ("hold=true,false",), jobs: bool = True) -> list[str]:
+def new_sweep(
+    tree: str, *extra: str, grid: tuple[str, ...] = ("hold=true,false",), jobs: bool = True
+) -> list[str]:
     """``sweep`` of ``tree`` on golf_ball, one seed (in the command's process unless not ``jobs``)."""
     argv = ["sweep", "--tree", tree, "--object", "golf_ball", "--n", "1", *(["--jobs", "1"] if jobs else [])]
     for g in grid:
@@ -107,7 +123,9 @@ DAMAGES: dict[str, tuple[Callable[[Lines], Lines], list[int], int]] = {
     "grid-value-of-another-cell": (lambda ls: [ls[0], _field(ls[1], 1, b"false"), *ls[2:]], [2], 1),
     "unknown-outcome": (lambda ls: [ls[0], _field(ls[1], 5, b"exploded"), *ls[2:]], [2], 1),
     "interrupted-row": (
-        lambda ls: [ls[0], _field(_field(ls[1], 5, b"interrupted"), 7, b"false"), *ls[2:]], [2], 1
+        lambda ls: [ls[0], _field(_field(ls[1], 5, b"interrupted"), 7, b"false"), *ls[2:]],
+        [2],
+        1,
     ),
     "held-not-a-boolean": (lambda ls: [ls[0], _field(ls[1], 6, b"yes"), *ls[2:]], [2], 1),
     "counted-against-its-outcome": (lambda ls: [ls[0], _field(ls[1], 7, b"false"), *ls[2:]], [2], 1),
@@ -173,7 +191,9 @@ def _header(lines: Lines, new: bytes) -> Lines:
         ("header-only-garbage", 1, "the header is not this sweep's columns"),
     ],
 )
-def test_a_results_header_that_is_not_the_sweeps_is_refused(sweep: Path, case: str, line: int, contains: str) -> None:
+def test_a_results_header_that_is_not_the_sweeps_is_refused(
+    sweep: Path, case: str, line: int, contains: str
+) -> None:
     results = sweep / "results.csv"
     lines = _lines(results)
     new = {
@@ -183,7 +203,9 @@ def test_a_results_header_that_is_not_the_sweeps_is_refused(sweep: Path, case: s
     }[case]
     before = b"\n".join(_header(lines, new)) + b"\n"
     results.write_bytes(before)
-    match = refused(cli(sweep.parent, "sweep", "--resume", str(sweep)), place="results.csv", contains=contains)
+    match = refused(
+        cli(sweep.parent, "sweep", "--resume", str(sweep)), place="results.csv", contains=contains
+    )
     assert match["line"] == str(line)
     assert results.read_bytes() == before  # left as it is
 
@@ -191,7 +213,9 @@ def test_a_results_header_that_is_not_the_sweeps_is_refused(sweep: Path, case: s
 def test_a_results_file_above_the_size_cap_is_refused(sweep: Path) -> None:
     with open(sweep / "results.csv", "r+b") as fh:
         fh.truncate(65 * MIB)  # sparse: nothing is written
-    refused(cli(sweep.parent, "sweep", "--resume", str(sweep)), place="results.csv", contains="inputs.file_mib")
+    refused(
+        cli(sweep.parent, "sweep", "--resume", str(sweep)), place="results.csv", contains="inputs.file_mib"
+    )
 
 
 def test_a_results_file_above_the_rows_cap_is_refused(sweep: Path) -> None:
@@ -240,7 +264,10 @@ PLANS: dict[str, tuple[Callable[[dict], object], str | None, str]] = {
     "grid-empty": (_set("grid", []), "grid", "grid: expected a non-empty list"),
     "grid-of-numbers": (_set("grid", [1, 2]), "grid", "grid: expected a non-empty list"),
     "grid-a-million-cells": (
-        _set("grid", ["hold=true,false", "pause_s=" + ",".join(map(str, range(1, 1001))), "x=" + "1," * 499 + "1"]),
+        _set(
+            "grid",
+            ["hold=true,false", "pause_s=" + ",".join(map(str, range(1, 1001))), "x=" + "1," * 499 + "1"],
+        ),
         "grid",
         "inputs.grid_cells",
     ),
@@ -312,7 +339,9 @@ def test_a_sweep_plan_that_cannot_be_read_is_refused(sweep: Path, case: str, con
 
 def test_a_tree_file_gone_since_the_sweep_began_is_refused(sweep: Path, tmp_path: Path) -> None:
     _edit(sweep / "sweep.json", _set("tree_file", str(tmp_path / "gone.yaml")))
-    refused(cli(sweep.parent, "sweep", "--resume", str(sweep)), place="gone.yaml", contains="tree file not found")
+    refused(
+        cli(sweep.parent, "sweep", "--resume", str(sweep)), place="gone.yaml", contains="tree file not found"
+    )
 
 
 @pytest.mark.parametrize("case", ["no-plan", "a-file", "missing"])
@@ -333,8 +362,12 @@ def held(sweep: Path) -> Iterator[int]:
     """This process holds the sweep's lock, as a running sweep would."""
     fd = os.open(sweep / "sweep.lock", os.O_RDWR | os.O_CREAT)
     fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-    info = {"pid": os.getpid(), "host": socket.gethostname(), "started_utc": "2026-01-02T03:04:05Z",
-            "command": "main.py sweep --resume s"}
+    info = {
+        "pid": os.getpid(),
+        "host": socket.gethostname(),
+        "started_utc": "2026-01-02T03:04:05Z",
+        "command": "main.py sweep --resume s",
+    }
     os.write(fd, json.dumps(info).encode())
     yield os.getpid()
     os.close(fd)
@@ -353,8 +386,11 @@ def test_a_fresh_sweep_into_a_locked_folder_is_refused(tmp_path: Path, tree: str
     fd = os.open(folder / "sweep.lock", os.O_RDWR | os.O_CREAT)
     try:
         fcntl.flock(fd, fcntl.LOCK_EX)
-        refused(cli(tmp_path, *new_sweep(tree, "--out", str(folder))), place="sweep.lock",
-                contains="another process is working on this sweep")
+        refused(
+            cli(tmp_path, *new_sweep(tree, "--out", str(folder))),
+            place="sweep.lock",
+            contains="another process is working on this sweep",
+        )
         assert not (folder / "sweep.json").exists()
     finally:
         os.close(fd)
@@ -406,7 +442,9 @@ ARGPARSE = "main.py sweep"
     ],
     ids=lambda v: " ".join(v) if isinstance(v, list) else None,
 )
-def test_a_bad_option_is_refused(tmp_path: Path, tree: str, extra: list[str], place: str, contains: str) -> None:
+def test_a_bad_option_is_refused(
+    tmp_path: Path, tree: str, extra: list[str], place: str, contains: str
+) -> None:
     argv = new_sweep(tree)
     for option in ("--n", "--jobs"):  # the case's own value replaces the default one
         if option in extra and option in argv:
@@ -424,9 +462,12 @@ def test_a_bad_option_is_refused(tmp_path: Path, tree: str, extra: list[str], pl
     ],
     ids=["a-million-cells", "one-axis-of-20001-values"],
 )
-def test_a_grid_above_the_cells_cap_is_refused_before_it_is_parsed(tmp_path: Path, tree: str, grid: tuple) -> None:
-    refused(cli(tmp_path, *new_sweep(tree, grid=grid)), place="--grid", contains="inputs.grid_cells",
-            max_s=2.0)
+def test_a_grid_above_the_cells_cap_is_refused_before_it_is_parsed(
+    tmp_path: Path, tree: str, grid: tuple
+) -> None:
+    refused(
+        cli(tmp_path, *new_sweep(tree, grid=grid)), place="--grid", contains="inputs.grid_cells", max_s=2.0
+    )
 
 
 def test_no_tree_is_refused(tmp_path: Path) -> None:
@@ -439,13 +480,18 @@ def test_resume_refuses_a_new_plan(sweep: Path) -> None:
 
 
 @pytest.mark.parametrize("case", ["a-file", "below-a-file", "holds-a-sweep"])
-def test_an_out_folder_that_cannot_be_the_sweeps_is_refused(tmp_path: Path, sweep: Path, tree: str, case: str) -> None:
+def test_an_out_folder_that_cannot_be_the_sweeps_is_refused(
+    tmp_path: Path, sweep: Path, tree: str, case: str
+) -> None:
     (tmp_path / "f").write_text("a file\n")
     target = {"a-file": tmp_path / "f", "below-a-file": tmp_path / "f" / "sub", "holds-a-sweep": sweep}[case]
-    contains = {"a-file": "it is a file", "below-a-file": "is a file, not a folder", "holds-a-sweep": "--resume"}
+    contains = {
+        "a-file": "it is a file",
+        "below-a-file": "is a file, not a folder",
+        "holds-a-sweep": "--resume",
+    }
     before = sorted(p.name for p in sweep.iterdir())
-    refused(cli(tmp_path, *new_sweep(tree, "--out", str(target))), place=target.name,
-            contains=contains[case])
+    refused(cli(tmp_path, *new_sweep(tree, "--out", str(target))), place=target.name, contains=contains[case])
     assert (tmp_path / "f").read_text() == "a file\n" and sorted(p.name for p in sweep.iterdir()) == before
 
 
@@ -467,16 +513,24 @@ def silent_port() -> Iterator[int]:
 
 
 def test_a_refused_scheduler_port_is_one_line_at_once(tmp_path: Path, tree: str) -> None:
-    out = cli(tmp_path, *new_sweep(tree, "--cluster", "tcp://127.0.0.1:1", "--out", str(tmp_path / "o"), jobs=False))
+    out = cli(
+        tmp_path, *new_sweep(tree, "--cluster", "tcp://127.0.0.1:1", "--out", str(tmp_path / "o"), jobs=False)
+    )
     refused(out, place="--cluster", contains="cannot reach a Dask scheduler at tcp://127.0.0.1:1", max_s=3.0)
     assert not (tmp_path / "o").exists()  # nothing left behind
 
 
-def test_a_silent_scheduler_port_is_one_line_after_the_timeout(tmp_path: Path, tree: str, silent_port: int) -> None:
+def test_a_silent_scheduler_port_is_one_line_after_the_timeout(
+    tmp_path: Path, tree: str, silent_port: int
+) -> None:
     address = f"tcp://127.0.0.1:{silent_port}"
-    argv = new_sweep(tree, "--cluster", address, "--cluster-timeout", "0.5", "--out", str(tmp_path / "o"), jobs=False)
+    argv = new_sweep(
+        tree, "--cluster", address, "--cluster-timeout", "0.5", "--out", str(tmp_path / "o"), jobs=False
+    )
     out = cli(tmp_path, *argv)
-    refused(out, place="--cluster", contains=f"no Dask scheduler answered at {address} within 0.5 s", max_s=3.0)
+    refused(
+        out, place="--cluster", contains=f"no Dask scheduler answered at {address} within 0.5 s", max_s=3.0
+    )
     assert not (tmp_path / "o").exists()
 
 
@@ -501,3 +555,24 @@ def test_trials_refuses_bad_counts_and_cluster_options(
     argv = ["trials", "--tree", tree, "--object", "golf_ball", "--out", str(tmp_path / "o"), *extra]
     refused(cli(tmp_path, *argv), place=place, contains=contains)
     assert not (tmp_path / "o").exists()
+
+
+# -- files that are not files ----------------------------------------------------------------------
+@pytest.mark.parametrize("name", ["results.csv", "sweep.json", "sweep.lock"])
+def test_a_fifo_in_place_of_a_sweep_file_is_refused_not_waited_on(sweep: Path, name: str) -> None:
+    (sweep / name).unlink()
+    os.mkfifo(sweep / name)  # a read of it would wait for a writer forever
+    refused(cli(sweep.parent, "sweep", "--resume", str(sweep)), place=name, contains="not a regular file")
+
+
+def test_a_lock_file_that_is_a_symbolic_link_is_refused(sweep: Path, tmp_path: Path) -> None:
+    (tmp_path / "elsewhere").write_text("")
+    (sweep / "sweep.lock").unlink()
+    (sweep / "sweep.lock").symlink_to(tmp_path / "elsewhere")
+    refused(cli(sweep.parent, "sweep", "--resume", str(sweep)), place="sweep.lock", contains="lock file")
+    assert (tmp_path / "elsewhere").read_text() == ""
+
+
+def test_the_input_caps_cannot_be_swept(tmp_path: Path, tree: str) -> None:
+    out = cli(tmp_path, *new_sweep(tree, grid=("inputs.rows=5,6",)))
+    refused(out, place="--grid inputs.rows=5,6", contains="'inputs.rows' cannot be swept")

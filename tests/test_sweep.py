@@ -419,8 +419,19 @@ def counted(monkeypatch: pytest.MonkeyPatch) -> list[str]:
 def _pause_sweep(tmp_path: Path) -> list[str]:
     """3 cells (pause_s 1, 2 = the defaults, 3) x golf_ball x 3 seeds = 9 trials, in this process."""
     (tmp_path / "pause.yaml").write_text(PAUSE_TREE, encoding="utf-8")
-    return ["sweep", "--tree", str(tmp_path / "pause.yaml"), "--grid", "pause_s=1,2,3", "--object", "golf_ball",
-            "--n", "3", "--jobs", "1"]
+    return [
+        "sweep",
+        "--tree",
+        str(tmp_path / "pause.yaml"),
+        "--grid",
+        "pause_s=1,2,3",
+        "--object",
+        "golf_ball",
+        "--n",
+        "3",
+        "--jobs",
+        "1",
+    ]
 
 
 def test_a_corrupted_sweep_resumes_to_9_of_9_without_rerunning_what_finished(
@@ -436,7 +447,16 @@ def test_a_corrupted_sweep_resumes_to_9_of_9_without_rerunning_what_finished(
     lines = results.read_bytes().split(b"\n")[:-1]  # header + 9 rows (lines 2-10)
     foreign = [lines[1].replace(b"c001,", b"c%03d," % k, 1) for k in (7, 8, 9)]
     garbage = lines[5].split(b",")[0] + b",\x00\xffgarbage"  # line 6's trial (c002/golf_ball/1), destroyed
-    damaged = [lines[0], lines[1], b'c001,"1,golf_ball,1,', *lines[2:5], garbage, *lines[6:], *foreign, lines[3]]
+    damaged = [
+        lines[0],
+        lines[1],
+        b'c001,"1,golf_ball,1,',
+        *lines[2:5],
+        garbage,
+        *lines[6:],
+        *foreign,
+        lines[3],
+    ]
     results.write_bytes(b"\n".join(damaged) + b"\n")
     capsys.readouterr()
     counted.clear()
@@ -445,13 +465,21 @@ def test_a_corrupted_sweep_resumes_to_9_of_9_without_rerunning_what_finished(
     err = capsys.readouterr().err
     assert counted == ["c002/golf_ball/1"]  # the trial whose row was destroyed, once; nothing else
     assert "finished: 9 of 9" in (out / "report.md").read_text()
-    for number, why in ((3, "an unterminated quote"), (7, "a NUL byte"), (12, "not a trial of this sweep"),
-                        (15, "a second row of trial c001/golf_ball/2 (the first is line 5)")):
+    for number, why in (
+        (3, "an unterminated quote"),
+        (7, "a NUL byte"),
+        (12, "not a trial of this sweep"),
+        (15, "a second row of trial c001/golf_ball/2 (the first is line 5)"),
+    ):
         assert f"results.csv:{number}: warning: {why}" in err, err
     rows = _rows(out)
-    assert sorted((r["cell"], r["index"]) for r in rows) == [(c, i) for c in ("c001", "c002", "c003") for i in "012"]
+    assert sorted((r["cell"], r["index"]) for r in rows) == [
+        (c, i) for c in ("c001", "c002", "c003") for i in "012"
+    ]
     kept = b"".join(line + b"\n" for line in lines[1:] if line != lines[5])
-    assert results.read_bytes() == lines[0] + b"\n" + kept + _rows_bytes(results)[-1]  # the rest byte for byte
+    assert (
+        results.read_bytes() == lines[0] + b"\n" + kept + _rows_bytes(results)[-1]
+    )  # the rest byte for byte
     aside = (out / "results.rejected.txt").read_bytes()
     assert all(line in aside for line in (b'c001,"1,golf_ball,1,', garbage, *foreign))
 
@@ -469,9 +497,20 @@ def test_a_row_whose_reason_spans_lines_stays_one_line(tmp_path: Path) -> None:
     header = store.columns(["k"])
     path = tmp_path / "results.csv"
     results = store.ResultsFile(path, header)
-    row = {c: "" for c in header} | {"cell": "c001", "grid.k": "1", "object": "o", "index": 0, "seed": 7,
-                                    "outcome": "failure", "held": False, "counted": True, "tree_time_s": 1.5,
-                                    "wall_time_s": 0.1, "ticks": 90, "reason": 'a "quoted", \nmulti-line\x00 text'}
+    row = {c: "" for c in header} | {
+        "cell": "c001",
+        "grid.k": "1",
+        "object": "o",
+        "index": 0,
+        "seed": 7,
+        "outcome": "failure",
+        "held": False,
+        "counted": True,
+        "tree_time_s": 1.5,
+        "wall_time_s": 0.1,
+        "ticks": 90,
+        "reason": 'a "quoted", \nmulti-line\x00 text',
+    }
     written = results.append(row)
     results.close()
     assert len(path.read_bytes().splitlines()) == 2
@@ -489,9 +528,16 @@ def test_a_lock_left_by_a_dead_process_is_taken_over_with_a_warning(
     assert main([*_pause_sweep(tmp_path), "--n", "1", "--out", str(out)]) == 0
     dead = subprocess.Popen(["true"])
     dead.wait()
-    (out / "sweep.lock").write_text(json.dumps(
-        {"pid": dead.pid, "host": socket.gethostname(), "started_utc": "2026-01-02T03:04:05Z", "command": "x"}
-    ))
+    (out / "sweep.lock").write_text(
+        json.dumps(
+            {
+                "pid": dead.pid,
+                "host": socket.gethostname(),
+                "started_utc": "2026-01-02T03:04:05Z",
+                "command": "x",
+            }
+        )
+    )
     capsys.readouterr()
     assert main(["sweep", "--resume", str(out)]) == 0
     err = capsys.readouterr().err
@@ -506,8 +552,21 @@ def test_a_second_process_is_refused_while_a_sweep_runs_and_sigterm_ends_it_with
 ) -> None:
     (tmp_path / "pause.yaml").write_text(PAUSE_TREE, encoding="utf-8")
     out = tmp_path / "sweep"
-    args = ["sweep", "--tree", "pause.yaml", "--grid", "pause_s=40,50", "--object", "golf_ball,almond",
-            "--n", "3", "--jobs", jobs, "--out", str(out)]
+    args = [
+        "sweep",
+        "--tree",
+        "pause.yaml",
+        "--grid",
+        "pause_s=40,50",
+        "--object",
+        "golf_ball,almond",
+        "--n",
+        "3",
+        "--jobs",
+        jobs,
+        "--out",
+        str(out),
+    ]
     proc = _start(args, tmp_path)
     _wait_for_rows(proc, out / "results.csv", 1)
 
@@ -519,7 +578,7 @@ def test_a_second_process_is_refused_while_a_sweep_runs_and_sigterm_ends_it_with
     assert (out / "results.csv").read_bytes().startswith(before)
 
     os.kill(proc.pid, signal.SIGTERM)
-    stdout, stderr = proc.communicate(timeout=60)
+    _, stderr = proc.communicate(timeout=60)
     assert proc.returncode == 143, stderr
     assert "interrupted" in stderr and _group_gone(proc.pid)
     done = len(_rows(out))
@@ -545,8 +604,12 @@ def test_a_grid_of_independent_axes_is_checked_value_by_value_not_cell_by_cell()
     def ten(start: float, step: float) -> str:
         return ",".join(f"{start + i * step:g}" for i in range(10))
 
-    grid = [f"rub_speed_mm_s={ten(2, 2)}", f"kp={ten(0.1, 0.1)}", f"mpc.c_desired_px={ten(4000, 500)}",
-            f"lift_mm={ten(40, 5)}"]
+    grid = [
+        f"rub_speed_mm_s={ten(2, 2)}",
+        f"kp={ten(0.1, 0.1)}",
+        f"mpc.c_desired_px={ten(4000, 500)}",
+        f"lift_mm={ten(40, 5)}",
+    ]
     checker, cells = _checker(grid)
     assert len(cells) == 10_000
     g.check_cells(checker, cells)

@@ -46,7 +46,10 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
         help="a tree parameter or config key and its values (repeatable: the cells are every combination)",
     )
     parser.add_argument(
-        "--n", type=number_option(ge=1, integer=True), default=15, metavar="N",
+        "--n",
+        type=number_option(ge=1, integer=True),
+        default=15,
+        metavar="N",
         help="seeds (trials) per object and cell",
     )
     parser.add_argument(
@@ -91,8 +94,9 @@ def _plan(
     from ..sweep.run import SweepPlan
     from ..trials.plan import PlanError, select_objects
 
-    inputs.check_count(g.count_cells(grid), "grid_cells", "cells of the grid (the axes' lengths multiplied)",
-                       places["grid"])
+    inputs.check_count(
+        g.count_cells(grid), "grid_cells", "cells of the grid (the axes' lengths multiplied)", places["grid"]
+    )
     overrides = {"seed": seed} if seed is not None else {}
     cfg = load_config(list(paths) or None, list(sets), overrides)
     try:
@@ -100,13 +104,21 @@ def _plan(
     except PlanError as exc:  # "--object ...: why": the place is given here
         why = str(exc).partition(": ")[2] if str(exc).startswith("--object") else str(exc)
         raise InputError.at(places["objects"], why) from None
-    inputs.check_count(g.count_cells(grid) * len(objects) * n, "trials",
-                       f"trials (cells x {len(objects)} object(s) x n={n})", places["n"])
+    inputs.check_count(
+        g.count_cells(grid) * len(objects) * n,
+        "trials",
+        f"trials (cells x {len(objects)} object(s) x n={n})",
+        places["n"],
+    )
     tree = g.tree_info(tree_arg, cfg.data)
     axes = g.parse_axes(grid, tree, cfg.data)
     cells = g.make_cells(axes)
-    inputs.check_count(len(cells) * len(objects) * n, "trials",
-                       f"trials ({len(cells)} cells x {len(objects)} object(s) x n={n})", places["n"])
+    inputs.check_count(
+        len(cells) * len(objects) * n,
+        "trials",
+        f"trials ({len(cells)} cells x {len(objects)} object(s) x n={n})",
+        places["n"],
+    )
     g.check_cells(g.CellChecker(tree, axes, paths, sets, overrides), cells)
     return SweepPlan(
         tree_arg=tree_arg,
@@ -128,10 +140,16 @@ def _refuse_options(args: argparse.Namespace, config: dict[str, Any]) -> None:
     for given, option, why in (
         (args.step, "--step", "not available for sweeps"),
         (args.realtime, "--realtime", "not available for sweeps: they tick on the virtual clock"),
-        (args.fault, "--fault",
-         "not available for sweeps: put the faults under 'faults:' in a --config file"),
-        (args.cluster is not None and args.jobs is not None, "--jobs",
-         "the local pool's; with --cluster the cluster's workers run the trials"),
+        (
+            args.fault,
+            "--fault",
+            "not available for sweeps: put the faults under 'faults:' in a --config file",
+        ),
+        (
+            args.cluster is not None and args.jobs is not None,
+            "--jobs",
+            "the local pool's; with --cluster the cluster's workers run the trials",
+        ),
     ):
         if given:
             raise InputError.at(option, why)
@@ -217,8 +235,17 @@ def run(args: argparse.Namespace, config: dict[str, Any]) -> int:
         if args.out:
             _check_out(Path(args.out))
         paths = tuple(str(Path(p).resolve()) for p in args.config or ())
-        plan = _plan(args.tree, args.grid, args.object, args.n, paths, tuple(args.sets or ()), args.seed,
-                     max_seconds, CLI_PLACES)
+        plan = _plan(
+            args.tree,
+            args.grid,
+            args.object,
+            args.n,
+            paths,
+            tuple(args.sets or ()),
+            args.seed,
+            max_seconds,
+            CLI_PLACES,
+        )
     total = len(plan.cells) * len(plan.objects) * plan.n
     # The cluster before the folder: a scheduler that is not there leaves nothing behind.
     with open_cluster(args) or contextlib.nullcontext() as cluster:

@@ -34,7 +34,15 @@ from ..errors import Diagnostic, InputError
 
 #: Config keys a sweep may not vary: they are the sweep's own axes or its run settings.
 RESERVED_CONFIG = (
-    "seed", "sim.object", "backend", "include", "records", "trees", "faults", "objects", "inputs"
+    "seed",
+    "sim.object",
+    "backend",
+    "include",
+    "records",
+    "trees",
+    "faults",
+    "objects",
+    "inputs",
 )
 
 
@@ -409,10 +417,6 @@ class CellChecker:
             return [f"{Path(d.file).name}:{d.line}:{d.col}: {d.message}" for d in exc.diagnostics], None
         return [], loaded.resolved()
 
-    def problems(self, cell: Cell) -> list[str]:
-        """What is wrong with ``cell`` (empty: it would run)."""
-        return self.check(cell)[0]
-
 
 #: In a reach: the value changed the tree's shape, a name or a text, so it may meet any other.
 ANYWHERE = ("*",)
@@ -478,7 +482,7 @@ def _groups(axes: Sequence[Axis], reach: dict[str, frozenset[tuple[Any, ...]]]) 
         parent[find(a.key)] = find(b.key)
 
     for i, a in enumerate(axes):
-        for b in axes[i + 1:]:
+        for b in axes[i + 1 :]:
             same_section = a.kind == b.kind == "config" and a.key.split(".")[0] == b.key.split(".")[0]
             ra, rb = reach[a.key], reach[b.key]
             meet = bool(ra and rb) and (ANYWHERE in ra or ANYWHERE in rb or bool(ra & rb))

@@ -23,6 +23,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from .. import inputs
 from .grid import Axis, Cell, show
 from .stats import Rate, best, fisher_p
 
@@ -247,6 +248,15 @@ def _colorbar(fig: Any, im: Any, **where: Any) -> None:
     bar.ax.tick_params(labelsize=7)
 
 
+def _save(plt: Any, fig: Any, path: Path, **how: Any) -> None:
+    buf = io.BytesIO()
+    try:
+        fig.savefig(buf, format="png", **how)
+    finally:
+        plt.close(fig)
+    inputs.write_output(path, buf.getvalue(), "heat map")
+
+
 def _short(c: Cell) -> str:
     return ", ".join(f"{k.rsplit('.', 1)[-1]}={show(v)}" for k, v in c.settings)
 
@@ -288,8 +298,7 @@ def heatmap_cells(t: Tally, cells: Sequence[Cell], objects: Sequence[str], path:
     ax.set_title(title, fontsize=9)
     _colorbar(fig, im, ax=ax, fraction=0.04, pad=0.02)
     fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
+    _save(plt, fig, path)
 
 
 def heatmap_grid(t: Tally, cells: Sequence[Cell], axes: Sequence[Axis], path: Path, title: str) -> bool:
@@ -351,8 +360,7 @@ def heatmap_grid(t: Tally, cells: Sequence[Cell], axes: Sequence[Axis], path: Pa
     fig.suptitle(title + "  (* = the defaults)", fontsize=9)
     if im is not None:
         _colorbar(fig, im, ax=grid.ravel().tolist(), fraction=0.04, pad=0.03)
-    fig.savefig(path, bbox_inches="tight")
-    plt.close(fig)
+    _save(plt, fig, path, bbox_inches="tight")
     return True
 
 
@@ -366,14 +374,14 @@ def write(
 ) -> Tally:
     """Write every report file of the sweep into ``folder`` (module docstring)."""
     t = tally(rows, cells, objects)
-    (folder / "cells.csv").write_text(cells_csv(t, cells, axes, objects), encoding="utf-8")
+    inputs.write_output(folder / "cells.csv", cells_csv(t, cells, axes, objects), "table of cells")
     images = []
     title = f"{meta['tree_name']}: share of trials held through the rub ({meta['n']} seeds per object)"
     heatmap_cells(t, cells, objects, folder / "heatmap.png", title)
     images.append("heatmap.png")
     if heatmap_grid(t, cells, axes, folder / "heatmap-grid.png", f"{meta['tree_name']}, all objects pooled"):
         images.append("heatmap-grid.png")
-    (folder / "report.md").write_text(markdown(t, cells, axes, objects, meta, images), encoding="utf-8")
+    inputs.write_output(folder / "report.md", markdown(t, cells, axes, objects, meta, images), "report")
     summary = {
         **meta,
         "finished": t.finished,
@@ -389,5 +397,5 @@ def write(
             for c in cells
         },
     }
-    (folder / "summary.json").write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
+    inputs.write_output(folder / "summary.json", json.dumps(summary, indent=2) + "\n", "summary")
     return t

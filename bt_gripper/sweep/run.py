@@ -22,7 +22,7 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
-from ..trials.executor import run_series
+from ..trials.executor import Cluster, DaskSession, run_series
 from ..trials.plan import TrialSpec, trial_seed
 from ..trials.trial import TrialResult, run_trial
 from . import report, store
@@ -137,7 +137,6 @@ class SweepPlan:
             "max_seconds": self.max_seconds,
         }
 
-
     def expected(self) -> dict[store.TrialKey, dict[str, str]]:
         """Each trial of the plan and the values its row in results.csv must hold."""
         out = {}
@@ -176,7 +175,7 @@ def execute(
     folder: Path,
     *,
     jobs: int,
-    cluster: Any = None,
+    cluster: Cluster | DaskSession | None = None,
     executor: str,
     task: Any = None,
     quiet: bool = False,

@@ -29,6 +29,7 @@ import math
 import os
 import re
 import socket
+import stat
 import sys
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
@@ -166,6 +167,7 @@ def read_manifest(folder: Path) -> Manifest:
         raise InputError.at(
             str(path), "--resume: no sweep plan here (no sweep.json): give the folder of an earlier sweep"
         )
+    _regular(path, "sweep plan")
     text = inputs.read_text(path, what="sweep plan")
     data = inputs.parse_json(text, path, "sweep plan")
     if not isinstance(data, dict):
@@ -183,6 +185,13 @@ def read_manifest(folder: Path) -> Manifest:
     if errors:
         raise InputError(errors)
     return m
+
+
+def _regular(path: Path, what: str) -> None:
+    """A FIFO or a device would block a read or never end: only regular files (and folders,
+    which :func:`inputs.read_bytes` names) are read."""
+    if path.exists() and not path.is_file() and not path.is_dir():
+        raise InputError.at(str(path), f"cannot read the {what}: it is not a regular file")
 
 
 def _brief(value: Any) -> str:
@@ -215,9 +224,7 @@ def header_line(header: list[str]) -> str:
     return buf.getvalue()
 
 
-def read_results(
-    path: Path, header: list[str], expected: Mapping[TrialKey, Mapping[str, str]]
-) -> Results:
+def read_results(path: Path, header: list[str], expected: Mapping[TrialKey, Mapping[str, str]]) -> Results:
     """The rows of ``path`` that are trials of the plan, line by line.
 
     ``expected`` maps each trial of the plan to the values its row must have (the seed, the
@@ -227,6 +234,7 @@ def read_results(
     out = Results()
     if not path.exists() and not path.is_symlink():
         return out
+    _regular(path, "results file")
     data = inputs.read_bytes(path, what="results file")
     if not data:
         return out
@@ -243,15 +251,12 @@ def read_results(
         if not raw.strip():
             continue
         row, why = _parse(raw, header)
-        key = None
-        if row is not None:
-            key, why = _belongs(row, expected)
+        key, why = _belongs(row, expected) if row is not None else (None, why)
         if key is not None and key in first_line:
-            why = f"a second row of trial {_trial(key)} (the first is line {first_line[key]})"
-        if key is None or why:
-            out.rejected.append(Rejected(number, raw, why or "not a row"))
+            key, why = None, f"a second row of trial {_trial(key)} (the first is line {first_line[key]})"
+        if row is None or key is None:
+            out.rejected.append(Rejected(number, raw, why))
             continue
-        assert row is not None
         first_line[key] = number
         out.rows[key] = row
         out.lines[key] = raw.rstrip(b"\r")
@@ -270,12 +275,18 @@ def _check_header(path: Path, raw: bytes, header: list[str]) -> None:
     except csv.Error:
         have = []
     if have != header:
-        raise InputError([Diagnostic(
-            str(path), 1, 1,
-            f"the header is not this sweep's columns: expected '{','.join(header)}', got "
-            f"'{inputs.printable(text, 160)}' (the file is left as it is; move it away to start the "
-            "results afresh)",
-        )])
+        raise InputError(
+            [
+                Diagnostic(
+                    str(path),
+                    1,
+                    1,
+                    f"the header is not this sweep's columns: expected '{','.join(header)}', got "
+                    f"'{inputs.printable(text, 160)}' (the file is left as it is; move it away to start the "
+                    "results afresh)",
+                )
+            ]
+        )
 
 
 def _parse(raw: bytes, header: list[str]) -> tuple[dict[str, str] | None, str]:
@@ -475,10 +486,12 @@ def locked(folder: Path) -> Iterator[None]:
     """
     path = folder / LOCK
     try:
-        fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+        fd = os.open(path, os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW | os.O_NONBLOCK, 0o644)
     except OSError as exc:
         raise InputError.at(str(path), f"cannot open the sweep's lock file: {exc.strerror or exc}") from None
     try:
+        if not stat.S_ISREG(os.fstat(fd).st_mode):
+            raise InputError.at(str(path), "the sweep's lock file is not a regular file; remove it")
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:

@@ -7,7 +7,11 @@ One layer under ``trials`` and ``sweep``:
 - ``--cluster local:N``: a Dask distributed cluster of N single-threaded worker processes
   started here for the series and closed after it;
 - ``--cluster ADDRESS`` (``tcp://host:8786`` or ``host:8786``): an existing Dask scheduler
-  and its workers (docs/sweeps.md).
+  and its workers (docs/sweeps.md), which has ``--cluster-timeout`` seconds to answer.
+
+A :class:`DaskSession` is opened by the command before it writes anything, so that a cluster
+that cannot be reached or started is one line (:class:`ClusterError`), and Dask's INFO lines
+are shown only with ``-v``.
 
 Every worker process is started with :data:`START_METHOD` (spawn): the pool, the local
 cluster and the classifier's data pool alike, so that no code path works only because a
@@ -22,7 +26,8 @@ a neighbour is not held against it); if it dies again it is recorded with outcom
 :data:`INFRASTRUCTURE`, which is not a task outcome and is left out of every count.
 
 SIGINT (and SIGTERM) in the main thread stops the series: nothing more is scheduled, the trials
-in flight are waited for and kept; a second SIGINT cancels them. Ctrl-C at a terminal also
+in flight are waited for and kept; a second SIGINT cancels them. The outcome says which signal
+it was (the commands exit 130 after SIGINT, 143 after SIGTERM). Ctrl-C at a terminal also
 reaches the pool's workers, whose runners then stop their trials cleanly (outcome
 ``interrupted``, not kept). Either way the caller gets what finished with ``interrupted=True``.
 """
@@ -393,9 +398,13 @@ class DaskSession:
                         n_workers=cluster.workers,
                         threads_per_worker=1,
                         processes=True,
-                        dashboard_address=None,
+                        # No dashboard; the scheduler's HTTP server (health, metrics) on any free
+                        # loopback port: its default 8787 may be another cluster's, and Dask then
+                        # warns in four lines that it moved.
+                        dashboard_address="127.0.0.1:0",
+                        scheduler_kwargs={"dashboard": False},
                         host="127.0.0.1",
-                        silence_logs=logging.INFO if verbose else logging.ERROR,
+                        silence_logs=logging.INFO if verbose else logging.WARNING,
                         memory_limit=0,  # no spilling or pausing: a trial holds a few tens of MB
                     )
                 except Exception as exc:
