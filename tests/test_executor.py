@@ -182,3 +182,16 @@ def test_sigterm_is_told_apart_from_sigint(tmp_path: Path) -> None:
     here = run_series(specs, jobs=1, task=lambda spec: stopped)  # the runner stopped the trial
     assert (here.results, here.interrupted, here.signum) == ([], True, signal.SIGTERM)
     assert run_series(specs[:2], jobs=1, task=terminated_between_trials).signum == 0
+
+
+def test_the_trials_command_exits_143_on_sigterm(tmp_path: Path) -> None:
+    from test_sweep import PAUSE_TREE, _group_gone, _start
+
+    (tmp_path / "pause.yaml").write_text(PAUSE_TREE, encoding="utf-8")
+    proc = _start(["trials", "--tree", "pause.yaml", "--object", "golf_ball", "--n", "50", "--jobs", "1",
+                   "--out", str(tmp_path / "t")], tmp_path)
+    time.sleep(2.0)  # loading, then trials under way
+    os.kill(proc.pid, signal.SIGTERM)
+    _, stderr = proc.communicate(timeout=60)
+    assert proc.returncode == 143, stderr
+    assert "Traceback" not in stderr and _group_gone(proc.pid)

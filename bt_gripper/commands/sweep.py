@@ -32,7 +32,7 @@ from typing import Any
 from .. import inputs
 from ..engine.runner import EXIT_FAILURE, EXIT_SUCCESS, interrupted_exit
 from ..errors import InputError
-from .trials import DEFAULT_MAX_SECONDS, _cores, add_cluster_options, jobs_option, number_option, open_cluster
+from .trials import DEFAULT_MAX_SECONDS, _cores, add_cluster_options, jobs_option, open_cluster
 
 
 def configure_parser(parser: argparse.ArgumentParser) -> None:
@@ -47,7 +47,7 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--n",
-        type=number_option(ge=1, integer=True),
+        type=inputs.number_option(ge=1, integer=True),
         default=15,
         metavar="N",
         help="seeds (trials) per object and cell",

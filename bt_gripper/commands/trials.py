@@ -17,7 +17,8 @@ The run directory (``runs/<UTC stamp>-trials-<tree>/`` or --out) receives report
 table.csv, confusion-<tree>.csv/.png, failures.md/.csv, trials.jsonl and summary.json.
 
 Exit status: 0 every trial ran (whatever its outcome); 1 a trial broke (outcome ``error``,
-listed in the report); 2 bad input; 130 interrupted (the report covers the finished trials).
+listed in the report); 2 bad input; 130 interrupted by SIGINT, 143 by SIGTERM (the report
+covers the finished trials).
 """
 
 from __future__ import annotations
@@ -25,7 +26,6 @@ from __future__ import annotations
 import argparse
 import contextlib
 import datetime as dt
-import math
 import os
 import sys
 import time
@@ -33,7 +33,7 @@ from pathlib import Path
 from typing import Any
 
 from .. import inputs
-from ..engine.runner import EXIT_FAILURE, EXIT_INPUT, EXIT_INTERRUPTED, EXIT_SUCCESS
+from ..engine.runner import EXIT_FAILURE, EXIT_INPUT, EXIT_INTERRUPTED, EXIT_SUCCESS, interrupted_exit
 from ..errors import InputError
 from ..trials.executor import CONNECT_TIMEOUT_S, MAX_LOCAL_WORKERS, cluster_option
 
@@ -53,7 +53,7 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
     """Adds --tree, --n, --jobs, --compare, --out, --records (--object and --seed are common options)."""
     parser.add_argument("--tree", required=True, help="tree file: a name in trees/ or a path")
     parser.add_argument(
-        "--n", type=number_option(ge=1, integer=True), default=15, metavar="N",
+        "--n", type=inputs.number_option(ge=1, integer=True), default=15, metavar="N",
         help="trials per object (default 15)",
     )
     parser.add_argument(
@@ -86,22 +86,9 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
     )
 
 
-def number_option(
-    *, gt: float | None = None, ge: float | None = None, le: float | None = None, integer: bool = False
-) -> Any:
-    """:func:`inputs.number_option` with the bounds not given passed as infinities: it formats
-    every bound, and a None one raises TypeError (argparse then says "invalid integer value")."""
-    return inputs.number_option(
-        gt=-math.inf if gt is None else gt,
-        ge=-math.inf if ge is None else ge,
-        le=math.inf if le is None else le,
-        integer=integer,
-    )
-
-
 def jobs_option() -> Any:
     """``--jobs``: an integer in 1..MAX_JOBS."""
-    return number_option(ge=1, le=MAX_JOBS, integer=True)
+    return inputs.number_option(ge=1, le=MAX_JOBS, integer=True)
 
 
 def add_cluster_options(parser: argparse.ArgumentParser, what: str) -> None:
@@ -114,7 +101,7 @@ def add_cluster_options(parser: argparse.ArgumentParser, what: str) -> None:
     )
     parser.add_argument(
         "--cluster-timeout",
-        type=number_option(gt=0, le=600),
+        type=inputs.number_option(gt=0, le=600),
         default=CONNECT_TIMEOUT_S,
         metavar="S",
         help=f"seconds a Dask scheduler at ADDRESS has to answer (default {CONNECT_TIMEOUT_S:g})",
@@ -343,5 +330,5 @@ def _execute(
         print(f"... and {len(errors) - 5} more broken trial(s), see failures.md", file=sys.stderr)
     if outcome.interrupted:
         print(f"interrupted: {len(outcome.results)} of {len(specs)} trials finished", file=sys.stderr)
-        return EXIT_INTERRUPTED
+        return interrupted_exit(outcome.signum) if outcome.signum else EXIT_INTERRUPTED
     return EXIT_FAILURE if errors else EXIT_SUCCESS
