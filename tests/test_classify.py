@@ -26,7 +26,7 @@ from bt_gripper.classify.features import (
     feature_names,
 )
 from bt_gripper.classify.model import FeatureModel, ModelError, load_model
-from bt_gripper.classify.report import confusion_image, evaluate
+from bt_gripper.classify.report import confusion_png, evaluate
 from bt_gripper.classify.train import feature_matrix, fit
 from bt_gripper.commands import _sim_frames as sim_frames_module
 from bt_gripper.commands import evaluate_classifier, train_classifier
@@ -207,7 +207,7 @@ def test_scan_explains_what_is_missing(tmp_path: Path) -> None:
     write_image(tmp_path / "almond" / "reference.png", frame)
     samples = scan(tmp_path)  # the reference one folder up serves the session
     assert len(samples) == 2
-    with pytest.raises(DatasetError, match=r"b.png: cannot read the image"):
+    with pytest.raises(DatasetError, match=r"b.png: the image is not an image file that can be read"):
         read_image(samples[1].frame_path)
 
 
@@ -304,9 +304,10 @@ def _model_json(trained_model: Path) -> dict[str, object]:
     ({"format_version": 9}, "format_version 9 is not supported"),
     ({"feature_version": 0}, "retrain it with train-classifier"),
     ({"class_names": ["a", "b"]}, "the last layer has 3 outputs for 2 class_names"),
-    ({"normalisation": {"mean": [0.0], "scale": [1.0]}}, "normalisation must have"),
+    ({"normalisation": {"mean": [0.0], "scale": [1.0]}},
+     r"normalisation.mean: expected \d+ numbers \(one per feature\), got a list of 1"),
     ({"layers": [{"weights": [[1.0]], "bias": [0.0], "activation": "softmax"}]},
-     r"layers\[0\].weights must be"),
+     r"layers\[0\].weights: expected \d+ rows \(one per input\), got a list of 1"),
     ({"features": {"threshold_grey": "high"}}, "features.threshold_grey: expected a number"),
 ])
 def test_bad_model_files_are_refused_with_the_field(trained_model: Path, tmp_path: Path,
@@ -323,7 +324,7 @@ def test_unreadable_model_files(tmp_path: Path) -> None:
     with pytest.raises(ModelError, match="model file not found"):
         load_model(tmp_path / "absent.json")
     (tmp_path / "broken.json").write_text("{")
-    with pytest.raises(ModelError, match="cannot read the model"):
+    with pytest.raises(ModelError, match=r"broken.json:1:2: the model file is not valid JSON"):
         load_model(tmp_path / "broken.json")
     (tmp_path / "model.pkl").write_bytes(b"\x80\x04")
     with pytest.raises(ModelError, match="unknown model type"):
@@ -341,7 +342,8 @@ def test_training_needs_two_labels_and_a_json_name(tmp_path: Path,
     assert "not a folder" in capsys.readouterr().err
     bad = args(data=str(tmp_path / "one"), out=str(tmp_path / "m.json"), threshold_grey=-2.0)
     assert train_classifier.run(bad, {}) == 2
-    assert "--threshold-grey: features.threshold_grey: expected > 0, got -2.0" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "--threshold-grey: error: features.threshold_grey: expected > 0, got -2.0" in err
 
 
 def test_shipped_model_knows_the_ten_objects_from_held_out_grasps() -> None:
@@ -377,8 +379,8 @@ def test_confusion_matrix_precision_recall_and_picture() -> None:
     assert ev.precision()[:2] == pytest.approx([0.5, 2 / 3])
     assert ev.recall()[:2] == pytest.approx([0.5, 2 / 3])
     assert math.isnan(ev.precision()[2]) and " - " in ev.table().splitlines()[3] + " "
-    img = confusion_image(ev, "test")
-    assert img.dtype == np.uint8 and img.shape[2] == 3
+    img = cv2.imdecode(np.frombuffer(confusion_png(ev, "test"), np.uint8), cv2.IMREAD_COLOR)
+    assert img is not None and img.shape[0] > 200 and img.shape[1] > 200
     with pytest.raises(ValueError, match="'d' is not among"):
         evaluate(["a"], ["d"], ["a", "b"])
 
@@ -418,10 +420,11 @@ def test_render_dataset_writes_a_folder_that_scan_reads(fake_sim: dict[str, obje
 
 
 @pytest.mark.parametrize(("kw", "says"), [
-    ({"objects": "nut,pebble"}, "--objects: unknown object 'pebble'; known: dimpled_ball, nut, small_ball"),
-    ({"seeds": "5:5"}, "--seeds '5:5': expected 0 <= START < STOP"),
+    ({"objects": "nut,pebble"},
+     "--objects: error: unknown object 'pebble'; known: dimpled_ball, nut, small_ball"),
+    ({"seeds": "5:5"}, "--seeds: error: '5:5': expected 0 <= START < STOP"),
     ({"seeds": "a:b"}, "expected START:STOP with integers"),
-    ({"grain_share": 1.5}, "--grain-share: expected 0..1"),
+    ({"area_range": "nan"}, "--area-range: error: 'nan': expected LO:HI"),
 ])
 def test_simulated_data_options_are_checked(fake_sim: dict[str, object], tmp_path: Path,
                                             capsys: pytest.CaptureFixture[str], kw: dict[str, object],

@@ -18,7 +18,7 @@ import pytest
 onnx = pytest.importorskip("onnx")
 from onnx import TensorProto, helper  # noqa: E402
 
-from bt_gripper.classify.model import ModelError, load_model  # noqa: E402
+from bt_gripper.classify.model import Fields, ModelError, load_model  # noqa: E402
 from bt_gripper.classify.onnx_model import OnnxInput, OnnxModel  # noqa: E402
 
 SIZE = 16
@@ -90,7 +90,7 @@ def test_onnx_model_classifies_through_cv2_dnn(blue_red_model: Path, channel: in
 
 
 def test_rgb_order_and_imagenet_normalisation() -> None:
-    spec = OnnxInput.parse({"width": 4, "height": 2, "channels": "rgb"}, "sidecar")
+    spec = OnnxInput.parse(Fields({"width": 4, "height": 2, "channels": "rgb"}, "sidecar", "input", None))
     frame = np.zeros((240, 320, 3), np.uint8)
     frame[:, :, 2] = 255  # red in BGR
     x = spec.tensor(frame, frame)
@@ -108,11 +108,13 @@ def test_probabilities_output_is_used_as_given(tmp_path: Path) -> None:
 
 @pytest.mark.parametrize(("meta", "match"), [
     (None, "sidecar of tiny.onnx is missing"),
-    ({"class_names": ["one"]}, "at least two distinct names"),
+    ({"class_names": ["one"]}, "class_names: expected a list of 2 to 1000 names, got a list of 1"),
+    ({"class_names": ["a", "a"]}, "class_names: expected distinct names"),
     ({"class_names": ["a", "b", "c"]}, "gives 2 outputs for 3 class_names"),
     ({**BLUE_RED, "input": {"channels": "cmyk"}}, r"input.channels: expected 'rgb', 'bgr' or 'gray'"),
     ({**BLUE_RED, "input": {"width": 0}}, r"input.width: expected an integer in \[1, 4096\]"),
-    ({**BLUE_RED, "input": {"mean": [0.5]}}, r"input.mean: expected a list of 3 numbers"),
+    ({**BLUE_RED, "input": {"mean": [0.5]}},
+     r"input.mean: expected 3 numbers \(one per channel\), got a list of 1"),
     ({**BLUE_RED, "output": "scores"}, "output: expected 'logits' or 'probabilities'"),
 ])
 def test_bad_sidecars_are_refused(tmp_path: Path, meta: dict[str, Any] | None, match: str) -> None:

@@ -143,14 +143,14 @@ def test_trial_seeds_are_those_of_the_trials_command(fake_sim: dict[str, object]
     assert frames[0].stem == f"t000_{frames[0].seed}"
 
 
+# The options' types and ranges (--trials -1, --jobs 0, --area guess, ...) are the parser's:
+# tests/test_hostile_tactile.py runs them through main.py.
 @pytest.mark.parametrize(("kw", "says"), [
-    ({"trials": -1}, "--trials: expected 0..1000, got -1"),
-    ({"jobs": 0}, "--jobs: expected an integer >= 1, got 0"),
-    ({"trial_seed": -3}, "--trial-seed: expected an integer >= 0"),
-    ({"seeds": "none", "trials": 0}, "no simulated frames asked for"),
-    ({"area": "guess"}, "--area: expected one of perception, true"),
-    ({"area_range": "2:1"}, "--area-range '2:1': expected LO:HI (or one factor) with 0 < LO <= HI <= 10"),
-    ({"area_range": "x"}, "--area-range 'x'"),
+    ({"seeds": "none", "trials": 0}, "--seeds: error: --seeds none and --trials 0: no simulated frames"),
+    ({"area_range": "2:1"},
+     "--area-range: error: '2:1': expected LO:HI (or one factor) with 0 < LO <= HI <= 10"),
+    ({"area_range": "x"}, "--area-range: error: 'x'"),
+    ({"seeds": "0:100000", "count": 100}, "--seeds: error: simulated frames: 30000000 is above the cap"),
 ])
 def test_simulated_data_options_are_checked(fake_sim: dict[str, object], tmp_path: Path,
                                             capsys: pytest.CaptureFixture[str], kw: dict[str, object],

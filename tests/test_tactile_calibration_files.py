@@ -59,7 +59,7 @@ def read_calibration_bytes() -> bytes:
     ("wrong keys", "missing version, table"),
     ("object array", "Object arrays cannot be loaded"),
     ("wrong shape", "expected shape (48, 48, 48, 2), got (3, 3)"),
-    ("NaN slopes", "non-finite slopes"),
+    ("NaN slopes", "table: holds values that are not finite (NaN or inf)"),
     ("zero bin", "bin_grey: expected a value > 0, got 0.0"),
 ])
 def test_a_bad_calibration_file_is_refused_with_its_path_and_reason(tmp_path, kind, reason):

@@ -95,9 +95,10 @@ def test_thresholds_come_from_the_config(frames, capsys):
 
 @pytest.mark.parametrize(("argv", "message"), [
     (["--reference", "REF"], "no images to measure"),
-    (["IMG", "--reference", "/nonexistent/ref.png"], "no such file"),
-    (["TEXT", "--reference", "REF"], "not an image"),
-    (["SMALL", "--reference", "REF"], "differs from the reference"),
+    (["IMG", "--reference", "/nonexistent/ref.png"],
+     "/nonexistent/ref.png: error: cannot read the reference image: No such file or directory"),
+    (["TEXT", "--reference", "REF"], "notes.png: error: the image is not an image file that can be read"),
+    (["SMALL", "--reference", "REF"], "small.png: error: size 160x120 differs from the reference's 320x240"),
 ])
 def test_bad_input_exits_2(frames, capsys, argv, message):
     names = {"REF": str(frames["ref0"]), "IMG": str(frames["ball"]),
@@ -196,7 +197,8 @@ def test_calibrate_the_simulated_sensor_then_measure_with_depth(frames, tmp_path
 def test_missing_calibration_file_exits_2(frames, capsys):
     config = {"tactile": {"contact": {"method": "depth", "calibration": "/nonexistent/cal.npz"}}}
     assert run([str(frames["ball"]), "--reference", str(frames["ref0"])], config) == 2
-    assert "/nonexistent/cal.npz: no such calibration file" in capsys.readouterr().err
+    assert ("tactile.contact.calibration: error: /nonexistent/cal.npz: no such calibration file"
+            in capsys.readouterr().err)
 
 
 REAL = Path(__file__).parent / "data" / "real_gelsight"

@@ -37,15 +37,20 @@ class PixelBaseline:
     @classmethod
     def fit(cls, samples: Iterable[tuple[str, np.ndarray, np.ndarray]], *, seed: int = 0) -> PixelBaseline:
         """Train on ``(label, frame, reference)`` triples; ValueError with fewer than two labels."""
+        labels, rows = [], []
+        for label, frame, reference in samples:
+            labels.append(label)
+            rows.append(pixels(frame, reference))
+        return cls.fit_rows(rows, labels, seed=seed)
+
+    @classmethod
+    def fit_rows(cls, rows: Sequence[np.ndarray], labels: Sequence[str], *, seed: int = 0) -> PixelBaseline:
+        """Train on :func:`pixels` rows (a few kB a frame: a caller may keep them all)."""
         from sklearn.decomposition import PCA
         from sklearn.linear_model import LogisticRegression
         from sklearn.pipeline import make_pipeline
         from sklearn.preprocessing import StandardScaler
 
-        rows, labels = [], []
-        for label, frame, reference in samples:
-            rows.append(pixels(frame, reference))
-            labels.append(label)
         names = tuple(sorted(set(labels)))
         if len(names) < 2:
             raise ValueError(f"baseline: need frames of at least two labels, got {list(names)}")
@@ -58,7 +63,10 @@ class PixelBaseline:
 
     def predict(self, frames: Sequence[tuple[np.ndarray, np.ndarray]]) -> list[str]:
         """The label of each ``(frame, reference)``."""
-        if not frames:
+        return self.predict_rows([pixels(f, r) for f, r in frames])
+
+    def predict_rows(self, rows: Sequence[np.ndarray]) -> list[str]:
+        """The label of each :func:`pixels` row."""
+        if not rows:
             return []
-        x = np.vstack([pixels(f, r) for f, r in frames])
-        return [str(v) for v in self.pipeline.predict(x)]
+        return [str(v) for v in self.pipeline.predict(np.vstack(rows))]

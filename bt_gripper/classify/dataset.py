@@ -19,7 +19,9 @@ Frames are PNG or JPEG (``.png``, ``.jpg``, ``.jpeg``), colour BGR as OpenCV rea
 size (features are computed at 320x240). The reference of a frame ``X.png`` is ``X.reference.png``
 (or ``.jpg``) beside it if present, else the nearest ``reference.png`` (or ``.jpg``) in its
 folder or a folder above it, up to ``DIR``. Files named ``reference.*`` or ``*.reference.*``
-are references, never frames; hidden files and folders (``.name``) are ignored.
+are references, never frames; hidden files and folders (``.name``) are ignored. A symbolic link
+may lead outside the folder, but not back into it (a loop, or a second path to the same frames:
+they would count twice, maybe under another label's name).
 
 On the real cell a session is saved with the ``classify`` skill's ``save_dir`` parameter (each
 classified frame with the reference of that grasp, under the label given by ``save_label``),
@@ -29,19 +31,29 @@ frame per grasp, e.g. with the GelSight SDK's viewer, into the label's folder.
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+from collections import OrderedDict
 from dataclasses import dataclass
 from pathlib import Path
 
 import cv2
 import numpy as np
 
+from bt_gripper import inputs
+from bt_gripper.errors import InputError
+
+from .errors import LocatedError
+
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg")
 REFERENCE_STEM = "reference"
+MAX_LABELS = 1000
+"""Label folders a data folder may have (as many as a model may have classes)."""
+MIN_SIDE_PX = 8
+"""The smallest frame side read (the features need 8 px: :func:`~.features.as_bgr_image`)."""
+_CACHED_REFERENCES = 8  # frames sharing a reference come together (sorted by label and folder)
 
 
-class DatasetError(ValueError):
-    """The folder does not follow the layout (the message names the folder or file)."""
+class DatasetError(LocatedError):
+    """The folder does not follow the layout: ``DatasetError(folder or file, message)``."""
 
 
 @dataclass(frozen=True)
@@ -58,14 +70,21 @@ def _is_reference(path: Path) -> bool:
     return stem == REFERENCE_STEM or stem.endswith("." + REFERENCE_STEM)
 
 
-def _images(folder: Path) -> Iterator[Path]:
-    for path in sorted(folder.iterdir()):
-        if path.name.startswith("."):
-            continue
-        if path.is_dir():
-            yield from _images(path)
-        elif path.suffix.lower() in IMAGE_SUFFIXES and not _is_reference(path):
-            yield path
+def _frames_by_label(base: Path) -> dict[str, list[Path]]:
+    """The frames below each label folder of ``base``, one walk of the whole folder, so that a
+    symbolic link from one label's folder into another's (or back up) is refused, not counted
+    under both labels."""
+    frames: dict[str, list[Path]] = {}
+    try:
+        for path in inputs.real_files(base):
+            parts = path.relative_to(base).parts
+            if len(parts) < 2 or any(part.startswith(".") for part in parts):
+                continue  # the top-level reference, hidden files and folders
+            if path.suffix.lower() in IMAGE_SUFFIXES and not _is_reference(path):
+                frames.setdefault(parts[0], []).append(path)
+    except InputError as exc:
+        raise DatasetError.from_input(exc) from None
+    return frames
 
 
 def _reference_for(frame: Path, root: Path) -> Path | None:
@@ -85,75 +104,85 @@ def _reference_for(frame: Path, root: Path) -> Path | None:
 
 
 def scan(root: str | Path) -> list[Sample]:
-    """Every labelled frame under ``root`` (sorted by label, then path).
+    """Every labelled frame under ``root`` (by label, then as the folders are walked: each
+    folder's files by name, then its sub-folders).
 
     Raises:
-        DatasetError: ``root`` is not a folder, has no label folders, a label folder has no
-            frames, or a frame has no reference.
+        DatasetError: ``root`` is not a folder, has no label folders or more than
+            :data:`MAX_LABELS`, a label folder has no frames, a frame has no reference, or a
+            symbolic link leads back into a folder already read.
     """
     base = Path(root)
     if not base.is_dir():
-        raise DatasetError(f"{base}: not a folder (expected one sub-folder per label)")
+        raise DatasetError(str(base), "not a folder (expected one sub-folder per label)")
     labels = [p for p in sorted(base.iterdir()) if p.is_dir() and not p.name.startswith(".")]
     if not labels:
-        raise DatasetError(
-            f"{base}: no label folders (expected one sub-folder per label, e.g. {base / 'almond'})"
-        )
+        raise DatasetError(str(base), f"no label folders (expected one sub-folder per label, e.g. "
+                                      f"{inputs.printable(str(base / 'almond'))})")
+    if len(labels) > MAX_LABELS:
+        raise DatasetError(str(base), f"{len(labels)} label folders; at most {MAX_LABELS} are read")
+    frames = _frames_by_label(base)
     samples: list[Sample] = []
     for folder in labels:
-        frames = list(_images(folder))
-        if not frames:
-            raise DatasetError(f"{folder}: no frames (.png, .jpg or .jpeg other than reference.*)")
-        for frame in frames:
+        if not frames.get(folder.name):
+            raise DatasetError(str(folder), "no frames (.png, .jpg or .jpeg other than reference.*)")
+        for frame in frames[folder.name]:
             ref = _reference_for(frame, base)
             if ref is None:
-                raise DatasetError(
-                    f"{frame}: no reference image: put a no-contact frame as "
-                    f"{frame.parent / 'reference.png'} (or in a folder above, up to {base})"
-                )
+                raise DatasetError(str(frame), f"no reference image: put a no-contact frame as "
+                                               f"{inputs.printable(str(frame.parent / 'reference.png'))} "
+                                               f"(or in a folder above, up to {inputs.printable(str(base))})")
             samples.append(Sample(folder.name, frame, ref))
     return samples
 
 
 def read_image(path: str | Path) -> np.ndarray:
-    """A BGR uint8 image from disk; DatasetError if it cannot be read."""
-    p = Path(path)
-    data = np.fromfile(p, np.uint8) if p.is_file() else None
-    image = cv2.imdecode(data, cv2.IMREAD_COLOR) if data is not None and data.size else None
-    if image is None:
-        raise DatasetError(f"{p}: cannot read the image (missing, empty or not PNG/JPEG)")
-    return image
+    """A BGR uint8 image from disk, its header checked before decoding (size within
+    ``inputs.image_pixels``, at least :data:`MIN_SIDE_PX` a side); DatasetError if not."""
+    try:
+        return inputs.read_image(path, cv2.IMREAD_COLOR, min_side_px=MIN_SIDE_PX)
+    except InputError as exc:
+        raise DatasetError.from_input(exc) from None
 
 
 class ImageCache:
-    """Reads frames and references, keeping references (shared by many frames) in memory."""
+    """Reads frames and references, keeping the last few references (shared by many frames) in
+    memory."""
 
     def __init__(self) -> None:
-        self._references: dict[Path, np.ndarray] = {}
+        self._references: OrderedDict[Path, np.ndarray] = OrderedDict()
 
     def load(self, sample: Sample) -> tuple[np.ndarray, np.ndarray]:
         ref = self._references.get(sample.reference_path)
         if ref is None:
             ref = self._references[sample.reference_path] = read_image(sample.reference_path)
+            if len(self._references) > _CACHED_REFERENCES:
+                self._references.popitem(last=False)
+        self._references.move_to_end(sample.reference_path)
         return read_image(sample.frame_path), ref
 
 
 def write_image(path: str | Path, image: np.ndarray) -> None:
-    """Writes a BGR image (uint8, or float rounded to uint8) as PNG or JPEG by its suffix."""
+    """Writes a BGR image (uint8, or float rounded to uint8) as PNG or JPEG by its suffix, its
+    folder made if needed; DatasetError naming the path if it cannot be written."""
     p = Path(path)
     if image.dtype != np.uint8:
         image = np.clip(np.rint(image), 0, 255).astype(np.uint8)
     ok, data = cv2.imencode(p.suffix.lower() or ".png", image)
     if not ok:
-        raise DatasetError(f"{p}: cannot encode the image")
-    p.parent.mkdir(parents=True, exist_ok=True)
-    data.tofile(p)
+        raise DatasetError(str(p), "cannot encode the image")
+    try:
+        inputs.make_folder(p.parent, "folder")
+        inputs.write_output(p, data.tobytes(), "image")
+    except InputError as exc:
+        raise DatasetError.from_input(exc) from None
 
 
 def save_sample(root: str | Path, label: str, name: str, frame: np.ndarray, reference: np.ndarray) -> Path:
     """Writes ``root/label/name.png`` and its own ``name.reference.png``; returns the frame's path."""
-    if not label or "/" in label or "\\" in label or label.startswith("."):
-        raise DatasetError(f"label {label!r}: expected a plain folder name")
+    if (not label or "/" in label or "\\" in label or label.startswith(".")
+            or not all(ch.isprintable() for ch in label)):
+        raise DatasetError("label", f"{inputs.printable(repr(label))}: expected a plain folder name")
     folder = Path(root) / label
     frame_path = folder / f"{name}.png"
     write_image(frame_path, frame)

@@ -49,6 +49,7 @@ grasped object lands wherever the grasp puts it and rolls during the rub.
 from __future__ import annotations
 
 import itertools
+import math
 from dataclasses import asdict, dataclass
 from typing import Any
 
@@ -112,7 +113,7 @@ class FeatureParams:
             ("max_contact_fraction", 0 < self.max_contact_fraction <= 1, "in (0, 1]"),
         )
         for name, ok, allowed in checks:
-            if not ok:
+            if not ok or not math.isfinite(getattr(self, name)):
                 raise ConfigFieldError(f"features.{name}", f"expected {allowed}, got {getattr(self, name)!r}")
 
     def to_dict(self) -> dict[str, Any]:
@@ -131,7 +132,13 @@ class FeatureParams:
         for name, value in data.items():
             if isinstance(value, bool) or not isinstance(value, (int, float)):
                 raise ConfigFieldError(f"{key}.{name}", f"expected a number, got {value!r}")
-            values[name] = int(value) if name == "min_contact_px" else float(value)
+            try:
+                number = float(value)
+            except OverflowError:  # an integer beyond any float
+                number = math.inf
+            if name == "min_contact_px" and math.isfinite(number) and number != int(number):
+                raise ConfigFieldError(f"{key}.{name}", f"expected a whole number of pixels, got {value!r}")
+            values[name] = int(number) if name == "min_contact_px" and math.isfinite(number) else number
         return cls(**values)
 
 

@@ -20,14 +20,16 @@ what the network expects and what its outputs mean::
     }
 
 The input tensor is float32 NCHW ``(1, C, height, width)``. The network must have one output
-of ``len(class_names)`` values. The contact check (no contact visible: NoContactError) is the
-same as for feature models (:func:`~bt_gripper.classify.features.contact_mask`), so a tree
-behaves the same whichever model it loads.
+of ``len(class_names)`` values. The sidecar is read within ``inputs.file_mib`` and
+``inputs.nesting``; every field is checked for its type and range, an unknown key is an error,
+and errors name the sidecar and the field's JSON path. The contact check (no contact visible:
+NoContactError) is the same as for feature models
+(:func:`~bt_gripper.classify.features.contact_mask`), so a tree behaves the same whichever
+model it loads.
 """
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -35,11 +37,16 @@ from typing import Any
 import cv2
 import numpy as np
 
+from bt_gripper import inputs
+from bt_gripper.errors import InputError
+
 from .features import FeatureParams, as_bgr_image, contact_mask, difference, require_contact
-from .model import ModelError, Prediction, prediction_from, softmax
+from .model import MAX_CLASSES, Fields, ModelError, Prediction, prediction_from, softmax
 
 _IMAGENET_MEAN = (0.485, 0.456, 0.406)
 _IMAGENET_STD = (0.229, 0.224, 0.225)
+_MAX_SIDE_PX = 4096
+_SIDECAR_KEYS = ("class_names", "input", "output", "features")
 
 
 @dataclass(frozen=True)
@@ -55,39 +62,24 @@ class OnnxInput:
     std: tuple[float, ...] = _IMAGENET_STD
 
     @classmethod
-    def parse(cls, data: Any, where: str) -> OnnxInput:
-        if data is None:
-            data = {}
-        if not isinstance(data, dict):
-            raise ModelError(f"{where}: expected a JSON object")
-        unknown = sorted(set(data) - set(cls.__dataclass_fields__))
-        if unknown:
-            raise ModelError(
-                f"{where}.{unknown[0]}: unknown key (known: {', '.join(cls.__dataclass_fields__)})"
-            )
-        channels = data.get("channels", "rgb")
-        if channels not in ("rgb", "bgr", "gray"):
-            raise ModelError(f"{where}.channels: expected 'rgb', 'bgr' or 'gray', got {channels!r}")
+    def parse(cls, fields: Fields) -> OnnxInput:
+        """The ``input`` object of a sidecar (every key optional: the defaults above)."""
+        channels = fields.string("channels", "rgb", choices=("rgb", "bgr", "gray"))
         n = 1 if channels == "gray" else 3
-        default_mean = (float(np.mean(_IMAGENET_MEAN)),) if n == 1 else _IMAGENET_MEAN
-        default_std = (float(np.mean(_IMAGENET_STD)),) if n == 1 else _IMAGENET_STD
-        source = data.get("source", "frame")
-        if source not in ("frame", "difference"):
-            raise ModelError(f"{where}.source: expected 'frame' or 'difference', got {source!r}")
+        default_mean = [float(np.mean(_IMAGENET_MEAN))] if n == 1 else list(_IMAGENET_MEAN)
+        default_std = [float(np.mean(_IMAGENET_STD))] if n == 1 else list(_IMAGENET_STD)
+        source = fields.string("source", "frame", choices=("frame", "difference"))
         size = {}
         for key in ("width", "height"):
-            v = data.get(key, 224)
-            if isinstance(v, bool) or not isinstance(v, int) or not 1 <= v <= 4096:
-                raise ModelError(f"{where}.{key}: expected an integer in [1, 4096], got {v!r}")
-            size[key] = v
-        scale = data.get("scale", 1.0 / 255.0)
-        if isinstance(scale, bool) or not isinstance(scale, (int, float)) or not scale > 0:
-            raise ModelError(f"{where}.scale: expected a number > 0, got {scale!r}")
-        mean = _vector(data.get("mean", default_mean), n, f"{where}.mean")
-        std = _vector(data.get("std", default_std), n, f"{where}.std")
-        if min(std) <= 0:
-            raise ModelError(f"{where}.std: every entry must be > 0, got {list(std)}")
-        return cls(size["width"], size["height"], channels, source, float(scale), mean, std)
+            value = fields.integer(key, 224)
+            if not 1 <= value <= _MAX_SIDE_PX:
+                raise fields.error(key, f"expected an integer in [1, {_MAX_SIDE_PX}], got {value!r}")
+            size[key] = value
+        scale = fields.number("scale", 1.0 / 255.0, positive=True)
+        mean = fields.numbers("mean", n, "one per channel", default=default_mean)
+        std = fields.numbers("std", n, "one per channel", positive=True, default=default_std)
+        return cls(size["width"], size["height"], channels, source, scale, tuple(mean.tolist()),
+                   tuple(std.tolist()))
 
     def tensor(self, frame: np.ndarray, reference: np.ndarray) -> np.ndarray:
         """The float32 NCHW input for one frame."""
@@ -103,16 +95,6 @@ class OnnxInput:
         mean, std = np.asarray(self.mean, np.float32), np.asarray(self.std, np.float32)
         x = (image * np.float32(self.scale) - mean) / std
         return np.ascontiguousarray(x.transpose(2, 0, 1)[None], dtype=np.float32)
-
-
-def _vector(raw: Any, n: int, where: str) -> tuple[float, ...]:
-    if (
-        not isinstance(raw, (list, tuple))
-        or len(raw) != n
-        or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in raw)
-    ):
-        raise ModelError(f"{where}: expected a list of {n} numbers, got {raw!r}")
-    return tuple(float(v) for v in raw)
 
 
 @dataclass
@@ -132,38 +114,26 @@ class OnnxModel:
         p = Path(path)
         sidecar = p.with_name(p.name + ".json")
         if not p.is_file():
-            raise ModelError(f"{p}: model file not found")
-        if not sidecar.is_file():
-            raise ModelError(
-                f"{sidecar}: the sidecar of {p.name} is missing (class_names and the "
-                f"input format; see bt_gripper/classify/onnx_model.py)"
-            )
+            raise ModelError(str(p), "model file not found")
+        if not sidecar.exists():
+            raise ModelError(str(sidecar), f"the sidecar of {p.name} is missing (class_names and the "
+                                           "input format; see bt_gripper/classify/onnx_model.py)")
         try:
-            meta = json.loads(sidecar.read_text(encoding="utf-8"))
-        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-            raise ModelError(f"{sidecar}: cannot read: {exc}") from None
-        if not isinstance(meta, dict):
-            raise ModelError(f"{sidecar}: expected a JSON object")
-        names = meta.get("class_names")
-        if (
-            not isinstance(names, list)
-            or len(names) < 2
-            or not all(isinstance(n, str) and n for n in names)
-            or len(set(names)) != len(names)
-        ):
-            raise ModelError(f"{sidecar}: class_names: expected a list of at least two distinct names")
-        spec = OnnxInput.parse(meta.get("input"), f"{sidecar}: input")
-        output = meta.get("output", "logits")
-        if output not in ("logits", "probabilities"):
-            raise ModelError(f"{sidecar}: output: expected 'logits' or 'probabilities', got {output!r}")
+            meta = Fields(inputs.load_json(sidecar, what="sidecar"), str(sidecar), "", _SIDECAR_KEYS)
+        except InputError as exc:
+            raise ModelError.from_input(exc) from None
+        names = meta.strings("class_names", distinct=True, count=(2, MAX_CLASSES))
+        known = tuple(OnnxInput.__dataclass_fields__)
+        spec = OnnxInput.parse(meta.child("input", known, meta.raw("input", {})))
+        output = meta.string("output", "logits", choices=("logits", "probabilities"))
         try:
-            params = FeatureParams.from_dict(meta.get("features") or {})
+            params = FeatureParams.from_dict(meta.child("features", None, meta.raw("features", {})).data)
         except ValueError as exc:
-            raise ModelError(f"{sidecar}: {exc}") from None
+            raise ModelError(str(sidecar), str(exc)) from None
         try:
             net = cv2.dnn.readNetFromONNX(str(p))
         except cv2.error as exc:
-            raise ModelError(f"{p}: OpenCV cannot load this ONNX model: {str(exc).strip()}") from None
+            raise ModelError(str(p), f"OpenCV cannot load this ONNX model: {str(exc).strip()}") from None
         model = cls(net, tuple(names), spec, output, params, str(p))
         model._check_output()
         return model
@@ -172,9 +142,8 @@ class OnnxModel:
         blank = np.zeros((self.input.height, self.input.width, 3), np.uint8)
         out = self._forward(self.input.tensor(blank, blank))
         if out.size != len(self.class_names):
-            raise ModelError(
-                f"{self.source}: the network gives {out.size} outputs for {len(self.class_names)} class_names"
-            )
+            raise ModelError(self.source, f"the network gives {out.size} outputs for {len(self.class_names)} "
+                                          "class_names")
 
     def _forward(self, tensor: np.ndarray) -> np.ndarray:
         self.net.setInput(tensor)

@@ -7,11 +7,21 @@ recall: the share of its frames predicted as it (NaN, printed ``-``, when nothin
 
 from __future__ import annotations
 
+import io
+import textwrap
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-import cv2
 import numpy as np
+
+from bt_gripper.inputs import printable
+
+_TICK_CHARS = 24  # longer class names are shortened (with an ellipsis) on the picture's axes
+_CELL_MIN_IN = 0.5  # a cell holds a three-digit count at 10 pt
+_MATRIX_MIN_IN = 3.0
+_MATRIX_MAX_IN = 30.0  # 3000 px: many classes shrink the cells instead
+_MAX_NUMBERED = 30  # more classes: cells without their counts
+_MAX_TICKED = 100  # more classes: no names on the axes
 
 
 @dataclass(frozen=True)
@@ -40,11 +50,12 @@ class Evaluation:
             return np.where(actual > 0, np.diag(self.matrix) / np.maximum(actual, 1), np.nan)
 
     def table(self) -> str:
-        """Per-class precision, recall and support as aligned text."""
-        width = max([len("label"), *(len(n) for n in self.labels)])
+        """Per-class precision, recall and support as aligned text (names printable)."""
+        names = [printable(name) for name in self.labels]
+        width = max([len("label"), *(len(n) for n in names)])
         lines = [f"{'label':<{width}}  precision  recall  frames"]
         support = self.matrix.sum(axis=1)
-        for name, p, r, s in zip(self.labels, self.precision(), self.recall(), support, strict=True):
+        for name, p, r, s in zip(names, self.precision(), self.recall(), support, strict=True):
             lines.append(f"{name:<{width}}  {_pct(p):>9}  {_pct(r):>6}  {int(s):>6}")
         return "\n".join(lines)
 
@@ -73,67 +84,58 @@ def evaluate(
     return Evaluation(names, matrix)
 
 
-def confusion_image(evaluation: Evaluation, title: str = "", footer: str = "") -> np.ndarray:
-    """A BGR uint8 picture of the confusion matrix: counts in cells shaded by row share.
+def confusion_png(evaluation: Evaluation, title: str = "", footer: str = "") -> bytes:
+    """A PNG of the confusion matrix (matplotlib, through scikit-learn's ``ConfusionMatrixDisplay``):
+    each cell holds its count and is shaded by its share of the true label's frames (viridis,
+    which reads in grey and to colour-blind eyes), with axis titles; sized for the number of
+    classes, long names shortened and the column names turned, so that it reads at 100 %.
 
-    ``footer`` replaces the default last line (the accuracy over the matrix's frames).
+    ``footer`` replaces the default last line of the title (the accuracy over the matrix's frames).
+    matplotlib is imported here only, so that other commands start without it.
     """
-    labels, m = evaluation.labels, evaluation.matrix
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+    from sklearn.metrics import ConfusionMatrixDisplay
+
+    labels = [_tick_label(name) for name in evaluation.labels]
+    m = evaluation.matrix
     n = len(labels)
-    font, scale = cv2.FONT_HERSHEY_SIMPLEX, 0.45
-    cell = 44
-    label_w = max([cv2.getTextSize(name, font, scale, 1)[0][0] for name in labels] + [40]) + 16
-    top = 40 + label_w  # room for the rotated column labels and the title
-    left = label_w + 24
-    width, height = left + n * cell + 16, top + n * cell + 40
-    img = np.full((height, width, 3), 255, np.uint8)
     rows = m.sum(axis=1, keepdims=True)
     share = np.divide(m, np.maximum(rows, 1))
-    for i in range(n):
-        for j in range(n):
-            x0, y0 = left + j * cell, top + i * cell
-            shade = int(255 - 200 * share[i, j])
-            colour = (shade, shade, 255) if i != j else (shade, 255, shade)
-            if m[i, j] == 0:
-                colour = (250, 250, 250)
-            cv2.rectangle(img, (x0, y0), (x0 + cell, y0 + cell), colour, thickness=cv2.FILLED)
-            cv2.rectangle(img, (x0, y0), (x0 + cell, y0 + cell), (200, 200, 200), 1)
-            if m[i, j]:
-                text = str(int(m[i, j]))
-                (tw, th), _ = cv2.getTextSize(text, font, scale, 1)
-                cv2.putText(
-                    img,
-                    text,
-                    (x0 + (cell - tw) // 2, y0 + (cell + th) // 2),
-                    font,
-                    scale,
-                    (0, 0, 0),
-                    1,
-                    cv2.LINE_AA,
-                )
-    for i, name in enumerate(labels):
-        (tw, th), _ = cv2.getTextSize(name, font, scale, 1)
-        cv2.putText(
-            img,
-            name,
-            (left - tw - 8, top + i * cell + (cell + th) // 2),
-            font,
-            scale,
-            (0, 0, 0),
-            1,
-            cv2.LINE_AA,
-        )
-        # Column labels: drawn horizontally on a strip, then turned upright.
-        strip = np.full((cell, label_w, 3), 255, np.uint8)
-        cv2.putText(strip, name, (4, (cell + th) // 2), font, scale, (0, 0, 0), 1, cv2.LINE_AA)
-        upright = cv2.rotate(strip, cv2.ROTATE_90_COUNTERCLOCKWISE)
-        img[top - label_w - 4 : top - 4, left + i * cell : left + (i + 1) * cell] = upright
-    caption = title or "confusion matrix"
-    cv2.putText(
-        img, f"{caption}  (rows: true, columns: predicted)", (8, 22), font, 0.5, (0, 0, 0), 1, cv2.LINE_AA
-    )
+    cell_in = min(max(_MATRIX_MIN_IN / n, _CELL_MIN_IN), _MATRIX_MAX_IN / n)
+    side_in = n * cell_in
+    figure = Figure(figsize=(side_in + 2.5, side_in + 1.5), dpi=100)
+    FigureCanvasAgg(figure)  # drawn by Agg, without pyplot's global figures or a display
+    ax = figure.add_subplot()
+    display = ConfusionMatrixDisplay(share, display_labels=labels if n <= _MAX_TICKED else None)
+    turned = n > 3 or max(len(name) for name in labels) > 6
+    display.plot(ax=ax, cmap="viridis", colorbar=False, include_values=n <= _MAX_NUMBERED,
+                 xticks_rotation=45 if turned else "horizontal", im_kw={"vmin": 0.0, "vmax": 1.0})
+    if display.text_ is not None:
+        for (i, j), text in np.ndenumerate(display.text_):
+            text.set_text(str(int(m[i, j])) if m[i, j] else "")
+    if turned:
+        for tick in ax.get_xticklabels():
+            tick.set_horizontalalignment("right")
+            tick.set_rotation_mode("anchor")
+    if n > _MAX_TICKED:
+        ax.set_xticks([])
+        ax.set_yticks([])
+    ax.set_xlabel("predicted label")
+    ax.set_ylabel("true label")
+    bar = figure.colorbar(display.im_, ax=ax, fraction=0.046, pad=0.04)
+    bar.set_label("share of the true label's frames")
     if not footer:
         total = evaluation.total
         footer = f"accuracy {100 * evaluation.accuracy:.1f}% of {total} frames" if total else "no frames"
-    cv2.putText(img, footer, (8, height - 14), font, 0.5, (0, 0, 0), 1, cv2.LINE_AA)
-    return img
+    width_chars = max(40, round((side_in + 2.5) * 12))
+    heading = "\n".join(textwrap.wrap(printable(title or "confusion matrix", 300), width_chars)
+                        + textwrap.wrap(footer, width_chars))
+    ax.set_title(heading, fontsize=10, loc="left")
+    buffer = io.BytesIO()
+    figure.savefig(buffer, format="png", bbox_inches="tight", pad_inches=0.15)
+    return buffer.getvalue()
+
+
+def _tick_label(name: str) -> str:
+    return printable(name, _TICK_CHARS)

@@ -70,7 +70,7 @@ def grasp_images_function() -> GraspImages:
         fn = getattr(module, "grasp_images", None)
         if callable(fn):
             return fn
-    raise SimDataError("the simulated cell has no grasp_images() in drivers.sim.objects")
+    raise SimDataError("drivers.sim.objects", "the simulated cell has no grasp_images()")
 
 
 def perception_area(config: dict[str, Any]) -> AreaMeasure:

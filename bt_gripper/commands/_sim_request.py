@@ -16,6 +16,11 @@ from typing import Any
 
 import numpy as np
 
+from bt_gripper import inputs
+from bt_gripper.classify.errors import LocatedError
+
+from ._tactile_io import number_option
+
 DEFAULT_TRAIN_SEEDS = "0:100"
 DEFAULT_COUNT = 1
 DEFAULT_GRAIN_SHARE = 0.5
@@ -32,10 +37,17 @@ DEFAULT_TRAIN_TRIAL_SEED = 7001
 TRIAL_MAX_SECONDS = 180.0
 """Tree time a data-collecting trial may take (a singulation reaches classify in ~25 s)."""
 SOURCES = ("grasp", "trial")
+MAX_COUNT = 100
+"""Frames per grasp."""
+MAX_TRIALS = 1000
+"""Trials per object."""
+MAX_JOBS = 64
+MAX_SEED = 2**32
+"""Seeds of the grasp frames lie below this (the renderer's generators take 32-bit seeds)."""
 
 
-class SimDataError(ValueError):
-    """Bad request for simulated data (unknown object, empty seed range, ...)."""
+class SimDataError(LocatedError):
+    """Bad request for simulated data: ``SimDataError(option, message)``."""
 
 
 @dataclass(frozen=True)
@@ -119,14 +131,14 @@ def add_sim_arguments(
     )
     parser.add_argument(
         "--count",
-        type=int,
+        type=number_option(ge=1, le=MAX_COUNT, integer=True),
         default=DEFAULT_COUNT,
         metavar="N",
-        help=f"frames per grasp (default {DEFAULT_COUNT})",
+        help=f"frames per grasp, 1..{MAX_COUNT} (default {DEFAULT_COUNT})",
     )
     parser.add_argument(
         "--grain-share",
-        type=float,
+        type=number_option(ge=0, le=1),
         default=DEFAULT_GRAIN_SHARE,
         metavar="F",
         help=f"share of grasps with residual grains, 0..1 (default {DEFAULT_GRAIN_SHARE})",
@@ -147,15 +159,15 @@ def add_sim_arguments(
     )
     parser.add_argument(
         "--trials",
-        type=int,
+        type=number_option(ge=0, le=MAX_TRIALS, integer=True),
         default=default_trials,
         metavar="N",
-        help=f"also the classify frame of N singulation trials per object, 0 for none "
+        help=f"also the classify frame of N singulation trials per object, 0 for none, at most {MAX_TRIALS} "
         f"(default {default_trials})",
     )
     parser.add_argument(
         "--trial-seed",
-        type=int,
+        type=number_option(ge=0, le=2**63 - 1, integer=True),
         default=default_trial_seed,
         metavar="S",
         help=f"series seed of those trials, as trials --seed S (default {default_trial_seed})",
@@ -168,10 +180,10 @@ def add_sim_arguments(
     )
     parser.add_argument(
         "--jobs",
-        type=int,
+        type=number_option(ge=1, le=MAX_JOBS, integer=True),
         default=None,
         metavar="J",
-        help=f"worker processes that render the frames (default: the cores, here {_cores()})",
+        help=f"worker processes that render the frames, 1..{MAX_JOBS} (default: the cores, here {_cores()})",
     )
 
 
@@ -179,6 +191,7 @@ def parse_seeds(text: str) -> range:
     """``START:STOP`` (or a single seed, or ``none``) as a range; SimDataError if malformed."""
     if text.strip().lower() == "none":
         return range(0)
+    shown = inputs.printable(repr(text), 60)
     try:
         if ":" in text:
             start, stop = (int(v) for v in text.split(":", 1))
@@ -186,9 +199,9 @@ def parse_seeds(text: str) -> range:
             start = int(text)
             stop = start + 1
     except ValueError:
-        raise SimDataError(f"--seeds {text!r}: expected START:STOP with integers, e.g. 0:40") from None
-    if stop <= start or start < 0:
-        raise SimDataError(f"--seeds {text!r}: expected 0 <= START < STOP")
+        raise SimDataError("--seeds", f"{shown}: expected START:STOP with integers, e.g. 0:40") from None
+    if not 0 <= start < stop <= MAX_SEED:
+        raise SimDataError("--seeds", f"{shown}: expected 0 <= START < STOP <= {MAX_SEED}")
     return range(start, stop)
 
 
@@ -198,8 +211,9 @@ def parse_area_range(text: str) -> tuple[float, float]:
         parts = [float(v) for v in text.split(":")] if ":" in text else [float(text)] * 2
     except ValueError:
         parts = []
-    if len(parts) != 2 or not 0 < parts[0] <= parts[1] <= 10:
-        raise SimDataError(f"--area-range {text!r}: expected LO:HI (or one factor) with 0 < LO <= HI <= 10")
+    if len(parts) != 2 or not 0 < parts[0] <= parts[1] <= 10:  # NaN fails every comparison
+        raise SimDataError("--area-range", f"{inputs.printable(repr(text), 60)}: expected LO:HI (or one "
+                                           "factor) with 0 < LO <= HI <= 10")
     return parts[0], parts[1]
 
 
@@ -207,12 +221,13 @@ def catalogue(config: dict[str, Any]) -> list[str]:
     """Object names of the configuration's ``objects:`` catalogue, in file order."""
     objects = config.get("objects")
     if not isinstance(objects, dict) or not objects:
-        raise SimDataError("objects: the configuration has no object catalogue (configs/objects.yaml)")
+        raise SimDataError("objects", "the configuration has no object catalogue (configs/objects.yaml)")
     return [str(name) for name in objects]
 
 
 def sim_request(args: argparse.Namespace, config: dict[str, Any]) -> SimRequest:
-    """The request from the command's options; SimDataError naming the bad option."""
+    """The request from the command's options (their types and ranges checked by the parser);
+    SimDataError naming the bad option."""
     known = catalogue(config)
     if args.objects.strip() == "all":
         names = known
@@ -220,26 +235,15 @@ def sim_request(args: argparse.Namespace, config: dict[str, Any]) -> SimRequest:
         names = [n.strip() for n in args.objects.split(",") if n.strip()]
         unknown = [n for n in names if n not in known]
         if unknown or not names:
-            raise SimDataError(
-                f"--objects: unknown object {unknown[0] if unknown else '(none)'!r}; "
-                f"known: {', '.join(known)}"
-            )
-    if not 1 <= args.count <= 100:
-        raise SimDataError(f"--count: expected 1..100, got {args.count}")
-    if not 0.0 <= args.grain_share <= 1.0:
-        raise SimDataError(f"--grain-share: expected 0..1, got {args.grain_share}")
-    if args.area not in AREAS:
-        raise SimDataError(f"--area: expected one of {', '.join(AREAS)}, got {args.area!r}")
-    if not 0 <= args.trials <= 1000:
-        raise SimDataError(f"--trials: expected 0..1000, got {args.trials}")
-    if args.trial_seed < 0:
-        raise SimDataError(f"--trial-seed: expected an integer >= 0, got {args.trial_seed}")
-    if args.jobs is not None and args.jobs < 1:
-        raise SimDataError(f"--jobs: expected an integer >= 1, got {args.jobs}")
+            shown = inputs.printable(repr(unknown[0]), 60) if unknown else "(none)"
+            raise SimDataError("--objects", f"unknown object {shown}; known: {', '.join(known)}")
     seeds = parse_seeds(args.seeds)
     area_range = parse_area_range(args.area_range)
     if not len(seeds) and not args.trials:
-        raise SimDataError("--seeds none and --trials 0: no simulated frames asked for")
+        raise SimDataError("--seeds", "--seeds none and --trials 0: no simulated frames asked for")
+    grasp_frames = len(names) * len(seeds) * args.count
+    inputs.check_count(grasp_frames + len(names) * args.trials, "presses", "simulated frames",
+                       "--seeds" if grasp_frames > inputs.CAPS.presses else "--trials")
     if args.trials:
         _check_tree(args.tree, config)
     return SimRequest(
@@ -262,13 +266,14 @@ def _check_tree(tree: str, config: dict[str, Any]) -> None:
     from bt_gripper.engine.registry import builtin_registry
     from bt_gripper.errors import InputError
 
+    place = f"--tree {inputs.printable(tree, 200)}"
     try:
         loaded = TreeLoader(builtin_registry(), config).load(tree)
     except InputError as exc:
-        raise SimDataError(f"--tree {tree}: {exc}") from None
+        raise SimDataError(place, exc.diagnostics[0].message) from None
     skills = {getattr(getattr(n, "MANIFEST", None), "name", None) for n in loaded.iter_nodes()}
     if "classify" not in skills:
-        raise SimDataError(f"--tree {tree}: the tree has no classify skill, so no frame to collect")
+        raise SimDataError(place, "the tree has no classify skill, so no frame to collect")
 
 
 def grains_for(name: str, seed: int, grain_share: float) -> int:

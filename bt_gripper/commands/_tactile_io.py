@@ -3,23 +3,39 @@
 The perception package is pure (no I/O); this module reads what it needs from disk: the
 ``.npz`` colour-to-slope tables that ``calibrate-tactile`` writes, and the contact detector the
 ``tactile:`` configuration asks for (``method: depth`` loads its ``calibration:``).
+
+A calibration is checked for what it *means* as well as for its form, when it is written
+(:func:`write_calibration`) and when it is loaded (:func:`check_calibration`, which the
+configuration check calls): a table that maps every colour change to one slope, slopes no gel
+has, or a slope gain that is huge, near zero or not finite would blind the depth detector, so
+that a grasp never sees contact.
 """
 
 from __future__ import annotations
 
-import zipfile
+import functools
+import io
+import math
+import sys
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
+from typing import Any
 
 import cv2
 import numpy as np
 
+from bt_gripper import inputs
+from bt_gripper.errors import InputError
 from bt_gripper.perception.config import ContactParams
 from bt_gripper.perception.contact import ContactDetector
-from bt_gripper.perception.depth import DepthCalibration
+from bt_gripper.perception.depth import GAIN_TERMS, DepthCalibration
 from bt_gripper.perception.reference import Reference
 
 SCALE_TOLERANCE = 0.01  # a calibration's mm/px may differ from the configured one by this share
 IMAGE_SUFFIXES = {".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff"}
+MIN_SIDE_PX = 8
+"""The smallest tactile image side read: the detectors work at half size, and below 4 px there
+its drift blocks are empty; a frame this small is no GelSight frame anyway."""
 _SHIPPED = Path(__file__).resolve().parents[1] / "perception" / "calibrations"
 DEFAULT_CALIBRATION = _SHIPPED / "gelsight_mini.npz"
 SIM_CALIBRATION = _SHIPPED / "sim_gelsight.npz"
@@ -27,39 +43,177 @@ SIM_CALIBRATION = _SHIPPED / "sim_gelsight.npz"
 # lights shade slopes differently: each reads the other's frames wrong).
 SHIPPED_CALIBRATIONS = {"default": DEFAULT_CALIBRATION, "sim": SIM_CALIBRATION}
 
+# What a calibration may hold to mean something (the shipped tables: slopes up to 1.03, a
+# spread of 0.8 or more, slope gains 0.82 to 1.48, coefficients below 2).
+_ARRAYS = ("version", "table", "bin_grey", "range_grey", "mm_per_px", "ball_diameter_mm", "presses",
+           "gain_coef", "gain_range")
+_INTEGERS = ("version", "presses")
+_MAX_SLOPE = 10.0  # a gel surface steeper than 84 degrees: no press makes one
+_MIN_SLOPE_SPREAD = 1e-3  # slopes that differ less over every colour change: one slope for all
+_MAX_BINS = 256  # the lookup's index is 8 bits
+_GAIN_LIMITS = (0.1, 10.0)  # the LEDs light the rim less, but not ten times less (or more)
+_MAX_GAIN_COEF = 50.0
 
+def reporting_input_errors(run: Callable[..., int]) -> Callable[..., int]:
+    """A command's ``run`` that prints an :class:`InputError` and returns 2, also when a test
+    calls it directly (the CLI would do the same)."""
+
+    @functools.wraps(run)
+    def wrapper(*args: Any, **kwargs: Any) -> int:
+        try:
+            return run(*args, **kwargs)
+        except InputError as exc:
+            print(exc, file=sys.stderr)
+            return 2
+
+    return wrapper
+
+
+def number_option(*, gt: float | None = None, ge: float | None = None, le: float | None = None,
+                  integer: bool = False) -> Any:
+    """:func:`inputs.number_option` with every bound given: it formats the words of all three
+    bounds whether they are set or not, so a missing one fails on every value (a TypeError that
+    argparse reports as an invalid value); until that is fixed there, a missing bound is
+    infinite, which refuses nothing a missing bound would not."""
+    return inputs.number_option(gt=-math.inf if gt is None else gt, ge=-math.inf if ge is None else ge,
+                                le=math.inf if le is None else le, integer=integer)
+
+
+# -- images -------------------------------------------------------------------------------------
+def read_image(path: Path, *, what: str = "image") -> np.ndarray:
+    """A BGR uint8 image, its header checked before decoding (:func:`inputs.read_image`);
+    InputError naming the file if it is missing, unreadable, too large or too small."""
+    return inputs.read_image(path, cv2.IMREAD_COLOR, what=what, min_side_px=MIN_SIDE_PX)
+
+
+def image_files(path: Path) -> list[Path]:
+    """``path`` itself, or the images in the folder ``path`` (sorted); InputError if none."""
+    if path.is_dir():
+        found = sorted(p for p in path.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES)
+        if not found:
+            raise InputError.at(str(path), f"no images in this folder ({', '.join(sorted(IMAGE_SUFFIXES))})")
+        return found
+    return [path]
+
+
+def check_size(path: Path, size_wh: tuple[int, int], reference: Reference) -> None:
+    """InputError at ``path`` unless an image of ``size_wh`` fits the reference."""
+    height, width = reference.shape[:2]
+    if size_wh != (width, height):
+        raise InputError.at(str(path), f"size {size_wh[0]}x{size_wh[1]} differs from the reference's "
+                                       f"{width}x{height}")
+
+
+def read_reference(paths: Sequence[Path]) -> Reference:
+    """The average of the no-contact frames at ``paths``, read one at a time."""
+    total: np.ndarray | None = None
+    for path in paths:
+        frame = read_image(path, what="reference image")
+        if total is None:
+            total = np.zeros(frame.shape, np.float32)
+        elif frame.shape != total.shape:
+            raise InputError.at(str(path), f"size {frame.shape[1]}x{frame.shape[0]} differs from the other "
+                                           f"reference images' {total.shape[1]}x{total.shape[0]}")
+        cv2.accumulate(frame, total)
+    if total is None:
+        raise InputError.at("--reference", "no reference images")
+    total /= np.float32(len(paths))
+    total.setflags(write=False)
+    return Reference(total, len(paths))
+
+
+# -- calibrations -------------------------------------------------------------------------------
 def calibration_path(name: str) -> Path:
     """The file of a ``calibration:`` value (``default``: the shipped GelSight Mini table;
     ``sim``: the simulated sensor's; anything else: a path)."""
     return SHIPPED_CALIBRATIONS.get(name, Path(name))
 
 
+def _form_problem(data: Mapping[str, np.ndarray]) -> str | None:
+    """What is wrong with the kinds and shapes of a calibration's arrays (before they are used)."""
+    for name, array in data.items():
+        kinds = "iu" if name in _INTEGERS else "iuf"
+        if array.dtype.kind not in kinds:
+            want = "integers" if name in _INTEGERS else "numbers"
+            return f"{name}: expected {want}, got {array.dtype} values"
+        if array.dtype.kind == "f" and not np.isfinite(array).all():
+            return f"{name}: holds values that are not finite (NaN or inf)"
+    for name, shape in (("gain_coef", (GAIN_TERMS,)), ("gain_range", (2,))):
+        if name in data and data[name].shape != shape:
+            return f"{name}: expected shape {shape}, got {data[name].shape}"
+    for name, array in data.items():
+        if name not in ("table", "gain_coef", "gain_range") and array.shape != ():
+            return f"{name}: expected one number, got an array of shape {array.shape}"
+    table = data.get("table")
+    if table is not None and table.dtype.kind != "f":
+        return f"table: expected float16, float32 or float64 slopes, got {table.dtype}"
+    diameter = data.get("ball_diameter_mm")
+    if diameter is not None and not float(diameter) > 0:
+        return f"ball_diameter_mm: expected a value > 0, got {float(diameter):g}"
+    return None
+
+
+def calibration_problem(calibration: DepthCalibration) -> str | None:
+    """Why ``calibration`` would blind the depth detector, or None if it can work."""
+    if not 2 <= calibration.bins <= _MAX_BINS:
+        return (f"bin_grey {calibration.bin_grey:g} and range_grey {calibration.range_grey:g} give "
+                f"{calibration.bins} bins per colour; expected 2 to {_MAX_BINS}")
+    if calibration.presses < 0:
+        return f"presses: expected a count >= 0, got {calibration.presses}"
+    slopes = calibration.table.reshape(-1, 2)
+    steepest = float(np.abs(slopes).max())
+    if steepest > _MAX_SLOPE:
+        return (f"the table holds slopes up to {steepest:.3g}; a pressed gel is never steeper than "
+                f"{_MAX_SLOPE:g}")
+    spread = float(np.ptp(slopes, axis=0).max())
+    if spread < _MIN_SLOPE_SPREAD:
+        gx, gy = (float(v) for v in slopes[0])
+        return (f"the table maps every colour change to the same slope ({gx:.3g}, {gy:.3g}): the "
+                "depth detector would never see contact")
+    coef = np.asarray(calibration.gain_coef, np.float64)
+    if not np.isfinite(coef).all() or float(np.abs(coef).max()) > _MAX_GAIN_COEF:
+        return (f"the slope gain's coefficients {coef.tolist()} are not finite numbers within "
+                f"+-{_MAX_GAIN_COEF:g}")
+    low, high = calibration.gain_range
+    lo, hi = _GAIN_LIMITS
+    if not (math.isfinite(low) and math.isfinite(high) and lo <= low <= high <= hi):
+        return (f"the slope gain ranges {low:.3g}..{high:.3g}; a sensor's lies within {lo:g}..{hi:g} "
+                "(the shipped tables: 0.82..1.48)")
+    return None
+
+
 def read_calibration(name: str) -> DepthCalibration:
-    """The calibration at ``name``; ValueError (with the path) if it cannot be read."""
+    """The calibration at ``name``, checked for form and meaning; ValueError (with the path) if
+    it cannot be read or could not work. Its arrays' sizes are checked before they are inflated
+    (``inputs.array_mib``), and pickles are never loaded (they can run code)."""
     path = calibration_path(name)
-    if not path.is_file():
+    if not path.exists():
         raise ValueError(f"{path}: no such calibration file (make one with calibrate-tactile, "
                          "or use a shipped one: 'default' for the GelSight Mini, 'sim' in the sim)")
-    not_npz = "not the .npz archive calibrate-tactile writes"
     try:
-        # allow_pickle stays off: a calibration holds arrays only, and a pickle can run code.
-        loaded = np.load(path, allow_pickle=False)
-    except (ValueError, zipfile.BadZipFile, EOFError) as exc:  # not .npy/.npz, or cut short
-        raise ValueError(f"{path}: not a readable tactile calibration ({not_npz})") from exc
-    except OSError as exc:
-        raise ValueError(f"{path}: not a readable tactile calibration ({exc})") from exc
-    if not isinstance(loaded, np.lib.npyio.NpzFile):
-        raise ValueError(f"{path}: not a readable tactile calibration ({not_npz})")
+        data = inputs.npz_arrays(path, _ARRAYS, what="calibration")
+    except InputError as exc:
+        reason = exc.diagnostics[0].message
+        if "not an .npz archive" in reason:
+            reason = f"not the .npz archive calibrate-tactile writes: {reason}"
+        raise ValueError(f"{path}: not a readable tactile calibration ({reason})") from None
+    problem = _form_problem(data)
+    if problem is not None:
+        raise ValueError(f"{path}: not a readable tactile calibration ({problem})")
     try:
-        with loaded as data:
-            return DepthCalibration.from_arrays({k: data[k] for k in data.files})
-    except (ValueError, KeyError, OSError, zipfile.BadZipFile, EOFError) as exc:
-        raise ValueError(f"{path}: not a readable tactile calibration ({exc})") from exc
+        calibration = DepthCalibration.from_arrays(data)
+    except (ValueError, KeyError, OverflowError) as exc:
+        raise ValueError(f"{path}: not a readable tactile calibration ({exc})") from None
+    problem = calibration_problem(calibration)
+    if problem is not None:
+        raise ValueError(f"{path}: not a usable tactile calibration: {problem}; make it again with "
+                         "calibrate-tactile (docs/tactile.md)")
+    return calibration
 
 
 def check_calibration(name: str, mm_per_px: float) -> DepthCalibration:
-    """The calibration at ``name`` if it was made at ``mm_per_px``; ValueError (with the path)
-    if it cannot be read or was made at another scale."""
+    """The calibration at ``name`` if it can work and was made at ``mm_per_px``; ValueError (with
+    the path) if it cannot be read, would blind the detector or was made at another scale."""
     calibration = read_calibration(name)
     # The table's slopes were paired with a sphere drawn at the calibration's scale.
     if abs(calibration.mm_per_px / mm_per_px - 1.0) > SCALE_TOLERANCE:
@@ -70,12 +224,20 @@ def check_calibration(name: str, mm_per_px: float) -> DepthCalibration:
 
 
 def write_calibration(path: Path, calibration: DepthCalibration) -> None:
-    """Save a calibration (the table as float16: half the size, far below its own error)."""
+    """Save a calibration (the table as float16: half the size, far below its own error), or,
+    if what would be saved could not work, raise InputError at ``path`` and write nothing."""
     arrays = calibration.arrays()
-    arrays["table"] = arrays["table"].astype(np.float16)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with path.open("wb") as handle:
-        np.savez_compressed(handle, **arrays)
+    with np.errstate(over="ignore"):  # slopes beyond float16 become inf: refused just below
+        arrays["table"] = arrays["table"].astype(np.float16)
+    problem = _form_problem(arrays)
+    if problem is None:
+        problem = calibration_problem(DepthCalibration.from_arrays(arrays))
+    if problem is not None:
+        raise InputError.at(str(path), f"the fitted calibration could not work: {problem}; nothing "
+                                       "written (check the presses, --diameter-mm and --shrink-px)")
+    buffer = io.BytesIO()
+    np.savez_compressed(buffer, **arrays)
+    inputs.write_output(path, buffer.getvalue(), "calibration")
 
 
 def contact_detector(reference: Reference, params: ContactParams, *, mm_per_px: float) -> ContactDetector:
@@ -84,23 +246,3 @@ def contact_detector(reference: Reference, params: ContactParams, *, mm_per_px: 
     if params.method == "depth" and params.calibration:
         calibration = check_calibration(params.calibration, mm_per_px)
     return ContactDetector(reference, params, mm_per_px=mm_per_px, calibration=calibration)
-
-
-def read_image(path: Path) -> np.ndarray:
-    """A BGR uint8 image; ValueError naming the file if it is missing or unreadable."""
-    if not path.is_file():
-        raise ValueError(f"{path}: no such file")
-    image = cv2.imread(str(path), cv2.IMREAD_COLOR)
-    if image is None:
-        raise ValueError(f"{path}: not an image OpenCV can read")
-    return image
-
-
-def image_files(path: Path) -> list[Path]:
-    """``path`` itself, or the images in the folder ``path`` (sorted); ValueError if none."""
-    if path.is_dir():
-        found = sorted(p for p in path.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES)
-        if not found:
-            raise ValueError(f"{path}: no images in this folder")
-        return found
-    return [path]

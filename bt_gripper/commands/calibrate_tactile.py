@@ -12,26 +12,43 @@ prints every press's contact circle, its reconstructed deepest point, and how fa
 falls from there to the circle against the ball's cap over the circle (1.00 is right).
 ``--from-sim`` renders the reference and the presses with the simulated cell's sensor (the
 ``sim.tactile`` configuration) instead: the shipped ``calibration: sim`` is made so. See
-docs/tactile.md. Exit status: 0 done, 2 bad input (unreadable images, too few usable presses).
+docs/tactile.md. Every image's header and ``--out`` are checked before the fit. A fitted table
+that could not work (every colour change mapped to one slope, slopes or a slope gain no sensor
+has, e.g. from a ``--shrink-px`` that leaves no pixel inside the contact circles) is refused
+and nothing is written. Exit status: 0 done, 2 bad input (unreadable images, too few usable
+presses, an unusable fit, an ``--out`` that cannot be written).
 """
 
 from __future__ import annotations
 
 import argparse
-import sys
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from bt_gripper import inputs
+from bt_gripper.errors import InputError
 from bt_gripper.fields import ConfigFieldError
 from bt_gripper.perception.calibration import fit_calibration
 from bt_gripper.perception.config import TactileConfig
 from bt_gripper.perception.reference import Reference
 
-from ._tactile_io import image_files, read_image, write_calibration
+from ._tactile_io import (
+    check_size,
+    image_files,
+    number_option,
+    read_image,
+    read_reference,
+    reporting_input_errors,
+    write_calibration,
+)
 
 EXIT_OK, EXIT_BAD_INPUT = 0, 2
+MIN_PRESSES = 3
+MAX_DIAMETER_MM = 100.0  # larger than the gel is long (the Mini's: 20 mm)
+MAX_SHRINK_PX = 50.0  # more than the radius of any contact circle on a 320x240 frame
 
 
 def configure_parser(parser: argparse.ArgumentParser) -> None:
@@ -43,40 +60,38 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
                         help="folder(s) or files of presses of the ball")
     parser.add_argument("--from-sim", action="store_true",
                         help="render the reference and the presses with the simulated sensor instead")
-    parser.add_argument("--presses", type=int, default=40, metavar="N",
-                        help="with --from-sim: how many presses to render (default 40)")
-    parser.add_argument("--diameter-mm", type=float, required=True, metavar="D",
-                        help="the ball's diameter, mm")
+    parser.add_argument("--presses", type=number_option(ge=MIN_PRESSES, integer=True), default=40,
+                        metavar="N", help="with --from-sim: how many presses to render (default 40; at most "
+                        "inputs.presses)")
+    parser.add_argument("--diameter-mm", type=number_option(gt=0, le=MAX_DIAMETER_MM), required=True,
+                        metavar="D", help=f"the ball's diameter, mm (0 to {MAX_DIAMETER_MM:g})")
     parser.add_argument("--out", required=True, metavar="CAL.npz", help="calibration file to write")
     parser.add_argument("--pattern", default="*", metavar="GLOB",
                         help="only the images of --balls folders whose name matches (e.g. 'ball_6.310mm_*')")
-    parser.add_argument("--shrink-px", type=float, default=1.0, metavar="PX",
-                        help="contact circles are shrunk by this much to stay on the ball (default 1)")
+    parser.add_argument("--shrink-px", type=number_option(ge=0, le=MAX_SHRINK_PX), default=1.0,
+                        metavar="PX", help="contact circles are shrunk by this much to stay on the ball "
+                        f"(default 1, at most {MAX_SHRINK_PX:g})")
 
 
+@reporting_input_errors
 def run(args: argparse.Namespace, config: dict[str, Any]) -> int:
-    """Fits and writes the calibration; 0 done, 2 bad input."""
+    """Fits and writes the calibration; 0 done, 2 bad input (nothing written)."""
     try:
         tactile = TactileConfig.from_config(config)
     except ConfigFieldError as exc:
-        print(f"calibrate-tactile: bad configuration: {exc}", file=sys.stderr)
-        return EXIT_BAD_INPUT
+        raise InputError.at(exc.key, exc.message) from None
+    out = inputs.writable_path(args.out, "calibration")
+    mm_per_px = tactile.mm_per_px
+    if args.from_sim:
+        reference, paths, presses, mm_per_px = _from_sim(args, config)
+    else:
+        reference, paths, presses = _from_files(args)
     try:
-        if not args.diameter_mm > 0:
-            raise ValueError(f"--diameter-mm: expected a value > 0, got {args.diameter_mm:g}")
-        mm_per_px = tactile.mm_per_px
-        if args.from_sim:
-            reference, paths, presses, mm_per_px = _from_sim(args, config)
-        else:
-            reference, paths, presses = _from_files(args)
-        result = fit_calibration(reference, presses, diameter_mm=args.diameter_mm,
-                                 mm_per_px=mm_per_px, params=tactile.contact,
-                                 shrink_px=args.shrink_px)
-        out = Path(args.out)
-        write_calibration(out, result.calibration)
-    except (ValueError, OSError) as exc:
-        print(f"calibrate-tactile: {exc}", file=sys.stderr)
-        return EXIT_BAD_INPUT
+        result = fit_calibration(reference, presses, diameter_mm=args.diameter_mm, mm_per_px=mm_per_px,
+                                 params=tactile.contact, shrink_px=args.shrink_px)
+    except ValueError as exc:  # too few usable presses
+        raise InputError.at("--from-sim" if args.from_sim else "--balls", str(exc)) from None
+    write_calibration(out, result.calibration)
     checks = {c.index: (c, ratio, deepest) for c, ratio, deepest
               in zip(result.contacts, result.depth_ratio, result.max_depth_mm, strict=True)}
     print(f"calibrate-tactile: {len(paths)} images, ball {args.diameter_mm:g} mm, "
@@ -84,21 +99,22 @@ def run(args: argparse.Namespace, config: dict[str, Any]) -> int:
     found = {c.index: c for c in result.circles}
     rejected = dict(result.rejected)
     for index, path in enumerate(paths):
+        name = inputs.printable(path.name)
         circle = found.get(index)
         if circle is None:
-            print(f"  {path.name}: no press found")
+            print(f"  {name}: no press found")
             continue
         if index in rejected:
-            print(f"  {path.name}: {rejected[index]}; skipped")
+            print(f"  {name}: {rejected[index]}; skipped")
             continue
         if index not in checks:
             (cx, cy), r = circle.center_px, circle.radius_px
-            print(f"  {path.name}: region ({cx:.1f}, {cy:.1f}) px, radius {r:.1f} px; "
+            print(f"  {name}: region ({cx:.1f}, {cy:.1f}) px, radius {r:.1f} px; "
                   "partly off the gel, skipped")
             continue
         contact, ratio, deepest = checks[index]
         (cx, cy), r = contact.center_px, contact.radius_px
-        print(f"  {path.name}: contact circle ({cx:.1f}, {cy:.1f}) px, radius {r:.1f} px; deepest "
+        print(f"  {name}: contact circle ({cx:.1f}, {cy:.1f}) px, radius {r:.1f} px; deepest "
               f"{deepest:.2f} mm; depth drop to the circle {ratio:.2f} x the ball's cap")
     ratios = sorted(result.depth_ratio)
     print(f"{result.calibration.presses} presses used; depth drop / cap median "
@@ -107,21 +123,20 @@ def run(args: argparse.Namespace, config: dict[str, Any]) -> int:
     return EXIT_OK
 
 
-def _from_files(args: argparse.Namespace) -> tuple[Reference, list[Path], list[np.ndarray]]:
+def _from_files(args: argparse.Namespace) -> tuple[Reference, list[Path], Iterator[np.ndarray]]:
+    """The reference, the press images' paths (headers checked) and their frames, read one at
+    a time."""
     for option, value in (("--reference", args.reference), ("--balls", args.balls)):
         if not value:
-            raise ValueError(f"{option} is needed (or --from-sim)")
-    refs = [p for name in args.reference for p in image_files(Path(name))]
-    reference = Reference.from_frames([read_image(p) for p in refs])
+            raise InputError.at(option, f"{option} is needed (or --from-sim)")
+    reference = read_reference([p for name in args.reference for p in image_files(Path(name))])
     paths = [p for name in args.balls for p in _matching(Path(name), args.pattern)]
     if not paths:
-        raise ValueError(f"--balls: no images match {args.pattern!r}")
-    presses = [read_image(p) for p in paths]
-    for path, image in zip(paths, presses, strict=True):
-        if image.shape != reference.shape:
-            raise ValueError(f"{path}: size {image.shape[1]}x{image.shape[0]} differs from the "
-                             f"reference's {reference.shape[1]}x{reference.shape[0]}")
-    return reference, paths, presses
+        raise InputError.at("--balls", f"no images match {inputs.printable(args.pattern)!r}")
+    inputs.check_count(len(paths), "presses", "ball press images", "--balls")
+    for path in paths:  # every header before the fit: a bad image is found in a second, not minutes
+        check_size(path, inputs.image_size(path), reference)
+    return reference, paths, (read_image(p) for p in paths)
 
 
 def _from_sim(args: argparse.Namespace,
@@ -133,9 +148,8 @@ def _from_sim(args: argparse.Namespace,
     from drivers.sim.gelsight import GelSightRenderer
 
     if args.reference or args.balls:
-        raise ValueError("--from-sim renders its own frames: give no --reference or --balls")
-    if args.presses < 3:
-        raise ValueError(f"--presses: expected at least 3, got {args.presses}")
+        raise InputError.at("--from-sim", "--from-sim renders its own frames: give no --reference or --balls")
+    inputs.check_count(args.presses, "presses", "presses to render", "--presses")
     sim = parse_sim_config(config)  # the sim.tactile sensor, and the seed (--seed)
     renderer = GelSightRenderer(sim.tactile.render, seed=sim.seed)
     references, presses = ball_presses(renderer, diameter_mm=args.diameter_mm, count=args.presses,

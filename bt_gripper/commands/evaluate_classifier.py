@@ -23,8 +23,9 @@ folds, each trial or session folder wholly in one fold), which favours the basel
 per-class table. Writes ``confusion.png`` and ``evaluation.json`` (accuracy, the baseline's,
 labels, matrix, misclassified frames, and per kind of simulated frame its matrix) into
 ``--out DIR``, by default into a new run folder ``runs/<UTC stamp>-evaluate-classifier``
-(``records.dir``), never next to the model. Exit status: 0 done, 1 accuracy below
-``--min-accuracy``, 2 bad input.
+(``records.dir``), never next to the model. The model, the data, ``--train`` and the output
+folder are checked before any frame is classified: a bad one is one error line naming it.
+Exit status: 0 done, 1 accuracy below ``--min-accuracy``, 2 bad input.
 """
 
 from __future__ import annotations
@@ -38,23 +39,26 @@ from typing import Any
 
 import numpy as np
 
-from bt_gripper.classify.dataset import DatasetError
+from bt_gripper import inputs
+from bt_gripper.classify.errors import LocatedError
+from bt_gripper.errors import InputError
 
 from ._classifier_data import (
     SOURCES,
-    SimDataError,
     add_sim_arguments,
     folder_triples,
     print_missing,
     sim_request,
     sim_triples,
 )
+from ._tactile_io import number_option, reporting_input_errors
 
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT = 0, 1, 2
 DEFAULT_HELD_OUT_SEEDS = "1000:1010"
 DEFAULT_HELD_OUT_TRIALS = 15
 DEFAULT_HELD_OUT_TRIAL_SEED = 0
 NO_CONTACT = "(no contact)"
+COMMAND = "evaluate-classifier"
 
 
 def configure_parser(parser: argparse.ArgumentParser) -> None:
@@ -82,7 +86,7 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--min-accuracy",
-        type=float,
+        type=number_option(ge=0, le=1),
         default=0.0,
         metavar="A",
         help="exit 1 when the accuracy (0..1) is below this (default 0)",
@@ -95,13 +99,15 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
     )
 
 
+@reporting_input_errors
 def run(args: argparse.Namespace, config: dict[str, Any]) -> int:
-    """Evaluates the model; 0 done, 1 below --min-accuracy, 2 bad input."""
-    import cv2
-
+    """Evaluates the model; 0 done, 1 below --min-accuracy, 2 bad input (before any frame is
+    classified: the model, the data, the baseline's training folder and the output folder are
+    all checked first)."""
+    from bt_gripper.classify.baseline import pixels
     from bt_gripper.classify.features import NoContactError
-    from bt_gripper.classify.model import ModelError, load_model
-    from bt_gripper.classify.report import confusion_image, evaluate
+    from bt_gripper.classify.model import load_model
+    from bt_gripper.classify.report import confusion_png, evaluate
 
     model_path = Path(args.model)
     names: list[str] = []
@@ -110,20 +116,22 @@ def run(args: argparse.Namespace, config: dict[str, Any]) -> int:
     missing: list[dict[str, Any]] = []
     sources: list[str] = []
     no_frame: list[tuple[str, str]] = []
-    kept: list[tuple[str, np.ndarray, np.ndarray]] = []
+    rows: list[tuple[str, np.ndarray]] = []  # the baseline's pixels of each frame (not the frame)
     try:
         model = load_model(model_path)
-        print(f"evaluate-classifier: {model.describe()}")
+        print(f"{COMMAND}: {model.describe()}")
         if args.from_sim:
             request = sim_request(args, config)
-            print(f"evaluate-classifier: rendering {request.describe()}")
+            print(f"{COMMAND}: rendering {request.describe()}")
             triples = sim_triples(
                 request, config, names, sources=sources, on_missing=lambda n, why: no_frame.append((n, why))
             )
         else:
-            triples = folder_triples(Path(args.data), names, "evaluate-classifier")
+            triples = folder_triples(Path(args.data), names, COMMAND)
+        train = folder_triples(Path(args.train), [], COMMAND) if getattr(args, "train", None) else None
+        out_dir = _output_folder(args, config)
         for label, frame, reference in triples:
-            kept.append((label, frame, reference))
+            rows.append((label, pixels(frame, reference)))
             try:
                 guess = model.classify(frame, reference).label
             except NoContactError as exc:
@@ -131,15 +139,18 @@ def run(args: argparse.Namespace, config: dict[str, Any]) -> int:
                 missing.append({"frame": names[-1], "true": label, "reason": str(exc)})
             true.append(label)
             predicted.append(guess)
-    except (DatasetError, ModelError, SimDataError) as exc:
-        print(f"evaluate-classifier: {exc}", file=sys.stderr)
-        return EXIT_BAD_INPUT
+    except LocatedError as exc:
+        raise exc.input_error(COMMAND) from None
     except ValueError as exc:  # a frame and its reference that do not fit together
-        print(f"evaluate-classifier: {names[-1] if names else args.data}: {exc}", file=sys.stderr)
-        return EXIT_BAD_INPUT
+        raise InputError.at(names[-1] if names else str(args.data), str(exc)) from None
     if not true:
-        print("evaluate-classifier: no frames to evaluate", file=sys.stderr)
-        return EXIT_BAD_INPUT
+        raise InputError.at(COMMAND, "no frames to evaluate")
+    try:
+        baseline_accuracy, baseline_how = _baseline(args, train, rows, names)
+    except LocatedError as exc:
+        raise exc.input_error(COMMAND) from None
+    except ValueError as exc:  # --train holds frames of one label only
+        raise InputError.at(str(args.train), f"baseline: {exc}") from None
     labels = list(model.class_names) + sorted(set(true) - set(model.class_names))
     scored = [(t, p) for t, p in zip(true, predicted, strict=True) if p != NO_CONTACT]
     ev = evaluate([t for t, _ in scored], [p for _, p in scored], labels)
@@ -148,11 +159,6 @@ def run(args: argparse.Namespace, config: dict[str, Any]) -> int:
     without = f"; {len(missing)} without visible contact count as wrong" if missing else ""
     summary = f"accuracy {100 * accuracy:.1f}% ({correct} of {len(true)} frames{without})"
     print(summary)
-    try:
-        baseline_accuracy, baseline_how = _baseline(args, kept, names)
-    except (DatasetError, ValueError) as exc:
-        print(f"evaluate-classifier: baseline: {exc}", file=sys.stderr)
-        return EXIT_BAD_INPUT
     if baseline_accuracy is None:
         print(f"  baseline (PCA + logistic regression on pixels): {baseline_how}")
     else:
@@ -167,18 +173,11 @@ def run(args: argparse.Namespace, config: dict[str, Any]) -> int:
     print(ev.table())
     unknown = sorted(set(true) - set(model.class_names))
     if unknown:
-        print(f"labels the model does not know (always wrong): {', '.join(unknown)}")
-    if args.out_dir:
-        out_dir = Path(args.out_dir)
-        out_dir.mkdir(parents=True, exist_ok=True)
-    else:
-        from bt_gripper.engine.records import new_run_dir
-
-        out_dir = new_run_dir(Path((config.get("records") or {}).get("dir", "runs")), "evaluate-classifier")
-    prefix = ""
-    png = out_dir / f"{prefix}confusion.png"
+        shown = ", ".join(inputs.printable(u) for u in unknown[:20]) + (" ..." if len(unknown) > 20 else "")
+        print(f"labels the model does not know (always wrong): {shown}")
     title = f"{model_path.name} on {'simulated frames' if args.from_sim else Path(args.data).name}"
-    cv2.imwrite(str(png), confusion_image(ev, title, summary))
+    picture = confusion_png(ev, title, summary)
+    png = inputs.write_output(out_dir / "confusion.png", picture, "confusion matrix")
     wrong = [
         {"frame": n, "true": t, "predicted": p}
         for n, t, p in zip(names, true, predicted, strict=True)
@@ -204,42 +203,56 @@ def run(args: argparse.Namespace, config: dict[str, Any]) -> int:
         "misclassified": wrong,
         "no_contact": missing,
     }
-    report_path = out_dir / f"{prefix}evaluation.json"
-    report_path.write_text(json.dumps(report, indent=1) + "\n", encoding="utf-8")
+    report_path = inputs.write_output(out_dir / "evaluation.json", json.dumps(report, indent=1) + "\n",
+                                      "evaluation report")
     print(f"wrote {png} and {report_path}")
     if accuracy < args.min_accuracy:
         print(
-            f"evaluate-classifier: accuracy {accuracy:.3f} is below --min-accuracy {args.min_accuracy:g}",
+            f"{COMMAND}: accuracy {accuracy:.3f} is below --min-accuracy {args.min_accuracy:g}",
             file=sys.stderr,
         )
         return EXIT_FAILED
     return EXIT_OK
 
 
-def _baseline(args: argparse.Namespace, frames: list[tuple[str, np.ndarray, np.ndarray]],
+def _output_folder(args: argparse.Namespace, config: dict[str, Any]) -> Path:
+    """``--out`` (made now), or a new run folder under ``records.dir``: before any work, so that
+    a place that cannot be written is found before the frames are classified."""
+    if args.out_dir:
+        return inputs.make_folder(args.out_dir, "output folder")
+    from bt_gripper.engine.records import new_run_dir
+
+    root = Path((config.get("records") or {}).get("dir", "runs"))
+    try:
+        return new_run_dir(root, COMMAND)
+    except OSError as exc:
+        raise InputError.at(str(root), f"cannot create the run folder: {exc.strerror or exc}") from None
+
+
+def _baseline(args: argparse.Namespace, train: Any, rows: list[tuple[str, np.ndarray]],
               names: list[str]) -> tuple[float | None, str]:
-    """The pixel baseline's accuracy on ``frames`` and how it was trained."""
+    """The pixel baseline's accuracy on the evaluated frames' ``rows`` and how it was trained:
+    on ``train`` (triples of ``--train``) or cross-validated on the rows themselves."""
     from bt_gripper.classify.baseline import PixelBaseline
 
-    if getattr(args, "train", None):
-        train = list(folder_triples(Path(args.train), [], "evaluate-classifier"))
-        baseline = PixelBaseline.fit(train)
-        guesses = baseline.predict([(f, r) for _, f, r in frames])
-        right = sum(g == label for g, (label, _, _) in zip(guesses, frames, strict=True))
-        return right / len(frames), f"trained on {args.train}"
-    groups = [_group(name) for name in names]
-    folds = _two_folds(groups, [label for label, _, _ in frames])
+    labels = [label for label, _ in rows]
+    if train is not None:
+        guesses = PixelBaseline.fit(train).predict_rows([row for _, row in rows])
+        right = sum(g == label for g, label in zip(guesses, labels, strict=True))
+        return right / len(rows), f"trained on {inputs.printable(str(args.train))}"
+    folds = _two_folds([_group(name) for name in names], labels)
     if folds is None:
         return None, "too few frames or trials per label to cross-validate"
     right = 0
     for held in (0, 1):
-        train = [t for t, fold in zip(frames, folds, strict=True) if fold != held]
-        test = [t for t, fold in zip(frames, folds, strict=True) if fold == held]
-        if len({label for label, _, _ in train}) < 2:
+        fit = [r for r, fold in zip(rows, folds, strict=True) if fold != held]
+        test = [r for r, fold in zip(rows, folds, strict=True) if fold == held]
+        if len({label for label, _ in fit}) < 2:
             return None, "too few labels in a fold to cross-validate"
-        guesses = PixelBaseline.fit(train).predict([(f, r) for _, f, r in test])
-        right += sum(g == label for g, (label, _, _) in zip(guesses, test, strict=True))
-    return right / len(frames), "2-fold cross-validated on these frames, split by trial"
+        baseline = PixelBaseline.fit_rows([row for _, row in fit], [label for label, _ in fit])
+        guesses = baseline.predict_rows([row for _, row in test])
+        right += sum(g == label for g, (label, _) in zip(guesses, test, strict=True))
+    return right / len(rows), "2-fold cross-validated on these frames, split by trial"
 
 
 def _group(name: str) -> str:

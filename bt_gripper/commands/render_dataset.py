@@ -24,18 +24,19 @@ shipped default model is made.
 from __future__ import annotations
 
 import argparse
-import sys
-from pathlib import Path
 from typing import Any
+
+from bt_gripper import inputs
+from bt_gripper.classify.errors import LocatedError
 
 from ._classifier_data import (
     DEFAULT_TRAIN_SEEDS,
-    SimDataError,
     add_sim_arguments,
     print_missing,
     sim_frames,
     sim_request,
 )
+from ._tactile_io import reporting_input_errors
 
 EXIT_OK, EXIT_BAD_INPUT = 0, 2
 
@@ -46,13 +47,15 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
     add_sim_arguments(parser, DEFAULT_TRAIN_SEEDS)
 
 
+@reporting_input_errors
 def run(args: argparse.Namespace, config: dict[str, Any]) -> int:
-    """Renders the frames into ``--out``; 0 done, 2 bad input."""
+    """Renders the frames into ``--out``; 0 done, 2 bad input (the options and ``--out`` are
+    checked before the first frame is rendered)."""
     from bt_gripper.classify.dataset import save_sample
 
     try:
         request = sim_request(args, config)
-        out = Path(args.out)
+        out = inputs.make_folder(args.out, "data folder")
         print(f"render-dataset: {request.describe()} -> {out}")
         counts: dict[str, int] = {}
         missing: list[tuple[str, str]] = []
@@ -61,9 +64,8 @@ def run(args: argparse.Namespace, config: dict[str, Any]) -> int:
         ):
             save_sample(out, item.label, item.stem, item.frame, item.reference)
             counts[item.label] = counts.get(item.label, 0) + 1
-    except (SimDataError, ValueError, OSError) as exc:
-        print(f"render-dataset: {exc}", file=sys.stderr)
-        return EXIT_BAD_INPUT
+    except LocatedError as exc:
+        raise exc.input_error("render-dataset") from None
     _print_counts(counts)
     print_missing(missing)
     return EXIT_OK
@@ -71,4 +73,4 @@ def run(args: argparse.Namespace, config: dict[str, Any]) -> int:
 
 def _print_counts(counts: dict[str, int]) -> None:
     for label, n in counts.items():
-        print(f"  {label}: {n} frames")
+        print(f"  {inputs.printable(label)}: {n} frames")

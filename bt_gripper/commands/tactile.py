@@ -14,33 +14,38 @@ and ``<name>_overlay.png`` (the image with the contact outline, the ellipse and,
 ``--card``, the card edges); images of the same name from different folders get their
 folder's name in front (``<folder>_<name>_mask.png``), so no mask overwrites another.
 Thresholds come from the configuration (``--set tactile.contact.threshold_grey=15`` etc.).
-Exit status: 0 done, 2 bad input (unreadable image, sizes that differ, bad configuration).
+Every image's header is read before any is decoded or measured: an unreadable or missing
+image, one too large (``inputs.image_pixels``) or smaller than 8 px a side, or one of another
+size than the reference is one error line naming it, before the first result.
+Exit status: 0 done, 2 bad input (unreadable image, sizes that differ, bad configuration, a
+mask folder that cannot be made).
 """
 
 from __future__ import annotations
 
 import argparse
-import sys
 from pathlib import Path
 from typing import Any
 
 import cv2
 import numpy as np
 
-from bt_gripper.errors import ConfigFieldError
+from bt_gripper import inputs
+from bt_gripper.errors import ConfigFieldError, InputError
 from bt_gripper.perception.card import CardDetector, CardEdges
 from bt_gripper.perception.config import TactileConfig
 from bt_gripper.perception.contact import ContactMeasurement
-from bt_gripper.perception.reference import Reference
 
-from ._tactile_io import contact_detector, read_image
+from ._tactile_io import (
+    check_size,
+    contact_detector,
+    image_files,
+    read_image,
+    read_reference,
+    reporting_input_errors,
+)
 
 EXIT_OK, EXIT_BAD_INPUT = 0, 2
-_IMAGE_SUFFIXES = {".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff"}
-
-
-class _BadInputError(Exception):
-    """A file or argument problem, reported on stderr with exit status 2."""
 
 
 class _ReferenceAction(argparse.Action):
@@ -77,35 +82,27 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
     )
 
 
+@reporting_input_errors
 def run(args: argparse.Namespace, config: dict[str, Any]) -> int:
     """Measures every image; returns 0, or 2 on bad input."""
     try:
         tactile = TactileConfig.from_config(config)
     except ConfigFieldError as exc:
-        print(f"tactile: bad configuration: {exc}", file=sys.stderr)
-        return EXIT_BAD_INPUT
+        raise InputError.at(exc.key, exc.message) from None
+    names = [*args.images, *(getattr(args, "images_after_reference", None) or [])]
+    if not names:
+        raise InputError.at("IMG", "no images to measure: give them before --reference or after "
+                                   "'--' (e.g. --reference ref.png -- img.png)")
+    reference = read_reference([p for name in args.reference for p in image_files(Path(name))])
+    paths = [Path(name) for name in names]
+    inputs.check_count(len(paths), "presses", "images to measure", "IMG")
+    for path in paths:  # every header before any work: a bad image is found before the first line
+        check_size(path, inputs.image_size(path), reference)
+    out_dir = inputs.make_folder(args.save_mask, "mask folder") if args.save_mask else None
     try:
-        names = [*args.images, *(getattr(args, "images_after_reference", None) or [])]
-        if not names:
-            raise _BadInputError(
-                "no images to measure: give them before --reference or after "
-                "'--' (e.g. --reference ref.png -- img.png)"
-            )
-        reference_paths = _expand(args.reference)
-        reference = Reference.from_frames([_read(path) for path in reference_paths])
-        images = [(Path(name), _read(Path(name))) for name in names]
-        for path, image in images:
-            if image.shape != reference.shape:
-                raise _BadInputError(
-                    f"{path}: size {image.shape[1]}x{image.shape[0]} differs from "
-                    f"the reference's {reference.shape[1]}x{reference.shape[0]}"
-                )
-        out_dir = Path(args.save_mask) if args.save_mask else None
-        if out_dir is not None:
-            out_dir.mkdir(parents=True, exist_ok=True)
-    except (_BadInputError, OSError, ValueError) as exc:
-        print(f"tactile: {exc}", file=sys.stderr)
-        return EXIT_BAD_INPUT
+        contact = contact_detector(reference, tactile.contact, mm_per_px=tactile.mm_per_px)
+    except ValueError as exc:
+        raise InputError.at("tactile.contact.calibration", str(exc)) from None
 
     height, width, _ = reference.shape
     print(f"reference: {reference.frames} frame(s), {width}x{height} px, {tactile.mm_per_px:g} mm/px")
@@ -114,16 +111,13 @@ def run(args: argparse.Namespace, config: dict[str, Any]) -> int:
             f"note: mm/px {tactile.mm_per_px:g} is for 320x240 frames "
             f"(tactile.mm_per_px); these are {width}x{height}"
         )
-    try:
-        contact = contact_detector(reference, tactile.contact, mm_per_px=tactile.mm_per_px)
-    except ValueError as exc:
-        print(f"tactile: tactile.contact.calibration: {exc}", file=sys.stderr)
-        return EXIT_BAD_INPUT
-    stems = _output_stems([path for path, _ in images])
+    stems = _output_stems(paths)
     card = CardDetector(reference, tactile.card, drift_compensation=tactile.contact.drift_compensation)
-    for path, image in images:
+    for path in paths:  # one image in memory at a time
+        image = read_image(path)
+        check_size(path, (image.shape[1], image.shape[0]), reference)
         measurement = contact.measure(image)
-        print(f"{path.name}: {_describe(measurement)}")
+        print(f"{inputs.printable(path.name)}: {_describe(measurement)}")
         edges = None
         if args.card:
             edges = card.edges(image)
@@ -141,11 +135,7 @@ def run(args: argparse.Namespace, config: dict[str, Any]) -> int:
                 f"{digits.confidence:.2f}, score {digits.score:+.2f})"
             )
         if out_dir is not None:
-            try:
-                _save(out_dir, stems[path], image, measurement, edges)
-            except OSError as exc:
-                print(f"tactile: {exc}", file=sys.stderr)
-                return EXIT_BAD_INPUT
+            _save(out_dir, stems[path], image, measurement, edges)
     return EXIT_OK
 
 
@@ -167,27 +157,6 @@ def _output_stems(paths: list[Path]) -> dict[Path, str]:
         taken.add(unique)
         stems[path] = unique
     return stems
-
-
-def _expand(names: list[str]) -> list[Path]:
-    paths: list[Path] = []
-    for name in names:
-        path = Path(name)
-        if path.is_dir():
-            found = sorted(p for p in path.iterdir() if p.suffix.lower() in _IMAGE_SUFFIXES)
-            if not found:
-                raise _BadInputError(f"{path}: no images in this folder")
-            paths.extend(found)
-        else:
-            paths.append(path)
-    return paths
-
-
-def _read(path: Path) -> np.ndarray:
-    try:
-        return read_image(path)
-    except ValueError as exc:
-        raise _BadInputError(str(exc)) from None
 
 
 def _describe(m: ContactMeasurement) -> str:
@@ -225,6 +194,4 @@ def _save(
             1,
         )
     for name, picture in ((f"{stem}_mask.png", m.mask), (f"{stem}_overlay.png", overlay)):
-        target = out_dir / name
-        if not cv2.imwrite(str(target), picture):
-            raise OSError(f"{target}: could not write")
+        inputs.write_output(out_dir / name, cv2.imencode(".png", picture)[1].tobytes(), "mask image")

@@ -39,17 +39,29 @@ from typing import Any
 
 import numpy as np
 
+from bt_gripper import inputs
+from bt_gripper.classify.errors import LocatedError
+from bt_gripper.errors import InputError
+
 from ._classifier_data import (
     DEFAULT_TRAIN_SEEDS,
-    SimDataError,
     add_sim_arguments,
     folder_triples,
     print_missing,
     sim_request,
     sim_triples,
 )
+from ._tactile_io import number_option, reporting_input_errors
 
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT = 0, 1, 2
+COMMAND = "train-classifier"
+MAX_HIDDEN_WIDTH = 512
+MAX_HIDDEN_LAYERS = 4
+"""Bounds of ``--hidden``: 4 layers of 512 already make a model file of about 10 MB (more would
+not load within inputs.file_mib) for a few dozen features."""
+MAX_C = 1e6  # beyond this logistic regression is unregularised: larger values change nothing
+MAX_ALPHA = 1e3  # beyond this every weight of the network is zero
+MAX_THRESHOLD_GREY = 765.0  # the change summed over B, G, R never exceeds 3 x 255
 
 
 def configure_parser(parser: argparse.ArgumentParser) -> None:
@@ -62,29 +74,30 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", required=True, metavar="MODEL", help="model file to write (.json)")
     parser.add_argument(
         "--hidden",
-        type=int,
+        type=number_option(ge=1, le=MAX_HIDDEN_WIDTH, integer=True),
         nargs="*",
         default=[],
         metavar="N",
-        help="hidden ReLU layer sizes (default none: logistic regression)",
+        help=f"hidden ReLU layer sizes, each 1..{MAX_HIDDEN_WIDTH}, at most {MAX_HIDDEN_LAYERS} layers "
+        "(default none: logistic regression)",
     )
     parser.add_argument(
         "--c",
-        type=float,
+        type=number_option(gt=0, le=MAX_C),
         default=1.0,
         metavar="C",
-        help="inverse L2 strength of logistic regression (default 1.0)",
+        help=f"inverse L2 strength of logistic regression, (0, {MAX_C:g}] (default 1.0)",
     )
     parser.add_argument(
         "--alpha",
-        type=float,
+        type=number_option(ge=0, le=MAX_ALPHA),
         default=1e-3,
         metavar="A",
-        help="L2 strength of the hidden-layer network (default 0.001)",
+        help=f"L2 strength of the hidden-layer network, [0, {MAX_ALPHA:g}] (default 0.001)",
     )
     parser.add_argument(
         "--threshold-grey",
-        type=float,
+        type=number_option(gt=0, le=MAX_THRESHOLD_GREY),
         default=None,
         metavar="G",
         help="least change (sum over B, G, R of the smoothed frame-reference difference) that counts "
@@ -93,25 +106,24 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
     add_sim_arguments(parser, DEFAULT_TRAIN_SEEDS)
 
 
+@reporting_input_errors
 def run(args: argparse.Namespace, config: dict[str, Any]) -> int:
-    """Trains and writes the model; 0 done, 1 too little data, 2 bad input."""
-    from bt_gripper.classify.dataset import DatasetError
+    """Trains and writes the model; 0 done, 1 too little data, 2 bad input (the options, the
+    data and ``--out`` are checked before any frame is read)."""
     from bt_gripper.classify.features import FeatureParams
     from bt_gripper.classify.train import feature_matrix, fit
 
     out = Path(args.out)
     if out.suffix.lower() != ".json":
-        print(f"train-classifier: --out {out}: the model file must end in .json", file=sys.stderr)
-        return EXIT_BAD_INPUT
-    if args.c <= 0 or args.alpha < 0 or any(n < 1 for n in args.hidden):
-        print("train-classifier: --c must be > 0, --alpha >= 0, --hidden sizes >= 1", file=sys.stderr)
-        return EXIT_BAD_INPUT
+        raise InputError.at(str(out), "the model file must end in .json")
+    inputs.writable_path(out, "model file")
+    if len(args.hidden) > MAX_HIDDEN_LAYERS:
+        raise InputError.at("--hidden", f"{len(args.hidden)} layers; at most {MAX_HIDDEN_LAYERS}")
     try:
         thresholds = {} if args.threshold_grey is None else {"threshold_grey": args.threshold_grey}
         params = FeatureParams(**thresholds)
     except ValueError as exc:
-        print(f"train-classifier: --threshold-grey: {exc}", file=sys.stderr)
-        return EXIT_BAD_INPUT
+        raise InputError.at("--threshold-grey", str(exc)) from None
     skipped: list[str] = []
     names: list[str] = []  # of each frame, in order, for the skipped-frame report
     missing: list[tuple[str, str]] = []
@@ -119,7 +131,7 @@ def run(args: argparse.Namespace, config: dict[str, Any]) -> int:
     try:
         if args.from_sim:
             request = sim_request(args, config)
-            print(f"train-classifier: rendering {request.describe()}")
+            print(f"{COMMAND}: rendering {request.describe()}")
             triples = sim_triples(
                 request,
                 config,
@@ -129,42 +141,38 @@ def run(args: argparse.Namespace, config: dict[str, Any]) -> int:
             )
             training: dict[str, Any] = request.training_metadata()
         else:
-            triples = folder_triples(Path(args.data), names, "train-classifier")
+            triples = folder_triples(Path(args.data), names, COMMAND)
             training = {"data": Path(args.data).name}
         x, labels = feature_matrix(
             triples, params, on_skip=lambda i, why: skipped.append(f"{names[i]}: {why}")
         )
-    except (DatasetError, SimDataError) as exc:
-        print(f"train-classifier: {exc}", file=sys.stderr)
-        return EXIT_BAD_INPUT
+    except LocatedError as exc:
+        raise exc.input_error(COMMAND) from None
     except ValueError as exc:  # a frame and its reference that do not fit together
-        print(f"train-classifier: {names[-1] if names else args.data}: {exc}", file=sys.stderr)
-        return EXIT_BAD_INPUT
+        raise InputError.at(names[-1] if names else str(args.data), str(exc)) from None
     if len(set(labels)) < 2:
-        print(
-            f"train-classifier: need contact frames of at least two labels, got {sorted(set(labels))} "
-            f"({len(skipped)} frames without contact)",
-            file=sys.stderr,
-        )
+        found = ", ".join(inputs.printable(label) for label in sorted(set(labels))) or "none"
+        place = "--from-sim" if args.from_sim else str(args.data)
+        print(InputError.at(place, f"need contact frames of at least two labels, got {found} "
+                                   f"({len(skipped)} frames without contact)"), file=sys.stderr)
         return EXIT_FAILED
     if isinstance(training.get("trials"), dict):
         training["trials"]["without_frame"] = len(missing)
     model = fit(x, labels, params=params, hidden=args.hidden, c=args.c, alpha=args.alpha, training=training)
-    out.parent.mkdir(parents=True, exist_ok=True)
     model.save(out)
     seconds = time.perf_counter() - started
     probs = model.predict_proba(x)
     predicted = [model.class_names[i] for i in np.argmax(probs, axis=1)]
     train_acc = float(np.mean([p == t for p, t in zip(predicted, labels, strict=True)]))
     print(
-        f"train-classifier: {len(labels)} frames of {len(model.class_names)} labels, "
+        f"{COMMAND}: {len(labels)} frames of {len(model.class_names)} labels, "
         f"{len(skipped)} without contact skipped, {seconds:.1f} s"
     )
     for name, n in model.training["samples_per_class"].items():
-        print(f"  {name}: {n}")
+        print(f"  {inputs.printable(name)}: {n}")
     print_missing(missing)
     for line in skipped[:10]:
-        print(f"  skipped {line}")
+        print(f"  skipped {inputs.printable(line, 300)}")
     if len(skipped) > 10:
         print(f"  ... {len(skipped) - 10} more skipped")
     print(

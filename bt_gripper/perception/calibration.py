@@ -38,7 +38,7 @@ see docs/tactile.md).
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, replace
 
 import cv2
@@ -195,15 +195,19 @@ def cap_drop_ratio(depth_mm: np.ndarray, contact: PressCircle, *, ball_radius_mm
     return (float(depth_mm.max()) - float(ring.mean())) / max(cap, 1e-9)
 
 
-def fit_calibration(reference: Reference, presses: Sequence[np.ndarray], *, diameter_mm: float,
+def fit_calibration(reference: Reference, presses: Iterable[np.ndarray], *, diameter_mm: float,
                     mm_per_px: float, params: ContactParams | None = None,
                     shrink_px: float = 1.0, seed: int = 0) -> CalibrationResult:
-    """Fit the colour-to-slope table from ``presses`` of a ball of ``diameter_mm``.
+    """Fit the colour-to-slope table from ``presses`` (read once, in order: a generator keeps
+    one frame in memory at a time) of a ball of ``diameter_mm``.
 
-    Raises ValueError when fewer than three presses lie fully on the gel.
+    Raises ValueError when fewer than three presses lie fully on the gel, or for a diameter or
+    ``shrink_px`` that is not a finite number in range (> 0, >= 0).
     """
-    if not diameter_mm > 0:
+    if not (math.isfinite(diameter_mm) and diameter_mm > 0):
         raise ValueError(f"diameter_mm: expected a value > 0, got {diameter_mm!r}")
+    if not (math.isfinite(shrink_px) and shrink_px >= 0):
+        raise ValueError(f"shrink_px: expected a value >= 0, got {shrink_px!r}")
     base = params or ContactParams()
     detector = ContactDetector(reference, replace(base, method="difference", calibration=None),
                                mm_per_px=mm_per_px)

@@ -4,6 +4,7 @@ a folder of images (recorded sessions). All three are read through the VideoCapt
 from __future__ import annotations
 
 import glob
+import logging
 import os
 import re
 from dataclasses import dataclass
@@ -16,6 +17,8 @@ import numpy as np
 BY_ID_DIR = "/dev/v4l/by-id"
 SYSFS_DIR = "/sys/class/video4linux"
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff")
+MIN_FRAME_SIDE_PX = 8  # the crop of the borders and the tactile detectors need a few pixels
+log = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True)
@@ -100,12 +103,20 @@ class ImageFolderCapture:
         return bool(self._files)
 
     def read(self) -> tuple[bool, np.ndarray | None]:
-        """The next image as BGR, or ``(False, None)`` at the end."""
+        """The next image as BGR, or ``(False, None)`` at the end. An image that cannot be read
+        (damaged, too small, or above ``inputs.image_pixels``: its header is read before it is
+        decoded) is skipped with a warning, as a camera drops a bad frame."""
+        from bt_gripper.errors import InputError
+        from bt_gripper.inputs import read_image
+
         while self._index < len(self._files):
-            image = cv2.imread(str(self._files[self._index]), cv2.IMREAD_COLOR)
+            path = self._files[self._index]
             self._index += 1
-            if image is not None:
-                return True, image
+            try:
+                return True, read_image(path, cv2.IMREAD_COLOR, what="recorded frame",
+                                        min_side_px=MIN_FRAME_SIDE_PX)
+            except InputError as exc:
+                log.warning("%s; skipped", exc)
         return False, None
 
     def set(self, prop: int, value: float) -> bool:
