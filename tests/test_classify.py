@@ -379,10 +379,41 @@ def test_confusion_matrix_precision_recall_and_picture() -> None:
     assert ev.precision()[:2] == pytest.approx([0.5, 2 / 3])
     assert ev.recall()[:2] == pytest.approx([0.5, 2 / 3])
     assert math.isnan(ev.precision()[2]) and " - " in ev.table().splitlines()[3] + " "
-    img = cv2.imdecode(np.frombuffer(confusion_png(ev, "test"), np.uint8), cv2.IMREAD_COLOR)
-    assert img is not None and img.shape[0] > 200 and img.shape[1] > 200
     with pytest.raises(ValueError, match="'d' is not among"):
         evaluate(["a"], ["d"], ["a", "b"])
+
+
+def _picture(labels: list[str]) -> np.ndarray:
+    """The confusion PNG of a perfect classification over ``labels``, decoded (BGR)."""
+    img = cv2.imdecode(np.frombuffer(confusion_png(evaluate(labels, labels, labels), "title"), np.uint8),
+                       cv2.IMREAD_COLOR)
+    assert img is not None
+    return img
+
+
+def test_the_confusion_picture_is_sized_for_its_classes_and_shaded_in_viridis() -> None:
+    two = _picture(["a", "b"])
+    ten = _picture([f"object_{i}" for i in range(10)])
+    long = _picture(["a", "an object with a very long name indeed"])
+    assert min(two.shape[:2]) >= 400  # readable at 100 %: 10 pt text, cells of 1.5 in
+    assert ten.shape[0] > two.shape[0] and ten.shape[1] > two.shape[1]
+    assert long.shape[0] > two.shape[0]  # the turned long name is drawn whole, below the matrix
+    # A diagonal of 100 %: viridis' yellow end (253, 231, 37 in RGB); no red of the old picture.
+    yellow = np.all(np.abs(two.astype(int) - (37, 231, 253)) < 12, axis=2)
+    assert yellow.sum() > 10_000
+    red = (two[:, :, 2] > 200) & (two[:, :, 1] < 80) & (two[:, :, 0] < 80)
+    assert not red.any()
+
+
+def test_matplotlib_is_imported_only_to_draw() -> None:
+    import subprocess
+    import sys
+
+    code = ("import sys; import bt_gripper.commands.evaluate_classifier, bt_gripper.classify.report; "
+            "print('matplotlib' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
+                         cwd=Path(__file__).resolve().parents[1]).stdout
+    assert out.strip() == "False"
 
 
 # --------------------------------------------------------------------------- simulated data source

@@ -1,16 +1,26 @@
 """Depth calibration files: a bad one is refused with its path and what is wrong, before a run
-moves a device; the monitor measures with the configured method, as the skills do."""
+moves a device; one that could not work is not written; the monitor measures with the
+configured method, as the skills do. (tests/test_hostile_tactile.py gives main.py many more.)"""
 
 from __future__ import annotations
 
+import argparse
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from bt_gripper.cli import main
-from bt_gripper.commands._tactile_io import check_calibration, read_calibration, write_calibration
+from bt_gripper.commands._tactile_io import (
+    calibration_problem,
+    check_calibration,
+    read_calibration,
+    write_calibration,
+)
+from bt_gripper.errors import InputError
 from bt_gripper.monitor.tactile import ContactOverlay
+from bt_gripper.perception.depth import DepthCalibration
 from drivers.sim import contact as shapes
 from drivers.sim.gelsight import GelSightRenderer, GelSightSimConfig
 
@@ -121,3 +131,56 @@ def test_the_monitor_masks_contact_with_the_configured_method(method):
     assert np.count_nonzero((mask > 0) & inside) > 0.85 * np.count_nonzero(inside)
     _, empty = overlay.measure(reference)
     assert empty == 0
+
+
+# --------------------------------------------------------------------------- meaning, when written
+
+
+def _shipped(**changes: object) -> DepthCalibration:
+    return replace(read_calibration("default"), **changes)  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize(("changes", "reason"), [
+    ({"table": np.zeros((48, 48, 48, 2), np.float32)}, "maps every colour change to the same slope (0, 0)"),
+    ({"table": np.full((48, 48, 48, 2), -0.2, np.float32)}, "to the same slope (-0.2"),
+    ({"table": np.full((48, 48, 48, 2), 1e5, np.float32)}, "table: holds values that are not"),  # f16: inf
+    ({"gain_coef": np.array([20.7, 0.0, 0.0, 0.0]), "gain_range": (1e9, 1e9)}, "the slope gain ranges 1e+09"),
+    ({"gain_coef": np.array([np.nan, 0.0, 0.0, 0.0])}, "gain_coef: holds values that are not finite"),
+    ({"gain_range": (1e-6, 1.0)}, "the slope gain ranges 1e-06..1"),
+])
+def test_a_calibration_that_could_not_work_is_not_written(tmp_path, changes, reason):
+    """What ``calibrate-tactile --shrink-px nan`` once wrote (a table of zeros, gains of 1e9) and
+    its kin are refused before a byte is written; a file already there stays as it was."""
+    path = tmp_path / "cal.npz"
+    path.write_bytes(b"the old calibration")
+    with pytest.raises(InputError) as caught:
+        write_calibration(path, _shipped(**changes))
+    (diagnostic,) = caught.value.diagnostics
+    assert diagnostic.file == str(path) and reason in diagnostic.message
+    assert "nothing written" in diagnostic.message
+    assert path.read_bytes() == b"the old calibration"
+    assert [p.name for p in tmp_path.iterdir()] == ["cal.npz"]  # no temporary file left
+
+
+def test_calibrate_tactile_exits_2_and_writes_nothing_when_the_fit_could_not_work(tmp_path, capsys,
+                                                                                 monkeypatch):
+    from bt_gripper.commands import calibrate_tactile
+    from bt_gripper.perception.calibration import CalibrationResult
+
+    blind = CalibrationResult(_shipped(table=np.zeros((48, 48, 48, 2), np.float32)), (), (), (1.0,), (0.5,))
+    monkeypatch.setattr(calibrate_tactile, "fit_calibration", lambda *a, **k: blind)
+    real = Path(__file__).parent / "data" / "real_gelsight" / "gelslam_balls"
+    parser = argparse.ArgumentParser()
+    calibrate_tactile.configure_parser(parser)
+    out = tmp_path / "cal.npz"
+    args = parser.parse_args(["--reference", str(real / "reference.png"), "--balls",
+                              str(real / "ball_6.310mm_01.png"), "--diameter-mm", "6.31", "--out", str(out)])
+    assert calibrate_tactile.run(args, {}) == 2
+    captured = capsys.readouterr()
+    assert f"{out}: error: the fitted calibration could not work: the table maps every colour" in captured.err
+    assert "wrote" not in captured.out and not out.exists()
+
+
+@pytest.mark.parametrize("name", ["default", "sim"])
+def test_the_shipped_calibrations_mean_something(name):
+    assert calibration_problem(read_calibration(name)) is None

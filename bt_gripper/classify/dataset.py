@@ -31,7 +31,12 @@ frame per grasp, e.g. with the GelSight SDK's viewer, into the label's folder.
 
 from __future__ import annotations
 
+import contextlib
+import os
+import sys
+import tempfile
 from collections import OrderedDict
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -48,7 +53,8 @@ REFERENCE_STEM = "reference"
 MAX_LABELS = 1000
 """Label folders a data folder may have (as many as a model may have classes)."""
 MIN_SIDE_PX = 8
-"""The smallest frame side read (the features need 8 px: :func:`~.features.as_bgr_image`)."""
+"""The smallest frame side read: the features need 8 px (:func:`~.features.as_bgr_image`); the
+contact detector works at half size and below 4 px its drift blocks are empty."""
 _CACHED_REFERENCES = 8  # frames sharing a reference come together (sorted by label and folder)
 
 
@@ -136,11 +142,46 @@ def scan(root: str | Path) -> list[Sample]:
     return samples
 
 
-def read_image(path: str | Path) -> np.ndarray:
-    """A BGR uint8 image from disk, its header checked before decoding (size within
-    ``inputs.image_pixels``, at least :data:`MIN_SIDE_PX` a side); DatasetError if not."""
+def read_frame(path: str | Path, *, what: str = "image") -> np.ndarray:
+    """A tactile frame (BGR uint8) through :func:`inputs.read_image` (its header checked before
+    decoding: within ``inputs.image_pixels``, at least :data:`MIN_SIDE_PX` a side). A file cut
+    short or damaged is one error: libpng and libjpeg write what they find to standard error
+    themselves (and libjpeg returns the part it read), so their messages are caught here and
+    refuse the image. InputError if it cannot be read."""
     try:
-        return inputs.read_image(path, cv2.IMREAD_COLOR, min_side_px=MIN_SIDE_PX)
+        with _codec_messages() as said:
+            image = inputs.read_image(path, cv2.IMREAD_COLOR, what=what, min_side_px=MIN_SIDE_PX)
+    except InputError as exc:
+        if not said:
+            raise
+        raise InputError.at(str(path), f"{exc.diagnostics[0].message} ({said[0][:200]})") from None
+    if said:
+        raise InputError.at(str(path), f"the {what} is cut short or damaged ({said[0][:200]})")
+    return image
+
+
+@contextlib.contextmanager
+def _codec_messages() -> Iterator[list[str]]:
+    """The lines the image codecs write to file descriptor 2 meanwhile, kept from the terminal
+    (one thread: a command's own reading, never a capture thread's)."""
+    said: list[str] = []
+    sys.stderr.flush()
+    saved = os.dup(2)
+    with tempfile.TemporaryFile() as sink:
+        os.dup2(sink.fileno(), 2)
+        try:
+            yield said
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+            sink.seek(0)
+            said.extend(line for line in sink.read(4096).decode("utf-8", "replace").splitlines() if line)
+
+
+def read_image(path: str | Path) -> np.ndarray:
+    """A frame of a data folder (:func:`read_frame`); DatasetError if it cannot be read."""
+    try:
+        return read_frame(path)
     except InputError as exc:
         raise DatasetError.from_input(exc) from None
 

@@ -18,6 +18,7 @@ from bt_gripper.inputs import printable
 
 _TICK_CHARS = 24  # longer class names are shortened (with an ellipsis) on the picture's axes
 _CELL_MIN_IN = 0.5  # a cell holds a three-digit count at 10 pt
+_CHAR_IN = 0.07  # a character of a tick label at 10 pt, about
 _MATRIX_MIN_IN = 3.0
 _MATRIX_MAX_IN = 30.0  # 3000 px: many classes shrink the cells instead
 _MAX_NUMBERED = 30  # more classes: cells without their counts
@@ -108,7 +109,7 @@ def confusion_png(evaluation: Evaluation, title: str = "", footer: str = "") -> 
     FigureCanvasAgg(figure)  # drawn by Agg, without pyplot's global figures or a display
     ax = figure.add_subplot()
     display = ConfusionMatrixDisplay(share, display_labels=labels if n <= _MAX_TICKED else None)
-    turned = n > 3 or max(len(name) for name in labels) > 6
+    turned = max(len(name) for name in labels) * _CHAR_IN > 0.9 * cell_in  # names wider than their column
     display.plot(ax=ax, cmap="viridis", colorbar=False, include_values=n <= _MAX_NUMBERED,
                  xticks_rotation=45 if turned else "horizontal", im_kw={"vmin": 0.0, "vmax": 1.0})
     if display.text_ is not None:

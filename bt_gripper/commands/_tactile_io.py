@@ -25,6 +25,7 @@ import cv2
 import numpy as np
 
 from bt_gripper import inputs
+from bt_gripper.classify.dataset import read_frame
 from bt_gripper.errors import InputError
 from bt_gripper.perception.config import ContactParams
 from bt_gripper.perception.contact import ContactDetector
@@ -33,9 +34,6 @@ from bt_gripper.perception.reference import Reference
 
 SCALE_TOLERANCE = 0.01  # a calibration's mm/px may differ from the configured one by this share
 IMAGE_SUFFIXES = {".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff"}
-MIN_SIDE_PX = 8
-"""The smallest tactile image side read: the detectors work at half size, and below 4 px there
-its drift blocks are empty; a frame this small is no GelSight frame anyway."""
 _SHIPPED = Path(__file__).resolve().parents[1] / "perception" / "calibrations"
 DEFAULT_CALIBRATION = _SHIPPED / "gelsight_mini.npz"
 SIM_CALIBRATION = _SHIPPED / "sim_gelsight.npz"
@@ -81,9 +79,9 @@ def number_option(*, gt: float | None = None, ge: float | None = None, le: float
 
 # -- images -------------------------------------------------------------------------------------
 def read_image(path: Path, *, what: str = "image") -> np.ndarray:
-    """A BGR uint8 image, its header checked before decoding (:func:`inputs.read_image`);
-    InputError naming the file if it is missing, unreadable, too large or too small."""
-    return inputs.read_image(path, cv2.IMREAD_COLOR, what=what, min_side_px=MIN_SIDE_PX)
+    """A BGR uint8 image, its header checked before decoding (:func:`read_frame`); InputError
+    naming the file if it is missing, unreadable, cut short, too large or too small."""
+    return read_frame(path, what=what)
 
 
 def image_files(path: Path) -> list[Path]:
@@ -190,6 +188,9 @@ def read_calibration(name: str) -> DepthCalibration:
     if not path.exists():
         raise ValueError(f"{path}: no such calibration file (make one with calibrate-tactile, "
                          "or use a shipped one: 'default' for the GelSight Mini, 'sim' in the sim)")
+    if not path.is_file():  # a folder, a device: nothing calibrate-tactile writes
+        kind = "a folder" if path.is_dir() else "not a regular file"
+        raise ValueError(f"{path}: not a readable tactile calibration (it is {kind})")
     try:
         data = inputs.npz_arrays(path, _ARRAYS, what="calibration")
     except InputError as exc:

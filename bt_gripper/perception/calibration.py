@@ -43,7 +43,6 @@ from dataclasses import dataclass, replace
 
 import cv2
 import numpy as np
-from sklearn.neighbors import KNeighborsRegressor
 
 from .config import ContactParams
 from .contact import WORK_SCALE, ContactDetector
@@ -235,6 +234,10 @@ def fit_calibration(reference: Reference, presses: Iterable[np.ndarray], *, diam
                                     f"x the ball's {diameter_mm / 2.0:g} mm: not a press of this ball "
                                     "(wrong reference or --diameter-mm?)"))
             continue
+        if contact.radius_px <= shrink_px:
+            rejected.append((index, f"contact circle radius {contact.radius_px:.1f} px is not larger than "
+                                    f"shrink_px {shrink_px:g}: no pixel of it is left to fit"))
+            continue
         diff = detector.difference(frame) * detector.illumination_gain
         h, w = diff.shape[:2]
         ys, xs = np.mgrid[0:h, 0:w].astype(np.float32)
@@ -256,6 +259,8 @@ def fit_calibration(reference: Reference, presses: Iterable[np.ndarray], *, diam
         why = f" ({len(rejected)} more left out: {rejected[0][1]})" if rejected else ""
         raise ValueError(f"only {len(used)} press(es) of the ball lie fully on the gel; at least 3 are "
                          f"needed{why}")
+    from sklearn.neighbors import KNeighborsRegressor  # a second to import: only when fitting
+
     x = np.concatenate(inputs).astype(np.float32)
     y = np.concatenate(targets).astype(np.float32)
     model = KNeighborsRegressor(n_neighbors=_NEIGHBOURS, weights="uniform")
