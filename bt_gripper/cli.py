@@ -290,18 +290,6 @@ def _reader_went_away() -> int:
     return EXIT_SUCCESS
 
 
-def _write(path: Path, data: str | bytes, what: str) -> None:
-    """Write an output file; a place that cannot be written is an input error (exit 2)."""
-    try:
-        if isinstance(data, bytes):
-            path.write_bytes(data)
-        else:
-            path.write_text(data, encoding="utf-8")
-    except OSError as exc:
-        reason = exc.strerror or str(exc)
-        raise InputError.at(str(path), f"cannot write {what}: {reason}") from None
-
-
 # -- commands ------------------------------------------------------------------------------
 def cmd_validate(args: argparse.Namespace, cfg: Config) -> int:
     loader_errors = 0
@@ -329,34 +317,61 @@ _LEGEND = (
     ("decorator", "decorator"),
     ("behaviour", "leaf (skill, check, set, wait)"),
 )
+_STATUS_WORDS = (("SUCCESS", "success"), ("FAILURE", "failure"), ("RUNNING", "running"),
+                 ("INVALID", "not run yet"))
+
+
+def text_symbols(ascii_: bool) -> dict[Any, str]:
+    """py_trees' text symbols, with the reactive composites in round brackets: py_trees draws
+    them ``[-]`` and ``[o]``, which are also how it marks a node not run yet and a success."""
+    import py_trees
+
+    symbols = dict(py_trees.display.ascii_symbols if ascii_ else py_trees.display.unicode_symbols)
+    symbols["sequence_without_memory"] = "(-)"
+    symbols["selector_without_memory"] = "(o)"
+    return symbols
 
 
 def show_legend(symbols: dict[Any, str]) -> str:
-    """What the symbols of a text rendering mean (py_trees' own symbol table)."""
+    """What each symbol of a text rendering means (one symbol, one meaning)."""
     import py_trees
 
-    status = py_trees.common.Status
     kinds = ", ".join(f"{symbols[key]} {words}" for key, words in _LEGEND)
-    states = ", ".join(
-        f"[{symbols[s]}] {w}"
-        for s, w in ((status.SUCCESS, "success"), (status.FAILURE, "failure"), (status.RUNNING, "running"))
-    )
-    return f"legend: {kinds}; status: {states}, [{symbols[status.INVALID]}] not run yet"
+    states = ", ".join(f"[{symbols[py_trees.common.Status[s]]}] {w}" for s, w in _STATUS_WORDS)
+    return f"legend: {kinds}; status: {states}"
+
+
+def _dot_graph(root: Any, name: str) -> Any:
+    """py_trees' Graphviz graph of the tree with a font every Graphviz has and labels in plain
+    text: py_trees marks memory with a circled M, which Times (its default font) lacks."""
+    import py_trees
+
+    graph = py_trees.display.dot_tree(root, collapse_decorators=False)
+    graph.set_name(name)  # `digraph singulation {`: tree names are valid DOT identifiers
+    memory = py_trees.display.unicode_symbols["memory"]
+    for attrs in (graph.get_graph_defaults(), graph.get_node_defaults(), graph.get_edge_defaults()):
+        for entry in attrs:
+            entry["fontname"] = "sans-serif"
+    for node in graph.get_nodes():
+        label = node.get("label")
+        if label and memory in label:
+            node.set("label", '"' + label.strip('"').replace(memory, "").strip() + '\\n(with memory)"')
+    return graph
 
 
 def cmd_show(args: argparse.Namespace, cfg: Config) -> int:
     import py_trees
 
+    if args.output and args.format not in ("ascii", "unicode"):
+        inputs.writable_path(args.output, "rendering")  # a bad place fails before any work
     if args.format == "btcpp":  # BehaviorTree.CPP v4 XML for Groot2 (bt_gripper/btcpp.py)
         from .btcpp import write_btcpp
 
         return write_btcpp(args, lambda: _loader(cfg))
     tree = _loader(cfg).load(args.tree)
     if args.format in ("ascii", "unicode"):
-        ascii_ = args.format == "ascii"
-        render = py_trees.display.ascii_tree if ascii_ else py_trees.display.unicode_tree
-        print(render(tree.root, show_status=True))
-        symbols = py_trees.display.ascii_symbols if ascii_ else py_trees.display.unicode_symbols
+        symbols = text_symbols(args.format == "ascii")
+        print(py_trees.display._generate_text_tree(tree.root, show_status=True, symbols=symbols))
         print(show_legend(symbols))
         return EXIT_SUCCESS
     try:
@@ -366,11 +381,10 @@ def cmd_show(args: argparse.Namespace, cfg: Config) -> int:
             "error: dot/png/svg output needs the Python package 'pydot' (pip install pydot)", file=sys.stderr
         )
         return EXIT_INPUT
-    graph = py_trees.display.dot_tree(tree.root, collapse_decorators=False)
-    graph.set_name(tree.name)  # `digraph singulation {`: tree names are valid DOT identifiers
+    graph = _dot_graph(tree.root, tree.name)
     if args.format == "dot":
         if args.output:
-            _write(Path(args.output), graph.to_string(), "the graph")
+            inputs.write_output(args.output, graph.to_string(), "graph")
             print(f"wrote {args.output}")
         else:
             print(graph.to_string())
@@ -383,7 +397,7 @@ def cmd_show(args: argparse.Namespace, cfg: Config) -> int:
             file=sys.stderr,
         )
         return EXIT_INPUT
-    _write(out, graph.create(format=args.format), "the rendering")
+    inputs.write_output(out, graph.create(format=args.format), "rendering")
     print(f"wrote {out}")
     return EXIT_SUCCESS
 
@@ -410,9 +424,11 @@ def cmd_schema(args: argparse.Namespace, cfg: Config) -> int:
     from .engine.registry import builtin_registry
     from .engine.schema import tree_schema
 
+    if args.output:
+        inputs.writable_path(args.output, "schema")
     text = json.dumps(tree_schema(builtin_registry()), indent=2)
     if args.output:
-        _write(Path(args.output), text + "\n", "the schema")
+        inputs.write_output(args.output, text + "\n", "schema")
         print(f"wrote {args.output}")
     else:
         print(text)
