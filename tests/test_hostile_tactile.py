@@ -153,7 +153,7 @@ IMAGES: dict[str, tuple[Callable[[], bytes | None], str]] = {
                        "cut short or damaged (Premature end of JPEG file)"),
     "not an image": (lambda: b"this is not an image at all", "not an image file that can be read"),
     "a PPM header that lies": (lambda: b"P6 this is not a PPM", "cannot read the image's header"),
-    "20000x20000 header": (lambda: png_header(20000, 20000), "could be decompression bomb"),
+    "20000x20000 header": (lambda: png_header(20000, 20000), "size 20000x20000 differs from the reference's"),
     "above the pixel cap": (lambda: png_header(6000, 5000), "size 6000x5000 differs from the reference's"),
     "a folder": (lambda: None, "it is a folder"),
 }
@@ -180,8 +180,9 @@ def test_a_bad_reference_image(cell: Path, kind: str) -> None:
     if kind in TINY:
         height, width = TINY[kind]
         says = f"the reference image is {width}x{height} px; it needs at least 8 px on each side"
-    elif kind == "above the pixel cap":
-        says = "the reference image is 6000x5000 px, above the cap of 25000000 px (inputs.image_pixels"
+    elif kind in ("above the pixel cap", "20000x20000 header"):
+        width, height = (6000, 5000) if kind == "above the pixel cap" else (20000, 20000)
+        says = f"the reference image is {width}x{height} px, above the cap of 25000000 px (inputs.image_"
     refused(cli(cell, "tactile", "--reference", "badref.png", "--", PRESSES[0]), place="badref.png",
             contains=says.replace("the image", "the reference image"))
 
@@ -208,7 +209,7 @@ def test_a_bad_image_is_found_before_any_result(cell: Path) -> None:
     """Every header is read first: nothing is printed for the good images before the bad one."""
     (cell / "bad.png").write_bytes(png_header(20000, 20000))
     outcome = cli(cell, "tactile", "--reference", "ref.png", "--", PRESSES[0], PRESSES[1], "bad.png")
-    refused(outcome, place="bad.png", contains="could be decompression bomb")
+    refused(outcome, place="bad.png", contains="size 20000x20000 differs from the reference's")
     assert "contact" not in outcome.out
 
 
@@ -667,5 +668,6 @@ def test_a_recorded_session_skips_frames_that_cannot_be_read(tmp_path: Path,
     assert ok and image is not None and image.shape == (240, 320, 3)
     warned = [r.getMessage() for r in caplog.records]
     assert any("0_tiny.png: error: the recorded frame is 2x2 px" in w for w in warned), warned
-    assert any("1_bomb.png: error: cannot read the recorded frame's header" in w for w in warned), warned
+    assert any("1_bomb.png: error: the recorded frame is 20000x20000 px, above the cap" in w
+               for w in warned), warned
     assert capture.read() == (False, None)

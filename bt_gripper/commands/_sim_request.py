@@ -19,8 +19,6 @@ import numpy as np
 from bt_gripper import inputs
 from bt_gripper.classify.errors import LocatedError
 
-from ._tactile_io import number_option
-
 DEFAULT_TRAIN_SEEDS = "0:100"
 DEFAULT_COUNT = 1
 DEFAULT_GRAIN_SHARE = 0.5
@@ -131,14 +129,14 @@ def add_sim_arguments(
     )
     parser.add_argument(
         "--count",
-        type=number_option(ge=1, le=MAX_COUNT, integer=True),
+        type=inputs.number_option(ge=1, le=MAX_COUNT, integer=True),
         default=DEFAULT_COUNT,
         metavar="N",
         help=f"frames per grasp, 1..{MAX_COUNT} (default {DEFAULT_COUNT})",
     )
     parser.add_argument(
         "--grain-share",
-        type=number_option(ge=0, le=1),
+        type=inputs.number_option(ge=0, le=1),
         default=DEFAULT_GRAIN_SHARE,
         metavar="F",
         help=f"share of grasps with residual grains, 0..1 (default {DEFAULT_GRAIN_SHARE})",
@@ -159,7 +157,7 @@ def add_sim_arguments(
     )
     parser.add_argument(
         "--trials",
-        type=number_option(ge=0, le=MAX_TRIALS, integer=True),
+        type=inputs.number_option(ge=0, le=MAX_TRIALS, integer=True),
         default=default_trials,
         metavar="N",
         help=f"also the classify frame of N singulation trials per object, 0 for none, at most {MAX_TRIALS} "
@@ -167,7 +165,7 @@ def add_sim_arguments(
     )
     parser.add_argument(
         "--trial-seed",
-        type=number_option(ge=0, le=2**63 - 1, integer=True),
+        type=inputs.number_option(ge=0, le=2**63 - 1, integer=True),
         default=default_trial_seed,
         metavar="S",
         help=f"series seed of those trials, as trials --seed S (default {default_trial_seed})",
@@ -180,7 +178,7 @@ def add_sim_arguments(
     )
     parser.add_argument(
         "--jobs",
-        type=number_option(ge=1, le=MAX_JOBS, integer=True),
+        type=inputs.number_option(ge=1, le=MAX_JOBS, integer=True),
         default=None,
         metavar="J",
         help=f"worker processes that render the frames, 1..{MAX_JOBS} (default: the cores, here {_cores()})",

@@ -67,16 +67,6 @@ def reporting_input_errors(run: Callable[..., int]) -> Callable[..., int]:
     return wrapper
 
 
-def number_option(*, gt: float | None = None, ge: float | None = None, le: float | None = None,
-                  integer: bool = False) -> Any:
-    """:func:`inputs.number_option` with every bound given: it formats the words of all three
-    bounds whether they are set or not, so a missing one fails on every value (a TypeError that
-    argparse reports as an invalid value); until that is fixed there, a missing bound is
-    infinite, which refuses nothing a missing bound would not."""
-    return inputs.number_option(gt=-math.inf if gt is None else gt, ge=-math.inf if ge is None else ge,
-                                le=math.inf if le is None else le, integer=integer)
-
-
 # -- images -------------------------------------------------------------------------------------
 def read_image(path: Path, *, what: str = "image") -> np.ndarray:
     """A BGR uint8 image, its header checked before decoding (:func:`read_frame`); InputError

@@ -38,7 +38,6 @@ from bt_gripper.perception.reference import Reference
 from ._tactile_io import (
     check_size,
     image_files,
-    number_option,
     read_image,
     read_reference,
     reporting_input_errors,
@@ -60,15 +59,15 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
                         help="folder(s) or files of presses of the ball")
     parser.add_argument("--from-sim", action="store_true",
                         help="render the reference and the presses with the simulated sensor instead")
-    parser.add_argument("--presses", type=number_option(ge=MIN_PRESSES, integer=True), default=40,
+    parser.add_argument("--presses", type=inputs.number_option(ge=MIN_PRESSES, integer=True), default=40,
                         metavar="N", help="with --from-sim: how many presses to render (default 40; at most "
                         "inputs.presses)")
-    parser.add_argument("--diameter-mm", type=number_option(gt=0, le=MAX_DIAMETER_MM), required=True,
+    parser.add_argument("--diameter-mm", type=inputs.number_option(gt=0, le=MAX_DIAMETER_MM), required=True,
                         metavar="D", help=f"the ball's diameter, mm (0 to {MAX_DIAMETER_MM:g})")
     parser.add_argument("--out", required=True, metavar="CAL.npz", help="calibration file to write")
     parser.add_argument("--pattern", default="*", metavar="GLOB",
                         help="only the images of --balls folders whose name matches (e.g. 'ball_6.310mm_*')")
-    parser.add_argument("--shrink-px", type=number_option(ge=0, le=MAX_SHRINK_PX), default=1.0,
+    parser.add_argument("--shrink-px", type=inputs.number_option(ge=0, le=MAX_SHRINK_PX), default=1.0,
                         metavar="PX", help="contact circles are shrunk by this much to stay on the ball "
                         f"(default 1, at most {MAX_SHRINK_PX:g})")
 

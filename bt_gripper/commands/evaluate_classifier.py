@@ -51,7 +51,7 @@ from ._classifier_data import (
     sim_request,
     sim_triples,
 )
-from ._tactile_io import number_option, reporting_input_errors
+from ._tactile_io import reporting_input_errors
 
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT = 0, 1, 2
 DEFAULT_HELD_OUT_SEEDS = "1000:1010"
@@ -86,7 +86,7 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--min-accuracy",
-        type=number_option(ge=0, le=1),
+        type=inputs.number_option(ge=0, le=1),
         default=0.0,
         metavar="A",
         help="exit 1 when the accuracy (0..1) is below this (default 0)",

@@ -51,7 +51,7 @@ from ._classifier_data import (
     sim_request,
     sim_triples,
 )
-from ._tactile_io import number_option, reporting_input_errors
+from ._tactile_io import reporting_input_errors
 
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT = 0, 1, 2
 COMMAND = "train-classifier"
@@ -74,7 +74,7 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", required=True, metavar="MODEL", help="model file to write (.json)")
     parser.add_argument(
         "--hidden",
-        type=number_option(ge=1, le=MAX_HIDDEN_WIDTH, integer=True),
+        type=inputs.number_option(ge=1, le=MAX_HIDDEN_WIDTH, integer=True),
         nargs="*",
         default=[],
         metavar="N",
@@ -83,21 +83,21 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--c",
-        type=number_option(gt=0, le=MAX_C),
+        type=inputs.number_option(gt=0, le=MAX_C),
         default=1.0,
         metavar="C",
         help=f"inverse L2 strength of logistic regression, (0, {MAX_C:g}] (default 1.0)",
     )
     parser.add_argument(
         "--alpha",
-        type=number_option(ge=0, le=MAX_ALPHA),
+        type=inputs.number_option(ge=0, le=MAX_ALPHA),
         default=1e-3,
         metavar="A",
         help=f"L2 strength of the hidden-layer network, [0, {MAX_ALPHA:g}] (default 0.001)",
     )
     parser.add_argument(
         "--threshold-grey",
-        type=number_option(gt=0, le=MAX_THRESHOLD_GREY),
+        type=inputs.number_option(gt=0, le=MAX_THRESHOLD_GREY),
         default=None,
         metavar="G",
         help="least change (sum over B, G, R of the smoothed frame-reference difference) that counts "
