@@ -222,6 +222,14 @@ def test_a_ball_press_image_of_calibrate_tactile(cell: Path) -> None:
     assert not (cell / "cal.npz").exists()
 
 
+def test_a_file_name_with_a_newline_is_named_on_one_line(cell: Path) -> None:
+    (cell / "balls").mkdir()
+    (cell / "balls" / "ball\n7.png").write_bytes(b"not an image")
+    outcome = cli(cell, "calibrate-tactile", "--reference", "ref.png", "--balls", "balls", "--diameter-mm",
+                  "6.31", "--out", "cal.npz")
+    refused(outcome, place="balls/ball\\n7.png", contains="not an image file that can be read")
+
+
 def test_no_ball_press_matches_the_pattern(cell: Path) -> None:
     (cell / "balls").mkdir()
     outcome = cli(cell, "calibrate-tactile", "--reference", "ref.png", "--balls", *PRESSES[:1], "balls",
@@ -271,12 +279,12 @@ CALIBRATIONS: dict[str, tuple[Callable[[], bytes], str]] = {
     "table shape": (lambda: calibration(table=np.zeros((3, 3))),
                     "expected shape (48, 48, 48, 2), got (3, 3)"),
     "table of ints": (lambda: calibration(table=np.ones((48, 48, 48, 2), np.int16)),
-                      "table: expected float16, float32 or float64 slopes, got int16"),
+                      "table: expected float16, float32 or float64 slopes, got int16 values"),
     "table of bools": (lambda: calibration(table=np.ones((48, 48, 48, 2), bool)),
-                       "table: expected numbers, got bool"),
+                       "table: expected float16, float32 or float64 slopes, got bool"),
     "table of complex": (lambda: calibration(table=np.ones((48, 48, 48, 2), np.complex64)),
-                         "table: expected numbers, got complex64"),
-    "table of strings": (lambda: calibration(table=np.array(["a", "b"])), "table: expected numbers, got <U1"),
+                         "table: expected float16, float32 or float64 slopes, got complex64"),
+    "table of strings": (lambda: calibration(table=np.array(["a", "b"])), "slopes, got <U1"),
     "pickled object array": (lambda: calibration(table=np.array([{"a": 1}], dtype=object)),
                              "Object arrays cannot be loaded"),
     "zip bomb member": (zip_bomb, "array 'table' is 3052 MiB uncompressed, above the cap of 256 MiB"),

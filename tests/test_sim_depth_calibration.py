@@ -104,12 +104,16 @@ def test_a_sim_run_with_the_mini_table_exits_2_before_it_starts(capsys):
 
 @pytest.mark.parametrize(("argv", "error"), [
     (["--from-sim", "--reference", "bg.png"], "--from-sim renders its own frames"),
-    (["--from-sim", "--presses", "2"], "--presses: expected at least 3"),
+    (["--from-sim", "--presses", "2"], "argument --presses: expected a number >= 3, got '2'"),
     ([], "--reference is needed (or --from-sim)"),
 ])
 def test_calibrate_tactile_source_options_are_checked(tmp_path, capsys, argv, error):
     out = tmp_path / "c.npz"
-    assert main(["calibrate-tactile", *argv, "--diameter-mm", "6.31", "--out", str(out)]) == 2
+    try:
+        status = main(["calibrate-tactile", *argv, "--diameter-mm", "6.31", "--out", str(out)])
+    except SystemExit as exc:  # the parser's own refusal (a bad value of an option)
+        status = exc.code
+    assert status == 2
     assert error in capsys.readouterr().err
     assert not Path(out).exists()
 

@@ -148,15 +148,15 @@ def read_frame(path: str | Path, *, what: str = "image") -> np.ndarray:
     short or damaged is one error: libpng and libjpeg write what they find to standard error
     themselves (and libjpeg returns the part it read), so their messages are caught here and
     refuse the image. InputError if it cannot be read."""
+    place = inputs.printable(str(path), 1000)  # a file name may hold a newline: one line still
     try:
         with _codec_messages() as said:
             image = inputs.read_image(path, cv2.IMREAD_COLOR, what=what, min_side_px=MIN_SIDE_PX)
     except InputError as exc:
-        if not said:
-            raise
-        raise InputError.at(str(path), f"{exc.diagnostics[0].message} ({said[0][:200]})") from None
+        note = f" ({said[0][:200]})" if said else ""
+        raise InputError.at(place, exc.diagnostics[0].message + note) from None
     if said:
-        raise InputError.at(str(path), f"the {what} is cut short or damaged ({said[0][:200]})")
+        raise InputError.at(place, f"the {what} is cut short or damaged ({said[0][:200]})")
     return image
 
 

@@ -41,7 +41,7 @@ MAX_TRIALS = 1000
 """Trials per object."""
 MAX_JOBS = 64
 MAX_SEED = 2**32
-"""Seeds of the grasp frames lie below this (the renderer's generators take 32-bit seeds)."""
+"""Seeds of the grasp frames lie below this (more than any data set needs: a larger one is a typo)."""
 
 
 class SimDataError(LocatedError):

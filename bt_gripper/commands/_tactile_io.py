@@ -52,6 +52,7 @@ _MAX_BINS = 256  # the lookup's index is 8 bits
 _GAIN_LIMITS = (0.1, 10.0)  # the LEDs light the rim less, but not ten times less (or more)
 _MAX_GAIN_COEF = 50.0
 
+
 def reporting_input_errors(run: Callable[..., int]) -> Callable[..., int]:
     """A command's ``run`` that prints an :class:`InputError` and returns 2, also when a test
     calls it directly (the CLI would do the same)."""
@@ -67,41 +68,47 @@ def reporting_input_errors(run: Callable[..., int]) -> Callable[..., int]:
     return wrapper
 
 
-# -- images -------------------------------------------------------------------------------------
-def read_image(path: Path, *, what: str = "image") -> np.ndarray:
-    """A BGR uint8 image, its header checked before decoding (:func:`read_frame`); InputError
-    naming the file if it is missing, unreadable, cut short, too large or too small."""
-    return read_frame(path, what=what)
+def error_at(path: Path | str, message: str) -> InputError:
+    """An InputError at a file, its name with control characters escaped (one line, always)."""
+    return InputError.at(inputs.printable(str(path), 1000), message)
 
 
+# -- images (read with bt_gripper.classify.dataset.read_frame) ----------------------------------
 def image_files(path: Path) -> list[Path]:
     """``path`` itself, or the images in the folder ``path`` (sorted); InputError if none."""
     if path.is_dir():
         found = sorted(p for p in path.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES)
         if not found:
-            raise InputError.at(str(path), f"no images in this folder ({', '.join(sorted(IMAGE_SUFFIXES))})")
+            raise error_at(path, f"no images in this folder ({', '.join(sorted(IMAGE_SUFFIXES))})")
         return found
     return [path]
 
 
-def check_size(path: Path, size_wh: tuple[int, int], reference: Reference) -> None:
-    """InputError at ``path`` unless an image of ``size_wh`` fits the reference."""
+def check_size(path: Path, reference: Reference, size_wh: tuple[int, int] | None = None) -> None:
+    """InputError at ``path`` unless the image there (of ``size_wh``, or as its header says)
+    fits the reference."""
+    if size_wh is None:
+        try:
+            size_wh = inputs.image_size(path)
+        except InputError as exc:  # its place with control characters escaped
+            raise error_at(path, exc.diagnostics[0].message) from None
     height, width = reference.shape[:2]
     if size_wh != (width, height):
-        raise InputError.at(str(path), f"size {size_wh[0]}x{size_wh[1]} differs from the reference's "
-                                       f"{width}x{height}")
+        raise error_at(path, f"size {size_wh[0]}x{size_wh[1]} differs from the reference's {width}x{height}")
 
 
 def read_reference(paths: Sequence[Path]) -> Reference:
-    """The average of the no-contact frames at ``paths``, read one at a time."""
+    """The average of the no-contact frames at ``paths``, read one at a time (at most
+    ``inputs.presses`` of them)."""
+    inputs.check_count(len(paths), "presses", "reference images", "--reference")
     total: np.ndarray | None = None
     for path in paths:
-        frame = read_image(path, what="reference image")
+        frame = read_frame(path, what="reference image")
         if total is None:
             total = np.zeros(frame.shape, np.float32)
         elif frame.shape != total.shape:
-            raise InputError.at(str(path), f"size {frame.shape[1]}x{frame.shape[0]} differs from the other "
-                                           f"reference images' {total.shape[1]}x{total.shape[0]}")
+            raise error_at(path, f"size {frame.shape[1]}x{frame.shape[0]} differs from the other "
+                                 f"reference images' {total.shape[1]}x{total.shape[0]}")
         cv2.accumulate(frame, total)
     if total is None:
         raise InputError.at("--reference", "no reference images")
@@ -120,9 +127,10 @@ def calibration_path(name: str) -> Path:
 def _form_problem(data: Mapping[str, np.ndarray]) -> str | None:
     """What is wrong with the kinds and shapes of a calibration's arrays (before they are used)."""
     for name, array in data.items():
-        kinds = "iu" if name in _INTEGERS else "iuf"
+        kinds, want = ("iu", "integers") if name in _INTEGERS else ("iuf", "numbers")
+        if name == "table":
+            kinds, want = "f", "float16, float32 or float64 slopes"
         if array.dtype.kind not in kinds:
-            want = "integers" if name in _INTEGERS else "numbers"
             return f"{name}: expected {want}, got {array.dtype} values"
         if array.dtype.kind == "f" and not np.isfinite(array).all():
             return f"{name}: holds values that are not finite (NaN or inf)"
@@ -132,9 +140,6 @@ def _form_problem(data: Mapping[str, np.ndarray]) -> str | None:
     for name, array in data.items():
         if name not in ("table", "gain_coef", "gain_range") and array.shape != ():
             return f"{name}: expected one number, got an array of shape {array.shape}"
-    table = data.get("table")
-    if table is not None and table.dtype.kind != "f":
-        return f"table: expected float16, float32 or float64 slopes, got {table.dtype}"
     diameter = data.get("ball_diameter_mm")
     if diameter is not None and not float(diameter) > 0:
         return f"ball_diameter_mm: expected a value > 0, got {float(diameter):g}"
@@ -224,8 +229,8 @@ def write_calibration(path: Path, calibration: DepthCalibration) -> None:
     if problem is None:
         problem = calibration_problem(DepthCalibration.from_arrays(arrays))
     if problem is not None:
-        raise InputError.at(str(path), f"the fitted calibration could not work: {problem}; nothing "
-                                       "written (check the presses, --diameter-mm and --shrink-px)")
+        raise error_at(path, f"the fitted calibration could not work: {problem}; nothing written "
+                             "(check the presses, --diameter-mm and --shrink-px)")
     buffer = io.BytesIO()
     np.savez_compressed(buffer, **arrays)
     inputs.write_output(path, buffer.getvalue(), "calibration")

@@ -29,6 +29,7 @@ from typing import Any
 import numpy as np
 
 from bt_gripper import inputs
+from bt_gripper.classify.dataset import read_frame
 from bt_gripper.errors import InputError
 from bt_gripper.fields import ConfigFieldError
 from bt_gripper.perception.calibration import fit_calibration
@@ -38,7 +39,6 @@ from bt_gripper.perception.reference import Reference
 from ._tactile_io import (
     check_size,
     image_files,
-    read_image,
     read_reference,
     reporting_input_errors,
     write_calibration,
@@ -134,8 +134,8 @@ def _from_files(args: argparse.Namespace) -> tuple[Reference, list[Path], Iterat
         raise InputError.at("--balls", f"no images match {inputs.printable(args.pattern)!r}")
     inputs.check_count(len(paths), "presses", "ball press images", "--balls")
     for path in paths:  # every header before the fit: a bad image is found in a second, not minutes
-        check_size(path, inputs.image_size(path), reference)
-    return reference, paths, (read_image(p) for p in paths)
+        check_size(path, reference)
+    return reference, paths, (read_frame(p) for p in paths)
 
 
 def _from_sim(args: argparse.Namespace,

@@ -31,6 +31,7 @@ import cv2
 import numpy as np
 
 from bt_gripper import inputs
+from bt_gripper.classify.dataset import read_frame
 from bt_gripper.errors import ConfigFieldError, InputError
 from bt_gripper.perception.card import CardDetector, CardEdges
 from bt_gripper.perception.config import TactileConfig
@@ -40,7 +41,6 @@ from ._tactile_io import (
     check_size,
     contact_detector,
     image_files,
-    read_image,
     read_reference,
     reporting_input_errors,
 )
@@ -97,7 +97,7 @@ def run(args: argparse.Namespace, config: dict[str, Any]) -> int:
     paths = [Path(name) for name in names]
     inputs.check_count(len(paths), "presses", "images to measure", "IMG")
     for path in paths:  # every header before any work: a bad image is found before the first line
-        check_size(path, inputs.image_size(path), reference)
+        check_size(path, reference)
     out_dir = inputs.make_folder(args.save_mask, "mask folder") if args.save_mask else None
     try:
         contact = contact_detector(reference, tactile.contact, mm_per_px=tactile.mm_per_px)
@@ -114,8 +114,8 @@ def run(args: argparse.Namespace, config: dict[str, Any]) -> int:
     stems = _output_stems(paths)
     card = CardDetector(reference, tactile.card, drift_compensation=tactile.contact.drift_compensation)
     for path in paths:  # one image in memory at a time
-        image = read_image(path)
-        check_size(path, (image.shape[1], image.shape[0]), reference)
+        image = read_frame(path)
+        check_size(path, reference, (image.shape[1], image.shape[0]))
         measurement = contact.measure(image)
         print(f"{inputs.printable(path.name)}: {_describe(measurement)}")
         edges = None

@@ -51,7 +51,7 @@ from ._classifier_data import (
     sim_request,
     sim_triples,
 )
-from ._tactile_io import reporting_input_errors
+from ._tactile_io import error_at, reporting_input_errors
 
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT = 0, 1, 2
 COMMAND = "train-classifier"
@@ -149,7 +149,7 @@ def run(args: argparse.Namespace, config: dict[str, Any]) -> int:
     except LocatedError as exc:
         raise exc.input_error(COMMAND) from None
     except ValueError as exc:  # a frame and its reference that do not fit together
-        raise InputError.at(names[-1] if names else str(args.data), str(exc)) from None
+        raise error_at(names[-1] if names else args.data, str(exc)) from None
     if len(set(labels)) < 2:
         found = ", ".join(inputs.printable(label) for label in sorted(set(labels))) or "none"
         place = "--from-sim" if args.from_sim else str(args.data)
