@@ -38,12 +38,11 @@ see docs/tactile.md).
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, replace
 
 import cv2
 import numpy as np
-from sklearn.neighbors import KNeighborsRegressor
 
 from .config import ContactParams
 from .contact import WORK_SCALE, ContactDetector
@@ -195,15 +194,19 @@ def cap_drop_ratio(depth_mm: np.ndarray, contact: PressCircle, *, ball_radius_mm
     return (float(depth_mm.max()) - float(ring.mean())) / max(cap, 1e-9)
 
 
-def fit_calibration(reference: Reference, presses: Sequence[np.ndarray], *, diameter_mm: float,
+def fit_calibration(reference: Reference, presses: Iterable[np.ndarray], *, diameter_mm: float,
                     mm_per_px: float, params: ContactParams | None = None,
                     shrink_px: float = 1.0, seed: int = 0) -> CalibrationResult:
-    """Fit the colour-to-slope table from ``presses`` of a ball of ``diameter_mm``.
+    """Fit the colour-to-slope table from ``presses`` (read once, in order: a generator keeps
+    one frame in memory at a time) of a ball of ``diameter_mm``.
 
-    Raises ValueError when fewer than three presses lie fully on the gel.
+    Raises ValueError when fewer than three presses lie fully on the gel, or for a diameter or
+    ``shrink_px`` that is not a finite number in range (> 0, >= 0).
     """
-    if not diameter_mm > 0:
+    if not (math.isfinite(diameter_mm) and diameter_mm > 0):
         raise ValueError(f"diameter_mm: expected a value > 0, got {diameter_mm!r}")
+    if not (math.isfinite(shrink_px) and shrink_px >= 0):
+        raise ValueError(f"shrink_px: expected a value >= 0, got {shrink_px!r}")
     base = params or ContactParams()
     detector = ContactDetector(reference, replace(base, method="difference", calibration=None),
                                mm_per_px=mm_per_px)
@@ -231,6 +234,10 @@ def fit_calibration(reference: Reference, presses: Sequence[np.ndarray], *, diam
                                     f"x the ball's {diameter_mm / 2.0:g} mm: not a press of this ball "
                                     "(wrong reference or --diameter-mm?)"))
             continue
+        if contact.radius_px <= shrink_px:
+            rejected.append((index, f"contact circle radius {contact.radius_px:.1f} px is not larger than "
+                                    f"shrink_px {shrink_px:g}: no pixel of it is left to fit"))
+            continue
         diff = detector.difference(frame) * detector.illumination_gain
         h, w = diff.shape[:2]
         ys, xs = np.mgrid[0:h, 0:w].astype(np.float32)
@@ -252,6 +259,8 @@ def fit_calibration(reference: Reference, presses: Sequence[np.ndarray], *, diam
         why = f" ({len(rejected)} more left out: {rejected[0][1]})" if rejected else ""
         raise ValueError(f"only {len(used)} press(es) of the ball lie fully on the gel; at least 3 are "
                          f"needed{why}")
+    from sklearn.neighbors import KNeighborsRegressor  # a second to import: only when fitting
+
     x = np.concatenate(inputs).astype(np.float32)
     y = np.concatenate(targets).astype(np.float32)
     model = KNeighborsRegressor(n_neighbors=_NEIGHBOURS, weights="uniform")
