@@ -60,7 +60,7 @@ class Caps:
     trials: int = 100_000
     """Trials of one ``trials`` or ``sweep`` command (cells times ``--n``)."""
     presses: int = 10_000
-    """Simulated presses or frames one command renders."""
+    """Presses or frames one command reads or renders."""
     xml_elements: int = 20_000
     """Elements of an XML file."""
     xml_attribute_kib: float = 64.0
@@ -109,7 +109,8 @@ def cap_hint(key: str) -> str:
 
 
 def _fail(where: str | Path, message: str, line: int = 0, col: int = 0) -> InputError:
-    return InputError([Diagnostic(str(where), line, col, message)])
+    """One located error; the place is shown escaped (a file name may hold a newline)."""
+    return InputError([Diagnostic(printable(str(where), 1000), line, col, message)])
 
 
 def check_count(count: int, key: str, what: str, where: str) -> None:
@@ -299,10 +300,25 @@ def read_image(path: str | Path, flags: int | None = None, *, what: str = "image
     if min(width, height) < min_side_px:
         raise _fail(path, f"the {what} is {width}x{height} px; it needs at least {min_side_px} px "
                           "on each side")
+    _check_decodes(Path(path), what)
     image = cv2.imread(str(path), cv2.IMREAD_COLOR if flags is None else flags)
     if image is None:
         raise _fail(path, f"cannot decode the {what}")
     return image
+
+
+def _check_decodes(path: Path, what: str) -> None:
+    """Decodes the image once with Pillow, which raises on a file cut short or damaged where
+    libpng and libjpeg (behind OpenCV) print to standard error and return part of the image."""
+    from PIL import Image
+
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            with Image.open(path) as im:
+                im.load()
+    except (OSError, ValueError, SyntaxError, Image.DecompressionBombError) as exc:
+        raise _fail(path, f"the {what} is cut short or damaged ({printable(str(exc), 120)})") from None
 
 
 def npz_arrays(path: str | Path, names: tuple[str, ...] | None = None, *,

@@ -32,7 +32,7 @@ inputs:
   rows: 1000000          # rows of a CSV file, lines of a JSONL file
   grid_cells: 10000      # cells of a sweep grid
   trials: 100000         # trials of one trials or sweep command (cells x --n)
-  presses: 10000         # frames or presses one command renders
+  presses: 10000         # frames or presses one command reads or renders
   xml_elements: 20000    # elements of an XML file
   xml_attribute_kib: 64  # one XML attribute's value
 

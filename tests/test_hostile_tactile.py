@@ -148,9 +148,10 @@ IMAGES: dict[str, tuple[Callable[[], bytes | None], str]] = {
               f"size {shape[1]}x{shape[0]} differs from the reference's 320x240")
        for kind, shape in TINY.items()},
     "0-byte": (lambda: b"", "not an image file that can be read"),
-    "truncated PNG": (lambda: (REAL / PRESSES[0]).read_bytes()[:30000], "cannot decode the image (libpng"),
+    "truncated PNG": (lambda: (REAL / PRESSES[0]).read_bytes()[:30000],
+                      "the image is cut short or damaged (image file is truncated"),
     "truncated JPEG": (lambda: cv2.imencode(".jpg", cv2.imread(str(REAL / PRESSES[0])))[1].tobytes()[:9000],
-                       "cut short or damaged (Premature end of JPEG file)"),
+                       "the image is cut short or damaged (image file is truncated"),
     "not an image": (lambda: b"this is not an image at all", "not an image file that can be read"),
     "a PPM header that lies": (lambda: b"P6 this is not a PPM", "cannot read the image's header"),
     "20000x20000 header": (lambda: png_header(20000, 20000), "size 20000x20000 differs from the reference's"),

@@ -31,12 +31,7 @@ frame per grasp, e.g. with the GelSight SDK's viewer, into the label's folder.
 
 from __future__ import annotations
 
-import contextlib
-import os
-import sys
-import tempfile
 from collections import OrderedDict
-from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -143,39 +138,10 @@ def scan(root: str | Path) -> list[Sample]:
 
 
 def read_frame(path: str | Path, *, what: str = "image") -> np.ndarray:
-    """A tactile frame (BGR uint8) through :func:`inputs.read_image` (its header checked before
-    decoding: within ``inputs.image_pixels``, at least :data:`MIN_SIDE_PX` a side). A file cut
-    short or damaged is one error: libpng and libjpeg write what they find to standard error
-    themselves (and libjpeg returns the part it read), so their messages are caught here and
-    refuse the image. InputError if it cannot be read."""
-    place = inputs.printable(str(path), 1000)  # a file name may hold a newline: one line still
-    try:
-        with _codec_messages() as said:
-            image = inputs.read_image(path, cv2.IMREAD_COLOR, what=what, min_side_px=MIN_SIDE_PX)
-    except InputError as exc:
-        note = f" ({said[0][:200]})" if said else ""
-        raise InputError.at(place, exc.diagnostics[0].message + note) from None
-    if said:
-        raise InputError.at(place, f"the {what} is cut short or damaged ({said[0][:200]})")
-    return image
-
-
-@contextlib.contextmanager
-def _codec_messages() -> Iterator[list[str]]:
-    """The lines the image codecs write to file descriptor 2 meanwhile, kept from the terminal
-    (one thread: a command's own reading, never a capture thread's)."""
-    said: list[str] = []
-    sys.stderr.flush()
-    saved = os.dup(2)
-    with tempfile.TemporaryFile() as sink:
-        os.dup2(sink.fileno(), 2)
-        try:
-            yield said
-        finally:
-            os.dup2(saved, 2)
-            os.close(saved)
-            sink.seek(0)
-            said.extend(line for line in sink.read(4096).decode("utf-8", "replace").splitlines() if line)
+    """A tactile frame (BGR uint8) through :func:`inputs.read_image`: its header checked before
+    decoding (within ``inputs.image_pixels``, at least :data:`MIN_SIDE_PX` a side), a file cut
+    short or damaged refused. InputError if it cannot be read."""
+    return inputs.read_image(path, cv2.IMREAD_COLOR, what=what, min_side_px=MIN_SIDE_PX)
 
 
 def read_image(path: str | Path) -> np.ndarray:
