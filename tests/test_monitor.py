@@ -27,7 +27,7 @@ DT = 1.0 / 60.0
 WAIT_TREE = "name: w\nrate_hz: 60\nroot:\n  sequence:\n    children:\n      - wait: {seconds: 100000}\n"
 
 
-def _until(predicate: Any, timeout_s: float = 5.0) -> None:
+def _until(predicate: Any, timeout_s: float = 30.0) -> None:  # a bound for failures; never reached
     deadline = time.monotonic() + timeout_s
     while not predicate():
         assert time.monotonic() < deadline, "timed out"
@@ -65,34 +65,51 @@ def test_pause_holds_the_tree_clock_and_one_tick_moves_it_by_exactly_one_tick() 
 
 
 def test_pause_then_continue_does_not_burst_and_pacing_follows_real_time() -> None:
+    # only lower bounds on wall time and bounds measured against it: a busy machine runs slower,
+    # never faster, so nothing here depends on the machine being idle
     runner = _runner()
     gate = Gate(speed=1.0)
     thread = threading.Thread(target=lambda: runner.run(on_tick=gate.after_tick), daemon=True)
     t0 = time.perf_counter()
     thread.start()
-    _until(lambda: runner.ticks >= 15)  # a quarter second of tree time takes about that long
+    _until(lambda: runner.ticks >= 15)  # a quarter second of tree time takes at least that long
     assert time.perf_counter() - t0 > 0.2
     gate.command("pause")
     _until(lambda: gate.blocked)
     held = runner.ticks
     time.sleep(0.3)
     assert runner.ticks == held
+    resumed = time.perf_counter()
     gate.command("continue")
     time.sleep(0.1)
-    assert runner.ticks - held < 15  # re-anchored after the pause: no catching up
+    ticks, wall_s = runner.ticks - held, time.perf_counter() - resumed
+    # re-anchored after the pause: no catching up on its 18 ticks (a tick more either side)
+    assert ticks <= wall_s * 60 + 2
     gate.command("halt")
-    thread.join(5)
+    thread.join(30)
 
 
-def test_pausable_wall_clock_leaves_the_pause_out() -> None:
+def test_pausable_wall_clock_leaves_the_pause_out(monkeypatch) -> None:
+    from types import SimpleNamespace
+
+    from bt_gripper.engine import clock as engine_clock
+    from bt_gripper.monitor import control
+
+    wall = [100.0]
+    virtual = SimpleNamespace(monotonic=lambda: wall[0])  # wall time moves only when told to
+    monkeypatch.setattr(control, "time", virtual)
+    monkeypatch.setattr(engine_clock, "time", virtual)
     clock = PausableWallClock()
-    time.sleep(0.02)
+    wall[0] += 0.02
     clock.pause()
     a = clock.now()
-    time.sleep(0.1)
+    assert a == pytest.approx(0.02)
+    wall[0] += 5.0
     assert clock.now() == a
     clock.resume()
-    assert clock.now() - a < 0.02
+    assert clock.now() == pytest.approx(a)
+    wall[0] += 0.5
+    assert clock.now() == pytest.approx(a + 0.5)
 
 
 def test_unknown_control_is_refused() -> None:
@@ -231,16 +248,22 @@ def test_state_series_has_the_setpoint_and_target_only_while_the_mpc_runs() -> N
 
 
 @pytest.mark.skipif(not server_available(), reason="needs the monitor extra: pip install -e '.[monitor]'")
-def test_controls_need_the_token_off_loopback_and_not_on_it(tmp_path: Path) -> None:
+def test_the_controls_need_the_token_everywhere_and_the_stream_off_loopback(tmp_path: Path) -> None:
     import http.client
+
+    import websockets
 
     from bt_gripper.monitor.server import MonitorData, MonitorServer
 
     def post(server: MonitorServer, body: dict[str, Any]) -> tuple[int, dict[str, Any]]:
-        conn = http.client.HTTPConnection(server.host, server.port, timeout=5)
+        conn = http.client.HTTPConnection(server.host, server.port, timeout=30)
         conn.request("POST", "/api/control", json.dumps(body), {"Content-Type": "application/json"})
         resp = conn.getresponse()
         return resp.status, json.loads(resp.read())
+
+    async def hello(server: MonitorServer, query: str = "") -> str:
+        async with websockets.connect(f"ws://{server.host}:{server.port}/ws{query}") as ws:
+            return json.loads(await ws.recv())["type"]
 
     data = MonitorData("t", 60.0, [], {})
     local = MonitorServer(data, host="127.0.0.1", port=0, gate=Gate())
@@ -252,13 +275,19 @@ def test_controls_need_the_token_off_loopback_and_not_on_it(tmp_path: Path) -> N
         local.close()
         pytest.skip("cannot bind 127.0.0.2 here")
     try:
-        assert local.token is None and post(local, {"action": "pause"}) == (200, {"ok": True, "paused": True})
-        assert other.token and f"?token={other.token}" in other.url
-        status, body = post(other, {"action": "pause"})
-        assert status == 403 and "token" in body["error"] and not other.gate.paused
-        assert post(other, {"action": "pause", "token": "wrong"})[0] == 403
-        assert post(other, {"action": "pause", "token": other.token})[0] == 200 and other.gate.paused
-        assert post(local, {"action": "fly"})[0] == 400
+        for server in (local, other):
+            assert server.token and server.url.endswith(f"/?token={server.token}")
+            status, body = post(server, {"action": "pause"})
+            assert status == 403 and "token" in body["error"] and not server.gate.paused
+            assert post(server, {"action": "pause", "token": "wrong"})[0] == 403 and not server.gate.paused
+            ok = post(server, {"action": "pause", "token": server.token})
+            assert ok == (200, {"ok": True, "paused": True}) and server.gate.paused
+            assert asyncio.run(hello(server, f"?token={server.token}")) == "hello"
+        assert asyncio.run(hello(local)) == "hello"  # on loopback the stream needs no token
+        for query in ("", "?token=wrong"):
+            with pytest.raises(websockets.InvalidStatus) as refused:
+                asyncio.run(hello(other, query))
+            assert refused.value.response.status_code == 403
     finally:
         local.close()
         other.close()

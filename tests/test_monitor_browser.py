@@ -1,13 +1,18 @@
 """The monitor page in a real browser (Debian's chromium driven by Playwright) during a run.
 
-A simulated singulation runs with ``--monitor 0``; the page must show node statuses changing,
-the tactile image updating and the area plot growing; pause must stop the tree clock and one
-tick advance it by exactly one tick. Outside CI the test skips when chromium or Playwright is
+A simulated singulation runs with ``--monitor 0``; the page must show node statuses changing
+(with a legend of what each symbol means), the tactile image updating and the area plot growing
+with round tick labels that fit; a cut feedback text shows in full on hover; pause must stop the
+tree clock and one tick advance it by exactly one tick, with the URL's token, and do nothing
+without it. Waits are for what the page shows (the run held at a tick, a new tick), never a
+guess of how long the machine takes. Outside CI the test skips when chromium or Playwright is
 missing (the reason says how to install them); with ``CI=true`` it fails instead.
 """
 
 from __future__ import annotations
 
+import itertools
+import math
 import os
 import re
 import subprocess
@@ -31,6 +36,7 @@ LAUNCH_ARGS = [
     "--disable-sync",
 ]
 DT_S = 1.0 / 60.0
+WAIT_S = 60.0  # a bound for failures only: every wait ends as soon as the page shows the thing
 
 
 def _need(condition: bool, what: str) -> None:
@@ -107,44 +113,119 @@ def _wait(predicate, timeout_s: float, what: str) -> None:
     raise AssertionError(f"timed out waiting for {what}")
 
 
+def _round_ticks(labels: str) -> bool:
+    """Tick labels are evenly spaced round numbers: a step of 1, 2 or 5 times a power of ten,
+    every value a whole multiple of it, and no decimals beyond what the step needs."""
+    values = [float(v) for v in labels.split(",")]
+    if len(values) < 2:
+        return False
+    step = values[1] - values[0]
+    mantissa = step / 10 ** math.floor(math.log10(step))
+    if not any(math.isclose(mantissa, m, rel_tol=1e-6) for m in (1, 2, 5)):
+        return False
+    evenly = all(math.isclose(b - a, step, rel_tol=1e-6) for a, b in itertools.pairwise(values))
+    whole = all(abs(v / step - round(v / step)) < 1e-6 for v in values)
+    decimals = max(0, -math.floor(math.log10(step) + 1e-9))
+    tidy = all(len(v.partition(".")[2]) <= decimals and not v.endswith(".0") for v in labels.split(","))
+    return evenly and whole and tidy
+
+
+def _check_plots(page) -> None:
+    for canvas in ("#plot-area", "#plot-width", "#plot-fingers"):
+        for axis in ("data-yticks", "data-xticks"):
+            labels = page.locator(canvas).get_attribute(axis) or ""
+            assert _round_ticks(labels), f"{canvas} {axis}: {labels!r}"
+    assert _round_ticks(page.locator("#plot-fingers").get_attribute("data-y2ticks") or "")
+    # every tick label lies wholly inside its canvas (none is clipped at an edge)
+    boxes = page.evaluate("Object.values(window.monitorPlots).map(p => [p.canvas.width, p.labelBoxes])")
+    for width, labels in boxes:
+        assert labels and all(x0 >= 0 and x1 <= width for x0, x1 in labels), (width, labels)
+
+
+def _check_legend_and_cut_feedback(page) -> None:
+    legend = page.locator("#legend li[data-status]")
+    assert [legend.nth(i).get_attribute("data-status") for i in range(legend.count())] == [
+        "RUNNING",
+        "SUCCESS",
+        "FAILURE",
+        "INVALID",
+    ]
+    words = page.locator("#legend").inner_text()
+    assert all(w in words for w in ("running", "succeeded", "failed", "idle"))
+    # a symbol, not the colour alone: each status draws a different mark before its word
+    marks = page.evaluate(
+        "[...document.querySelectorAll('#legend li[data-status] .st')]"
+        ".map(e => getComputedStyle(e, '::before').content)"
+    )
+    assert len(set(marks)) == 4 and all(m not in ("none", '""') for m in marks), marks
+    # a narrow tree panel cuts the rows: a cut feedback text is in full in its title
+    page.evaluate("document.getElementById('tree-panel').style.maxWidth = '240px'")
+    cut = page.evaluate(
+        "[...document.querySelectorAll('#tree li')].filter(li => li.scrollWidth > li.clientWidth"
+        " && li.querySelector('.fb').textContent).map(li => [li.querySelector('.fb').textContent,"
+        " li.querySelector('.fb').title, li.title])"
+    )
+    page.evaluate("document.getElementById('tree-panel').style.maxWidth = ''")
+    assert cut, "no feedback text was cut"
+    for text, title, row_title in cut:
+        assert title == text and text in row_title
+
+
 def test_monitor_page_follows_a_singulation_run(browser_page, tmp_path: Path) -> None:
     page = browser_page
-    proc, url = _start_run(tmp_path, "--record", str(tmp_path / "run"), "--max-seconds", "25")
+    proc, url = _start_run(tmp_path, "--record", str(tmp_path / "run"))  # 29 s, or until halted
+    assert re.search(r"\?token=[\w-]{16,}$", url), url  # the printed URL carries the run's token
     try:
         page.goto(url)
-        page.wait_for_selector('#tree li[data-path="singulate/grasp/timeout/mpc_grasp"]', timeout=15_000)
+        page.wait_for_selector('#tree li[data-path="singulate/grasp/timeout/mpc_grasp"]', timeout=30_000)
 
         def status(path: str) -> str:
             return page.locator(f'#tree li[data-path="{path}"]').get_attribute("data-status")
 
         # statuses change: the approach runs, then succeeds, and the grasp starts
-        _wait(lambda: status("singulate/approach") in ("RUNNING", "SUCCESS"), 20, "the approach to start")
-        _wait(lambda: status("singulate/approach") == "SUCCESS", 20, "the approach to succeed")
-        _wait(lambda: status("singulate/grasp/timeout/mpc_grasp") == "RUNNING", 20, "the MPC grasp to run")
+        _wait(lambda: status("singulate/approach") in ("RUNNING", "SUCCESS"), WAIT_S, "the approach to start")
+        _wait(lambda: status("singulate/approach") == "SUCCESS", WAIT_S, "the approach to succeed")
+        _wait(lambda: status("singulate/grasp/timeout/mpc_grasp") == "RUNNING", WAIT_S, "the MPC grasp")
         assert page.locator("#tree li.on-path").count() >= 3  # the running path is marked
+        _check_legend_and_cut_feedback(page)
+
+        # without the token (the URL typed by hand) the page shows the stream but cannot pause
+        bare = page.context.new_page()
+        bare.goto(url.split("?")[0])
+        _wait(lambda: "token" in (bare.locator("#note").text_content() or ""), WAIT_S, "the no-token note")
+        bare.wait_for_selector("#tree li", timeout=30_000)
+        bare.click("#btn-pause")
+        _wait(lambda: "pause: " in (bare.locator("#note").text_content() or ""), WAIT_S, "the refusal")
+        assert "token" in bare.locator("#note").text_content()
+        bare.close()
+        assert page.locator("#run-state").get_attribute("data-paused") == "false"
 
         # the tactile image updates and the area plot grows
         seq0 = int(page.locator("#tactile").get_attribute("data-seq"))
         _wait(
             lambda: int(page.locator("#tactile").get_attribute("data-seq")) > seq0 + 2,
-            10,
+            WAIT_S,
             "new tactile frames",
         )
         assert (page.locator("#tactile").get_attribute("src") or "").startswith("data:image/jpeg;base64,")
         _wait(
-            lambda: int(page.locator("#plot-area").get_attribute("data-points") or 0) > 0, 10, "area points"
+            lambda: int(page.locator("#plot-area").get_attribute("data-points") or 0) > 0,
+            WAIT_S,
+            "area points",
         )
         n0 = int(page.locator("#plot-area").get_attribute("data-points"))
         _wait(
             lambda: int(page.locator("#plot-area").get_attribute("data-points")) > n0 + 20,
-            10,
+            WAIT_S,
             "the plot to grow",
         )
+        _check_plots(page)
 
-        # pause stops the tree clock
+        # pause stops the tree clock: once the run is held, nothing moves
+        held = lambda: page.locator("#run-state").get_attribute("data-held") == "true"  # noqa: E731
         page.click("#btn-pause")
-        _wait(lambda: page.locator("#run-state").get_attribute("data-paused") == "true", 5, "paused")
-        time.sleep(0.4)  # the tick in flight lands; then nothing moves
+        _wait(held, WAIT_S, "the run to be held")
+        assert page.locator("#run-state").text_content() == "paused"
         tick0, t0 = _tick(page)
         time.sleep(0.8)
         assert _tick(page) == (tick0, t0), "the tree clock moved while paused"
@@ -152,18 +233,21 @@ def test_monitor_page_follows_a_singulation_run(browser_page, tmp_path: Path) ->
 
         # one tick advances it by exactly one tick, then it stays paused
         page.click("#btn-step")
-        _wait(lambda: _tick(page)[0] != tick0, 5, "one tick")
+        _wait(lambda: _tick(page)[0] != tick0 and held(), WAIT_S, "one tick")
         tick1, t1 = _tick(page)
         assert tick1 == tick0 + 1
         assert t1 == pytest.approx(t0 + DT_S, abs=1e-6)
         time.sleep(0.6)
         assert _tick(page) == (tick1, t1)
+        assert page.locator("#note").text_content() == ""  # the controls were not refused
 
         # continue runs on; halt ends the run as the --step prompt's q does
         page.click("#btn-continue")
-        _wait(lambda: _tick(page)[0] > tick1 + 5, 5, "ticks after continue")
+        _wait(lambda: _tick(page)[0] > tick1 + 5, WAIT_S, "ticks after continue")
         page.click("#btn-halt")
-        _wait(lambda: (page.locator("#run-state").text_content() or "").startswith("ended"), 10, "the end")
+        _wait(
+            lambda: (page.locator("#run-state").text_content() or "").startswith("ended"), WAIT_S, "the end"
+        )
         assert page.locator("#log li.end").count() == 1
         page.screenshot(path=str(tmp_path / "monitor_end.png"), full_page=True)
         out, _ = proc.communicate(timeout=30)
@@ -217,22 +301,22 @@ def test_replay_page_scrubs_a_recorded_run(browser_page, tmp_path: Path) -> None
                 break
         assert url, "replay printed no monitor URL"
         page.goto(url)
-        page.wait_for_selector("#replay:not([hidden])", timeout=15_000)
-        _wait(lambda: _tick(page)[1] > 11.9, 10, "the replay at its end")
+        page.wait_for_selector("#replay:not([hidden])", timeout=30_000)
+        _wait(lambda: _tick(page)[1] > 11.9, WAIT_S, "the replay at its end")
         end_points = int(page.locator("#plot-area").get_attribute("data-points") or 0)
         assert end_points > 50
         grasp = '#tree li[data-path="singulate/grasp/timeout/mpc_grasp"]'
         # the run was halted at --max-seconds: py_trees' stop leaves every node INVALID
         assert page.locator(grasp).get_attribute("data-status") == "INVALID"
         page.locator("#slider").fill("11.5")  # the grasp succeeded at 11.2 s
-        _wait(lambda: abs(_tick(page)[1] - 11.5) < 0.02, 10, "the seek to 11.5 s")
+        _wait(lambda: abs(_tick(page)[1] - 11.5) < 0.02, WAIT_S, "the seek to 11.5 s")
         assert page.locator(grasp).get_attribute("data-status") == "SUCCESS"
         # scrub back into the grasp: the tree, the plot and the tactile frame follow
         page.locator("#slider").fill("8")
-        _wait(lambda: abs(_tick(page)[1] - 8.0) < 0.02, 10, "the seek to 8 s")
+        _wait(lambda: abs(_tick(page)[1] - 8.0) < 0.02, WAIT_S, "the seek to 8 s")
         assert page.locator(grasp).get_attribute("data-status") == "RUNNING"
         points = lambda: int(page.locator("#plot-area").get_attribute("data-points"))  # noqa: E731
-        _wait(lambda: 0 < points() < end_points, 5, "the area plot to be cut back to 8 s")
+        _wait(lambda: 0 < points() < end_points, WAIT_S, "the area plot to be cut back to 8 s")
         assert float(page.locator("#tactile").get_attribute("data-seq")) >= 0
         page.screenshot(path=str(tmp_path / "replay.png"), full_page=True)
     finally:

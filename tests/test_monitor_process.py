@@ -93,14 +93,14 @@ def _messages(parts: list[bytes]) -> list[Any]:
 def test_a_stalled_server_costs_dropped_batches_counted_never_a_blocked_tick() -> None:
     pipe = _StalledPipe()
     handover = Handover(pipe, ticks_per_push=5, max_pending=3)
-    t0 = time.perf_counter()
     handover(_snap(0))
     for tick in range(1, 5):
         handover(_snap(tick))
-    pipe.writing.wait(5)  # the feeder is stuck writing the first batch
+    assert pipe.writing.wait(30)  # the feeder is stuck writing the first batch
+    # the tick thread never waits for the pipe: these return while the pipe is still stalled
+    # (had one waited, this test would hang here, since only it releases the pipe)
     for tick in range(5, 100):
         handover(_snap(tick))
-    assert time.perf_counter() - t0 < 2.0  # the tick thread never waited for the pipe
     # one batch being written, three queued; the other 16 batches dropped and counted
     assert handover.batches_sent == 4 and handover.dropped_ticks == 80
     pipe.release.set()
@@ -183,9 +183,10 @@ def _runner(text: str = WAIT_TREE) -> Runner:
     return Runner(tree, recorder=Recorder())
 
 
-def _post(port: int, action: str) -> tuple[int, dict[str, Any]]:
-    conn = http.client.HTTPConnection("127.0.0.1", port, timeout=10)
-    conn.request("POST", "/api/control", json.dumps({"action": action}), {"Content-Type": "application/json"})
+def _post(port: int, action: str, token: str) -> tuple[int, dict[str, Any]]:
+    conn = http.client.HTTPConnection("127.0.0.1", port, timeout=30)
+    body = json.dumps({"action": action, "token": token})
+    conn.request("POST", "/api/control", body, {"Content-Type": "application/json"})
     resp = conn.getresponse()
     return resp.status, json.loads(resp.read())
 
@@ -252,7 +253,7 @@ def test_controls_work_across_the_process_boundary() -> None:
         hooks = RunHooks(
             runner.recorder, None, {}, runner.tree, monitor_port=0, speed=None, start_paused=True, out=quiet
         )
-    port, gate = hooks.server.port, hooks.gate
+    port, gate, token = hooks.server.port, hooks.gate, hooks.server.token
     done: list[Any] = []
     thread = threading.Thread(target=lambda: done.append(runner.run(on_tick=hooks.on_tick)), daemon=True)
     thread.start()
@@ -261,20 +262,22 @@ def test_controls_work_across_the_process_boundary() -> None:
         assert runner.ticks == 1 and runner.clock.now() == 0.0
         # the page sees the held tick and that the run is paused
         held = _page_states(port, lambda m: m["type"] == "state" and m["tick"] == 0)[-1]
-        assert held["paused"] is True
+        assert held["paused"] is True and held["held"] is True
         for k in (1, 2, 3):
-            assert _post(port, "step") == (200, {"ok": True, "paused": True})
+            assert _post(port, "step", token) == (200, {"ok": True, "paused": True})
             _until(lambda k=k: gate.blocked and runner.ticks == k + 1, what="one tick")
             time.sleep(0.1)
             assert runner.ticks == k + 1 and runner.clock.now() == pytest.approx(k * DT, abs=1e-12)
-        shown = _page_states(port, lambda m: m["type"] == "state" and m["tick"] == 3)[-1]
+        shown = _page_states(port, lambda m: m["type"] == "state" and m["tick"] == 3 and m["held"])[-1]
         assert shown["t"] == pytest.approx(3 * DT) and shown["paused"] is True
-        assert _post(port, "continue") == (200, {"ok": True, "paused": False})
+        assert _post(port, "continue", token) == (200, {"ok": True, "paused": False})
         _until(lambda: runner.ticks > 100, what="ticks after continue")
-        assert _post(port, "pause")[0] == 200
+        running = _page_states(port, lambda m: m["type"] == "state" and m["tick"] > 50)[-1]
+        assert running["paused"] is False and running["held"] is False
+        assert _post(port, "pause", token)[0] == 200
         _until(lambda: gate.blocked, what="the pause")
-        assert _post(port, "jump")[0] == 400
-        assert _post(port, "halt")[0] == 200
+        assert _post(port, "jump", token)[0] == 400
+        assert _post(port, "halt", token)[0] == 200
         thread.join(10)
     finally:
         hooks.close()
@@ -295,9 +298,10 @@ def test_a_killed_server_never_stops_the_run_even_while_it_holds_it(caplog: Any)
     _until(lambda: hooks.gate.blocked, what="the run to be held")
     os.kill(hooks.server.process.pid, signal.SIGKILL)
     thread.join(20)  # the gate lets go: nobody can press continue any more
-    t0 = time.monotonic()
+    waits: list[Any] = []
+    hooks.server._flushed.wait = lambda *a: waits.append(a)  # type: ignore[method-assign]
     hooks.close()
-    assert time.monotonic() - t0 < 3.0  # no waiting for a page of a dead server
+    assert waits == []  # no waiting for a page of a dead server
     assert done and done[0].outcome == "success" and runner.ticks == 61
     assert hooks.server.dropped_ticks > 0  # the ticks after its death went nowhere, counted
     gone = [r for r in caplog.records if "server process is gone" in r.getMessage()]
@@ -316,13 +320,35 @@ def test_start_up_errors_are_located_and_leave_no_process(capsys: Any) -> None:
         port = busy.getsockname()[1]
         assert main(["--tree", "singulation", "--max-seconds", "1", "--monitor", str(port)]) == 2
     err = capsys.readouterr().err
-    assert f"--monitor: cannot listen on 127.0.0.1:{port}" in err and "in use" in err
+    assert err == f"--monitor: error: cannot listen on 127.0.0.1:{port}: Address already in use\n"
     # an address that is not this machine's
     argv = ["--tree", "singulation", "--max-seconds", "1", "--monitor", "0", "--monitor-host", "192.0.2.1"]
     assert main(argv) == 2
-    assert "--monitor: cannot listen on 192.0.2.1:0" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert err.startswith("--monitor-host: error: cannot listen on 192.0.2.1: not an address of this machine")
     time.sleep(0.2)
     assert set(_children(os.getpid())) <= before
+
+
+@needs_server
+def test_a_server_that_cannot_listen_says_so_through_the_pipe_and_prints_nothing(capfd: Any) -> None:
+    # the run checks the address first; here the port is taken after that check (a race): the
+    # server process itself finds it busy, reports it and ends with status 2, in silence
+    from bt_gripper.monitor.control import Gate
+    from bt_gripper.monitor.process import BindError, ServerProcess
+    from bt_gripper.monitor.state import MonitorData
+
+    with socket.socket() as busy:
+        busy.bind(("127.0.0.1", 0))
+        busy.listen()
+        port = busy.getsockname()[1]
+        server = ServerProcess(MonitorData("t", 60.0, [], {}), host="127.0.0.1", port=port, gate=Gate())
+        with pytest.raises(BindError) as refused:
+            server.start()
+    assert refused.value.option == "--monitor" and "Address already in use" in str(refused.value)
+    assert server.process.exitcode == 2  # it ended by itself (terminated: -15)
+    out, err = capfd.readouterr()
+    assert (out, err) == ("", "")  # no traceback, no line of its own
 
 
 # -- no server process left behind ------------------------------------------------------------

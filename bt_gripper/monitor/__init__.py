@@ -63,43 +63,62 @@ class RunHooks:
         self.gate: Gate | None = None
         self.record_sink: Any = None
         sinks: list[Callable[[Any], None]] = []
+        if monitor_port is not None:  # first: bad options end the command before anything is written
+            self.server = self._start_server(tree, config, monitor_port, monitor_host, speed, start_paused)
         if run_dir is not None:
             from .recording import RecordSink
 
-            self.record_sink = RecordSink(run_dir, config)
+            try:
+                self.record_sink = RecordSink(run_dir, config)
+            except BaseException:
+                if self.server is not None:
+                    self.server.close()
+                raise
             sinks.append(self.record_sink)
-        if monitor_port is not None:
-            from bt_gripper.errors import Diagnostic, InputError
+        if self.server is not None:
+            sinks.append(self.server.handover)  # called on the tick thread: a list append
+        self.tap = RunTap(recorder, sinks) if sinks else None
 
-            if not server_available():
-                raise InputError(
-                    [
-                        Diagnostic(
-                            "--monitor",
-                            1,
-                            1,
-                            f"--monitor needs starlette, uvicorn and websockets ({INSTALL_HINT})",
-                        )
-                    ]
-                )
-            from .process import ServerProcess
-            from .state import MonitorData
+    def _start_server(
+        self,
+        tree: Any,
+        config: dict[str, Any],
+        port: int,
+        host: str | None,
+        speed: float | None,
+        start_paused: bool,
+    ) -> Any:
+        """The server process, listening (its URL printed); InputError naming ``--monitor`` or
+        ``--monitor-host`` in one line when it cannot listen."""
+        from bt_gripper.errors import InputError
 
+        if not server_available():
+            raise InputError.at(
+                "--monitor", f"the monitor needs starlette, uvicorn and websockets ({INSTALL_HINT})"
+            )
+        from .guard import LOOPBACK
+        from .process import BindError, ServerProcess, check_address, plain_host
+        from .state import MonitorData
+
+        host = "127.0.0.1" if host is None else plain_host(host)
+        try:
+            check_address(host, port)  # bad options are told in milliseconds, without a process
             self.gate = Gate(speed=speed, start_paused=start_paused)
             data = MonitorData(
                 tree.name, float(tree.rate_hz), tree_model(tree, config), config, start_paused=start_paused
             )
-            host = monitor_host or "127.0.0.1"
-            self.server = ServerProcess(data, host=host, port=monitor_port, gate=self.gate)
-            try:
-                url = self.server.start()
-            except OSError as exc:
-                raise InputError([Diagnostic("--monitor", 1, 1, f"--monitor: {exc}")]) from None
-            print(f"monitor: {url}", file=self.out, flush=True)
-            if self.server.token:
-                print(f"monitor: the controls need the token {self.server.token}", file=self.out, flush=True)
-            sinks.append(self.server.handover)  # called on the tick thread: a list append
-        self.tap = RunTap(recorder, sinks) if sinks else None
+            server = ServerProcess(data, host=host, port=port, gate=self.gate)
+            url = server.start()
+        except BindError as exc:
+            raise InputError.at(exc.option, str(exc)) from None
+        print(f"monitor: {url}", file=self.out, flush=True)
+        if host not in LOOPBACK:
+            print(
+                "monitor: the page needs this URL's token; anyone with it can halt the run",
+                file=self.out,
+                flush=True,
+            )
+        return server
 
     @classmethod
     def from_args(

@@ -24,18 +24,24 @@ daemon process, when the run's interpreter exits.
 from __future__ import annotations
 
 import contextlib
+import errno
+import ipaddress
 import logging
 import multiprocessing
 import os
 import pickle
 import queue
+import re
 import signal
+import socket
+import sys
 import threading
 import time
 from typing import Any
 
 from .adapter import TickSnapshot, jsonable
 from .control import ACTIONS, Gate
+from .guard import new_token, shown
 from .state import MonitorData
 
 log = logging.getLogger(__name__)
@@ -47,7 +53,81 @@ START_TIMEOUT_S = 60.0  # a spawned interpreter importing the server on a loaded
 FLUSH_MARGIN_S = 2.0  # beyond the server's own wait for a page at the end of the run
 JOIN_TIMEOUT_S = 5.0
 SERVER_NICE = 10  # the server yields the CPU to the run (and to everything else) when they compete
-LOOPBACK = ("127.0.0.1", "localhost", "::1")
+EXIT_CANNOT_LISTEN = 2  # the server process's exit status when it cannot listen (it prints nothing)
+LOG_FORMAT = "%(levelname)s %(name)s: %(message)s"  # as the command line's
+_HOST_CHARS = re.compile(r"[A-Za-z0-9._:%-]+")
+
+
+# -- the address ----------------------------------------------------------------------------------
+class BindError(OSError):
+    """The monitor cannot listen; ``option`` is the command-line option to blame."""
+
+    def __init__(self, option: str, message: str) -> None:
+        super().__init__(message)
+        self.option = option
+
+    def __str__(self) -> str:
+        return str(self.args[0])
+
+
+def plain_host(host: str) -> str:
+    """``host`` without the brackets an IPv6 address may come in (``[::1]``)."""
+    return host[1:-1] if host.startswith("[") and host.endswith("]") else host
+
+
+def _check_host(host: str) -> None:
+    if not host:
+        raise BindError("--monitor-host", "an empty address (leave the option out for 127.0.0.1)")
+    if not _HOST_CHARS.fullmatch(host):
+        raise BindError("--monitor-host", f"'{shown(host)}' is not an address or a host name")
+    # what looks like an address is never looked up as a name
+    kind, parse = ("IPv6", ipaddress.IPv6Address) if ":" in host else ("IPv4", ipaddress.IPv4Address)
+    if kind == "IPv6" or re.fullmatch(r"[0-9.]+", host):
+        try:
+            parse(host)
+        except ValueError:
+            if re.fullmatch(r"[^:]+:\d+", host):
+                why = "is not an address: the port goes to --monitor"
+            else:
+                why = f"is not an {kind} address"
+            raise BindError("--monitor-host", f"'{shown(host)}' {why}") from None
+
+
+def bind_socket(host: str, port: int) -> socket.socket:
+    """A TCP socket bound to ``host:port`` (port 0: any free port); :class:`BindError` says why
+    not, naming the option to blame (``--monitor`` for the port, ``--monitor-host`` for the
+    address)."""
+    if isinstance(port, bool) or not isinstance(port, int) or not 0 <= port <= 65535:
+        raise BindError("--monitor", f"port {shown(port)} is out of range (1-65535, or 0 for any free port)")
+    _check_host(host)
+    where = f"{shown(host)}:{port}" if port else shown(host)
+    try:
+        infos = socket.getaddrinfo(host, port, type=socket.SOCK_STREAM, flags=socket.AI_PASSIVE)
+    except socket.gaierror as exc:
+        raise BindError("--monitor-host", f"cannot resolve '{shown(host)}': {exc.strerror or exc}") from None
+    except (UnicodeError, ValueError) as exc:  # a label longer than 63 characters
+        raise BindError("--monitor-host", f"'{shown(host)}' is not a host name ({exc})") from None
+    family, kind, proto, _, address = infos[0]
+    sock = socket.socket(family, kind, proto)
+    try:
+        if sys.platform != "win32":  # on Windows the option would let a second server share the port
+            sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        sock.bind(address)
+    except OSError as exc:
+        sock.close()
+        why = exc.strerror or str(exc)
+        if exc.errno in (errno.EADDRNOTAVAIL, errno.EAFNOSUPPORT):
+            raise BindError(
+                "--monitor-host", f"cannot listen on {where}: not an address of this machine ({why})"
+            ) from None
+        raise BindError("--monitor", f"cannot listen on {where}: {why}") from None
+    return sock
+
+
+def check_address(host: str, port: int) -> None:
+    """BindError unless ``host:port`` can be listened on now (the run's process checks before it
+    starts the server, which binds again: a port taken in between is reported by the server)."""
+    bind_socket(host, port).close()
 
 
 # -- the wire -----------------------------------------------------------------------------------
@@ -159,6 +239,12 @@ class Handover:
         if self.alive:
             self._queue.put(encode(message))
 
+    def hold(self) -> None:
+        """The gate is about to hold the run: send the gathered ticks, then say that the run is
+        held at the last of them (the page tells "paused" from "pausing")."""
+        self.push(force=True)
+        self.send(("held",))
+
     def stop(self, timeout_s: float) -> None:
         """Let the feeder write what is queued, then end it (waits at most ``timeout_s``)."""
         self._queue.put(None)
@@ -194,13 +280,11 @@ class ServerProcess:
     """
 
     def __init__(self, data: MonitorData, *, host: str, port: int, gate: Gate) -> None:
-        import secrets
-
         self.data = data
-        self.host = host
+        self.host = plain_host(host)
         self.port = port
         self.gate = gate
-        self.token = None if host in LOOPBACK else secrets.token_urlsafe(12)
+        self.token = new_token()  # also on loopback: a browser's other pages must not use the controls
         self.url = ""
         self.process: Any = None
         self.handover: Handover | None = None
@@ -216,13 +300,18 @@ class ServerProcess:
         return self.handover.dropped_ticks if self.handover is not None else 0
 
     def start(self, timeout_s: float = START_TIMEOUT_S) -> str:
-        """Spawn the server and wait until it listens; returns the page's URL."""
+        """Spawn the server and wait until it listens; returns the page's URL.
+
+        :class:`BindError` (an OSError) when it cannot listen: the server process reports why
+        through the pipe and ends with status 2, printing nothing.
+        """
         ctx = multiprocessing.get_context("spawn")  # never fork a process holding the robot
         data_r, data_w = ctx.Pipe(duplex=False)
         ctrl_r, ctrl_w = ctx.Pipe(duplex=False)
+        log_level = logging.getLogger().getEffectiveLevel()
         self.process = ctx.Process(
             target=serve,
-            args=(self.data, self.host, self.port, self.token, data_r, ctrl_w),
+            args=(self.data, self.host, self.port, self.token, data_r, ctrl_w, log_level),
             name="bt-gripper-monitor",
             daemon=True,
         )
@@ -236,12 +325,13 @@ class ServerProcess:
             self._kill()
             raise
         if reply[0] != "listening":
+            self.process.join(JOIN_TIMEOUT_S)  # it ends by itself; terminated only if it hangs
             self._kill()
-            raise OSError(reply[1])
+            raise BindError(str(reply[1]), str(reply[2]))
         self.port = int(reply[1])
         self.url = str(reply[2])
         self.handover = Handover(data_w, self.ticks_per_push)
-        self.gate.before_hold = self.handover.push  # the page sees the tick the run is held at
+        self.gate.before_hold = self.handover.hold  # the page sees the tick the run is held at
         self._listener = threading.Thread(target=self._listen, name="monitor-controls", daemon=True)
         self._listener.start()
         return self.url
@@ -256,9 +346,9 @@ class ServerProcess:
                     pass
             if not self.process.is_alive():
                 code = self.process.exitcode
-                return ("error", f"the monitor's server process ended while starting (exit status {code})")
+                return ("error", "--monitor", f"the server process ended while starting (exit status {code})")
             if time.monotonic() > deadline:
-                return ("error", f"the monitor's server did not start within {timeout_s:g} s")
+                return ("error", "--monitor", f"the server did not start within {timeout_s:g} s")
 
     def _listen(self) -> None:
         """Controls from the page to the gate; the end of the pipe means the server is gone."""
@@ -335,10 +425,22 @@ class RemoteGate:
             self.paused = False
 
 
-def serve(data: MonitorData, host: str, port: int, token: str | None, data_conn: Any, ctrl_conn: Any) -> None:
+def serve(
+    data: MonitorData,
+    host: str,
+    port: int,
+    token: str,
+    data_conn: Any,
+    ctrl_conn: Any,
+    log_level: int = logging.WARNING,
+) -> None:
     """The server process: listen, report the port, then serve what the pipe brings until told
-    to stop or until the run's end of the pipe closes."""
+    to stop or until the run's end of the pipe closes. When it cannot listen it reports why
+    through the pipe and exits with status 2, printing nothing (the run prints the one line)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # a Ctrl-C is the run's to handle; it tells us
+    # spawn ran main.py as __mp_main__, which made SIGTERM raise: being terminated is quiet here
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    logging.basicConfig(level=log_level, format=LOG_FORMAT)
     if hasattr(os, "nice"):  # best effort: the page may lag, the ticks must not
         with contextlib.suppress(OSError):
             os.nice(SERVER_NICE)
@@ -350,15 +452,16 @@ def serve(data: MonitorData, host: str, port: int, token: str | None, data_conn:
     )
     try:
         url = server.start()
-    except OSError as exc:
-        ctrl_conn.send(("error", str(exc)))
-        return
+    except OSError as exc:  # BindError: the address; otherwise uvicorn did not come up
+        with contextlib.suppress(OSError):  # the run may be gone already
+            ctrl_conn.send(("error", getattr(exc, "option", "--monitor"), str(exc)))
+        sys.exit(EXIT_CANNOT_LISTEN)
     with lock:
         ctrl_conn.send(("listening", server.port, url))
     try:
         while True:
             msg = receive(data_conn)
-            if msg[0] == "batch":
+            if msg[0] in ("batch", "held"):
                 server.feed(msg)
             elif msg[0] == "finish":
                 server.finish(msg[1], wait_s=float(msg[2]))

@@ -5,8 +5,12 @@ Starlette on uvicorn. For a live run it runs in a process of its own
 (:meth:`MonitorServer.feed`), and the server's loop folds them into a
 :class:`~bt_gripper.monitor.state.RunState`, measures and draws the newest tactile frame, and
 sends each page what changed, ten times a second. A replay serves from a thread of the
-``replay`` command. Binds 127.0.0.1 unless told otherwise; on any other address the controls
-need the token printed in the terminal.
+``replay`` command. Binds 127.0.0.1 unless told otherwise.
+
+Every request is checked first (:mod:`bt_gripper.monitor.guard`): a foreign ``Host`` or a
+cross-site ``Origin`` gets 403; the controls need ``application/json``, a body of at most
+4 KiB and the run's token (printed with the URL, also on loopback); off loopback the stream
+needs the token too. A refused request is answered with its reason and logged in one line.
 """
 
 from __future__ import annotations
@@ -17,9 +21,7 @@ import contextlib
 import dataclasses
 import json
 import logging
-import secrets
-import socket
-import sys
+import math
 import threading
 import time
 from collections import deque
@@ -29,7 +31,11 @@ from typing import Any
 
 import cv2
 
-from .process import LOOPBACK, unwire_snapshot
+from ..errors import InputError
+from ..inputs import json_depth, parse_json
+from .control import ACTIONS
+from .guard import CONTROL_BODY_MAX_BYTES, WS_MESSAGE_MAX_BYTES, Access, new_token, shown
+from .process import bind_socket, plain_host, unwire_snapshot
 from .state import SERIES_COLUMNS, LogEntry, MonitorData, RunState, clean
 from .tactile import REFERENCE_KEY, ContactOverlay, draw, jpeg
 
@@ -38,6 +44,18 @@ log = logging.getLogger(__name__)
 STATIC = Path(__file__).parent / "static"
 PUSH_PERIOD_S = 0.1
 DEFAULT_PORT = 8765
+MESSAGE_NESTING = 8  # levels of JSON in a control request or a page's message (both are flat)
+MAX_REFUSAL_LINES = 50  # a page hammering the server must not bury the run's terminal
+# every response: no framing (a page elsewhere cannot overlay the Halt button), nothing loaded
+# from elsewhere, the token in the URL never sent on as a referrer
+SECURITY_HEADERS = [
+    (b"content-security-policy", b"default-src 'self'; img-src 'self' data:; frame-ancestors 'none'"),
+    (b"x-frame-options", b"DENY"),
+    (b"x-content-type-options", b"nosniff"),
+    (b"referrer-policy", b"no-referrer"),
+]
+# websocket close codes (RFC 6455)
+WS_POLICY, WS_UNSUPPORTED, WS_TOO_BIG = 1008, 1003, 1009
 
 
 @dataclass
@@ -58,24 +76,6 @@ class _Tactile:
     jpg_b64: str = ""
 
 
-def bind_socket(host: str, port: int) -> socket.socket:
-    """A TCP socket bound to ``host:port`` (port 0: any free port); OSError says why not."""
-    try:
-        infos = socket.getaddrinfo(host, port, type=socket.SOCK_STREAM, flags=socket.AI_PASSIVE)
-    except socket.gaierror as exc:
-        raise OSError(f"cannot listen on {host}:{port}: {exc.strerror or exc}") from None
-    family, kind, proto, _, address = infos[0]
-    sock = socket.socket(family, kind, proto)
-    try:
-        if sys.platform != "win32":  # on Windows the option would let a second server share the port
-            sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-        sock.bind(address)
-    except OSError as exc:
-        sock.close()
-        raise OSError(f"cannot listen on {host}:{port}: {exc.strerror or exc}") from None
-    return sock
-
-
 class MonitorServer:
     """Serves one run (live, fed batches by :meth:`feed`) or one record (replay)."""
 
@@ -89,12 +89,15 @@ class MonitorServer:
         token: str | None = None,
     ) -> None:
         self.data = data
-        self.host = host
+        self.host = plain_host(host)
         self.port = port
         self.gate = gate  # a Gate (in-process) or a RemoteGate (the server process); None: replay
-        self.token = token if token is not None else (None if host in LOOPBACK else secrets.token_urlsafe(12))
-        self.queue: deque[Any] = deque()  # batches from the run, appended by the reader thread
+        self.token = token or new_token()
+        self.access = Access(self.host, port, self.token)  # its port once bound (start)
+        self.refusals = 0
+        self.queue: deque[Any] = deque()  # messages from the run, appended by the reader thread
         self.dropped_ticks = 0
+        self.held = False  # the run waits at the gate at the last tick folded in
         self._big: dict[str, Any] = {}  # the blackboard's big arrays as last sent
         self._aloop: asyncio.AbstractEventLoop | None = None
         self._wake: asyncio.Event | None = None
@@ -110,9 +113,10 @@ class MonitorServer:
         self.url = ""
 
     # -- the run's batches ------------------------------------------------------------------
-    def feed(self, batch: Any) -> None:
-        """A batch from the run (:class:`~bt_gripper.monitor.process.Handover`); any thread."""
-        self.queue.append(batch)
+    def feed(self, message: Any) -> None:
+        """A batch or ``("held",)`` from the run (:class:`~bt_gripper.monitor.process.Handover`);
+        any thread."""
+        self.queue.append(message)
         self._wake_loop()
 
     def _wake_loop(self) -> None:
@@ -132,18 +136,22 @@ class MonitorServer:
 
     # -- lifecycle --------------------------------------------------------------------------
     def start(self) -> str:
-        """Start serving in a thread; returns the page's URL (with the token if one is needed).
+        """Start serving in a thread; returns the page's URL, with the token.
 
-        OSError when the address cannot be bound (in use, or not an address of this machine).
+        :class:`~bt_gripper.monitor.process.BindError` (an OSError) when the address cannot be
+        bound (port out of range or in use, or not an address of this machine).
         """
         import uvicorn
 
         sock = bind_socket(self.host, self.port)
+        self.access = Access(self.host, int(sock.getsockname()[1]), self.token)
         config = uvicorn.Config(
             self._app(),
             log_level="warning",
+            log_config=None,  # uvicorn's lines go through the program's logging, one line each
             lifespan="on",
             ws="websockets-sansio",
+            ws_max_size=WS_MESSAGE_MAX_BYTES,  # a longer message closes the websocket (1009)
             # No permessage-deflate: the frames are mostly base64 JPEG, which does not
             # compress, and a page inflating every push competed with the ticks for a core.
             ws_per_message_deflate=False,
@@ -160,8 +168,8 @@ class MonitorServer:
                 raise OSError(f"the monitor could not serve on {self.host}:{self.port}")
             time.sleep(0.01)
         self.port = int(sock.getsockname()[1])
-        shown = f"[{self.host}]" if ":" in self.host else self.host
-        self.url = f"http://{shown}:{self.port}/" + (f"?token={self.token}" if self.token else "")
+        host = f"[{self.host}]" if ":" in self.host else self.host
+        self.url = f"http://{host}:{self.port}/?token={self.token}"
         return self.url
 
     def close(self) -> None:
@@ -185,25 +193,36 @@ class MonitorServer:
             return FileResponse(STATIC / "index.html", headers={"Cache-Control": "no-store"})
 
         async def control(request: Request) -> Response:
-            try:
-                body = await request.json()
-            except (ValueError, UnicodeDecodeError):
-                return JSONResponse({"error": "expected a JSON body {action, token}"}, status_code=400)
-            if self.token is not None and not secrets.compare_digest(
-                str(body.get("token") or request.headers.get("x-monitor-token") or ""), self.token
-            ):
-                return JSONResponse(
-                    {"error": "the controls need the token printed in the terminal"}, status_code=403
-                )
+            def refuse(status: int, why: str) -> Response:
+                self._refused(request.scope, why)
+                return JSONResponse({"error": why}, status_code=status)
+
+            media = request.headers.get("content-type", "").split(";")[0].strip().lower()
+            if media != "application/json":
+                return refuse(415, "the controls take Content-Type: application/json")
+            body = await _bounded_body(request, CONTROL_BODY_MAX_BYTES)
+            if body is None:
+                return refuse(413, f"a control request is at most {CONTROL_BODY_MAX_BYTES} bytes")
+            why, data = _json_object(body, "control request")
+            if why is not None:
+                return refuse(400, why)
+            if not self.access.token_ok(data.get("token") or request.headers.get("x-monitor-token")):
+                return refuse(403, "the controls need the token of the URL printed in the terminal")
             if self.gate is None:
-                return JSONResponse({"error": "a replay has no controls"}, status_code=409)
-            try:
-                self.gate.command(str(body.get("action")))
-            except ValueError as exc:
-                return JSONResponse({"error": str(exc)}, status_code=400)
+                return refuse(409, "a replay has no controls")
+            action = data.get("action")
+            if action not in ACTIONS:
+                return refuse(400, f"unknown action '{shown(action)}' (one of {', '.join(ACTIONS)})")
+            self.gate.command(action)
             return JSONResponse({"ok": True, "paused": self.gate.paused})
 
         async def ws_endpoint(ws: WebSocket) -> None:
+            token = ws.query_params.get("token")
+            if (token is not None or not self.access.loopback) and not self.access.token_ok(token):
+                why = "the stream needs the token of the URL printed in the terminal"
+                self._refused(ws.scope, why)
+                await ws.send_denial_response(JSONResponse({"error": why}, status_code=403))
+                return
             await ws.accept()
             client = _Client(ws)
             if self.data.mode == "replay":
@@ -216,10 +235,18 @@ class MonitorServer:
                 else:
                     await self._push(client)
                 while True:
-                    msg = json.loads(await ws.receive_text())
-                    if self.data.mode == "replay" and "seek" in msg:
-                        await self._seek(client, float(msg["seek"]))
-            except (WebSocketDisconnect, RuntimeError, ValueError):
+                    message = await ws.receive()
+                    if message["type"] == "websocket.disconnect":
+                        if message.get("code") == WS_TOO_BIG:  # uvicorn closed it (ws_max_size)
+                            self._refused(ws.scope, f"a message over {WS_MESSAGE_MAX_BYTES} bytes (closed)")
+                        break
+                    code, why, t = self._page_message(message)
+                    if why is not None:
+                        self._refused(ws.scope, why + " (closed)")
+                        await ws.close(code, reason=why.encode()[:120].decode("utf-8", "ignore"))
+                        break
+                    await self._seek(client, t)
+            except (WebSocketDisconnect, RuntimeError):  # the page went away while being sent to
                 pass
             finally:
                 if client in self._clients:
@@ -232,7 +259,7 @@ class MonitorServer:
             if task is not None:
                 task.cancel()
 
-        return Starlette(
+        app = Starlette(
             routes=[
                 Route("/", index),
                 Route("/api/control", control, methods=["POST"]),
@@ -241,6 +268,84 @@ class MonitorServer:
             ],
             lifespan=lifespan,
         )
+        return self._guarded(app)
+
+    def _guarded(self, app: Any) -> Any:
+        """``app`` behind the Host and Origin checks, with :data:`SECURITY_HEADERS` on every
+        response (an ASGI middleware: it covers the page, the static files, the controls and the
+        websocket alike)."""
+        from starlette.datastructures import Headers
+        from starlette.responses import JSONResponse
+        from starlette.websockets import WebSocket
+
+        async def guarded(scope: Any, receive: Any, send: Any) -> None:
+            if scope["type"] not in ("http", "websocket"):
+                await app(scope, receive, send)
+                return
+
+            async def secured(message: Any) -> None:
+                if message["type"] in ("http.response.start", "websocket.http.response.start"):
+                    message = {**message, "headers": [*message.get("headers", []), *SECURITY_HEADERS]}
+                await send(message)
+
+            headers = Headers(scope=scope)
+            hosts, origins = headers.getlist("host"), headers.getlist("origin")
+            if len(hosts) != 1 or len(origins) > 1:
+                why: str | None = "expected one Host header and at most one Origin header"
+            else:
+                why = self.access.refusal(hosts[0], origins[0] if origins else None)
+            if why is None:
+                await app(scope, receive, secured)
+                return
+            self._refused(scope, why)
+            response = JSONResponse({"error": why}, status_code=403)
+            if scope["type"] == "http":
+                await response(scope, receive, secured)
+            else:
+                await WebSocket(scope, receive, secured).send_denial_response(response)
+
+        return guarded
+
+    def _refused(self, scope: Any, why: str) -> None:
+        """One log line per refused request (the first :data:`MAX_REFUSAL_LINES` of them)."""
+        self.refusals += 1
+        if self.refusals > MAX_REFUSAL_LINES + 1:
+            return
+        client = (scope.get("client") or ("?",))[0]
+        what = "websocket" if scope["type"] == "websocket" else scope.get("method", "?")
+        more = " (further refusals are not logged)" if self.refusals > MAX_REFUSAL_LINES else ""
+        path = shown(scope.get("path", ""))
+        log.warning("monitor: refused %s %s from %s: %s%s", what, path, client, why, more)
+
+    def _page_message(self, message: dict[str, Any]) -> tuple[int, str | None, float]:
+        """``(close code, why, seek time)`` of a page's websocket message; ``why`` None: seek."""
+        text = message.get("text")
+        if text is None:
+            return WS_UNSUPPORTED, "binary messages are not accepted", 0.0
+        why, data = _json_object(text, "message")
+        if why is not None:
+            return WS_POLICY, why, 0.0
+        if self.data.mode != "replay":
+            return WS_POLICY, "a live page sends no messages (the controls are POST /api/control)", 0.0
+        if set(data) != {"seek"}:
+            return WS_POLICY, 'expected {"seek": seconds}', 0.0
+        return self._seek_time(data["seek"])
+
+    def _seek_time(self, value: Any) -> tuple[int, str | None, float]:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            return WS_POLICY, f"seek: expected a number of seconds, got '{shown(value)}'", 0.0
+        try:
+            t = float(value)
+        except OverflowError:  # a JSON integer with hundreds of digits
+            t = math.inf
+        end = self._duration()
+        if not math.isfinite(t):
+            return WS_POLICY, f"seek: expected a finite number of seconds, got {shown(value)}", 0.0
+        if t < 0:
+            return WS_POLICY, f"seek: {t:g} s is before the start (0 s)", 0.0
+        if t > end + 1e-6:  # the page's slider ends at the duration it was sent
+            return WS_POLICY, f"seek: {t:g} s is beyond the end of the record ({end:g} s)", 0.0
+        return 0, None, t
 
     def _hello(self) -> dict[str, Any]:
         return {
@@ -250,7 +355,7 @@ class MonitorServer:
             "rate_hz": self.data.rate_hz,
             "nodes": [dataclasses.asdict(n) for n in self.data.nodes],
             "columns": list(SERIES_COLUMNS),
-            "token_required": self.token is not None,
+            "token_required": True,
             "controls": self.gate is not None,
             "duration_s": self._duration(),
             "summary": self.data.summary,
@@ -295,7 +400,13 @@ class MonitorServer:
         frame = None
         blackboard: dict[str, Any] | None = None
         while self.queue:
-            _, dropped, wired, bb, same, batch_frame = self.queue.popleft()
+            message = self.queue.popleft()
+            if message[0] == "held":
+                self.held = True
+                continue
+            _, dropped, wired, bb, same, batch_frame = message
+            if wired:
+                self.held = False  # the run ticked since it was held
             if dropped > self.dropped_ticks:  # the run dropped batches while this server was behind
                 t = wired[0][1] if wired else self.state.t
                 self.state.log.append(
@@ -330,7 +441,7 @@ class MonitorServer:
     async def _push(self, client: _Client) -> None:
         state = self.state
         paused = bool(self.gate and self.gate.paused)
-        out = [state.state_message(paused=paused, mode="live")]
+        out = [state.state_message(paused=paused, mode="live", held=paused and self.held)]
         rows = state.series[client.series_sent :]
         if rows:
             out.append({"type": "series", "reset": client.series_sent == 0, "rows": [clean(r) for r in rows]})
@@ -385,3 +496,32 @@ class MonitorServer:
             msgs.append({"type": "tactile", "seq": -1, "t": t, "area_px": None, "jpg": ""})
         for msg in msgs:
             await client.ws.send_text(json.dumps(msg, default=str))
+
+
+async def _bounded_body(request: Any, cap_bytes: int) -> bytes | None:
+    """The request's body, or None when it is longer than ``cap_bytes`` (read no further)."""
+    length = request.headers.get("content-length")
+    if length is not None and length.isdigit() and int(length) > cap_bytes:
+        return None
+    chunks: list[bytes] = []
+    size = 0
+    async for chunk in request.stream():
+        size += len(chunk)
+        if size > cap_bytes:
+            return None
+        chunks.append(chunk)
+    return b"".join(chunks)
+
+
+def _json_object(text: str | bytes, what: str) -> tuple[str | None, dict[str, Any]]:
+    """``(None, the object)`` or ``(why not, {})``: ``text`` parsed as a JSON object, its
+    nesting checked first (a page's messages are flat; the configured cap is for files)."""
+    if json_depth(text) > MESSAGE_NESTING:
+        return f"the {what} nests deeper than {MESSAGE_NESTING} levels", {}
+    try:
+        value = parse_json(text, what, what)
+    except InputError as exc:
+        return exc.diagnostics[0].message, {}
+    if not isinstance(value, dict):
+        return f"the {what} is not a JSON object", {}
+    return None, value

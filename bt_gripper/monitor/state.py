@@ -193,7 +193,9 @@ class RunState:
         """The chain of RUNNING nodes from the root to the deepest running ones."""
         return [n.path for n in self.nodes if self.status.get(n.path) == "RUNNING"]
 
-    def state_message(self, *, paused: bool, mode: str) -> dict[str, Any]:
+    def state_message(self, *, paused: bool, mode: str, held: bool = False) -> dict[str, Any]:
+        """What the page shows; ``held``: the run waits at the gate at this tick (``paused``
+        alone: it was asked to and may still be finishing ticks)."""
         return {
             "type": "state",
             "mode": mode,
@@ -204,6 +206,7 @@ class RunState:
             "running": self.running_path(),
             "blackboard": {k: _short(jsonable(v)) for k, v in sorted(self.blackboard.items())},
             "paused": paused,
+            "held": held,
             "ended": self.ended,
             "outcome": self.outcome,
             "reason": self.reason,

@@ -2,7 +2,9 @@
 import { Plot } from "/static/plot.js";
 
 const $ = (id) => document.getElementById(id);
+// The run's token, from the URL the terminal printed: sent with every control and the stream.
 const token = new URLSearchParams(location.search).get("token") || "";
+const STATUS_WORDS = { RUNNING: "running", SUCCESS: "succeeded", FAILURE: "failed", INVALID: "idle" };
 let hello = null;
 let rows = [];
 let col = {};
@@ -10,6 +12,9 @@ let dirty = false;
 let ws = null;
 
 const plots = {};
+window.monitorPlots = plots; // the browser test reads the plots' tick labels
+
+function note(text) { $("note").textContent = text; }
 
 function makePlots(columns) {
   col = Object.fromEntries(columns.map((c, i) => [c, i]));
@@ -64,9 +69,14 @@ function onState(s) {
   const running = new Set(s.running);
   for (const li of $("tree").children) {
     const p = li.dataset.path;
-    li.dataset.status = s.status[p] || "INVALID";
+    const status = s.status[p] || "INVALID";
+    const feedback = s.feedback[p] || "";
+    li.dataset.status = status;
     li.classList.toggle("on-path", running.has(p));
-    li.querySelector(".fb").textContent = s.feedback[p] || "";
+    const fb = li.querySelector(".fb");
+    fb.textContent = feedback;
+    fb.title = feedback; // a row is cut at the panel's edge: the whole text on hover
+    li.title = `${p}: ${STATUS_WORDS[status] || status}` + (feedback ? `\n${feedback}` : "");
   }
   const bb = $("blackboard");
   bb.innerHTML = "";
@@ -79,9 +89,10 @@ function onState(s) {
   badge.className = "badge";
   if (s.ended) { badge.textContent = "ended: " + s.outcome; badge.classList.add("ended"); }
   else if (s.mode === "replay") { badge.textContent = "replay"; badge.classList.add("ended"); }
-  else if (s.paused) { badge.textContent = "paused"; badge.classList.add("paused"); }
+  else if (s.paused) { badge.textContent = s.held ? "paused" : "pausing"; badge.classList.add("paused"); }
   else { badge.textContent = "running"; badge.classList.add("live"); }
   badge.dataset.paused = String(!!s.paused);
+  badge.dataset.held = String(!!s.held); // the run waits at this tick
   const live = hello && hello.mode === "live" && hello.controls && !s.ended;
   for (const id of ["btn-pause", "btn-step", "btn-continue", "btn-halt"]) $(id).disabled = !live;
 }
@@ -110,7 +121,7 @@ function onTactile(m) {
 
 function connect() {
   const proto = location.protocol === "https:" ? "wss" : "ws";
-  ws = new WebSocket(`${proto}://${location.host}/ws`);
+  ws = new WebSocket(`${proto}://${location.host}/ws` + (token ? `?token=${encodeURIComponent(token)}` : ""));
   ws.onmessage = (ev) => {
     const m = JSON.parse(ev.data);
     if (m.type === "hello") {
@@ -132,20 +143,31 @@ function connect() {
     else if (m.type === "log") onLog(m);
     else if (m.type === "tactile") onTactile(m);
   };
-  ws.onclose = () => {
+  ws.onclose = (ev) => {
     const badge = $("run-state");
     if (!badge.textContent.startsWith("ended")) { badge.textContent = "disconnected"; badge.className = "badge"; }
+    if (ev.reason) note(`the server closed the stream: ${ev.reason}`);
+    else if (!hello) note("the server refused the stream or is gone: open the URL printed in the terminal");
     for (const id of ["btn-pause", "btn-step", "btn-continue", "btn-halt"]) $(id).disabled = true;
   };
 }
 
 async function control(action) {
-  const r = await fetch("/api/control", {
-    method: "POST",
-    headers: { "Content-Type": "application/json" },
-    body: JSON.stringify({ action, token }),
-  });
-  if (!r.ok) alert((await r.json()).error || r.statusText);
+  let r;
+  try {
+    r = await fetch("/api/control", {
+      method: "POST",
+      headers: { "Content-Type": "application/json", "X-Monitor-Token": token },
+      body: JSON.stringify({ action, token }),
+    });
+  } catch (e) {
+    note("the monitor does not answer (the run has ended?)");
+    return;
+  }
+  if (r.ok) { note(""); return; }
+  let why = r.statusText;
+  try { why = (await r.json()).error || why; } catch (e) { /* not JSON: the status says it */ }
+  note(`${action}: ${why}`);
 }
 
 $("btn-pause").onclick = () => control("pause");
@@ -181,4 +203,5 @@ function frame() {
   requestAnimationFrame(frame);
 }
 requestAnimationFrame(frame);
+if (!token) note("this URL has no token: the controls need the URL printed in the terminal");
 connect();

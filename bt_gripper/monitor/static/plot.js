@@ -1,5 +1,36 @@
-// A small time-series plot on a canvas: lines, an optional band, autoscaled axes, a legend.
-// No dependencies; enough for the monitor's four live plots.
+// A small time-series plot on a canvas: lines, an optional band, autoscaled axes with round
+// ticks, a legend. No dependencies; enough for the monitor's live plots.
+
+// Round ticks (1, 2 or 5 times a power of ten) in [lo, hi], about `count` intervals of them:
+// {step, ticks, label(v)}; a label has the decimals it needs ("0", "0.5", never "0.00").
+export function niceTicks(lo, hi, count) {
+  if (!(hi > lo)) hi = lo + 1;
+  const raw = (hi - lo) / Math.max(1, count);
+  const mag = Math.pow(10, Math.floor(Math.log10(raw)));
+  const step = [1, 2, 5, 10].map((m) => m * mag).find((s) => s >= raw * (1 - 1e-9));
+  const decimals = Math.max(0, -Math.floor(Math.log10(step) + 1e-9));
+  const ticks = [];
+  for (let k = Math.ceil(lo / step - 1e-9); k <= Math.floor(hi / step + 1e-9); k++) ticks.push(k * step);
+  const label = (v) => {
+    const text = v.toFixed(decimals).replace(/(\.\d*?)0+$/, "$1").replace(/\.$/, "");
+    return text === "-0" ? "0" : text;
+  };
+  return { step, ticks, label };
+}
+
+// An axis over [lo, hi] widened to whole steps of round ticks: it starts and ends on a tick.
+function niceAxis(lo, hi, count) {
+  const { step, label } = niceTicks(lo, hi, count);
+  let a = Math.floor(lo / step + 1e-9), b = Math.ceil(hi / step - 1e-9);
+  if (b <= a) { a -= 1; b += 1; }
+  const ticks = [];
+  for (let k = a; k <= b; k++) ticks.push(k * step);
+  return { lo: a * step, hi: b * step, step, ticks, label };
+}
+
+const FONT = "11px system-ui, sans-serif";
+const Y_TICKS = 4;
+const X_TICK_PX = 80; // about one time label per 80 px
 
 export class Plot {
   constructor(canvas, { lines, band = null, yLabel = "", y2 = null }) {
@@ -10,6 +41,7 @@ export class Plot {
     this.yLabel = yLabel;
     this.y2 = y2; // {label} for a second y axis on the right
     this.rows = [];
+    this.labelBoxes = []; // [x0, x1] of every tick label drawn (the browser test checks they fit)
   }
 
   setRows(rows) { this.rows = rows; }
@@ -42,38 +74,59 @@ export class Plot {
       }
     }
     if (!isFinite(lo)) return [0, 1];
-    if (hi - lo < 1e-9) { lo -= 1; hi += 1; }
-    const pad = (hi - lo) * 0.08;
+    if (hi - lo < 1e-9) return [lo - 1, hi + 1]; // a constant: one unit either side
+    const pad = (hi - lo) * 0.03; // a line at the extreme stays off the frame
     return [lo >= 0 && lo - pad < 0 ? 0 : lo - pad, hi + pad]; // areas and widths stay >= 0
   }
 
   draw() {
     const { ctx, canvas } = this;
     const W = canvas.width, H = canvas.height;
-    const L = 52, R = this.y2 ? 46 : 10, T = 18, B = 22;
     ctx.clearRect(0, 0, W, H);
-    ctx.font = "11px system-ui, sans-serif";
+    ctx.font = FONT;
     const rows = this.rows;
+    const yt = niceAxis(...this.range(1), Y_TICKS);
+    const zt = this.y2 ? niceAxis(...this.range(2), Y_TICKS) : null;
+    const [y0, y1] = [yt.lo, yt.hi];
+    const [z0, z1] = zt ? [zt.lo, zt.hi] : [0, 1];
+    const widest = (t) => Math.max(...t.ticks.map((v) => ctx.measureText(t.label(v)).width));
+    // margins fit the labels: tick labels, then the rotated axis title
+    const L = Math.ceil(widest(yt)) + 22, R = zt ? Math.ceil(widest(zt)) + 22 : 12, T = 20, B = 22;
     const t0 = rows.length ? rows[0][0] : 0;
     const t1 = rows.length ? Math.max(rows[rows.length - 1][0], t0 + 1) : 1;
-    const [y0, y1] = this.range(1);
-    const [z0, z1] = this.y2 ? this.range(2) : [0, 1];
     const X = (t) => L + ((t - t0) / (t1 - t0)) * (W - L - R);
     const Y = (v) => T + (1 - (v - y0) / (y1 - y0)) * (H - T - B);
     const Z = (v) => T + (1 - (v - z0) / (z1 - z0)) * (H - T - B);
+    this.labelBoxes = [];
+    const label = (text, x, y, align) => {
+      const w = ctx.measureText(text).width;
+      let x0 = align === "right" ? x - w : align === "left" ? x : x - w / 2;
+      x0 = Math.min(Math.max(x0, 1), W - 1 - w); // a label at the very edge moves in, never clipped
+      ctx.textAlign = "left";
+      ctx.fillText(text, x0, y);
+      this.labelBoxes.push([x0, x0 + w]);
+    };
     // grid and ticks
     ctx.strokeStyle = "#e6e9ed"; ctx.fillStyle = "#6b7480"; ctx.lineWidth = 1;
-    for (let i = 0; i <= 4; i++) {
-      const v = y0 + ((y1 - y0) * i) / 4, y = Y(v);
+    for (const v of yt.ticks) {
+      const y = Math.round(Y(v)) + 0.5;
       ctx.beginPath(); ctx.moveTo(L, y); ctx.lineTo(W - R, y); ctx.stroke();
-      ctx.textAlign = "right"; ctx.fillText(fmt(v), L - 4, y + 3);
-      if (this.y2) { ctx.textAlign = "left"; ctx.fillText(fmt(z0 + ((z1 - z0) * i) / 4), W - R + 4, y + 3); }
+      label(yt.label(v), L - 4, y + 3, "right");
+    }
+    if (zt) {
+      for (const v of zt.ticks) {
+        const y = Math.round(Z(v)) + 0.5;
+        ctx.beginPath(); ctx.moveTo(W - R, y); ctx.lineTo(W - R + 3, y); ctx.stroke();
+        label(zt.label(v), W - R + 5, y + 3, "left");
+      }
+    }
+    const xt = niceTicks(t0, t1, Math.max(2, Math.floor((W - L - R) / X_TICK_PX)));
+    for (const t of xt.ticks) {
+      const x = Math.round(X(t)) + 0.5;
+      ctx.beginPath(); ctx.moveTo(x, H - B); ctx.lineTo(x, H - B + 3); ctx.stroke();
+      label(xt.label(t) + " s", x, H - 6, "center");
     }
     ctx.textAlign = "center";
-    for (let i = 0; i <= 5; i++) {
-      const t = t0 + ((t1 - t0) * i) / 5;
-      ctx.fillText(t.toFixed(1) + " s", X(t), H - 6);
-    }
     ctx.save(); ctx.translate(11, (T + H - B) / 2); ctx.rotate(-Math.PI / 2);
     ctx.fillText(this.yLabel, 0, 0); ctx.restore();
     if (this.y2) {
@@ -118,17 +171,14 @@ export class Plot {
     let x = L + 4;
     ctx.textAlign = "left";
     for (const line of this.lines) {
-      ctx.fillStyle = line.color; ctx.fillRect(x, 5, 12, 3);
-      ctx.fillStyle = "#1d232b"; ctx.fillText(line.label, x + 15, 10);
+      ctx.fillStyle = line.color; ctx.fillRect(x, 6, 12, 3);
+      ctx.fillStyle = "#1d232b"; ctx.fillText(line.label, x + 15, 11);
       x += 22 + ctx.measureText(line.label).width;
     }
-    this.canvas.dataset.points = String(this.count(0));
+    const d = canvas.dataset;
+    d.points = String(this.count(0));
+    d.yticks = yt.ticks.map(yt.label).join(",");
+    d.xticks = xt.ticks.map(xt.label).join(",");
+    if (zt) d.y2ticks = zt.ticks.map(zt.label).join(",");
   }
-}
-
-function fmt(v) {
-  const a = Math.abs(v);
-  if (a >= 1000) return v.toFixed(0);
-  if (a >= 10) return v.toFixed(1);
-  return v.toFixed(2);
 }
