@@ -140,6 +140,29 @@ def _check_plots(page) -> None:
     boxes = page.evaluate("Object.values(window.monitorPlots).map(p => [p.canvas.width, p.labelBoxes])")
     for width, labels in boxes:
         assert labels and all(x0 >= 0 and x1 <= width for x0, x1 in labels), (width, labels)
+    # and on runs and values of other sizes than this one's: long runs, tiny and negative values
+    drawn = page.evaluate(SYNTHETIC_PLOTS)
+    for width, labels, yticks, xticks, y2ticks in drawn:
+        assert all(x0 >= 0 and x1 <= width for x0, x1 in labels), (width, labels)
+        assert _round_ticks(yticks) and _round_ticks(xticks) and _round_ticks(y2ticks), (yticks, xticks)
+
+
+SYNTHETIC_PLOTS = """async () => {
+  const { Plot } = await import("/static/plot.js");
+  const out = [];
+  for (const [t1, v1, w1] of [[1000, 123456, 0.5], [0.3, 0.004, -250], [100, -5, 12000]]) {
+    for (const y2 of [null, { label: "deg" }]) {
+      const c = document.createElement("canvas");
+      c.width = 560; c.height = 150;
+      const lines = [{ label: "a", color: "#000", y: 1 }, { label: "b", color: "#888", y: 2, axis: 2 }];
+      const p = new Plot(c, { yLabel: "x", y2, lines: y2 ? lines : lines.slice(0, 1) });
+      p.setRows([[0, 0, 0], [t1 / 3, v1 / 2, w1], [t1, v1, w1 / 3]]);
+      p.draw();
+      out.push([c.width, p.labelBoxes, c.dataset.yticks, c.dataset.xticks, c.dataset.y2ticks || "0,1"]);
+    }
+  }
+  return out;
+}"""
 
 
 def _check_legend_and_cut_feedback(page) -> None:

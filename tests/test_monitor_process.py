@@ -351,6 +351,34 @@ def test_a_server_that_cannot_listen_says_so_through_the_pipe_and_prints_nothing
     assert (out, err) == ("", "")  # no traceback, no line of its own
 
 
+TERMINATED = """
+from bt_gripper.interrupts import raise_on_signals
+
+raise_on_signals()  # as main.py does at import; the spawned server imports this module too
+
+if __name__ == "__main__":
+    from bt_gripper.monitor.control import Gate
+    from bt_gripper.monitor.process import ServerProcess
+    from bt_gripper.monitor.state import MonitorData
+
+    server = ServerProcess(MonitorData("t", 60.0, [], {}), host="127.0.0.1", port=0, gate=Gate())
+    server.start()
+    server._closing = True
+    server._kill()  # what close() does to a server that does not end when asked
+    print("exit", server.process.exitcode, flush=True)
+"""
+
+
+@needs_server
+def test_a_terminated_server_process_ends_in_silence(tmp_path: Path) -> None:
+    script = tmp_path / "terminated.py"
+    script.write_text(TERMINATED)
+    done = subprocess.run(
+        [sys.executable, str(script)], capture_output=True, text=True, timeout=120, cwd=tmp_path, env=_HERE
+    )
+    assert done.stdout == f"exit {-signal.SIGTERM}\n" and done.stderr == "", done.stderr
+
+
 # -- no server process left behind ------------------------------------------------------------
 def _children(pid: int) -> list[int]:
     """Live (not zombie) server processes whose parent is ``pid`` (multiprocessing's resource
@@ -431,6 +459,8 @@ def test_no_server_process_after_a_signal(tmp_path: Path, how: str, code: int) -
     _until(lambda: not _alive(server), 5, "the server process to end")
 
 
+_HERE = {**os.environ, "PYTHONPATH": str(ROOT)}  # a script elsewhere imports this checkout's code
+
 CRASH = """
 import os, sys
 from bt_gripper.engine.loader import TreeLoader
@@ -461,7 +491,12 @@ def test_no_server_process_after_a_crash_of_the_run(tmp_path: Path, how: str) ->
     script = tmp_path / "crash.py"
     script.write_text(CRASH)
     done = subprocess.run(
-        [sys.executable, str(script), how], capture_output=True, text=True, timeout=120, cwd=tmp_path
+        [sys.executable, str(script), how],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        cwd=tmp_path,
+        env=_HERE,
     )
     assert done.returncode != 0
     match = re.search(r"server (\d+)", done.stdout)

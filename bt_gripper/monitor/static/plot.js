@@ -90,18 +90,22 @@ export class Plot {
     const [y0, y1] = [yt.lo, yt.hi];
     const [z0, z1] = zt ? [zt.lo, zt.hi] : [0, 1];
     const widest = (t) => Math.max(...t.ticks.map((v) => ctx.measureText(t.label(v)).width));
-    // margins fit the labels: tick labels, then the rotated axis title
-    const L = Math.ceil(widest(yt)) + 22, R = zt ? Math.ceil(widest(zt)) + 22 : 12, T = 20, B = 22;
     const t0 = rows.length ? rows[0][0] : 0;
     const t1 = rows.length ? Math.max(rows[rows.length - 1][0], t0 + 1) : 1;
+    const xt = niceTicks(t0, t1, Math.max(2, Math.floor((W - 100) / X_TICK_PX)));
+    const xText = (t) => xt.label(t) + " s";
+    const xWidest = Math.max(...xt.ticks.map((t) => ctx.measureText(xText(t)).width));
+    // margins fit the labels: y tick labels and the rotated axis titles; half a time label,
+    // centred under the last tick, on the right
+    const L = Math.ceil(widest(yt)) + 22, T = 20, B = 22;
+    const R = Math.max(zt ? Math.ceil(widest(zt)) + 22 : 0, Math.ceil(xWidest / 2) + 2);
     const X = (t) => L + ((t - t0) / (t1 - t0)) * (W - L - R);
     const Y = (v) => T + (1 - (v - y0) / (y1 - y0)) * (H - T - B);
     const Z = (v) => T + (1 - (v - z0) / (z1 - z0)) * (H - T - B);
     this.labelBoxes = [];
     const label = (text, x, y, align) => {
       const w = ctx.measureText(text).width;
-      let x0 = align === "right" ? x - w : align === "left" ? x : x - w / 2;
-      x0 = Math.min(Math.max(x0, 1), W - 1 - w); // a label at the very edge moves in, never clipped
+      const x0 = align === "right" ? x - w : align === "left" ? x : x - w / 2;
       ctx.textAlign = "left";
       ctx.fillText(text, x0, y);
       this.labelBoxes.push([x0, x0 + w]);
@@ -120,11 +124,10 @@ export class Plot {
         label(zt.label(v), W - R + 5, y + 3, "left");
       }
     }
-    const xt = niceTicks(t0, t1, Math.max(2, Math.floor((W - L - R) / X_TICK_PX)));
     for (const t of xt.ticks) {
       const x = Math.round(X(t)) + 0.5;
       ctx.beginPath(); ctx.moveTo(x, H - B); ctx.lineTo(x, H - B + 3); ctx.stroke();
-      label(xt.label(t) + " s", x, H - 6, "center");
+      label(xText(t), x, H - 6, "center");
     }
     ctx.textAlign = "center";
     ctx.save(); ctx.translate(11, (T + H - B) / 2); ctx.rotate(-Math.PI / 2);
