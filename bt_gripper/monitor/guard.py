@@ -82,11 +82,10 @@ class Access:
     _names: frozenset[str] = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
-        bound = self.host.strip("[]").lower()
-        names = {bound}
+        names = {self.host.lower()}
         if self.loopback:
-            names |= {"127.0.0.1", "localhost", "::1"}
-        if bound in WILDCARD:  # every address of the machine: its IPs and its own name
+            names |= set(LOOPBACK)
+        if self.host in WILDCARD:  # every address of the machine: its IPs and its own name
             names |= {"localhost", socket.gethostname().lower()}
         self._names = frozenset(names)
 

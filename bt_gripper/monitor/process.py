@@ -66,9 +66,6 @@ class BindError(OSError):
         super().__init__(message)
         self.option = option
 
-    def __str__(self) -> str:
-        return str(self.args[0])
-
 
 def plain_host(host: str) -> str:
     """``host`` without the brackets an IPv6 address may come in (``[::1]``)."""

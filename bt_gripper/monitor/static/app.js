@@ -157,8 +157,9 @@ async function control(action) {
   try {
     r = await fetch("/api/control", {
       method: "POST",
+      // a custom header: another site's page could not even send it without asking first
       headers: { "Content-Type": "application/json", "X-Monitor-Token": token },
-      body: JSON.stringify({ action, token }),
+      body: JSON.stringify({ action }),
     });
   } catch (e) {
     note("the monitor does not answer (the run has ended?)");
