@@ -17,7 +17,7 @@ import logging
 import os
 import socket
 import time
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -113,11 +113,13 @@ def _request(
     *,
     host: str | None = None,
     chunked: bool = False,
+    more: Sequence[tuple[str, str]] = (),
 ) -> tuple[int, bytes]:
-    """A request with exactly these headers (``host`` None: the server's own ``Host``)."""
+    """A request with exactly these headers (``host`` None: the server's own ``Host``; ``more``
+    after them, repeated names included)."""
     conn = http.client.HTTPConnection("127.0.0.1", server.port, timeout=WAIT_S)
     conn.putrequest(method, path, skip_host=True, skip_accept_encoding=True)
-    for name, value in [("Host", host or f"127.0.0.1:{server.port}"), *(headers or {}).items()]:
+    for name, value in [("Host", host or f"127.0.0.1:{server.port}"), *(headers or {}).items(), *more]:
         if value != "":
             conn.putheader(name, value)
     if body is not None and not chunked:
@@ -153,6 +155,7 @@ class Control:
     headers: dict[str, str] = field(default_factory=lambda: dict(JSON))
     host: str | None = None  # PORT stands for the server's port
     chunked: bool = False
+    more: list[tuple[str, str]] = field(default_factory=list)  # headers after these, repeats too
 
 
 def _pause(token: str = "TOKEN") -> bytes:
@@ -169,7 +172,13 @@ CONTROLS = {
     "origin-localhost-for-127": Control(
         _pause(), 403, "another site", {**JSON, "Origin": "http://localhost:PORT"}
     ),
-    "two-origins": Control(_pause(), 403, "one Host", {**JSON, "Origin": "http://127.0.0.1:PORT"}),
+    "two-origins": Control(
+        _pause(),
+        403,
+        "one Host",
+        {**JSON, "Origin": "http://127.0.0.1:PORT"},
+        more=[("Origin", "http://evil.example")],
+    ),
     # DNS rebinding: the attacker's name now points at 127.0.0.1, so its page is "same origin"
     "rebinding-host": Control(
         _pause(),
@@ -238,23 +247,29 @@ def test_a_hostile_control_is_refused_and_changes_nothing(
     body = c.body.replace(b"TOKEN", live.token.encode())
     headers = {k: _fill(v, live) for k, v in c.headers.items()}
     host = _fill(c.host, live) if c.host else None
-    if case == "two-origins":  # a second Origin header after the right one
-        conn = http.client.HTTPConnection("127.0.0.1", live.port, timeout=WAIT_S)
-        conn.putrequest("POST", "/api/control", skip_accept_encoding=True)
-        for name, value in [*headers.items(), ("Origin", "http://evil.example")]:
-            conn.putheader(name, value)
-        conn.putheader("Content-Length", str(len(body)))
-        conn.endheaders(body)
-        resp = conn.getresponse()
-        status, answer = resp.status, resp.read()
-    else:
-        status, answer = _request(live, "POST", "/api/control", body, headers, host=host, chunked=c.chunked)
+    more = [(k, _fill(v, live)) for k, v in c.more]
+    status, answer = _request(
+        live, "POST", "/api/control", body, headers, host=host, chunked=c.chunked, more=more
+    )
     assert status == c.status, answer
     error = json.loads(answer)["error"]
     assert c.says in error
     assert len(answer) < 400  # nothing of the request is echoed beyond a short excerpt
     assert _untouched(gate)
     _one_line(lines(), "POST /api/control", c.says)
+
+
+def test_two_host_headers_are_refused_by_the_http_layer(
+    live: Any, gate: Gate, caplog: pytest.LogCaptureFixture
+) -> None:
+    caplog.set_level(logging.WARNING)
+    more = [("Host", f"evil.example:{live.port}")]
+    status, answer = _request(live, "POST", "/api/control", _pause(live.token), JSON, more=more)
+    assert (status, answer) == (400, b"Invalid HTTP request received.") and _untouched(gate)
+    _until(lambda: caplog.records, "uvicorn's line")
+    assert [(r.name, r.getMessage(), r.exc_info) for r in caplog.records] == [
+        ("uvicorn.error", "Invalid HTTP request received.", None)
+    ]
 
 
 @pytest.mark.parametrize(
