@@ -284,13 +284,14 @@ def _run_tree(args: argparse.Namespace, cfg: Config) -> int:
             recorder.close()
         print(f"INTERRUPTED while loading the tree {args.tree}" + (f", record {run_dir}" if run_dir else ""))
         return result.exit_code
+    from .monitor import RunHooks
+
+    RunHooks.check_args(args)  # a monitor that cannot listen fails before a record is begun
     backend = cfg.data.get("backend", "sim")
     clock: Any = WallClock() if (args.realtime or backend == "real") else VirtualClock()
     run_dir = _run_dir(args, cfg, tree.name)
     recorder = Recorder(run_dir)
     # -- monitor and record extras (issue 13; bt_gripper/monitor) --
-    from .monitor import RunHooks
-
     stepper = _Stepper() if args.step else None
     hooks = RunHooks.from_args(args, cfg.data, tree, recorder, run_dir, then=stepper)
     clock = hooks.clock(clock)

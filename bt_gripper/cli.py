@@ -104,7 +104,9 @@ def _common(parser: argparse.ArgumentParser) -> None:
         help="serve a live page of the run on 127.0.0.1:PORT (default 8765; 0: any free port)",
     )
     g.add_argument(
-        "--monitor-host", metavar="ADDR", help="bind the monitor here instead (controls need a token)"
+        "--monitor-host", metavar="ADDR",
+        help="bind the monitor here instead of 127.0.0.1 (the printed URL carries the run's token; "
+        "off loopback the page's stream needs it too)"
     )
     g.add_argument("-v", "--verbose", action="count", default=0, help="more log output")
 

@@ -137,3 +137,10 @@ def test_a_hostile_config_file_is_one_located_line(cell: Path, case: str) -> Non
     if case in ("a list", "python tag"):
         words = {"a list": "must be a mapping", "python tag": "tag"}[case]
     refused(cli(cell, "validate", "good.yaml", "--config", "cfg.yaml"), place="cfg.yaml", contains=words)
+
+
+@pytest.mark.parametrize("option", [["--monitor", "99999"],
+                                    ["--monitor", "0", "--monitor-host", "999.1.1.1"]], ids=["port", "host"])
+def test_a_monitor_that_cannot_listen_begins_no_record(cell: Path, option: list[str]) -> None:
+    refused(cli(cell, "--tree", "good.yaml", "--record", "rec", *option), place=option[-2])
+    assert not (cell / "rec").exists()

@@ -120,6 +120,23 @@ class RunHooks:
             )
         return server
 
+    @staticmethod
+    def check_args(args: Any) -> None:
+        """InputError naming ``--monitor`` or ``--monitor-host`` when the monitor could not
+        listen where they say (milliseconds, no process): called before a run writes anything."""
+        port = getattr(args, "monitor", None)
+        if port is None:
+            return
+        from bt_gripper.errors import InputError
+
+        from .process import BindError, check_address, plain_host
+
+        host = getattr(args, "monitor_host", None)
+        try:
+            check_address("127.0.0.1" if host is None else plain_host(host), port)
+        except BindError as exc:
+            raise InputError.at(exc.option, str(exc)) from None
+
     @classmethod
     def from_args(
         cls,

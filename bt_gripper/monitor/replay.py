@@ -50,7 +50,8 @@ def serve_replay(folder: Path, args: Any, config: dict[str, Any]) -> int:
     from . import INSTALL_HINT, server_available
 
     if not server_available():
-        print(f"error: --monitor needs starlette, uvicorn and websockets ({INSTALL_HINT})", file=sys.stderr)
+        print(f"--monitor: error: the monitor needs starlette, uvicorn and websockets ({INSTALL_HINT})",
+              file=sys.stderr)
         return 2
     record = read_record(folder)
     if record.tree is None:
@@ -65,7 +66,7 @@ def serve_replay(folder: Path, args: Any, config: dict[str, Any]) -> int:
     try:
         url = server.start()
     except OSError as exc:
-        print(f"error: --monitor: {exc}", file=sys.stderr)
+        print(f"{getattr(exc, 'option', '--monitor')}: error: {exc}", file=sys.stderr)
         return 2
     print(f"monitor: {url}  (replay of {folder}; Ctrl-C to stop)", flush=True)
     try:
