@@ -5,6 +5,7 @@ Deterministic (never a random id), so that records and tests see the same names 
 
 from __future__ import annotations
 
+from collections import Counter
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -57,23 +58,34 @@ def base_name(y: Any, kind: str | None) -> str:
     return kind or "node"
 
 
-def default_name(y: Any, index: int, siblings: list[Any]) -> str:
-    """The node's name: its explicit one, else its base name, suffixed ``_N`` on a clash."""
+def _label(y: Any) -> str:
+    """What a sibling's default name is compared with: its explicit name, else its base name."""
+    kind, name = peek(y)
+    return name if isinstance(name, str) else base_name(y, kind)
+
+
+def _default(y: Any, index: int, taken: Callable[[str], bool]) -> str:
     kind, name = peek(y)
     if isinstance(name, str) and name:
         return name
     base = base_name(y, kind)
-    taken = [
-        peek(s)[1] if isinstance(peek(s)[1], str) else base_name(s, peek(s)[0])
-        for j, s in enumerate(siblings)
-        if j != index
-    ]
-    return f"{base}_{index + 1}" if base in taken else base
+    return f"{base}_{index + 1}" if taken(base) else base
+
+
+def default_name(y: Any, index: int, siblings: list[Any]) -> str:
+    """The node's name: its explicit one, else its base name, suffixed ``_N`` on a clash."""
+    others = [_label(s) for j, s in enumerate(siblings) if j != index]
+    return _default(y, index, lambda base: base in others)
 
 
 def children_names(items: YList, owner: str, err: Callable[[Mark, str], None]) -> list[str]:
-    """The names of a composite's children; a duplicate among them is reported."""
-    names = [default_name(y, i, list(items)) for i, y in enumerate(items)]
+    """The names of a composite's children; a duplicate among them is reported. (The labels
+    are counted once, not per sibling: thousands of siblings stay fast.)"""
+    labels = [_label(y) for y in items]
+    counts = Counter(labels)
+    names = [
+        _default(y, i, lambda base, i=i: counts[base] - (labels[i] == base) > 0) for i, y in enumerate(items)
+    ]
     seen: dict[str, int] = {}
     for i, (y, name) in enumerate(zip(items, names, strict=True)):
         if name in seen:
