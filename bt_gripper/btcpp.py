@@ -11,6 +11,11 @@ conventions:
   ``success_count``/``failure_count``, ``RetryUntilSuccessful``, ``Repeat``, ``Timeout msec``,
   ``Delay delay_msec``, ``Inverter``, ``ForceSuccess``, ``ForceFailure``, ``RunOnce``,
   ``SetBlackboard``); the rest are ours and modelled (``Check``, ``Guard``, ``Wait``);
+- ``memory: false`` is BT.CPP's reactive kind and ``fallback`` its ``Fallback``: such a node is
+  written with its name (the loader's default one if it has none), so that its path stays;
+- a duration is ``Timeout msec``/``Delay delay_msec`` when whole milliseconds read back as the
+  same value and type (an int of seconds, a float that is not a whole second), else our own
+  ``timeout``/``delay`` with ``seconds``;
 - a skill is a node named by the skill (``<mpc_grasp c_desired="5500"/>``); its outputs are
   output ports remapped to blackboard keys (``width="{grasp.width_mm}"``);
 - a tree parameter is a port of its ``SubTree``: ``$params.depth_mm`` is written ``{depth_mm}``
@@ -21,28 +26,49 @@ conventions:
   same file name ending in ``.xml`` (export that tree too);
 - tree description, rate and initial blackboard are ``<MetadataFields>`` of the tree's model.
 
-Literals: numbers and booleans as BT.CPP writes them, text as is, and anything else (lists,
-mappings, text that would read as a number) as ``json:`` followed by JSON.
+Literals read back as the same value of the same type: ``true``/``false``; an integer in
+decimal; a float as the shortest text of that very double (``0.25``, ``1e-05``, ``-0.0``,
+``5e-324``, ``1e+300``; NaN and infinity, which only ``set`` and ``check`` values can hold, as
+``nan``, ``inf``, ``-inf``, as ``std::stod`` reads them); text as is; and anything else (lists,
+mappings, null, text that would read as something else such as ``"5"``, ``"true"`` or
+``"json:x"``, text with characters XML cannot carry) as ``json:`` followed by JSON. Unless a
+manifest gives the type, imported text reads as: ``json:`` JSON; ``{key}`` and ``$...`` as is;
+``true``/``false`` in any case; a decimal integer; a decimal float (with a point or an
+exponent, or ``nan``/``inf``); a JSON list or object (as typed in Groot2); else text. A number
+beyond a double's range is an error, not infinity or zero.
 
 Import (``import-btcpp FILE.xml``) reads such XML, written with our node and skill names (or
 BT.CPP's equivalents above), back to a tree file; unknown nodes, ports and values are reported
-as ``FILE:line:col`` errors, all of them in one pass.
+as ``FILE:line:col`` errors, all of them in one pass (up to :data:`MAX_ERRORS`), and so are the
+errors of the imported tree, which is validated like any tree and whose every part knows the
+element (and attribute) it came from. The file is UTF-8, as BehaviorTree.CPP (tinyxml2) reads
+it: a file in another encoding is an error at its first byte that is not UTF-8, naming the
+declared encoding. It is bounded before parsing (``inputs.xml_mib``) and while parsing
+(``inputs.xml_elements``, ``inputs.nesting``, ``inputs.xml_attribute_kib``); a DOCTYPE is
+refused, since BehaviorTree.CPP reads no DTD and its entities would mean something else there.
 """
 
 from __future__ import annotations
 
+import bisect
+import difflib
 import json
 import math
+import os
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, NoReturn
 from xml.parsers import expat
 from xml.sax.saxutils import escape, quoteattr
 
 import yaml
 
+from . import inputs
+from .engine.loader import MAX_NODE_DEPTH
+from .engine.loader.names import default_name as default_node_name
 from .errors import Diagnostic, InputError
+from .inputs import printable
 
 BB_REF_RE = re.compile(r"^\{\s*([^{}\s]+)\s*\}$")
 PARAM_RE = re.compile(r"^\$params\.([A-Za-z_][A-Za-z0-9_]*)$")
@@ -132,40 +158,68 @@ class ExportError(ValueError):
 
 
 # -- literals ---------------------------------------------------------------------------------
+#: characters XML 1.0 cannot carry, not even as a character reference
+XML_ILLEGAL_RE = re.compile("[\x00-\x08\x0b\x0c\x0e-\x1f\ud800-\udfff\ufffe\uffff]")
+INT_RE = re.compile(r"[-+]?[0-9]+")
+FLOAT_RE = re.compile(
+    r"[-+]?(?:[0-9]+\.[0-9]*|\.[0-9]+|[0-9]+(?=[eE]))(?:[eE][-+]?[0-9]+)?|[-+]?(?:inf|infinity|nan)",
+    re.IGNORECASE,
+)
+
+
 def literal(value: Any) -> str:
-    """A YAML value as an XML attribute value (see the module docstring)."""
+    """A value as an XML attribute value that :func:`parse_literal` reads back as the same value
+    of the same type (see the module docstring)."""
     if isinstance(value, bool):
         return "true" if value else "false"
     if isinstance(value, int):
         return str(value)
-    if isinstance(value, float) and math.isfinite(value):
-        return repr(value)
-    if isinstance(value, str):
-        if BB_REF_RE.match(value):
-            return value  # a blackboard pointer, as BT.CPP writes it
-        if value.startswith("json:") or _reads_as_other(value):
-            return "json:" + json.dumps(value)
+    if isinstance(value, float):
+        return repr(value)  # the shortest text of this very double; nan, inf, -inf as std::stod reads them
+    if isinstance(value, str) and not XML_ILLEGAL_RE.search(value) and _reads_back(value):
         return value
-    return "json:" + json.dumps(value, separators=(",", ":"))
+    return "json:" + _json(value)
 
 
-def _reads_as_other(text: str) -> bool:
+def _json(value: Any) -> str:
+    text = json.dumps(value, ensure_ascii=False, separators=(",", ":"))
+    # characters XML cannot carry are written as JSON escapes (\u0001), which it can
+    return json.dumps(value, separators=(",", ":")) if XML_ILLEGAL_RE.search(text) else text
+
+
+def _reads_back(text: str) -> bool:
     try:
-        back = yaml.safe_load(text)
-    except yaml.YAMLError:
-        return True
-    return back != text or not isinstance(back, str)
+        back = parse_literal(text)
+    except ValueError:
+        return False
+    return isinstance(back, str) and back == text
+
+
+def text_literal(text: str) -> str:
+    """Free text (a description) as an attribute value: as is, unless XML cannot carry it or it
+    starts with ``json:``; :func:`parse_text_literal` reads it back."""
+    return "json:" + _json(text) if text.startswith("json:") or XML_ILLEGAL_RE.search(text) else text
+
+
+def parse_text_literal(text: str) -> str:
+    if not text.startswith("json:"):
+        return text
+    value = _parse_json(text[5:])
+    if not isinstance(value, str):
+        raise ValueError(f"expected text, got {type(value).__name__} JSON")
+    return value
 
 
 def parse_literal(text: str, typ: str | None = None) -> Any:
-    """An attribute value back to a YAML value; ``typ`` is a manifest type when known."""
+    """An attribute value back to a value; ``typ`` is a manifest type when known. ValueError
+    (with the reason) when the text cannot be such a value."""
     if text.startswith("json:"):
-        return json.loads(text[5:])
+        return _parse_json(text[5:])
     if text.startswith("$") or BB_REF_RE.match(text):
         return text
     if typ == "string" or (typ == "pose" and not text.lstrip().startswith("[")):
         return text
-    if typ == "list" and ";" in text:
+    if typ == "list" and ";" in text:  # BT.CPP's spelling of a vector
         return [parse_literal(part) for part in text.split(";")]
     if typ == "boolean":
         low = text.strip().lower()
@@ -173,16 +227,52 @@ def parse_literal(text: str, typ: str | None = None) -> Any:
             return True
         if low in ("false", "0"):
             return False
-        raise ValueError(f"expected true or false, got '{text}'")
-    try:
-        value = yaml.safe_load(text)
-    except yaml.YAMLError:
-        return text
-    if typ in ("number", "integer") and not (isinstance(value, (int, float)) and not isinstance(value, bool)):
-        raise ValueError(f"expected a number, got '{text}'")
-    if isinstance(value, (bool, int, float)) or value is None or isinstance(value, (list, dict)):
-        return value
+        raise ValueError(f"expected true or false, got '{printable(text, 60)}'")
+    value = _scalar(text)
+    if typ in ("number", "integer") and (isinstance(value, bool) or not isinstance(value, (int, float))):
+        raise ValueError(f"expected a number, got '{printable(text, 60)}'")
+    return value
+
+
+def _scalar(text: str) -> Any:
+    """Untyped text: true/false, a decimal integer or float, a JSON list or object, else text."""
+    if text.lower() in ("true", "false"):
+        return text.lower() == "true"
+    if INT_RE.fullmatch(text):
+        try:
+            return int(text)
+        except ValueError:  # Python converts at most 4300 digits; a tree holds no such number
+            raise ValueError(f"number too long: {len(text.lstrip('+-'))} digits") from None
+    if FLOAT_RE.fullmatch(text):
+        return _float(text)
+    if text.startswith(("[", "{")):  # a list or mapping typed in Groot2 without json:
+        try:
+            return _parse_json(text)
+        except ValueError:
+            return text
     return text
+
+
+def _float(text: str) -> float:
+    value = float(text)
+    mantissa = re.split("[eE]", text)[0]
+    if (math.isinf(value) and "inf" not in text.lower()) or (value == 0 and re.search("[1-9]", mantissa)):
+        raise ValueError(f"number out of the range of a double: '{printable(text, 60)}'")
+    return value
+
+
+def _parse_json(text: str) -> Any:
+    caps = inputs.CAPS
+    if inputs.json_depth(text) > caps.nesting:
+        raise ValueError(
+            f"the JSON value nests deeper than {caps.nesting} levels ({inputs.cap_hint('nesting')})"
+        )
+    try:
+        return json.loads(text, parse_float=_float)
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"bad JSON: {exc.msg} at character {exc.pos + 1}") from None
+    except (RecursionError, ValueError) as exc:
+        raise ValueError(f"bad JSON: {exc}") from None
 
 
 # -- export -----------------------------------------------------------------------------------
@@ -220,7 +310,9 @@ class _Exporter:
                 )
         return literal(v)
 
-    def node(self, y: Any, doc: _Doc, depth: int, where: str) -> list[str]:
+    def node(self, y: Any, doc: _Doc, depth: int, where: str, default_name: str) -> list[str]:
+        """The XML lines of node ``y`` (``default_name``: the name the loader gives it unless
+        it has one)."""
         pad = "  " * depth
         if not isinstance(y, dict):
             raise ExportError(f"{where}: a node must be a mapping")
@@ -231,8 +323,11 @@ class _Exporter:
         name = y.get("name")
         if name is None and isinstance(body, dict) and kind not in ("skill", "subtree"):
             name = body.get("name")
-        if name is None and kind in ("fallback", "reactive_fallback"):
-            name = kind  # the alias is the default name; BT.CPP's Fallback reads back as selector
+        memoryless = isinstance(body, dict) and body.get("memory") is False
+        if name is None and (kind in ("fallback", "reactive_fallback") or memoryless):
+            # BT.CPP's name of this kind reads back as another kind (selector, reactive_sequence):
+            # the node keeps its name, so that its path in records and the monitor stays the same
+            name = default_name
         if name is not None:
             attrs.append(("name", str(name)))
         children: list[Any] = []
@@ -249,7 +344,7 @@ class _Exporter:
                 attrs += [("success_count", "1" if one else "-1"), ("failure_count", "1")]
             else:
                 tag = COMPOSITE_XML[kind]
-                if body.get("memory") is False and kind in ("sequence", "selector", "fallback"):
+                if memoryless and kind in ("sequence", "selector", "fallback"):
                     tag = "Reactive" + tag  # memory: false is the reactive kind
         elif kind == "guard":
             tag = "Guard"
@@ -271,7 +366,7 @@ class _Exporter:
                 attrs.append(("num_cycles", "-1" if times == "forever" else self.value(times, doc, where)))
             else:
                 seconds = body["seconds"]
-                ms = _whole_ms(seconds)
+                ms = _exact_ms(seconds)
                 if ms is None:
                     tag = kind
                     attrs.append(("seconds", self.value(seconds, doc, where)))
@@ -315,7 +410,7 @@ class _Exporter:
             return [head + "/>"]
         out = [head + ">"]
         for i, child in enumerate(children):
-            out += self.node(child, doc, depth + 1, f"{where}/{i}")
+            out += self.node(child, doc, depth + 1, f"{where}/{i}", default_node_name(child, i, children))
         out.append(f"{pad}</{tag}>")
         return out
 
@@ -346,17 +441,25 @@ class _Exporter:
         tree_id = name if main else self.local_id(name)
         doc = _Doc(tree_id, dict(owner.get("params") or {}), file)
         lines = [f"  <BehaviorTree ID={quoteattr(tree_id)}>"]
-        lines += self.node(owner["root"], doc, 2, tree_id)
+        lines += self.node(
+            owner["root"], doc, 2, tree_id, default_node_name(owner["root"], 0, [owner["root"]])
+        )
         lines.append("  </BehaviorTree>")
         self.trees.append("\n".join(lines))
         self.models[tree_id] = _subtree_model(tree_id, owner, name if name != tree_id else None)
 
 
-def _whole_ms(seconds: Any) -> int | None:
-    if isinstance(seconds, bool) or not isinstance(seconds, (int, float)):
+def _exact_ms(seconds: Any) -> int | None:
+    """``seconds`` in whole milliseconds when the import reads them back as the very same value
+    and type (an int of seconds, or a float that is not a whole second), else None."""
+    if isinstance(seconds, bool):
         return None
-    ms = seconds * 1000.0
-    return round(ms) if abs(ms - round(ms)) < 1e-6 else None
+    if isinstance(seconds, int):
+        return seconds * 1000
+    if not isinstance(seconds, float) or not math.isfinite(seconds):
+        return None
+    ms = round(seconds * 1000)
+    return ms if ms % 1000 and ms / 1000 == seconds else None
 
 
 def _read_yaml(path: Path) -> dict[str, Any]:
@@ -379,11 +482,11 @@ def _subtree_model(tree_id: str, owner: dict[str, Any], yaml_name: str | None = 
     if yaml_name:
         meta.append(("subtree_name", yaml_name))  # the tree file's name of this subtree
     if owner.get("description"):
-        meta.append(("description", str(owner["description"]).strip()))
+        meta.append(("description", text_literal(str(owner["description"]))))
     if owner.get("rate_hz") is not None:
         meta.append(("rate_hz", literal(owner["rate_hz"])))
     if owner.get("blackboard"):
-        meta.append(("blackboard", "json:" + json.dumps(owner["blackboard"], separators=(",", ":"))))
+        meta.append(("blackboard", "json:" + _json(owner["blackboard"])))
     if meta:
         lines.append("      <MetadataFields>")
         lines += [f"        <Metadata {k}={quoteattr(v)}/>" for k, v in meta]
@@ -454,196 +557,396 @@ def export_tree(name: str, loader_factory: Any, registry: Any) -> str:
     out += nodes_model(registry)
     out.append("  </TreeNodesModel>")
     out.append("</root>")
-    return "\n".join(out) + "\n"
+    text = "\n".join(out) + "\n"
+    bad = XML_ILLEGAL_RE.search(text)  # values are escaped already: this is a name or an ID
+    if bad:
+        raise InputError(
+            [
+                Diagnostic(
+                    str(path),
+                    1,
+                    1,
+                    f"cannot write BT.CPP XML: a name holds the character "
+                    f"U+{ord(bad.group()):04X}, which XML cannot carry",
+                )
+            ]
+        )
+    return text
 
 
 # -- import -----------------------------------------------------------------------------------
+#: an import stops after this many errors (a file of thousands of bad nodes is one screen)
+MAX_ERRORS = 100
+#: the name under which the imported tree is validated; its errors are mapped back to the XML
+_IMPORTED = "<imported tree>"
+_UTF8_NAMES = ("utf-8", "utf8", "us-ascii", "ascii")
+_DECLARED_ENCODING_RE = re.compile(rb"""^\s*<\?xml[^>]*?\bencoding\s*=\s*["']([^"']*)["']""")
+_TAG_NAME_RE = re.compile(rb"<[^\s/>]+")
+_ATTR_RE = re.compile(rb"""\s+([^\s=/>]+)\s*=\s*(?:"[^"]*"|'[^']*')""")
+
+
 @dataclass
 class _El:
     tag: str
     attrs: dict[str, str]
     line: int
     col: int
+    offset: int  # of its '<', in bytes
     children: list[_El] = field(default_factory=list)
-    text: str = ""
 
 
-def parse_xml(text: str, filename: str) -> _El:
-    """The XML as elements with their 1-based line and column (XML errors located)."""
-    parser = expat.ParserCreate()
+class _StopError(Exception):
+    """Ends parsing at the first input past a cap (raised from expat's handlers)."""
+
+    def __init__(self, diagnostic: Diagnostic) -> None:
+        self.diagnostic = diagnostic
+
+
+def decode_xml(data: bytes, filename: str) -> str:
+    """The file's text. BT.CPP XML is UTF-8: BehaviorTree.CPP's parser (tinyxml2) reads no other
+    encoding, so a file in another one would not mean the same there; its first bad byte is the
+    error, with the declared encoding named when there is one."""
+    try:
+        return inputs.decode_utf8(data, filename, "BT.CPP XML file")
+    except InputError as exc:
+        d = exc.diagnostics[0]
+        declared = _DECLARED_ENCODING_RE.match(data[:200])
+        name = declared.group(1).decode("ascii", "replace") if declared else ""
+        if data.startswith((b"\xff\xfe", b"\xfe\xff")):
+            hint = "; it is UTF-16 (convert it: iconv -f UTF-16 -t UTF-8)"
+        elif name and name.lower() not in _UTF8_NAMES:
+            hint = (
+                f"; it declares encoding '{printable(name, 40)}', but BehaviorTree.CPP reads UTF-8 only "
+                f"(convert it: iconv -f {printable(name, 40)} -t UTF-8)"
+            )
+        else:
+            hint = ""
+        raise InputError([Diagnostic(d.file, d.line, d.col, d.message + hint)]) from None
+
+
+def parse_xml(data: bytes | str, filename: str) -> _El:
+    """The XML as elements with their 1-based line and column. Bounded while it is parsed:
+    elements (``inputs.xml_elements``), nesting (``inputs.nesting``) and each attribute's size
+    (``inputs.xml_attribute_kib``); a DOCTYPE is refused (BehaviorTree.CPP reads no DTD, so its
+    entities would mean something else there). Every error is located."""
+    if isinstance(data, str):
+        data = data.encode("utf-8", "surrogatepass")
+    else:
+        decode_xml(data, filename)
+    if not data.strip():
+        raise InputError.at(filename, "the BT.CPP XML file is empty")
+    caps = inputs.CAPS
+    attr_bytes = int(caps.xml_attribute_kib * 1024)
+    # the bytes are UTF-8 (checked above) whatever the declaration says
+    parser = expat.ParserCreate(encoding="UTF-8")
     stack: list[_El] = []
     root: list[_El] = []
+    elements = 0
+
+    def stop(message: str, line: int | None = None, col: int | None = None) -> NoReturn:
+        line = parser.CurrentLineNumber if line is None else line
+        col = parser.CurrentColumnNumber + 1 if col is None else col
+        raise _StopError(Diagnostic(filename, line, col, message))
 
     def start(tag: str, attrs: dict[str, str]) -> None:
-        el = _El(tag, dict(attrs), parser.CurrentLineNumber, parser.CurrentColumnNumber + 1)
-        if stack:
-            stack[-1].children.append(el)
-        else:
-            root.append(el)
+        nonlocal elements
+        el = _El(
+            tag, attrs, parser.CurrentLineNumber, parser.CurrentColumnNumber + 1, parser.CurrentByteIndex
+        )
+        if len(stack) >= caps.nesting:
+            stop(f"elements nest deeper than {caps.nesting} levels ({inputs.cap_hint('nesting')})")
+        for name, value in attrs.items():
+            if len(value) > attr_bytes // 4 and len(value.encode("utf-8", "surrogatepass")) > attr_bytes:
+                size_kib = len(value.encode("utf-8", "surrogatepass")) / 1024
+                stop(
+                    f"attribute '{printable(name, 60)}' is {size_kib:.0f} KiB, above the cap of "
+                    f"{caps.xml_attribute_kib:g} KiB ({inputs.cap_hint('xml_attribute_kib')})",
+                    *_attr_place(data, el, name),
+                )
+        elements += 1
+        if elements > caps.xml_elements:
+            stop(f"more than {caps.xml_elements} elements ({inputs.cap_hint('xml_elements')})")
+        (stack[-1].children if stack else root).append(el)
         stack.append(el)
 
     def end(tag: str) -> None:
         stack.pop()
 
-    def chars(data: str) -> None:
-        if stack:
-            stack[-1].text += data
+    def doctype(*_: Any) -> None:
+        start_at = data.rfind(b"<!DOCTYPE", 0, parser.CurrentByteIndex + 1)
+        stop(
+            "a DOCTYPE is not part of BT.CPP XML: BehaviorTree.CPP reads no DTD, so its entities "
+            "would mean something else there (remove it)",
+            *(_line_col(data, start_at) if start_at >= 0 else (None, None)),
+        )
 
     parser.StartElementHandler = start
     parser.EndElementHandler = end
-    parser.CharacterDataHandler = chars
+    parser.StartDoctypeDeclHandler = doctype
     try:
-        parser.Parse(text, True)
+        parser.Parse(data, True)
+    except _StopError as exc:
+        raise InputError([exc.diagnostic]) from None
     except expat.ExpatError as exc:
-        raise InputError(
-            [
-                Diagnostic(
-                    filename,
-                    exc.lineno,
-                    exc.offset + 1,
-                    f"not well-formed XML: {expat.ErrorString(exc.code)}",
-                )
-            ]
-        ) from None
+        message = f"not well-formed XML: {expat.ErrorString(exc.code)}"
+        raise InputError([Diagnostic(filename, exc.lineno, exc.offset + 1, message)]) from None
     return root[0]
 
 
+def _line_col(data: bytes, offset: int) -> tuple[int, int]:
+    """Line and column (in characters) of byte ``offset``."""
+    line_start = data.rfind(b"\n", 0, offset) + 1
+    return data.count(b"\n", 0, offset) + 1, len(data[line_start:offset].decode("utf-8", "replace")) + 1
+
+
+def _attr_place(data: bytes, el: _El, attr: str) -> tuple[int, int]:
+    """Line and column of attribute ``attr`` of ``el`` (the element's own when not found)."""
+    return _attr_places(data, el).get(attr, (el.line, el.col))
+
+
+def _attr_places(data: bytes, el: _El) -> dict[str, tuple[int, int]]:
+    """Line and column of every attribute of ``el``, read from its start tag (expat has them
+    checked: the tag is well-formed), on whichever of its lines each one is."""
+    places: dict[str, tuple[int, int]] = {}
+    tag = _TAG_NAME_RE.match(data, el.offset)
+    pos = tag.end() if tag else el.offset
+    while m := _ATTR_RE.match(data, pos):
+        before = data[el.offset : m.start(1)]
+        newlines = before.count(b"\n")
+        if newlines:
+            col = len(before[before.rindex(b"\n") + 1 :].decode("utf-8", "replace")) + 1
+        else:
+            col = el.col + len(before.decode("utf-8", "replace"))
+        places[m.group(1).decode("utf-8", "replace")] = (el.line + newlines, col)
+        pos = m.end()
+    return places
+
+
+@dataclass
+class _Model:
+    """A ``<SubTree>`` model of ``<TreeNodesModel>``: the tree's params and metadata, and the
+    element (and attribute) each came from."""
+
+    el: _El | None = None
+    params: dict[str, Any] = field(default_factory=dict)
+    meta: dict[str, Any] = field(default_factory=dict)
+    places: dict[str, tuple[_El, str]] = field(default_factory=dict)  # param or meta key -> origin
+
+
+_Origin = tuple[_El, "str | None"]
+
+
 class _Importer:
-    def __init__(self, filename: str, text: str, registry: Any) -> None:
+    def __init__(self, filename: str, data: bytes, registry: Any) -> None:
         self.filename = filename
-        self.lines = text.splitlines()
+        self.data = data
         self.registry = registry
         self.errors: list[Diagnostic] = []
-        self.models: dict[str, dict[str, Any]] = {}  # SubTree ID -> {params, meta}
+        self.models: dict[str, _Model] = {}  # SubTree ID -> model
         self.tree_ids: set[str] = set()
         self.includes: dict[str, str] = {}  # tree ID -> use
+        # where each mapping of the tree file (by id) and each of its keys came from, so that the
+        # loader's errors of the imported tree point into the XML; _kept keeps those ids unique
+        self.origins: dict[int, _Origin] = {}
+        self.key_origins: dict[tuple[int, str], _Origin] = {}
+        self._kept: list[Any] = []
+        self._places: dict[int, dict[str, tuple[int, int]]] = {}
+
+    # -- places and errors ----------------------------------------------------------------------
+    def place(self, el: _El, attr: str | None = None) -> tuple[int, int]:
+        if attr is None:
+            return el.line, el.col
+        if id(el) not in self._places:
+            self._places[id(el)] = _attr_places(self.data, el)
+        return self._places[id(el)].get(attr, (el.line, el.col))
 
     def err(self, el: _El, message: str, attr: str | None = None) -> None:
-        line, col = el.line, el.col
-        if attr is not None and 0 < line <= len(self.lines):
-            # the attribute's own column when it is on the element's first line
-            m = re.search(r"\b" + re.escape(attr) + r"\s*=", self.lines[line - 1][col - 1 :])
-            if m:
-                col += m.start()
-        self.errors.append(Diagnostic(self.filename, line, col, message))
+        self.errors.append(Diagnostic(self.filename, *self.place(el, attr), message))
+        if len(self.errors) >= MAX_ERRORS:
+            self.raise_errors(f"stopped after {MAX_ERRORS} errors")
+
+    def raise_errors(self, last: str | None = None) -> None:
+        errors = sorted(set(self.errors), key=lambda d: (d.line, d.col, d.message))
+        raise InputError(errors + ([Diagnostic.at(self.filename, last)] if last else []))
+
+    def came_from(self, obj: Any, el: _El, keys: dict[str, str | None] | None = None) -> Any:
+        """Records that mapping ``obj`` came from ``el``, and each of ``keys`` from its attribute."""
+        self._kept.append(obj)
+        self.origins[id(obj)] = (el, None)
+        for key, attr in (keys or {}).items():
+            self.key_origins[(id(obj), key)] = (el, attr)
+        return obj
+
+    def map_back(self, diagnostics: list[Diagnostic], tree: dict[str, Any], text: str) -> list[Diagnostic]:
+        """The loader's errors of the imported tree (YAML ``text``) at the XML that produced them."""
+        places: dict[tuple[int, int], tuple[int, int]] = {}
+        default = self.place(*next(iter(self.origins.values()), (None, None))) if self.origins else (1, 1)
+
+        def walk(node: yaml.Node, value: Any, origin: tuple[int, int]) -> None:
+            if isinstance(value, (dict, list)) and id(value) in self.origins:
+                origin = self.place(*self.origins[id(value)])
+            places[(node.start_mark.line + 1, node.start_mark.column + 1)] = origin
+            if isinstance(node, yaml.MappingNode) and isinstance(value, dict):
+                for key_node, value_node in node.value:
+                    key = key_node.value
+                    at = self.key_origins.get((id(value), key))
+                    here = self.place(*at) if at else origin
+                    places[(key_node.start_mark.line + 1, key_node.start_mark.column + 1)] = here
+                    if key in value:
+                        walk(value_node, value[key], here)
+            elif isinstance(node, yaml.SequenceNode) and isinstance(value, list):
+                for item_node, item in zip(node.value, value, strict=False):
+                    walk(item_node, item, origin)
+
+        walk(yaml.compose(text, Loader=getattr(yaml, "CSafeLoader", yaml.SafeLoader)), tree, default)
+        ordered = sorted(places)
+        out = []
+        for d in diagnostics:
+            if d.file != _IMPORTED:
+                out.append(d)  # an error in another tree file (a subtree file beside the output)
+                continue
+            i = bisect.bisect_right(ordered, (d.line, d.col)) - 1
+            line, col = places[ordered[i]] if i >= 0 else default
+            out.append(Diagnostic(self.filename, line, col, d.message.replace(_IMPORTED, self.filename)))
+        return sorted(set(out), key=lambda d: (d.file != self.filename, d.file, d.line, d.col, d.message))
+
+    # -- values and ports -----------------------------------------------------------------------
+    def literal(self, el: _El, attr: str, typ: str | None = None) -> Any:
+        """Attribute ``attr`` as a value (its text after an error, which is reported)."""
+        text = el.attrs[attr]
+        try:
+            return parse_text_literal(text) if typ == "text" else parse_literal(text, typ)
+        except ValueError as exc:
+            self.err(el, f"{printable(el.tag, 60)}.{printable(attr, 60)}: {exc}", attr)
+            return text
 
     def value(self, el: _El, attr: str, params: dict[str, Any], typ: str | None = None) -> Any:
-        text = el.attrs[attr]
-        ref = BB_REF_RE.match(text)
+        ref = BB_REF_RE.match(el.attrs[attr])
         if ref and ref.group(1) in params:
             return f"$params.{ref.group(1)}"
-        try:
-            return parse_literal(text, typ)
-        except (ValueError, json.JSONDecodeError) as exc:
-            self.err(el, f"{el.tag}.{attr}: {exc}", attr)
-            return text
+        return self.literal(el, attr, typ)
 
     def check_attrs(self, el: _El, allowed: tuple[str, ...] | list[str]) -> None:
         for a in el.attrs:
             if a not in allowed:
                 hint = _did_you_mean(a, [x for x in allowed if x != "name"])
-                self.err(el, f"{el.tag}: unknown port '{a}'{hint}", a)
+                self.err(el, f"{printable(el.tag, 60)}: unknown port '{printable(a, 60)}'{hint}", a)
 
-    def node(self, el: _El, params: dict[str, Any]) -> dict[str, Any] | None:
+    # -- nodes ----------------------------------------------------------------------------------
+    def node(self, el: _El, params: dict[str, Any], depth: int = 1) -> dict[str, Any] | None:
+        if depth > MAX_NODE_DEPTH:
+            self.err(el, f"nodes nested deeper than {MAX_NODE_DEPTH} levels")
+            return None
         tag = el.tag
-        kids = el.children
-        name = el.attrs.get("name")
-        out: dict[str, Any]
-        if tag == "Action" or tag == "Condition" or tag == "Control" or tag == "Decorator":
+        if tag in ("Action", "Condition", "Control", "Decorator"):
             if "ID" not in el.attrs:
                 self.err(el, f"<{tag}> without ID")
                 return None
-            el = _El(el.attrs["ID"], {k: v for k, v in el.attrs.items() if k != "ID"}, el.line, el.col, kids)
-            tag = el.tag
-        if tag in COMPOSITE_KIND or tag == "Parallel":
-            self.check_attrs(
-                el, ("name", "success_count", "failure_count") if tag == "Parallel" else ("name",)
+            el = _El(
+                el.attrs["ID"],
+                {k: v for k, v in el.attrs.items() if k != "ID"},
+                el.line,
+                el.col,
+                el.offset,
+                el.children,
             )
-            children = [c for c in (self.node(k, params) for k in kids) if c is not None]
-            if not kids:
-                self.err(el, f"{tag}: needs at least one child")
-                return None
-            body: dict[str, Any] = {}
-            if name is not None:
-                body["name"] = name
-            if tag == "Parallel":
-                sc, fc = el.attrs.get("success_count", "-1"), el.attrs.get("failure_count", "1")
-                if fc != "1" or sc not in ("-1", "1"):
-                    self.err(
-                        el,
-                        "Parallel: only success_count -1 (all) or 1 (one) with failure_count 1 "
-                        "have a tree form",
-                        "success_count",
-                    )
-                if sc == "1":
-                    body["success"] = "one"
-                kind = "parallel"
-            else:
-                kind = COMPOSITE_KIND[tag]
-                if name == kind.replace("selector", "fallback") and "Fallback" in tag:
-                    kind = name  # the alias written by the export under its default name
-                    body.pop("name")
-            body["children"] = children
-            return {kind: body}
-        decorators = {
-            "Inverter": ("inverter", ()),
-            "ForceSuccess": ("force_success", ()),
-            "ForceFailure": ("force_failure", ()),
-            "RunOnce": ("oneshot", ("then_skip",)),
-            "RetryUntilSuccessful": ("retry", ("num_attempts",)),
-            "Repeat": ("repeat", ("num_cycles",)),
-            "Timeout": ("timeout", ("msec",)),
-            "Delay": ("delay", ("delay_msec",)),
-            "timeout": ("timeout", ("seconds",)),
-            "delay": ("delay", ("seconds",)),
-        }
-        if tag in decorators:
-            kind, ports = decorators[tag]
-            self.check_attrs(el, ("name", *ports))
-            if len(kids) != 1:
-                self.err(el, f"{tag}: expected exactly one child, got {len(kids)}")
-                return None
-            child = self.node(kids[0], params)
-            body = {"name": name} if name is not None else {}
-            for p in ports:
-                if p not in el.attrs:
-                    if p != "then_skip":
-                        self.err(el, f"{tag}: missing port '{p}'")
-                    continue
-                v = self.value(el, p, params, None if p == "then_skip" else "number")
-                if p == "then_skip":
-                    if v not in (False, "false"):
-                        self.err(el, 'RunOnce: only then_skip="false" (oneshot) has a tree form', p)
-                elif p == "num_attempts":
-                    body["attempts"] = v
-                elif p == "num_cycles":
-                    body["times"] = "forever" if v == -1 else v
-                elif p in ("msec", "delay_msec"):
-                    body["seconds"] = v / 1000.0 if isinstance(v, (int, float)) else v
-                    if isinstance(v, (int, float)) and float(body["seconds"]).is_integer():
-                        body["seconds"] = int(body["seconds"])
-                else:
-                    body["seconds"] = v
-            if child is None:
-                return None
-            body["child"] = child
-            return {kind: body}
-        if tag == "Guard":
+            tag = el.tag
+        name = el.attrs.get("name")
+        if tag in COMPOSITE_KIND or tag == "Parallel":
+            out = self.composite(el, params, depth)
+        elif tag in DECORATOR_PORTS:
+            out = self.decorator(el, params, depth)
+        elif tag == "Guard":
             self.check_attrs(el, ("name",))
-            if len(kids) != 2:
-                self.err(el, f"Guard: expected two children (condition, child), got {len(kids)}")
+            if len(el.children) != 2:
+                self.err(el, f"Guard: expected two children (condition, child), got {len(el.children)}")
                 return None
-            cond, child = self.node(kids[0], params), self.node(kids[1], params)
+            cond, child = (self.node(k, params, depth + 1) for k in el.children)
             if cond is None or child is None:
                 return None
-            return {"guard": {**({"name": name} if name else {}), "condition": cond, "child": child}}
+            body = self.came_from(
+                {**({"name": name} if name else {}), "condition": cond, "child": child}, el, {"name": "name"}
+            )
+            out = {"guard": body}
+        else:
+            out = self.leaf(el, params, depth)
+            if out is not None and name is not None:
+                out["name"] = name
+        return None if out is None else self.came_from(out, el, {"name": "name"})
+
+    def composite(self, el: _El, params: dict[str, Any], depth: int) -> dict[str, Any] | None:
+        tag, name = el.tag, el.attrs.get("name")
+        self.check_attrs(el, ("name", "success_count", "failure_count") if tag == "Parallel" else ("name",))
+        children = [c for c in (self.node(k, params, depth + 1) for k in el.children) if c is not None]
+        if not el.children:
+            self.err(el, f"{tag}: needs at least one child")
+            return None
+        body: dict[str, Any] = {} if name is None else {"name": name}
+        if tag == "Parallel":
+            sc, fc = el.attrs.get("success_count", "-1"), el.attrs.get("failure_count", "1")
+            if fc != "1" or sc not in ("-1", "1"):
+                self.err(
+                    el,
+                    "Parallel: only success_count -1 (all) or 1 (one) with failure_count 1 have a tree form",
+                    "success_count",
+                )
+            if sc == "1":
+                body["success"] = "one"
+            kind = "parallel"
+        else:
+            kind = COMPOSITE_KIND[tag]
+            if "Fallback" in tag and name == kind.replace("selector", "fallback"):
+                kind = name  # the alias written by the export under its default name
+                body.pop("name")
+        body["children"] = children
+        return {kind: self.came_from(body, el, {"name": "name", "success": "success_count"})}
+
+    def decorator(self, el: _El, params: dict[str, Any], depth: int) -> dict[str, Any] | None:
+        tag, kids = el.tag, el.children
+        kind, ports = DECORATOR_PORTS[tag]
+        self.check_attrs(el, ("name", *ports))
+        if len(kids) != 1:
+            self.err(el, f"{tag}: expected exactly one child, got {len(kids)}")
+            return None
+        child = self.node(kids[0], params, depth + 1)
+        name = el.attrs.get("name")
+        body: dict[str, Any] = {"name": name} if name is not None else {}
+        origins: dict[str, str | None] = {"name": "name"}
+        for p in ports:
+            if p not in el.attrs:
+                if p != "then_skip":
+                    self.err(el, f"{tag}: missing port '{p}'")
+                continue
+            v = self.value(el, p, params, None if p == "then_skip" else "number")
+            if p == "then_skip":
+                if v not in (False, "false"):
+                    self.err(el, 'RunOnce: only then_skip="false" (oneshot) has a tree form', p)
+                continue
+            field_name = {"num_attempts": "attempts", "num_cycles": "times"}.get(p, "seconds")
+            origins[field_name] = p
+            if p == "num_cycles" and v == -1:
+                v = "forever"
+            elif p in ("msec", "delay_msec") and isinstance(v, int) and not isinstance(v, bool):
+                v = v // 1000 if v % 1000 == 0 else v / 1000  # whole seconds stay an int, as exported
+            elif p in ("msec", "delay_msec") and isinstance(v, float):
+                v = v / 1000
+            body[field_name] = v
+        if child is None:
+            return None
+        body["child"] = child
+        return {kind: self.came_from(body, el, origins)}
+
+    def leaf(self, el: _El, params: dict[str, Any], depth: int) -> dict[str, Any] | None:
+        tag = el.tag
+        out: dict[str, Any] | None
         if tag == "Check":
             self.check_attrs(el, ("name", "key", *CHECK_OPS))
             ops = [k for k in el.attrs if k in CHECK_OPS]
             if "key" not in el.attrs or len(ops) != 1:
                 self.err(el, f"Check: needs 'key' and exactly one of {', '.join(CHECK_OPS)}")
                 return None
-            out = {"check": {"key": el.attrs["key"], ops[0]: self.value(el, ops[0], params)}}
+            body = {"key": el.attrs["key"], ops[0]: self.value(el, ops[0], params)}
+            out = {"check": self.came_from(body, el, {"key": "key", ops[0]: ops[0]})}
         elif tag == "SetBlackboard":
             self.check_attrs(el, ("name", "value", "output_key"))
             if "value" not in el.attrs or "output_key" not in el.attrs:
@@ -651,37 +954,35 @@ class _Importer:
                 return None
             key = el.attrs["output_key"]
             m = BB_REF_RE.match(key)
-            out = {"set": {"key": m.group(1) if m else key, "value": self.value(el, "value", params)}}
+            body = {"key": m.group(1) if m else key, "value": self.value(el, "value", params)}
+            out = {"set": self.came_from(body, el, {"key": "output_key", "value": "value"})}
         elif tag == "Wait":
             self.check_attrs(el, ("name", "seconds"))
             if "seconds" not in el.attrs:
                 self.err(el, "Wait: missing port 'seconds'")
                 return None
-            out = {"wait": {"seconds": self.value(el, "seconds", params, "number")}}
+            body = {"seconds": self.value(el, "seconds", params, "number")}
+            out = {"wait": self.came_from(body, el, {"seconds": "seconds"})}
         elif tag == "SubTree":
             out = self.subtree(el, params)
-            if out is None:
-                return None
         else:
             manifest = _manifest(self.registry, tag)
             if manifest is None:
                 known = [m.name for m in self.registry.manifests()] + [
                     *COMPOSITE_KIND,
                     "Parallel",
-                    *decorators,
+                    *DECORATOR_PORTS,
                     "Guard",
                     "Check",
                     "SetBlackboard",
                     "Wait",
                     "SubTree",
                 ]
-                self.err(el, f"unknown node '{tag}'{_did_you_mean(tag, known)}")
+                self.err(el, f"unknown node '{printable(tag, 60)}'{_did_you_mean(tag, known)}")
                 return None
             out = self.skill(el, manifest, params)
-        if kids and tag not in ("SubTree",):
-            self.err(kids[0], f"{tag}: a leaf has no children")
-        if name is not None:
-            out["name"] = name
+        if el.children:
+            self.err(el.children[0], f"{printable(tag, 60)}: a leaf has no children")
         return out
 
     def skill(self, el: _El, manifest: Any, params: dict[str, Any]) -> dict[str, Any]:
@@ -709,9 +1010,9 @@ class _Importer:
                         a,
                     )
         if with_:
-            out["with"] = with_
+            out["with"] = self.came_from(with_, el, {a: a for a in with_})
         if outs:
-            out["out"] = outs
+            out["out"] = self.came_from(outs, el, {a: a for a in outs})
         return out
 
     def subtree(self, el: _El, params: dict[str, Any]) -> dict[str, Any] | None:
@@ -726,18 +1027,18 @@ class _Importer:
         else:
             self.err(
                 el,
-                f"SubTree '{ident}': no BehaviorTree or <include> defines it"
+                f"SubTree '{printable(ident, 60)}': no BehaviorTree or <include> defines it"
                 f"{_did_you_mean(ident, sorted(self.tree_ids))}",
                 "ID",
             )
             return None
-        model = self.models.get(ident, {"params": {}})
+        model = self.models.get(ident, _Model())
         with_: dict[str, Any] = {}
         remap: dict[str, str] = {}
         for a, text in el.attrs.items():
             if a in ("ID", "name", "_autoremap"):
                 continue
-            if a in model["params"]:
+            if a in model.params:
                 with_[a] = self.value(el, a, params)
             else:
                 m = BB_REF_RE.match(text)
@@ -746,34 +1047,64 @@ class _Importer:
                 else:
                     self.err(
                         el,
-                        f"SubTree '{ident}': unknown port '{a}'"
-                        f"{_did_you_mean(a, list(model['params']))} (a remap takes {{key}})",
+                        f"SubTree '{printable(ident, 60)}': unknown port '{printable(a, 60)}'"
+                        f"{_did_you_mean(a, list(model.params))} (a remap takes {{key}})",
                         a,
                     )
         body: dict[str, Any] = {"use": use}
         if with_:
-            body["with"] = with_
+            body["with"] = self.came_from(with_, el, {a: a for a in with_})
         if remap:
-            body["remap"] = remap
-        return {"subtree": body}
+            body["remap"] = self.came_from(remap, el, {a: a for a in remap})
+        return {"subtree": self.came_from(body, el, {"use": "ID"})}
 
     def tree_name(self, ident: str) -> str:
         """The tree file's name of BehaviorTree ``ident`` (the export's ``subtree_name``)."""
-        meta = self.models.get(ident, {}).get("meta", {})
-        return str(meta.get("subtree_name") or ident)
+        model = self.models.get(ident)
+        return str(model.meta.get("subtree_name") or ident) if model else ident
 
     def model(self, el: _El) -> None:
-        ident = el.attrs.get("ID", "")
-        params: dict[str, Any] = {}
-        meta: dict[str, Any] = {}
+        ident = el.attrs.get("ID")
+        if ident is None:
+            self.err(el, "<SubTree> model without ID")
+            return
+        if ident in self.models:
+            first = self.models[ident].el
+            self.err(
+                el,
+                f"SubTree model '{printable(ident, 60)}' given twice"
+                + (f" (first at line {first.line})" if first else ""),
+                "ID",
+            )
+            return
+        model = _Model(el)
         for c in el.children:
             if c.tag == "input_port" and "name" in c.attrs:
-                params[c.attrs["name"]] = parse_literal(c.attrs["default"]) if "default" in c.attrs else None
+                pname = c.attrs["name"]
+                model.params[pname] = self.literal(c, "default") if "default" in c.attrs else None
+                model.places[pname] = (c, "default" if "default" in c.attrs else "name")
             elif c.tag == "MetadataFields":
                 for m in c.children:
-                    for k, v in m.attrs.items():
-                        meta[k] = parse_literal(v) if k not in ("description", "subtree_name") else v
-        self.models[ident] = {"params": params, "meta": meta}
+                    for k in m.attrs:
+                        model.meta[k] = self.literal(
+                            m, k, "text" if k in ("description", "subtree_name") else None
+                        )
+                        model.places[k] = (m, k)
+        self.models[ident] = model
+
+
+DECORATOR_PORTS = {
+    "Inverter": ("inverter", ()),
+    "ForceSuccess": ("force_success", ()),
+    "ForceFailure": ("force_failure", ()),
+    "RunOnce": ("oneshot", ("then_skip",)),
+    "RetryUntilSuccessful": ("retry", ("num_attempts",)),
+    "Repeat": ("repeat", ("num_cycles",)),
+    "Timeout": ("timeout", ("msec",)),
+    "Delay": ("delay", ("delay_msec",)),
+    "timeout": ("timeout", ("seconds",)),
+    "delay": ("delay", ("seconds",)),
+}
 
 
 def _manifest(registry: Any, name: str) -> Any:
@@ -782,104 +1113,180 @@ def _manifest(registry: Any, name: str) -> Any:
 
 
 def _did_you_mean(word: str, options: list[str]) -> str:
-    import difflib
-
+    if len(word) > 100:  # difflib's cost grows with the word; no port or node name is this long
+        return ""
     close = difflib.get_close_matches(word, options, n=1)
     return f" (did you mean '{close[0]}'?)" if close else ""
 
 
-def import_xml(text: str, filename: str, registry: Any) -> dict[str, Any]:
-    """The tree file (as plain data) of BT.CPP v4 XML; InputError with every located error."""
-    root = parse_xml(text, filename)
-    imp = _Importer(filename, text, registry)
+def _import(data: bytes | str, filename: str, registry: Any) -> tuple[dict[str, Any], _Importer]:
+    """The tree file (as plain data) of BT.CPP v4 XML, and the importer that knows where each
+    of its parts came from; InputError with every located error."""
+    root = parse_xml(data, filename)
+    imp = _Importer(
+        filename, data.encode("utf-8", "surrogatepass") if isinstance(data, str) else data, registry
+    )
     if root.tag != "root":
-        raise InputError([Diagnostic(filename, root.line, root.col, f"expected <root>, got <{root.tag}>")])
+        raise InputError(
+            [Diagnostic(filename, root.line, root.col, f"expected <root>, got <{printable(root.tag, 60)}>")]
+        )
     if root.attrs.get("BTCPP_format") != "4":
         imp.err(
             root,
             'expected BTCPP_format="4" on <root>',
             "BTCPP_format" if "BTCPP_format" in root.attrs else None,
         )
-    trees = [c for c in root.children if c.tag == "BehaviorTree"]
+    trees: dict[str, _El] = {}
     for c in root.children:
         if c.tag == "TreeNodesModel":
             for m in c.children:
                 if m.tag == "SubTree":
                     imp.model(m)
         elif c.tag == "include":
-            path = c.attrs.get("path", "")
+            path = c.attrs.get("path")
+            if not path:
+                imp.err(c, "<include> without path")
+                continue
             use = path[:-4] + ".yaml" if path.endswith(".xml") else path
-            # the included file's tree: by the SubTree model of the same stem, else the stem
-            ident = Path(path).stem
-            imp.includes[ident] = use
-        elif c.tag != "BehaviorTree":
-            imp.err(c, f"unexpected <{c.tag}> in <root>")
-    # an include whose tree has another name than its file: matched through the models
+            imp.includes[Path(path).stem] = use  # the included tree: by the file's stem...
+        elif c.tag == "BehaviorTree":
+            ident = c.attrs.get("ID")
+            if ident is None:
+                imp.err(c, "<BehaviorTree> without ID")
+            elif ident in trees:
+                imp.err(
+                    c,
+                    f"BehaviorTree '{printable(ident, 60)}' given twice (first at line {trees[ident].line})",
+                    "ID",
+                )
+            else:
+                trees[ident] = c
+        else:
+            imp.err(c, f"unexpected <{printable(c.tag, 60)}> in <root>")
+    # ... or, for a tree named otherwise than its file, by the one model no BehaviorTree has
     for ident in imp.models:
-        if (
-            ident not in {t.attrs.get("ID") for t in trees}
-            and ident not in imp.includes
-            and len(imp.includes) == 1
-        ):
+        if ident not in trees and ident not in imp.includes and len(imp.includes) == 1:
             imp.includes[ident] = next(iter(imp.includes.values()))
-    imp.tree_ids = {t.attrs.get("ID", "") for t in trees}
-    main = root.attrs.get("main_tree_to_execute") or (trees[0].attrs.get("ID") if trees else None)
+    imp.tree_ids = set(trees)
+    main = root.attrs.get("main_tree_to_execute") or next(iter(trees), None)
     if not trees:
         imp.err(root, "no <BehaviorTree>")
-        raise InputError(imp.errors)
-    if main not in imp.tree_ids:
-        imp.err(root, f"main_tree_to_execute '{main}' is not a BehaviorTree ID", "main_tree_to_execute")
-        raise InputError(imp.errors)
+        imp.raise_errors()
+    if main not in trees:
+        imp.err(
+            root,
+            f"main_tree_to_execute '{printable(str(main), 60)}' is not a BehaviorTree ID",
+            "main_tree_to_execute",
+        )
+        imp.raise_errors()
     out: dict[str, Any] = {}
     subtrees: dict[str, Any] = {}
-    for t in trees:
-        ident = t.attrs.get("ID", "")
-        model = imp.models.get(ident, {"params": {}, "meta": {}})
+    for ident, t in trees.items():
+        model = imp.models.get(ident, _Model())
         if len(t.children) != 1:
-            imp.err(t, f"BehaviorTree '{ident}': expected exactly one root node, got {len(t.children)}")
+            imp.err(
+                t,
+                f"BehaviorTree '{printable(ident, 60)}': expected one root node, got {len(t.children)}",
+            )
             continue
-        root_node = imp.node(t.children[0], model["params"])
+        root_node = imp.node(t.children[0], model.params)
         entry: dict[str, Any] = {}
-        meta = model.get("meta", {})
+        keys: dict[str, tuple[_El, str | None]] = {"name": (t, "ID"), "root": (t, None)}
         if ident == main:
             entry["name"] = ident
-        if meta.get("description"):
-            entry["description"] = meta["description"]
-        if ident == main and meta.get("rate_hz") is not None:
-            entry["rate_hz"] = meta["rate_hz"]
-        if model["params"]:
-            entry["params"] = model["params"]
-        if ident == main and meta.get("blackboard"):
-            entry["blackboard"] = meta["blackboard"]
+        wanted = (
+            ("description", "rate_hz", "params", "blackboard") if ident == main else ("description", "params")
+        )
+        for key in wanted:
+            value = model.params if key == "params" else model.meta.get(key)
+            if value:
+                entry[key] = value
+                keys[key] = model.places.get(key, (model.el or t, None))
+        for pname in model.params:
+            imp.key_origins[(id(model.params), pname)] = model.places[pname]
         entry["root"] = root_node
+        imp.came_from(entry, t)
+        imp.key_origins.update({(id(entry), k): v for k, v in keys.items()})
         if ident == main:
             out = entry
         else:
             subtrees[imp.tree_name(ident)] = entry
     if imp.errors:
-        raise InputError(sorted(set(imp.errors), key=lambda d: (d.line, d.col, d.message)))
+        imp.raise_errors()
     if subtrees:
         root_node = out.pop("root")
         out["subtrees"] = subtrees
         out["root"] = root_node
-    return out
+    return out, imp
+
+
+def import_xml(data: bytes | str, filename: str, registry: Any) -> dict[str, Any]:
+    """The tree file (as plain data) of BT.CPP v4 XML; InputError with every located error."""
+    return _import(data, filename, registry)[0]
+
+
+def imported_tree(data: bytes, filename: str, registry: Any, config: dict[str, Any], base_dir: Path) -> str:
+    """The YAML tree file of BT.CPP v4 XML ``data``, validated like any tree (subtree files
+    resolve from ``base_dir``); every error, the loader's too, at its place in the XML."""
+    from .engine.loader import TreeLoader
+    from .engine.yamlsrc import MAX_FILE_BYTES
+
+    tree, imp = _import(data, filename, registry)
+    text = f"# imported from {printable(Path(filename).name)} (BehaviorTree.CPP v4 XML)\n" + dump_yaml(tree)
+    size = len(text.encode("utf-8", "surrogatepass"))
+    if size > MAX_FILE_BYTES:
+        raise InputError.at(
+            filename,
+            f"the imported tree would be {size // 1024} KiB of YAML, above the "
+            f"{MAX_FILE_BYTES // 1024} KiB a tree file may have",
+        )
+    try:
+        TreeLoader(registry, config).load_text(text, _IMPORTED, base_dir=base_dir)
+    except InputError as exc:
+        raise InputError(imp.map_back(exc.diagnostics, tree, text)) from None
+    return text
+
+
+def same_file(a: Path, b: Path) -> bool:
+    """Whether paths ``a`` and ``b`` name one file (through links too)."""
+    try:
+        if a.exists() and b.exists():
+            return os.path.samefile(a, b)
+        return a.resolve() == b.resolve()
+    except (OSError, RuntimeError):  # a loop of links: not the same file as anything readable
+        return False
 
 
 def write_btcpp(args: Any, loader_factory: Any) -> int:
     """``show TREE --format btcpp [--output FILE]``: the XML to FILE or stdout; exit status."""
     from .engine.registry import builtin_registry
 
-    text = export_tree(args.tree, loader_factory, builtin_registry())
+    out = None
     if args.output:
-        Path(args.output).write_text(text, encoding="utf-8")
+        out = inputs.writable_path(args.output, "BT.CPP XML file")  # before the work
+        if same_file(out, loader_factory().find_tree(args.tree)):
+            raise InputError.at(
+                args.output, "--output is the tree file itself; the XML would replace the tree"
+            )
+    text = export_tree(args.tree, loader_factory, builtin_registry())
+    if out is not None:
+        inputs.write_output(out, text, "BT.CPP XML file")
         print(f"wrote {args.output}")
     else:
         print(text, end="")
     return 0
 
 
+class _Dumper(getattr(yaml, "CSafeDumper", yaml.SafeDumper)):  # type: ignore[misc]
+    """Writes every value in place: no anchors and aliases, so that each part of the YAML maps
+    back to the XML it came from."""
+
+    def ignore_aliases(self, data: Any) -> bool:
+        return True
+
+
 def dump_yaml(tree: dict[str, Any]) -> str:
-    return yaml.safe_dump(tree, sort_keys=False, allow_unicode=True, width=110)
+    return yaml.dump(tree, Dumper=_Dumper, sort_keys=False, allow_unicode=True, width=110)
 
 
-__all__ = ["export_tree", "import_xml", "literal", "nodes_model", "parse_literal"]
+__all__ = ["export_tree", "import_xml", "imported_tree", "literal", "nodes_model", "parse_literal"]
