@@ -1170,7 +1170,8 @@ def _import(data: bytes | str, filename: str, registry: Any) -> tuple[dict[str, 
     imp.tree_ids = set(trees)
     main = root.attrs.get("main_tree_to_execute") or next(iter(trees), None)
     if not trees:
-        imp.err(root, "no <BehaviorTree>")
+        if not imp.errors:  # (a BehaviorTree without ID or given twice is the error)
+            imp.err(root, "no <BehaviorTree>")
         imp.raise_errors()
     if main not in trees:
         imp.err(

@@ -159,11 +159,204 @@ def test_remap_and_out_use_blackboard_pointers(cfg: dict, tmp_path: Path) -> Non
     assert loader(cfg).load(str(out)).resolved() == original
 
 
+LITERALS = [
+    True,
+    False,
+    3,
+    -0,
+    0.25,
+    1e-05,
+    0.00001,
+    -0.0,
+    5e-324,
+    1e300,
+    -1.7976931348623157e308,
+    2.0,
+    float("nan"),
+    float("inf"),
+    float("-inf"),
+    2**64,
+    int("7" * 4000),
+    "above_bin",
+    "5",
+    "-0.0",
+    "1e-05",
+    "nan",
+    "inf",
+    "True",
+    "yes",
+    "null",
+    "",
+    " ",
+    "json:x",
+    "[1, 2]",
+    "{a.b}",
+    "$x",
+    "a\nb\tc\rd",
+    "\x00\x01",
+    "\ufffe",
+    "日本😀",
+    'q"uote',
+    [1, "a"],
+    {"k": 1},
+    [0.1, [-0.0, {"x": "1e5"}]],
+    None,
+]
+
+
+@pytest.mark.parametrize("value", LITERALS, ids=[repr(v)[:30] for v in LITERALS])
+def test_literals_read_back_as_the_same_value_of_the_same_type(value) -> None:
+    text = literal(value)
+    back = parse_literal(text)
+    assert repr(back) == repr(value) and type(back) is type(value), text  # repr: nan, -0.0, 1 vs 1.0
+    assert not re.search("[\x00-\x08\x0b\x0c\x0e-\x1f\ufffe\uffff]", text)  # XML can carry it
+
+
 @pytest.mark.parametrize(
-    "value", [True, 3, 0.25, "above_bin", "5", "yes", "json:x", [1, "a"], {"k": 1}, None]
+    ("text", "typ", "value"),
+    [
+        ("1e-05", None, 1e-05),
+        ("1E5", None, 100000.0),
+        (".5", None, 0.5),
+        ("+3", None, 3),
+        ("007", None, 7),
+        ("TRUE", None, True),
+        ("yes", None, "yes"),
+        ("null", None, "null"),
+        ("[1, 2]", None, [1, 2]),
+        ("[x", None, "[x"),
+        ("5", "string", "5"),
+        ("above_bin", "pose", "above_bin"),
+        ("[0, 0, 1, 0, 0, 0]", "pose", [0, 0, 1, 0, 0, 0]),
+        ("a;2", "list", ["a", 2]),
+        ("1", "boolean", True),
+        ("{x}", "number", "{x}"),
+        ("json:[1e-05]", None, [1e-05]),
+    ],
 )
-def test_literals_read_back_as_written(value) -> None:
-    assert parse_literal(literal(value)) == value
+def test_text_written_by_hand_reads_as_btcpp_would(text: str, typ: str | None, value) -> None:
+    assert parse_literal(text, typ) == value
+
+
+@pytest.mark.parametrize(
+    ("text", "typ", "why"),
+    [
+        ("1e400", None, "out of the range of a double"),
+        ("-1e-400", None, "out of the range of a double"),
+        ("json:[1e400]", None, "out of the range of a double"),
+        ("9" * 5000, None, "number too long: 5000 digits"),
+        ("json:{", None, "bad JSON"),
+        ("json:" + "[" * 200 + "]" * 200, None, "nests deeper than 100 levels"),
+        ("high", "number", "expected a number, got 'high'"),
+        ("maybe", "boolean", "expected true or false"),
+    ],
+)
+def test_unreadable_literals_say_why(text: str, typ: str | None, why: str) -> None:
+    with pytest.raises(ValueError, match=re.escape(why)):
+        parse_literal(text, typ)
+
+
+def test_a_tiny_number_keeps_its_meaning(tmp_path: Path, capsys) -> None:
+    """Issue 20: 0.00001 was written 1e-05 and read back as text; the tree that succeeded failed."""
+    tree = tmp_path / "t.yaml"
+    tree.write_text(
+        "name: t\nroot:\n  sequence:\n    children:\n      - set: {key: a.g, value: 0.00001}\n"
+        "      - check: {key: a.g, less: 0.001}\n      - wait: {seconds: 0.00001}\n",
+        encoding="utf-8",
+    )
+    assert main(["--tree", str(tree), "--no-record"]) == 0
+    assert main(["show", str(tree), "--format", "btcpp", "--output", str(tmp_path / "t.xml")]) == 0
+    assert 'value="1e-05"' in (tmp_path / "t.xml").read_text(encoding="utf-8")
+    assert main(["import-btcpp", str(tmp_path / "t.xml"), "--out", str(tmp_path / "back.yaml")]) == 0
+    back = (tmp_path / "back.yaml").read_text(encoding="utf-8")
+    assert "value: 1.0e-05" in back and "seconds: 1.0e-05" in back
+    assert main(["--tree", str(tmp_path / "back.yaml"), "--no-record"]) == 0
+
+
+@pytest.mark.parametrize(
+    ("seconds", "xml"),
+    [
+        (15, '<Timeout msec="15000">'),
+        (0.5, '<Timeout msec="500">'),
+        (1.5, '<Timeout msec="1500">'),
+        (8.0, '<timeout seconds="8.0">'),
+        (0.0005, '<timeout seconds="0.0005">'),
+        (1.0000000001, '<timeout seconds="1.0000000001">'),
+    ],
+)
+def test_durations_are_whole_milliseconds_only_when_they_read_back_the_same(
+    seconds: float, xml: str, cfg: dict, tmp_path: Path
+) -> None:
+    tree = tmp_path / "t.yaml"
+    tree.write_text(
+        f"name: t\nroot: {{timeout: {{seconds: {seconds!r}, child: {{skill: home}}}}}}\n", encoding="utf-8"
+    )
+    text = export_tree(str(tree), lambda: loader(cfg), builtin_registry())
+    assert xml in text
+    back = import_xml(text, "t.xml", builtin_registry())["root"]["timeout"]["seconds"]
+    assert repr(back) == repr(seconds)
+
+
+def test_kinds_btcpp_spells_otherwise_keep_their_node_names(cfg: dict, tmp_path: Path) -> None:
+    tree = tmp_path / "t.yaml"
+    tree.write_text(
+        "name: t\nroot:\n  sequence:\n    children:\n      - fallback: [{skill: home}]\n"
+        "      - fallback: [{skill: lift}]\n      - sequence: {memory: false, children: [{skill: home}]}\n",
+        encoding="utf-8",
+    )
+    original = loader(cfg).load(str(tree))
+    xml = export_tree(str(tree), lambda: loader(cfg), builtin_registry())
+    assert '<Fallback name="fallback_1">' in xml and '<ReactiveSequence name="sequence">' in xml
+    (tmp_path / "t.xml").write_text(xml, encoding="utf-8")
+    assert main(["import-btcpp", str(tmp_path / "t.xml"), "--out", str(tmp_path / "back.yaml")]) == 0
+    assert loader(cfg).load(str(tmp_path / "back.yaml")).paths() == original.paths()
+
+
+def test_every_error_of_the_imported_tree_is_at_its_xml(capsys, tmp_path: Path) -> None:
+    """The loader validates the imported tree; its errors point at the elements and attributes
+    that produced each node, in the XML file, all of them in one pass."""
+    xml = (
+        '<root BTCPP_format="4" main_tree_to_execute="m">\n'
+        '  <BehaviorTree ID="m">\n'
+        "    <Sequence>\n"
+        '      <lift height_mm="9999"\n'
+        '            speed_mm_s="-1"/>\n'
+        '      <SubTree ID="s" x="fast"/>\n'
+        "    </Sequence>\n"
+        "  </BehaviorTree>\n"
+        '  <BehaviorTree ID="s"><Wait seconds="{x}"/></BehaviorTree>\n'
+        '  <TreeNodesModel><SubTree ID="s"><input_port name="x" default="-3"/></SubTree></TreeNodesModel>\n'
+        "</root>\n"
+    )
+    path = tmp_path / "bad.xml"
+    path.write_text(xml, encoding="utf-8")
+    assert main(["import-btcpp", str(path), "--out", str(tmp_path / "out.yaml")]) == 2
+    err = capsys.readouterr().err.splitlines()
+    assert [line.split(": error: ")[0] for line in err] == [f"{path}:4:13", f"{path}:5:13", f"{path}:9:30"]
+    assert "lift.height_mm: expected a number in (0, 500] mm, got 9999" in err[0]
+    assert "lift.speed_mm_s" in err[1]
+    assert "wait.seconds: expected a number >= 0, got 'fast'" in err[2]  # where the parameter is used
+    assert not (tmp_path / "out.yaml").exists()
+
+
+def test_an_import_stops_after_a_hundred_errors(tmp_path: Path) -> None:
+    xml = (
+        '<root BTCPP_format="4"><BehaviorTree ID="m"><Sequence>'
+        + "<nope/>" * 500
+        + "</Sequence></BehaviorTree></root>"
+    )
+    with pytest.raises(InputError) as info:
+        import_xml(xml, "x.xml", builtin_registry())
+    lines = str(info.value).splitlines()
+    assert len(lines) == 101 and lines[-1] == "x.xml: error: stopped after 100 errors"
+
+
+def test_a_byte_order_mark_and_a_utf8_declaration_are_fine() -> None:
+    xml = (
+        '\ufeff<?xml version="1.0" encoding="utf-8"?>'
+        '<root BTCPP_format="4"><BehaviorTree ID="m"><home/></BehaviorTree></root>'
+    )
+    assert import_xml(xml.encode("utf-8"), "x.xml", builtin_registry())["root"] == {"skill": "home"}
 
 
 def test_unknown_nodes_and_ports_are_located(capsys, tmp_path: Path) -> None:
