@@ -51,6 +51,7 @@ refused, since BehaviorTree.CPP reads no DTD and its entities would mean somethi
 from __future__ import annotations
 
 import bisect
+import dataclasses
 import difflib
 import json
 import math
@@ -733,7 +734,7 @@ class _Model:
     places: dict[str, tuple[_El, str]] = field(default_factory=dict)  # param or meta key -> origin
 
 
-_Origin = tuple[_El, "str | None"]
+_Origin = tuple[_El, str | None]  # an element, and the attribute when the origin is one
 
 
 class _Importer:
@@ -780,10 +781,10 @@ class _Importer:
     def map_back(self, diagnostics: list[Diagnostic], tree: dict[str, Any], text: str) -> list[Diagnostic]:
         """The loader's errors of the imported tree (YAML ``text``) at the XML that produced them."""
         places: dict[tuple[int, int], tuple[int, int]] = {}
-        default = self.place(*next(iter(self.origins.values()), (None, None))) if self.origins else (1, 1)
+        default = self.place(*next(iter(self.origins.values()))) if self.origins else (1, 1)
 
         def walk(node: yaml.Node, value: Any, origin: tuple[int, int]) -> None:
-            if isinstance(value, (dict, list)) and id(value) in self.origins:
+            if isinstance(value, dict) and id(value) in self.origins:
                 origin = self.place(*self.origins[id(value)])
             places[(node.start_mark.line + 1, node.start_mark.column + 1)] = origin
             if isinstance(node, yaml.MappingNode) and isinstance(value, dict):
@@ -842,13 +843,8 @@ class _Importer:
             if "ID" not in el.attrs:
                 self.err(el, f"<{tag}> without ID")
                 return None
-            el = _El(
-                el.attrs["ID"],
-                {k: v for k, v in el.attrs.items() if k != "ID"},
-                el.line,
-                el.col,
-                el.offset,
-                el.children,
+            el = dataclasses.replace(
+                el, tag=el.attrs["ID"], attrs={k: v for k, v in el.attrs.items() if k != "ID"}
             )
             tag = el.tag
         name = el.attrs.get("name")
@@ -1192,7 +1188,7 @@ def _import(data: bytes | str, filename: str, registry: Any) -> tuple[dict[str, 
             continue
         root_node = imp.node(t.children[0], model.params)
         entry: dict[str, Any] = {}
-        keys: dict[str, tuple[_El, str | None]] = {"name": (t, "ID"), "root": (t, None)}
+        keys: dict[str, _Origin] = {"name": (t, "ID"), "root": (t, None)}
         if ident == main:
             entry["name"] = ident
         wanted = (
@@ -1200,9 +1196,10 @@ def _import(data: bytes | str, filename: str, registry: Any) -> tuple[dict[str, 
         )
         for key in wanted:
             value = model.params if key == "params" else model.meta.get(key)
-            if value:
-                entry[key] = value
-                keys[key] = model.places.get(key, (model.el or t, None))
+            if value is None or (key in ("params", "description") and not value):
+                continue
+            entry[key] = value
+            keys[key] = model.places.get(key, (model.el or t, None))
         for pname in model.params:
             imp.key_origins[(id(model.params), pname)] = model.places[pname]
         entry["root"] = root_node
