@@ -68,6 +68,7 @@ import yaml
 from . import inputs
 from .engine.loader import MAX_NODE_DEPTH
 from .engine.loader.names import default_name as default_node_name
+from .engine.yamlsrc import MAX_EXPANDED_VALUES
 from .errors import Diagnostic, InputError
 from .inputs import printable
 
@@ -694,6 +695,20 @@ def parse_xml(data: bytes | str, filename: str) -> _El:
     return root[0]
 
 
+def _count_values(value: Any, budget: int) -> int:
+    """How many values ``value`` holds (itself, and every item of its lists and mappings), or
+    a number above ``budget`` once there are more."""
+    count, stack = 0, [value]
+    while stack and count <= budget:
+        v = stack.pop()
+        count += 1
+        if isinstance(v, dict):
+            stack.extend(v.values())
+        elif isinstance(v, list):
+            stack.extend(v)
+    return count
+
+
 def _line_col(data: bytes, offset: int) -> tuple[int, int]:
     """Line and column (in characters) of byte ``offset``."""
     line_start = data.rfind(b"\n", 0, offset) + 1
@@ -711,14 +726,16 @@ def _attr_places(data: bytes, el: _El) -> dict[str, tuple[int, int]]:
     places: dict[str, tuple[int, int]] = {}
     tag = _TAG_NAME_RE.match(data, el.offset)
     pos = tag.end() if tag else el.offset
+    line, col, at = el.line, el.col, el.offset  # (line, col) is the place of byte `at`
     while m := _ATTR_RE.match(data, pos):
-        before = data[el.offset : m.start(1)]
-        newlines = before.count(b"\n")
-        if newlines:
-            col = len(before[before.rindex(b"\n") + 1 :].decode("utf-8", "replace")) + 1
+        between = data[at : m.start(1)]
+        if b"\n" in between:
+            line += between.count(b"\n")
+            col = len(between[between.rindex(b"\n") + 1 :].decode("utf-8", "replace")) + 1
         else:
-            col = el.col + len(before.decode("utf-8", "replace"))
-        places[m.group(1).decode("utf-8", "replace")] = (el.line + newlines, col)
+            col += len(between.decode("utf-8", "replace"))
+        at = m.start(1)
+        places[m.group(1).decode("utf-8", "replace")] = (line, col)
         pos = m.end()
     return places
 
@@ -752,6 +769,7 @@ class _Importer:
         self.key_origins: dict[tuple[int, str], _Origin] = {}
         self._kept: list[Any] = []
         self._places: dict[int, dict[str, tuple[int, int]]] = {}
+        self.values = 0  # in all literals so far, lists and mappings counted item by item
 
     # -- places and errors ----------------------------------------------------------------------
     def place(self, el: _El, attr: str | None = None) -> tuple[int, int]:
@@ -816,10 +834,21 @@ class _Importer:
         """Attribute ``attr`` as a value (its text after an error, which is reported)."""
         text = el.attrs[attr]
         try:
-            return parse_text_literal(text) if typ == "text" else parse_literal(text, typ)
+            value = parse_text_literal(text) if typ == "text" else parse_literal(text, typ)
         except ValueError as exc:
             self.err(el, f"{printable(el.tag, 60)}.{printable(attr, 60)}: {exc}", attr)
             return text
+        self.spend(_count_values(value, MAX_EXPANDED_VALUES - self.values), el, attr)
+        return value
+
+    def spend(self, values: int, el: _El, attr: str) -> None:
+        """Counts ``values`` more values of the tree (of attribute ``attr``): a tree file holds
+        at most what the loader reads, and the count stops an import before the YAML is written."""
+        self.values += values
+        if self.values > MAX_EXPANDED_VALUES:
+            message = f"the tree would hold more than {MAX_EXPANDED_VALUES} values, more than a tree file may"
+            self.errors.append(Diagnostic(self.filename, *self.place(el, attr), message))
+            self.raise_errors()
 
     def value(self, el: _El, attr: str, params: dict[str, Any], typ: str | None = None) -> Any:
         ref = BB_REF_RE.match(el.attrs[attr])
@@ -1040,6 +1069,7 @@ class _Importer:
                 m = BB_REF_RE.match(text)
                 if m and not a.startswith("_"):
                     remap[a] = m.group(1)
+                    self.spend(1, el, a)
                 else:
                     self.err(
                         el,

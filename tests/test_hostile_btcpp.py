@@ -100,6 +100,16 @@ xml_case(
     "is 8.6 MiB, above the cap of 8 MiB (inputs.xml_mib",
     max_s=2.0,
 )
+case(
+    "a 50 MB attribute is refused at once",
+    lambda f: [
+        "import-btcpp",
+        str(write(f, XML, tree('<SetBlackboard output_key="a.b" value="' + "x" * 50_000_000 + '"/>'))),
+    ],
+    "is 47.7 MiB, above the cap of 8 MiB (inputs.xml_mib",
+    place=XML,
+    max_s=2.0,
+)
 xml_case(
     "the size cap is the config's",
     OK + " " * 3000,
@@ -157,6 +167,29 @@ xml_case(
         + "</Sequence>"
     ),
     "KiB of YAML, above the 1024 KiB a tree file may have",
+)
+MANY_VALUES = tree(
+    "<Sequence>"
+    + "".join(
+        f'<SetBlackboard output_key="k.a{i}" value="json:[{",".join(["1"] * 30_000)}]"/>' for i in range(7)
+    )
+    + "</Sequence>"
+)
+xml_case(
+    "JSON values of more than 200,000 items",
+    MANY_VALUES,
+    "the tree would hold more than 200000 values, more than a tree file may",
+    where(MANY_VALUES, "value=", 7),
+)
+REMAPS = tree(
+    '<SubTree ID="s" ' + " ".join(f'k{i}.a="{{b.c}}"' for i in range(200_001)) + "/>",
+    extra='  <BehaviorTree ID="s"><home/></BehaviorTree>\n',
+)
+xml_case(
+    "a SubTree of 200,001 remaps",
+    REMAPS,
+    "the tree would hold more than 200000 values",
+    where(REMAPS, "k200000.a="),
 )
 xml_case(
     "a 5000-digit number",
