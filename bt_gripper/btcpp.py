@@ -66,9 +66,9 @@ from xml.sax.saxutils import escape, quoteattr
 import yaml
 
 from . import inputs
-from .engine.loader import MAX_NODE_DEPTH
+from .engine.loader import MAX_NODE_DEPTH, TreeLoader
 from .engine.loader.names import default_name as default_node_name
-from .engine.yamlsrc import MAX_EXPANDED_VALUES
+from .engine.yamlsrc import MAX_EXPANDED_VALUES, MAX_FILE_BYTES
 from .errors import Diagnostic, InputError
 from .inputs import printable
 
@@ -1256,9 +1256,6 @@ def import_xml(data: bytes | str, filename: str, registry: Any) -> dict[str, Any
 def imported_tree(data: bytes, filename: str, registry: Any, config: dict[str, Any], base_dir: Path) -> str:
     """The YAML tree file of BT.CPP v4 XML ``data``, validated like any tree (subtree files
     resolve from ``base_dir``); every error, the loader's too, at its place in the XML."""
-    from .engine.loader import TreeLoader
-    from .engine.yamlsrc import MAX_FILE_BYTES
-
     tree, imp = _import(data, filename, registry)
     text = f"# imported from {printable(Path(filename).name)} (BehaviorTree.CPP v4 XML)\n" + dump_yaml(tree)
     size = len(text.encode("utf-8", "surrogatepass"))
