@@ -364,8 +364,8 @@ def _dot_graph(root: Any, name: str) -> Any:
 def cmd_show(args: argparse.Namespace, cfg: Config) -> int:
     import py_trees
 
-    if args.output and args.format not in ("ascii", "unicode"):
-        inputs.writable_path(args.output, "rendering")  # a bad place fails before any work
+    if args.output and args.format not in ("ascii", "unicode"):  # a bad place fails before any work
+        inputs.writable_path(args.output, "BT.CPP XML file" if args.format == "btcpp" else "rendering")
     if args.format == "btcpp":  # BehaviorTree.CPP v4 XML for Groot2 (bt_gripper/btcpp.py)
         from .btcpp import write_btcpp
 

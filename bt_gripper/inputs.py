@@ -22,8 +22,10 @@ import json
 import math
 import os
 import re
+import select
 import stat
 import tempfile
+import time
 import unicodedata
 import warnings
 import zipfile
@@ -61,8 +63,8 @@ class Caps:
     """Trials of one ``trials`` or ``sweep`` command (cells times ``--n``)."""
     presses: int = 10_000
     """Presses or frames one command reads or renders."""
-    xml_elements: int = 20_000
-    """Elements of an XML file."""
+    xml_elements: int = 30_000
+    """Elements of an XML file (a tree at the loader's 20,000 nodes plus its node models)."""
     xml_attribute_kib: float = 64.0
     """One XML attribute's value."""
 
@@ -120,6 +122,13 @@ def check_count(count: int, key: str, what: str, where: str) -> None:
         raise _fail(where, f"{what}: {count} is above the cap of {cap:g} ({cap_hint(key)})")
 
 
+def _mib(size_bytes: int) -> str:
+    """A size for a message: MiB with one decimal, or bytes or KiB when it is small."""
+    if size_bytes >= MIB // 10:
+        return f"{size_bytes / MIB:.1f} MiB"
+    return f"{size_bytes / 1024:.1f} KiB" if size_bytes >= 1024 else f"{size_bytes} bytes"
+
+
 # -- reading ------------------------------------------------------------------------------------
 def read_bytes(path: str | Path, *, what: str = "file", cap: str = "file_mib") -> bytes:
     """The bytes of ``path``, read only if it is a regular file no larger than cap ``cap``."""
@@ -129,19 +138,56 @@ def read_bytes(path: str | Path, *, what: str = "file", cap: str = "file_mib") -
         st = p.stat()
         if p.is_dir():
             raise _fail(p, f"cannot read the {what}: it is a folder")
-        if stat.S_ISFIFO(st.st_mode) or stat.S_ISSOCK(st.st_mode):  # opening one would wait for a writer
-            raise _fail(p, f"cannot read the {what}: it is a pipe or a socket, not a file")
-        if st.st_size > limit:
-            raise _fail(p, f"the {what} is {st.st_size / MIB:.1f} MiB, above the cap of "
-                           f"{getattr(CAPS, cap):g} MiB ({cap_hint(cap)})")
-        with p.open("rb") as fh:
-            data = fh.read(limit + 1)  # a device or a growing file: never more than the cap
+        if stat.S_ISSOCK(st.st_mode):
+            raise _fail(p, f"cannot read the {what}: it is a socket, not a file")
+        if stat.S_ISFIFO(st.st_mode):  # `<(command)`, a named pipe: bounded in size and in time
+            data = _read_pipe(p, limit, what)
+        else:
+            if st.st_size > limit:
+                raise _fail(p, f"the {what} is {_mib(st.st_size)}, above the cap of "
+                               f"{getattr(CAPS, cap):g} MiB ({cap_hint(cap)})")
+            with p.open("rb") as fh:
+                data = fh.read(limit + 1)  # a device or a growing file: never more than the cap
     except OSError as exc:
         raise _fail(p, f"cannot read the {what}: {exc.strerror or exc}") from None
     if len(data) > limit:
         raise _fail(p, f"the {what} is larger than the cap of {getattr(CAPS, cap):g} MiB "
                        f"({cap_hint(cap)})")
     return data
+
+
+PIPE_IDLE_S = 10.0
+"""A pipe that gives no data (and is not closed) for this long is refused, never waited on."""
+
+
+def _read_pipe(path: Path, limit: int, what: str) -> bytes:
+    """At most ``limit + 1`` bytes of a pipe, never waiting long: opened without blocking, it
+    waits at most :data:`PIPE_IDLE_S` for a writer to come and, between its writes, for data."""
+    fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK)
+    try:
+        chunks: list[bytes] = []
+        size, deadline = 0, time.monotonic() + PIPE_IDLE_S
+        while size <= limit:
+            try:
+                chunk = os.read(fd, min(1 << 20, limit + 1 - size))
+            except BlockingIOError:  # a writer, no data yet
+                if not select.select([fd], [], [], max(0.0, deadline - time.monotonic()))[0]:
+                    raise _fail(path, f"cannot read the {what}: the pipe gave nothing for "
+                                      f"{PIPE_IDLE_S:g} s") from None
+                continue
+            if chunk:
+                chunks.append(chunk)
+                size += len(chunk)
+                deadline = time.monotonic() + PIPE_IDLE_S
+            elif chunks:
+                break  # the writer closed: the end
+            elif time.monotonic() < deadline:
+                time.sleep(0.01)  # no writer yet (`<(command)` opens it at once; a named pipe later)
+            else:
+                raise _fail(path, f"cannot read the {what}: nothing wrote to the pipe for {PIPE_IDLE_S:g} s")
+        return b"".join(chunks)
+    finally:
+        os.close(fd)
 
 
 def decode_utf8(data: bytes, where: str | Path, what: str = "file") -> str:
@@ -268,7 +314,7 @@ def image_size(path: str | Path, *, what: str = "image") -> tuple[int, int]:
             raise _fail(p, f"cannot read the {what}: it is a folder")
         size = p.stat().st_size
         if size > read_bytes_limit:
-            raise _fail(p, f"the {what} is {size / MIB:.1f} MiB, above the cap of {CAPS.image_mib:g} MiB "
+            raise _fail(p, f"the {what} is {_mib(size)}, above the cap of {CAPS.image_mib:g} MiB "
                            f"({cap_hint('image_mib')})")
         with warnings.catch_warnings():  # Pillow's bomb check is ours, made after reading the size
             warnings.simplefilter("ignore", Image.DecompressionBombWarning)

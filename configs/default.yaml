@@ -33,7 +33,7 @@ inputs:
   grid_cells: 10000      # cells of a sweep grid
   trials: 100000         # trials of one trials or sweep command (cells x --n)
   presses: 10000         # frames or presses one command reads or renders
-  xml_elements: 20000    # elements of an XML file
+  xml_elements: 30000    # elements of an XML file
   xml_attribute_kib: 64  # one XML attribute's value
 
 # ---- device layer: limits, poses, simulated cell (owned by the device layer) ----

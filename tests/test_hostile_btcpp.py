@@ -133,8 +133,8 @@ SIBLINGS = tree("<Sequence>" + "<home/>" * 200_000 + "</Sequence>")
 xml_case(
     "200,000 siblings",
     SIBLINGS,
-    "more than 20000 elements (inputs.xml_elements",
-    where(SIBLINGS, "<home/>", 20_000 - 3 + 1),
+    "more than 30000 elements (inputs.xml_elements",
+    where(SIBLINGS, "<home/>", 30_000 - 3 + 1),
 )
 xml_case(
     "the element cap is the config's",

@@ -57,10 +57,23 @@ def test_a_folder_or_a_missing_file_is_one_line(tmp_path: Path, where: str, expe
     assert expected in one_error(exc) and one_error(exc).startswith(str(tmp_path / where))
 
 
-def test_a_fifo_is_refused_without_waiting_for_a_writer(tmp_path: Path) -> None:
+def test_a_fifo_without_a_writer_is_refused_without_hanging(tmp_path: Path,
+                                                            monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(inputs, "PIPE_IDLE_S", 0.2)
     os.mkfifo(tmp_path / "pipe")
-    with pytest.raises(InputError, match="it is a pipe or a socket, not a file"):
+    with pytest.raises(InputError, match=r"nothing wrote to the pipe for 0\.2 s"):
         inputs.read_bytes(tmp_path / "pipe")
+
+
+def test_a_fifo_whose_writer_falls_silent_is_refused(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(inputs, "PIPE_IDLE_S", 0.2)
+    os.mkfifo(tmp_path / "pipe")
+    writer = os.open(tmp_path / "pipe", os.O_RDWR)  # holds the pipe open and writes nothing
+    try:
+        with pytest.raises(InputError, match=r"the pipe gave nothing for 0\.2 s"):
+            inputs.read_bytes(tmp_path / "pipe")
+    finally:
+        os.close(writer)
 
 
 def test_non_utf8_is_located_at_its_byte(tmp_path: Path) -> None:
@@ -123,7 +136,7 @@ def test_tiny_truncated_and_foreign_images_are_one_line(tmp_path: Path) -> None:
     with pytest.raises(InputError, match="is 50x1 px; it needs at least 3 px on each side"):
         inputs.read_image(tmp_path / "thin.png", min_side_px=3)
     (tmp_path / "cut.png").write_bytes(_png_header(64, 64))
-    with pytest.raises(InputError, match="cannot decode the image"):
+    with pytest.raises(InputError, match="cut short or damaged"):
         inputs.read_image(tmp_path / "cut.png")
     (tmp_path / "text.png").write_text("not an image", encoding="utf-8")
     with pytest.raises(InputError, match="not an image file that can be read"):
