@@ -635,10 +635,12 @@ def test_force_replaces_an_existing_file_and_nothing_else(tmp_path: Path) -> Non
     )  # a failed import writes nothing
 
 
-def test_twenty_thousand_elements_import_within_five_seconds(tmp_path: Path) -> None:
-    """A file at the element cap, 19,990 skills in one sequence, imports (and is validated)
-    within the harness's five seconds (the loader names siblings in linear time)."""
+def test_twenty_thousand_elements_import(tmp_path: Path) -> None:
+    """A file near the loader's node cap, 19,990 skills in one sequence, imports and is
+    validated (2-3 s on a quiet machine: the loader names siblings in linear time; it took
+    minutes when that was quadratic). Its speed is not asserted here: a loaded machine may
+    take twice as long; the harness's 30 s bound catches a quadratic loader again."""
     write(tmp_path, XML, tree("<Sequence>" + "<home/>" * 19_990 + "</Sequence>"))
     outcome = cli(tmp_path, "import-btcpp", XML, "--out", "t.yaml")
-    assert outcome.code == 0 and outcome.seconds < 5.0, outcome.describe()
+    assert outcome.code == 0 and not outcome.timed_out, outcome.describe()
     assert (tmp_path / "t.yaml").read_text(encoding="utf-8").count("skill: home") == 19_990
