@@ -26,8 +26,8 @@ def make_robot(cfg: Config, now: Any) -> Any:
     import drivers
 
     try:
-        return drivers.make_robot(cfg.data, now=now)
-    except ValueError as exc:  # ConfigFieldError and kin: a bad config value, located
+        return drivers.make_robot(cfg.settings, now=now)
+    except ValueError as exc:  # a backend that cannot load (ConfigFieldError at backend), located
         if getattr(exc, "key", None):
             raise located(cfg, exc) from None
         raise
@@ -38,10 +38,13 @@ def dry_run(tree: LoadedTree, config: dict[str, Any], **kwargs: Any) -> DryRun:
     by default), built on the run's virtual clock and connected."""
     import drivers
 
+    from .engine.config import settings_of
+
     clock = VirtualClock()
-    robot = drivers.make_robot(config, now=clock.now)
+    settings = settings_of(config)
+    robot = drivers.make_robot(settings, now=clock.now)
     robot.connect()
-    return DryRun(tree, config=config, robot=robot, clock=clock, **kwargs)
+    return DryRun(tree, config=config, settings=settings, robot=robot, clock=clock, **kwargs)
 
 
 def _run_dir(args: argparse.Namespace, cfg: Config, tree_name: str) -> Path | None:
@@ -59,7 +62,7 @@ def _run_dir(args: argparse.Namespace, cfg: Config, tree_name: str) -> Path | No
             )
         path.mkdir(parents=True, exist_ok=True)
         return path
-    return new_run_dir(Path((cfg.data.get("records") or {}).get("dir", "runs")), tree_name)
+    return new_run_dir(Path(cfg.settings.records.dir), tree_name)
 
 
 STEP_PROMPT = "[Enter] tick  [n N]  [until PATH]  [c] continue  [q] halt > "
@@ -235,9 +238,8 @@ def execute(
                 failure=report,
             )
             return Execution(result, None, detail)
-        runner = Runner(
-            tree, config=cfg.data, robot=robot, clock=clock, recorder=recorder, max_seconds=max_seconds
-        )
+        runner = Runner(tree, config=cfg.data, settings=cfg.settings, robot=robot, clock=clock,
+                        recorder=recorder, max_seconds=max_seconds)
         result = runner.run(on_tick=on_tick)
         recorder.write_json("summary.json", runner.summary())
         return Execution(result, runner)
@@ -287,7 +289,7 @@ def _run_tree(args: argparse.Namespace, cfg: Config) -> int:
     from .monitor import RunHooks
 
     RunHooks.check_args(args)  # a monitor that cannot listen fails before a record is begun
-    backend = cfg.data.get("backend", "sim")
+    backend = cfg.settings.backend
     clock: Any = WallClock() if (args.realtime or backend == "real") else VirtualClock()
     run_dir = _run_dir(args, cfg, tree.name)
     recorder = Recorder(run_dir)
@@ -368,15 +370,15 @@ def _report(result: RunResult, runner: Runner) -> None:
     if result.safe_stop_error:
         print(f"  safe stop failed: {result.safe_stop_error}", file=sys.stderr)
     results = {k: v for k, v in runner.blackboard.snapshot().items() if k.startswith("result.")}
-    truth = _simulated_object(runner.ctx.config)
+    truth = _simulated_object(runner.ctx.checked_settings())
     for key, value in results.items():
         aside = f"  (the simulated cell's object: {truth})" if key == "result.label" and truth else ""
         print(f"  {key} = {value}{aside}")
 
 
-def _simulated_object(config: dict[str, Any]) -> str | None:
+def _simulated_object(settings: Any) -> str | None:
     """The object the simulated cell buried (``sim.object``), so a person can judge a label."""
-    if config.get("backend", "sim") != "sim":
+    if settings.backend != "sim":
         return None
-    name = (config.get("sim") or {}).get("object")
+    name = settings.sim.object
     return str(name) if name not in (None, "none") else None

@@ -1,5 +1,5 @@
-# The credit card of the paper's second task (section IV-B and V-B): the card in the simulated
-# cell and the settings the card skills share. Included by default.yaml. The physics that uses
+# The credit card of the paper's second task (section IV-B and V-B) in the simulated cell.
+# Included by default.yaml. The physics that uses
 # each field is described in drivers/sim/card/model.py (the scoop's free-body model, eqs. 7 to
 # 10, in drivers/sim/card/physics.py). The values describe the card, the nail and the contacts;
 # none is tuned to reach a success rate.
@@ -15,6 +15,8 @@ sim:
     mu_table: 0.35                 # mu_2 (eq. 8): PLA card on the table, static, dimensionless
     nail_tip_below_tcp_mm: 1.5     # nail geometry: its tip protrudes this far below the fingertip
                                    #   centre (the TCP), mm; the contact height d = TCP height - this
+                                   #   (the scoop skill's skills.scoop.nail_tip_below_tcp_mm must
+                                   #   equal it)
     gel_center_above_tcp_mm: 22.0  # the gel's centre above the fingertip centre, mm (GelSight Mini
                                    #   finger: the gel sits behind the tip; estimate)
     start_center_mm: [-170.0, -520.0]  # nominal card centre on the table (x, y), base frame, mm:
@@ -37,9 +39,3 @@ sim:
     swing_speed_deg_s: 360.0       # how fast a pinned card swings to hang under gravity, deg/s
     card_stiffness_n_per_mm: 200.0 # the card's own stiffness across its thickness, N/mm
     gel_press_mm: 0.15             # how deep a held card's face presses into the gel, mm
-
-# Settings of the card skills (skills/card.py) on this cell.
-skills:
-  scoop:
-    table_z_mm: 0.0                # table plane in the base frame, mm (on hardware: measured once)
-    nail_tip_below_tcp_mm: 1.5     # must equal sim.card.nail_tip_below_tcp_mm in the sim

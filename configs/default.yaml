@@ -1,5 +1,7 @@
-# The simulated cell: used when no --config is given, so a fresh clone runs with no hardware.
-# Files named under `include:` are merged first (paths relative to this file); keys here win.
+# The simulated cell: read first on every run (each --config file is layered over it, changing
+# only the keys it names), so a fresh clone runs with no hardware. Files named under `include:`
+# are merged first (paths relative to this file); keys here win. Every value here is the one
+# default of its key (docs/configuration.md says which keys default in code instead).
 include: [mpc.yaml, objects.yaml, card.yaml]
 
 backend: sim            # sim | real
@@ -20,21 +22,9 @@ trees:
 #   e.g. [{kind: camera_stall, at_s: 3.0, duration_s: 0.5}]; CLI: --fault camera_stall@3+0.5
 faults: []
 
-# Bounds of every file and count the commands read (checked before parsing or decoding);
+# Bounds of every file and count the commands read (inputs:, checked before parsing or
+# decoding) have their defaults in bt_gripper/inputs.Caps (docs/configuration.md lists them);
 # an input above one is refused naming the key: raise it with --set inputs.KEY=N.
-inputs:
-  file_mib: 64           # JSON, JSONL, CSV files read whole (records, models, sweep results)
-  xml_mib: 8             # BehaviorTree.CPP XML (import-btcpp)
-  image_mib: 64          # an image file on disk
-  image_pixels: 25000000 # width x height of an image, from its header
-  array_mib: 256         # one array of an .npz archive, uncompressed
-  nesting: 100           # nested lists/objects in JSON, nested elements in XML
-  rows: 1000000          # rows of a CSV file, lines of a JSONL file
-  grid_cells: 10000      # cells of a sweep grid
-  trials: 100000         # trials of one trials or sweep command (cells x --n)
-  presses: 10000         # frames or presses one command reads or renders
-  xml_elements: 30000    # elements of an XML file
-  xml_attribute_kib: 64  # one XML attribute's value
 
 # ---- device layer: limits, poses, simulated cell (owned by the device layer) ----
 
@@ -99,14 +89,8 @@ sim:
     stale_after_s: 0.2             # latest() raises StaleSensorError beyond this frame age
     noise_sigma: 1.2               # grey levels, like the real sensor
     markers: false                 # dark marker dots on the gel
-    frame_health:                  # camera faults (drivers/frame_health.py): after `periods`
-      periods: 5                   #   frame periods of frozen, black or saturated frames the
-      watch_periods: 5             # unread camera: one frame checked every this many periods
-      startup_frames: 15           #   camera is a device fault; dark frames below frame
-      dark_mean_grey: 8.0          #   #startup_frames are the normal start-up frames
-      saturated_grey: 250.0        # a pixel at or above this grey level is saturated
-      saturated_fraction: 0.9      # a frame with more saturated pixels than this is saturated
-      frozen_diff_grey: 0.05       # mean |difference| to the previous frame below this: frozen
+    # frame_health: thresholds of the camera faults (drivers/frame_health.py), shared with the
+    #   real camera: their defaults are in drivers/frame_health.FrameHealthConfig
   cell:
     table_z_mm: 0.0                # table plane in the base frame
     collision_margin_mm: 2.0       # penetration into a solid that trips a protective stop
@@ -123,15 +107,9 @@ sim:
   # object: the object buried in the bin (--object NAME; none = empty bin): an entry of the
   #   objects: catalogue (objects.yaml, which sets the default) or a scene type with its defaults
 
-# ---- skills: settings shared by skills, and per-skill sections skills.<name> ----
-skills:
-  frame_wait_s: 1.0                # longest wait for a new usable tactile frame (capture_reference,
-                                   #   mpc_grasp, rub), tree time, s; beyond it: a device fault
-  classify:
-    model_roots: []                # more folders classify may read models from (besides
-                                   #   bt_gripper/classify/models and models)
-    save_roots: []                 # more folders classify may save frames into (besides data
-                                   #   and records.dir)
+# ---- skills: the settings the skills declare (skills.NAME.SETTING, skills.SETTING), e.g.
+# skills.frame_wait_s or skills.classify.model_roots: their defaults are in the skills'
+# declarations (python main.py skills lists them; docs/configuration.md too).
 
 # ---- granular media (the singulation task's rice bin; owned by the task physics) ----
 # surface_z_mm is what the skills use (insert_into_media); the rest describes the rice for the

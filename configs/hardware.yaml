@@ -4,8 +4,8 @@
 #   python main.py check-hardware --config configs/hardware.yaml   (add --move to move anything)
 # The addresses below are the cell's own (192.168.x). Tests and benchmarks never use this file:
 # they point every driver at a fake peer on 127.0.0.1 or a pty.
-# Files named under `include:` are merged first (paths relative to this file); keys here win.
-include: [mpc.yaml]    # the MPC settings, shared with the simulated cell
+# It is layered over configs/default.yaml (read first on every run): the MPC, perception and
+# rub settings, the object catalogue and the rice come from there; the keys here win.
 
 backend: real           # sim | real
 rate_hz: 60             # default tick rate of trees that do not set rate_hz

@@ -27,9 +27,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from bt_gripper.sections import Field, Integer, Number, Section
 from drivers.base import (
     DeviceError,
-    FieldReader,
     StaleSensorError,
     TactileFrame,
     TactileSensor,
@@ -43,37 +43,24 @@ class FrameFaultError(DeviceError):
     """The camera delivers frames that cannot be images of the gel (black, saturated)."""
 
 
-@dataclass(frozen=True)
-class FrameHealthConfig:
+class FrameHealthConfig(Section):
     """Thresholds of :class:`FrameHealthGuard` (``frame_health:`` of a tactile section)."""
 
-    periods: int = 5
-    watch_periods: int = 5
-    """While no one reads the camera, :meth:`FrameHealthGuard.watch` reads one frame every
-    this many frame periods (the simulated camera renders only what is read)."""
-    startup_frames: int = 15
-    dark_mean_grey: float = 8.0
-    saturated_grey: float = 250.0
-    saturated_fraction: float = 0.9
-    frozen_diff_grey: float = 0.05
-
-    FIELDS = ("periods", "watch_periods", "startup_frames", "dark_mean_grey", "saturated_grey",
-              "saturated_fraction", "frozen_diff_grey")
-
-    @classmethod
-    def from_reader(cls, r: FieldReader) -> FrameHealthConfig:
-        """Parses a ``frame_health`` section (absent: the defaults); errors name the key."""
-        d = cls()
-        r.reject_unknown(cls.FIELDS)
-        return cls(
-            periods=r.integer("periods", d.periods, ge=1, le=1000),
-            watch_periods=r.integer("watch_periods", d.watch_periods, ge=1, le=1000),
-            startup_frames=r.integer("startup_frames", d.startup_frames, ge=0),
-            dark_mean_grey=r.number("dark_mean_grey", d.dark_mean_grey, ge=0, le=255),
-            saturated_grey=r.number("saturated_grey", d.saturated_grey, gt=0, le=255),
-            saturated_fraction=r.number("saturated_fraction", d.saturated_fraction, gt=0, le=1),
-            frozen_diff_grey=r.number("frozen_diff_grey", d.frozen_diff_grey, ge=0, le=255),
-        )
+    periods: Integer = Field(5, ge=1, le=1000, description="frame periods of frozen, black or "
+                             "saturated frames after which the camera is a device fault")
+    watch_periods: Integer = Field(5, ge=1, le=1000, description="while no skill reads the "
+                                   "camera, one frame is checked every this many periods (the "
+                                   "simulated camera renders only what is read)")
+    startup_frames: Integer = Field(15, ge=0, description="dark frames numbered below this are "
+                                    "the camera's normal start-up frames")
+    dark_mean_grey: Number = Field(8.0, ge=0, le=255, description="a frame whose mean grey level "
+                                   "is below this is black")
+    saturated_grey: Number = Field(250.0, gt=0, le=255, description="a pixel at or above this "
+                                   "grey level is saturated")
+    saturated_fraction: Number = Field(0.9, gt=0, le=1, description="a frame with more saturated "
+                                       "pixels than this share is saturated")
+    frozen_diff_grey: Number = Field(0.05, ge=0, le=255, description="a frame whose mean absolute "
+                                     "difference to the previous one is at most this is frozen")
 
 
 @dataclass

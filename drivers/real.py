@@ -1,12 +1,12 @@
 """Backend "real": the lab's UR5e, WSG 32, Maestro-driven fingers and GelSight Mini.
 
-``build_devices(config, *, now)`` reads the ``real:`` section of the configuration (see
-configs/hardware.yaml) and returns the four drivers, unconnected. Driver modules are imported
-here, lazily, so the simulated backend never loads ur_rtde, pyserial or capture code.
+``build_devices(settings, *, now)`` builds the four drivers from the checked ``real:`` section
+(:class:`RealSettings`, see configs/hardware.yaml), unconnected. The drivers' modules are
+imported here, lazily, so the simulated backend never loads ur_rtde, pyserial or capture code
+(their config sections are light and checked with the rest of the configuration).
 
-:class:`FieldReader` is the small typed reader the real drivers' config dataclasses use
-(every error names the dotted key from the config root), :class:`FaultReporter` the mixin
-through which they report faults to the Robot's listeners.
+:class:`FaultReporter` is the mixin through which the drivers report faults to the Robot's
+listeners.
 """
 
 from __future__ import annotations
@@ -15,10 +15,14 @@ import logging
 from collections.abc import Callable, Mapping
 from typing import Any
 
-from drivers.base import ConfigFieldError, Devices, EventListener, FieldReader
+from bt_gripper.sections import Field, Section
+from drivers.base import Devices, EventListener
+from drivers.gelsight_camera.config import GelSightConfig
+from drivers.maestro.config import MaestroConfig
+from drivers.ur5e.config import UR5eConfig
+from drivers.wsg.config import WsgConfig
 
 log = logging.getLogger(__name__)
-
 
 
 class FaultReporter:
@@ -40,38 +44,35 @@ class FaultReporter:
                 log.exception("fault listener failed on %r", event)
 
 
-def check_config(config: Mapping[str, Any]) -> list[tuple[str, str]]:
-    """Problems of the ``real:`` section as ``(dotted key, message)``, without any I/O.
+class RealSettings(Section):
+    """The real cell's devices (``real:``; used with ``backend: real``)."""
 
-    For the engine's config validation (``validate``), so a typo in hardware.yaml is reported
-    before anything connects. Empty when the config does not use the real backend.
-    """
-    if config.get("backend") != "real":
-        return []
-    try:
-        build_devices(config, now=lambda: 0.0)
-    except ConfigFieldError as exc:
-        return [(exc.key, exc.message)]
+    arm: UR5eConfig = Field(description="UR5e through ur_rtde (RTDE 30004, dashboard 29999)")
+    gripper: WsgConfig = Field(description="Weiss WSG 32, binary protocol over TCP")
+    fingers: MaestroConfig = Field(description="two fingers (L12-R + RDS3235 each) on a Pololu "
+                                   "Maestro")
+    tactile: GelSightConfig = Field(description="GelSight Mini (UVC camera) through OpenCV")
+
+
+def check_config(config: Mapping[str, Any]) -> list[tuple[str, str]]:
+    """Nothing: the ``real:`` section is checked with the whole configuration now (kept for the
+    command line's section registrations, which go away with them)."""
     return []
 
 
-def build_devices(config: Mapping[str, Any], *, now: Callable[[], float]) -> Devices:
-    """Builds the real drivers from ``config["real"]`` (no I/O: ``connect()`` opens links)."""
+def build_devices(settings: Any, *, now: Callable[[], float]) -> Devices:
+    """Builds the real drivers from ``settings.real`` (no I/O: ``connect()`` opens links)."""
     from drivers.frame_health import FrameHealthGuard
     from drivers.gelsight_camera.driver import GelSightMini
     from drivers.maestro.driver import MaestroFingers
     from drivers.ur5e.driver import UR5eArm
     from drivers.wsg.driver import WsgGripper
 
-    real = FieldReader(config.get("real"), "real")
-    real.reject_unknown(("arm", "gripper", "fingers", "tactile"))
-    arm = UR5eArm.from_config(real.child("arm", optional=True).mapping, now=now, key=real.key("arm"))
-    gripper = WsgGripper.from_config(real.child("gripper", optional=True).mapping, now=now,
-                                     key=real.key("gripper"))
-    fingers = MaestroFingers.from_config(real.child("fingers", optional=True).mapping, now=now,
-                                         key=real.key("fingers"))
-    camera = GelSightMini.from_config(real.child("tactile", optional=True).mapping, now=now,
-                                      key=real.key("tactile"))
+    real: RealSettings = settings.real
+    arm = UR5eArm(real.arm, now=now)
+    gripper = WsgGripper(real.gripper, now=now)
+    fingers = MaestroFingers(real.fingers, now=now, key="real.fingers")
+    camera = GelSightMini(real.tactile, now=now)
     drivers = (arm, gripper, fingers, camera)
     tactile = FrameHealthGuard(camera, camera.config.frame_health, now)
 

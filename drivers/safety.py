@@ -24,16 +24,16 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
-from dataclasses import dataclass
-from typing import Any, TypeVar
+from typing import Annotated, Any, TypeVar
 
+from pydantic import AfterValidator, WithJsonSchema
+
+from bt_gripper.sections import Field, Interval, Number, Section, shown
 from drivers.base import (
     Arm,
-    ConfigFieldError,
     DeviceError,
     EmergencyStopError,
     EventListener,
-    FieldReader,
     FingerActuators,
     FingerState,
     GripperLimits,
@@ -51,88 +51,100 @@ from drivers.base import (
 
 T = TypeVar("T")
 
-Interval = tuple[float, float]
+Pose6 = tuple[Number, Number, Number, Number, Number, Number]
+PoseList = Annotated[Pose6, AfterValidator(lambda values: Pose(*values))]
+"""``[x_mm, y_mm, z_mm, rx_deg, ry_deg, rz_deg]`` in the config, a :class:`Pose` once read."""
 
 
-@dataclass(frozen=True)
-class ArmLimits:
+def _pose_or_name(value: Any) -> str | Pose:
+    if isinstance(value, str) and value:
+        return value
+    if isinstance(value, (list, tuple)) and len(value) == 6 and all(_is_number(v) for v in value):
+        return Pose(*(float(v) for v in value))
+    raise ValueError(f"expected a pose name or [x_mm, y_mm, z_mm, rx_deg, ry_deg, rz_deg], got "
+                     f"{shown(value)}")
+
+
+PoseRef = Annotated[Any, AfterValidator(_pose_or_name),
+                    WithJsonSchema({"anyOf": [{"type": "string"},
+                                              {"type": "array", "items": {"type": "number"},
+                                               "minItems": 6, "maxItems": 6}]})]
+"""A named pose (under ``poses:``) or a pose list."""
+
+
+class Workspace(Section):
+    """The box, in mm of the base frame, that the TCP (the fingertips' centre) must stay in."""
+
+    x: Interval = Field(description="[min, max] along the base x axis, mm")
+    y: Interval = Field(description="[min, max] along the base y axis, mm")
+    z: Interval = Field(description="[min, max] along the base z axis, mm; above the table plane")
+
+
+class ArmLimits(Section):
     """Workspace box of the TCP (base frame) and motion limits of the arm."""
 
-    x_mm: Interval
-    y_mm: Interval
-    z_mm: Interval
-    max_speed_mm_s: float
-    max_accel_mm_s2: float
-    joint_deg: Interval
-    max_joint_speed_deg_s: float
-    max_joint_accel_deg_s2: float
+    workspace_mm: Workspace = Field(description="box the TCP (fingertip centre) must stay in, "
+                                    "base frame")
+    max_speed_mm_s: Number = Field(gt=0, description="fastest TCP speed of a linear move")
+    max_accel_mm_s2: Number = Field(gt=0, description="highest TCP acceleration of a linear move")
+    joint_deg: Interval = Field(description="[min, max] of every joint in a joint move")
+    max_joint_speed_deg_s: Number = Field(gt=0, description="fastest joint speed of a joint move")
+    max_joint_accel_deg_s2: Number = Field(gt=0, description="highest joint acceleration of a "
+                                           "joint move")
+
+    @property
+    def x_mm(self) -> tuple[float, float]:
+        return self.workspace_mm.x
+
+    @property
+    def y_mm(self) -> tuple[float, float]:
+        return self.workspace_mm.y
+
+    @property
+    def z_mm(self) -> tuple[float, float]:
+        return self.workspace_mm.z
 
 
-@dataclass(frozen=True)
-class GripperSafetyLimits:
+class GripperSafetyLimits(Section):
     """Allowed opening and finger speed of the parallel gripper."""
 
-    width_mm: Interval
-    max_speed_mm_s: float
-    max_reading_age_s: float = 0.5
-    """A gripper reading older than this is stale (StaleSensorError), never a stall."""
+    width_mm: Interval = Field(description="[min, max] WSG 32 opening (its stroke is 68 mm)")
+    max_speed_mm_s: Number = Field(gt=0, description="fastest WSG finger speed")
+    max_reading_age_s: Number = Field(gt=0, description="a gripper reading older than this is a "
+                                      "silent gripper: a device fault that ends the run. Ages are "
+                                      "measured on the clock the readings are stamped on (the "
+                                      "simulated world's time, or the real driver's arrival "
+                                      "stamps), so a late tick is an overrun, never a silent "
+                                      "gripper")
 
 
-@dataclass(frozen=True)
-class FingerSafetyLimits:
+class FingerSafetyLimits(Section):
     """Allowed extension of the linear actuators and angle of the servos."""
 
-    stroke_mm: Interval
-    angle_deg: Interval
+    stroke_mm: Interval = Field(description="[min, max] extension of the L12-R linear actuators "
+                                "(30 mm stroke)")
+    angle_deg: Interval = Field(description="[min, max] angle of the finger servos in contact work")
 
 
-@dataclass(frozen=True)
-class SafetyLimits:
-    """All limits of the cell, parsed from ``limits:``."""
+class SafetyLimits(Section):
+    """All limits of the cell (``limits:``): every command passes them before a driver sees it."""
 
     arm: ArmLimits
     gripper: GripperSafetyLimits
     fingers: FingerSafetyLimits
 
-    @classmethod
-    def from_config(cls, config: Mapping[str, Any]) -> SafetyLimits:
-        """Parses ``limits`` of the whole config; raises ConfigFieldError at the bad key."""
-        r = FieldReader(config, "").child("limits")
-        a = r.child("arm")
-        box = a.child("workspace_mm")
-        arm = ArmLimits(
-            x_mm=box.interval("x"), y_mm=box.interval("y"), z_mm=box.interval("z"),
-            max_speed_mm_s=a.number("max_speed_mm_s", gt=0),
-            max_accel_mm_s2=a.number("max_accel_mm_s2", gt=0),
-            joint_deg=a.interval("joint_deg"),
-            max_joint_speed_deg_s=a.number("max_joint_speed_deg_s", gt=0),
-            max_joint_accel_deg_s2=a.number("max_joint_accel_deg_s2", gt=0),
-        )
-        box.finish()
-        a.finish()
-        g = r.child("gripper")
-        gripper = GripperSafetyLimits(width_mm=g.interval("width_mm"),
-                                      max_speed_mm_s=g.number("max_speed_mm_s", gt=0),
-                                      max_reading_age_s=g.number("max_reading_age_s", 0.5,
-                                                                 gt=0))
-        g.finish()
-        f = r.child("fingers")
-        fingers = FingerSafetyLimits(stroke_mm=f.interval("stroke_mm"),
-                                     angle_deg=f.interval("angle_deg"))
-        f.finish()
-        r.finish()
-        return cls(arm, gripper, fingers)
-
-    def check_poses(self, poses: Mapping[str, Pose]) -> None:
-        """Raises ConfigFieldError (``poses.NAME``) for a named pose outside the workspace."""
-        a = self.arm
+    def pose_problems(self, poses: Mapping[str, Pose]) -> list[tuple[str, str]]:
+        """``(poses.NAME, why)`` for every named pose outside the workspace."""
+        out = []
+        box = self.arm.workspace_mm
         for name, pose in poses.items():
-            for axis, value, (lo, hi) in (("x", pose.x_mm, a.x_mm), ("y", pose.y_mm, a.y_mm),
-                                          ("z", pose.z_mm, a.z_mm)):
+            for axis, value, (lo, hi) in (("x", pose.x_mm, box.x), ("y", pose.y_mm, box.y),
+                                          ("z", pose.z_mm, box.z)):
                 if not lo <= value <= hi:
-                    raise ConfigFieldError(
-                        f"poses.{name}", f"{axis}_mm={value:g} is outside "
-                                         f"limits.arm.workspace_mm.{axis} {_closed(lo, hi)}")
+                    out.append((f"poses.{name}", f"{axis}_mm={value:g} is outside "
+                                                 f"limits.arm.workspace_mm.{axis} {_closed(lo, hi)}"))
+                    break
+        return out
 
 
 def _closed(lo: float, hi: float) -> str:

@@ -18,33 +18,18 @@ WIDTH_TOL_MM = 0.5  # the gripper reached its width within this
 STALL_S = 0.3  # a gripper whose fresh readings span this long without motion has stopped
 
 
-def skill_settings(config: dict[str, Any], name: str) -> dict[str, Any]:
-    """``config["skills"][name]`` (empty when absent): per-skill settings of the cell."""
-    section = (config.get("skills") or {}).get(name) or {}
-    return dict(section)
-
-
-FRAME_WAIT_S = 1.0  # default of skills.frame_wait_s
 FRAME_SETTINGS = {
     "frame_wait_s": Param(
         "number",
-        "longest wait for a new usable tactile frame, tree time; beyond it a device fault",
+        "longest wait for a new usable tactile frame (capture_reference, mpc_grasp, rub), tree "
+        "time; beyond it a device fault",
         unit="s",
-        default=FRAME_WAIT_S,
+        default=1.0,
         exclusive_minimum=0,
         maximum=60,
     )
 }
 """Settings shared by the skills that wait for tactile frames (``skills.frame_wait_s``)."""
-
-
-def frame_wait_s(config: dict[str, Any]) -> float:
-    """``skills.frame_wait_s``: the longest a skill waits for a new (usable) tactile frame."""
-    value = (config.get("skills") or {}).get("frame_wait_s", FRAME_WAIT_S)
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not (
-            math.isfinite(value) and value > 0):
-        raise ValueError(f"skills.frame_wait_s: expected a number of seconds > 0, got {value!r}")
-    return float(value)
 
 
 class FrameWait:
@@ -70,14 +55,15 @@ class FrameWait:
                                                 f"{self.limit_s:g} s)")
 
 
-def arm_accel_mm_s2(config: dict[str, Any]) -> float:
-    return float((config.get("skills") or {}).get("arm_accel_mm_s2", 500.0))
+def arm_accel_mm_s2(settings: Any) -> float:
+    """``skills.arm_accel_mm_s2`` of the run's settings: the TCP acceleration of arm motions."""
+    return float(settings.skills.arm_accel_mm_s2)
 
 
-def resolve_pose(value: Any, config: dict[str, Any]) -> Pose:
+def resolve_pose(value: Any, settings: Any) -> Pose:
     """A pose from a name under ``poses:`` or a 6-number list (both checked at load)."""
     if isinstance(value, str):
-        return Pose(*[float(v) for v in config["poses"][value]])
+        return Pose(*settings.poses[value])
     return Pose(*[float(v) for v in value])
 
 
@@ -119,7 +105,7 @@ class ArmMoveSkill(Skill):
 
     def on_start(self) -> Status | None:
         self.target = self.target_pose()
-        self.robot.arm.move_linear(self.target, self.speed_mm_s(), arm_accel_mm_s2(self.config))
+        self.robot.arm.move_linear(self.target, self.speed_mm_s(), arm_accel_mm_s2(self.settings))
         self.feedback_message = f"moving to {_fmt(self.target)}"
         return None
 

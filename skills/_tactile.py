@@ -3,9 +3,12 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from bt_gripper.perception.config import TactileConfig
 
 DARK_MEAN_GREY = 8.0  # frames darker than this are the camera's start-up frames, not images
 
@@ -32,14 +35,13 @@ class ContactSample:
 
 
 class ContactReader:
-    """Measures the contact area of each new frame of ``tactile`` against ``reference``."""
+    """Measures the contact area of each new frame of ``tactile`` against ``reference``, with the
+    run's checked ``tactile:`` settings."""
 
-    def __init__(self, tactile: Any, reference: np.ndarray, config: dict[str, Any]) -> None:
+    def __init__(self, tactile: Any, reference: np.ndarray, params: TactileConfig) -> None:
         from bt_gripper.commands._tactile_io import contact_detector
-        from bt_gripper.perception.config import TactileConfig
         from bt_gripper.perception.reference import Reference
 
-        params = TactileConfig.from_config(config)
         ref = Reference(reference_image(reference), 1)
         self.tactile = tactile
         # The configured method (method: depth loads its calibration file).

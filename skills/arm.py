@@ -12,7 +12,6 @@ from ._motion import (
     ArmMoveSkill,
     hold_fingers,
     resolve_pose,
-    skill_settings,
     tool_offset,
 )
 
@@ -60,7 +59,7 @@ class MoveTo(ArmMoveSkill):
     )
 
     def target_pose(self) -> Pose:
-        return resolve_pose(self.params["pose"], self.config)
+        return resolve_pose(self.params["pose"], self.settings)
 
 
 @register
@@ -142,17 +141,17 @@ class Home(ArmMoveSkill):
     )
 
     def target_pose(self) -> Pose:
-        return resolve_pose("home", self.config)
+        return resolve_pose("home", self.settings)
 
     def on_start(self) -> Status | None:
-        home = skill_settings(self.config, "home")
-        self.width_mm = float(home.get("width_mm", 60.0))
-        self.robot.gripper.move(self.width_mm, float(home.get("gripper_speed_mm_s", 100.0)))
+        home = self.settings.skills.home
+        self.width_mm = float(home.width_mm)
+        self.robot.gripper.move(self.width_mm, float(home.gripper_speed_mm_s))
         self.robot.fingers.set_targets(
-            left_mm=float(home.get("left_mm", 0.0)),
-            right_mm=float(home.get("right_mm", 0.0)),
-            left_deg=float(home.get("left_deg", 0.0)),
-            right_deg=float(home.get("right_deg", 0.0)),
+            left_mm=float(home.left_mm),
+            right_mm=float(home.right_mm),
+            left_deg=float(home.left_deg),
+            right_deg=float(home.right_deg),
         )
         return super().on_start()
 

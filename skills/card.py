@@ -10,7 +10,7 @@ the tool's z (toward the fingertips).
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from py_trees import common
@@ -25,10 +25,12 @@ from ._motion import (
     distance_mm,
     hold_fingers,
     resolve_pose,
-    skill_settings,
     tool_offset,
 )
 from ._tactile import is_dark, reference_image
+
+if TYPE_CHECKING:
+    from bt_gripper.perception.config import TactileConfig
 
 Status = common.Status
 STEPS_MM = (8.0, 4.0, 2.0)
@@ -63,13 +65,11 @@ CARD_WARM_UP = ("bt_gripper.perception.card",)
 class _CardSense:
     """The card seen on new GelSight frames against the reference."""
 
-    def __init__(self, tactile: Any, reference: np.ndarray, config: dict[str, Any]) -> None:
+    def __init__(self, tactile: Any, reference: np.ndarray, params: TactileConfig) -> None:
         from bt_gripper.commands._tactile_io import contact_detector
         from bt_gripper.perception.card import CardDetector
-        from bt_gripper.perception.config import TactileConfig
         from bt_gripper.perception.reference import Reference
 
-        params = TactileConfig.from_config(config)
         self.reference = Reference(reference_image(reference), 1)
         self.tactile = tactile
         self.cards = CardDetector(self.reference, params.card)
@@ -232,9 +232,8 @@ class Scoop(Skill):
     )
 
     def on_start(self) -> Status | None:
-        settings = skill_settings(self.config, "scoop")
-        table = float(settings.get("table_z_mm", 0.0))
-        below = float(settings.get("nail_tip_below_tcp_mm", 1.5))
+        scoop = self.settings.skills.scoop
+        table, below = float(scoop.table_z_mm), float(scoop.nail_tip_below_tcp_mm)
         pose = self.robot.arm.tcp_pose()
         self.target = pose._replace(z_mm=table + float(self.params["nail_mm"]) + below)
         self.phase = "tilt"
@@ -258,7 +257,7 @@ class Scoop(Skill):
             self.finger = (state.left_mm, state.left_deg)
             self.phase = "descend"
             self.robot.arm.move_linear(
-                self.target, float(self.params["descend_speed_mm_s"]), arm_accel_mm_s2(self.config)
+                self.target, float(self.params["descend_speed_mm_s"]), arm_accel_mm_s2(self.settings)
             )
         assert self.finger is not None
         moved_mm, moved_deg = abs(state.left_mm - self.finger[0]), abs(state.left_deg - self.finger[1])
@@ -339,7 +338,7 @@ class DetectCardSide(Skill):
         grip = self.robot.gripper.state()
         if not _holding(grip):
             return self.fail(f"no card in the grasp: the gripper holds nothing at {grip.width_mm:.1f} mm")
-        self.sense = _CardSense(self.robot.tactile, self.read("reference"), self.config)
+        self.sense = _CardSense(self.robot.tactile, self.read("reference"), self.settings.tactile)
         self.sense.fresh()  # the frame of this instant may predate the grip: judge newer ones
         self.votes: list[str] = []
         return None
@@ -454,7 +453,7 @@ class Flip(Skill):
         self.turned += 1
         self.target = _turned(self.start, self.turned * TURN_STEP_DEG)
         self.robot.arm.move_linear(
-            self.target, float(self.params["turn_speed_deg_s"]), arm_accel_mm_s2(self.config)
+            self.target, float(self.params["turn_speed_deg_s"]), arm_accel_mm_s2(self.settings)
         )
 
     def on_halted(self) -> None:
@@ -556,7 +555,7 @@ class ExplorePush(Skill):
         missing = _need_reference(self)
         if missing is not None:
             return missing
-        self.sense = _CardSense(self.robot.tactile, self.read("reference"), self.config)
+        self.sense = _CardSense(self.robot.tactile, self.read("reference"), self.settings.tactile)
         self.mm_per_px = float(self.robot.tactile.mm_per_px)
         self.edge = self.params["edge"] or ("right" if self.params["axis"] == "x" else "left")
         self.pushes = 0
@@ -622,7 +621,8 @@ class ExplorePush(Skill):
                 return Status.RUNNING
             pose = self.robot.arm.tcp_pose()
             self.target = tool_offset(pose, self.step_mm * float(p["image_sign"]), 0.0, 0.0)
-            self.robot.arm.move_linear(self.target, float(p["push_speed_mm_s"]), arm_accel_mm_s2(self.config))
+            self.robot.arm.move_linear(self.target, float(p["push_speed_mm_s"]),
+                                       arm_accel_mm_s2(self.settings))
             self.phase = "push"
             return Status.RUNNING
         arm = self.robot.arm
@@ -708,12 +708,12 @@ class RotateCard(_SlideTracking, Skill):
         missing = _need_reference(self)
         if missing is not None:
             return missing
-        self.sense = _CardSense(self.robot.tactile, self.read("reference"), self.config)
+        self.sense = _CardSense(self.robot.tactile, self.read("reference"), self.settings.tactile)
         pose = self.robot.arm.tcp_pose()
         self.start_z = pose.z_mm
         self.target = pose._replace(z_mm=pose.z_mm + float(self.params["lift_mm"]))
         self.robot.arm.move_linear(
-            self.target, float(self.params["speed_mm_s"]), arm_accel_mm_s2(self.config)
+            self.target, float(self.params["speed_mm_s"]), arm_accel_mm_s2(self.settings)
         )
         self.phase = "lift"
         return None
@@ -744,7 +744,7 @@ class RotateCard(_SlideTracking, Skill):
             # Back down to where the lift began: the card hangs longer now, so its short edge meets
             # the table before the arm gets there.
             self.target = arm.tcp_pose()._replace(z_mm=self.start_z)
-            arm.move_linear(self.target, float(p["lower_speed_mm_s"]), arm_accel_mm_s2(self.config))
+            arm.move_linear(self.target, float(p["lower_speed_mm_s"]), arm_accel_mm_s2(self.settings))
             self.phase = "lower"
             return Status.RUNNING
         if self.phase == "lower":
@@ -875,10 +875,10 @@ class InsertCard(_SlideTracking, Skill):
             return self.fail(
                 "the back of the card faces the sensor: the reader needs the digits this side; flip it first"
             )
-        self.sense = _CardSense(self.robot.tactile, self.read("reference"), self.config)
-        self.above = resolve_pose(self.params["pose"], self.config)
+        self.sense = _CardSense(self.robot.tactile, self.read("reference"), self.settings.tactile)
+        self.above = resolve_pose(self.params["pose"], self.settings)
         self.robot.arm.move_linear(
-            self.above, float(self.params["approach_speed_mm_s"]), arm_accel_mm_s2(self.config)
+            self.above, float(self.params["approach_speed_mm_s"]), arm_accel_mm_s2(self.settings)
         )
         self.phase = "approach"
         self.before: np.ndarray | None = None
@@ -910,7 +910,7 @@ class InsertCard(_SlideTracking, Skill):
                 shift = max(-limit, min(limit, -self.offset_mm * float(p["image_sign"])))
             # Sideways first, then straight down: a card moving sideways into the slot would catch.
             self.above = tool_offset(self.above, shift, 0.0, 0.0)
-            arm.move_linear(self.above, float(p["speed_mm_s"]), arm_accel_mm_s2(self.config))
+            arm.move_linear(self.above, float(p["speed_mm_s"]), arm_accel_mm_s2(self.settings))
             self.phase = "align"
             return Status.RUNNING
         if self.phase == "align":
@@ -918,7 +918,7 @@ class InsertCard(_SlideTracking, Skill):
                 self.feedback_message = "centring the card over the slot"
                 return Status.RUNNING
             self.target = self.above._replace(z_mm=self.above.z_mm - float(p["depth_mm"]))
-            arm.move_linear(self.target, float(p["speed_mm_s"]), arm_accel_mm_s2(self.config))
+            arm.move_linear(self.target, float(p["speed_mm_s"]), arm_accel_mm_s2(self.settings))
             self.phase = "insert"
             return Status.RUNNING
         assert self.before is not None

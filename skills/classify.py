@@ -32,28 +32,27 @@ def resolve_path(text: str) -> Path:
     return path if path.is_absolute() else REPO_ROOT / path
 
 
-def allowed_roots(config: dict[str, Any], what: str) -> list[Path]:
+def allowed_roots(settings: Any, what: str) -> list[Path]:
     """The folders ``model`` (``what="model"``) or ``save_dir`` (``what="save"``) must lie in:
     the shipped ones (MODEL_ROOTS; SAVE_ROOTS and ``records.dir``, the run records' folder)
-    and those the config names in ``skills.classify.model_roots`` / ``save_roots``."""
-    section = (config.get("skills") or {}).get("classify") or {}
+    and those the run's settings name in ``skills.classify.model_roots`` / ``save_roots``."""
     key = f"{what}_roots"
-    extra = section.get(key, []) if isinstance(section, dict) else []
-    if not isinstance(extra, list) or not all(isinstance(r, str) and r for r in extra):
+    extra = getattr(settings.skills.classify, key)
+    if not all(isinstance(r, str) and r for r in extra):
         raise ValueError(f"skills.classify.{key}: expected a list of folder paths, got {extra!r}")
     names = list(MODEL_ROOTS if what == "model" else SAVE_ROOTS) + list(extra)
     roots = [resolve_path(name) for name in names]
     if what == "save":
-        records = str((config.get("records") or {}).get("dir", "runs"))
+        records = settings.records.dir
         roots += [resolve_path(records), Path(records).expanduser().absolute()]
     return [root.resolve() for root in roots]
 
 
-def confined(config: dict[str, Any], param: str, text: str, what: str) -> Path | str:
+def confined(settings: Any, param: str, text: str, what: str) -> Path | str:
     """The resolved path of parameter ``param`` if it lies inside its allowed roots, else the
     reason it does not (naming the parameter, the path and the roots)."""
     path = resolve_path(text).resolve()
-    roots = allowed_roots(config, what)
+    roots = allowed_roots(settings, what)
     if any(path.is_relative_to(root) for root in roots):
         return path
     shown = ", ".join(_shown(root) for root in dict.fromkeys(roots))
@@ -154,12 +153,12 @@ class Classify(Skill):
         from bt_gripper.classify.features import NoContactError
         from bt_gripper.classify.model import ModelError
 
-        path = confined(self.config, "model", str(self.params["model"]), "model")
+        path = confined(self.settings, "model", str(self.params["model"]), "model")
         if isinstance(path, str):
             return self.fail(path)
         save_dir: Path | None = None
         if self.params["save_dir"]:
-            where = confined(self.config, "save_dir", str(self.params["save_dir"]), "save")
+            where = confined(self.settings, "save_dir", str(self.params["save_dir"]), "save")
             if isinstance(where, str):
                 return self.fail(where)
             save_dir = where

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import dataclasses
 from collections import deque
 from typing import Any
 
@@ -11,7 +10,7 @@ from py_trees import common
 from bt_gripper.engine.registry import Manifest, Param, Port, register
 from bt_gripper.engine.skill import Skill
 
-from ._motion import FRAME_SETTINGS, FrameWait, frame_wait_s
+from ._motion import FRAME_SETTINGS, FrameWait
 from ._tactile import ContactReader
 
 Status = common.Status
@@ -92,7 +91,7 @@ class MpcGrasp(Skill):
     WARM_UP = ("bt_gripper.control.tactile_mpc",)  # OSQP and SciPy's sparse and linalg: ~120 ms
 
     def check_devices(self, robot: Any) -> None:
-        mpc_rate = float((self.config.get("mpc") or {}).get("rate_hz", 60.0))
+        mpc_rate = float(self.settings.mpc.rate_hz)
         assert self.ctx is not None
         if abs(mpc_rate - self.ctx.rate_hz) > 1e-6:
             raise ValueError(
@@ -101,7 +100,6 @@ class MpcGrasp(Skill):
             )
 
     def on_start(self) -> Status | None:
-        from bt_gripper.control.mpc_config import MpcConfig
         from bt_gripper.control.tactile_mpc import TactileMpc
 
         if not self.has("reference"):
@@ -109,18 +107,18 @@ class MpcGrasp(Skill):
                 f"no tactile reference on the blackboard ('{self.input_key('reference')}'): "
                 "run capture_reference first"
             )
-        cfg = MpcConfig.from_config(self.config)
+        cfg = self.settings.mpc  # checked once per run; the tree's c_desired (checked at load) wins
         if self.params["c_desired"] is not None:
-            cfg = dataclasses.replace(cfg, c_desired_px=float(self.params["c_desired"]))
+            cfg = cfg.model_copy(update={"c_desired_px": float(self.params["c_desired"])})
         self.c_desired = cfg.c_desired_px
         self.mpc = TactileMpc(cfg)
-        self.contact = ContactReader(self.robot.tactile, self.read("reference"), self.config)
+        self.contact = ContactReader(self.robot.tactile, self.read("reference"), self.settings.tactile)
         self.window: deque[tuple[float, int, float]] = deque()  # (t, area, width) of the last settle_s
         self.first_contact_s: float | None = None
         self.good = None  # the newest plausible sample
         self.stable = False
         self.touched = False
-        self.wait = FrameWait(self.now, frame_wait_s(self.config), "mpc_grasp")
+        self.wait = FrameWait(self.now, self.settings.skills.frame_wait_s, "mpc_grasp")
         self.robot.gripper.move(float(self.params["min_width_mm"]), float(self.params["approach_speed_mm_s"]))
         return None
 

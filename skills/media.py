@@ -62,16 +62,8 @@ class InsertIntoMedia(ArmMoveSkill):
         shared_settings=ARM_SETTINGS,
     )
 
-    def _surface_z_mm(self) -> float:
-        surface = (self.config.get("media") or {}).get("surface_z_mm")
-        if not isinstance(surface, (int, float)) or isinstance(surface, bool):
-            raise ValueError(
-                "insert_into_media needs media.surface_z_mm in the config (height of the media surface)"
-            )
-        return float(surface)
-
     def on_start(self) -> Status | None:
-        self.entry_z_mm = self._surface_z_mm() + float(self.params["clearance_mm"])
+        self.entry_z_mm = self.settings.media.surface_z_mm + float(self.params["clearance_mm"])
         self.in_air = self.robot.arm.tcp_pose().z_mm > self.entry_z_mm + ARRIVED_MM
         return super().on_start()
 
@@ -79,7 +71,7 @@ class InsertIntoMedia(ArmMoveSkill):
         pose = self.robot.arm.tcp_pose()
         if self.in_air:
             return pose._replace(z_mm=self.entry_z_mm)
-        return pose._replace(z_mm=self._surface_z_mm() - float(self.params["depth_mm"]))
+        return pose._replace(z_mm=self.settings.media.surface_z_mm - float(self.params["depth_mm"]))
 
     def speed_mm_s(self) -> float:
         return float(self.params["approach_speed_mm_s" if self.in_air else "speed_mm_s"])

@@ -9,7 +9,7 @@ from py_trees import common
 from bt_gripper.engine.registry import Manifest, Param, Port, register
 from bt_gripper.engine.skill import Skill
 
-from ._motion import FRAME_SETTINGS, FrameWait, frame_wait_s, hold_fingers
+from ._motion import FRAME_SETTINGS, FrameWait, hold_fingers
 from ._tactile import ContactReader
 
 Status = common.Status
@@ -86,7 +86,7 @@ class Rub(Skill):
     )
 
     def on_start(self) -> Status | None:
-        from bt_gripper.control.rub import RubConfig, rub_plan
+        from bt_gripper.control.rub import rub_plan
 
         if not self.has("p_stable"):
             return self.fail(f"no stable grasp width ('{self.input_key('p_stable')}'): run mpc_grasp first")
@@ -94,17 +94,11 @@ class Rub(Skill):
             return self.fail(
                 f"no tactile reference ('{self.input_key('reference')}'): run capture_reference first"
             )
-        cfg = RubConfig.from_config(self.config)
         overrides: dict[str, Any] = {
             k: float(self.params[k]) for k in ("kp", "b_mm") if self.params[k] is not None
-        }
-        if overrides:
-            import dataclasses
-
-            cfg = dataclasses.replace(cfg, **overrides)
-        stroke_lo, stroke_hi = (
-            float(v) for v in (self.config.get("limits") or {}).get("fingers", {}).get("stroke_mm", [0, 30])
-        )
+        }  # the tree's kp and b_mm (checked at load) win over the run's rub settings
+        cfg = self.settings.rub.model_copy(update=overrides)
+        stroke_lo, stroke_hi = self.settings.limits.fingers.stroke_mm
         span = stroke_hi - stroke_lo
         plan = rub_plan(float(self.read("p_stable")), cfg, stroke_limit_mm=max(span, 1e-9))
         p_stable = float(self.read("p_stable"))
@@ -132,10 +126,10 @@ class Rub(Skill):
             centre = min(max(sum(self.cmd) / 2.0, lo_c), hi_c)
         self.centre = centre
         self.inward_deg = plan.servo_inward_deg
-        self.contact = ContactReader(self.robot.tactile, self.read("reference"), self.config)
+        self.contact = ContactReader(self.robot.tactile, self.read("reference"), self.settings.tactile)
         self.stroke = 0  # 0: moving to the centre; k >= 1: stroke k
         self.misses = 0
-        self.wait = FrameWait(self.now, frame_wait_s(self.config), "rub")
+        self.wait = FrameWait(self.now, self.settings.skills.frame_wait_s, "rub")
         self.write("cycles_done", 0)
         self.robot.fingers.set_targets(left_deg=self.inward_deg, right_deg=-self.inward_deg)
         self.feedback_message = f"stroke range {plan.stroke_mm:.1f} mm around {self.centre:.1f} mm"

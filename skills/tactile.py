@@ -8,7 +8,7 @@ from py_trees import common
 from bt_gripper.engine.registry import Manifest, Param, Port, register
 from bt_gripper.engine.skill import Skill
 
-from ._motion import FRAME_SETTINGS, FrameWait, frame_wait_s
+from ._motion import FRAME_SETTINGS, FrameWait
 from ._tactile import is_dark
 
 Status = common.Status
@@ -36,7 +36,7 @@ class CaptureReference(Skill):
         self.sum: np.ndarray | None = None
         self.count = 0
         self.last_frame = -1
-        self.wait = FrameWait(self.now, frame_wait_s(self.config), "capture_reference")
+        self.wait = FrameWait(self.now, self.settings.skills.frame_wait_s, "capture_reference")
         return None
 
     def on_running(self) -> Status:

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-from dataclasses import replace
 from pathlib import Path
 
 import cv2
@@ -12,7 +11,7 @@ from bt_gripper.perception.config import ContactParams
 
 DATA = Path(__file__).parent / "data" / "real_gelsight"
 MM_PER_PX = 0.0634  # the GelSight Mini at 320x240
-DEPTH = replace(ContactParams(), method="depth", calibration="default")
+DEPTH = ContactParams(method="depth", calibration="default")
 
 
 def read(path: Path) -> np.ndarray:

@@ -16,7 +16,7 @@ import bt_gripper.app
 from bt_gripper.cli import main
 
 ROOT = Path(__file__).resolve().parent.parent
-CONFIG = "backend: sim\nrate_hz: 60\nposes: {home: [0, 0, 300, 180, 0, 0]}\n"
+CONFIG = "backend: sim\nrate_hz: 60\nposes: {home: [-300, -400, 300, 180, 0, 0]}\n"
 
 GOOD = """\
 name: good

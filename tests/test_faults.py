@@ -7,6 +7,7 @@ from typing import Any
 
 import numpy as np
 import pytest
+from _configs import empty_cell_config
 
 from drivers import make_robot
 from drivers.base import (
@@ -19,8 +20,15 @@ from drivers.base import (
     SafetyState,
     StaleSensorError,
 )
+from drivers.factory import RobotSettings
 from drivers.sim import build_devices
 from drivers.sim.faults import FAULT_KINDS, parse_fault_arg
+
+
+@pytest.fixture
+def config() -> dict[str, Any]:
+    """The simulated cell with an empty bin and no card, which a test may change."""
+    return empty_cell_config()
 
 DT = 1 / 60
 AT_S = 1.0
@@ -33,7 +41,7 @@ class Session:
     def __init__(self, config: dict[str, Any]) -> None:
         self.t_s = 0.0
         make_robot(config, now=lambda: self.t_s)  # validates the config as a run would
-        d = build_devices(config, now=lambda: self.t_s)
+        d = build_devices(RobotSettings.of(config), now=lambda: self.t_s)
         camera = getattr(d.tactile, "camera", d.tactile)  # without the frame-health guard
         self.robot = Robot(d.arm, d.gripper, d.fingers, camera, step=d.step,
                            sim_world=d.sim_world)

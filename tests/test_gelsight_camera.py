@@ -32,7 +32,7 @@ def make_camera(source, clock, **overrides: object) -> GelSightMini:
     settings = {"source": str(source), "discard_frames": 0, "pace": False,
                 "open_timeout_s": 2.0, "stale_after_s": 0.2}
     settings.update(overrides)
-    return GelSightMini(GelSightConfig.from_mapping(settings), now=clock)
+    return GelSightMini(GelSightConfig.parse(settings), now=clock)
 
 
 # ----------------------------------------------------------------------------- processing
@@ -188,4 +188,4 @@ def test_latest_before_connect_is_stale(video):
 def test_config_errors_name_the_key(key, value):
     settings = {"source": 0, key: value}
     with pytest.raises(ValueError, match=f"real.tactile.{key}"):
-        GelSightConfig.from_mapping(settings)
+        GelSightConfig.parse(settings)

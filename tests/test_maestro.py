@@ -31,7 +31,7 @@ def clock():
 
 @pytest.fixture
 def fingers(maestro, clock):
-    driver = MaestroFingers(MaestroConfig.from_mapping(
+    driver = MaestroFingers(MaestroConfig.parse(
         {"port": maestro.port, "io_timeout_s": IO_TIMEOUT_S, "poll_hz": 20.0,
          "right": {"rotation": {"sign": -1}}}), now=clock)
     driver.connect()
@@ -163,7 +163,7 @@ def test_unknown_start_position_counts_as_moving(fingers, clock):
 
 def test_estimate_starts_at_a_pulse_left_by_an_earlier_session(maestro, clock):
     maestro.targets[0] = maestro.positions[0] = 7000  # 1750 us = 22.5 mm
-    driver = MaestroFingers(MaestroConfig.from_mapping(
+    driver = MaestroFingers(MaestroConfig.parse(
         {"port": maestro.port, "io_timeout_s": IO_TIMEOUT_S}), now=clock)
     driver.connect()
     try:
@@ -214,7 +214,7 @@ def test_error_register_becomes_a_device_error(fingers, maestro):
 
 
 def test_missing_port_fails_to_connect(clock, tmp_path):
-    driver = MaestroFingers(MaestroConfig.from_mapping({"port": str(tmp_path / "ttyACM9")}),
+    driver = MaestroFingers(MaestroConfig.parse({"port": str(tmp_path / "ttyACM9")}),
                             now=clock)
     with pytest.raises(DeviceDisconnectedError, match="cannot open"):
         driver.connect()
@@ -230,7 +230,7 @@ def test_missing_port_fails_to_connect(clock, tmp_path):
 ])
 def test_config_errors_name_the_key(section, key):
     with pytest.raises(ValueError) as err:
-        MaestroConfig.from_mapping({"port": "/dev/null", **section})
+        MaestroConfig.parse({"port": "/dev/null", **section})
     assert err.value.key == key
 
 

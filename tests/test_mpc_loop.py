@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 import pytest
@@ -54,7 +54,7 @@ def close_loop(config: MpcConfig, *, stiffness_factor: float, lag_s: float = 0.0
 
 @pytest.fixture(scope="module")
 def config() -> MpcConfig:
-    return MpcConfig()
+    return MpcConfig(c_desired_px=5500.0)  # Table II
 
 
 def first_in_band_s(trace: Trace, band: float = 0.05) -> float:
@@ -83,7 +83,7 @@ def test_reaches_and_settles(config, stiffness_factor, latency_s, seed):
 @pytest.mark.parametrize("stiffness_factor", [0.5, 1.0, 2.0])
 def test_paper_model_without_adaptation_settles_on_an_ideal_gripper(config, stiffness_factor):
     """The fixed-K_c controller of the paper, WSG without lag: still within 0.5 s."""
-    fixed = replace(config, adaptation=StiffnessAdaptation(enabled=False))
+    fixed = config.model_copy(update={"adaptation": StiffnessAdaptation(enabled=False)})
     trace = close_loop(fixed, stiffness_factor=stiffness_factor, lag_s=0.0)
     assert first_in_band_s(trace) < 0.5
     assert last_out_of_band_s(trace) < 1.0
@@ -134,7 +134,7 @@ def test_measured_width_replaces_the_model(config):
 
 
 def test_old_frames_are_carried_forward_with_the_width_change(config):
-    mpc = TactileMpc(replace(config, adaptation=StiffnessAdaptation(enabled=False)))
+    mpc = TactileMpc(config.model_copy(update={"adaptation": StiffnessAdaptation(enabled=False)}))
     mpc.reset(width_mm=30.0, contact_area_px=5500.0)
     for width in (30.0, 29.99):
         mpc.step(width_mm=width)

@@ -25,14 +25,14 @@ def mpc_cost(config: MpcConfig, plan: MpcPlan, target_px: float) -> float:
 
 @pytest.fixture(scope="module")
 def exact() -> CondensedMpcSolver:
-    return CondensedMpcSolver(MpcConfig(), eps_abs=1e-9, eps_rel=1e-9, max_iter=200_000)
+    return CondensedMpcSolver(MpcConfig(c_desired_px=5500.0), eps_abs=1e-9, eps_rel=1e-9, max_iter=200_000)
 
 
 def states(seed: int, count: int) -> list[tuple[float, float, float]]:
     """States near the setpoint (small optimal costs) and far from it, many with a limit
     active, in an order that jumps between unrelated ones."""
     rng = np.random.default_rng(seed)
-    target = MpcConfig().c_desired_px
+    target = MpcConfig(c_desired_px=5500.0).c_desired_px
     out = []
     for _ in range(count):
         near = rng.random() < 0.6
@@ -45,7 +45,7 @@ def states(seed: int, count: int) -> list[tuple[float, float, float]]:
 
 @pytest.mark.parametrize("seed", [0, 1])
 def test_every_accepted_plan_is_within_1e3_of_the_optimum(exact, seed):
-    config = MpcConfig()
+    config = MpcConfig(c_desired_px=5500.0)
     solver = TactileMpcSolver(config)  # one instance: every solve is warm-started
     checked = 0
     for c, p, v in states(seed, 200):
@@ -63,7 +63,7 @@ def test_every_accepted_plan_is_within_1e3_of_the_optimum(exact, seed):
 
 
 def test_warm_start_after_an_unrelated_state_is_still_optimal(exact):
-    config = MpcConfig()
+    config = MpcConfig(c_desired_px=5500.0)
     solver = TactileMpcSolver(config)
     for before in [(1000.0, 40.0, -10.0), (9000.0, 5.0, 10.0), (5500.0, 67.9, 9.9)]:
         solver.solve_qp(*before)
@@ -89,7 +89,7 @@ class _CondensedOnly:
 
 
 def test_condensed_solves_are_counted_as_condensed():
-    mpc = TactileMpc(MpcConfig(), solver=_CondensedOnly(MpcConfig()))  # type: ignore[arg-type]
+    mpc = TactileMpc(MpcConfig(c_desired_px=5500.0), solver=_CondensedOnly(MpcConfig(c_desired_px=5500.0)))  # type: ignore[arg-type]
     mpc.reset(width_mm=30.0, contact_area_px=3000.0)
     for _ in range(3):
         mpc.step(width_mm=30.0)

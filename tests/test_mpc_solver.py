@@ -2,25 +2,24 @@
 
 from __future__ import annotations
 
-from dataclasses import replace
-from pathlib import Path
 from types import SimpleNamespace
 
 import numpy as np
 import pytest
-import yaml
 
 from bt_gripper.control.condensed_mpc import CondensedMpcSolver
 from bt_gripper.control.mpc_config import MpcConfig, MpcLimits, SolverSettings
 from bt_gripper.control.mpc_solver import TactileMpcSolver
+from bt_gripper.engine.config import load_config
 from bt_gripper.errors import ConfigFieldError
 
 TIGHT = SolverSettings(eps_abs=1e-9, eps_rel=1e-9, max_iter=200000)
+C_DESIRED_PX = 5500.0  # Table II
 
 
 @pytest.fixture(scope="module")
 def config() -> MpcConfig:
-    return MpcConfig()
+    return MpcConfig(c_desired_px=C_DESIRED_PX)
 
 
 @pytest.fixture(scope="module")
@@ -30,7 +29,7 @@ def solver(config: MpcConfig) -> TactileMpcSolver:
 
 @pytest.fixture(scope="module")
 def tight(config: MpcConfig) -> TactileMpcSolver:
-    return TactileMpcSolver(replace(config, solver=TIGHT))
+    return TactileMpcSolver(config.model_copy(update={"solver": TIGHT}))
 
 
 def cost(config: MpcConfig, solver: TactileMpcSolver, state: tuple[float, float, float],
@@ -160,23 +159,23 @@ def test_garbage_is_never_a_plan(config, monkeypatch):
 ])
 def test_bad_config_names_the_key(section, key):
     with pytest.raises(ConfigFieldError) as info:
-        MpcConfig.from_config({"mpc": section})
+        MpcConfig.parse({"c_desired_px": C_DESIRED_PX, **section}, "mpc")
     assert info.value.key == key
 
 
-def test_defaults_are_table_ii():
-    config = MpcConfig.from_config({})
+def test_the_set_point_has_no_default_in_code():
+    with pytest.raises(ConfigFieldError) as info:
+        MpcConfig.parse({}, "mpc")
+    assert info.value.key == "mpc.c_desired_px" and "missing" in info.value.message
+
+
+def test_the_shipped_configuration_is_table_ii():
+    config = load_config().settings.mpc
     assert (config.c_desired_px, config.q_a, config.q_c, config.q_v, config.terminal_weight,
             config.horizon, config.k_c_px_per_mm, config.rate_hz) == (
         5500.0, 1.0, 1.0, 2.0, 10.0, 30, 50000.0, 60.0)
     assert config.dt_s == pytest.approx(1 / 60)
     assert config.limits == MpcLimits()
-
-
-def test_shipped_yaml_matches_the_defaults():
-    """configs/mpc.yaml documents the defaults: the file and the dataclass must agree."""
-    path = Path(__file__).resolve().parents[1] / "configs" / "mpc.yaml"
-    assert MpcConfig.from_config(yaml.safe_load(path.read_text())) == MpcConfig()
 
 
 def _polish_without_active_set() -> None:

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-from dataclasses import replace
-
 import numpy as np
 import pytest
 
@@ -98,7 +96,7 @@ def test_no_contact_has_no_edges(sensor):
 
 def test_polarity_setting_flips_the_decision(sensor):
     renderer, detector = sensor
-    flipped = CardDetector(detector.reference, replace(CardParams(), digit_polarity=-1))
+    flipped = CardDetector(detector.reference, CardParams(digit_polarity=-1))
     frame = renderer.render(shapes.embossed_card("digits"))
     assert detector.digits(frame).present
     assert not flipped.digits(frame).present

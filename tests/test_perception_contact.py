@@ -3,12 +3,9 @@
 from __future__ import annotations
 
 import math
-from dataclasses import replace
-from pathlib import Path
 
 import numpy as np
 import pytest
-import yaml
 
 from bt_gripper.errors import ConfigFieldError
 from bt_gripper.perception.config import ContactParams, TactileConfig
@@ -193,17 +190,11 @@ def test_bad_frames_are_refused():
 ])
 def test_bad_config_names_the_key(section, key):
     with pytest.raises(ConfigFieldError) as info:
-        TactileConfig.from_config({"tactile": section})
+        TactileConfig.parse(section, "tactile")
     assert info.value.key == key
 
 
 def test_config_defaults_round_trip():
-    config = TactileConfig.from_config({"tactile": {"contact": {"threshold_grey": 15}}})
-    assert config.contact == replace(ContactParams(), threshold_grey=15.0)
+    config = TactileConfig.parse({"contact": {"threshold_grey": 15}}, "tactile")
+    assert config.contact == ContactParams(threshold_grey=15.0)
     assert config.mm2_per_px == pytest.approx(MM_PER_PX**2)
-
-
-def test_shipped_yaml_matches_the_defaults():
-    """configs/mpc.yaml documents the defaults: the file and the dataclass must agree."""
-    path = Path(__file__).resolve().parents[1] / "configs" / "mpc.yaml"
-    assert TactileConfig.from_config(yaml.safe_load(path.read_text())) == TactileConfig()

@@ -10,8 +10,11 @@ from pathlib import Path
 
 import pytest
 import yaml
+from _configs import loopback_hardware
 from peers import eventually
 
+from bt_gripper.engine.config import load_config, settings_of
+from bt_gripper.errors import InputError
 from drivers import make_robot
 from drivers.base import GraspState, Pose, SafetyLimitError
 from drivers.fakes.cell import FakeCell
@@ -60,7 +63,7 @@ def _key_paths(tree, prefix=""):
 def test_hardware_yaml_mirrors_the_simulated_limits_and_poses(hardware_config):
     default = yaml.safe_load(DEFAULT.read_text())
     assert hardware_config["backend"] == "real"
-    assert hardware_config["include"] == ["mpc.yaml"]
+    assert "include" not in hardware_config  # it is layered over default.yaml, which has the MPC
     for section in ("limits", "poses"):
         assert _key_paths(hardware_config[section]) == _key_paths(default[section]), section
 
@@ -70,7 +73,7 @@ def test_hardware_yaml_points_at_the_cell_and_parses(hardware_config):
     assert real["gripper"]["host"].startswith("192.168.")
     assert real["arm"]["host"].startswith("192.168.")
     assert real["arm"]["rtde"] == "ur_rtde"
-    devices = build_devices(hardware_config, now=time.monotonic)  # parses, no I/O
+    devices = build_devices(settings_of(hardware_config), now=time.monotonic)  # parses, no I/O
     assert devices.step is None and devices.subscribe is not None
     assert devices.gripper.config.port == 1000 and devices.fingers.config.right.rotation.sign == -1
 
@@ -83,9 +86,9 @@ def test_no_device_address_has_a_default(hardware_config, section, key):
     # An address missing from the config is an error, never a fallback to the cell's network.
     config = yaml.safe_load(HARDWARE.read_text())
     del config["real"][section][key.rsplit(".", 1)[1]]
-    with pytest.raises(ValueError) as err:
-        build_devices(config, now=time.monotonic)
-    assert err.value.key == key
+    with pytest.raises(InputError) as err:
+        settings_of(config)
+    assert [d.message for d in err.value.diagnostics] == [f"{key}: missing required key"]
 
 
 def test_every_hardware_field_is_commented():
@@ -99,26 +102,22 @@ def test_every_hardware_field_is_commented():
     assert not undocumented
 
 
-def test_check_config_reports_without_io(hardware_config):
-    from drivers.real import check_config
-    assert check_config(hardware_config) == []
-    bad = yaml.safe_load(HARDWARE.read_text())
-    bad["real"]["fingers"]["left"]["rotation"]["sign"] = 0
-    assert check_config(bad) == [("real.fingers.left.rotation.sign", "expected 1 or -1, got 0")]
-    assert check_config({"backend": "sim"}) == []
-
-
-def test_bad_real_section_names_the_key(hardware_config):
-    config = {**hardware_config, "real": {**hardware_config["real"], "camera": {}}}
-    with pytest.raises(ValueError, match=r"real\.camera"):
-        build_devices(config, now=time.monotonic)
+def test_the_real_section_is_checked_when_the_config_loads_without_io(tmp_path):
+    hardware = str(loopback_hardware(tmp_path))
+    assert load_config([hardware]).settings.real.fingers.right.rotation.sign == -1
+    with pytest.raises(InputError) as err:
+        load_config([hardware], ["real.fingers.left.rotation.sign=0", "real.camera={}"])
+    assert [d.message for d in err.value.diagnostics] == [
+        "real.fingers.left.rotation.sign: expected one of 1, -1, got 0",
+        "real.camera: unknown key (known: arm, gripper, fingers, tactile)"]
+    assert load_config().settings.real is None  # the simulated cell needs no real: section
 
 
 # ----------------------------------------------------------------------------- Robot bundle
 
 
 def test_robot_against_all_four_fakes(cell, config):
-    robot = make_robot(config, now=time.monotonic)
+    robot = make_robot(settings_of(config), now=time.monotonic)
     events = []
     robot.add_listener(events.append)
     robot.connect()
@@ -174,7 +173,7 @@ def test_robot_against_all_four_fakes(cell, config):
 
 
 def test_safe_stop_never_raises_when_devices_are_gone(cell, config):
-    robot = make_robot(config, now=time.monotonic)
+    robot = make_robot(settings_of(config), now=time.monotonic)
     robot.connect()
     try:
         cell.wsg.drop_connection()
@@ -188,7 +187,7 @@ def test_safe_stop_never_raises_when_devices_are_gone(cell, config):
 
 def test_connect_failure_names_the_device(cell, config):
     cell.wsg.stop()
-    robot = make_robot(config, now=time.monotonic)
+    robot = make_robot(settings_of(config), now=time.monotonic)
     with pytest.raises(Exception) as err:
         robot.connect()
     assert getattr(err.value, "device", None) == "gripper"

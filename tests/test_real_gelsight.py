@@ -8,7 +8,6 @@ calibrated depth for how large it should be.
 from __future__ import annotations
 
 import math
-from dataclasses import replace
 from pathlib import Path
 
 import cv2
@@ -246,7 +245,7 @@ def test_without_the_texture_cue_the_cuboid_reads_in_patches():
     """The texture cue is what finds the imprint whose mean colour matches the other session:
     without it (texture_grey 0) the cuboid reads in patches."""
     reference = Reference.from_frames([read(MARKERS / "reference_other_session.png")])
-    detector = ContactDetector(reference, replace(ContactParams(), texture_grey=0.0), mm_per_px=MM_PER_PX)
+    detector = ContactDetector(reference, ContactParams(texture_grey=0.0), mm_per_px=MM_PER_PX)
     measured = detector.measure(read(MARKERS / "cuboid_pressed.png"))
     x0, y0, x1, y1 = CUBOID_BOX
     assert np.count_nonzero(measured.mask[y0:y1, x0:x1]) < 0.6 * (x1 - x0) * (y1 - y0)

@@ -2,10 +2,7 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import pytest
-import yaml
 
 from bt_gripper.app import dry_run
 from bt_gripper.control.rub import RubConfig, rub_plan
@@ -57,8 +54,8 @@ def test_bad_stroke_limit_is_refused(config):
 
 
 def test_config_defaults_and_parse():
-    assert RubConfig.from_config({}) == RubConfig()
-    parsed = RubConfig.from_config({"rub": {"kp": 0.3, "b_mm": 1.5}})
+    assert RubConfig.parse(None, "rub") == RubConfig()
+    parsed = RubConfig.parse({"kp": 0.3, "b_mm": 1.5}, "rub")
     assert (parsed.kp, parsed.b_mm) == (0.3, 1.5)
 
 
@@ -70,14 +67,8 @@ def test_config_defaults_and_parse():
 ])
 def test_bad_config_names_the_key(section, key):
     with pytest.raises(ConfigFieldError) as info:
-        RubConfig.from_config({"rub": section})
+        RubConfig.parse(section, "rub")
     assert info.value.key == key
-
-
-def test_shipped_yaml_matches_the_defaults():
-    """configs/mpc.yaml documents the defaults: the file and the dataclass must agree."""
-    path = Path(__file__).resolve().parents[1] / "configs" / "mpc.yaml"
-    assert RubConfig.from_config(yaml.safe_load(path.read_text())) == RubConfig()
 
 
 # --------------------------------------------------------------------------- the rub skill

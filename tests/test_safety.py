@@ -105,7 +105,7 @@ class RecordingFingers(FingerActuators):
 @pytest.fixture
 def guarded(config):
     """(safe arm, safe gripper, safe fingers, raw devices, events) with the default limits."""
-    limits = SafetyLimits.from_config(config)
+    limits = SafetyLimits.parse(config["limits"], "limits")
     raw = RecordingArm(), RecordingGripper(), RecordingFingers()
     events: list[dict[str, Any]] = []
     safe = guard_devices(*raw, limits, events.append)
@@ -231,7 +231,7 @@ def test_bad_limit_config_names_the_key(config, path, value, key, says):
         node = node[part]
     node[path[-1]] = value
     with pytest.raises(ConfigFieldError) as info:
-        SafetyLimits.from_config(config)
+        SafetyLimits.parse(config["limits"], "limits")
     assert info.value.key == key
     assert says in info.value.message
 
@@ -239,23 +239,32 @@ def test_bad_limit_config_names_the_key(config, path, value, key, says):
 def test_missing_limit_is_reported(config):
     del config["limits"]["gripper"]["width_mm"]
     with pytest.raises(ConfigFieldError) as info:
-        SafetyLimits.from_config(config)
+        SafetyLimits.parse(config["limits"], "limits")
     assert info.value.key == "limits.gripper.width_mm"
     assert "missing" in info.value.message
 
 
 def test_named_pose_outside_workspace_is_a_config_error(config):
-    limits = SafetyLimits.from_config(config)
-    limits.check_poses({"home": INSIDE})
-    with pytest.raises(ConfigFieldError) as info:
-        limits.check_poses({"place_a": _pose(y_mm=-900.0)})
-    assert info.value.key == "poses.place_a"
-    assert "limits.arm.workspace_mm.y" in info.value.message
+    limits = SafetyLimits.parse(config["limits"], "limits")
+    assert limits.pose_problems({"home": INSIDE}) == []
+    ((key, message),) = limits.pose_problems({"place_a": _pose(y_mm=-900.0)})
+    assert key == "poses.place_a" and "limits.arm.workspace_mm.y" in message
 
 
-def test_default_poses_lie_in_the_workspace(config):
-    from drivers.base import named_poses
+def test_a_named_pose_outside_the_workspace_is_refused_when_the_config_loads():
+    from bt_gripper.engine.config import load_config
+    from bt_gripper.errors import InputError
 
-    poses = named_poses(config)
-    assert {"home", "above_bin", "above_card", "card_reader", "place_a", "place_b"} <= set(poses)
-    SafetyLimits.from_config(config).check_poses(poses)
+    with pytest.raises(InputError) as info:
+        load_config(None, ["poses.place_a=[-250, -900, 80, 180, 0, 0]"])
+    assert str(info.value) == ("--set poses.place_a=[-250, -900, 80, 180, 0, 0]:1:15: error: "
+                               "poses.place_a: y_mm=-900 is outside limits.arm.workspace_mm.y "
+                               "[-800, -150]")
+
+
+def test_default_poses_lie_in_the_workspace():
+    from bt_gripper.engine.config import load_config
+
+    settings = load_config().settings
+    assert {"home", "above_bin", "above_card", "card_reader", "place_a", "place_b"} <= set(settings.poses)
+    assert settings.limits.pose_problems(settings.poses) == []

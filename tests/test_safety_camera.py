@@ -173,7 +173,7 @@ def test_capture_reference_waits_for_usable_frames_a_bounded_time(tmp_path: Path
 
 
 def test_the_mpc_ignores_whole_frame_and_jumping_areas() -> None:
-    cfg = MpcConfig()
+    cfg = MpcConfig(c_desired_px=5500.0)
     trusting, screened = TactileMpc(cfg), TactileMpc(cfg)
     for mpc in (trusting, screened):
         mpc.reset(width_mm=30.0, contact_area_px=5500.0)

@@ -11,11 +11,18 @@ from typing import Any
 
 import pytest
 import yaml
+from _configs import empty_cell_config
 
 from bt_gripper.cli import main
 from drivers import make_robot
 from drivers.base import DeviceError, EmergencyStopError, ProtectiveStopError, SafetyState
 from drivers.fakes.cell import FakeCell
+
+
+@pytest.fixture
+def config() -> dict[str, Any]:
+    """The simulated cell with an empty bin and no card, which a test may change."""
+    return empty_cell_config()
 
 ROOT = Path(__file__).resolve().parent.parent
 

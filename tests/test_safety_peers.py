@@ -24,7 +24,7 @@ def wsg(server: FakeWsgServer, **overrides: object) -> WsgGripper:
                 "connect_timeout_s": 0.5, "motion_timeout_s": 2.0, "command_mode": "move",
                 "stale_after_s": 5.0}
     settings.update(overrides)
-    return WsgGripper(WsgConfig.from_mapping(settings), now=Clock())
+    return WsgGripper(WsgConfig.parse(settings), now=Clock())
 
 
 @pytest.mark.parametrize("field", ["stroke_mm", "max_speed_mm_s", "nominal_force_n"])
@@ -62,7 +62,7 @@ def test_wsg_width_readings_that_cannot_be_right_are_device_errors(update_mode, 
 
 
 def maestro_driver(fake: FakeMaestro) -> MaestroFingers:
-    return MaestroFingers(MaestroConfig.from_mapping(
+    return MaestroFingers(MaestroConfig.parse(
         {"port": fake.port, "io_timeout_s": 0.2, "poll_hz": 20.0}), now=Clock())
 
 

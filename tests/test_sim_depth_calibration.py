@@ -12,10 +12,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from _configs import loopback_hardware
 
-from bt_gripper.cli import _calibration_problems, main
+from bt_gripper.cli import main
 from bt_gripper.commands._tactile_io import SIM_CALIBRATION, read_calibration
-from bt_gripper.perception.config import ContactParams, TactileConfig
+from bt_gripper.engine.config import load_config
+from bt_gripper.errors import InputError
+from bt_gripper.perception.config import ContactParams
 from bt_gripper.perception.contact import ContactDetector
 from bt_gripper.perception.reference import Reference
 from drivers.sim import contact as shapes
@@ -75,15 +78,21 @@ def test_ball_presses_are_reproducible_and_spread_over_the_gel():
     assert np.ptp(centres[:, 0]) > 150 and np.ptp(centres[:, 1]) > 100  # across the 320x240 gel
 
 
-def test_each_backend_refuses_the_other_sensors_table():
-    depth = TactileConfig.from_config({"tactile": {"contact": {"method": "depth", "calibration": "default"}}})
-    (key, message), = _calibration_problems(depth, "sim")
-    assert key == "tactile.contact.calibration" and "use calibration: sim" in message
-    sim = TactileConfig.from_config({"tactile": {"contact": {"method": "depth", "calibration": "sim"}}})
-    (key, message), = _calibration_problems(sim, "real")
+def test_each_backend_refuses_the_other_sensors_table(tmp_path):
+    def errors(*config: str, table: str) -> list[str]:
+        sets = ["tactile.contact.method=depth", f"tactile.contact.calibration={table}"]
+        try:
+            load_config(list(config), sets)
+        except InputError as exc:
+            return [d.message for d in exc.diagnostics]
+        return []
+
+    (message,) = errors(table="default")
+    assert message.startswith("tactile.contact.calibration: ") and "use calibration: sim" in message
+    real = str(loopback_hardware(tmp_path))
+    (message,) = errors(real, table="sim")
     assert "'sim' is the simulated sensor's table" in message
-    assert _calibration_problems(sim, "sim") == []
-    assert _calibration_problems(depth, "real") == []
+    assert errors(table="sim") == [] and errors(real, table="default") == []
 
 
 @pytest.mark.parametrize("tree", ["singulation.yaml", "card_insertion.yaml"])

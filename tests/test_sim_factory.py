@@ -7,6 +7,7 @@ import types
 from typing import Any
 
 import pytest
+from _configs import empty_cell_config
 
 from drivers import factory, make_robot
 from drivers.base import (
@@ -18,6 +19,12 @@ from drivers.base import (
 )
 from drivers.safety import SafeArm, SafeFingers, SafeGripper
 from drivers.sim.world import SimWorld
+
+
+@pytest.fixture
+def config() -> dict[str, Any]:
+    """The simulated cell with an empty bin and no card, which a test may change."""
+    return empty_cell_config()
 
 
 @pytest.fixture
@@ -79,8 +86,9 @@ def test_failing_listener_does_not_break_commands(config):
 
 
 @pytest.mark.parametrize(("backend", "says"), [
-    ("simulated", "unknown backend 'simulated'; known backends: real, sim"),
-    (3, "expected a backend name"),
+    ("simulated", "expected one of sim, real, got 'simulated'"),
+    ("rael", "expected one of sim, real, got 'rael' (did you mean 'real'?)"),
+    (3, "expected one of sim, real, got 3"),
 ])
 def test_bad_backend_is_a_config_error(config, backend, says):
     config["backend"] = backend

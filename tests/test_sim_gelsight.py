@@ -10,10 +10,18 @@ from typing import Any
 import cv2
 import numpy as np
 import pytest
+from _configs import empty_cell_config
 
 from drivers import make_robot
+from drivers.factory import RobotSettings
 from drivers.sim import build_devices, contact
 from drivers.sim.gelsight import GelSightRenderer, GelSightSimConfig
+
+
+@pytest.fixture
+def config() -> dict[str, Any]:
+    """The simulated cell with an empty bin and no card, which a test may change."""
+    return empty_cell_config()
 
 MM_PER_PX = 0.0634
 PX_AREA_MM2 = MM_PER_PX**2
@@ -169,7 +177,7 @@ def test_markers_are_dark_dots_only_when_enabled():
 
 
 def _devices(config: dict[str, Any]):
-    devices = build_devices(config, now=lambda: 0.0)
+    devices = build_devices(RobotSettings.of(config), now=lambda: 0.0)
     for d in (devices.arm, devices.gripper, devices.fingers, devices.tactile):
         d.connect()
     return devices, devices.sim_world

@@ -16,13 +16,14 @@ import numpy as np
 import pytest
 
 from bt_gripper.engine.config import load_config
+from bt_gripper.errors import InputError
 from bt_gripper.perception.config import ContactParams
 from bt_gripper.perception.contact import ContactDetector
 from bt_gripper.perception.reference import Reference
 from drivers import make_robot
 from drivers.base import ConfigFieldError, Pose
+from drivers.factory import RobotSettings
 from drivers.sim.objects import geometry as geo
-from drivers.sim.objects.catalogue import catalogue_names, object_spec, parse_media
 from drivers.sim.objects.grasp_dataset import grasp_images
 from drivers.sim.objects.singulation import BuriedObject
 from drivers.sim.world import SimWorld
@@ -47,7 +48,7 @@ class Cell:
     """A simulated cell driven by scripted commands on a virtual 60 Hz clock."""
 
     def __init__(self, obj: str, seed: int = 0) -> None:
-        self.config = full_config(seed=seed, sim={"object": obj})
+        self.config = full_config(**{"seed": seed, "sim.object": obj})
         self.t_s = 0.0
         self.robot = make_robot(self.config, now=lambda: self.t_s)
         self.robot.connect()
@@ -137,13 +138,14 @@ class Cell:
 
 
 def test_catalogue_has_the_ten_objects_of_table_i(base_config):
-    assert set(catalogue_names(base_config)) == set(TABLE_I)
-    golf = object_spec(base_config, "golf_ball")
+    objects = RobotSettings.of(base_config).objects
+    assert set(objects) == set(TABLE_I)
+    golf = objects["golf_ball"]
     assert golf.size_mm == (41.0, 41.0, 41.0) and golf.shape == "sphere"
     for name in ("tree_seed_1", "tree_seed_2"):
-        assert 9.0 <= object_spec(base_config, name).size_mm[0] <= 11.0  # "around 10 mm"
+        assert 9.0 <= objects[name].size_mm[0] <= 11.0  # "around 10 mm"
     for name in ("almond", "peanut", "strawberry"):
-        spec = object_spec(base_config, name)
+        spec = objects[name]
         assert spec.size_mm[0] > 1.3 * spec.size_mm[2] or spec.irregularity > 0.05
 
 
@@ -157,11 +159,12 @@ def test_every_catalogue_field_is_commented():
 
 def test_default_object_is_a_sphere_and_media_match_the_bin(base_config):
     assert base_config["sim"]["object"] == "pla_ball_1"
-    assert "objects.yaml" in (ROOT / "configs" / "default.yaml").read_text().split("\n", 3)[2]
+    lines = (ROOT / "configs" / "default.yaml").read_text().splitlines()
+    assert "objects.yaml" in next(line for line in lines if line.startswith("include:"))
     world = SimWorld.from_config(base_config)
     (obj,) = world.objects
     assert obj.spec.shape == "sphere"
-    assert parse_media(base_config).surface_z_mm == pytest.approx(world.cell.rice_surface_z_mm)
+    assert RobotSettings.of(base_config).media.surface_z_mm == pytest.approx(world.cell.rice_surface_z_mm)
 
 
 @pytest.mark.parametrize(("sets", "key"), [
@@ -175,9 +178,10 @@ def test_default_object_is_a_sphere_and_media_match_the_bin(base_config):
     (["sim.object=teapot"], "sim.object"),
 ])
 def test_bad_catalogue_or_media_value_names_the_key(sets, key):
-    with pytest.raises(ConfigFieldError) as info:
-        make_robot(load_config(None, sets).data, now=lambda: 0.0)
-    assert info.value.key == key
+    with pytest.raises(InputError) as info:  # when the configuration loads, before any robot
+        load_config(None, sets)
+    (error,) = info.value.diagnostics
+    assert error.message.startswith(f"{key}: ") and error.file.startswith("--set")
 
 
 def test_scene_types_still_resolve_next_to_the_catalogue():
@@ -187,9 +191,10 @@ def test_scene_types_still_resolve_next_to_the_catalogue():
 
 
 def test_unknown_object_lists_the_catalogue():
-    with pytest.raises(ConfigFieldError) as info:
-        make_robot(full_config(sim={"object": "teapot"}), now=lambda: 0.0)
-    assert "golf_ball" in info.value.message and "sphere" in info.value.message
+    with pytest.raises(InputError) as info:
+        full_config(**{"sim.object": "teapot"})
+    message = info.value.diagnostics[0].message
+    assert "golf_ball" in message and "sphere" in message
 
 
 # --------------------------------------------------------------------------- burial

@@ -7,7 +7,9 @@ from typing import Any
 
 import numpy as np
 import pytest
+from _configs import empty_cell_config
 
+from bt_gripper.sections import Field, Number
 from drivers.base import (
     ConfigFieldError,
     DeviceDisconnectedError,
@@ -16,14 +18,21 @@ from drivers.base import (
     ProtectiveStopError,
     SafetyState,
 )
+from drivers.factory import RobotSettings
 from drivers.sim import build_devices
 from drivers.sim.kinematics import ur5e_tcp_pose
-from drivers.sim.scene import SceneObject, object_types, register_object_type
+from drivers.sim.scene import SceneItem, SceneObject, object_types, register_object_type
 from drivers.sim.world import SimWorld
 
 
+@pytest.fixture
+def config() -> dict[str, Any]:
+    """The simulated cell with an empty bin and no card, which a test may change."""
+    return empty_cell_config()
+
+
 def make(config: dict[str, Any]):
-    devices = build_devices(config, now=lambda: 0.0)
+    devices = build_devices(RobotSettings.of(config), now=lambda: 0.0)
     for d in (devices.arm, devices.gripper, devices.fingers, devices.tactile):
         d.connect()
     return devices, devices.sim_world
@@ -116,7 +125,7 @@ def test_wsg_stops_on_a_squeezed_sphere_at_its_force_limit(config):
 
 
 def test_gripper_refuses_calls_before_connect(config):
-    devices = build_devices(config, now=lambda: 0.0)
+    devices = build_devices(RobotSettings.of(config), now=lambda: 0.0)
     with pytest.raises(DeviceDisconnectedError) as info:
         devices.gripper.move(10.0, 10.0)
     assert info.value.device == "gripper"
@@ -313,14 +322,14 @@ def test_bad_sim_config_names_the_key(config, path, value, key):
         node = node[part]
     node[path[-1]] = value
     with pytest.raises(ConfigFieldError) as info:
-        build_devices(config, now=lambda: 0.0)
+        build_devices(RobotSettings.of(config), now=lambda: 0.0)
     assert info.value.key == key
 
 
 def test_unknown_scene_type_lists_the_known_types(config):
     config["sim"]["scene"] = [{"type": "teapot"}]
     with pytest.raises(ConfigFieldError) as info:
-        build_devices(config, now=lambda: 0.0)
+        build_devices(RobotSettings.of(config), now=lambda: 0.0)
     assert {"sphere", "ellipsoid", "box"} <= set(object_types())
     assert "sphere" in info.value.message
 
@@ -358,7 +367,11 @@ class _Pebble(SceneObject):
                                       mm_per_px=world.mm_per_px)
 
 
-register_object_type("test_pebble")(lambda r: _Pebble(r.number("radius_mm", gt=0)))
+class _PebbleItem(SceneItem):
+    radius_mm: Number = Field(gt=0)
+
+
+register_object_type("test_pebble", _PebbleItem)(lambda item: _Pebble(item.radius_mm))
 
 
 def test_registered_scene_object_plugs_into_the_world(config):

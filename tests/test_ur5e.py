@@ -44,7 +44,7 @@ def clock():
 
 @pytest.fixture
 def arm(controller, clock):
-    driver = UR5eArm(UR5eConfig.from_mapping({"host": HOST, "rtde": "standin",
+    driver = UR5eArm(UR5eConfig.parse({"host": HOST, "rtde": "standin",
                                               "connect_timeout_s": 1.0}), now=clock)
     driver.connect()
     yield driver
@@ -263,7 +263,7 @@ def test_lost_connection_reconnects_within_the_policy(arm, controller, clock):
 
 
 def test_connect_failures_are_typed(clock):
-    arm = UR5eArm(UR5eConfig.from_mapping({"host": HOST, "rtde": "standin"}), now=clock)
+    arm = UR5eArm(UR5eConfig.parse({"host": HOST, "rtde": "standin"}), now=clock)
     with pytest.raises(DeviceDisconnectedError, match="Could not connect"):
         arm.connect()  # nothing serves 127.0.0.1
 
@@ -275,7 +275,7 @@ def test_hanging_constructor_times_out_within_the_deadline(clock):
         def __init__(self, *args: object, **kwargs: object) -> None:
             release.wait(5.0)
 
-    arm = UR5eArm(UR5eConfig.from_mapping({"host": HOST, "connect_timeout_s": 0.2}),
+    arm = UR5eArm(UR5eConfig.parse({"host": HOST, "connect_timeout_s": 0.2}),
                   now=clock, interfaces=(Hanging, Hanging))
     start = time.monotonic()
     with pytest.raises(DeviceTimeoutError, match=r"within 0\.2 s"):
@@ -297,4 +297,4 @@ def test_close_stops_the_script(arm, controller):
                                             ("control_flags", ["FAST"]), ("hots", "x")])
 def test_config_errors_name_the_key(key, value):
     with pytest.raises(ValueError, match=f"real.arm.{key}"):
-        UR5eConfig.from_mapping({"host": HOST, key: value})
+        UR5eConfig.parse({"host": HOST, key: value})

@@ -116,7 +116,7 @@ def hardware_arm_section(host: str) -> dict[str, Any]:
 
 @pytest.fixture
 def arm(emulator, host):
-    driver = UR5eArm(UR5eConfig.from_mapping(hardware_arm_section(host)), now=time.monotonic)
+    driver = UR5eArm(UR5eConfig.parse(hardware_arm_section(host)), now=time.monotonic)
     driver.connect()
     yield driver
     driver.close()
@@ -273,7 +273,7 @@ def test_speed_limit_refused_by_ur_rtde_and_the_driver(emulator, ur, host):
         ur.c.moveL(pose, 3.5, 1.2)  # ur_rtde's own check: tool speed 0..3 m/s
     with pytest.raises(ValueError, match="not within"):
         ur.c.moveJ(ur.r.getActualQ(), 3.5, 1.4)  # joint speed 0..3.14 rad/s
-    driver = UR5eArm(UR5eConfig.from_mapping(hardware_arm_section(host)), now=time.monotonic)
+    driver = UR5eArm(UR5eConfig.parse(hardware_arm_section(host)), now=time.monotonic)
     with pytest.raises(SafetyLimitError):  # checked before any I/O
         driver.move_linear(Pose(*(v * 1000.0 for v in pose[:3]), 180.0, 0.0, 0.0), 3500.0, 1000.0)
     with pytest.raises(SafetyLimitError):

@@ -64,7 +64,7 @@ def make_gripper(server, clock=None, **overrides: object) -> WsgGripper:
                 "connect_timeout_s": 0.5, "motion_timeout_s": 2.0, "command_mode": "move",
                 "goal_rate_hz": 200.0, "stale_after_s": 0.5}
     settings.update(overrides)
-    return WsgGripper(WsgConfig.from_mapping(settings), now=clock or Clock())
+    return WsgGripper(WsgConfig.parse(settings), now=clock or Clock())
 
 
 def run_motion(server, client, start):
@@ -539,4 +539,4 @@ def test_poll_mode_reads_getters(server):
 ])
 def test_config_errors_name_the_key(key, value, message):
     with pytest.raises(ValueError, match=message):
-        WsgConfig.from_mapping({"host": "127.0.0.1", key: value})
+        WsgConfig.parse({"host": "127.0.0.1", key: value})

@@ -41,7 +41,7 @@ subtrees:
 
   grasp:
     description: Into the rice, then close with the tactile MPC until the contact area holds.
-    params: {depth_mm: 20, c_desired: 5500}
+    params: {depth_mm: 20, c_desired: $config.mpc.c_desired_px}
     root:
       sequence:
         name: grasp
@@ -56,7 +56,7 @@ subtrees:
 
   rub:
     description: Strip the grains off; with the MPC holding the grip unless the tree says not to.
-    params: {cycles: 3, speed_mm_s: 4, c_desired: 5500}
+    params: {cycles: 3, speed_mm_s: 4, c_desired: $config.mpc.c_desired_px}
     root:
       selector:
         name: rub

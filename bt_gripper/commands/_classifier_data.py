@@ -55,7 +55,6 @@ from ._sim_frames import (
 from ._sim_request import (
     AREAS,
     DEFAULT_AREA_RANGE,
-    DEFAULT_C_DESIRED_PX,
     DEFAULT_COUNT,
     DEFAULT_GRAIN_SHARE,
     DEFAULT_TRAIN_SEEDS,
@@ -77,7 +76,7 @@ from ._sim_request import (
 )
 
 __all__ = [
-    "AREAS", "DEFAULT_AREA_RANGE", "DEFAULT_COUNT", "DEFAULT_C_DESIRED_PX", "DEFAULT_GRAIN_SHARE",
+    "AREAS", "DEFAULT_AREA_RANGE", "DEFAULT_COUNT", "DEFAULT_GRAIN_SHARE",
     "DEFAULT_TRAIN_SEEDS", "DEFAULT_TRAIN_TRIALS", "DEFAULT_TRAIN_TRIAL_SEED", "DEFAULT_TREE",
     "GRAINS_WHEN_PRESENT", "SOURCES", "TRIAL_MAX_SECONDS", "AreaMeasure", "GraspImages", "SimDataError",
     "SimFrame", "SimRequest", "add_sim_arguments", "area_factor_for", "catalogue", "folder_triples",

@@ -21,7 +21,6 @@ import numpy as np
 from bt_gripper.trials.progress import progress_bar
 
 from ._sim_request import (
-    DEFAULT_C_DESIRED_PX,
     TRIAL_MAX_SECONDS,
     SimDataError,
     SimRequest,
@@ -78,12 +77,12 @@ def perception_area(config: dict[str, Any]) -> AreaMeasure:
 
     The detector (which prepares per-reference data) is rebuilt only when the reference changes.
     """
-    from bt_gripper.perception.config import TactileConfig
+    from bt_gripper.engine.config import settings_of
     from bt_gripper.perception.reference import Reference
 
     from ._tactile_io import contact_detector
 
-    params = TactileConfig.from_config(config)
+    params = settings_of(config).tactile
     cache: list[tuple[np.ndarray, Any]] = []
 
     def measure(frame: np.ndarray, reference: np.ndarray) -> float:
@@ -121,9 +120,10 @@ class _Trial:
 def _render_grasp(config: dict[str, Any], task: _Grasp) -> list[SimFrame]:
     render = grasp_images_function()
     if task.area_factor != 1.0:
-        mpc = config.get("mpc")
-        mpc = dict(mpc) if isinstance(mpc, dict) else {}
-        mpc["c_desired_px"] = float(mpc.get("c_desired_px", DEFAULT_C_DESIRED_PX)) * task.area_factor
+        from bt_gripper.engine.config import settings_of
+
+        mpc = dict(config.get("mpc") or {})
+        mpc["c_desired_px"] = settings_of(config).mpc.c_desired_px * task.area_factor
         config = {**config, "mpc": mpc}  # grasp_images copies the config before it uses it
     extra: dict[str, Any] = {}
     if task.area == "perception":

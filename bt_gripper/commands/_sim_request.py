@@ -26,8 +26,6 @@ GRAINS_WHEN_PRESENT = (1, 3)
 """Residual grains of a grasp that has them: drawn per seed from this range (inclusive)."""
 AREAS = ("perception", "true")
 DEFAULT_AREA_RANGE = "0.35:1.8"
-DEFAULT_C_DESIRED_PX = 5500.0
-"""The setpoint grasp_images uses when the config has no ``mpc.c_desired_px``."""
 DEFAULT_TREE = "singulation.yaml"
 DEFAULT_TRAIN_TRIALS = 20
 DEFAULT_TRAIN_TRIAL_SEED = 7001

@@ -175,10 +175,16 @@ def calibration_problem(calibration: DepthCalibration) -> str | None:
     return None
 
 
+#: Calibrations read, by (resolved path, modification time, size): the configuration check and
+#: every skill start that measures by depth share one read of a file (a changed file is read again).
+_READ: dict[tuple[str, int, int], DepthCalibration] = {}
+
+
 def read_calibration(name: str) -> DepthCalibration:
     """The calibration at ``name``, checked for form and meaning; ValueError (with the path) if
     it cannot be read or could not work. Its arrays' sizes are checked before they are inflated
-    (``inputs.array_mib``), and pickles are never loaded (they can run code)."""
+    (``inputs.array_mib``), and pickles are never loaded (they can run code). A file is read once
+    per version (the table is read-only)."""
     path = calibration_path(name)
     if not path.exists():
         raise ValueError(f"{path}: no such calibration file (make one with calibrate-tactile, "
@@ -186,6 +192,14 @@ def read_calibration(name: str) -> DepthCalibration:
     if not path.is_file():  # a folder, a device: nothing calibrate-tactile writes
         kind = "a folder" if path.is_dir() else "not a regular file"
         raise ValueError(f"{path}: not a readable tactile calibration (it is {kind})")
+    stat = path.stat()
+    key = (str(path.resolve()), stat.st_mtime_ns, stat.st_size)
+    if key not in _READ:
+        _READ[key] = _read_calibration(path)
+    return _READ[key]
+
+
+def _read_calibration(path: Path) -> DepthCalibration:
     try:
         data = inputs.npz_arrays(path, _ARRAYS, what="calibration")
     except InputError as exc:
@@ -204,6 +218,7 @@ def read_calibration(name: str) -> DepthCalibration:
     if problem is not None:
         raise ValueError(f"{path}: not a usable tactile calibration: {problem}; make it again with "
                          "calibrate-tactile (docs/tactile.md)")
+    calibration.table.setflags(write=False)
     return calibration
 
 

@@ -30,10 +30,9 @@ import numpy as np
 
 from bt_gripper import inputs
 from bt_gripper.classify.dataset import read_frame
+from bt_gripper.engine.config import settings_of
 from bt_gripper.errors import InputError
-from bt_gripper.fields import ConfigFieldError
 from bt_gripper.perception.calibration import fit_calibration
-from bt_gripper.perception.config import TactileConfig
 from bt_gripper.perception.reference import Reference
 
 from ._tactile_io import (
@@ -75,10 +74,7 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
 @reporting_input_errors
 def run(args: argparse.Namespace, config: dict[str, Any]) -> int:
     """Fits and writes the calibration; 0 done, 2 bad input (nothing written)."""
-    try:
-        tactile = TactileConfig.from_config(config)
-    except ConfigFieldError as exc:
-        raise InputError.at(exc.key, exc.message) from None
+    tactile = settings_of(config).tactile
     out = inputs.writable_path(args.out, "calibration")
     mm_per_px = tactile.mm_per_px
     if args.from_sim:
@@ -143,18 +139,17 @@ def _from_sim(args: argparse.Namespace,
     """The simulated sensor's reference, presses (named ``sim_press_NN`` in the printout) and
     scale (``sim.tactile.mm_per_px``: the one it renders at)."""
     from drivers.sim.ball_presses import ball_presses
-    from drivers.sim.config import parse_sim_config
     from drivers.sim.gelsight import GelSightRenderer
 
     if args.reference or args.balls:
         raise InputError.at("--from-sim", "--from-sim renders its own frames: give no --reference or --balls")
     inputs.check_count(args.presses, "presses", "presses to render", "--presses")
-    sim = parse_sim_config(config)  # the sim.tactile sensor, and the seed (--seed)
-    renderer = GelSightRenderer(sim.tactile.render, seed=sim.seed)
+    settings = settings_of(config)  # the sim.tactile sensor, and the seed (--seed)
+    renderer = GelSightRenderer(settings.sim.tactile.render, seed=settings.seed)
     references, presses = ball_presses(renderer, diameter_mm=args.diameter_mm, count=args.presses,
-                                       seed=sim.seed)
+                                       seed=settings.seed)
     paths = [Path(f"sim_press_{i:02d}") for i in range(len(presses))]
-    return Reference.from_frames(references), paths, presses, sim.tactile.render.mm_per_px
+    return Reference.from_frames(references), paths, presses, settings.sim.tactile.mm_per_px
 
 
 def _matching(path: Path, pattern: str) -> list[Path]:

@@ -114,12 +114,20 @@ def _hint(name: str, raw: Any, exc: BaseException) -> str:
 def run(args: argparse.Namespace, config: dict[str, Any]) -> int:
     """Checks the devices; returns 0 (all answered), 2 (bad config), 3 (a device failed or
     the arm is in a safety stop) or 130 (interrupted)."""
+    from bt_gripper.engine.config import settings_of
+    from bt_gripper.errors import InputError
+
     pacer = _Pacer()
-    backend_name = str(config.get("backend", "sim"))
     try:
-        limits = SafetyLimits.from_config(config)
+        settings = settings_of(config)  # checked when the configuration loaded
+    except InputError as exc:
+        print(exc, file=sys.stderr)
+        return EXIT_BAD_INPUT
+    backend_name = settings.backend
+    limits = settings.limits
+    try:
         backend = load_backend(backend_name)
-        devices: Devices = backend.build_devices(config, now=pacer.now)
+        devices: Devices = backend.build_devices(settings, now=pacer.now)
     except (ConfigFieldError, ValueError) as exc:
         print(f"check-hardware: bad configuration: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT

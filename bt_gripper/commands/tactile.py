@@ -32,9 +32,9 @@ import numpy as np
 
 from bt_gripper import inputs
 from bt_gripper.classify.dataset import read_frame
-from bt_gripper.errors import ConfigFieldError, InputError
+from bt_gripper.engine.config import settings_of
+from bt_gripper.errors import InputError
 from bt_gripper.perception.card import CardDetector, CardEdges
-from bt_gripper.perception.config import TactileConfig
 from bt_gripper.perception.contact import ContactMeasurement
 
 from ._tactile_io import (
@@ -85,10 +85,7 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
 @reporting_input_errors
 def run(args: argparse.Namespace, config: dict[str, Any]) -> int:
     """Measures every image; returns 0, or 2 on bad input."""
-    try:
-        tactile = TactileConfig.from_config(config)
-    except ConfigFieldError as exc:
-        raise InputError.at(exc.key, exc.message) from None
+    tactile = settings_of(config).tactile
     names = [*args.images, *(getattr(args, "images_after_reference", None) or [])]
     if not names:
         raise InputError.at("IMG", "no images to measure: give them before --reference or after "

@@ -1,4 +1,4 @@
-"""Parameters of the tactile MPC (paper eq. 1-5, Table II), parsed from the ``mpc:`` section.
+"""Parameters of the tactile MPC (paper eq. 1-5, Table II): the ``mpc:`` section of the config.
 
 Units: contact area in pixels of the 320x240 tactile frame, gripper width (position) in mm,
 velocity in mm/s (positive = opening, the paper's convention), acceleration in mm/s^2.
@@ -9,95 +9,83 @@ optimum is the same.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
-from dataclasses import dataclass, field
-from typing import Any
+from pydantic import model_validator
 
-from ..fields import FieldReader
+from ..sections import ConfigFieldError, Field, Flag, Integer, Number, OpenInterval, Section
 
 
-@dataclass(frozen=True)
-class MpcLimits:
+class MpcLimits(Section):
     """Box limits on the predicted states and inputs (hard constraints of the QP)."""
 
-    width_min_mm: float = 0.0
-    width_max_mm: float = 68.0
-    speed_max_mm_s: float = 10.0
-    accel_max_mm_s2: float = 30.0
+    width_mm: OpenInterval = Field((0.0, 68.0), description="gripper width p in the prediction, "
+                                   "[min, max] mm (WSG 32 stroke)")
+    speed_mm_s: Number = Field(10.0, gt=0, description="largest |v| in the prediction, mm/s "
+                               "(LeTac-MPC's vel_max)")
+    accel_mm_s2: Number = Field(30.0, gt=0, description="largest |a| in the prediction, mm/s^2 "
+                                "(LeTac-MPC's acc_max)")
 
-    @classmethod
-    def parse(cls, reader: FieldReader) -> MpcLimits:
-        width = reader.interval("width_mm", (cls.width_min_mm, cls.width_max_mm), strict=True)
-        if width[0] < 0.0:
-            raise reader.fail("width_mm", f"expected a low bound >= 0, got {width[0]:g}")
-        limits = cls(
-            width_min_mm=width[0],
-            width_max_mm=width[1],
-            speed_max_mm_s=reader.number("speed_mm_s", cls.speed_max_mm_s, gt=0.0),
-            accel_max_mm_s2=reader.number("accel_mm_s2", cls.accel_max_mm_s2, gt=0.0),
-        )
-        reader.finish()
-        return limits
+    @model_validator(mode="after")
+    def _width_from_zero(self) -> MpcLimits:
+        if self.width_mm[0] < 0.0:
+            raise ConfigFieldError("width_mm", f"expected a low bound >= 0, got {self.width_mm[0]:g}")
+        return self
+
+    @property
+    def width_min_mm(self) -> float:
+        return self.width_mm[0]
+
+    @property
+    def width_max_mm(self) -> float:
+        return self.width_mm[1]
+
+    @property
+    def speed_max_mm_s(self) -> float:
+        return self.speed_mm_s
+
+    @property
+    def accel_max_mm_s2(self) -> float:
+        return self.accel_mm_s2
 
 
-@dataclass(frozen=True)
-class SolverSettings:
+class SolverSettings(Section):
     """OSQP settings used when a constraint is active (the rest are OSQP defaults).
 
     ``max_iter`` bounds the flat formulation's run; ``condensed_max_iter`` the condensed second
     attempt made when that one does not converge.
     """
 
-    max_iter: int = 1000
-    condensed_max_iter: int = 4000
-    eps_abs: float = 1e-3
-    eps_rel: float = 1e-3
-    check_termination: int = 25
-    polishing: bool = False
-    warm_starting: bool = True
-
-    @classmethod
-    def parse(cls, reader: FieldReader) -> SolverSettings:
-        settings = cls(
-            max_iter=reader.integer("max_iter", cls.max_iter, ge=1),
-            condensed_max_iter=reader.integer("condensed_max_iter", cls.condensed_max_iter, ge=1),
-            eps_abs=reader.number("eps_abs", cls.eps_abs, gt=0.0),
-            eps_rel=reader.number("eps_rel", cls.eps_rel, ge=0.0),
-            check_termination=reader.integer("check_termination", cls.check_termination, ge=0),
-            polishing=reader.boolean("polishing", cls.polishing),
-            warm_starting=reader.boolean("warm_starting", cls.warm_starting),
-        )
-        reader.finish()
-        return settings
+    max_iter: Integer = Field(1000, ge=1, description="iterations of the flat QP before the "
+                              "condensed retry, count")
+    condensed_max_iter: Integer = Field(4000, ge=1, description="iterations of that retry before "
+                                        "the tick falls back to the previous plan, count")
+    eps_abs: Number = Field(1e-3, gt=0, description="OSQP's absolute tolerance, in the QP's units")
+    eps_rel: Number = Field(1e-3, ge=0, description="OSQP's relative tolerance, dimensionless")
+    check_termination: Integer = Field(25, ge=0, description="iterations between OSQP's "
+                                       "convergence checks, count")
+    polishing: Flag = Field(False, description="OSQP's active-set polish (prints on every solve "
+                            "when inactive)")
+    warm_starting: Flag = Field(True, description="start each solve from the previous solution")
 
 
-@dataclass(frozen=True)
-class StiffnessAdaptation:
-    """Online estimate of the true dc/dp as a multiple of ``k_c_px_per_mm`` (see TactileMpc)."""
+class StiffnessAdaptation(Section):
+    """Online estimate of the true dc/dp as a multiple of ``k_c_px_per_mm`` (see TactileMpc;
+    not in the paper)."""
 
-    enabled: bool = True
-    rate: float = 0.5
-    min_ratio: float = 0.25
-    max_ratio: float = 4.0
-    min_change_px: float = 1500.0
-    min_contact_px: float = 300.0
-
-    @classmethod
-    def parse(cls, reader: FieldReader) -> StiffnessAdaptation:
-        adaptation = cls(
-            enabled=reader.boolean("enabled", cls.enabled),
-            rate=reader.number("rate", cls.rate, gt=0.0, le=1.0),
-            min_ratio=reader.number("min_ratio", cls.min_ratio, gt=0.0, le=1.0),
-            max_ratio=reader.number("max_ratio", cls.max_ratio, ge=1.0),
-            min_change_px=reader.number("min_change_px", cls.min_change_px, gt=0.0),
-            min_contact_px=reader.number("min_contact_px", cls.min_contact_px, ge=0.0),
-        )
-        reader.finish()
-        return adaptation
+    enabled: Flag = Field(True, description="estimate the true contact gain online (false: the "
+                          "paper's fixed K_c)")
+    rate: Number = Field(0.5, gt=0, le=1, description="weight of a new estimate in the running "
+                         "log-average")
+    min_ratio: Number = Field(0.25, gt=0, le=1, description="lowest true / modelled gain accepted, "
+                              "dimensionless")
+    max_ratio: Number = Field(4.0, ge=1, description="highest true / modelled gain accepted, "
+                              "dimensionless")
+    min_change_px: Number = Field(1500.0, gt=0, description="modelled area change between two "
+                                  "frames before they give an estimate, px")
+    min_contact_px: Number = Field(300.0, ge=0, description="contact area both frames need before "
+                                   "they give an estimate, px")
 
 
-@dataclass(frozen=True)
-class AreaPlausibility:
+class AreaPlausibility(Section):
     """Which measured contact areas are physically possible (others are ignored, counted).
 
     A frame whose area exceeds ``max_area_px`` (most of the gel: a black, saturated or
@@ -105,84 +93,61 @@ class AreaPlausibility:
     ``max_rate_px_s`` per second of tree time is not a measurement of the contact.
     """
 
-    max_area_px: float = 40000.0
-    max_rate_px_s: float = 1_000_000.0
-
-    @classmethod
-    def parse(cls, reader: FieldReader) -> AreaPlausibility:
-        out = cls(
-            max_area_px=reader.number("max_area_px", cls.max_area_px, gt=0.0),
-            max_rate_px_s=reader.number("max_rate_px_s", cls.max_rate_px_s, gt=0.0),
-        )
-        reader.finish()
-        return out
+    max_area_px: Number = Field(40000.0, gt=0, description="a measured area above this (most of "
+                                "the 76,800 px gel: a black or saturated frame) is ignored and "
+                                "counted, px")
+    max_rate_px_s: Number = Field(1_000_000.0, gt=0, description="an area that changed faster "
+                                  "than this since the last accepted one is ignored and counted, "
+                                  "px/s")
 
 
-@dataclass(frozen=True)
-class MpcConfig:
-    """Everything the tactile MPC needs; defaults are the paper's Table II."""
+class MpcConfig(Section):
+    """The tactile MPC (the paper's eq. 1-5); every default but the set-point is Table II's."""
 
-    c_desired_px: float = 5500.0
-    q_c: float = 1.0
-    q_v: float = 2.0
-    q_a: float = 1.0
-    terminal_weight: float = 10.0
-    horizon: int = 30
-    k_c_px_per_mm: float = 50000.0
-    rate_hz: float = 60.0
-    area_unit_px: float = 1000.0
-    goal_lookahead_s: float = 0.04
-    goal_speed_floor_mm_s: float = 1.0
-    limits: MpcLimits = field(default_factory=MpcLimits)
-    solver: SolverSettings = field(default_factory=SolverSettings)
-    adaptation: StiffnessAdaptation = field(default_factory=StiffnessAdaptation)
-    plausibility: AreaPlausibility = field(default_factory=AreaPlausibility)
+    c_desired_px: Number = Field(gt=0, description="contact-area set-point, px of the 320x240 "
+                                 "frame (Table II: 5500); trees use it as "
+                                 "`$config.mpc.c_desired_px`, mpc_grasp's c_desired overrides it")
+    q_c: Number = Field(1.0, gt=0, description="Q_c, cost per px^2 of contact-area error")
+    q_v: Number = Field(2.0, ge=0, description="Q_v, cost per (mm/s)^2 of gripper velocity")
+    q_a: Number = Field(1.0, gt=0, description="Q_a, cost per (mm/s^2)^2 of gripper acceleration")
+    terminal_weight: Number = Field(10.0, ge=1, description="P, factor on Q for the last "
+                                    "predicted state, dimensionless")
+    horizon: Integer = Field(30, ge=2, le=200, description="N, prediction steps (30 x 1/60 s = "
+                             "0.5 s)")
+    k_c_px_per_mm: Number = Field(50000.0, gt=0, description="K_c, modelled contact area gained "
+                                  "per mm of closing, px/mm")
+    rate_hz: Number = Field(60.0, gt=0, le=1000, description="controller rate, Hz; one model "
+                            "step is 1/rate_hz s (the tree's tick)")
+    area_unit_px: Number = Field(1000.0, gt=0, description="px per internal contact-area unit "
+                                 "(kilo-pixels: the solver's conditioning only)")
+    goal_lookahead_s: Number = Field(0.04, gt=0, description="the width goal sent is the plan's "
+                                     "width this far ahead, s (the WSG takes about 25 goals/s)")
+    goal_speed_floor_mm_s: Number = Field(1.0, ge=0, description="slowest goal speed sent, mm/s "
+                                          "(a WSG goal at speed 0 never moves)")
+    limits: MpcLimits = Field(default_factory=MpcLimits, description="box constraints of the QP "
+                              "on every predicted step")
+    solver: SolverSettings = Field(default_factory=SolverSettings, description="OSQP settings, "
+                                   "used only when a limit is active")
+    adaptation: StiffnessAdaptation = Field(default_factory=StiffnessAdaptation,
+                                            description="online estimate of true / modelled "
+                                            "contact gain")
+    plausibility: AreaPlausibility = Field(default_factory=AreaPlausibility,
+                                           description="measured areas that cannot be a contact "
+                                           "are ignored (and counted)")
 
     @property
     def dt_s(self) -> float:
         """The controller period (the model's time step)."""
         return 1.0 / self.rate_hz
 
-    @classmethod
-    def from_mapping(cls, section: Mapping[str, Any] | None, prefix: str = "mpc") -> MpcConfig:
-        """Parse the ``mpc:`` mapping; errors carry ``prefix.<field>`` as the key."""
-        reader = FieldReader(section, prefix)
-        config = cls(
-            c_desired_px=reader.number("c_desired_px", cls.c_desired_px, gt=0.0),
-            q_c=reader.number("q_c", cls.q_c, gt=0.0),
-            q_v=reader.number("q_v", cls.q_v, ge=0.0),
-            q_a=reader.number("q_a", cls.q_a, gt=0.0),
-            terminal_weight=reader.number("terminal_weight", cls.terminal_weight, ge=1.0),
-            horizon=reader.integer("horizon", cls.horizon, ge=2, le=200),
-            k_c_px_per_mm=reader.number("k_c_px_per_mm", cls.k_c_px_per_mm, gt=0.0),
-            rate_hz=reader.number("rate_hz", cls.rate_hz, gt=0.0, le=1000.0),
-            area_unit_px=reader.number("area_unit_px", cls.area_unit_px, gt=0.0),
-            goal_lookahead_s=reader.number("goal_lookahead_s", cls.goal_lookahead_s, gt=0.0),
-            goal_speed_floor_mm_s=reader.number("goal_speed_floor_mm_s", cls.goal_speed_floor_mm_s, ge=0.0),
-            limits=MpcLimits.parse(reader.child("limits", optional=True)),
-            solver=SolverSettings.parse(reader.child("solver", optional=True)),
-            adaptation=StiffnessAdaptation.parse(reader.child("adaptation", optional=True)),
-            plausibility=AreaPlausibility.parse(reader.child("plausibility", optional=True)),
-        )
-        horizon_s = config.horizon / config.rate_hz
-        if config.goal_lookahead_s > horizon_s:
-            raise reader.fail(
-                "goal_lookahead_s",
-                f"expected a value <= the horizon "
-                f"({config.horizon} steps = {horizon_s:g} s), "
-                f"got {config.goal_lookahead_s:g}",
-            )
-        if config.goal_speed_floor_mm_s > config.limits.speed_max_mm_s:
-            raise reader.fail(
-                "goal_speed_floor_mm_s",
-                f"expected a value <= limits.speed_mm_s "
-                f"({config.limits.speed_max_mm_s:g}), "
-                f"got {config.goal_speed_floor_mm_s:g}",
-            )
-        reader.finish()
-        return config
+    @model_validator(mode="after")
+    def _consistent(self) -> MpcConfig:
+        horizon_s = self.horizon / self.rate_hz
+        if self.goal_lookahead_s > horizon_s:
+            raise ConfigFieldError("goal_lookahead_s", f"expected a value <= the horizon ({self.horizon} "
+                                f"steps = {horizon_s:g} s), got {self.goal_lookahead_s:g}")
+        if self.goal_speed_floor_mm_s > self.limits.speed_mm_s:
+            raise ConfigFieldError("goal_speed_floor_mm_s", f"expected a value <= limits.speed_mm_s "
+                                f"({self.limits.speed_mm_s:g}), got {self.goal_speed_floor_mm_s:g}")
+        return self
 
-    @classmethod
-    def from_config(cls, config: Mapping[str, Any]) -> MpcConfig:
-        """Parse ``config["mpc"]`` from the whole configuration."""
-        return cls.from_mapping(config.get("mpc"), "mpc")

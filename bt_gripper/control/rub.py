@@ -10,45 +10,25 @@ angle so the object cannot fall out between the fingertips.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any
 
-from ..fields import FieldReader
+from ..sections import Field, Number, Section
 
 SERVO_RANGE_DEG = 45.0  # RDS3235 working range during finger contact (paper)
 
 
-@dataclass(frozen=True)
-class RubConfig:
+class RubConfig(Section):
     """Parameters of the rub law (``rub:`` section of the config)."""
 
-    kp: float = 0.2
-    b_mm: float = 2.0
-    stroke_max_mm: float = 30.0
-    small_object_width_mm: float = 15.0
-    small_object_servo_deg: float = 10.0
-
-    @classmethod
-    def from_mapping(cls, section: Mapping[str, Any] | None, prefix: str = "rub") -> RubConfig:
-        """Parse the ``rub:`` mapping; errors carry ``prefix.<field>`` as the key."""
-        reader = FieldReader(section, prefix)
-        config = cls(
-            kp=reader.number("kp", cls.kp),
-            b_mm=reader.number("b_mm", cls.b_mm),
-            stroke_max_mm=reader.number("stroke_max_mm", cls.stroke_max_mm, gt=0.0),
-            small_object_width_mm=reader.number("small_object_width_mm", cls.small_object_width_mm, ge=0.0),
-            small_object_servo_deg=reader.number(
-                "small_object_servo_deg", cls.small_object_servo_deg, ge=0.0, le=SERVO_RANGE_DEG
-            ),
-        )
-        reader.finish()
-        return config
-
-    @classmethod
-    def from_config(cls, config: Mapping[str, Any]) -> RubConfig:
-        """Parse ``config["rub"]`` from the whole configuration."""
-        return cls.from_mapping(config.get("rub"), "rub")
+    kp: Number = Field(0.2, description="stroke per mm of stable grip width, mm/mm (not in the "
+                       "paper: chosen so that the contact stays on the gel, L/2 <= 5 mm even at a "
+                       "41 mm grip)")
+    b_mm: Number = Field(2.0, description="stroke offset b, mm")
+    stroke_max_mm: Number = Field(30.0, gt=0, description="longest stroke, mm (L12-R travel)")
+    small_object_width_mm: Number = Field(15.0, ge=0, description="grips narrower than this also "
+                                          "turn the servos inward, mm (paper)")
+    small_object_servo_deg: Number = Field(10.0, ge=0, le=SERVO_RANGE_DEG, description="that "
+                                           "inward turn of each servo, deg")
 
 
 @dataclass(frozen=True)

@@ -1,30 +1,33 @@
 """Configuration: layered YAML files with ``include:``, ``--set`` overrides, located errors.
 
-``configs/default.yaml`` (the simulated cell) is used when no ``--config`` is given; several
-``--config`` files are merged in order, each after the files it names under ``include:``
-(relative to itself). Mappings merge key by key; any other value (lists too) replaces. Every
-value keeps the file, line and column it came from, so that a bad value is reported as
-``FILE:LINE:COL: error: key: message`` like an error in a tree file.
+``configs/default.yaml`` (the simulated cell) is always read first; each ``--config`` file is
+then layered over it in order, each after the files it names under ``include:`` (relative to
+itself), so a file changes only the keys it names. Mappings merge key by key; any other value
+(lists too) replaces. Every value keeps the file, line and column it came from.
+
+The merged mapping is then checked as one typed object (:class:`~.settings.Settings`, every
+section declared by the layer that owns it): every error at once, each reported where its value
+was written, as ``FILE:LINE:COL: error: key: message`` like an error in a tree file, before
+anything runs. ``Config.data`` stays the plain merged mapping (``$config.A.B`` in trees, run
+records); ``Config.settings`` is the checked object.
 """
 
 from __future__ import annotations
 
 import copy
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from ..errors import Diagnostic, InputError
-from ..fields import ConfigFieldError, FieldReader
-from ..inputs import caps_problems
-from .registry import did_you_mean
 from .yamlsrc import Mark, YList, YMap, display_path, parse_file, parse_text, plain
+
+if TYPE_CHECKING:
+    from .settings import Settings
 
 BACKENDS = ("sim", "real")
 
-#: Checks of config sections owned by other layers: fn(config) -> list of (key, message).
-#: Registered by the layer that owns the section; run by :func:`validate_config`.
 SectionCheck = Callable[[dict[str, Any]], list[tuple[str, str]]]
 
 
@@ -34,11 +37,24 @@ def default_config_path() -> Path:
 
 @dataclass
 class Config:
-    """The merged configuration and where each value came from."""
+    """The merged configuration, where each value came from, and its checked settings."""
 
     data: dict[str, Any]
     marks: dict[str, Mark] = field(default_factory=dict)
     files: list[str] = field(default_factory=list)
+    _checked: tuple[str, Settings] | None = field(default=None, repr=False)
+
+    @property
+    def settings(self) -> Settings:
+        """The checked settings of :attr:`data` (checked again if ``data`` was changed since);
+        raises :class:`InputError` with every error, located."""
+        stamp = repr(self.data)
+        if self._checked is None or self._checked[0] != stamp:
+            errors = validate_config(self)
+            if errors:
+                raise InputError(errors)
+        assert self._checked is not None
+        return self._checked[1]
 
     def get(self, key: str, default: Any = None) -> Any:
         """The value at a dotted key (``mpc.horizon``), or ``default``."""
@@ -50,29 +66,43 @@ class Config:
         return cur
 
     def locate(self, key: str) -> Mark:
-        """Where the value at ``key`` (or its nearest parent, or else a key below it, such as
-        ``--set limts.x=1`` for the section ``limts``) was written."""
-        parts = key.split(".")
+        """Where the value at ``key`` (``faults[0].at_s``; or its nearest parent, or else a key
+        below it, such as ``--set limts.x=1`` for the section ``limts``) was written."""
+        from ..sections import dotted, split_key
+
+        parts = list(split_key(key))
         while parts:
-            mark = self.marks.get(".".join(parts))
+            mark = self.marks.get(dotted(parts))
             if mark is not None:
                 return mark
             parts.pop()
-        below = next((m for k, m in self.marks.items() if k.startswith(key + ".")), None)
+        below = next((m for k, m in self.marks.items() if _below(k, key)), None)
         return below or Mark(self.files[-1] if self.files else "<config>", 1, 1)
 
     def error(self, key: str, message: str) -> Diagnostic:
         return self.locate(key).error(f"{key}: {message}")
 
 
+def _below(key: str, prefix: str) -> bool:
+    """``key`` is ``prefix`` or a key inside it (``a.b``, ``a[0]`` inside ``a``)."""
+    return key == prefix or key.startswith((prefix + ".", prefix + "["))
+
+
 def _record_marks(value: Any, prefix: str, mark: Mark, marks: dict[str, Mark]) -> None:
     # Replacing a subtree forgets the marks of what it replaced.
-    for k in [k for k in marks if k == prefix or k.startswith(prefix + ".")]:
+    for k in [k for k in marks if _below(k, prefix)]:
         del marks[k]
+    _add_marks(value, prefix, mark, marks)
+
+
+def _add_marks(value: Any, prefix: str, mark: Mark, marks: dict[str, Mark]) -> None:
     marks[prefix] = mark
     if isinstance(value, YMap):
         for k, v in value.items():
-            _record_marks(v, f"{prefix}.{k}", value.value_mark(k), marks)
+            _add_marks(v, f"{prefix}.{k}", value.value_mark(k), marks)
+    elif isinstance(value, YList):
+        for i, v in enumerate(value):
+            _add_marks(v, f"{prefix}[{i}]", value.item_mark(i), marks)
 
 
 def _merge(dst: dict[str, Any], src: YMap, prefix: str, marks: dict[str, Mark]) -> None:
@@ -150,7 +180,7 @@ class _Reader:
         mark = Mark(f"--set {key}={raw}", 1, len(key) + 2)
         if isinstance(value, YMap):
             _record_marks(value, key, mark, self.marks)
-        for k in [k for k in self.marks if k == key or k.startswith(key + ".")]:
+        for k in [k for k in self.marks if _below(k, key)]:
             self.marks[k] = mark
         self.marks[key] = mark
 
@@ -164,15 +194,15 @@ def load_config(
     sets: Iterable[str] = (),
     overrides: dict[str, Any] | None = None,
 ) -> Config:
-    """Read, merge and validate the configuration; raises :class:`InputError` with every error.
+    """Read, merge and check the configuration; raises :class:`InputError` with every error.
 
     Args:
-        paths: config files in layering order (default: ``configs/default.yaml``).
-        sets: ``KEY=VALUE`` overrides (VALUE is YAML: ``--set rate_hz=30``), applied last.
+        paths: config files layered, in order, over ``configs/default.yaml`` (always read first).
+        sets: ``KEY=VALUE`` overrides (VALUE is YAML: ``--set rate_hz=30``), applied after them.
         overrides: values set by command-line options (``--seed``), applied after ``sets``.
     """
     reader = _Reader()
-    for p in list(paths or []) or [default_config_path()]:
+    for p in [default_config_path(), *(paths or [])]:
         path = Path(p)
         if not path.is_file():
             why = "is a folder, not a config file" if path.is_dir() else "config file not found"
@@ -188,6 +218,9 @@ def load_config(
     errors = reader.errors or validate_config(cfg)
     if errors:
         raise InputError(errors)
+    _LOADED[id(cfg.data)] = cfg
+    while len(_LOADED) > 16:
+        del _LOADED[next(iter(_LOADED))]
     return cfg
 
 
@@ -198,78 +231,66 @@ def _set_dotted(data: dict[str, Any], key: str, value: Any) -> None:
     data[parts[-1]] = copy.deepcopy(value)
 
 
-_SECTION_CHECKS: list[SectionCheck] = []
-#: The top-level keys the engine reads itself.
-ENGINE_SECTIONS = ("include", "backend", "rate_hz", "seed", "records", "trees", "faults", "inputs")
-_SECTIONS: set[str] = set(ENGINE_SECTIONS)
-
-
 def register_section_check(fn: SectionCheck, sections: Iterable[str] = ()) -> SectionCheck:
-    """Add a check of config sections owned by another layer (drivers, control, skills).
-
-    ``sections`` names the top-level keys that layer owns; a top-level key that no layer owns
-    is an error with a did-you-mean.
-    """
-    _SECTION_CHECKS.append(fn)
-    _SECTIONS.update(sections)
+    """Kept for callers of the registrations that the typed settings replaced (every section is
+    checked by its model when the configuration loads): does nothing."""
     return fn
 
 
-def engine_checks(data: dict[str, Any]) -> list[tuple[str, str]]:
-    """The engine's own keys (backend, rate_hz, seed, records, trees, faults) and unknown sections."""
-    out: list[tuple[str, str]] = []
-    root = FieldReader(data, "")
-    for read in (
-        lambda: root.choice("backend", BACKENDS, "sim"),
-        lambda: root.number("rate_hz", 60, gt=0, le=1000),
-        lambda: root.integer("seed", 0, ge=0),
-        lambda: root.child("records", optional=True).string("dir", "runs"),
-        lambda: _tree_path(root.child("trees", optional=True)),
-        lambda: _faults(root.raw("faults", [])),
-    ):
-        try:
-            read()
-        except ConfigFieldError as exc:
-            if exc.key == "backend":
-                exc = ConfigFieldError(exc.key, exc.message + did_you_mean(str(data["backend"]), BACKENDS))
-            out.append((exc.key, exc.message))
-    out += caps_problems(data.get("inputs"))
-    if len(_SECTIONS) > len(ENGINE_SECTIONS):  # the other layers have said what they own
-        for key in data:
-            if key not in _SECTIONS:
-                out.append((str(key), "unknown config section" + did_you_mean(str(key), _SECTIONS)))
-    return out
-
-
-def _tree_path(trees: FieldReader) -> None:
-    path = trees.raw("path", ["trees"])
-    if not isinstance(path, list) or not path or not all(isinstance(p, str) and p for p in path):
-        raise trees.fail("path", f"expected a non-empty list of folders, got {path!r}")
-
-
-def _faults(faults: Any) -> None:
-    if not isinstance(faults, list):
-        raise ConfigFieldError("faults", "expected a list of faults")
-
-
 def validate_config(cfg: Config) -> list[Diagnostic]:
-    """Every error of the merged configuration, located in the file that set the value."""
-    problems = engine_checks(cfg.data)
-    for check in _SECTION_CHECKS:
-        try:
-            problems += check(cfg.data)
-        except (ConfigFieldError, ValueError) as exc:
-            problems.append(_field_problem(exc))
-    return [cfg.error(key, message) for key, message in problems]
+    """Every error of the merged configuration, located in the file that set the value, in the
+    order they were written (an empty list: ``cfg.settings`` holds the checked settings)."""
+    from pydantic import ValidationError
+
+    from ..sections import problems
+    from .settings import file_problems, settings_model
+
+    model = settings_model()
+    stamp = repr(cfg.data)
+    try:
+        settings = model.model_validate(cfg.data)
+    except ValidationError as exc:
+        found = problems(exc, model)
+    else:
+        found = file_problems(settings)
+        if not found:
+            cfg._checked = (stamp, settings)
+    rank = {name: i for i, name in enumerate(cfg.files)}
+    errors = [cfg.error(key, message) for key, message in found]
+    # In the files' order, as written in each; --set values and options after them, as given.
+    return sorted(errors, key=lambda d: (rank[d.file], d.line, d.col) if d.file in rank else (len(rank), 0, 0))
 
 
-def _field_problem(exc: Exception) -> tuple[str, str]:
-    if isinstance(exc, ConfigFieldError):
-        return exc.key, exc.message
-    return "config", str(exc)
+_LOADED: dict[int, Config] = {}
+_DEFAULTS: list[Config] = []
+
+
+def settings_of(data: Mapping[str, Any]) -> Settings:
+    """The checked settings of a plain config mapping: those :func:`load_config` made of it, or
+    else ``data`` layered over the default configuration, checked (InputError)."""
+    cfg = _LOADED.get(id(data))
+    if cfg is not None and cfg.data is data:
+        return cfg.settings
+    if not _DEFAULTS:
+        _DEFAULTS.append(load_config())
+    base = _DEFAULTS[0]
+    layered = Config(copy.deepcopy(base.data), dict(base.marks), list(base.files))
+    given = {k: v for k, v in data.items() if k != "include"}  # no file to be relative to
+    _merge_plain(layered.data, given)
+    for key in given:  # what the mapping sets was written nowhere in a file
+        _record_marks(None, str(key), Mark("<config>", 0, 0), layered.marks)
+    return layered.settings
+
+
+def _merge_plain(dst: dict[str, Any], src: Mapping[str, Any]) -> None:
+    for k, v in src.items():
+        if isinstance(v, Mapping) and isinstance(dst.get(k), dict):
+            _merge_plain(dst[k], v)
+        else:
+            dst[k] = copy.deepcopy(v)
 
 
 def located(cfg: Config, exc: Exception) -> InputError:
     """An InputError for a config exception that names its key (``.key`` and ``.message``)."""
-    key, message = _field_problem(exc)
+    key, message = getattr(exc, "key", "config"), getattr(exc, "message", str(exc))
     return InputError([cfg.error(key, message)])

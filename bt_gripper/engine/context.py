@@ -1,4 +1,5 @@
-"""What a run shares with its nodes: clock, blackboard, config, robot, and failure notes."""
+"""What a run shares with its nodes: clock, blackboard, config and its checked settings, robot,
+and failure notes."""
 
 from __future__ import annotations
 
@@ -57,11 +58,17 @@ class FailureReport:
 
 @dataclass
 class RunContext:
-    """Handed to every node through ``setup(ctx=...)``."""
+    """Handed to every node through ``setup(ctx=...)``.
+
+    ``config`` is the plain merged configuration; ``settings`` the same checked once, as typed
+    sections (:class:`bt_gripper.engine.settings.Settings`): given by whoever loaded the config,
+    or made of ``config`` the first time a node asks (:meth:`checked_settings`).
+    """
 
     clock: Clock = field(default_factory=VirtualClock)
     blackboard: Blackboard = field(default_factory=Blackboard)
     config: dict[str, Any] = field(default_factory=dict)
+    settings: Any = None
     robot: Any = None
     rate_hz: float = 60.0
     tick: int = 0
@@ -76,6 +83,15 @@ class RunContext:
 
     def now(self) -> float:
         return self.clock.now()
+
+    def checked_settings(self) -> Any:
+        """:attr:`settings`, made of :attr:`config` once if nobody gave them (layered over the
+        default configuration: a test's partial config changes only what it names)."""
+        if self.settings is None:
+            from .config import settings_of
+
+            self.settings = settings_of(self.config)
+        return self.settings
 
     def note_failure(
         self, node: behaviour.Behaviour, reason: str, *, exc: BaseException | None = None

@@ -38,6 +38,7 @@ class DryRun:
     Args:
         tree: a loaded tree.
         config: the configuration (plain dict).
+        settings: its checked settings (None: checked from ``config`` when a node first asks).
         robot: the device bundle, e.g. the simulated cell (None for device-free trees).
         recorder: where events go (default: all kept in memory, see :attr:`events`).
     """
@@ -47,6 +48,7 @@ class DryRun:
         tree: LoadedTree,
         *,
         config: dict[str, Any] | None = None,
+        settings: Any = None,
         robot: Any = None,
         clock: VirtualClock | None = None,
         recorder: Recorder | None = None,
@@ -56,6 +58,7 @@ class DryRun:
         self.runner = Runner(
             tree,
             config=config,
+            settings=settings,
             robot=robot,
             clock=clock,
             recorder=recorder or Recorder(keep_in_memory=True),

@@ -107,6 +107,7 @@ class Runner:
     Args:
         tree: the loaded tree.
         config: the configuration (handed to the nodes).
+        settings: its checked settings (None: checked from ``config`` when a node first asks).
         robot: the device bundle (None for trees that use no device).
         clock: the tree clock; a :class:`VirtualClock` by default.
         recorder: where events go (None: only the latest few kept in memory).
@@ -118,6 +119,7 @@ class Runner:
         tree: LoadedTree,
         *,
         config: dict[str, Any] | None = None,
+        settings: Any = None,
         robot: Any = None,
         clock: Clock | None = None,
         recorder: Recorder | None = None,
@@ -135,6 +137,7 @@ class Runner:
             clock=self.clock,
             blackboard=self.blackboard,
             config=config or {},
+            settings=settings,
             robot=robot,
             rate_hz=tree.rate_hz,
         )

@@ -86,6 +86,13 @@ class Skill(Leaf):
         assert self.ctx is not None
         return self.ctx.config
 
+    @property
+    def settings(self) -> Any:
+        """The run's checked configuration (:class:`~.settings.Settings`: ``settings.mpc``,
+        ``settings.skills.NAME``...), checked once per run, never parsed again by a skill."""
+        assert self.ctx is not None
+        return self.ctx.checked_settings()
+
     def read(self, port: str, default: Any = None) -> Any:
         """The blackboard value of input ``port`` (under its possibly remapped key)."""
         return self.bb.get(self._inputs[port], default)

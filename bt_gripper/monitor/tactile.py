@@ -32,11 +32,11 @@ class ContactOverlay:
         if image is None or id(image) == self._reference_id:
             return
         from bt_gripper.commands._tactile_io import contact_detector
-        from bt_gripper.perception.config import TactileConfig
+        from bt_gripper.engine.config import settings_of
         from bt_gripper.perception.reference import Reference
 
         try:
-            params = TactileConfig.from_config(self.config)
+            params = settings_of(self.config).tactile
             ref = Reference(np.asarray(image, np.float32), 1)
             # The configured method, as the skills measure it (method: depth loads its table).
             self._detector = contact_detector(ref, params.contact, mm_per_px=params.mm_per_px)

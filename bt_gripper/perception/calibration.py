@@ -207,9 +207,8 @@ def fit_calibration(reference: Reference, presses: Iterable[np.ndarray], *, diam
         raise ValueError(f"diameter_mm: expected a value > 0, got {diameter_mm!r}")
     if not (math.isfinite(shrink_px) and shrink_px >= 0):
         raise ValueError(f"shrink_px: expected a value >= 0, got {shrink_px!r}")
-    base = params or ContactParams()
-    detector = ContactDetector(reference, replace(base, method="difference", calibration=None),
-                               mm_per_px=mm_per_px)
+    base = (params or ContactParams()).model_copy(update={"method": "difference", "calibration": None})
+    detector = ContactDetector(reference, base, mm_per_px=mm_per_px)
     rng = np.random.default_rng(seed)
     circles: list[PressCircle] = []
     inputs: list[np.ndarray] = []

@@ -14,7 +14,7 @@ Conventions:
   the real cell and in the simulated one (fault injection raises the same types).
 """
 
-from bt_gripper.fields import ConfigFieldError, FieldReader, check_number
+from bt_gripper.fields import ConfigFieldError
 
 from .errors import (
     DeviceDisconnectedError,
@@ -37,8 +37,6 @@ from .values import (
     Pose,
     SafetyState,
     TactileFrame,
-    named_poses,
-    read_pose,
 )
 
 __all__ = [
@@ -51,7 +49,6 @@ __all__ = [
     "Devices",
     "EmergencyStopError",
     "EventListener",
-    "FieldReader",
     "FingerActuators",
     "FingerReading",
     "FingerState",
@@ -69,7 +66,4 @@ __all__ = [
     "TactileFrame",
     "TactileSensor",
     "TactileSensorWrapper",
-    "check_number",
-    "named_poses",
-    "read_pose",
 ]

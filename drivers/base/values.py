@@ -6,14 +6,10 @@ Units are in the names; every timestamp is tree time in seconds from the runner'
 from __future__ import annotations
 
 import enum
-import math
-from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any, NamedTuple
+from typing import NamedTuple
 
 import numpy as np
-
-from bt_gripper.fields import REQUIRED, ConfigFieldError, FieldReader
 
 
 class Pose(NamedTuple):
@@ -34,21 +30,6 @@ class Pose(NamedTuple):
     def as_list(self) -> list[float]:
         """Returns ``[x_mm, y_mm, z_mm, rx_deg, ry_deg, rz_deg]`` as plain floats."""
         return [float(v) for v in self]
-
-    @classmethod
-    def from_sequence(cls, values: Sequence[float], *, key: str = "pose") -> Pose:
-        """Builds a pose from six numbers; raises ConfigFieldError (at ``key``) otherwise."""
-        if isinstance(values, (str, bytes)) or not isinstance(values, Sequence):
-            raise ConfigFieldError(key, f"expected a list of 6 numbers, got {values!r}")
-        if len(values) != 6:
-            raise ConfigFieldError(key, f"expected 6 numbers [x_mm, y_mm, z_mm, rx_deg, ry_deg, "
-                                         f"rz_deg], got {len(values)}")
-        out: list[float] = []
-        for i, v in enumerate(values):
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-                raise ConfigFieldError(f"{key}[{i}]", f"expected a finite number, got {v!r}")
-            out.append(float(v))
-        return cls(*out)
 
 
 class SafetyState(enum.Enum):
@@ -157,17 +138,3 @@ class TactileFrame:
     image: np.ndarray
     timestamp_s: float
     frame_number: int
-
-
-def read_pose(reader: FieldReader, name: str, default: Any = REQUIRED) -> Pose:
-    """The pose list ``[x_mm, y_mm, z_mm, rx_deg, ry_deg, rz_deg]`` at field ``name``."""
-    return Pose.from_sequence(reader.raw(name, default), key=reader.key(name))
-
-
-def named_poses(config: Any) -> dict[str, Pose]:
-    """The named poses under ``poses:`` of the whole config, validated (key ``poses.NAME``)."""
-    root = FieldReader(config, "")
-    if not root.has("poses"):
-        return {}
-    reader = root.child("poses")
-    return {str(name): read_pose(reader, str(name)) for name in reader.mapping}

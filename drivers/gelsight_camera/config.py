@@ -2,75 +2,60 @@
 
 from __future__ import annotations
 
-from collections.abc import Mapping
-from dataclasses import dataclass, field
-from typing import Any
+from typing import Annotated, Any
 
-from drivers.base import ConfigFieldError, FieldReader
+from pydantic import AfterValidator, WithJsonSchema
+
+from bt_gripper.sections import Field, Flag, Integer, Number, Section, shown
 from drivers.frame_health import FrameHealthConfig
 
 
-@dataclass(frozen=True)
-class GelSightConfig:
-    """Everything the camera driver needs; see configs/hardware.yaml for each field."""
+def _source(value: Any) -> str | int:
+    if isinstance(value, bool) or not isinstance(value, (int, str)) or value == "" or (
+            isinstance(value, int) and value < 0):
+        raise ValueError(f"expected a device index >= 0, a /dev/v4l/by-id name, a video file or a "
+                         f"folder, got {shown(value)}")
+    return value
 
-    source: str | int
-    width_px: int = 320
-    height_px: int = 240
-    crop_fraction: float = 0.15
-    crop_extra_top_px: int = 0
-    discard_frames: int = 10
-    fps: float = 25.0
-    mm_per_px: float = 0.0634
-    stale_after_s: float = 0.25
-    open_timeout_s: float = 5.0
-    max_read_failures: int = 25
-    loop: bool = False
-    pace: bool = True
-    fourcc: str | None = "MJPG"
-    capture_width_px: int | None = None
-    capture_height_px: int | None = None
-    frame_health: FrameHealthConfig = field(default_factory=FrameHealthConfig)
 
-    FIELDS = ("source", "width_px", "height_px", "crop_fraction", "crop_extra_top_px",
-              "discard_frames", "fps", "mm_per_px", "stale_after_s", "open_timeout_s",
-              "max_read_failures", "loop", "pace", "fourcc", "capture_width_px",
-              "capture_height_px", "frame_health")
+def _fourcc(value: Any) -> str | None:
+    if value is not None and (not isinstance(value, str) or len(value) != 4):
+        raise ValueError(f"expected 4 characters, got {shown(value)}")
+    return value
 
-    @classmethod
-    def from_mapping(cls, mapping: Mapping[str, Any] | None,
-                     key: str = "real.tactile") -> GelSightConfig:
-        """Parses the section; raises ConfigFieldError naming the dotted key on bad values."""
-        s = FieldReader(mapping, key)
-        s.reject_unknown(cls.FIELDS)
-        d = cls(source=0)
-        raw_source = s.mapping.get("source")
-        if isinstance(raw_source, bool) or not isinstance(raw_source, (int, str)) or (
-                isinstance(raw_source, int) and raw_source < 0) or raw_source == "":
-            raise ConfigFieldError(s.key("source"), "expected a device index >= 0, a "
-                                    f"/dev/v4l/by-id name, a video file or a folder, got "
-                                    f"{raw_source!r}")
-        fourcc = s.mapping.get("fourcc", d.fourcc)
-        if fourcc is not None and (not isinstance(fourcc, str) or len(fourcc) != 4):
-            raise ConfigFieldError(s.key("fourcc"), f"expected 4 characters, got {fourcc!r}")
-        return cls(
-            source=raw_source,
-            width_px=s.integer("width_px", d.width_px, ge=16, le=4096),
-            height_px=s.integer("height_px", d.height_px, ge=16, le=4096),
-            crop_fraction=s.number("crop_fraction", d.crop_fraction, ge=0, lt=0.5),
-            crop_extra_top_px=s.integer("crop_extra_top_px", d.crop_extra_top_px, ge=0),
-            discard_frames=s.integer("discard_frames", d.discard_frames, ge=0),
-            fps=s.number("fps", d.fps, gt=0, le=240),
-            mm_per_px=s.number("mm_per_px", d.mm_per_px, gt=0),
-            stale_after_s=s.number("stale_after_s", d.stale_after_s, gt=0),
-            open_timeout_s=s.number("open_timeout_s", d.open_timeout_s, gt=0),
-            max_read_failures=s.integer("max_read_failures", d.max_read_failures, ge=1),
-            loop=s.boolean("loop", d.loop),
-            pace=s.boolean("pace", d.pace),
-            fourcc=fourcc,
-            capture_width_px=(s.integer("capture_width_px", ge=1)
-                              if s.has("capture_width_px") else None),
-            capture_height_px=(s.integer("capture_height_px", ge=1)
-                               if s.has("capture_height_px") else None),
-            frame_health=FrameHealthConfig.from_reader(s.child("frame_health", optional=True)),
-        )
+
+class GelSightConfig(Section):
+    """Everything the camera driver needs (``real.tactile``; configs/hardware.yaml has the cell's)."""
+
+    source: Annotated[Any, AfterValidator(_source),
+                      WithJsonSchema({"anyOf": [{"type": "string", "minLength": 1},
+                                                {"type": "integer", "minimum": 0}]})] = Field(
+        description="the camera: a /dev/v4l/by-id name fragment (the -video-index0 node is picked), "
+        "a /dev path, a device index, or a video file or image folder to replay")
+    width_px: Integer = Field(320, ge=16, le=4096, description="delivered frame width")
+    height_px: Integer = Field(240, ge=16, le=4096, description="delivered frame height")
+    crop_fraction: Number = Field(0.15, ge=0, lt=0.5, description="cut from each border before "
+                                  "resizing (legacy SDK: 1/7)")
+    crop_extra_top_px: Integer = Field(0, ge=0, description="extra rows cut at the top (legacy "
+                                       "SDK: 2)")
+    discard_frames: Integer = Field(10, ge=0, description="dark frames after opening, dropped")
+    fps: Number = Field(25.0, gt=0, le=240, description="nominal frame rate (Linux V4L2 delivers "
+                        "about 18-25)")
+    mm_per_px: Number = Field(0.0634, gt=0, description="gel millimetres per pixel of a delivered "
+                              "frame")
+    stale_after_s: Number = Field(0.25, gt=0, description="frame age beyond which latest() fails "
+                                  "(StaleSensorError)")
+    open_timeout_s: Number = Field(5.0, gt=0, description="the first frame must arrive by then")
+    max_read_failures: Integer = Field(25, ge=1, description="consecutive failed reads that count "
+                                       "as unplugged")
+    loop: Flag = Field(False, description="recordings: start again at the end (false: stall there)")
+    pace: Flag = Field(True, description="recordings: deliver at fps (false: as fast as decoded)")
+    fourcc: Annotated[Any, AfterValidator(_fourcc),
+                      WithJsonSchema({"type": ["string", "null"], "minLength": 4,
+                                      "maxLength": 4})] = Field(
+        "MJPG", description="capture format asked of the camera (`null`: its own)")
+    capture_width_px: Integer | None = Field(None, ge=1, description="capture size asked of the "
+                                             "camera (`null`: its own; the Mini ignores it)")
+    capture_height_px: Integer | None = Field(None, ge=1, description="likewise for the height")
+    frame_health: FrameHealthConfig = Field(default_factory=FrameHealthConfig,
+                                            description="camera faults (drivers/frame_health.py)")

@@ -13,7 +13,7 @@ from __future__ import annotations
 import logging
 import threading
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Callable
 from typing import Any
 
 import cv2
@@ -60,11 +60,6 @@ class GelSightMini(FaultReporter, TactileSensor):
         self._ended = False
         self.raw_shape: tuple[int, ...] | None = None
 
-    @classmethod
-    def from_config(cls, mapping: Mapping[str, Any] | None, *, now: Callable[[], float],
-                    key: str = "real.tactile") -> GelSightMini:
-        """Builds the driver from its config section (no I/O)."""
-        return cls(GelSightConfig.from_mapping(mapping, key), now=now)
 
     # ------------------------------------------------------------------ interface
 

@@ -2,140 +2,130 @@
 
 from __future__ import annotations
 
-from collections.abc import Mapping
-from dataclasses import dataclass
-from typing import Any
+from typing import Literal
 
-from drivers.base import ConfigFieldError, FieldReader
+from pydantic import model_validator
+
+from bt_gripper.sections import ConfigFieldError, Field, Integer, Number, Section, Text, refuse
 from drivers.maestro.calibration import LinearCalibration, ServoCalibration
 from drivers.maestro.protocol import MAX_CHANNEL
 
 
-@dataclass(frozen=True)
-class FingerChannels:
+class LinearPulses(Section):
+    """An L12-R's pulses: retracted, extended, and the stroke between them."""
+
+    min_us: Number = Field(1000.0, gt=0, description="pulse of the retracted actuator, us")
+    max_us: Number = Field(2000.0, gt=0, description="pulse of the extended actuator, us (more "
+                           "than min_us)")
+    stroke_mm: Number = Field(30.0, gt=0, description="actuator stroke between those pulses, mm")
+
+    @model_validator(mode="after")
+    def _ordered(self) -> LinearPulses:
+        if self.max_us <= self.min_us:
+            raise ConfigFieldError("max_us", f"expected a number > {self.min_us:g}, got {self.max_us:g}")
+        return self
+
+
+class ServoPulses(Section):
+    """An RDS3235's pulses: its 0 deg pulse, slope and mounting direction."""
+
+    centre_us: Number = Field(1500.0, gt=0, description="servo pulse at 0 deg, us")
+    us_per_deg: Number = Field(10.4, gt=0, description="pulse change per degree")
+    sign: Literal[1, -1] = Field(1, description="direction (`-1` for a mirrored mounting)")
+
+
+class FingerChannels(Section):
     """One finger: Maestro channels and calibrations of its L12-R and its servo."""
 
-    linear_channel: int
-    rotation_channel: int
-    linear: LinearCalibration
-    rotation: ServoCalibration
+    linear_channel: Integer = Field(0, ge=0, le=MAX_CHANNEL, description="Maestro channel of the "
+                                    "finger's L12-R (left 0, right 1)")
+    rotation_channel: Integer = Field(2, ge=0, le=MAX_CHANNEL, description="Maestro channel of the "
+                                      "finger's RDS3235 (left 2, right 3)")
+    linear: LinearPulses = Field(default_factory=LinearPulses, description="the actuator's pulses "
+                                 "(calibrate per unit)")
+    rotation: ServoPulses = Field(default_factory=ServoPulses, description="the servo's pulses")
+
+    @property
+    def linear_calibration(self) -> LinearCalibration:
+        p = self.linear
+        return LinearCalibration(p.min_us, p.max_us, p.stroke_mm)
 
 
-@dataclass(frozen=True)
-class MaestroConfig:
-    """Everything the finger driver needs; see configs/hardware.yaml for each field."""
+class RightFingerChannels(FingerChannels):
+    """The right finger: as the left, on channels 1 and 3 by default."""
 
-    port: str
-    left: FingerChannels
-    right: FingerChannels
-    baudrate: int = 115200
-    io_timeout_s: float = 0.2
-    poll_hz: float = 10.0
-    linear_speed_mm_s: float = 12.0
-    rotation_speed_deg_s: float = 260.0
-    channel_min_us: float = 992.0
-    channel_max_us: float = 2000.0
-    maestro_speed: int = 0
-    maestro_acceleration: int = 0
-    initial_mm: float = 0.0
-    initial_deg: float = 0.0
-    tolerance_mm: float = 0.1
-    tolerance_deg: float = 0.5
+    linear_channel: Integer = Field(1, ge=0, le=MAX_CHANNEL, description="Maestro channel of the "
+                                    "finger's L12-R")
+    rotation_channel: Integer = Field(3, ge=0, le=MAX_CHANNEL, description="Maestro channel of the "
+                                      "finger's RDS3235")
 
-    FIELDS = (
-        "port", "left", "right", "baudrate", "io_timeout_s", "poll_hz", "linear_speed_mm_s",
-        "rotation_speed_deg_s", "channel_min_us", "channel_max_us", "maestro_speed",
-        "maestro_acceleration", "initial_mm", "initial_deg", "tolerance_mm", "tolerance_deg",
-        "limit_deg",
-    )
 
-    @classmethod
-    def from_mapping(cls, mapping: Mapping[str, Any] | None,
-                     key: str = "real.fingers") -> MaestroConfig:
-        """Parses the section; raises ConfigFieldError naming the dotted key on bad values."""
-        s = FieldReader(mapping, key)
-        s.reject_unknown(cls.FIELDS)
-        d = cls(port="", left=_default_finger(0, 2), right=_default_finger(1, 3))
-        limit_deg = s.number("limit_deg", 45.0, gt=0, le=135)
-        channel_min_us = s.number("channel_min_us", d.channel_min_us, gt=0)
-        channel_max_us = s.number("channel_max_us", d.channel_max_us, gt=channel_min_us)
-        fingers = {}
-        for side, default in (("left", d.left), ("right", d.right)):
-            fingers[side] = _parse_finger(s.child(side, optional=True), default, limit_deg,
-                                          (channel_min_us, channel_max_us))
-        channels = [fingers["left"].linear_channel, fingers["left"].rotation_channel,
-                    fingers["right"].linear_channel, fingers["right"].rotation_channel]
+class MaestroConfig(Section):
+    """Everything the finger driver needs (``real.fingers``; hardware.yaml has the cell's)."""
+
+    port: Text = Field(description="the Maestro's Command Port (a device path, "
+                       "/dev/serial/by-id/..., or a pyserial URL)")
+    left: FingerChannels = Field(default_factory=FingerChannels, description="the left finger's "
+                                 "channels and pulses")
+    right: RightFingerChannels = Field(default_factory=RightFingerChannels,
+                                       description="the right finger's channels and pulses")
+    baudrate: Integer = Field(115200, ge=1, description="serial rate (ignored in USB Dual Port "
+                              "mode)")
+    io_timeout_s: Number = Field(0.2, gt=0, description="deadline of every write and every reply")
+    poll_hz: Number = Field(10.0, gt=0, le=200, description="error-register and pulse polling rate")
+    limit_deg: Number = Field(45.0, gt=0, le=135, description="servo working range, +- this angle")
+    linear_speed_mm_s: Number = Field(12.0, gt=0, description="L12-R speed for the position "
+                                      "estimate (100:1 gearing)")
+    rotation_speed_deg_s: Number = Field(260.0, gt=0, description="RDS3235 loaded speed for the "
+                                         "angle estimate")
+    channel_min_us: Number = Field(992.0, gt=0, description="the Maestro's channel Min (it limits "
+                                   "targets to it)")
+    channel_max_us: Number = Field(2000.0, gt=0, description="the Maestro's channel Max (widen "
+                                   "both in Control Center)")
+    maestro_speed: Integer = Field(0, ge=0, le=0x3FFF, description="the Maestro's speed limit, "
+                                   "(0.25 us)/(10 ms); 0 = none")
+    maestro_acceleration: Integer = Field(0, ge=0, le=255, description="the Maestro's "
+                                          "acceleration limit, 0-255; 0 = none")
+    initial_mm: Number = Field(0.0, ge=0, description="extension commanded at connect")
+    initial_deg: Number = Field(0.0, description="angle commanded at connect (within +-limit_deg)")
+    tolerance_mm: Number = Field(0.1, gt=0, description="is_moving() is false within this of the "
+                                 "target")
+    tolerance_deg: Number = Field(0.5, gt=0, description="likewise for the angles")
+
+    def servo(self, side: str) -> ServoCalibration:
+        """The servo calibration of finger ``side`` (``left`` or ``right``)."""
+        p = getattr(self, side).rotation
+        return ServoCalibration(p.centre_us, p.us_per_deg, p.sign, self.limit_deg)
+
+    @model_validator(mode="after")
+    def _consistent(self) -> MaestroConfig:
+        found: list[tuple[str, str]] = []
+        if self.channel_max_us <= self.channel_min_us:
+            found.append(("channel_max_us", f"expected a number > {self.channel_min_us:g}, got "
+                                            f"{self.channel_max_us:g}"))
+        if not -self.limit_deg <= self.initial_deg <= self.limit_deg:
+            found.append(("initial_deg", f"expected a number in [{-self.limit_deg:g}, "
+                                         f"{self.limit_deg:g}], got {self.initial_deg:g}"))
+        channels = [self.left.linear_channel, self.left.rotation_channel,
+                    self.right.linear_channel, self.right.rotation_channel]
         if len(set(channels)) != 4:
-            raise ConfigFieldError(s.key("left"), f"the four actuators need four different "
-                                                   f"channels, got {channels}")
-        config = cls(
-            port=s.string("port"),
-            left=fingers["left"],
-            right=fingers["right"],
-            baudrate=s.integer("baudrate", d.baudrate, ge=1),
-            io_timeout_s=s.number("io_timeout_s", d.io_timeout_s, gt=0),
-            poll_hz=s.number("poll_hz", d.poll_hz, gt=0, le=200),
-            linear_speed_mm_s=s.number("linear_speed_mm_s", d.linear_speed_mm_s, gt=0),
-            rotation_speed_deg_s=s.number("rotation_speed_deg_s", d.rotation_speed_deg_s, gt=0),
-            channel_min_us=channel_min_us,
-            channel_max_us=channel_max_us,
-            maestro_speed=s.integer("maestro_speed", d.maestro_speed, ge=0, le=0x3FFF),
-            maestro_acceleration=s.integer("maestro_acceleration", d.maestro_acceleration, ge=0,
-                                           le=255),
-            initial_mm=s.number("initial_mm", d.initial_mm, ge=0),
-            initial_deg=s.number("initial_deg", d.initial_deg, ge=-limit_deg, le=limit_deg),
-            tolerance_mm=s.number("tolerance_mm", d.tolerance_mm, gt=0),
-            tolerance_deg=s.number("tolerance_deg", d.tolerance_deg, gt=0),
-        )
+            found.append(("left", f"the four actuators need four different channels, got {channels}"))
+        lo, hi = self.channel_min_us, self.channel_max_us
         for side in ("left", "right"):
-            stroke = getattr(config, side).linear.stroke_mm
-            if config.initial_mm > stroke:
-                raise ConfigFieldError(s.key("initial_mm"), f"{config.initial_mm} exceeds the "
-                                                             f"{side} stroke of {stroke:g} mm")
-        return config
-
-
-def _default_finger(linear_channel: int, rotation_channel: int) -> FingerChannels:
-    return FingerChannels(linear_channel, rotation_channel, LinearCalibration(),
-                          ServoCalibration())
-
-
-def _parse_finger(s: FieldReader, default: FingerChannels, limit_deg: float,
-                  window_us: tuple[float, float]) -> FingerChannels:
-    s.reject_unknown(("linear_channel", "rotation_channel", "linear", "rotation"))
-    lin_s, rot_s = s.child("linear", optional=True), s.child("rotation", optional=True)
-    lin_s.reject_unknown(("min_us", "max_us", "stroke_mm"))
-    rot_s.reject_unknown(("centre_us", "us_per_deg", "sign"))
-    min_us = lin_s.number("min_us", default.linear.min_us, gt=0)
-    linear = LinearCalibration(
-        min_us=min_us,
-        max_us=lin_s.number("max_us", default.linear.max_us, gt=min_us),
-        stroke_mm=lin_s.number("stroke_mm", default.linear.stroke_mm, gt=0),
-    )
-    sign = rot_s.integer("sign", default.rotation.sign)
-    if sign not in (1, -1):
-        raise ConfigFieldError(rot_s.key("sign"), f"expected 1 or -1, got {sign}")
-    rotation = ServoCalibration(
-        centre_us=rot_s.number("centre_us", default.rotation.centre_us, gt=0),
-        us_per_deg=rot_s.number("us_per_deg", default.rotation.us_per_deg, gt=0),
-        sign=sign,
-        limit_deg=limit_deg,
-    )
-    lo, hi = window_us
-    # The Maestro silently limits targets to the channel window: a calibration that needs
-    # pulses outside it would move the part less than commanded, so refuse it here.
-    for name, pulse in (("linear.min_us", linear.min_us), ("linear.max_us", linear.max_us),
-                        ("rotation (-limit_deg)", rotation.to_us(-limit_deg)),
-                        ("rotation (+limit_deg)", rotation.to_us(limit_deg))):
-        if not lo <= pulse <= hi:
-            raise ConfigFieldError(s.key(name.split(" ")[0]),
-                                    f"needs a {pulse:g} us pulse, outside the Maestro channel "
-                                    f"window [{lo:g}, {hi:g}] us (channel_min_us/max_us)")
-    return FingerChannels(
-        linear_channel=s.integer("linear_channel", default.linear_channel, ge=0,
-                                 le=MAX_CHANNEL),
-        rotation_channel=s.integer("rotation_channel", default.rotation_channel, ge=0,
-                                   le=MAX_CHANNEL),
-        linear=linear,
-        rotation=rotation,
-    )
+            finger: FingerChannels = getattr(self, side)
+            if self.initial_mm > finger.linear.stroke_mm:
+                found.append(("initial_mm", f"{self.initial_mm} exceeds the {side} stroke of "
+                                            f"{finger.linear.stroke_mm:g} mm"))
+            servo = self.servo(side)
+            # The Maestro silently limits targets to the channel window: a calibration that needs
+            # pulses outside it would move the part less than commanded, so refuse it here.
+            for name, pulse in (("linear", finger.linear.min_us), ("linear", finger.linear.max_us),
+                                ("rotation", servo.to_us(-self.limit_deg)),
+                                ("rotation", servo.to_us(self.limit_deg))):
+                if not lo <= pulse <= hi:
+                    found.append((f"{side}.{name}", f"needs a {pulse:g} us pulse, outside the "
+                                                    f"Maestro channel window [{lo:g}, {hi:g}] us "
+                                                    f"(channel_min_us/max_us)"))
+                    break
+        refuse(found)
+        return self

@@ -95,11 +95,6 @@ class MaestroFingers(FaultReporter, FingerActuators):
                                    config.rotation_speed_deg_s, start),
         }
 
-    @classmethod
-    def from_config(cls, mapping: Mapping[str, Any] | None, *, now: Callable[[], float],
-                    key: str = "real.fingers") -> MaestroFingers:
-        """Builds the driver from its config section (no I/O)."""
-        return cls(MaestroConfig.from_mapping(mapping, key), now=now, key=key)
 
     # ------------------------------------------------------------------ lifecycle
 
@@ -137,7 +132,7 @@ class MaestroFingers(FaultReporter, FingerActuators):
                     estimate.position = self._from_us(axis, pulse_qus / 4.0)
                 else:
                     full_s = (cfg.left.linear.stroke_mm / cfg.linear_speed_mm_s if
-                              axis.endswith("_mm") else 2 * cfg.left.rotation.limit_deg
+                              axis.endswith("_mm") else 2 * cfg.limit_deg
                               / cfg.rotation_speed_deg_s)
                     estimate.position = targets[axis]
                     estimate.settle_until_s = now_s + full_s
@@ -208,10 +203,10 @@ class MaestroFingers(FaultReporter, FingerActuators):
         side, unit = axis.split("_")
         finger: FingerChannels = getattr(self.config, side)
         if unit == "mm":
-            cal = finger.linear
+            cal = finger.linear_calibration
             limit, allowed = f"{self.key}.{side}.linear.stroke_mm", f"[0, {cal.stroke_mm:g}]"
         else:
-            cal = finger.rotation
+            cal = self.config.servo(side)
             limit = f"{self.key}.limit_deg"
             allowed = f"[{-cal.limit_deg:g}, {cal.limit_deg:g}]"
         if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(
@@ -230,7 +225,7 @@ class MaestroFingers(FaultReporter, FingerActuators):
     def _from_us(self, axis: str, pulse_us: float) -> float:
         side, unit = axis.split("_")
         finger: FingerChannels = getattr(self.config, side)
-        return (finger.linear if unit == "mm" else finger.rotation).from_us(pulse_us)
+        return (finger.linear_calibration if unit == "mm" else self.config.servo(side)).from_us(pulse_us)
 
     def _channels(self) -> dict[str, int]:
         cfg = self.config

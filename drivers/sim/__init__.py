@@ -9,35 +9,48 @@ the first tick comes whenever start-up ends). Readings are judged on the world's
 
 from __future__ import annotations
 
-import dataclasses
-from collections.abc import Callable, Mapping
-from typing import Any
+from collections.abc import Callable
+from typing import TYPE_CHECKING, Any
 
 from drivers.base import Devices
-from drivers.frame_health import FrameHealthGuard
-from drivers.sim.arm import SimArm
-from drivers.sim.config import parse_sim_config
-from drivers.sim.fingers import SimFingers
-from drivers.sim.gripper import SimGripper
-from drivers.sim.tactile import SimGelSight
-from drivers.sim.world import SimWorld
+
+if TYPE_CHECKING:
+    from drivers.sim.world import SimWorld
 
 __all__ = ["SimWorld", "build_devices"]
 
 
-def build_devices(config: Mapping[str, Any], *, now: Callable[[], float]) -> Devices:
-    """Builds the simulated world and its four devices from the whole config.
+def __getattr__(name: str) -> Any:
+    # The world is imported when a backend is built, not when a config section of the package
+    # (drivers.sim.config and its parts) is checked.
+    if name == "SimWorld":
+        from drivers.sim.world import SimWorld
+
+        return SimWorld
+    raise AttributeError(name)
+
+
+def build_devices(settings: Any, *, now: Callable[[], float]) -> Devices:
+    """Builds the simulated world and its four devices from the checked settings.
 
     ``now`` is accepted for the backend contract; the sim's time is the world's own, advanced
-    by ``step``. Raises ConfigFieldError for a bad ``sim``/``faults``/``poses`` value.
+    by ``step``.
     """
-    sim_config = parse_sim_config(config)
-    world = SimWorld(sim_config)
-    health = sim_config.tactile.frame_health
-    if sim_config.tactile.render.noise_sigma == 0:
+    from drivers.frame_health import FrameHealthGuard
+    from drivers.sim.arm import SimArm
+    from drivers.sim.config import sim_config
+    from drivers.sim.fingers import SimFingers
+    from drivers.sim.gripper import SimGripper
+    from drivers.sim.tactile import SimGelSight
+    from drivers.sim.world import SimWorld
+
+    config = sim_config(settings)
+    world = SimWorld(config)
+    health = config.tactile.frame_health
+    if config.tactile.noise_sigma == 0:
         # A noise-free synthetic camera repeats a still scene exactly: not a frozen stream.
-        health = dataclasses.replace(health, frozen_diff_grey=-1.0)
-    camera = SimGelSight(world, sim_config.tactile, seed=sim_config.seed)
+        health = health.model_copy(update={"frozen_diff_grey": -1.0})
+    camera = SimGelSight(world, config.tactile, seed=config.seed)
     return Devices(
         arm=SimArm(world),
         gripper=SimGripper(world),

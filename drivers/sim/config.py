@@ -1,108 +1,182 @@
-"""The simulated cell's configuration (``sim:`` of the config), parsed into frozen dataclasses.
+"""The simulated cell's configuration (``sim:`` of the config) as typed sections, and the
+world's view of it (:class:`SimConfig`: the sections with the seed, the faults, the named
+poses and the scene resolved).
 
-Every bad value raises :class:`drivers.base.ConfigFieldError` with its dotted key path.
+Every value is a fact of the simulated cell (geometry, physics, the sensor); the shipped ones,
+with their sources, are in ``configs/default.yaml`` (the one place they are written), except the
+camera's frame-health thresholds, shared with the real camera, whose defaults are in
+:class:`drivers.frame_health.FrameHealthConfig`.
 """
 
 from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Annotated, Any
 
-from drivers.base import ConfigFieldError, FieldReader, Pose, named_poses, read_pose
+from pydantic import model_validator
+
+from bt_gripper.sections import (
+    ConfigFieldError,
+    Field,
+    Flag,
+    Integer,
+    Number,
+    Pair,
+    Section,
+)
+from drivers.base import Pose
 from drivers.frame_health import FrameHealthConfig
-from drivers.sim.card.config import CardSimConfig, parse_card
-from drivers.sim.faults import FaultSpec, parse_faults
+from drivers.safety import PoseList, PoseRef
+from drivers.sim.card.config import CardSimConfig
+from drivers.sim.faults import FaultSpec
 from drivers.sim.gelsight import GelSightSimConfig
+from drivers.sim.scene import SceneEntry, SceneItem, object_types, resolve_object, scene_item
+
+Positive = Annotated[Number, Field(gt=0)]
 
 
-@dataclass(frozen=True)
-class ArmSimConfig:
+class ArmSimConfig(Section):
     """Arm model: start pose and the stand-ins used for joint moves."""
 
-    start_pose: Pose
-    joint_lever_mm: float = 500.0
-    tool_length_mm: float = 210.0
+    start_pose: PoseRef = Field(description="where the arm starts: a name under poses: or a pose "
+                                "list")
+    joint_lever_mm: Number = Field(gt=0, description="TCP mm per rad of joint motion in joint "
+                                   "moves (sim only)")
+    tool_length_mm: Number = Field(ge=0, description="flange to fingertip centre, for joint "
+                                   "moves' kinematics, mm")
 
 
-@dataclass(frozen=True)
-class GripperSimConfig:
+class GripperSimConfig(Section):
     """WSG model in script mode: sample-and-hold goals, first-order lag, speed limit."""
 
-    command_rate_hz: float = 25.0
-    lag_s: float = 0.04
-    max_speed_mm_s: float = 400.0
-    max_width_mm: float = 68.0
-    start_width_mm: float = 60.0
-    grasp_force_n: float = 20.0
+    command_rate_hz: Number = Field(gt=0, le=1000, description="script mode: the latest width "
+                                    "goal is sampled at this rate")
+    lag_s: Number = Field(ge=0, description="first-order time constant of the position loop")
+    max_speed_mm_s: Number = Field(gt=0, description="mechanical speed limit")
+    max_width_mm: Number = Field(gt=0, description="mechanical stroke")
+    start_width_mm: Number = Field(ge=0, description="opening at start (at most max_width_mm)")
+    grasp_force_n: Number = Field(gt=0, description="force limit while squeezing an object")
+
+    @model_validator(mode="after")
+    def _opening(self) -> GripperSimConfig:
+        if self.start_width_mm > self.max_width_mm:
+            raise ConfigFieldError("start_width_mm", f"expected a number in [0, {self.max_width_mm:g}], "
+                                                  f"got {self.start_width_mm:g}")
+        return self
 
 
-@dataclass(frozen=True)
-class FingerSimConfig:
+class FingerSimConfig(Section):
     """Rate-limited finger actuators (no feedback: the state is the model's estimate)."""
 
-    extension_speed_mm_s: float = 12.0
-    servo_speed_deg_s: float = 260.0
-    stroke_mm: float = 30.0
-    angle_range_deg: float = 180.0
-    """Total servo travel; the end stops are at +-half of it."""
+    extension_speed_mm_s: Number = Field(gt=0, description="L12-R linear actuator speed (100:1 "
+                                         "no-load)")
+    servo_speed_deg_s: Number = Field(gt=0, description="RDS3235 servo speed under load")
+    stroke_mm: Number = Field(gt=0, description="end stops of the linear actuators")
+    angle_range_deg: Number = Field(gt=0, le=360, description="total servo travel: end stops at "
+                                    "+- half of it")
 
 
-@dataclass(frozen=True)
-class ContactSimConfig:
+class ContactSimConfig(Section):
     """Series springs of gel, pad and object that split a squeeze into gel indentation."""
 
-    gel_stiffness_n_per_mm: float = 15.0
-    pad_stiffness_n_per_mm: float = 25.0
-    gel_max_indent_mm: float = 1.5
+    gel_stiffness_n_per_mm: Number = Field(gt=0, description="GelSight gel, linear approximation")
+    pad_stiffness_n_per_mm: Number = Field(gt=0, description="soft dummy pad on the right finger")
+    gel_max_indent_mm: Number = Field(gt=0, description="gel thickness: indentation saturates here")
 
 
-@dataclass(frozen=True)
-class TactileSimConfig:
+class TactileSimConfig(Section):
     """Synthetic GelSight Mini stream."""
 
-    fps: float = 25.0
-    dark_frames: int = 10
-    stale_after_s: float = 0.2
-    render: GelSightSimConfig = field(default_factory=GelSightSimConfig)
-    frame_health: FrameHealthConfig = field(default_factory=FrameHealthConfig)
+    fps: Number = Field(gt=0, le=1000, description="frame rate of the simulated GelSight Mini")
+    resolution_px: tuple[Annotated[Integer, Field(ge=8)], Annotated[Integer, Field(ge=8)]] = Field(
+        description="delivered frame size [width, height]")
+    mm_per_px: Number = Field(gt=0, description="gel millimetres per pixel")
+    dark_frames: Integer = Field(ge=0, description="black frames right after start, as the real "
+                                 "sensor sends")
+    stale_after_s: Number = Field(gt=0, description="frame age beyond which reading the sensor "
+                                  "fails (StaleSensorError)")
+    noise_sigma: Number = Field(ge=0, le=50, description="image noise, grey levels (like the real "
+                                "sensor)")
+    markers: Flag = Field(description="draw dark marker dots on the gel")
+    frame_health: FrameHealthConfig = Field(default_factory=FrameHealthConfig,
+                                            description="camera faults (drivers/frame_health.py)")
+
+    @property
+    def render(self) -> GelSightSimConfig:
+        """The image model's settings."""
+        width, height = self.resolution_px
+        return GelSightSimConfig(width_px=width, height_px=height, mm_per_px=self.mm_per_px,
+                                 noise_sigma=self.noise_sigma, markers=self.markers)
 
 
-@dataclass(frozen=True)
-class BinConfig:
+class BinConfig(Section):
     """Open bin standing on the table, partly filled with rice."""
 
-    center_mm: tuple[float, float] = (-400.0, -500.0)
-    size_mm: tuple[float, float, float] = (135.0, 112.0, 55.0)
-    wall_mm: float = 2.0
-    rice_depth_mm: float = 30.0
+    center_mm: Pair = Field(description="centre of the bin's floor (x, y), base frame")
+    size_mm: tuple[Positive, Positive, Positive] = Field(description="inner length (x), width (y) "
+                                                         "and height")
+    wall_mm: Number = Field(gt=0, description="wall and floor thickness")
+    rice_depth_mm: Number = Field(ge=0, description="rice height above the floor (at most the "
+                                  "bin's height)")
+
+    @model_validator(mode="after")
+    def _fits(self) -> BinConfig:
+        if self.rice_depth_mm > self.size_mm[2]:
+            raise ConfigFieldError("rice_depth_mm", f"expected a number in [0, {self.size_mm[2]:g}], "
+                                                 f"got {self.rice_depth_mm:g}")
+        return self
 
 
-_READER_POSE = Pose(-150.0, -300.0, 60.0, 0.0, 0.0, 0.0)
-
-
-@dataclass(frozen=True)
-class CardReaderConfig:
+class CardReaderConfig(Section):
     """Card reader block with a slot opening at ``pose`` (rz turns the slot about z)."""
 
-    pose: Pose = _READER_POSE
-    slot_mm: tuple[float, float] = (56.0, 1.5)
-    body_mm: tuple[float, float, float] = (90.0, 30.0, 60.0)
+    pose: PoseList = Field(description="centre of the reader's slot opening; rz turns the slot")
+    slot_mm: tuple[Positive, Positive] = Field(description="slot length (along the reader's x) "
+                                               "and width")
+    body_mm: tuple[Positive, Positive, Positive] = Field(description="size of the reader block "
+                                                         "below the opening (x, y, z)")
+
+    @model_validator(mode="after")
+    def _fits(self) -> CardReaderConfig:
+        slot, body = self.slot_mm, self.body_mm
+        if slot[0] >= body[0] or slot[1] >= body[1]:
+            raise ConfigFieldError("slot_mm", f"the slot {list(slot)} must fit inside the body "
+                                           f"{list(body[:2])}")
+        return self
 
 
-@dataclass(frozen=True)
-class CellConfig:
+class CellConfig(Section):
     """Static geometry of the cell."""
 
-    table_z_mm: float = 0.0
-    collision_margin_mm: float = 2.0
-    bin: BinConfig = field(default_factory=BinConfig)
-    card_reader: CardReaderConfig = field(default_factory=CardReaderConfig)
+    table_z_mm: Number = Field(description="table plane in the base frame")
+    collision_margin_mm: Number = Field(ge=0, description="penetration into a solid that trips a "
+                                        "protective stop")
+    bin: BinConfig
+    card_reader: CardReaderConfig
+
+
+class SimSection(Section):
+    """The simulated cell (``sim:``; used with ``backend: sim``)."""
+
+    arm: ArmSimConfig
+    gripper: GripperSimConfig
+    fingers: FingerSimConfig
+    contact: ContactSimConfig
+    tactile: TactileSimConfig
+    cell: CellConfig
+    card: CardSimConfig = Field(description="the card of the card task (configs/card.yaml)")
+    scene: list[SceneEntry] = Field(description="further scene objects, e.g. "
+                                    "`[{type: sphere, radius_mm: 8}]`")
+    object: str | None = Field(description="the object buried in the bin (`--object NAME`; "
+                               "`none` leaves the bin empty): an entry of `objects:` or a scene "
+                               "type")
 
 
 @dataclass(frozen=True)
 class SimConfig:
-    """Everything the simulated world needs."""
+    """Everything the simulated world needs: the ``sim:`` sections, with the start pose, the
+    scene (``sim.object`` included) and the named poses resolved, the seed and the faults."""
 
     seed: int
     arm: ArmSimConfig
@@ -111,191 +185,62 @@ class SimConfig:
     contact: ContactSimConfig
     tactile: TactileSimConfig
     cell: CellConfig
-    scene: tuple[Mapping[str, Any], ...] = ()
+    card: CardSimConfig
+    scene: tuple[SceneItem, ...] = ()
     faults: tuple[FaultSpec, ...] = ()
     poses: Mapping[str, Pose] = field(default_factory=dict)
-    # --- card task hook (drivers/sim/card): the card fixture's parameters, sim.card
-    card: CardSimConfig = field(default_factory=CardSimConfig)
 
 
-def parse_sim_config(config: Mapping[str, Any]) -> SimConfig:
-    """Parses ``seed``, ``poses``, ``faults`` and ``sim`` of the whole config."""
-    root = FieldReader(config, "")
-    seed = root.integer("seed", 0, ge=0)
-    poses = named_poses(config)
-    faults = tuple(parse_faults(root.raw("faults", []) or [], "faults"))
-    sim = root.child("sim", optional=True)
-    cfg = SimConfig(
-        seed=seed,
-        arm=_arm(sim.child("arm", optional=True), poses),
-        gripper=_gripper(sim.child("gripper", optional=True)),
-        fingers=_fingers(sim.child("fingers", optional=True)),
-        contact=_contact(sim.child("contact", optional=True)),
-        tactile=_tactile(sim.child("tactile", optional=True)),
-        cell=_cell(sim.child("cell", optional=True)),
-        scene=_scene(sim, config),
-        faults=faults,
-        poses=poses,
-        card=parse_card(sim.child("card", optional=True)),  # card task hook
-    )
-    sim.finish()
-    _check_media(root, cfg.cell)
-    return cfg
+def sim_config(settings: Any) -> SimConfig:
+    """The world's configuration from checked settings (``seed``, ``faults``, ``poses``, ``sim``,
+    ``objects``, ``media``: see :class:`drivers.factory.RobotSettings`)."""
+    sim: SimSection = settings.sim
+    item = object_item(settings)
+    start = sim.arm.start_pose
+    arm = sim.arm.model_copy(update={"start_pose": settings.poses[start] if isinstance(start, str)
+                                     else start})
+    return SimConfig(seed=settings.seed, arm=arm, gripper=sim.gripper, fingers=sim.fingers,
+                     contact=sim.contact, tactile=sim.tactile, cell=sim.cell, card=sim.card,
+                     scene=(*sim.scene, *([item] if item is not None else [])),
+                     faults=tuple(settings.faults), poses=dict(settings.poses))
 
 
-def _check_media(root: FieldReader, cell: CellConfig) -> None:
-    """``media.surface_z_mm`` (what the skills take as the rice surface) must match the bin."""
-    if not root.has("media"):
-        return
-    media = FieldReader(root.raw("media") or {}, "media")
-    if not media.has("surface_z_mm"):
-        return
-    surface = media.number("surface_z_mm")
-    b = cell.bin
+def object_item(settings: Any) -> SceneItem | None:
+    """``sim.object`` as a scene item (None for ``none``); ConfigFieldError if nothing knows it."""
+    name = settings.sim.object
+    if name is None or name == "none":
+        return None
+    if not name:
+        raise ConfigFieldError("sim.object", f"expected a scene object type name, got {name!r}")
+    resolved = resolve_object(settings, name)
+    if resolved is not None:
+        return resolved
+    if name not in object_types():
+        catalogue = ", ".join(sorted(settings.objects)) or "none"
+        raise ConfigFieldError("sim.object", f"unknown object {name!r}; catalogue (objects:): "
+                                          f"{catalogue}; scene types: {', '.join(object_types())}")
+    return scene_item({"type": name})
+
+
+def sim_problems(settings: Any) -> list[tuple[str, str]]:
+    """What the simulated cell refuses across sections: an unknown start pose or object, and a
+    rice surface (``media.surface_z_mm``, what the skills use) away from the simulated bin's."""
+    out: list[tuple[str, str]] = []
+    sim: SimSection = settings.sim
+    start = sim.arm.start_pose
+    if isinstance(start, str) and start not in settings.poses:
+        out.append(("sim.arm.start_pose", f"unknown pose {start!r} (poses: "
+                                          f"{', '.join(settings.poses) or 'none'})"))
+    try:
+        object_item(settings)
+    except ConfigFieldError as exc:
+        out.append((exc.key, exc.message))
+    cell, b = sim.cell, sim.cell.bin
+    surface = settings.media.surface_z_mm
     sim_surface = cell.table_z_mm + b.wall_mm + b.rice_depth_mm
     if abs(surface - sim_surface) > 1.0:
-        raise ConfigFieldError(media.key("surface_z_mm"),
-                                f"{surface:g} mm does not match the simulated bin's rice "
-                                f"surface at {sim_surface:g} mm (sim.cell: table_z_mm + "
-                                f"bin.wall_mm + bin.rice_depth_mm); allowed difference 1 mm")
-
-
-def _arm(r: FieldReader, poses: Mapping[str, Pose]) -> ArmSimConfig:
-    start = r.raw("start_pose", "home")
-    if isinstance(start, str):
-        if start not in poses:
-            raise ConfigFieldError(r.key("start_pose"),
-                                    f"unknown pose {start!r} (poses: {', '.join(poses) or 'none'})")
-        pose = poses[start]
-    else:
-        pose = read_pose(r, "start_pose")
-    d = ArmSimConfig(pose)
-    out = ArmSimConfig(pose, r.number("joint_lever_mm", d.joint_lever_mm, gt=0),
-                       r.number("tool_length_mm", d.tool_length_mm, ge=0))
-    r.finish()
+        out.append(("media.surface_z_mm", f"{surface:g} mm does not match the simulated bin's rice "
+                                          f"surface at {sim_surface:g} mm (sim.cell: table_z_mm + "
+                                          f"bin.wall_mm + bin.rice_depth_mm); allowed difference "
+                                          f"1 mm"))
     return out
-
-
-def _gripper(r: FieldReader) -> GripperSimConfig:
-    d = GripperSimConfig()
-    max_width = r.number("max_width_mm", d.max_width_mm, gt=0)
-    out = GripperSimConfig(
-        command_rate_hz=r.number("command_rate_hz", d.command_rate_hz, gt=0, le=1000),
-        lag_s=r.number("lag_s", d.lag_s, ge=0),
-        max_speed_mm_s=r.number("max_speed_mm_s", d.max_speed_mm_s, gt=0),
-        max_width_mm=max_width,
-        start_width_mm=r.number("start_width_mm", d.start_width_mm, ge=0, le=max_width),
-        grasp_force_n=r.number("grasp_force_n", d.grasp_force_n, gt=0),
-    )
-    r.finish()
-    return out
-
-
-def _fingers(r: FieldReader) -> FingerSimConfig:
-    d = FingerSimConfig()
-    out = FingerSimConfig(
-        extension_speed_mm_s=r.number("extension_speed_mm_s", d.extension_speed_mm_s, gt=0),
-        servo_speed_deg_s=r.number("servo_speed_deg_s", d.servo_speed_deg_s, gt=0),
-        stroke_mm=r.number("stroke_mm", d.stroke_mm, gt=0),
-        angle_range_deg=r.number("angle_range_deg", d.angle_range_deg, gt=0, le=360),
-    )
-    r.finish()
-    return out
-
-
-def _contact(r: FieldReader) -> ContactSimConfig:
-    d = ContactSimConfig()
-    out = ContactSimConfig(
-        gel_stiffness_n_per_mm=r.number("gel_stiffness_n_per_mm", d.gel_stiffness_n_per_mm,
-                                        gt=0),
-        pad_stiffness_n_per_mm=r.number("pad_stiffness_n_per_mm", d.pad_stiffness_n_per_mm,
-                                        gt=0),
-        gel_max_indent_mm=r.number("gel_max_indent_mm", d.gel_max_indent_mm, gt=0),
-    )
-    r.finish()
-    return out
-
-
-def _tactile(r: FieldReader) -> TactileSimConfig:
-    d, g = TactileSimConfig(), GelSightSimConfig()
-    width, height = r.numbers("resolution_px", 2, [g.width_px, g.height_px], gt=7)
-    if not (float(width).is_integer() and float(height).is_integer()):
-        raise ConfigFieldError(r.key("resolution_px"),
-                                f"expected whole pixel counts, got [{width}, {height}]")
-    render = GelSightSimConfig(
-        width_px=int(width), height_px=int(height),
-        mm_per_px=r.number("mm_per_px", g.mm_per_px, gt=0),
-        noise_sigma=r.number("noise_sigma", g.noise_sigma, ge=0, le=50),
-        markers=r.boolean("markers", g.markers),
-    )
-    out = TactileSimConfig(
-        fps=r.number("fps", d.fps, gt=0, le=1000),
-        dark_frames=r.integer("dark_frames", d.dark_frames, ge=0),
-        stale_after_s=r.number("stale_after_s", d.stale_after_s, gt=0),
-        render=render,
-        frame_health=FrameHealthConfig.from_reader(r.child("frame_health", optional=True)),
-    )
-    r.finish()
-    return out
-
-
-def _cell(r: FieldReader) -> CellConfig:
-    d = CellConfig()
-    b = r.child("bin", optional=True)
-    bd = BinConfig()
-    size = b.numbers("size_mm", 3, list(bd.size_mm), gt=0)
-    bin_cfg = BinConfig(
-        center_mm=b.numbers("center_mm", 2, list(bd.center_mm)),  # type: ignore[arg-type]
-        size_mm=size,  # type: ignore[arg-type]
-        wall_mm=b.number("wall_mm", bd.wall_mm, gt=0),
-        rice_depth_mm=b.number("rice_depth_mm", bd.rice_depth_mm, ge=0, le=size[2]),
-    )
-    b.finish()
-    c = r.child("card_reader", optional=True)
-    cd = CardReaderConfig()
-    slot = c.numbers("slot_mm", 2, list(cd.slot_mm), gt=0)
-    body = c.numbers("body_mm", 3, list(cd.body_mm), gt=0)
-    if slot[0] >= body[0] or slot[1] >= body[1]:
-        raise ConfigFieldError(c.key("slot_mm"), f"the slot {list(slot)} must fit inside the "
-                                                  f"body {list(body[:2])}")
-    reader = CardReaderConfig(pose=read_pose(c, "pose", cd.pose.as_list()),
-                              slot_mm=slot, body_mm=body)  # type: ignore[arg-type]
-    c.finish()
-    out = CellConfig(
-        table_z_mm=r.number("table_z_mm", d.table_z_mm),
-        collision_margin_mm=r.number("collision_margin_mm", d.collision_margin_mm, ge=0),
-        bin=bin_cfg, card_reader=reader,
-    )
-    r.finish()
-    return out
-
-
-def _scene(sim: FieldReader, config: Mapping[str, Any]) -> tuple[Mapping[str, Any], ...]:
-    """``sim.scene`` plus ``sim.object`` (``--object NAME``: one more object: what a resolver
-    makes of NAME, e.g. an ``objects:`` catalogue entry, else the scene type NAME with its
-    defaults; ``none`` or null: nothing)."""
-    items = sim.raw("scene", []) or []
-    if not isinstance(items, list):
-        raise ConfigFieldError(sim.key("scene"), f"expected a list of objects, got {items!r}")
-    for i, item in enumerate(items):
-        if not isinstance(item, Mapping) or "type" not in item:
-            raise ConfigFieldError(f"{sim.key('scene')}[{i}]",
-                                    f"expected a mapping with a 'type', got {item!r}")
-    name = sim.raw("object", None)
-    if name is None or name == "none":
-        return tuple(items)
-    if not isinstance(name, str) or not name:
-        raise ConfigFieldError(sim.key("object"), f"expected a scene object type name, "
-                                                   f"got {name!r}")
-    from drivers.sim.scene import object_types, resolve_object
-
-    resolved = resolve_object(config, name)
-    if resolved is not None:
-        return (*items, resolved)
-    if name not in object_types():
-        catalogue = config.get("objects")
-        names = sorted(catalogue) if isinstance(catalogue, Mapping) else []
-        raise ConfigFieldError(sim.key("object"), f"unknown object {name!r}; catalogue "
-                                                   f"(objects:): {', '.join(names) or 'none'}; "
-                                                   f"scene types: {', '.join(object_types())}")
-    return (*items, {"type": name})

@@ -18,11 +18,12 @@ import math
 import re
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
+from pydantic import model_validator
 
-from drivers.base import ConfigFieldError, FieldReader
+from bt_gripper.sections import ConfigFieldError, Field, Number, Section
 
 # Tree time is a sum of float ticks (60 x 1/60 s is 0.9999999999999999 s): a fault due at
 # 1.0 s must still start on that tick.
@@ -45,14 +46,25 @@ FAULT_KINDS: dict[str, tuple[str, str]] = {
 """Fault kind -> (device, what happens)."""
 
 
-@dataclass(frozen=True)
-class FaultSpec:
-    """One configured fault: at a time (``at_s``) or at random (``rate_per_s``)."""
+FaultKind = Literal["gripper_link_drop", "gripper_silent", "finger_serial_timeout", "camera_stall",
+                   "black_frames", "duplicated_frames", "arm_protective_stop"]
 
-    kind: str
-    at_s: float | None = None
-    rate_per_s: float | None = None
-    duration_s: float | None = None
+
+class FaultSpec(Section):
+    """One configured fault: at a time (``at_s``) or at random (``probability``, per second)."""
+
+    kind: FaultKind = Field(description="what fails (see drivers/sim/faults.py)")
+    at_s: Number | None = Field(None, ge=0, description="tree time the fault starts, s")
+    rate_per_s: Number | None = Field(None, ge=0, alias="probability", description="it starts at "
+                                      "random, this many times per second on average (seeded)")
+    duration_s: Number | None = Field(None, gt=0, description="it ends after this long (default: "
+                                      "it lasts the run), s")
+
+    @model_validator(mode="after")
+    def _one_start(self) -> FaultSpec:
+        if (self.at_s is None) == (self.rate_per_s is None):
+            raise ConfigFieldError("", "give exactly one of at_s (seconds) or probability (per second)")
+        return self
 
     @property
     def device(self) -> str:
@@ -61,14 +73,7 @@ class FaultSpec:
 
     def as_dict(self) -> dict[str, Any]:
         """The config form of this fault."""
-        out: dict[str, Any] = {"kind": self.kind}
-        if self.at_s is not None:
-            out["at_s"] = self.at_s
-        if self.rate_per_s is not None:
-            out["probability"] = self.rate_per_s
-        if self.duration_s is not None:
-            out["duration_s"] = self.duration_s
-        return out
+        return self.model_dump(by_alias=True, exclude_none=True)
 
 
 def _known() -> str:
@@ -112,29 +117,6 @@ def _arg_number(value: str, what: str) -> float:
     return number
 
 
-def parse_faults(items: Any, key: str = "faults") -> list[FaultSpec]:
-    """Validates the config's fault list; raises ConfigFieldError at ``faults[i].field``."""
-    if not isinstance(items, Sequence) or isinstance(items, (str, bytes)):
-        raise ConfigFieldError(key, f"expected a list of faults, got {items!r}")
-    specs: list[FaultSpec] = []
-    for i, item in enumerate(items):
-        r = FieldReader(item, f"{key}[{i}]")
-        kind = r.raw("kind")
-        if kind not in FAULT_KINDS:
-            raise ConfigFieldError(r.key("kind"),
-                                    f"unknown fault kind {kind!r}; known kinds: {_known()}")
-        has_at, has_p = r.has("at_s"), r.has("probability")
-        if has_at == has_p:
-            raise ConfigFieldError(r.path, "give exactly one of at_s (seconds) or probability "
-                                            "(per second)")
-        at_s = r.number("at_s", ge=0) if has_at else None
-        rate = r.number("probability", ge=0) if has_p else None
-        duration = r.number("duration_s", gt=0) if r.has("duration_s") else None
-        r.finish()
-        specs.append(FaultSpec(kind, at_s, rate, duration))
-    return specs
-
-
 @dataclass
 class ActiveFault:
     """A fault that has started; ``end_s`` is None if it lasts to the end of the run."""
@@ -172,7 +154,7 @@ class FaultInjector:
     def add(self, spec: FaultSpec | Mapping[str, Any]) -> FaultSpec:
         """Adds a fault at run time (a FaultSpec or its config form)."""
         if not isinstance(spec, FaultSpec):
-            spec = parse_faults([spec], "fault")[0]
+            spec = FaultSpec.parse(spec, "fault")
         self.specs.append(spec)
         return spec
 

@@ -17,28 +17,33 @@ not know any of them; each one implements :class:`SceneObject`:
   nothing. Build the map with :mod:`drivers.sim.contact`; maps of several objects are
   combined with ``np.maximum``.
 
-New object types register a factory under a name; the config's ``sim.scene`` list creates
-them, e.g. ``{type: sphere, radius_mm: 8}``. ``sim.object: NAME`` adds one more: an object of
-type NAME with its defaults, or what a registered *resolver* makes of NAME from the whole
-config (``register_object_resolver``: e.g. an entry of an object catalogue); ``none`` adds
-nothing. Modules in the package :mod:`drivers.sim.objects`
-are imported automatically, so a task issue adds a file there and edits nothing else::
+New object types register a factory under a name, with the typed section of their keys (a
+:class:`SceneItem`); the config's ``sim.scene`` list creates them, e.g. ``{type: sphere,
+radius_mm: 8}``, checked with the rest of the configuration when it loads. ``sim.object: NAME``
+adds one more: an object of type NAME with its defaults, or what a registered *resolver* makes
+of NAME from the settings (``register_object_resolver``: e.g. an entry of the object catalogue);
+``none`` adds nothing. Modules in the package :mod:`drivers.sim.objects` are imported
+automatically, so a task issue adds a file there and edits nothing else::
 
-    @register_object_type("buried_object")
-    def _make(r: FieldReader) -> SceneObject:
-        return BuriedObject(radius_mm=r.number("radius_mm", gt=0))
+    class Pebble(SceneItem):
+        radius_mm: Number = Field(8.0, gt=0, description="its radius, mm")
+
+    @register_object_type("pebble", Pebble)
+    def _make(item: Pebble) -> SceneObject:
+        return PebbleObject(item.radius_mm)
 """
 
 from __future__ import annotations
 
 import importlib
 import pkgutil
-from collections.abc import Callable, Mapping, Sequence
-from typing import TYPE_CHECKING, Any
+from collections.abc import Callable, Sequence
+from typing import TYPE_CHECKING, Annotated, Any
 
 import numpy as np
+from pydantic import AfterValidator, WithJsonSchema
 
-from drivers.base import ConfigFieldError, FieldReader
+from bt_gripper.sections import ConfigFieldError, Field, Section, Text, validate_as
 
 if TYPE_CHECKING:
     from drivers.sim.gripper import GripLoad
@@ -47,9 +52,18 @@ if TYPE_CHECKING:
 GelSource = Callable[[], np.ndarray]
 """Returns an indentation map captured earlier (see :meth:`SceneObject.gel_source`)."""
 
-ObjectFactory = Callable[[FieldReader], "SceneObject"]
-ObjectResolver = Callable[[Mapping[str, Any], str], "Mapping[str, Any] | None"]
-"""``resolver(config, name)``: the scene item for ``sim.object: name``, or None if not its."""
+
+
+class SceneItem(Section):
+    """One scene object as the config writes it: its ``type`` and that type's own keys."""
+
+    type: Text = Field(description="a registered scene object type")
+
+
+ObjectFactory = Callable[[Any], "SceneObject"]
+"""``factory(item) -> SceneObject`` from the type's checked :class:`SceneItem`."""
+ObjectResolver = Callable[[Any, str], "SceneItem | None"]
+"""``resolver(settings, name)``: the scene item for ``sim.object: name``, or None if not its."""
 
 
 class SceneObject:
@@ -73,18 +87,20 @@ class SceneObject:
         return None
 
 
-_TYPES: dict[str, ObjectFactory] = {}
+_TYPES: dict[str, tuple[type[SceneItem], ObjectFactory, bool]] = {}
 _RESOLVERS: list[ObjectResolver] = []
 _plugins_loaded = False
 
 
-def register_object_type(name: str) -> Callable[[ObjectFactory], ObjectFactory]:
-    """Decorator registering ``factory(reader) -> SceneObject`` as scene type ``name``."""
+def register_object_type(name: str, item: type[SceneItem], *, listed: bool = True
+                         ) -> Callable[[ObjectFactory], ObjectFactory]:
+    """Decorator registering ``factory(item) -> SceneObject`` as scene type ``name``, whose keys
+    ``item`` declares; ``listed=False``: a type only a resolver makes (not in ``sim.scene``)."""
 
     def deco(factory: ObjectFactory) -> ObjectFactory:
-        if name in _TYPES and _TYPES[name] is not factory:
+        if name in _TYPES and _TYPES[name][1] is not factory:
             raise ValueError(f"scene object type {name!r} is registered twice")
-        _TYPES[name] = factory
+        _TYPES[name] = (item, factory, listed)
         return factory
 
     return deco
@@ -97,20 +113,42 @@ def register_object_resolver(resolver: ObjectResolver) -> ObjectResolver:
     return resolver
 
 
-def resolve_object(config: Mapping[str, Any], name: str) -> Mapping[str, Any] | None:
+def resolve_object(settings: Any, name: str) -> SceneItem | None:
     """The scene item a resolver makes of ``sim.object: name``, or None if none knows it."""
     _load_plugins()
     for resolver in _RESOLVERS:
-        item = resolver(config, name)
+        item = resolver(settings, name)
         if item is not None:
             return item
     return None
 
 
 def object_types() -> list[str]:
-    """Names of every registered scene object type."""
+    """Names of the scene object types a config may list in ``sim.scene``."""
     _load_plugins()
-    return sorted(_TYPES)
+    return sorted(name for name, (_, _, listed) in _TYPES.items() if listed)
+
+
+def scene_item(value: Any, *, listed_only: bool = True) -> SceneItem:
+    """A ``sim.scene`` entry as its type's checked item."""
+    _load_plugins()
+    kind = value.get("type") if isinstance(value, dict) else None
+    entry = _TYPES.get(kind) if isinstance(kind, str) else None
+    if not isinstance(value, dict) or "type" not in value:
+        raise ValueError(f"expected a mapping with a 'type', got {value!r}")
+    if entry is None or (listed_only and not entry[2]):
+        if kind == "buried_object":
+            raise ConfigFieldError("type", "buried_object is created from the objects: catalogue with "
+                                        "sim.object: NAME")
+        raise ConfigFieldError("type", f"unknown scene object type {kind!r}; known types: "
+                                    f"{', '.join(object_types())}")
+    return validate_as(entry[0], value)
+
+
+SceneEntry = Annotated[Any, AfterValidator(scene_item),
+                       WithJsonSchema({"type": "object", "required": ["type"],
+                                       "properties": {"type": {"type": "string"}}})]
+"""A ``sim.scene`` list item: a mapping with a registered ``type`` and that type's keys."""
 
 
 def _load_plugins() -> None:
@@ -123,19 +161,12 @@ def _load_plugins() -> None:
         importlib.import_module(f"{package.__name__}.{info.name}")
 
 
-def build_object(item: Mapping[str, Any], key: str) -> SceneObject:
-    """Creates one object from its config mapping (``type`` plus the type's own keys)."""
+def build_object(item: SceneItem) -> SceneObject:
+    """Creates one object from its checked item."""
     _load_plugins()
-    r = FieldReader(item, key)
-    kind = r.raw("type")
-    if kind not in _TYPES:
-        raise ConfigFieldError(r.key("type"), f"unknown scene object type {kind!r}; known "
-                                               f"types: {', '.join(sorted(_TYPES))}")
-    obj = _TYPES[kind](r)
-    r.finish()
-    return obj
+    return _TYPES[item.type][1](item)
 
 
-def build_scene(items: Sequence[Mapping[str, Any]], key: str = "sim.scene") -> list[SceneObject]:
-    """Creates every object of the config's scene list."""
-    return [build_object(item, f"{key}[{i}]") for i, item in enumerate(items)]
+def build_scene(items: Sequence[SceneItem]) -> list[SceneObject]:
+    """Creates every object of the scene list."""
+    return [build_object(item) for item in items]

@@ -20,7 +20,7 @@ from __future__ import annotations
 import logging
 import math
 import zlib
-from collections.abc import Callable, Mapping
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -28,7 +28,7 @@ import numpy as np
 from drivers.base import EventListener, SafetyState
 from drivers.sim.arm import ArmModel
 from drivers.sim.cell import Cell
-from drivers.sim.config import SimConfig, parse_sim_config
+from drivers.sim.config import SimConfig, sim_config
 from drivers.sim.faults import ActiveFault, FaultInjector
 from drivers.sim.fingers import FingerModel
 from drivers.sim.gripper import GripLoad, WsgModel
@@ -74,9 +74,12 @@ class SimWorld:
             self.card.attach(self)
 
     @classmethod
-    def from_config(cls, config: Mapping[str, Any]) -> SimWorld:
-        """Builds the world from the whole config (``seed``, ``poses``, ``faults``, ``sim``)."""
-        return cls(parse_sim_config(config))
+    def from_config(cls, config: Any) -> SimWorld:
+        """Builds the world from checked settings or a whole plain config mapping (``seed``,
+        ``poses``, ``faults``, ``sim``, ``objects``, ``media``)."""
+        from drivers.factory import RobotSettings
+
+        return cls(sim_config(RobotSettings.of(config)))
 
     # ------------------------------------------------------------------ services for objects
 

@@ -2,11 +2,11 @@
 
 from __future__ import annotations
 
-from collections.abc import Mapping
-from dataclasses import dataclass
-from typing import Any
+from typing import Annotated, Literal
 
-from drivers.base import ConfigFieldError, FieldReader
+from pydantic import AfterValidator
+
+from bt_gripper.sections import Field, Integer, Number, Section, Text
 
 # ur_rtde 1.6.5 RTDEControlInterface flags, by the names used in the config.
 CONTROL_FLAGS = {
@@ -26,27 +26,44 @@ DEFAULT_RECEIVE_VARIABLES = (
 )
 
 
-@dataclass(frozen=True)
-class UR5eConfig:
-    """Everything the arm driver needs; see configs/hardware.yaml for each field."""
+def _rate(value: float) -> float:
+    if value != -1.0 and not 0 < value <= 500:
+        raise ValueError(f"expected -1 (auto) or a rate in (0, 500], got {value:g}")
+    return value
 
-    host: str
-    rtde: str = "ur_rtde"  # "ur_rtde" (the real library) or "standin" (drivers.fakes)
-    frequency_hz: float = -1.0
-    control_flags: tuple[str, ...] = ("UPLOAD_SCRIPT",)
-    receive_variables: tuple[str, ...] = DEFAULT_RECEIVE_VARIABLES
-    connect_timeout_s: float = 10.0
-    stale_after_s: float = 0.1
-    reconnect_attempts: int = 3
-    reconnect_interval_s: float = 1.0
-    stop_decel_mm_s2: float = 1000.0
-    stop_decel_deg_s2: float = 120.0
-    moving_speed_mm_s: float = 1.0
 
-    FIELDS = ("host", "rtde", "frequency_hz", "control_flags", "receive_variables",
-              "connect_timeout_s", "stale_after_s", "reconnect_attempts",
-              "reconnect_interval_s", "stop_decel_mm_s2", "stop_decel_deg_s2",
-              "moving_speed_mm_s")
+ControlFlag = Literal["UPLOAD_SCRIPT", "USE_EXT_UR_CAP", "VERBOSE", "UPPER_RANGE_REGISTERS", "NO_WAIT",
+                      "CUSTOM_SCRIPT", "NO_EXT_FT", "DISABLE_REMOTE_CONTROL_CHECK"]
+
+
+class UR5eConfig(Section):
+    """Everything the arm driver needs (``real.arm``; configs/hardware.yaml has the cell's)."""
+
+    host: Text = Field(description="the UR controller's address (PolyScope: Settings > Network); "
+                       "no default, so a missing key never reaches a cell")
+    rtde: Literal["ur_rtde", "standin"] = Field("ur_rtde", description="`ur_rtde` (the library) "
+                                                "or `standin` (the drivers.fakes stand-in)")
+    frequency_hz: Annotated[Number, AfterValidator(_rate)] = Field(
+        -1.0, description="RTDE rate; `-1` lets the controller choose (500 Hz on e-Series)")
+    control_flags: tuple[ControlFlag, ...] = Field(("UPLOAD_SCRIPT",), description="flags of the "
+                                                   "RTDE control interface, e.g. `[UPLOAD_SCRIPT]`")
+    receive_variables: tuple[Text, ...] = Field(DEFAULT_RECEIVE_VARIABLES, description="RTDE "
+                                                "outputs subscribed by the receive interface "
+                                                "(`[]` = all)")
+    connect_timeout_s: Number = Field(10.0, gt=0, description="each interface must connect (and "
+                                      "start its script) by then")
+    stale_after_s: Number = Field(0.1, gt=0, description="readings fail (StaleSensorError) when "
+                                  "RTDE data stops changing for this long")
+    reconnect_attempts: Integer = Field(3, ge=0, le=100, description="reconnect tries after a "
+                                        "lost link before giving up")
+    reconnect_interval_s: Number = Field(1.0, gt=0, description="at most one reconnect try per "
+                                         "this interval")
+    stop_decel_mm_s2: Number = Field(1000.0, gt=0, le=150_000, description="deceleration of a "
+                                     "stop, or of a move replaced by another")
+    stop_decel_deg_s2: Number = Field(120.0, gt=0, le=2291, description="deceleration of joint "
+                                      "stops")
+    moving_speed_mm_s: Number = Field(1.0, gt=0, description="is_moving() is also true while the "
+                                      "TCP moves faster")
 
     @property
     def flags_value(self) -> int:
@@ -55,46 +72,3 @@ class UR5eConfig:
         for name in self.control_flags:
             value |= CONTROL_FLAGS[name]
         return value
-
-    @classmethod
-    def from_mapping(cls, mapping: Mapping[str, Any] | None,
-                     key: str = "real.arm") -> UR5eConfig:
-        """Parses the section; raises ConfigFieldError naming the dotted key on bad values."""
-        s = FieldReader(mapping, key)
-        s.reject_unknown(cls.FIELDS)
-        d = cls(host="")
-        frequency = s.number("frequency_hz", d.frequency_hz)
-        if frequency != -1.0 and not 0 < frequency <= 500:
-            raise ConfigFieldError(s.key("frequency_hz"),
-                                    f"expected -1 (auto) or a rate in (0, 500], got {frequency}")
-        return cls(
-            host=s.string("host"),
-            rtde=s.choice("rtde", ("ur_rtde", "standin"), d.rtde),
-            frequency_hz=frequency,
-            control_flags=_names(s, "control_flags", d.control_flags, CONTROL_FLAGS),
-            receive_variables=_names(s, "receive_variables", d.receive_variables, None),
-            connect_timeout_s=s.number("connect_timeout_s", d.connect_timeout_s, gt=0),
-            stale_after_s=s.number("stale_after_s", d.stale_after_s, gt=0),
-            reconnect_attempts=s.integer("reconnect_attempts", d.reconnect_attempts, ge=0,
-                                         le=100),
-            reconnect_interval_s=s.number("reconnect_interval_s", d.reconnect_interval_s, gt=0),
-            stop_decel_mm_s2=s.number("stop_decel_mm_s2", d.stop_decel_mm_s2, gt=0,
-                                      le=150_000),
-            stop_decel_deg_s2=s.number("stop_decel_deg_s2", d.stop_decel_deg_s2, gt=0,
-                                       le=2291),
-            moving_speed_mm_s=s.number("moving_speed_mm_s", d.moving_speed_mm_s, gt=0),
-        )
-
-
-def _names(s: FieldReader, name: str, default: tuple[str, ...],
-           allowed: Mapping[str, int] | None) -> tuple[str, ...]:
-    value = s.mapping.get(name)
-    if value is None:
-        return default
-    if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
-        raise ConfigFieldError(s.key(name), f"expected a list of names, got {value!r}")
-    for i, item in enumerate(value):
-        if allowed is not None and item not in allowed:
-            raise ConfigFieldError(f"{s.key(name)}[{i}]",
-                                    f"expected one of {', '.join(allowed)}, got {item!r}")
-    return tuple(value)

@@ -13,7 +13,7 @@ import importlib
 import logging
 import math
 import threading
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
 from drivers.base import (
@@ -87,11 +87,6 @@ class UR5eArm(FaultReporter, Arm):
         self._next_reconnect_s = -math.inf
         self._lock = threading.RLock()
 
-    @classmethod
-    def from_config(cls, mapping: Mapping[str, Any] | None, *, now: Callable[[], float],
-                    key: str = "real.arm") -> UR5eArm:
-        """Builds the driver from its config section (no I/O)."""
-        return cls(UR5eConfig.from_mapping(mapping, key), now=now)
 
     # ------------------------------------------------------------------ lifecycle
 

@@ -2,74 +2,51 @@
 
 from __future__ import annotations
 
-from collections.abc import Mapping
-from dataclasses import dataclass
-from typing import Any
+from typing import Literal
 
-from drivers.base import FieldReader
+from bt_gripper.sections import Field, Flag, Integer, Number, Section, Text
 from drivers.wsg.protocol import DEFAULT_SCRIPT_MEASURE_ID, DEFAULT_SCRIPT_POSITION_ID
 
 
-@dataclass(frozen=True)
-class WsgConfig:
-    """Everything the WSG driver needs; see configs/hardware.yaml for what each field means."""
+class WsgConfig(Section):
+    """Everything the WSG driver needs (``real.gripper``; configs/hardware.yaml has the cell's)."""
 
-    host: str  # required: no default address, so a missing key never reaches the cell
-    port: int = 1000
-    connect_timeout_s: float = 2.0
-    io_timeout_s: float = 0.5
-    motion_timeout_s: float = 10.0
-    command_mode: str = "script"  # "script" (custom ids, falls back to "move") or "move"
-    script_measure_id: int = DEFAULT_SCRIPT_MEASURE_ID
-    script_position_id: int = DEFAULT_SCRIPT_POSITION_ID
-    goal_rate_hz: float = 20.0
-    goal_tolerance_mm: float = 0.1
-    stop_on_block: bool = True
-    update_mode: str = "auto"  # "auto" (periodic pushes) or "poll"
-    update_period_ms: int = 10
-    poll_hz: float = 15.0
-    stale_after_s: float = 0.5
-    acceleration_mm_s2: float | None = None
-    force_limit_n: float | None = None
-    acknowledge_fast_stop_on_connect: bool = True
-    home_on_connect: bool = False
-
-    FIELDS = (
-        "host", "port", "connect_timeout_s", "io_timeout_s", "motion_timeout_s", "command_mode",
-        "script_measure_id", "script_position_id", "goal_rate_hz", "goal_tolerance_mm",
-        "stop_on_block", "update_mode", "update_period_ms", "poll_hz", "stale_after_s",
-        "acceleration_mm_s2", "force_limit_n", "acknowledge_fast_stop_on_connect",
-        "home_on_connect",
-    )
-
-    @classmethod
-    def from_mapping(cls, mapping: Mapping[str, Any] | None,
-                     key: str = "real.gripper") -> WsgConfig:
-        """Parses the section; raises ConfigFieldError naming the dotted key on bad values."""
-        s = FieldReader(mapping, key)
-        s.reject_unknown(cls.FIELDS)
-        d = cls(host="")
-        return cls(
-            host=s.string("host"),
-            port=s.integer("port", d.port, ge=1, le=65535),
-            connect_timeout_s=s.number("connect_timeout_s", d.connect_timeout_s, gt=0),
-            io_timeout_s=s.number("io_timeout_s", d.io_timeout_s, gt=0),
-            motion_timeout_s=s.number("motion_timeout_s", d.motion_timeout_s, gt=0),
-            command_mode=s.choice("command_mode", ("script", "move"), d.command_mode),
-            script_measure_id=s.integer("script_measure_id", d.script_measure_id, ge=0x60,
-                                        le=0xFF),
-            script_position_id=s.integer("script_position_id", d.script_position_id,
-                                         ge=0x60, le=0xFF),
-            goal_rate_hz=s.number("goal_rate_hz", d.goal_rate_hz, gt=0, le=200),
-            goal_tolerance_mm=s.number("goal_tolerance_mm", d.goal_tolerance_mm, ge=0),
-            stop_on_block=s.boolean("stop_on_block", d.stop_on_block),
-            update_mode=s.choice("update_mode", ("auto", "poll"), d.update_mode),
-            update_period_ms=s.integer("update_period_ms", d.update_period_ms, ge=1, le=65535),
-            poll_hz=s.number("poll_hz", d.poll_hz, gt=0, le=200),
-            stale_after_s=s.number("stale_after_s", d.stale_after_s, gt=0),
-            acceleration_mm_s2=s.optional_number("acceleration_mm_s2", gt=0),
-            force_limit_n=s.optional_number("force_limit_n", gt=0),
-            acknowledge_fast_stop_on_connect=s.boolean(
-                "acknowledge_fast_stop_on_connect", d.acknowledge_fast_stop_on_connect),
-            home_on_connect=s.boolean("home_on_connect", d.home_on_connect),
-        )
+    host: Text = Field(description="the gripper's address (factory default 192.168.1.20); no "
+                       "default, so a missing key never reaches a cell")
+    port: Integer = Field(1000, ge=1, le=65535, description="its command port")
+    connect_timeout_s: Number = Field(2.0, gt=0, description="TCP connect deadline")
+    io_timeout_s: Number = Field(0.5, gt=0, description="deadline of every write and of every "
+                                 "one-answer command")
+    motion_timeout_s: Number = Field(10.0, gt=0, description="a motion's final answer must arrive "
+                                     "by then")
+    command_mode: Literal["script", "move"] = Field("script", description="`script`: width goals "
+                                                    "through the gripper-side script's custom "
+                                                    "commands (20-30 Hz), falling back to `move` "
+                                                    "when no script answers; `move`: plain moves "
+                                                    "(coalesced)")
+    script_measure_id: Integer = Field(DEFAULT_SCRIPT_MEASURE_ID, ge=0x60, le=0xFF,
+                                       description="custom command id the script registers for "
+                                       "measuring")
+    script_position_id: Integer = Field(DEFAULT_SCRIPT_POSITION_ID, ge=0x60, le=0xFF,
+                                        description="custom command id the script registers for "
+                                        "goals")
+    goal_rate_hz: Number = Field(20.0, gt=0, le=200, description="most width goals sent per second")
+    goal_tolerance_mm: Number = Field(0.1, ge=0, description="a goal closer than this to the last "
+                                      "one is not sent again")
+    stop_on_block: Flag = Field(True, description="moves end when the fingers are blocked "
+                                "(false: they clamp)")
+    update_mode: Literal["auto", "poll"] = Field("auto", description="`auto`: the gripper pushes "
+                                                 "its state periodically; `poll`: the driver asks "
+                                                 "at poll_hz")
+    update_period_ms: Integer = Field(10, ge=1, le=65535, description="auto: period of the width, "
+                                      "speed and force pushes (state: 4x this)")
+    poll_hz: Number = Field(15.0, gt=0, le=200, description="poll: rate of the getters")
+    stale_after_s: Number = Field(0.5, gt=0, description="reading age beyond which state() fails "
+                                  "(StaleSensorError)")
+    acceleration_mm_s2: Number | None = Field(None, gt=0, description="acceleration set at connect "
+                                              "(`null`: leave the gripper's)")
+    force_limit_n: Number | None = Field(None, gt=0, description="grasping force limit set at "
+                                         "connect (`null`: leave it)")
+    acknowledge_fast_stop_on_connect: Flag = Field(True, description="clear a FAST STOP left by a "
+                                                   "crashed run (false: refuse to connect)")
+    home_on_connect: Flag = Field(False, description="home the gripper when connecting")

@@ -14,7 +14,7 @@ import logging
 import math
 import threading
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -96,11 +96,6 @@ class WsgGripper(FaultReporter, ParallelGripper):
         self._seen_generation = 0
         self._next_goal_s = 0.0
 
-    @classmethod
-    def from_config(cls, mapping: Mapping[str, Any] | None, *, now: Callable[[], float],
-                    key: str = "real.gripper") -> WsgGripper:
-        """Builds the driver from its config section (no I/O)."""
-        return cls(WsgConfig.from_mapping(mapping, key), now=now)
 
     # ------------------------------------------------------------------ lifecycle
 

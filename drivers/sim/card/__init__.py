@@ -6,8 +6,8 @@
 ``sim.card.present`` is true.
 """
 
-from drivers.sim.card.config import CardSimConfig, parse_card
+from drivers.sim.card.config import CardSimConfig
 from drivers.sim.card.model import Card
 from drivers.sim.card.physics import ScoopForces, scoop_coefficients, scoop_forces
 
-__all__ = ["Card", "CardSimConfig", "ScoopForces", "parse_card", "scoop_coefficients", "scoop_forces"]
+__all__ = ["Card", "CardSimConfig", "ScoopForces", "scoop_coefficients", "scoop_forces"]

@@ -1,51 +1,73 @@
 """The object catalogue (``objects:`` of the config) and the granular medium (``media:``).
 
-Parses the physical description of each singulation object and of the rice into frozen
-dataclasses. Every bad value raises :class:`drivers.base.ConfigFieldError` with its dotted
-key from the config root (``objects.almond.mass_g``, ``media.grain_size_mm``). The numbers
-themselves, with their units and sources, are documented in ``configs/objects.yaml`` and
-``configs/default.yaml``.
+The physical description of each singulation object and of the rice, as typed sections. The
+numbers themselves, with their units and sources, are in ``configs/objects.yaml`` and
+``configs/default.yaml`` (the one place they are written).
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping
-from dataclasses import dataclass
-from typing import Any
+from typing import Annotated, Literal
 
-from drivers.base import ConfigFieldError, FieldReader
+from pydantic import AfterValidator, model_validator
+
+from bt_gripper.sections import ConfigFieldError, Field, Number, Section, SizesLongestFirst
 
 SHAPES = ("sphere", "ellipsoid")
 TEXTURES = ("smooth", "layer_lines", "bumps", "knurl", "dimples", "reticulate", "pits",
             "pores", "ridges", "achenes")
+TextureKind = Literal["smooth", "layer_lines", "bumps", "knurl", "dimples", "reticulate", "pits",
+                      "pores", "ridges", "achenes"]
 
 
-@dataclass(frozen=True)
-class Texture:
-    """Surface relief that shows in the tactile image: ``kind`` (see :data:`TEXTURES`), the
-    spacing of its features and their height (> 0 raised, < 0 recessed)."""
-
-    kind: str = "smooth"
-    pitch_mm: float = 1.0
-    depth_mm: float = 0.0
-    feature_mm: float = 0.5
+def _relief(value: float) -> float:
+    if abs(value) > 2.0:
+        raise ValueError(f"expected a relief within +-2 mm, got {value:g}")
+    return value
 
 
-@dataclass(frozen=True)
-class ObjectSpec:
-    """Physical properties of one catalogue object."""
+class Texture(Section):
+    """Surface relief that shows in the tactile image: ``kind``, the spacing of its features
+    and their height (> 0 raised, < 0 recessed)."""
 
-    name: str
-    shape: str
-    size_mm: tuple[float, float, float]
-    """Full lengths of the principal axes, longest first."""
-    irregularity: float
-    mass_g: float
-    stiffness_n_per_mm: float
-    friction: float
-    texture: Texture
-    grain_adhesion: float
-    burial_depth_mm: float
+    kind: TextureKind = Field("smooth", description="the relief's pattern")
+    pitch_mm: Number = Field(1.0, gt=0, description="spacing of the features, mm")
+    depth_mm: Annotated[Number, AfterValidator(_relief)] = Field(
+        0.0, description="their height, mm: > 0 raised, < 0 recessed (within +-2)")
+    feature_mm: Number = Field(0.5, gt=0, description="a feature's diameter or a ridge's width, mm")
+
+
+class ObjectSpec(Section):
+    """Physical properties of one catalogue object (``objects.NAME``)."""
+
+    shape: Literal["sphere", "ellipsoid"] = Field(description="`sphere` or `ellipsoid`")
+    size_mm: Annotated[SizesLongestFirst, Field(min_length=3, max_length=3)] = Field(
+        description="full lengths of the three principal axes, longest first, mm")
+    irregularity: Number = Field(0.0, ge=0, le=0.3, description="relative amplitude of lobes on "
+                                 "an irregular surface (its width then varies with every "
+                                 "rotation), dimensionless")
+    mass_g: Number = Field(gt=0, le=500, description="mass, g")
+    stiffness_n_per_mm: Number = Field(gt=0, description="contact stiffness of the object itself "
+                                       "(in series with gel and pad), N/mm")
+    friction: Number = Field(gt=0, le=3, description="static friction of its surface on the gel "
+                             "and the pad, dimensionless")
+    texture: Texture = Field(default_factory=Texture, description="surface relief the gel sees: "
+                             "`kind`, `pitch_mm`, `depth_mm` (> 0 raised, < 0 recessed), "
+                             "`feature_mm`")
+    grain_adhesion: Number = Field(ge=0, le=1, description="how readily rice grains stay stuck "
+                                   "between the gel and this surface, 0..1")
+    burial_depth_mm: Number = Field(ge=0, description="depth of the object's centre below the "
+                                    "rice surface, mm")
+
+    @model_validator(mode="after")
+    def _fits(self) -> ObjectSpec:
+        size = self.size_mm
+        if self.shape == "sphere" and len(set(size)) != 1:
+            raise ConfigFieldError("size_mm", f"a sphere has three equal sizes, got {list(size)}")
+        if size[0] > 60.0:
+            raise ConfigFieldError("size_mm", f"expected an object that fits the WSG (longest axis "
+                                           f"<= 60 mm), got {size[0]:g}")
+        return self
 
     @property
     def semi_axes_mm(self) -> tuple[float, float, float]:
@@ -57,98 +79,33 @@ class ObjectSpec:
         return self.mass_g * 1e-3
 
 
-@dataclass(frozen=True)
-class MediaSpec:
-    """The granular medium in the bin (rice) and how objects are buried in it."""
+class MediaSpec(Section):
+    """The granular medium in the bin (rice) and how objects are buried in it (``media:``)."""
 
-    surface_z_mm: float
-    grain_size_mm: tuple[float, float, float] = (6.5, 2.5, 2.0)
-    grain_relief_mm: float = 0.5
-    grain_friction: float = 0.35
-    grain_packing: float = 0.5
-    bulk_density_kg_m3: float = 800.0
-    drag_coefficient: float = 3.0
-    rub_removal_rate: float = 2.0
-    placement_jitter_mm: float = 3.0
-    depth_jitter_mm: float = 1.0
+    surface_z_mm: Number = Field(description="rice surface height in the base frame, mm: what "
+                                 "insert_into_media measures its depth from (on the real cell: "
+                                 "measured once)")
+    grain_size_mm: Annotated[SizesLongestFirst, Field(min_length=3, max_length=3)] = Field(
+        description="grain length, width and thickness, mm")
+    grain_relief_mm: Number = Field(ge=0, description="how far a stuck grain stands proud of an "
+                                    "object's surface into the gel, mm (at most its thickness)")
+    grain_friction: Number = Field(gt=0, le=3, description="friction through a layer of grains, "
+                                   "dimensionless")
+    grain_packing: Number = Field(ge=0, le=1, description="share of the trapped area a full layer "
+                                  "of grains covers")
+    bulk_density_kg_m3: Number = Field(ge=0, description="bulk density of the rice, kg/m^3")
+    drag_coefficient: Number = Field(ge=0, description="factor of the granular drag on an object "
+                                     "pulled up slowly, dimensionless")
+    rub_removal_rate: Number = Field(ge=0, description="how readily a rub stroke dislodges grains "
+                                     "(per stroke length over object width)")
+    placement_jitter_mm: Number = Field(ge=0, le=20, description="the object lies within this "
+                                        "radius of the bin centre (seeded), mm")
+    depth_jitter_mm: Number = Field(ge=0, le=10, description="its burial depth varies by +- this "
+                                    "(seeded), mm")
 
-
-def parse_texture(r: FieldReader) -> Texture:
-    d = Texture()
-    out = Texture(kind=r.choice("kind", TEXTURES, d.kind),
-                  pitch_mm=r.number("pitch_mm", d.pitch_mm, gt=0),
-                  depth_mm=r.number("depth_mm", d.depth_mm),
-                  feature_mm=r.number("feature_mm", d.feature_mm, gt=0))
-    if abs(out.depth_mm) > 2.0:
-        raise ConfigFieldError(r.key("depth_mm"), f"expected a relief within +-2 mm, got "
-                                                   f"{out.depth_mm:g}")
-    r.finish()
-    return out
-
-
-def parse_object(r: FieldReader, name: str) -> ObjectSpec:
-    """One catalogue entry (reader at ``objects.NAME``)."""
-    shape = r.choice("shape", SHAPES)
-    size = r.numbers("size_mm", 3, gt=0)
-    if shape == "sphere" and len(set(size)) != 1:
-        raise ConfigFieldError(r.key("size_mm"), f"a sphere has three equal sizes, got "
-                                                  f"{list(size)}")
-    if list(size) != sorted(size, reverse=True):
-        raise ConfigFieldError(r.key("size_mm"), f"expected the sizes longest first, got "
-                                                  f"{list(size)}")
-    if size[0] > 60.0:
-        raise ConfigFieldError(r.key("size_mm"), f"expected an object that fits the WSG "
-                                                  f"(longest axis <= 60 mm), got {size[0]:g}")
-    spec = ObjectSpec(
-        name=name, shape=shape, size_mm=size,  # type: ignore[arg-type]
-        irregularity=r.number("irregularity", 0.0, ge=0, le=0.3),
-        mass_g=r.number("mass_g", gt=0, le=500),
-        stiffness_n_per_mm=r.number("stiffness_n_per_mm", gt=0),
-        friction=r.number("friction", gt=0, le=3),
-        texture=parse_texture(r.child("texture", optional=True)),
-        grain_adhesion=r.number("grain_adhesion", ge=0, le=1),
-        burial_depth_mm=r.number("burial_depth_mm", ge=0),
-    )
-    r.finish()
-    return spec
-
-
-def parse_media(config: Mapping[str, Any]) -> MediaSpec:
-    """The ``media:`` section of the whole config (``surface_z_mm`` is required)."""
-    r = FieldReader(config, "").child("media")
-    d = MediaSpec(0.0)
-    grain = r.numbers("grain_size_mm", 3, list(d.grain_size_mm), gt=0)
-    out = MediaSpec(
-        surface_z_mm=r.number("surface_z_mm"),
-        grain_size_mm=grain,  # type: ignore[arg-type]
-        grain_relief_mm=r.number("grain_relief_mm", d.grain_relief_mm, ge=0, le=grain[2]),
-        grain_friction=r.number("grain_friction", d.grain_friction, gt=0, le=3),
-        grain_packing=r.number("grain_packing", d.grain_packing, ge=0, le=1),
-        bulk_density_kg_m3=r.number("bulk_density_kg_m3", d.bulk_density_kg_m3, ge=0),
-        drag_coefficient=r.number("drag_coefficient", d.drag_coefficient, ge=0),
-        rub_removal_rate=r.number("rub_removal_rate", d.rub_removal_rate, ge=0),
-        placement_jitter_mm=r.number("placement_jitter_mm", d.placement_jitter_mm, ge=0,
-                                     le=20),
-        depth_jitter_mm=r.number("depth_jitter_mm", d.depth_jitter_mm, ge=0, le=10),
-    )
-    if list(grain) != sorted(grain, reverse=True):
-        raise ConfigFieldError(r.key("grain_size_mm"), f"expected the sizes longest first, "
-                                                        f"got {list(grain)}")
-    r.finish()
-    return out
-
-
-def catalogue_names(config: Mapping[str, Any]) -> list[str]:
-    """Names in the config's ``objects:`` catalogue (empty if it has none)."""
-    objects = config.get("objects") if isinstance(config, Mapping) else None
-    return sorted(str(k) for k in objects) if isinstance(objects, Mapping) else []
-
-
-def object_spec(config: Mapping[str, Any], name: str) -> ObjectSpec:
-    """The catalogue entry ``name`` of the whole config, parsed."""
-    root = FieldReader(config, "")
-    objects = root.child("objects")
-    if name not in objects.mapping:
-        raise ConfigFieldError("objects", f"no object {name!r} in the catalogue (objects: "
-                                           f"{', '.join(catalogue_names(config)) or 'none'})")
-    return parse_object(objects.child(name), name)
+    @model_validator(mode="after")
+    def _grain(self) -> MediaSpec:
+        if self.grain_relief_mm > self.grain_size_mm[2]:
+            raise ConfigFieldError("grain_relief_mm", f"expected a relief <= the grain's thickness "
+                                f"({self.grain_size_mm[2]:g}), got {self.grain_relief_mm:g}")
+        return self

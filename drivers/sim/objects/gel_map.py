@@ -37,6 +37,7 @@ class Capture:
     """Everything a gel map needs, copied at a frame instant."""
 
     spec: ObjectSpec
+    name: str                        # the catalogue entry's (seeds its texture)
     media: MediaSpec
     body: geo.Shape
     orientation: geo.Mat3
@@ -113,7 +114,7 @@ def _render(cap: Capture) -> np.ndarray:
     surf = _surface(cap)
     out = np.zeros(cap.shape, np.float32)
     mpp = cap.mm_per_px
-    tex = (padded_tile(cap.spec.texture, mpp, cap.spec.name)
+    tex = (padded_tile(cap.spec.texture, mpp, cap.name)
            if cap.spec.texture.depth_mm and cap.textured else None)
     relief_top = max(cap.spec.texture.depth_mm, 0.0) if tex is not None else 0.0
     sink = cap.indent_mm - cap.standoff_mm + relief_top

@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from drivers.base import ConfigFieldError, FieldReader
+from drivers.base import ConfigFieldError
 
 if TYPE_CHECKING:
     from drivers.sim.objects.singulation import BuriedObject
@@ -34,7 +34,7 @@ def grasp_images(object_name: str, *, seed: int, config: Mapping[str, Any], grai
     ``capture_reference`` takes it. Each frame shows the object at a seeded random roll, twist
     and offset on the gel, in the orientation friction holds when squeezed, with ``grains``
     rice grains stuck in the contact, squeezed until its contact area is ``mpc.c_desired_px``
-    (5500 px if the config has none): the true area of the smooth body and the grains by
+    (the config's): the true area of the smooth body and the grains by
     default, or, with ``measure_area(frame, reference) -> px`` (e.g. the perception's contact
     area, which the MPC regulates in a trial), the measured area of the rendered frame.
     Rendered by the trial's own path: the held object's gel capture,
@@ -68,8 +68,9 @@ def grasp_images(object_name: str, *, seed: int, config: Mapping[str, Any], grai
     for n in range(10):
         ref_acc += renderer.render(empty, frame_number=n)
     reference = np.clip(np.rint(ref_acc / 10.0), 0, 255).astype(np.uint8)
-    target = FieldReader(cfg, "").child("mpc", optional=True).number("c_desired_px", 5500.0,
-                                                                       gt=0)
+    target = (cfg.get("mpc") or {}).get("c_desired_px")
+    if isinstance(target, bool) or not isinstance(target, (int, float)) or not target > 0:
+        raise ConfigFieldError("mpc.c_desired_px", f"expected a number > 0, got {target!r}")
     rng = np.random.default_rng([int(seed), zlib.crc32(object_name.encode()), 0x6A5D])
     out = []
     for k in range(count):

@@ -17,11 +17,13 @@ Config (the values shown are the defaults): ``{type: sphere, radius_mm: 8}``,
 from __future__ import annotations
 
 import functools
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Annotated
 
-from drivers.base import FieldReader
+from pydantic import model_validator
+
+from bt_gripper.sections import ConfigFieldError, Field, Number, Pair
 from drivers.sim import contact
-from drivers.sim.scene import GelSource, SceneObject, register_object_type
+from drivers.sim.scene import GelSource, SceneItem, SceneObject, register_object_type
 
 if TYPE_CHECKING:
     from drivers.sim.gripper import GripLoad
@@ -80,28 +82,62 @@ class InHandShape(SceneObject):
                                  edge_radius_mm=self.edge_radius_mm, **kw)
 
 
-def _common(r: FieldReader) -> dict[str, object]:
-    return {
-        "center_mm": r.numbers("center_mm", 2, [0.0, 0.0]),
-        "angle_deg": r.number("angle_deg", 0.0),
-        "stiffness_n_per_mm": r.number("stiffness_n_per_mm", 200.0, gt=0),
-        "name": str(r.raw("name", "")) or None,
-    }
+Positive = Annotated[Number, Field(gt=0)]
 
 
-@register_object_type("sphere")
-def _sphere(r: FieldReader) -> SceneObject:
-    return InHandShape("sphere", (r.number("radius_mm", 8.0, gt=0),), **_common(r))  # type: ignore[arg-type]
+class _Held(SceneItem):
+    """The keys every held shape has."""
+
+    center_mm: Pair = Field((0.0, 0.0), description="centre on the gel (sensor frame), mm")
+    angle_deg: Number = Field(0.0, description="in-plane angle on the gel, deg")
+    stiffness_n_per_mm: Number = Field(200.0, gt=0, description="the object's own stiffness, N/mm")
+    name: str = Field("", description="its name in events (default: the shape)")
+
+    def common(self) -> dict[str, object]:
+        return {"center_mm": self.center_mm, "angle_deg": self.angle_deg,
+                "stiffness_n_per_mm": self.stiffness_n_per_mm, "name": self.name or None}
 
 
-@register_object_type("ellipsoid")
-def _ellipsoid(r: FieldReader) -> SceneObject:
-    return InHandShape("ellipsoid", r.numbers("semi_axes_mm", 3, [6.0, 4.0, 5.0], gt=0),
-                       **_common(r))  # type: ignore[arg-type]
+class HeldSphere(_Held):
+    """``{type: sphere, radius_mm: R}``."""
+
+    radius_mm: Number = Field(8.0, gt=0, description="radius, mm")
 
 
-@register_object_type("box")
-def _box(r: FieldReader) -> SceneObject:
-    size = r.numbers("size_mm", 3, [10.0, 6.0, 12.0], gt=0)
-    edge = r.number("edge_radius_mm", 0.0, ge=0, le=min(size[:2]) / 2)
-    return InHandShape("box", size, edge_radius_mm=edge, **_common(r))  # type: ignore[arg-type]
+class HeldEllipsoid(_Held):
+    """``{type: ellipsoid, semi_axes_mm: [a, b, c]}``."""
+
+    semi_axes_mm: tuple[Positive, Positive, Positive] = Field((6.0, 4.0, 5.0),
+                                                              description="semi-axes, mm")
+
+
+class HeldBox(_Held):
+    """``{type: box, size_mm: [x, y, z], edge_radius_mm: r}``."""
+
+    size_mm: tuple[Positive, Positive, Positive] = Field((10.0, 6.0, 12.0), description="edges, mm")
+    edge_radius_mm: Number = Field(0.0, ge=0, description="rounding of the edges, mm (at most "
+                                   "half the smaller face edge)")
+
+    @model_validator(mode="after")
+    def _edge(self) -> HeldBox:
+        limit = min(self.size_mm[:2]) / 2
+        if self.edge_radius_mm > limit:
+            raise ConfigFieldError("edge_radius_mm", f"expected a number in [0, {limit:g}], got "
+                                                  f"{self.edge_radius_mm:g}")
+        return self
+
+
+@register_object_type("sphere", HeldSphere)
+def _sphere(item: HeldSphere) -> SceneObject:
+    return InHandShape("sphere", (item.radius_mm,), **item.common())  # type: ignore[arg-type]
+
+
+@register_object_type("ellipsoid", HeldEllipsoid)
+def _ellipsoid(item: HeldEllipsoid) -> SceneObject:
+    return InHandShape("ellipsoid", item.semi_axes_mm, **item.common())  # type: ignore[arg-type]
+
+
+@register_object_type("box", HeldBox)
+def _box(item: HeldBox) -> SceneObject:
+    return InHandShape("box", item.size_mm, edge_radius_mm=item.edge_radius_mm,
+                       **item.common())  # type: ignore[arg-type]

@@ -55,14 +55,13 @@ capture and renderer.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from drivers.base import ConfigFieldError, FieldReader
+from bt_gripper.sections import Field, Text
 from drivers.sim.objects import geometry as geo
-from drivers.sim.objects.catalogue import MediaSpec, ObjectSpec, object_spec, parse_media
+from drivers.sim.objects.catalogue import MediaSpec, ObjectSpec
 from drivers.sim.objects.gel_map import (
     Capture,
     Grain,
@@ -72,7 +71,13 @@ from drivers.sim.objects.gel_map import (
     surface_g,
     to_wrist,
 )
-from drivers.sim.scene import GelSource, SceneObject, register_object_resolver, register_object_type
+from drivers.sim.scene import (
+    GelSource,
+    SceneItem,
+    SceneObject,
+    register_object_resolver,
+    register_object_type,
+)
 
 if TYPE_CHECKING:
     from drivers.sim.gripper import GripLoad
@@ -101,12 +106,11 @@ POINTING_DOWN_COS = math.cos(math.radians(15.0))
 class BuriedObject(SceneObject):
     """A catalogue object in the rice bin (see the module docstring)."""
 
-    def __init__(self, spec: ObjectSpec, media: MediaSpec) -> None:
+    def __init__(self, spec: ObjectSpec, media: MediaSpec, name: str) -> None:
         self.spec = spec
         self.media = media
-        self.name = spec.name
-        self.shape = geo.Shape(spec.semi_axes_mm, irregularity=spec.irregularity,
-                               name=spec.name)
+        self.name = name
+        self.shape = geo.Shape(spec.semi_axes_mm, irregularity=spec.irregularity, name=name)
         self.state = "buried"
         self.outcome: str | None = None
         """None, or how a hold ended: ``dropped``, ``squeezed out``, ``released``."""
@@ -573,7 +577,7 @@ class BuriedObject(SceneObject):
     def _capture(self, world: SimWorld, indent_mm: float, *, textured: bool = True) -> Capture:
         c = world.config.contact
         return Capture(
-            spec=self.spec, media=self.media, body=self.shape, orientation=self.orientation,
+            spec=self.spec, name=self.name, media=self.media, body=self.shape, orientation=self.orientation,
             contact_mm=self._contact_on_gel(),
             gel_angle_rad=self._gel_angle_rad,
             indent_mm=float(indent_mm),
@@ -591,23 +595,26 @@ class BuriedObject(SceneObject):
 # ---------------------------------------------------------------------------- config hooks
 
 
-@register_object_type("buried_object")
-def _make(r: FieldReader) -> SceneObject:
-    """``{type: buried_object, spec: ObjectSpec, media: MediaSpec}`` as the resolver builds it."""
-    spec, media = r.raw("spec"), r.raw("media")
-    if not isinstance(spec, ObjectSpec) or not isinstance(media, MediaSpec):
-        raise ConfigFieldError(r.key("type"), "buried_object is created from the objects: "
-                                               "catalogue with sim.object: NAME")
-    return BuriedObject(spec, media)
+class BuriedItem(SceneItem):
+    """``sim.object: NAME`` for a catalogue entry, as the resolver makes it (never written)."""
+
+    name: Text = Field(description="the catalogue entry's name")
+    spec: ObjectSpec = Field(description="the catalogue entry")
+    media: MediaSpec = Field(description="the rice it is buried in")
+
+
+@register_object_type("buried_object", BuriedItem, listed=False)
+def _make(item: BuriedItem) -> SceneObject:
+    return BuriedObject(item.spec, item.media, item.name)
 
 
 @register_object_resolver
-def _resolve(config: Mapping[str, Any], name: str) -> Mapping[str, Any] | None:
+def _resolve(settings: Any, name: str) -> SceneItem | None:
     """``sim.object: NAME`` for a name in the ``objects:`` catalogue."""
-    objects = config.get("objects")
-    if not isinstance(objects, Mapping) or name not in objects:
+    spec = settings.objects.get(name)
+    if spec is None:
         return None
-    return {"type": "buried_object", "spec": object_spec(config, name),
-            "media": parse_media(config)}
+    return BuriedItem(type="buried_object", name=name, spec=spec, media=settings.media)
+
 
 __all__ = ["BuriedObject"]
