@@ -51,6 +51,11 @@ class Section(BaseModel):
             raise ConfigFieldError(join_keys(key, where), message) from None
 
 
+class Words(str):
+    """What a value of a type with a check of its own is, in words (the docs' "allowed" column):
+    ``Annotated[Any, AfterValidator(check), Words("a pose name or a list of 6 numbers")]``."""
+
+
 def _integral(value: Any) -> Any:
     """A whole float (``30.0``) as the integer it is; anything else unchanged for the check."""
     if isinstance(value, float) and value.is_integer():
@@ -88,11 +93,11 @@ OddInteger = Annotated[int, BeforeValidator(_integral), Strict(), AfterValidator
 Flag = Annotated[bool, Strict()]
 Text = Annotated[str, Strict(), Field(min_length=1)]
 """A non-empty string."""
-Interval = Annotated[tuple[Number, Number], AfterValidator(_ordered(False))]
-"""``[low, high]`` with low <= high."""
-OpenInterval = Annotated[tuple[Number, Number], AfterValidator(_ordered(True))]
-"""``[low, high]`` with low < high."""
 Pair = tuple[Number, Number]
+Interval = Annotated[Pair, AfterValidator(_ordered(False)), Words("[low, high], low <= high")]
+"""``[low, high]`` with low <= high."""
+OpenInterval = Annotated[Pair, AfterValidator(_ordered(True)), Words("[low, high], low < high")]
+"""``[low, high]`` with low < high."""
 Triple = tuple[Number, Number, Number]
 SizesLongestFirst = Annotated[tuple[Annotated[Number, Field(gt=0)], ...], AfterValidator(_longest_first)]
 
@@ -277,6 +282,9 @@ def _min_length(meta: list[Any]) -> int:
 def expected_words(tp: Any, meta: Sequence[Any] = ()) -> str:
     """What a value of type ``tp`` is, in words: ``a number in (0, 1000]``, ``one of sim, real``."""
     tp, meta = _unwrap(tp, list(meta))
+    said = next((m for m in meta if isinstance(m, Words)), None)
+    if said is not None:
+        return str(said)
     rng = describe_range(**_bounds(meta))
     origin = get_origin(tp)
     if tp is bool:

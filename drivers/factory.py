@@ -19,7 +19,7 @@ from typing import Annotated, Any, Self
 from pydantic import AfterValidator, WithJsonSchema, model_validator
 
 from bt_gripper.fields import did_you_mean
-from bt_gripper.sections import Field, Integer, Section, refuse, shown
+from bt_gripper.sections import Field, Integer, Section, Words, refuse, shown
 from drivers.base import ConfigFieldError, Devices, Robot
 from drivers.real import RealSettings
 from drivers.safety import PoseList, SafeTactile, SafetyLatch, SafetyLimits, guard_devices
@@ -37,7 +37,8 @@ def _known_backend(name: Any) -> str:
     return name
 
 
-Backend = Annotated[Any, AfterValidator(_known_backend), WithJsonSchema({"enum": list(_BACKENDS)})]
+Backend = Annotated[Any, AfterValidator(_known_backend), WithJsonSchema({"enum": list(_BACKENDS)}),
+                    Words("one of " + ", ".join(_BACKENDS))]
 
 
 class RobotSettings(Section):

@@ -28,7 +28,7 @@ from typing import Annotated, Any, TypeVar
 
 from pydantic import AfterValidator, WithJsonSchema
 
-from bt_gripper.sections import Field, Interval, Number, Section, shown
+from bt_gripper.sections import Field, Interval, Number, Section, Words, shown
 from drivers.base import (
     Arm,
     DeviceError,
@@ -52,7 +52,8 @@ from drivers.base import (
 T = TypeVar("T")
 
 Pose6 = tuple[Number, Number, Number, Number, Number, Number]
-PoseList = Annotated[Pose6, AfterValidator(lambda values: Pose(*values))]
+PoseList = Annotated[Pose6, AfterValidator(lambda values: Pose(*values)),
+                     Words("[x_mm, y_mm, z_mm, rx_deg, ry_deg, rz_deg]")]
 """``[x_mm, y_mm, z_mm, rx_deg, ry_deg, rz_deg]`` in the config, a :class:`Pose` once read."""
 
 
@@ -65,7 +66,7 @@ def _pose_or_name(value: Any) -> str | Pose:
                      f"{shown(value)}")
 
 
-PoseRef = Annotated[Any, AfterValidator(_pose_or_name),
+PoseRef = Annotated[Any, AfterValidator(_pose_or_name), Words("a pose name or a pose list"),
                     WithJsonSchema({"anyOf": [{"type": "string"},
                                               {"type": "array", "items": {"type": "number"},
                                                "minItems": 6, "maxItems": 6}]})]

@@ -21,8 +21,7 @@ STALL_S = 0.3  # a gripper whose fresh readings span this long without motion ha
 FRAME_SETTINGS = {
     "frame_wait_s": Param(
         "number",
-        "longest wait for a new usable tactile frame (capture_reference, mpc_grasp, rub), tree "
-        "time; beyond it a device fault",
+        "longest wait for a new usable tactile frame, tree time; beyond it a device fault",
         unit="s",
         default=1.0,
         exclusive_minimum=0,

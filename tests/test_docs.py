@@ -17,6 +17,8 @@ import yaml
 from bt_gripper.app import dry_run
 from bt_gripper.cli import main
 from bt_gripper.engine.config import load_config
+from bt_gripper.engine.config_docs import keys as config_keys
+from bt_gripper.engine.config_docs import regenerate
 from bt_gripper.engine.loader import TreeLoader
 from bt_gripper.engine.registry import builtin_registry, catalogue_markdown
 
@@ -141,49 +143,17 @@ def test_the_readme_commands_run_as_written(tmp_path: Path) -> None:
     assert list((tmp_path / "runs").glob("*-singulation/summary.json"))
 
 
-def _hardware_on_loopback() -> dict[str, Any]:
-    """configs/hardware.yaml's settings with every address and device path pointed at loopback
-    (nothing here connects; the real cell's addresses are never used in tests)."""
-    cfg = load_config([ROOT / "configs" / "hardware.yaml"]).data
-    real = cfg["real"]
-    real["arm"]["host"] = "127.0.0.1"
-    real["gripper"]["host"] = "127.0.0.1"
-    real["fingers"]["port"] = "/dev/null"
-    return cfg
+def test_configuration_md_is_generated_from_the_models_and_current() -> None:
+    text = (DOCS / "configuration.md").read_text(encoding="utf-8")
+    assert text.count("<!-- config: ") >= 14 and text == regenerate(text), (
+        "docs/configuration.md is stale: python -m bt_gripper.engine.config_docs docs/configuration.md "
+        "docs/config.schema.json")
 
 
 def test_every_config_key_the_code_reads_is_documented() -> None:
-    """Keys read through FieldReader while the config is checked and both backends' devices
-    and the skills' settings are built: each must be in docs/configuration.md."""
-    import drivers
-    from bt_gripper import fields
-    from bt_gripper.cli import register_config_checks
-    from drivers.real import build_devices as build_real
-
-    register_config_checks()
-    fields.KEYS_READ.clear()
-    cfg = load_config()
-    drivers.make_robot(cfg.data, now=lambda: 0.0)
-    build_real(_hardware_on_loopback(), now=lambda: 0.0)
+    """Every key the typed sections declare (all the code reads: an unknown key is refused)."""
     text = (DOCS / "configuration.md").read_text(encoding="utf-8")
-    lines = text.splitlines()
-    poses = set(cfg.data["poses"])
-    objects = set(cfg.data.get("objects") or {})
-
-    def documented_as(key: str) -> str:
-        parts = re.sub(r"\[\d+\].*", "", key).split(".")  # a list's items: the list's own row
-        if parts[0] == "objects" and len(parts) > 1 and parts[1] in objects:
-            parts[1] = "NAME"
-        if parts[0] == "poses" and len(parts) == 2 and parts[1] not in poses:
-            parts[1] = "NAME"
-        return ".".join(parts)
-
-    def documented(key: str) -> bool:
-        """In a row of its own, or named in its parent's row (``objects.NAME.texture``: ``kind``)."""
-        parent, _, leaf = key.rpartition(".")
-        return f"`{key}`" in text or any(f"`{parent}`" in line and f"`{leaf}`" in line for line in lines)
-
-    keys = {documented_as(k) for k in fields.KEYS_READ}
-    sections = {k.rpartition(".")[0] for k in keys}  # read as a mapping of further keys
-    missing = sorted(k for k in keys - sections if not documented(k))
+    declared = [k.key for k in config_keys()]
+    assert len(declared) > 250
+    missing = [k for k in declared if f"`{k}`" not in text]
     assert not missing, f"docs/configuration.md does not mention these keys the code reads: {missing}"

@@ -105,7 +105,7 @@ class MpcConfig(Section):
     """The tactile MPC (the paper's eq. 1-5); every default but the set-point is Table II's."""
 
     c_desired_px: Number = Field(gt=0, description="contact-area set-point, px of the 320x240 "
-                                 "frame (Table II: 5500); trees use it as "
+                                 "frame (Table II); trees use it as "
                                  "`$config.mpc.c_desired_px`, mpc_grasp's c_desired overrides it")
     q_c: Number = Field(1.0, gt=0, description="Q_c, cost per px^2 of contact-area error")
     q_v: Number = Field(2.0, ge=0, description="Q_v, cost per (mm/s)^2 of gripper velocity")

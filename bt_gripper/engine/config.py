@@ -181,7 +181,9 @@ class _Reader:
         if isinstance(value, YMap):
             _record_marks(value, key, mark, self.marks)
         for k in [k for k in self.marks if _below(k, key)]:
+            del self.marks[k]  # and set again below, in the order the values were given
             self.marks[k] = mark
+        self.marks.pop(key, None)
         self.marks[key] = mark
 
 
@@ -255,10 +257,11 @@ def validate_config(cfg: Config) -> list[Diagnostic]:
         found = file_problems(settings)
         if not found:
             cfg._checked = (stamp, settings)
-    rank = {name: i for i, name in enumerate(cfg.files)}
+    rank: dict[str, int] = {}
+    for mark in cfg.marks.values():  # the order the files, --set values and options were read in
+        rank.setdefault(mark.file, len(rank))
     errors = [cfg.error(key, message) for key, message in found]
-    # In the files' order, as written in each; --set values and options after them, as given.
-    return sorted(errors, key=lambda d: (rank[d.file], d.line, d.col) if d.file in rank else (len(rank), 0, 0))
+    return sorted(errors, key=lambda d: (rank.get(d.file, len(rank)), d.line, d.col))
 
 
 _LOADED: dict[int, Config] = {}

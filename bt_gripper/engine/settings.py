@@ -25,7 +25,7 @@ from bt_gripper import inputs
 from bt_gripper.control.mpc_config import MpcConfig
 from bt_gripper.control.rub import RubConfig
 from bt_gripper.perception.config import TactileConfig
-from bt_gripper.sections import Integer, Number, Section, Text, refuse
+from bt_gripper.sections import Integer, Number, Section, Text, Words, refuse
 from drivers.factory import RobotSettings
 
 from .registry import SkillRegistry, builtin_registry, check_value
@@ -54,7 +54,7 @@ def _attribute_docs(cls: type) -> dict[str, str]:
     for field, doc in itertools.pairwise(statements):
         if (isinstance(field, ast.AnnAssign) and isinstance(field.target, ast.Name)
                 and isinstance(doc, ast.Expr) and isinstance(doc.value, ast.Constant)):
-            out[field.target.id] = " ".join(str(doc.value.value).split())
+            out[field.target.id] = " ".join(str(doc.value.value).split()).replace("``", "`").rstrip(".")
     return out
 
 
@@ -138,7 +138,10 @@ def _setting(declared: NodeField) -> tuple[Any, Any]:
         schema["enum"] = list(declared.choices)
     unit = f" ({declared.unit})" if declared.unit else ""
     default = ... if declared.required else declared.default
-    return (Annotated[Any, AfterValidator(check), WithJsonSchema(schema)],
+    kind = {"number": "a number", "integer": "an integer", "boolean": "true or false", "string": "a string",
+            "list": "a list", "pose": "a pose", "key": "a blackboard key"}.get(declared.type, "any value")
+    words = Words(" ".join(w for w in (kind, declared.describe_range()) if w))
+    return (Annotated[Any, AfterValidator(check), WithJsonSchema(schema), words],
             Field(default, description=declared.description + unit))
 
 

@@ -6,7 +6,7 @@ from typing import Annotated, Any
 
 from pydantic import AfterValidator, WithJsonSchema
 
-from bt_gripper.sections import Field, Flag, Integer, Number, Section, shown
+from bt_gripper.sections import Field, Flag, Integer, Number, Section, Words, shown
 from drivers.frame_health import FrameHealthConfig
 
 
@@ -27,7 +27,7 @@ def _fourcc(value: Any) -> str | None:
 class GelSightConfig(Section):
     """Everything the camera driver needs (``real.tactile``; configs/hardware.yaml has the cell's)."""
 
-    source: Annotated[Any, AfterValidator(_source),
+    source: Annotated[Any, AfterValidator(_source), Words("a device index, a name or a path"),
                       WithJsonSchema({"anyOf": [{"type": "string", "minLength": 1},
                                                 {"type": "integer", "minimum": 0}]})] = Field(
         description="the camera: a /dev/v4l/by-id name fragment (the -video-index0 node is picked), "
@@ -50,7 +50,7 @@ class GelSightConfig(Section):
                                        "as unplugged")
     loop: Flag = Field(False, description="recordings: start again at the end (false: stall there)")
     pace: Flag = Field(True, description="recordings: deliver at fps (false: as fast as decoded)")
-    fourcc: Annotated[Any, AfterValidator(_fourcc),
+    fourcc: Annotated[Any, AfterValidator(_fourcc), Words("4 characters or null"),
                       WithJsonSchema({"type": ["string", "null"], "minLength": 4,
                                       "maxLength": 4})] = Field(
         "MJPG", description="capture format asked of the camera (`null`: its own)")

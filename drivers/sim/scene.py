@@ -43,7 +43,7 @@ from typing import TYPE_CHECKING, Annotated, Any
 import numpy as np
 from pydantic import AfterValidator, WithJsonSchema
 
-from bt_gripper.sections import ConfigFieldError, Field, Section, Text, validate_as
+from bt_gripper.sections import ConfigFieldError, Field, Section, Text, Words, validate_as
 
 if TYPE_CHECKING:
     from drivers.sim.gripper import GripLoad
@@ -145,7 +145,7 @@ def scene_item(value: Any, *, listed_only: bool = True) -> SceneItem:
     return validate_as(entry[0], value)
 
 
-SceneEntry = Annotated[Any, AfterValidator(scene_item),
+SceneEntry = Annotated[Any, AfterValidator(scene_item), Words("{type: NAME, ...}"),
                        WithJsonSchema({"type": "object", "required": ["type"],
                                        "properties": {"type": {"type": "string"}}})]
 """A ``sim.scene`` list item: a mapping with a registered ``type`` and that type's keys."""

@@ -11,11 +11,12 @@ from typing import Annotated, Literal
 
 from pydantic import AfterValidator, model_validator
 
-from bt_gripper.sections import ConfigFieldError, Field, Number, Section, SizesLongestFirst
+from bt_gripper.sections import ConfigFieldError, Field, Number, Section, SizesLongestFirst, Words
 
 SHAPES = ("sphere", "ellipsoid")
 TEXTURES = ("smooth", "layer_lines", "bumps", "knurl", "dimples", "reticulate", "pits",
             "pores", "ridges", "achenes")
+THREE = Words("a list of 3 numbers > 0, longest first")
 TextureKind = Literal["smooth", "layer_lines", "bumps", "knurl", "dimples", "reticulate", "pits",
                       "pores", "ridges", "achenes"]
 
@@ -41,7 +42,7 @@ class ObjectSpec(Section):
     """Physical properties of one catalogue object (``objects.NAME``)."""
 
     shape: Literal["sphere", "ellipsoid"] = Field(description="`sphere` or `ellipsoid`")
-    size_mm: Annotated[SizesLongestFirst, Field(min_length=3, max_length=3)] = Field(
+    size_mm: Annotated[SizesLongestFirst, Field(min_length=3, max_length=3), THREE] = Field(
         description="full lengths of the three principal axes, longest first, mm")
     irregularity: Number = Field(0.0, ge=0, le=0.3, description="relative amplitude of lobes on "
                                  "an irregular surface (its width then varies with every "
@@ -85,7 +86,7 @@ class MediaSpec(Section):
     surface_z_mm: Number = Field(description="rice surface height in the base frame, mm: what "
                                  "insert_into_media measures its depth from (on the real cell: "
                                  "measured once)")
-    grain_size_mm: Annotated[SizesLongestFirst, Field(min_length=3, max_length=3)] = Field(
+    grain_size_mm: Annotated[SizesLongestFirst, Field(min_length=3, max_length=3), THREE] = Field(
         description="grain length, width and thickness, mm")
     grain_relief_mm: Number = Field(ge=0, description="how far a stuck grain stands proud of an "
                                     "object's surface into the gel, mm (at most its thickness)")
