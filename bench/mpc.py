@@ -196,7 +196,9 @@ def main() -> int:
     parser.add_argument("--steps", type=int, default=10000, help="closed-loop ticks per plant")
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()
-    config = MpcConfig()
+    from bt_gripper.engine.config import load_config
+
+    config = load_config().settings.mpc  # the shipped configuration: Table II and its set-point
     print(f"tactile MPC bench: N={config.horizon}, dt=1/{config.rate_hz:g} s, Table II weights;"
           f" Python {platform.python_version()}, osqp {osqp.__version__}, numpy "
           f"{np.__version__}, {platform.processor() or platform.machine()}")

@@ -47,7 +47,6 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from dataclasses import replace  # noqa: E402
 
 import scipy.fft  # noqa: E402
 
@@ -87,7 +86,7 @@ def real_sets() -> list[tuple[str, np.ndarray, list[np.ndarray]]]:
 
 
 def real_frames(config: TactileConfig, repeats: int) -> None:
-    depth_params = replace(config.contact, method="depth", calibration="default")
+    depth_params = config.contact.model_copy(update={"method": "depth", "calibration": "default"})
     calibration = read_calibration("default")
     print("\nreal GelSight Mini frames (tests/data/real_gelsight)")
     all_default, all_depth = [], []

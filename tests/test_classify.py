@@ -433,7 +433,7 @@ def fake_grasp_images(object_name: str, *, seed: int, config: dict[str, object],
 def fake_sim(monkeypatch: pytest.MonkeyPatch) -> dict[str, object]:
 
     monkeypatch.setattr(sim_frames_module, "grasp_images_function", lambda: fake_grasp_images)
-    return {"objects": {label: {} for label in LABELS}}
+    return {"objects": {label: {} for label in LABELS}, "mpc": {"c_desired_px": 5500.0}}
 
 
 def test_render_dataset_writes_a_folder_that_scan_reads(fake_sim: dict[str, object], tmp_path: Path) -> None:

@@ -45,7 +45,7 @@ def fake_sim(monkeypatch: pytest.MonkeyPatch) -> dict[str, object]:
     monkeypatch.setattr(sim_frames_module, "grasp_images_function", lambda: fake_grasp_images)
     monkeypatch.setattr(sim_frames_module, "_run_trial", fake_trial)
     monkeypatch.setattr(sim_request_module, "_check_tree", lambda tree, config: None)
-    return {"objects": {label: {} for label in LABELS}}
+    return {"objects": {label: {} for label in LABELS}, "mpc": {"c_desired_px": 5500.0}}
 
 
 def request(**kw: object) -> data.SimRequest:
@@ -68,7 +68,7 @@ def test_perception_area_measures_like_the_mpc_and_follows_the_reference() -> No
     ref_b = GelSightRenderer(seed=9).render(np.zeros(shape, np.float32))
     frame = renderer.render(contact.sphere(6.0, 0.8, (0.5, -0.5)))
     measure = data.perception_area({})
-    params = TactileConfig.from_config({})
+    params = TactileConfig()
     detector = ContactDetector(Reference(ref_a.astype(np.float32), 1), params.contact,
                                mm_per_px=params.mm_per_px)
     area = measure(frame, ref_a)
@@ -88,7 +88,7 @@ def test_grasp_frames_are_squeezed_to_the_chosen_area(monkeypatch: pytest.Monkey
         return fake_grasp_images(object_name, **kw)  # type: ignore[arg-type]
 
     monkeypatch.setattr(sim_frames_module, "grasp_images_function", lambda: spy)
-    frames = list(data.sim_frames(request(objects=("nut",), area=area), {"objects": {"nut": {}}}))
+    frames = list(data.sim_frames(request(objects=("nut",), area=area), {"objects": {"nut": {}}, "mpc": {"c_desired_px": 5500.0}}))
     assert [f.seed for f in frames] == [0, 1, 2]
     assert calls == [passed] * 3
 

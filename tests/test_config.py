@@ -14,10 +14,10 @@ from _configs import loopback_hardware
 from pydantic import BaseModel
 
 from bt_gripper.cli import main
+from bt_gripper.config_docs import config_schema
 from bt_gripper.engine.config import load_config, settings_of
-from bt_gripper.engine.config_docs import config_schema
-from bt_gripper.engine.settings import settings_model
 from bt_gripper.errors import InputError
+from bt_gripper.settings import settings_model
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -184,17 +184,19 @@ def _model(tp: Any) -> type[BaseModel] | None:
     return tp if isinstance(tp, type) and issubclass(tp, BaseModel) else None
 
 
-def _written_twice(model: type[BaseModel], data: dict[str, Any], prefix: str = "") -> list[str]:
-    """Keys the default configuration writes whose model has a default too."""
+def _written_twice(
+    model: type[BaseModel], data: dict[str, Any], written: set[str], prefix: str = ""
+) -> list[str]:
+    """Keys the default configuration's files write whose model has a default too."""
     out = []
     for name, value in data.items():
         field = model.model_fields.get(name)
-        if field is None:
-            continue
         key = f"{prefix}.{name}" if prefix else name
+        if field is None or key not in written:
+            continue
         inner = _model(field.annotation)
         if inner is not None and isinstance(value, dict):
-            out += _written_twice(inner, value, key)
+            out += _written_twice(inner, value, written, key)
         elif not field.is_required():
             out.append(key)  # a mapping of entries (poses, objects) is data, not a default
     return out
@@ -203,7 +205,8 @@ def _written_twice(model: type[BaseModel], data: dict[str, Any], prefix: str = "
 def test_no_key_has_two_defaults() -> None:
     """Each key has its default in one place: the model (code) or the default configuration
     (configs/), never both (docs/configuration.md, "One default per key")."""
-    assert _written_twice(settings_model(), load_config().data) == []
+    cfg = load_config()  # its data holds every key; its marks, those a file wrote
+    assert _written_twice(settings_model(), cfg.data, set(cfg.marks)) == []
     trees = "\n".join(p.read_text(encoding="utf-8") for p in (ROOT / "trees").glob("*.yaml"))
     assert "5500" not in trees  # the set-point is $config.mpc.c_desired_px in the shipped trees
 
@@ -262,7 +265,7 @@ def test_plain_mappings_are_layered_over_the_defaults_once() -> None:
 def test_the_committed_config_schema_is_current() -> None:
     committed = json.loads((ROOT / "docs" / "config.schema.json").read_text(encoding="utf-8"))
     assert committed == config_schema(), (
-        "docs/config.schema.json is stale: python -m bt_gripper.engine.config_docs "
+        "docs/config.schema.json is stale: python -m bt_gripper.config_docs "
         "docs/configuration.md docs/config.schema.json")
 
 

@@ -16,9 +16,9 @@ import yaml
 
 from bt_gripper.app import dry_run
 from bt_gripper.cli import main
+from bt_gripper.config_docs import keys as config_keys
+from bt_gripper.config_docs import regenerate
 from bt_gripper.engine.config import load_config
-from bt_gripper.engine.config_docs import keys as config_keys
-from bt_gripper.engine.config_docs import regenerate
 from bt_gripper.engine.loader import TreeLoader
 from bt_gripper.engine.registry import builtin_registry, catalogue_markdown
 
@@ -146,7 +146,7 @@ def test_the_readme_commands_run_as_written(tmp_path: Path) -> None:
 def test_configuration_md_is_generated_from_the_models_and_current() -> None:
     text = (DOCS / "configuration.md").read_text(encoding="utf-8")
     assert text.count("<!-- config: ") >= 14 and text == regenerate(text), (
-        "docs/configuration.md is stale: python -m bt_gripper.engine.config_docs docs/configuration.md "
+        "docs/configuration.md is stale: python -m bt_gripper.config_docs docs/configuration.md "
         "docs/config.schema.json")
 
 

@@ -188,4 +188,4 @@ def test_latest_before_connect_is_stale(video):
 def test_config_errors_name_the_key(key, value):
     settings = {"source": 0, key: value}
     with pytest.raises(ValueError, match=f"real.tactile.{key}"):
-        GelSightConfig.parse(settings)
+        GelSightConfig.parse(settings, "real.tactile")

@@ -230,7 +230,7 @@ def test_missing_port_fails_to_connect(clock, tmp_path):
 ])
 def test_config_errors_name_the_key(section, key):
     with pytest.raises(ValueError) as err:
-        MaestroConfig.parse({"port": "/dev/null", **section})
+        MaestroConfig.parse({"port": "/dev/null", **section}, "real.fingers")
     assert err.value.key == key
 
 

@@ -154,7 +154,8 @@ def test_card_report_says_no_digits_on_a_golf_ball(frames, tmp_path, capsys):
     from drivers.sim.objects.catalogue import Texture
     from drivers.sim.objects.textures import tile
 
-    dimples = tile(Texture("dimples", 3.9, -0.25, 3.6), 0.0634, "golf_ball")[:240, :320]
+    texture = Texture(kind="dimples", pitch_mm=3.9, depth_mm=-0.25, feature_mm=3.6)
+    dimples = tile(texture, 0.0634, "golf_ball")[:240, :320]
     ball = shapes.sphere(20.5, 0.8)
     golf = np.where(ball > 0, np.clip(ball + dimples, 0.0, None), 0.0).astype(np.float32)
     renderer = GelSightRenderer(GelSightSimConfig(noise_sigma=1.5), seed=31)
@@ -197,7 +198,7 @@ def test_calibrate_the_simulated_sensor_then_measure_with_depth(frames, tmp_path
 def test_missing_calibration_file_exits_2(frames, capsys):
     config = {"tactile": {"contact": {"method": "depth", "calibration": "/nonexistent/cal.npz"}}}
     assert run([str(frames["ball"]), "--reference", str(frames["ref0"])], config) == 2
-    assert ("tactile.contact.calibration: error: /nonexistent/cal.npz: no such calibration file"
+    assert ("error: tactile.contact.calibration: /nonexistent/cal.npz: no such calibration file"
             in capsys.readouterr().err)
 
 

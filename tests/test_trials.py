@@ -21,10 +21,11 @@ import pytest
 from doubles import FakeRobot
 
 import bt_gripper.app
-from bt_gripper.cli import main, register_config_checks
-from bt_gripper.engine import config
+from bt_gripper import settings
+from bt_gripper.cli import main
 from bt_gripper.engine.loader import TreeLoader
 from bt_gripper.engine.registry import builtin_registry
+from bt_gripper.sections import Field, Integer, Section
 from bt_gripper.trials import report
 from bt_gripper.trials.confusion import NO_LABEL, confusion
 from bt_gripper.trials.operator import run_with_operator
@@ -34,6 +35,13 @@ from bt_gripper.trials.progress import ProgressBar
 from bt_gripper.trials.trial import TrialResult, held_through_rub, run_trial
 
 OBJECTS = ["almond", "golf_ball", "strawberry"]  # given out of Table I order on purpose
+
+
+class FakeSeeds(Section):
+    """``test:``: the trial seeds the fake trees drop in the rub and label wrong."""
+
+    drop_seeds: list[Integer] = Field(default_factory=list)
+    confuse_seeds: list[Integer] = Field(default_factory=list)
 N = 2
 SEED = 7
 
@@ -82,10 +90,9 @@ def _seeds(pairs: list[tuple[str, int]]) -> list[int]:
 @pytest.fixture
 def cell(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
     """A folder with cfg.yaml, the two fake trees and a FakeRobot behind app.make_robot."""
-    catalogue = ", ".join(f"{o}: {{}}" for o in reversed(OBJECTS))
     (tmp_path / "cfg.yaml").write_text(
-        f"backend: sim\nrate_hz: 60\nseed: {SEED}\nposes: {{home: [0, 0, 300, 180, 0, 0]}}\n"
-        f"records: {{dir: {tmp_path / 'runs'}}}\nobjects: {{{catalogue}}}\nsim: {{object: null}}\n"
+        f"backend: sim\nrate_hz: 60\nseed: {SEED}\n"
+        f"records: {{dir: {tmp_path / 'runs'}}}\nsim: {{object: null}}\n"
         f"test: {{drop_seeds: {_seeds(DROPPED)}, confuse_seeds: {_seeds(CONFUSED)}}}\n",
         encoding="utf-8",
     )
@@ -93,9 +100,8 @@ def cell(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
     (tmp_path / "no_hold.yaml").write_text(FAKE_NO_HOLD, encoding="utf-8")
     monkeypatch.setattr(bt_gripper.app, "make_robot", lambda cfg, now: FakeRobot())
     monkeypatch.chdir(tmp_path)
-    # FakeRobot's own section (drop and confusion seeds); the real cell has no such section.
-    register_config_checks()
-    monkeypatch.setattr(config, "_SECTIONS", config._SECTIONS | {"test"})
+    # The fake trees' own section (drop and confusion seeds); the real cell has no such section.
+    monkeypatch.setitem(settings._MORE, "test", FakeSeeds)
     return tmp_path
 
 
@@ -186,7 +192,7 @@ def test_trial_config_is_load_config_with_the_trial_overrides(cell: Path) -> Non
     from bt_gripper.trials.trial import trial_config
 
     spec = _specs(cell)[3]
-    spec = TrialSpec(**{**spec.__dict__, "sets": ("rate_hz=30",), "overrides": {"faults": [{"kind": "x"}]}})
+    spec = TrialSpec(**{**spec.__dict__, "sets": ("rate_hz=30",), "overrides": {"faults": [{"kind": "camera_stall", "at_s": 99}]}})
     for _ in range(2):  # the second one comes from the per-process cache
         cfg = trial_config(spec)
         expected = load_config([str(cell / "cfg.yaml")], ["rate_hz=30"], spec.config_overrides())

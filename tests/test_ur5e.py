@@ -297,4 +297,4 @@ def test_close_stops_the_script(arm, controller):
                                             ("control_flags", ["FAST"]), ("hots", "x")])
 def test_config_errors_name_the_key(key, value):
     with pytest.raises(ValueError, match=f"real.arm.{key}"):
-        UR5eConfig.parse({"host": HOST, key: value})
+        UR5eConfig.parse({"host": HOST, key: value}, "real.arm")

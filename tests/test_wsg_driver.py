@@ -539,4 +539,4 @@ def test_poll_mode_reads_getters(server):
 ])
 def test_config_errors_name_the_key(key, value, message):
     with pytest.raises(ValueError, match=message):
-        WsgConfig.parse({"host": "127.0.0.1", key: value})
+        WsgConfig.parse({"host": "127.0.0.1", key: value}, "real.gripper")

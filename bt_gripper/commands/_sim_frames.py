@@ -77,12 +77,12 @@ def perception_area(config: dict[str, Any]) -> AreaMeasure:
 
     The detector (which prepares per-reference data) is rebuilt only when the reference changes.
     """
-    from bt_gripper.engine.config import settings_of
+    from bt_gripper.perception.config import TactileConfig
     from bt_gripper.perception.reference import Reference
 
     from ._tactile_io import contact_detector
 
-    params = settings_of(config).tactile
+    params = TactileConfig.parse(config.get("tactile"), "tactile")
     cache: list[tuple[np.ndarray, Any]] = []
 
     def measure(frame: np.ndarray, reference: np.ndarray) -> float:
@@ -120,10 +120,10 @@ class _Trial:
 def _render_grasp(config: dict[str, Any], task: _Grasp) -> list[SimFrame]:
     render = grasp_images_function()
     if task.area_factor != 1.0:
-        from bt_gripper.engine.config import settings_of
+        from bt_gripper.control.mpc_config import MpcConfig
 
         mpc = dict(config.get("mpc") or {})
-        mpc["c_desired_px"] = settings_of(config).mpc.c_desired_px * task.area_factor
+        mpc["c_desired_px"] = MpcConfig.parse(mpc, "mpc").c_desired_px * task.area_factor
         config = {**config, "mpc": mpc}  # grasp_images copies the config before it uses it
     extra: dict[str, Any] = {}
     if task.area == "perception":

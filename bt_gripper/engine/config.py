@@ -5,7 +5,7 @@ then layered over it in order, each after the files it names under ``include:`` 
 itself), so a file changes only the keys it names. Mappings merge key by key; any other value
 (lists too) replaces. Every value keeps the file, line and column it came from.
 
-The merged mapping is then checked as one typed object (:class:`~.settings.Settings`, every
+The merged mapping is then checked as one typed object (``bt_gripper.settings.Settings``, every
 section declared by the layer that owns it): every error at once, each reported where its value
 was written, as ``FILE:LINE:COL: error: key: message`` like an error in a tree file, before
 anything runs. ``Config.data`` stays the plain merged mapping (``$config.A.B`` in trees, run
@@ -15,20 +15,21 @@ records); ``Config.settings`` is the checked object.
 from __future__ import annotations
 
 import copy
+import importlib
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 from ..errors import Diagnostic, InputError
 from .yamlsrc import Mark, YList, YMap, display_path, parse_file, parse_text, plain
 
-if TYPE_CHECKING:
-    from .settings import Settings
-
-BACKENDS = ("sim", "real")
-
 SectionCheck = Callable[[dict[str, Any]], list[tuple[str, str]]]
+
+#: The module that makes the application's typed settings from the sections the layers declare:
+#: ``settings_model()`` (the pydantic model of a whole configuration) and ``file_problems(settings)``
+#: (what only a file can say). The engine knows no section; it imports this when it checks one.
+SETTINGS = "bt_gripper.settings"
 
 
 def default_config_path() -> Path:
@@ -42,10 +43,10 @@ class Config:
     data: dict[str, Any]
     marks: dict[str, Mark] = field(default_factory=dict)
     files: list[str] = field(default_factory=list)
-    _checked: tuple[str, Settings] | None = field(default=None, repr=False)
+    _checked: tuple[str, Any] | None = field(default=None, repr=False)
 
     @property
-    def settings(self) -> Settings:
+    def settings(self) -> Any:
         """The checked settings of :attr:`data` (checked again if ``data`` was changed since);
         raises :class:`InputError` with every error, located."""
         stamp = repr(self.data)
@@ -245,18 +246,20 @@ def validate_config(cfg: Config) -> list[Diagnostic]:
     from pydantic import ValidationError
 
     from ..sections import problems
-    from .settings import file_problems, settings_model
 
-    model = settings_model()
-    stamp = repr(cfg.data)
+    composed = importlib.import_module(SETTINGS)
+    model = composed.settings_model()
     try:
         settings = model.model_validate(cfg.data)
     except ValidationError as exc:
         found = problems(exc, model)
     else:
-        found = file_problems(settings)
+        found = composed.file_problems(settings)
         if not found:
-            cfg._checked = (stamp, settings)
+            # What no file wrote takes its model's default: ``data`` is the whole configuration
+            # (``$config.rub.kp`` in a tree, a sweep's config keys, the run record's config.yaml).
+            _fill(cfg.data, settings.model_dump(mode="json", by_alias=True))
+            cfg._checked = (repr(cfg.data), settings)
     rank: dict[str, int] = {}
     for mark in cfg.marks.values():  # the order the files, --set values and options were read in
         rank.setdefault(mark.file, len(rank))
@@ -264,11 +267,20 @@ def validate_config(cfg: Config) -> list[Diagnostic]:
     return sorted(errors, key=lambda d: (rank.get(d.file, len(rank)), d.line, d.col))
 
 
+def _fill(data: dict[str, Any], defaults: dict[str, Any]) -> None:
+    for key, value in defaults.items():
+        if key not in data:
+            if value is not None:
+                data[key] = value
+        elif isinstance(value, dict) and isinstance(data[key], dict):
+            _fill(data[key], value)
+
+
 _LOADED: dict[int, Config] = {}
 _DEFAULTS: list[Config] = []
 
 
-def settings_of(data: Mapping[str, Any]) -> Settings:
+def settings_of(data: Mapping[str, Any]) -> Any:
     """The checked settings of a plain config mapping: those :func:`load_config` made of it, or
     else ``data`` layered over the default configuration, checked (InputError)."""
     cfg = _LOADED.get(id(data))

@@ -61,7 +61,7 @@ class RunContext:
     """Handed to every node through ``setup(ctx=...)``.
 
     ``config`` is the plain merged configuration; ``settings`` the same checked once, as typed
-    sections (:class:`bt_gripper.engine.settings.Settings`): given by whoever loaded the config,
+    sections (``bt_gripper.settings.Settings``): given by whoever loaded the config,
     or made of ``config`` the first time a node asks (:meth:`checked_settings`).
     """
 

@@ -88,7 +88,7 @@ class Skill(Leaf):
 
     @property
     def settings(self) -> Any:
-        """The run's checked configuration (:class:`~.settings.Settings`: ``settings.mpc``,
+        """The run's checked configuration (``bt_gripper.settings.Settings``: ``settings.mpc``,
         ``settings.skills.NAME``...), checked once per run, never parsed again by a skill."""
         assert self.ctx is not None
         return self.ctx.checked_settings()

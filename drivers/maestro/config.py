@@ -119,9 +119,9 @@ class MaestroConfig(Section):
             servo = self.servo(side)
             # The Maestro silently limits targets to the channel window: a calibration that needs
             # pulses outside it would move the part less than commanded, so refuse it here.
-            for name, pulse in (("linear", finger.linear.min_us), ("linear", finger.linear.max_us),
-                                ("rotation", servo.to_us(-self.limit_deg)),
-                                ("rotation", servo.to_us(self.limit_deg))):
+            pulses = (("linear.min_us", finger.linear.min_us), ("linear.max_us", finger.linear.max_us),
+                      ("rotation", servo.to_us(-self.limit_deg)), ("rotation", servo.to_us(self.limit_deg)))
+            for name, pulse in pulses:
                 if not lo <= pulse <= hi:
                     found.append((f"{side}.{name}", f"needs a {pulse:g} us pulse, outside the "
                                                     f"Maestro channel window [{lo:g}, {hi:g}] us "

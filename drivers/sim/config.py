@@ -12,7 +12,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Annotated, Any
+from typing import TYPE_CHECKING, Annotated, Any
 
 from pydantic import model_validator
 
@@ -30,8 +30,10 @@ from drivers.frame_health import FrameHealthConfig
 from drivers.safety import PoseList, PoseRef
 from drivers.sim.card.config import CardSimConfig
 from drivers.sim.faults import FaultSpec
-from drivers.sim.gelsight import GelSightSimConfig
 from drivers.sim.scene import SceneEntry, SceneItem, object_types, resolve_object, scene_item
+
+if TYPE_CHECKING:
+    from drivers.sim.gelsight import GelSightSimConfig
 
 Positive = Annotated[Number, Field(gt=0)]
 
@@ -105,6 +107,8 @@ class TactileSimConfig(Section):
     @property
     def render(self) -> GelSightSimConfig:
         """The image model's settings."""
+        from drivers.sim.gelsight import GelSightSimConfig  # the renderer's module holds OpenCV
+
         width, height = self.resolution_px
         return GelSightSimConfig(width_px=width, height_px=height, mm_per_px=self.mm_per_px,
                                  noise_sigma=self.noise_sigma, markers=self.markers)

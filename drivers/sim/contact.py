@@ -16,7 +16,6 @@ import functools
 import math
 from collections.abc import Sequence
 
-import cv2
 import numpy as np
 
 DEFAULT_SHAPE: tuple[int, int] = (240, 320)
@@ -197,6 +196,8 @@ def _card_relief(face: str, offset_mm: tuple[float, float], angle_deg: float, di
                  card_size_mm: tuple[float, float], shape: tuple[int, int],
                  mm_per_px: float) -> tuple[np.ndarray, np.ndarray]:
     """Card body coverage and character relief (both 0..1) warped into sensor pixels."""
+    import cv2  # only when a card is drawn: the sim's configuration checks need no OpenCV
+
     raster = _card_raster(digits, card_size_mm, mm_per_px)
     rh, rw = raster.shape[:2]
     a = math.radians(angle_deg)
@@ -222,6 +223,8 @@ def _card_relief(face: str, offset_mm: tuple[float, float], angle_deg: float, di
 def _card_raster(digits: str, card_size_mm: tuple[float, float],
                  mm_per_px: float) -> np.ndarray:
     """2-channel float32 raster of the whole card: body coverage and character relief."""
+    import cv2  # only when a card is drawn: the sim's configuration checks need no OpenCV
+
     length, width = card_size_mm
     k = 1.0 / mm_per_px
     margin = 4
@@ -247,6 +250,8 @@ def _card_raster(digits: str, card_size_mm: tuple[float, float],
 @functools.lru_cache(maxsize=64)
 def _glyph(char: str, width_px: int, height_px: int) -> np.ndarray:
     """One character filling ``width_px`` x ``height_px``, anti-aliased, values 0..1."""
+    import cv2  # only when a card is drawn: the sim's configuration checks need no OpenCV
+
     font, scale, thick = cv2.FONT_HERSHEY_SIMPLEX, 4.0, 11
     (tw, th), base = cv2.getTextSize(char, font, scale, thick)
     canvas = np.zeros((th + base + 2 * thick, tw + 2 * thick), np.uint8)

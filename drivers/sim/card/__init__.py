@@ -6,8 +6,21 @@
 ``sim.card.present`` is true.
 """
 
+from typing import Any
+
 from drivers.sim.card.config import CardSimConfig
-from drivers.sim.card.model import Card
-from drivers.sim.card.physics import ScoopForces, scoop_coefficients, scoop_forces
 
 __all__ = ["Card", "CardSimConfig", "ScoopForces", "scoop_coefficients", "scoop_forces"]
+
+
+def __getattr__(name: str) -> Any:
+    # The card's physics are imported when a card is built, not when its section is checked.
+    if name == "Card":
+        from drivers.sim.card.model import Card
+
+        return Card
+    if name in ("ScoopForces", "scoop_coefficients", "scoop_forces"):
+        from drivers.sim.card import physics
+
+        return getattr(physics, name)
+    raise AttributeError(name)

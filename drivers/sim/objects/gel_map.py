@@ -14,7 +14,6 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-import cv2
 import numpy as np
 
 from drivers.sim import contact
@@ -168,6 +167,8 @@ def _window(cx: float, cy: float, reach_mm: float, shape: tuple[int, int],
 def _texture_patch(tex: np.ndarray, cap: Capture, win: tuple[slice, slice],
                    mpp: float) -> np.ndarray:
     """The texture under the window, rolled and turned with the object's surface."""
+    import cv2  # only when a frame is rendered: the sim's configuration checks need no OpenCV
+
     h, w = cap.shape
     rows, cols = win
     cx, cy = cap.contact_mm

@@ -2,11 +2,13 @@
 
 :class:`Settings` is the whole configuration: the device layer's sections
 (:class:`drivers.factory.RobotSettings`: backend, seed, limits, poses, faults, sim, objects,
-media, real), the engine's own (rate_hz, records, trees, inputs), the controllers' and the
+media, real), the run's own (rate_hz, records, trees, inputs), the controllers' and the
 perception's (mpc, rub, tactile) and the skills' settings (``skills:``, made from what the
-registered skills declare). Each section is declared in the layer that owns it; this module
-only puts them together, adds the checks across them, and the one check that reads a file
-(the depth calibration), so that everything is refused before anything runs.
+registered skills declare). Each section is declared in the layer that owns it; this module,
+above them all, only puts them together, adds the checks across them, and the one check that
+reads a file (the depth calibration), so that everything is refused before anything runs. The
+engine, which knows no section, checks a configuration against :func:`settings_model`
+(``bt_gripper.engine.config.SETTINGS`` names this module).
 
 Imported when a configuration is checked, not when the command line starts (pydantic).
 """
@@ -28,8 +30,8 @@ from bt_gripper.perception.config import TactileConfig
 from bt_gripper.sections import Integer, Number, Section, Text, Words, refuse
 from drivers.factory import RobotSettings
 
-from .registry import SkillRegistry, builtin_registry, check_value
-from .spec import Field as NodeField
+from .engine.registry import SkillRegistry, builtin_registry, check_value
+from .engine.spec import Field as NodeField
 
 
 class RecordsSettings(Section):
@@ -162,17 +164,28 @@ def skills_section(registry: SkillRegistry) -> type[SkillSettings]:
 
 
 _MODELS: dict[tuple[int, ...], type[Settings]] = {}
+_MORE: dict[str, type[Section]] = {}
+
+
+def register_section(name: str, section: type[Section]) -> None:
+    """Adds the top-level section ``name`` (code outside this repository: lab skills' own cell
+    settings, a test's double) to the configuration, checked with the rest; absent, it is None."""
+    if name in Settings.model_fields:
+        raise ValueError(f"config section '{name}' exists already")
+    _MORE[name] = section
 
 
 def settings_model(registry: SkillRegistry | None = None) -> type[Settings]:
-    """:class:`Settings` with the ``skills:`` section of ``registry`` (the installed skills)."""
+    """:class:`Settings` with the ``skills:`` section of ``registry`` (the installed skills) and
+    the sections :func:`register_section` added."""
     registry = registry if registry is not None else builtin_registry()
-    key = tuple(id(m) for m in registry.manifests())
+    key = (*(id(m) for m in registry.manifests()), *(id(s) for s in _MORE.values()))
     model = _MODELS.get(key)
     if model is None:
         skills = skills_section(registry)
         described = Field(default_factory=skills, description=Settings.model_fields["skills"].description)
-        model = _MODELS[key] = create_model("Settings", __base__=Settings, skills=(skills, described))
+        more: dict[str, Any] = {name: (section | None, None) for name, section in _MORE.items()}
+        model = _MODELS[key] = create_model("Settings", __base__=Settings, skills=(skills, described), **more)
     return model
 
 

@@ -9,7 +9,7 @@ neither can drift from what is checked:
 - :func:`regenerate`: docs/configuration.md with every table between
   ``<!-- config: SECTION -->`` and ``<!-- end config -->`` made again, the prose around kept::
 
-      python -m bt_gripper.engine.config_docs docs/configuration.md   # rewrites it
+      python -m bt_gripper.config_docs docs/configuration.md docs/config.schema.json  # rewrites
 """
 
 from __future__ import annotations
@@ -26,8 +26,8 @@ from typing import Any, Union, get_args, get_origin
 from pydantic import BaseModel
 from pydantic.fields import FieldInfo
 
-from ..sections import expected_words, shown
-from .config import Config, load_config
+from .engine.config import Config, load_config
+from .sections import expected_words, shown
 from .settings import settings_model
 
 BLOCK = re.compile(r"(<!-- config: (?P<keys>[^>]+?) -->\n).*?(<!-- end config -->)", re.S)
@@ -195,7 +195,7 @@ def regenerate(text: str, cfg: Config | None = None) -> str:
 
 
 def main(argv: list[str]) -> int:
-    """``python -m bt_gripper.engine.config_docs DOC.md [SCHEMA.json]``: rewrite them."""
+    """``python -m bt_gripper.config_docs DOC.md [SCHEMA.json]``: rewrite them."""
     doc = Path(argv[0])
     doc.write_text(regenerate(doc.read_text(encoding="utf-8")), encoding="utf-8")
     if len(argv) > 1:
