@@ -73,12 +73,12 @@ class Config:
 
         parts = list(split_key(key))
         while parts:
-            mark = self.marks.get(dotted(parts))
+            here = dotted(parts)
+            mark = self.marks.get(here) or next((m for k, m in self.marks.items() if _below(k, here)), None)
             if mark is not None:
                 return mark
             parts.pop()
-        below = next((m for k, m in self.marks.items() if _below(k, key)), None)
-        return below or Mark(self.files[-1] if self.files else "<config>", 1, 1)
+        return Mark(self.files[-1] if self.files else "<config>", 1, 1)
 
     def error(self, key: str, message: str) -> Diagnostic:
         return self.locate(key).error(f"{key}: {message}")
