@@ -167,7 +167,8 @@ def located_problems(exc: ValidationError, model: type[BaseModel]) -> list[tuple
     """Every error of ``exc`` as ``(location, message)``, in the order pydantic found them."""
     out: list[tuple[Loc, str]] = []
     for error in exc.errors(include_url=False):
-        loc = tuple(p for p in error["loc"] if not _is_tag(p))
+        # pydantic names the validator or union member it was in (``function-after[...]``)
+        loc = tuple(p for p in error["loc"] if not (isinstance(p, str) and "[" in p))
         kind, value = error["type"], error.get("input")
         if kind == "config_problem":
             out.append((loc, error["msg"]))
@@ -188,11 +189,6 @@ def located_problems(exc: ValidationError, model: type[BaseModel]) -> list[tuple
     return out
 
 
-def _is_tag(part: str | int) -> bool:
-    """pydantic's names of union members and validators in a location (``function-after[...]``)."""
-    return isinstance(part, str) and ("[" in part or part in ("str", "int", "float", "bool", "none"))
-
-
 def _unknown(model: type[BaseModel], loc: Loc) -> str:
     parent = _type_at(model, loc[:-1])
     owner = parent[0] if parent else None
@@ -204,7 +200,6 @@ def _unknown(model: type[BaseModel], loc: Loc) -> str:
     if hint:
         return words + hint
     return f"{words} (known: {', '.join(names) or 'none'})"
-
 
 
 def _expected_message(model: type[BaseModel], loc: Loc, kind: str, value: Any) -> str:
@@ -237,7 +232,7 @@ def _type_at(model: type[BaseModel], loc: Loc) -> tuple[Any, list[Any]] | None:
             args = get_args(tp)
             repeated = len(args) == 2 and args[1] is Ellipsis
             tp, meta = (args[0] if repeated else args[min(part, len(args) - 1)]), []
-        elif origin in (list, Sequence) or (origin is tuple):
+        elif origin in (list, Sequence):
             tp, meta = get_args(tp)[0], []
         elif origin is dict:
             tp, meta = get_args(tp)[1], []

@@ -46,8 +46,8 @@ class RobotSettings(Section):
 
     UNKNOWN = "unknown config section"
 
-    backend: Backend = Field(description="`sim` (the simulated cell) or `real` "
-                                            "(the devices under `real:`)")
+    backend: Backend = Field(description="`sim` (the simulated cell) or `real` (the devices under "
+                             "`real:`)")
     seed: Integer = Field(ge=0, description="seeds everything random in the simulated cell: "
                           "sensor noise, object placement, random faults")
     limits: SafetyLimits = Field(description="every device command is checked against these "
@@ -137,4 +137,3 @@ def make_robot(settings: RobotSettings | Mapping[str, Any], *, now: Callable[[],
     if devices.subscribe is not None:
         devices.subscribe(robot.emit)
     return robot
-

@@ -88,7 +88,8 @@ def test_grasp_frames_are_squeezed_to_the_chosen_area(monkeypatch: pytest.Monkey
         return fake_grasp_images(object_name, **kw)  # type: ignore[arg-type]
 
     monkeypatch.setattr(sim_frames_module, "grasp_images_function", lambda: spy)
-    frames = list(data.sim_frames(request(objects=("nut",), area=area), {"objects": {"nut": {}}, "mpc": {"c_desired_px": 5500.0}}))
+    config = {"objects": {"nut": {}}, "mpc": {"c_desired_px": 5500.0}}
+    frames = list(data.sim_frames(request(objects=("nut",), area=area), config))
     assert [f.seed for f in frames] == [0, 1, 2]
     assert calls == [passed] * 3
 

@@ -192,7 +192,8 @@ def test_trial_config_is_load_config_with_the_trial_overrides(cell: Path) -> Non
     from bt_gripper.trials.trial import trial_config
 
     spec = _specs(cell)[3]
-    spec = TrialSpec(**{**spec.__dict__, "sets": ("rate_hz=30",), "overrides": {"faults": [{"kind": "camera_stall", "at_s": 99}]}})
+    fault = {"kind": "camera_stall", "at_s": 99}
+    spec = TrialSpec(**{**spec.__dict__, "sets": ("rate_hz=30",), "overrides": {"faults": [fault]}})
     for _ in range(2):  # the second one comes from the per-process cache
         cfg = trial_config(spec)
         expected = load_config([str(cell / "cfg.yaml")], ["rate_hz=30"], spec.config_overrides())
