@@ -27,7 +27,7 @@ from pydantic import BaseModel
 from pydantic.fields import FieldInfo
 
 from .engine.config import Config, load_config
-from .sections import expected_words, shown
+from .sections import Later, expected_words, shown
 from .settings import settings_model
 
 BLOCK = re.compile(r"(<!-- config: (?P<keys>[^>]+?) -->\n).*?(<!-- end config -->)", re.S)
@@ -37,9 +37,12 @@ BLOCK = re.compile(r"(<!-- config: (?P<keys>[^>]+?) -->\n).*?(<!-- end config --
 def config_schema(cfg: Config | None = None) -> dict[str, Any]:
     """The JSON Schema of a config file, with the defaults of ``cfg`` (the default configuration)."""
     cfg = cfg or load_config()
-    schema = settings_model().model_json_schema()
-    defs = schema.pop("$defs", {})
-    schema = _inline(schema, defs)
+    model = settings_model()
+    schema = _inlined(model)
+    for name, field in model.model_fields.items():
+        later = _later(field)
+        if later is not None:  # a section checked only when given: its own keys
+            schema["properties"][name] = {**_inlined(later), "description": field.description}
     _strip(schema)
     _add_defaults(schema, cfg.data)
     schema["properties"]["include"] = {
@@ -50,6 +53,18 @@ def config_schema(cfg: Config | None = None) -> dict[str, Any]:
             "description": ("A config file: layered over configs/default.yaml, so every key is optional "
                             "and changes only itself; an unknown key is an error (docs/configuration.md)."),
             **{k: v for k, v in schema.items() if k not in ("title", "description")}}
+
+
+def _inlined(model: type[BaseModel]) -> dict[str, Any]:
+    schema = model.model_json_schema()
+    defs = schema.pop("$defs", {})
+    return _inline(schema, defs)
+
+
+def _later(field: FieldInfo) -> type[BaseModel] | None:
+    """The model of a section imported only when a config has it (:class:`~..sections.Later`)."""
+    later = next((m for m in field.metadata if isinstance(m, Later)), None)
+    return later.model() if later is not None else None
 
 
 def _inline(node: Any, defs: dict[str, Any]) -> Any:
@@ -118,7 +133,7 @@ def keys(model: type[BaseModel] | None = None, cfg: Config | None = None) -> lis
 def _walk(model: type[BaseModel], prefix: str, cfg: Config) -> Iterator[Key]:
     for name, field in model.model_fields.items():
         key = f"{prefix}.{name}" if prefix else name
-        tp = _bare(field.annotation)
+        tp = _later(field) or _bare(field.annotation)
         inner = _bare(get_args(tp)[1]) if get_origin(tp) is dict else None
         if _is_model(tp):
             yield from _walk(tp, key, cfg)

@@ -56,6 +56,23 @@ class Words(str):
     ``Annotated[Any, AfterValidator(check), Words("a pose name or a list of 6 numbers")]``."""
 
 
+class Later:
+    """A section whose model is imported only when a config has it (the real devices' sections
+    on a simulated cell): ``Annotated[Any, Later(lambda: RealSettings)]`` checks a given value
+    against the model and keeps None; the docs and the schema show the model's keys."""
+
+    def __init__(self, model: Callable[[], type[BaseModel]]) -> None:
+        self.model = model
+
+    def __get_pydantic_core_schema__(self, source: Any, handler: Any) -> Any:
+        from pydantic_core import core_schema
+
+        def check(value: Any) -> Any:
+            return None if value is None else validate_as(self.model(), value)
+
+        return core_schema.no_info_after_validator_function(check, handler(source))
+
+
 def _integral(value: Any) -> Any:
     """A whole float (``30.0``) as the integer it is; anything else unchanged for the check."""
     if isinstance(value, float) and value.is_integer():

@@ -19,9 +19,8 @@ from typing import Annotated, Any, Self
 from pydantic import AfterValidator, WithJsonSchema, model_validator
 
 from bt_gripper.fields import did_you_mean
-from bt_gripper.sections import Field, Integer, Section, Words, refuse, shown
+from bt_gripper.sections import Field, Integer, Later, Section, Words, refuse, shown
 from drivers.base import ConfigFieldError, Devices, Robot
-from drivers.real import RealSettings
 from drivers.safety import PoseList, SafeTactile, SafetyLatch, SafetyLimits, guard_devices
 from drivers.sim.config import SimSection, sim_problems
 from drivers.sim.faults import FaultSpec
@@ -39,6 +38,12 @@ def _known_backend(name: Any) -> str:
 
 Backend = Annotated[Any, AfterValidator(_known_backend), WithJsonSchema({"enum": list(_BACKENDS)}),
                     Words("one of " + ", ".join(_BACKENDS))]
+
+
+def _real_settings() -> type[Section]:
+    from drivers.real import RealSettings  # the four drivers' sections: only when a config has them
+
+    return RealSettings
 
 
 class RobotSettings(Section):
@@ -62,8 +67,8 @@ class RobotSettings(Section):
     objects: dict[str, ObjectSpec] = Field(description="the object catalogue of the singulation "
                                            "task (configs/objects.yaml), by name")
     media: MediaSpec = Field(description="the rice in the bin")
-    real: RealSettings | None = Field(None, description="the real devices (`backend: real`; "
-                                      "configs/hardware.yaml)")
+    real: Annotated[Any, Later(_real_settings), WithJsonSchema({"type": "object"})] = Field(
+        None, description="the real devices (`backend: real`; configs/hardware.yaml)")
 
     @model_validator(mode="after")
     def _across_sections(self) -> Self:
