@@ -36,7 +36,10 @@ class Section(BaseModel):
     ``UNKNOWN`` what an unknown key under it is called (``unknown key``, ``unknown setting``).
     """
 
-    model_config = ConfigDict(frozen=True, extra="forbid", allow_inf_nan=False, defer_build=True)
+    # Defaults are checked too: a nested section defaults to {} and is made by its parent's one
+    # validator (a default_factory of the class would build the class's own validator as well).
+    model_config = ConfigDict(frozen=True, extra="forbid", allow_inf_nan=False, defer_build=True,
+                              validate_default=True)
     WHAT: ClassVar[str] = "a mapping"
     UNKNOWN: ClassVar[str] = "unknown key"
 

@@ -84,12 +84,12 @@ class Settings(RobotSettings):
                             "own `rate_hz`")
     records: RecordsSettings = Field(description="where run records go")
     trees: TreesSettings = Field(description="where trees are found")
-    inputs: InputsSettings = Field(default_factory=InputsSettings,  # type: ignore[valid-type]
+    inputs: InputsSettings = Field(default_factory=dict,  # type: ignore[valid-type]
                                    description=InputsSettings.__doc__)
     mpc: MpcConfig = Field(description="the tactile MPC (the paper's eq. 1-5, Table II)")
-    tactile: TactileConfig = Field(default_factory=TactileConfig, description="tactile perception "
+    tactile: TactileConfig = Field(default_factory=dict, description="tactile perception "
                                    "of GelSight Mini frames, 320x240 px")
-    rub: RubConfig = Field(default_factory=RubConfig, description="the rub law L = kp * p_stable + b")
+    rub: RubConfig = Field(default_factory=dict, description="the rub law L = kp * p_stable + b")
     skills: Any = Field(None, description="the skills' settings: `skills.NAME.SETTING` for one "
                         "skill, `skills.SETTING` for a setting several skills share")
 
@@ -159,7 +159,7 @@ def skills_section(registry: SkillRegistry) -> type[SkillSettings]:
             own = create_model(f"{m.name}_settings", __base__=SkillSettings,
                                **{name: _setting(p) for name, p in m.settings.items()})
             own.__doc__ = f"The settings of the skill {m.name}."
-            fields[m.name] = (own, Field(default_factory=own, description=f"settings of {m.name}"))
+            fields[m.name] = (own, Field(default_factory=dict, description=f"settings of {m.name}"))
     return create_model("Skills", __base__=SkillSettings, **fields)
 
 
@@ -183,7 +183,7 @@ def settings_model(registry: SkillRegistry | None = None) -> type[Settings]:
     model = _MODELS.get(key)
     if model is None:
         skills = skills_section(registry)
-        described = Field(default_factory=skills, description=Settings.model_fields["skills"].description)
+        described = Field(default_factory=dict, description=Settings.model_fields["skills"].description)
         more: dict[str, Any] = {name: (section | None, None) for name, section in _MORE.items()}
         model = _MODELS[key] = create_model("Settings", __base__=Settings, skills=(skills, described), **more)
     return model

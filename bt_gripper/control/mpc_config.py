@@ -124,14 +124,14 @@ class MpcConfig(Section):
                                      "width this far ahead, s (the WSG takes about 25 goals/s)")
     goal_speed_floor_mm_s: Number = Field(1.0, ge=0, description="slowest goal speed sent, mm/s "
                                           "(a WSG goal at speed 0 never moves)")
-    limits: MpcLimits = Field(default_factory=MpcLimits, description="box constraints of the QP "
+    limits: MpcLimits = Field(default_factory=dict, description="box constraints of the QP "
                               "on every predicted step")
-    solver: SolverSettings = Field(default_factory=SolverSettings, description="OSQP settings, "
+    solver: SolverSettings = Field(default_factory=dict, description="OSQP settings, "
                                    "used only when a limit is active")
-    adaptation: StiffnessAdaptation = Field(default_factory=StiffnessAdaptation,
+    adaptation: StiffnessAdaptation = Field(default_factory=dict,
                                             description="online estimate of true / modelled "
                                             "contact gain")
-    plausibility: AreaPlausibility = Field(default_factory=AreaPlausibility,
+    plausibility: AreaPlausibility = Field(default_factory=dict,
                                            description="measured areas that cannot be a contact "
                                            "are ignored (and counted)")
 

@@ -108,6 +108,12 @@ class DigitPresence:
     dome: bool = False
 
 
+# The card's own contact and marker settings, made when the module is imported (a card skill's
+# warm-up), not when a skill starts in a tick.
+_MARKER_PARAMS = ContactParams(marker_dilate_px=3)
+_CONTACT_PARAMS = {drift: ContactParams(drift_compensation=drift) for drift in (True, False)}
+
+
 class CardDetector:
     """Card edges and digit presence against one reference (one detector per thread)."""
 
@@ -119,7 +125,7 @@ class CardDetector:
         self._markers: MarkerFiller | None = None
         # Found at full size: a coarser mask would open gaps in the card's border lines wider
         # than the outline test bridges (``_MARKER_GAP_PX``).
-        filler = MarkerFiller(ContactParams(marker_dilate_px=3), scale=1)
+        filler = MarkerFiller(_MARKER_PARAMS, scale=1)
         ref_u8 = np.clip(np.rint(reference.mean_bgr), 0, 255).astype(np.uint8)
         dots = filler.mask(ref_u8)
         if filler.count(dots) >= _MIN_MARKERS:
@@ -154,8 +160,7 @@ class CardDetector:
         # The contact is measured against the reference as captured: the detector finds and
         # fills the markers of both images itself (on the filled reference it would take the
         # frame's markers for contact and never see one compact region).
-        self._contact = ContactDetector(self.reference, ContactParams(drift_compensation=drift_compensation),
-                                        mm_per_px=1.0)
+        self._contact = ContactDetector(self.reference, _CONTACT_PARAMS[drift_compensation], mm_per_px=1.0)
 
     # ---------------------------------------------------------------- edges
 

@@ -109,9 +109,9 @@ class TactileConfig(Section):
                               "320x240 (GelSight Mini)")
     reference_frames: Integer = Field(10, ge=1, description="no-contact frames averaged into the "
                                       "reference, count")
-    contact: ContactParams = Field(default_factory=ContactParams, description="the contact mask "
+    contact: ContactParams = Field(default_factory=dict, description="the contact mask "
                                    "(perception/contact.py, docs/tactile.md)")
-    card: CardParams = Field(default_factory=CardParams, description="card edges and digit "
+    card: CardParams = Field(default_factory=dict, description="card edges and digit "
                              "presence (perception/card.py)")
 
     @property

@@ -57,5 +57,5 @@ class GelSightConfig(Section):
     capture_width_px: Integer | None = Field(None, ge=1, description="capture size asked of the "
                                              "camera (`null`: its own; the Mini ignores it)")
     capture_height_px: Integer | None = Field(None, ge=1, description="likewise for the height")
-    frame_health: FrameHealthConfig = Field(default_factory=FrameHealthConfig,
+    frame_health: FrameHealthConfig = Field(default_factory=dict,
                                             description="camera faults (drivers/frame_health.py)")

@@ -41,9 +41,9 @@ class FingerChannels(Section):
                                     "finger's L12-R (left 0, right 1)")
     rotation_channel: Integer = Field(2, ge=0, le=MAX_CHANNEL, description="Maestro channel of the "
                                       "finger's RDS3235 (left 2, right 3)")
-    linear: LinearPulses = Field(default_factory=LinearPulses, description="the actuator's pulses "
+    linear: LinearPulses = Field(default_factory=dict, description="the actuator's pulses "
                                  "(calibrate per unit)")
-    rotation: ServoPulses = Field(default_factory=ServoPulses, description="the servo's pulses")
+    rotation: ServoPulses = Field(default_factory=dict, description="the servo's pulses")
 
     @property
     def linear_calibration(self) -> LinearCalibration:
@@ -65,9 +65,9 @@ class MaestroConfig(Section):
 
     port: Text = Field(description="the Maestro's Command Port (a device path, "
                        "/dev/serial/by-id/..., or a pyserial URL)")
-    left: FingerChannels = Field(default_factory=FingerChannels, description="the left finger's "
+    left: FingerChannels = Field(default_factory=dict, description="the left finger's "
                                  "channels and pulses")
-    right: RightFingerChannels = Field(default_factory=RightFingerChannels,
+    right: RightFingerChannels = Field(default_factory=dict,
                                        description="the right finger's channels and pulses")
     baudrate: Integer = Field(115200, ge=1, description="serial rate (ignored in USB Dual Port "
                               "mode)")

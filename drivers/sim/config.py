@@ -101,7 +101,7 @@ class TactileSimConfig(Section):
     noise_sigma: Number = Field(ge=0, le=50, description="image noise, grey levels (like the real "
                                 "sensor)")
     markers: Flag = Field(description="draw dark marker dots on the gel")
-    frame_health: FrameHealthConfig = Field(default_factory=FrameHealthConfig,
+    frame_health: FrameHealthConfig = Field(default_factory=dict,
                                             description="camera faults (drivers/frame_health.py)")
 
     @property

@@ -52,7 +52,7 @@ class ObjectSpec(Section):
                                        "(in series with gel and pad), N/mm")
     friction: Number = Field(gt=0, le=3, description="static friction of its surface on the gel "
                              "and the pad, dimensionless")
-    texture: Texture = Field(default_factory=Texture, description="surface relief the gel sees: "
+    texture: Texture = Field(default_factory=dict, description="surface relief the gel sees: "
                              "`kind`, `pitch_mm`, `depth_mm` (> 0 raised, < 0 recessed), "
                              "`feature_mm`")
     grain_adhesion: Number = Field(ge=0, le=1, description="how readily rice grains stay stuck "

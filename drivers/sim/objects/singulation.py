@@ -614,7 +614,8 @@ def _resolve(settings: Any, name: str) -> SceneItem | None:
     spec = settings.objects.get(name)
     if spec is None:
         return None
-    return BuriedItem(type="buried_object", name=name, spec=spec, media=settings.media)
+    # Made of checked sections: nothing to check again (and no validator to build for it).
+    return BuriedItem.model_construct(type="buried_object", name=name, spec=spec, media=settings.media)
 
 
 __all__ = ["BuriedObject"]
