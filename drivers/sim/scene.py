@@ -129,19 +129,19 @@ def object_types() -> list[str]:
     return sorted(name for name, (_, _, listed) in _TYPES.items() if listed)
 
 
-def scene_item(value: Any, *, listed_only: bool = True) -> SceneItem:
+def scene_item(value: Any) -> SceneItem:
     """A ``sim.scene`` entry as its type's checked item."""
     _load_plugins()
-    kind = value.get("type") if isinstance(value, dict) else None
-    entry = _TYPES.get(kind) if isinstance(kind, str) else None
     if not isinstance(value, dict) or "type" not in value:
         raise ValueError(f"expected a mapping with a 'type', got {value!r}")
-    if entry is None or (listed_only and not entry[2]):
+    kind = value["type"]
+    entry = _TYPES.get(kind) if isinstance(kind, str) else None
+    if entry is None or not entry[2]:
         if kind == "buried_object":
             raise ConfigFieldError("type", "buried_object is created from the objects: catalogue with "
-                                        "sim.object: NAME")
+                                           "sim.object: NAME")
         raise ConfigFieldError("type", f"unknown scene object type {kind!r}; known types: "
-                                    f"{', '.join(object_types())}")
+                                       f"{', '.join(object_types())}")
     return validate_as(entry[0], value)
 
 
