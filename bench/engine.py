@@ -35,7 +35,7 @@ from py_trees.blackboard import Blackboard as PyTreesBlackboard  # noqa: E402
 
 from bt_gripper.engine.loader import TreeLoader  # noqa: E402
 from bt_gripper.engine.records import Recorder  # noqa: E402
-from bt_gripper.engine.registry import SkillRegistry  # noqa: E402
+from bt_gripper.engine.registry import Registry  # noqa: E402
 from bt_gripper.engine.runner import Runner  # noqa: E402
 
 BRANCHES = 9
@@ -132,7 +132,7 @@ def main() -> None:
         loads = []
         for _ in range(50):
             t0 = time.perf_counter()
-            tree = TreeLoader(SkillRegistry(), {}).load(str(path))
+            tree = TreeLoader(Registry(), {}).load(str(path))
             loads.append(time.perf_counter() - t0)
         nodes = sum(1 for _ in tree.iter_nodes())
         runner = Runner(tree, recorder=Recorder())
@@ -380,7 +380,7 @@ def bench_monitor(ticks: int = 1500, jitter_ticks: int = 150, jitter_blocks: int
         path.write_text(tree_text(), encoding="utf-8")
 
         def bench_tree() -> tuple[Any, dict[str, Any]]:
-            return TreeLoader(SkillRegistry(), {}).load(str(path)), {}
+            return TreeLoader(Registry(), {}).load(str(path)), {}
 
         def bench_runner(tree: Any, cfg: dict[str, Any], recorder: Any, clock: Any) -> Any:
             return Runner(tree, recorder=recorder, clock=clock)

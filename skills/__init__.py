@@ -13,7 +13,7 @@ from typing import Any
 
 def skill_classes() -> list[type[Any]]:
     """Every skill class defined in this package's public modules (importing them)."""
-    from bt_gripper.engine.registry import Manifest
+    from bt_gripper.engine.spec import Manifest
 
     classes: list[type[Any]] = []
     for info in sorted(pkgutil.iter_modules(__path__), key=lambda i: i.name):

@@ -8,8 +8,8 @@ from typing import Any
 import numpy as np
 from py_trees import common
 
-from bt_gripper.engine.registry import Param
 from bt_gripper.engine.skill import Skill
+from bt_gripper.engine.spec import Field
 from drivers.base import DeviceTimeoutError, Pose
 
 Status = common.Status
@@ -26,7 +26,7 @@ def skill_settings(config: dict[str, Any], name: str) -> dict[str, Any]:
 
 FRAME_WAIT_S = 1.0  # default of skills.frame_wait_s
 FRAME_SETTINGS = {
-    "frame_wait_s": Param(
+    "frame_wait_s": Field(
         "number",
         "longest wait for a new usable tactile frame, tree time; beyond it a device fault",
         unit="s",

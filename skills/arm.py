@@ -4,7 +4,8 @@ from __future__ import annotations
 
 from py_trees import common
 
-from bt_gripper.engine.registry import REQUIRED, Manifest, Param, register
+from bt_gripper.engine.registry import register
+from bt_gripper.engine.spec import REQUIRED, Field, Manifest
 from drivers.base import Pose
 
 from ._motion import (
@@ -17,28 +18,83 @@ from ._motion import (
 )
 
 Status = common.Status
-SPEED = Param("number", "TCP speed", unit="mm/s", default=100.0, exclusive_minimum=0, maximum=1000)
+SPEED = Field(
+    "number",
+    "TCP speed",
+    unit="mm/s",
+    default=100.0,
+    exclusive_minimum=0,
+    maximum=1000,
+    limit="arm.max_speed_mm_s",
+)
 #: config ``skills.arm_accel_mm_s2``, read by every arm motion
 ARM_SETTINGS = {
-    "arm_accel_mm_s2": Param(
+    "arm_accel_mm_s2": Field(
         "number",
         "TCP acceleration of arm motions",
         unit="mm/s^2",
         default=500.0,
         exclusive_minimum=0,
         maximum=5000,
+        limit="arm.max_accel_mm_s2",
     )
 }
 #: config ``skills.home.*``: where home puts the gripper and the fingers
 HOME_SETTINGS = {
-    "width_mm": Param("number", "gripper opening at home", unit="mm", default=60.0, minimum=0, maximum=68),
-    "gripper_speed_mm_s": Param(
-        "number", "gripper speed to home", unit="mm/s", default=100.0, exclusive_minimum=0, maximum=400
+    "width_mm": Field(
+        "number",
+        "gripper opening at home",
+        unit="mm",
+        default=60.0,
+        minimum=0,
+        maximum=68,
+        limit="gripper.width_mm",
     ),
-    "left_mm": Param("number", "left extension at home", unit="mm", default=0.0, minimum=0, maximum=30),
-    "right_mm": Param("number", "right extension at home", unit="mm", default=0.0, minimum=0, maximum=30),
-    "left_deg": Param("number", "left rotation at home", unit="deg", default=0.0, minimum=-45, maximum=45),
-    "right_deg": Param("number", "right rotation at home", unit="deg", default=0.0, minimum=-45, maximum=45),
+    "gripper_speed_mm_s": Field(
+        "number",
+        "gripper speed to home",
+        unit="mm/s",
+        default=100.0,
+        exclusive_minimum=0,
+        maximum=400,
+        limit="gripper.max_speed_mm_s",
+    ),
+    "left_mm": Field(
+        "number",
+        "left extension at home",
+        unit="mm",
+        default=0.0,
+        minimum=0,
+        maximum=30,
+        limit="fingers.stroke_mm",
+    ),
+    "right_mm": Field(
+        "number",
+        "right extension at home",
+        unit="mm",
+        default=0.0,
+        minimum=0,
+        maximum=30,
+        limit="fingers.stroke_mm",
+    ),
+    "left_deg": Field(
+        "number",
+        "left rotation at home",
+        unit="deg",
+        default=0.0,
+        minimum=-45,
+        maximum=45,
+        limit="fingers.angle_deg",
+    ),
+    "right_deg": Field(
+        "number",
+        "right rotation at home",
+        unit="deg",
+        default=0.0,
+        minimum=-45,
+        maximum=45,
+        limit="fingers.angle_deg",
+    ),
 }
 
 
@@ -53,7 +109,12 @@ class MoveTo(ArmMoveSkill):
         "move_to",
         "arm to a named pose from the config (poses:) or [x_mm, y_mm, z_mm, rx_deg, ry_deg, rz_deg]",
         params={
-            "pose": Param("pose", "target pose: a name under poses: or a list", default=REQUIRED),
+            "pose": Field(
+                "pose",
+                "target pose: a name under poses: or a list",
+                default=REQUIRED,
+                limit="arm.workspace_mm",
+            ),
             "speed_mm_s": SPEED,
         },
         shared_settings=ARM_SETTINGS,
@@ -74,13 +135,13 @@ class MoveRelative(ArmMoveSkill):
         "move_relative",
         "arm by an offset in the tool frame",
         params={
-            "dx_mm": Param(
+            "dx_mm": Field(
                 "number", "offset along tool x", unit="mm", default=0.0, minimum=-500, maximum=500
             ),
-            "dy_mm": Param(
+            "dy_mm": Field(
                 "number", "offset along tool y", unit="mm", default=0.0, minimum=-500, maximum=500
             ),
-            "dz_mm": Param(
+            "dz_mm": Field(
                 "number",
                 "offset along tool z (towards the fingertips)",
                 unit="mm",
@@ -109,11 +170,17 @@ class Lift(ArmMoveSkill):
         "lift",
         "raises the arm",
         params={
-            "height_mm": Param(
+            "height_mm": Field(
                 "number", "how far up", unit="mm", default=60.0, exclusive_minimum=0, maximum=500
             ),
-            "speed_mm_s": Param(
-                "number", "TCP speed", unit="mm/s", default=30.0, exclusive_minimum=0, maximum=1000
+            "speed_mm_s": Field(
+                "number",
+                "TCP speed",
+                unit="mm/s",
+                default=30.0,
+                exclusive_minimum=0,
+                maximum=1000,
+                limit="arm.max_speed_mm_s",
             ),
         },
         shared_settings=ARM_SETTINGS,

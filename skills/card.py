@@ -15,8 +15,9 @@ from typing import Any
 import numpy as np
 from py_trees import common
 
-from bt_gripper.engine.registry import REQUIRED, Manifest, Param, Port, register
+from bt_gripper.engine.registry import register
 from bt_gripper.engine.skill import Skill
+from bt_gripper.engine.spec import REQUIRED, Field, Manifest, Port
 from drivers.base import GraspState, Pose
 
 from ._motion import (
@@ -176,7 +177,7 @@ class Scoop(Skill):
         "scoop",
         "fingernail scoop of a thin flat object lying on the table",
         params={
-            "nail_mm": Param(
+            "nail_mm": Field(
                 "number",
                 "height of the nail's tip over the table while it pushes (d)",
                 unit="mm",
@@ -184,31 +185,34 @@ class Scoop(Skill):
                 minimum=0,
                 maximum=5,
             ),
-            "angle_deg": Param(
+            "angle_deg": Field(
                 "number",
                 "GelSight finger's servo angle: its push's angle to the table (theta)",
                 unit="deg",
                 default=20.0,
                 minimum=0,
                 maximum=45,
+                limit="fingers.angle_deg",
             ),
-            "speed_mm_s": Param(
+            "speed_mm_s": Field(
                 "number",
                 "closing speed of the jaws",
                 unit="mm/s",
                 default=15.0,
                 exclusive_minimum=0,
                 maximum=100,
+                limit="gripper.max_speed_mm_s",
             ),
-            "descend_speed_mm_s": Param(
+            "descend_speed_mm_s": Field(
                 "number",
                 "speed of the last descent to the table",
                 unit="mm/s",
                 default=20.0,
                 exclusive_minimum=0,
                 maximum=200,
+                limit="arm.max_speed_mm_s",
             ),
-            "max_card_mm": Param(
+            "max_card_mm": Field(
                 "number",
                 "a grip this narrow holds the turned-up card",
                 unit="mm",
@@ -220,11 +224,11 @@ class Scoop(Skill):
         inputs={"reference": REFERENCE},
         outputs={"grasped": Port("card.grasped", "true once the card stands between the fingers")},
         settings={
-            "table_z_mm": Param(
+            "table_z_mm": Field(
                 "number", "table plane in the arm's base frame (measured once on hardware)",
                 unit="mm", default=0.0, minimum=-1000, maximum=1000,
             ),
-            "nail_tip_below_tcp_mm": Param(
+            "nail_tip_below_tcp_mm": Field(
                 "number", "how far the fingernail's tip reaches below the TCP",
                 unit="mm", default=1.5, minimum=-50, maximum=50,
             ),
@@ -327,7 +331,7 @@ class DetectCardSide(Skill):
     MANIFEST = Manifest(
         "detect_card_side",
         "tells from the tactile image whether the embossed digits face the sensor",
-        params={"frames": Param("integer", "new frames to judge", default=3, minimum=1, maximum=25)},
+        params={"frames": Field("integer", "new frames to judge", default=3, minimum=1, maximum=25)},
         inputs={"reference": REFERENCE},
         outputs={"side": Port("card.side", "digits or back")},
     )
@@ -381,24 +385,27 @@ class Flip(Skill):
         "flip",
         "in-hand reorientation that turns the held card over",
         params={
-            "open_mm": Param(
+            "open_mm": Field(
                 "number",
                 "opening while the wrist turns",
                 unit="mm",
                 default=3.0,
                 exclusive_minimum=0,
                 maximum=68,
+                limit="gripper.width_mm",
             ),
-            "turn_speed_deg_s": Param(
+            "turn_speed_deg_s": Field(
                 "number",
                 "wrist speed (as TCP speed, 1 deg = 1 mm)",
                 unit="mm/s",
                 default=120.0,
                 exclusive_minimum=0,
                 maximum=250,
+                limit="arm.max_speed_mm_s",
             ),
-            "speed_mm_s": Param(
-                "number", "gripper speed", unit="mm/s", default=20.0, exclusive_minimum=0, maximum=400
+            "speed_mm_s": Field(
+                "number", "gripper speed", unit="mm/s", default=20.0, exclusive_minimum=0, maximum=400,
+                limit="gripper.max_speed_mm_s",
             ),
         },
     )
@@ -499,13 +506,13 @@ class ExplorePush(Skill):
         "explore_push",
         "grasp, read the contact edge, release, push by 2/4/8 mm; repeat until the edge reaches the target",
         params={
-            "axis": Param(
+            "axis": Field(
                 "string",
                 "the card's edge explored: x (long edge) or y (short edge)",
                 default=REQUIRED,
                 choices=("x", "y"),
             ),
-            "target_px": Param(
+            "target_px": Field(
                 "number",
                 "image position the contact edge must reach",
                 unit="px",
@@ -513,8 +520,8 @@ class ExplorePush(Skill):
                 minimum=0,
                 maximum=2000,
             ),
-            "max_steps": Param("integer", "pushes allowed", default=12, minimum=0, maximum=100),
-            "tolerance_px": Param(
+            "max_steps": Field("integer", "pushes allowed", default=12, minimum=0, maximum=100),
+            "tolerance_px": Field(
                 "number",
                 "the edge has reached the target this close",
                 unit="px",
@@ -522,26 +529,29 @@ class ExplorePush(Skill):
                 exclusive_minimum=0,
                 maximum=500,
             ),
-            "edge": Param(
+            "edge": Field(
                 "string",
                 "which extent of the digits' edges is read (null: by axis)",
                 default=None,
                 nullable=True,
                 choices=EDGES,
             ),
-            "release_mm": Param(
-                "number", "opening while pushing", unit="mm", default=3.0, exclusive_minimum=0, maximum=68
+            "release_mm": Field(
+                "number", "opening while pushing", unit="mm", default=3.0, exclusive_minimum=0, maximum=68,
+                limit="gripper.width_mm",
             ),
-            "push_speed_mm_s": Param(
-                "number", "arm speed of a push", unit="mm/s", default=20.0, exclusive_minimum=0, maximum=250
+            "push_speed_mm_s": Field(
+                "number", "arm speed of a push", unit="mm/s", default=20.0, exclusive_minimum=0, maximum=250,
+                limit="arm.max_speed_mm_s",
             ),
-            "grip_speed_mm_s": Param(
-                "number", "gripper speed", unit="mm/s", default=20.0, exclusive_minimum=0, maximum=400
+            "grip_speed_mm_s": Field(
+                "number", "gripper speed", unit="mm/s", default=20.0, exclusive_minimum=0, maximum=400,
+                limit="gripper.max_speed_mm_s",
             ),
-            "settle_frames": Param(
+            "settle_frames": Field(
                 "integer", "new frames to wait after the grip settles", default=2, minimum=1, maximum=25
             ),
-            "image_sign": Param(
+            "image_sign": Field(
                 "integer",
                 "+1: a tool move along +x moves the imprint to smaller image x",
                 default=1,
@@ -666,27 +676,29 @@ class RotateCard(_SlideTracking, Skill):
         "rotate_card",
         "in-hand rotation by the parallel DoF so the short edge meets the table",
         params={
-            "lift_mm": Param(
+            "lift_mm": Field(
                 "number", "lift before the swing", unit="mm", default=70.0, exclusive_minimum=0, maximum=300
             ),
-            "open_mm": Param(
+            "open_mm": Field(
                 "number",
                 "opening that lets the card pivot while pinned",
                 unit="mm",
                 default=1.5,
                 exclusive_minimum=0,
                 maximum=68,
+                limit="gripper.width_mm",
             ),
-            "settle_s": Param("number", "time for the swing", unit="s", default=0.6, minimum=0, maximum=10),
-            "lower_speed_mm_s": Param(
+            "settle_s": Field("number", "time for the swing", unit="s", default=0.6, minimum=0, maximum=10),
+            "lower_speed_mm_s": Field(
                 "number",
                 "speed of the descent to the table",
                 unit="mm/s",
                 default=5.0,
                 exclusive_minimum=0,
                 maximum=100,
+                limit="arm.max_speed_mm_s",
             ),
-            "slide_px": Param(
+            "slide_px": Field(
                 "number",
                 "imprint slide that shows the table contact",
                 unit="px",
@@ -694,11 +706,12 @@ class RotateCard(_SlideTracking, Skill):
                 exclusive_minimum=0,
                 maximum=100,
             ),
-            "contact_px": Param(
+            "contact_px": Field(
                 "number", "contact area that shows the card on the gel", unit="px", default=300, minimum=1
             ),
-            "speed_mm_s": Param(
-                "number", "lift speed", unit="mm/s", default=40.0, exclusive_minimum=0, maximum=250
+            "speed_mm_s": Field(
+                "number", "lift speed", unit="mm/s", default=40.0, exclusive_minimum=0, maximum=250,
+                limit="arm.max_speed_mm_s",
             ),
         },
         inputs={"reference": REFERENCE},
@@ -805,17 +818,24 @@ class InsertCard(_SlideTracking, Skill):
         "insert_card",
         "moves the held card into the reader slot",
         params={
-            "pose": Param("pose", "pose above the slot: a name under poses: or a list", default=REQUIRED),
-            "depth_mm": Param(
+            "pose": Field(
+                "pose",
+                "pose above the slot: a name under poses: or a list",
+                default=REQUIRED,
+                limit="arm.workspace_mm",
+            ),
+            "depth_mm": Field(
                 "number", "descent into the slot", unit="mm", default=30.0, exclusive_minimum=0, maximum=200
             ),
-            "speed_mm_s": Param(
-                "number", "insertion speed", unit="mm/s", default=10.0, exclusive_minimum=0, maximum=100
+            "speed_mm_s": Field(
+                "number", "insertion speed", unit="mm/s", default=10.0, exclusive_minimum=0, maximum=100,
+                limit="arm.max_speed_mm_s",
             ),
-            "approach_speed_mm_s": Param(
-                "number", "speed to the pose", unit="mm/s", default=100.0, exclusive_minimum=0, maximum=250
+            "approach_speed_mm_s": Field(
+                "number", "speed to the pose", unit="mm/s", default=100.0, exclusive_minimum=0, maximum=250,
+                limit="arm.max_speed_mm_s",
             ),
-            "slide_px": Param(
+            "slide_px": Field(
                 "number",
                 "imprint slide that means a jam",
                 unit="px",
@@ -823,7 +843,7 @@ class InsertCard(_SlideTracking, Skill):
                 exclusive_minimum=0,
                 maximum=100,
             ),
-            "aligned_px": Param(
+            "aligned_px": Field(
                 "number",
                 "image position of the edge when the card is centred on the slot",
                 unit="px",
@@ -832,13 +852,13 @@ class InsertCard(_SlideTracking, Skill):
                 minimum=0,
                 maximum=2000,
             ),
-            "edge": Param(
+            "edge": Field(
                 "string",
                 "which extent of the digits' edges aligned_px refers to",
                 default="left",
                 choices=EDGES,
             ),
-            "max_shift_mm": Param(
+            "max_shift_mm": Field(
                 "number",
                 "largest sideways correction from the tactile estimate (0: none)",
                 unit="mm",
@@ -846,13 +866,13 @@ class InsertCard(_SlideTracking, Skill):
                 minimum=0,
                 maximum=10,
             ),
-            "image_sign": Param(
+            "image_sign": Field(
                 "integer",
                 "+1: a tool move along +x moves the imprint to smaller image x",
                 default=1,
                 choices=(-1, 1),
             ),
-            "clearance_mm": Param(
+            "clearance_mm": Field(
                 "number",
                 "the slot's play either side, for the report",
                 unit="mm",

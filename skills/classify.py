@@ -9,8 +9,9 @@ from typing import Any
 
 from py_trees import common
 
-from bt_gripper.engine.registry import Manifest, Param, Port, register
+from bt_gripper.engine.registry import register
 from bt_gripper.engine.skill import Skill
+from bt_gripper.engine.spec import Field, Manifest, Port
 
 Status = common.Status
 log = logging.getLogger(__name__)
@@ -115,29 +116,29 @@ class Classify(Skill):
         "classify",
         "classifies the grasped object from the tactile image",
         params={
-            "model": Param(
+            "model": Field(
                 "string",
                 "model file: .json (train-classifier) or .onnx with a .onnx.json sidecar; "
                 "relative to the repository root",
                 default=DEFAULT_MODEL_PARAM,
             ),
-            "min_confidence": Param(
+            "min_confidence": Field(
                 "number", "least probability of the label for SUCCESS", default=0.0, minimum=0, maximum=1
             ),
-            "save_dir": Param(
+            "save_dir": Field(
                 "string",
                 "if set, save each classified frame and its reference into this data folder "
                 "(relative to the repository root)",
                 default="",
             ),
-            "save_label": Param(
+            "save_label": Field(
                 "string", "label folder for save_dir (default: the predicted label)", default=""
             ),
         },
         inputs={"reference": Port("tactile.reference", "no-contact frame (capture_reference)")},
         settings={
-            "model_roots": Param("list", "more folders models may be read from", default=[]),
-            "save_roots": Param("list", "more folders frames may be saved into", default=[]),
+            "model_roots": Field("list", "more folders models may be read from", default=[]),
+            "save_roots": Field("list", "more folders frames may be saved into", default=[]),
         },
         outputs={
             "label": Port("classification.label", "the object's label"),

@@ -4,16 +4,17 @@ from __future__ import annotations
 
 from py_trees import common
 
-from bt_gripper.engine.registry import Manifest, Param, register
+from bt_gripper.engine.registry import register
 from bt_gripper.engine.skill import Skill
+from bt_gripper.engine.spec import Field, Manifest
 
 from ._motion import hold_fingers
 
 Status = common.Status
 
 
-def _axis(description: str, unit: str, lo: float, hi: float) -> Param:
-    return Param(
+def _axis(description: str, unit: str, lo: float, hi: float, limit: str) -> Field:
+    return Field(
         "number",
         f"{description} (null: unchanged)",
         unit=unit,
@@ -21,6 +22,7 @@ def _axis(description: str, unit: str, lo: float, hi: float) -> Param:
         minimum=lo,
         maximum=hi,
         nullable=True,
+        limit=limit,
     )
 
 
@@ -36,10 +38,10 @@ class SetFingers(Skill):
         "set_fingers",
         "linear actuators and servos of both fingers",
         params={
-            "left_mm": _axis("left extension", "mm", 0, 30),
-            "right_mm": _axis("right extension", "mm", 0, 30),
-            "left_deg": _axis("left rotation", "deg", -45, 45),
-            "right_deg": _axis("right rotation", "deg", -45, 45),
+            "left_mm": _axis("left extension", "mm", 0, 30, "fingers.stroke_mm"),
+            "right_mm": _axis("right extension", "mm", 0, 30, "fingers.stroke_mm"),
+            "left_deg": _axis("left rotation", "deg", -45, 45, "fingers.angle_deg"),
+            "right_deg": _axis("right rotation", "deg", -45, 45, "fingers.angle_deg"),
         },
     )
 

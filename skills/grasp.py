@@ -8,8 +8,9 @@ from typing import Any
 
 from py_trees import common
 
-from bt_gripper.engine.registry import Manifest, Param, Port, register
+from bt_gripper.engine.registry import register
 from bt_gripper.engine.skill import Skill
+from bt_gripper.engine.spec import Field, Manifest, Port
 
 from ._motion import FRAME_SETTINGS, FrameWait, frame_wait_s
 from ._tactile import ContactReader
@@ -44,7 +45,7 @@ class MpcGrasp(Skill):
         "tactile MPC closes until the contact area holds at c_desired; with hold: true keeps regulating "
         "(RUNNING) until halted",
         params={
-            "c_desired": Param(
+            "c_desired": Field(
                 "number",
                 "contact-area setpoint (null: mpc.c_desired_px)",
                 unit="px",
@@ -52,33 +53,35 @@ class MpcGrasp(Skill):
                 exclusive_minimum=0,
                 nullable=True,
             ),
-            "tolerance": Param(
+            "tolerance": Field(
                 "number",
                 "relative band around c_desired that counts as reached",
                 default=0.05,
                 exclusive_minimum=0,
                 maximum=0.5,
             ),
-            "settle_s": Param(
+            "settle_s": Field(
                 "number", "time the area must stay in the band", unit="s", default=0.3, minimum=0, maximum=10
             ),
-            "hold": Param("boolean", "keep regulating (RUNNING) after the grasp is stable", default=False),
-            "min_width_mm": Param(
+            "hold": Field("boolean", "keep regulating (RUNNING) after the grasp is stable", default=False),
+            "min_width_mm": Field(
                 "number",
                 "closing this far without contact fails",
                 unit="mm",
                 default=2.0,
                 minimum=0,
                 maximum=68,
+                limit="gripper.width_mm",
             ),
-            "contact_px": Param("number", "area that counts as contact", unit="px", default=300, minimum=1),
-            "approach_speed_mm_s": Param(
+            "contact_px": Field("number", "area that counts as contact", unit="px", default=300, minimum=1),
+            "approach_speed_mm_s": Field(
                 "number",
                 "closing speed before the first contact",
                 unit="mm/s",
                 default=6.0,
                 exclusive_minimum=0,
                 maximum=100,
+                limit="gripper.max_speed_mm_s",
             ),
         },
         inputs={"reference": Port("tactile.reference", "no-contact reference image (capture_reference)")},

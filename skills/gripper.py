@@ -2,11 +2,20 @@
 
 from __future__ import annotations
 
-from bt_gripper.engine.registry import Manifest, Param, register
+from bt_gripper.engine.registry import register
+from bt_gripper.engine.spec import Field, Manifest
 
 from ._motion import GripperWidthSkill
 
-GRIPPER_SPEED = Param("number", "finger speed", unit="mm/s", default=50.0, exclusive_minimum=0, maximum=400)
+GRIPPER_SPEED = Field(
+    "number",
+    "finger speed",
+    unit="mm/s",
+    default=50.0,
+    exclusive_minimum=0,
+    maximum=400,
+    limit="gripper.max_speed_mm_s",
+)
 
 
 @register
@@ -20,7 +29,9 @@ class OpenGripper(GripperWidthSkill):
         "open_gripper",
         "WSG to a width",
         params={
-            "width_mm": Param("number", "opening", unit="mm", default=60.0, minimum=0, maximum=68),
+            "width_mm": Field(
+                "number", "opening", unit="mm", default=60.0, minimum=0, maximum=68, limit="gripper.width_mm"
+            ),
             "speed_mm_s": GRIPPER_SPEED,
         },
     )
@@ -40,8 +51,14 @@ class Release(GripperWidthSkill):
         "release",
         "open the gripper to let go of what it holds",
         params={
-            "width_mm": Param(
-                "number", "opening after release", unit="mm", default=50.0, minimum=0, maximum=68
+            "width_mm": Field(
+                "number",
+                "opening after release",
+                unit="mm",
+                default=50.0,
+                minimum=0,
+                maximum=68,
+                limit="gripper.width_mm",
             ),
             "speed_mm_s": GRIPPER_SPEED,
         },

@@ -4,7 +4,8 @@ from __future__ import annotations
 
 from py_trees import common
 
-from bt_gripper.engine.registry import Manifest, Param, register
+from bt_gripper.engine.registry import register
+from bt_gripper.engine.spec import Field, Manifest
 from drivers.base import Pose
 
 from ._motion import ARRIVED_MM, ArmMoveSkill
@@ -26,7 +27,7 @@ class InsertIntoMedia(ArmMoveSkill):
         "insert_into_media",
         "descends the open gripper into the granular media",
         params={
-            "depth_mm": Param(
+            "depth_mm": Field(
                 "number",
                 "fingertip depth below the media surface",
                 unit="mm",
@@ -34,15 +35,16 @@ class InsertIntoMedia(ArmMoveSkill):
                 minimum=0,
                 maximum=60,
             ),
-            "speed_mm_s": Param(
+            "speed_mm_s": Field(
                 "number",
                 "descent speed in the media",
                 unit="mm/s",
                 default=10.0,
                 exclusive_minimum=0,
                 maximum=100,
+                limit="arm.max_speed_mm_s",
             ),
-            "clearance_mm": Param(
+            "clearance_mm": Field(
                 "number",
                 "height above the surface where the slow descent starts",
                 unit="mm",
@@ -50,13 +52,14 @@ class InsertIntoMedia(ArmMoveSkill):
                 minimum=0,
                 maximum=200,
             ),
-            "approach_speed_mm_s": Param(
+            "approach_speed_mm_s": Field(
                 "number",
                 "descent speed through the air",
                 unit="mm/s",
                 default=100.0,
                 exclusive_minimum=0,
                 maximum=500,
+                limit="arm.max_speed_mm_s",
             ),
         },
         shared_settings=ARM_SETTINGS,

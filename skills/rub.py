@@ -6,8 +6,9 @@ from typing import Any
 
 from py_trees import common
 
-from bt_gripper.engine.registry import Manifest, Param, Port, register
+from bt_gripper.engine.registry import register
 from bt_gripper.engine.skill import Skill
+from bt_gripper.engine.spec import Field, Manifest, Port
 
 from ._motion import FRAME_SETTINGS, FrameWait, frame_wait_s, hold_fingers
 from ._tactile import ContactReader
@@ -43,8 +44,8 @@ class Rub(Skill):
         "alternating linear-actuator strokes of range L = kp*p_stable + b; servos turn inward for objects "
         "under 15 mm",
         params={
-            "cycles": Param("integer", "rub cycles (two strokes each)", default=3, minimum=1, maximum=50),
-            "kp": Param(
+            "cycles": Field("integer", "rub cycles (two strokes each)", default=3, minimum=1, maximum=50),
+            "kp": Field(
                 "number",
                 "stroke per mm of grip width (null: rub.kp)",
                 default=None,
@@ -52,7 +53,7 @@ class Rub(Skill):
                 maximum=5,
                 nullable=True,
             ),
-            "b_mm": Param(
+            "b_mm": Field(
                 "number",
                 "stroke offset (null: rub.b_mm)",
                 unit="mm",
@@ -61,10 +62,10 @@ class Rub(Skill):
                 maximum=30,
                 nullable=True,
             ),
-            "speed_mm_s": Param(
+            "speed_mm_s": Field(
                 "number", "actuator speed", unit="mm/s", default=4.0, exclusive_minimum=0, maximum=50
             ),
-            "centre_mm": Param(
+            "centre_mm": Field(
                 "number",
                 "extension the strokes are centred on (null: the nearest to where the fingers are)",
                 unit="mm",
@@ -72,8 +73,9 @@ class Rub(Skill):
                 minimum=0,
                 maximum=30,
                 nullable=True,
+                limit="fingers.stroke_mm",
             ),
-            "contact_px": Param(
+            "contact_px": Field(
                 "number", "area below which the object counts as gone", unit="px", default=300, minimum=1
             ),
         },

@@ -5,8 +5,9 @@ from __future__ import annotations
 import numpy as np
 from py_trees import common
 
-from bt_gripper.engine.registry import Manifest, Param, Port, register
+from bt_gripper.engine.registry import register
 from bt_gripper.engine.skill import Skill
+from bt_gripper.engine.spec import Field, Manifest, Port
 
 from ._motion import FRAME_SETTINGS, FrameWait, frame_wait_s
 from ._tactile import is_dark
@@ -27,7 +28,7 @@ class CaptureReference(Skill):
     MANIFEST = Manifest(
         "capture_reference",
         "averages no-contact GelSight frames",
-        params={"frames": Param("integer", "frames to average", default=10, minimum=1, maximum=200)},
+        params={"frames": Field("integer", "frames to average", default=10, minimum=1, maximum=200)},
         outputs={"reference": Port("tactile.reference", "the no-contact image (float32 HxWx3 BGR)")},
         shared_settings=FRAME_SETTINGS,
     )

@@ -6,8 +6,9 @@ from typing import Any
 
 from py_trees import common
 
-from bt_gripper.engine.registry import REQUIRED, Manifest, Param, Port, SkillRegistry
+from bt_gripper.engine.registry import Registry
 from bt_gripper.engine.skill import Skill
+from bt_gripper.engine.spec import REQUIRED, Field, Manifest, Port
 from bt_gripper.fields import DeviceError
 
 Status = common.Status
@@ -40,8 +41,8 @@ class Scripted(Skill):
         "scripted",
         "scripted statuses for engine tests",
         params={
-            "script": Param("string", "one letter per tick: R, S or F", default="S"),
-            "then": Param("string", "status after the script", default="S", choices=("R", "S", "F")),
+            "script": Field("string", "one letter per tick: R, S or F", default="S"),
+            "then": Field("string", "status after the script", default="S", choices=("R", "S", "F")),
         },
     )
 
@@ -69,7 +70,7 @@ class Mirror(Skill):
     MANIFEST = Manifest(
         "mirror",
         "status from the blackboard",
-        params={"key": Param("string", "blackboard key holding R, S or F", default=REQUIRED)},
+        params={"key": Field("string", "blackboard key holding R, S or F", default=REQUIRED)},
     )
 
     def blackboard_keys(self) -> tuple[set[str], set[str]]:
@@ -94,7 +95,7 @@ class Flaky(Skill):
     MANIFEST = Manifest(
         "flaky",
         "fails N times, then succeeds",
-        params={"failures": Param("integer", "activations that fail", default=1, minimum=0)},
+        params={"failures": Field("integer", "activations that fail", default=1, minimum=0)},
     )
 
     activations = 0
@@ -116,7 +117,7 @@ class Boom(Skill):
         "boom",
         "raises on purpose",
         params={
-            "where": Param("string", "when to raise", default="running", choices=("start", "running", "halt"))
+            "where": Field("string", "when to raise", default="running", choices=("start", "running", "halt"))
         },
     )
 
@@ -158,12 +159,12 @@ class Typed(Skill):
         "typed",
         "every parameter type",
         params={
-            "c_desired": Param("number", "target", unit="px", default=5500, exclusive_minimum=0),
-            "cycles": Param("integer", "count", default=3, minimum=1, maximum=10),
-            "hold": Param("boolean", "keep going", default=False),
-            "axis": Param("string", "axis", default="x", choices=("x", "y")),
-            "pose": Param("pose", "where", default="home"),
-            "depth_mm": Param("number", "required depth", unit="mm", default=REQUIRED, minimum=0, maximum=30),
+            "c_desired": Field("number", "target", unit="px", default=5500, exclusive_minimum=0),
+            "cycles": Field("integer", "count", default=3, minimum=1, maximum=10),
+            "hold": Field("boolean", "keep going", default=False),
+            "axis": Field("string", "axis", default="x", choices=("x", "y")),
+            "pose": Field("pose", "where", default="home"),
+            "depth_mm": Field("number", "required depth", unit="mm", default=REQUIRED, minimum=0, maximum=30),
         },
         inputs={"reference": Port("tactile.reference", "reference frame")},
         outputs={
@@ -184,7 +185,7 @@ class Mover(Skill):
     MANIFEST = Manifest(
         "mover",
         "moves the fake arm",
-        params={"ticks": Param("integer", "ticks to finish", default=3, minimum=1)},
+        params={"ticks": Field("integer", "ticks to finish", default=3, minimum=1)},
     )
 
     def check_devices(self, robot: Any) -> None:
@@ -232,8 +233,8 @@ class FakeRobot:
         self.listeners.append(fn)
 
 
-def registry() -> SkillRegistry:
-    reg = SkillRegistry()
+def registry() -> Registry:
+    reg = Registry()
     for cls in (Scripted, Mirror, Flaky, Boom, Faulty, Typed, Mover):
         reg.register(cls)
     return reg

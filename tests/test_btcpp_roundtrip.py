@@ -28,7 +28,8 @@ from bt_gripper.engine.registry import builtin_registry
 
 MAX_INT = 2**63 - 1
 REGISTRY = builtin_registry()
-CONFIG = load_config(None, [], {}).data
+#: without the safety limits: the trees hold values of every size, which validate would refuse
+CONFIG = {k: v for k, v in load_config(None, [], {}).data.items() if k != "limits"}
 POSES = sorted(CONFIG["poses"])
 
 # -- values -------------------------------------------------------------------------------------

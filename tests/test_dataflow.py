@@ -88,15 +88,16 @@ def test_a_required_skill_input_must_be_written_first() -> None:
 
 
 def test_an_optional_skill_input_is_not_an_error() -> None:
-    from bt_gripper.engine.registry import Manifest, Port, SkillRegistry
+    from bt_gripper.engine.registry import Registry
     from bt_gripper.engine.skill import Skill
+    from bt_gripper.engine.spec import Manifest, Port
 
     class Optional(Skill):
         MANIFEST = Manifest(
             "optional_input", "reads a key if it is there", inputs={"hint": Port("x.hint", "", False)}
         )
 
-    reg = SkillRegistry()
+    reg = Registry()
     reg.register(Optional)
     tree = TreeLoader(reg, {}, search_path=[]).load_text("name: t\nroot: {skill: optional_input}\n")
     assert tree.dataflow_errors == [] and tree.warnings == []

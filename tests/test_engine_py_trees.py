@@ -13,9 +13,10 @@ from py_trees import behaviour, common, trees
 from bt_gripper.engine.harness import DryRun
 from bt_gripper.engine.nodes.decorators import MAX_RESTARTS_PER_TICK
 from bt_gripper.engine.records import RECENT_EVENTS, Recorder
-from bt_gripper.engine.registry import Manifest, SkillRegistry
+from bt_gripper.engine.registry import Registry
 from bt_gripper.engine.runner import Runner
 from bt_gripper.engine.skill import Skill
+from bt_gripper.engine.spec import Manifest
 from bt_gripper.fields import DeviceError
 
 Status = common.Status
@@ -65,7 +66,7 @@ class PlainSkill:
         return Counter(name)
 
 
-def plain_registry() -> SkillRegistry:
+def plain_registry() -> Registry:
     reg = registry()
     reg.register(PlainSkill)  # type: ignore[arg-type]
     return reg

@@ -125,15 +125,12 @@ def test_non_finite_numbers_are_refused_where_a_number_is_meant(
 
 
 def test_the_field_check_is_shared_for_values_read_at_node_start() -> None:
-    from bt_gripper.engine.nodes.leaves import CHECK_OPS
-    from bt_gripper.engine.spec import CHECK_OPS as SPEC_CHECK_OPS
-    from bt_gripper.engine.spec import check_at_start
+    from bt_gripper.engine.nodes import Wait
 
-    assert SPEC_CHECK_OPS == CHECK_OPS
-    check_at_start("wait", "seconds", 2.5)
+    Wait.MANIFEST.check_at_start("seconds", 2.5)
     for bad in (float("nan"), float("inf"), -1, "soon"):
         with pytest.raises(ValueError, match=r"^wait\.seconds: expected a"):
-            check_at_start("wait", "seconds", bad)
+            Wait.MANIFEST.check_at_start("seconds", bad)
 
 
 def test_a_5000_digit_integer_is_a_located_error(cell: Path, capsys: pytest.CaptureFixture[str]) -> None:

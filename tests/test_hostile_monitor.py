@@ -523,10 +523,10 @@ PROCESS_CASES = [  # (headers, Host, with the token, status)
 def test_the_server_process_refuses_and_logs_one_line_each(capfd: Any, monkeypatch: Any) -> None:
     from bt_gripper.engine.loader import TreeLoader
     from bt_gripper.engine.records import Recorder
-    from bt_gripper.engine.registry import SkillRegistry
+    from bt_gripper.engine.registry import Registry
     from bt_gripper.monitor import RunHooks
 
-    tree = TreeLoader(SkillRegistry(), {}).load_text("name: w\nrate_hz: 60\nroot:\n  wait: {seconds: 1}\n")
+    tree = TreeLoader(Registry(), {}).load_text("name: w\nrate_hz: 60\nroot:\n  wait: {seconds: 1}\n")
     with open(os.devnull, "w") as quiet:  # spawned here, so that it writes to capfd's stderr
         hooks = RunHooks(Recorder(), None, {}, tree, monitor_port=0, speed=None, out=quiet)
     try:

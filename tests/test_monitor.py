@@ -17,7 +17,7 @@ import pytest
 
 from bt_gripper.engine.loader import TreeLoader
 from bt_gripper.engine.records import Recorder
-from bt_gripper.engine.registry import SkillRegistry
+from bt_gripper.engine.registry import Registry
 from bt_gripper.engine.runner import Runner
 from bt_gripper.monitor import PausableWallClock, RunHooks, server_available
 from bt_gripper.monitor.control import Gate
@@ -35,7 +35,7 @@ def _until(predicate: Any, timeout_s: float = 30.0) -> None:  # a bound for fail
 
 
 def _runner(text: str = WAIT_TREE) -> Runner:
-    tree = TreeLoader(SkillRegistry(), {}).load_text(text)
+    tree = TreeLoader(Registry(), {}).load_text(text)
     return Runner(tree, recorder=Recorder())
 
 

@@ -23,7 +23,7 @@ import pytest
 
 from bt_gripper.engine.loader import TreeLoader
 from bt_gripper.engine.records import Recorder
-from bt_gripper.engine.registry import SkillRegistry
+from bt_gripper.engine.registry import Registry
 from bt_gripper.engine.runner import Runner
 from bt_gripper.monitor import RunHooks, server_available
 from bt_gripper.monitor import process as proc_mod
@@ -179,7 +179,7 @@ def test_the_server_folds_batches_into_the_page_state(tmp_path: Path) -> None:
 
 
 def _runner(text: str = WAIT_TREE) -> Runner:
-    tree = TreeLoader(SkillRegistry(), {}).load_text(text)
+    tree = TreeLoader(Registry(), {}).load_text(text)
     return Runner(tree, recorder=Recorder())
 
 
@@ -465,12 +465,12 @@ CRASH = """
 import os, sys
 from bt_gripper.engine.loader import TreeLoader
 from bt_gripper.engine.records import Recorder
-from bt_gripper.engine.registry import SkillRegistry
+from bt_gripper.engine.registry import Registry
 from bt_gripper.engine.runner import Runner
 from bt_gripper.monitor import RunHooks
 
 if __name__ == "__main__":  # the server is spawned: it imports this module (as __mp_main__)
-    tree = TreeLoader(SkillRegistry(), {}).load_text("name: w\\nroot:\\n  wait: {seconds: 1000}\\n")
+    tree = TreeLoader(Registry(), {}).load_text("name: w\\nroot:\\n  wait: {seconds: 1000}\\n")
     runner = Runner(tree, recorder=Recorder())
     hooks = RunHooks(runner.recorder, None, {}, tree, monitor_port=0, speed=None)
     print("server", hooks.server.process.pid, flush=True)

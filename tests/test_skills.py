@@ -54,7 +54,12 @@ def test_move_to_reaches_the_named_pose() -> None:
 
 
 def test_move_outside_the_workspace_is_a_safety_stop() -> None:
-    run = dry("skill: move_to\nwith: {pose: [0, 0, 900, 180, 0, 0]}", cell(*EMPTY))
+    """A pose read from the blackboard is checked by the safety layer (a literal one at load)."""
+    run = dry(
+        "sequence:\n  - set: {key: target, value: [0, 0, 900, 180, 0, 0]}\n"
+        "  - skill: move_to\n    with: {pose: '{target}'}",
+        cell(*EMPTY),
+    )
     result = run.run(max_ticks=10)
     assert result.outcome == "device_fault" and result.exit_code == 3
     assert result.failure is not None and "limits.arm.workspace_mm" in result.failure.reason

@@ -1,7 +1,7 @@
-"""The JSON Schema and the loader agree on every kind: both come from the one node-type spec.
+"""The JSON Schema and the loader agree on every kind: both come from the one node model.
 
 For every built-in kind and every registered skill (the shipped ones and the test doubles),
-fragments are generated from the spec: each parameter with a valid value, a value of the
+fragments are generated from its manifest: each parameter with a valid value, a value of the
 wrong type, one out of range, one outside its choices, a ``{key}`` reference (allowed or not),
 plus an unknown key and a missing required parameter. Each fragment goes through the schema
 (jsonschema) and through the loader, and both must accept it or both refuse it.
@@ -18,9 +18,9 @@ import yaml
 from doubles import registry as double_registry
 
 from bt_gripper.engine.loader import TreeLoader
-from bt_gripper.engine.registry import SkillRegistry, builtin_registry
+from bt_gripper.engine.registry import Registry, builtin_registry
 from bt_gripper.engine.schema import tree_schema
-from bt_gripper.engine.spec import BUILTIN_SPECS, Factory, Field, NodeSpec
+from bt_gripper.engine.spec import Field, Manifest
 from bt_gripper.errors import InputError
 
 CONFIG = {"poses": {"home": [0, 0, 300, 180, 0, 0]}, "rate_hz": 60}
@@ -29,8 +29,8 @@ LEAF = {"wait": {"seconds": 0}}
 REF = "{task.n}"
 
 
-def _registry() -> SkillRegistry:
-    reg = SkillRegistry()
+def _registry() -> Registry:
+    reg = Registry()
     for source in (builtin_registry(), double_registry()):
         for cls in source.classes():
             reg.register(cls)
@@ -38,9 +38,10 @@ def _registry() -> SkillRegistry:
 
 
 REGISTRY = _registry()
-FACTORY = Factory(REGISTRY)
+BUILTINS = [e.manifest for e in REGISTRY.builtins()]
+SKILLS = list(REGISTRY.manifests())
 VALIDATOR = jsonschema.Draft7Validator(tree_schema(REGISTRY))
-INITIAL = {"task.n": 1, **{p.key: 1 for s in FACTORY.skills() for p in s.inputs.values()}}
+INITIAL = {"task.n": 1, **{p.key: 1 for s in SKILLS for p in s.inputs.values()}}
 
 
 def valid_value(f: Field) -> Any:
@@ -88,7 +89,7 @@ def invalid_values(f: Field) -> dict[str, Any]:
 
 
 def builtin_body(
-    spec: NodeSpec, overrides: dict[str, Any] | None = None, drop: str | None = None
+    spec: Manifest, overrides: dict[str, Any] | None = None, drop: str | None = None
 ) -> dict[str, Any]:
     body: dict[str, Any] = {}
     if spec.children == "list":
@@ -98,25 +99,25 @@ def builtin_body(
     elif spec.children == "guard":
         body["condition"] = {"check": {"key": "task.n", "exists": True}}
         body["child"] = LEAF
-    for name, f in spec.fields.items():
+    for name, f in spec.params.items():
         if f.required and (not spec.one_of or name not in spec.one_of):
             body[name] = valid_value(f)
     if spec.one_of and not any(op in (overrides or {}) for op in spec.one_of):
-        body[spec.one_of[0]] = valid_value(spec.fields[spec.one_of[0]])
+        body[spec.one_of[0]] = valid_value(spec.params[spec.one_of[0]])
     body.update(overrides or {})
     if drop:
         body.pop(drop, None)
-    return {spec.kind: body}
+    return {spec.name: body}
 
 
 def skill_node(
-    spec: NodeSpec, overrides: dict[str, Any] | None = None, drop: str | None = None
+    spec: Manifest, overrides: dict[str, Any] | None = None, drop: str | None = None
 ) -> dict[str, Any]:
-    with_ = {n: valid_value(f) for n, f in spec.fields.items() if f.required}
+    with_ = {n: valid_value(f) for n, f in spec.params.items() if f.required}
     with_.update(overrides or {})
     if drop:
         with_.pop(drop, None)
-    node: dict[str, Any] = {"skill": spec.kind}
+    node: dict[str, Any] = {"skill": spec.name}
     if with_:
         node["with"] = with_
     return node
@@ -125,39 +126,39 @@ def skill_node(
 def cases() -> list[tuple[str, dict[str, Any], bool]]:
     """(id, node, the loader should accept it)."""
     out: list[tuple[str, dict[str, Any], bool]] = []
-    for spec in BUILTIN_SPECS:
-        out.append((f"{spec.kind}: valid", builtin_body(spec), True))
-        out.append((f"{spec.kind}: unknown key", builtin_body(spec, {"bogus_key": 1}), False))
-        out.append((f"{spec.kind}: unknown node key", {**builtin_body(spec), "bogus_key": 1}, False))
-        out.append((f"{spec.kind}: explicit name", {**builtin_body(spec), "name": "mine"}, True))
-        for name, f in spec.fields.items():
-            out.append((f"{spec.kind}.{name}: valid", builtin_body(spec, {name: valid_value(f)}), True))
-            out.append((f"{spec.kind}.{name}: reference", builtin_body(spec, {name: REF}), f.refs))
+    for spec in BUILTINS:
+        out.append((f"{spec.name}: valid", builtin_body(spec), True))
+        out.append((f"{spec.name}: unknown key", builtin_body(spec, {"bogus_key": 1}), False))
+        out.append((f"{spec.name}: unknown node key", {**builtin_body(spec), "bogus_key": 1}, False))
+        out.append((f"{spec.name}: explicit name", {**builtin_body(spec), "name": "mine"}, True))
+        for name, f in spec.params.items():
+            out.append((f"{spec.name}.{name}: valid", builtin_body(spec, {name: valid_value(f)}), True))
+            out.append((f"{spec.name}.{name}: reference", builtin_body(spec, {name: REF}), f.refs))
             for why, v in invalid_values(f).items():
-                out.append((f"{spec.kind}.{name}: {why}", builtin_body(spec, {name: v}), False))
+                out.append((f"{spec.name}.{name}: {why}", builtin_body(spec, {name: v}), False))
             if f.required and name not in spec.one_of:
-                out.append((f"{spec.kind}.{name}: missing", builtin_body(spec, drop=name), False))
+                out.append((f"{spec.name}.{name}: missing", builtin_body(spec, drop=name), False))
         if spec.children != "none":
             structural = "children" if spec.children == "list" else "child"
-            out.append((f"{spec.kind}: no {structural}", builtin_body(spec, drop=structural), False))
+            out.append((f"{spec.name}: no {structural}", builtin_body(spec, drop=structural), False))
         if spec.one_of:
-            two = {spec.one_of[0]: valid_value(spec.fields[spec.one_of[0]]), spec.one_of[1]: 1}
-            out.append((f"{spec.kind}: two of {spec.one_of}", builtin_body(spec, two), False))
-    for spec in FACTORY.skills():
-        out.append((f"{spec.kind}: valid", skill_node(spec), True))
-        out.append((f"{spec.kind}: unknown parameter", skill_node(spec, {"bogus_param": 1}), False))
-        for name, f in spec.fields.items():
-            out.append((f"{spec.kind}.{name}: valid", skill_node(spec, {name: valid_value(f)}), True))
-            out.append((f"{spec.kind}.{name}: reference", skill_node(spec, {name: REF}), f.refs))
+            two = {spec.one_of[0]: valid_value(spec.params[spec.one_of[0]]), spec.one_of[1]: 1}
+            out.append((f"{spec.name}: two of {spec.one_of}", builtin_body(spec, two), False))
+    for spec in SKILLS:
+        out.append((f"{spec.name}: valid", skill_node(spec), True))
+        out.append((f"{spec.name}: unknown parameter", skill_node(spec, {"bogus_param": 1}), False))
+        for name, f in spec.params.items():
+            out.append((f"{spec.name}.{name}: valid", skill_node(spec, {name: valid_value(f)}), True))
+            out.append((f"{spec.name}.{name}: reference", skill_node(spec, {name: REF}), f.refs))
             for why, v in invalid_values(f).items():
-                out.append((f"{spec.kind}.{name}: {why}", skill_node(spec, {name: v}), False))
+                out.append((f"{spec.name}.{name}: {why}", skill_node(spec, {name: v}), False))
             if f.required:
-                out.append((f"{spec.kind}.{name}: missing", skill_node(spec, drop=name), False))
+                out.append((f"{spec.name}.{name}: missing", skill_node(spec, drop=name), False))
         if spec.outputs:
             port = next(iter(spec.outputs))
-            out.append((f"{spec.kind}: out renamed", {**skill_node(spec), "out": {port: "result.x"}}, True))
+            out.append((f"{spec.name}: out renamed", {**skill_node(spec), "out": {port: "result.x"}}, True))
         out.append(
-            (f"{spec.kind}: unknown out", {**skill_node(spec), "out": {"bogus_out": "result.x"}}, False)
+            (f"{spec.name}: unknown out", {**skill_node(spec), "out": {"bogus_out": "result.x"}}, False)
         )
     out += [
         ("subtree: by name", {"subtree": "probe"}, True),
@@ -197,8 +198,8 @@ def loader_accepts(text: str) -> tuple[bool, str]:
 
 def test_every_kind_and_every_skill_is_covered() -> None:
     ids = {case_id.split(":")[0].split(".")[0] for case_id, _, _ in CASES}
-    assert {s.kind for s in BUILTIN_SPECS} | {"subtree"} <= ids
-    assert set(FACTORY.skill_names()) <= ids
+    assert {s.name for s in BUILTINS} | {"subtree"} <= ids
+    assert set(REGISTRY.names()) <= ids
     assert {"move_to", "mpc_grasp", "rub", "typed"} <= ids
     assert len(CASES) > 300
 

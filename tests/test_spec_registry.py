@@ -12,15 +12,8 @@ import pytest
 
 from bt_gripper.engine.harness import DryRun
 from bt_gripper.engine.loader import TreeLoader
-from bt_gripper.engine.registry import (
-    ENTRY_POINT_GROUP,
-    Manifest,
-    Param,
-    SkillRegistry,
-    builtin_registry,
-    discover_registry,
-)
-from bt_gripper.engine.spec import Factory
+from bt_gripper.engine.registry import ENTRY_POINT_GROUP, Registry, builtin_registry, discover_registry
+from bt_gripper.engine.spec import Field, Manifest
 from bt_gripper.errors import InputError
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -28,7 +21,7 @@ ROOT = Path(__file__).resolve().parent.parent
 LAB_SKILL = '''
 from py_trees import common
 
-from bt_gripper.engine.registry import Manifest, Param, Port
+from bt_gripper.engine.spec import Field, Manifest, Port
 from bt_gripper.engine.skill import Skill
 
 
@@ -38,7 +31,7 @@ class Wave(Skill):
     MANIFEST = Manifest(
         "lab_wave",
         "waves, as a lab's own skill",
-        params={"times": Param("integer", "waves", default=2, minimum=1, maximum=5)},
+        params={"times": Field("integer", "waves", default=2, minimum=1, maximum=5)},
         outputs={"count": Port("lab.waves", "waves done")},
     )
 
@@ -78,7 +71,7 @@ def test_the_shipped_skills_come_from_the_entry_point() -> None:
 def test_a_skill_of_a_second_distribution_is_found_and_loads_in_a_tree(lab_dist: Path) -> None:
     registry = discover_registry()
     assert "lab_wave" in registry and "mpc_grasp" in registry
-    assert Factory(registry).skill("lab_wave") is not None
+    assert registry.skill("lab_wave") is not None
     tree = TreeLoader(registry, {}, search_path=[]).load_text(
         "name: t\nroot:\n  sequence:\n    - {skill: lab_wave, with: {times: 3}}\n"
         "    - {set: {key: a, value: '{lab.waves}'}}\n"
@@ -140,7 +133,7 @@ class Counter(py_trees.behaviour.Behaviour):
 COUNTER = Manifest(
     "counter",
     "a plain py_trees behaviour",
-    params={"ticks": Param("integer", "ticks until SUCCESS", default=2, minimum=1)},
+    params={"ticks": Field("integer", "ticks until SUCCESS", default=2, minimum=1)},
 )
 WRAPPERS = {
     "sequence": "sequence: [{skill: counter, with: {ticks: 3}}]",
@@ -164,7 +157,7 @@ WRAPPERS = {
 def test_a_plain_py_trees_behaviour_registered_as_a_skill_runs_in_every_composite_and_decorator(
     kind: str,
 ) -> None:
-    registry = SkillRegistry()
+    registry = Registry()
     registry.register(Counter, COUNTER)
     tree = TreeLoader(registry, {}, search_path=[]).load_text(f"name: t\nroot:\n  {WRAPPERS[kind]}\n")
     counters = [n for n in tree.iter_nodes() if isinstance(n, Counter)]
@@ -175,7 +168,7 @@ def test_a_plain_py_trees_behaviour_registered_as_a_skill_runs_in_every_composit
 
 
 def test_a_plain_behaviour_takes_no_blackboard_references() -> None:
-    registry = SkillRegistry()
+    registry = Registry()
     registry.register(Counter, COUNTER)
     with pytest.raises(InputError, match="counter: a plain py_trees behaviour takes its parameters at load"):
         TreeLoader(registry, {}, search_path=[]).load_text(

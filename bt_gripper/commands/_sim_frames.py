@@ -141,7 +141,7 @@ def _capture_registry() -> Any:
     """The built-in skills with ``classify`` replaced by a stand-in that captures its frame."""
     if _REGISTRY:
         return _REGISTRY[0]
-    from bt_gripper.engine.registry import SkillRegistry, builtin_registry
+    from bt_gripper.engine.registry import Registry, builtin_registry
     from skills.classify import Classify, reference_image
 
     class CaptureFrame(Classify):
@@ -160,7 +160,7 @@ def _capture_registry() -> Any:
             return self.fail("frame captured")
 
     builtin = builtin_registry()
-    registry = SkillRegistry()
+    registry = Registry()
     for name in builtin.names():
         registry.register(CaptureFrame if name == "classify" else builtin.get(name))
     _REGISTRY.append(registry)

@@ -88,8 +88,9 @@ class RunContext:
         failures = self.failures
         if failures and failures[-1].tick != self.tick:
             del failures[:-1]  # a run needs this tick's notes and the latest before: bounded
-        manifest = getattr(node, "MANIFEST", None)
-        skill = manifest.name if manifest is not None else None
+        manifest = getattr(node, "MANIFEST", None)  # every node class of ours has one: a skill's
+        is_skill = manifest is not None and getattr(node, "kind", "") in ("skill", "")  # (loaded, or made)
+        skill = manifest.name if is_skill else None
         report = FailureReport(node_path(node), reason, self.tick, round(self.clock.now(), 6), skill)
         report.blackboard = snap
         if exc is not None:

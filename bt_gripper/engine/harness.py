@@ -22,7 +22,7 @@ from .clock import VirtualClock
 from .loader import LoadedTree, TreeLoader
 from .nodes.base import FAILURE, RUNNING, SUCCESS
 from .records import Recorder
-from .registry import SkillRegistry, builtin_registry
+from .registry import Registry, builtin_registry
 from .runner import Runner, RunResult
 
 Status = common.Status
@@ -68,7 +68,7 @@ class DryRun:
         cls,
         text: str,
         *,
-        registry: SkillRegistry | None = None,
+        registry: Registry | None = None,
         config: dict[str, Any] | None = None,
         base_dir: Path | None = None,
         **kwargs: Any,
@@ -82,7 +82,7 @@ class DryRun:
         cls,
         path: str | Path,
         *,
-        registry: SkillRegistry | None = None,
+        registry: Registry | None = None,
         config: dict[str, Any] | None = None,
         **kwargs: Any,
     ) -> DryRun:

@@ -1,140 +1,205 @@
-"""The skill registry: skill classes by catalogue name, with their manifests; discovery.
+"""The registry: every node kind a tree may use, by name (BehaviorTree.CPP's factory).
 
-A skill class declares a :class:`Manifest` (parameters as :class:`Param` fields with type,
-unit, default, range; blackboard inputs and outputs as :class:`Port`; its config settings).
-Each registered skill becomes an entry of the node-type spec (:mod:`.spec`), from which the
-loader, the ``skills`` listing, the JSON Schema and the docs are all made.
+:data:`BUILTINS` is the explicit list of the built-in node classes (:mod:`.nodes`); a class may
+be registered a second time under another name with some of its arguments fixed, as BT.CPP
+registers ``SequenceNode`` a second time as ``AsyncSequence`` (``reactive_sequence`` is
+``Sequence`` with ``memory: false``; ``fallback`` is another name of ``selector``). The skills
+come from the entry-point group ``bt_gripper.skills``: any installed distribution can add skills
+by naming, in its metadata, a callable that returns skill classes (or registers them into the
+registry it is given), an iterable of classes, or a module whose import registers them with
+:func:`register`. The engine imports no skill package by name. One name is one node kind: a
+second registration of a name is an error.
 
-Skills are found through the entry-point group ``bt_gripper.skills``: any installed
-distribution can add skills by naming, in its metadata, a callable that returns skill classes
-(or registers them into the registry it is given), an iterable of classes, or a module whose
-import registers them with :func:`register`. The engine imports no skill package by name.
+Every entry carries its class's :class:`~.spec.Manifest`, from which the loader, the JSON
+Schema, the ``skills`` listing, ``docs/skills.md`` and the BT.CPP export are all made.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import logging
-from collections.abc import Iterable, Iterator
+from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
-from .spec import FIELD_TYPES, REQUIRED, Field, check_field, did_you_mean
+from py_trees import behaviour
 
-if TYPE_CHECKING:
-    from .skill import Skill
+from .nodes import (
+    Check,
+    Delay,
+    ForceFailure,
+    ForceSuccess,
+    Guard,
+    Inverter,
+    OneShot,
+    Parallel,
+    Repeat,
+    Retry,
+    Selector,
+    Sequence,
+    SetValue,
+    Timeout,
+    Wait,
+)
+from .skill import Skill
+from .spec import Field, Manifest, check_field, check_limit, did_you_mean
 
 log = logging.getLogger(__name__)
 
 ENTRY_POINT_GROUP = "bt_gripper.skills"
-PARAM_TYPES = FIELD_TYPES
-
-__all__ = [
-    "ENTRY_POINT_GROUP",
-    "REQUIRED",
-    "Manifest",
-    "Param",
-    "Port",
-    "SkillRegistry",
-    "builtin_registry",
-    "check_value",
-    "did_you_mean",
-    "discover_registry",
-    "format_manifest",
-    "register",
-]
-
-
-class Param(Field):
-    """One skill parameter: a :class:`~.spec.Field` (type, description, default, unit, range).
-
-    ``type`` is one of :data:`PARAM_TYPES`. A ``pose`` is a named pose of the config or a list
-    ``[x_mm, y_mm, z_mm, rx_deg, ry_deg, rz_deg]``. ``default=REQUIRED`` makes it required;
-    ``refs=False`` refuses ``{bb.key}`` references for it.
-    """
+#: kind keys the loader expands itself: a skill by catalogue name, a subtree by name or file
+STRUCTURAL_KINDS = ("skill", "subtree")
+#: keys a node mapping may carry besides its kind key, per structural kind
+NODE_EXTRA_KEYS = {"skill": ("name", "with", "out"), "subtree": ("name", "with", "remap")}
 
 
 @dataclass(frozen=True)
-class Port:
-    """A blackboard entry a skill reads (input) or writes (output), under its default key.
+class Entry:
+    """One registered node kind: its manifest, its class, and the arguments its registration fixes."""
 
-    ``required`` (inputs): the skill cannot run without it, so ``validate`` checks that the
-    tree writes it before the skill runs. An input the skill reads with a default, or only
-    after ``has()``, is ``required=False``.
-    """
+    manifest: Manifest
+    cls: type
+    fixed: Mapping[str, Any] = field(default_factory=dict)
+    skill: bool = False
 
-    key: str
-    description: str
-    required: bool = True
+    @property
+    def name(self) -> str:
+        return self.manifest.name
 
+    def build(
+        self,
+        name: str,
+        values: dict[str, Any],
+        children: list[behaviour.Behaviour] | None = None,
+        inputs: dict[str, str] | None = None,
+        outputs: dict[str, str] | None = None,
+    ) -> behaviour.Behaviour:
+        """The node ``name`` from checked values (defaults filled in here) and built children.
 
-@dataclass(frozen=True)
-class Manifest:
-    """What a skill is, takes, reads and writes, and which config settings it reads.
-
-    ``settings`` are keys under ``skills.<name>.`` of the configuration; ``shared_settings``
-    keys directly under ``skills.`` that several skills read. Both are checked when the
-    configuration loads, like every other config section.
-    """
-
-    name: str
-    description: str
-    params: dict[str, Param] = field(default_factory=dict)
-    inputs: dict[str, Port] = field(default_factory=dict)
-    outputs: dict[str, Port] = field(default_factory=dict)
-    settings: dict[str, Param] = field(default_factory=dict)
-    shared_settings: dict[str, Param] = field(default_factory=dict)
-
-
-def check_value(param: Field, value: Any, poses: Iterable[str] | None = None) -> str | None:
-    """Why ``value`` is not acceptable for ``param`` (None when it is); see :func:`.spec.check_field`."""
-    return check_field(param, value, poses)
+        A plain py_trees behaviour registered as a skill is built as
+        ``cls(name=NAME, **parameters)``, as py_trees' own behaviours are written.
+        """
+        if self.skill and issubclass(self.cls, Skill):
+            return self.cls.build(name, values, [], inputs, outputs)
+        full = {**self.manifest.defaults(), **values, **self.fixed}
+        if self.skill:
+            return self.cls(name=name, **full)  # type: ignore[no-any-return]
+        return self.cls.build(name, full, children or [])  # type: ignore[attr-defined,no-any-return]
 
 
-class SkillRegistry:
-    """Skill classes by catalogue name, with their manifests; a duplicate name is an error.
+def builtin(
+    cls: type, name: str | None = None, description: str = "", *, alias_of: str | None = None, **fixed: Any
+) -> Entry:
+    """``cls`` under its manifest's name, or under ``name`` with the arguments ``fixed`` (no
+    longer parameters there); ``alias_of`` names the kind this one is another spelling of."""
+    manifest: Manifest = cls.MANIFEST  # type: ignore[attr-defined]
+    if name is not None:
+        manifest = dataclasses.replace(
+            manifest,
+            name=name,
+            description=description or f"another name of {alias_of}",
+            params={k: f for k, f in manifest.params.items() if k not in fixed},
+            alias_of=alias_of,
+        )
+    return Entry(manifest, cls, fixed)
+
+
+#: the built-in node kinds, in the order of the docs
+BUILTINS: tuple[Entry, ...] = (
+    builtin(Sequence),
+    builtin(
+        Sequence, "reactive_sequence", "as sequence, but re-ticks earlier children every tick", memory=False
+    ),
+    builtin(Selector),
+    builtin(Selector, "fallback", alias_of="selector"),
+    builtin(
+        Selector, "reactive_selector", "as selector, but re-ticks earlier children every tick", memory=False
+    ),
+    builtin(Selector, "reactive_fallback", alias_of="reactive_selector", memory=False),
+    builtin(Parallel),
+    builtin(Retry),
+    builtin(Repeat),
+    builtin(Timeout),
+    builtin(Delay),
+    builtin(Inverter),
+    builtin(ForceSuccess),
+    builtin(ForceFailure),
+    builtin(OneShot),
+    builtin(Guard),
+    builtin(Check),
+    builtin(SetValue),
+    builtin(Wait),
+)
+#: every kind key a node may have, in the order of the docs
+KINDS = (*(e.name for e in BUILTINS), *STRUCTURAL_KINDS)
+
+
+class Registry:
+    """Every node kind by name: the built-ins and the registered skills (BT.CPP's factory).
 
     A skill is a subclass of :class:`~.skill.Skill` with a ``MANIFEST``, or any py_trees
-    behaviour registered with a manifest (``register(cls, manifest)``): the loader builds the
-    latter as ``cls(name=NAME, **parameters)``, as py_trees' own behaviours are written.
+    behaviour registered with a manifest (``register(cls, manifest)``). The skill methods
+    (:meth:`names`, :meth:`manifests`, ``len``, ``in``) see the skills only.
     """
 
     def __init__(self) -> None:
-        self._skills: dict[str, type[Any]] = {}
-        self._manifests: dict[str, Manifest] = {}
+        self._builtins = {e.name: e for e in BUILTINS}
+        self._skills: dict[str, Entry] = {}
 
     def register(self, cls: type[Any], manifest: Manifest | None = None) -> type[Any]:
-        """Register ``cls`` under its manifest's name; usable as a class decorator."""
+        """Register skill ``cls`` under its manifest's name; usable as a class decorator."""
         manifest = manifest if manifest is not None else getattr(cls, "MANIFEST", None)
         if not isinstance(manifest, Manifest):
             raise TypeError(
-                f"{cls.__name__} has no MANIFEST (a bt_gripper.engine.registry.Manifest); "
+                f"{cls.__name__} has no MANIFEST (a bt_gripper.engine.spec.Manifest); "
                 "give one: registry.register(cls, Manifest(...))"
             )
-        if manifest.name in self._skills:
-            first = self._skills[manifest.name]
+        name = manifest.name
+        if name in self._skills:
+            first = self._skills[name].cls
             raise ValueError(
-                f"skill '{manifest.name}' is already registered by {first.__module__}.{first.__qualname__}"
+                f"skill '{name}' is already registered by {first.__module__}.{first.__qualname__}"
             )
-        self._skills[manifest.name] = cls
-        self._manifests[manifest.name] = manifest
+        if name in self._builtins or name in STRUCTURAL_KINDS:
+            raise ValueError(f"skill '{name}': the name of a built-in node kind")
+        self._skills[name] = Entry(manifest, cls, skill=True)
         return cls
 
-    def get(self, name: str) -> type[Any] | None:
+    def builtin(self, kind: str) -> Entry | None:
+        return self._builtins.get(kind)
+
+    def builtins(self) -> tuple[Entry, ...]:
+        return BUILTINS
+
+    def skill(self, name: str) -> Entry | None:
         return self._skills.get(name)
 
+    def skills(self) -> list[Entry]:
+        return [self._skills[n] for n in self.names()]
+
+    def entry(self, name: str) -> Entry | None:
+        """The built-in kind or the skill of this name."""
+        return self._builtins.get(name) or self._skills.get(name)
+
+    def get(self, name: str) -> type[Any] | None:
+        """The class of skill ``name``."""
+        entry = self._skills.get(name)
+        return entry.cls if entry is not None else None
+
     def manifest(self, name: str) -> Manifest | None:
-        return self._manifests.get(name)
+        entry = self._skills.get(name)
+        return entry.manifest if entry is not None else None
 
     def names(self) -> list[str]:
         return sorted(self._skills)
 
     def classes(self) -> list[type[Any]]:
-        return [self._skills[n] for n in self.names()]
+        return [e.cls for e in self.skills()]
 
     def manifests(self) -> Iterator[Manifest]:
-        for name in self.names():
-            yield self._manifests[name]
+        for entry in self.skills():
+            yield entry.manifest
 
     def __contains__(self, name: object) -> bool:
         return name in self._skills
@@ -144,7 +209,7 @@ class SkillRegistry:
 
 
 #: The registry the built-in skills (``skills/``) register into.
-SKILLS = SkillRegistry()
+SKILLS = Registry()
 
 
 def register(cls: type[Skill]) -> type[Skill]:
@@ -152,7 +217,7 @@ def register(cls: type[Skill]) -> type[Skill]:
     return SKILLS.register(cls)
 
 
-def _add(registry: SkillRegistry, obj: Any, source: str) -> None:
+def _add(registry: Registry, obj: Any, source: str) -> None:
     """Register what an entry point names: a module, a callable or an iterable of classes."""
     import inspect
     import types
@@ -177,14 +242,14 @@ def _add(registry: SkillRegistry, obj: Any, source: str) -> None:
                 raise ValueError(f"{exc}; entry point {source}") from None
 
 
-def discover_registry(group: str = ENTRY_POINT_GROUP) -> SkillRegistry:
+def discover_registry(group: str = ENTRY_POINT_GROUP) -> Registry:
     """A new registry with every skill that installed distributions declare in ``group``.
 
     Skills registered with :func:`register` by an import (lab code) are included too.
     """
     from importlib.metadata import entry_points
 
-    registry = SkillRegistry()
+    registry = Registry()
     for ep in sorted(entry_points(group=group), key=lambda e: (e.name, e.value)):
         source = f"'{ep.name} = {ep.value}' ({group})"
         _add(registry, ep.load(), source)
@@ -192,17 +257,17 @@ def discover_registry(group: str = ENTRY_POINT_GROUP) -> SkillRegistry:
     return registry
 
 
-def _merge(registry: SkillRegistry, other: SkillRegistry) -> None:
+def _merge(registry: Registry, other: Registry) -> None:
     for name in other.names():
         cls, manifest = other.get(name), other.manifest(name)
         if registry.get(name) is not cls:
             registry.register(cls, manifest)  # type: ignore[arg-type]
 
 
-_DISCOVERED: list[SkillRegistry] = []
+_DISCOVERED: list[Registry] = []
 
 
-def builtin_registry() -> SkillRegistry:
+def builtin_registry() -> Registry:
     """The skills of every installed distribution (discovered once per process)."""
     if not _DISCOVERED:
         _DISCOVERED.append(discover_registry())
@@ -211,27 +276,33 @@ def builtin_registry() -> SkillRegistry:
     return registry
 
 
-def skill_settings_problems(registry: SkillRegistry, data: dict[str, Any]) -> list[tuple[str, str]]:
+def skill_settings_problems(registry: Registry, data: dict[str, Any]) -> list[tuple[str, str]]:
     """(dotted key, message) for every bad value under the config's ``skills:`` section.
 
     ``skills.<skill>.<setting>`` is checked against that skill's ``Manifest.settings`` and
     ``skills.<setting>`` against the ``shared_settings`` of the skills, with the same field
-    check as tree parameters; unknown keys are errors with a did-you-mean.
+    check as tree parameters (and the same safety limits); unknown keys are errors with a
+    did-you-mean.
     """
+    limits = data.get("limits")
+
+    def why_not(f: Field, value: Any) -> str | None:
+        return check_field(f, value) or check_limit(f, value, limits)
+
     section = data.get("skills")
     if section is None:
         return []
     if not isinstance(section, dict):
         return [("skills", "expected a mapping of skill name to settings")]
     per_skill = {m.name: m.settings for m in registry.manifests() if m.settings}
-    shared: dict[str, Param] = {}
+    shared: dict[str, Field] = {}
     for m in registry.manifests():
         shared.update(m.shared_settings)
     problems: list[tuple[str, str]] = []
     for name, value in section.items():
         key = f"skills.{name}"
         if name in shared:
-            why = check_field(shared[name], value)
+            why = why_not(shared[name], value)
             if why:
                 problems.append((key, why))
         elif name in per_skill:
@@ -246,7 +317,7 @@ def skill_settings_problems(registry: SkillRegistry, data: dict[str, Any]) -> li
                     message = f"unknown setting{hint} (settings: {', '.join(known)})"
                     problems.append((f"{key}.{sname}", message))
                     continue
-                why = check_field(known[sname], svalue)
+                why = why_not(known[sname], svalue)
                 if why:
                     problems.append((f"{key}.{sname}", why))
         else:
@@ -290,11 +361,13 @@ def field_json(f: Field) -> dict[str, Any]:
         out["also"] = list(f.also)
     if f.nullable:
         out["nullable"] = True
+    if f.limit:
+        out["limit"] = f"limits.{f.limit}"
     out["references"] = f.refs
     return out
 
 
-def catalogue_json(registry: SkillRegistry) -> list[dict[str, Any]]:
+def catalogue_json(registry: Registry) -> list[dict[str, Any]]:
     """Every skill's spec entry as plain data (``skills --format json``)."""
     out = []
     for m in registry.manifests():
@@ -326,6 +399,9 @@ def _field_row(name: str, f: Field, alternative: bool = False) -> str:
     rng = f.describe_range()
     if f.also:
         rng = " or ".join(x for x in (rng, ", ".join(map(str, f.also))) if x)
+    rng = _md(rng)
+    if f.limit:
+        rng = ", ".join(x for x in (rng, f"within `limits.{f.limit}`") if x)
     if alternative:
         default = "one of these"
     elif f.required:
@@ -333,28 +409,34 @@ def _field_row(name: str, f: Field, alternative: bool = False) -> str:
     else:
         default = f"`{json.dumps(f.default)}`" if f.default is not None else "`null`"
     ref = "yes" if f.refs else "no"
-    cells = [f"`{name}`", f.type, f.unit or _NONE, _md(rng) or _NONE, default, ref, _md(f.description)]
+    cells = [f"`{name}`", f.type, f.unit or _NONE, rng or _NONE, default, ref, _md(f.description)]
     return "| " + " | ".join(cells) + " |"
 
 
+CATEGORY_TITLES = {
+    "composite": "Composites",
+    "decorator": "Decorators",
+    "condition": "Conditions",
+    "leaf": "Leaves",
+}
 _FIELD_HEADER = (
     "| parameter | type | unit | range | default | `{key}` | description |\n|---|---|---|---|---|---|---|"
 )
 
 
-def catalogue_markdown(registry: SkillRegistry) -> str:
-    """``docs/skills.md``: every node kind and every skill of the spec, as Markdown."""
-    from .spec import BUILTIN_SPECS
-
+def catalogue_markdown(registry: Registry) -> str:
+    """``docs/skills.md``: every node kind and every skill of the registry, as Markdown."""
     lines = [
         "# Node kinds and skills",
         "",
-        "<!-- Generated from the node-type spec by `python main.py skills --format markdown`;",
+        "<!-- Generated from the node classes' manifests by `python main.py skills --format markdown`;",
         "     do not edit by hand (tests/test_docs.py fails when this file is stale). -->",
         "",
         "Every parameter is checked when a tree loads: type, unit, range, required or default.",
         'The `{key}` column says whether a `"{bb.key}"` reference (read when the node starts) may stand',
-        "for the value; `$params.NAME` and `$config.A.B` may stand for any value.",
+        "for the value; `$params.NAME` and `$config.A.B` may stand for any value. A value within",
+        "`limits.KEY` is checked against that safety limit of the configuration when the tree loads",
+        "(a `{key}` value when the node starts, and every command by the safety layer).",
         "",
         "## Built-in node kinds",
         "",
@@ -364,20 +446,18 @@ def catalogue_markdown(registry: SkillRegistry) -> str:
         "one": "`child:` (one node)",
         "guard": "`condition:` and `child:`",
     }
-    for category in ("composite", "decorator", "leaf"):
-        lines += [f"### {category.capitalize()}s", ""]
-        for spec in BUILTIN_SPECS:
-            if spec.category != category:
-                continue
-            alias = f" (another name of `{spec.alias_of}`)" if spec.alias_of else ""
-            lines.append(f"#### `{spec.kind}`{alias}")
-            lines += ["", spec.description[0].upper() + spec.description[1:] + ".", ""]
-            if spec.children in shapes:
-                lines += [f"Children: {shapes[spec.children]}.", ""]
-            if spec.one_of:
-                lines += [f"Exactly one of: {', '.join(f'`{o}`' for o in spec.one_of)}.", ""]
-            if spec.fields:
-                rows = [_field_row(n, f, n in spec.one_of) for n, f in spec.fields.items()]
+    for category, title in CATEGORY_TITLES.items():
+        lines += [f"### {title}", ""]
+        for m in (e.manifest for e in BUILTINS if e.manifest.category == category):
+            alias = f" (another name of `{m.alias_of}`)" if m.alias_of else ""
+            lines.append(f"#### `{m.name}`{alias}")
+            lines += ["", m.description[0].upper() + m.description[1:] + ".", ""]
+            if m.children in shapes:
+                lines += [f"Children: {shapes[m.children]}.", ""]
+            if m.one_of:
+                lines += [f"Exactly one of: {', '.join(f'`{o}`' for o in m.one_of)}.", ""]
+            if m.params:
+                rows = [_field_row(n, f, n in m.one_of) for n, f in m.params.items()]
                 lines += [_FIELD_HEADER, *rows, ""]
     lines += [
         "## Skills",

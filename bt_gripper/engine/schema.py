@@ -1,9 +1,10 @@
-"""A JSON Schema (draft-07) of tree files, generated from the node-type spec.
+"""A JSON Schema (draft-07) of tree files, generated from the registry's manifests.
 
-Every built-in kind and every skill of the registry comes from :mod:`.spec`, as the loader's
-checks do, so that the schema accepts what the loader accepts. Two things only the loader can
+Every built-in kind and every skill of the registry comes from its :class:`~.spec.Manifest`, as
+the loader's checks do, so that the schema accepts what the loader accepts. Two things only the loader can
 check: ``$params``/``$config`` values (resolved at load; the schema lets them stand for any
-value) and named poses (the configuration's ``poses:``).
+value), and what depends on the configuration: named poses (``poses:``) and the safety limits
+(``limits:``).
 
 Editors use it through the YAML language server: put
 ``# yaml-language-server: $schema=../tree.schema.json`` at the top of a tree file.
@@ -15,8 +16,8 @@ from typing import Any
 
 from .loader import MAX_TREE_NAME_CHARS, TREE_NAME_RE
 from .loader.names import MAX_NAME_CHARS
-from .registry import SkillRegistry
-from .spec import BB_KEY_RE, Factory, Field, NodeSpec
+from .registry import KINDS, Registry
+from .spec import BB_KEY_RE, Field, Manifest
 
 _KEY_PATTERN = BB_KEY_RE.pattern.strip("^$")
 #: ``"{a.b}"``, or the one-key mapping YAML makes of an unquoted ``{a.b}``
@@ -100,10 +101,10 @@ def _kind(kind: str, body: dict[str, Any], extra: dict[str, Any] | None = None) 
     return {"type": "object", "required": [kind], "properties": props, "additionalProperties": False}
 
 
-def _builtin(spec: NodeSpec) -> dict[str, Any]:
+def _builtin(spec: Manifest) -> dict[str, Any]:
     """The schema of one built-in kind's node mapping."""
-    props: dict[str, Any] = {"name": _NAME, **{n: field_schema(f) for n, f in spec.fields.items()}}
-    required = [n for n, f in spec.fields.items() if f.required and n not in spec.one_of]
+    props: dict[str, Any] = {"name": _NAME, **{n: field_schema(f) for n, f in spec.params.items()}}
+    required = [n for n, f in spec.params.items() if f.required and n not in spec.one_of]
     children = {"type": "array", "minItems": 1, "items": _NODE}
     if spec.children == "list":
         props["children"] = children
@@ -125,23 +126,23 @@ def _builtin(spec: NodeSpec) -> dict[str, Any]:
         body["oneOf"] = [{"required": [op]} for op in spec.one_of]
     if spec.children == "list":
         body = {"anyOf": [body, children]}  # `sequence: [child, ...]`
-    elif spec.children == "one" and not spec.fields:
+    elif spec.children == "one" and not spec.params:
         body = {"anyOf": [body, _NODE]}  # `inverter: {skill: x}`
-    out = _kind(spec.kind, body)
+    out = _kind(spec.name, body)
     out["description"] = spec.description
     return out
 
 
-def _skills(factory: Factory) -> dict[str, Any]:
+def _skills(registry: Registry) -> dict[str, Any]:
     conditions = []
-    for spec in factory.skills():
+    for spec in registry.manifests():
         with_schema: dict[str, Any] = {
             "type": "object",
-            "properties": {n: field_schema(f) for n, f in spec.fields.items()},
+            "properties": {n: field_schema(f) for n, f in spec.params.items()},
             "additionalProperties": False,
         }
         then: dict[str, Any] = {"properties": {"with": with_schema}}
-        required = [n for n, f in spec.fields.items() if f.required]
+        required = [n for n, f in spec.params.items() if f.required]
         if required:
             with_schema["required"] = required
             then["required"] = ["with"]
@@ -153,7 +154,7 @@ def _skills(factory: Factory) -> dict[str, Any]:
         }
         conditions.append(
             {
-                "if": {"properties": {"skill": {"const": spec.kind}}},
+                "if": {"properties": {"skill": {"const": spec.name}}},
                 "then": then,
                 "description": spec.description,
             }
@@ -164,7 +165,7 @@ def _skills(factory: Factory) -> dict[str, Any]:
         "additionalProperties": False,
         "properties": {
             "skill": {
-                "enum": factory.skill_names(),
+                "enum": registry.names(),
                 "description": "a skill of the catalogue (`python main.py skills`)",
             },
             "name": _NAME,
@@ -196,13 +197,12 @@ def _subtree() -> dict[str, Any]:
     )
 
 
-def tree_schema(registry: SkillRegistry) -> dict[str, Any]:
-    """The schema of a tree file for the skills in ``registry``."""
-    factory = Factory(registry)
-    defs: dict[str, Any] = {spec.kind: _builtin(spec) for spec in factory.builtins.values()}
-    defs["skill"] = _skills(factory)
+def tree_schema(registry: Registry) -> dict[str, Any]:
+    """The schema of a tree file for the node kinds and skills in ``registry``."""
+    defs: dict[str, Any] = {e.name: _builtin(e.manifest) for e in registry.builtins()}
+    defs["skill"] = _skills(registry)
     defs["subtree"] = _subtree()
-    defs["node"] = {"oneOf": [{"$ref": f"#/definitions/{k}"} for k in factory.kinds]}
+    defs["node"] = {"oneOf": [{"$ref": f"#/definitions/{k}"} for k in KINDS]}
     return {
         "$schema": "http://json-schema.org/draft-07/schema#",
         "title": "bt-gripper behaviour tree",

@@ -24,8 +24,10 @@ from __future__ import annotations
 
 from typing import Any, ClassVar
 
+from py_trees import behaviour
+
 from .nodes.base import INVALID, Leaf, Status, has_refs, ref_keys, resolve_refs
-from .registry import Manifest, check_value
+from .spec import Manifest
 
 
 class Skill(Leaf):
@@ -61,6 +63,18 @@ class Skill(Leaf):
             port: outputs.get(port, p.key) if outputs else p.key for port, p in m.outputs.items()
         }
         self._started = False
+
+    @classmethod
+    def build(
+        cls,
+        name: str,
+        values: dict[str, Any],
+        children: list[behaviour.Behaviour],
+        inputs: dict[str, str] | None = None,
+        outputs: dict[str, str] | None = None,
+    ) -> behaviour.Behaviour:
+        """The node of this skill with checked parameters and its (remapped) ports."""
+        return cls(name, params=values, inputs=inputs, outputs=outputs)
 
     # -- for subclasses ---------------------------------------------------------------------
     def check_devices(self, robot: Any) -> None:
@@ -123,11 +137,7 @@ class Skill(Leaf):
         for pname, raw in self._raw_params.items():
             value = resolve_refs(raw, self.bb)
             if has_refs(raw):
-                why = check_value(
-                    self.MANIFEST.params[pname], value, poses if isinstance(poses, dict) else None
-                )
-                if why:
-                    raise ValueError(f"{self.MANIFEST.name}.{pname}: {why} (read from {raw})")
+                self.MANIFEST.check_at_start(pname, value, poses if isinstance(poses, dict) else None, raw)
             params[pname] = value
         self.params = params
         self.feedback_message = ""

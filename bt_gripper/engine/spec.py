@@ -1,14 +1,16 @@
-"""The node-type spec: every node kind of the tree language as one declarative entry.
+"""The node model: what every node kind of the tree language declares about itself.
 
-As in BehaviorTree.CPP's factory, each kind (a built-in composite, decorator or leaf, and every
-registered skill) is a :class:`NodeSpec`: its name, category, parameters as :class:`Field`
-declarations (type, unit, range, default, whether a ``{bb.key}`` reference is allowed), the
-shape of its children and a builder. The loader walks trees over these entries; the JSON
-Schema, the ``skills`` listing and ``docs/skills.md`` are generated from them, so that the
-three cannot drift apart.
+As in BehaviorTree.CPP, where each node class declares its ``providedPorts`` and the factory
+keeps a ``TreeNodeManifest`` per registered ID, every node class here, a built-in composite,
+decorator or leaf (:mod:`.nodes`) or a skill (:mod:`.skill`), carries a :class:`Manifest`: its
+name, category, description, parameters as :class:`Field` declarations (type, unit, range,
+default, whether a ``{bb.key}`` reference is allowed, the safety limit that bounds it), its
+blackboard ports, its config settings and the shape of its children. The registry
+(:mod:`.registry`) lists the classes; the loader, the JSON Schema, the ``skills`` listing,
+``docs/skills.md`` and the BT.CPP export are all made from these manifests.
 
 :func:`check_field` is the one value check: the loader applies it at load, nodes apply it at
-start to values read from the blackboard.
+start to values read from the blackboard (:meth:`Manifest.check_at_start`).
 """
 
 from __future__ import annotations
@@ -16,17 +18,13 @@ from __future__ import annotations
 import difflib
 import math
 import re
-from collections.abc import Callable, Iterable, Iterator
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any
-
-from py_trees import behaviour
-
-if TYPE_CHECKING:
-    from .registry import Port, SkillRegistry
+from typing import Any
 
 FIELD_TYPES = ("number", "integer", "boolean", "string", "pose", "list", "key", "any")
-CATEGORIES = ("composite", "decorator", "leaf")
+#: a condition is a leaf that tests and never acts (BT.CPP's ConditionNode)
+CATEGORIES = ("composite", "decorator", "condition", "leaf")
 #: children shapes: a list of nodes, one child, a condition and a child, none
 CHILDREN_SHAPES = ("list", "one", "guard", "none")
 FLOWS = ("sequence", "selector", "parallel", "pass", "unsure", "leaf")
@@ -34,15 +32,6 @@ FLOWS = ("sequence", "selector", "parallel", "pass", "unsure", "leaf")
 BB_KEY_RE = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*(\.[A-Za-z_][A-Za-z0-9_]*)*$")
 #: integers beyond this are refused: no count, index or duration of a tree needs more
 MAX_INT = 2**63 - 1
-#: the operators of ``check`` (as ``nodes.leaves.CHECK_OPS``; a test keeps the two equal)
-CHECK_OPS = ("equals", "not_equals", "in", "less", "greater", "exists")
-
-
-def _nodes() -> Any:
-    """The node classes, imported when a tree is built, so that nodes may import this module."""
-    from . import nodes
-
-    return nodes
 
 
 class _Required:
@@ -54,7 +43,10 @@ REQUIRED: Any = _Required()
 
 
 def did_you_mean(word: str, candidates: Iterable[str]) -> str:
-    """`` (did you mean 'x'?)`` for the closest candidate, or an empty string."""
+    """`` (did you mean 'x'?)`` for the closest candidate, or an empty string (also for a word
+    of more than 100 characters: no name is that long, and difflib's cost grows with it)."""
+    if len(word) > 100:
+        return ""
     close = difflib.get_close_matches(word, list(candidates), n=1, cutoff=0.6)
     return f" (did you mean '{close[0]}'?)" if close else ""
 
@@ -75,6 +67,10 @@ class Field:
         nullable: ``null`` is allowed too.
         refs: whether a ``"{bb.key}"`` reference (read when the node starts) is allowed.
         also: literal values allowed besides the type (``repeat.times: forever``).
+        limit: the key under ``limits:`` of the configuration that bounds the value (the safety
+            layer refuses a command beyond it): there, a number is the largest value allowed,
+            ``[low, high]`` the range, and for a pose a mapping of ``x``, ``y``, ``z`` ranges
+            the box its position must lie in. ``validate`` checks literal values against it.
     """
 
     type: str
@@ -89,6 +85,7 @@ class Field:
     nullable: bool = False
     refs: bool = True
     also: tuple[Any, ...] = ()
+    limit: str | None = None
 
     def __post_init__(self) -> None:
         if self.type not in FIELD_TYPES:
@@ -129,6 +126,8 @@ class Field:
         bits.append("required" if self.required else f"default {_show_default(self.default)}")
         if not self.refs:
             bits.append("no {key} references")
+        if self.limit:
+            bits.append(f"within limits.{self.limit}")
         return ", ".join(bits)
 
 
@@ -255,393 +254,129 @@ def _in_range(f: Field, v: float) -> bool:
     )
 
 
-#: builder(name, field values (defaults filled in), children) -> behaviour
-Builder = Callable[[str, dict[str, Any], list[behaviour.Behaviour]], behaviour.Behaviour]
+# -- the configured safety limits ------------------------------------------------------------------
+def _limit_value(limits: Any, key: str) -> Any:
+    """The value at dotted ``key`` of ``limits`` (a mapping or an object with attributes), or None."""
+    cur = limits
+    for part in key.split("."):
+        cur = cur.get(part) if isinstance(cur, Mapping) else getattr(cur, part, None)
+        if cur is None:
+            return None
+    return cur
+
+
+def _interval(v: Any) -> tuple[float, float] | None:
+    if isinstance(v, (list, tuple)) and len(v) == 2 and all(is_number(x) for x in v) and v[0] <= v[1]:
+        return float(v[0]), float(v[1])
+    return None
+
+
+def check_limit(f: Field, value: Any, limits: Any) -> str | None:
+    """Why ``value`` (already acceptable for ``f``) lies beyond the safety limit ``f.limit`` of
+    the configuration's ``limits`` (None when it does not, when ``f`` has no limit, or when the
+    limit is not configured as a number or a range: the configuration check reports that)."""
+    if f.limit is None or limits is None or value is None:
+        return None
+    bound = _limit_value(limits, f.limit)
+    key = f"limits.{f.limit}"
+    unit = f" {f.unit}" if f.unit else ""
+    if f.type == "pose":
+        if not isinstance(value, list) or bound is None:
+            return None  # a named pose: the configuration's poses are checked against the box
+        for axis, v in zip("xyz", value, strict=False):
+            box = _interval(_limit_value(bound, axis))
+            if box is not None and not box[0] <= v <= box[1]:
+                return (
+                    f"expected {axis}_mm in [{_num(box[0])}, {_num(box[1])}] ({key}.{axis}), "
+                    f"got {describe_value(v)}"
+                )
+        return None
+    if not is_number(value):
+        return None
+    if is_number(bound) and value > bound:
+        return f"expected at most {_num(bound)}{unit} ({key}), got {describe_value(value)}"
+    rng = _interval(bound)
+    if rng is not None and not rng[0] <= value <= rng[1]:
+        lo, hi = _num(rng[0]), _num(rng[1])
+        return f"expected a number in [{lo}, {hi}]{unit} ({key}), got {describe_value(value)}"
+    return None
+
+
+# -- the manifest of a node kind -------------------------------------------------------------------
+@dataclass(frozen=True)
+class Port:
+    """A blackboard entry a skill reads (input) or writes (output), under its default key.
+
+    ``required`` (inputs): the skill cannot run without it, so ``validate`` checks that the
+    tree writes it before the skill runs. An input the skill reads with a default, or only
+    after ``has()``, is ``required=False``.
+    """
+
+    key: str
+    description: str
+    required: bool = True
 
 
 @dataclass(frozen=True)
-class NodeSpec:
-    """One node kind: what a tree may write for it and how it is built.
+class Manifest:
+    """What one node kind is, takes, reads and writes (BT.CPP's ``TreeNodeManifest``).
 
     Attributes:
-        kind: the kind key in YAML (``sequence``), or the catalogue name of a skill.
-        category: ``composite``, ``decorator`` or ``leaf``.
+        name: the kind key in YAML (``sequence``), or the catalogue name of a skill.
         description: one line for the docs.
-        fields: its parameters. For a skill, the parameters under ``with:``.
+        params: its parameters: the keys of a built-in's mapping beside its children, a
+            skill's ``with:``.
+        inputs, outputs: the blackboard entries a skill reads and writes.
+        settings: keys under ``skills.<name>.`` of the configuration that the skill reads;
+            ``shared_settings`` keys directly under ``skills.`` that several skills read.
+        category: ``composite``, ``decorator`` or ``leaf``.
         children: the shape of its children (:data:`CHILDREN_SHAPES`).
-        build: builds the behaviour from resolved, checked values.
-        one_of: exactly one of these fields must be given (``check``'s operators).
-        writes: the field that names a blackboard key the node writes (``set.key``).
-        alias_of: the kind this one is another spelling of (``fallback``).
         flow: how the children's blackboard writes reach later nodes, for the dataflow check:
             ``sequence`` (in order, each after the previous succeeded), ``selector`` (each after
             the previous failed), ``parallel`` (unordered), ``pass`` (the child's success is the
             node's), ``unsure`` (the node may succeed without its child succeeding), ``leaf``.
-        skill: the skill class (skill entries only); ``inputs``/``outputs`` are its ports.
+        one_of: exactly one of these parameters must be given (``check``'s operators).
+        writes: the parameter that names a blackboard key the node writes (``set.key``).
+        alias_of: the kind this one is another spelling of (``fallback``).
     """
 
-    kind: str
-    category: str
+    name: str
     description: str
-    fields: dict[str, Field] = field(default_factory=dict)
+    params: dict[str, Field] = field(default_factory=dict)
+    inputs: dict[str, Port] = field(default_factory=dict)
+    outputs: dict[str, Port] = field(default_factory=dict)
+    settings: dict[str, Field] = field(default_factory=dict)
+    shared_settings: dict[str, Field] = field(default_factory=dict)
+    category: str = "leaf"
     children: str = "none"
-    build: Builder | None = None
+    flow: str = "leaf"
     one_of: tuple[str, ...] = ()
     writes: str | None = None
     alias_of: str | None = None
-    flow: str = "leaf"
-    skill: type | None = None
-    inputs: dict[str, Port] = field(default_factory=dict)
-    outputs: dict[str, Port] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         if self.category not in CATEGORIES:
-            raise ValueError(f"{self.kind}: unknown category '{self.category}'")
+            raise ValueError(f"{self.name}: unknown category '{self.category}'")
         if self.flow not in FLOWS:
-            raise ValueError(f"{self.kind}: unknown flow '{self.flow}'")
+            raise ValueError(f"{self.name}: unknown flow '{self.flow}'")
         if self.children not in CHILDREN_SHAPES:
-            raise ValueError(f"{self.kind}: unknown children shape '{self.children}'")
-
-    @property
-    def is_skill(self) -> bool:
-        return self.skill is not None
+            raise ValueError(f"{self.name}: unknown children shape '{self.children}'")
 
     def allowed_keys(self) -> tuple[str, ...]:
         """The keys of this kind's body mapping (structural keys included)."""
         structural = {"list": ("children",), "one": ("child",), "guard": ("condition", "child")}
-        return ("name", *structural.get(self.children, ()), *self.fields)
+        return ("name", *structural.get(self.children, ()), *self.params)
 
     def defaults(self) -> dict[str, Any]:
-        return {n: f.default for n, f in self.fields.items() if not f.required}
+        return {n: f.default for n, f in self.params.items() if not f.required}
 
-
-# -- built-in kinds ------------------------------------------------------------------------------
-_MEMORY = Field("boolean", "remember the running child across ticks", default=True, refs=False)
-
-
-def _sequence(memory: bool | None) -> Builder:
-    def build(name: str, v: dict[str, Any], kids: list[behaviour.Behaviour]) -> behaviour.Behaviour:
-        return _nodes().Sequence(
-            name, memory=v.get("memory", True) if memory is None else memory, children=kids
-        )
-
-    return build
-
-
-def _selector(memory: bool | None) -> Builder:
-    def build(name: str, v: dict[str, Any], kids: list[behaviour.Behaviour]) -> behaviour.Behaviour:
-        return _nodes().Selector(
-            name, memory=v.get("memory", True) if memory is None else memory, children=kids
-        )
-
-    return build
-
-
-def _parallel(name: str, v: dict[str, Any], kids: list[behaviour.Behaviour]) -> behaviour.Behaviour:
-    return _nodes().Parallel(name, success_on_all=v.get("success", "all") != "one", children=kids)
-
-
-def _guard(name: str, v: dict[str, Any], kids: list[behaviour.Behaviour]) -> behaviour.Behaviour:
-    return _nodes().Guard(name, condition=kids[0], child=kids[1])
-
-
-def _retry(name: str, v: dict[str, Any], kids: list[behaviour.Behaviour]) -> behaviour.Behaviour:
-    return _nodes().Retry(name, kids[0], attempts=int(v["attempts"]))
-
-
-def _repeat(name: str, v: dict[str, Any], kids: list[behaviour.Behaviour]) -> behaviour.Behaviour:
-    times = v["times"]
-    return _nodes().Repeat(name, kids[0], times=None if times == "forever" else int(times))
-
-
-def _timeout(name: str, v: dict[str, Any], kids: list[behaviour.Behaviour]) -> behaviour.Behaviour:
-    return _nodes().Timeout(name, kids[0], seconds=float(v["seconds"]))
-
-
-def _delay(name: str, v: dict[str, Any], kids: list[behaviour.Behaviour]) -> behaviour.Behaviour:
-    return _nodes().Delay(name, kids[0], seconds=float(v["seconds"]))
-
-
-def _mapping(cls_name: str) -> Builder:
-    def build(name: str, v: dict[str, Any], kids: list[behaviour.Behaviour]) -> behaviour.Behaviour:
-        return getattr(_nodes(), cls_name)(name, kids[0])  # type: ignore[no-any-return]
-
-    return build
-
-
-def _check(name: str, v: dict[str, Any], kids: list[behaviour.Behaviour]) -> behaviour.Behaviour:
-    op = next(o for o in CHECK_OPS if o in v)
-    return _nodes().Check(name, key=v["key"], op=op, operand=v[op])
-
-
-def _set(name: str, v: dict[str, Any], kids: list[behaviour.Behaviour]) -> behaviour.Behaviour:
-    return _nodes().SetValue(name, key=v["key"], value=v["value"])
-
-
-def _wait(name: str, v: dict[str, Any], kids: list[behaviour.Behaviour]) -> behaviour.Behaviour:
-    return _nodes().Wait(name, seconds=v["seconds"])
-
-
-_KEY = Field("key", "blackboard key", default=REQUIRED, refs=False)
-_CHECK_FIELDS = {
-    "key": _KEY,
-    "equals": Field("any", "SUCCESS when the value equals this", default=REQUIRED),
-    "not_equals": Field("any", "SUCCESS when the value differs from this", default=REQUIRED),
-    "in": Field("list", "SUCCESS when the value is one of these", default=REQUIRED),
-    "less": Field("number", "SUCCESS when the value is less than this", default=REQUIRED),
-    "greater": Field("number", "SUCCESS when the value is greater than this", default=REQUIRED),
-    "exists": Field(
-        "boolean", "SUCCESS when the key is set (true) or not set (false)", default=REQUIRED, refs=False
-    ),
-}
-_SECONDS = "seconds of tree time"
-
-_PARALLEL_SUCCESS = Field(
-    "string", "SUCCESS when all children or one child succeeded", "all", choices=("all", "one"), refs=False
-)
-
-
-def _composite(
-    kind: str, description: str, fields: dict[str, Field], build: Builder, flow: str, **kw: Any
-) -> NodeSpec:
-    return NodeSpec(kind, "composite", description, fields, "list", build, flow=flow, **kw)
-
-
-def _decorator(
-    kind: str, description: str, fields: dict[str, Field], build: Builder, flow: str = "pass"
-) -> NodeSpec:
-    return NodeSpec(
-        kind, "decorator", description, fields, "guard" if kind == "guard" else "one", build, flow=flow
-    )
-
-
-BUILTIN_SPECS: tuple[NodeSpec, ...] = (
-    _composite(
-        "sequence",
-        "children in order; FAILURE at the first failure",
-        {"memory": _MEMORY},
-        _sequence(None),
-        "sequence",
-    ),
-    _composite(
-        "reactive_sequence",
-        "as sequence, but re-ticks earlier children every tick",
-        {},
-        _sequence(False),
-        "sequence",
-    ),
-    _composite(
-        "selector",
-        "children in order until one does not fail",
-        {"memory": _MEMORY},
-        _selector(None),
-        "selector",
-    ),
-    _composite(
-        "fallback",
-        "another name of selector",
-        {"memory": _MEMORY},
-        _selector(None),
-        "selector",
-        alias_of="selector",
-    ),
-    _composite(
-        "reactive_selector",
-        "as selector, but re-ticks earlier children every tick",
-        {},
-        _selector(False),
-        "selector",
-    ),
-    _composite(
-        "reactive_fallback",
-        "another name of reactive_selector",
-        {},
-        _selector(False),
-        "selector",
-        alias_of="reactive_selector",
-    ),
-    _composite(
-        "parallel",
-        "ticks all children; FAILURE as soon as one fails",
-        {"success": _PARALLEL_SUCCESS},
-        _parallel,
-        "parallel",
-    ),
-    _decorator(
-        "retry",
-        "re-runs a failing child, up to attempts runs in all",
-        {"attempts": Field("integer", "runs in all", REQUIRED, minimum=1, refs=False)},
-        _retry,
-    ),
-    _decorator(
-        "repeat",
-        "re-runs a succeeding child; FAILURE stops it",
-        {"times": Field("integer", "runs in all", REQUIRED, minimum=1, refs=False, also=("forever",))},
-        _repeat,
-    ),
-    _decorator(
-        "timeout",
-        "FAILURE, halting the child, when it still runs after seconds",
-        {"seconds": Field("number", _SECONDS, REQUIRED, unit="s", exclusive_minimum=0, refs=False)},
-        _timeout,
-    ),
-    _decorator(
-        "delay",
-        "waits, then runs the child",
-        {"seconds": Field("number", _SECONDS, REQUIRED, unit="s", minimum=0, refs=False)},
-        _delay,
-    ),
-    _decorator("inverter", "swaps SUCCESS and FAILURE", {}, _mapping("Inverter"), "unsure"),
-    _decorator("force_success", "SUCCESS once the child finished", {}, _mapping("ForceSuccess"), "unsure"),
-    _decorator("force_failure", "FAILURE once the child finished", {}, _mapping("ForceFailure"), "unsure"),
-    _decorator(
-        "oneshot",
-        "after the child finished once, returns that result without ticking it again",
-        {},
-        _mapping("OneShot"),
-    ),
-    _decorator(
-        "guard",
-        "ticks condition every tick; while it fails, the child is halted and the guard fails",
-        {},
-        _guard,
-        "sequence",
-    ),
-    NodeSpec(
-        "check",
-        "leaf",
-        "SUCCESS when the blackboard value satisfies the test (a missing key fails, but exists: false)",
-        _CHECK_FIELDS,
-        "none",
-        _check,
-        one_of=CHECK_OPS,
-    ),
-    NodeSpec(
-        "set",
-        "leaf",
-        "writes the blackboard; SUCCESS",
-        {"key": _KEY, "value": Field("any", "the value; {key} references are read at start", REQUIRED)},
-        "none",
-        _set,
-        writes="key",
-    ),
-    NodeSpec(
-        "wait",
-        "leaf",
-        "RUNNING for seconds of tree time, then SUCCESS",
-        {"seconds": Field("number", _SECONDS, REQUIRED, unit="s", minimum=0)},
-        "none",
-        _wait,
-    ),
-)
-#: kinds the walker expands itself: a skill by catalogue name, a subtree by name or file
-STRUCTURAL_KINDS = ("skill", "subtree")
-#: keys a node mapping may carry besides its kind key, per kind
-NODE_EXTRA_KEYS = {"skill": ("name", "with", "out"), "subtree": ("name", "with", "remap")}
-
-
-def build_skill(
-    spec: NodeSpec,
-    name: str,
-    params: dict[str, Any],
-    inputs: dict[str, str] | None = None,
-    outputs: dict[str, str] | None = None,
-) -> behaviour.Behaviour:
-    """A skill node: a :class:`~.skill.Skill` with its (remapped) ports, or a plain py_trees
-    behaviour built as ``cls(name=NAME, **parameters)`` with the manifest's defaults filled in."""
-    from .skill import Skill  # the skill base imports the registry, which imports this module
-
-    cls: Any = spec.skill
-    if issubclass(cls, Skill):
-        return cls(name, params=params, inputs=inputs, outputs=outputs)  # type: ignore[no-any-return]
-    return cls(name=name, **{**spec.defaults(), **params})  # type: ignore[no-any-return]
-
-
-def skill_spec(cls: type, manifest: Any = None) -> NodeSpec:
-    """The spec entry of a skill class (from its manifest, by default its ``MANIFEST``)."""
-    m = manifest if manifest is not None else cls.MANIFEST  # type: ignore[attr-defined]
-    entry: list[NodeSpec] = []
-
-    def build(name: str, v: dict[str, Any], kids: list[behaviour.Behaviour]) -> behaviour.Behaviour:
-        return build_skill(entry[0], name, v)
-
-    entry.append(
-        NodeSpec(
-            m.name,
-            "leaf",
-            m.description,
-            dict(m.params),
-            "none",
-            build,
-            skill=cls,
-            inputs=dict(m.inputs),
-            outputs=dict(m.outputs),
-        )
-    )
-    return entry[0]
-
-
-class Factory:
-    """The one list of node kinds: the built-ins and the skills of a registry."""
-
-    def __init__(self, registry: SkillRegistry | None = None) -> None:
-        self.builtins: dict[str, NodeSpec] = {s.kind: s for s in BUILTIN_SPECS}
-        self.registry = registry
-        self._skills: dict[str, NodeSpec] = {}
-        if registry is not None:
-            for name in registry.names():
-                cls = registry.get(name)
-                if cls is not None:
-                    self._skills[name] = skill_spec(cls, registry.manifest(name))
-
-    @property
-    def kinds(self) -> tuple[str, ...]:
-        """Every kind key a node may have, in the order of the docs."""
-        return (*self.builtins, *STRUCTURAL_KINDS)
-
-    def of_category(self, category: str) -> list[NodeSpec]:
-        return [s for s in self.builtins.values() if s.category == category]
-
-    def get(self, kind: str) -> NodeSpec | None:
-        return self.builtins.get(kind)
-
-    def skill(self, name: str) -> NodeSpec | None:
-        return self._skills.get(name)
-
-    def skill_names(self) -> list[str]:
-        return sorted(self._skills)
-
-    def skills(self) -> Iterator[NodeSpec]:
-        for name in self.skill_names():
-            yield self._skills[name]
-
-    def entries(self) -> Iterator[NodeSpec]:
-        """Every entry: built-in kinds, then skills by name."""
-        yield from self.builtins.values()
-        yield from self.skills()
-
-
-#: kind names by category (for callers that only need the names)
-COMPOSITES = tuple(s.kind for s in BUILTIN_SPECS if s.category == "composite")
-DECORATORS = tuple(s.kind for s in BUILTIN_SPECS if s.category == "decorator")
-LEAVES = (*(s.kind for s in BUILTIN_SPECS if s.category == "leaf"), *STRUCTURAL_KINDS)
-KINDS = COMPOSITES + DECORATORS + LEAVES
-
-
-def builtin_field(kind: str, name: str) -> Field:
-    """The declaration of a built-in kind's parameter, e.g. ``builtin_field("wait", "seconds")``."""
-    for spec in BUILTIN_SPECS:
-        if spec.kind == kind:
-            return spec.fields[name]
-    raise KeyError(f"no built-in kind '{kind}'")
-
-
-def check_at_start(kind: str, name: str, value: Any, poses: Iterable[str] | None = None) -> None:
-    """Raise ``ValueError("kind.name: why")`` when a value read at node start is unacceptable.
-
-    For nodes whose parameters are ``{key}`` references: the same check as at load, applied
-    to the value the blackboard holds (NaN and infinity included).
-    """
-    why = check_field(builtin_field(kind, name), value, poses)
-    if why:
-        raise ValueError(f"{kind}.{name}: {why}")
+    def check_at_start(
+        self, param: str, value: Any, poses: Iterable[str] | None = None, source: Any = None
+    ) -> None:
+        """Raise ``ValueError("name.param: why (read from {key})")`` when a value read at node
+        start from the ``{key}`` reference ``source`` is unacceptable: the same check as at
+        load, NaN and infinity included."""
+        why = check_field(self.params[param], value, poses)
+        if why:
+            read = f" (read from {source})" if source is not None else ""
+            raise ValueError(f"{self.name}.{param}: {why}{read}")

@@ -1,6 +1,6 @@
 """Tree files (TREE_FORMAT.md sections 1-3) to py_trees trees, with every error of a file in one pass.
 
-- :mod:`.walker`: the generic walk over the node-type spec (:mod:`..spec`) and the skills;
+- :mod:`.walker`: the generic walk over the registry's node kinds and skills (:mod:`..registry`);
 - :mod:`.values`: ``$params``, ``$config`` and ``{key}`` references, scopes and remaps;
 - :mod:`.subtrees`: subtree nodes expanded in place;
 - :mod:`.files`: finding and reading tree files, their top-level keys;
@@ -9,7 +9,7 @@
 - :mod:`.tree`: the loaded tree.
 """
 
-from ..spec import BB_KEY_RE, COMPOSITES, DECORATORS, KINDS, LEAVES
+from ..spec import BB_KEY_RE
 from .dataflow import DiagnosticWarning
 from .files import SUBTREE_KEYS, TOP_KEYS
 from .tree import LoadedTree, describe_node
@@ -18,10 +18,6 @@ from .walker import MAX_NODE_DEPTH, MAX_NODES, MAX_TREE_NAME_CHARS, TREE_NAME_RE
 
 __all__ = [
     "BB_KEY_RE",
-    "COMPOSITES",
-    "DECORATORS",
-    "KINDS",
-    "LEAVES",
     "MAX_NODES",
     "MAX_NODE_DEPTH",
     "MAX_TREE_NAME_CHARS",

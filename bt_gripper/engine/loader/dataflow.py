@@ -13,6 +13,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from functools import reduce
+from typing import NamedTuple
+
+from py_trees import behaviour
 
 from ...errors import Diagnostic
 from ..spec import did_you_mean
@@ -51,6 +54,13 @@ class Flow:
         for c in self.children:
             out |= c.all_writes()
         return out
+
+
+class Built(NamedTuple):
+    """A built node and what it reads and writes."""
+
+    node: behaviour.Behaviour
+    flow: Flow
 
 
 def _covered(key: str, keys: frozenset[str]) -> bool:

@@ -10,7 +10,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from ..spec import COMPOSITES, DECORATORS, KINDS
+from ..registry import KINDS
 from ..yamlsrc import Mark, YList, YMap
 
 #: node names are printable text of at most this many characters
@@ -34,13 +34,14 @@ def name_problem(name: Any) -> str | None:
 
 
 def peek(y: Any) -> tuple[str | None, Any]:
-    """(kind, explicit name) of a node mapping, without checking it."""
+    """(kind, explicit name) of a node mapping, without checking it: the name beside the kind
+    key, or else the one inside the kind's mapping (every node may carry ``name:``)."""
     if not isinstance(y, dict):
         return None, None
     kinds = [k for k in y if k in KINDS]
     kind = kinds[0] if len(kinds) == 1 else None
     name = y.get("name")
-    if name is None and kind in COMPOSITES + DECORATORS and isinstance(y.get(kind), dict):
+    if name is None and kind is not None and isinstance(y.get(kind), dict):
         name = y[kind].get("name")
     return kind, name
 

@@ -9,22 +9,40 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any, Protocol
 
 from ..spec import BB_KEY_RE, did_you_mean
 from ..spec import describe_value as show
-from ..yamlsrc import YMap
-from .values import Scope
-
-if TYPE_CHECKING:
-    from .walker import Built, TreeLoader
+from ..yamlsrc import Mark, YMap
+from .dataflow import Built
+from .files import FileReader
+from .values import Scope, ValueResolver
 
 SUBTREE_BODY_KEYS = ("use", "with", "remap", "name")
 
 
-def expand_subtree(
-    loader: TreeLoader, y: YMap, scope: Scope, name: str, path: str, depth: int
-) -> Built | None:
+class Walker(Protocol):
+    """What expanding a subtree needs of the loader (:class:`.walker.TreeLoader`)."""
+
+    files: FileReader
+    values: ValueResolver
+    search_path: list[Path]
+    roots: list[Path]
+    base_dir_for_text: Path
+    extra_blackboard: list[tuple[str, Any]]
+
+    def err(self, mark: Mark, message: str) -> None: ...
+
+    def declared_params(self, owner: YMap, scope: Scope) -> dict[str, Any]: ...
+
+    def initial_blackboard(self, doc: YMap, scope: Scope) -> list[tuple[str, Any]]: ...
+
+    def node(
+        self, y: Any, mark: Mark, scope: Scope, name: str, parent_path: str, depth: int
+    ) -> Built | None: ...
+
+
+def expand_subtree(loader: Walker, y: YMap, scope: Scope, name: str, path: str, depth: int) -> Built | None:
     """Build the subtree a ``subtree:`` node names, as its root node renamed to ``name``."""
     err = loader.err
     raw = y["subtree"]
@@ -36,7 +54,12 @@ def expand_subtree(
             if key not in SUBTREE_BODY_KEYS:
                 err(raw.key_mark(key), f"subtree: unknown key '{key}'{did_you_mean(key, SUBTREE_BODY_KEYS)}")
         if "name" in raw and "name" in y:
-            err(raw.key_mark("name"), "subtree: name given twice")
+            beside = y.key_mark("name")
+            err(
+                raw.key_mark("name"),
+                f"subtree: name given twice, here inside the mapping and beside 'subtree' at line "
+                f"{beside.line}, column {beside.col} (give it once)",
+            )
         for key in ("with", "remap"):
             if key in raw and key in y:
                 err(raw.key_mark(key), f"subtree: '{key}' given twice")

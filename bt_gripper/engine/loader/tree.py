@@ -11,7 +11,7 @@ from py_trees import behaviour
 
 from ...errors import Diagnostic
 from ..nodes.base import Ref
-from ..spec import DECORATORS, did_you_mean
+from ..spec import did_you_mean
 
 
 @dataclass
@@ -95,10 +95,11 @@ def describe_node(node: behaviour.Behaviour) -> dict[str, Any]:
     body: dict[str, Any] = {"name": node.name}
     body.update({k: plain_value(v) for k, v in getattr(node, "spec", {}).items()})
     kids = list(node.children)
-    if kind == "guard":
+    shape = getattr(getattr(node, "MANIFEST", None), "children", "none")
+    if shape == "guard":
         body["condition"] = describe_node(kids[0])
         body["child"] = describe_node(kids[1])
-    elif kind in DECORATORS:
+    elif shape == "one":
         body["child"] = describe_node(kids[0])
     elif kids:
         body["children"] = [describe_node(c) for c in kids]

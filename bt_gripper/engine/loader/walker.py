@@ -1,10 +1,11 @@
-"""The loader: a generic walk of a tree file over the node-type spec.
+"""The loader: a generic walk of a tree file over the registry's node kinds.
 
-The walker reads each node mapping, finds its kind's :class:`~..spec.NodeSpec` (or, for
-``skill:``, the skill's entry), checks the body's keys and every field against the spec,
-resolves values (:mod:`.values`), walks the children in the spec's shape and calls the spec's
-builder. Subtrees are expanded in place (:mod:`.subtrees`). Every error is collected with its
-position, so that one pass reports all errors of a file; the dataflow check runs last.
+The walker reads each node mapping, finds its kind's entry in the registry (for ``skill:``,
+the skill's), checks the body's keys and every parameter against the kind's
+:class:`~..spec.Manifest` (the configured safety limits too), resolves values (:mod:`.values`),
+walks the children in the manifest's shape and builds the node. Subtrees are expanded in
+place (:mod:`.subtrees`). Every error is collected with its position, so that one pass reports
+all errors of a file; the dataflow check runs last.
 """
 
 from __future__ import annotations
@@ -13,29 +14,17 @@ import difflib
 import re
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any, NamedTuple
-
-from py_trees import behaviour
+from typing import Any
 
 from ...errors import Diagnostic, InputError
 from ..nodes.base import Ref, has_refs
-from ..registry import ENTRY_POINT_GROUP, SkillRegistry
+from ..registry import ENTRY_POINT_GROUP, KINDS, NODE_EXTRA_KEYS, Registry
 from ..skill import Skill
-from ..spec import (
-    BB_KEY_RE,
-    KINDS,
-    NODE_EXTRA_KEYS,
-    Factory,
-    NodeSpec,
-    build_skill,
-    check_field,
-    did_you_mean,
-    is_number,
-)
+from ..spec import BB_KEY_RE, Manifest, check_field, check_limit, did_you_mean, is_number
 from ..spec import describe_value as show
 from ..yamlsrc import INVALID_VALUE, Mark, YList, YMap, parse_text
 from . import names
-from .dataflow import Flow, FlowRead, check_dataflow
+from .dataflow import Built, Flow, FlowRead, check_dataflow
 from .files import FileReader, TreeFile, find_tree
 from .subtrees import expand_subtree
 from .tree import LoadedTree
@@ -45,13 +34,6 @@ MAX_NODE_DEPTH = 64
 MAX_NODES = 20_000
 MAX_TREE_NAME_CHARS = 64
 TREE_NAME_RE = re.compile(r"^[a-z0-9_]+$")
-
-
-class Built(NamedTuple):
-    """A built node and what it reads and writes."""
-
-    node: behaviour.Behaviour
-    flow: Flow
 
 
 def repo_root() -> Path:
@@ -72,8 +54,9 @@ class TreeLoader:
     """Loads tree files against a skill registry and a configuration.
 
     Args:
-        registry: the skills that trees may use.
-        config: the loaded configuration (for ``$config`` references and named poses).
+        registry: the node kinds and skills that trees may use.
+        config: the loaded configuration (for ``$config`` references, named poses and the
+            safety limits, ``limits:``).
         search_path: folders where tree files named without a path are found (``trees/``);
             subtree files must lie inside one of them or beside the top-level tree file.
         strict_dataflow: a read of a key that no earlier node writes is a load error (the
@@ -84,7 +67,7 @@ class TreeLoader:
 
     def __init__(
         self,
-        registry: SkillRegistry,
+        registry: Registry,
         config: dict[str, Any] | None = None,
         search_path: list[Path] | None = None,
         *,
@@ -92,7 +75,6 @@ class TreeLoader:
         on_warning: Callable[[Diagnostic], None] | None = None,
     ) -> None:
         self.registry = registry
-        self.factory = Factory(registry)
         self.config = config or {}
         if search_path is None:
             raw = (self.config.get("trees") or {}).get("path") or ["trees"]
@@ -111,6 +93,7 @@ class TreeLoader:
         self.base_dir_for_text = Path.cwd()
         poses = self.config.get("poses")
         self._poses = poses if isinstance(poses, dict) else None
+        self._limits = self.config.get("limits")
 
     # -- entry points -----------------------------------------------------------------------
     def find_tree(self, name: str) -> Path:
@@ -290,18 +273,18 @@ class TreeLoader:
         elif kind == "subtree":
             built = expand_subtree(self, y, scope, name, path, depth)
         else:
-            spec = self.factory.get(kind)
-            assert spec is not None
-            built = self._builtin(spec, y, scope, name, path, depth)
+            entry = self.registry.builtin(kind)
+            assert entry is not None
+            built = self._builtin(entry.manifest, y, scope, name, path, depth)
         if built is not None:
             built.node.path = path  # type: ignore[attr-defined]
             if kind != "subtree":  # an expanded subtree is its root node, of the root's kind
                 built.node.kind = kind  # type: ignore[attr-defined]
         return built
 
-    def _body(self, spec: NodeSpec, y: YMap) -> YMap | None:
-        """The node's body mapping, its keys checked against the spec (shorthands expanded)."""
-        kind = spec.kind
+    def _body(self, spec: Manifest, y: YMap) -> YMap | None:
+        """The node's body mapping, its keys checked against the manifest (shorthands expanded)."""
+        kind = spec.name
         raw = y[kind]
         if spec.children == "list" and isinstance(raw, YList):  # `sequence: [child, ...]`
             body = YMap({"children": raw})
@@ -310,7 +293,7 @@ class TreeLoader:
             return body
         if (
             spec.children == "one"
-            and not spec.fields
+            and not spec.params
             and isinstance(raw, YMap)
             and "child" not in raw
             and names.peek(raw)[0]
@@ -326,7 +309,12 @@ class TreeLoader:
             if key not in allowed:
                 self._err(raw.key_mark(key), f"{kind}: unknown key '{key}'{did_you_mean(key, allowed)}")
         if "name" in raw and "name" in y:
-            self._err(raw.key_mark("name"), f"{kind}: name given twice")
+            beside = y.key_mark("name")
+            self._err(
+                raw.key_mark("name"),
+                f"{kind}: name given twice, here inside the mapping and beside '{kind}' at line "
+                f"{beside.line}, column {beside.col} (give it once)",
+            )
         if "name" in raw and raw["name"] is not None:
             why = names.name_problem(raw["name"])
             if why:
@@ -335,7 +323,7 @@ class TreeLoader:
 
     def fields(
         self,
-        spec: NodeSpec,
+        spec: Manifest,
         body: YMap,
         scope: Scope,
         where: str,
@@ -356,11 +344,16 @@ class TreeLoader:
                 + (f", got {', '.join(present)}" if present else ""),
             )
             ok = False
-        for fname, f in spec.fields.items():
+        for fname, f in spec.params.items():
             if fname not in body:
                 if f.required and fname not in spec.one_of and report_missing:
                     self._missing(body, fname, kind_mark, f"{where}: missing '{fname}'")
                     ok = False
+                elif not f.required and f.limit:  # a default the configured limits refuse
+                    why = check_limit(f, f.default, self._limits)
+                    if why:
+                        self._err(kind_mark, f"{where}.{fname}: the default: {why} (give '{fname}')")
+                        ok = False
                 continue
             mark = body.value_mark(fname)
             v = self.values.value(body[fname], mark, scope, f"{where}.{fname}")
@@ -384,7 +377,7 @@ class TreeLoader:
                 self._err(mark, f'{where}.{fname}: a reference must be the whole value, as "{{key}}"')
                 ok = False
                 continue
-            why = check_field(f, v, self._poses)
+            why = check_field(f, v, self._poses) or check_limit(f, v, self._limits)
             if why:
                 self._err(mark, f"{where}.{fname}: {why}")
                 ok = False
@@ -393,9 +386,9 @@ class TreeLoader:
         return values, reads, ok
 
     def _builtin(
-        self, spec: NodeSpec, y: YMap, scope: Scope, name: str, path: str, depth: int
+        self, spec: Manifest, y: YMap, scope: Scope, name: str, path: str, depth: int
     ) -> Built | None:
-        kind = spec.kind
+        kind = spec.name
         body = self._body(spec, y)
         if body is None:
             return None
@@ -438,8 +431,9 @@ class TreeLoader:
         if not ok or any(c is None for c in children):
             return None
         kids = [c for c in children if c is not None]
-        assert spec.build is not None
-        node = spec.build(name, {**spec.defaults(), **values}, [k.node for k in kids])
+        entry = self.registry.builtin(kind)
+        assert entry is not None
+        node = entry.build(name, values, [k.node for k in kids])
         node.spec = values  # type: ignore[attr-defined]
         writes = {values[spec.writes]} if spec.writes and spec.writes in values else set()
         flow = Flow(spec.flow, reads, writes, [k.flow for k in kids], values.get("success", "all") != "one")
@@ -450,15 +444,16 @@ class TreeLoader:
         if not isinstance(skill_name, str):
             self._err(y.value_mark("skill"), f"skill: expected a skill name, got {show(skill_name)}")
             return None
-        spec = self.factory.skill(skill_name)
-        if spec is None or spec.skill is None:
-            known = self.factory.skill_names()
+        entry = self.registry.skill(skill_name)
+        if entry is None:
+            known = self.registry.names()
             hint = did_you_mean(skill_name, known) or (
                 "" if known else f" (no skills are registered: no installed package declares the "
                 f"'{ENTRY_POINT_GROUP}' entry point; pip install -e . declares the shipped ones)"
             )
             self._err(y.value_mark("skill"), f"unknown skill '{skill_name}'{hint}")
             return None
+        spec = entry.manifest
         ok = True
         raw = y.get("with")
         if raw is None:
@@ -468,15 +463,15 @@ class TreeLoader:
             self._err(y.value_mark("with"), f"{skill_name}.with: expected a mapping of parameter to value")
             return None
         for pname in raw:
-            if pname not in spec.fields:
-                known = ", ".join(spec.fields) or "none"
+            if pname not in spec.params:
+                known = ", ".join(spec.params) or "none"
                 self._err(
                     raw.key_mark(pname),
-                    f"{skill_name}: unknown parameter '{pname}'{did_you_mean(pname, spec.fields)} "
+                    f"{skill_name}: unknown parameter '{pname}'{did_you_mean(pname, spec.params)} "
                     f"(parameters: {known})",
                 )
                 ok = False
-        for pname, f in spec.fields.items():
+        for pname, f in spec.params.items():
             if f.required and pname not in raw:
                 self._err(y.value_mark("skill"), f"{skill_name}: missing required parameter '{pname}'")
                 ok = False
@@ -489,13 +484,13 @@ class TreeLoader:
             return None
         final_out = {p: scope.map_key(outputs.get(p, port.key)) for p, port in spec.outputs.items()}
         final_in = {p: scope.map_key(port.key) for p, port in spec.inputs.items()}
-        if not issubclass(spec.skill, Skill) and any(_refs_in(v) for v in params.values()):
+        if not issubclass(entry.cls, Skill) and any(_refs_in(v) for v in params.values()):
             self._err(
                 y.value_mark("skill"),
                 f"{skill_name}: a plain py_trees behaviour takes its parameters at load, not as {{key}}",
             )
             return None
-        node = build_skill(spec, name, params, final_in, final_out)
+        node = entry.build(name, params, None, final_in, final_out)
         node_spec: dict[str, Any] = {"skill": skill_name, **params}
         if outputs:
             node_spec["out"] = {p: final_out[p] for p in outputs}
@@ -504,11 +499,11 @@ class TreeLoader:
         reads += [
             FlowRead(final_in[p], mark, f"{skill_name}: input '{p}'")
             for p, port in spec.inputs.items()
-            if getattr(port, "required", True)
+            if port.required
         ]
         return Built(node, Flow("leaf", reads, set(final_out.values())))
 
-    def _outputs(self, y: YMap, spec: NodeSpec, skill_name: str) -> dict[str, str] | None:
+    def _outputs(self, y: YMap, spec: Manifest, skill_name: str) -> dict[str, str] | None:
         """The ``out:`` renames by output port, or None after an error."""
         raw_out = y.get("out")
         if raw_out is None:

@@ -11,31 +11,55 @@ from typing import Any
 
 from py_trees import behaviour, common, composites
 
+from ..spec import Field, Manifest
 from .base import FAILURE, SUCCESS, Gate, NodeMixin, Status
 
+Kids = list[behaviour.Behaviour]
+_MEMORY = Field("boolean", "remember the running child across ticks", default=True, refs=False)
 
-def Sequence(name: str, *, memory: bool, children: list[behaviour.Behaviour]) -> composites.Sequence:  # noqa: N802
+
+class Sequence(composites.Sequence):
     """Children in order; FAILURE at the first failure, SUCCESS when all succeed (py_trees').
 
     With memory (``sequence``), a running child is resumed on the next tick. Without memory
     (``reactive_sequence``), earlier children are re-ticked every tick, and a child that was
     running and is no longer reached is halted.
     """
-    node = composites.Sequence(name=name, memory=memory, children=children)
-    node.spec = {}  # type: ignore[attr-defined]
-    return node
+
+    MANIFEST = Manifest(
+        "sequence",
+        "children in order; FAILURE at the first failure",
+        params={"memory": _MEMORY},
+        category="composite",
+        children="list",
+        flow="sequence",
+    )
+
+    @classmethod
+    def build(cls, name: str, values: dict[str, Any], children: Kids) -> behaviour.Behaviour:
+        return cls(name=name, memory=values["memory"], children=children)
 
 
-def Selector(name: str, *, memory: bool, children: list[behaviour.Behaviour]) -> composites.Selector:  # noqa: N802
+class Selector(composites.Selector):
     """Children in order until one does not fail (``selector`` / ``fallback``; py_trees').
 
     FAILURE when every child failed. Without memory (``reactive_selector``), higher-priority
     children are re-ticked every tick and a running lower-priority child is halted as soon as
     a higher one runs or succeeds.
     """
-    node = composites.Selector(name=name, memory=memory, children=children)
-    node.spec = {}  # type: ignore[attr-defined]
-    return node
+
+    MANIFEST = Manifest(
+        "selector",
+        "children in order until one does not fail",
+        params={"memory": _MEMORY},
+        category="composite",
+        children="list",
+        flow="selector",
+    )
+
+    @classmethod
+    def build(cls, name: str, values: dict[str, Any], children: Kids) -> behaviour.Behaviour:
+        return cls(name=name, memory=values["memory"], children=children)
 
 
 class Parallel(Gate, NodeMixin, composites.Parallel):
@@ -48,6 +72,27 @@ class Parallel(Gate, NodeMixin, composites.Parallel):
     that tick); SUCCESS when all children succeeded (``success: all``, finished children are not
     ticked again) or as soon as one did (``success: one``, the others halted); RUNNING otherwise.
     """
+
+    MANIFEST = Manifest(
+        "parallel",
+        "ticks all children; FAILURE as soon as one fails",
+        params={
+            "success": Field(
+                "string",
+                "SUCCESS when all children or one child succeeded",
+                "all",
+                choices=("all", "one"),
+                refs=False,
+            )
+        },
+        category="composite",
+        children="list",
+        flow="parallel",
+    )
+
+    @classmethod
+    def build(cls, name: str, values: dict[str, Any], children: Kids) -> behaviour.Behaviour:
+        return cls(name, success_on_all=values["success"] != "one", children=children)
 
     def __init__(self, name: str, *, success_on_all: bool, children: list[behaviour.Behaviour]) -> None:
         policy = (
@@ -85,6 +130,18 @@ class Guard(NodeMixin, composites.Sequence):
     Returns the child's status while the condition succeeds; FAILURE (halting the child) when
     the condition fails; RUNNING, with the child halted, while the condition runs.
     """
+
+    MANIFEST = Manifest(
+        "guard",
+        "ticks condition every tick; while it fails, the child is halted and the guard fails",
+        category="decorator",
+        children="guard",
+        flow="sequence",
+    )
+
+    @classmethod
+    def build(cls, name: str, values: dict[str, Any], children: Kids) -> behaviour.Behaviour:
+        return cls(name, condition=children[0], child=children[1])
 
     def __init__(self, name: str, *, condition: behaviour.Behaviour, child: behaviour.Behaviour) -> None:
         super().__init__(name=name, memory=False, children=[condition, child])

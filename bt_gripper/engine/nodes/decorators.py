@@ -5,9 +5,12 @@ Timeouts and delays run on the tree clock of the run context, never on wall time
 
 from __future__ import annotations
 
+from typing import Any
+
 from py_trees import behaviour, common, decorators
 
 from ..context import EPS_S
+from ..spec import REQUIRED, Field, Manifest
 from .base import (
     FAILURE,
     INVALID,
@@ -25,6 +28,12 @@ from .base import (
 # attempt then starts on the next tick. Bounds a tick's work (a retry with 10**23 attempts)
 # while an attempt that fails right away still leads into the next one in the same tick.
 MAX_RESTARTS_PER_TICK = 8
+_SECONDS = "seconds of tree time"
+Kids = list[behaviour.Behaviour]
+
+
+def _decorator(name: str, description: str, flow: str = "pass", **params: Field) -> Manifest:
+    return Manifest(name, description, params=params, category="decorator", children="one", flow=flow)
 
 
 class Retry(NodeMixin, decorators.Retry):
@@ -35,6 +44,16 @@ class Retry(NodeMixin, decorators.Retry):
     starts on the next tick. Returns SUCCESS when a run succeeds, FAILURE when the last run
     failed, RUNNING otherwise.
     """
+
+    MANIFEST = _decorator(
+        "retry",
+        "re-runs a failing child, up to attempts runs in all",
+        attempts=Field("integer", "runs in all", REQUIRED, minimum=1, refs=False),
+    )
+
+    @classmethod
+    def build(cls, name: str, values: dict[str, Any], children: Kids) -> behaviour.Behaviour:
+        return cls(name, children[0], attempts=int(values["attempts"]))
 
     def __init__(self, name: str, child: behaviour.Behaviour, *, attempts: int) -> None:
         super().__init__(name=name, child=child, num_failures=attempts)
@@ -59,13 +78,21 @@ class Retry(NodeMixin, decorators.Retry):
         return child.status
 
 
-def Repeat(name: str, child: behaviour.Behaviour, *, times: int | None) -> decorators.Repeat:  # noqa: N802
-    """Re-runs a succeeding child ``times`` runs in all (None: forever), one run per tick at most
+class Repeat(decorators.Repeat):
+    """Re-runs a succeeding child ``times`` runs in all (or forever), one run per tick at most
     (py_trees' Repeat). Returns SUCCESS after the last run, FAILURE as soon as a run fails,
     RUNNING otherwise."""
-    node = decorators.Repeat(name=name, child=child, num_success=-1 if times is None else times)
-    node.spec = {}  # type: ignore[attr-defined]
-    return node
+
+    MANIFEST = _decorator(
+        "repeat",
+        "re-runs a succeeding child; FAILURE stops it",
+        times=Field("integer", "runs in all", REQUIRED, minimum=1, refs=False, also=("forever",)),
+    )
+
+    @classmethod
+    def build(cls, name: str, values: dict[str, Any], children: Kids) -> behaviour.Behaviour:
+        times = values["times"]
+        return cls(name=name, child=children[0], num_success=-1 if times == "forever" else int(times))
 
 
 class Timeout(TimeLeftFeedback, Gate, NodeMixin, decorators.Timeout):
@@ -75,6 +102,16 @@ class Timeout(TimeLeftFeedback, Gate, NodeMixin, decorators.Timeout):
     child once more after the deadline; here nothing below it acts in the tick it expires.
     Otherwise returns the child's status.
     """
+
+    MANIFEST = _decorator(
+        "timeout",
+        "FAILURE, halting the child, when it still runs after seconds",
+        seconds=Field("number", _SECONDS, REQUIRED, unit="s", exclusive_minimum=0, refs=False),
+    )
+
+    @classmethod
+    def build(cls, name: str, values: dict[str, Any], children: Kids) -> behaviour.Behaviour:
+        return cls(name, children[0], seconds=float(values["seconds"]))
 
     def __init__(self, name: str, child: behaviour.Behaviour, *, seconds: float) -> None:
         super().__init__(name=name, child=child, duration=seconds)
@@ -118,6 +155,16 @@ class Delay(Gate, NodeMixin, decorators.Decorator):
     (it stays INVALID and starts nothing).
     """
 
+    MANIFEST = _decorator(
+        "delay",
+        "waits, then runs the child",
+        seconds=Field("number", _SECONDS, REQUIRED, unit="s", minimum=0, refs=False),
+    )
+
+    @classmethod
+    def build(cls, name: str, values: dict[str, Any], children: Kids) -> behaviour.Behaviour:
+        return cls(name, children[0], seconds=float(values["seconds"]))
+
     def __init__(self, name: str, child: behaviour.Behaviour, *, seconds: float) -> None:
         super().__init__(name=name, child=child)
         self.spec = {}
@@ -157,6 +204,12 @@ class Inverter(NodeMixin, decorators.Inverter):
     reports the first failure of its last tick as the cause.
     """
 
+    MANIFEST = _decorator("inverter", "swaps SUCCESS and FAILURE", "unsure")
+
+    @classmethod
+    def build(cls, name: str, values: dict[str, Any], children: Kids) -> behaviour.Behaviour:
+        return cls(name, children[0])
+
     def __init__(self, name: str, child: behaviour.Behaviour) -> None:
         super().__init__(name=name, child=child)
         self.spec = {}
@@ -168,11 +221,14 @@ class Inverter(NodeMixin, decorators.Inverter):
         return status
 
 
-def ForceSuccess(name: str, child: behaviour.Behaviour) -> decorators.FailureIsSuccess:  # noqa: N802
+class ForceSuccess(decorators.FailureIsSuccess):
     """SUCCESS whatever the finished child returned (py_trees' FailureIsSuccess)."""
-    node = decorators.FailureIsSuccess(name=name, child=child)
-    node.spec = {}  # type: ignore[attr-defined]
-    return node
+
+    MANIFEST = _decorator("force_success", "SUCCESS once the child finished", "unsure")
+
+    @classmethod
+    def build(cls, name: str, values: dict[str, Any], children: Kids) -> behaviour.Behaviour:
+        return cls(name=name, child=children[0])
 
 
 class ForceFailure(NodeMixin, decorators.SuccessIsFailure):
@@ -181,6 +237,12 @@ class ForceFailure(NodeMixin, decorators.SuccessIsFailure):
     Own subclass only to note a failure report when it turns a success into a failure (py_trees'
     notes none).
     """
+
+    MANIFEST = _decorator("force_failure", "FAILURE once the child finished", "unsure")
+
+    @classmethod
+    def build(cls, name: str, values: dict[str, Any], children: Kids) -> behaviour.Behaviour:
+        return cls(name, children[0])
 
     def __init__(self, name: str, child: behaviour.Behaviour) -> None:
         super().__init__(name=name, child=child)
@@ -193,9 +255,14 @@ class ForceFailure(NodeMixin, decorators.SuccessIsFailure):
         return status
 
 
-def OneShot(name: str, child: behaviour.Behaviour) -> decorators.OneShot:  # noqa: N802
+class OneShot(decorators.OneShot):
     """Runs the child to completion once; afterwards returns that result without ticking it
     (py_trees' OneShot, on completion)."""
-    node = decorators.OneShot(name=name, child=child, policy=common.OneShotPolicy.ON_COMPLETION)
-    node.spec = {}  # type: ignore[attr-defined]
-    return node
+
+    MANIFEST = _decorator(
+        "oneshot", "after the child finished once, returns that result without ticking it again"
+    )
+
+    @classmethod
+    def build(cls, name: str, values: dict[str, Any], children: Kids) -> behaviour.Behaviour:
+        return cls(name=name, child=children[0], policy=common.OneShotPolicy.ON_COMPLETION)

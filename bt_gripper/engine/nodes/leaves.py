@@ -7,12 +7,14 @@ references, and its ``Timer`` runs on wall time.
 
 from __future__ import annotations
 
-import math
 import operator
 from collections.abc import Callable
 from typing import Any
 
+from py_trees import behaviour
+
 from ..context import EPS_S
+from ..spec import REQUIRED, Field, Manifest
 from .base import RUNNING, SUCCESS, Leaf, Status, TimeLeftFeedback, has_refs, ref_keys, resolve_refs
 
 _COMPARE: dict[str, Callable[[Any, Any], bool]] = {
@@ -22,8 +24,9 @@ _COMPARE: dict[str, Callable[[Any, Any], bool]] = {
     "less": operator.lt,
     "greater": operator.gt,
 }
-CHECK_OPS = (*_COMPARE, "exists")
 _UNSET = object()
+_KEY = Field("key", "blackboard key", default=REQUIRED, refs=False)
+Kids = list[behaviour.Behaviour]
 
 
 class Check(Leaf):
@@ -32,6 +35,34 @@ class Check(Leaf):
     Own class because py_trees' CheckBlackboardVariableValue splits a dotted key into attribute
     access and reads no ``{key}`` operand. A missing key fails, except for ``exists: false``.
     """
+
+    #: the tests, of which a check gives exactly one
+    OPS = (*_COMPARE, "exists")
+    MANIFEST = Manifest(
+        "check",
+        "SUCCESS when the blackboard value satisfies the test (a missing key fails, but exists: false)",
+        params={
+            "key": _KEY,
+            "equals": Field("any", "SUCCESS when the value equals this", default=REQUIRED),
+            "not_equals": Field("any", "SUCCESS when the value differs from this", default=REQUIRED),
+            "in": Field("list", "SUCCESS when the value is one of these", default=REQUIRED),
+            "less": Field("number", "SUCCESS when the value is less than this", default=REQUIRED),
+            "greater": Field("number", "SUCCESS when the value is greater than this", default=REQUIRED),
+            "exists": Field(
+                "boolean",
+                "SUCCESS when the key is set (true) or not set (false)",
+                default=REQUIRED,
+                refs=False,
+            ),
+        },
+        category="condition",
+        one_of=OPS,
+    )
+
+    @classmethod
+    def build(cls, name: str, values: dict[str, Any], children: Kids) -> behaviour.Behaviour:
+        op = next(o for o in cls.OPS if o in values)
+        return cls(name, key=values["key"], op=op, operand=values[op])
 
     def __init__(self, name: str, *, key: str, op: str, operand: Any) -> None:
         super().__init__(name)
@@ -80,6 +111,20 @@ class SetValue(Leaf):
     Own class because py_trees' SetBlackboardVariable splits a dotted key and reads no refs.
     """
 
+    MANIFEST = Manifest(
+        "set",
+        "writes the blackboard; SUCCESS",
+        params={
+            "key": _KEY,
+            "value": Field("any", "the value; {key} references are read at start", REQUIRED),
+        },
+        writes="key",
+    )
+
+    @classmethod
+    def build(cls, name: str, values: dict[str, Any], children: Kids) -> behaviour.Behaviour:
+        return cls(name, key=values["key"], value=values["value"])
+
     def __init__(self, name: str, *, key: str, value: Any) -> None:
         super().__init__(name)
         self.key, self.value = key, value
@@ -100,6 +145,16 @@ class Wait(TimeLeftFeedback, Leaf):
     Own class because py_trees' Timer runs on wall time, not on the tree clock.
     """
 
+    MANIFEST = Manifest(
+        "wait",
+        "RUNNING for seconds of tree time, then SUCCESS",
+        params={"seconds": Field("number", "seconds of tree time", REQUIRED, unit="s", minimum=0)},
+    )
+
+    @classmethod
+    def build(cls, name: str, values: dict[str, Any], children: Kids) -> behaviour.Behaviour:
+        return cls(name, seconds=values["seconds"])
+
     def __init__(self, name: str, *, seconds: Any) -> None:
         super().__init__(name)
         self.seconds = seconds
@@ -110,13 +165,8 @@ class Wait(TimeLeftFeedback, Leaf):
 
     def begin(self) -> None:
         seconds = resolve_refs(self.seconds, self.bb)
-        if (
-            isinstance(seconds, bool)
-            or not isinstance(seconds, (int, float))
-            or not math.isfinite(seconds)
-            or seconds < 0
-        ):
-            raise ValueError(f"wait.seconds: expected a finite number >= 0, got {seconds!r}")
+        if seconds is not self.seconds:  # read from the blackboard: checked as at load
+            self.MANIFEST.check_at_start("seconds", seconds, source=self.seconds)
         self.until_s = self.now() + float(seconds)
 
     def poll(self) -> Status:
