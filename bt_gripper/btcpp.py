@@ -1,10 +1,13 @@
 """BehaviorTree.CPP v4 XML (what Groot2 opens) from our tree files, and back.
 
-Export (``show TREE --format btcpp``) writes ``<root BTCPP_format="4">`` with one
-``<BehaviorTree ID>`` for the tree and one per local subtree, and a ``<TreeNodesModel>`` built
-from the skill manifests (each port's type, default and description) plus a ``<SubTree>`` model
-per tree giving its parameters as input ports with their defaults. The mapping follows BT.CPP's
-conventions:
+Export (``show TREE --format btcpp``) walks the tree files the loader read and validated and
+writes ``<root BTCPP_format="4">`` with one ``<BehaviorTree ID>`` for the tree and one per local
+subtree, and a ``<TreeNodesModel>`` made from the registry's manifests: every skill and every
+node kind of ours that BT.CPP has no built-in for, with its ports (type, default, description),
+so that Groot2 shows them, plus a ``<SubTree>`` model per tree giving its parameters as input
+ports with their defaults. Kinds, categories, parameters and children come from the registry;
+this module knows only which of BT.CPP's built-ins each of our kinds is written as
+(:data:`NATIVES`). The mapping follows BT.CPP's conventions:
 
 - composites and decorators use BT.CPP's built-in names where the semantics match
   (``Sequence``, ``ReactiveSequence``, ``Fallback``, ``ReactiveFallback``, ``Parallel`` with
@@ -14,8 +17,9 @@ conventions:
 - ``memory: false`` is BT.CPP's reactive kind and ``fallback`` its ``Fallback``: such a node is
   written with its name (the loader's default one if it has none), so that its path stays;
 - a duration is ``Timeout msec``/``Delay delay_msec`` when whole milliseconds read back as the
-  same value and type (an int of seconds, a float that is not a whole second), else our own
-  ``timeout``/``delay`` with ``seconds``;
+  same value and type (an int of seconds, a float that is not a whole second) and fit the
+  port's C++ ``unsigned``, else our own ``timeout``/``delay`` with ``seconds``; likewise a count
+  beyond a C++ ``int`` is our own ``Retry attempts``/``repeat times``;
 - a skill is a node named by the skill (``<mpc_grasp c_desired="5500"/>``); its outputs are
   output ports remapped to blackboard keys (``width="{grasp.width_mm}"``);
 - a tree parameter is a port of its ``SubTree``: ``$params.depth_mm`` is written ``{depth_mm}``
@@ -52,7 +56,6 @@ from __future__ import annotations
 
 import bisect
 import dataclasses
-import difflib
 import json
 import math
 import os
@@ -67,71 +70,86 @@ import yaml
 
 from . import inputs
 from .engine.loader import MAX_NODE_DEPTH, TreeLoader
+from .engine.loader.files import TreeFile
+from .engine.loader.names import base_name, peek
 from .engine.loader.names import default_name as default_node_name
-from .engine.yamlsrc import MAX_EXPANDED_VALUES, MAX_FILE_BYTES
+from .engine.loader.subtrees import subtree_call
+from .engine.registry import Entry, Registry
+from .engine.spec import Field, Manifest, did_you_mean
+from .engine.yamlsrc import MAX_EXPANDED_VALUES, MAX_FILE_BYTES, YMap
 from .errors import Diagnostic, InputError
 from .inputs import printable
 
 BB_REF_RE = re.compile(r"^\{\s*([^{}\s]+)\s*\}$")
 PARAM_RE = re.compile(r"^\$params\.([A-Za-z_][A-Za-z0-9_]*)$")
-NODE_KINDS = (
-    "sequence",
-    "reactive_sequence",
-    "selector",
-    "fallback",
-    "reactive_selector",
-    "reactive_fallback",
-    "parallel",
-    "retry",
-    "repeat",
-    "timeout",
-    "delay",
-    "inverter",
-    "force_success",
-    "force_failure",
-    "oneshot",
-    "guard",
-    "skill",
-    "check",
-    "set",
-    "wait",
-    "subtree",
-)
-COMPOSITE_XML = {
-    "sequence": "Sequence",
-    "reactive_sequence": "ReactiveSequence",
-    "selector": "Fallback",
-    "fallback": "Fallback",
-    "reactive_selector": "ReactiveFallback",
-    "reactive_fallback": "ReactiveFallback",
+
+
+@dataclass(frozen=True)
+class Native:
+    """A BT.CPP built-in node that one of our (canonical) kinds is written as.
+
+    ``ports``: (our parameter, its port); ``fixed``: (its port, the one value it has in our kind);
+    ``fallback``: a value its ports cannot carry (a duration not in whole milliseconds, a number
+    beyond the port's C++ type) is written as our own node model of the kind instead.
+    """
+
+    kind: str
+    tag: str
+    ports: tuple[tuple[str, str], ...] = ()
+    fixed: tuple[tuple[str, str], ...] = ()
+    fallback: bool = False
+
+
+NATIVES = {
+    n.kind: n
+    for n in (
+        Native("sequence", "Sequence"),
+        Native("reactive_sequence", "ReactiveSequence"),
+        Native("selector", "Fallback"),
+        Native("reactive_selector", "ReactiveFallback"),
+        Native("parallel", "Parallel", (("success", "success_count"),), (("failure_count", "1"),)),
+        Native("retry", "RetryUntilSuccessful", (("attempts", "num_attempts"),), fallback=True),
+        Native("repeat", "Repeat", (("times", "num_cycles"),), fallback=True),
+        Native("timeout", "Timeout", (("seconds", "msec"),), fallback=True),
+        Native("delay", "Delay", (("seconds", "delay_msec"),), fallback=True),
+        Native("inverter", "Inverter"),
+        Native("force_success", "ForceSuccess"),
+        Native("force_failure", "ForceFailure"),
+        Native("oneshot", "RunOnce", fixed=(("then_skip", "false"),)),
+        Native("set", "SetBlackboard", (("value", "value"), ("key", "output_key"))),
+    )
 }
-COMPOSITE_KIND = {
-    "Sequence": "sequence",
-    "ReactiveSequence": "reactive_sequence",
-    "Fallback": "selector",
-    "ReactiveFallback": "reactive_selector",
-}
-SIMPLE_DECORATORS = {
-    "inverter": "Inverter",
-    "force_success": "ForceSuccess",
-    "force_failure": "ForceFailure",
-}
-BUILTIN_IDS = {
-    *COMPOSITE_KIND,
-    "Parallel",
-    "Inverter",
-    "ForceSuccess",
-    "ForceFailure",
-    "RunOnce",
-    "RetryUntilSuccessful",
-    "Repeat",
-    "Timeout",
-    "Delay",
-    "SetBlackboard",
-    "SubTree",
-}
-CHECK_OPS = ("equals", "not_equals", "in", "less", "greater", "exists")
+BY_TAG = {n.tag: n for n in NATIVES.values()}
+BUILTIN_IDS = {*BY_TAG, "SubTree"}
+#: a duration written in whole milliseconds (C++ unsigned); one that is not is our own kind
+_MS_PORTS = ("msec", "delay_msec")
+_UINT_MAX = 2**32 - 1
+#: ports of C++ type int: a larger number is written as our own kind
+_INT_PORTS = ("num_attempts", "num_cycles")
+_INT_MAX = 2**31 - 1
+#: BT.CPP's category of a node model, by our category and children's shape
+_XML_CATEGORY = {"condition": "Condition", "leaf": "Action", "one": "Decorator"}
+
+
+def own_id(kind: str) -> str:
+    """The ID of our own node model of ``kind``: its name in BT.CPP's style (``Check``), or the
+    kind itself where BT.CPP has a built-in of that name (``timeout``, beside ``Timeout``)."""
+    camel = "".join(part.capitalize() for part in kind.split("_"))
+    return kind if camel in BUILTIN_IDS else camel
+
+
+def own_kinds(registry: Registry) -> dict[str, Entry]:
+    """Our built-in kinds that are written as our own node models, by model ID: those BT.CPP has
+    no built-in for, and those whose values its built-in cannot always carry (a duration)."""
+    return {
+        own_id(e.name): e
+        for e in registry.builtins()
+        if e.manifest.alias_of is None and (e.name not in NATIVES or NATIVES[e.name].fallback)
+    }
+
+
 PARAM_XML_TYPE = {
+    "key": "std::string",
     "number": "double",
     "integer": "int",
     "boolean": "bool",
@@ -139,20 +157,6 @@ PARAM_XML_TYPE = {
     "pose": "std::string",
     "list": "std::vector<std::string>",
 }
-# Our own node models (BT.CPP has no exact equivalent); the decorator fallbacks are used when
-# a duration is not a literal in whole milliseconds.
-OWN_MODELS = (
-    (
-        "Condition",
-        "Check",
-        [("input_port", "key", "std::string", "blackboard key to test")]
-        + [("input_port", op, "BT::Any", f"'{op}' test (give exactly one)") for op in CHECK_OPS],
-    ),
-    ("Control", "Guard", []),
-    ("Action", "Wait", [("input_port", "seconds", "double", "tree time to wait [s]")]),
-    ("Decorator", "timeout", [("input_port", "seconds", "double", "halt the child after this [s]")]),
-    ("Decorator", "delay", [("input_port", "seconds", "double", "wait before the child [s]")]),
-)
 
 
 class ExportError(ValueError):
@@ -284,18 +288,16 @@ class _Doc:
 
     tree_id: str
     params: dict[str, Any]
-    file: Path
+    file: TreeFile
 
 
 @dataclass
 class _Exporter:
-    registry: Any
-    loader_factory: Any
-    main_file: Path
+    registry: Registry
+    loader: TreeLoader
     trees: list[str] = field(default_factory=list)  # BehaviorTree XML blocks
     includes: dict[str, str] = field(default_factory=dict)  # include path -> tree ID
     models: dict[str, str] = field(default_factory=dict)  # SubTree ID -> model XML
-    used_skills: set[str] = field(default_factory=set)
 
     def value(self, v: Any, doc: _Doc, where: str) -> str:
         if isinstance(v, str):
@@ -315,131 +317,126 @@ class _Exporter:
     def node(self, y: Any, doc: _Doc, depth: int, where: str, default_name: str) -> list[str]:
         """The XML lines of node ``y`` (``default_name``: the name the loader gives it unless
         it has one)."""
-        pad = "  " * depth
-        if not isinstance(y, dict):
-            raise ExportError(f"{where}: a node must be a mapping")
-        kinds = [k for k in y if k in NODE_KINDS]
-        kind = kinds[0]
-        body = y[kind]
+        kind, name = peek(y)
         attrs: list[tuple[str, str]] = []
-        name = y.get("name")
-        if name is None and isinstance(body, dict) and kind not in ("skill", "subtree"):
-            name = body.get("name")
-        memoryless = isinstance(body, dict) and body.get("memory") is False
-        if name is None and (kind in ("fallback", "reactive_fallback") or memoryless):
-            # BT.CPP's name of this kind reads back as another kind (selector, reactive_sequence):
-            # the node keeps its name, so that its path in records and the monitor stays the same
-            name = default_name
-        if name is not None:
-            attrs.append(("name", str(name)))
         children: list[Any] = []
-        tag: str
-        if kind in COMPOSITE_XML or kind == "parallel":
-            if isinstance(body, list):
-                children = body
-                body = {}
-            else:
-                children = body.get("children") or []
-            if kind == "parallel":
-                tag = "Parallel"
-                one = body.get("success") == "one"
-                attrs += [("success_count", "1" if one else "-1"), ("failure_count", "1")]
-            else:
-                tag = COMPOSITE_XML[kind]
-                if memoryless and kind in ("sequence", "selector", "fallback"):
-                    tag = "Reactive" + tag  # memory: false is the reactive kind
-        elif kind == "guard":
-            tag = "Guard"
-            children = [body["condition"], body["child"]]
-        elif kind in SIMPLE_DECORATORS or kind in ("retry", "repeat", "timeout", "delay", "oneshot"):
-            child = body.get("child") if isinstance(body, dict) and "child" in body else body
-            children = [child]
-            if kind in SIMPLE_DECORATORS:
-                tag = SIMPLE_DECORATORS[kind]
-            elif kind == "oneshot":
-                tag = "RunOnce"
-                attrs.append(("then_skip", "false"))
-            elif kind == "retry":
-                tag = "RetryUntilSuccessful"
-                attrs.append(("num_attempts", self.value(body["attempts"], doc, where)))
-            elif kind == "repeat":
-                tag = "Repeat"
-                times = body["times"]
-                attrs.append(("num_cycles", "-1" if times == "forever" else self.value(times, doc, where)))
-            else:
-                seconds = body["seconds"]
-                ms = _exact_ms(seconds)
-                if ms is None:
-                    tag = kind
-                    attrs.append(("seconds", self.value(seconds, doc, where)))
-                else:
-                    tag = "Timeout" if kind == "timeout" else "Delay"
-                    attrs.append(("msec" if kind == "timeout" else "delay_msec", str(ms)))
-        elif kind == "skill":
-            tag = str(body)
-            self.used_skills.add(tag)
-            manifest = _manifest(self.registry, tag)
+        if kind == "skill":
+            tag = str(y["skill"])
+            manifest = self.registry.manifest(tag)
             for p, v in (y.get("with") or {}).items():
                 attrs.append((str(p), self.value(v, doc, f"{where}.with.{p}")))
             if manifest is not None:
                 outs = y.get("out") or {}
                 for port, info in manifest.outputs.items():
                     attrs.append((port, "{" + str(outs.get(port, info.key)) + "}"))
-        elif kind == "check":
-            tag = "Check"
-            attrs += [(k, self.value(v, doc, f"{where}.check.{k}")) for k, v in body.items() if k != "name"]
-        elif kind == "set":
-            tag = "SetBlackboard"
-            attrs += [
-                ("value", self.value(body["value"], doc, f"{where}.set.value")),
-                ("output_key", str(body["key"])),
-            ]
-        elif kind == "wait":
-            tag = "Wait"
-            attrs.append(("seconds", self.value(body["seconds"], doc, f"{where}.wait.seconds")))
-        else:  # subtree
+        elif kind == "subtree":
             tag = "SubTree"
-            spec = body if isinstance(body, dict) else {"use": body}
-            use = str(spec["use"])
-            with_ = spec.get("with", y.get("with")) or {}
-            remap = spec.get("remap", y.get("remap")) or {}
-            attrs.insert(0, ("ID", self.subtree_id(use, doc)))
-            attrs += [(str(p), self.value(v, doc, f"{where}.with.{p}")) for p, v in with_.items()]
-            attrs += [(str(inner), "{" + str(outer) + "}") for inner, outer in remap.items()]
+            use, with_, remap = subtree_call(y)
+            attrs.append(("ID", self.subtree_id(str(use), doc, y)))
+            attrs += [(str(p), self.value(v, doc, f"{where}.with.{p}")) for p, v in (with_ or {}).items()]
+            attrs += [(str(inner), "{" + str(outer) + "}") for inner, outer in (remap or {}).items()]
             attrs.append(("_autoremap", "true"))
-        head = f"{pad}<{tag}" + "".join(f" {k}={quoteattr(v)}" for k, v in attrs)
+        else:
+            entry = self.registry.builtin(str(kind))
+            assert entry is not None  # the tree was validated
+            body = self.loader.body(entry.manifest, y)
+            assert body is not None
+            given = {k: v for k, v in body.items() if k in entry.manifest.params}
+            canonical = self.canonical(entry, given)
+            if canonical.name != kind and name is None:
+                # BT.CPP's name of this kind reads back as another kind (selector, reactive_sequence):
+                # the node keeps its name, so that its path in records and the monitor stays the same
+                name = default_name
+            tag, attrs = self.ports(canonical, given, doc, where)
+            slots = {"list": ("children",), "one": ("child",), "guard": ("condition", "child")}
+            for slot in slots.get(entry.manifest.children, ()):
+                children += body[slot] if slot == "children" else [body[slot]]
+        if name is None and default_name != base_name(y, kind):
+            name = default_name  # `x_2` beside a sibling whose kind may read back otherwise
+        if name is not None:
+            attrs.insert(1 if kind == "subtree" else 0, ("name", str(name)))
+        head = "  " * depth + f"<{tag}" + "".join(f" {k}={quoteattr(v)}" for k, v in attrs)
         if not children:
             return [head + "/>"]
         out = [head + ">"]
         for i, child in enumerate(children):
             out += self.node(child, doc, depth + 1, f"{where}/{i}", default_node_name(child, i, children))
-        out.append(f"{pad}</{tag}>")
+        out.append("  " * depth + f"</{tag}>")
         return out
+
+    def canonical(self, entry: Entry, given: dict[str, Any]) -> Entry:
+        """The registered kind that a node of ``entry`` with these parameters is: ``fallback``
+        is ``selector``, ``sequence`` with ``memory: false`` is ``reactive_sequence``."""
+        values = {**entry.manifest.defaults(), **given, **entry.fixed}
+        same = [
+            e
+            for e in self.registry.builtins()
+            if e.cls is entry.cls
+            and e.manifest.alias_of is None
+            and all(values.get(k, v) == v and type(values.get(k, v)) is type(v) for k, v in e.fixed.items())
+        ]
+        return max(same, key=lambda e: len(e.fixed))
+
+    def ports(
+        self, entry: Entry, given: dict[str, Any], doc: _Doc, where: str
+    ) -> tuple[str, list[tuple[str, str]]]:
+        """(tag, attributes) of a built-in kind's node: BT.CPP's built-in where it has one and its
+        ports can carry the values, else our own node model."""
+        native = NATIVES.get(entry.name)
+        if native is not None:
+            attrs: list[tuple[str, str]] = []
+            for ours, port in native.ports:
+                v = given.get(ours, entry.manifest.params[ours].default)
+                text = self.native_port(port, v, doc, f"{where}.{entry.name}.{ours}")
+                if text is None:
+                    break
+                attrs.append((port, text))
+            else:
+                return native.tag, attrs + list(native.fixed)
+        values = [(k, self.value(v, doc, f"{where}.{entry.name}.{k}")) for k, v in given.items()]
+        return own_id(entry.name), values
+
+    def native_port(self, port: str, v: Any, doc: _Doc, where: str) -> str | None:
+        """``v`` as the text of BT.CPP's port ``port``, or None when that port cannot carry it: a
+        duration not in whole milliseconds, a number beyond the port's C++ type."""
+        if port in _MS_PORTS:
+            ms = _exact_ms(v)
+            return str(ms) if ms is not None and 0 <= ms <= _UINT_MAX else None
+        if port == "success_count":
+            return "1" if v == "one" else "-1"
+        if port == "num_cycles" and v == "forever":
+            return "-1"
+        if port == "output_key":
+            return str(v)
+        if port in _INT_PORTS and isinstance(v, int) and not -_INT_MAX - 1 <= v <= _INT_MAX:
+            return None
+        return self.value(v, doc, where)
 
     def local_id(self, name: str) -> str:
         """A local subtree's BehaviorTree ID: its name, unless a node model has that ID (BT.CPP
         and Groot2 keep one namespace of IDs), then with ``_subtree`` appended."""
-        taken = {m.name for m in self.registry.manifests()} | {ident for _, ident, _ in OWN_MODELS}
-        return f"{name}_subtree" if name in taken or name in BUILTIN_IDS else name
+        taken = {*self.registry.names(), *own_kinds(self.registry), *BUILTIN_IDS}
+        return f"{name}_subtree" if name in taken else name
 
-    def subtree_id(self, use: str, doc: _Doc) -> str:
-        local = self.local_subtrees(doc.file)
-        if use in local:
+    def subtree_id(self, use: str, doc: _Doc, y: YMap) -> str:
+        if use in doc.file.subtrees:
             return self.local_id(use)
-        path = _find_subtree_file(use, doc.file, self.loader_factory)
-        raw = _read_yaml(path)
-        tree_id = str(raw.get("name", path.stem))
+        loader = self.loader
+        mark = y.value_mark("subtree")
+        target = loader.files.subtree_target(
+            use, mark, doc.file, loader.base_dir_for_text, loader.search_path, loader.roots
+        )
+        assert target is not None  # the tree was validated
+        owner = target[0]
+        tree_id = str(owner.get("name", Path(target[2]).stem))
         include = (
             use[: -len(Path(use).suffix)] + ".xml" if Path(use).suffix in (".yaml", ".yml") else use + ".xml"
         )
         self.includes[include] = tree_id
-        self.models.setdefault(tree_id, _subtree_model(tree_id, raw))
+        self.models.setdefault(tree_id, _subtree_model(tree_id, owner))
         return tree_id
 
-    def local_subtrees(self, file: Path) -> dict[str, Any]:
-        return dict(_read_yaml(file).get("subtrees") or {})
-
-    def behavior_tree(self, name: str, owner: dict[str, Any], file: Path, *, main: bool = False) -> None:
+    def behavior_tree(self, name: str, owner: YMap, file: TreeFile, *, main: bool = False) -> None:
         tree_id = name if main else self.local_id(name)
         doc = _Doc(tree_id, dict(owner.get("params") or {}), file)
         lines = [f"  <BehaviorTree ID={quoteattr(tree_id)}>"]
@@ -464,18 +461,6 @@ def _exact_ms(seconds: Any) -> int | None:
     return ms if ms % 1000 and ms / 1000 == seconds else None
 
 
-def _read_yaml(path: Path) -> dict[str, Any]:
-    data = yaml.safe_load(path.read_text(encoding="utf-8"))
-    return data if isinstance(data, dict) else {}
-
-
-def _find_subtree_file(use: str, including: Path, loader_factory: Any) -> Path:
-    pathlike = use.endswith((".yaml", ".yml")) or "/" in use
-    if pathlike and (including.parent / use).is_file():
-        return (including.parent / use).resolve()
-    return loader_factory().find_tree(use)
-
-
 def _subtree_model(tree_id: str, owner: dict[str, Any], yaml_name: str | None = None) -> str:
     lines = [f"    <SubTree ID={quoteattr(tree_id)}>"]
     for p, v in (owner.get("params") or {}).items():
@@ -497,55 +482,57 @@ def _subtree_model(tree_id: str, owner: dict[str, Any], yaml_name: str | None = 
     return "\n".join(lines)
 
 
-def _port_description(desc: str, unit: str | None) -> str:
-    return escape(desc + (f" [{unit}]" if unit else ""))
+def _port(direction: str, name: str, typ: str, description: str, default: str | None = None) -> str:
+    default_attr = f" default={quoteattr(default)}" if default is not None else ""
+    return (
+        f"      <{direction} name={quoteattr(name)} type={quoteattr(typ)}{default_attr}>"
+        f"{escape(description)}</{direction}>"
+    )
 
 
-def nodes_model(registry: Any) -> list[str]:
-    """``<TreeNodesModel>`` entries of every registered skill and of our own node kinds."""
-    lines = []
-    for m in registry.manifests():
-        lines.append(f"    <Action ID={quoteattr(m.name)}>")
-        for p, param in m.params.items():
-            attrs = f" name={quoteattr(p)} type={quoteattr(PARAM_XML_TYPE.get(param.type, 'std::string'))}"
-            if not param.required and param.default is not None:
-                attrs += f" default={quoteattr(literal(param.default))}"
-            lines.append(
-                f"      <input_port{attrs}>{_port_description(param.description, param.unit)}</input_port>"
-            )
-        for direction, ports in (("input_port", m.inputs), ("output_port", m.outputs)):
-            for p, port in ports.items():
-                key = quoteattr("{" + port.key + "}")
-                lines.append(
-                    f'      <{direction} name={quoteattr(p)} type="BT::Any" default={key}>'
-                    f"{_port_description(port.description, None)}</{direction}>"
-                )
-        lines.append("    </Action>")
-    for category, ident, ports in OWN_MODELS:
-        lines.append(f"    <{category} ID={quoteattr(ident)}>")
-        for direction, p, typ, desc in ports:
-            lines.append(
-                f"      <{direction} name={quoteattr(p)} type={quoteattr(typ)}>{escape(desc)}</{direction}>"
-            )
-        lines.append(f"    </{category}>")
+def _param_port(name: str, f: Field) -> str:
+    default = literal(f.default) if not f.required and f.default is not None else None
+    description = f.description + (f" [{f.unit}]" if f.unit else "")
+    return _port("input_port", name, PARAM_XML_TYPE.get(f.type, "BT::Any"), description, default)
+
+
+def node_model(ident: str, m: Manifest) -> list[str]:
+    """The ``<TreeNodesModel>`` entry of one node kind: BT.CPP's category, its ports."""
+    category = _XML_CATEGORY.get(m.category) or _XML_CATEGORY.get(m.children, "Control")
+    lines = [f"    <{category} ID={quoteattr(ident)}>"]
+    lines += [_param_port(p, f) for p, f in m.params.items()]
+    for direction, ports in (("input_port", m.inputs), ("output_port", m.outputs)):
+        for p, port in ports.items():
+            lines.append(_port(direction, p, "BT::Any", port.description, "{" + port.key + "}"))
+    lines.append(f"    </{category}>")
     return lines
 
 
-def export_tree(name: str, loader_factory: Any, registry: Any) -> str:
+def nodes_model(registry: Registry) -> list[str]:
+    """``<TreeNodesModel>`` entries of every registered skill and of our own node kinds."""
+    lines = []
+    for m in registry.manifests():
+        lines += node_model(m.name, m)
+    for ident, entry in own_kinds(registry).items():
+        lines += node_model(ident, entry.manifest)
+    return lines
+
+
+def export_tree(name: str, loader_factory: Any, registry: Registry) -> str:
     """BT.CPP v4 XML of the tree file ``name`` (validated first: a bad tree raises InputError)."""
     loader = loader_factory()
     loader.load(name)  # every error of the tree, located, before anything is written
-    path = loader_factory().find_tree(name)
-    raw = _read_yaml(path)
-    ex = _Exporter(registry, loader_factory, path)
+    path = loader.find_tree(name)
+    file = loader.files.read(path)
+    raw = file.doc
+    ex = _Exporter(registry, loader)
     tree_id = str(raw["name"])
-    local = dict(raw.get("subtrees") or {})
-    if tree_id in local:
+    if tree_id in file.subtrees:
         raise InputError([Diagnostic(str(path), 1, 1, f"a local subtree has the tree's name '{tree_id}'")])
     try:
-        ex.behavior_tree(tree_id, raw, path, main=True)
-        for sub_name, owner in local.items():
-            ex.behavior_tree(str(sub_name), owner, path)
+        ex.behavior_tree(tree_id, raw, file, main=True)
+        for sub_name, owner in file.subtrees.items():
+            ex.behavior_tree(str(sub_name), owner, file)
     except ExportError as exc:
         raise InputError([Diagnostic(str(path), 1, 1, f"cannot write BT.CPP XML: {exc}")]) from None
     out = [
@@ -755,10 +742,11 @@ _Origin = tuple[_El, str | None]  # an element, and the attribute when the origi
 
 
 class _Importer:
-    def __init__(self, filename: str, data: bytes, registry: Any) -> None:
+    def __init__(self, filename: str, data: bytes, registry: Registry) -> None:
         self.filename = filename
         self.data = data
         self.registry = registry
+        self.own = own_kinds(registry)
         self.errors: list[Diagnostic] = []
         self.models: dict[str, _Model] = {}  # SubTree ID -> model
         self.tree_ids: set[str] = set()
@@ -859,7 +847,7 @@ class _Importer:
     def check_attrs(self, el: _El, allowed: tuple[str, ...] | list[str]) -> None:
         for a in el.attrs:
             if a not in allowed:
-                hint = _did_you_mean(a, [x for x in allowed if x != "name"])
+                hint = did_you_mean(a, [x for x in allowed if x != "name"])
                 self.err(el, f"{printable(el.tag, 60)}: unknown port '{printable(a, 60)}'{hint}", a)
 
     # -- nodes ----------------------------------------------------------------------------------
@@ -876,138 +864,141 @@ class _Importer:
                 el, tag=el.attrs["ID"], attrs={k: v for k, v in el.attrs.items() if k != "ID"}
             )
             tag = el.tag
-        name = el.attrs.get("name")
-        if tag in COMPOSITE_KIND or tag == "Parallel":
-            out = self.composite(el, params, depth)
-        elif tag in DECORATOR_PORTS:
-            out = self.decorator(el, params, depth)
-        elif tag == "Guard":
-            self.check_attrs(el, ("name",))
-            if len(el.children) != 2:
-                self.err(el, f"Guard: expected two children (condition, child), got {len(el.children)}")
-                return None
-            cond, child = (self.node(k, params, depth + 1) for k in el.children)
-            if cond is None or child is None:
-                return None
-            body = self.came_from(
-                {**({"name": name} if name else {}), "condition": cond, "child": child}, el, {"name": "name"}
-            )
-            out = {"guard": body}
+        native, own = BY_TAG.get(tag), self.own.get(tag)
+        if native is not None or own is not None:
+            kind = native.kind if native is not None else own.name  # type: ignore[union-attr]
+            entry = self.registry.builtin(kind)
+            assert entry is not None
+            out = self.builtin(el, params, depth, entry, native)
         else:
-            out = self.leaf(el, params, depth)
-            if out is not None and name is not None:
-                out["name"] = name
+            out = self.leaf(el, params)
+            if out is not None and "name" in el.attrs:
+                out["name"] = el.attrs["name"]  # beside a skill's or subtree's kind key
         return None if out is None else self.came_from(out, el, {"name": "name"})
 
-    def composite(self, el: _El, params: dict[str, Any], depth: int) -> dict[str, Any] | None:
-        tag, name = el.tag, el.attrs.get("name")
-        self.check_attrs(el, ("name", "success_count", "failure_count") if tag == "Parallel" else ("name",))
-        children = [c for c in (self.node(k, params, depth + 1) for k in el.children) if c is not None]
-        if not el.children:
-            self.err(el, f"{tag}: needs at least one child")
+    def builtin(
+        self, el: _El, params: dict[str, Any], depth: int, entry: Entry, native: Native | None
+    ) -> dict[str, Any] | None:
+        """A node of one of our built-in kinds: BT.CPP's built-in ``native``, or our own model."""
+        tag, m = el.tag, entry.manifest
+        ports = dict(native.ports) if native is not None else {p: p for p in m.params}
+        fixed = dict(native.fixed) if native is not None else {}
+        self.check_attrs(el, ("name", *ports.values(), *fixed))
+        kids = self.children(el, params, depth, m.children)
+        if kids is None:
             return None
-        body: dict[str, Any] = {} if name is None else {"name": name}
-        if tag == "Parallel":
-            sc, fc = el.attrs.get("success_count", "-1"), el.attrs.get("failure_count", "1")
-            if fc != "1" or sc not in ("-1", "1"):
-                self.err(
-                    el,
-                    "Parallel: only success_count -1 (all) or 1 (one) with failure_count 1 have a tree form",
-                    "success_count",
-                )
-            if sc == "1":
-                body["success"] = "one"
-            kind = "parallel"
-        else:
-            kind = COMPOSITE_KIND[tag]
-            if "Fallback" in tag and name == kind.replace("selector", "fallback"):
-                kind = name  # the alias written by the export under its default name
-                body.pop("name")
-        body["children"] = children
-        return {kind: self.came_from(body, el, {"name": "name", "success": "success_count"})}
-
-    def decorator(self, el: _El, params: dict[str, Any], depth: int) -> dict[str, Any] | None:
-        tag, kids = el.tag, el.children
-        kind, ports = DECORATOR_PORTS[tag]
-        self.check_attrs(el, ("name", *ports))
-        if len(kids) != 1:
-            self.err(el, f"{tag}: expected exactly one child, got {len(kids)}")
-            return None
-        child = self.node(kids[0], params, depth + 1)
         name = el.attrs.get("name")
-        body: dict[str, Any] = {"name": name} if name is not None else {}
+        body: dict[str, Any] = {} if name is None else {"name": name}
         origins: dict[str, str | None] = {"name": "name"}
-        for p in ports:
-            if p not in el.attrs:
-                if p != "then_skip":
-                    self.err(el, f"{tag}: missing port '{p}'")
-                continue
-            v = self.value(el, p, params, None if p == "then_skip" else "number")
-            if p == "then_skip":
-                if v not in (False, "false"):
-                    self.err(el, 'RunOnce: only then_skip="false" (oneshot) has a tree form', p)
-                continue
-            field_name = {"num_attempts": "attempts", "num_cycles": "times"}.get(p, "seconds")
-            origins[field_name] = p
-            if p == "num_cycles" and v == -1:
-                v = "forever"
-            elif p in ("msec", "delay_msec") and isinstance(v, int) and not isinstance(v, bool):
-                v = v // 1000 if v % 1000 == 0 else v / 1000  # whole seconds stay an int, as exported
-            elif p in ("msec", "delay_msec") and isinstance(v, float):
-                v = v / 1000
-            body[field_name] = v
-        if child is None:
+        for port, value in fixed.items():
+            if el.attrs.get(port, value) != value:
+                self.err(el, f'{tag}: only {port}="{value}" ({entry.name}) has a tree form', port)
+        if not self.has_ports(el, m, ports, native):
             return None
-        body["child"] = child
+        for ours, port in ports.items():
+            if port in el.attrs:
+                body[ours] = self.port_value(el, port, params, m.params[ours], native is not None)
+                origins[ours] = port
+        if "success_count" in ports.values():
+            self.parallel(el, body)
+        kind = entry.name
+        alias = next((e.name for e in self.registry.builtins() if e.manifest.alias_of == kind), None)
+        if name is not None and name == alias:  # the alias, written by the export under its default name
+            kind = alias
+            body.pop("name")
+        if m.children == "list":
+            body["children"] = kids
+        else:
+            body.update(
+                zip(("condition", "child") if m.children == "guard" else ("child",), kids, strict=False)
+            )
         return {kind: self.came_from(body, el, origins)}
 
-    def leaf(self, el: _El, params: dict[str, Any], depth: int) -> dict[str, Any] | None:
+    def has_ports(self, el: _El, m: Manifest, ports: dict[str, str], native: Native | None) -> bool:
+        """Whether ``el`` gives every port its kind needs (each missing one is reported)."""
+        tag = el.tag
+        missing = [
+            port
+            for ours, port in ports.items()
+            if port not in el.attrs and m.params[ours].required and ours not in m.one_of
+        ]
+        if m.one_of:
+            if missing or sum(op in el.attrs for op in m.one_of) != 1:
+                required = [p for p in ports.values() if p not in m.one_of]
+                needs = " and ".join(repr(p) for p in required)
+                self.err(el, f"{tag}: needs {needs} and exactly one of {', '.join(m.one_of)}")
+                return False
+        elif missing and native is not None and m.children == "none":
+            self.err(el, f"{tag}: needs {' and '.join(repr(p) for p in ports.values())}")
+            return False
+        for port in missing:
+            self.err(el, f"{tag}: missing port '{port}'")
+        return not missing
+
+    def children(self, el: _El, params: dict[str, Any], depth: int, shape: str) -> list[Any] | None:
+        """The imported children of ``el`` in a kind's shape of children (None after an error)."""
+        tag, kids = el.tag, el.children
+        if shape == "none":
+            if kids:
+                self.err(kids[0], f"{printable(tag, 60)}: a leaf has no children")
+            return []
+        if shape == "list":
+            nodes = [self.node(k, params, depth + 1) for k in kids]
+            if not kids:
+                self.err(el, f"{tag}: needs at least one child")
+                return None
+            return [n for n in nodes if n is not None]
+        want = 2 if shape == "guard" else 1
+        if len(kids) != want:
+            what = "two children (condition, child)" if shape == "guard" else "exactly one child"
+            self.err(el, f"{tag}: expected {what}, got {len(kids)}")
+            return None
+        nodes = [self.node(k, params, depth + 1) for k in kids]
+        return None if any(n is None for n in nodes) else nodes
+
+    def port_value(self, el: _El, port: str, params: dict[str, Any], f: Field, native: bool) -> Any:
+        """Port ``port`` of ``el`` as the value of our parameter ``f``: BT.CPP's numeric ports read
+        as numbers, a key without its braces, a duration in milliseconds as seconds."""
+        if f.type == "key":
+            text = el.attrs[port]
+            m = BB_REF_RE.match(text)
+            return m.group(1) if m else text
+        v = self.value(el, port, params, "number" if native and port != "value" else f.type)
+        if port == "num_cycles" and v == -1:
+            return "forever"
+        if port in _MS_PORTS and isinstance(v, int) and not isinstance(v, bool):
+            return v // 1000 if v % 1000 == 0 else v / 1000  # whole seconds stay an int, as exported
+        if port in _MS_PORTS and isinstance(v, float):
+            return v / 1000
+        return v
+
+    def parallel(self, el: _El, body: dict[str, Any]) -> None:
+        """``success_count``/``failure_count`` as ``success`` (only all or one have a tree form)."""
+        sc, fc = el.attrs.get("success_count", "-1"), el.attrs.get("failure_count", "1")
+        if fc != "1" or sc not in ("-1", "1"):
+            self.err(
+                el,
+                "Parallel: only success_count -1 (all) or 1 (one) with failure_count 1 have a tree form",
+                "success_count",
+            )
+        body.pop("success", None)
+        if sc == "1":
+            body["success"] = "one"
+
+    def leaf(self, el: _El, params: dict[str, Any]) -> dict[str, Any] | None:
+        """A skill or a SubTree."""
         tag = el.tag
         out: dict[str, Any] | None
-        if tag == "Check":
-            self.check_attrs(el, ("name", "key", *CHECK_OPS))
-            ops = [k for k in el.attrs if k in CHECK_OPS]
-            if "key" not in el.attrs or len(ops) != 1:
-                self.err(el, f"Check: needs 'key' and exactly one of {', '.join(CHECK_OPS)}")
-                return None
-            body = {"key": el.attrs["key"], ops[0]: self.value(el, ops[0], params)}
-            out = {"check": self.came_from(body, el, {"key": "key", ops[0]: ops[0]})}
-        elif tag == "SetBlackboard":
-            self.check_attrs(el, ("name", "value", "output_key"))
-            if "value" not in el.attrs or "output_key" not in el.attrs:
-                self.err(el, "SetBlackboard: needs 'value' and 'output_key'")
-                return None
-            key = el.attrs["output_key"]
-            m = BB_REF_RE.match(key)
-            body = {"key": m.group(1) if m else key, "value": self.value(el, "value", params)}
-            out = {"set": self.came_from(body, el, {"key": "output_key", "value": "value"})}
-        elif tag == "Wait":
-            self.check_attrs(el, ("name", "seconds"))
-            if "seconds" not in el.attrs:
-                self.err(el, "Wait: missing port 'seconds'")
-                return None
-            body = {"seconds": self.value(el, "seconds", params, "number")}
-            out = {"wait": self.came_from(body, el, {"seconds": "seconds"})}
-        elif tag == "SubTree":
+        if tag == "SubTree":
             out = self.subtree(el, params)
         else:
-            manifest = _manifest(self.registry, tag)
+            manifest = self.registry.manifest(tag)
             if manifest is None:
-                known = [m.name for m in self.registry.manifests()] + [
-                    *COMPOSITE_KIND,
-                    "Parallel",
-                    *DECORATOR_PORTS,
-                    "Guard",
-                    "Check",
-                    "SetBlackboard",
-                    "Wait",
-                    "SubTree",
-                ]
-                self.err(el, f"unknown node '{printable(tag, 60)}'{_did_you_mean(tag, known)}")
+                known = [*self.registry.names(), *BY_TAG, *self.own, "SubTree"]
+                self.err(el, f"unknown node '{printable(tag, 60)}'{did_you_mean(tag, known)}")
                 return None
             out = self.skill(el, manifest, params)
-        if el.children:
-            self.err(el.children[0], f"{printable(tag, 60)}: a leaf has no children")
+        self.children(el, params, 0, "none")
         return out
 
     def skill(self, el: _El, manifest: Any, params: dict[str, Any]) -> dict[str, Any]:
@@ -1053,7 +1044,7 @@ class _Importer:
             self.err(
                 el,
                 f"SubTree '{printable(ident, 60)}': no BehaviorTree or <include> defines it"
-                f"{_did_you_mean(ident, sorted(self.tree_ids))}",
+                f"{did_you_mean(ident, sorted(self.tree_ids))}",
                 "ID",
             )
             return None
@@ -1074,7 +1065,7 @@ class _Importer:
                     self.err(
                         el,
                         f"SubTree '{printable(ident, 60)}': unknown port '{printable(a, 60)}'"
-                        f"{_did_you_mean(a, list(model.params))} (a remap takes {{key}})",
+                        f"{did_you_mean(a, list(model.params))} (a remap takes {{key}})",
                         a,
                     )
         body: dict[str, Any] = {"use": use}
@@ -1119,33 +1110,7 @@ class _Importer:
         self.models[ident] = model
 
 
-DECORATOR_PORTS = {
-    "Inverter": ("inverter", ()),
-    "ForceSuccess": ("force_success", ()),
-    "ForceFailure": ("force_failure", ()),
-    "RunOnce": ("oneshot", ("then_skip",)),
-    "RetryUntilSuccessful": ("retry", ("num_attempts",)),
-    "Repeat": ("repeat", ("num_cycles",)),
-    "Timeout": ("timeout", ("msec",)),
-    "Delay": ("delay", ("delay_msec",)),
-    "timeout": ("timeout", ("seconds",)),
-    "delay": ("delay", ("seconds",)),
-}
-
-
-def _manifest(registry: Any, name: str) -> Any:
-    """The manifest of skill ``name`` (None if no such skill)."""
-    return next((m for m in registry.manifests() if m.name == name), None)
-
-
-def _did_you_mean(word: str, options: list[str]) -> str:
-    if len(word) > 100:  # difflib's cost grows with the word; no port or node name is this long
-        return ""
-    close = difflib.get_close_matches(word, options, n=1)
-    return f" (did you mean '{close[0]}'?)" if close else ""
-
-
-def _import(data: bytes | str, filename: str, registry: Any) -> tuple[dict[str, Any], _Importer]:
+def _import(data: bytes | str, filename: str, registry: Registry) -> tuple[dict[str, Any], _Importer]:
     """The tree file (as plain data) of BT.CPP v4 XML, and the importer that knows where each
     of its parts came from; InputError with every located error."""
     root = parse_xml(data, filename)
@@ -1248,12 +1213,14 @@ def _import(data: bytes | str, filename: str, registry: Any) -> tuple[dict[str, 
     return out, imp
 
 
-def import_xml(data: bytes | str, filename: str, registry: Any) -> dict[str, Any]:
+def import_xml(data: bytes | str, filename: str, registry: Registry) -> dict[str, Any]:
     """The tree file (as plain data) of BT.CPP v4 XML; InputError with every located error."""
     return _import(data, filename, registry)[0]
 
 
-def imported_tree(data: bytes, filename: str, registry: Any, config: dict[str, Any], base_dir: Path) -> str:
+def imported_tree(
+    data: bytes, filename: str, registry: Registry, config: dict[str, Any], base_dir: Path
+) -> str:
     """The YAML tree file of BT.CPP v4 XML ``data``, validated like any tree (subtree files
     resolve from ``base_dir``); every error, the loader's too, at its place in the XML."""
     tree, imp = _import(data, filename, registry)

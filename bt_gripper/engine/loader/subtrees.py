@@ -42,12 +42,19 @@ class Walker(Protocol):
     ) -> Built | None: ...
 
 
+def subtree_call(y: dict[str, Any]) -> tuple[Any, Any, Any]:
+    """(use, with, remap) of a ``subtree:`` node: inside its mapping, or ``with``/``remap`` beside."""
+    raw = y["subtree"]
+    if isinstance(raw, dict):
+        return raw.get("use"), raw.get("with", y.get("with")), raw.get("remap", y.get("remap"))
+    return raw, y.get("with"), y.get("remap")
+
+
 def expand_subtree(loader: Walker, y: YMap, scope: Scope, name: str, path: str, depth: int) -> Built | None:
     """Build the subtree a ``subtree:`` node names, as its root node renamed to ``name``."""
     err = loader.err
     raw = y["subtree"]
-    with_: Any = y.get("with")
-    remap: Any = y.get("remap")
+    use, with_, remap = subtree_call(y)
     use_mark = y.value_mark("subtree")
     if isinstance(raw, YMap):
         for key in raw:
@@ -63,17 +70,13 @@ def expand_subtree(loader: Walker, y: YMap, scope: Scope, name: str, path: str, 
         for key in ("with", "remap"):
             if key in raw and key in y:
                 err(raw.key_mark(key), f"subtree: '{key}' given twice")
-        use = raw.get("use")
         use_mark = raw.value_mark("use")
-        with_ = raw.get("with", with_)
-        remap = raw.get("remap", remap)
         if "use" not in raw:
             err(y.key_mark("subtree"), "subtree: missing 'use' (a local subtree name or a file)")
             return None
         wmark = raw.value_mark("with") if "with" in raw else y.value_mark("with")
         rmark = raw.value_mark("remap") if "remap" in raw else y.value_mark("remap")
     elif isinstance(raw, str):
-        use = raw
         wmark, rmark = y.value_mark("with"), y.value_mark("remap")
     else:
         err(use_mark, f"subtree: expected a subtree name or file, got {show(raw)}")

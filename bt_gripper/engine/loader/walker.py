@@ -282,7 +282,7 @@ class TreeLoader:
                 built.node.kind = kind  # type: ignore[attr-defined]
         return built
 
-    def _body(self, spec: Manifest, y: YMap) -> YMap | None:
+    def body(self, spec: Manifest, y: YMap) -> YMap | None:
         """The node's body mapping, its keys checked against the manifest (shorthands expanded)."""
         kind = spec.name
         raw = y[kind]
@@ -389,7 +389,7 @@ class TreeLoader:
         self, spec: Manifest, y: YMap, scope: Scope, name: str, path: str, depth: int
     ) -> Built | None:
         kind = spec.name
-        body = self._body(spec, y)
+        body = self.body(spec, y)
         if body is None:
             return None
         values, reads, ok = self.fields(spec, body, scope, kind, y.key_mark(kind))
