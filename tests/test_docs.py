@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import re
 import shlex
 import subprocess
@@ -19,6 +20,7 @@ from bt_gripper.cli import main
 from bt_gripper.engine.config import load_config
 from bt_gripper.engine.loader import TreeLoader
 from bt_gripper.engine.registry import builtin_registry, catalogue_markdown
+from bt_gripper.engine.schema import tree_schema
 
 ROOT = Path(__file__).resolve().parent.parent
 DOCS = ROOT / "docs"
@@ -51,10 +53,17 @@ def test_each_example_of_the_guide_validates_and_runs_in_the_sim(
     assert result.outcome == expect, result.failure
 
 
-def test_skills_md_is_generated_from_the_spec_and_current() -> None:
+def test_skills_md_is_generated_from_the_node_model_and_current() -> None:
     committed = (DOCS / "skills.md").read_text(encoding="utf-8")
     assert committed == catalogue_markdown(builtin_registry()), (
         "docs/skills.md is stale: python main.py skills --format markdown > docs/skills.md"
+    )
+
+
+def test_tree_schema_json_is_generated_from_the_node_model_and_current() -> None:
+    committed = (DOCS / "tree.schema.json").read_text(encoding="utf-8")
+    assert committed == json.dumps(tree_schema(builtin_registry()), indent=2) + "\n", (
+        "docs/tree.schema.json is stale: python main.py schema --output docs/tree.schema.json"
     )
 
 

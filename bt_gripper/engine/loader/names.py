@@ -91,8 +91,12 @@ def children_names(items: YList, owner: str, err: Callable[[Mark, str], None]) -
     for i, (y, name) in enumerate(zip(items, names, strict=True)):
         if name in seen:
             mark = items.item_mark(i)
+            kind = peek(y)[0]
+            body = y.get(kind) if isinstance(y, YMap) and kind is not None else None
             if isinstance(y, YMap) and "name" in y:
                 mark = y.value_mark("name")
+            elif isinstance(body, YMap) and "name" in body:  # the name inside the kind's mapping
+                mark = body.value_mark("name")
             err(
                 mark,
                 f"duplicate name '{name}' among the children of '{owner}' "
