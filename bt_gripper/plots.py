@@ -707,7 +707,7 @@ def confusion_figure(rows: Sequence[str], cols: Sequence[str], counts: Any, *, t
     fig, ax = _pyplot().subplots(figsize=size, constrained_layout=True)
     totals = m.sum(axis=1, keepdims=True)
     share = np.divide(m, totals, out=np.zeros_like(m), where=totals > 0)
-    ax.imshow(share, cmap="Blues", vmin=0, vmax=1, aspect="auto")
+    ax.imshow(share, cmap="viridis", vmin=0, vmax=1, aspect="auto")  # colour-blind safe, as every map here
     for i in range(m.shape[0]):
         for j in range(m.shape[1]):
             if m[i, j]:
@@ -718,7 +718,7 @@ def confusion_figure(rows: Sequence[str], cols: Sequence[str], counts: Any, *, t
                     ha="center",
                     va="center",
                     fontsize=8,
-                    color="white" if share[i, j] > 0.6 else "black",
+                    color="black" if share[i, j] > 0.6 else "white",  # viridis: light at the top
                 )
     ax.set_xticks(range(len(cols)), cols, rotation=45, ha="right", fontsize=8)
     ax.set_yticks(range(len(rows)), rows, fontsize=8)
