@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import signal
 import sys
 from collections.abc import Callable
@@ -10,8 +11,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from .compose import build_robot, make_robot, make_runner, tree_loader
 from .engine.clock import VirtualClock, WallClock
-from .engine.config import Config, located
+from .engine.config import Config
 from .engine.context import FailureReport, describe_exception
 from .engine.harness import DryRun
 from .engine.loader import LoadedTree
@@ -21,25 +23,11 @@ from .errors import InputError
 from .interrupts import Interrupted, exit_status, raising, signal_of
 
 
-def make_robot(cfg: Config, now: Any) -> Any:
-    """The device bundle of the configured backend (``drivers.make_robot``)."""
-    import drivers
-
-    try:
-        return drivers.make_robot(cfg.data, now=now)
-    except ValueError as exc:  # ConfigFieldError and kin: a bad config value, located
-        if getattr(exc, "key", None):
-            raise located(cfg, exc) from None
-        raise
-
-
 def dry_run(tree: LoadedTree, config: dict[str, Any], **kwargs: Any) -> DryRun:
     """A :class:`DryRun` of ``tree`` against the robot the config describes (the simulated cell
     by default), built on the run's virtual clock and connected."""
-    import drivers
-
     clock = VirtualClock()
-    robot = drivers.make_robot(config, now=clock.now)
+    robot = build_robot(config, clock.now)
     robot.connect()
     return DryRun(tree, config=config, robot=robot, clock=clock, **kwargs)
 
@@ -235,9 +223,7 @@ def execute(
                 failure=report,
             )
             return Execution(result, None, detail)
-        runner = Runner(
-            tree, config=cfg.data, robot=robot, clock=clock, recorder=recorder, max_seconds=max_seconds
-        )
+        runner = make_runner(tree, cfg, robot=robot, clock=clock, recorder=recorder, max_seconds=max_seconds)
         result = runner.run(on_tick=on_tick)
         recorder.write_json("summary.json", runner.summary())
         return Execution(result, runner)
@@ -261,6 +247,8 @@ def run_tree(args: argparse.Namespace, cfg: Config) -> int:
     connecting with a record of that outcome (and a safe stop of what is connected), while
     ticking at the end of the tick (halt, safe stop, record), while shutting down at once.
     """
+    if args.record and not args.no_record:
+        _check_record_dir(args.record)
     with raising():
         try:
             return _run_tree(args, cfg)
@@ -269,11 +257,29 @@ def run_tree(args: argparse.Namespace, cfg: Config) -> int:
             return exit_status(signal_of(exc))
 
 
-def _run_tree(args: argparse.Namespace, cfg: Config) -> int:
-    from .cli import _loader
+def _check_record_dir(value: str) -> None:
+    """``--record DIR`` must name a folder that exists or can be made (a probe folder is made
+    and removed), so that a bad place is an input error before anything connects."""
+    import tempfile
 
+    where = f"--record {value}"
+    path = Path(value)
+    if path.exists() and not path.is_dir():
+        raise InputError.at(where, f"'{value}' is a file, not a folder for the run record")
+    ancestor = path if path.exists() else next((p for p in path.absolute().parents if p.exists()), Path("/"))
+    if not ancestor.is_dir():
+        raise InputError.at(where, f"'{ancestor}' is a file, not a folder")
     try:
-        tree = _loader(cfg).load(args.tree)
+        os.rmdir(tempfile.mkdtemp(prefix=".bt-gripper-probe-", dir=ancestor))
+    except OSError as exc:
+        reason = exc.strerror or str(exc)
+        message = f"cannot create the run record under '{ancestor}': {reason}"
+        raise InputError.at(where, message) from None
+
+
+def _run_tree(args: argparse.Namespace, cfg: Config) -> int:
+    try:
+        tree = tree_loader(cfg.data, command_line=True).load(args.tree)
     except (Interrupted, KeyboardInterrupt) as exc:
         name = Path(str(args.tree)).stem or "tree"
         run_dir = _run_dir(args, cfg, name)

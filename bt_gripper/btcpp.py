@@ -1283,20 +1283,18 @@ def same_file(a: Path, b: Path) -> bool:
 
 
 def write_btcpp(args: Any, loader_factory: Any) -> int:
-    """``show TREE --format btcpp [--output FILE]``: the XML to FILE or stdout; exit status."""
+    """``show TREE --format btcpp [--out FILE]``: the XML to FILE or stdout; exit status."""
     from .engine.registry import builtin_registry
 
     out = None
-    if args.output:
-        out = inputs.writable_path(args.output, "BT.CPP XML file")  # before the work
+    if args.out:
+        out = inputs.writable_path(args.out, "BT.CPP XML file")  # before the work
         if same_file(out, loader_factory().find_tree(args.tree)):
-            raise InputError.at(
-                args.output, "--output is the tree file itself; the XML would replace the tree"
-            )
+            raise InputError.at(args.out, "--out is the tree file itself; the XML would replace the tree")
     text = export_tree(args.tree, loader_factory, builtin_registry())
     if out is not None:
         inputs.write_output(out, text, "BT.CPP XML file")
-        print(f"wrote {args.output}")
+        print(f"wrote {args.out}")
     else:
         print(text, end="")
     return 0

@@ -10,7 +10,7 @@
     target; pushes per exploration axis; grip width; tick compute time.
 
   A panel whose readings the record lacks is left out, and the figure says why: a trial's
-  record (``trials --records``) keeps events only, no ``ticks.csv``. Long runs are thinned to
+  record (``trials --record``) keeps events only, no ``ticks.csv``. Long runs are thinned to
   the minimum and maximum of :data:`MAX_BUCKETS` stretches per line, so that a spike stays and
   a figure of a million ticks draws as fast as one of a thousand. No axis spans less than its
   unit's minimum (:data:`MIN_HALF_SPAN`): a constant reading is a flat line, not noise.

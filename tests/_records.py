@@ -12,12 +12,12 @@ TRIAL_OBJECT = "golf_ball"
 
 def make_records(root: Path) -> dict[str, Path]:
     """A singulation run, a card insertion run (full records: ticks.csv, tactile/) and the record
-    of one singulation trial (``trials --records all``: events, summary, tree, config only)."""
+    of one singulation trial (``trials --record all``: events, summary, tree, config only)."""
     out = {"singulation": root / "singulation", "card": root / "card"}
     assert main(["--tree", "singulation", "--record", str(out["singulation"]), "--seed", "3"]) == 0
     assert main(["--tree", "card_insertion", "--record", str(out["card"]), "--seed", "1"]) == 0
     series = root / "trials"
-    assert main(["trials", "--tree", "singulation", "--n", "1", "--object", TRIAL_OBJECT, "--records", "all",
+    assert main(["trials", "--tree", "singulation", "--n", "1", "--object", TRIAL_OBJECT, "--record", "all",
                  "--jobs", "1", "--seed", "5", "--out", str(series)]) == 0
     out["series"] = series
     out["trial"] = series / "records" / "singulation" / f"{TRIAL_OBJECT}-000"

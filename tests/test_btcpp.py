@@ -265,7 +265,7 @@ def test_a_tiny_number_keeps_its_meaning(tmp_path: Path, capsys) -> None:
         encoding="utf-8",
     )
     assert main(["--tree", str(tree), "--no-record"]) == 0
-    assert main(["show", str(tree), "--format", "btcpp", "--output", str(tmp_path / "t.xml")]) == 0
+    assert main(["show", str(tree), "--format", "btcpp", "--out", str(tmp_path / "t.xml")]) == 0
     assert 'value="1e-05"' in (tmp_path / "t.xml").read_text(encoding="utf-8")
     assert main(["import-btcpp", str(tmp_path / "t.xml"), "--out", str(tmp_path / "back.yaml")]) == 0
     back = (tmp_path / "back.yaml").read_text(encoding="utf-8")
@@ -403,7 +403,7 @@ def test_bad_values_and_xml_are_located(tmp_path: Path) -> None:
 
 def test_show_format_btcpp_writes_the_file(tmp_path: Path, capsys) -> None:
     out = tmp_path / "s.xml"
-    assert main(["show", "singulation", "--format", "btcpp", "--output", str(out)]) == 0
+    assert main(["show", "singulation", "--format", "btcpp", "--out", str(out)]) == 0
     assert out.read_text(encoding="utf-8").startswith(
         '<?xml version="1.0" encoding="UTF-8"?>\n<root BTCPP_format="4"'
     )
@@ -420,7 +420,7 @@ def test_imported_tree_is_written_where_asked(tmp_path: Path) -> None:
                 str(tmp_path / "singulation.yaml"),
                 "--format",
                 "btcpp",
-                "--output",
+                "--out",
                 str(tmp_path / "s.xml"),
             ]
         )

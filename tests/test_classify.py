@@ -452,7 +452,7 @@ def test_render_dataset_writes_a_folder_that_scan_reads(fake_sim: dict[str, obje
 
 @pytest.mark.parametrize(("kw", "says"), [
     ({"objects": "nut,pebble"},
-     "--objects: error: unknown object 'pebble'; known: dimpled_ball, nut, small_ball"),
+     "--object: error: unknown object 'pebble'; known: dimpled_ball, nut, small_ball"),
     ({"seeds": "5:5"}, "--seeds: error: '5:5': expected 0 <= START < STOP"),
     ({"seeds": "a:b"}, "expected START:STOP with integers"),
     ({"area_range": "nan"}, "--area-range: error: 'nan': expected LO:HI"),
@@ -494,7 +494,7 @@ def test_the_command_line_runs_evaluate_classifier(trained_model: Path, held_out
     from bt_gripper.cli import main
 
     status = main(["evaluate-classifier", "--data", str(held_out_dir), "--model", str(trained_model),
-                   "--out-dir", str(tmp_path)])
+                   "--out", str(tmp_path)])
     assert status == 0
     assert "accuracy" in capsys.readouterr().out
     assert (tmp_path / "confusion.png").is_file()

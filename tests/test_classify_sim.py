@@ -143,10 +143,10 @@ def test_trial_seeds_are_those_of_the_trials_command(fake_sim: dict[str, object]
     assert frames[0].stem == f"t000_{frames[0].seed}"
 
 
-# The options' types and ranges (--trials -1, --jobs 0, --area guess, ...) are the parser's:
+# The options' types and ranges (--n -1, --jobs 0, --area guess, ...) are the parser's:
 # tests/test_hostile_tactile.py runs them through main.py.
 @pytest.mark.parametrize(("kw", "says"), [
-    ({"seeds": "none", "trials": 0}, "--seeds: error: --seeds none and --trials 0: no simulated frames"),
+    ({"seeds": "none", "trials": 0}, "--seeds: error: --seeds none and --n 0: no simulated frames"),
     ({"area_range": "2:1"},
      "--area-range: error: '2:1': expected LO:HI (or one factor) with 0 < LO <= HI <= 10"),
     ({"area_range": "x"}, "--area-range: error: 'x'"),

@@ -345,3 +345,163 @@ def test_the_summary_names_the_simulated_object_beside_the_label(
 ) -> None:
     assert main(["--tree", "good.yaml", "--no-record", "--object", "golf_ball"]) == 0
     assert "result.label = almond  (the simulated cell's object: golf_ball)" in capsys.readouterr().out
+
+
+# -- the option layer: groups, renames, help ---------------------------------------------------------
+#: What each command needs to get past argparse's check of its required arguments (nothing is read).
+REQUIRED = {
+    "run": ["--tree", "t.yaml"],
+    "validate": ["t.yaml"],
+    "show": ["t.yaml"],
+    "skills": [],
+    "schema": [],
+    "trials": ["--tree", "t.yaml"],
+    "sweep": [],
+    "tactile": ["--reference", "r.png"],
+    "train-classifier": ["--data", "d", "--out", "m.json"],
+    "evaluate-classifier": ["--data", "d", "--model", "m.json"],
+    "calibrate-tactile": ["--diameter-mm", "6", "--out", "c.npz"],
+    "render-dataset": ["--out", "d"],
+    "plot": ["r"],
+    "replay": ["r"],
+    "import-btcpp": ["x.xml"],
+    "check-hardware": [],
+}
+RUN_ONLY = {
+    "--monitor": ["--monitor", "0"],
+    "--monitor-host": ["--monitor-host", "127.0.0.1"],
+    "--record": ["--record", "all"],  # a run's folder, trials' mode
+    "--no-record": ["--no-record"],
+    "--fault": ["--fault", "camera_stall@1"],
+    "--realtime": ["--realtime"],
+    "--step": ["--step"],
+    "--max-seconds": ["--max-seconds", "5"],
+}
+#: The run-only options each command acts on; every other command refuses them.
+TAKES = {
+    "run": set(RUN_ONLY),
+    "trials": {"--fault", "--realtime", "--max-seconds", "--record", "--no-record"},
+    "sweep": {"--max-seconds"},
+    "replay": {"--monitor", "--monitor-host"},
+}
+
+
+def test_every_command_is_covered_by_the_option_tests() -> None:
+    from bt_gripper.cli import command_modules
+
+    assert set(REQUIRED) == {"run", *command_modules()}
+
+
+@pytest.mark.parametrize("command", list(REQUIRED))
+def test_run_only_options_exist_only_on_the_commands_they_act_on(
+    command: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from bt_gripper.cli import build_parser
+
+    for option, words in RUN_ONLY.items():
+        parser, _ = build_parser(command)
+        if option in TAKES.get(command, set()):
+            parser.parse_args([*REQUIRED[command], *words])
+            continue
+        with pytest.raises(SystemExit) as exit_:
+            parser.parse_args([*REQUIRED[command], *words])
+        err = capsys.readouterr().err
+        assert exit_.value.code == 2, (command, option)
+        assert err.count("\n") == 1 and f"error: unrecognized arguments: {option}" in err, err
+
+
+#: (command, the other arguments, old name, new name, value, dest, parsed value)
+RENAMES = [
+    ("show", ["t.yaml"], "--output", "--out", "g.dot", "out", "g.dot"),
+    ("schema", [], "--output", "--out", "s.json", "out", "s.json"),
+    ("evaluate-classifier", REQUIRED["evaluate-classifier"], "--out-dir", "--out", "e", "out_dir", "e"),
+    ("trials", REQUIRED["trials"], "--records", "--record", "failed", "record", "failed"),
+    ("calibrate-tactile", REQUIRED["calibrate-tactile"], "--presses", "--n", "12", "presses", 12),
+    *[
+        (command, REQUIRED[command], old, new, value, dest, parsed)
+        for command in ("render-dataset", "train-classifier", "evaluate-classifier")
+        for old, new, value, dest, parsed in (
+            ("--objects", "--object", "nut,almond", "objects", "nut,almond"),
+            ("--count", "--frames-per-grasp", "3", "count", 3),
+            ("--trials", "--n", "4", "trials", 4),
+            ("--trial-seed", "--seed", "99", "trial_seed", 99),
+        )
+    ],
+]
+
+
+@pytest.mark.parametrize(
+    ("command", "rest", "old", "new", "value", "dest", "parsed"),
+    RENAMES,
+    ids=[f"{r[0]} {r[2]}" for r in RENAMES],
+)
+def test_a_renamed_option_works_under_its_old_name_with_one_warning(
+    capsys: pytest.CaptureFixture[str], command: str, rest: list[str], old: str, new: str, value: str,
+    dest: str, parsed: object,
+) -> None:
+    from bt_gripper.cli import build_parser
+
+    args = build_parser(command)[0].parse_args([*rest, old, value])
+    assert getattr(args, dest) == parsed
+    assert capsys.readouterr().err == f"main.py {command}: warning: {old} is deprecated; use {new}\n"
+    args = build_parser(command)[0].parse_args([*rest, new, value])
+    assert getattr(args, dest) == parsed and capsys.readouterr().err == ""
+    help_text = build_parser(command)[0].format_help()
+    assert f"{new} " in help_text and f"{old} " not in help_text  # the old name is not offered
+
+
+def test_a_renamed_option_works_end_to_end(cell: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["show", "good.yaml", "--config", "cfg.yaml", "--format", "dot", "--output", "old.dot"]) == 0
+    assert capsys.readouterr().err == "main.py show: warning: --output is deprecated; use --out\n"
+    assert (cell / "old.dot").read_text(encoding="utf-8").startswith("digraph good {")
+
+
+@pytest.mark.parametrize("command", list(REQUIRED))
+def test_help_is_plain_text_with_whole_sentences_and_the_exit_codes(
+    command: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    with pytest.raises(SystemExit) as exit_:
+        main([command, "--help"])
+    text = capsys.readouterr().out
+    assert exit_.value.code == 0
+    assert "``" not in text and ":mod:" not in text
+    description = " ".join(text.split("\n\n")[1].split())
+    assert description[0].isupper() and description.endswith("."), description
+    (codes,) = re.findall(r"Exit status: (.*?\.)(?:\n\n|\n?$)", text, re.S)
+    listed = [int(c) for c in re.findall(r"(?:^|; )(\d+) ", " ".join(codes.split()))]
+    expected = [0, 1, 2, 3, 130, 143] if command == "run" else None
+    assert {0, 2, 130, 143} <= set(listed) and listed == sorted(listed), codes
+    assert expected is None or listed == expected
+
+
+def test_show_and_validate_take_the_tree_as_a_run_names_it(
+    cell: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert main(["show", "--tree", "good.yaml", "--config", "cfg.yaml", "--format", "ascii"]) == 0
+    assert "--> wait" in capsys.readouterr().out
+    assert main(["validate", "--tree", "good.yaml", "three.yaml", "--config", "cfg.yaml"]) == 2
+    captured = capsys.readouterr()
+    assert "ok: good.yaml" in captured.out and "3 error(s)" in captured.err
+    with pytest.raises(SystemExit):
+        main(["show", "good.yaml", "--tree", "good.yaml"])
+    assert "argument --tree: not allowed with argument TREE" in capsys.readouterr().err
+
+
+def test_only_the_entry_points_import_the_command_line() -> None:
+    """cli sits on top: app, trials, sweep and the commands reach the shared parts through the
+    composition root (bt_gripper/compose.py), never through cli."""
+    import ast
+
+    importers = []
+    for path in [*(ROOT / "bt_gripper").rglob("*.py"), *(ROOT / "skills").rglob("*.py"),
+                 *(ROOT / "drivers").rglob("*.py")]:
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            names = []
+            if isinstance(node, ast.ImportFrom):
+                base = "." * node.level + (node.module or "")
+                names = [base] + [f"{base}.{a.name}".replace("..", ".") for a in node.names]
+            elif isinstance(node, ast.Import):
+                names = [a.name for a in node.names]
+            if any(n == "bt_gripper.cli" or n.endswith((".cli", ".cli.main")) for n in names):
+                importers.append(path.relative_to(ROOT).as_posix())
+    assert importers == ["bt_gripper/__main__.py"]

@@ -157,7 +157,7 @@ def test_every_config_key_the_code_reads_is_documented() -> None:
     and the skills' settings are built: each must be in docs/configuration.md."""
     import drivers
     from bt_gripper import fields
-    from bt_gripper.cli import register_config_checks
+    from bt_gripper.compose import register_config_checks
     from drivers.real import build_devices as build_real
 
     register_config_checks()

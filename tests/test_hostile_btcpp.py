@@ -554,21 +554,21 @@ def _show_to(out: str) -> Callable[[Path], list[str]]:
     def build(f: Path) -> list[str]:
         write(f, "file", "x")
         write(f, "s.yaml", "name: s\nroot: {wait: {seconds: 0.00001}}\n")
-        return ["show", "s.yaml", "--format", "btcpp", "--output", out]
+        return ["show", "s.yaml", "--format", "btcpp", "--out", out]
 
     return build
 
 
 case(
-    "show --output in a missing folder",
+    "show --out in a missing folder",
     _show_to("no/such/s.xml"),
     "the folder 'no/such' does not exist",
     place="no/such/s.xml",
 )
-case("show --output a folder", _show_to("."), "cannot write the BT.CPP XML file: it is a folder", place=".")
-case("show --output below a file", _show_to("file/s.xml"), "'file' is not a folder", place="file/s.xml")
-case("show --output /dev/full", _show_to("/dev/full"), "No space left on device", place="/dev/full")
-case("show --output the tree itself", _show_to("s.yaml"), "--output is the tree file itself", place="s.yaml")
+case("show --out a folder", _show_to("."), "cannot write the BT.CPP XML file: it is a folder", place=".")
+case("show --out below a file", _show_to("file/s.xml"), "'file' is not a folder", place="file/s.xml")
+case("show --out /dev/full", _show_to("/dev/full"), "No space left on device", place="/dev/full")
+case("show --out the tree itself", _show_to("s.yaml"), "--out is the tree file itself", place="s.yaml")
 
 
 @pytest.mark.parametrize("c", CASES, ids=[c.id for c in CASES])

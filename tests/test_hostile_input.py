@@ -187,7 +187,7 @@ def test_output_to_an_unwritable_place_is_a_located_error(
 ) -> None:
     (cell / "file").write_text("", encoding="utf-8")
     target = str(cell / "file" / "out.json")  # below a file: never writable, even as root
-    assert main([*command, "--output", target]) == 2
+    assert main([*command, "--out", target]) == 2
     err = capsys.readouterr().err
     assert err.startswith(f"{target}: error: cannot write") and "Traceback" not in err
 

@@ -462,7 +462,7 @@ def test_a_bad_onnx_sidecar(cell: Path, sidecar: dict[str, object], says: str) -
 # -- numeric and choice options -----------------------------------------------------------------
 TRAIN = ["train-classifier", "--data", "data", "--out", "m.json"]
 EVALUATE = ["evaluate-classifier", "--data", "data", "--model", "m.json"]
-RENDER = ["render-dataset", "--out", "frames", "--trials", "0"]
+RENDER = ["render-dataset", "--out", "frames", "--n", "0"]
 CALIBRATE = ["calibrate-tactile", "--from-sim", "--out", "cal.npz"]
 OPTIONS: list[tuple[list[str], str, str, str]] = [
     # (command, option, value, what the error says)
@@ -476,23 +476,23 @@ OPTIONS: list[tuple[list[str], str, str, str]] = [
                                                      ("1e9", "<= 765"))],
     *[(EVALUATE, "--min-accuracy", v, w) for v, w in (("nan", "finite"), ("inf", "finite"), ("-1", ">= 0"),
                                                       ("1.5", "<= 1"))],
-    *[(RENDER, "--count", v, w) for v, w in (("nan", "expected an integer"), ("0", ">= 1"),
+    *[(RENDER, "--frames-per-grasp", v, w) for v, w in (("nan", "expected an integer"), ("0", ">= 1"),
                                              ("1e9", "integer"), ("1000000000", "<= 100"))],
     *[(RENDER, "--grain-share", v, w) for v, w in (("nan", "finite"), ("inf", "finite"), ("-1", ">= 0"),
                                                    ("2", "<= 1"))],
-    *[(["render-dataset", "--out", "frames"], "--trials", v, w)
+    *[(["render-dataset", "--out", "frames"], "--n", v, w)
       for v, w in (("nan", "expected an integer"), ("-1", ">= 0"), ("100000000", "<= 1000"))],
-    *[(RENDER, "--trial-seed", v, w) for v, w in (("nan", "expected an integer"), ("-1", ">= 0"),
+    *[(RENDER, "--seed", v, w) for v, w in (("nan", "expected an integer"), ("-1", ">= 0"),
                                                   ("1" + "0" * 30, "<= 9.22337e+18"))],
     *[(RENDER, "--jobs", v, w) for v, w in (("nan", "expected an integer"), ("0", ">= 1"), ("-1", ">= 1"),
                                             ("100000", "<= 64"))],
     (RENDER, "--area", "guess", "invalid choice: 'guess'"),
     (["train-classifier", "--from-sim", "--out", "m.json"], "--area", "bigger", "invalid choice"),
-    *[([*CALIBRATE, "--presses", "40"], "--diameter-mm", v, w)
+    *[([*CALIBRATE, "--n", "40"], "--diameter-mm", v, w)
       for v, w in (("nan", "finite"), ("inf", "finite"), ("-1", "> 0"), ("0", "> 0"), ("1e9", "<= 100"))],
     *[([*CALIBRATE, "--diameter-mm", "6.31"], "--shrink-px", v, w)
       for v, w in (("nan", "finite"), ("inf", "finite"), ("-1", ">= 0"), ("1e9", "<= 50"))],
-    *[([*CALIBRATE, "--diameter-mm", "6.31"], "--presses", v, w)
+    *[([*CALIBRATE, "--diameter-mm", "6.31"], "--n", v, w)
       for v, w in (("nan", "expected an integer"), ("-1", ">= 3"), ("2", ">= 3"), ("1.5", "integer"))],
 ]
 
@@ -505,11 +505,11 @@ def test_a_bad_option_value(tmp_path: Path, command: list[str], option: str, val
 
 
 @pytest.mark.parametrize(("argv", "place", "says"), [
-    ([*CALIBRATE, "--diameter-mm", "6.31", "--presses", "100000000"], "--presses",
+    ([*CALIBRATE, "--diameter-mm", "6.31", "--n", "100000000"], "--n",
      "presses to render: 100000000 is above the cap of 10000 (inputs.presses"),
-    ([*RENDER, "--seeds", "0:100000", "--count", "100"], "--seeds",
+    ([*RENDER, "--seeds", "0:100000", "--frames-per-grasp", "100"], "--seeds",
      "simulated frames: 100000000 is above the cap of 10000 (inputs.presses"),
-    (["render-dataset", "--out", "frames", "--seeds", "0:1", "--trials", "1000"], "--trials",
+    (["render-dataset", "--out", "frames", "--seeds", "0:1", "--n", "1000"], "--n",
      "simulated frames: 10010 is above the cap of 10000"),
     ([*RENDER, "--seeds", "0:100000000000"], "--seeds", "expected 0 <= START < STOP <= 4294967296"),
     ([*RENDER, "--seeds", "0:1e9"], "--seeds", "expected START:STOP with integers"),
@@ -517,9 +517,9 @@ def test_a_bad_option_value(tmp_path: Path, command: list[str], option: str, val
     ([*RENDER, "--area-range", "nan"], "--area-range", "'nan': expected LO:HI"),
     ([*RENDER, "--area-range", "0:inf"], "--area-range", "'0:inf': expected LO:HI"),
     ([*RENDER, "--area-range", "1:1e9"], "--area-range", "with 0 < LO <= HI <= 10"),
-    ([*RENDER, "--objects", "almond,pebble"], "--objects", "unknown object 'pebble'; known: "),
+    ([*RENDER, "--object", "almond,pebble"], "--object", "unknown object 'pebble'; known: "),
     ([*TRAIN, "--hidden", "8", "8", "8", "8", "8"], "--hidden", "5 layers; at most 4"),
-    (["render-dataset", "--out", "frames", "--trials", "1", "--seeds", "none", "--tree", "absent.yaml"],
+    (["render-dataset", "--out", "frames", "--n", "1", "--seeds", "none", "--tree", "absent.yaml"],
      "--tree absent.yaml", ""),
 ])
 def test_a_count_or_range_checked_after_the_config(tmp_path: Path, argv: list[str], place: str,
@@ -643,7 +643,7 @@ def test_labels_are_printed_escaped_by_evaluate_classifier(cell: Path) -> None:
 
 
 def test_an_unknown_object_is_named_escaped(tmp_path: Path) -> None:
-    match = refused(cli(tmp_path, *RENDER, "--objects", f"nut{ESC}[2J"), place="--objects")
+    match = refused(cli(tmp_path, *RENDER, "--object", f"nut{ESC}[2J"), place="--object")
     assert "unknown object 'nut\\x1b[2J'" in match["message"]
 
 

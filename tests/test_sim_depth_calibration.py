@@ -13,8 +13,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from bt_gripper.cli import _calibration_problems, main
+from bt_gripper.cli import main
 from bt_gripper.commands._tactile_io import SIM_CALIBRATION, read_calibration
+from bt_gripper.compose import calibration_problems
 from bt_gripper.perception.config import ContactParams, TactileConfig
 from bt_gripper.perception.contact import ContactDetector
 from bt_gripper.perception.reference import Reference
@@ -77,13 +78,13 @@ def test_ball_presses_are_reproducible_and_spread_over_the_gel():
 
 def test_each_backend_refuses_the_other_sensors_table():
     depth = TactileConfig.from_config({"tactile": {"contact": {"method": "depth", "calibration": "default"}}})
-    (key, message), = _calibration_problems(depth, "sim")
+    (key, message), = calibration_problems(depth, "sim")
     assert key == "tactile.contact.calibration" and "use calibration: sim" in message
     sim = TactileConfig.from_config({"tactile": {"contact": {"method": "depth", "calibration": "sim"}}})
-    (key, message), = _calibration_problems(sim, "real")
+    (key, message), = calibration_problems(sim, "real")
     assert "'sim' is the simulated sensor's table" in message
-    assert _calibration_problems(sim, "sim") == []
-    assert _calibration_problems(depth, "real") == []
+    assert calibration_problems(sim, "sim") == []
+    assert calibration_problems(depth, "real") == []
 
 
 @pytest.mark.parametrize("tree", ["singulation.yaml", "card_insertion.yaml"])
@@ -104,7 +105,7 @@ def test_a_sim_run_with_the_mini_table_exits_2_before_it_starts(capsys):
 
 @pytest.mark.parametrize(("argv", "error"), [
     (["--from-sim", "--reference", "bg.png"], "--from-sim renders its own frames"),
-    (["--from-sim", "--presses", "2"], "argument --presses: expected a number >= 3, got '2'"),
+    (["--from-sim", "--n", "2"], "argument --n: expected a number >= 3, got '2'"),
     ([], "--reference is needed (or --from-sim)"),
 ])
 def test_calibrate_tactile_source_options_are_checked(tmp_path, capsys, argv, error):
@@ -120,7 +121,7 @@ def test_calibrate_tactile_source_options_are_checked(tmp_path, capsys, argv, er
 
 def test_from_sim_fits_at_the_scale_the_simulated_sensor_renders_at(tmp_path, capsys):
     out = tmp_path / "fine.npz"
-    argv = ["calibrate-tactile", "--from-sim", "--presses", "12", "--diameter-mm", "6.31",
+    argv = ["calibrate-tactile", "--from-sim", "--n", "12", "--diameter-mm", "6.31",
             "--out", str(out), "--set", "sim.tactile.mm_per_px=0.05"]
     assert main(argv) == 0
     assert "0.05 mm/px" in capsys.readouterr().out

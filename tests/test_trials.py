@@ -21,7 +21,8 @@ import pytest
 from doubles import FakeRobot
 
 import bt_gripper.app
-from bt_gripper.cli import main, register_config_checks
+from bt_gripper.cli import main
+from bt_gripper.compose import register_config_checks
 from bt_gripper.engine import config
 from bt_gripper.engine.loader import TreeLoader
 from bt_gripper.engine.registry import builtin_registry
@@ -327,7 +328,7 @@ def test_bad_input_exits_2(cell: Path, capsys: pytest.CaptureFixture[str]) -> No
 
 def test_records_failed_keeps_the_run_record_of_failed_trials_only(cell: Path) -> None:
     args = ["trials", "--tree", "fake.yaml", "--config", "cfg.yaml", "--n", "1", "--jobs", "1"]
-    assert main([*args, "--object", "almond,golf_ball", "--out", "rec", "--records", "failed"]) == 0
+    assert main([*args, "--object", "almond,golf_ball", "--out", "rec", "--record", "failed"]) == 0
     (kept,) = (cell / "rec" / "records" / "fake_singulation").iterdir()
     assert kept.name == "almond-000"
     events = [json.loads(line) for line in (kept / "events.jsonl").read_text().splitlines()]

@@ -18,6 +18,7 @@ import numpy as np
 
 from bt_gripper import inputs
 from bt_gripper.classify.errors import LocatedError
+from bt_gripper.options import renamed
 
 DEFAULT_TRAIN_SEEDS = "0:100"
 DEFAULT_COUNT = 1
@@ -114,63 +115,73 @@ def add_sim_arguments(
     default_trials: int = DEFAULT_TRAIN_TRIALS,
     default_trial_seed: int = DEFAULT_TRAIN_TRIAL_SEED,
 ) -> None:
-    """The options that choose simulated frames (shared with train/evaluate-classifier)."""
-    parser.add_argument(
-        "--objects",
+    """The options that choose simulated frames (shared with train/evaluate-classifier). The trial
+    frames' options are named as the trials command names them: --tree, --n, --seed."""
+    objects = parser.add_argument(
+        "--object",
+        dest="objects",
         default="all",
         metavar="NAMES",
-        help="objects of the catalogue, comma-separated, or 'all' (default)",
+        help="objects of the catalogue, comma-separated, or 'all' (the default)",
     )
-    parser.add_argument(
+    renamed(parser, objects, "--objects")
+    grasp = parser.add_argument_group("grasp frames")
+    grasp.add_argument(
         "--seeds",
         default=default_seeds,
         metavar="START:STOP",
         help=f"seed range of the grasp frames, STOP excluded, 'none' for none (default {default_seeds})",
     )
-    parser.add_argument(
-        "--count",
+    count = grasp.add_argument(
+        "--frames-per-grasp",
+        dest="count",
         type=inputs.number_option(ge=1, le=MAX_COUNT, integer=True),
         default=DEFAULT_COUNT,
         metavar="N",
         help=f"frames per grasp, 1..{MAX_COUNT} (default {DEFAULT_COUNT})",
     )
-    parser.add_argument(
+    renamed(grasp, count, "--count")
+    grasp.add_argument(
         "--grain-share",
         type=inputs.number_option(ge=0, le=1),
         default=DEFAULT_GRAIN_SHARE,
         metavar="F",
         help=f"share of grasps with residual grains, 0..1 (default {DEFAULT_GRAIN_SHARE})",
     )
-    parser.add_argument(
+    grasp.add_argument(
         "--area",
         choices=AREAS,
         default="perception",
         help="squeeze grasp frames until this contact area reaches mpc.c_desired_px: the one the "
-        "perception measures, as the MPC regulates it (default), or the true one",
+        "perception measures, as the MPC regulates it (the default), or the true one",
     )
-    parser.add_argument(
+    grasp.add_argument(
         "--area-range",
         default=DEFAULT_AREA_RANGE,
         metavar="LO:HI",
         help="factor on mpc.c_desired_px per grasp frame, log-uniform in LO:HI, or one number "
         f"(default {DEFAULT_AREA_RANGE}: the spread of the measured area at classify in trials)",
     )
-    parser.add_argument(
-        "--trials",
+    trial = parser.add_argument_group("trial frames (the classify frame of singulation trials)")
+    trials = trial.add_argument(
+        "--n",
+        dest="trials",
         type=inputs.number_option(ge=0, le=MAX_TRIALS, integer=True),
         default=default_trials,
         metavar="N",
-        help=f"also the classify frame of N singulation trials per object, 0 for none, at most {MAX_TRIALS} "
-        f"(default {default_trials})",
+        help=f"trials per object, 0 for none, at most {MAX_TRIALS} (default {default_trials})",
     )
-    parser.add_argument(
-        "--trial-seed",
+    renamed(trial, trials, "--trials")
+    seed = trial.add_argument(
+        "--seed",
+        dest="trial_seed",
         type=inputs.number_option(ge=0, le=2**63 - 1, integer=True),
         default=default_trial_seed,
         metavar="S",
-        help=f"series seed of those trials, as trials --seed S (default {default_trial_seed})",
+        help=f"the series seed of those trials, as trials --seed S (default {default_trial_seed})",
     )
-    parser.add_argument(
+    renamed(trial, seed, "--trial-seed")
+    trial.add_argument(
         "--tree",
         default=DEFAULT_TREE,
         metavar="TREE",
@@ -234,14 +245,14 @@ def sim_request(args: argparse.Namespace, config: dict[str, Any]) -> SimRequest:
         unknown = [n for n in names if n not in known]
         if unknown or not names:
             shown = inputs.printable(repr(unknown[0]), 60) if unknown else "(none)"
-            raise SimDataError("--objects", f"unknown object {shown}; known: {', '.join(known)}")
+            raise SimDataError("--object", f"unknown object {shown}; known: {', '.join(known)}")
     seeds = parse_seeds(args.seeds)
     area_range = parse_area_range(args.area_range)
     if not len(seeds) and not args.trials:
-        raise SimDataError("--seeds", "--seeds none and --trials 0: no simulated frames asked for")
+        raise SimDataError("--seeds", "--seeds none and --n 0: no simulated frames asked for")
     grasp_frames = len(names) * len(seeds) * args.count
     inputs.check_count(grasp_frames + len(names) * args.trials, "presses", "simulated frames",
-                       "--seeds" if grasp_frames > inputs.CAPS.presses else "--trials")
+                       "--seeds" if grasp_frames > inputs.CAPS.presses else "--n")
     if args.trials:
         _check_tree(args.tree, config)
     return SimRequest(
@@ -260,13 +271,12 @@ def sim_request(args: argparse.Namespace, config: dict[str, Any]) -> SimRequest:
 
 def _check_tree(tree: str, config: dict[str, Any]) -> None:
     """The trial frames' tree must load and contain a ``classify`` skill (SimDataError if not)."""
-    from bt_gripper.engine.loader import TreeLoader
-    from bt_gripper.engine.registry import builtin_registry
+    from bt_gripper.compose import tree_loader
     from bt_gripper.errors import InputError
 
     place = f"--tree {inputs.printable(tree, 200)}"
     try:
-        loaded = TreeLoader(builtin_registry(), config).load(tree)
+        loaded = tree_loader(config).load(tree)
     except InputError as exc:
         raise SimDataError(place, exc.diagnostics[0].message) from None
     skills = {getattr(getattr(n, "MANIFEST", None), "name", None) for n in loaded.iter_nodes()}

@@ -1,8 +1,8 @@
-"""``calibrate-tactile``: fit a GelSight sensor's colour-to-slope table from ball presses.
+"""Fit a GelSight sensor's colour-to-slope table from ball presses.
 
     python main.py calibrate-tactile --reference BG.png --balls DIR --diameter-mm D --out CAL.npz
                                      [--pattern 'ball_*.png'] [--shrink-px 1]
-    python main.py calibrate-tactile --from-sim [--presses 40] [--seed S] --diameter-mm D --out CAL.npz
+    python main.py calibrate-tactile --from-sim [--n 40] [--seed S] --diameter-mm D --out CAL.npz
 
 ``--reference`` is a no-contact frame (or several, or a folder of them: averaged); ``--balls``
 a folder (or files) of presses of one ball of ``--diameter-mm``, at many places on the gel,
@@ -32,6 +32,7 @@ from bt_gripper import inputs
 from bt_gripper.classify.dataset import read_frame
 from bt_gripper.errors import InputError
 from bt_gripper.fields import ConfigFieldError
+from bt_gripper.options import renamed
 from bt_gripper.perception.calibration import fit_calibration
 from bt_gripper.perception.config import TactileConfig
 from bt_gripper.perception.reference import Reference
@@ -45,23 +46,32 @@ from ._tactile_io import (
 )
 
 EXIT_OK, EXIT_BAD_INPUT = 0, 2
+OPTION_GROUPS = ("config", "seed")  # --seed: of the simulated sensor's noise and presses (--from-sim)
+EXIT_CODES = {
+    EXIT_OK: "done",
+    EXIT_BAD_INPUT: "bad input (unreadable images, too few usable presses, an unusable fit, an --out that "
+    "cannot be written)",
+}
 MIN_PRESSES = 3
 MAX_DIAMETER_MM = 100.0  # larger than the gel is long (the Mini's: 20 mm)
 MAX_SHRINK_PX = 50.0  # more than the radius of any contact circle on a 320x240 frame
 
 
 def configure_parser(parser: argparse.ArgumentParser) -> None:
-    """Adds --reference, --balls (or --from-sim, --presses), --diameter-mm, --out, --pattern
-    and --shrink-px."""
+    """Adds --reference, --balls (or --from-sim, --n: formerly --presses), --diameter-mm, --out,
+    --pattern and --shrink-px."""
     parser.add_argument("--reference", nargs="+", metavar="BG",
                         help="no-contact frame(s) or a folder of them, averaged")
     parser.add_argument("--balls", nargs="+", metavar="DIR",
                         help="folder(s) or files of presses of the ball")
     parser.add_argument("--from-sim", action="store_true",
                         help="render the reference and the presses with the simulated sensor instead")
-    parser.add_argument("--presses", type=inputs.number_option(ge=MIN_PRESSES, integer=True), default=40,
-                        metavar="N", help="with --from-sim: how many presses to render (default 40; at most "
-                        "inputs.presses)")
+    presses = parser.add_argument(
+        "--n", dest="presses", type=inputs.number_option(ge=MIN_PRESSES, integer=True), default=40,
+        metavar="N",
+        help="with --from-sim: how many presses to render (default 40; at most inputs.presses)",
+    )
+    renamed(parser, presses, "--presses")
     parser.add_argument("--diameter-mm", type=inputs.number_option(gt=0, le=MAX_DIAMETER_MM), required=True,
                         metavar="D", help=f"the ball's diameter, mm (0 to {MAX_DIAMETER_MM:g})")
     parser.add_argument("--out", required=True, metavar="CAL.npz", help="calibration file to write")
@@ -148,7 +158,7 @@ def _from_sim(args: argparse.Namespace,
 
     if args.reference or args.balls:
         raise InputError.at("--from-sim", "--from-sim renders its own frames: give no --reference or --balls")
-    inputs.check_count(args.presses, "presses", "presses to render", "--presses")
+    inputs.check_count(args.presses, "presses", "presses to render", "--n")
     sim = parse_sim_config(config)  # the sim.tactile sensor, and the seed (--seed)
     renderer = GelSightRenderer(sim.tactile.render, seed=sim.seed)
     references, presses = ball_presses(renderer, diameter_mm=args.diameter_mm, count=args.presses,

@@ -22,6 +22,7 @@ from typing import Any
 
 import numpy as np
 
+from bt_gripper.inputs import number_option
 from drivers.base import (
     ConfigFieldError,
     DeviceError,
@@ -35,8 +36,15 @@ from drivers.factory import load_backend
 from drivers.safety import SafetyLimits, guard_devices
 
 EXIT_OK, EXIT_BAD_INPUT, EXIT_DEVICE, EXIT_INTERRUPTED = 0, 2, 3, 130
+OPTION_GROUPS = ("config",)
+EXIT_CODES = {
+    EXIT_OK: "every device answered",
+    EXIT_BAD_INPUT: "a bad configuration or option",
+    EXIT_DEVICE: "a device failed or the arm is in a safety stop (protective or emergency stop)",
+}
 DEVICES = ("arm", "gripper", "fingers", "tactile")
 _MOVE_TIMEOUT_S = 10.0
+MAX_SAMPLE_S = 60.0  # a frame rate is measured in a second; a minute is plenty
 
 
 def configure_parser(parser: argparse.ArgumentParser) -> None:
@@ -56,10 +64,11 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--sample-s",
-        type=float,
+        type=number_option(gt=0, le=MAX_SAMPLE_S),
         default=1.0,
         metavar="S",
-        help="how long to watch the tactile stream for its frame rate (default 1.0)",
+        help="how long to watch the tactile stream for its frame rate, s (default 1.0, at most "
+        f"{MAX_SAMPLE_S:g})",
     )
 
 

@@ -3,13 +3,13 @@ per-class table, confusion PNG.
 
     python main.py evaluate-classifier --data DIR --model MODEL [--train DIR] [--out DIR]
                                        [--min-accuracy A]
-    python main.py evaluate-classifier --from-sim --model MODEL [--seeds 1000:1010] [--trials 15]
-                                       [--trial-seed 0] [--jobs J] [--out DIR]
+    python main.py evaluate-classifier --from-sim --model MODEL [--seeds 1000:1010] [--n 15]
+                                       [--seed 0] [--jobs J] [--out DIR]
 
 ``--data DIR`` follows the layout of bt_gripper/classify/dataset.py (rendered or real frames);
 ``--from-sim`` renders frames with the simulated cell like ``render-dataset``: grasp frames of
-``--seeds`` and the classify frames of ``--trials`` singulation trials per object of series seed
-``--trial-seed`` (by default 15 trials with series seed 0: the scenes of ``trials --n 15``, so the
+``--seeds`` and the classify frames of ``--n`` singulation trials per object of series seed
+``--seed`` (by default 15 trials with series seed 0: the scenes of ``trials --n 15``, so the
 trial frames' confusion is the one that command reports for the trials that held the object).
 Use seeds the model was not trained on (the shipped model: grasp seeds 0:100, series 7001).
 ``MODEL`` is a ``.json`` feature model or an ``.onnx`` network with its ``.onnx.json``
@@ -43,6 +43,7 @@ from bt_gripper import inputs
 from bt_gripper.classify.errors import LocatedError
 from bt_gripper.errors import InputError
 
+from ..options import renamed
 from ._classifier_data import (
     SOURCES,
     add_sim_arguments,
@@ -54,6 +55,8 @@ from ._classifier_data import (
 from ._tactile_io import error_at, reporting_input_errors
 
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT = 0, 1, 2
+OPTION_GROUPS = ("config",)
+EXIT_CODES = {EXIT_OK: "done", EXIT_FAILED: "accuracy below --min-accuracy", EXIT_BAD_INPUT: "bad input"}
 DEFAULT_HELD_OUT_SEEDS = "1000:1010"
 DEFAULT_HELD_OUT_TRIALS = 15
 DEFAULT_HELD_OUT_TRIAL_SEED = 0
@@ -62,7 +65,8 @@ COMMAND = "evaluate-classifier"
 
 
 def configure_parser(parser: argparse.ArgumentParser) -> None:
-    """Adds --data/--from-sim, --model, --out-dir, --min-accuracy and the simulated-data options."""
+    """Adds --data/--from-sim, --model, --out (formerly --out-dir), --train, --min-accuracy and the
+    simulated-data options."""
     source = parser.add_mutually_exclusive_group(required=True)
     source.add_argument("--data", metavar="DIR", help="folder of labelled frames (one sub-folder per label)")
     source.add_argument(
@@ -71,13 +75,13 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
         help="render held-out frames with the simulated cell (object catalogue)",
     )
     parser.add_argument("--model", required=True, metavar="MODEL", help="model file (.json or .onnx)")
-    parser.add_argument(
+    out = parser.add_argument(
         "--out",
-        "--out-dir",
         dest="out_dir",
         metavar="DIR",
         help="where confusion.png and evaluation.json go (default: a new run folder under runs/)",
     )
+    renamed(parser, out, "--out-dir")
     parser.add_argument(
         "--train",
         metavar="DIR",

@@ -21,6 +21,9 @@ from typing import Any
 from bt_gripper import inputs
 from bt_gripper.errors import InputError
 
+OPTION_GROUPS = ("config",)
+EXIT_CODES = {0: "converted", 2: "bad input (the XML, the tree it makes, an --out that cannot be written)"}
+
 
 def configure_parser(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("xml", metavar="FILE.xml", help="BehaviorTree.CPP v4 XML")
@@ -45,13 +48,13 @@ def _output(xml: Path, out: Path, force: bool) -> Path:
 
 def run(args: argparse.Namespace, config: dict[str, Any]) -> int:
     from bt_gripper.btcpp import imported_tree
-    from bt_gripper.engine.registry import builtin_registry
+    from bt_gripper.compose import registry
 
     xml = Path(args.xml)
     out = _output(xml, Path(args.out), args.force) if args.out else None
     data = inputs.read_bytes(xml, what="BT.CPP XML file", cap="xml_mib")
     base = (out if out is not None else xml).resolve().parent  # where file subtrees are found
-    yaml_text = imported_tree(data, str(xml), builtin_registry(), config, base)
+    yaml_text = imported_tree(data, str(xml), registry(), config, base)
     if out is not None:
         inputs.write_output(out, yaml_text, "YAML tree")
         print(f"wrote {args.out}")

@@ -21,6 +21,11 @@ from typing import Any
 from bt_gripper.errors import InputError
 
 FORMATS = ("png", "svg")
+OPTION_GROUPS = ("config",)
+EXIT_CODES = {
+    0: "plotted",
+    2: "bad input (a folder that is no run record, a figure folder that cannot be written)",
+}
 
 
 def formats(text: str) -> list[str]:

@@ -1,16 +1,17 @@
 """Render labelled tactile frames of the simulated cell's objects into a data folder.
 
-    python main.py render-dataset --out DIR [--objects all|NAME,NAME] [--seeds 0:100]
-                                  [--count 1] [--grain-share 0.5] [--area perception]
-                                  [--trials 20] [--trial-seed 7001] [--jobs J]
+    python main.py render-dataset --out DIR [--object all|NAME,NAME] [--seeds 0:100]
+                                  [--frames-per-grasp 1] [--grain-share 0.5] [--area perception]
+                                  [--n 20] [--seed 7001] [--jobs J]
 
 For each object of the catalogue (``objects:`` in configs/objects.yaml) and each seed of the
 range (Python-style ``START:STOP``, STOP excluded, or ``none``), the simulated cell grasps the
-object (``drivers.sim.objects`` ``grasp_images``) and renders ``--count`` frames with their
+object (``drivers.sim.objects`` ``grasp_images``) and renders ``--frames-per-grasp`` frames with their
 no-contact references, squeezed until the contact area the perception measures reaches the
 MPC's setpoint; in a ``--grain-share`` of the grasps (chosen by seed, deterministic) residual
-rice grains stay between gel and object. With ``--trials N`` it also runs N singulation trials
-per object and keeps the frame ``classify`` reads in each trial that held the object (see
+rice grains stay between gel and object. With ``--n N`` it also runs N singulation trials per
+object (series seed ``--seed``, as ``trials --n N --seed S``) and keeps the frame ``classify``
+reads in each trial that held the object (see
 bt_gripper/commands/_classifier_data.py). The folder follows the layout of
 :mod:`bt_gripper.classify.dataset` (``DIR/<object>/s<seed>_<k>.png`` for grasp frames,
 ``DIR/<object>/t<trial>_<seed>.png`` for trial frames, each with its ``.reference.png``), so
@@ -39,6 +40,8 @@ from ._classifier_data import (
 from ._tactile_io import reporting_input_errors
 
 EXIT_OK, EXIT_BAD_INPUT = 0, 2
+OPTION_GROUPS = ("config",)
+EXIT_CODES = {EXIT_OK: "done", EXIT_BAD_INPUT: "bad input (an option, the catalogue, the data folder)"}
 
 
 def configure_parser(parser: argparse.ArgumentParser) -> None:

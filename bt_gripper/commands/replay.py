@@ -21,6 +21,11 @@ from bt_gripper.engine.records import EVENT_KINDS, check_record_folder, read_rec
 from bt_gripper.inputs import number_option, printable
 
 DEFAULT_KINDS = "status,fault,refused,safe_stop,end"
+OPTION_GROUPS = ("config", "monitor")  # --monitor: the page with a time slider
+EXIT_CODES = {
+    0: "shown (with --monitor: the page was served until Ctrl-C)",
+    2: "bad input (no run record there)",
+}
 
 
 def event_kinds(text: str) -> frozenset[str] | None:

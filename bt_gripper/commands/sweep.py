@@ -30,14 +30,24 @@ from pathlib import Path
 from typing import Any
 
 from .. import inputs
-from ..engine.runner import EXIT_FAILURE, EXIT_SUCCESS, interrupted_exit
+from ..engine.runner import EXIT_FAILURE, EXIT_INPUT, EXIT_SUCCESS, interrupted_exit
 from ..errors import InputError
+from ..options import describe
 from .trials import DEFAULT_MAX_SECONDS, _cores, add_cluster_options, jobs_option, open_cluster
+
+OPTION_GROUPS = ("config", "sim", "limit")
+EXIT_CODES = {
+    EXIT_SUCCESS: "every trial ran",
+    EXIT_FAILURE: "some trial broke (outcome error) or lost its worker twice (infrastructure)",
+    EXIT_INPUT: "bad input (an option, the grid, sweep.json, results.csv, a cluster that cannot be reached, "
+    "another process working on the same folder)",
+}
 
 
 def configure_parser(parser: argparse.ArgumentParser) -> None:
-    """Adds --tree, --grid, --n, --jobs, --cluster, --cluster-timeout, --out, --resume."""
-    parser.add_argument("--tree", help="tree file: a name in trees/ or a path (not with --resume)")
+    """Adds --tree, --grid, --n, --jobs, --cluster, --cluster-timeout, --out, --resume and the help
+    of the shared --object, --seed and --max-seconds."""
+    parser.add_argument("--tree", help="the tree file: a name in trees/ or a path (not with --resume)")
     parser.add_argument(
         "--grid",
         action="append",
@@ -50,7 +60,7 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
         type=inputs.number_option(ge=1, integer=True),
         default=15,
         metavar="N",
-        help="seeds (trials) per object and cell",
+        help="seeds (trials) per object and cell (default 15)",
     )
     parser.add_argument(
         "--jobs",
@@ -62,10 +72,13 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
     add_cluster_options(parser, "run on Dask distributed")
     parser.add_argument("--out", metavar="DIR", help="the sweep's folder (default runs/<stamp>-sweep-<tree>)")
     parser.add_argument("--resume", metavar="DIR", help="run the trials missing from an earlier sweep's DIR")
+    describe(parser, "--object", "'all' (the default), one name or a comma-separated list", metavar="NAMES")
+    describe(parser, "--seed", "the series seed (the config's seed)")
+    describe(parser, "--max-seconds", f"stop each trial after S seconds of tree time (default "
+             f"{DEFAULT_MAX_SECONDS:g})")
     parser.epilog = (
-        "--object takes 'all' (the default), a name or a comma-separated list; --seed seeds the series; "
-        f"--max-seconds limits each trial's tree time (default {DEFAULT_MAX_SECONDS:g} s). "
-        "Multi-node clusters: docs/sweeps.md."
+        "Every trial ticks on the virtual clock, with the faults of the config's faults: section (a sweep "
+        "takes no --realtime, --fault or --step). Multi-node clusters: docs/sweeps.md."
     )
 
 
@@ -89,7 +102,7 @@ def _plan(
     The cells are counted (the axes' lengths multiplied) and the trials (cells x objects x n)
     before any cell is made or checked.
     """
-    from ..engine.config import load_config
+    from ..compose import load_config
     from ..sweep import grid as g
     from ..sweep.run import SweepPlan
     from ..trials.plan import PlanError, select_objects
@@ -137,22 +150,8 @@ def _plan(
 
 
 def _refuse_options(args: argparse.Namespace, config: dict[str, Any]) -> None:
-    for given, option, why in (
-        (args.step, "--step", "not available for sweeps"),
-        (args.realtime, "--realtime", "not available for sweeps: they tick on the virtual clock"),
-        (
-            args.fault,
-            "--fault",
-            "not available for sweeps: put the faults under 'faults:' in a --config file",
-        ),
-        (
-            args.cluster is not None and args.jobs is not None,
-            "--jobs",
-            "the local pool's; with --cluster the cluster's workers run the trials",
-        ),
-    ):
-        if given:
-            raise InputError.at(option, why)
+    if args.cluster is not None and args.jobs is not None:
+        raise InputError.at("--jobs", "the local pool's; with --cluster the cluster's workers run the trials")
     if str(config.get("backend", "sim")) != "sim":
         raise InputError.at("backend", "sweeps run in the simulated cell only (backend: sim)")
 

@@ -1,4 +1,4 @@
-"""``tactile``: measure contact in saved tactile images, to tune the ``tactile:`` thresholds.
+"""Measure contact in saved tactile images, to tune the thresholds of the config's tactile section.
 
     python main.py tactile --reference REF.png IMG.png [IMG2.png ...]
     python main.py tactile IMG.png ... --reference REF.png [--reference REF2.png] [--save-mask DIR]
@@ -46,6 +46,12 @@ from ._tactile_io import (
 )
 
 EXIT_OK, EXIT_BAD_INPUT = 0, 2
+OPTION_GROUPS = ("config",)
+EXIT_CODES = {
+    EXIT_OK: "done",
+    EXIT_BAD_INPUT: "bad input (an unreadable image, sizes that differ, a bad configuration, a mask folder "
+    "that cannot be made)",
+}
 
 
 class _ReferenceAction(argparse.Action):

@@ -1,8 +1,8 @@
 """Train the tactile object classifier from labelled frames and write the model file.
 
     python main.py train-classifier --data DIR --out MODEL.json [--hidden 32] [--c 1.0]
-    python main.py train-classifier --from-sim --out MODEL.json [--objects all] [--seeds 0:100]
-                                    [--trials 20] [--trial-seed 7001] [--jobs J]
+    python main.py train-classifier --from-sim --out MODEL.json [--object all] [--seeds 0:100]
+                                    [--n 20] [--seed 7001] [--jobs J]
 
 ``--data DIR``: a folder with one sub-folder of frames per label and their no-contact
 references (layout: bt_gripper/classify/dataset.py), rendered or from the real GelSight Mini.
@@ -54,6 +54,12 @@ from ._classifier_data import (
 from ._tactile_io import error_at, reporting_input_errors
 
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT = 0, 1, 2
+OPTION_GROUPS = ("config",)
+EXIT_CODES = {
+    EXIT_OK: "trained",
+    EXIT_FAILED: "too little data (fewer than two labels with contact frames)",
+    EXIT_BAD_INPUT: "bad input (folder layout, unreadable image, options)",
+}
 COMMAND = "train-classifier"
 MAX_HIDDEN_WIDTH = 512
 MAX_HIDDEN_LAYERS = 4

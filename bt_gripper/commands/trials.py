@@ -1,7 +1,7 @@
 """Run seeded trials of a tree over objects and write a Table I-style report.
 
     python main.py trials --tree singulation.yaml --n 15 --object all [--seed S] [--jobs J]
-                          [--compare singulation_no_hold.yaml] [--out DIR] [--records failed]
+                          [--compare singulation_no_hold.yaml] [--out DIR] [--record failed]
     python main.py trials --tree card_insertion.yaml --n 10 [--compare card_insertion_no_explore.yaml]
 
 In the simulated cell, trial i of object o runs with a seed derived from (--seed, o, i), in
@@ -35,8 +35,16 @@ from typing import Any
 from .. import inputs
 from ..engine.runner import EXIT_FAILURE, EXIT_INPUT, EXIT_INTERRUPTED, EXIT_SUCCESS, interrupted_exit
 from ..errors import InputError
+from ..options import describe, renamed
 from ..trials.executor import CONNECT_TIMEOUT_S, MAX_LOCAL_WORKERS, cluster_option
 
+OPTION_GROUPS = ("config", "sim", "trial")
+EXIT_CODES = {
+    EXIT_SUCCESS: "every trial ran, whatever its outcome",
+    EXIT_FAILURE: "a trial broke (outcome error, listed in the report)",
+    EXIT_INPUT: "bad input",
+}
+RECORD_MODES = ("none", "failed", "all")
 DEFAULT_MAX_SECONDS = 180.0  # tree time per trial before it is stopped (a singulation takes ~30 s)
 #: Worker processes of --jobs at most (a typo of 10000 would start 10000 Python processes).
 MAX_JOBS = MAX_LOCAL_WORKERS
@@ -50,8 +58,9 @@ def _cores() -> int:
 
 
 def configure_parser(parser: argparse.ArgumentParser) -> None:
-    """Adds --tree, --n, --jobs, --compare, --out, --records (--object and --seed are common options)."""
-    parser.add_argument("--tree", required=True, help="tree file: a name in trees/ or a path")
+    """Adds --tree, --n, --jobs, --compare, --out, --record (formerly --records), --no-record and
+    the help of the shared --object, --seed and --max-seconds."""
+    parser.add_argument("--tree", required=True, help="the tree file: a name in trees/ or a path")
     parser.add_argument(
         "--n", type=inputs.number_option(ge=1, integer=True), default=15, metavar="N",
         help="trials per object (default 15)",
@@ -73,17 +82,33 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--out", metavar="DIR", help="write the report into DIR (default runs/<stamp>-trials-<tree>)"
     )
-    parser.add_argument(
-        "--records",
-        choices=("none", "failed", "all"),
+    record = parser.add_argument(
+        "--record",
+        type=record_mode,
         default="none",
-        help="also keep each trial's run record under DIR/records/ (default none)",
+        metavar="{none,failed,all}",
+        help="also keep the run record of no trial (the default), of the failed ones or of all, under "
+        "DIR/records/",
     )
-    parser.epilog = (
-        "--object takes 'all' (the config's objects: catalogue, the default), a name, or a comma-separated "
-        "list; --seed seeds the series; --max-seconds limits each trial's tree time "
-        f"(default {DEFAULT_MAX_SECONDS:g} s)."
-    )
+    renamed(parser, record, "--records")
+    parser.add_argument("--no-record", action="store_true",
+                        help="write no report folder (and no trial's record): print the table only")
+    describe(parser, "--object", "'all' (the config's objects: catalogue, the default), one name or a "
+             "comma-separated list", metavar="NAMES")
+    describe(parser, "--seed", "the series seed (the config's seed): trial i of object o runs with a seed "
+             "derived from it, o and i")
+    describe(parser, "--max-seconds", f"stop each trial after S seconds of tree time (default "
+             f"{DEFAULT_MAX_SECONDS:g})")
+
+
+def record_mode(text: str) -> str:
+    """``--record``: which trials' run records to keep; the report's folder is ``--out DIR``."""
+    if text not in RECORD_MODES:
+        raise argparse.ArgumentTypeError(
+            f"expected none, failed or all, got '{inputs.printable(text, 60)}' "
+            "(the report's folder is --out DIR)"
+        )
+    return text
 
 
 def jobs_option() -> Any:
@@ -133,10 +158,9 @@ CARD_OBJECT = "card"
 
 
 def _load(tree: str, config: dict[str, Any]) -> Any:
-    from ..engine.loader import TreeLoader
-    from ..engine.registry import builtin_registry
+    from ..compose import tree_loader
 
-    return TreeLoader(builtin_registry(), config).load(tree)
+    return tree_loader(config).load(tree)
 
 
 def _tree_name(tree: str, config: dict[str, Any]) -> str:
@@ -150,7 +174,7 @@ def is_card_tree(loaded: Any) -> bool:
 
 
 def _out_dir(args: argparse.Namespace, config: dict[str, Any], label: str) -> Path | None:
-    """The report folder: --out (or --record), else a fresh runs/<stamp>-<label>; None with --no-record.
+    """The report folder: --out, else a fresh runs/<stamp>-<label>; None with --no-record.
 
     Raises FileExistsError when --out already holds a trials report.
     """
@@ -158,9 +182,8 @@ def _out_dir(args: argparse.Namespace, config: dict[str, Any], label: str) -> Pa
 
     if args.no_record:
         return None
-    target = args.out or args.record
-    if target:
-        path = Path(target)
+    if args.out:
+        path = Path(args.out)
         if (path / "trials.jsonl").exists():
             raise FileExistsError(str(path))
         path.mkdir(parents=True, exist_ok=True)
@@ -172,8 +195,6 @@ def run(args: argparse.Namespace, config: dict[str, Any]) -> int:
     """Plan, run and report the trials; returns the exit status (module docstring)."""
     from ..trials.plan import PlanError, plan_trials, select_objects
 
-    if args.step:
-        return _bad("--step is not available for trials (run one trial with main.py --tree ... --step)")
     backend = str(config.get("backend", "sim"))
     real = backend == "real"
     if args.cluster is not None and real:
@@ -205,8 +226,7 @@ def run(args: argparse.Namespace, config: dict[str, Any]) -> int:
         try:
             out = _out_dir(args, config, label)
         except FileExistsError:
-            where = args.out or args.record
-            return _bad(f"--out {where}: that folder already holds a trials report; choose another")
+            return _bad(f"--out {args.out}: that folder already holds a trials report; choose another")
         jobs = 1 if real else min(args.jobs or _cores(), args.n * len(objects) * len(trees))
         overrides: dict[str, Any] = {}
         if getattr(args, "fault", None):  # --fault entries the CLI added to the loaded config
@@ -225,7 +245,7 @@ def run(args: argparse.Namespace, config: dict[str, Any]) -> int:
                 overrides=overrides,
                 max_seconds=args.max_seconds if args.max_seconds is not None else DEFAULT_MAX_SECONDS,
                 record_root=str(out / "records") if out is not None else None,
-                record_mode=args.records if out is not None else "none",
+                record_mode=args.record if out is not None else "none",
                 wall_clock=real or bool(args.realtime),
                 sim_object=not real and not card,
             )

@@ -77,7 +77,7 @@ class Recorder:
     """Collects events of a run and writes them to ``run_dir``.
 
     Events are buffered during a tick and written and flushed by :meth:`flush`. With
-    ``keep_in_memory`` every event is also kept in :attr:`events` (tests, ``--records failed``);
+    ``keep_in_memory`` every event is also kept in :attr:`events` (tests, ``trials --record failed``);
     otherwise :attr:`events` holds only the latest :data:`RECENT_EVENTS`, so a long run without
     a folder (``--no-record``) does not grow without bound.
     """
@@ -281,7 +281,7 @@ def check_record_folder(folder: Path) -> None:
     if (folder / "trials.jsonl").is_file():
         raise InputError.at(str(folder), "a trials report, not a run record: its figures are successes.png "
                                          "and confusion-*.png; a trial's own record is under records/ "
-                                         "(trials --records all)")
+                                         "(trials --record all)")
     raise InputError.at(str(folder), "not a run record (no events.jsonl)")
 
 

@@ -27,7 +27,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from ..engine.config import Config, load_config, validate_config
+from ..compose import load_config, tree_loader
+from ..engine.config import Config, validate_config
 from ..engine.registry import did_you_mean
 from ..engine.yamlsrc import Mark, YMap, parse_file, parse_text, plain
 from ..errors import Diagnostic, InputError
@@ -103,10 +104,7 @@ def show(value: Any) -> str:
 
 def tree_info(tree: str, config: dict[str, Any]) -> TreeInfo:
     """Load ``tree`` (raising :class:`InputError` when it does not load) and read its params."""
-    from ..engine.loader import TreeLoader
-    from ..engine.registry import builtin_registry
-
-    loader = TreeLoader(builtin_registry(), config)
+    loader = tree_loader(config)
     loaded = loader.load(tree)  # located errors of the tree itself come first
     path = loader.find_tree(tree)
     doc, _ = parse_file(str(path))
@@ -399,9 +397,6 @@ class CellChecker:
     def check(self, cell: Cell, *, tree: bool = True) -> tuple[list[str], dict[str, Any] | None]:
         """What is wrong with ``cell`` (empty: it would run) and its tree as loaded (resolved;
         None if it did not load or ``tree`` is False: the config only)."""
-        from ..engine.loader import TreeLoader
-        from ..engine.registry import builtin_registry
-
         self.checks += 1
         cfg = self.config(config_overrides(self.tree, cell, self.axes, self.base.data))
         errors = validate_config(cfg)
@@ -410,7 +405,7 @@ class CellChecker:
         if not tree:
             return [], None
         try:
-            loaded = TreeLoader(builtin_registry(), cfg.data).load_text(
+            loaded = tree_loader(cfg.data).load_text(
                 wrapper_text(self.tree, cell, self.axes), f"cell {cell.id}", self.tree.path.parent
             )
         except InputError as exc:

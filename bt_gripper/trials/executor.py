@@ -161,19 +161,12 @@ _PREPARED: list[bool] = []
 
 
 def _prepare_worker() -> None:
-    """What a fresh worker process needs before its first trial: the config section checks.
-
-    The CLI registers the checks of the sections other layers own (mpc, tactile, rub...) in the
-    process that parsed the command; a spawned worker starts without them.
-    """
+    """What a fresh worker process needs before its first trial: to end when its parent does.
+    (Its trials load their configuration through the composition root, which registers the
+    config section checks in every process.)"""
     if _PREPARED:
         return
     _exit_with_parent()
-    from .. import cli
-
-    if not cli._CHECKS_REGISTERED:
-        cli._register_section_checks()
-        cli._CHECKS_REGISTERED.append(True)
     _PREPARED.append(True)
 
 

@@ -229,7 +229,8 @@ def trial_config(spec: TrialSpec) -> Any:
     process (a series reads the same files for every trial) and only the overrides and the
     validation are redone per trial.
     """
-    from ..engine.config import Config, load_config, validate_config
+    from ..compose import load_config
+    from ..engine.config import Config, validate_config
     from ..engine.yamlsrc import Mark
     from ..errors import InputError
 
@@ -253,13 +254,12 @@ def trial_config(spec: TrialSpec) -> Any:
 
 def _run(spec: TrialSpec, clock: Any) -> TrialResult:
     from .. import app
+    from ..compose import tree_loader
     from ..engine.clock import VirtualClock, WallClock
-    from ..engine.loader import TreeLoader
     from ..engine.records import Recorder
-    from ..engine.registry import builtin_registry
 
     cfg = trial_config(spec)
-    tree = TreeLoader(builtin_registry(), cfg.data).load(spec.tree)
+    tree = tree_loader(cfg.data).load(spec.tree)
     record = spec.record_path()
     recorder = Recorder(
         Path(record) if record and spec.record_mode == "all" else None,
@@ -311,7 +311,7 @@ def _run(spec: TrialSpec, clock: Any) -> TrialResult:
 
 
 def _write_record(path: Path, tree: Any, config: dict[str, Any], recorder: Any, done: Any) -> None:
-    """The run record of a trial that was kept in memory (``--records failed``)."""
+    """The run record of a trial that was kept in memory (``--record failed``)."""
     from ..engine.records import Recorder
 
     out = Recorder(path)
