@@ -7,7 +7,7 @@ seed) to a list the caller keeps, so that errors and reports can say which frame
 The simulated cell gives two kinds of frames, both labelled by the object the cell was set up
 with (the only place the true object is used):
 
-- **grasp frames** (``--seeds``, ``--count``): for each object of the catalogue (``objects:``)
+- **grasp frames** (``--seeds``, ``--frames-per-grasp``): for each object of the catalogue (``objects:``)
   and each seed of the range, ``grasp_images`` in ``drivers.sim.objects`` holds the object at a
   seeded random roll, twist and offset and renders ``count`` frames with their no-contact
   references. The squeeze is set as a trial sets it: by default (``--area perception``) until
@@ -20,12 +20,12 @@ with (the only place the true object is used):
   ``grain_share`` of the grasps 1 to 3 residual rice grains stay between gel and object. Grains
   and area factor are drawn per object and seed, so independent of order and range. Cheap
   (about 40 ms a frame), so they cover many poses.
-- **trial frames** (``--trials``, ``--trial-seed``, ``--tree``): the frame the ``classify`` skill
+- **trial frames** (``--n``, ``--seed``, ``--tree``): the frame the ``classify`` skill
   reads in a real run of the singulation tree in the simulated cell: buried, grasped by the MPC,
   lifted, rubbed, with the grains the rub left, the roll and offset the strokes gave and the
   servos' turn for small objects. Trial ``i`` of object ``o`` uses the seed
   ``trial_seed(S, o, i)`` of the ``trials`` command (``bt_gripper.trials.plan``) with series seed
-  ``S = --trial-seed``, so ``main.py trials --seed S`` replays the same scenes. The tree runs
+  ``S = --seed``, so ``main.py trials --seed S`` replays the same scenes. The tree runs
   with ``classify`` replaced by a stand-in with the same manifest that takes the frame and the
   blackboard's ``tactile.reference`` and ends the run (nothing after classify matters, and no
   model is needed to collect data for one). Trials in which the object is not held up to
