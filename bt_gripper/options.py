@@ -28,7 +28,7 @@ import math
 import re
 import sys
 import textwrap
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 from .engine.runner import (
@@ -103,96 +103,59 @@ def positive_seconds(text: str) -> float:
     return value
 
 
-Adder = Callable[[Any], None]  # adds one option to a parser or argument group
-
-
-def _config(g: Any) -> None:
-    g.add_argument("--config", action="append", default=[], metavar="FILE",
-                   help="a config file (repeatable, merged in order; without one configs/default.yaml)")
-
-
-def _set(g: Any) -> None:
-    g.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", dest="sets",
-                   help="override one config value, e.g. --set rate_hz=30 (repeatable)")
-
-
-def _verbose(g: Any) -> None:
-    g.add_argument("-v", "--verbose", action="count", default=0, help="more log output (repeatable)")
-
-
-def _seed(g: Any) -> None:
-    g.add_argument("--seed", type=int, metavar="N", help="the seed of the simulated cell (the config's seed)")
-
-
-def _object(g: Any) -> None:
-    g.add_argument("--object", metavar="NAME", help="the object of the simulated cell (sim.object)")
-
-
-def _monitor(g: Any) -> None:
-    g.add_argument("--monitor", nargs="?", type=int, const=8765, metavar="PORT",
-                   help="serve a live page on 127.0.0.1:PORT (default 8765; 0 for any free port)")
-
-
-def _monitor_host(g: Any) -> None:
-    g.add_argument("--monitor-host", metavar="ADDR",
-                   help="bind the monitor here instead of 127.0.0.1 (the printed URL carries the run's "
-                   "token, which the page's stream needs off loopback)")
-
-
-def _record(g: Any) -> None:
-    g.add_argument("--record", metavar="DIR", help="write the run record into DIR")
-
-
-def _no_record(g: Any) -> None:
-    g.add_argument("--no-record", action="store_true", help="write no run record")
-
-
-def _fault(g: Any) -> None:
-    g.add_argument("--fault", action="append", default=[], metavar="KIND@SECONDS",
-                   help="inject a fault in the simulated cell: KIND@SECONDS or KIND~PROBABILITY_PER_S "
-                   "(repeatable)")
-
-
-def _realtime(g: Any) -> None:
-    g.add_argument("--realtime", action="store_true",
-                   help="tick on the wall clock even in the simulated cell")
-
-
-def _step(g: Any) -> None:
-    g.add_argument("--step", action="store_true",
-                   help="tick interactively: Enter is one tick, c continues, q halts")
-
-
-def _max_seconds(g: Any) -> None:
-    g.add_argument("--max-seconds", type=positive_seconds, metavar="S",
-                   help="stop after S seconds of tree time (> 0)")
-
-
-#: name -> (title in --help, the options); each command's ``OPTION_GROUPS`` names some of them.
-GROUPS: dict[str, tuple[str, tuple[Adder, ...]]] = {
-    "config": ("configuration options", (_config, _set, _verbose)),
-    "sim": ("simulated cell options", (_seed, _object)),
-    "seed": ("simulated cell options", (_seed,)),
-    "run": ("run options", (_monitor, _monitor_host, _record, _no_record, _fault, _realtime, _step,
-                            _max_seconds)),
-    "trial": ("options of each trial", (_fault, _realtime, _max_seconds)),
-    "limit": ("options of each trial", (_max_seconds,)),
-    "monitor": ("monitor options", (_monitor, _monitor_host)),
+#: Every shared option once: its names and add_argument's arguments.
+OPTIONS: dict[str, tuple[tuple[str, ...], dict[str, Any]]] = {
+    "--config": (("--config",), dict(
+        action="append", default=[], metavar="FILE",
+        help="a config file (repeatable, merged in order; without one configs/default.yaml)")),
+    "--set": (("--set",), dict(
+        action="append", default=[], metavar="KEY=VALUE", dest="sets",
+        help="override one config value, e.g. --set rate_hz=30 (repeatable)")),
+    "--verbose": (("-v", "--verbose"), dict(action="count", default=0, help="more log output (repeatable)")),
+    "--seed": (("--seed",), dict(
+        type=int, metavar="N", help="the seed of the simulated cell (the config's seed)")),
+    "--object": (("--object",), dict(metavar="NAME", help="the object of the simulated cell (sim.object)")),
+    "--monitor": (("--monitor",), dict(
+        nargs="?", type=int, const=8765, metavar="PORT",
+        help="serve a live page on 127.0.0.1:PORT (default 8765; 0 for any free port)")),
+    "--monitor-host": (("--monitor-host",), dict(
+        metavar="ADDR", help="bind the monitor here instead of 127.0.0.1 (the printed URL carries the run's "
+        "token, which the page's stream needs off loopback)")),
+    "--record": (("--record",), dict(metavar="DIR", help="write the run record into DIR")),
+    "--no-record": (("--no-record",), dict(action="store_true", help="write no run record")),
+    "--fault": (("--fault",), dict(
+        action="append", default=[], metavar="KIND@SECONDS",
+        help="inject a fault in the simulated cell: KIND@SECONDS or KIND~PROBABILITY_PER_S (repeatable)")),
+    "--realtime": (("--realtime",), dict(
+        action="store_true", help="tick on the wall clock even in the simulated cell")),
+    "--step": (("--step",), dict(
+        action="store_true", help="tick interactively: Enter is one tick, c continues, q halts")),
+    "--max-seconds": (("--max-seconds",), dict(
+        type=positive_seconds, metavar="S", help="stop after S seconds of tree time (> 0)")),
 }
-#: Options that act on a run of a tree only; a command that does not run one lacks them.
-RUN_ONLY = ("--monitor", "--monitor-host", "--record", "--no-record", "--fault", "--realtime", "--step",
-            "--max-seconds")
+#: name -> (title in --help, its options); each command's ``OPTION_GROUPS`` names some of them.
+GROUPS: dict[str, tuple[str, tuple[str, ...]]] = {
+    "config": ("configuration options", ("--config", "--set", "--verbose")),
+    "sim": ("simulated cell options", ("--seed", "--object")),
+    "seed": ("simulated cell options", ("--seed",)),
+    "run": ("run options", ("--monitor", "--monitor-host", "--record", "--no-record", "--fault", "--realtime",
+                            "--step", "--max-seconds")),
+    "trial": ("options of each trial", ("--fault", "--realtime", "--max-seconds")),
+    "limit": ("options of each trial", ("--max-seconds",)),
+    "monitor": ("monitor options", ("--monitor", "--monitor-host")),
+}
 
 
 def parents(names: Sequence[str]) -> list[argparse.ArgumentParser]:
     """One parent parser per option group (new ones each time: a command may change their help)."""
     out = []
     for name in names:
-        title, adders = GROUPS[name]
+        title, options = GROUPS[name]
         parent = argparse.ArgumentParser(add_help=False)
         group = parent.add_argument_group(title)
-        for add in adders:
-            add(group)
+        for option in options:
+            flags, kwargs = OPTIONS[option]
+            group.add_argument(*flags, **kwargs)
         out.append(parent)
     return out
 
