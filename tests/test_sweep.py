@@ -583,7 +583,8 @@ def test_a_second_process_is_refused_while_a_sweep_runs_and_sigterm_ends_it_with
     assert "interrupted" in stderr and _group_gone(proc.pid)
     done = len(_rows(out))
     report = (out / "report.md").read_text()
-    assert f"finished: {done} of 18; **interrupted**" in report, [x for x in report.splitlines() if "finished" in x]
+    shown = [x for x in report.splitlines() if "finished" in x]
+    assert f"finished: {done} of 18; **interrupted**" in report, shown
     assert main(["sweep", "--resume", str(out), "--jobs", "1"]) == 0  # the lock was let go of
     assert "warning" not in capsys.readouterr().err and len(_rows(out)) == 18
 
