@@ -5,39 +5,16 @@ configs/hardware.yaml) and returns the four drivers, unconnected. Driver modules
 here, lazily, so the simulated backend never loads ur_rtde, pyserial or capture code.
 
 :class:`FieldReader` is the small typed reader the real drivers' config dataclasses use
-(every error names the dotted key from the config root), :class:`FaultReporter` the mixin
-through which they report faults to the Robot's listeners.
+(every error names the dotted key from the config root). The drivers report their faults through
+:class:`drivers.base.FaultReporter`.
 """
 
 from __future__ import annotations
 
-import logging
 from collections.abc import Callable, Mapping
 from typing import Any
 
 from drivers.base import ConfigFieldError, Devices, EventListener, FieldReader
-
-log = logging.getLogger(__name__)
-
-
-
-class FaultReporter:
-    """Mixin of the real drivers: delivers ``{"kind": "fault", ...}`` events to listeners."""
-
-    name: str
-
-    def add_fault_listener(self, listener: EventListener) -> None:
-        """Adds a receiver of this device's fault events (called from driver threads)."""
-        self.__dict__.setdefault("_fault_listeners", []).append(listener)
-
-    def report_fault(self, fault: str, detail: str) -> None:
-        """Sends a fault event to every listener; a failing listener is logged, not raised."""
-        event = {"kind": "fault", "device": self.name, "fault": fault, "detail": detail}
-        for listener in list(self.__dict__.get("_fault_listeners", ())):
-            try:
-                listener(event)
-            except Exception:
-                log.exception("fault listener failed on %r", event)
 
 
 def check_config(config: Mapping[str, Any]) -> list[tuple[str, str]]:

@@ -26,6 +26,7 @@ from .errors import (
     SafetyLimitError,
     StaleSensorError,
 )
+from .faults import FaultReporter
 from .interfaces import Arm, Device, FingerActuators, ParallelGripper, TactileSensor, TactileSensorWrapper
 from .robot import Devices, EventListener, Robot
 from .values import (
@@ -51,6 +52,7 @@ __all__ = [
     "Devices",
     "EmergencyStopError",
     "EventListener",
+    "FaultReporter",
     "FieldReader",
     "FingerActuators",
     "FingerReading",

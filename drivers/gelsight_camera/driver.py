@@ -22,6 +22,7 @@ import numpy as np
 from drivers.base import (
     DeviceDisconnectedError,
     DeviceTimeoutError,
+    FaultReporter,
     StaleSensorError,
     TactileFrame,
     TactileSensor,
@@ -34,7 +35,6 @@ from drivers.gelsight_camera.source import (
     open_capture,
     resolve_source,
 )
-from drivers.real import FaultReporter
 
 log = logging.getLogger(__name__)
 

@@ -21,6 +21,7 @@ from drivers.base import (
     DeviceDisconnectedError,
     DeviceError,
     DeviceTimeoutError,
+    FaultReporter,
     FingerActuators,
     FingerReading,
     FingerState,
@@ -31,7 +32,6 @@ from drivers.maestro import protocol as mp
 from drivers.maestro.calibration import us_to_quarter_us
 from drivers.maestro.config import FingerChannels, MaestroConfig
 from drivers.maestro.link import MaestroLink
-from drivers.real import FaultReporter
 
 log = logging.getLogger(__name__)
 

@@ -22,13 +22,13 @@ from drivers.base import (
     DeviceError,
     DeviceTimeoutError,
     EmergencyStopError,
+    FaultReporter,
     Pose,
     ProtectiveStopError,
     SafetyLimitError,
     SafetyState,
     StaleSensorError,
 )
-from drivers.real import FaultReporter
 from drivers.ur5e import conversions as cv
 from drivers.ur5e.config import UR5eConfig
 

@@ -22,6 +22,7 @@ from drivers.base import (
     DeviceDisconnectedError,
     DeviceError,
     DeviceTimeoutError,
+    FaultReporter,
     GripperLimits,
     GripperState,
     ImplausibleReadingError,
@@ -29,7 +30,6 @@ from drivers.base import (
     SafetyLimitError,
     StaleSensorError,
 )
-from drivers.real import FaultReporter
 from drivers.wsg import protocol as p
 from drivers.wsg.client import WsgClient
 from drivers.wsg.config import WsgConfig
