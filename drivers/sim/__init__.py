@@ -15,12 +15,9 @@ from typing import Any
 
 from drivers.base import Devices
 from drivers.frame_health import FrameHealthGuard
-from drivers.sim.arm import SimArm
-from drivers.sim.config import parse_sim_config
-from drivers.sim.fingers import SimFingers
-from drivers.sim.gripper import SimGripper
+from drivers.sim.devices import SimArm, SimFingers, SimGripper
 from drivers.sim.tactile import SimGelSight
-from drivers.sim.world import SimWorld
+from drivers.sim.world import SimWorld, world_config
 
 __all__ = ["SimWorld", "build_devices"]
 
@@ -31,7 +28,7 @@ def build_devices(config: Mapping[str, Any], *, now: Callable[[], float]) -> Dev
     ``now`` is accepted for the backend contract; the sim's time is the world's own, advanced
     by ``step``. Raises ConfigFieldError for a bad ``sim``/``faults``/``poses`` value.
     """
-    sim_config = parse_sim_config(config)
+    sim_config = world_config(config)
     world = SimWorld(sim_config)
     health = sim_config.tactile.frame_health
     if sim_config.tactile.render.noise_sigma == 0:

@@ -1,4 +1,4 @@
-"""Simulated UR5e: a Cartesian TCP model with speed and acceleration limits, and its device view.
+"""Simulated UR5e: a Cartesian TCP model with speed and acceleration limits.
 
 The TCP moves straight toward its goal; each step its velocity changes at most by
 ``accel * dt`` toward ``min(speed, braking speed for the distance left)``, so it accelerates,
@@ -14,21 +14,10 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from typing import TYPE_CHECKING
 
-from drivers.base import (
-    Arm,
-    DeviceDisconnectedError,
-    EmergencyStopError,
-    Pose,
-    ProtectiveStopError,
-    SafetyState,
-)
+from drivers.base import Pose, SafetyState
 from drivers.sim.config import ArmSimConfig
 from drivers.sim.kinematics import ur5e_tcp_pose
-
-if TYPE_CHECKING:
-    from drivers.sim.world import SimWorld
 
 _EPS_MM = 1e-6
 
@@ -138,76 +127,3 @@ class ArmModel:
         self.pose = list(self.goal)
         self.goal = None
         self.velocity = [0.0] * 6
-
-
-class SimArm(Arm):
-    """The arm device: a view on the world's :class:`ArmModel`."""
-
-    name = "arm"
-
-    def __init__(self, world: SimWorld) -> None:
-        self._world = world
-        self._model = world.arm
-        self._connected = False
-
-    def connect(self) -> None:
-        """Connects (always succeeds in the sim)."""
-        self._connected = True
-
-    def close(self) -> None:
-        """Disconnects; the arm brakes to a stop like ur_rtde's script ending."""
-        if self._connected:
-            self._model.stop()
-        self._connected = False
-
-    def _check(self, *, moving: bool = False) -> None:
-        if not self._connected:
-            raise DeviceDisconnectedError(self.name, "not connected")
-        if moving and self._model.safety is SafetyState.PROTECTIVE_STOP:
-            raise ProtectiveStopError(self.name, f"protective stop: {self._model.stop_reason}")
-        if moving and self._model.safety is SafetyState.EMERGENCY_STOP:
-            raise EmergencyStopError(self.name, f"emergency stop: {self._model.stop_reason}")
-
-    def move_linear(self, pose: Pose, speed_mm_s: float, accel_mm_s2: float) -> None:
-        """Starts a straight TCP move; raises ProtectiveStopError while stopped."""
-        self._check(moving=True)
-        self._model.start_linear(Pose(*pose), speed_mm_s, accel_mm_s2)
-
-    def move_joint(self, q_deg: Sequence[float], speed_deg_s: float,
-                   accel_deg_s2: float) -> None:
-        """Starts a joint move (to the FK pose of ``q_deg``); raises ProtectiveStopError."""
-        self._check(moving=True)
-        self._model.start_joint(q_deg, speed_deg_s, accel_deg_s2)
-
-    def stop(self) -> None:
-        """Brakes to a stop."""
-        self._check()
-        self._model.stop()
-
-    def is_moving(self) -> bool:
-        """True while moving or braking."""
-        self._check()
-        return self._model.moving
-
-    def tcp_pose(self) -> Pose:
-        """The TCP pose now."""
-        self._check()
-        return self._model.tcp_pose()
-
-    def safety_state(self) -> SafetyState:
-        """NORMAL, or the latched protective / emergency stop."""
-        self._check()
-        return self._model.safety
-
-    def stop_detail(self) -> str:
-        """Why the arm stopped (empty while it runs normally)."""
-        return self._model.stop_reason
-
-    def unlock_protective_stop(self) -> None:
-        """Clears a protective stop, like the dashboard's unlock; raises while its cause lasts."""
-        self._check()
-        fault = self._world.faults.active("arm_protective_stop", self._world.time_s)
-        if fault is not None:
-            raise ProtectiveStopError(self.name, "cannot unlock: the injected protective stop "
-                                                 "is still in effect")
-        self._model.unlock()

@@ -112,6 +112,8 @@ class SimConfig:
     tactile: TactileSimConfig
     cell: CellConfig
     scene: tuple[Mapping[str, Any], ...] = ()
+    object_name: str | None = None
+    """``sim.object``, until :func:`drivers.sim.scene.resolve_scene` adds it to ``scene``."""
     faults: tuple[FaultSpec, ...] = ()
     poses: Mapping[str, Pose] = field(default_factory=dict)
     # --- card task hook (drivers/sim/card): the card fixture's parameters, sim.card
@@ -133,7 +135,8 @@ def parse_sim_config(config: Mapping[str, Any]) -> SimConfig:
         contact=_contact(sim.child("contact", optional=True)),
         tactile=_tactile(sim.child("tactile", optional=True)),
         cell=_cell(sim.child("cell", optional=True)),
-        scene=_scene(sim, config),
+        scene=_scene(sim),
+        object_name=_object_name(sim),
         faults=faults,
         poses=poses,
         card=parse_card(sim.child("card", optional=True)),  # card task hook
@@ -270,10 +273,8 @@ def _cell(r: FieldReader) -> CellConfig:
     return out
 
 
-def _scene(sim: FieldReader, config: Mapping[str, Any]) -> tuple[Mapping[str, Any], ...]:
-    """``sim.scene`` plus ``sim.object`` (``--object NAME``: one more object: what a resolver
-    makes of NAME, e.g. an ``objects:`` catalogue entry, else the scene type NAME with its
-    defaults; ``none`` or null: nothing)."""
+def _scene(sim: FieldReader) -> tuple[Mapping[str, Any], ...]:
+    """``sim.scene``: a list of mappings, each with a ``type``."""
     items = sim.raw("scene", []) or []
     if not isinstance(items, list):
         raise ConfigFieldError(sim.key("scene"), f"expected a list of objects, got {items!r}")
@@ -281,21 +282,16 @@ def _scene(sim: FieldReader, config: Mapping[str, Any]) -> tuple[Mapping[str, An
         if not isinstance(item, Mapping) or "type" not in item:
             raise ConfigFieldError(f"{sim.key('scene')}[{i}]",
                                     f"expected a mapping with a 'type', got {item!r}")
+    return tuple(items)
+
+
+def _object_name(sim: FieldReader) -> str | None:
+    """``sim.object`` (``--object NAME``): one more object, by name (``none`` or null: none).
+    What the name means is the scene's to resolve (:func:`drivers.sim.scene.resolve_scene`)."""
     name = sim.raw("object", None)
     if name is None or name == "none":
-        return tuple(items)
+        return None
     if not isinstance(name, str) or not name:
         raise ConfigFieldError(sim.key("object"), f"expected a scene object type name, "
                                                    f"got {name!r}")
-    from drivers.sim.scene import object_types, resolve_object
-
-    resolved = resolve_object(config, name)
-    if resolved is not None:
-        return (*items, resolved)
-    if name not in object_types():
-        catalogue = config.get("objects")
-        names = sorted(catalogue) if isinstance(catalogue, Mapping) else []
-        raise ConfigFieldError(sim.key("object"), f"unknown object {name!r}; catalogue "
-                                                   f"(objects:): {', '.join(names) or 'none'}; "
-                                                   f"scene types: {', '.join(object_types())}")
-    return (*items, {"type": name})
+    return name

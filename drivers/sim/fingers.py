@@ -1,4 +1,4 @@
-"""Simulated finger actuators (L12-R linear actuators, RDS3235 servos) and their device view.
+"""Simulated finger actuators (L12-R linear actuators, RDS3235 servos).
 
 Each axis moves toward its target at a constant speed (the parts' no-load / loaded speeds),
 within its end stops. Neither part reports its position, so the state is the model's estimate
@@ -7,19 +7,8 @@ within its end stops. Neither part reports its position, so the state is the mod
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
-
-from drivers.base import (
-    DeviceDisconnectedError,
-    DeviceTimeoutError,
-    FingerActuators,
-    FingerReading,
-    FingerState,
-)
+from drivers.base import FingerReading, FingerState
 from drivers.sim.config import FingerSimConfig
-
-if TYPE_CHECKING:
-    from drivers.sim.world import SimWorld
 
 _AXES = ("left_mm", "right_mm", "left_deg", "right_deg")
 
@@ -74,46 +63,3 @@ class FingerModel:
                                 False),
             timestamp_s=timestamp_s,
         )
-
-
-class SimFingers(FingerActuators):
-    """The finger device: a view on the world's :class:`FingerModel`."""
-
-    name = "fingers"
-
-    def __init__(self, world: SimWorld) -> None:
-        self._world = world
-        self._model = world.fingers
-        self._connected = False
-
-    def _check(self) -> None:
-        if not self._connected:
-            raise DeviceDisconnectedError(self.name, "not connected")
-        if self._world.faults.active("finger_serial_timeout", self._world.time_s) is not None:
-            raise DeviceTimeoutError(self.name, "no answer from the servo controller "
-                                                "(serial timeout)")
-
-    def connect(self) -> None:
-        """Connects (always succeeds in the sim)."""
-        self._connected = True
-
-    def close(self) -> None:
-        """Disconnects; the actuators hold where they are."""
-        self._connected = False
-
-    def set_targets(self, *, left_mm: float | None = None, right_mm: float | None = None,
-                    left_deg: float | None = None, right_deg: float | None = None) -> None:
-        """Sets new targets; None keeps a target."""
-        self._check()
-        self._model.set_targets(left_mm=left_mm, right_mm=right_mm, left_deg=left_deg,
-                                right_deg=right_deg)
-
-    def state(self) -> FingerState:
-        """Estimated extensions and angles (``measured=False``)."""
-        self._check()
-        return self._model.state(self._world.time_s)
-
-    def is_moving(self) -> bool:
-        """True while an axis has not reached its target."""
-        self._check()
-        return self._model.moving

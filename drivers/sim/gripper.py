@@ -1,4 +1,4 @@
-"""Simulated WSG 32 in script mode and its device view.
+"""Simulated WSG 32 in script mode.
 
 The real gripper runs a Lua script that takes the newest position goal at its command rate
 (20-30 Hz; 25 Hz here). The model does the same: ``move()`` only stores a goal; at every
@@ -15,19 +15,9 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
 
-from drivers.base import (
-    DeviceDisconnectedError,
-    GraspState,
-    GripperLimits,
-    GripperState,
-    ParallelGripper,
-)
+from drivers.base import GraspState
 from drivers.sim.config import GripperSimConfig
-
-if TYPE_CHECKING:
-    from drivers.sim.world import SimWorld
 
 _TIME_EPS_S = 1e-9
 _MOVING_MM_S = 0.01  # below this the lag's tail counts as settled
@@ -139,82 +129,3 @@ class WsgModel:
         if self.force_n > 0:
             return GraspState.GRASPING if self.moving else GraspState.HOLDING
         return GraspState.POSITIONING if self.moving else GraspState.IDLE
-
-
-class SimGripper(ParallelGripper):
-    """The gripper device: a view on the world's :class:`WsgModel`."""
-
-    name = "gripper"
-
-    def __init__(self, world: SimWorld) -> None:
-        self._world = world
-        self._model = world.gripper
-        self._connected = False
-        self._last: GripperState | None = None
-        world.on_step(self._on_step)
-
-    def _on_step(self, t_s: float) -> None:
-        # The newest reading the gripper sent: taken every step until it falls silent.
-        if self._connected and not self._silent():
-            self._last = self._reading()
-
-    def _reading(self) -> GripperState:
-        m = self._model
-        return GripperState(m.width_mm, m.speed_mm_s, m.force_n, m.grasp_state(),
-                            self._world.time_s)
-
-    def _silent(self) -> bool:
-        return (self._world.faults.specs != []
-                and self._world.faults.active("gripper_silent", self._world.time_s) is not None)
-
-    def _check(self) -> None:
-        if not self._connected:
-            raise DeviceDisconnectedError(self.name, "not connected")
-        fault = self._world.faults.active("gripper_link_drop", self._world.time_s)
-        if fault is not None or self._world.gripper_link_lost:
-            raise DeviceDisconnectedError(self.name, "link dropped (TCP connection lost); "
-                                                     "the gripper fast-stopped")
-
-    def connect(self) -> None:
-        """Connects; raises DeviceDisconnectedError while a link-drop fault lasts."""
-        if self._world.faults.active("gripper_link_drop", self._world.time_s) is not None:
-            raise DeviceDisconnectedError(self.name, "cannot connect: link is down")
-        self._world.gripper_link_lost = False
-        self._connected = True
-
-    def close(self) -> None:
-        """Disconnects (announced: no fast stop)."""
-        self._connected = False
-
-    def move(self, width_mm: float, speed_mm_s: float) -> None:
-        """Stores a new goal; applied at the next command instant."""
-        self._check()
-        if not self._silent():  # a hung gripper loses its goals
-            self._model.command(width_mm, speed_mm_s)
-
-    def stop(self) -> None:
-        """Stops the fingers where they are."""
-        self._check()
-        if not self._silent():
-            self._model.halt()
-
-    def home(self) -> None:
-        """Opens fully at maximum speed (the reference run of the real gripper)."""
-        self._check()
-        if not self._silent():
-            self._model.command(self._model.config.max_width_mm,
-                                self._model.config.max_speed_mm_s)
-
-    def state(self) -> GripperState:
-        """Width, speed, force and grasp state now."""
-        self._check()
-        if self._silent() and self._last is not None:
-            return self._last  # no new reading arrives: the newest one ages
-        self._last = self._reading()
-        return self._last
-
-    def limits(self) -> GripperLimits:
-        """The model's stroke, speed and force limit."""
-        c = self._model.config
-        return GripperLimits(0.0, c.max_width_mm, c.max_speed_mm_s,
-                             max_force_n=c.grasp_force_n)

@@ -31,18 +31,22 @@ are imported automatically, so a task issue adds a file there and edits nothing 
 
 from __future__ import annotations
 
+import dataclasses
 import importlib
 import pkgutil
 from collections.abc import Callable, Mapping, Sequence
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
 from drivers.base import ConfigFieldError, FieldReader
 
 if TYPE_CHECKING:
-    from drivers.sim.gripper import GripLoad
-    from drivers.sim.world import SimWorld
+    from drivers.sim.arm import ArmModel
+    from drivers.sim.cell import Cell
+    from drivers.sim.config import SimConfig
+    from drivers.sim.fingers import FingerModel
+    from drivers.sim.gripper import GripLoad, WsgModel
 
 GelSource = Callable[[], np.ndarray]
 """Returns an indentation map captured earlier (see :meth:`SceneObject.gel_source`)."""
@@ -52,23 +56,57 @@ ObjectResolver = Callable[[Mapping[str, Any], str], "Mapping[str, Any] | None"]
 """``resolver(config, name)``: the scene item for ``sim.object: name``, or None if not its."""
 
 
+class World(Protocol):
+    """What a scene object may read and call on the world it is in.
+
+    :class:`drivers.sim.world.SimWorld` is the world; the objects know it only as this, so the
+    models below the world never import it.
+    """
+
+    config: SimConfig
+    time_s: float
+    arm: ArmModel
+    gripper: WsgModel
+    fingers: FingerModel
+    cell: Cell
+    sensor_shape: tuple[int, int]
+    mm_per_px: float
+    grip_object: SceneObject | None
+
+    def rng(self, name: str) -> np.random.Generator:
+        """A random stream for ``name``, fixed by the world's seed."""
+        ...
+
+    def emit(self, event: dict[str, Any]) -> None:
+        """Sends ``event`` to the world's subscribers."""
+        ...
+
+    def series_load(self, width_mm: float, stiffness_n_per_mm: float) -> GripLoad:
+        """A grip load of an object of ``width_mm`` in series with the gel and the pad."""
+        ...
+
+    def gel_indent_mm(self, obj: SceneObject) -> float:
+        """How deep ``obj`` presses into the gel now."""
+        ...
+
+
 class SceneObject:
     """Base class of everything a task adds to the simulated cell; override what applies
     (every hook has a do-nothing default)."""
 
     name: str = "object"
 
-    def attach(self, world: SimWorld) -> None:
+    def attach(self, world: World) -> None:
         """Called once when the object is added to ``world``."""
 
-    def step(self, world: SimWorld, dt_s: float) -> None:
+    def step(self, world: World, dt_s: float) -> None:
         """Advances the object's own state by ``dt_s`` (after the devices moved)."""
 
-    def grip_load(self, world: SimWorld) -> GripLoad | None:
+    def grip_load(self, world: World) -> GripLoad | None:
         """What the fingers meet if the object is between them, else None."""
         return None
 
-    def gel_source(self, world: SimWorld) -> GelSource | None:
+    def gel_source(self, world: World) -> GelSource | None:
         """A capture of the object's contact with the gel now, or None if it does not touch."""
         return None
 
@@ -121,6 +159,25 @@ def _load_plugins() -> None:
     package = importlib.import_module("drivers.sim.objects")
     for info in pkgutil.iter_modules(package.__path__):
         importlib.import_module(f"{package.__name__}.{info.name}")
+
+
+def resolve_scene(sim: SimConfig, config: Mapping[str, Any]) -> SimConfig:
+    """``sim`` with ``sim.object`` (``--object NAME``) added to its scene: what a resolver makes
+    of NAME from the whole ``config`` (e.g. an ``objects:`` catalogue entry), else the scene type
+    NAME with its defaults. Raises ConfigFieldError (``sim.object``) for a name neither knows."""
+    name = sim.object_name
+    if name is None:
+        return sim
+    item = resolve_object(config, name)
+    if item is None:
+        if name not in object_types():
+            catalogue = config.get("objects")
+            names = sorted(catalogue) if isinstance(catalogue, Mapping) else []
+            raise ConfigFieldError("sim.object", f"unknown object {name!r}; catalogue "
+                                                 f"(objects:): {', '.join(names) or 'none'}; "
+                                                 f"scene types: {', '.join(object_types())}")
+        item = {"type": name}
+    return dataclasses.replace(sim, scene=(*sim.scene, item), object_name=None)
 
 
 def build_object(item: Mapping[str, Any], key: str) -> SceneObject:

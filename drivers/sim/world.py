@@ -32,15 +32,24 @@ from drivers.sim.config import SimConfig, parse_sim_config
 from drivers.sim.faults import ActiveFault, FaultInjector
 from drivers.sim.fingers import FingerModel
 from drivers.sim.gripper import GripLoad, WsgModel
-from drivers.sim.scene import GelSource, SceneObject, build_scene
+from drivers.sim.scene import GelSource, SceneObject, build_scene, resolve_scene
 
 log = logging.getLogger(__name__)
+
+
+def world_config(config: Mapping[str, Any]) -> SimConfig:
+    """What the world is built from: ``sim`` (with ``seed``, ``poses`` and ``faults``) of the whole
+    config, its ``sim.object`` resolved against the whole config (the ``objects:`` catalogue)."""
+    return resolve_scene(parse_sim_config(config), config)
 
 
 class SimWorld:
     """State of the simulated cell and the rules that advance it."""
 
     def __init__(self, config: SimConfig) -> None:
+        if config.object_name is not None:
+            raise ValueError(f"sim.object {config.object_name!r} is not resolved yet: build the world "
+                             "from world_config(config)")
         self.config = config
         self.seed = config.seed
         self.time_s = 0.0
@@ -76,7 +85,7 @@ class SimWorld:
     @classmethod
     def from_config(cls, config: Mapping[str, Any]) -> SimWorld:
         """Builds the world from the whole config (``seed``, ``poses``, ``faults``, ``sim``)."""
-        return cls(parse_sim_config(config))
+        return cls(world_config(config))
 
     # ------------------------------------------------------------------ services for objects
 

@@ -51,11 +51,10 @@ import numpy as np
 from drivers.sim import contact
 from drivers.sim.card.config import CardSimConfig
 from drivers.sim.card.physics import scoop_forces
-from drivers.sim.scene import GelSource, SceneObject
+from drivers.sim.scene import GelSource, SceneObject, World
 
 if TYPE_CHECKING:
     from drivers.sim.gripper import GripLoad
-    from drivers.sim.world import SimWorld
 
 POINTING_DOWN_COS = math.cos(math.radians(15.0))
 FINGER_HALF_WIDTH_MM = 10.0
@@ -143,7 +142,7 @@ class Card(SceneObject):
 
     # ------------------------------------------------------------------ set-up
 
-    def attach(self, world: SimWorld) -> None:
+    def attach(self, world: World) -> None:
         """Places the card at a seeded pose and side within the configured range."""
         c = self.config
         self._rng = rng = world.rng("card")
@@ -161,13 +160,13 @@ class Card(SceneObject):
             f"{'digits' if self.digits_up else 'back'} up",
         )
 
-    def _note(self, world: SimWorld, what: str) -> None:
+    def _note(self, world: World, what: str) -> None:
         self.log.append((world.time_s, what))
         world.emit({"kind": "card", "detail": what})
 
     # ------------------------------------------------------------------ geometry
 
-    def _tool(self, world: SimWorld) -> tuple[np.ndarray, np.ndarray]:
+    def _tool(self, world: World) -> tuple[np.ndarray, np.ndarray]:
         """TCP position and rotation now (cached while the pose stays the same)."""
         pose = tuple(world.arm.pose)
         if self._tool_cache is None or self._tool_cache[0] != pose:
@@ -183,7 +182,7 @@ class Card(SceneObject):
         hl, hw = self.config.size_mm[0] / 2, self.config.size_mm[1] / 2
         return np.array([self.P + sx * hl * self.ex + sy * hw * self.ey for sx in (-1, 1) for sy in (-1, 1)])
 
-    def image_pose(self, world: SimWorld) -> tuple[tuple[float, float], float, int]:
+    def image_pose(self, world: World) -> tuple[tuple[float, float], float, int]:
         """``(centre_mm, phi_deg, m)``: the card as the gel sees it. Image x is the tool's x,
         image y the tool's z (down), origin at the gel's centre; the printed x axis appears
         along ``m * (cos phi, sin phi)``; ``m`` is +1 when the digit face looks at the gel."""
@@ -195,14 +194,14 @@ class Card(SceneObject):
         phi = math.degrees(math.atan2(m * ex[2], m * ex[0]))
         return (float(p[0]), float(p[2] + g)), phi, m
 
-    def grasp_point_mm(self, world: SimWorld) -> tuple[float, float]:
+    def grasp_point_mm(self, world: World) -> tuple[float, float]:
         """Where the gel's centre lies on the card, in printed coordinates from its centre."""
         tcp, rot = self._tool(world)
         gel = tcp - rot[:, 2] * self.config.gel_center_above_tcp_mm
         d = gel - self.P
         return float(d @ self.ex), float(d @ self.ey)
 
-    def _between_fingers(self, world: SimWorld, *, aligned: bool = True) -> bool:
+    def _between_fingers(self, world: World, *, aligned: bool = True) -> bool:
         """The gel's centre lies over the card and the card between the jaws; ``aligned`` also
         asks that the card's plane faces the jaws (to be gripped). A card standing loose
         between opened fingers stays there while the wrist turns about it (the flip)."""
@@ -217,7 +216,7 @@ class Card(SceneObject):
         hl, hw = self.config.size_mm[0] / 2, self.config.size_mm[1] / 2
         return abs(a) <= hl - 1.0 and abs(b) <= hw - 1.0
 
-    def _floor_z(self, world: SimWorld, corners: np.ndarray) -> float:
+    def _floor_z(self, world: World, corners: np.ndarray) -> float:
         """The surface under the card's lower edge: the table, or the reader's top unless the
         card has gone into the slot (decided when its edge first reaches the opening)."""
         cell = world.cell
@@ -258,7 +257,7 @@ class Card(SceneObject):
 
     # ------------------------------------------------------------------ SceneObject
 
-    def grip_load(self, world: SimWorld) -> GripLoad | None:
+    def grip_load(self, world: World) -> GripLoad | None:
         """The card across the jaws while clamped flat, across its thickness once in hand."""
         c = self.config
         if self.mode == "turning":
@@ -269,7 +268,7 @@ class Card(SceneObject):
             return world.series_load(self._t, c.card_stiffness_n_per_mm)
         return None
 
-    def gel_source(self, world: SimWorld) -> GelSource | None:
+    def gel_source(self, world: World) -> GelSource | None:
         """The face at the gel: pressed when held, only the digits' tops when pinned."""
         if self.mode != "hand" or self.level not in ("held", "pinned"):
             return None
@@ -295,7 +294,7 @@ class Card(SceneObject):
             world.mm_per_px,
         )
 
-    def step(self, world: SimWorld, dt_s: float) -> None:
+    def step(self, world: World, dt_s: float) -> None:
         """Advances the card (see the module docstring)."""
         if self.mode == "flat":
             self._flat(world)
@@ -311,7 +310,7 @@ class Card(SceneObject):
         w, h = self.config.size_mm[1], self.config.thickness_mm
         return w * math.cos(self._phi) + h * math.sin(self._phi)
 
-    def _flat(self, world: SimWorld) -> None:
+    def _flat(self, world: World) -> None:
         if self.slid:
             return
         c = self.config
@@ -364,7 +363,7 @@ class Card(SceneObject):
                 " <= 0, the card stays flat between the jaws",
             )
 
-    def _scoop(self, world: SimWorld) -> None:
+    def _scoop(self, world: World) -> None:
         c = self.config
         p = world.fingers.position
         if (
@@ -392,7 +391,7 @@ class Card(SceneObject):
         if self._extent() <= self._t + 1e-6 or self._phi >= math.pi / 2 - 1e-6:
             self._stand_up(world)
 
-    def _stand_up(self, world: SimWorld) -> None:
+    def _stand_up(self, world: World) -> None:
         """The turn is complete: the card stands on its long edge between the fingers."""
         c = self.config
         assert self._rng is not None
@@ -417,18 +416,18 @@ class Card(SceneObject):
 
     # ------------------------------------------------------------------ in hand
 
-    def _grab(self, world: SimWorld) -> None:
+    def _grab(self, world: World) -> None:
         tcp, rot = self._tool(world)
         self._t_P = rot.T @ (self.P - tcp)
         self._t_ex, self._t_ey = rot.T @ self.ex, rot.T @ self.ey
         self.attached = True
 
-    def _follow(self, world: SimWorld) -> None:
+    def _follow(self, world: World) -> None:
         tcp, rot = self._tool(world)
         self.P = tcp + rot @ self._t_P
         self.ex, self.ey = rot @ self._t_ex, rot @ self._t_ey
 
-    def _grip_level(self, world: SimWorld) -> str:
+    def _grip_level(self, world: World) -> str:
         c = self.config
         w = world.gripper.width_mm
         if not self._between_fingers(world, aligned=self.attached):
@@ -441,7 +440,7 @@ class Card(SceneObject):
             return "loose"
         return "open"
 
-    def _hand(self, world: SimWorld, dt_s: float) -> None:
+    def _hand(self, world: World, dt_s: float) -> None:
         c = self.config
         tcp, rot = self._tool(world)
         if self.attached:
@@ -485,7 +484,7 @@ class Card(SceneObject):
                 self._grab(world)
         self._last_tcp = tcp
 
-    def _swing(self, world: SimWorld, dt_s: float) -> None:
+    def _swing(self, world: World, dt_s: float) -> None:
         """Pinned in the air: the card turns about the gel's centre toward hanging straight."""
         g = self.config.gel_center_above_tcp_mm
         pivot = np.array([0.0, 0.0, -g])
@@ -507,7 +506,7 @@ class Card(SceneObject):
         self._t_P = pivot + turn(self._t_P - pivot)
         self._t_ex, self._t_ey = turn(self._t_ex), turn(self._t_ey)
 
-    def _square(self, world: SimWorld, floor: float) -> bool:
+    def _square(self, world: World, floor: float) -> bool:
         """A pinned card lands on the table: squared onto an edge if the tilt allows (its lower
         edge then rests on the surface: it slides in the pinned grip), else it tips over
         (False)."""
@@ -529,7 +528,7 @@ class Card(SceneObject):
         self._grab(world)
         return True
 
-    def _let_go(self, world: SimWorld, supported: bool) -> None:
+    def _let_go(self, world: World, supported: bool) -> None:
         if self.in_slot:
             self.mode, self.outcome, self.attached = "inserted", "inserted", False
             self._note(world, "let go in the reader's slot: inserted")
@@ -539,7 +538,7 @@ class Card(SceneObject):
         else:
             self._drop(world, "let go in the air: it fell")
 
-    def _drop(self, world: SimWorld, why: str) -> None:
+    def _drop(self, world: World, why: str) -> None:
         self.mode, self.outcome, self.attached, self.level = "dropped", "dropped", False, "open"
         self.P = np.array([self.P[0], self.P[1], world.cell.table_z_mm + self.config.thickness_mm / 2])
         self._note(world, f"dropped: {why}")

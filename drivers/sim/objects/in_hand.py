@@ -21,11 +21,10 @@ from typing import TYPE_CHECKING
 
 from drivers.base import FieldReader
 from drivers.sim import contact
-from drivers.sim.scene import GelSource, SceneObject, register_object_type
+from drivers.sim.scene import GelSource, SceneObject, World, register_object_type
 
 if TYPE_CHECKING:
     from drivers.sim.gripper import GripLoad
-    from drivers.sim.world import SimWorld
 
 
 class InHandShape(SceneObject):
@@ -54,18 +53,18 @@ class InHandShape(SceneObject):
             return 2.0 * self.dims_mm[2]
         return self.dims_mm[2]
 
-    def grip_load(self, world: SimWorld) -> GripLoad | None:
+    def grip_load(self, world: World) -> GripLoad | None:
         """Always between the fingers."""
         return world.series_load(self.grip_width_mm, self.stiffness_n_per_mm)
 
-    def pose_on_gel(self, world: SimWorld) -> tuple[tuple[float, float], float]:
+    def pose_on_gel(self, world: World) -> tuple[tuple[float, float], float]:
         """Centre (sensor mm) and in-plane angle of the object as the gel sees it now."""
         p = world.fingers.position
         cx, cy = self.center_mm
         cy += (p["right_mm"] - p["left_mm"]) / 2.0
         return (cx, cy), self.angle_deg + (p["right_deg"] - p["left_deg"]) / 2.0
 
-    def gel_source(self, world: SimWorld) -> GelSource | None:
+    def gel_source(self, world: World) -> GelSource | None:
         """The shape pressed by the gel's share of the squeeze; None when not squeezed."""
         indent = world.gel_indent_mm(self)
         if indent <= 0.0:

@@ -72,11 +72,10 @@ from drivers.sim.objects.gel_map import (
     surface_g,
     to_wrist,
 )
-from drivers.sim.scene import GelSource, SceneObject, register_object_resolver, register_object_type
+from drivers.sim.scene import GelSource, SceneObject, World, register_object_resolver, register_object_type
 
 if TYPE_CHECKING:
     from drivers.sim.gripper import GripLoad
-    from drivers.sim.world import SimWorld
 
 G_MM_S2 = 9810.0
 FACE_HALF_MM = (10.0, 9.0)
@@ -140,7 +139,7 @@ class BuriedObject(SceneObject):
 
     # ------------------------------------------------------------------ scene hooks
 
-    def attach(self, world: SimWorld) -> None:
+    def attach(self, world: World) -> None:
         """Buries the object at its seeded position below the bin centre."""
         c = world.config.contact
         self._flatten = 1.0 + c.gel_stiffness_n_per_mm / (2.0 * self._k_obj)
@@ -193,13 +192,13 @@ class BuriedObject(SceneObject):
     def held(self) -> bool:
         return self.state == "held"
 
-    def grip_load(self, world: SimWorld) -> GripLoad | None:
+    def grip_load(self, world: World) -> GripLoad | None:
         """Its width and stiffness while it lies between the fingers."""
         if self.state == "held" or (self._between and self.state in ("buried", "resting")):
             return world.series_load(self.width_mm, self._k_obj)
         return None
 
-    def step(self, world: SimWorld, dt_s: float) -> None:
+    def step(self, world: World, dt_s: float) -> None:
         """Advances burial, grasp, hold (rolling, grains, slip) or fall by ``dt_s``."""
         if self.state == "held":
             self._step_held(world, dt_s)
@@ -215,7 +214,7 @@ class BuriedObject(SceneObject):
             if inside and world.grip_object is self and world.gripper.force_n > 0:
                 self._grasp(world)
 
-    def gel_source(self, world: SimWorld) -> GelSource | None:
+    def gel_source(self, world: World) -> GelSource | None:
         """A capture of the held object's press on the gel (None while it does not press)."""
         if self.state != "held":
             return None
@@ -226,7 +225,7 @@ class BuriedObject(SceneObject):
 
     # ------------------------------------------------------------------ frames
 
-    def _tool_axes(self, world: SimWorld) -> tuple[geo.Vec3, geo.Vec3, geo.Vec3] | None:
+    def _tool_axes(self, world: World) -> tuple[geo.Vec3, geo.Vec3, geo.Vec3] | None:
         """Base-frame directions of the wrist's g, y, x axes; None unless pointing down."""
         p = world.arm.pose
         key = (p[3], p[4], p[5])
@@ -261,7 +260,7 @@ class BuriedObject(SceneObject):
         ty = rot((0.0, 1.0, 0.0))
         return tx, tz, (-ty[0], -ty[1], -ty[2])
 
-    def _relative(self, world: SimWorld) -> tuple[float, float, float] | None:
+    def _relative(self, world: World) -> tuple[float, float, float] | None:
         axes = self._tool_axes(world)
         if axes is None:
             return None
@@ -269,7 +268,7 @@ class BuriedObject(SceneObject):
         d = (self.position_mm[0] - p[0], self.position_mm[1] - p[1], self.position_mm[2] - p[2])
         return tuple(sum(a[i] * d[i] for i in range(3)) for a in axes)  # type: ignore[return-value]
 
-    def _lies_between(self, world: SimWorld) -> bool:
+    def _lies_between(self, world: World) -> bool:
         p = world.arm.pose
         reach = 40.0 + self.spec.size_mm[0]
         if abs(p[0] - self.position_mm[0]) > reach or abs(p[1] - self.position_mm[1]) > reach \
@@ -286,7 +285,7 @@ class BuriedObject(SceneObject):
 
     # ------------------------------------------------------------------ grasp
 
-    def _grasp(self, world: SimWorld) -> None:
+    def _grasp(self, world: World) -> None:
         rel = self._relative(world)
         assert rel is not None
         _, along, across = rel
@@ -355,7 +354,7 @@ class BuriedObject(SceneObject):
 
     # ------------------------------------------------------------------ hold
 
-    def _in_rice(self, world: SimWorld) -> bool:
+    def _in_rice(self, world: World) -> bool:
         x, y, z = self.position_mm
         return world.cell.in_bin_footprint(x, y) and z < self.media.surface_z_mm
 
@@ -369,7 +368,7 @@ class BuriedObject(SceneObject):
             x, y = c * x + s * y, -s * x + c * y
         return x, y
 
-    def _step_held(self, world: SimWorld, dt_s: float) -> None:
+    def _step_held(self, world: World, dt_s: float) -> None:
         f = world.fingers.position
         left, right, left_deg, right_deg = (f["left_mm"], f["right_mm"], f["left_deg"],
                                             f["right_deg"])
@@ -505,7 +504,7 @@ class BuriedObject(SceneObject):
                                        ** -FRICTION_EXPONENT)
         return own * (1.0 - self._share) + self.media.grain_friction * self._share
 
-    def _squeeze_force_n(self, world: SimWorld, width_mm: float) -> float:
+    def _squeeze_force_n(self, world: World, width_mm: float) -> float:
         """The contact force for the object's width now and the WSG's opening (the WSG's own
         figure lags by a step when the object turns or grains leave)."""
         if world.grip_object is not self:
@@ -516,7 +515,7 @@ class BuriedObject(SceneObject):
         stiffness = world.series_load(width_mm, self._k_obj).stiffness_n_per_mm
         return min(squeeze * stiffness, world.gripper.config.grasp_force_n)
 
-    def _vertical_load_n(self, world: SimWorld) -> tuple[float, float]:
+    def _vertical_load_n(self, world: World) -> tuple[float, float]:
         """(load, confinement): what friction must carry along the fingers (the weight out of
         the rice; the rice's drag while pulled up through it) and what the packed rice adds
         to hold it in place while it is not pulled up."""
@@ -530,7 +529,7 @@ class BuriedObject(SceneObject):
             return (drag, 0.0) if world.arm.velocity[2] > 0 else (0.0, drag)
         return self.spec.mass_kg * 9.81, 0.0
 
-    def _follow_tcp(self, world: SimWorld) -> None:
+    def _follow_tcp(self, world: World) -> None:
         axes = self._tool_axes(world)
         p = world.arm.pose
         if axes is None:
@@ -540,7 +539,7 @@ class BuriedObject(SceneObject):
         self.position_mm = [p[0] + ay[0] * a + ax[0] * c, p[1] + ay[1] * a + ax[1] * c,
                             p[2] + ay[2] * a + ax[2] * c]
 
-    def _let_go(self, world: SimWorld, outcome: str, detail: str) -> None:
+    def _let_go(self, world: World, outcome: str, detail: str) -> None:
         self.outcome = outcome
         self._slip_speed_mm_s = 0.0
         if self._in_rice(world):
@@ -551,7 +550,7 @@ class BuriedObject(SceneObject):
         self._between = False
         self._log(world, f"{outcome}: {detail}")
 
-    def _step_fall(self, world: SimWorld, dt_s: float) -> None:
+    def _step_fall(self, world: World, dt_s: float) -> None:
         self._fall_speed_mm_s += G_MM_S2 * dt_s
         x, y, z = self.position_mm
         z -= self._fall_speed_mm_s * dt_s
@@ -565,12 +564,12 @@ class BuriedObject(SceneObject):
             self._log(world, f"came to rest at z = {z:.1f} mm")
         self.position_mm[2] = z
 
-    def _log(self, world: SimWorld, text: str) -> None:
+    def _log(self, world: World, text: str) -> None:
         self.log.append((world.time_s, text))
 
     # ------------------------------------------------------------------ capture
 
-    def _capture(self, world: SimWorld, indent_mm: float, *, textured: bool = True) -> Capture:
+    def _capture(self, world: World, indent_mm: float, *, textured: bool = True) -> Capture:
         c = world.config.contact
         return Capture(
             spec=self.spec, media=self.media, body=self.shape, orientation=self.orientation,
