@@ -1,6 +1,7 @@
 """Tactile object classification: features of the contact, models, data folders, evaluation.
 
 - :mod:`.features`: contact mask and feature vector of a frame against its reference;
+- :mod:`.common`: what every model kind shares (Prediction, ModelError, the JSON field reader);
 - :mod:`.model`: the JSON feature model (numpy inference) and :func:`~.model.load_model`,
   which also loads ONNX models (:mod:`.onnx_model`, OpenCV dnn);
 - :mod:`.dataset`: folders of labelled frames (one sub-folder per label);

@@ -40,8 +40,8 @@ import numpy as np
 from bt_gripper import inputs
 from bt_gripper.errors import InputError
 
+from .common import MAX_CLASSES, Fields, ModelError, Prediction, prediction_from, softmax
 from .features import FeatureParams, as_bgr_image, contact_mask, difference, require_contact
-from .model import MAX_CLASSES, Fields, ModelError, Prediction, prediction_from, softmax
 
 _IMAGENET_MEAN = (0.485, 0.456, 0.406)
 _IMAGENET_STD = (0.229, 0.224, 0.225)
