@@ -28,7 +28,8 @@ from bt_gripper.engine.runner import Runner
 from bt_gripper.monitor import RunHooks, server_available
 from bt_gripper.monitor import process as proc_mod
 from bt_gripper.monitor.adapter import NodeInfo, Robot, TickSnapshot
-from bt_gripper.monitor.process import Handover, encode, receive
+from bt_gripper.monitor.link import encode, receive
+from bt_gripper.monitor.process import Handover
 
 ROOT = Path(__file__).resolve().parent.parent
 DT = 1.0 / 60.0
@@ -335,7 +336,8 @@ def test_a_server_that_cannot_listen_says_so_through_the_pipe_and_prints_nothing
     # the run checks the address first; here the port is taken after that check (a race): the
     # server process itself finds it busy, reports it and ends with status 2, in silence
     from bt_gripper.monitor.control import Gate
-    from bt_gripper.monitor.process import BindError, ServerProcess
+    from bt_gripper.monitor.link import BindError
+    from bt_gripper.monitor.process import ServerProcess
     from bt_gripper.monitor.state import MonitorData
 
     with socket.socket() as busy:

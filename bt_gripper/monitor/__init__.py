@@ -97,7 +97,8 @@ class RunHooks:
                 "--monitor", f"the monitor needs starlette, uvicorn and websockets ({INSTALL_HINT})"
             )
         from .guard import LOOPBACK
-        from .process import BindError, ServerProcess, check_address, plain_host
+        from .link import BindError, check_address, plain_host
+        from .process import ServerProcess
         from .state import MonitorData
 
         host = "127.0.0.1" if host is None else plain_host(host)
@@ -129,7 +130,7 @@ class RunHooks:
             return
         from bt_gripper.errors import InputError
 
-        from .process import BindError, check_address, plain_host
+        from .link import BindError, check_address, plain_host
 
         host = getattr(args, "monitor_host", None)
         try:

@@ -35,7 +35,7 @@ from ..errors import InputError
 from ..inputs import json_depth, parse_json
 from .control import ACTIONS
 from .guard import CONTROL_BODY_MAX_BYTES, WS_MESSAGE_MAX_BYTES, Access, new_token, shown
-from .process import bind_socket, plain_host, unwire_snapshot
+from .link import bind_socket, plain_host, unwire_snapshot
 from .state import SERIES_COLUMNS, LogEntry, MonitorData, RunState, clean
 from .tactile import REFERENCE_KEY, ContactOverlay, draw, jpeg
 
@@ -138,7 +138,7 @@ class MonitorServer:
     def start(self) -> str:
         """Start serving in a thread; returns the page's URL, with the token.
 
-        :class:`~bt_gripper.monitor.process.BindError` (an OSError) when the address cannot be
+        :class:`~bt_gripper.monitor.link.BindError` (an OSError) when the address cannot be
         bound (port out of range or in use, or not an address of this machine).
         """
         import uvicorn
