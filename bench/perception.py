@@ -51,13 +51,13 @@ from dataclasses import replace  # noqa: E402
 
 import scipy.fft  # noqa: E402
 
-from bt_gripper.commands._tactile_io import read_calibration  # noqa: E402
 from bt_gripper.perception.card import CardDetector  # noqa: E402
 from bt_gripper.perception.colour_distance import colour_distance_mask  # noqa: E402
 from bt_gripper.perception.config import TactileConfig  # noqa: E402
 from bt_gripper.perception.contact import ContactDetector  # noqa: E402
 from bt_gripper.perception.poisson import integrate, poisson_denominator  # noqa: E402
 from bt_gripper.perception.reference import Reference  # noqa: E402
+from bt_gripper.tactile_files import read_calibration  # noqa: E402
 from drivers.sim import contact as shapes  # noqa: E402
 from drivers.sim.gelsight import GelSightRenderer, GelSightSimConfig  # noqa: E402
 

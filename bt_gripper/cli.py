@@ -185,7 +185,7 @@ def _calibration_problems(tactile: Any, backend: Any) -> list[tuple[str, str]]:
     if backend == "real" and name == "sim":
         return [(key, "'sim' is the simulated sensor's table; the real cell needs its sensor's "
                       "own (calibrate-tactile, docs/tactile.md) or 'default', the shipped Mini table")]
-    from .commands._tactile_io import check_calibration
+    from .tactile_files import check_calibration
 
     try:
         check_calibration(name, tactile.mm_per_px)

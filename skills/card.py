@@ -64,10 +64,10 @@ class _CardSense:
     """The card seen on new GelSight frames against the reference."""
 
     def __init__(self, tactile: Any, reference: np.ndarray, config: dict[str, Any]) -> None:
-        from bt_gripper.commands._tactile_io import contact_detector
         from bt_gripper.perception.card import CardDetector
         from bt_gripper.perception.config import TactileConfig
         from bt_gripper.perception.reference import Reference
+        from bt_gripper.tactile_files import contact_detector
 
         params = TactileConfig.from_config(config)
         self.reference = Reference(reference_image(reference), 1)

@@ -26,7 +26,7 @@ import pytest
 from hostile import cli, refused
 
 from bt_gripper.classify import DEFAULT_MODEL
-from bt_gripper.commands._tactile_io import DEFAULT_CALIBRATION
+from bt_gripper.tactile_files import DEFAULT_CALIBRATION
 
 REAL = Path(__file__).parent / "data" / "real_gelsight" / "gelslam_balls"
 # Presses fully on the gel (calibrate-tactile uses them all).

@@ -16,11 +16,11 @@ import numpy as np
 import pytest
 from gelsight_frames import DATA, DEPTH, MM_PER_PX, ball_radius_mm, read
 
-from bt_gripper.commands._tactile_io import read_calibration
 from bt_gripper.perception.calibration import find_press
 from bt_gripper.perception.config import ContactParams
 from bt_gripper.perception.contact import ContactDetector, fill_masked
 from bt_gripper.perception.reference import Reference
+from bt_gripper.tactile_files import read_calibration
 
 BALLS = DATA / "gelslam_balls"
 DIGIT = DATA / "tactile_mnist_digit"

@@ -20,11 +20,11 @@ import pytest
 from gelsight_frames import DATA, DEPTH, MM_PER_PX, ball_radius_mm, read
 
 from bt_gripper.commands import calibrate_tactile
-from bt_gripper.commands._tactile_io import read_calibration, write_calibration
 from bt_gripper.perception.calibration import cap_drop_ratio, contact_circle, find_press
 from bt_gripper.perception.config import ContactParams
 from bt_gripper.perception.contact import ContactDetector
 from bt_gripper.perception.reference import Reference
+from bt_gripper.tactile_files import read_calibration, write_calibration
 
 SHIPPED = DATA / "gelslam_balls"
 SHARED = Path(__file__).resolve().parents[2] / "shared" / "data" / "real_gelsight" / "gelslam_balls"

@@ -14,10 +14,10 @@ import numpy as np
 import pytest
 
 from bt_gripper.cli import _calibration_problems, main
-from bt_gripper.commands._tactile_io import SIM_CALIBRATION, read_calibration
 from bt_gripper.perception.config import ContactParams, TactileConfig
 from bt_gripper.perception.contact import ContactDetector
 from bt_gripper.perception.reference import Reference
+from bt_gripper.tactile_files import SIM_CALIBRATION, read_calibration
 from drivers.sim import contact as shapes
 from drivers.sim.ball_presses import ball_presses
 from drivers.sim.gelsight import GelSightRenderer, GelSightSimConfig

@@ -12,15 +12,15 @@ import numpy as np
 import pytest
 
 from bt_gripper.cli import main
-from bt_gripper.commands._tactile_io import (
+from bt_gripper.errors import InputError
+from bt_gripper.monitor.tactile import ContactOverlay
+from bt_gripper.perception.depth import DepthCalibration
+from bt_gripper.tactile_files import (
     calibration_problem,
     check_calibration,
     read_calibration,
     write_calibration,
 )
-from bt_gripper.errors import InputError
-from bt_gripper.monitor.tactile import ContactOverlay
-from bt_gripper.perception.depth import DepthCalibration
 from drivers.sim import contact as shapes
 from drivers.sim.gelsight import GelSightRenderer, GelSightSimConfig
 
@@ -57,7 +57,7 @@ def _write(path: Path, kind: str) -> None:
 
 
 def read_calibration_bytes() -> bytes:
-    from bt_gripper.commands._tactile_io import calibration_path
+    from bt_gripper.tactile_files import calibration_path
 
     return calibration_path("default").read_bytes()
 

@@ -80,8 +80,7 @@ def perception_area(config: dict[str, Any]) -> AreaMeasure:
     """
     from bt_gripper.perception.config import TactileConfig
     from bt_gripper.perception.reference import Reference
-
-    from ._tactile_io import contact_detector
+    from bt_gripper.tactile_files import contact_detector
 
     params = TactileConfig.from_config(config)
     cache: list[tuple[np.ndarray, Any]] = []

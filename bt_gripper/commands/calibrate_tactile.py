@@ -35,14 +35,9 @@ from bt_gripper.fields import ConfigFieldError
 from bt_gripper.perception.calibration import fit_calibration
 from bt_gripper.perception.config import TactileConfig
 from bt_gripper.perception.reference import Reference
+from bt_gripper.tactile_files import check_size, image_files, read_reference, write_calibration
 
-from ._tactile_io import (
-    check_size,
-    image_files,
-    read_reference,
-    reporting_input_errors,
-    write_calibration,
-)
+from . import reporting_input_errors
 
 EXIT_OK, EXIT_BAD_INPUT = 0, 2
 MIN_PRESSES = 3

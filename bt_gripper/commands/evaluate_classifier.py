@@ -42,7 +42,9 @@ import numpy as np
 from bt_gripper import inputs
 from bt_gripper.classify.errors import LocatedError
 from bt_gripper.errors import InputError
+from bt_gripper.tactile_files import error_at
 
+from . import reporting_input_errors
 from ._classifier_data import (
     SOURCES,
     add_sim_arguments,
@@ -51,7 +53,6 @@ from ._classifier_data import (
     sim_request,
     sim_triples,
 )
-from ._tactile_io import error_at, reporting_input_errors
 
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT = 0, 1, 2
 DEFAULT_HELD_OUT_SEEDS = "1000:1010"

@@ -29,6 +29,7 @@ from typing import Any
 from bt_gripper import inputs
 from bt_gripper.classify.errors import LocatedError
 
+from . import reporting_input_errors
 from ._classifier_data import (
     DEFAULT_TRAIN_SEEDS,
     add_sim_arguments,
@@ -36,7 +37,6 @@ from ._classifier_data import (
     sim_frames,
     sim_request,
 )
-from ._tactile_io import reporting_input_errors
 
 EXIT_OK, EXIT_BAD_INPUT = 0, 2
 

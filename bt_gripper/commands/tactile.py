@@ -36,14 +36,9 @@ from bt_gripper.errors import ConfigFieldError, InputError
 from bt_gripper.perception.card import CardDetector, CardEdges
 from bt_gripper.perception.config import TactileConfig
 from bt_gripper.perception.contact import ContactMeasurement
+from bt_gripper.tactile_files import check_size, contact_detector, image_files, read_reference
 
-from ._tactile_io import (
-    check_size,
-    contact_detector,
-    image_files,
-    read_reference,
-    reporting_input_errors,
-)
+from . import reporting_input_errors
 
 EXIT_OK, EXIT_BAD_INPUT = 0, 2
 

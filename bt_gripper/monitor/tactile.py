@@ -31,9 +31,9 @@ class ContactOverlay:
         """Use ``image`` (HxWx3, float or uint8) as the no-contact reference from now on."""
         if image is None or id(image) == self._reference_id:
             return
-        from bt_gripper.commands._tactile_io import contact_detector
         from bt_gripper.perception.config import TactileConfig
         from bt_gripper.perception.reference import Reference
+        from bt_gripper.tactile_files import contact_detector
 
         try:
             params = TactileConfig.from_config(self.config)

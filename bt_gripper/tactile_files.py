@@ -1,8 +1,10 @@
 """Files of the tactile perception: images, calibration tables, and the configured detector.
 
 The perception package is pure (no I/O); this module reads what it needs from disk: the
-``.npz`` colour-to-slope tables that ``calibrate-tactile`` writes, and the contact detector the
-``tactile:`` configuration asks for (``method: depth`` loads its ``calibration:``).
+``.npz`` colour-to-slope tables that ``calibrate-tactile`` writes, what a ``calibration:`` name
+means (:func:`calibration_path`: the shipped tables by name, else a path), and the contact
+detector the ``tactile:`` configuration asks for (``method: depth`` loads its ``calibration:``).
+Below the skills, the commands and the monitor, which all measure contact the same way.
 
 A calibration is checked for what it *means* as well as for its form, when it is written
 (:func:`write_calibration`) and when it is loaded (:func:`check_calibration`, which the
@@ -13,13 +15,10 @@ that a grasp never sees contact.
 
 from __future__ import annotations
 
-import functools
 import io
 import math
-import sys
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Any
 
 import cv2
 import numpy as np
@@ -34,7 +33,7 @@ from bt_gripper.perception.reference import Reference
 
 SCALE_TOLERANCE = 0.01  # a calibration's mm/px may differ from the configured one by this share
 IMAGE_SUFFIXES = {".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff"}
-_SHIPPED = Path(__file__).resolve().parents[1] / "perception" / "calibrations"
+_SHIPPED = Path(__file__).resolve().parent / "perception" / "calibrations"
 DEFAULT_CALIBRATION = _SHIPPED / "gelsight_mini.npz"
 SIM_CALIBRATION = _SHIPPED / "sim_gelsight.npz"
 # The shipped tables by name: the real GelSight Mini's, and the simulated sensor's (whose
@@ -51,21 +50,6 @@ _MIN_SLOPE_SPREAD = 1e-3  # slopes that differ less over every colour change: on
 _MAX_BINS = 256  # the lookup's index is 8 bits
 _GAIN_LIMITS = (0.1, 10.0)  # the LEDs light the rim less, but not ten times less (or more)
 _MAX_GAIN_COEF = 50.0
-
-
-def reporting_input_errors(run: Callable[..., int]) -> Callable[..., int]:
-    """A command's ``run`` that prints an :class:`InputError` and returns 2, also when a test
-    calls it directly (the CLI would do the same)."""
-
-    @functools.wraps(run)
-    def wrapper(*args: Any, **kwargs: Any) -> int:
-        try:
-            return run(*args, **kwargs)
-        except InputError as exc:
-            print(exc, file=sys.stderr)
-            return 2
-
-    return wrapper
 
 
 def error_at(path: Path | str, message: str) -> InputError:
