@@ -89,6 +89,15 @@ def reference_image(value: Any) -> Any:
     return getattr(value, "mean_bgr", value)
 
 
+def classified_frame(skill: Skill) -> tuple[Any, Any] | None:
+    """What ``classify`` compares, read through ``skill``'s ``reference`` input: the newest tactile
+    frame and the reference image; None (and no frame read) when the blackboard has no reference."""
+    reference = skill.read("reference")
+    if reference is None:
+        return None
+    return skill.robot.tactile.latest(), reference_image(reference)
+
+
 @register
 class Classify(Skill):
     """Classifies the grasped object from the latest tactile frame against ``tactile.reference``.
@@ -167,14 +176,13 @@ class Classify(Skill):
             model = load_cached(path)
         except ModelError as exc:
             return self.fail(f"cannot load the classifier model: {exc}")
-        reference = self.read("reference")
-        if reference is None:
+        inputs = classified_frame(self)
+        if inputs is None:
             return self.fail(
                 f"no no-contact reference on the blackboard ({self.input_key('reference')}): "
                 f"run capture_reference before classify"
             )
-        reference = reference_image(reference)
-        frame = self.robot.tactile.latest()
+        frame, reference = inputs
         try:
             prediction = model.classify(frame.image, reference)
         except NoContactError as exc:

@@ -141,24 +141,32 @@ def _capture_registry() -> Any:
     if _REGISTRY:
         return _REGISTRY[0]
     from bt_gripper.engine.registry import SkillRegistry, builtin_registry
-    from skills.classify import Classify, reference_image
+    from bt_gripper.engine.skill import Skill
+    from skills.classify import classified_frame
 
-    class CaptureFrame(Classify):
+    builtin = builtin_registry()
+    declared = builtin.manifest("classify")  # the stand-in takes classify's parameters and ports
+
+    class CaptureFrame(Skill):
         """``classify`` for data collection: takes the frame classify would read and ends the run.
 
         Returns FAILURE "frame captured" (so that the tree stops there), or FAILURE without a
         capture when there is no reference on the blackboard.
         """
 
+        MANIFEST = declared
+
         def on_start(self) -> Any:
-            reference = self.read("reference")
-            if reference is None:
+            inputs = classified_frame(self)
+            if inputs is None:
                 return self.fail("no tactile.reference to capture the frame with")
-            frame = self.robot.tactile.latest()
-            _CAPTURED.append((np.array(frame.image), np.array(reference_image(reference))))
+            frame, reference = inputs
+            _CAPTURED.append((np.array(frame.image), np.array(reference)))
             return self.fail("frame captured")
 
-    builtin = builtin_registry()
+        def on_running(self) -> Any:  # pragma: no cover - on_start always finishes
+            return self.status
+
     registry = SkillRegistry()
     for name in builtin.names():
         registry.register(CaptureFrame if name == "classify" else builtin.get(name))
