@@ -69,10 +69,14 @@ def make_robot(config: Mapping[str, Any], *, now: Callable[[], float]) -> Robot:
     def emit(event: dict[str, Any]) -> None:
         robot.emit(event)
 
+    def observe(device: str, reading: Any) -> None:
+        robot.observed(device, reading)
+
     latch = SafetyLatch(emit)
     arm, gripper, fingers = guard_devices(devices.arm, devices.gripper, devices.fingers,
-                                          limits, emit, latch=latch, now=devices.clock or now)
-    robot = Robot(arm, gripper, fingers, SafeTactile(devices.tactile, latch),
+                                          limits, emit, latch=latch, now=devices.clock or now,
+                                          observe=observe)
+    robot = Robot(arm, gripper, fingers, SafeTactile(devices.tactile, latch, observe=observe),
                   step=devices.step, sim_world=devices.sim_world, latch=latch)
     if devices.subscribe is not None:
         devices.subscribe(robot.emit)

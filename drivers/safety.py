@@ -17,6 +17,10 @@ a fault is found on the tick it appears, whether or not a skill uses that device
 on every call on every device, command or reading, raises that fault (a ``refused`` event
 names it), except the commands of :meth:`drivers.base.Robot.safe_stop`, which run inside
 :meth:`SafetyLatch.safe_stopping` and are recorded with ``"safe_stop": true``.
+
+Every gripper and finger state and every tactile frame it passes to its caller also goes to the
+``observe`` listener (:meth:`drivers.base.Robot.observed`; None when the read raised), so that
+observers see what the run read without reading a device themselves.
 """
 
 from __future__ import annotations
@@ -41,6 +45,7 @@ from drivers.base import (
     ParallelGripper,
     Pose,
     ProtectiveStopError,
+    ReadingListener,
     SafetyLimitError,
     SafetyState,
     StaleSensorError,
@@ -256,16 +261,34 @@ class _Guard:
         self.emit(event)
 
 
+def _not_observed(device: str, reading: Any) -> None:
+    """The ``observe`` listener of a device nobody observes."""
+
+
+def _observing(device: str, observe: ReadingListener, read: Callable[[], T]) -> T:
+    """``read()``, its result (or None, if it raised) passed to ``observe`` first."""
+    try:
+        reading = read()
+    except BaseException:
+        observe(device, None)
+        raise
+    observe(device, reading)
+    return reading
+
+
 class _Checked:
-    """What the checked devices share: the wrapped device, its limits, the guard, the latch."""
+    """What the checked devices share: the wrapped device, its limits, the guard, the latch,
+    and where its readings are observed."""
 
     def __init__(self, inner: Any, limits: Any, emit: EventListener,
-                 latch: SafetyLatch | None = None) -> None:
+                 latch: SafetyLatch | None = None, *,
+                 observe: ReadingListener = _not_observed) -> None:
         self._inner = inner
         self._limits = limits
         self.name = inner.name
         self._latch = latch or SafetyLatch(emit)
         self._guard = _Guard(inner.name, emit, self._latch)
+        self._observe = observe
 
     def _call(self, op: str, fn: Callable[[], T]) -> T:
         return self._latch.call(self.name, op, fn)
@@ -381,8 +404,9 @@ class SafeGripper(_Checked, ParallelGripper):
 
     def __init__(self, inner: Any, limits: Any, emit: EventListener,
                  latch: SafetyLatch | None = None, *,
-                 now: Callable[[], float] | None = None) -> None:
-        super().__init__(inner, limits, emit, latch)
+                 now: Callable[[], float] | None = None,
+                 observe: ReadingListener = _not_observed) -> None:
+        super().__init__(inner, limits, emit, latch, observe=observe)
         self._now = now
 
     def move(self, width_mm: float, speed_mm_s: float) -> None:
@@ -409,6 +433,9 @@ class SafeGripper(_Checked, ParallelGripper):
 
     def state(self) -> GripperState:
         """The device's reading; raises StaleSensorError if it is older than allowed."""
+        return _observing(self.name, self._observe, self._fresh_state)
+
+    def _fresh_state(self) -> GripperState:
         state = self._call("state", self._inner.state)
         if self._now is not None:
             age_s = self._now() - state.timestamp_s
@@ -456,7 +483,7 @@ class SafeFingers(_Checked, FingerActuators):
 
     def state(self) -> FingerState:
         """Passes through."""
-        return self._call("state", self._inner.state)
+        return _observing(self.name, self._observe, lambda: self._call("state", self._inner.state))
 
     def is_moving(self) -> bool:
         """Passes through."""
@@ -471,9 +498,11 @@ class SafeTactile(TactileSensorWrapper):
     """A :class:`TactileSensor` behind the latch (frames are checked by the backend's
     :mod:`drivers.frame_health` guard; a fault it raises is latched here)."""
 
-    def __init__(self, inner: TactileSensor, latch: SafetyLatch) -> None:
+    def __init__(self, inner: TactileSensor, latch: SafetyLatch, *,
+                 observe: ReadingListener = _not_observed) -> None:
         super().__init__(inner)
         self._latch = latch
+        self._observe = observe
 
     def connect(self) -> None:
         """Connects the wrapped sensor."""
@@ -481,7 +510,8 @@ class SafeTactile(TactileSensorWrapper):
 
     def latest(self) -> TactileFrame:
         """Passes through behind the latch."""
-        return self._latch.call(self.name, "latest", self._inner.latest)
+        return _observing(self.name, self._observe,
+                          lambda: self._latch.call(self.name, "latest", self._inner.latest))
 
     def watch(self) -> None:
         """Lets the frame-health checks see the stream even while no skill uses the camera (a
@@ -493,10 +523,12 @@ class SafeTactile(TactileSensorWrapper):
 def guard_devices(arm: Arm, gripper: ParallelGripper, fingers: FingerActuators,
                   limits: SafetyLimits,
                   emit: Callable[[dict[str, Any]], None], *,
-                  latch: SafetyLatch | None = None, now: Callable[[], float] | None = None
+                  latch: SafetyLatch | None = None, now: Callable[[], float] | None = None,
+                  observe: ReadingListener = _not_observed,
                   ) -> tuple[SafeArm, SafeGripper, SafeFingers]:
-    """Wraps the three commanded devices in the safety layer, behind one latch."""
+    """Wraps the three commanded devices in the safety layer, behind one latch; their readings go
+    to ``observe``."""
     latch = latch or SafetyLatch(emit)
     return (SafeArm(arm, limits.arm, emit, latch),
-            SafeGripper(gripper, limits.gripper, emit, latch, now=now),
-            SafeFingers(fingers, limits.fingers, emit, latch))
+            SafeGripper(gripper, limits.gripper, emit, latch, now=now, observe=observe),
+            SafeFingers(fingers, limits.fingers, emit, latch, observe=observe))

@@ -8,15 +8,14 @@ runner or the loader change, only this module needs re-pointing. What it relies 
 - a runner: ``tree``, ``ticks`` (ticks done), ``clock.now()``, ``tick_s`` (compute time of each
   tick), ``overruns``, ``blackboard._storage``, ``request_stop(reason)``, ``robot``, and its
   recorder's ``event(kind, **fields)``, ``tick`` and ``time_s`` (the tick's tree time);
-- a robot: ``gripper.state()``, ``fingers.state()``, ``tactile.latest()``, ``sim_world``.
+- a robot: ``observe()`` (:meth:`drivers.base.Robot.observe`: the newest gripper and finger
+  states and tactile frame the run read, its safety layer's once-per-tick reads included).
 
 Reading must never disturb the run. The tick thread only copies references here (statuses,
-feedback, the blackboard dict, the last tactile frame a skill read); JSON and image work happen
-in the monitor's server process. Device reads are taken from what the skills themselves read (a tap on
-``state()``/``latest()``): a real driver's ``state()`` hands a pending fault to its caller
-once, so a second reader could swallow it, and the simulated camera renders a frame when
-asked, which would change the run. Only in the simulated cell are gripper and fingers read
-directly each tick (side-effect free there).
+feedback, the blackboard dict, the last tactile frame the run read); JSON and image work happen
+in the monitor's server process. The monitor never calls a device: a real driver's ``state()``
+hands a pending fault to its caller once, so a second reader could swallow it, and the
+simulated camera renders a frame when asked, which would change the run.
 """
 
 from __future__ import annotations
@@ -27,6 +26,8 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from py_trees import behaviour
+
+from drivers.base import Observation
 
 from ..engine.context import node_path
 
@@ -129,7 +130,7 @@ class TickSnapshot:
     blackboard: dict[str, Any]
     events: list[dict[str, Any]]
     robot: Robot
-    frame: Any = None  # the last TactileFrame a skill read, when due (<= 10 Hz)
+    frame: Any = None  # the last TactileFrame the run read, when due (<= 10 Hz)
 
 
 class RunTap:
@@ -145,15 +146,9 @@ class RunTap:
         self._events: list[dict[str, Any]] = []
         self._nodes: list[behaviour.Behaviour] = []
         self._bound: Any = None
-        self._frame: Any = None
         self._frame_sent_t = -1e9
         self._last_frame_number: Any = -1
-        self._gripper_state: Any = None
-        self._fingers_state: Any = None
         self._robot: Any = None
-        self._sim = False
-        self._sim_gripper: Any = None
-        self._sim_fingers: Any = None
         self._unwrap: list[Callable[[], None]] = []
         self._wrap_recorder(recorder)
 
@@ -174,40 +169,10 @@ class RunTap:
         """Start reading ``runner``: its nodes and its robot (once)."""
         self._bound = runner
         self._nodes = list(runner.tree.iter_nodes())
-        robot = getattr(runner, "robot", None)
-        self._robot = robot
-        self._sim = robot is not None and getattr(robot, "sim_world", None) is not None
-        if self._sim:
-            self._sim_gripper = getattr(robot.gripper, "_inner", robot.gripper)
-            self._sim_fingers = getattr(robot.fingers, "_inner", robot.fingers)
-        if robot is not None:
-            self._tap_devices(robot)
-
-    def _tap_devices(self, robot: Any) -> None:
-        """Remember what the skills read from the tactile sensor (and, on real hardware, the
-        gripper and fingers) instead of reading the devices a second time."""
-        tap = self
-
-        def wrap(device: Any, method: str, store: str) -> None:
-            original = getattr(device, method, None)
-            if original is None:
-                return
-
-            def read(*args: Any, **kwargs: Any) -> Any:
-                value = original(*args, **kwargs)
-                setattr(tap, store, value)
-                return value
-
-            setattr(device, method, read)
-            self._unwrap.append(lambda: delattr(device, method))
-
-        wrap(getattr(robot, "tactile", None), "latest", "_frame")
-        if not self._sim:
-            wrap(getattr(robot, "gripper", None), "state", "_gripper_state")
-            wrap(getattr(robot, "fingers", None), "state", "_fingers_state")
+        self._robot = getattr(runner, "robot", None)
 
     def detach(self) -> None:
-        """Undo the taps (the recorder and devices behave as before)."""
+        """Undo the tap (the recorder behaves as before)."""
         for undo in reversed(self._unwrap):
             with contextlib.suppress(AttributeError):
                 undo()
@@ -224,8 +189,9 @@ class RunTap:
         # the tick's own tree time (on a wall clock, now() has moved on by the compute time)
         recorder = runner.recorder
         t = float(recorder.time_s if hasattr(recorder, "time_s") else runner.clock.now())
+        seen = self._observe()
         frame = None
-        f = self._frame
+        f = seen.frame
         if f is not None and t - self._frame_sent_t >= TACTILE_PERIOD_S - 1e-9:
             number = getattr(f, "frame_number", None)
             if number != self._last_frame_number:
@@ -240,7 +206,7 @@ class RunTap:
             feedback=[n.feedback_message for n in nodes],
             blackboard=_storage(runner),
             events=events,
-            robot=self._read_robot(),
+            robot=_readings(seen),
             frame=frame,
         )
         for sink in self.sinks:
@@ -252,32 +218,21 @@ class RunTap:
         self._events.clear()
         return events
 
-    def _read_robot(self) -> Robot:
-        robot = self._robot
-        if robot is None:
-            return Robot()
-        g, f = self._gripper_state, self._fingers_state
-        if self._sim:  # the simulated devices beneath the safety layer: a look, not a device call
-            try:
-                g = self._sim_gripper.state()
-            except Exception:  # a simulated fault: the tree sees it; the monitor shows NaN
-                g = None
-            try:
-                f = self._sim_fingers.state()
-            except Exception:
-                f = None
-        nan = NAN
-        width = float(g.width_mm) if g is not None else nan
-        if f is None:
-            return Robot(width)
-        left, right = f.left, f.right
-        return Robot(
-            width,
-            float(left.extension_mm),
-            float(right.extension_mm),
-            float(left.angle_deg),
-            float(right.angle_deg),
-        )
+    def _observe(self) -> Observation:
+        """The robot's newest readings (:class:`drivers.base.Observation`), or none."""
+        observe = getattr(self._robot, "observe", None)
+        return observe() if observe is not None else Observation()
+
+
+def _readings(seen: Observation) -> Robot:
+    """The plotted numbers of an observation (NaN where a device has no reading)."""
+    g, f = seen.gripper, seen.fingers
+    width = float(g.width_mm) if g is not None else NAN
+    if f is None:
+        return Robot(width)
+    left, right = f.left, f.right
+    return Robot(width, float(left.extension_mm), float(right.extension_mm),
+                 float(left.angle_deg), float(right.angle_deg))
 
 
 def _storage(runner: Any) -> dict[str, Any]:

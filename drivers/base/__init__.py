@@ -28,7 +28,7 @@ from .errors import (
 )
 from .faults import FaultReporter
 from .interfaces import Arm, Device, FingerActuators, ParallelGripper, TactileSensor, TactileSensorWrapper
-from .robot import Devices, EventListener, Robot
+from .robot import Devices, EventListener, Observation, ReadingListener, Robot
 from .values import (
     FingerReading,
     FingerState,
@@ -61,9 +61,11 @@ __all__ = [
     "GripperLimits",
     "GripperState",
     "ImplausibleReadingError",
+    "Observation",
     "ParallelGripper",
     "Pose",
     "ProtectiveStopError",
+    "ReadingListener",
     "Robot",
     "SafetyLimitError",
     "SafetyState",

@@ -8,11 +8,29 @@ from dataclasses import dataclass
 from typing import Any
 
 from .interfaces import Arm, Device, FingerActuators, ParallelGripper, TactileSensor
+from .values import FingerState, GripperState, TactileFrame
 
 log = logging.getLogger(__name__)
 
 EventListener = Callable[[dict[str, Any]], None]
 """Receives device events: ``command``, ``refused`` and ``fault`` dicts (see :class:`Robot`)."""
+
+ReadingListener = Callable[[str, Any], None]
+"""Receives ``(device name, reading)`` for each reading the safety layer passes (see
+:meth:`Robot.observed`)."""
+
+
+@dataclass(frozen=True)
+class Observation:
+    """The newest reading of each device that the run itself took (see :meth:`Robot.observe`).
+
+    None where no reading has been taken yet, or where the last attempt raised (a fault, a stale
+    reading, the latched stop).
+    """
+
+    gripper: GripperState | None = None
+    fingers: FingerState | None = None
+    frame: TactileFrame | None = None
 
 
 @dataclass
@@ -51,6 +69,11 @@ class Robot:
 
     After a latched safety event every device call raises it; :meth:`safe_stop` alone still
     commands the devices (its commands carry ``"safe_stop": true``).
+
+    Observers (the monitor, the records) see the run through :meth:`add_listener` (what the devices
+    were commanded, and their faults) and :meth:`observe` (what they last read), never by calling
+    a device: a real driver hands a pending fault to its caller once, and the simulated camera
+    renders a frame when asked.
     """
 
     def __init__(self, arm: Arm, gripper: ParallelGripper, fingers: FingerActuators,
@@ -65,6 +88,7 @@ class Robot:
         self.latch = latch  # drivers.safety.SafetyLatch: the run's first safety event
         self._listeners: list[EventListener] = []
         self._connected: list[Device] = []
+        self._readings: dict[str, Any] = {}
 
     @property
     def devices(self) -> tuple[Device, ...]:
@@ -87,6 +111,18 @@ class Robot:
                 fn(event)
             except Exception:
                 log.exception("device event listener %r failed on %r", fn, event.get("kind"))
+
+    def observed(self, device: str, reading: Any | None) -> None:
+        """Notes ``reading``, just passed to its caller by ``device`` (None: the read raised). The
+        safety layer calls it for every gripper and finger state and every tactile frame, its
+        own once-per-tick :meth:`watch` reads included."""
+        self._readings[device] = reading
+
+    def observe(self) -> Observation:
+        """The newest readings the run took, without any device I/O (empty without the safety
+        layer, which :func:`drivers.make_robot` always adds)."""
+        r = self._readings
+        return Observation(r.get("gripper"), r.get("fingers"), r.get("tactile"))
 
     def connect(self) -> None:
         """Connects every device; if one fails, closes those already open and re-raises."""
