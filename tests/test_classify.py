@@ -361,8 +361,9 @@ def test_shipped_model_knows_the_ten_objects_from_held_out_grasps() -> None:
     wrong = []
     for name in model.class_names:
         for seed in (5000, 5001):
-            (frame, reference), = grasp_images(name, seed=seed, config=config, grains=0, count=1,
-                                               measure_area=measure)
+            (frame, reference), = grasp_images(name, seed=seed, config=config,
+                                               target_area_px=config["mpc"]["c_desired_px"], grains=0,
+                                               count=1, measure_area=measure)
             p = model.classify(frame, reference)
             if p.label != name:
                 wrong.append(f"{name} seed {seed} as {p.label} ({p.confidence:.2f})")
@@ -419,10 +420,11 @@ def test_matplotlib_is_imported_only_to_draw() -> None:
 # --------------------------------------------------------------------------- simulated data source
 
 
-def fake_grasp_images(object_name: str, *, seed: int, config: dict[str, object], grains: int = 0,
-                      count: int = 1, measure_area: object = None) -> list[tuple[np.ndarray, np.ndarray]]:
+def fake_grasp_images(object_name: str, *, seed: int, config: dict[str, object],
+                      target_area_px: float = 5500.0, grains: int = 0, count: int = 1,
+                      measure_area: object = None) -> list[tuple[np.ndarray, np.ndarray]]:
     """Stands in for the simulated cell's grasp_images (same signature)."""
-    assert "objects" in config
+    assert "objects" in config and target_area_px > 0
     pairs = [synth_pair(object_name, seed * 31 + k) for k in range(count)]
     if measure_area is not None:  # what the squeeze would be set by: a press measures > 0 px
         assert callable(measure_area) and all(measure_area(f, r) > 0 for f, r in pairs)

@@ -96,9 +96,9 @@ def test_grasp_frames_are_squeezed_to_the_chosen_area(monkeypatch: pytest.Monkey
 def test_grasp_setpoints_spread_over_the_area_range(monkeypatch: pytest.MonkeyPatch) -> None:
     setpoints: list[float] = []
 
-    def spy(object_name: str, *, config: dict[str, dict[str, float]], **kw: object) -> list[object]:
-        setpoints.append(config["mpc"]["c_desired_px"])
-        return fake_grasp_images(object_name, config=config, **kw)  # type: ignore[arg-type]
+    def spy(object_name: str, *, target_area_px: float, **kw: object) -> list[object]:
+        setpoints.append(target_area_px)
+        return fake_grasp_images(object_name, target_area_px=target_area_px, **kw)  # type: ignore[arg-type]
 
     monkeypatch.setattr(sim_frames_module, "grasp_images_function", lambda: spy)
     config = {"objects": {"nut": {}}, "mpc": {"c_desired_px": 4000.0}}

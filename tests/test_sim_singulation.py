@@ -503,7 +503,7 @@ def test_same_seed_gives_the_same_trial():
 
 
 def test_grasp_images_are_labelled_pairs_near_c_desired(base_config):
-    pairs = grasp_images("pla_ball_1", seed=1, config=base_config, count=2)
+    pairs = grasp_images("pla_ball_1", seed=1, config=base_config, target_area_px=5500.0, count=2)
     assert len(pairs) == 2
     for frame, reference in pairs:
         assert frame.shape == (240, 320, 3) and frame.dtype == np.uint8
@@ -512,8 +512,19 @@ def test_grasp_images_are_labelled_pairs_near_c_desired(base_config):
                                    mm_per_px=0.0634)
         assert detector.measure(frame).area_px == pytest.approx(5500, rel=0.15)
     assert not np.array_equal(pairs[0][0], pairs[1][0])  # another roll and offset
-    again = grasp_images("pla_ball_1", seed=1, config=base_config, count=2)
+    again = grasp_images("pla_ball_1", seed=1, config=base_config, target_area_px=5500.0, count=2)
     assert all(np.array_equal(a[0], b[0]) for a, b in zip(pairs, again, strict=True))
+
+
+def test_grasp_images_take_their_target_as_an_argument_not_from_the_controller(base_config):
+    """The simulator knows no controller setting: the MPC's section is not read."""
+    elsewhere = {**base_config, "mpc": {"c_desired_px": "not read"}}
+    (frame, _), = grasp_images("pla_ball_1", seed=1, config=elsewhere, target_area_px=5500.0)
+    (same, _), = grasp_images("pla_ball_1", seed=1, config=base_config, target_area_px=5500.0)
+    (smaller, _), = grasp_images("pla_ball_1", seed=1, config=base_config, target_area_px=2500.0)
+    assert np.array_equal(frame, same) and not np.array_equal(frame, smaller)
+    with pytest.raises(ValueError, match="target_area_px"):
+        grasp_images("pla_ball_1", seed=1, config=base_config, target_area_px=float("nan"))
 
 
 def test_grasp_images_with_grains_and_a_measured_area(base_config):
@@ -522,13 +533,13 @@ def test_grasp_images_with_grains_and_a_measured_area(base_config):
                                    mm_per_px=0.0634)
         return float(detector.measure(frame).area_px)
 
-    (clean, ref), = grasp_images("peanut", seed=2, config=base_config)
-    (grainy, _), = grasp_images("peanut", seed=2, config=base_config, grains=4,
+    (clean, ref), = grasp_images("peanut", seed=2, config=base_config, target_area_px=5500.0)
+    (grainy, _), = grasp_images("peanut", seed=2, config=base_config, target_area_px=5500.0, grains=4,
                                 measure_area=measured)
     assert not np.array_equal(clean, grainy)
     assert measured(grainy, ref) == pytest.approx(5500, rel=0.1)
     with pytest.raises(ConfigFieldError):
-        grasp_images("teapot", seed=0, config=base_config)
+        grasp_images("teapot", seed=0, config=base_config, target_area_px=5500.0)
 
 
 def test_closed_fingers_arriving_at_the_object_do_not_grip_it():

@@ -21,12 +21,12 @@ import numpy as np
 from bt_gripper.trials.progress import progress_bar
 
 from ._sim_request import (
-    DEFAULT_C_DESIRED_PX,
     TRIAL_MAX_SECONDS,
     SimDataError,
     SimRequest,
     area_factor_for,
     grains_for,
+    setpoint_px,
 )
 
 
@@ -62,7 +62,8 @@ AreaMeasure = Callable[[np.ndarray, np.ndarray], float]
 
 
 def grasp_images_function() -> GraspImages:
-    """The simulated cell's ``grasp_images(object_name, *, seed, config, grains, count, measure_area)``."""
+    """The simulated cell's ``grasp_images(object_name, *, seed, config, target_area_px, grains, count,
+    measure_area)``."""
     import drivers.sim.objects as package
 
     for info in pkgutil.iter_modules(package.__path__):
@@ -119,15 +120,12 @@ class _Trial:
 
 def _render_grasp(config: dict[str, Any], task: _Grasp) -> list[SimFrame]:
     render = grasp_images_function()
-    if task.area_factor != 1.0:
-        mpc = config.get("mpc")
-        mpc = dict(mpc) if isinstance(mpc, dict) else {}
-        mpc["c_desired_px"] = float(mpc.get("c_desired_px", DEFAULT_C_DESIRED_PX)) * task.area_factor
-        config = {**config, "mpc": mpc}  # grasp_images copies the config before it uses it
+    target_px = setpoint_px(config) * task.area_factor
     extra: dict[str, Any] = {}
     if task.area == "perception":
         extra["measure_area"] = perception_area(config)
-    pairs = render(task.label, seed=task.seed, config=config, grains=task.grains, count=task.count, **extra)
+    pairs = render(task.label, seed=task.seed, config=config, target_area_px=target_px, grains=task.grains,
+                   count=task.count, **extra)
     return [SimFrame(task.label, "grasp", task.seed, k, f, r) for k, (f, r) in enumerate(pairs)]
 
 

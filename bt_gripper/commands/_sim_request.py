@@ -18,6 +18,7 @@ import numpy as np
 
 from bt_gripper import inputs
 from bt_gripper.classify.errors import LocatedError
+from bt_gripper.fields import FieldReader
 
 DEFAULT_TRAIN_SEEDS = "0:100"
 DEFAULT_COUNT = 1
@@ -27,7 +28,7 @@ GRAINS_WHEN_PRESENT = (1, 3)
 AREAS = ("perception", "true")
 DEFAULT_AREA_RANGE = "0.35:1.8"
 DEFAULT_C_DESIRED_PX = 5500.0
-"""The setpoint grasp_images uses when the config has no ``mpc.c_desired_px``."""
+"""The setpoint grasp frames are squeezed to when the config has no ``mpc.c_desired_px``."""
 DEFAULT_TREE = "singulation.yaml"
 DEFAULT_TRAIN_TRIALS = 20
 DEFAULT_TRAIN_TRIAL_SEED = 7001
@@ -280,6 +281,13 @@ def grains_for(name: str, seed: int, grain_share: float) -> int:
     if rng.random() >= grain_share:
         return 0
     return int(rng.integers(GRAINS_WHEN_PRESENT[0], GRAINS_WHEN_PRESENT[1] + 1))
+
+
+def setpoint_px(config: dict[str, Any]) -> float:
+    """The contact area the MPC regulates to, ``mpc.c_desired_px`` (:data:`DEFAULT_C_DESIRED_PX`
+    without one): what grasp frames are squeezed to, times the grasp's area factor."""
+    mpc = FieldReader(config, "").child("mpc", optional=True)
+    return mpc.number("c_desired_px", DEFAULT_C_DESIRED_PX, gt=0)
 
 
 def area_factor_for(name: str, seed: int, bounds: tuple[float, float]) -> float:

@@ -17,14 +17,14 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from drivers.base import ConfigFieldError, FieldReader
+from drivers.base import ConfigFieldError
 
 if TYPE_CHECKING:
     from drivers.sim.objects.singulation import BuriedObject
 
 
-def grasp_images(object_name: str, *, seed: int, config: Mapping[str, Any], grains: int = 0,
-                 count: int = 1,
+def grasp_images(object_name: str, *, seed: int, config: Mapping[str, Any], target_area_px: float,
+                 grains: int = 0, count: int = 1,
                  measure_area: Callable[[np.ndarray, np.ndarray], float] | None = None,
                  ) -> list[tuple[np.ndarray, np.ndarray]]:
     """Tactile frames of ``object_name`` held between the fingers, for a classifier's data set.
@@ -33,8 +33,8 @@ def grasp_images(object_name: str, *, seed: int, config: Mapping[str, Any], grai
     size (240x320 by default). The reference is the mean of 10 no-contact frames, as
     ``capture_reference`` takes it. Each frame shows the object at a seeded random roll, twist
     and offset on the gel, in the orientation friction holds when squeezed, with ``grains``
-    rice grains stuck in the contact, squeezed until its contact area is ``mpc.c_desired_px``
-    (5500 px if the config has none): the true area of the smooth body and the grains by
+    rice grains stuck in the contact, squeezed until its contact area is ``target_area_px``
+    (the caller's choice, e.g. the MPC's setpoint): the true area of the smooth body and the grains by
     default, or, with ``measure_area(frame, reference) -> px`` (e.g. the perception's contact
     area, which the MPC regulates in a trial), the measured area of the rendered frame.
     Rendered by the trial's own path: the held object's gel capture,
@@ -42,7 +42,7 @@ def grasp_images(object_name: str, *, seed: int, config: Mapping[str, Any], grai
     Deterministic in its arguments.
 
     Raises ConfigFieldError for a name that is not in the ``objects:`` catalogue and
-    ValueError for ``count < 1`` or ``grains < 0``.
+    ValueError for ``count < 1``, ``grains < 0`` or a ``target_area_px`` that is not > 0.
     """
     from drivers.sim.gelsight import GelSightRenderer
     from drivers.sim.objects.singulation import BuriedObject
@@ -51,6 +51,8 @@ def grasp_images(object_name: str, *, seed: int, config: Mapping[str, Any], grai
     if count < 1 or grains < 0:
         raise ValueError(f"count must be >= 1 and grains >= 0, got count={count}, "
                          f"grains={grains}")
+    if not (math.isfinite(target_area_px) and target_area_px > 0):
+        raise ValueError(f"target_area_px must be a finite number > 0, got {target_area_px!r}")
     cfg: dict[str, Any] = copy.deepcopy(dict(config))
     cfg["seed"] = int(seed)
     cfg["faults"] = []
@@ -68,8 +70,7 @@ def grasp_images(object_name: str, *, seed: int, config: Mapping[str, Any], grai
     for n in range(10):
         ref_acc += renderer.render(empty, frame_number=n)
     reference = np.clip(np.rint(ref_acc / 10.0), 0, 255).astype(np.uint8)
-    target = FieldReader(cfg, "").child("mpc", optional=True).number("c_desired_px", 5500.0,
-                                                                       gt=0)
+    target = float(target_area_px)
     rng = np.random.default_rng([int(seed), zlib.crc32(object_name.encode()), 0x6A5D])
     out = []
     for k in range(count):
