@@ -27,6 +27,8 @@ class MpcGrasp(Skill):
     MPC in between), the measured width, one MPC step, and its goal sent to the WSG. The grasp
     is stable once the areas of the last ``settle_s`` average within ``tolerance`` (relative) of
     ``c_desired``; then ``grasp.width_mm`` (p_stable, the mean width over that time) is written.
+    The setpoint it regulates to (``c_desired``, else ``mpc.c_desired_px``) is written at the start
+    as ``grasp.c_desired``, each measured area as ``grasp.contact_area``.
 
     Frames are screened first (:meth:`TactileMpc.plausible`): an area the gel cannot show (the
     whole frame, or a jump faster than ``mpc.plausibility.max_rate_px_s``) is ignored and
@@ -85,6 +87,7 @@ class MpcGrasp(Skill):
         outputs={
             "width": Port("grasp.width_mm", "gripper width when the grasp became stable (p_stable)"),
             "contact_area": Port("grasp.contact_area", "latest measured contact area in px"),
+            "setpoint": Port("grasp.c_desired", "the contact-area setpoint it regulates to, in px"),
         },
         shared_settings=FRAME_SETTINGS,
     )
@@ -113,6 +116,7 @@ class MpcGrasp(Skill):
         if self.params["c_desired"] is not None:
             cfg = dataclasses.replace(cfg, c_desired_px=float(self.params["c_desired"]))
         self.c_desired = cfg.c_desired_px
+        self.write("setpoint", self.c_desired)
         self.mpc = TactileMpc(cfg)
         self.contact = ContactReader(self.robot.tactile, self.read("reference"), self.config)
         self.window: deque[tuple[float, int, float]] = deque()  # (t, area, width) of the last settle_s

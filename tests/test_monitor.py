@@ -169,7 +169,7 @@ def test_state_logs_faults_refusals_halts_and_the_end() -> None:
 
     nodes = [
         NodeInfo("r", "r", "sequence", 0, None),
-        NodeInfo("r/g", "g", "skill", 1, "r", "mpc_grasp", 5000.0),
+        NodeInfo("r/g", "g", "skill", 1, "r", "mpc_grasp", "grasp.c_desired", "grasp.contact_area"),
     ]
     state = RunState(nodes)
     state.apply_events(
@@ -215,7 +215,7 @@ def test_state_logs_faults_refusals_halts_and_the_end() -> None:
 def test_state_series_has_the_setpoint_and_target_only_while_the_mpc_runs() -> None:
     from bt_gripper.monitor.adapter import NodeInfo, Robot, TickSnapshot
 
-    nodes = [NodeInfo("g", "g", "skill", 0, None, "mpc_grasp", 5000.0)]
+    nodes = [NodeInfo("g", "g", "skill", 0, None, "mpc_grasp", "grasp.c_desired", "grasp.contact_area")]
     state = RunState(nodes)
 
     def snap(tick: int, status: str, events: list[dict[str, Any]]) -> TickSnapshot:
@@ -228,6 +228,7 @@ def test_state_series_has_the_setpoint_and_target_only_while_the_mpc_runs() -> N
             "RUNNING",
             [
                 {"kind": "status", "node": "g", "old": "INVALID", "new": "RUNNING", "tick": 1, "t": DT},
+                {"kind": "bb", "key": "grasp.c_desired", "value": 5000.0, "tick": 1, "t": DT},
                 {"kind": "bb", "key": "grasp.contact_area", "value": 4900, "tick": 1, "t": DT},
                 {
                     "kind": "command",
@@ -245,6 +246,39 @@ def test_state_series_has_the_setpoint_and_target_only_while_the_mpc_runs() -> N
     assert first[3] == 30.0
     assert second[1] == 4900 and second[2] == 5000.0 and second[3] == 30.0 and second[4] == 28.5
     assert second[9] == pytest.approx(0.1)  # compute time in ms
+
+
+RENAMED_SETPOINT = """\
+name: renamed
+root:
+  sequence:
+    children:
+      - skill: capture_reference
+      - skill: mpc_grasp
+        name: g
+        with: {c_desired: 4200}
+        out: {setpoint: mine.target}
+"""
+
+
+def test_the_setpoint_is_read_under_the_key_the_skills_manifest_declares(tmp_path: Path) -> None:
+    from bt_gripper.engine.registry import builtin_registry
+    from bt_gripper.monitor.adapter import Robot, TickSnapshot, tree_model, tree_model_from_record
+
+    (tmp_path / "t.yaml").write_text(RENAMED_SETPOINT, encoding="utf-8")
+    tree = TreeLoader(builtin_registry(), {"mpc": {"c_desired_px": 5500}}).load(str(tmp_path / "t.yaml"))
+    live, recorded = tree_model(tree), tree_model_from_record(tree.resolved())
+    for nodes in (live, recorded):
+        keys = {n.name: (n.setpoint_key, n.area_key) for n in nodes}
+        assert keys["g"] == ("mine.target", "grasp.contact_area")
+        assert keys["capture_reference"] == (None, None)  # declares no setpoint: not plotted
+    state = RunState(recorded)
+    path = next(n.path for n in recorded if n.name == "g")
+    running = {"kind": "status", "node": path, "old": "INVALID", "new": "RUNNING", "tick": 1, "t": DT}
+    written = [{"kind": "bb", "key": k, "value": v, "tick": 1, "t": DT}
+               for k, v in (("grasp.c_desired", 9999.0), ("mine.target", 4200.0))]
+    state.apply(TickSnapshot(1, DT, 1e-4, 0, None, None, None, [running, *written], Robot()))  # type: ignore[arg-type]
+    assert state.series[-1][2] == 4200.0  # what the node wrote, not another key, nor the config's
 
 
 @pytest.mark.skipif(not server_available(), reason="needs the monitor extra: pip install -e '.[monitor]'")

@@ -106,7 +106,7 @@ class RunHooks:
             check_address(host, port)  # bad options are told in milliseconds, without a process
             self.gate = Gate(speed=speed, start_paused=start_paused)
             data = MonitorData(
-                tree.name, float(tree.rate_hz), tree_model(tree, config), config, start_paused=start_paused
+                tree.name, float(tree.rate_hz), tree_model(tree), config, start_paused=start_paused
             )
             server = ServerProcess(data, host=host, port=port, gate=self.gate)
             url = server.start()

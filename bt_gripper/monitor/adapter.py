@@ -36,6 +36,12 @@ TACTILE_PERIOD_S = 0.1  # frames handed to the monitor at most 10 Hz
 NAN = float("nan")
 
 
+SETPOINT_PORT = "setpoint"
+"""A skill that declares this output regulates the contact area to its value (``mpc_grasp``)."""
+AREA_PORT = "contact_area"
+"""... and writes each measured area under this one."""
+
+
 @dataclass
 class NodeInfo:
     """A node of the tree as the page draws it."""
@@ -46,48 +52,42 @@ class NodeInfo:
     depth: int
     parent: str | None
     skill: str | None = None
-    c_desired: float | None = None  # an mpc_grasp's setpoint (None: the config's)
+    setpoint_key: str | None = None  # where its declared setpoint output goes on the blackboard
+    area_key: str | None = None  # where its declared contact-area output goes
     params: dict[str, Any] = field(default_factory=dict)
 
 
-def tree_model(tree: Any, config: dict[str, Any] | None = None) -> list[NodeInfo]:
+def tree_model(tree: Any) -> list[NodeInfo]:
     """The tree's nodes in drawing order, with what the page shows of each."""
-    default_c = float(((config or {}).get("mpc") or {}).get("c_desired_px", 0.0) or 0.0) or None
     out: list[NodeInfo] = []
     for node in tree.iter_nodes():
         path = node_path(node)
-        parent = path.rpartition("/")[0] or None
         spec = dict(getattr(node, "spec", {}) or {})
-        skill = spec.get("skill") if isinstance(spec.get("skill"), str) else None
         kind = str(getattr(node, "kind", "") or type(node).__name__)
-        c_desired = None
-        if skill == "mpc_grasp":
-            value = spec.get("c_desired")
-            c_desired = float(value) if isinstance(value, (int, float)) else default_c
-        params = {k: v for k, v in spec.items() if k not in ("skill", "subtree") and _plain(v)}
-        out.append(NodeInfo(path, str(node.name), kind, path.count("/"), parent, skill, c_desired, params))
+        manifest = getattr(node, "MANIFEST", None)
+        outputs = {port: node.output_key(port) for port in getattr(manifest, "outputs", {})}
+        out.append(_node_info(path, str(node.name), kind, spec, ("skill", "subtree"), outputs))
     return out
 
 
-def tree_model_from_record(resolved: dict[str, Any], config: dict[str, Any] | None = None) -> list[NodeInfo]:
-    """The same from a run record's ``tree.yaml`` (the loader's ``resolved()`` data)."""
-    default_c = float(((config or {}).get("mpc") or {}).get("c_desired_px", 0.0) or 0.0) or None
+def tree_model_from_record(resolved: dict[str, Any]) -> list[NodeInfo]:
+    """The same from a run record's ``tree.yaml`` (the loader's ``resolved()`` data); a skill's
+    outputs are those its manifest declares, under the node's ``out:`` renames."""
+    from bt_gripper.engine.registry import builtin_registry
+
+    registry = builtin_registry()
     out: list[NodeInfo] = []
 
     def walk(node: dict[str, Any], parent: str | None) -> None:
         ((kind, body),) = node.items()
         path = f"{parent}/{body['name']}" if parent else str(body["name"])
-        skill = body.get("skill") if isinstance(body.get("skill"), str) else None
-        c_desired = None
-        if skill == "mpc_grasp":
-            value = body.get("c_desired")
-            c_desired = float(value) if isinstance(value, (int, float)) else default_c
-        params = {
-            k: v
-            for k, v in body.items()
-            if k not in ("name", "skill", "subtree", "child", "children", "condition") and _plain(v)
-        }
-        out.append(NodeInfo(path, str(body["name"]), kind, path.count("/"), parent, skill, c_desired, params))
+        skill = body.get("skill")
+        manifest = registry.manifest(skill) if isinstance(skill, str) else None
+        renamed = body.get("out") if isinstance(body.get("out"), dict) else {}
+        declared = getattr(manifest, "outputs", {})
+        outputs = {port: str(renamed.get(port, p.key)) for port, p in declared.items()}
+        skip = ("name", "skill", "subtree", "child", "children", "condition")
+        out.append(_node_info(path, str(body["name"]), kind, body, skip, outputs))
         for key in ("condition", "child"):
             if isinstance(body.get(key), dict):
                 walk(body[key], path)
@@ -96,6 +96,14 @@ def tree_model_from_record(resolved: dict[str, Any], config: dict[str, Any] | No
 
     walk(resolved["root"], None)
     return out
+
+
+def _node_info(path: str, name: str, kind: str, body: dict[str, Any], skip: tuple[str, ...],
+               outputs: dict[str, str]) -> NodeInfo:
+    skill = body.get("skill") if isinstance(body.get("skill"), str) else None
+    params = {k: v for k, v in body.items() if k not in skip and _plain(v)}
+    return NodeInfo(path, name, kind, path.count("/"), path.rpartition("/")[0] or None, skill,
+                    outputs.get(SETPOINT_PORT), outputs.get(AREA_PORT), params)
 
 
 def _plain(v: Any) -> bool:

@@ -17,8 +17,7 @@ def record_nodes(record: RunRecord) -> list[NodeInfo]:
     """The tree's nodes of a record (none without a readable tree.yaml)."""
     if record.tree is None:
         return []
-    c_desired = record.c_desired_px
-    return tree_model_from_record(record.tree, {"mpc": {"c_desired_px": c_desired}} if c_desired else {})
+    return tree_model_from_record(record.tree)
 
 
 def load_record(folder: Path, config: dict[str, Any] | None = None, record: RunRecord | None = None) -> Any:

@@ -28,8 +28,6 @@ SERIES_COLUMNS = (
     "compute_ms",
 )
 LOG_KINDS = ("fault", "refused", "safe_stop", "end")
-MPC_SKILL = "mpc_grasp"
-AREA_KEY = "grasp.contact_area"
 
 
 @dataclass
@@ -77,13 +75,16 @@ class RunState:
     reason: str | None = None
     _area: float = NAN
     _target: float = NAN
-    _mpc_paths: dict[str, float | None] = field(default_factory=dict)
+    _setpoints: dict[str, str] = field(default_factory=dict)  # node path -> its setpoint's key
+    _area_keys: set[str] = field(default_factory=set)
 
     def __post_init__(self) -> None:
         for n in self.nodes:
             self.status.setdefault(n.path, "INVALID")
-            if n.skill == MPC_SKILL:
-                self._mpc_paths[n.path] = n.c_desired
+            if n.setpoint_key is not None:  # a node regulating the contact area (mpc_grasp)
+                self._setpoints[n.path] = n.setpoint_key
+                if n.area_key is not None:
+                    self._area_keys.add(n.area_key)
 
     # -- folding ----------------------------------------------------------------------------
     def apply(self, snap: TickSnapshot) -> None:
@@ -121,7 +122,7 @@ class RunState:
         elif kind == "bb":
             key = str(e["key"])
             self.blackboard[key] = e.get("value")
-            if key == AREA_KEY and isinstance(e.get("value"), (int, float)):
+            if key in self._area_keys and isinstance(e.get("value"), (int, float)):
                 self._area = float(e["value"])
         elif kind == "command":
             args = e.get("args") or {}
@@ -159,12 +160,14 @@ class RunState:
             )
 
     def _mpc_running(self) -> bool:
-        return any(self.status.get(p) == "RUNNING" for p in self._mpc_paths)
+        return any(self.status.get(p) == "RUNNING" for p in self._setpoints)
 
     def _c_desired(self) -> float:
-        for path, c in self._mpc_paths.items():
-            if self.status.get(path) == "RUNNING" and c is not None:
-                return float(c)
+        """The setpoint a running regulating node wrote (its declared output's key)."""
+        for path, key in self._setpoints.items():
+            value = self.blackboard.get(key)
+            if self.status.get(path) == "RUNNING" and isinstance(value, (int, float)):
+                return float(value)
         return NAN
 
     def _row(self, t: float, robot: Robot | None, compute_s: float | None) -> None:
