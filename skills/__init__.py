@@ -12,14 +12,15 @@ from typing import Any
 
 
 def skill_classes() -> list[type[Any]]:
-    """Every skill class defined in this package's public modules (importing them)."""
+    """Every skill class defined in this package's public modules, those of its public
+    sub-packages (``skills.card``) included (importing them)."""
     from bt_gripper.engine.registry import Manifest
 
     classes: list[type[Any]] = []
-    for info in sorted(pkgutil.iter_modules(__path__), key=lambda i: i.name):
-        if info.name.startswith("_"):
+    for info in sorted(pkgutil.walk_packages(__path__, f"{__name__}."), key=lambda i: i.name):
+        if any(part.startswith("_") for part in info.name.split(".")):
             continue
-        module = importlib.import_module(f"{__name__}.{info.name}")
+        module = importlib.import_module(info.name)
         for obj in vars(module).values():
             if (
                 isinstance(obj, type)

@@ -17,7 +17,6 @@ from bt_gripper.engine.harness import DryRun
 from bt_gripper.engine.loader import TreeLoader
 from bt_gripper.engine.registry import builtin_registry
 from drivers.sim.card import scoop_forces
-from skills.card import exploration_step_mm
 
 R, S, F, INV = common.Status.RUNNING, common.Status.SUCCESS, common.Status.FAILURE, common.Status.INVALID
 
@@ -192,21 +191,6 @@ def test_the_flip_happens_only_for_the_back(digits_up: float, flips: bool) -> No
 
 
 # --------------------------------------------------------------------------- exploration
-
-
-def test_the_step_rule_is_the_papers_8_4_2_mm() -> None:
-    assert [exploration_step_mm(r, 1.0) for r in (20.0, 8.5, 7.5, 6.0, 3.5, 2.5, 1.5, 0.9, -0.5)] == [
-        8.0,
-        8.0,
-        8.0,
-        4.0,
-        4.0,
-        2.0,
-        2.0,
-        0.0,
-        0.0,
-    ]
-    assert exploration_step_mm(-6.0, 1.0) == -4.0
 
 
 def test_explore_push_picks_8_then_4_then_2_mm_as_the_edge_nears_the_target() -> None:

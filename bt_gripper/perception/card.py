@@ -38,6 +38,7 @@ convolution computed at half size), for the edges and the relief alike.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import cv2
@@ -324,3 +325,35 @@ def contact_shift_px(before: np.ndarray, after: np.ndarray, reference: Reference
         return 0.0, 0.0
     (dx, dy), _ = cv2.phaseCorrelate(a, b)
     return 2.0 * float(dx), 2.0 * float(dy)
+
+
+SLIDE_JITTER_PX = 0.5
+"""Frame-to-frame imprint shifts below this are noise, not a slide."""
+
+
+class SlideTracker:
+    """How far a held card's imprint has slid in the grasp since :meth:`start`, px.
+
+    Summed from frame to frame (:func:`contact_shift_px`; a card sliding along its number line
+    repeats every digit, which would alias one long comparison), ignoring sub-pixel jitter.
+    """
+
+    def __init__(self, reference: Reference, jitter_px: float = SLIDE_JITTER_PX) -> None:
+        self.reference = reference
+        self.jitter_px = jitter_px
+        self.before: np.ndarray | None = None
+        self.slid_px = 0.0
+
+    def start(self, image: np.ndarray) -> None:
+        """Counts from the imprint on ``image``."""
+        self.before, self.slid_px = image, 0.0
+
+    def update(self, image: np.ndarray) -> float:
+        """The slide so far, with ``image`` the newest frame."""
+        assert self.before is not None, "start() first"
+        dx, dy = contact_shift_px(self.before, image, self.reference)
+        step = math.hypot(dx, dy)
+        self.before = image
+        if step >= self.jitter_px:
+            self.slid_px += step
+        return self.slid_px

@@ -1,0 +1,199 @@
+"""The ``insert_card`` skill: the held card into the reader's slot, a jam told by its imprint
+sliding in the grasp."""
+
+from __future__ import annotations
+
+from py_trees import common
+
+from bt_gripper.control.card import slot_correction_mm
+from bt_gripper.engine.registry import REQUIRED, Manifest, Param, Port, register
+from bt_gripper.engine.skill import Skill
+
+from .._motion import ARRIVED_MM, arm_accel_mm_s2, distance_mm, resolve_pose, tool_offset
+from ._common import CARD_WARM_UP, EDGES, REFERENCE, CardSense, need_reference
+
+Status = common.Status
+
+
+@register
+class InsertCard(Skill):
+    """Moves the held card into the reader's slot.
+
+    Moves to ``pose`` (above the slot), then down by ``depth_mm`` at ``speed_mm_s``. If
+    ``aligned_px`` is given, the imprint's ``edge`` there tells how far the card's centre is off
+    the slot along the tool's x (``(edge - aligned_px)`` px); the descent makes up for it, by at
+    most ``max_shift_mm`` (the exploration's half step of 1 mm: what its 2 mm steps cannot).
+    A card that meets the slot's edge instead of the slot stops while the arm goes on: it
+    slides in the grasp, which the gel shows as its imprint moving; past ``slide_px`` the arm
+    stops, and the failure reports how far off the card was.
+
+    Returns RUNNING while moving; SUCCESS at depth with the card still; FAILURE when the card
+    jams (with how far it slid and, with ``aligned_px``, how far off it was), when
+    ``card.side`` says the back faces the sensor, or when the arm stops short. Halting stops the
+    arm.
+    """
+
+    WARM_UP = CARD_WARM_UP
+
+    MANIFEST = Manifest(
+        "insert_card",
+        "moves the held card into the reader slot",
+        params={
+            "pose": Param("pose", "pose above the slot: a name under poses: or a list", default=REQUIRED),
+            "depth_mm": Param(
+                "number", "descent into the slot", unit="mm", default=30.0, exclusive_minimum=0, maximum=200
+            ),
+            "speed_mm_s": Param(
+                "number", "insertion speed", unit="mm/s", default=10.0, exclusive_minimum=0, maximum=100
+            ),
+            "approach_speed_mm_s": Param(
+                "number", "speed to the pose", unit="mm/s", default=100.0, exclusive_minimum=0, maximum=250
+            ),
+            "slide_px": Param(
+                "number",
+                "imprint slide that means a jam",
+                unit="px",
+                default=4.0,
+                exclusive_minimum=0,
+                maximum=100,
+            ),
+            "aligned_px": Param(
+                "number",
+                "image position of the edge when the card is centred on the slot",
+                unit="px",
+                default=None,
+                nullable=True,
+                minimum=0,
+                maximum=2000,
+            ),
+            "edge": Param(
+                "string",
+                "which extent of the digits' edges aligned_px refers to",
+                default="left",
+                choices=EDGES,
+            ),
+            "max_shift_mm": Param(
+                "number",
+                "largest sideways correction from the tactile estimate (0: none)",
+                unit="mm",
+                default=1.0,
+                minimum=0,
+                maximum=10,
+            ),
+            "image_sign": Param(
+                "integer",
+                "+1: a tool move along +x moves the imprint to smaller image x",
+                default=1,
+                choices=(-1, 1),
+            ),
+            "clearance_mm": Param(
+                "number",
+                "the slot's play either side, for the report",
+                unit="mm",
+                default=1.0,
+                minimum=0,
+                maximum=20,
+            ),
+        },
+        inputs={
+            "reference": REFERENCE,
+            "side": Port("card.side", "the face at the sensor (detect_card_side)"),
+        },
+    )
+
+    def on_start(self) -> Status | None:
+        missing = need_reference(self)
+        if missing is not None:
+            return missing
+        if self.has("side") and self.read("side") != "digits":
+            return self.fail(
+                "the back of the card faces the sensor: the reader needs the digits this side; flip it first"
+            )
+        self.sense = CardSense(self.robot.tactile, self.read("reference"), self.config)
+        self.slide = self.sense.slide_tracker()
+        self.above = resolve_pose(self.params["pose"], self.config)
+        self.robot.arm.move_linear(
+            self.above, float(self.params["approach_speed_mm_s"]), arm_accel_mm_s2(self.config)
+        )
+        self.phase = "approach"
+        self.offset_mm: float | None = None
+        return None
+
+    def on_running(self) -> Status:
+        if self.phase == "approach":
+            return self._approached()
+        if self.phase == "align":
+            return self._aligned()
+        return self._inserted()
+
+    def _approached(self) -> Status:
+        """Over the slot: the card's offset from the tactile image, then the sideways correction."""
+        p, arm = self.params, self.robot.arm
+        if arm.is_moving():
+            self.feedback_message = "moving over the slot"
+            return Status.RUNNING
+        if distance_mm(arm.tcp_pose(), self.above) > ARRIVED_MM:
+            return self.fail("the arm stopped short of the pose over the slot")
+        image = self.sense.fresh()
+        if image is None:
+            return Status.RUNNING
+        self.slide.start(image)
+        if p["aligned_px"] is not None:
+            edge = self.sense.edge_px(image, p["edge"])
+            if edge is not None:
+                self.offset_mm = (edge - float(p["aligned_px"])) * float(self.robot.tactile.mm_per_px)
+        # The card sits offset_mm along the tool's x from where it should: the arm makes up what is
+        # left of it, at most max_shift_mm (the exploration's half step).
+        shift = slot_correction_mm(self.offset_mm, float(p["max_shift_mm"]), int(p["image_sign"]))
+        # Sideways first, then straight down: a card moving sideways into the slot would catch.
+        self.above = tool_offset(self.above, shift, 0.0, 0.0)
+        arm.move_linear(self.above, float(p["speed_mm_s"]), arm_accel_mm_s2(self.config))
+        self.phase = "align"
+        return Status.RUNNING
+
+    def _aligned(self) -> Status:
+        """Down into the slot once centred over it."""
+        arm = self.robot.arm
+        if arm.is_moving():
+            self.feedback_message = "centring the card over the slot"
+            return Status.RUNNING
+        self.target = self.above._replace(z_mm=self.above.z_mm - float(self.params["depth_mm"]))
+        arm.move_linear(self.target, float(self.params["speed_mm_s"]), arm_accel_mm_s2(self.config))
+        self.phase = "insert"
+        return Status.RUNNING
+
+    def _inserted(self) -> Status:
+        """SUCCESS at depth; FAILURE when the imprint slides (a jam) or the arm stops short."""
+        p, arm = self.params, self.robot.arm
+        image = self.sense.fresh()
+        if image is not None:
+            slide = self.slide.update(image)
+            if slide >= float(p["slide_px"]):
+                arm.stop()
+                return self.fail(self._jam(slide))
+        if arm.is_moving():
+            self.feedback_message = f"inserting: {self.above.z_mm - arm.tcp_pose().z_mm:.1f} mm"
+            return Status.RUNNING
+        if distance_mm(arm.tcp_pose(), self.target) > ARRIVED_MM:
+            return self.fail("the arm stopped short in the slot")
+        self.feedback_message = f"card inserted {p['depth_mm']:.0f} mm into the slot"
+        return Status.SUCCESS
+
+    def _jam(self, slide_px: float) -> str:
+        """Why the card jammed: how deep, how far it slid, and how far off the slot it was."""
+        p = self.params
+        depth = self.above.z_mm - self.robot.arm.tcp_pose().z_mm
+        mm_per_px = float(self.robot.tactile.mm_per_px)
+        off = ""
+        if self.offset_mm is not None:
+            left = abs(self.offset_mm) - float(p["max_shift_mm"])
+            off = (
+                f"; by the tactile image its centre was {abs(self.offset_mm):.1f} mm off the slot's "
+                f"centre, {max(0.0, left):.1f} mm after the arm's correction "
+                f"(clearance +-{p['clearance_mm']:.1f} mm)"
+            )
+        return (f"the card jammed on the slot's edge {depth:.1f} mm down: it slid "
+                f"{slide_px * mm_per_px:.1f} mm in the grasp{off}")
+
+    def on_halted(self) -> None:
+        self.robot.arm.stop()
