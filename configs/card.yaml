@@ -38,7 +38,7 @@ sim:
     card_stiffness_n_per_mm: 200.0 # the card's own stiffness across its thickness, N/mm
     gel_press_mm: 0.15             # how deep a held card's face presses into the gel, mm
 
-# Settings of the card skills (skills/card.py) on this cell.
+# Settings of the card skills (skills/card/) on this cell.
 skills:
   scoop:
     table_z_mm: 0.0                # table plane in the base frame, mm (on hardware: measured once)

@@ -6,6 +6,7 @@
   OSQP), :class:`~bt_gripper.control.condensed_mpc.CondensedMpcSolver`: the LeTac-style form.
 - :func:`~bt_gripper.control.rub.rub_plan`: the rub law, :class:`~bt_gripper.control.rub.RubConfig`.
 - :class:`~bt_gripper.control.contact_plant.ContactPlant`: a reference plant for tests and benches.
+- :mod:`~bt_gripper.control.card`: the card skills' rules (the exploration's 8/4/2 mm steps, ...).
 """
 
 # The modules are imported where they are used (``from bt_gripper.control.mpc_config import

@@ -5,7 +5,8 @@
   (``method: difference``, the default, or ``method: depth`` with a calibration).
 - :class:`~bt_gripper.perception.depth.DepthCalibration`: a sensor's colour-to-slope table, and
   :mod:`~bt_gripper.perception.calibration` which fits it from ball presses.
-- :class:`~bt_gripper.perception.card.CardDetector`: card contact edges and digit presence.
+- :class:`~bt_gripper.perception.card.CardDetector`: card contact edges and digit presence;
+  :class:`~bt_gripper.perception.card.SlideTracker`: how far a held card's imprint slid.
 - :class:`~bt_gripper.perception.config.TactileConfig`: the ``tactile:`` configuration.
 """
 
