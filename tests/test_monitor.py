@@ -248,6 +248,35 @@ def test_state_series_has_the_setpoint_and_target_only_while_the_mpc_runs() -> N
     assert second[9] == pytest.approx(0.1)  # compute time in ms
 
 
+class _Untouchable:
+    """A device the monitor must never call."""
+
+    def __getattr__(self, name: str) -> Any:
+        raise AssertionError(f"the monitor called a device: {name}")
+
+
+def test_the_tap_shows_what_the_robot_observed_and_calls_no_device() -> None:
+    from types import SimpleNamespace
+
+    import numpy as np
+
+    from bt_gripper.monitor.adapter import Robot, RunTap
+    from drivers.base import FingerReading, FingerState, GraspState, GripperState, Observation, TactileFrame
+
+    frame = TactileFrame(np.zeros((4, 4, 3), np.uint8), 0.2, 7)
+    seen = Observation(GripperState(31.5, 0.0, 0.0, GraspState.IDLE, 0.2),
+                       FingerState(FingerReading(3.0, 10.0, 3.0, 10.0, False),
+                                   FingerReading(4.0, -10.0, 4.0, -10.0, False), 0.2), frame)
+    robot = SimpleNamespace(arm=_Untouchable(), gripper=_Untouchable(), fingers=_Untouchable(),
+                            tactile=_Untouchable(), observe=lambda: seen)
+    recorder = SimpleNamespace(event=lambda kind, **fields: None, tick=12, time_s=0.2)
+    runner = SimpleNamespace(tree=SimpleNamespace(iter_nodes=lambda: []), robot=robot, recorder=recorder,
+                             ticks=13, tick_s=[0.001], overruns=0, blackboard=SimpleNamespace(raw=dict))
+    snaps: list[Any] = []
+    RunTap(recorder, [snaps.append]).on_tick(runner)
+    assert snaps[0].robot == Robot(31.5, 3.0, 4.0, 10.0, -10.0) and snaps[0].frame is frame
+
+
 RENAMED_SETPOINT = """\
 name: renamed
 root:

@@ -12,11 +12,15 @@ from drivers import factory, make_robot
 from drivers.base import (
     ConfigFieldError,
     DeviceDisconnectedError,
+    DeviceError,
     Devices,
+    Observation,
     Robot,
     SafetyLimitError,
 )
 from drivers.safety import SafeArm, SafeFingers, SafeGripper
+from drivers.sim.devices import SimFingers, SimGripper
+from drivers.sim.tactile import SimGelSight
 from drivers.sim.world import SimWorld
 
 
@@ -62,6 +66,35 @@ def test_step_advances_the_world_and_faults_reach_listeners(config):
         robot.step(1 / 60)
     assert robot.sim_world.time_s == pytest.approx(0.1)
     assert [e["fault"] for e in events if e["kind"] == "fault"] == ["camera_stall"]
+
+
+def test_observe_gives_what_the_run_read_without_calling_a_device(config, monkeypatch):
+    robot = make_robot(config, now=lambda: 0.0)
+    robot.connect()
+    assert robot.observe() == Observation()
+    robot.step(1 / 60)  # the safety layer watches: a gripper and a finger reading
+    seen = robot.observe()
+    assert seen.gripper is not None and seen.gripper.width_mm == robot.sim_world.gripper.width_mm
+    assert seen.fingers is not None and seen.frame is None  # no one has read a frame yet
+    frame = robot.tactile.latest()
+    reads: list[str] = []
+    for cls, method in ((SimGripper, "state"), (SimFingers, "state"), (SimGelSight, "latest")):
+        original = getattr(cls, method)
+        monkeypatch.setattr(cls, method, lambda self, _read=original: reads.append(self.name) or _read(self))
+    again = robot.observe()
+    assert again.frame is frame and again.gripper is seen.gripper and reads == []
+
+
+def test_a_read_that_raises_leaves_no_reading_to_observe(config):
+    config["faults"] = [{"kind": "finger_serial_timeout", "at_s": 0.05}]
+    robot = make_robot(config, now=lambda: 0.0)
+    robot.connect()
+    robot.step(1 / 60)
+    assert robot.observe().fingers is not None
+    with pytest.raises(DeviceError):
+        for _ in range(6):
+            robot.step(1 / 60)
+    assert robot.observe().fingers is None and robot.observe().gripper is not None
 
 
 def test_failing_listener_does_not_break_commands(config):
