@@ -70,7 +70,7 @@ def make_robot(config: Mapping[str, Any], *, now: Callable[[], float]) -> Robot:
         robot.emit(event)
 
     def observe(device: str, reading: Any) -> None:
-        robot.observed(device, reading)
+        robot.note_reading(device, reading)
 
     latch = SafetyLatch(emit)
     arm, gripper, fingers = guard_devices(devices.arm, devices.gripper, devices.fingers,

@@ -19,8 +19,9 @@ names it), except the commands of :meth:`drivers.base.Robot.safe_stop`, which ru
 :meth:`SafetyLatch.safe_stopping` and are recorded with ``"safe_stop": true``.
 
 Every gripper and finger state and every tactile frame it passes to its caller also goes to the
-``observe`` listener (:meth:`drivers.base.Robot.observed`; None when the read raised), so that
-observers see what the run read without reading a device themselves.
+``observe`` listener (:meth:`drivers.base.Robot.note_reading`; None when the read raised), so
+that observers see what the run read (:meth:`drivers.base.Robot.observe`) without reading a
+device themselves.
 """
 
 from __future__ import annotations

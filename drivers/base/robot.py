@@ -17,7 +17,7 @@ EventListener = Callable[[dict[str, Any]], None]
 
 ReadingListener = Callable[[str, Any], None]
 """Receives ``(device name, reading)`` for each reading the safety layer passes (see
-:meth:`Robot.observed`)."""
+:meth:`Robot.note_reading`)."""
 
 
 @dataclass(frozen=True)
@@ -112,7 +112,7 @@ class Robot:
             except Exception:
                 log.exception("device event listener %r failed on %r", fn, event.get("kind"))
 
-    def observed(self, device: str, reading: Any | None) -> None:
+    def note_reading(self, device: str, reading: Any | None) -> None:
         """Notes ``reading``, just passed to its caller by ``device`` (None: the read raised). The
         safety layer calls it for every gripper and finger state and every tactile frame, its
         own once-per-tick :meth:`watch` reads included."""
