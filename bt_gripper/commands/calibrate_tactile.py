@@ -36,14 +36,9 @@ from bt_gripper.options import renamed
 from bt_gripper.perception.calibration import fit_calibration
 from bt_gripper.perception.config import TactileConfig
 from bt_gripper.perception.reference import Reference
+from bt_gripper.tactile_files import check_size, image_files, read_reference, write_calibration
 
-from ._tactile_io import (
-    check_size,
-    image_files,
-    read_reference,
-    reporting_input_errors,
-    write_calibration,
-)
+from . import reporting_input_errors
 
 EXIT_OK, EXIT_BAD_INPUT = 0, 2
 OPTION_GROUPS = ("config", "seed")  # --seed: of the simulated sensor's noise and presses (--from-sim)

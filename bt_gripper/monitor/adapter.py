@@ -8,15 +8,14 @@ runner or the loader change, only this module needs re-pointing. What it relies 
 - a runner: ``tree``, ``ticks`` (ticks done), ``clock.now()``, ``tick_s`` (compute time of each
   tick), ``overruns``, ``blackboard._storage``, ``request_stop(reason)``, ``robot``, and its
   recorder's ``event(kind, **fields)``, ``tick`` and ``time_s`` (the tick's tree time);
-- a robot: ``gripper.state()``, ``fingers.state()``, ``tactile.latest()``, ``sim_world``.
+- a robot: ``observe()`` (:meth:`drivers.base.Robot.observe`: the newest gripper and finger
+  states and tactile frame the run read, its safety layer's once-per-tick reads included).
 
 Reading must never disturb the run. The tick thread only copies references here (statuses,
-feedback, the blackboard dict, the last tactile frame a skill read); JSON and image work happen
-in the monitor's server process. Device reads are taken from what the skills themselves read (a tap on
-``state()``/``latest()``): a real driver's ``state()`` hands a pending fault to its caller
-once, so a second reader could swallow it, and the simulated camera renders a frame when
-asked, which would change the run. Only in the simulated cell are gripper and fingers read
-directly each tick (side-effect free there).
+feedback, the blackboard dict, the last tactile frame the run read); JSON and image work happen
+in the monitor's server process. The monitor never calls a device: a real driver's ``state()``
+hands a pending fault to its caller once, so a second reader could swallow it, and the
+simulated camera renders a frame when asked, which would change the run.
 """
 
 from __future__ import annotations
@@ -28,11 +27,19 @@ from typing import Any
 
 from py_trees import behaviour
 
+from drivers.base import Observation
+
 from ..engine.context import node_path
 
 # Device events the monitor's log shows; anything else is still kept by the state (defensive).
 TACTILE_PERIOD_S = 0.1  # frames handed to the monitor at most 10 Hz
 NAN = float("nan")
+
+
+SETPOINT_PORT = "setpoint"
+"""A skill that declares this output regulates the contact area to its value (``mpc_grasp``)."""
+AREA_PORT = "contact_area"
+"""... and writes each measured area under this one."""
 
 
 @dataclass
@@ -45,48 +52,42 @@ class NodeInfo:
     depth: int
     parent: str | None
     skill: str | None = None
-    c_desired: float | None = None  # an mpc_grasp's setpoint (None: the config's)
+    setpoint_key: str | None = None  # where its declared setpoint output goes on the blackboard
+    area_key: str | None = None  # where its declared contact-area output goes
     params: dict[str, Any] = field(default_factory=dict)
 
 
-def tree_model(tree: Any, config: dict[str, Any] | None = None) -> list[NodeInfo]:
+def tree_model(tree: Any) -> list[NodeInfo]:
     """The tree's nodes in drawing order, with what the page shows of each."""
-    default_c = float(((config or {}).get("mpc") or {}).get("c_desired_px", 0.0) or 0.0) or None
     out: list[NodeInfo] = []
     for node in tree.iter_nodes():
         path = node_path(node)
-        parent = path.rpartition("/")[0] or None
         spec = dict(getattr(node, "spec", {}) or {})
-        skill = spec.get("skill") if isinstance(spec.get("skill"), str) else None
         kind = str(getattr(node, "kind", "") or type(node).__name__)
-        c_desired = None
-        if skill == "mpc_grasp":
-            value = spec.get("c_desired")
-            c_desired = float(value) if isinstance(value, (int, float)) else default_c
-        params = {k: v for k, v in spec.items() if k not in ("skill", "subtree") and _plain(v)}
-        out.append(NodeInfo(path, str(node.name), kind, path.count("/"), parent, skill, c_desired, params))
+        manifest = getattr(node, "MANIFEST", None)
+        outputs = {port: node.output_key(port) for port in getattr(manifest, "outputs", {})}
+        out.append(_node_info(path, str(node.name), kind, spec, ("skill", "subtree"), outputs))
     return out
 
 
-def tree_model_from_record(resolved: dict[str, Any], config: dict[str, Any] | None = None) -> list[NodeInfo]:
-    """The same from a run record's ``tree.yaml`` (the loader's ``resolved()`` data)."""
-    default_c = float(((config or {}).get("mpc") or {}).get("c_desired_px", 0.0) or 0.0) or None
+def tree_model_from_record(resolved: dict[str, Any]) -> list[NodeInfo]:
+    """The same from a run record's ``tree.yaml`` (the loader's ``resolved()`` data); a skill's
+    outputs are those its manifest declares, under the node's ``out:`` renames."""
+    from bt_gripper.engine.registry import builtin_registry
+
+    registry = builtin_registry()
     out: list[NodeInfo] = []
 
     def walk(node: dict[str, Any], parent: str | None) -> None:
         ((kind, body),) = node.items()
         path = f"{parent}/{body['name']}" if parent else str(body["name"])
-        skill = body.get("skill") if isinstance(body.get("skill"), str) else None
-        c_desired = None
-        if skill == "mpc_grasp":
-            value = body.get("c_desired")
-            c_desired = float(value) if isinstance(value, (int, float)) else default_c
-        params = {
-            k: v
-            for k, v in body.items()
-            if k not in ("name", "skill", "subtree", "child", "children", "condition") and _plain(v)
-        }
-        out.append(NodeInfo(path, str(body["name"]), kind, path.count("/"), parent, skill, c_desired, params))
+        skill = body.get("skill")
+        manifest = registry.manifest(skill) if isinstance(skill, str) else None
+        renamed = body.get("out") if isinstance(body.get("out"), dict) else {}
+        declared = getattr(manifest, "outputs", {})
+        outputs = {port: str(renamed.get(port, p.key)) for port, p in declared.items()}
+        skip = ("name", "skill", "subtree", "child", "children", "condition")
+        out.append(_node_info(path, str(body["name"]), kind, body, skip, outputs))
         for key in ("condition", "child"):
             if isinstance(body.get(key), dict):
                 walk(body[key], path)
@@ -95,6 +96,14 @@ def tree_model_from_record(resolved: dict[str, Any], config: dict[str, Any] | No
 
     walk(resolved["root"], None)
     return out
+
+
+def _node_info(path: str, name: str, kind: str, body: dict[str, Any], skip: tuple[str, ...],
+               outputs: dict[str, str]) -> NodeInfo:
+    skill = body.get("skill") if isinstance(body.get("skill"), str) else None
+    params = {k: v for k, v in body.items() if k not in skip and _plain(v)}
+    return NodeInfo(path, name, kind, path.count("/"), path.rpartition("/")[0] or None, skill,
+                    outputs.get(SETPOINT_PORT), outputs.get(AREA_PORT), params)
 
 
 def _plain(v: Any) -> bool:
@@ -129,7 +138,7 @@ class TickSnapshot:
     blackboard: dict[str, Any]
     events: list[dict[str, Any]]
     robot: Robot
-    frame: Any = None  # the last TactileFrame a skill read, when due (<= 10 Hz)
+    frame: Any = None  # the last TactileFrame the run read, when due (<= 10 Hz)
 
 
 class RunTap:
@@ -145,15 +154,9 @@ class RunTap:
         self._events: list[dict[str, Any]] = []
         self._nodes: list[behaviour.Behaviour] = []
         self._bound: Any = None
-        self._frame: Any = None
         self._frame_sent_t = -1e9
         self._last_frame_number: Any = -1
-        self._gripper_state: Any = None
-        self._fingers_state: Any = None
         self._robot: Any = None
-        self._sim = False
-        self._sim_gripper: Any = None
-        self._sim_fingers: Any = None
         self._unwrap: list[Callable[[], None]] = []
         self._wrap_recorder(recorder)
 
@@ -174,40 +177,10 @@ class RunTap:
         """Start reading ``runner``: its nodes and its robot (once)."""
         self._bound = runner
         self._nodes = list(runner.tree.iter_nodes())
-        robot = getattr(runner, "robot", None)
-        self._robot = robot
-        self._sim = robot is not None and getattr(robot, "sim_world", None) is not None
-        if self._sim:
-            self._sim_gripper = getattr(robot.gripper, "_inner", robot.gripper)
-            self._sim_fingers = getattr(robot.fingers, "_inner", robot.fingers)
-        if robot is not None:
-            self._tap_devices(robot)
-
-    def _tap_devices(self, robot: Any) -> None:
-        """Remember what the skills read from the tactile sensor (and, on real hardware, the
-        gripper and fingers) instead of reading the devices a second time."""
-        tap = self
-
-        def wrap(device: Any, method: str, store: str) -> None:
-            original = getattr(device, method, None)
-            if original is None:
-                return
-
-            def read(*args: Any, **kwargs: Any) -> Any:
-                value = original(*args, **kwargs)
-                setattr(tap, store, value)
-                return value
-
-            setattr(device, method, read)
-            self._unwrap.append(lambda: delattr(device, method))
-
-        wrap(getattr(robot, "tactile", None), "latest", "_frame")
-        if not self._sim:
-            wrap(getattr(robot, "gripper", None), "state", "_gripper_state")
-            wrap(getattr(robot, "fingers", None), "state", "_fingers_state")
+        self._robot = getattr(runner, "robot", None)
 
     def detach(self) -> None:
-        """Undo the taps (the recorder and devices behave as before)."""
+        """Undo the tap (the recorder behaves as before)."""
         for undo in reversed(self._unwrap):
             with contextlib.suppress(AttributeError):
                 undo()
@@ -224,8 +197,9 @@ class RunTap:
         # the tick's own tree time (on a wall clock, now() has moved on by the compute time)
         recorder = runner.recorder
         t = float(recorder.time_s if hasattr(recorder, "time_s") else runner.clock.now())
+        seen = self._observe()
         frame = None
-        f = self._frame
+        f = seen.frame
         if f is not None and t - self._frame_sent_t >= TACTILE_PERIOD_S - 1e-9:
             number = getattr(f, "frame_number", None)
             if number != self._last_frame_number:
@@ -240,7 +214,7 @@ class RunTap:
             feedback=[n.feedback_message for n in nodes],
             blackboard=_storage(runner),
             events=events,
-            robot=self._read_robot(),
+            robot=_readings(seen),
             frame=frame,
         )
         for sink in self.sinks:
@@ -252,32 +226,21 @@ class RunTap:
         self._events.clear()
         return events
 
-    def _read_robot(self) -> Robot:
-        robot = self._robot
-        if robot is None:
-            return Robot()
-        g, f = self._gripper_state, self._fingers_state
-        if self._sim:  # the simulated devices beneath the safety layer: a look, not a device call
-            try:
-                g = self._sim_gripper.state()
-            except Exception:  # a simulated fault: the tree sees it; the monitor shows NaN
-                g = None
-            try:
-                f = self._sim_fingers.state()
-            except Exception:
-                f = None
-        nan = NAN
-        width = float(g.width_mm) if g is not None else nan
-        if f is None:
-            return Robot(width)
-        left, right = f.left, f.right
-        return Robot(
-            width,
-            float(left.extension_mm),
-            float(right.extension_mm),
-            float(left.angle_deg),
-            float(right.angle_deg),
-        )
+    def _observe(self) -> Observation:
+        """The robot's newest readings (:class:`drivers.base.Observation`), or none."""
+        observe = getattr(self._robot, "observe", None)
+        return observe() if observe is not None else Observation()
+
+
+def _readings(seen: Observation) -> Robot:
+    """The plotted numbers of an observation (NaN where a device has no reading)."""
+    g, f = seen.gripper, seen.fingers
+    width = float(g.width_mm) if g is not None else NAN
+    if f is None:
+        return Robot(width)
+    left, right = f.left, f.right
+    return Robot(width, float(left.extension_mm), float(right.extension_mm),
+                 float(left.angle_deg), float(right.angle_deg))
 
 
 def _storage(runner: Any) -> dict[str, Any]:
