@@ -19,10 +19,9 @@ ROOT = Path(__file__).resolve().parent.parent
 PACKAGES = ("bt_gripper", "skills", "drivers")
 MAX_CYCLES = 2
 PENDING = (
-    # Cycles of issue 21's other parts, which remove them: the one node model (part A) and the
-    # composition root (part C). Once all four parts are merged, this tuple is empty.
+    # Cycles of issue 21's part A (the one node model), which removes them. Once it is merged,
+    # this tuple is empty.
     frozenset({"bt_gripper.engine.registry", "bt_gripper.engine.skill", "bt_gripper.engine.spec"}),
-    frozenset({"bt_gripper.app", "bt_gripper.cli"}),
 )
 
 
