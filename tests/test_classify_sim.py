@@ -96,9 +96,9 @@ def test_grasp_frames_are_squeezed_to_the_chosen_area(monkeypatch: pytest.Monkey
 def test_grasp_setpoints_spread_over_the_area_range(monkeypatch: pytest.MonkeyPatch) -> None:
     setpoints: list[float] = []
 
-    def spy(object_name: str, *, config: dict[str, dict[str, float]], **kw: object) -> list[object]:
-        setpoints.append(config["mpc"]["c_desired_px"])
-        return fake_grasp_images(object_name, config=config, **kw)  # type: ignore[arg-type]
+    def spy(object_name: str, *, target_area_px: float, **kw: object) -> list[object]:
+        setpoints.append(target_area_px)
+        return fake_grasp_images(object_name, target_area_px=target_area_px, **kw)  # type: ignore[arg-type]
 
     monkeypatch.setattr(sim_frames_module, "grasp_images_function", lambda: spy)
     config = {"objects": {"nut": {}}, "mpc": {"c_desired_px": 4000.0}}
@@ -143,10 +143,10 @@ def test_trial_seeds_are_those_of_the_trials_command(fake_sim: dict[str, object]
     assert frames[0].stem == f"t000_{frames[0].seed}"
 
 
-# The options' types and ranges (--trials -1, --jobs 0, --area guess, ...) are the parser's:
+# The options' types and ranges (--n -1, --jobs 0, --area guess, ...) are the parser's:
 # tests/test_hostile_tactile.py runs them through main.py.
 @pytest.mark.parametrize(("kw", "says"), [
-    ({"seeds": "none", "trials": 0}, "--seeds: error: --seeds none and --trials 0: no simulated frames"),
+    ({"seeds": "none", "trials": 0}, "--seeds: error: --seeds none and --n 0: no simulated frames"),
     ({"area_range": "2:1"},
      "--area-range: error: '2:1': expected LO:HI (or one factor) with 0 < LO <= HI <= 10"),
     ({"area_range": "x"}, "--area-range: error: 'x'"),

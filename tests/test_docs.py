@@ -63,7 +63,7 @@ def test_skills_md_is_generated_from_the_node_model_and_current() -> None:
 def test_tree_schema_json_is_generated_from_the_node_model_and_current() -> None:
     committed = (DOCS / "tree.schema.json").read_text(encoding="utf-8")
     assert committed == json.dumps(tree_schema(builtin_registry()), indent=2) + "\n", (
-        "docs/tree.schema.json is stale: python main.py schema --output docs/tree.schema.json"
+        "docs/tree.schema.json is stale: python main.py schema --out docs/tree.schema.json"
     )
 
 
@@ -166,7 +166,7 @@ def test_every_config_key_the_code_reads_is_documented() -> None:
     and the skills' settings are built: each must be in docs/configuration.md."""
     import drivers
     from bt_gripper import fields
-    from bt_gripper.cli import register_config_checks
+    from bt_gripper.compose import register_config_checks
     from drivers.real import build_devices as build_real
 
     register_config_checks()

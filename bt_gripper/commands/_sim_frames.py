@@ -21,12 +21,12 @@ import numpy as np
 from bt_gripper.trials.progress import progress_bar
 
 from ._sim_request import (
-    DEFAULT_C_DESIRED_PX,
     TRIAL_MAX_SECONDS,
     SimDataError,
     SimRequest,
     area_factor_for,
     grains_for,
+    setpoint_px,
 )
 
 
@@ -62,7 +62,8 @@ AreaMeasure = Callable[[np.ndarray, np.ndarray], float]
 
 
 def grasp_images_function() -> GraspImages:
-    """The simulated cell's ``grasp_images(object_name, *, seed, config, grains, count, measure_area)``."""
+    """The simulated cell's ``grasp_images(object_name, *, seed, config, target_area_px, grains, count,
+    measure_area)``."""
     import drivers.sim.objects as package
 
     for info in pkgutil.iter_modules(package.__path__):
@@ -80,8 +81,7 @@ def perception_area(config: dict[str, Any]) -> AreaMeasure:
     """
     from bt_gripper.perception.config import TactileConfig
     from bt_gripper.perception.reference import Reference
-
-    from ._tactile_io import contact_detector
+    from bt_gripper.tactile_files import contact_detector
 
     params = TactileConfig.from_config(config)
     cache: list[tuple[np.ndarray, Any]] = []
@@ -120,15 +120,12 @@ class _Trial:
 
 def _render_grasp(config: dict[str, Any], task: _Grasp) -> list[SimFrame]:
     render = grasp_images_function()
-    if task.area_factor != 1.0:
-        mpc = config.get("mpc")
-        mpc = dict(mpc) if isinstance(mpc, dict) else {}
-        mpc["c_desired_px"] = float(mpc.get("c_desired_px", DEFAULT_C_DESIRED_PX)) * task.area_factor
-        config = {**config, "mpc": mpc}  # grasp_images copies the config before it uses it
+    target_px = setpoint_px(config) * task.area_factor
     extra: dict[str, Any] = {}
     if task.area == "perception":
         extra["measure_area"] = perception_area(config)
-    pairs = render(task.label, seed=task.seed, config=config, grains=task.grains, count=task.count, **extra)
+    pairs = render(task.label, seed=task.seed, config=config, target_area_px=target_px, grains=task.grains,
+                   count=task.count, **extra)
     return [SimFrame(task.label, "grasp", task.seed, k, f, r) for k, (f, r) in enumerate(pairs)]
 
 
@@ -142,24 +139,32 @@ def _capture_registry() -> Any:
     if _REGISTRY:
         return _REGISTRY[0]
     from bt_gripper.engine.registry import Registry, builtin_registry
-    from skills.classify import Classify, reference_image
+    from bt_gripper.engine.skill import Skill
+    from skills.classify import classified_frame
 
-    class CaptureFrame(Classify):
+    builtin = builtin_registry()
+    declared = builtin.manifest("classify")  # the stand-in takes classify's parameters and ports
+
+    class CaptureFrame(Skill):
         """``classify`` for data collection: takes the frame classify would read and ends the run.
 
         Returns FAILURE "frame captured" (so that the tree stops there), or FAILURE without a
         capture when there is no reference on the blackboard.
         """
 
+        MANIFEST = declared
+
         def on_start(self) -> Any:
-            reference = self.read("reference")
-            if reference is None:
+            inputs = classified_frame(self)
+            if inputs is None:
                 return self.fail("no tactile.reference to capture the frame with")
-            frame = self.robot.tactile.latest()
-            _CAPTURED.append((np.array(frame.image), np.array(reference_image(reference))))
+            frame, reference = inputs
+            _CAPTURED.append((np.array(frame.image), np.array(reference)))
             return self.fail("frame captured")
 
-    builtin = builtin_registry()
+        def on_running(self) -> Any:  # pragma: no cover - on_start always finishes
+            return self.status
+
     registry = Registry()
     for name in builtin.names():
         registry.register(CaptureFrame if name == "classify" else builtin.get(name))

@@ -1,4 +1,4 @@
-"""``tactile``: measure contact in saved tactile images, to tune the ``tactile:`` thresholds.
+"""Measure contact in saved tactile images, to tune the thresholds of the config's tactile section.
 
     python main.py tactile --reference REF.png IMG.png [IMG2.png ...]
     python main.py tactile IMG.png ... --reference REF.png [--reference REF2.png] [--save-mask DIR]
@@ -36,16 +36,17 @@ from bt_gripper.errors import ConfigFieldError, InputError
 from bt_gripper.perception.card import CardDetector, CardEdges
 from bt_gripper.perception.config import TactileConfig
 from bt_gripper.perception.contact import ContactMeasurement
+from bt_gripper.tactile_files import check_size, contact_detector, image_files, read_reference
 
-from ._tactile_io import (
-    check_size,
-    contact_detector,
-    image_files,
-    read_reference,
-    reporting_input_errors,
-)
+from . import reporting_input_errors
 
 EXIT_OK, EXIT_BAD_INPUT = 0, 2
+OPTION_GROUPS = ("config",)
+EXIT_CODES = {
+    EXIT_OK: "done",
+    EXIT_BAD_INPUT: "bad input (an unreadable image, sizes that differ, a bad configuration, a mask folder "
+    "that cannot be made)",
+}
 
 
 class _ReferenceAction(argparse.Action):

@@ -97,7 +97,8 @@ class RunHooks:
                 "--monitor", f"the monitor needs starlette, uvicorn and websockets ({INSTALL_HINT})"
             )
         from .guard import LOOPBACK
-        from .process import BindError, ServerProcess, check_address, plain_host
+        from .link import BindError, check_address, plain_host
+        from .process import ServerProcess
         from .state import MonitorData
 
         host = "127.0.0.1" if host is None else plain_host(host)
@@ -105,7 +106,7 @@ class RunHooks:
             check_address(host, port)  # bad options are told in milliseconds, without a process
             self.gate = Gate(speed=speed, start_paused=start_paused)
             data = MonitorData(
-                tree.name, float(tree.rate_hz), tree_model(tree, config), config, start_paused=start_paused
+                tree.name, float(tree.rate_hz), tree_model(tree), config, start_paused=start_paused
             )
             server = ServerProcess(data, host=host, port=port, gate=self.gate)
             url = server.start()
@@ -129,7 +130,7 @@ class RunHooks:
             return
         from bt_gripper.errors import InputError
 
-        from .process import BindError, check_address, plain_host
+        from .link import BindError, check_address, plain_host
 
         host = getattr(args, "monitor_host", None)
         try:

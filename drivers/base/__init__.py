@@ -26,8 +26,9 @@ from .errors import (
     SafetyLimitError,
     StaleSensorError,
 )
+from .faults import FaultReporter
 from .interfaces import Arm, Device, FingerActuators, ParallelGripper, TactileSensor, TactileSensorWrapper
-from .robot import Devices, EventListener, Robot
+from .robot import Devices, EventListener, Observation, ReadingListener, Robot
 from .values import (
     FingerReading,
     FingerState,
@@ -51,6 +52,7 @@ __all__ = [
     "Devices",
     "EmergencyStopError",
     "EventListener",
+    "FaultReporter",
     "FieldReader",
     "FingerActuators",
     "FingerReading",
@@ -59,9 +61,11 @@ __all__ = [
     "GripperLimits",
     "GripperState",
     "ImplausibleReadingError",
+    "Observation",
     "ParallelGripper",
     "Pose",
     "ProtectiveStopError",
+    "ReadingListener",
     "Robot",
     "SafetyLimitError",
     "SafetyState",
