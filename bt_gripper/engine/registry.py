@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import logging
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
 from typing import Any
@@ -44,8 +43,6 @@ from .nodes import (
 )
 from .skill import Skill
 from .spec import Field, Manifest, check_field, check_limit, did_you_mean
-
-log = logging.getLogger(__name__)
 
 ENTRY_POINT_GROUP = "bt_gripper.skills"
 #: kind keys the loader expands itself: a skill by catalogue name, a subtree by name or file
@@ -81,7 +78,7 @@ class Entry:
         ``cls(name=NAME, **parameters)``, as py_trees' own behaviours are written.
         """
         if self.skill and issubclass(self.cls, Skill):
-            return self.cls.build(name, values, [], inputs, outputs)
+            return self.cls(name, params=values, inputs=inputs, outputs=outputs)
         full = {**self.manifest.defaults(), **values, **self.fixed}
         if self.skill:
             return self.cls(name=name, **full)  # type: ignore[no-any-return]
@@ -177,10 +174,6 @@ class Registry:
 
     def skills(self) -> list[Entry]:
         return [self._skills[n] for n in self.names()]
-
-    def entry(self, name: str) -> Entry | None:
-        """The built-in kind or the skill of this name."""
-        return self._builtins.get(name) or self._skills.get(name)
 
     def get(self, name: str) -> type[Any] | None:
         """The class of skill ``name``."""

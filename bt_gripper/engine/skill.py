@@ -24,8 +24,6 @@ from __future__ import annotations
 
 from typing import Any, ClassVar
 
-from py_trees import behaviour
-
 from .nodes.base import INVALID, Leaf, Status, has_refs, ref_keys, resolve_refs
 from .spec import Manifest
 
@@ -63,18 +61,6 @@ class Skill(Leaf):
             port: outputs.get(port, p.key) if outputs else p.key for port, p in m.outputs.items()
         }
         self._started = False
-
-    @classmethod
-    def build(
-        cls,
-        name: str,
-        values: dict[str, Any],
-        children: list[behaviour.Behaviour],
-        inputs: dict[str, str] | None = None,
-        outputs: dict[str, str] | None = None,
-    ) -> behaviour.Behaviour:
-        """The node of this skill with checked parameters and its (remapped) ports."""
-        return cls(name, params=values, inputs=inputs, outputs=outputs)
 
     # -- for subclasses ---------------------------------------------------------------------
     def check_devices(self, robot: Any) -> None:
