@@ -154,7 +154,7 @@ def rub_tree(tmp_path: Path) -> Any:
 
 
 def test_success_is_the_rub_reaching_its_cycles_under_its_output_key(rub_tree: Any) -> None:
-    (rub,) = [n for n in rub_tree.iter_nodes() if getattr(n, "MANIFEST", None) is not None]
+    (rub,) = [n for n in rub_tree.iter_nodes() if getattr(n, "kind", "") == "skill"]
     # Never started (failed before the rub): not held, whatever the tree's result.
     assert not held_through_rub(rub_tree, {"my.count": 3}, succeeded=True)
     rub.params = {"cycles": 3}  # what the node holds once it started
