@@ -5,14 +5,12 @@
 imported here, lazily, so the simulated backend never loads ur_rtde, pyserial or capture code
 (their config sections are light and checked with the rest of the configuration).
 
-:class:`FaultReporter` is the mixin through which the drivers report faults to the Robot's
-listeners.
+The drivers report their faults through :class:`drivers.base.FaultReporter`.
 """
 
 from __future__ import annotations
 
-import logging
-from collections.abc import Callable, Mapping
+from collections.abc import Callable
 from typing import Any
 
 from bt_gripper.sections import Field, Section
@@ -21,27 +19,6 @@ from drivers.gelsight_camera.config import GelSightConfig
 from drivers.maestro.config import MaestroConfig
 from drivers.ur5e.config import UR5eConfig
 from drivers.wsg.config import WsgConfig
-
-log = logging.getLogger(__name__)
-
-
-class FaultReporter:
-    """Mixin of the real drivers: delivers ``{"kind": "fault", ...}`` events to listeners."""
-
-    name: str
-
-    def add_fault_listener(self, listener: EventListener) -> None:
-        """Adds a receiver of this device's fault events (called from driver threads)."""
-        self.__dict__.setdefault("_fault_listeners", []).append(listener)
-
-    def report_fault(self, fault: str, detail: str) -> None:
-        """Sends a fault event to every listener; a failing listener is logged, not raised."""
-        event = {"kind": "fault", "device": self.name, "fault": fault, "detail": detail}
-        for listener in list(self.__dict__.get("_fault_listeners", ())):
-            try:
-                listener(event)
-            except Exception:
-                log.exception("fault listener failed on %r", event)
 
 
 class RealSettings(Section):
@@ -52,12 +29,6 @@ class RealSettings(Section):
     fingers: MaestroConfig = Field(description="two fingers (L12-R + RDS3235 each) on a Pololu "
                                    "Maestro")
     tactile: GelSightConfig = Field(description="GelSight Mini (UVC camera) through OpenCV")
-
-
-def check_config(config: Mapping[str, Any]) -> list[tuple[str, str]]:
-    """Nothing: the ``real:`` section is checked with the whole configuration now (kept for the
-    command line's section registrations, which go away with them)."""
-    return []
 
 
 def build_devices(settings: Any, *, now: Callable[[], float]) -> Devices:

@@ -39,8 +39,8 @@ class ContactReader:
     run's checked ``tactile:`` settings."""
 
     def __init__(self, tactile: Any, reference: np.ndarray, params: TactileConfig) -> None:
-        from bt_gripper.commands._tactile_io import contact_detector
         from bt_gripper.perception.reference import Reference
+        from bt_gripper.tactile_files import contact_detector
 
         ref = Reference(reference_image(reference), 1)
         self.tactile = tactile

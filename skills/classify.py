@@ -9,8 +9,9 @@ from typing import Any
 
 from py_trees import common
 
-from bt_gripper.engine.registry import Manifest, Param, Port, register
+from bt_gripper.engine.registry import register
 from bt_gripper.engine.skill import Skill
+from bt_gripper.engine.spec import Field, Manifest, Port
 
 Status = common.Status
 log = logging.getLogger(__name__)
@@ -88,6 +89,15 @@ def reference_image(value: Any) -> Any:
     return getattr(value, "mean_bgr", value)
 
 
+def classified_frame(skill: Skill) -> tuple[Any, Any] | None:
+    """What ``classify`` compares, read through ``skill``'s ``reference`` input: the newest tactile
+    frame and the reference image; None (and no frame read) when the blackboard has no reference."""
+    reference = skill.read("reference")
+    if reference is None:
+        return None
+    return skill.robot.tactile.latest(), reference_image(reference)
+
+
 @register
 class Classify(Skill):
     """Classifies the grasped object from the latest tactile frame against ``tactile.reference``.
@@ -114,29 +124,29 @@ class Classify(Skill):
         "classify",
         "classifies the grasped object from the tactile image",
         params={
-            "model": Param(
+            "model": Field(
                 "string",
                 "model file: .json (train-classifier) or .onnx with a .onnx.json sidecar; "
                 "relative to the repository root",
                 default=DEFAULT_MODEL_PARAM,
             ),
-            "min_confidence": Param(
+            "min_confidence": Field(
                 "number", "least probability of the label for SUCCESS", default=0.0, minimum=0, maximum=1
             ),
-            "save_dir": Param(
+            "save_dir": Field(
                 "string",
                 "if set, save each classified frame and its reference into this data folder "
                 "(relative to the repository root)",
                 default="",
             ),
-            "save_label": Param(
+            "save_label": Field(
                 "string", "label folder for save_dir (default: the predicted label)", default=""
             ),
         },
         inputs={"reference": Port("tactile.reference", "no-contact frame (capture_reference)")},
         settings={
-            "model_roots": Param("list", "more folders models may be read from", default=[]),
-            "save_roots": Param("list", "more folders frames may be saved into", default=[]),
+            "model_roots": Field("list", "more folders models may be read from", default=[]),
+            "save_roots": Field("list", "more folders frames may be saved into", default=[]),
         },
         outputs={
             "label": Port("classification.label", "the object's label"),
@@ -166,14 +176,13 @@ class Classify(Skill):
             model = load_cached(path)
         except ModelError as exc:
             return self.fail(f"cannot load the classifier model: {exc}")
-        reference = self.read("reference")
-        if reference is None:
+        inputs = classified_frame(self)
+        if inputs is None:
             return self.fail(
                 f"no no-contact reference on the blackboard ({self.input_key('reference')}): "
                 f"run capture_reference before classify"
             )
-        reference = reference_image(reference)
-        frame = self.robot.tactile.latest()
+        frame, reference = inputs
         try:
             prediction = model.classify(frame.image, reference)
         except NoContactError as exc:

@@ -7,8 +7,9 @@ from typing import Any
 
 from py_trees import common
 
-from bt_gripper.engine.registry import Manifest, Param, Port, register
+from bt_gripper.engine.registry import register
 from bt_gripper.engine.skill import Skill
+from bt_gripper.engine.spec import Field, Manifest, Port
 
 from ._motion import FRAME_SETTINGS, FrameWait
 from ._tactile import ContactReader
@@ -26,6 +27,8 @@ class MpcGrasp(Skill):
     MPC in between), the measured width, one MPC step, and its goal sent to the WSG. The grasp
     is stable once the areas of the last ``settle_s`` average within ``tolerance`` (relative) of
     ``c_desired``; then ``grasp.width_mm`` (p_stable, the mean width over that time) is written.
+    The setpoint it regulates to (``c_desired``, else ``mpc.c_desired_px``) is written at the start
+    as ``grasp.c_desired``, each measured area as ``grasp.contact_area``.
 
     Frames are screened first (:meth:`TactileMpc.plausible`): an area the gel cannot show (the
     whole frame, or a jump faster than ``mpc.plausibility.max_rate_px_s``) is ignored and
@@ -43,7 +46,7 @@ class MpcGrasp(Skill):
         "tactile MPC closes until the contact area holds at c_desired; with hold: true keeps regulating "
         "(RUNNING) until halted",
         params={
-            "c_desired": Param(
+            "c_desired": Field(
                 "number",
                 "contact-area setpoint (null: mpc.c_desired_px)",
                 unit="px",
@@ -51,39 +54,42 @@ class MpcGrasp(Skill):
                 exclusive_minimum=0,
                 nullable=True,
             ),
-            "tolerance": Param(
+            "tolerance": Field(
                 "number",
                 "relative band around c_desired that counts as reached",
                 default=0.05,
                 exclusive_minimum=0,
                 maximum=0.5,
             ),
-            "settle_s": Param(
+            "settle_s": Field(
                 "number", "time the area must stay in the band", unit="s", default=0.3, minimum=0, maximum=10
             ),
-            "hold": Param("boolean", "keep regulating (RUNNING) after the grasp is stable", default=False),
-            "min_width_mm": Param(
+            "hold": Field("boolean", "keep regulating (RUNNING) after the grasp is stable", default=False),
+            "min_width_mm": Field(
                 "number",
                 "closing this far without contact fails",
                 unit="mm",
                 default=2.0,
                 minimum=0,
                 maximum=68,
+                limit="gripper.width_mm",
             ),
-            "contact_px": Param("number", "area that counts as contact", unit="px", default=300, minimum=1),
-            "approach_speed_mm_s": Param(
+            "contact_px": Field("number", "area that counts as contact", unit="px", default=300, minimum=1),
+            "approach_speed_mm_s": Field(
                 "number",
                 "closing speed before the first contact",
                 unit="mm/s",
                 default=6.0,
                 exclusive_minimum=0,
                 maximum=100,
+                limit="gripper.max_speed_mm_s",
             ),
         },
         inputs={"reference": Port("tactile.reference", "no-contact reference image (capture_reference)")},
         outputs={
             "width": Port("grasp.width_mm", "gripper width when the grasp became stable (p_stable)"),
             "contact_area": Port("grasp.contact_area", "latest measured contact area in px"),
+            "setpoint": Port("grasp.c_desired", "the contact-area setpoint it regulates to, in px"),
         },
         shared_settings=FRAME_SETTINGS,
     )
@@ -111,6 +117,7 @@ class MpcGrasp(Skill):
         if self.params["c_desired"] is not None:
             cfg = cfg.model_copy(update={"c_desired_px": float(self.params["c_desired"])})
         self.c_desired = cfg.c_desired_px
+        self.write("setpoint", self.c_desired)
         self.mpc = TactileMpc(cfg)
         self.contact = ContactReader(self.robot.tactile, self.read("reference"), self.settings.tactile)
         self.window: deque[tuple[float, int, float]] = deque()  # (t, area, width) of the last settle_s

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import copy
 import re
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -19,6 +20,14 @@ def default_config() -> dict[str, Any]:
     if not _DEFAULT:
         _DEFAULT.append(load_config().data)
     return copy.deepcopy(_DEFAULT[0])
+
+
+def checked(config: Mapping[str, Any]) -> Any:
+    """A whole plain config mapping checked as a run checks it (``bt_gripper.settings``), the
+    settings a backend is built from; ConfigFieldError at the first bad key."""
+    from bt_gripper.settings import settings_model
+
+    return settings_model().parse(config)
 
 
 def empty_cell_config() -> dict[str, Any]:

@@ -352,7 +352,8 @@ def test_shipped_model_knows_the_ten_objects_from_held_out_grasps() -> None:
     from drivers.sim.objects.grasp_dataset import grasp_images
 
     model = load_model(DEFAULT_MODEL)
-    config = load_config().data
+    cfg = load_config()
+    config = cfg.data
     assert sorted(model.class_names) == sorted(config["objects"])
     assert model.training.get("data") == "simulated cell"
     assert model.training.get("seeds") == "0:100"  # the seeds below are held out
@@ -361,8 +362,9 @@ def test_shipped_model_knows_the_ten_objects_from_held_out_grasps() -> None:
     wrong = []
     for name in model.class_names:
         for seed in (5000, 5001):
-            (frame, reference), = grasp_images(name, seed=seed, config=config, grains=0, count=1,
-                                               measure_area=measure)
+            (frame, reference), = grasp_images(name, seed=seed, settings=cfg.settings,
+                                               target_area_px=config["mpc"]["c_desired_px"], grains=0,
+                                               count=1, measure_area=measure)
             p = model.classify(frame, reference)
             if p.label != name:
                 wrong.append(f"{name} seed {seed} as {p.label} ({p.confidence:.2f})")
@@ -419,10 +421,11 @@ def test_matplotlib_is_imported_only_to_draw() -> None:
 # --------------------------------------------------------------------------- simulated data source
 
 
-def fake_grasp_images(object_name: str, *, seed: int, config: dict[str, object], grains: int = 0,
-                      count: int = 1, measure_area: object = None) -> list[tuple[np.ndarray, np.ndarray]]:
+def fake_grasp_images(object_name: str, *, seed: int, config: dict[str, object],
+                      target_area_px: float = 5500.0, grains: int = 0, count: int = 1,
+                      measure_area: object = None) -> list[tuple[np.ndarray, np.ndarray]]:
     """Stands in for the simulated cell's grasp_images (same signature)."""
-    assert "objects" in config
+    assert "objects" in config and target_area_px > 0
     pairs = [synth_pair(object_name, seed * 31 + k) for k in range(count)]
     if measure_area is not None:  # what the squeeze would be set by: a press measures > 0 px
         assert callable(measure_area) and all(measure_area(f, r) > 0 for f, r in pairs)
@@ -452,7 +455,7 @@ def test_render_dataset_writes_a_folder_that_scan_reads(fake_sim: dict[str, obje
 
 @pytest.mark.parametrize(("kw", "says"), [
     ({"objects": "nut,pebble"},
-     "--objects: error: unknown object 'pebble'; known: dimpled_ball, nut, small_ball"),
+     "--object: error: unknown object 'pebble'; known: dimpled_ball, nut, small_ball"),
     ({"seeds": "5:5"}, "--seeds: error: '5:5': expected 0 <= START < STOP"),
     ({"seeds": "a:b"}, "expected START:STOP with integers"),
     ({"area_range": "nan"}, "--area-range: error: 'nan': expected LO:HI"),
@@ -494,7 +497,7 @@ def test_the_command_line_runs_evaluate_classifier(trained_model: Path, held_out
     from bt_gripper.cli import main
 
     status = main(["evaluate-classifier", "--data", str(held_out_dir), "--model", str(trained_model),
-                   "--out-dir", str(tmp_path)])
+                   "--out", str(tmp_path)])
     assert status == 0
     assert "accuracy" in capsys.readouterr().out
     assert (tmp_path / "confusion.png").is_file()

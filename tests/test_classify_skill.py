@@ -62,7 +62,7 @@ def dry_run(model: str, *, width_mm: float = 14.5, extra: str = "", out: str = "
     cfg = load_config(None, [], {"sim.scene": [{"type": "sphere", "radius_mm": 8.0}], "sim.object": None,
                                  "skills.classify.model_roots": allowed,
                                  "skills.classify.save_roots": allowed})
-    robot = make_robot(cfg.data, now=lambda: 0.0)
+    robot = make_robot(cfg.settings, now=lambda: 0.0)
     robot.connect()
     text = textwrap.dedent(f"""\
         name: classify_test
@@ -182,13 +182,13 @@ def test_importing_the_skill_loads_no_heavy_library() -> None:
 def test_model_and_save_dir_are_confined_to_their_folders(model_path: Path, param: str,
                                                           value: str) -> None:
     cfg = load_config(None, [], {"sim.scene": [{"type": "sphere", "radius_mm": 8.0}],
-                                 "sim.object": None}).data
-    robot = make_robot(cfg, now=lambda: 0.0)
+                                 "sim.object": None})
+    robot = make_robot(cfg.settings, now=lambda: 0.0)
     robot.connect()
     model = DEFAULT_MODEL_PARAM if param == "save_dir" else value
     extra = f', save_dir: "{value}"' if param == "save_dir" else ""
     text = f'name: t\nroot:\n  skill: classify\n  with: {{model: "{model}"{extra}}}\n'
-    run = DryRun.from_text(text, config=cfg, robot=robot)
+    run = DryRun.from_text(text, config=cfg.data, robot=robot)
     run.runner.setup()
     run.bb.set("tactile.reference", np.zeros((240, 320, 3), np.float32))
     result = run.run(max_ticks=3)

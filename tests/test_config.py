@@ -165,7 +165,6 @@ def tree(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> str:
 @pytest.mark.parametrize(("argv", "says"), [
     (["--set", "sim.gripper.lag=0.05"], "sim.gripper.lag: unknown key (did you mean 'lag_s'?)"),
     (["--set", "limits.arm.max_sped_mm_s=100"], "limits.arm.max_sped_mm_s: unknown key (did you mean"),
-    (["--object", "bogus"], "--object: error: sim.object: unknown object 'bogus'"),
 ])
 def test_validate_and_run_refuse_sim_and_limits_typos_before_running(
     tree: str, capsys: pytest.CaptureFixture[str], argv: list[str], says: str
@@ -175,6 +174,14 @@ def test_validate_and_run_refuse_sim_and_limits_typos_before_running(
     assert main(["--tree", tree, "--no-record", *argv]) == 2
     captured = capsys.readouterr()
     assert says in captured.err and "running" not in captured.out
+
+
+def test_a_run_refuses_an_unknown_object_before_running(tree: str, capsys: pytest.CaptureFixture[str]
+                                                         ) -> None:
+    assert main(["--tree", tree, "--no-record", "--object", "bogus"]) == 2
+    captured = capsys.readouterr()
+    assert "--object: error: sim.object: unknown object 'bogus'" in captured.err
+    assert "running" not in captured.out
 
 
 # -- one default per key ----------------------------------------------------------------------------------
@@ -226,8 +233,7 @@ def test_a_run_checks_its_config_once_and_reads_the_depth_table_once(monkeypatch
     """The singulation tree starts mpc_grasp three times (grasp, hold while lifting, hold while
     rubbing): none of them checks a config section again or reads the calibration again."""
     import bt_gripper.engine.config as config_module
-    from bt_gripper import inputs
-    from bt_gripper.commands import _tactile_io
+    from bt_gripper import inputs, tactile_files
     from bt_gripper.control.mpc_config import MpcConfig
     from bt_gripper.perception.config import TactileConfig
     from bt_gripper.sections import Section
@@ -244,7 +250,7 @@ def test_a_run_checks_its_config_once_and_reads_the_depth_table_once(monkeypatch
             return _original(*args, **kwargs)
 
         monkeypatch.setattr(owner, name, counted)
-    monkeypatch.setattr(_tactile_io, "_READ", {})  # as in a new process
+    monkeypatch.setattr(tactile_files, "_READ", {})  # as in a new process
     argv = ["--tree", "singulation.yaml", "--no-record", "--set", "tactile.contact.method=depth",
             "--set", "tactile.contact.calibration=sim"]
     assert main(argv) == 0

@@ -7,7 +7,7 @@ from typing import Any
 
 import numpy as np
 import pytest
-from _configs import empty_cell_config
+from _configs import checked, empty_cell_config
 
 from drivers import make_robot
 from drivers.base import (
@@ -20,7 +20,6 @@ from drivers.base import (
     SafetyState,
     StaleSensorError,
 )
-from drivers.factory import RobotSettings
 from drivers.sim import build_devices
 from drivers.sim.faults import FAULT_KINDS, parse_fault_arg
 
@@ -40,8 +39,8 @@ class Session:
 
     def __init__(self, config: dict[str, Any]) -> None:
         self.t_s = 0.0
-        make_robot(config, now=lambda: self.t_s)  # validates the config as a run would
-        d = build_devices(RobotSettings.of(config), now=lambda: self.t_s)
+        make_robot(checked(config), now=lambda: self.t_s)  # validates the config as a run would
+        d = build_devices(checked(config), now=lambda: self.t_s)
         camera = getattr(d.tactile, "camera", d.tactile)  # without the frame-health guard
         self.robot = Robot(d.arm, d.gripper, d.fingers, camera, step=d.step,
                            sim_world=d.sim_world)
@@ -117,7 +116,7 @@ def test_unknown_kind_error_lists_every_known_kind():
 def test_bad_fault_config_names_the_key(config, faults, key):
     config["faults"] = faults
     with pytest.raises(ConfigFieldError) as info:
-        make_robot(config, now=lambda: 0.0)
+        make_robot(checked(config), now=lambda: 0.0)
     assert info.value.key == key
 
 

@@ -17,7 +17,7 @@ import pytest
 
 from bt_gripper.engine.loader import TreeLoader
 from bt_gripper.engine.records import Recorder
-from bt_gripper.engine.registry import SkillRegistry
+from bt_gripper.engine.registry import Registry
 from bt_gripper.engine.runner import Runner
 from bt_gripper.monitor import PausableWallClock, RunHooks, server_available
 from bt_gripper.monitor.control import Gate
@@ -35,7 +35,7 @@ def _until(predicate: Any, timeout_s: float = 30.0) -> None:  # a bound for fail
 
 
 def _runner(text: str = WAIT_TREE) -> Runner:
-    tree = TreeLoader(SkillRegistry(), {}).load_text(text)
+    tree = TreeLoader(Registry(), {}).load_text(text)
     return Runner(tree, recorder=Recorder())
 
 
@@ -169,7 +169,7 @@ def test_state_logs_faults_refusals_halts_and_the_end() -> None:
 
     nodes = [
         NodeInfo("r", "r", "sequence", 0, None),
-        NodeInfo("r/g", "g", "skill", 1, "r", "mpc_grasp", 5000.0),
+        NodeInfo("r/g", "g", "skill", 1, "r", "mpc_grasp", "grasp.c_desired", "grasp.contact_area"),
     ]
     state = RunState(nodes)
     state.apply_events(
@@ -215,7 +215,7 @@ def test_state_logs_faults_refusals_halts_and_the_end() -> None:
 def test_state_series_has_the_setpoint_and_target_only_while_the_mpc_runs() -> None:
     from bt_gripper.monitor.adapter import NodeInfo, Robot, TickSnapshot
 
-    nodes = [NodeInfo("g", "g", "skill", 0, None, "mpc_grasp", 5000.0)]
+    nodes = [NodeInfo("g", "g", "skill", 0, None, "mpc_grasp", "grasp.c_desired", "grasp.contact_area")]
     state = RunState(nodes)
 
     def snap(tick: int, status: str, events: list[dict[str, Any]]) -> TickSnapshot:
@@ -228,6 +228,7 @@ def test_state_series_has_the_setpoint_and_target_only_while_the_mpc_runs() -> N
             "RUNNING",
             [
                 {"kind": "status", "node": "g", "old": "INVALID", "new": "RUNNING", "tick": 1, "t": DT},
+                {"kind": "bb", "key": "grasp.c_desired", "value": 5000.0, "tick": 1, "t": DT},
                 {"kind": "bb", "key": "grasp.contact_area", "value": 4900, "tick": 1, "t": DT},
                 {
                     "kind": "command",
@@ -245,6 +246,68 @@ def test_state_series_has_the_setpoint_and_target_only_while_the_mpc_runs() -> N
     assert first[3] == 30.0
     assert second[1] == 4900 and second[2] == 5000.0 and second[3] == 30.0 and second[4] == 28.5
     assert second[9] == pytest.approx(0.1)  # compute time in ms
+
+
+class _Untouchable:
+    """A device the monitor must never call."""
+
+    def __getattr__(self, name: str) -> Any:
+        raise AssertionError(f"the monitor called a device: {name}")
+
+
+def test_the_tap_shows_what_the_robot_observed_and_calls_no_device() -> None:
+    from types import SimpleNamespace
+
+    import numpy as np
+
+    from bt_gripper.monitor.adapter import Robot, RunTap
+    from drivers.base import FingerReading, FingerState, GraspState, GripperState, Observation, TactileFrame
+
+    frame = TactileFrame(np.zeros((4, 4, 3), np.uint8), 0.2, 7)
+    seen = Observation(GripperState(31.5, 0.0, 0.0, GraspState.IDLE, 0.2),
+                       FingerState(FingerReading(3.0, 10.0, 3.0, 10.0, False),
+                                   FingerReading(4.0, -10.0, 4.0, -10.0, False), 0.2), frame)
+    robot = SimpleNamespace(arm=_Untouchable(), gripper=_Untouchable(), fingers=_Untouchable(),
+                            tactile=_Untouchable(), observe=lambda: seen)
+    recorder = SimpleNamespace(event=lambda kind, **fields: None, tick=12, time_s=0.2)
+    runner = SimpleNamespace(tree=SimpleNamespace(iter_nodes=lambda: []), robot=robot, recorder=recorder,
+                             ticks=13, tick_s=[0.001], overruns=0, blackboard=SimpleNamespace(raw=dict))
+    snaps: list[Any] = []
+    RunTap(recorder, [snaps.append]).on_tick(runner)
+    assert snaps[0].robot == Robot(31.5, 3.0, 4.0, 10.0, -10.0) and snaps[0].frame is frame
+
+
+RENAMED_SETPOINT = """\
+name: renamed
+root:
+  sequence:
+    children:
+      - skill: capture_reference
+      - skill: mpc_grasp
+        name: g
+        with: {c_desired: 4200}
+        out: {setpoint: mine.target}
+"""
+
+
+def test_the_setpoint_is_read_under_the_key_the_skills_manifest_declares(tmp_path: Path) -> None:
+    from bt_gripper.engine.registry import builtin_registry
+    from bt_gripper.monitor.adapter import Robot, TickSnapshot, tree_model, tree_model_from_record
+
+    (tmp_path / "t.yaml").write_text(RENAMED_SETPOINT, encoding="utf-8")
+    tree = TreeLoader(builtin_registry(), {"mpc": {"c_desired_px": 5500}}).load(str(tmp_path / "t.yaml"))
+    live, recorded = tree_model(tree), tree_model_from_record(tree.resolved())
+    for nodes in (live, recorded):
+        keys = {n.name: (n.setpoint_key, n.area_key) for n in nodes}
+        assert keys["g"] == ("mine.target", "grasp.contact_area")
+        assert keys["capture_reference"] == (None, None)  # declares no setpoint: not plotted
+    state = RunState(recorded)
+    path = next(n.path for n in recorded if n.name == "g")
+    running = {"kind": "status", "node": path, "old": "INVALID", "new": "RUNNING", "tick": 1, "t": DT}
+    written = [{"kind": "bb", "key": k, "value": v, "tick": 1, "t": DT}
+               for k, v in (("grasp.c_desired", 9999.0), ("mine.target", 4200.0))]
+    state.apply(TickSnapshot(1, DT, 1e-4, 0, None, None, None, [running, *written], Robot()))  # type: ignore[arg-type]
+    assert state.series[-1][2] == 4200.0  # what the node wrote, not another key, nor the config's
 
 
 @pytest.mark.skipif(not server_available(), reason="needs the monitor extra: pip install -e '.[monitor]'")

@@ -23,12 +23,13 @@ import pytest
 
 from bt_gripper.engine.loader import TreeLoader
 from bt_gripper.engine.records import Recorder
-from bt_gripper.engine.registry import SkillRegistry
+from bt_gripper.engine.registry import Registry
 from bt_gripper.engine.runner import Runner
 from bt_gripper.monitor import RunHooks, server_available
 from bt_gripper.monitor import process as proc_mod
 from bt_gripper.monitor.adapter import NodeInfo, Robot, TickSnapshot
-from bt_gripper.monitor.process import Handover, encode, receive
+from bt_gripper.monitor.link import encode, receive
+from bt_gripper.monitor.process import Handover
 
 ROOT = Path(__file__).resolve().parent.parent
 DT = 1.0 / 60.0
@@ -179,7 +180,7 @@ def test_the_server_folds_batches_into_the_page_state(tmp_path: Path) -> None:
 
 
 def _runner(text: str = WAIT_TREE) -> Runner:
-    tree = TreeLoader(SkillRegistry(), {}).load_text(text)
+    tree = TreeLoader(Registry(), {}).load_text(text)
     return Runner(tree, recorder=Recorder())
 
 
@@ -335,7 +336,8 @@ def test_a_server_that_cannot_listen_says_so_through_the_pipe_and_prints_nothing
     # the run checks the address first; here the port is taken after that check (a race): the
     # server process itself finds it busy, reports it and ends with status 2, in silence
     from bt_gripper.monitor.control import Gate
-    from bt_gripper.monitor.process import BindError, ServerProcess
+    from bt_gripper.monitor.link import BindError
+    from bt_gripper.monitor.process import ServerProcess
     from bt_gripper.monitor.state import MonitorData
 
     with socket.socket() as busy:
@@ -465,12 +467,12 @@ CRASH = """
 import os, sys
 from bt_gripper.engine.loader import TreeLoader
 from bt_gripper.engine.records import Recorder
-from bt_gripper.engine.registry import SkillRegistry
+from bt_gripper.engine.registry import Registry
 from bt_gripper.engine.runner import Runner
 from bt_gripper.monitor import RunHooks
 
 if __name__ == "__main__":  # the server is spawned: it imports this module (as __mp_main__)
-    tree = TreeLoader(SkillRegistry(), {}).load_text("name: w\\nroot:\\n  wait: {seconds: 1000}\\n")
+    tree = TreeLoader(Registry(), {}).load_text("name: w\\nroot:\\n  wait: {seconds: 1000}\\n")
     runner = Runner(tree, recorder=Recorder())
     hooks = RunHooks(runner.recorder, None, {}, tree, monitor_port=0, speed=None)
     print("server", hooks.server.process.pid, flush=True)

@@ -11,7 +11,7 @@ from typing import Any
 
 import pytest
 import yaml
-from _configs import empty_cell_config
+from _configs import checked, empty_cell_config
 
 from bt_gripper.cli import main
 from drivers import make_robot
@@ -74,7 +74,7 @@ def test_sim_protective_stop_mid_move_ends_the_run_and_blocks_the_fallback(
 
 def test_latch_refuses_every_device_but_lets_the_safe_stop_through(config: dict[str, Any]) -> None:
     t = {"s": 0.0}
-    robot = make_robot(config, now=lambda: t["s"])
+    robot = make_robot(checked(config), now=lambda: t["s"])
     events: list[dict[str, Any]] = []
     robot.add_listener(events.append)
     robot.connect()
@@ -101,7 +101,7 @@ def test_latch_refuses_every_device_but_lets_the_safe_stop_through(config: dict[
 
 def test_a_device_fault_latches_for_the_other_devices(config: dict[str, Any]) -> None:
     config["faults"] = [{"kind": "gripper_link_drop", "at_s": 0.05}]
-    robot = make_robot(config, now=lambda: 0.1)
+    robot = make_robot(checked(config), now=lambda: 0.1)
     robot.connect()
     robot.step(1 / 60)
     robot.step(1 / 60)

@@ -15,12 +15,12 @@ import pytest
 from _configs import loopback_hardware
 
 from bt_gripper.cli import main
-from bt_gripper.commands._tactile_io import SIM_CALIBRATION, read_calibration
 from bt_gripper.engine.config import load_config
 from bt_gripper.errors import InputError
 from bt_gripper.perception.config import ContactParams
 from bt_gripper.perception.contact import ContactDetector
 from bt_gripper.perception.reference import Reference
+from bt_gripper.tactile_files import SIM_CALIBRATION, read_calibration
 from drivers.sim import contact as shapes
 from drivers.sim.ball_presses import ball_presses
 from drivers.sim.gelsight import GelSightRenderer, GelSightSimConfig
@@ -113,7 +113,7 @@ def test_a_sim_run_with_the_mini_table_exits_2_before_it_starts(capsys):
 
 @pytest.mark.parametrize(("argv", "error"), [
     (["--from-sim", "--reference", "bg.png"], "--from-sim renders its own frames"),
-    (["--from-sim", "--presses", "2"], "argument --presses: expected a number >= 3, got '2'"),
+    (["--from-sim", "--n", "2"], "argument --n: expected a number >= 3, got '2'"),
     ([], "--reference is needed (or --from-sim)"),
 ])
 def test_calibrate_tactile_source_options_are_checked(tmp_path, capsys, argv, error):
@@ -129,7 +129,7 @@ def test_calibrate_tactile_source_options_are_checked(tmp_path, capsys, argv, er
 
 def test_from_sim_fits_at_the_scale_the_simulated_sensor_renders_at(tmp_path, capsys):
     out = tmp_path / "fine.npz"
-    argv = ["calibrate-tactile", "--from-sim", "--presses", "12", "--diameter-mm", "6.31",
+    argv = ["calibrate-tactile", "--from-sim", "--n", "12", "--diameter-mm", "6.31",
             "--out", str(out), "--set", "sim.tactile.mm_per_px=0.05"]
     assert main(argv) == 0
     assert "0.05 mm/px" in capsys.readouterr().out

@@ -7,17 +7,21 @@ import types
 from typing import Any
 
 import pytest
-from _configs import empty_cell_config
+from _configs import checked, empty_cell_config
 
 from drivers import factory, make_robot
 from drivers.base import (
     ConfigFieldError,
     DeviceDisconnectedError,
+    DeviceError,
     Devices,
+    Observation,
     Robot,
     SafetyLimitError,
 )
 from drivers.safety import SafeArm, SafeFingers, SafeGripper
+from drivers.sim.devices import SimFingers, SimGripper
+from drivers.sim.tactile import SimGelSight
 from drivers.sim.world import SimWorld
 
 
@@ -36,7 +40,7 @@ def registry():
 
 
 def test_sim_backend_builds_a_guarded_robot(config):
-    robot = make_robot(config, now=lambda: 0.0)
+    robot = make_robot(checked(config), now=lambda: 0.0)
     assert isinstance(robot, Robot)
     assert isinstance(robot.arm, SafeArm)
     assert isinstance(robot.gripper, SafeGripper)
@@ -47,7 +51,7 @@ def test_sim_backend_builds_a_guarded_robot(config):
 
 
 def test_refused_command_never_reaches_the_sim(config):
-    robot = make_robot(config, now=lambda: 0.0)
+    robot = make_robot(checked(config), now=lambda: 0.0)
     robot.connect()
     events: list[dict[str, Any]] = []
     robot.add_listener(events.append)
@@ -61,7 +65,7 @@ def test_refused_command_never_reaches_the_sim(config):
 
 def test_step_advances_the_world_and_faults_reach_listeners(config):
     config["faults"] = [{"kind": "camera_stall", "at_s": 0.05}]
-    robot = make_robot(config, now=lambda: 0.0)
+    robot = make_robot(checked(config), now=lambda: 0.0)
     events: list[dict[str, Any]] = []
     robot.add_listener(events.append)
     robot.connect()
@@ -71,8 +75,37 @@ def test_step_advances_the_world_and_faults_reach_listeners(config):
     assert [e["fault"] for e in events if e["kind"] == "fault"] == ["camera_stall"]
 
 
+def test_observe_gives_what_the_run_read_without_calling_a_device(config, monkeypatch):
+    robot = make_robot(checked(config), now=lambda: 0.0)
+    robot.connect()
+    assert robot.observe() == Observation()
+    robot.step(1 / 60)  # the safety layer watches: a gripper and a finger reading
+    seen = robot.observe()
+    assert seen.gripper is not None and seen.gripper.width_mm == robot.sim_world.gripper.width_mm
+    assert seen.fingers is not None and seen.frame is None  # no one has read a frame yet
+    frame = robot.tactile.latest()
+    reads: list[str] = []
+    for cls, method in ((SimGripper, "state"), (SimFingers, "state"), (SimGelSight, "latest")):
+        original = getattr(cls, method)
+        monkeypatch.setattr(cls, method, lambda self, _read=original: reads.append(self.name) or _read(self))
+    again = robot.observe()
+    assert again.frame is frame and again.gripper is seen.gripper and reads == []
+
+
+def test_a_read_that_raises_leaves_no_reading_to_observe(config):
+    config["faults"] = [{"kind": "finger_serial_timeout", "at_s": 0.05}]
+    robot = make_robot(checked(config), now=lambda: 0.0)
+    robot.connect()
+    robot.step(1 / 60)
+    assert robot.observe().fingers is not None
+    with pytest.raises(DeviceError):
+        for _ in range(6):
+            robot.step(1 / 60)
+    assert robot.observe().fingers is None and robot.observe().gripper is not None
+
+
 def test_failing_listener_does_not_break_commands(config):
-    robot = make_robot(config, now=lambda: 0.0)
+    robot = make_robot(checked(config), now=lambda: 0.0)
     robot.connect()
     seen: list[str] = []
 
@@ -93,7 +126,7 @@ def test_failing_listener_does_not_break_commands(config):
 def test_bad_backend_is_a_config_error(config, backend, says):
     config["backend"] = backend
     with pytest.raises(ConfigFieldError) as info:
-        make_robot(config, now=lambda: 0.0)
+        make_robot(checked(config), now=lambda: 0.0)
     assert info.value.key == "backend"
     assert says in info.value.message
 
@@ -102,7 +135,7 @@ def test_missing_backend_module_gives_a_clear_error(config, registry):
     registry._BACKENDS["ghost"] = "drivers.ghost_backend_that_does_not_exist"
     config["backend"] = "ghost"
     with pytest.raises(ConfigFieldError) as info:
-        make_robot(config, now=lambda: 0.0)
+        make_robot(checked(config), now=lambda: 0.0)
     assert info.value.key == "backend"
     assert "not available" in info.value.message
     assert "drivers.ghost_backend_that_does_not_exist" in info.value.message
@@ -125,7 +158,7 @@ def test_backend_is_imported_only_when_chosen(config, registry, monkeypatch):
     def clock() -> float:
         return 1.5
 
-    robot = make_robot(config, now=clock)
+    robot = make_robot(checked(config), now=clock)
     assert calls == [clock]
     assert isinstance(robot.gripper, SafeGripper)
 
@@ -133,12 +166,12 @@ def test_backend_is_imported_only_when_chosen(config, registry, monkeypatch):
 def test_bad_pose_in_config_is_reported_before_building(config):
     config["poses"]["home"] = [0.0, 0.0, 300.0, 180.0, 0.0]
     with pytest.raises(ConfigFieldError) as info:
-        make_robot(config, now=lambda: 0.0)
+        make_robot(checked(config), now=lambda: 0.0)
     assert info.value.key == "poses.home"
 
 
 def test_connect_rolls_back_when_a_device_fails(config, monkeypatch):
-    robot = make_robot(config, now=lambda: 0.0)
+    robot = make_robot(checked(config), now=lambda: 0.0)
     world = robot.sim_world
     closed: list[str] = []
     for device in robot.devices:
@@ -163,7 +196,7 @@ def test_connect_rolls_back_when_a_device_fails(config, monkeypatch):
 
 
 def test_safe_stop_stops_everything_and_never_raises(config):
-    robot = make_robot(config, now=lambda: 0.0)
+    robot = make_robot(checked(config), now=lambda: 0.0)
     robot.connect()
     home = robot.arm.tcp_pose()
     robot.arm.move_linear(home._replace(z_mm=100.0), 100.0, 500.0)

@@ -10,10 +10,9 @@ from typing import Any
 import cv2
 import numpy as np
 import pytest
-from _configs import empty_cell_config
+from _configs import checked, empty_cell_config
 
 from drivers import make_robot
-from drivers.factory import RobotSettings
 from drivers.sim import build_devices, contact
 from drivers.sim.gelsight import GelSightRenderer, GelSightSimConfig
 
@@ -177,7 +176,7 @@ def test_markers_are_dark_dots_only_when_enabled():
 
 
 def _devices(config: dict[str, Any]):
-    devices = build_devices(RobotSettings.of(config), now=lambda: 0.0)
+    devices = build_devices(checked(config), now=lambda: 0.0)
     for d in (devices.arm, devices.gripper, devices.fingers, devices.tactile):
         d.connect()
     return devices, devices.sim_world
@@ -243,7 +242,7 @@ def test_frames_are_rendered_only_when_read(config):
 def test_contact_area_grows_as_the_gripper_closes_on_a_sphere(config):
     config["sim"]["scene"] = [{"type": "sphere", "radius_mm": 8.0}]
     config["sim"]["tactile"]["dark_frames"] = 0
-    robot = make_robot(config, now=lambda: 0.0)
+    robot = make_robot(checked(config), now=lambda: 0.0)
     robot.connect()
     reference = robot.tactile.latest().image  # open gripper: no contact
     robot.step(0.5)

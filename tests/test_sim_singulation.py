@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 import pytest
+from _configs import checked
 
 from bt_gripper.engine.config import load_config
 from bt_gripper.errors import InputError
@@ -22,7 +23,6 @@ from bt_gripper.perception.contact import ContactDetector
 from bt_gripper.perception.reference import Reference
 from drivers import make_robot
 from drivers.base import ConfigFieldError, Pose
-from drivers.factory import RobotSettings
 from drivers.sim.objects import geometry as geo
 from drivers.sim.objects.grasp_dataset import grasp_images
 from drivers.sim.objects.singulation import BuriedObject
@@ -44,13 +44,19 @@ def base_config() -> dict[str, Any]:
     return full_config()
 
 
+@pytest.fixture(scope="module")
+def base_settings() -> Any:
+    """The checked settings of :func:`base_config`."""
+    return load_config().settings
+
+
 class Cell:
     """A simulated cell driven by scripted commands on a virtual 60 Hz clock."""
 
     def __init__(self, obj: str, seed: int = 0) -> None:
         self.config = full_config(**{"seed": seed, "sim.object": obj})
         self.t_s = 0.0
-        self.robot = make_robot(self.config, now=lambda: self.t_s)
+        self.robot = make_robot(checked(self.config), now=lambda: self.t_s)
         self.robot.connect()
         self.world: SimWorld = self.robot.sim_world
         found = [o for o in self.world.objects if isinstance(o, BuriedObject)]
@@ -138,7 +144,7 @@ class Cell:
 
 
 def test_catalogue_has_the_ten_objects_of_table_i(base_config):
-    objects = RobotSettings.of(base_config).objects
+    objects = checked(base_config).objects
     assert set(objects) == set(TABLE_I)
     golf = objects["golf_ball"]
     assert golf.size_mm == (41.0, 41.0, 41.0) and golf.shape == "sphere"
@@ -161,10 +167,10 @@ def test_default_object_is_a_sphere_and_media_match_the_bin(base_config):
     assert base_config["sim"]["object"] == "pla_ball_1"
     lines = (ROOT / "configs" / "default.yaml").read_text().splitlines()
     assert "objects.yaml" in next(line for line in lines if line.startswith("include:"))
-    world = SimWorld.from_config(base_config)
+    world = SimWorld.from_config(checked(base_config))
     (obj,) = world.objects
     assert obj.spec.shape == "sphere"
-    assert RobotSettings.of(base_config).media.surface_z_mm == pytest.approx(world.cell.rice_surface_z_mm)
+    assert checked(base_config).media.surface_z_mm == pytest.approx(world.cell.rice_surface_z_mm)
 
 
 @pytest.mark.parametrize(("sets", "key"), [
@@ -185,7 +191,7 @@ def test_bad_catalogue_or_media_value_names_the_key(sets, key):
 
 
 def test_scene_types_still_resolve_next_to_the_catalogue():
-    world = SimWorld.from_config(load_config(None, ["sim.object=sphere"]).data)
+    world = SimWorld.from_config(load_config(None, ["sim.object=sphere"]).settings)
     (ball,) = world.objects
     assert not isinstance(ball, BuriedObject) and ball.grip_width_mm == 16.0
 
@@ -203,7 +209,7 @@ def test_unknown_object_lists_the_catalogue():
 def test_object_is_buried_below_above_bin_with_seeded_jitter(base_config):
     positions = []
     for seed in range(6):
-        world = SimWorld.from_config({**base_config, "seed": seed})
+        world = SimWorld.from_config(checked({**base_config, "seed": seed}))
         (obj,) = world.objects
         x, y, z = obj.position_mm
         above = base_config["poses"]["above_bin"]
@@ -211,18 +217,18 @@ def test_object_is_buried_below_above_bin_with_seeded_jitter(base_config):
         assert z == pytest.approx(32.0 - 12.0, abs=1.0)
         positions.append((x, y, z))
     assert len(set(positions)) == 6
-    again = SimWorld.from_config({**base_config, "seed": 3}).objects[0].position_mm
+    again = SimWorld.from_config(checked({**base_config, "seed": 3})).objects[0].position_mm
     assert tuple(again) == positions[3]
 
 
 def test_golf_ball_rests_on_the_bin_floor(base_config):
-    world = SimWorld.from_config({**base_config, "sim": {**base_config["sim"],
-                                                         "object": "golf_ball"}})
+    golf = {**base_config, "sim": {**base_config["sim"], "object": "golf_ball"}}
+    world = SimWorld.from_config(checked(golf))
     assert world.objects[0].position_mm[2] == pytest.approx(2.0 + 20.5)
 
 
 def test_none_leaves_the_bin_empty(base_config):
-    world = SimWorld.from_config({**base_config, "sim": {**base_config["sim"], "object": "none"}})
+    world = SimWorld.from_config(checked({**base_config, "sim": {**base_config["sim"], "object": "none"}}))
     assert world.objects == []
 
 
@@ -507,8 +513,8 @@ def test_same_seed_gives_the_same_trial():
 # --------------------------------------------------------------------------- data sets
 
 
-def test_grasp_images_are_labelled_pairs_near_c_desired(base_config):
-    pairs = grasp_images("pla_ball_1", seed=1, config=base_config, count=2)
+def test_grasp_images_are_labelled_pairs_near_c_desired(base_settings):
+    pairs = grasp_images("pla_ball_1", seed=1, settings=base_settings, target_area_px=5500.0, count=2)
     assert len(pairs) == 2
     for frame, reference in pairs:
         assert frame.shape == (240, 320, 3) and frame.dtype == np.uint8
@@ -517,23 +523,34 @@ def test_grasp_images_are_labelled_pairs_near_c_desired(base_config):
                                    mm_per_px=0.0634)
         assert detector.measure(frame).area_px == pytest.approx(5500, rel=0.15)
     assert not np.array_equal(pairs[0][0], pairs[1][0])  # another roll and offset
-    again = grasp_images("pla_ball_1", seed=1, config=base_config, count=2)
+    again = grasp_images("pla_ball_1", seed=1, settings=base_settings, target_area_px=5500.0, count=2)
     assert all(np.array_equal(a[0], b[0]) for a, b in zip(pairs, again, strict=True))
 
 
-def test_grasp_images_with_grains_and_a_measured_area(base_config):
+def test_grasp_images_take_their_target_as_an_argument_not_from_the_controller(base_settings):
+    """The simulator knows no controller setting: the MPC's section is not read."""
+    elsewhere = base_settings.model_copy(update={"mpc": None})
+    (frame, _), = grasp_images("pla_ball_1", seed=1, settings=elsewhere, target_area_px=5500.0)
+    (same, _), = grasp_images("pla_ball_1", seed=1, settings=base_settings, target_area_px=5500.0)
+    (smaller, _), = grasp_images("pla_ball_1", seed=1, settings=base_settings, target_area_px=2500.0)
+    assert np.array_equal(frame, same) and not np.array_equal(frame, smaller)
+    with pytest.raises(ValueError, match="target_area_px"):
+        grasp_images("pla_ball_1", seed=1, settings=base_settings, target_area_px=float("nan"))
+
+
+def test_grasp_images_with_grains_and_a_measured_area(base_settings):
     def measured(frame: np.ndarray, reference: np.ndarray) -> float:
         detector = ContactDetector(Reference.from_frames([reference]), ContactParams(),
                                    mm_per_px=0.0634)
         return float(detector.measure(frame).area_px)
 
-    (clean, ref), = grasp_images("peanut", seed=2, config=base_config)
-    (grainy, _), = grasp_images("peanut", seed=2, config=base_config, grains=4,
+    (clean, ref), = grasp_images("peanut", seed=2, settings=base_settings, target_area_px=5500.0)
+    (grainy, _), = grasp_images("peanut", seed=2, settings=base_settings, target_area_px=5500.0, grains=4,
                                 measure_area=measured)
     assert not np.array_equal(clean, grainy)
     assert measured(grainy, ref) == pytest.approx(5500, rel=0.1)
     with pytest.raises(ConfigFieldError):
-        grasp_images("teapot", seed=0, config=base_config)
+        grasp_images("teapot", seed=0, settings=base_settings, target_area_px=5500.0)
 
 
 def test_closed_fingers_arriving_at_the_object_do_not_grip_it():

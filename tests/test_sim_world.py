@@ -7,7 +7,7 @@ from typing import Any
 
 import numpy as np
 import pytest
-from _configs import empty_cell_config
+from _configs import checked, empty_cell_config
 
 from bt_gripper.sections import Field, Number
 from drivers.base import (
@@ -18,10 +18,10 @@ from drivers.base import (
     ProtectiveStopError,
     SafetyState,
 )
-from drivers.factory import RobotSettings
 from drivers.sim import build_devices
 from drivers.sim.kinematics import ur5e_tcp_pose
-from drivers.sim.scene import SceneItem, SceneObject, object_types, register_object_type
+from drivers.sim.scene import SceneObject
+from drivers.sim.scene_types import SceneItem, object_types, register_object_type
 from drivers.sim.world import SimWorld
 
 
@@ -32,7 +32,7 @@ def config() -> dict[str, Any]:
 
 
 def make(config: dict[str, Any]):
-    devices = build_devices(RobotSettings.of(config), now=lambda: 0.0)
+    devices = build_devices(checked(config), now=lambda: 0.0)
     for d in (devices.arm, devices.gripper, devices.fingers, devices.tactile):
         d.connect()
     return devices, devices.sim_world
@@ -125,7 +125,7 @@ def test_wsg_stops_on_a_squeezed_sphere_at_its_force_limit(config):
 
 
 def test_gripper_refuses_calls_before_connect(config):
-    devices = build_devices(RobotSettings.of(config), now=lambda: 0.0)
+    devices = build_devices(checked(config), now=lambda: 0.0)
     with pytest.raises(DeviceDisconnectedError) as info:
         devices.gripper.move(10.0, 10.0)
     assert info.value.device == "gripper"
@@ -322,14 +322,14 @@ def test_bad_sim_config_names_the_key(config, path, value, key):
         node = node[part]
     node[path[-1]] = value
     with pytest.raises(ConfigFieldError) as info:
-        build_devices(RobotSettings.of(config), now=lambda: 0.0)
+        build_devices(checked(config), now=lambda: 0.0)
     assert info.value.key == key
 
 
 def test_unknown_scene_type_lists_the_known_types(config):
     config["sim"]["scene"] = [{"type": "teapot"}]
     with pytest.raises(ConfigFieldError) as info:
-        build_devices(RobotSettings.of(config), now=lambda: 0.0)
+        build_devices(checked(config), now=lambda: 0.0)
     assert {"sphere", "ellipsoid", "box"} <= set(object_types())
     assert "sphere" in info.value.message
 

@@ -159,7 +159,7 @@ def rub_tree(tmp_path: Path) -> Any:
 
 
 def test_success_is_the_rub_reaching_its_cycles_under_its_output_key(rub_tree: Any) -> None:
-    (rub,) = [n for n in rub_tree.iter_nodes() if getattr(n, "MANIFEST", None) is not None]
+    (rub,) = [n for n in rub_tree.iter_nodes() if getattr(n, "kind", "") == "skill"]
     # Never started (failed before the rub): not held, whatever the tree's result.
     assert not held_through_rub(rub_tree, {"my.count": 3}, succeeded=True)
     rub.params = {"cycles": 3}  # what the node holds once it started
@@ -269,7 +269,8 @@ def test_ctrl_c_during_a_sequential_trial_stops_the_series(
 # -- the command and its report ----------------------------------------------------------------
 def test_trials_command_writes_the_table_i_report(cell: Path, capsys: pytest.CaptureFixture[str]) -> None:
     args = ["trials", "--tree", "fake.yaml", "--config", "cfg.yaml", "--n", str(N), "--jobs", "1"]
-    assert main([*args, "--object", "all", "--out", "rep"]) == 0
+    # Three of the shipped catalogue's ten (cfg.yaml layers over it), named out of Table I order.
+    assert main([*args, "--object", ",".join(OBJECTS), "--out", "rep"]) == 0
     out = cell / "rep"
     captured = capsys.readouterr()
     assert "4/6 trials held the object" in captured.out  # no progress bar into a pipe
@@ -334,7 +335,7 @@ def test_bad_input_exits_2(cell: Path, capsys: pytest.CaptureFixture[str]) -> No
 
 def test_records_failed_keeps_the_run_record_of_failed_trials_only(cell: Path) -> None:
     args = ["trials", "--tree", "fake.yaml", "--config", "cfg.yaml", "--n", "1", "--jobs", "1"]
-    assert main([*args, "--object", "almond,golf_ball", "--out", "rec", "--records", "failed"]) == 0
+    assert main([*args, "--object", "almond,golf_ball", "--out", "rec", "--record", "failed"]) == 0
     (kept,) = (cell / "rec" / "records" / "fake_singulation").iterdir()
     assert kept.name == "almond-000"
     events = [json.loads(line) for line in (kept / "events.jsonl").read_text().splitlines()]

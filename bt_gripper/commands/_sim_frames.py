@@ -7,6 +7,7 @@ results in a fixed order (see :mod:`._classifier_data` for what the two kinds of
 from __future__ import annotations
 
 import copy
+import functools
 import importlib
 import pkgutil
 import signal
@@ -26,6 +27,7 @@ from ._sim_request import (
     SimRequest,
     area_factor_for,
     grains_for,
+    setpoint_px,
 )
 
 
@@ -61,15 +63,25 @@ AreaMeasure = Callable[[np.ndarray, np.ndarray], float]
 
 
 def grasp_images_function() -> GraspImages:
-    """The simulated cell's ``grasp_images(object_name, *, seed, config, grains, count, measure_area)``."""
+    """The simulated cell's ``grasp_images``, called with a command's plain config:
+    ``render(object_name, *, seed, config, target_area_px, grains, count, measure_area)`` (the
+    simulator takes the config's checked settings: checked again here, in about a millisecond,
+    as a worker process holds a copy of the config)."""
     import drivers.sim.objects as package
 
     for info in pkgutil.iter_modules(package.__path__):
         module = importlib.import_module(f"{package.__name__}.{info.name}")
         fn = getattr(module, "grasp_images", None)
         if callable(fn):
-            return fn
+            return functools.partial(_with_settings, fn)
     raise SimDataError("drivers.sim.objects", "the simulated cell has no grasp_images()")
+
+
+def _with_settings(fn: GraspImages, object_name: str, *, config: dict[str, Any], **kwargs: Any
+                   ) -> list[tuple[np.ndarray, np.ndarray]]:
+    from bt_gripper.engine.config import settings_of
+
+    return fn(object_name, settings=settings_of(config), **kwargs)
 
 
 def perception_area(config: dict[str, Any]) -> AreaMeasure:
@@ -79,8 +91,7 @@ def perception_area(config: dict[str, Any]) -> AreaMeasure:
     """
     from bt_gripper.perception.config import TactileConfig
     from bt_gripper.perception.reference import Reference
-
-    from ._tactile_io import contact_detector
+    from bt_gripper.tactile_files import contact_detector
 
     params = TactileConfig.parse(config.get("tactile"), "tactile")
     cache: list[tuple[np.ndarray, Any]] = []
@@ -119,16 +130,12 @@ class _Trial:
 
 def _render_grasp(config: dict[str, Any], task: _Grasp) -> list[SimFrame]:
     render = grasp_images_function()
-    if task.area_factor != 1.0:
-        from bt_gripper.control.mpc_config import MpcConfig
-
-        mpc = dict(config.get("mpc") or {})
-        mpc["c_desired_px"] = MpcConfig.parse(mpc, "mpc").c_desired_px * task.area_factor
-        config = {**config, "mpc": mpc}  # grasp_images copies the config before it uses it
+    target_px = setpoint_px(config) * task.area_factor
     extra: dict[str, Any] = {}
     if task.area == "perception":
         extra["measure_area"] = perception_area(config)
-    pairs = render(task.label, seed=task.seed, config=config, grains=task.grains, count=task.count, **extra)
+    pairs = render(task.label, seed=task.seed, config=config, target_area_px=target_px, grains=task.grains,
+                   count=task.count, **extra)
     return [SimFrame(task.label, "grasp", task.seed, k, f, r) for k, (f, r) in enumerate(pairs)]
 
 
@@ -141,26 +148,34 @@ def _capture_registry() -> Any:
     """The built-in skills with ``classify`` replaced by a stand-in that captures its frame."""
     if _REGISTRY:
         return _REGISTRY[0]
-    from bt_gripper.engine.registry import SkillRegistry, builtin_registry
-    from skills.classify import Classify, reference_image
+    from bt_gripper.engine.registry import Registry, builtin_registry
+    from bt_gripper.engine.skill import Skill
+    from skills.classify import classified_frame
 
-    class CaptureFrame(Classify):
+    builtin = builtin_registry()
+    declared = builtin.manifest("classify")  # the stand-in takes classify's parameters and ports
+
+    class CaptureFrame(Skill):
         """``classify`` for data collection: takes the frame classify would read and ends the run.
 
         Returns FAILURE "frame captured" (so that the tree stops there), or FAILURE without a
         capture when there is no reference on the blackboard.
         """
 
+        MANIFEST = declared
+
         def on_start(self) -> Any:
-            reference = self.read("reference")
-            if reference is None:
+            inputs = classified_frame(self)
+            if inputs is None:
                 return self.fail("no tactile.reference to capture the frame with")
-            frame = self.robot.tactile.latest()
-            _CAPTURED.append((np.array(frame.image), np.array(reference_image(reference))))
+            frame, reference = inputs
+            _CAPTURED.append((np.array(frame.image), np.array(reference)))
             return self.fail("frame captured")
 
-    builtin = builtin_registry()
-    registry = SkillRegistry()
+        def on_running(self) -> Any:  # pragma: no cover - on_start always finishes
+            return self.status
+
+    registry = Registry()
     for name in builtin.names():
         registry.register(CaptureFrame if name == "classify" else builtin.get(name))
     _REGISTRY.append(registry)

@@ -16,15 +16,13 @@ from __future__ import annotations
 
 import copy
 import importlib
-from collections.abc import Callable, Iterable, Mapping
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from ..errors import Diagnostic, InputError
 from .yamlsrc import Mark, YList, YMap, display_path, parse_file, parse_text, plain
-
-SectionCheck = Callable[[dict[str, Any]], list[tuple[str, str]]]
 
 #: The module that makes the application's typed settings from the sections the layers declare:
 #: ``settings_model()`` (the pydantic model of a whole configuration) and ``file_problems(settings)``
@@ -196,6 +194,7 @@ def load_config(
     paths: Iterable[str | Path] | None = None,
     sets: Iterable[str] = (),
     overrides: dict[str, Any] | None = None,
+    additions: dict[str, list[Any]] | None = None,
 ) -> Config:
     """Read, merge and check the configuration; raises :class:`InputError` with every error.
 
@@ -203,6 +202,8 @@ def load_config(
         paths: config files layered, in order, over ``configs/default.yaml`` (always read first).
         sets: ``KEY=VALUE`` overrides (VALUE is YAML: ``--set rate_hz=30``), applied after them.
         overrides: values set by command-line options (``--seed``), applied after ``sets``.
+        additions: items command-line options add to a list (``--fault``: ``faults``), after
+            the items the files and ``sets`` gave it.
     """
     reader = _Reader()
     for p in [default_config_path(), *(paths or [])]:
@@ -218,6 +219,12 @@ def load_config(
     for key, value in (overrides or {}).items():
         _set_dotted(cfg.data, key, value)
         cfg.marks[key] = Mark(OVERRIDE_OPTIONS.get(key, "the command line"), 0, 0)
+    for key, items in (additions or {}).items():
+        given = cfg.get(key)
+        if items and isinstance(given, list):  # not a list: the check says so, at the file's value
+            _set_dotted(cfg.data, key, [*given, *items])
+            for i in range(len(given), len(given) + len(items)):
+                cfg.marks[f"{key}[{i}]"] = Mark(OVERRIDE_OPTIONS.get(key, "the command line"), 0, 0)
     errors = reader.errors or validate_config(cfg)
     if errors:
         raise InputError(errors)
@@ -232,12 +239,6 @@ def _set_dotted(data: dict[str, Any], key: str, value: Any) -> None:
     for part in parts[:-1]:
         data = data.setdefault(part, {})
     data[parts[-1]] = copy.deepcopy(value)
-
-
-def register_section_check(fn: SectionCheck, sections: Iterable[str] = ()) -> SectionCheck:
-    """Kept for callers of the registrations that the typed settings replaced (every section is
-    checked by its model when the configuration loads): does nothing."""
-    return fn
 
 
 def validate_config(cfg: Config) -> list[Diagnostic]:

@@ -25,7 +25,7 @@ from __future__ import annotations
 from typing import Any, ClassVar
 
 from .nodes.base import INVALID, Leaf, Status, has_refs, ref_keys, resolve_refs
-from .registry import Manifest, check_value
+from .spec import Manifest
 
 
 class Skill(Leaf):
@@ -130,11 +130,7 @@ class Skill(Leaf):
         for pname, raw in self._raw_params.items():
             value = resolve_refs(raw, self.bb)
             if has_refs(raw):
-                why = check_value(
-                    self.MANIFEST.params[pname], value, poses if isinstance(poses, dict) else None
-                )
-                if why:
-                    raise ValueError(f"{self.MANIFEST.name}.{pname}: {why} (read from {raw})")
+                self.MANIFEST.check_at_start(pname, value, poses if isinstance(poses, dict) else None, raw)
             params[pname] = value
         self.params = params
         self.feedback_message = ""

@@ -37,10 +37,8 @@ def build_devices(settings: Any, *, now: Callable[[], float]) -> Devices:
     by ``step``.
     """
     from drivers.frame_health import FrameHealthGuard
-    from drivers.sim.arm import SimArm
     from drivers.sim.config import sim_config
-    from drivers.sim.fingers import SimFingers
-    from drivers.sim.gripper import SimGripper
+    from drivers.sim.devices import SimArm, SimFingers, SimGripper
     from drivers.sim.tactile import SimGelSight
     from drivers.sim.world import SimWorld
 

@@ -30,7 +30,7 @@ from drivers.frame_health import FrameHealthConfig
 from drivers.safety import PoseList, PoseRef
 from drivers.sim.card.config import CardSimConfig
 from drivers.sim.faults import FaultSpec
-from drivers.sim.scene import SceneEntry, SceneItem, object_types, resolve_object, scene_item
+from drivers.sim.scene_types import SceneEntry, SceneItem, object_types, resolve_object, scene_item
 
 if TYPE_CHECKING:
     from drivers.sim.gelsight import GelSightSimConfig
@@ -197,7 +197,7 @@ class SimConfig:
 
 def sim_config(settings: Any) -> SimConfig:
     """The world's configuration from checked settings (``seed``, ``faults``, ``poses``, ``sim``,
-    ``objects``, ``media``: see :class:`drivers.factory.RobotSettings`)."""
+    ``objects``, ``media``: see ``bt_gripper.settings.RobotSettings``)."""
     sim: SimSection = settings.sim
     item = object_item(settings)
     start = sim.arm.start_pose

@@ -17,53 +17,67 @@ not know any of them; each one implements :class:`SceneObject`:
   nothing. Build the map with :mod:`drivers.sim.contact`; maps of several objects are
   combined with ``np.maximum``.
 
-New object types register a factory under a name, with the typed section of their keys (a
-:class:`SceneItem`); the config's ``sim.scene`` list creates them, e.g. ``{type: sphere,
-radius_mm: 8}``, checked with the rest of the configuration when it loads. ``sim.object: NAME``
-adds one more: an object of type NAME with its defaults, or what a registered *resolver* makes
-of NAME from the settings (``register_object_resolver``: e.g. an entry of the object catalogue);
+New object types register with :mod:`drivers.sim.scene_types` (a factory under a name, with
+the typed section of their keys); the config's ``sim.scene`` list creates them, e.g. ``{type:
+sphere, radius_mm: 8}``, checked with the rest of the configuration when it loads.
+``sim.object: NAME`` adds one more: an object of type NAME with its defaults, or what a
+registered *resolver* makes of NAME from the settings (e.g. an entry of the object catalogue);
 ``none`` adds nothing. Modules in the package :mod:`drivers.sim.objects` are imported
-automatically, so a task issue adds a file there and edits nothing else::
-
-    class Pebble(SceneItem):
-        radius_mm: Number = Field(8.0, gt=0, description="its radius, mm")
-
-    @register_object_type("pebble", Pebble)
-    def _make(item: Pebble) -> SceneObject:
-        return PebbleObject(item.radius_mm)
+automatically, so a task issue adds a file there and edits nothing else.
 """
 
 from __future__ import annotations
 
-import importlib
-import pkgutil
 from collections.abc import Callable, Sequence
-from typing import TYPE_CHECKING, Annotated, Any
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
-from pydantic import AfterValidator, WithJsonSchema
 
-from bt_gripper.sections import ConfigFieldError, Field, Section, Text, Words, validate_as
+from drivers.sim.scene_types import SceneItem, factory_of
 
 if TYPE_CHECKING:
-    from drivers.sim.gripper import GripLoad
-    from drivers.sim.world import SimWorld
+    from drivers.sim.arm import ArmModel
+    from drivers.sim.cell import Cell
+    from drivers.sim.config import SimConfig
+    from drivers.sim.fingers import FingerModel
+    from drivers.sim.gripper import GripLoad, WsgModel
 
 GelSource = Callable[[], np.ndarray]
 """Returns an indentation map captured earlier (see :meth:`SceneObject.gel_source`)."""
 
 
+class World(Protocol):
+    """What a scene object may read and call on the world it is in.
 
-class SceneItem(Section):
-    """One scene object as the config writes it: its ``type`` and that type's own keys."""
+    :class:`drivers.sim.world.SimWorld` is the world; the objects know it only as this, so the
+    models below the world never import it.
+    """
 
-    type: Text = Field(description="a registered scene object type")
+    config: SimConfig
+    time_s: float
+    arm: ArmModel
+    gripper: WsgModel
+    fingers: FingerModel
+    cell: Cell
+    sensor_shape: tuple[int, int]
+    mm_per_px: float
+    grip_object: SceneObject | None
 
+    def rng(self, name: str) -> np.random.Generator:
+        """A random stream for ``name``, fixed by the world's seed."""
+        ...
 
-ObjectFactory = Callable[[Any], "SceneObject"]
-"""``factory(item) -> SceneObject`` from the type's checked :class:`SceneItem`."""
-ObjectResolver = Callable[[Any, str], "SceneItem | None"]
-"""``resolver(settings, name)``: the scene item for ``sim.object: name``, or None if not its."""
+    def emit(self, event: dict[str, Any]) -> None:
+        """Sends ``event`` to the world's subscribers."""
+        ...
+
+    def series_load(self, width_mm: float, stiffness_n_per_mm: float) -> GripLoad:
+        """A grip load of an object of ``width_mm`` in series with the gel and the pad."""
+        ...
+
+    def gel_indent_mm(self, obj: SceneObject) -> float:
+        """How deep ``obj`` presses into the gel now."""
+        ...
 
 
 class SceneObject:
@@ -72,99 +86,25 @@ class SceneObject:
 
     name: str = "object"
 
-    def attach(self, world: SimWorld) -> None:
+    def attach(self, world: World) -> None:
         """Called once when the object is added to ``world``."""
 
-    def step(self, world: SimWorld, dt_s: float) -> None:
+    def step(self, world: World, dt_s: float) -> None:
         """Advances the object's own state by ``dt_s`` (after the devices moved)."""
 
-    def grip_load(self, world: SimWorld) -> GripLoad | None:
+    def grip_load(self, world: World) -> GripLoad | None:
         """What the fingers meet if the object is between them, else None."""
         return None
 
-    def gel_source(self, world: SimWorld) -> GelSource | None:
+    def gel_source(self, world: World) -> GelSource | None:
         """A capture of the object's contact with the gel now, or None if it does not touch."""
         return None
 
 
-_TYPES: dict[str, tuple[type[SceneItem], ObjectFactory, bool]] = {}
-_RESOLVERS: list[ObjectResolver] = []
-_plugins_loaded = False
-
-
-def register_object_type(name: str, item: type[SceneItem], *, listed: bool = True
-                         ) -> Callable[[ObjectFactory], ObjectFactory]:
-    """Decorator registering ``factory(item) -> SceneObject`` as scene type ``name``, whose keys
-    ``item`` declares; ``listed=False``: a type only a resolver makes (not in ``sim.scene``)."""
-
-    def deco(factory: ObjectFactory) -> ObjectFactory:
-        if name in _TYPES and _TYPES[name][1] is not factory:
-            raise ValueError(f"scene object type {name!r} is registered twice")
-        _TYPES[name] = (item, factory, listed)
-        return factory
-
-    return deco
-
-
-def register_object_resolver(resolver: ObjectResolver) -> ObjectResolver:
-    """Decorator registering a resolver of ``sim.object`` names (see the module docstring)."""
-    if resolver not in _RESOLVERS:
-        _RESOLVERS.append(resolver)
-    return resolver
-
-
-def resolve_object(settings: Any, name: str) -> SceneItem | None:
-    """The scene item a resolver makes of ``sim.object: name``, or None if none knows it."""
-    _load_plugins()
-    for resolver in _RESOLVERS:
-        item = resolver(settings, name)
-        if item is not None:
-            return item
-    return None
-
-
-def object_types() -> list[str]:
-    """Names of the scene object types a config may list in ``sim.scene``."""
-    _load_plugins()
-    return sorted(name for name, (_, _, listed) in _TYPES.items() if listed)
-
-
-def scene_item(value: Any) -> SceneItem:
-    """A ``sim.scene`` entry as its type's checked item."""
-    _load_plugins()
-    if not isinstance(value, dict) or "type" not in value:
-        raise ValueError(f"expected a mapping with a 'type', got {value!r}")
-    kind = value["type"]
-    entry = _TYPES.get(kind) if isinstance(kind, str) else None
-    if entry is None or not entry[2]:
-        if kind == "buried_object":
-            raise ConfigFieldError("type", "buried_object is created from the objects: catalogue with "
-                                           "sim.object: NAME")
-        raise ConfigFieldError("type", f"unknown scene object type {kind!r}; known types: "
-                                       f"{', '.join(object_types())}")
-    return validate_as(entry[0], value)
-
-
-SceneEntry = Annotated[Any, AfterValidator(scene_item), Words("{type: NAME, ...}"),
-                       WithJsonSchema({"type": "object", "required": ["type"],
-                                       "properties": {"type": {"type": "string"}}})]
-"""A ``sim.scene`` list item: a mapping with a registered ``type`` and that type's keys."""
-
-
-def _load_plugins() -> None:
-    global _plugins_loaded
-    if _plugins_loaded:
-        return
-    _plugins_loaded = True
-    package = importlib.import_module("drivers.sim.objects")
-    for info in pkgutil.iter_modules(package.__path__):
-        importlib.import_module(f"{package.__name__}.{info.name}")
-
-
 def build_object(item: SceneItem) -> SceneObject:
     """Creates one object from its checked item."""
-    _load_plugins()
-    return _TYPES[item.type][1](item)
+    obj: SceneObject = factory_of(item)(item)
+    return obj
 
 
 def build_scene(items: Sequence[SceneItem]) -> list[SceneObject]:

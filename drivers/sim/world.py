@@ -74,12 +74,11 @@ class SimWorld:
             self.card.attach(self)
 
     @classmethod
-    def from_config(cls, config: Any) -> SimWorld:
-        """Builds the world from checked settings or a whole plain config mapping (``seed``,
-        ``poses``, ``faults``, ``sim``, ``objects``, ``media``)."""
-        from drivers.factory import RobotSettings
-
-        return cls(sim_config(RobotSettings.of(config)))
+    def from_config(cls, settings: Any) -> SimWorld:
+        """Builds the world from checked settings (``seed``, ``poses``, ``faults``, ``sim``,
+        ``objects``, ``media``: ``bt_gripper.settings.RobotSettings`` or the whole
+        configuration's)."""
+        return cls(sim_config(settings))
 
     # ------------------------------------------------------------------ services for objects
 

@@ -10,7 +10,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from ..spec import COMPOSITES, DECORATORS, KINDS
+from ..registry import KINDS
 from ..yamlsrc import Mark, YList, YMap
 
 #: node names are printable text of at most this many characters
@@ -34,13 +34,14 @@ def name_problem(name: Any) -> str | None:
 
 
 def peek(y: Any) -> tuple[str | None, Any]:
-    """(kind, explicit name) of a node mapping, without checking it."""
+    """(kind, explicit name) of a node mapping, without checking it: the name beside the kind
+    key, or else the one inside the kind's mapping (every node may carry ``name:``)."""
     if not isinstance(y, dict):
         return None, None
     kinds = [k for k in y if k in KINDS]
     kind = kinds[0] if len(kinds) == 1 else None
     name = y.get("name")
-    if name is None and kind in COMPOSITES + DECORATORS and isinstance(y.get(kind), dict):
+    if name is None and kind is not None and isinstance(y.get(kind), dict):
         name = y[kind].get("name")
     return kind, name
 
@@ -90,8 +91,12 @@ def children_names(items: YList, owner: str, err: Callable[[Mark, str], None]) -
     for i, (y, name) in enumerate(zip(items, names, strict=True)):
         if name in seen:
             mark = items.item_mark(i)
+            kind = peek(y)[0]
+            body = y.get(kind) if isinstance(y, YMap) and kind is not None else None
             if isinstance(y, YMap) and "name" in y:
                 mark = y.value_mark("name")
+            elif isinstance(body, YMap) and "name" in body:  # the name inside the kind's mapping
+                mark = body.value_mark("name")
             err(
                 mark,
                 f"duplicate name '{name}' among the children of '{owner}' "

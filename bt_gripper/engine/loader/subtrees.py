@@ -9,48 +9,74 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any, Protocol
 
 from ..spec import BB_KEY_RE, did_you_mean
 from ..spec import describe_value as show
-from ..yamlsrc import YMap
-from .values import Scope
-
-if TYPE_CHECKING:
-    from .walker import Built, TreeLoader
+from ..yamlsrc import Mark, YMap
+from .dataflow import Built
+from .files import FileReader
+from .values import Scope, ValueResolver
 
 SUBTREE_BODY_KEYS = ("use", "with", "remap", "name")
 
 
-def expand_subtree(
-    loader: TreeLoader, y: YMap, scope: Scope, name: str, path: str, depth: int
-) -> Built | None:
+class Walker(Protocol):
+    """What expanding a subtree needs of the loader (:class:`.walker.TreeLoader`)."""
+
+    files: FileReader
+    values: ValueResolver
+    search_path: list[Path]
+    roots: list[Path]
+    base_dir_for_text: Path
+    extra_blackboard: list[tuple[str, Any]]
+
+    def err(self, mark: Mark, message: str) -> None: ...
+
+    def declared_params(self, owner: YMap, scope: Scope) -> dict[str, Any]: ...
+
+    def initial_blackboard(self, doc: YMap, scope: Scope) -> list[tuple[str, Any]]: ...
+
+    def node(
+        self, y: Any, mark: Mark, scope: Scope, name: str, parent_path: str, depth: int
+    ) -> Built | None: ...
+
+
+def subtree_call(y: dict[str, Any]) -> tuple[Any, Any, Any]:
+    """(use, with, remap) of a ``subtree:`` node: inside its mapping, or ``with``/``remap`` beside."""
+    raw = y["subtree"]
+    if isinstance(raw, dict):
+        return raw.get("use"), raw.get("with", y.get("with")), raw.get("remap", y.get("remap"))
+    return raw, y.get("with"), y.get("remap")
+
+
+def expand_subtree(loader: Walker, y: YMap, scope: Scope, name: str, path: str, depth: int) -> Built | None:
     """Build the subtree a ``subtree:`` node names, as its root node renamed to ``name``."""
     err = loader.err
     raw = y["subtree"]
-    with_: Any = y.get("with")
-    remap: Any = y.get("remap")
+    use, with_, remap = subtree_call(y)
     use_mark = y.value_mark("subtree")
     if isinstance(raw, YMap):
         for key in raw:
             if key not in SUBTREE_BODY_KEYS:
                 err(raw.key_mark(key), f"subtree: unknown key '{key}'{did_you_mean(key, SUBTREE_BODY_KEYS)}")
         if "name" in raw and "name" in y:
-            err(raw.key_mark("name"), "subtree: name given twice")
+            beside = y.key_mark("name")
+            err(
+                raw.key_mark("name"),
+                f"subtree: name given twice, here inside the mapping and beside 'subtree' at line "
+                f"{beside.line}, column {beside.col} (give it once)",
+            )
         for key in ("with", "remap"):
             if key in raw and key in y:
                 err(raw.key_mark(key), f"subtree: '{key}' given twice")
-        use = raw.get("use")
         use_mark = raw.value_mark("use")
-        with_ = raw.get("with", with_)
-        remap = raw.get("remap", remap)
         if "use" not in raw:
             err(y.key_mark("subtree"), "subtree: missing 'use' (a local subtree name or a file)")
             return None
         wmark = raw.value_mark("with") if "with" in raw else y.value_mark("with")
         rmark = raw.value_mark("remap") if "remap" in raw else y.value_mark("remap")
     elif isinstance(raw, str):
-        use = raw
         wmark, rmark = y.value_mark("with"), y.value_mark("remap")
     else:
         err(use_mark, f"subtree: expected a subtree name or file, got {show(raw)}")

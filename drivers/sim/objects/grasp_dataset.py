@@ -9,10 +9,9 @@ classifier commands (``render-dataset``, ``train-classifier --from-sim``) find i
 
 from __future__ import annotations
 
-import copy
 import math
 import zlib
-from collections.abc import Callable, Mapping
+from collections.abc import Callable
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -23,8 +22,8 @@ if TYPE_CHECKING:
     from drivers.sim.objects.singulation import BuriedObject
 
 
-def grasp_images(object_name: str, *, seed: int, config: Mapping[str, Any], grains: int = 0,
-                 count: int = 1,
+def grasp_images(object_name: str, *, seed: int, settings: Any, target_area_px: float,
+                 grains: int = 0, count: int = 1,
                  measure_area: Callable[[np.ndarray, np.ndarray], float] | None = None,
                  ) -> list[tuple[np.ndarray, np.ndarray]]:
     """Tactile frames of ``object_name`` held between the fingers, for a classifier's data set.
@@ -33,16 +32,17 @@ def grasp_images(object_name: str, *, seed: int, config: Mapping[str, Any], grai
     size (240x320 by default). The reference is the mean of 10 no-contact frames, as
     ``capture_reference`` takes it. Each frame shows the object at a seeded random roll, twist
     and offset on the gel, in the orientation friction holds when squeezed, with ``grains``
-    rice grains stuck in the contact, squeezed until its contact area is ``mpc.c_desired_px``
-    (the config's): the true area of the smooth body and the grains by
+    rice grains stuck in the contact, squeezed until its contact area is ``target_area_px``
+    (the caller's choice, e.g. the MPC's setpoint): the true area of the smooth body and the grains by
     default, or, with ``measure_area(frame, reference) -> px`` (e.g. the perception's contact
     area, which the MPC regulates in a trial), the measured area of the rendered frame.
     Rendered by the trial's own path: the held object's gel capture,
-    :meth:`SimWorld.gel_height_mm` and the sensor's renderer with the config's noise.
-    Deterministic in its arguments.
+    :meth:`SimWorld.gel_height_mm` and the sensor's renderer with the config's noise, in the
+    cell the checked ``settings`` describe (``bt_gripper.settings.RobotSettings`` or the whole
+    configuration's). Deterministic in its arguments.
 
     Raises ConfigFieldError for a name that is not in the ``objects:`` catalogue and
-    ValueError for ``count < 1`` or ``grains < 0``.
+    ValueError for ``count < 1``, ``grains < 0`` or a ``target_area_px`` that is not > 0.
     """
     from drivers.sim.gelsight import GelSightRenderer
     from drivers.sim.objects.singulation import BuriedObject
@@ -51,16 +51,15 @@ def grasp_images(object_name: str, *, seed: int, config: Mapping[str, Any], grai
     if count < 1 or grains < 0:
         raise ValueError(f"count must be >= 1 and grains >= 0, got count={count}, "
                          f"grains={grains}")
-    cfg: dict[str, Any] = copy.deepcopy(dict(config))
-    cfg["seed"] = int(seed)
-    cfg["faults"] = []
-    sim = cfg.setdefault("sim", {})
-    sim["scene"] = []
-    sim["object"] = object_name
-    if not isinstance(cfg.get("objects"), Mapping) or object_name not in cfg["objects"]:
+    if not (math.isfinite(target_area_px) and target_area_px > 0):
+        raise ValueError(f"target_area_px must be a finite number > 0, got {target_area_px!r}")
+    if object_name not in settings.objects:
         raise ConfigFieldError("sim.object", f"no object {object_name!r} in the objects: "
                                               f"catalogue")
-    world = SimWorld.from_config(cfg)
+    # The object alone in the cell, seeded, without faults: copies of checked sections (the
+    # values need no checking again).
+    sim = settings.sim.model_copy(update={"scene": [], "object": object_name})
+    world = SimWorld.from_config(settings.model_copy(update={"seed": int(seed), "faults": [], "sim": sim}))
     (obj,) = [o for o in world.objects if isinstance(o, BuriedObject)]
     renderer = GelSightRenderer(world.config.tactile.render, seed=int(seed))
     empty = world.gel_height_mm(())
@@ -68,9 +67,7 @@ def grasp_images(object_name: str, *, seed: int, config: Mapping[str, Any], grai
     for n in range(10):
         ref_acc += renderer.render(empty, frame_number=n)
     reference = np.clip(np.rint(ref_acc / 10.0), 0, 255).astype(np.uint8)
-    target = (cfg.get("mpc") or {}).get("c_desired_px")
-    if isinstance(target, bool) or not isinstance(target, (int, float)) or not target > 0:
-        raise ConfigFieldError("mpc.c_desired_px", f"expected a number > 0, got {target!r}")
+    target = float(target_area_px)
     rng = np.random.default_rng([int(seed), zlib.crc32(object_name.encode()), 0x6A5D])
     out = []
     for k in range(count):
