@@ -282,7 +282,7 @@ def _check_record_dir(value: str) -> None:
 
 def _run_tree(args: argparse.Namespace, cfg: Config) -> int:
     try:
-        tree = tree_loader(cfg.data, command_line=True).load(args.tree)
+        tree = tree_loader(cfg.data, settings=cfg.settings, command_line=True).load(args.tree)
     except (Interrupted, KeyboardInterrupt) as exc:
         name = Path(str(args.tree)).stem or "tree"
         run_dir = _run_dir(args, cfg, name)

@@ -4,8 +4,10 @@ This module parses the arguments and dispatches, nothing else. A run of a tree (
 --tree TREE``, also ``main.py run --tree TREE``) goes to :func:`bt_gripper.app.run_tree`; every
 other command is a module of ``bt_gripper/commands/`` with ``OPTION_GROUPS`` (the shared option
 groups it takes, :mod:`bt_gripper.options`), ``EXIT_CODES``, ``configure_parser(parser)`` and
-``run(args, config) -> int``, imported only when used so that ``validate`` starts fast. The
-configuration comes from the composition root (:mod:`bt_gripper.compose`).
+``run(args, cfg) -> int`` (``cfg`` the checked :class:`~bt_gripper.engine.config.Config`:
+``cfg.settings`` typed, ``cfg.data`` the plain mapping), imported only when used so that
+``validate`` starts fast. The configuration comes from the composition root
+(:mod:`bt_gripper.compose`).
 
 Exit status: 0 success; 1 the tree failed; 2 bad input (tree, config, arguments); 3 a device
 fault or safety stop; 130 interrupted by SIGINT; 143 terminated by SIGTERM.
@@ -69,7 +71,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         cfg = compose.config_from_args(args, cell_object=module is None)
         if module is not None:
-            return int(module.run(args, cfg.data))
+            return int(module.run(args, cfg))
         from .app import run_tree
 
         return run_tree(args, cfg)

@@ -62,20 +62,22 @@ def registry() -> Any:
     return builtin_registry()
 
 
-def tree_loader(config: dict[str, Any], *, command_line: bool = False) -> Any:
-    """A TreeLoader over :func:`registry` and ``config``.
+def tree_loader(config: dict[str, Any], *, settings: Any = None, command_line: bool = False) -> Any:
+    """A TreeLoader over :func:`registry` and ``config``, checking tree values against the
+    safety limits of ``settings`` (default: those :func:`load_config` made of ``config``).
 
     ``command_line``: a tree run or checked from the command line has nobody else to fill its
     blackboard, so a read of a key no earlier node writes is refused, and the warnings of keys
     written in some branches only are printed.
     """
+    from .engine.config import settings_of
     from .engine.loader import TreeLoader
 
+    settings = settings if settings is not None else settings_of(config)
     if not command_line:
-        return TreeLoader(registry(), config)
-    return TreeLoader(
-        registry(), config, strict_dataflow=True, on_warning=lambda w: print(w, file=sys.stderr)
-    )
+        return TreeLoader(registry(), config, settings=settings)
+    return TreeLoader(registry(), config, settings=settings, strict_dataflow=True,
+                      on_warning=lambda w: print(w, file=sys.stderr))
 
 
 # -- the robot and the runner ----------------------------------------------------------------------

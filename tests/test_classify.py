@@ -30,6 +30,7 @@ from bt_gripper.classify.report import confusion_png, evaluate
 from bt_gripper.classify.train import feature_matrix, fit
 from bt_gripper.commands import _sim_frames as sim_frames_module
 from bt_gripper.commands import evaluate_classifier, train_classifier
+from bt_gripper.engine.config import Config, config_of
 from drivers.sim import contact
 from drivers.sim.gelsight import GelSightRenderer
 
@@ -106,7 +107,7 @@ def args(**kw: object) -> argparse.Namespace:
 @pytest.fixture(scope="module")
 def trained_model(train_dir: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
     out = tmp_path_factory.mktemp("model") / "model.json"
-    assert train_classifier.run(args(data=str(train_dir), out=str(out)), {}) == 0
+    assert train_classifier.run(args(data=str(train_dir), out=str(out)), Config({})) == 0
     return out
 
 
@@ -217,7 +218,7 @@ def test_scan_explains_what_is_missing(tmp_path: Path) -> None:
 def test_trained_model_classifies_held_out_frames(trained_model: Path, held_out_dir: Path,
                                                   tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     status = evaluate_classifier.run(args(data=str(held_out_dir), model=str(trained_model),
-                                          out_dir=str(tmp_path), min_accuracy=0.9), {})
+                                          out_dir=str(tmp_path), min_accuracy=0.9), Config({}))
     out = capsys.readouterr().out
     assert status == 0, out
     report = json.loads((tmp_path / "evaluation.json").read_text())
@@ -240,7 +241,7 @@ def test_evaluation_below_min_accuracy_fails(trained_model: Path, tmp_path: Path
         save_sample(data, label, "x", frame, reference)
     runs = tmp_path / "runs"
     status = evaluate_classifier.run(args(data=str(data), model=str(trained_model), min_accuracy=0.9),
-                                     {"records": {"dir": str(runs)}})
+                                     config_of({"records": {"dir": str(runs)}}))
     assert status == 1
     # Default output place: a new run folder, never next to the model.
     assert not list(trained_model.parent.glob("*.confusion.png"))
@@ -254,7 +255,7 @@ def test_evaluation_below_min_accuracy_fails(trained_model: Path, tmp_path: Path
 def test_training_is_deterministic_and_the_file_round_trips(train_dir: Path, trained_model: Path,
                                                             tmp_path: Path) -> None:
     again = tmp_path / "again.json"
-    assert train_classifier.run(args(data=str(train_dir), out=str(again)), {}) == 0
+    assert train_classifier.run(args(data=str(train_dir), out=str(again)), Config({})) == 0
     assert again.read_bytes() == trained_model.read_bytes()
     model = load_model(trained_model)
     assert isinstance(model, FeatureModel)
@@ -335,13 +336,14 @@ def test_training_needs_two_labels_and_a_json_name(tmp_path: Path,
                                                    capsys: pytest.CaptureFixture[str]) -> None:
     frame, reference = synth_pair("nut", 1)
     save_sample(tmp_path / "one", "nut", "a", frame, reference)
-    assert train_classifier.run(args(data=str(tmp_path / "one"), out=str(tmp_path / "m.json")), {}) == 1
+    none = Config({})  # reading a data folder, the command reads no configuration
+    assert train_classifier.run(args(data=str(tmp_path / "one"), out=str(tmp_path / "m.json")), none) == 1
     assert "at least two labels" in capsys.readouterr().err
-    assert train_classifier.run(args(data=str(tmp_path / "one"), out=str(tmp_path / "m.npz")), {}) == 2
-    assert train_classifier.run(args(data=str(tmp_path / "absent"), out=str(tmp_path / "m.json")), {}) == 2
+    assert train_classifier.run(args(data=str(tmp_path / "one"), out=str(tmp_path / "m.npz")), none) == 2
+    assert train_classifier.run(args(data=str(tmp_path / "absent"), out=str(tmp_path / "m.json")), none) == 2
     assert "not a folder" in capsys.readouterr().err
     bad = args(data=str(tmp_path / "one"), out=str(tmp_path / "m.json"), threshold_grey=-2.0)
-    assert train_classifier.run(bad, {}) == 2
+    assert train_classifier.run(bad, Config({})) == 2
     err = capsys.readouterr().err
     assert "--threshold-grey: error: features.threshold_grey: expected > 0, got -2.0" in err
 
@@ -433,13 +435,13 @@ def fake_grasp_images(object_name: str, *, seed: int, config: dict[str, object],
 
 
 @pytest.fixture
-def fake_sim(monkeypatch: pytest.MonkeyPatch) -> dict[str, object]:
+def fake_sim(monkeypatch: pytest.MonkeyPatch) -> Config:
 
     monkeypatch.setattr(sim_frames_module, "grasp_images_function", lambda: fake_grasp_images)
-    return {"objects": {label: {} for label in LABELS}, "mpc": {"c_desired_px": 5500.0}}
+    return Config({"objects": {label: {} for label in LABELS}, "mpc": {"c_desired_px": 5500.0}})
 
 
-def test_render_dataset_writes_a_folder_that_scan_reads(fake_sim: dict[str, object], tmp_path: Path) -> None:
+def test_render_dataset_writes_a_folder_that_scan_reads(fake_sim: Config, tmp_path: Path) -> None:
     from bt_gripper.commands import render_dataset
 
     out = tmp_path / "sim"
@@ -448,7 +450,7 @@ def test_render_dataset_writes_a_folder_that_scan_reads(fake_sim: dict[str, obje
     samples = scan(out)
     assert [s.label for s in samples] == ["nut"] * 6 + ["small_ball"] * 6
     assert samples[0].frame_path.name == "s00003_0.png"
-    frame, reference = fake_grasp_images("nut", seed=3, config=fake_sim)[0]
+    frame, reference = fake_grasp_images("nut", seed=3, config=fake_sim.data)[0]
     assert np.array_equal(read_image(samples[0].frame_path), frame)
     assert np.array_equal(read_image(samples[0].reference_path), reference)
 
@@ -460,7 +462,7 @@ def test_render_dataset_writes_a_folder_that_scan_reads(fake_sim: dict[str, obje
     ({"seeds": "a:b"}, "expected START:STOP with integers"),
     ({"area_range": "nan"}, "--area-range: error: 'nan': expected LO:HI"),
 ])
-def test_simulated_data_options_are_checked(fake_sim: dict[str, object], tmp_path: Path,
+def test_simulated_data_options_are_checked(fake_sim: Config, tmp_path: Path,
                                             capsys: pytest.CaptureFixture[str], kw: dict[str, object],
                                             says: str) -> None:
     from bt_gripper.commands import render_dataset
@@ -469,7 +471,7 @@ def test_simulated_data_options_are_checked(fake_sim: dict[str, object], tmp_pat
     assert says in capsys.readouterr().err
 
 
-def test_train_and_evaluate_from_sim(fake_sim: dict[str, object], tmp_path: Path) -> None:
+def test_train_and_evaluate_from_sim(fake_sim: Config, tmp_path: Path) -> None:
     out = tmp_path / "sim_model.json"
     assert train_classifier.run(args(from_sim=True, out=str(out), seeds="0:8"), fake_sim) == 0
     meta = json.loads(out.read_text())["training"]
@@ -509,7 +511,7 @@ def test_the_command_line_runs_evaluate_classifier(trained_model: Path, held_out
 def test_baseline_trained_on_the_training_folder(trained_model: Path, train_dir: Path, held_out_dir: Path,
                                                   tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     status = evaluate_classifier.run(args(data=str(held_out_dir), model=str(trained_model),
-                                          train=str(train_dir), out_dir=str(tmp_path)), {})
+                                          train=str(train_dir), out_dir=str(tmp_path)), Config({}))
     out = capsys.readouterr().out
     assert status == 0, out
     report = json.loads((tmp_path / "evaluation.json").read_text())

@@ -21,7 +21,7 @@ from bt_gripper.commands import _classifier_data as data
 from bt_gripper.commands import _sim_frames as sim_frames_module
 from bt_gripper.commands import _sim_request as sim_request_module
 from bt_gripper.commands import evaluate_classifier, render_dataset, train_classifier
-from bt_gripper.engine.config import load_config
+from bt_gripper.engine.config import Config, load_config
 from bt_gripper.trials import executor
 from drivers.sim import contact
 from drivers.sim.gelsight import GelSightRenderer
@@ -156,7 +156,7 @@ def test_trial_seeds_are_those_of_the_trials_command(fake_sim: dict[str, object]
 def test_simulated_data_options_are_checked(fake_sim: dict[str, object], tmp_path: Path,
                                             capsys: pytest.CaptureFixture[str], kw: dict[str, object],
                                             says: str) -> None:
-    assert render_dataset.run(args(out=str(tmp_path / "x"), **kw), fake_sim) == 2
+    assert render_dataset.run(args(out=str(tmp_path / "x"), **kw), Config(fake_sim)) == 2
     assert says in capsys.readouterr().err
 
 
@@ -176,7 +176,7 @@ def test_training_records_the_trials_and_those_without_a_frame(fake_sim: dict[st
                                                                capsys: pytest.CaptureFixture[str]) -> None:
     out = tmp_path / "m.json"
     run = args(from_sim=True, out=str(out), seeds="0:6", trials=4, trial_seed=9)
-    assert train_classifier.run(run, fake_sim) == 0
+    assert train_classifier.run(run, Config(fake_sim)) == 0
     meta = json.loads(out.read_text())["training"]
     assert meta["area"] == "perception" and meta["area_range"] == "0.35:1.8"
     assert meta["trials"] == {"tree": "singulation.yaml", "per_object": 4, "series_seed": 9,
@@ -190,9 +190,9 @@ def test_training_records_the_trials_and_those_without_a_frame(fake_sim: dict[st
 def test_evaluation_scores_each_kind_of_frame(fake_sim: dict[str, object], tmp_path: Path,
                                              capsys: pytest.CaptureFixture[str]) -> None:
     model = tmp_path / "m.json"
-    assert train_classifier.run(args(from_sim=True, out=str(model), seeds="0:8"), fake_sim) == 0
+    assert train_classifier.run(args(from_sim=True, out=str(model), seeds="0:8"), Config(fake_sim)) == 0
     status = evaluate_classifier.run(args(from_sim=True, model=str(model), seeds="60:63", trials=4,
-                                          out_dir=str(tmp_path)), fake_sim)
+                                          out_dir=str(tmp_path)), Config(fake_sim))
     assert status == 0
     report = json.loads((tmp_path / "evaluation.json").read_text())
     by_source = report["by_source"]
@@ -210,7 +210,7 @@ def test_render_dataset_names_trial_frames_apart(fake_sim: dict[str, object], tm
     from bt_gripper.classify.dataset import scan
 
     out = tmp_path / "sim"
-    assert render_dataset.run(args(out=str(out), objects="nut", seeds="3:5", trials=2), fake_sim) == 0
+    assert render_dataset.run(args(out=str(out), objects="nut", seeds="3:5", trials=2), Config(fake_sim)) == 0
     names = [s.frame_path.name for s in scan(out)]
     assert names[:2] == ["s00003_0.png", "s00004_0.png"]
     assert len(names) == 3 and names[2].startswith("t000_")

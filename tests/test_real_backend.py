@@ -13,7 +13,7 @@ import yaml
 from _configs import loopback_hardware
 from peers import eventually
 
-from bt_gripper.engine.config import load_config, settings_of
+from bt_gripper.engine.config import config_of, load_config, settings_of
 from bt_gripper.errors import InputError
 from drivers import make_robot
 from drivers.base import GraspState, Pose, SafetyLimitError
@@ -205,7 +205,7 @@ def _args(**overrides: object) -> argparse.Namespace:
 
 def test_check_hardware_reports_every_device_and_moves_nothing(cell, config, capsys):
     from bt_gripper.commands import check_hardware
-    assert check_hardware.run(_args(), config) == 0
+    assert check_hardware.run(_args(), config_of(config)) == 0
     out = capsys.readouterr().out
     for text in ("arm:", "gripper:", "fingers:", "tactile:", "firmware: 4.0.1.2", "WSG32",
                  "device limits: width [0, 68] mm", "estimated", "frame #", "frames/s",
@@ -218,7 +218,7 @@ def test_check_hardware_reports_every_device_and_moves_nothing(cell, config, cap
 
 def test_check_hardware_moves_only_with_move(cell, config, capsys):
     from bt_gripper.commands import check_hardware
-    assert check_hardware.run(_args(move=True), config) == 0
+    assert check_hardware.run(_args(move=True), config_of(config)) == 0
     assert cell.wsg.count(CommandId.MOVE) == 2
     assert [c[0] for c in cell.ur.calls].count("moveL") == 2
     assert cell.maestro.targets[0] == 4000  # back where it started (0 mm)
@@ -228,7 +228,7 @@ def test_check_hardware_moves_only_with_move(cell, config, capsys):
 def test_check_hardware_names_the_failed_device(cell, config, capsys):
     from bt_gripper.commands import check_hardware
     cell.wsg.stop()
-    assert check_hardware.run(_args(), config) == 3
+    assert check_hardware.run(_args(), config_of(config)) == 3
     err = capsys.readouterr().err
     assert "gripper failed" in err and "FAILED: gripper" in err
     assert "arm failed" not in err
@@ -237,13 +237,16 @@ def test_check_hardware_names_the_failed_device(cell, config, capsys):
 def test_check_hardware_runs_on_the_simulated_cell_too(capsys):
     from bt_gripper.commands import check_hardware
     config = yaml.safe_load(DEFAULT.read_text())
-    assert check_hardware.run(_args(move=True), config) == 0
+    assert check_hardware.run(_args(move=True), config_of(config)) == 0
     out = capsys.readouterr().out
     assert "moving to" in out and "all devices answered" in out
 
 
-def test_check_hardware_bad_config_is_exit_2(config, capsys):
-    from bt_gripper.commands import check_hardware
+def test_check_hardware_bad_config_is_exit_2(config, capsys, tmp_path):
+    from bt_gripper.cli import main
+
     config["real"]["gripper"]["port"] = "thousand"
-    assert check_hardware.run(_args(), config) == 2
+    path = tmp_path / "bad.yaml"
+    path.write_text(yaml.safe_dump(config), encoding="utf-8")
+    assert main(["check-hardware", "--config", str(path)]) == 2  # refused as it loads, nothing opened
     assert "real.gripper.port" in capsys.readouterr().err

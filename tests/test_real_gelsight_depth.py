@@ -20,6 +20,7 @@ import pytest
 from gelsight_frames import DATA, DEPTH, MM_PER_PX, ball_radius_mm, read
 
 from bt_gripper.commands import calibrate_tactile
+from bt_gripper.engine.config import load_config
 from bt_gripper.perception.calibration import cap_drop_ratio, contact_circle, find_press
 from bt_gripper.perception.config import ContactParams
 from bt_gripper.perception.contact import ContactDetector
@@ -132,7 +133,7 @@ def test_calibrate_tactile_command_makes_a_usable_table(tmp_path, capsys):
     calibrate_tactile.configure_parser(parser)
     args = parser.parse_args(["--reference", str(SHIPPED / "reference.png"), "--balls", str(SHIPPED),
                               "--pattern", "ball_6.310mm_*", "--diameter-mm", "6.31", "--out", str(out)])
-    assert calibrate_tactile.run(args, {}) == 0
+    assert calibrate_tactile.run(args, load_config()) == 0
     printed = capsys.readouterr().out
     assert "partly off the gel, skipped" in printed and f"wrote {out}" in printed
     assert "x the ball's cap" in printed
@@ -155,7 +156,7 @@ def test_calibrate_tactile_refuses_too_few_presses(tmp_path, capsys):
     args = parser.parse_args(["--reference", str(SHIPPED / "reference.png"), "--balls",
                               str(SHIPPED / "ball_6.310mm_00.png"), "--diameter-mm", "6.31",
                               "--out", str(tmp_path / "c.npz")])
-    assert calibrate_tactile.run(args, {}) == 2
+    assert calibrate_tactile.run(args, load_config()) == 2
     assert "at least 3 are needed" in capsys.readouterr().err
 
 
@@ -183,7 +184,7 @@ def test_calibrate_tactile_leaves_out_what_is_not_a_press_of_the_ball(tmp_path, 
     out = tmp_path / "c.npz"
     args = parser.parse_args(["--reference", str(SHIPPED / "reference.png"), "--balls",
                               str(DATA / "tactile_mnist_digit"), "--diameter-mm", "5", "--out", str(out)])
-    assert calibrate_tactile.run(args, {}) == 2
+    assert calibrate_tactile.run(args, load_config()) == 2
     err = capsys.readouterr().err
     assert "more than 0.85 x the ball's 2.5 mm: not a press of this ball" in err
     assert not out.exists()
@@ -192,7 +193,7 @@ def test_calibrate_tactile_leaves_out_what_is_not_a_press_of_the_ball(tmp_path, 
     mixed += [str(DATA / "tactile_mnist_digit" / "contact_42.png")]
     args = parser.parse_args(["--reference", str(SHIPPED / "reference.png"), "--balls", *mixed,
                               "--diameter-mm", "6.31", "--out", str(out)])
-    assert calibrate_tactile.run(args, {}) == 0
+    assert calibrate_tactile.run(args, load_config()) == 0
     printed = capsys.readouterr().out
     assert "contact_42.png: contact circle radius" in printed and "not a press of this ball" in printed
     assert "5 presses used" in printed

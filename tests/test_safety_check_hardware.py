@@ -12,6 +12,7 @@ import pytest
 import yaml
 
 from bt_gripper.commands import check_hardware
+from bt_gripper.engine.config import config_of
 from drivers.fakes.cell import FakeCell
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -48,14 +49,14 @@ def config(cell: FakeCell) -> dict:
 
 def test_the_simulated_cell_is_named_a_simulation(capsys: pytest.CaptureFixture[str]) -> None:
     config = yaml.safe_load((ROOT / "configs" / "default.yaml").read_text())
-    assert check_hardware.run(_args(), config) == 0
+    assert check_hardware.run(_args(), config_of(config)) == 0
     out = capsys.readouterr().out.splitlines()
     assert "simulated cell" in out[0] and "simulation" in out[0] and "no hardware" in out[0]
     assert "simulated cell: a simulation, no hardware checked" in out[-1] and "answered" in out[-1]
 
 
 def test_the_real_backend_is_named(config: dict, capsys: pytest.CaptureFixture[str]) -> None:
-    assert check_hardware.run(_args(), config) == 0
+    assert check_hardware.run(_args(), config_of(config)) == 0
     out = capsys.readouterr().out.splitlines()
     assert "the real cell (backend: real)" in out[0] and "real cell" in out[-1]
 
@@ -69,7 +70,7 @@ def test_unreachable_arm_says_what_was_tried_and_what_to_check(
     config: dict, cell: FakeCell, capsys: pytest.CaptureFixture[str]
 ) -> None:
     cell.ur.shutdown()  # nothing answers RTDE on 127.0.0.1 any more
-    assert check_hardware.run(_args(only=["arm"]), config) == 3
+    assert check_hardware.run(_args(only=["arm"]), config_of(config)) == 3
     out, err = capsys.readouterr()
     assert ("no RTDE answer from 127.0.0.1:30004" in err
             and "is the controller on, in remote control, reachable from this host?" in err)
@@ -81,7 +82,7 @@ def test_unreachable_wsg_says_what_was_tried_and_what_to_check(
 ) -> None:
     port = _unused_loopback_port()
     config["real"]["gripper"]["port"] = port
-    assert check_hardware.run(_args(only=["gripper"]), config) == 3
+    assert check_hardware.run(_args(only=["gripper"]), config_of(config)) == 3
     out, err = capsys.readouterr()
     assert f"no answer from the WSG at 127.0.0.1:{port}" in err and "is it powered" in err
     _lines_once(out, err, "no answer from the WSG")
@@ -92,6 +93,6 @@ def test_unreachable_wsg_says_what_was_tried_and_what_to_check(
 def test_a_safety_stop_is_exit_3(config: dict, cell: FakeCell, trigger: str,
                                  capsys: pytest.CaptureFixture[str]) -> None:
     getattr(cell.ur, trigger)()
-    assert check_hardware.run(_args(only=["arm"]), config) == 3
+    assert check_hardware.run(_args(only=["arm"]), config_of(config)) == 3
     err = capsys.readouterr().err
     assert "arm failed" in err and ("protective stop" in err or "emergency stop" in err)

@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from bt_gripper.cli import main
+from bt_gripper.engine.config import load_config
 from bt_gripper.errors import InputError
 from bt_gripper.monitor.tactile import ContactOverlay
 from bt_gripper.perception.depth import DepthCalibration
@@ -175,7 +176,7 @@ def test_calibrate_tactile_exits_2_and_writes_nothing_when_the_fit_could_not_wor
     out = tmp_path / "cal.npz"
     args = parser.parse_args(["--reference", str(real / "reference.png"), "--balls",
                               str(real / "ball_6.310mm_01.png"), "--diameter-mm", "6.31", "--out", str(out)])
-    assert calibrate_tactile.run(args, {}) == 2
+    assert calibrate_tactile.run(args, load_config()) == 2
     captured = capsys.readouterr()
     assert f"{out}: error: the fitted calibration could not work: the table maps every colour" in captured.err
     assert "wrote" not in captured.out and not out.exists()

@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from bt_gripper.commands import tactile
+from bt_gripper.engine.config import config_of, load_config
 from bt_gripper.perception.config import ContactParams
 from drivers.sim import contact as shapes
 from drivers.sim.gelsight import GelSightRenderer, GelSightSimConfig
@@ -42,7 +43,7 @@ def frames(tmp_path_factory) -> dict[str, Path]:
 def run(argv: list[str], config: dict | None = None) -> int:
     parser = argparse.ArgumentParser(prog="tactile")
     tactile.configure_parser(parser)
-    return tactile.run(parser.parse_args(argv), config or {})
+    return tactile.run(parser.parse_args(argv), config_of(config or {}))
 
 
 def test_prints_area_and_ellipse(frames, capsys):
@@ -181,7 +182,7 @@ def test_calibrate_the_simulated_sensor_then_measure_with_depth(frames, tmp_path
     cal = tmp_path / "sim.npz"
     args = parser.parse_args(["--reference", str(frames["ref0"]), "--balls", str(balls),
                               "--diameter-mm", "6.31", "--out", str(cal)])
-    assert calibrate_tactile.run(args, {}) == 0
+    assert calibrate_tactile.run(args, load_config()) == 0
     capsys.readouterr()
     config = {"tactile": {"contact": {"method": "depth", "calibration": str(cal)}}}
     assert run([str(frames["ball"]), "--reference", str(frames["ref0"])], config) == 0

@@ -1,4 +1,5 @@
-"""CLI commands: each module has configure_parser(parser) and run(args, config) -> int."""
+"""CLI commands: each module has configure_parser(parser) and run(args, cfg) -> int (cfg: the checked
+configuration, engine.config.Config)."""
 
 from __future__ import annotations
 

@@ -30,7 +30,7 @@ import numpy as np
 
 from bt_gripper import inputs
 from bt_gripper.classify.dataset import read_frame
-from bt_gripper.engine.config import settings_of
+from bt_gripper.engine.config import Config
 from bt_gripper.errors import InputError
 from bt_gripper.options import renamed
 from bt_gripper.perception.calibration import fit_calibration
@@ -77,13 +77,13 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
 
 
 @reporting_input_errors
-def run(args: argparse.Namespace, config: dict[str, Any]) -> int:
+def run(args: argparse.Namespace, cfg: Config) -> int:
     """Fits and writes the calibration; 0 done, 2 bad input (nothing written)."""
-    tactile = settings_of(config).tactile
+    tactile = cfg.settings.tactile
     out = inputs.writable_path(args.out, "calibration")
     mm_per_px = tactile.mm_per_px
     if args.from_sim:
-        reference, paths, presses, mm_per_px = _from_sim(args, config)
+        reference, paths, presses, mm_per_px = _from_sim(args, cfg.settings)
     else:
         reference, paths, presses = _from_files(args)
     try:
@@ -140,16 +140,16 @@ def _from_files(args: argparse.Namespace) -> tuple[Reference, list[Path], Iterat
 
 
 def _from_sim(args: argparse.Namespace,
-              config: dict[str, Any]) -> tuple[Reference, list[Path], list[np.ndarray], float]:
+              settings: Any) -> tuple[Reference, list[Path], list[np.ndarray], float]:
     """The simulated sensor's reference, presses (named ``sim_press_NN`` in the printout) and
-    scale (``sim.tactile.mm_per_px``: the one it renders at)."""
+    scale (``sim.tactile.mm_per_px``: the one it renders at), of the sensor the settings
+    describe (``sim.tactile``, and ``seed``: --seed)."""
     from drivers.sim.ball_presses import ball_presses
     from drivers.sim.gelsight import GelSightRenderer
 
     if args.reference or args.balls:
         raise InputError.at("--from-sim", "--from-sim renders its own frames: give no --reference or --balls")
     inputs.check_count(args.presses, "presses", "presses to render", "--n")
-    settings = settings_of(config)  # the sim.tactile sensor, and the seed (--seed)
     renderer = GelSightRenderer(settings.sim.tactile.render, seed=settings.seed)
     references, presses = ball_presses(renderer, diameter_mm=args.diameter_mm, count=args.presses,
                                        seed=settings.seed)

@@ -22,6 +22,7 @@ from typing import Any
 
 import numpy as np
 
+from bt_gripper.engine.config import Config
 from bt_gripper.inputs import number_option
 from drivers.base import (
     ConfigFieldError,
@@ -120,18 +121,11 @@ def _hint(name: str, raw: Any, exc: BaseException) -> str:
     return str(exc)
 
 
-def run(args: argparse.Namespace, config: dict[str, Any]) -> int:
+def run(args: argparse.Namespace, cfg: Config) -> int:
     """Checks the devices; returns 0 (all answered), 2 (bad config), 3 (a device failed or
     the arm is in a safety stop) or 130 (interrupted)."""
-    from bt_gripper.engine.config import settings_of
-    from bt_gripper.errors import InputError
-
     pacer = _Pacer()
-    try:
-        settings = settings_of(config)  # checked when the configuration loaded
-    except InputError as exc:
-        print(exc, file=sys.stderr)
-        return EXIT_BAD_INPUT
+    settings = cfg.settings  # checked when the configuration loaded
     backend_name = settings.backend
     limits = settings.limits
     try:

@@ -44,6 +44,7 @@ from bt_gripper.classify.errors import LocatedError
 from bt_gripper.errors import InputError
 from bt_gripper.tactile_files import error_at
 
+from ..engine.config import Config
 from ..options import renamed
 from . import reporting_input_errors
 from ._classifier_data import (
@@ -105,7 +106,7 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
 
 
 @reporting_input_errors
-def run(args: argparse.Namespace, config: dict[str, Any]) -> int:
+def run(args: argparse.Namespace, cfg: Config) -> int:
     """Evaluates the model; 0 done, 1 below --min-accuracy, 2 bad input (before any frame is
     classified: the model, the data, the baseline's training folder and the output folder are
     all checked first)."""
@@ -126,15 +127,15 @@ def run(args: argparse.Namespace, config: dict[str, Any]) -> int:
         model = load_model(model_path)
         print(f"{COMMAND}: {model.describe()}")
         if args.from_sim:
-            request = sim_request(args, config)
+            request = sim_request(args, cfg.data)
             print(f"{COMMAND}: rendering {request.describe()}")
             triples = sim_triples(
-                request, config, names, sources=sources, on_missing=lambda n, why: no_frame.append((n, why))
+                request, cfg.data, names, sources=sources, on_missing=lambda n, why: no_frame.append((n, why))
             )
         else:
             triples = folder_triples(Path(args.data), names, COMMAND)
         train = folder_triples(Path(args.train), [], COMMAND) if getattr(args, "train", None) else None
-        out_dir = _output_folder(args, config)
+        out_dir = _output_folder(args, cfg)
         for label, frame, reference in triples:
             rows.append((label, pixels(frame, reference)))
             try:
@@ -220,14 +221,14 @@ def run(args: argparse.Namespace, config: dict[str, Any]) -> int:
     return EXIT_OK
 
 
-def _output_folder(args: argparse.Namespace, config: dict[str, Any]) -> Path:
+def _output_folder(args: argparse.Namespace, cfg: Config) -> Path:
     """``--out`` (made now), or a new run folder under ``records.dir``: before any work, so that
     a place that cannot be written is found before the frames are classified."""
     if args.out_dir:
         return inputs.make_folder(args.out_dir, "output folder")
     from bt_gripper.engine.records import new_run_dir
 
-    root = Path((config.get("records") or {}).get("dir", "runs"))
+    root = Path(cfg.settings.records.dir)
     try:
         return new_run_dir(root, COMMAND)
     except OSError as exc:

@@ -16,9 +16,9 @@ from __future__ import annotations
 import argparse
 import sys
 from pathlib import Path
-from typing import Any
 
 from bt_gripper import inputs
+from bt_gripper.engine.config import Config
 from bt_gripper.errors import InputError
 
 OPTION_GROUPS = ("config",)
@@ -46,7 +46,7 @@ def _output(xml: Path, out: Path, force: bool) -> Path:
     return out
 
 
-def run(args: argparse.Namespace, config: dict[str, Any]) -> int:
+def run(args: argparse.Namespace, cfg: Config) -> int:
     from bt_gripper.btcpp import imported_tree
     from bt_gripper.compose import registry
 
@@ -54,7 +54,7 @@ def run(args: argparse.Namespace, config: dict[str, Any]) -> int:
     out = _output(xml, Path(args.out), args.force) if args.out else None
     data = inputs.read_bytes(xml, what="BT.CPP XML file", cap="xml_mib")
     base = (out if out is not None else xml).resolve().parent  # where file subtrees are found
-    yaml_text = imported_tree(data, str(xml), registry(), config, base)
+    yaml_text = imported_tree(data, str(xml), registry(), cfg.data, base)
     if out is not None:
         inputs.write_output(out, yaml_text, "YAML tree")
         print(f"wrote {args.out}")

@@ -16,8 +16,8 @@ from __future__ import annotations
 import argparse
 import sys
 from pathlib import Path
-from typing import Any
 
+from bt_gripper.engine.config import Config
 from bt_gripper.errors import InputError
 
 FORMATS = ("png", "svg")
@@ -56,7 +56,7 @@ def _out_folder(args: argparse.Namespace, folder: Path) -> Path:
     return out
 
 
-def run(args: argparse.Namespace, config: dict[str, Any]) -> int:
+def run(args: argparse.Namespace, cfg: Config) -> int:
     from bt_gripper.engine.records import check_record_folder
     from bt_gripper.inputs import writable_path
     from bt_gripper.plots import load_run, save_run_figure

@@ -25,10 +25,10 @@ shipped default model is made.
 from __future__ import annotations
 
 import argparse
-from typing import Any
 
 from bt_gripper import inputs
 from bt_gripper.classify.errors import LocatedError
+from bt_gripper.engine.config import Config
 
 from . import reporting_input_errors
 from ._classifier_data import (
@@ -51,19 +51,19 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
 
 
 @reporting_input_errors
-def run(args: argparse.Namespace, config: dict[str, Any]) -> int:
+def run(args: argparse.Namespace, cfg: Config) -> int:
     """Renders the frames into ``--out``; 0 done, 2 bad input (the options and ``--out`` are
     checked before the first frame is rendered)."""
     from bt_gripper.classify.dataset import save_sample
 
     try:
-        request = sim_request(args, config)
+        request = sim_request(args, cfg.data)
         out = inputs.make_folder(args.out, "data folder")
         print(f"render-dataset: {request.describe()} -> {out}")
         counts: dict[str, int] = {}
         missing: list[tuple[str, str]] = []
         for item in sim_frames(
-            request, config, progress=True, on_missing=lambda n, why: missing.append((n, why))
+            request, cfg.data, progress=True, on_missing=lambda n, why: missing.append((n, why))
         ):
             save_sample(out, item.label, item.stem, item.frame, item.reference)
             counts[item.label] = counts.get(item.label, 0) + 1

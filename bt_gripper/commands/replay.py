@@ -17,6 +17,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from bt_gripper.engine.config import Config
 from bt_gripper.engine.records import EVENT_KINDS, check_record_folder, read_record
 from bt_gripper.inputs import number_option, printable
 
@@ -93,13 +94,13 @@ def _summary_line(folder: Path, summary: dict[str, Any], events: int) -> str:
     return f"{s['tree']}: {s['outcome']} after {s['tree_time_s']} s tree time, {s['ticks']} ticks{reason}"
 
 
-def run(args: argparse.Namespace, config: dict[str, Any]) -> int:
+def run(args: argparse.Namespace, cfg: Config) -> int:
     folder = Path(args.run)
     check_record_folder(folder)
     if getattr(args, "monitor", None) is not None:  # the page with a time slider (issue 13)
         from bt_gripper.monitor.replay import serve_replay
 
-        return serve_replay(folder, args, config)
+        return serve_replay(folder, args, cfg.data)
     from bt_gripper.monitor.recording import frames_and_note
 
     record = read_record(folder)

@@ -7,10 +7,10 @@ from __future__ import annotations
 
 import argparse
 import json
-from typing import Any
 
 from .. import inputs
 from ..compose import registry
+from ..engine.config import Config
 from ..options import renamed
 
 OPTION_GROUPS = ("config",)
@@ -27,7 +27,7 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
     renamed(parser, out, "--output")
 
 
-def run(args: argparse.Namespace, config: dict[str, Any]) -> int:
+def run(args: argparse.Namespace, cfg: Config) -> int:
     from ..engine.schema import tree_schema
 
     if args.out:

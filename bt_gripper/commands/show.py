@@ -18,6 +18,7 @@ from typing import Any
 
 from .. import inputs
 from ..compose import tree_loader
+from ..engine.config import Config
 from ..options import renamed
 
 OPTION_GROUPS = ("config",)
@@ -90,13 +91,13 @@ def _dot_graph(root: Any, name: str) -> Any:
     return graph
 
 
-def run(args: argparse.Namespace, config: dict[str, Any]) -> int:
+def run(args: argparse.Namespace, cfg: Config) -> int:
     import py_trees
 
     args.tree = args.tree or args.tree_file
 
     def loader() -> Any:
-        return tree_loader(config, command_line=True)
+        return tree_loader(cfg.data, settings=cfg.settings, command_line=True)
 
     if args.out and args.format not in ("ascii", "unicode"):  # a bad place fails before any work
         inputs.writable_path(args.out, "BT.CPP XML file" if args.format == "btcpp" else "rendering")

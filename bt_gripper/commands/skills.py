@@ -8,9 +8,9 @@ from __future__ import annotations
 
 import argparse
 import json
-from typing import Any
 
 from ..compose import registry
+from ..engine.config import Config
 
 OPTION_GROUPS = ("config",)
 EXIT_CODES = {0: "listed", 2: "an error in the configuration or an option"}
@@ -22,7 +22,7 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
                         help="text (the default), markdown (docs/skills.md) or json")
 
 
-def run(args: argparse.Namespace, config: dict[str, Any]) -> int:
+def run(args: argparse.Namespace, cfg: Config) -> int:
     from ..engine.registry import catalogue_json, catalogue_markdown, format_manifest
 
     reg = registry()

@@ -30,6 +30,7 @@ from pathlib import Path
 from typing import Any
 
 from .. import inputs
+from ..engine.config import Config
 from ..engine.runner import EXIT_FAILURE, EXIT_INPUT, EXIT_SUCCESS, interrupted_exit
 from ..errors import InputError
 from ..options import describe
@@ -113,7 +114,7 @@ def _plan(
     overrides = {"seed": seed} if seed is not None else {}
     cfg = load_config(list(paths) or None, list(sets), overrides)
     try:
-        objects = select_objects(objects_arg, cfg.data.get("objects"))
+        objects = select_objects(objects_arg, cfg.settings.objects)
     except PlanError as exc:  # "--object ...: why": the place is given here
         why = str(exc).partition(": ")[2] if str(exc).startswith("--object") else str(exc)
         raise InputError.at(places["objects"], why) from None
@@ -141,7 +142,7 @@ def _plan(
         cells=cells,
         objects=objects,
         n=n,
-        seed=int(cfg.data.get("seed", 0)),
+        seed=cfg.settings.seed,
         config_paths=paths,
         sets=sets,
         max_seconds=max_seconds,
@@ -149,10 +150,10 @@ def _plan(
     )
 
 
-def _refuse_options(args: argparse.Namespace, config: dict[str, Any]) -> None:
+def _refuse_options(args: argparse.Namespace, settings: Any) -> None:
     if args.cluster is not None and args.jobs is not None:
         raise InputError.at("--jobs", "the local pool's; with --cluster the cluster's workers run the trials")
-    if str(config.get("backend", "sim")) != "sim":
+    if settings.backend != "sim":
         raise InputError.at("backend", "sweeps run in the simulated cell only (backend: sim)")
 
 
@@ -206,12 +207,12 @@ def _check_out(folder: Path) -> None:
         )
 
 
-def _new_folder(args: argparse.Namespace, config: dict[str, Any], plan: Any) -> Path:
+def _new_folder(args: argparse.Namespace, records_dir: str, plan: Any) -> Path:
     from ..engine.records import new_run_dir
 
     if args.out:
         return inputs.make_folder(Path(args.out), "sweep's folder")
-    root = Path((config.get("records") or {}).get("dir", "runs"))
+    root = Path(records_dir)
     try:
         return new_run_dir(root, f"sweep-{plan.tree.name}")
     except OSError as exc:
@@ -219,12 +220,12 @@ def _new_folder(args: argparse.Namespace, config: dict[str, Any], plan: Any) -> 
         raise InputError.at(str(root), f"cannot create the sweep's folder here: {why}") from None
 
 
-def run(args: argparse.Namespace, config: dict[str, Any]) -> int:
+def run(args: argparse.Namespace, cfg: Config) -> int:
     """Check, plan, run and report the sweep; returns the exit status (module docstring)."""
     from ..sweep import store
     from ..sweep.run import describe_cells, execute
 
-    _refuse_options(args, config)
+    _refuse_options(args, cfg.settings)
     max_seconds = args.max_seconds if args.max_seconds is not None else DEFAULT_MAX_SECONDS
     if args.resume:
         plan, folder = _resumed(args)
@@ -252,7 +253,7 @@ def run(args: argparse.Namespace, config: dict[str, Any]) -> int:
         pool = f"the local pool ({jobs} process{'es' if jobs > 1 else ''})"
         executor = cluster.describe() if cluster else pool
         if not args.resume:
-            folder = _new_folder(args, config, plan)
+            folder = _new_folder(args, cfg.settings.records.dir, plan)
         with store.locked(folder):
             if not args.resume:
                 _check_out(folder)  # again, now that no other process can start a sweep there

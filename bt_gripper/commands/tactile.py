@@ -32,7 +32,7 @@ import numpy as np
 
 from bt_gripper import inputs
 from bt_gripper.classify.dataset import read_frame
-from bt_gripper.engine.config import settings_of
+from bt_gripper.engine.config import Config
 from bt_gripper.errors import InputError
 from bt_gripper.perception.card import CardDetector, CardEdges
 from bt_gripper.perception.contact import ContactMeasurement
@@ -84,9 +84,9 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
 
 
 @reporting_input_errors
-def run(args: argparse.Namespace, config: dict[str, Any]) -> int:
+def run(args: argparse.Namespace, cfg: Config) -> int:
     """Measures every image; returns 0, or 2 on bad input."""
-    tactile = settings_of(config).tactile
+    tactile = cfg.settings.tactile
     names = [*args.images, *(getattr(args, "images_after_reference", None) or [])]
     if not names:
         raise InputError.at("IMG", "no images to measure: give them before --reference or after "

@@ -41,6 +41,7 @@ import numpy as np
 
 from bt_gripper import inputs
 from bt_gripper.classify.errors import LocatedError
+from bt_gripper.engine.config import Config
 from bt_gripper.errors import InputError
 from bt_gripper.tactile_files import error_at
 
@@ -114,7 +115,7 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
 
 
 @reporting_input_errors
-def run(args: argparse.Namespace, config: dict[str, Any]) -> int:
+def run(args: argparse.Namespace, cfg: Config) -> int:
     """Trains and writes the model; 0 done, 1 too little data, 2 bad input (the options, the
     data and ``--out`` are checked before any frame is read)."""
     from bt_gripper.classify.features import FeatureParams
@@ -137,11 +138,11 @@ def run(args: argparse.Namespace, config: dict[str, Any]) -> int:
     started = time.perf_counter()
     try:
         if args.from_sim:
-            request = sim_request(args, config)
+            request = sim_request(args, cfg.data)
             print(f"{COMMAND}: rendering {request.describe()}")
             triples = sim_triples(
                 request,
-                config,
+                cfg.data,
                 names,
                 progress=True,
                 on_missing=lambda name, why: missing.append((name, why)),

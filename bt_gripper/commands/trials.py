@@ -33,6 +33,7 @@ from pathlib import Path
 from typing import Any
 
 from .. import inputs
+from ..engine.config import Config
 from ..engine.runner import EXIT_FAILURE, EXIT_INPUT, EXIT_INTERRUPTED, EXIT_SUCCESS, interrupted_exit
 from ..errors import InputError
 from ..options import describe, renamed
@@ -157,14 +158,10 @@ CARD_SKILLS = frozenset({"scoop", "insert_card"})
 CARD_OBJECT = "card"
 
 
-def _load(tree: str, config: dict[str, Any]) -> Any:
+def _load(tree: str, cfg: Config) -> Any:
     from ..compose import tree_loader
 
-    return tree_loader(config).load(tree)
-
-
-def _tree_name(tree: str, config: dict[str, Any]) -> str:
-    return _load(tree, config).name
+    return tree_loader(cfg.data, settings=cfg.settings).load(tree)
 
 
 def is_card_tree(loaded: Any) -> bool:
@@ -173,7 +170,7 @@ def is_card_tree(loaded: Any) -> bool:
     return any(name in CARD_SKILLS for name in names)
 
 
-def _out_dir(args: argparse.Namespace, config: dict[str, Any], label: str) -> Path | None:
+def _out_dir(args: argparse.Namespace, records_dir: str, label: str) -> Path | None:
     """The report folder: --out, else a fresh runs/<stamp>-<label>; None with --no-record.
 
     Raises FileExistsError when --out already holds a trials report.
@@ -188,22 +185,23 @@ def _out_dir(args: argparse.Namespace, config: dict[str, Any], label: str) -> Pa
             raise FileExistsError(str(path))
         path.mkdir(parents=True, exist_ok=True)
         return path
-    return new_run_dir(Path((config.get("records") or {}).get("dir", "runs")), label)
+    return new_run_dir(Path(records_dir), label)
 
 
-def run(args: argparse.Namespace, config: dict[str, Any]) -> int:
+def run(args: argparse.Namespace, cfg: Config) -> int:
     """Plan, run and report the trials; returns the exit status (module docstring)."""
     from ..trials.plan import PlanError, plan_trials, select_objects
 
-    backend = str(config.get("backend", "sim"))
+    settings = cfg.settings
+    backend = settings.backend
     real = backend == "real"
     if args.cluster is not None and real:
         return _bad("--cluster runs simulated trials; the real backend runs one at a time")
     try:
-        first = _load(args.tree, config)
+        first = _load(args.tree, cfg)
         trees = [(args.tree, first.name)]
         if args.compare:
-            trees.append((args.compare, _tree_name(args.compare, config)))
+            trees.append((args.compare, _load(args.compare, cfg).name))
     except InputError as exc:
         print(exc, file=sys.stderr)
         return EXIT_INPUT
@@ -214,7 +212,7 @@ def run(args: argparse.Namespace, config: dict[str, Any]) -> int:
                 raise PlanError(f"--object {args.object}: the card insertion has one object, '{CARD_OBJECT}'")
             objects = [CARD_OBJECT]
         else:
-            objects = select_objects(args.object, config.get("objects"))
+            objects = select_objects(args.object, settings.objects)
     except PlanError as exc:
         return _bad(str(exc))
     if len(trees) == 2 and trees[0][1] == trees[1][1]:
@@ -224,16 +222,16 @@ def run(args: argparse.Namespace, config: dict[str, Any]) -> int:
     # The cluster before the report folder: a scheduler that is not there leaves nothing behind.
     with open_cluster(args) or contextlib.nullcontext() as cluster:
         try:
-            out = _out_dir(args, config, label)
+            out = _out_dir(args, settings.records.dir, label)
         except FileExistsError:
             return _bad(f"--out {args.out}: that folder already holds a trials report; choose another")
         jobs = 1 if real else min(args.jobs or _cores(), args.n * len(objects) * len(trees))
         overrides: dict[str, Any] = {}
-        if getattr(args, "fault", None):  # --fault entries the CLI added to the loaded config
-            overrides["faults"] = list(config.get("faults") or [])
+        if getattr(args, "fault", None):  # the config's faults and those --fault added, for each trial
+            overrides["faults"] = [fault.as_dict() for fault in settings.faults]
         if card and not real:
             overrides["sim.object"] = "none"  # the card lies on the table; the rice bin stays empty
-        series_seed = int(config.get("seed", 0))
+        series_seed = settings.seed
         try:
             specs = plan_trials(
                 trees,

@@ -10,9 +10,9 @@ from __future__ import annotations
 
 import argparse
 import sys
-from typing import Any
 
 from ..compose import tree_loader
+from ..engine.config import Config
 from ..errors import InputError
 
 OPTION_GROUPS = ("config",)
@@ -27,14 +27,14 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
                         help="one more tree to check, written as a run names it (repeatable)")
 
 
-def run(args: argparse.Namespace, config: dict[str, Any]) -> int:
+def run(args: argparse.Namespace, cfg: Config) -> int:
     names = [*args.trees, *args.tree_options]
     if not names:
         raise InputError.at("main.py validate", "no tree to check: give TREE... or --tree TREE")
     errors = 0
     for name in names:
         try:
-            tree = tree_loader(config, command_line=True).load(name)
+            tree = tree_loader(cfg.data, settings=cfg.settings, command_line=True).load(name)
         except InputError as exc:
             print(exc, file=sys.stderr)
             errors += len(exc.diagnostics)

@@ -281,21 +281,37 @@ _LOADED: dict[int, Config] = {}
 _DEFAULTS: list[Config] = []
 
 
-def settings_of(data: Mapping[str, Any]) -> Any:
-    """The checked settings of a plain config mapping: those :func:`load_config` made of it, or
-    else ``data`` layered over the default configuration, checked (InputError)."""
-    cfg = _LOADED.get(id(data))
-    if cfg is not None and cfg.data is data:
-        return cfg.settings
+def _default_config() -> Config:
     if not _DEFAULTS:
         _DEFAULTS.append(load_config())
-    base = _DEFAULTS[0]
+    return _DEFAULTS[0]
+
+
+def default_settings() -> Any:
+    """The checked settings of configs/default.yaml alone (read once per process): where a plain
+    mapping leaves a key out, the one default of that key."""
+    return _default_config().settings
+
+
+def config_of(data: Mapping[str, Any]) -> Config:
+    """The configuration of a plain config mapping: the one :func:`load_config` made of it, or
+    else ``data`` layered over the default configuration (checked when its settings are read)."""
+    cfg = _LOADED.get(id(data))
+    if cfg is not None and cfg.data is data:
+        return cfg
+    base = _default_config()
     layered = Config(copy.deepcopy(base.data), dict(base.marks), list(base.files))
     given = {k: v for k, v in data.items() if k != "include"}  # no file to be relative to
     _merge_plain(layered.data, given)
     for key in given:  # what the mapping sets was written nowhere in a file
         _record_marks(None, str(key), Mark("<config>", 0, 0), layered.marks)
-    return layered.settings
+    return layered
+
+
+def settings_of(data: Mapping[str, Any]) -> Any:
+    """The checked settings of a plain config mapping (:func:`config_of`); InputError with every
+    error."""
+    return config_of(data).settings
 
 
 def _merge_plain(dst: dict[str, Any], src: Mapping[str, Any]) -> None:

@@ -351,10 +351,11 @@ def wrapper_text(tree: TreeInfo, cell: Cell, axes: Sequence[Axis]) -> str:
 def config_overrides(
     tree: TreeInfo, cell: Cell, axes: Sequence[Axis], config: dict[str, Any]
 ) -> dict[str, Any]:
-    """The cell's config values, plus the tree's folder on the search path when outside trees/."""
+    """The cell's config values, plus the tree's folder on the search path when outside trees/
+    (``config``: the data of a checked configuration, which holds every key)."""
     out = dict(cell.config(axes))
     if tree.extra_search:
-        path = list((config.get("trees") or {}).get("path") or ["trees"])
+        path = list(config["trees"]["path"])
         out["trees.path"] = [*path, *tree.extra_search]
     return out
 
@@ -405,7 +406,7 @@ class CellChecker:
         if not tree:
             return [], None
         try:
-            loaded = tree_loader(cfg.data).load_text(
+            loaded = tree_loader(cfg.data, settings=cfg.settings).load_text(
                 wrapper_text(self.tree, cell, self.axes), f"cell {cell.id}", self.tree.path.parent
             )
         except InputError as exc:

@@ -259,7 +259,7 @@ def _run(spec: TrialSpec, clock: Any) -> TrialResult:
     from ..engine.records import Recorder
 
     cfg = trial_config(spec)
-    tree = tree_loader(cfg.data).load(spec.tree)
+    tree = tree_loader(cfg.data, settings=cfg.settings).load(spec.tree)
     record = spec.record_path()
     recorder = Recorder(
         Path(record) if record and spec.record_mode == "all" else None,

@@ -55,14 +55,17 @@ class TreeLoader:
 
     Args:
         registry: the node kinds and skills that trees may use.
-        config: the loaded configuration (for ``$config`` references, named poses and the
-            safety limits, ``limits:``).
+        config: the loaded configuration (for ``$config`` references and named poses).
         search_path: folders where tree files named without a path are found (``trees/``);
             subtree files must lie inside one of them or beside the top-level tree file.
         strict_dataflow: a read of a key that no earlier node writes is a load error (the
             command line); otherwise it is kept in :attr:`LoadedTree.dataflow_errors` (tests
             and tools that fill the blackboard themselves).
         on_warning: called with each warning of a loaded tree (the command line prints them).
+        settings: the checked settings of ``config`` (``bt_gripper.settings.Settings``, as the
+            composition root gives them): the safety limits tree values are checked against
+            (``limits``), the default rate (``rate_hz``) and the search path (``trees.path``).
+            Without them they are read from ``config`` (a test's or a tool's plain mapping).
     """
 
     def __init__(
@@ -73,17 +76,20 @@ class TreeLoader:
         *,
         strict_dataflow: bool = False,
         on_warning: Callable[[Diagnostic], None] | None = None,
+        settings: Any = None,
     ) -> None:
         self.registry = registry
         self.config = config or {}
+        if settings is not None:
+            trees, rate, self._limits = settings.trees.path, settings.rate_hz, settings.limits
+        else:  # a plain mapping (a test's, a tool's): what it leaves out, the default configuration says
+            trees, rate, self._limits = self._plain_settings()
         if search_path is None:
-            raw = (self.config.get("trees") or {}).get("path") or ["trees"]
-            search_path = [Path(p) if Path(p).is_absolute() else repo_root() / p for p in raw]
+            search_path = [Path(p) if Path(p).is_absolute() else repo_root() / p for p in trees]
         self.search_path = [p.resolve() for p in search_path]
         self.strict_dataflow = strict_dataflow
         self.on_warning = on_warning
-        rate = self.config.get("rate_hz", 60)
-        self.default_rate_hz = float(rate) if is_number(rate) and rate > 0 else 60.0
+        self.default_rate_hz = float(rate)
         self._errors: list[Diagnostic] = []
         self.files = FileReader(self._err, self._errors)
         self.values = ValueResolver(self.config, self._err)
@@ -93,7 +99,20 @@ class TreeLoader:
         self.base_dir_for_text = Path.cwd()
         poses = self.config.get("poses")
         self._poses = poses if isinstance(poses, dict) else None
-        self._limits = self.config.get("limits")
+
+    def _plain_settings(self) -> tuple[list[str], float, Any]:
+        """The search path, default rate and limits of a plain config mapping: its own where it
+        has them (without ``limits:`` no value is checked against a limit), else the default
+        configuration's."""
+        trees = (self.config.get("trees") or {}).get("path")
+        rate = self.config.get("rate_hz")
+        if not trees or not (is_number(rate) and rate > 0):
+            from ..config import default_settings
+
+            defaults = default_settings()
+            trees = trees or defaults.trees.path
+            rate = rate if is_number(rate) and rate > 0 else defaults.rate_hz
+        return list(trees), float(rate), self.config.get("limits")
 
     # -- entry points -----------------------------------------------------------------------
     def find_tree(self, name: str) -> Path:
