@@ -75,9 +75,10 @@ from .engine.loader.names import base_name, peek
 from .engine.loader.names import default_name as default_node_name
 from .engine.loader.subtrees import subtree_call
 from .engine.registry import Entry, Registry
-from .engine.spec import Field, Manifest, did_you_mean
+from .engine.spec import Field, Manifest
 from .engine.yamlsrc import MAX_EXPANDED_VALUES, MAX_FILE_BYTES, YMap
 from .errors import Diagnostic, InputError
+from .fields import did_you_mean
 from .inputs import printable
 
 BB_REF_RE = re.compile(r"^\{\s*([^{}\s]+)\s*\}$")

@@ -9,12 +9,12 @@ neither can drift from what is checked:
 - :func:`regenerate`: docs/configuration.md with every table between
   ``<!-- config: SECTION -->`` and ``<!-- end config -->`` made again, the prose around kept::
 
-      python -m bt_gripper.config_docs docs/configuration.md docs/config.schema.json  # rewrites
+      python -m bt_gripper.config_docs docs/configuration.md        # rewrites the tables
+      python main.py schema --what config --out docs/config.schema.json  # writes the schema
 """
 
 from __future__ import annotations
 
-import json
 import re
 import sys
 import types
@@ -107,10 +107,6 @@ def _add_defaults(node: dict[str, Any], data: Any) -> None:
             _add_defaults(prop, value)
         else:
             prop["default"] = value
-
-
-def write_schema(path: Path) -> None:
-    path.write_text(json.dumps(config_schema(), indent=2) + "\n", encoding="utf-8")
 
 
 # -- the tables of docs/configuration.md --------------------------------------------------------------
@@ -210,11 +206,9 @@ def regenerate(text: str, cfg: Config | None = None) -> str:
 
 
 def main(argv: list[str]) -> int:
-    """``python -m bt_gripper.config_docs DOC.md [SCHEMA.json]``: rewrite them."""
+    """``python -m bt_gripper.config_docs DOC.md``: rewrite its tables."""
     doc = Path(argv[0])
     doc.write_text(regenerate(doc.read_text(encoding="utf-8")), encoding="utf-8")
-    if len(argv) > 1:
-        write_schema(Path(argv[1]))
     return 0
 
 

@@ -39,22 +39,30 @@ class DeviceError(Exception):
         super().__init__(f"{device}: {message}")
 
 
+def number_text(x: float) -> str:
+    """A bound or limit as a message shows it: ``30``, ``0.5``, ``1000000``."""
+    return str(int(x)) if float(x).is_integer() else f"{x:g}"
+
+
 def describe_range(
     *, gt: float | None = None, ge: float | None = None, le: float | None = None, lt: float | None = None
 ) -> str:
     """The bounds in words: ``> 0``, ``<= 30``, ``in (0, 1000]``, or an empty string."""
-    lo, lo_open = (gt, True) if gt is not None else (ge, False)
-    hi, hi_open = (lt, True) if lt is not None else (le, False)
+    lo, lo_open = (ge, False) if ge is not None else (gt, True)
+    hi, hi_open = (le, False) if le is not None else (lt, True)
     if lo is not None and hi is not None:
-        return f"in {'(' if lo_open else '['}{lo:g}, {hi:g}{')' if hi_open else ']'}"
+        return f"in {'(' if lo_open else '['}{number_text(lo)}, {number_text(hi)}{')' if hi_open else ']'}"
     if lo is not None:
-        return f"{'>' if lo_open else '>='} {lo:g}"
+        return f"{'>' if lo_open else '>='} {number_text(lo)}"
     if hi is not None:
-        return f"{'<' if hi_open else '<='} {hi:g}"
+        return f"{'<' if hi_open else '<='} {number_text(hi)}"
     return ""
 
 
 def did_you_mean(word: str, candidates: Iterable[str]) -> str:
-    """`` (did you mean 'x'?)`` for the closest candidate, or an empty string."""
+    """`` (did you mean 'x'?)`` for the closest candidate, or an empty string (also for a word
+    of more than 100 characters: no name is that long, and difflib's cost grows with it)."""
+    if len(word) > 100:
+        return ""
     close = difflib.get_close_matches(word, list(candidates), n=1, cutoff=0.6)
     return f" (did you mean '{close[0]}'?)" if close else ""

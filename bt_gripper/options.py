@@ -107,7 +107,8 @@ def positive_seconds(text: str) -> float:
 OPTIONS: dict[str, tuple[tuple[str, ...], dict[str, Any]]] = {
     "--config": (("--config",), dict(
         action="append", default=[], metavar="FILE",
-        help="a config file (repeatable, merged in order; without one configs/default.yaml)")),
+        help="a config file layered over configs/default.yaml: it changes only the keys it names "
+        "(repeatable, in order)")),
     "--set": (("--set",), dict(
         action="append", default=[], metavar="KEY=VALUE", dest="sets",
         help="override one config value, e.g. --set rate_hz=30 (repeatable)")),

@@ -211,7 +211,7 @@ def _setting(declared: NodeField) -> tuple[Any, Any]:
     default = ... if declared.required else declared.default
     kind = {"number": "a number", "integer": "an integer", "boolean": "true or false", "string": "a string",
             "list": "a list", "pose": "a pose", "key": "a blackboard key"}.get(declared.type, "any value")
-    words = Words(" ".join(w for w in (kind, declared.describe_range()) if w))
+    words = Words(" ".join(w for w in (kind, declared.allowed()) if w))
     return (Annotated[Any, AfterValidator(check), WithJsonSchema(schema), words],
             Field(default, description=declared.description + unit))
 

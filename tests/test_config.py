@@ -184,6 +184,71 @@ def test_a_run_refuses_an_unknown_object_before_running(tree: str, capsys: pytes
     assert "running" not in captured.out
 
 
+def _options(*argv: str) -> Any:
+    """The parsed options of ``main.py ARGV`` (a run without a command name)."""
+    from bt_gripper.cli import RUN, build_parser
+
+    named = argv[0] != "--tree"
+    parser, _ = build_parser(argv[0] if named else RUN)
+    return parser.parse_args(list(argv[1:] if named else argv))
+
+
+def test_object_names_the_cells_object_only_for_a_run(tmp_path: Path) -> None:
+    """A run's --object is sim.object; trials' and sweep's select their objects (each trial
+    gets its own), so `--object all` or a list never reaches sim.object."""
+    from bt_gripper.compose import config_from_args
+
+    run = config_from_args(_options("--tree", "t.yaml", "--object", "golf_ball"), cell_object=True)
+    assert run.settings.sim.object == "golf_ball" and run.locate("sim.object").file == "--object"
+    default = load_config().settings.sim.object
+    for argv in (("trials", "--tree", "t.yaml", "--object", "all"),
+                 ("sweep", "--tree", "t.yaml", "--object", "almond,golf_ball")):
+        assert config_from_args(_options(*argv)).settings.sim.object == default
+
+
+def test_fault_options_add_to_the_configs_faults(tmp_path: Path) -> None:
+    from bt_gripper.compose import config_from_args
+
+    mine = write(tmp_path / "f.yaml", "faults: [{kind: camera_stall, at_s: 2}]\n")
+    args = _options("--tree", "t.yaml", "--config", str(mine), "--fault", "black_frames@3+0.5")
+    cfg = config_from_args(args, cell_object=True)
+    assert [(f.kind, f.at_s, f.duration_s) for f in cfg.settings.faults] == [
+        ("camera_stall", 2.0, None), ("black_frames", 3.0, 0.5)]
+    assert cfg.data["faults"][1] == {"kind": "black_frames", "at_s": 3.0, "duration_s": 0.5}
+    assert cfg.locate("faults[1].at_s").file == "--fault"
+    assert load_config([mine]).settings.faults[0].kind == "camera_stall"  # files alone: theirs
+    with pytest.raises(InputError, match="unknown fault kind 'bogus'") as info:
+        config_from_args(_options("--tree", "t.yaml", "--fault", "bogus@1"), cell_object=True)
+    assert info.value.diagnostics[0].file == "--fault"
+
+
+def test_skill_settings_are_checked_against_the_limits_they_name() -> None:
+    with pytest.raises(InputError) as info:
+        load_config(None, ["skills.arm_accel_mm_s2=1500"])
+    assert [d.message for d in info.value.diagnostics] == [
+        "skills.arm_accel_mm_s2: expected at most 1200 mm/s^2 (limits.arm.max_accel_mm_s2), got 1500"]
+    assert load_config(None, ["skills.arm_accel_mm_s2=1200"]).settings.skills.arm_accel_mm_s2 == 1200
+    # A declared default beyond narrowed limits is the safety layer's to refuse, if a skill uses it.
+    narrowed = load_config(None, ["limits.arm.max_accel_mm_s2=100"])
+    assert narrowed.settings.skills.arm_accel_mm_s2 == 500
+
+
+def test_the_tree_loader_reads_the_typed_settings_it_is_given() -> None:
+    from bt_gripper.compose import tree_loader
+    from bt_gripper.engine.loader import TreeLoader
+    from bt_gripper.engine.registry import builtin_registry
+
+    text = "name: t\nroot: {skill: open_gripper, with: {width_mm: 50}}\n"
+    cfg = load_config(None, ["rate_hz=30", "limits.gripper.width_mm=[0, 40]"])
+    with pytest.raises(InputError, match=r"limits\.gripper\.width_mm"):
+        tree_loader(cfg.data, settings=cfg.settings).load_text(text)
+    assert tree_loader(cfg.data).default_rate_hz == 30  # the settings load_config made of the data
+    # A plain mapping keeps its own keys; what it leaves out, the default configuration says.
+    plain = TreeLoader(builtin_registry(), {})
+    assert plain.default_rate_hz == 60 and plain.load_text(text).rate_hz == 60  # no limits: none checked
+    assert TreeLoader(builtin_registry(), {"rate_hz": 20}).default_rate_hz == 20
+
+
 # -- one default per key ----------------------------------------------------------------------------------
 def _model(tp: Any) -> type[BaseModel] | None:
     if get_origin(tp) in (Union, types.UnionType):
@@ -268,11 +333,15 @@ def test_plain_mappings_are_layered_over_the_defaults_once() -> None:
 
 
 # -- the schema ------------------------------------------------------------------------------------------
-def test_the_committed_config_schema_is_current() -> None:
-    committed = json.loads((ROOT / "docs" / "config.schema.json").read_text(encoding="utf-8"))
-    assert committed == config_schema(), (
-        "docs/config.schema.json is stale: python -m bt_gripper.config_docs "
-        "docs/configuration.md docs/config.schema.json")
+def test_the_committed_config_schema_is_what_the_schema_command_writes(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    written = tmp_path / "config.schema.json"
+    assert main(["schema", "--what", "config", "--out", str(written)]) == 0
+    committed = (ROOT / "docs" / "config.schema.json").read_text(encoding="utf-8")
+    assert written.read_text(encoding="utf-8") == committed, (
+        "docs/config.schema.json is stale: python main.py schema --what config --out docs/config.schema.json")
+    assert json.loads(committed) == config_schema()
 
 
 def test_the_config_schema_refuses_typos_and_knows_the_defaults() -> None:

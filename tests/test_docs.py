@@ -155,8 +155,7 @@ def test_the_readme_commands_run_as_written(tmp_path: Path) -> None:
 def test_configuration_md_is_generated_from_the_models_and_current() -> None:
     text = (DOCS / "configuration.md").read_text(encoding="utf-8")
     assert text.count("<!-- config: ") >= 14 and text == regenerate(text), (
-        "docs/configuration.md is stale: python -m bt_gripper.config_docs docs/configuration.md "
-        "docs/config.schema.json")
+        "docs/configuration.md is stale: python -m bt_gripper.config_docs docs/configuration.md")
 
 
 def test_every_config_key_the_code_reads_is_documented() -> None:

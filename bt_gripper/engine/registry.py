@@ -42,7 +42,7 @@ from .nodes import (
     Wait,
 )
 from .skill import Skill
-from .spec import Field, Manifest, check_field, check_limit, did_you_mean
+from .spec import Field, Manifest
 
 ENTRY_POINT_GROUP = "bt_gripper.skills"
 #: kind keys the loader expands itself: a skill by catalogue name, a subtree by name or file
@@ -269,60 +269,6 @@ def builtin_registry() -> Registry:
     return registry
 
 
-def skill_settings_problems(registry: Registry, data: dict[str, Any]) -> list[tuple[str, str]]:
-    """(dotted key, message) for every bad value under the config's ``skills:`` section.
-
-    ``skills.<skill>.<setting>`` is checked against that skill's ``Manifest.settings`` and
-    ``skills.<setting>`` against the ``shared_settings`` of the skills, with the same field
-    check as tree parameters (and the same safety limits); unknown keys are errors with a
-    did-you-mean.
-    """
-    limits = data.get("limits")
-
-    def why_not(f: Field, value: Any) -> str | None:
-        return check_field(f, value) or check_limit(f, value, limits)
-
-    section = data.get("skills")
-    if section is None:
-        return []
-    if not isinstance(section, dict):
-        return [("skills", "expected a mapping of skill name to settings")]
-    per_skill = {m.name: m.settings for m in registry.manifests() if m.settings}
-    shared: dict[str, Field] = {}
-    for m in registry.manifests():
-        shared.update(m.shared_settings)
-    problems: list[tuple[str, str]] = []
-    for name, value in section.items():
-        key = f"skills.{name}"
-        if name in shared:
-            why = why_not(shared[name], value)
-            if why:
-                problems.append((key, why))
-        elif name in per_skill:
-            if not isinstance(value, dict):
-                known_names = ", ".join(per_skill[name])
-                problems.append((key, f"expected a mapping of setting to value ({known_names})"))
-                continue
-            for sname, svalue in value.items():
-                known = per_skill[name]
-                if sname not in known:
-                    hint = did_you_mean(sname, known)
-                    message = f"unknown setting{hint} (settings: {', '.join(known)})"
-                    problems.append((f"{key}.{sname}", message))
-                    continue
-                why = why_not(known[sname], svalue)
-                if why:
-                    problems.append((f"{key}.{sname}", why))
-        else:
-            names = [*per_skill, *shared]
-            hint = did_you_mean(name, names)
-            if isinstance(value, dict) and value:  # located where its first value was written
-                key = f"{key}.{next(iter(value))}"
-                hint = f" '{name}'{hint}"
-            problems.append((key, f"unknown skill setting{hint} (known: {', '.join(names) or 'none'})"))
-    return problems
-
-
 def format_manifest(m: Manifest, *, width: int = 100) -> list[str]:
     """Lines of text describing one skill for the ``skills`` listing."""
     lines = [f"{m.name}: {m.description}"]
@@ -389,7 +335,7 @@ _NONE = "-"
 
 
 def _field_row(name: str, f: Field, alternative: bool = False) -> str:
-    rng = f.describe_range()
+    rng = f.allowed()
     if f.also:
         rng = " or ".join(x for x in (rng, ", ".join(map(str, f.also))) if x)
     rng = _md(rng)

@@ -88,7 +88,7 @@ def field_schema(f: Field) -> dict[str, Any]:
     if f.refs and f.type != "any":
         options.append(_REF)
     desc = f.description + (f" [{f.unit}]" if f.unit else "")
-    rng = f.describe_range()
+    rng = f.allowed()
     if rng:
         desc += f" ({rng})"
     out: dict[str, Any] = {"description": desc, "anyOf": options}

@@ -15,12 +15,13 @@ start to values read from the blackboard (:meth:`Manifest.check_at_start`).
 
 from __future__ import annotations
 
-import difflib
 import math
 import re
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
+
+from ..fields import describe_range, did_you_mean, number_text
 
 FIELD_TYPES = ("number", "integer", "boolean", "string", "pose", "list", "key", "any")
 #: a condition is a leaf that tests and never acts (BT.CPP's ConditionNode)
@@ -40,15 +41,6 @@ class _Required:
 
 
 REQUIRED: Any = _Required()
-
-
-def did_you_mean(word: str, candidates: Iterable[str]) -> str:
-    """`` (did you mean 'x'?)`` for the closest candidate, or an empty string (also for a word
-    of more than 100 characters: no name is that long, and difflib's cost grows with it)."""
-    if len(word) > 100:
-        return ""
-    close = difflib.get_close_matches(word, list(candidates), n=1, cutoff=0.6)
-    return f" (did you mean '{close[0]}'?)" if close else ""
 
 
 @dataclass(frozen=True)
@@ -99,26 +91,17 @@ class Field:
     def required(self) -> bool:
         return self.default is REQUIRED
 
-    def describe_range(self) -> str:
+    def allowed(self) -> str:
         """The allowed values in words, e.g. ``> 0``, ``in [0, 30]``, ``one of x, y``."""
         if self.choices is not None:
             return "one of " + ", ".join(str(c) for c in self.choices)
-        lo = self.minimum if self.minimum is not None else self.exclusive_minimum
-        hi = self.maximum if self.maximum is not None else self.exclusive_maximum
-        if lo is not None and hi is not None:
-            left = "[" if self.minimum is not None else "("
-            right = "]" if self.maximum is not None else ")"
-            return f"in {left}{_num(lo)}, {_num(hi)}{right}"
-        if lo is not None:
-            return f"{'>=' if self.minimum is not None else '>'} {_num(lo)}"
-        if hi is not None:
-            return f"{'<=' if self.maximum is not None else '<'} {_num(hi)}"
-        return ""
+        return describe_range(gt=self.exclusive_minimum, ge=self.minimum, le=self.maximum,
+                              lt=self.exclusive_maximum)
 
     def describe(self) -> str:
         """Type, unit, range and default in words (the ``skills`` listing, the docs)."""
         bits = [self.type + (f" [{self.unit}]" if self.unit else "")]
-        rng = self.describe_range()
+        rng = self.allowed()
         if rng:
             bits.append(rng + (" or " + ", ".join(map(str, self.also)) if self.also else ""))
         elif self.also:
@@ -133,10 +116,6 @@ class Field:
 
 def _show_default(v: Any) -> str:
     return repr(v) if not isinstance(v, str) else f"'{v}'"
-
-
-def _num(x: float) -> str:
-    return str(int(x)) if float(x).is_integer() else f"{x:g}"
 
 
 def is_number(v: Any) -> bool:
@@ -203,7 +182,7 @@ def check_field(f: Field, value: Any, poses: Iterable[str] | None = None) -> str
             return None
         pose = "[x_mm, y_mm, z_mm, rx_deg, ry_deg, rz_deg]"
         return f"expected a pose name or {pose}, got {describe_value(value)}"
-    rng = f.describe_range()
+    rng = f.allowed()
     expected = _EXPECTED[kind]
     if f.also:  # `an integer >= 1 or forever`: the range belongs to the type's words
         expected = " ".join(x for x in (expected, rng, "or " + ", ".join(map(str, f.also))) if x)
@@ -287,17 +266,17 @@ def check_limit(f: Field, value: Any, limits: Any) -> str | None:
             box = _interval(_limit_value(bound, axis))
             if box is not None and not box[0] <= v <= box[1]:
                 return (
-                    f"expected {axis}_mm in [{_num(box[0])}, {_num(box[1])}] ({key}.{axis}), "
+                    f"expected {axis}_mm in [{number_text(box[0])}, {number_text(box[1])}] ({key}.{axis}), "
                     f"got {describe_value(v)}"
                 )
         return None
     if not is_number(value):
         return None
     if is_number(bound) and value > bound:
-        return f"expected at most {_num(bound)}{unit} ({key}), got {describe_value(value)}"
+        return f"expected at most {number_text(bound)}{unit} ({key}), got {describe_value(value)}"
     rng = _interval(bound)
     if rng is not None and not rng[0] <= value <= rng[1]:
-        lo, hi = _num(rng[0]), _num(rng[1])
+        lo, hi = number_text(rng[0]), number_text(rng[1])
         return f"expected a number in [{lo}, {hi}]{unit} ({key}), got {describe_value(value)}"
     return None
 

@@ -29,9 +29,9 @@ from typing import Any
 
 from ..compose import load_config, tree_loader
 from ..engine.config import Config, validate_config
-from ..engine.registry import did_you_mean
 from ..engine.yamlsrc import Mark, YMap, parse_file, parse_text, plain
 from ..errors import Diagnostic, InputError
+from ..fields import did_you_mean
 
 #: Config keys a sweep may not vary: they are the sweep's own axes or its run settings.
 RESERVED_CONFIG = (

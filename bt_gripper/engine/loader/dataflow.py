@@ -18,7 +18,7 @@ from typing import NamedTuple
 from py_trees import behaviour
 
 from ...errors import Diagnostic
-from ..spec import did_you_mean
+from ...fields import did_you_mean
 from ..yamlsrc import Mark
 
 

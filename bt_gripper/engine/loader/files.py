@@ -12,7 +12,7 @@ from pathlib import Path
 from typing import Any
 
 from ...errors import Diagnostic, InputError
-from ..spec import did_you_mean
+from ...fields import did_you_mean
 from ..yamlsrc import Mark, YMap, display_path, parse_file
 
 TOP_KEYS = ("name", "description", "rate_hz", "params", "blackboard", "subtrees", "root")

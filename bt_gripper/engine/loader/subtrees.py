@@ -11,7 +11,8 @@ import os
 from pathlib import Path
 from typing import Any, Protocol
 
-from ..spec import BB_KEY_RE, did_you_mean
+from ...fields import did_you_mean
+from ..spec import BB_KEY_RE
 from ..spec import describe_value as show
 from ..yamlsrc import Mark, YMap
 from .dataflow import Built

@@ -10,8 +10,8 @@ import yaml
 from py_trees import behaviour
 
 from ...errors import Diagnostic
+from ...fields import did_you_mean
 from ..nodes.base import Ref
-from ..spec import did_you_mean
 
 
 @dataclass

@@ -12,8 +12,9 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
+from ...fields import did_you_mean
 from ..nodes.base import Ref
-from ..spec import BB_KEY_RE, did_you_mean
+from ..spec import BB_KEY_RE
 from ..yamlsrc import INVALID_VALUE, Mark, YList, YMap
 
 if TYPE_CHECKING:

@@ -17,10 +17,11 @@ from pathlib import Path
 from typing import Any
 
 from ...errors import Diagnostic, InputError
+from ...fields import did_you_mean
 from ..nodes.base import Ref, has_refs
 from ..registry import ENTRY_POINT_GROUP, KINDS, NODE_EXTRA_KEYS, Registry
 from ..skill import Skill
-from ..spec import BB_KEY_RE, Manifest, check_field, check_limit, did_you_mean, is_number
+from ..spec import BB_KEY_RE, Manifest, check_field, check_limit, is_number
 from ..spec import describe_value as show
 from ..yamlsrc import INVALID_VALUE, Mark, YList, YMap, parse_text
 from . import names
