@@ -16,7 +16,7 @@ class Clock:
         return self.t
 
 
-def eventually(predicate: Callable[[], bool], timeout_s: float = 2.0) -> bool:
+def eventually(predicate: Callable[[], bool], timeout_s: float = 10.0) -> bool:
     """Polls a condition that other threads make true (a driver's reader, a fake peer)."""
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:

@@ -5,7 +5,9 @@ ARCHITECTURE.md explains (at most two). Lazy imports inside functions count, as 
 
 from __future__ import annotations
 
+import os
 import re
+import subprocess
 import sys
 import warnings
 from pathlib import Path
@@ -98,13 +100,15 @@ def test_the_cycle_finder_finds_a_cycle_through_a_lazy_import() -> None:
     assert import_cycles(g) == [frozenset({"p.a", "p.b", "p.c"})]
 
 
-def test_the_layer_contracts_hold(monkeypatch: pytest.MonkeyPatch, capfd: pytest.CaptureFixture[str]) -> None:
-    cli = pytest.importorskip("importlinter.cli", reason="needs import-linter (pip install -e '.[test]')")
-    monkeypatch.chdir(ROOT)  # lint-imports reads ./pyproject.toml and imports from here
-    monkeypatch.syspath_prepend(str(ROOT))
-    code = cli.lint_imports(config_filename=str(ROOT / "pyproject.toml"), no_cache=True)
-    out = capfd.readouterr().out
-    assert code == 0, out
+def test_the_layer_contracts_hold() -> None:
+    pytest.importorskip("importlinter.cli", reason="needs import-linter (pip install -e '.[test]')")
+    # In a child process: import-linter configures logging with dictConfig, which disables every
+    # logger that exists by then, and the rest of this worker's tests read their warnings.
+    run = ("import sys; from importlinter.cli import lint_imports; "
+           f"sys.exit(lint_imports(config_filename={str(ROOT / 'pyproject.toml')!r}, no_cache=True))")
+    done = subprocess.run([sys.executable, "-c", run], cwd=ROOT, capture_output=True, text=True, timeout=300,
+                          env={**os.environ, "PYTHONPATH": str(ROOT)})
+    assert done.returncode == 0, done.stdout + done.stderr
 
 
 def test_no_import_cycle_but_those_explained_or_being_removed(graph: Any) -> None:

@@ -114,9 +114,10 @@ def _request(
     host: str | None = None,
     chunked: bool = False,
     more: Sequence[tuple[str, str]] = (),
+    reset_ok: bool = False,
 ) -> tuple[int, bytes]:
     """A request with exactly these headers (``host`` None: the server's own ``Host``; ``more``
-    after them, repeated names included)."""
+    after them, repeated names included). ``reset_ok``: an answer cut by a reset reads as b""."""
     conn = http.client.HTTPConnection("127.0.0.1", server.port, timeout=WAIT_S)
     conn.putrequest(method, path, skip_host=True, skip_accept_encoding=True)
     for name, value in [("Host", host or f"127.0.0.1:{server.port}"), *(headers or {}).items(), *more]:
@@ -136,7 +137,12 @@ def _request(
         else:
             conn.send(body)
     resp = conn.getresponse()
-    data = resp.read()
+    try:
+        data = resp.read()
+    except ConnectionResetError:
+        if not reset_ok:
+            raise
+        data = b""
     conn.close()
     return resp.status, data
 
@@ -264,8 +270,10 @@ def test_two_host_headers_are_refused_by_the_http_layer(
 ) -> None:
     caplog.set_level(logging.WARNING)
     more = [("Host", f"evil.example:{live.port}")]
-    status, answer = _request(live, "POST", "/api/control", _pause(live.token), JSON, more=more)
-    assert (status, answer) == (400, b"Invalid HTTP request received.") and _untouched(gate)
+    # the 400 comes before the body is read, so closing may reset the rest of the answer
+    status, answer = _request(live, "POST", "/api/control", _pause(live.token), JSON, more=more,
+                              reset_ok=True)
+    assert status == 400 and answer in (b"Invalid HTTP request received.", b"") and _untouched(gate)
     _until(lambda: caplog.records, "uvicorn's line")
     assert [(r.name, r.getMessage(), r.exc_info) for r in caplog.records] == [
         ("uvicorn.error", "Invalid HTTP request received.", None)

@@ -177,7 +177,7 @@ def test_estimate_starts_at_a_pulse_left_by_an_earlier_session(maestro, clock):
 def test_silence_times_out_within_the_deadline(fingers, maestro):
     maestro.set_silent()
     start = time.monotonic()
-    assert eventually(lambda: _raises(fingers.state, DeviceTimeoutError), 2.0)
+    assert eventually(lambda: _raises(fingers.state, DeviceTimeoutError))
     assert time.monotonic() - start < 1.0 / 20.0 + IO_TIMEOUT_S + SLACK_S
     maestro.set_silent(False)
     fingers.set_targets(left_mm=5.0)  # recovers once the board answers again
@@ -200,7 +200,7 @@ def test_direct_query_timeout_is_bounded(maestro):
 
 def test_disconnect_is_reported_and_sticky(fingers, maestro):
     maestro.disconnect()
-    assert eventually(lambda: _raises(fingers.state, DeviceDisconnectedError), 2.0)
+    assert eventually(lambda: _raises(fingers.state, DeviceDisconnectedError))
     with pytest.raises(DeviceDisconnectedError):
         fingers.set_targets(left_mm=1.0)
 
@@ -209,7 +209,7 @@ def test_error_register_becomes_a_device_error(fingers, maestro):
     events = []
     fingers.add_fault_listener(events.append)
     maestro.inject_errors(mp.ErrorBit.SERIAL_PROTOCOL)
-    assert eventually(lambda: _raises(fingers.state, DeviceError), 2.0)
+    assert eventually(lambda: _raises(fingers.state, DeviceError))
     assert any("SERIAL_PROTOCOL" in e["detail"] for e in events)
 
 

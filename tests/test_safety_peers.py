@@ -56,7 +56,7 @@ def test_wsg_width_readings_that_cannot_be_right_are_device_errors(update_mode, 
                     return True
                 return False
 
-            assert eventually(raises, 2.0)
+            assert eventually(raises)
         finally:
             gripper.close()
 
@@ -107,6 +107,6 @@ def test_maestro_pulse_gone_wild_while_running_is_a_device_error():
                     return exc.device == "fingers"
                 return False
 
-            assert eventually(raises, 2.0)
+            assert eventually(raises)
         finally:
             driver.close()

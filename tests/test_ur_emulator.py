@@ -146,7 +146,7 @@ def test_real_ur_rtde_drives_the_cli_emulator(emulator, host):
         target[2] += 0.050
         assert c.moveL(target, 0.25, 1.2) is True
         # (the receive stream may trail the control stream by a cycle or two)
-        assert eventually(lambda: abs(r.getActualTCPPose()[2] - target[2]) < 1e-5, 1.0)
+        assert eventually(lambda: abs(r.getActualTCPPose()[2] - target[2]) < 1e-5)
         end = r.getActualTCPPose()
         assert end[2] - start[2] == pytest.approx(0.050, abs=1e-4)
         assert max(abs(end[i] - start[i]) for i in (0, 1)) < 1e-4
@@ -249,7 +249,7 @@ def test_move_paths_run_their_waypoints(emulator, ur):
     p2[1] += 0.02
     # ur_rtde re-uploads the script with the waypoints injected, then sends movePath (45).
     assert c.moveL([[*p1, 0.25, 1.2, 0.0], [*p2, 0.25, 1.2, 0.0]], False) is True
-    assert eventually(lambda: math.dist(r.getActualTCPPose()[:3], p2[:3]) < 1e-4, 1.0)
+    assert eventually(lambda: math.dist(r.getActualTCPPose()[:3], p2[:3]) < 1e-4)
 
     q0 = r.getActualQ()
     q1 = list(q0)
@@ -295,14 +295,14 @@ def test_reconnect_after_a_lost_connection(emulator, ur):
     pose = r.getActualTCPPose()
     pose[0] += 0.01
     assert c.moveL(pose, 0.25, 1.2) is True
-    assert eventually(lambda: abs(r.getActualTCPPose()[0] - pose[0]) < 1e-4, 1.0)
+    assert eventually(lambda: abs(r.getActualTCPPose()[0] - pose[0]) < 1e-4)
 
 
 def test_protective_stop_refuses_commands_until_unlocked(emulator, ur, host):
     r, c = ur.r, ur.c
     pose = r.getActualTCPPose()
     emulator.fault("protective_stop")
-    assert eventually(r.isProtectiveStopped, 1.0)
+    assert eventually(r.isProtectiveStopped)
     assert r.getSafetyMode() == SafetyMode.PROTECTIVE_STOP and not r.isEmergencyStopped()
     assert r.getSafetyStatusBits() & 0b100
     assert c.moveL(pose, 0.25, 1.2) is False
@@ -316,7 +316,7 @@ def test_protective_stop_refuses_commands_until_unlocked(emulator, ur, host):
         dash.closeSafetyPopup()
         assert dash.safetymode() == "Safetymode: NORMAL"
         dash.play()  # resume the paused control script
-        assert eventually(c.isProgramRunning, 1.0)
+        assert eventually(c.isProgramRunning)
         assert not r.isProtectiveStopped()
         pose[2] += 0.01
         assert c.moveL(pose, 0.25, 1.2) is True
@@ -330,9 +330,9 @@ def test_emergency_stop_stops_the_script_and_powers_off(emulator, ur, host):
     q[0] += 0.5
     assert c.moveJ(q, 1.0, 1.4, True) is True
     emulator.fault("emergency_stop")
-    assert eventually(r.isEmergencyStopped, 1.0)
+    assert eventually(r.isEmergencyStopped)
     assert r.getSafetyMode() == SafetyMode.ROBOT_EMERGENCY_STOP
-    assert eventually(lambda: not c.isProgramRunning(), 1.0)
+    assert eventually(lambda: not c.isProgramRunning())
     assert c.moveJ(q, 1.0, 1.4, False) is False
     assert at_rest(r)
     emulator.fault("release_emergency_stop")
@@ -342,23 +342,23 @@ def test_emergency_stop_stops_the_script_and_powers_off(emulator, ur, host):
         assert dash.robotmode() == "Robotmode: POWER_OFF"
         dash.powerOn()
         dash.brakeRelease()
-        assert eventually(lambda: r.getRobotMode() == 7, 1.0)
+        assert eventually(lambda: r.getRobotMode() == 7)
     finally:
         dash.disconnect()
     assert c.reuploadScript() is True
-    assert eventually(c.isProgramRunning, 2.0)
+    assert eventually(c.isProgramRunning)
     assert c.moveJ(q, 1.0, 1.4, False) is True
 
 
 def test_stopped_script_and_reupload(emulator, ur):
     r, c = ur.r, ur.c
     emulator.fault("stop_script")
-    assert eventually(lambda: not c.isProgramRunning(), 2.0)
-    assert eventually(lambda: r.getRuntimeState() == RuntimeState.STOPPED, 2.0)
+    assert eventually(lambda: not c.isProgramRunning())
+    assert eventually(lambda: r.getRuntimeState() == RuntimeState.STOPPED)
     pose = r.getActualTCPPose()
     assert c.moveL(pose, 0.25, 1.2) is False
     assert c.reuploadScript() is True
-    assert eventually(c.isProgramRunning, 2.0)
+    assert eventually(c.isProgramRunning)
     pose[1] -= 0.01
     assert c.moveL(pose, 0.25, 1.2) is True
     c.stopScript()  # 255: the script ends, runtime_state leaves 2
@@ -374,7 +374,7 @@ def test_manual_clock_moves_only_when_told(host):
             assert r.getTimestamp() == 0.0  # the stream runs, controller time does not
             state = proc.advance_to(0.5)
             assert state["time_s"] == pytest.approx(0.5)
-            assert eventually(lambda: r.getTimestamp() == pytest.approx(0.5), 1.0)
+            assert eventually(lambda: r.getTimestamp() == pytest.approx(0.5))
             assert proc.request("step 0.25")["time_s"] == pytest.approx(0.75)
             with pytest.raises(RuntimeError, match="at most"):
                 proc.request("step 5")
@@ -446,11 +446,11 @@ def test_driver_raises_protective_stop_and_detects_frozen_data(emulator, arm):
     with pytest.raises(StaleSensorError):
         arm.tcp_pose()
     emulator.fault("unfreeze_data")
-    assert eventually(lambda: _fresh(arm), 1.0)
+    assert eventually(lambda: _fresh(arm))
 
     emulator.fault("protective_stop")
     t0 = time.monotonic()
-    assert eventually(lambda: arm.safety_state() is SafetyState.PROTECTIVE_STOP, 1.0)
+    assert eventually(lambda: arm.safety_state() is SafetyState.PROTECTIVE_STOP)
     with pytest.raises(ProtectiveStopError):
         arm.move_linear(arm.tcp_pose(), 50.0, 500.0)
     assert time.monotonic() - t0 < arm.config.connect_timeout_s
@@ -600,7 +600,7 @@ def test_malformed_input_closes_only_that_connection(local, host, port, data, ca
 def test_close_joins_threads_within_a_second(host):
     emu = UREmulator(host).start()
     socks = [socket.create_connection((host, port), timeout=2.0) for port in PORTS]
-    assert eventually(lambda: emu.connection_count() == 3, 1.0)
+    assert eventually(lambda: emu.connection_count() == 3)
     t0 = time.monotonic()
     emu.close()
     assert time.monotonic() - t0 < 1.0

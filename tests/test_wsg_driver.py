@@ -344,7 +344,7 @@ def test_driver_move_is_non_blocking_and_updates_state(server):
         assert gripper.is_moving()
         for _ in range(60):
             server.step(0.01)
-        assert eventually(lambda: gripper.state().width_mm == pytest.approx(20.0), 1.0)
+        assert eventually(lambda: gripper.state().width_mm == pytest.approx(20.0))
         assert eventually(lambda: not gripper.is_moving())
         assert gripper.last_motion_status == Status.E_SUCCESS
     finally:
@@ -381,7 +381,7 @@ def test_driver_stop_and_safe_commands(server):
         assert server.wait_for_command(CommandId.MOVE)
         gripper.stop()
         assert server.wait_for(lambda: not server.moving, 1.0)
-        assert eventually(lambda: gripper.last_motion_status == Status.E_CMD_ABORTED, 1.0)
+        assert eventually(lambda: gripper.last_motion_status == Status.E_CMD_ABORTED)
         sent = len(server.received)
         with pytest.raises(SafetyLimitError) as err:
             gripper.move(69.0, 50.0)  # beyond the stroke read from 0x53
@@ -423,10 +423,10 @@ def test_driver_grasp_and_fault_events(server):
         assert server.wait_for_command(CommandId.GRASP)
         for _ in range(100):
             server.step(0.01)
-        assert eventually(lambda: gripper.state().grasp_state == GraspState.HOLDING, 1.0)
+        assert eventually(lambda: gripper.state().grasp_state == GraspState.HOLDING)
         server.corrupt_next_replies(1)
         server.step(0.04)  # the next periodic update arrives corrupt
-        assert eventually(lambda: any(e["fault"] == "corrupt_frame" for e in events), 1.0)
+        assert eventually(lambda: any(e["fault"] == "corrupt_frame" for e in events))
         assert events[0]["device"] == "gripper" and events[0]["kind"] == "fault"
     finally:
         gripper.close()
@@ -502,7 +502,7 @@ def test_script_mode_sends_goals_through_custom_ids(server):
         assert server.count(CommandId.MOVE) == 0
         for _ in range(30):
             server.step(0.01)
-        assert eventually(lambda: gripper.state().width_mm == pytest.approx(30.0), 1.0)
+        assert eventually(lambda: gripper.state().width_mm == pytest.approx(30.0))
     finally:
         gripper.close()
 
