@@ -8,10 +8,13 @@ build a result from the spec without running a tree, and die (``os._exit``) on c
 from __future__ import annotations
 
 import logging
+import multiprocessing
 import os
 import re
 import signal
 import socket
+import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -195,3 +198,252 @@ def test_the_trials_command_exits_143_on_sigterm(tmp_path: Path) -> None:
     _, stderr = proc.communicate(timeout=60)
     assert proc.returncode == 143, stderr
     assert "Traceback" not in stderr and _group_gone(proc.pid)
+
+
+# -- a signal in every phase of a series ---------------------------------------------------------
+# signal.raise_signal runs the Python handler before it returns: the signal lands exactly there.
+def test_a_held_signal_waits_and_is_seen_whichever_handler_took_it() -> None:
+    from bt_gripper.interrupts import held, pending
+
+    before = signal.getsignal(signal.SIGTERM)
+    with held() as outer:
+        signal.raise_signal(signal.SIGTERM)  # noted, not raised
+        assert outer.signum == signal.SIGTERM and pending() == signal.SIGTERM
+        with held() as inner:
+            assert inner.signum == signal.SIGTERM  # it was pending when the inner block began
+    assert signal.getsignal(signal.SIGTERM) is before
+    assert pending() == 0
+
+    with held() as hold:
+        taken: list[int] = []
+        saved = signal.signal(signal.SIGINT, lambda signum, frame: taken.append(signum))
+        signal.raise_signal(signal.SIGINT)  # a handler that tells nobody, like the runner's
+        signal.signal(signal.SIGINT, saved)
+        assert taken == [signal.SIGINT] and hold.signum == signal.SIGINT
+        signal.raise_signal(signal.SIGTERM)
+        assert hold.signum == signal.SIGINT  # the first one counts
+
+    with held() as outer:
+        with held():
+            signal.raise_signal(signal.SIGTERM)
+        assert outer.signum == signal.SIGTERM  # the inner block's signal counts for the outer one
+
+
+def _raising_like_main(call):  # type: ignore[no-untyped-def]
+    """``call()`` with main.py's handlers: a signal outside a held block raises Interrupted."""
+    from bt_gripper.interrupts import raising
+
+    with raising():
+        return call()
+
+
+def test_a_signal_after_the_last_trial_or_while_the_pool_closes_is_reported(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    specs = _specs(tmp_path, ["fine"], n=2)
+    seen: list[TrialResult] = []
+
+    def term_at_the_end(spec: TrialSpec, result: TrialResult) -> None:
+        seen.append(result)
+        if len(seen) == len(specs):
+            signal.raise_signal(signal.SIGTERM)
+
+    out = _raising_like_main(lambda: run_series(specs, jobs=2, task=scripted_task, on_result=term_at_the_end))
+    assert (len(out.results), out.interrupted, out.signum) == (2, False, signal.SIGTERM)
+
+    close = executor._Pool.close
+
+    def close_signalled(self: executor._Pool) -> None:
+        signal.raise_signal(signal.SIGTERM)
+        close(self)
+
+    monkeypatch.setattr(executor._Pool, "close", close_signalled)
+    out = _raising_like_main(lambda: run_series(specs, jobs=2, task=scripted_task))
+    assert (len(out.results), out.interrupted, out.signum) == (2, False, signal.SIGTERM)
+    assert not multiprocessing.active_children()  # the workers were shut down all the same
+
+
+def raises_interrupted(spec: TrialSpec) -> TrialResult:
+    raise Interrupted(signal.SIGTERM)  # what main.py's handler, imported again by a worker, did
+
+
+def test_a_worker_interrupted_by_its_own_handler_stops_the_series_without_raising_here(
+    tmp_path: Path,
+) -> None:
+    out = run_series(_specs(tmp_path, ["fine"], n=3), jobs=2, task=raises_interrupted)
+    assert (out.results, out.interrupted, out.signum) == ([], True, signal.SIGTERM)
+
+
+def _wait_for(folder: Path, pattern: str, count: int) -> None:
+    deadline = time.monotonic() + 30
+    while len(list(folder.glob(pattern))) < count and time.monotonic() < deadline:
+        time.sleep(0.02)
+
+
+def stubborn_task(spec: TrialSpec) -> TrialResult:
+    """``stubborn`` takes SIGTERM as a request to stop at the end of a long tick, as a runner
+    does (its first attempt would last 30 s); ``waits`` waits until two of them run."""
+    folder = Path(spec.tree)
+    attempt = len(list(folder.glob(f"{spec.object_name}-{spec.index}-*"))) + 1
+    if spec.object_name == "stubborn" and attempt == 1:
+        signal.signal(signal.SIGTERM, lambda signum, frame: None)
+    (folder / f"{spec.object_name}-{spec.index}-{attempt}-{os.getpid()}").touch()
+    if spec.object_name == "waits":
+        _wait_for(folder, "stubborn-*-1-*", 2)
+    if spec.object_name == "stubborn" and attempt == 1:
+        time.sleep(30)
+    return TrialResult(spec.tree_name, spec.object_name, spec.index, spec.seed, "success", True)
+
+
+def test_a_pool_ends_workers_that_take_sigterm_as_a_request_to_stop_later(tmp_path: Path) -> None:
+    # A pool that broke (a worker died) ends the others with SIGTERM and waits for them.
+    pool = executor._Pool(1, stubborn_task, executor.process_context())
+    pool.submit(_specs(tmp_path, ["stubborn"])[0], 0)
+    _wait_for(tmp_path, "stubborn-*-1-*", 1)
+    for proc in executor._processes(pool.shared):
+        proc.terminate()
+    t0 = time.monotonic()
+    pool.close()
+    assert time.monotonic() - t0 < 15 and not multiprocessing.active_children()
+
+    # A second signal cancels the trials in flight: ended at once, not at the end of the tick.
+    folder = tmp_path / "again"
+    folder.mkdir()
+    specs = _specs(folder, ["waits"]) + _specs(folder, ["stubborn"], n=2)
+
+    def term_twice(spec: TrialSpec, result: TrialResult) -> None:
+        signal.raise_signal(signal.SIGTERM)
+        signal.raise_signal(signal.SIGTERM)
+
+    t0 = time.monotonic()
+    out = run_series(specs, jobs=3, task=stubborn_task, on_result=term_twice)
+    assert time.monotonic() - t0 < 20
+    assert ([r.object for r in out.results], out.interrupted, out.signum) == (["waits"], True, signal.SIGTERM)
+    assert not multiprocessing.active_children()
+
+
+def test_a_pool_worker_dies_of_sigterm_and_ignores_ctrl_c_also_when_started_by_main_py() -> None:
+    from bt_gripper.interrupts import raising
+
+    with raising():  # main.py's handlers, which a spawned worker gets by importing it again
+        executor._worker_signals()
+        assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL
+        assert signal.getsignal(signal.SIGINT) is signal.SIG_IGN
+    # ... and while it starts, before the pool's initializer runs:
+    probe = (
+        "import sys, signal; sys.argv[1:] = ['--multiprocessing-fork']; "
+        "from bt_gripper.interrupts import raise_on_signals; raise_on_signals(); "
+        "print(signal.getsignal(signal.SIGTERM) is signal.SIG_DFL, "
+        "signal.getsignal(signal.SIGINT) is signal.SIG_IGN)"
+    )
+    done = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, timeout=60)
+    assert done.stdout.split() == ["True", "True"], done.stderr
+
+
+def test_a_signal_while_a_local_cluster_starts_closes_it_and_raises(monkeypatch: pytest.MonkeyPatch) -> None:
+    import distributed
+
+    closed: list[str] = []
+
+    class Starting:
+        def __init__(self, **kwargs: object) -> None:
+            signal.raise_signal(signal.SIGTERM)  # its worker processes are up by now
+
+        def close(self) -> None:
+            closed.append("cluster")
+
+    class Client:
+        def __init__(self, cluster: object) -> None:
+            pass
+
+        def run(self, function: object) -> None:
+            pass
+
+        def close(self) -> None:
+            closed.append("client")
+
+    monkeypatch.setattr(distributed, "LocalCluster", Starting)
+    monkeypatch.setattr(distributed, "Client", Client)
+    with pytest.raises(Interrupted) as stopped:
+        _raising_like_main(lambda: executor.DaskSession(Cluster(None, 2)))
+    assert stopped.value.signum == signal.SIGTERM and closed == ["client", "cluster"]
+
+
+def test_waiting_for_a_scheduler_ends_on_a_signal_also_where_signals_are_held(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    from bt_gripper.interrupts import held
+
+    def silent_scheduler(address: str, timeout_s: float) -> None:
+        signal.raise_signal(signal.SIGTERM)  # while it waits up to --cluster-timeout
+        time.sleep(timeout_s)
+
+    monkeypatch.setattr(executor, "_probe", silent_scheduler)
+    t0 = time.monotonic()
+    with held() as hold, pytest.raises(Interrupted):
+        executor.DaskSession(Cluster("tcp://127.0.0.1:8786"), timeout_s=30.0)
+    assert time.monotonic() - t0 < 10 and hold.signum == signal.SIGTERM
+
+
+# -- the trials command: exit 143 whenever SIGTERM comes --------------------------------------------
+def sigterm_at(
+    monkeypatch: pytest.MonkeyPatch, owner: object, name: str, nth: int, *, per_object: bool = False
+) -> None:
+    """SIGTERM at the ``nth`` call of ``owner.name`` (``per_object``: its first call on each
+    object counts, as ``Runner.finish``, which ``summary()`` calls again)."""
+    real = getattr(owner, name)
+    calls: list[object] = []
+
+    def signalled(*args: object, **kwargs: object) -> object:
+        if not (per_object and args[0] in calls):
+            calls.append(args[0] if args else None)
+            if len(calls) == nth:
+                signal.raise_signal(signal.SIGTERM)
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(owner, name, signalled)
+
+
+def sigterm_in_trial(monkeypatch: pytest.MonkeyPatch, phase: str, nth: int) -> None:
+    """SIGTERM in ``phase`` of the ``nth`` trial that runs in this process."""
+    from bt_gripper import app
+    from bt_gripper.engine.runner import Runner
+
+    if phase == "connect":  # interrupted before it ticks: no stop reason names the signal
+        sigterm_at(monkeypatch, app, "make_robot", nth)
+    else:  # "finish": the tree succeeded; the runner takes the signal and tells nobody
+        sigterm_at(monkeypatch, Runner, "finish", nth, per_object=True)
+
+
+def main_like_main_py(argv: list[str]) -> int:
+    """The CLI in this process, with main.py's handling of signals."""
+    from bt_gripper.cli import main
+
+    try:
+        return int(_raising_like_main(lambda: main(argv)))
+    except Interrupted as exc:
+        return exc.exit_status
+
+
+@pytest.mark.parametrize("phase", ["connect", "finish", "report"])
+def test_the_trials_command_exits_143_on_sigterm_in_every_phase(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str], phase: str
+) -> None:
+    from test_sweep import PAUSE_TREE
+
+    (tmp_path / "pause.yaml").write_text(PAUSE_TREE, encoding="utf-8")
+    monkeypatch.chdir(tmp_path)
+    if phase == "report":
+        import bt_gripper.trials.report as report
+
+        sigterm_at(monkeypatch, report, "write_jsonl", 1)
+    else:
+        sigterm_in_trial(monkeypatch, phase, 2)
+    out = tmp_path / "t"
+    argv = ["trials", "--tree", "pause.yaml", "--object", "golf_ball", "--n", "4", "--jobs", "1"]
+    argv += ["--out", str(out)]
+    assert main_like_main_py(argv) == 143
+    finished = {"connect": 1, "finish": 2, "report": 4}[phase]
+    assert f"interrupted: {finished} of 4 trials finished" in capsys.readouterr().err
+    assert len((out / "trials.jsonl").read_text().splitlines()) == finished
+    assert (out / "report.md").exists() and not (out / "trials.partial.jsonl").exists()

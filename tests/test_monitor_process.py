@@ -351,6 +351,53 @@ def test_a_server_that_cannot_listen_says_so_through_the_pipe_and_prints_nothing
     assert (out, err) == ("", "")  # no traceback, no line of its own
 
 
+SLOW_TO_END = """
+import atexit, time
+
+from bt_gripper.monitor import process as proc_mod
+from bt_gripper.monitor import server as server_mod
+
+if __name__ == "__mp_main__":  # the spawned server imports this module too: it ends slowly
+    close = server_mod.MonitorServer.close
+
+    def slow_close(self):
+        time.sleep(1.0)
+        close(self)
+
+    server_mod.MonitorServer.close = slow_close
+    atexit.register(time.sleep, 30)  # a teardown as long as that of a niced, starved process
+
+if __name__ == "__main__":
+    from bt_gripper.monitor.control import Gate
+    from bt_gripper.monitor.state import MonitorData
+
+    proc_mod.JOIN_TIMEOUT_S = 3.0
+    send_parts = proc_mod.send_parts
+
+    def slow_feeder(conn, parts):
+        time.sleep(2.7)  # the batches queued before the close took that long to write
+        send_parts(conn, parts)
+
+    proc_mod.send_parts = slow_feeder
+    server = proc_mod.ServerProcess(MonitorData("t", 60.0, [], {}), host="127.0.0.1", port=0, gate=Gate())
+    server.start()
+    server.close()
+    print("exit", server.process.exitcode, flush=True)
+"""
+
+
+@needs_server
+def test_a_server_told_to_end_late_and_slow_to_tear_down_still_ends_by_itself(tmp_path: Path) -> None:
+    # On a loaded machine the feeder's flush and the niced server's teardown take seconds: it
+    # gets its own time once told, and ends without the teardown (not terminated, -15).
+    script = tmp_path / "slow_to_end.py"
+    script.write_text(SLOW_TO_END)
+    done = subprocess.run(
+        [sys.executable, str(script)], capture_output=True, text=True, timeout=120, cwd=tmp_path, env=_HERE
+    )
+    assert done.stdout == "exit 0\n" and done.stderr == "", done.stderr
+
+
 TERMINATED = """
 from bt_gripper.interrupts import raise_on_signals
 

@@ -583,9 +583,69 @@ def test_a_second_process_is_refused_while_a_sweep_runs_and_sigterm_ends_it_with
     assert "interrupted" in stderr and _group_gone(proc.pid)
     done = len(_rows(out))
     report = (out / "report.md").read_text()
-    assert f"finished: {done} of 18; **interrupted**" in report, [x for x in report.splitlines() if "finished" in x]
+    shown = [x for x in report.splitlines() if "finished" in x]
+    assert f"finished: {done} of 18; **interrupted**" in report, shown
     assert main(["sweep", "--resume", str(out), "--jobs", "1"]) == 0  # the lock was let go of
     assert "warning" not in capsys.readouterr().err and len(_rows(out)) == 18
+
+
+# In this process, SIGTERM at a chosen moment: the trial's (jobs 1) or the sweep's own phases.
+SWEEP_PHASES = {
+    "before": ("manifest", 0),  # before the series: none of it runs
+    "connect": ("trial", 1),  # the 2nd trial's connect: interrupted, no reason names the signal
+    "finish": ("trial", 2),  # the 2nd trial succeeded; its runner took the signal
+    "row": ("row", 2),  # the 2nd row is written and synced: it is counted
+    "close": ("close", 4),  # every trial ran: results.csv closes
+    "report": ("report", 4),  # the report is being written
+}
+
+
+def _sigterm_in_sweep(monkeypatch: pytest.MonkeyPatch, phase: str) -> None:
+    from test_executor import sigterm_at, sigterm_in_trial
+
+    from bt_gripper.sweep import report, store
+
+    where = SWEEP_PHASES[phase][0]
+    if where == "trial":
+        sigterm_in_trial(monkeypatch, phase, 2)
+    elif where == "manifest":
+        sigterm_at(monkeypatch, store, "write_manifest", 1)
+    elif where == "row":
+        sigterm_at(monkeypatch, store.ResultsFile, "_sync", 3)  # the header's, then each row's
+    elif where == "close":
+        sigterm_at(monkeypatch, store.ResultsFile, "close", 1)
+    else:
+        sigterm_at(monkeypatch, report, "write", 1)
+
+
+@pytest.mark.parametrize(
+    ("phase", "jobs"),
+    [(phase, "1") for phase in SWEEP_PHASES] + [("before", "2"), ("row", "2"), ("report", "2")],
+)
+def test_sigterm_in_every_phase_exits_143_with_a_report_of_every_row_and_the_lock_let_go(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str], phase: str, jobs: str
+) -> None:
+    from test_executor import main_like_main_py
+
+    (tmp_path / "pause.yaml").write_text(PAUSE_TREE, encoding="utf-8")
+    monkeypatch.chdir(tmp_path)
+    out = tmp_path / "sweep"
+    args = ["sweep", "--tree", "pause.yaml", "--grid", "pause_s=1", "--object", "golf_ball", "--n", "2"]
+    args += ["--jobs", jobs, "--out", str(out)]  # the defaults (pause_s 2.0) and pause_s=1: 4 trials
+    with monkeypatch.context() as patched:
+        _sigterm_in_sweep(patched, phase)
+        assert main_like_main_py(args) == 143
+    err = capsys.readouterr().err
+    done = len(_rows(out))
+    if jobs == "1":
+        assert done == SWEEP_PHASES[phase][1]
+    report = (out / "report.md").read_text()
+    finished = f"finished: {done} of 4" + ("; **interrupted**" if done < 4 else "\n")
+    assert finished in report, [x for x in report.splitlines() if "finished" in x]
+    assert f"interrupted: {done} of 4 trials finished" in err and "Traceback" not in err
+    assert (out / "sweep.lock").read_text() == ""
+    assert main_like_main_py(["sweep", "--resume", str(out), "--jobs", "1"]) == 0
+    assert "warning" not in capsys.readouterr().err and len(_rows(out)) == 4
 
 
 # -- checking a big grid --------------------------------------------------------------------------

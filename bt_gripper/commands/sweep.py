@@ -32,6 +32,7 @@ from typing import Any
 from .. import inputs
 from ..engine.runner import EXIT_FAILURE, EXIT_SUCCESS, interrupted_exit
 from ..errors import InputError
+from ..interrupts import held
 from .trials import DEFAULT_MAX_SECONDS, _cores, add_cluster_options, jobs_option, open_cluster
 
 
@@ -247,8 +248,10 @@ def run(args: argparse.Namespace, config: dict[str, Any]) -> int:
             CLI_PLACES,
         )
     total = len(plan.cells) * len(plan.objects) * plan.n
+    # From here on a signal stops the series at once and waits anywhere else: the sweep's
+    # folder, lock, report and cluster are left whole (the exit status says which signal came).
     # The cluster before the folder: a scheduler that is not there leaves nothing behind.
-    with open_cluster(args) or contextlib.nullcontext() as cluster:
+    with held() as hold, open_cluster(args) or contextlib.nullcontext() as cluster:
         jobs = 1 if cluster else min(args.jobs or _cores(), total)
         pool = f"the local pool ({jobs} process{'es' if jobs > 1 else ''})"
         executor = cluster.describe() if cluster else pool
@@ -261,17 +264,16 @@ def run(args: argparse.Namespace, config: dict[str, Any]) -> int:
             print(f"sweep: cells {describe_cells(plan.cells)}")
             started = dt.datetime.now(dt.timezone.utc)
             done = execute(plan, folder, jobs=jobs, cluster=cluster, executor=executor)
-    t = done.tally
-    wall_s = (dt.datetime.now(dt.timezone.utc) - started).total_seconds()
-    print()
-    _print_summary(plan, t)
-    print(f"\n{done.ran} trial(s) run now in {wall_s:.1f} s; report: {folder / 'report.md'}")
-    if done.interrupted:
-        print(
-            f"interrupted: {t.finished} of {total} trials finished; --resume {folder} runs the rest",
-            file=sys.stderr,
-        )
-        return interrupted_exit(done.signum)
+        t = done.tally
+        wall_s = (dt.datetime.now(dt.timezone.utc) - started).total_seconds()
+        print()
+        _print_summary(plan, t)
+        print(f"\n{done.ran} trial(s) run now in {wall_s:.1f} s; report: {folder / 'report.md'}")
+    signum = hold.signum or done.signum
+    if signum:
+        rest = f"; --resume {folder} runs the rest" if t.finished < total else ""
+        print(f"interrupted: {t.finished} of {total} trials finished{rest}", file=sys.stderr)
+        return interrupted_exit(signum)
     if t.errors or t.infrastructure:
         print(
             f"{t.errors} broken trial(s), {t.infrastructure} infrastructure failure(s): "

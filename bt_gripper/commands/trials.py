@@ -35,6 +35,7 @@ from typing import Any
 from .. import inputs
 from ..engine.runner import EXIT_FAILURE, EXIT_INPUT, EXIT_INTERRUPTED, EXIT_SUCCESS, interrupted_exit
 from ..errors import InputError
+from ..interrupts import held, pending, raising
 from ..trials.executor import CONNECT_TIMEOUT_S, MAX_LOCAL_WORKERS, cluster_option
 
 DEFAULT_MAX_SECONDS = 180.0  # tree time per trial before it is stopped (a singulation takes ~30 s)
@@ -200,8 +201,10 @@ def run(args: argparse.Namespace, config: dict[str, Any]) -> int:
         return _bad(f"--compare {args.compare}: that tree has the same name '{trees[0][1]}' as --tree")
     inputs.check_count(args.n * len(objects) * len(trees), "trials", "trials (objects x trees x --n)", "--n")
     label = "trials-" + "-vs-".join(name for _, name in trees)
+    # From here on a signal stops the series at once and waits anywhere else: the report and the
+    # cluster are left whole (the exit status says which signal came).
     # The cluster before the report folder: a scheduler that is not there leaves nothing behind.
-    with open_cluster(args) or contextlib.nullcontext() as cluster:
+    with held() as hold, open_cluster(args) or contextlib.nullcontext() as cluster:
         try:
             out = _out_dir(args, config, label)
         except FileExistsError:
@@ -239,11 +242,12 @@ def run(args: argparse.Namespace, config: dict[str, Any]) -> int:
             + f", series seed {series_seed}"
             + (f", report {out}" if out is not None else "")
         )
-        return _execute(
+        status = _execute(
             specs, trees, objects, out, jobs=jobs, real=real, n=args.n, seed=series_seed, backend=backend,
             card=card,
             cluster=cluster,
         )
+    return interrupted_exit(hold.signum) if hold.signum else status  # also one while the cluster closed
 
 
 def _execute(
@@ -281,7 +285,8 @@ def _execute(
 
     try:
         if real:
-            outcome = run_with_operator(specs, on_result=on_result)
+            with raising():  # the operator's prompts end on Ctrl-C
+                outcome = run_with_operator(specs, on_result=on_result)
         else:
             outcome = run_series(specs, jobs=jobs, on_result=on_result, cluster=cluster)
     finally:
@@ -328,7 +333,8 @@ def _execute(
         print(f"error: {r.trial_id}: {r.reason}", file=sys.stderr)
     if len(errors) > 5:
         print(f"... and {len(errors) - 5} more broken trial(s), see failures.md", file=sys.stderr)
-    if outcome.interrupted:
+    signum = outcome.signum or pending()  # also one that came while the report was written
+    if outcome.interrupted or signum:
         print(f"interrupted: {len(outcome.results)} of {len(specs)} trials finished", file=sys.stderr)
-        return interrupted_exit(outcome.signum) if outcome.signum else EXIT_INTERRUPTED
+        return interrupted_exit(signum) if signum else EXIT_INTERRUPTED  # or the operator stopped it
     return EXIT_FAILURE if errors else EXIT_SUCCESS

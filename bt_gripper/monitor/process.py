@@ -377,12 +377,13 @@ class ServerProcess:
     def close(self) -> None:
         """End the server process: asked first, then terminated; never hangs."""
         self._closing = True
-        deadline = time.monotonic() + JOIN_TIMEOUT_S
         if self.handover is not None:
             self.handover.send(("close",))
             self.handover.stop(JOIN_TIMEOUT_S)
         if self.process is not None:
-            self.process.join(max(0.1, deadline - time.monotonic()))
+            # Its own time from the moment it was told: on a loaded machine the feeder may have
+            # taken most of the first JOIN_TIMEOUT_S, and the niced server gets little CPU.
+            self.process.join(JOIN_TIMEOUT_S)
         self._kill()
         if self._listener is not None:
             self._listener.join(1.0)
@@ -452,7 +453,7 @@ def serve(
     except OSError as exc:  # BindError: the address; otherwise uvicorn did not come up
         with contextlib.suppress(OSError):  # the run may be gone already
             ctrl_conn.send(("error", getattr(exc, "option", "--monitor"), str(exc)))
-        sys.exit(EXIT_CANNOT_LISTEN)
+        _exit(EXIT_CANNOT_LISTEN)
     with lock:
         ctrl_conn.send(("listening", server.port, url))
     try:
@@ -470,3 +471,15 @@ def serve(
         pass
     finally:
         server.close()
+    _exit(0)
+
+
+def _exit(status: int) -> None:
+    """End the server process now. Its interpreter's teardown (the modules of uvicorn, starlette,
+    numpy...) takes seconds of a niced process on a loaded machine, and holds nothing the run
+    needs: past the time the run waits for it, the process would be terminated (exit -15)."""
+    logging.shutdown()
+    for stream in (sys.stdout, sys.stderr):
+        with contextlib.suppress(Exception):
+            stream.flush()
+    os._exit(status)

@@ -22,6 +22,7 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
+from ..interrupts import held
 from ..trials.executor import Cluster, DaskSession, run_series
 from ..trials.plan import TrialSpec, trial_seed
 from ..trials.trial import TrialResult, run_trial
@@ -157,8 +158,9 @@ def _row(cell: Cell, spec: TrialSpec, r: TrialResult) -> dict[str, Any]:
 
 @dataclass
 class SweepRun:
-    """What :func:`execute` did: the tally of every finished trial, the trials run now, and
-    the signal that cut the run short (0: it was not)."""
+    """What :func:`execute` did: the tally of every finished trial, the trials run now, whether
+    a signal cut the run short (trials are missing), and the first signal that came while it ran
+    (0: none; one that came after the last trial cut nothing but still decides the exit status)."""
 
     tally: report.Tally
     ran: int
@@ -187,7 +189,26 @@ def execute(
     warning naming each line); each trial of the plan then runs at most once. ``cluster``: a
     :class:`~bt_gripper.trials.executor.DaskSession` or ``Cluster``; ``task``: what runs a
     spec on a worker (default :class:`CellTask`; tests wrap it to fake the robot).
+
+    A signal stops the series (:func:`~bt_gripper.trials.executor.run_series`); anywhere else
+    here it is held until the report is written, so that the report counts every row of
+    results.csv: one that comes before the series begins runs none of it.
     """
+    with held() as hold:
+        done = _execute(plan, folder, jobs, cluster, executor, task, quiet)
+    done.signum = hold.signum or done.signum
+    return done
+
+
+def _execute(
+    plan: SweepPlan,
+    folder: Path,
+    jobs: int,
+    cluster: Cluster | DaskSession | None,
+    executor: str,
+    task: Any,
+    quiet: bool,
+) -> SweepRun:
     from ..trials.progress import ProgressBar
 
     cells = {c.id: c for c in plan.cells}

@@ -26,10 +26,14 @@ a neighbour is not held against it); if it dies again it is recorded with outcom
 :data:`INFRASTRUCTURE`, which is not a task outcome and is left out of every count.
 
 SIGINT (and SIGTERM) in the main thread stops the series: nothing more is scheduled, the trials
-in flight are waited for and kept; a second SIGINT cancels them. The outcome says which signal
-it was (the commands exit 130 after SIGINT, 143 after SIGTERM). Ctrl-C at a terminal also
-reaches the pool's workers, whose runners then stop their trials cleanly (outcome
-``interrupted``, not kept). Either way the caller gets what finished with ``interrupted=True``.
+in flight are waited for and kept; a second SIGINT cancels them. In this process (``jobs == 1``)
+the runner stops the trial at the end of its tick instead (outcome ``interrupted``, not kept).
+Ctrl-C at a terminal also reaches the pool's workers, whose runners then stop their trials the
+same way. Either way the caller gets what finished with ``interrupted=True`` when some trial is
+missing, and the outcome says which signal came, whenever it came (the commands exit 130 after
+SIGINT, 143 after SIGTERM): a signal pending in an enclosing :class:`~..interrupts.held` block
+when the series begins stops it before its first trial, and no signal is lost, also one that
+came while a result was being recorded or the workers were being shut down.
 """
 
 from __future__ import annotations
@@ -38,6 +42,7 @@ import concurrent.futures as cf
 import contextlib
 import logging
 import multiprocessing
+import multiprocessing.connection
 import os
 import re
 import signal
@@ -45,11 +50,12 @@ import sys
 import threading
 import time
 from collections import deque
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Sequence
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
 from typing import Any
 
+from ..interrupts import Interrupted, held, pending, raising, signal_of
 from .plan import TrialSpec
 from .trial import TrialResult, run_trial
 
@@ -64,6 +70,8 @@ INFRASTRUCTURE = "infrastructure"
 RETRIES = 1
 #: How often the Dask backend asks the scheduler how many worker threads are up, s.
 DASK_SLOTS_EVERY_S = 1.0
+#: How long the workers of a pool that is shut down have to exit before they are killed, s.
+EXIT_GRACE_S = 3.0
 
 OnResult = Callable[[TrialSpec, TrialResult], None]
 Task = Callable[[TrialSpec], TrialResult]
@@ -76,8 +84,9 @@ def process_context() -> Any:
 
 @dataclass
 class SeriesOutcome:
-    """The finished trials in spec order, and whether the series was cut short (by which
-    signal: SIGINT or SIGTERM, for the exit status 130 or 143)."""
+    """The finished trials in spec order, whether the series was cut short (some trial is
+    missing), and the first signal that came while it ran (SIGINT or SIGTERM, for the exit status
+    130 or 143; 0: none), also when it came too late to cut anything."""
 
     results: list[TrialResult]
     interrupted: bool
@@ -201,8 +210,18 @@ def _ignore_sigint() -> None:
         signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
-def _pool_initializer() -> None:
+def _worker_signals() -> None:
     _ignore_sigint()
+    # A pool worker dies of SIGTERM, as the pool expects when it ends its workers (during a
+    # trial the runner stops the run at the end of the tick instead). Not Interrupted, as
+    # main.py would have it: raised in the middle of sending a result back, it leaves the
+    # pool's pipe half written.
+    with contextlib.suppress(ValueError):
+        signal.signal(signal.SIGTERM, signal.SIG_DFL)
+
+
+def _pool_initializer() -> None:
+    _worker_signals()
     _prepare_worker()
 
 
@@ -249,7 +268,7 @@ class _Backend:
         raise NotImplementedError
 
     def outcome(self, future: Any) -> tuple[str, Any]:
-        """("ok", result), ("died", why) or ("error", why)."""
+        """("ok", result), ("died", why), ("error", why) or ("interrupted", signum)."""
         raise NotImplementedError
 
     def cancel(self, futures: list[Any]) -> None:
@@ -277,7 +296,7 @@ class _Pool(_Backend):
     def submit(self, spec: TrialSpec, attempt: int) -> cf.Future[TrialResult]:
         if attempt == 0:
             if getattr(self.shared, "_broken", False):  # a worker died: the pool is gone
-                self.shared.shutdown(wait=True, cancel_futures=True)
+                _shut(self.shared)
                 self.shared = self._new(self.capacity)
             return self.shared.submit(run_in_worker, self.task, spec)
         alone = self._new(1)
@@ -297,24 +316,52 @@ class _Pool(_Backend):
             return "died", str(exc) or "the process pool broke"
         except Exception as exc:  # run_trial never raises: this is the pickling of its result
             return "error", f"{type(exc).__name__}: {exc}"
+        except (KeyboardInterrupt, Interrupted) as exc:  # the worker's, not ours: it was signalled
+            return "interrupted", signal_of(exc)
         finally:
             if alone is not None:
-                alone.shutdown(wait=True)
+                _shut(alone)
 
     def cancel(self, futures: list[Any]) -> None:
         for future in futures:
             future.cancel()
         for pool in (self.shared, *self.isolated.values()):
-            # The running trials are ended with their processes: nothing else stops them.
-            for proc in list((getattr(pool, "_processes", None) or {}).values()):
+            # The running trials are ended with their processes: nothing else stops them (a
+            # runner stops at the end of its tick; close() kills what is left).
+            for proc in _processes(pool):
                 with contextlib.suppress(Exception):
                     proc.terminate()
 
     def close(self) -> None:
         for pool in (self.shared, *self.isolated.values()):
             with contextlib.suppress(Exception):
-                pool.shutdown(wait=True, cancel_futures=True)
+                _shut(pool)
         self.isolated.clear()
+
+
+def _processes(pool: cf.ProcessPoolExecutor) -> list[Any]:
+    return list((getattr(pool, "_processes", None) or {}).values())
+
+
+def _shut(pool: cf.ProcessPoolExecutor, grace_s: float = EXIT_GRACE_S) -> None:
+    """Shut ``pool`` down: nothing queued runs, its workers have ``grace_s`` to exit, then are killed.
+
+    A pool that broke (a worker died) ends the others with SIGTERM and waits for them; a worker
+    whose runner takes that SIGTERM as a request to stop at the end of its tick then waits for
+    work on a queue whose lock the dead one may hold, and the pool would wait for it forever.
+    """
+    processes = _processes(pool)
+    manager = getattr(pool, "_executor_manager_thread", None)  # it joins the workers
+    pool.shutdown(wait=False, cancel_futures=True)
+    deadline = time.monotonic() + grace_s
+    while processes and (left_s := deadline - time.monotonic()) > 0:
+        ended = multiprocessing.connection.wait([p.sentinel for p in processes], timeout=left_s)
+        processes = [p for p in processes if p.sentinel not in ended]
+    for proc in processes:
+        with contextlib.suppress(Exception):
+            proc.kill()
+    if manager is not None:
+        manager.join()
 
 
 class ClusterError(RuntimeError):
@@ -358,64 +405,81 @@ class DaskSession:
     def __init__(
         self, cluster: Cluster, *, timeout_s: float = CONNECT_TIMEOUT_S, verbose: bool = False
     ) -> None:
-        try:
-            import dask
-            from distributed import Client, LocalCluster
-        except ImportError:
-            raise ClusterError("--cluster needs Dask distributed: pip install -e '.[cluster]'") from None
+        if not cluster_available():
+            raise ClusterError("--cluster needs Dask distributed: pip install -e '.[cluster]'")
         quiet_dask_logs(verbose)
         self.cluster = cluster
         self.local: Any = None
-        if cluster.local:
-            # A worker that dies under a trial makes the scheduler give up on it at once: the
-            # one retry is ours (the same rule as the pool's), not the scheduler's three. A
-            # worker is handed one trial at a time (saturation 1.0: the rest wait on the
-            # scheduler), so that a death is charged to the trial that was running only.
-            with dask.config.set(
-                {
-                    "distributed.scheduler.allowed-failures": 0,
-                    "distributed.scheduler.worker-saturation": 1.0,
-                    "distributed.worker.multiprocessing-method": START_METHOD,
-                    "distributed.worker.daemon": False,
-                    # Its sampling profiler walks the stacks every 10 ms and competes with the
-                    # trial, which holds the GIL, for it.
-                    "distributed.worker.profile.enabled": False,
-                    # The event loops' housekeeping wakes every worker 50 times a second by
-                    # default (tick 20 ms) and samples the system twice a second; trials last
-                    # about a second each, so once a second is plenty.
-                    "distributed.admin.tick.interval": "1s",
-                    "distributed.admin.system-monitor.interval": "5s",
-                    # The workers get this process's environment, as the pool's do. Dask's
-                    # default sets MALLOC_TRIM_THRESHOLD_, which turns off glibc's adaptive
-                    # mmap threshold: every large image array is then mapped and unmapped anew.
-                    "distributed.nanny.pre-spawn-environ": {},
-                    # The worker processes log on their own; the same quiet as here.
-                    "logging.distributed": "info" if verbose else "warning",
-                }
-            ):
-                try:
-                    self.local = LocalCluster(
-                        n_workers=cluster.workers,
-                        threads_per_worker=1,
-                        processes=True,
-                        # No dashboard; the scheduler's HTTP server (health, metrics) on any free
-                        # loopback port: its default 8787 may be another cluster's, and Dask then
-                        # warns in four lines that it moved.
-                        dashboard_address="127.0.0.1:0",
-                        scheduler_kwargs={"dashboard": False},
-                        host="127.0.0.1",
-                        silence_logs=logging.INFO if verbose else logging.WARNING,
-                        memory_limit=0,  # no spilling or pausing: a trial holds a few tens of MB
-                    )
-                except Exception as exc:
-                    raise ClusterError(f"the local Dask cluster did not start: {exc}") from None
-            self.client = Client(self.local)
-            # Ctrl-C at the terminal reaches these workers too: it is the client's to handle.
-            # (Workers of an existing cluster are left alone: their owner stops them so.)
-            with contextlib.suppress(Exception):
-                self.client.run(_ignore_sigint)
-        else:
-            address = str(cluster.address)
+        self.client: Any = None
+        if not cluster.local:
+            self._connect(str(cluster.address), timeout_s)
+            return
+        # A signal while the local cluster starts would leave its worker processes behind: it
+        # waits until there is something to close.
+        with held() as hold:
+            self._start_local(cluster.workers, verbose)
+        if hold.signum:
+            self.close()
+            raise Interrupted(hold.signum)
+
+    def _start_local(self, workers: int, verbose: bool) -> None:
+        import dask
+        from distributed import Client, LocalCluster
+
+        # A worker that dies under a trial makes the scheduler give up on it at once: the
+        # one retry is ours (the same rule as the pool's), not the scheduler's three. A
+        # worker is handed one trial at a time (saturation 1.0: the rest wait on the
+        # scheduler), so that a death is charged to the trial that was running only.
+        with dask.config.set(
+            {
+                "distributed.scheduler.allowed-failures": 0,
+                "distributed.scheduler.worker-saturation": 1.0,
+                "distributed.worker.multiprocessing-method": START_METHOD,
+                "distributed.worker.daemon": False,
+                # Its sampling profiler walks the stacks every 10 ms and competes with the
+                # trial, which holds the GIL, for it.
+                "distributed.worker.profile.enabled": False,
+                # The event loops' housekeeping wakes every worker 50 times a second by
+                # default (tick 20 ms) and samples the system twice a second; trials last
+                # about a second each, so once a second is plenty.
+                "distributed.admin.tick.interval": "1s",
+                "distributed.admin.system-monitor.interval": "5s",
+                # The workers get this process's environment, as the pool's do. Dask's
+                # default sets MALLOC_TRIM_THRESHOLD_, which turns off glibc's adaptive
+                # mmap threshold: every large image array is then mapped and unmapped anew.
+                "distributed.nanny.pre-spawn-environ": {},
+                # The worker processes log on their own; the same quiet as here.
+                "logging.distributed": "info" if verbose else "warning",
+            }
+        ):
+            try:
+                self.local = LocalCluster(
+                    n_workers=workers,
+                    threads_per_worker=1,
+                    processes=True,
+                    # No dashboard; the scheduler's HTTP server (health, metrics) on any free
+                    # loopback port: its default 8787 may be another cluster's, and Dask then
+                    # warns in four lines that it moved.
+                    dashboard_address="127.0.0.1:0",
+                    scheduler_kwargs={"dashboard": False},
+                    host="127.0.0.1",
+                    silence_logs=logging.INFO if verbose else logging.WARNING,
+                    memory_limit=0,  # no spilling or pausing: a trial holds a few tens of MB
+                )
+            except Exception as exc:
+                raise ClusterError(f"the local Dask cluster did not start: {exc}") from None
+        self.client = Client(self.local)
+        # Ctrl-C at the terminal reaches these workers too: it is the client's to handle.
+        # (Workers of an existing cluster are left alone: their owner stops them so.)
+        with contextlib.suppress(Exception):
+            self.client.run(_ignore_sigint)
+
+    def _connect(self, address: str, timeout_s: float) -> None:
+        from distributed import Client
+
+        # Up to --cluster-timeout: a signal ends the wait (also where signals are held), and
+        # nothing is left behind but a socket.
+        with raising():
             _probe(address, timeout_s)  # every scheme taken (_SCHEMES) runs over TCP
             try:
                 self.client = Client(address, timeout=timeout_s)
@@ -428,8 +492,9 @@ class DaskSession:
         return self.cluster.describe()
 
     def close(self) -> None:
-        with contextlib.suppress(Exception):
-            self.client.close()
+        if self.client is not None:
+            with contextlib.suppress(Exception):
+                self.client.close()
         if self.local is not None:
             with contextlib.suppress(Exception):
                 self.local.close()
@@ -485,6 +550,8 @@ class _Dask(_Backend):
             return "died", f"KilledWorker: {exc}"
         except Exception as exc:
             return "error", f"{type(exc).__name__}: {exc}"
+        except (KeyboardInterrupt, Interrupted) as exc:  # the worker's: it was signalled
+            return "interrupted", signal_of(exc)
 
     def cancel(self, futures: list[Any]) -> None:
         with contextlib.suppress(Exception):
@@ -496,16 +563,22 @@ class _Dask(_Backend):
 
 
 # -- stopping --------------------------------------------------------------------------------------
-class _Stop:
-    """SIGINT/SIGTERM: the first stops scheduling, the second cancels the trials in flight."""
+class _Stop(held):
+    """SIGINT/SIGTERM: the first stops scheduling, the second cancels the trials in flight.
+
+    Held for the whole series, also while the workers are shut down, so that no signal cuts the
+    shutdown short (which would leave workers behind) or goes unreported.
+    """
 
     def __init__(self) -> None:
+        super().__init__()
         self.requested = False
         self.cancel = False
-        self.signum = 0  # the first signal
 
-    def _handle(self, signum: int, frame: Any) -> None:
-        self.signum = self.signum or signum
+    def _note(self, signum: int, frame: Any = None) -> None:
+        if not signum:
+            return
+        super()._note(signum, frame)
         if self.requested:
             self.cancel = True
             print("\nstopping now: cancelling the trials in flight", file=sys.stderr)
@@ -515,20 +588,6 @@ class _Stop:
             "\nstopping: no new trials; waiting for the ones in flight (Ctrl-C again cancels them)",
             file=sys.stderr,
         )
-
-    @contextlib.contextmanager
-    def installed(self) -> Iterator[_Stop]:
-        saved: dict[int, Any] = {}
-        try:
-            for sig in (signal.SIGINT, signal.SIGTERM):
-                saved[sig] = signal.signal(sig, self._handle)
-        except ValueError:  # not the main thread: the caller handles stopping
-            saved.clear()
-        try:
-            yield self
-        finally:
-            for sig, handler in saved.items():
-                signal.signal(sig, handler)
 
 
 # -- the series ------------------------------------------------------------------------------------
@@ -556,15 +615,19 @@ def run_series(
     if cluster is None and (jobs <= 1 or len(specs) <= 1):
         return _run_here(specs, on_result, task)
     if not specs:
-        return SeriesOutcome([], False)
-    backend: _Backend
-    if isinstance(cluster, DaskSession):
-        backend = _Dask(cluster, task, owned=False)
-    elif cluster is not None:
-        backend = _Dask(DaskSession(cluster), task, owned=True)
-    else:
-        backend = _Pool(min(jobs, len(specs)), task, mp_context or process_context())
-    return _drive(backend, specs, on_result, poll_s)
+        return SeriesOutcome([], False, pending())
+    with _Stop() as stop:
+        backend: _Backend
+        if isinstance(cluster, DaskSession):
+            backend = _Dask(cluster, task, owned=False)
+        elif cluster is not None:
+            try:
+                backend = _Dask(DaskSession(cluster), task, owned=True)
+            except Interrupted:  # noted by stop: nothing ran
+                return SeriesOutcome([], True, stop.signum)
+        else:
+            backend = _Pool(min(jobs, len(specs)), task, mp_context or process_context())
+        return _drive(backend, specs, on_result, poll_s, stop)
 
 
 def _signal_of_trial(result: TrialResult) -> int:
@@ -573,31 +636,47 @@ def _signal_of_trial(result: TrialResult) -> int:
 
 
 def _run_here(specs: Sequence[TrialSpec], on_result: OnResult | None, task: Task) -> SeriesOutcome:
-    from ..interrupts import Interrupted, signal_of
+    """One trial after the other in this process.
 
+    A trial runs ``with raising()``: a signal while it loads or connects stops it there, one
+    while it ticks makes the runner stop it at the end of the tick. Between trials and while a
+    result is recorded, a signal is held (a row and its count stay together) and stops the series
+    before the next trial. Whichever handler took it, the series reports it (:class:`held`).
+    """
     results: list[TrialResult] = []
-    try:
+    why = 0  # a stop that no signal to this process explains (a task that raised or said so)
+    with held() as hold:
         for spec in specs:
-            result = task(spec)
+            if hold.signum:
+                break
+            try:
+                with raising():
+                    result = task(spec)
+            except (KeyboardInterrupt, Interrupted) as exc:
+                why = signal_of(exc)
+                break
             if result.outcome == "interrupted":
-                return SeriesOutcome(results, True, _signal_of_trial(result))
+                why = _signal_of_trial(result)
+                break
             results.append(result)
             if on_result is not None:
-                on_result(spec, result)
-    except (KeyboardInterrupt, Interrupted) as exc:  # between trials: nothing is running
-        return SeriesOutcome(results, True, signal_of(exc))
-    return SeriesOutcome(results, False)
+                try:
+                    on_result(spec, result)
+                except KeyboardInterrupt:
+                    why = int(signal.SIGINT)
+                    break
+    signum = hold.signum or why
+    return SeriesOutcome(results, bool(signum) and len(results) < len(specs), signum)
 
 
 def _drive(
-    backend: _Backend, specs: Sequence[TrialSpec], on_result: OnResult | None, poll_s: float
+    backend: _Backend, specs: Sequence[TrialSpec], on_result: OnResult | None, poll_s: float, stop: _Stop
 ) -> SeriesOutcome:
     waiting = deque(range(len(specs)))  # plan order; a retry goes to the front
     deaths: dict[int, int] = {}
     inflight: dict[Any, int] = {}
     by_index: dict[int, TrialResult] = {}
     interrupted = 0  # the signal behind it, once a worker's trial was interrupted
-    stop = _Stop()
 
     def keep(i: int, result: TrialResult) -> None:
         by_index[i] = result
@@ -608,33 +687,36 @@ def _drive(
         nonlocal interrupted
         i = inflight.pop(future)
         kind, value = backend.outcome(future)
-        if kind == "ok":
-            if value.outcome == "interrupted":  # a worker was signalled (Ctrl-C at the terminal)
-                interrupted = interrupted or _signal_of_trial(value)
-                return
+        if kind == "ok" and value.outcome == "interrupted":  # its runner was signalled
+            kind, value = "interrupted", _signal_of_trial(value)
+        if kind == "interrupted":  # a worker was signalled (Ctrl-C at the terminal, the group)
+            interrupted = interrupted or value
+        elif kind == "ok":
             keep(i, value)
         elif kind == "error":
             keep(i, _broken(specs[i], value))
         else:
             deaths[i] = deaths.get(i, 0) + 1
-            log.warning("trial %s: its worker died (attempt %d): %s", specs[i].trial_id, deaths[i], value)
+            # After a signal to the process group a worker's death is no news (nor retried).
+            (log.debug if stop.requested else log.warning)(
+                "trial %s: its worker died (attempt %d): %s", specs[i].trial_id, deaths[i], value
+            )
             if deaths[i] > RETRIES:
                 keep(i, _died(specs[i], value, deaths[i]))
             else:
                 waiting.appendleft(i)
 
     try:
-        with stop.installed():
-            while waiting or inflight:
-                if stop.requested or interrupted:
-                    if stop.cancel or interrupted or not inflight:
-                        break
-                else:
-                    while waiting and len(inflight) < backend.capacity:
-                        i = waiting.popleft()
-                        inflight[backend.submit(specs[i], deaths.get(i, 0))] = i
-                for future in backend.wait(list(inflight), poll_s):
-                    settle(future)
+        while waiting or inflight:
+            if stop.requested or interrupted:
+                if stop.cancel or interrupted or not inflight:
+                    break
+            else:
+                while waiting and len(inflight) < backend.capacity:
+                    i = waiting.popleft()
+                    inflight[backend.submit(specs[i], deaths.get(i, 0))] = i
+            for future in backend.wait(list(inflight), poll_s):
+                settle(future)
     except KeyboardInterrupt:  # from on_result, or a signal outside the main thread's handler
         interrupted = interrupted or int(signal.SIGINT)
     finally:
@@ -644,8 +726,6 @@ def _drive(
         finally:
             with contextlib.suppress(KeyboardInterrupt):
                 backend.close()
+    signum = stop.signum or interrupted
     missing = len(by_index) < len(specs)
-    cut = bool(interrupted) or (stop.requested and missing)
-    return SeriesOutcome(
-        [by_index[i] for i in sorted(by_index)], cut, (stop.signum or interrupted) if cut else 0
-    )
+    return SeriesOutcome([by_index[i] for i in sorted(by_index)], bool(signum) and missing, signum)
