@@ -58,12 +58,18 @@ def raise_on_signals() -> None:
     there the terminal's Ctrl-C is ignored and SIGTERM ends it, as the pool expects of its
     workers, instead of a traceback from the middle of its start.
     """
-    if sys.argv[1:2] == ["--multiprocessing-fork"]:  # multiprocessing.spawn.is_forking
+    if _starting_worker():
         signal.signal(signal.SIGINT, signal.SIG_IGN)
         signal.signal(signal.SIGTERM, signal.SIG_DFL)
         return
     for sig in SIGNALS:
         signal.signal(sig, _raise)
+
+
+def _starting_worker() -> bool:
+    # What multiprocessing itself asks (spawn._check_not_importing_main); not imported: no worker.
+    process = sys.modules.get("multiprocessing.process")
+    return bool(process is not None and getattr(process.current_process(), "_inheriting", False))
 
 
 class raising:  # noqa: N801 - used as ``with raising():``

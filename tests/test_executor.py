@@ -322,7 +322,29 @@ def test_a_pool_ends_workers_that_take_sigterm_as_a_request_to_stop_later(tmp_pa
     assert not multiprocessing.active_children()
 
 
-def test_a_pool_worker_dies_of_sigterm_and_ignores_ctrl_c_also_when_started_by_main_py() -> None:
+SPAWNED = """
+import multiprocessing, signal
+from bt_gripper.interrupts import raise_on_signals
+
+raise_on_signals()  # as main.py does at import; a spawned worker runs this module again to start
+
+def handlers(queue):
+    term, interrupt = signal.getsignal(signal.SIGTERM), signal.getsignal(signal.SIGINT)
+    queue.put((term is signal.SIG_DFL, interrupt is signal.SIG_IGN))
+
+if __name__ == "__main__":
+    context = multiprocessing.get_context("spawn")
+    queue = context.SimpleQueue()
+    child = context.Process(target=handlers, args=(queue,))
+    child.start()
+    print(*queue.get())
+    child.join()
+"""
+
+
+def test_a_pool_worker_dies_of_sigterm_and_ignores_ctrl_c_also_when_started_by_main_py(
+    tmp_path: Path,
+) -> None:
     from bt_gripper.interrupts import raising
 
     with raising():  # main.py's handlers, which a spawned worker gets by importing it again
@@ -330,13 +352,11 @@ def test_a_pool_worker_dies_of_sigterm_and_ignores_ctrl_c_also_when_started_by_m
         assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL
         assert signal.getsignal(signal.SIGINT) is signal.SIG_IGN
     # ... and while it starts, before the pool's initializer runs:
-    probe = (
-        "import sys, signal; sys.argv[1:] = ['--multiprocessing-fork']; "
-        "from bt_gripper.interrupts import raise_on_signals; raise_on_signals(); "
-        "print(signal.getsignal(signal.SIGTERM) is signal.SIG_DFL, "
-        "signal.getsignal(signal.SIGINT) is signal.SIG_IGN)"
+    (tmp_path / "spawned.py").write_text(SPAWNED, encoding="utf-8")
+    env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parent.parent)}
+    done = subprocess.run(
+        [sys.executable, "spawned.py"], capture_output=True, text=True, timeout=60, cwd=tmp_path, env=env
     )
-    done = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, timeout=60)
     assert done.stdout.split() == ["True", "True"], done.stderr
 
 
