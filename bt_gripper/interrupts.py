@@ -140,6 +140,7 @@ class held:  # noqa: N801 - used as ``with held() as hold:``
             self._wakeup = signal.set_wakeup_fd(self._fds[1], warn_on_full_buffer=False)
         except ValueError:  # not the main thread: signals go to the main thread's handlers
             self._restore()
+            return self
         except BaseException:
             self._restore()
             raise
@@ -147,6 +148,8 @@ class held:  # noqa: N801 - used as ``with held() as hold:``
         return self
 
     def __exit__(self, *exc: object) -> None:
+        if self not in _HELD:  # not the main thread's
+            return
         self._drain()
         _HELD.remove(self)
         self._restore()
@@ -165,7 +168,7 @@ class held:  # noqa: N801 - used as ``with held() as hold:``
         self._saved.clear()
 
 
-#: The :class:`held` blocks open now, innermost last (main thread only).
+#: The :class:`held` blocks open in the main thread now, innermost last.
 _HELD: list[held] = []
 
 

@@ -15,6 +15,7 @@ import signal
 import socket
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -227,6 +228,21 @@ def test_a_held_signal_waits_and_is_seen_whichever_handler_took_it() -> None:
         with held():
             signal.raise_signal(signal.SIGTERM)
         assert outer.signum == signal.SIGTERM  # the inner block's signal counts for the outer one
+
+    inherited: list[int] = []
+
+    def elsewhere() -> None:  # another thread installs no handler and leaves the main thread's
+        with held() as other:
+            inherited.append(other.signum)
+
+    with held() as outer:
+        signal.raise_signal(signal.SIGINT)
+        thread = threading.Thread(target=elsewhere)
+        thread.start()
+        thread.join()
+        assert inherited == [signal.SIGINT] and pending() == signal.SIGINT
+        assert signal.getsignal(signal.SIGTERM) == outer._note
+    assert pending() == 0
 
 
 def _raising_like_main(call):  # type: ignore[no-untyped-def]
