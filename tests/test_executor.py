@@ -189,12 +189,13 @@ def test_sigterm_is_told_apart_from_sigint(tmp_path: Path) -> None:
 
 
 def test_the_trials_command_exits_143_on_sigterm(tmp_path: Path) -> None:
-    from test_sweep import PAUSE_TREE, _group_gone, _start
+    from test_sweep import PAUSE_TREE, _group_gone, _start, _wait_for_rows
 
-    (tmp_path / "pause.yaml").write_text(PAUSE_TREE, encoding="utf-8")
+    # Trials of 100 s of tree time each (a few tenths of a second): under way, and far from done.
+    (tmp_path / "pause.yaml").write_text(PAUSE_TREE.replace("pause_s: 2.0", "pause_s: 100"), encoding="utf-8")
     proc = _start(["trials", "--tree", "pause.yaml", "--object", "golf_ball", "--n", "50", "--jobs", "1",
                    "--out", str(tmp_path / "t")], tmp_path)
-    time.sleep(2.0)  # loading, then trials under way
+    _wait_for_rows(proc, tmp_path / "t" / "trials.partial.jsonl", 1)  # two trials finished
     os.kill(proc.pid, signal.SIGTERM)
     _, stderr = proc.communicate(timeout=60)
     assert proc.returncode == 143, stderr
