@@ -375,6 +375,32 @@ def test_a_hostile_websocket_is_refused_before_it_opens(live: Any, lines: Any, c
     _one_line(lines(), "websocket /ws", says)
 
 
+def test_pages_beyond_the_cap_are_refused_and_the_open_ones_kept(live: Any, lines: Any) -> None:
+    from bt_gripper.monitor.server import MAX_PAGES
+
+    host, origin = f"127.0.0.1:{live.port}", f"http://127.0.0.1:{live.port}"
+    opened = []
+    try:
+        for _ in range(MAX_PAGES):
+            sock = socket.create_connection(("127.0.0.1", live.port), timeout=WAIT_S)
+            opened.append(sock)
+            sock.sendall((f"GET /ws?token={live.token} HTTP/1.1\r\nHost: {host}\r\nOrigin: {origin}\r\n"
+                          "Upgrade: websocket\r\nConnection: Upgrade\r\n"
+                          "Sec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\nSec-WebSocket-Version: 13\r\n\r\n")
+                         .encode())
+            assert sock.recv(12).endswith(b"101")
+        _until(lambda: len(live._clients) == MAX_PAGES, "every page to be streamed to")
+        status, body = _handshake(live, f"/ws?token={live.token}", host, origin)
+        assert status == 503 and "pages are open already" in json.loads(body)["error"]
+        assert len(live._clients) == MAX_PAGES
+        _one_line(lines(), "websocket /ws", "pages are open already")
+    finally:
+        for sock in opened:
+            sock.close()
+    _until(lambda: not live._clients, "the server to drop the closed pages")
+    assert _handshake(live, f"/ws?token={live.token}", host, origin)[0] == 101
+
+
 def test_the_page_own_websocket_opens(live: Any) -> None:
     origin = f"http://127.0.0.1:{live.port}"
     status, _ = _handshake(live, f"/ws?token={live.token}", f"127.0.0.1:{live.port}", origin)

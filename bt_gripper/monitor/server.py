@@ -56,6 +56,9 @@ SECURITY_HEADERS = [
 ]
 # websocket close codes (RFC 6455)
 WS_POLICY, WS_UNSUPPORTED, WS_TOO_BIG = 1008, 1003, 1009
+#: pages streamed to at once: each costs a copy of every update, so a script opening
+#: websockets in a loop must not take the run's time (a lab shows a run on a few screens)
+MAX_PAGES = 16
 
 
 @dataclass
@@ -222,6 +225,11 @@ class MonitorServer:
                 why = "the stream needs the token of the URL printed in the terminal"
                 self._refused(ws.scope, why)
                 await ws.send_denial_response(JSONResponse({"error": why}, status_code=403))
+                return
+            if len(self._clients) >= MAX_PAGES:
+                why = f"{MAX_PAGES} pages are open already; close one and reload"
+                self._refused(ws.scope, why)
+                await ws.send_denial_response(JSONResponse({"error": why}, status_code=503))
                 return
             await ws.accept()
             client = _Client(ws)

@@ -29,6 +29,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from .. import inputs
 from . import confusion as cm
 from .plan import GROUPS, TABLE_I, TABLE_I_NOTE, TABLE_I_TRIALS, shape_group
 from .trial import TrialResult
@@ -418,5 +419,6 @@ def write_jsonl(path: Path, results: Sequence[TrialResult]) -> None:
 
 
 def read_jsonl(path: Path) -> list[TrialResult]:
-    with open(path, encoding="utf-8") as fh:
-        return [TrialResult.from_json(json.loads(line)) for line in fh if line.strip()]
+    """The trials of a ``trials.jsonl`` (bounded like every file read; a line cut short by a
+    crash is skipped)."""
+    return [TrialResult.from_json(item) for item in inputs.read_jsonl(path, what="trial results").items]
