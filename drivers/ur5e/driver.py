@@ -31,6 +31,7 @@ from drivers.base import (
 )
 from drivers.ur5e import conversions as cv
 from drivers.ur5e.config import UR5eConfig
+from drivers.ur5e.preflight import check_controller
 
 log = logging.getLogger(__name__)
 
@@ -91,10 +92,16 @@ class UR5eArm(FaultReporter, Arm):
     # ------------------------------------------------------------------ lifecycle
 
     def connect(self) -> None:
-        """Opens the receive then the control interface, each within ``connect_timeout_s``."""
+        """Opens the receive then the control interface, each within ``connect_timeout_s``.
+
+        Through the ur_rtde library the controller is asked its first questions first, each
+        within that timeout (:mod:`drivers.ur5e.preflight`): a controller that accepts and never
+        answers would otherwise hang the process in ur_rtde's constructor."""
         self.close()
-        control_cls, receive_cls = self._interfaces or load_rtde(self.config.rtde)
         cfg = self.config
+        if self._interfaces is None and cfg.rtde == "ur_rtde":
+            check_controller(cfg.host, cfg.connect_timeout_s, self.name)
+        control_cls, receive_cls = self._interfaces or load_rtde(cfg.rtde)
         self._receive = self._construct(
             "RTDEReceiveInterface",
             lambda: receive_cls(cfg.host, cfg.frequency_hz, list(cfg.receive_variables)))
@@ -110,8 +117,9 @@ class UR5eArm(FaultReporter, Arm):
         self._last_stamp = None
 
     def _construct(self, what: str, build: Callable[[], Any]) -> Any:
-        # The constructors block while they connect and start the control script; run them
-        # on a helper thread so a controller that never answers cannot hang us.
+        # The constructors block while they connect and start the control script; on a helper
+        # thread, a constructor that raises or returns late is a typed error (one that never
+        # returns holds the GIL: the preflight check is what prevents that).
         result: dict[str, Any] = {}
 
         def run() -> None:
@@ -300,6 +308,8 @@ class UR5eArm(FaultReporter, Arm):
         log.warning("%s: %s interface disconnected; reconnecting (%d attempts left)",
                     self.name, which, self._reconnects_left)
         self.report_fault("disconnected", f"{which} interface lost the robot; reconnecting")
+        if self._interfaces is None and self.config.rtde == "ur_rtde":
+            check_controller(self.config.host, self.config.connect_timeout_s, self.name)
         if self._call("reconnect", interface.reconnect) is not True:
             raise DeviceDisconnectedError(self.name, f"the {which} interface could not "
                                                      "reconnect")
