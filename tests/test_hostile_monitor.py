@@ -525,6 +525,18 @@ def test_which_host_headers_name_this_server(bound: str, host: str, ok: bool) ->
     assert (Access(bound, 8765, "t").refusal(host, None) is None) == ok
 
 
+@pytest.mark.parametrize("bound", ["0.0.0.0", "::", "127.0.0.1", "::1"])
+def test_the_printed_url_opens_and_passes_the_host_check(bound: str) -> None:
+    from urllib.parse import urlsplit
+
+    from bt_gripper.monitor.guard import page_url
+
+    url = urlsplit(page_url(bound, 8765, "t0k"))
+    assert url.hostname not in ("0.0.0.0", "::")  # a wildcard is no address to open
+    assert url.query == "token=t0k" and url.port == 8765
+    assert Access(bound, 8765, "t0k").refusal(url.netloc, f"{url.scheme}://{url.netloc}") is None
+
+
 def test_the_token_is_compared_whatever_it_is() -> None:
     access = Access("127.0.0.1", 8765, "secret")
     assert access.token_ok("secret")

@@ -32,6 +32,15 @@ def new_token() -> str:
     return secrets.token_urlsafe(16)
 
 
+def page_url(host: str, port: int, token: str) -> str:
+    """The URL printed for the page. Bound to every address (``0.0.0.0``), it names the
+    machine by its host name, which the Host check accepts: ``http://0.0.0.0:...`` would not
+    open on another computer, and browsers refuse it more and more on this one."""
+    name = socket.gethostname() if host in WILDCARD else host
+    name = f"[{name}]" if ":" in name else name
+    return f"http://{name}:{port}/?token={token}"
+
+
 def shown(value: object) -> str:
     """A value from a request as an answer or a log line may show it: escaped and short."""
     return printable(str(value), SHOWN_CHARS)

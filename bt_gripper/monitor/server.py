@@ -34,7 +34,7 @@ import cv2
 from ..errors import InputError
 from ..inputs import json_depth, parse_json
 from .control import ACTIONS
-from .guard import CONTROL_BODY_MAX_BYTES, WS_MESSAGE_MAX_BYTES, Access, new_token, shown
+from .guard import CONTROL_BODY_MAX_BYTES, WS_MESSAGE_MAX_BYTES, Access, new_token, page_url, shown
 from .link import bind_socket, plain_host, unwire_snapshot
 from .state import SERIES_COLUMNS, LogEntry, MonitorData, RunState, clean
 from .tactile import REFERENCE_KEY, ContactOverlay, draw, jpeg
@@ -171,8 +171,7 @@ class MonitorServer:
                 raise OSError(f"the monitor could not serve on {self.host}:{self.port}")
             time.sleep(0.01)
         self.port = int(sock.getsockname()[1])
-        host = f"[{self.host}]" if ":" in self.host else self.host
-        self.url = f"http://{host}:{self.port}/?token={self.token}"
+        self.url = page_url(self.host, self.port, self.token)
         return self.url
 
     def close(self) -> None:
