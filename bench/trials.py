@@ -23,6 +23,14 @@ Goals (issue 6): <= 1.5 s per singulation trial; <= 3 minutes for the 150-trial 
    Dask cluster of 2 workers, R rounds side by side (pool, cluster, pool, ...): trials per
    second with start-up included, the start-up (time to the first result), and the ratio of
    the cluster's wall time to the pool's (goal, issue 14: <= 1.2).
+
+5. ``--baseline REV [--rounds R]``: REV (a commit, a branch) is checked out into a temporary
+   ``git worktree`` (removed afterwards, also on Ctrl-C or SIGTERM) and the same trials (``--tree``,
+   ``--object``, ``--n`` per process, ``--seed``) run on REV and on this folder's code, R rounds
+   interleaved (the side that goes first alternates), each as ``main.py trials --jobs 1`` run from
+   that side's folder. Printed: each side's median and p99 wall time per trial, their ratio
+   (this / baseline; goal, issue 25: <= 0.6 for singulation) and whether the outcomes of the same
+   seeds agree. Only the ratio side by side means much on a shared machine.
 """
 
 from __future__ import annotations
@@ -30,11 +38,15 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import shutil
+import signal
 import statistics
 import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -43,6 +55,7 @@ GOAL_TRIAL_S = 1.5
 GOAL_TABLE_S = 180.0
 GOAL_CARD_TRIAL_S = 2.0
 GOAL_CARD_TABLE_S = 30.0
+GOAL_BASELINE_RATIO = 0.6
 
 
 def pct(values: list[float], q: float) -> float:
@@ -53,13 +66,13 @@ def pct(values: list[float], q: float) -> float:
 LAST_CPU_S = 0.0
 
 
-def run_command(args: list[str], out: Path) -> tuple[float, list[dict[str, Any]]]:
-    """Run ``main.py trials ARGS --out OUT``; (wall seconds, the trials of trials.jsonl)."""
+def run_command(args: list[str], out: Path, root: Path = ROOT) -> tuple[float, list[dict[str, Any]]]:
+    """Run ROOT's ``main.py trials ARGS --out OUT`` from ROOT; (wall seconds, the trials of trials.jsonl)."""
     global LAST_CPU_S
-    cmd = [sys.executable, str(ROOT / "main.py"), "trials", *args, "--out", str(out)]
+    cmd = [sys.executable, str(root / "main.py"), "trials", *args, "--out", str(out)]
     before = os.times()
     t0 = time.perf_counter()
-    proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, check=False)
+    proc = subprocess.run(cmd, cwd=root, env=_env_for(root), capture_output=True, text=True, check=False)
     wall_s = time.perf_counter() - t0
     after = os.times()
     LAST_CPU_S = after.children_user + after.children_system - before.children_user - before.children_system
@@ -125,6 +138,96 @@ def executor_comparison(tree: str, objects: list[str], n: int, rounds: int, seed
     )
 
 
+def _env_for(root: Path) -> dict[str, str]:
+    """The environment of a run of ROOT's code: ROOT first on the path, before the venv's editable install."""
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join([str(root), *filter(None, [env.get("PYTHONPATH", "")])])
+    return env
+
+
+def _check_code_of(root: Path) -> None:
+    """Exit unless ROOT's own packages are what a run from ROOT imports (not the installed ones)."""
+    probe = "import bt_gripper as b, drivers as d, skills as s; print(b.__file__, d.__file__, s.__file__)"
+    proc = subprocess.run(
+        [sys.executable, "-c", probe], cwd=root, env=_env_for(root), capture_output=True, text=True,
+        check=False,
+    )
+    files = proc.stdout.split()
+    if proc.returncode != 0 or len(files) != 3 or not all(Path(f).is_relative_to(root) for f in files):
+        sys.exit(f"bench: a run from {root} does not import its own code: {proc.stdout}{proc.stderr[-500:]}")
+
+
+@contextmanager
+def _worktree(rev: str) -> Iterator[Path]:
+    """REV checked out into a temporary detached git worktree, removed afterwards (also on a signal)."""
+    tmp = Path(tempfile.mkdtemp(prefix="bench-baseline-"))
+    path = tmp / "tree"
+    add = subprocess.run(
+        ["git", "-C", str(ROOT), "worktree", "add", "--detach", str(path), rev],
+        capture_output=True, text=True, check=False,
+    )
+    if add.returncode != 0:
+        shutil.rmtree(tmp, ignore_errors=True)
+        sys.exit(f"bench: cannot check out {rev!r}: {add.stderr.strip()}")
+    # SIGTERM unwinds like Ctrl-C, so the worktree is removed either way.
+    previous = signal.signal(signal.SIGTERM, signal.default_int_handler)
+    try:
+        yield path
+    finally:
+        subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(path)],
+                       capture_output=True, check=False)
+        shutil.rmtree(tmp, ignore_errors=True)
+        subprocess.run(["git", "-C", str(ROOT), "worktree", "prune"], capture_output=True, check=False)
+        signal.signal(signal.SIGTERM, previous)
+
+
+def _outcome(trial: dict[str, Any]) -> tuple[Any, ...]:
+    """What a trial ended with (its tick count differs between revisions whose trees differ)."""
+    return (trial.get("object"), trial.get("index"), trial.get("outcome"), trial.get("label"))
+
+
+def baseline_comparison(args: argparse.Namespace) -> None:
+    """The same trials on REV and on this code, interleaved round by round, side by side."""
+    with _worktree(args.baseline) as base, tempfile.TemporaryDirectory() as tmp:
+        if not (base / "trees" / args.tree).is_file():
+            sys.exit(f"bench: {args.baseline} has no trees/{args.tree}")
+        sides = {"baseline": base, "this": ROOT}
+        for root in sides.values():
+            _check_code_of(root)
+        common = ["--tree", args.tree, "--seed", str(args.seed), "--object", args.object,
+                  "--n", str(args.n), "--jobs", "1"]
+        walls: dict[str, list[float]] = {name: [] for name in sides}
+        outcomes: dict[str, list[tuple[Any, ...]]] = {name: [] for name in sides}
+        round_ratios: list[float] = []
+        for r in range(args.rounds):
+            order = list(sides) if r % 2 == 0 else list(reversed(sides))
+            medians: dict[str, float] = {}
+            for name in order:
+                _, trials = run_command(common, Path(tmp) / f"{name}-{r}", sides[name])
+                walls[name] += [float(t["wall_time_s"]) for t in trials]
+                medians[name] = statistics.median(float(t["wall_time_s"]) for t in trials)
+                if r == 0:
+                    outcomes[name] = [_outcome(t) for t in trials]
+            round_ratios.append(medians["this"] / medians["baseline"])
+            print(f"  round {r + 1}: baseline {medians['baseline']:.3f} s, this {medians['this']:.3f} s, "
+                  f"ratio {round_ratios[-1]:.2f}", flush=True)
+        print(f"{args.tree} on {args.object}, {args.rounds} round(s) x {args.n} trial(s) per side, "
+              f"interleaved, seed {args.seed}:")
+        for name, label in (("baseline", f"baseline {args.baseline}"), ("this", f"this ({ROOT.name})")):
+            print(f"  {label:24s}: wall per trial median {statistics.median(walls[name]):.3f} s, "
+                  f"p99 {pct(walls[name], 0.99):.3f} s ({len(walls[name])} trials)")
+        ratio = statistics.median(walls["this"]) / statistics.median(walls["baseline"])
+        verdict = "ok" if ratio <= GOAL_BASELINE_RATIO else "ABOVE GOAL"
+        print(f"  ratio this / baseline (medians): {ratio:.2f}; per round "
+              f"{', '.join(f'{x:.2f}' for x in round_ratios)} (goal <= {GOAL_BASELINE_RATIO}: {verdict})")
+        same = outcomes["this"] == outcomes["baseline"]
+        print("  outcomes of the same seeds (outcome, label): " + ("the same" if same else "DIFFER"))
+        if not same:
+            for a, b in zip(outcomes["baseline"], outcomes["this"], strict=False):
+                if a != b:
+                    print(f"    baseline {a} / this {b}")
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--tree", default="singulation.yaml")
@@ -144,7 +247,14 @@ def main() -> None:
         metavar="R",
         help="only the pool vs local Dask cluster comparison, R rounds (trials: --object x --n)",
     )
+    p.add_argument("--baseline", metavar="REV", help="compare with REV side by side (see the docstring)")
+    p.add_argument("--rounds", type=int, default=5, help="interleaved rounds of --baseline")
     args = p.parse_args()
+    if args.baseline:
+        if "--n" not in sys.argv:
+            args.n = 3
+        baseline_comparison(args)
+        return
     if args.executors:
         executor_comparison(args.tree, args.object.split(","), args.n, args.executors, args.seed)
         return
