@@ -98,6 +98,7 @@ class FrameHealthGuard(TactileSensorWrapper):
         self._last_new_s = 0.0
         self._last_sample: np.ndarray | None = None
         self._last_sample_number = -1  # the frame number of that sample
+        self._last_image: np.ndarray | None = None  # the image it was taken from
         self._dark, self._saturated, self._frozen = _Run(), _Run(), _Run()
 
     @property
@@ -142,15 +143,18 @@ class FrameHealthGuard(TactileSensorWrapper):
 
     def _check_content(self, frame: TactileFrame) -> None:
         c = self.config
-        sample = np.asarray(frame.image)[::_SUBSAMPLE, ::_SUBSAMPLE]
-        mean = float(sample.mean())
+        image = np.asarray(frame.image)
+        sample = _subsample(image)
+        mean = _mean(sample)
         dark = mean < c.dark_mean_grey and frame.frame_number >= c.startup_frames
         saturated = float(np.count_nonzero(sample >= c.saturated_grey)) > (
             c.saturated_fraction * sample.size)
         previous, self._last_sample = self._last_sample, sample
         previous_number, self._last_sample_number = self._last_sample_number, frame.frame_number
+        previous_image, self._last_image = self._last_image, image
         frozen = (previous is not None and previous.shape == sample.shape and mean >= c.dark_mean_grey
-                  and float(np.abs(sample.astype(np.int16) - previous).mean())
+                  and _mean_abs_difference(sample, previous, image is previous_image
+                                           and not image.flags.writeable and image.base is None)
                   <= c.frozen_diff_grey)
         for run, bad, what, cls in (
                 (self._dark, dark, f"black frames (mean grey {mean:.1f})", FrameFaultError),
@@ -170,3 +174,32 @@ class FrameHealthGuard(TactileSensorWrapper):
             if run.periods(frame) >= c.periods:
                 raise cls(self.name, f"{what} since frame #{run.first_number} "
                                      f"({run.periods(frame)} frame periods; limit {c.periods})")
+
+
+def _subsample(image: np.ndarray) -> np.ndarray:
+    """Every ``_SUBSAMPLE``-th pixel of every ``_SUBSAMPLE``-th row, contiguous: the checks
+    below then run on one block of memory instead of a strided view."""
+    return np.ascontiguousarray(image[::_SUBSAMPLE, ::_SUBSAMPLE])
+
+
+def _mean(sample: np.ndarray) -> float:
+    """``sample.mean()`` (the same value for 8-bit images: their sum is an exact integer)."""
+    import cv2  # when frames are checked: the configuration's checks need no OpenCV
+
+    if sample.dtype == np.uint8 and sample.size:
+        return float(cv2.sumElems(sample.reshape(sample.shape[0], -1))[0]) / sample.size
+    return float(sample.mean())
+
+
+def _mean_abs_difference(sample: np.ndarray, previous: np.ndarray, same_image: bool) -> float:
+    """``mean(|sample - previous|)``: 0 without looking when both come from the same image
+    object (a camera that hands out its last frame again), exact for 8-bit samples (an
+    integer sum) by one OpenCV pass."""
+    import cv2
+
+    if same_image:
+        return 0.0
+    if sample.dtype == np.uint8 and previous.dtype == np.uint8 and sample.size:
+        flat = sample.shape[0], -1
+        return float(cv2.norm(sample.reshape(flat), previous.reshape(flat), cv2.NORM_L1)) / sample.size
+    return float(np.abs(sample.astype(np.int16) - previous).mean())

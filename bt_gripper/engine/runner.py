@@ -223,7 +223,7 @@ class Runner:
                 self._anchor_s, self._anchor_tick = now_s, self.ticks
         t0 = time.perf_counter()
         try:
-            self.behaviour_tree.tick()
+            self._tick_tree()
             status = self.root.status
         except Exception as exc:
             status = self._tick_ended_by(exc)
@@ -232,6 +232,32 @@ class Runner:
         if self.ticks == 1 and getattr(self.clock, "realtime", False):
             self._warm_up()
         return status
+
+    def _tick_tree(self) -> None:
+        """``BehaviourTree.tick`` without its second walk over every node of the tree, which
+        only full visitors need (the runner's own visitor is not one): the same handlers and
+        visits in the same order, a few tens of microseconds less per tick."""
+        tree = self.behaviour_tree
+        if any(visitor.full for visitor in tree.visitors):
+            tree.tick()
+            return
+        for handler in tree.pre_tick_handlers:
+            handler(tree)
+        for visitor in tree.visitors:
+            visitor.initialise()
+        if len(tree.visitors) == 1 and tree.visitors[0] is self._visitor:
+            run = self._visitor.run
+            for node in self.root.tick():
+                run(node)
+        else:
+            for node in self.root.tick():
+                for visitor in tree.visitors:
+                    node.visit(visitor)
+        for visitor in tree.visitors:
+            visitor.finalise()
+        for handler in tree.post_tick_handlers:
+            handler(tree)
+        tree.count += 1
 
     def _warm_up(self) -> None:
         """Import the nodes' slow modules (``WARM_UP``) in a background thread: on a wall clock

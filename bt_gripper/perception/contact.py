@@ -329,11 +329,54 @@ def _quadratic(u: np.ndarray, v: np.ndarray) -> np.ndarray:
     return np.column_stack([np.ones_like(u), u, v, u * u, u * v, v * v]).astype(np.float32)
 
 
+class _Shared:
+    """The last frame measured by any of the detectors of one reference and settings, and its
+    measurement: two skills reading the same frame in one tick (the MPC holding the grip
+    while the rub watches the contact) measure it once."""
+
+    def __init__(self, reference: np.ndarray, params: ContactParams, mm_per_px: float,
+                 calibration: DepthCalibration | None) -> None:
+        self.reference, self.params, self.mm_per_px, self.calibration = (
+            reference, params, mm_per_px, calibration)
+        self.last: tuple[np.ndarray, ContactMeasurement] | None = None  # one assignment: thread-safe
+
+    def serves(self, reference: np.ndarray, params: ContactParams, mm_per_px: float,
+               calibration: DepthCalibration | None) -> bool:
+        return (self.calibration is calibration and self.mm_per_px == mm_per_px
+                and self.params == params and self.reference.shape == reference.shape
+                and (self.reference is reference or np.array_equal(self.reference, reference)))
+
+
+_SHARED: list[_Shared] = []  # the last few (reference, settings) seen, newest last
+_SHARED_KEPT = 4
+
+
+def _shared_for(reference: np.ndarray, params: ContactParams, mm_per_px: float,
+                calibration: DepthCalibration | None) -> _Shared:
+    for shared in reversed(_SHARED):
+        if shared.serves(reference, params, mm_per_px, calibration):
+            return shared
+    shared = _Shared(reference, params, mm_per_px, calibration)
+    _SHARED.append(shared)
+    del _SHARED[:-_SHARED_KEPT]
+    return shared
+
+
+def _immutable(frame: np.ndarray) -> bool:
+    """True for a read-only array that owns its pixels (the cameras' frames): no one can have
+    changed it since it was measured, so the same object is the same image."""
+    return not frame.flags.writeable and frame.base is None
+
+
 class ContactDetector:
     """Measures contact in frames of one sensor against a fixed reference.
 
     Holds work buffers reused by every call: one detector per thread. ``calibration`` is
     needed (and only used) with ``params.method == "depth"``.
+
+    Detectors of equal references and settings share their last measurement: measuring a
+    read-only frame (a camera's) that another of them has just measured returns that
+    measurement (the same object) instead of measuring it again.
     """
 
     def __init__(self, reference: Reference, params: ContactParams, *, mm_per_px: float,
@@ -383,6 +426,7 @@ class ContactDetector:
         self._min_blob = params.min_blob_px / (WORK_SCALE * WORK_SCALE)
         self._depth = (DepthReconstructor(calibration, self._half, mm_per_px * w / self._half[0])
                        if params.method == "depth" and calibration is not None else None)
+        self._shared = _shared_for(reference.mean_bgr, params, mm_per_px, calibration)
 
     @property
     def illumination_gain(self) -> np.ndarray:
@@ -486,6 +530,15 @@ class ContactDetector:
 
     def measure(self, frame: np.ndarray) -> ContactMeasurement:
         """The contact in ``frame`` (HxWx3 uint8 BGR of the reference's shape)."""
+        last = self._shared.last
+        if last is not None and last[0] is frame:
+            return last[1]
+        result = self._measure(frame)
+        if _immutable(frame):
+            self._shared.last = (frame, result)
+        return result
+
+    def _measure(self, frame: np.ndarray) -> ContactMeasurement:
         diff, excluded = self._difference(frame)
         smooth = self._smoothed(diff)
         magnitude = self._abs_sum(smooth)
