@@ -135,6 +135,11 @@ class GelSightRenderer:
         self._shade = self._make_shading_matrix()
         self._noise_bank = self._make_noise_bank()
         self._markers = self._make_markers() if cfg.markers else None
+        # The gel at rest: the background with the markers where they sit without contact.
+        self._at_rest = self._background
+        if self._markers is not None:
+            self._at_rest = self._background.copy()
+            self._mark(self._at_rest, self._markers)
         ys, xs = np.mgrid[0:cfg.height_px, 0:cfg.width_px].astype(np.float32)
         self._grid_x, self._grid_y = xs, ys
         # How far the gel's smoothing carries a press: two box blurs, a Gaussian, the Sobel.
@@ -174,14 +179,13 @@ class GelSightRenderer:
     def _shaded(self, height_mm: np.ndarray) -> np.ndarray:
         cfg = self.config
         h = np.asarray(height_mm, dtype=np.float32)
-        img = self._background.copy()
+        img = self._at_rest.copy()
         rows = np.flatnonzero(np.any(h > 0.0, axis=1))
         if rows.size == 0:
-            if self._markers is not None:
-                self._apply_markers(img, None)
             return img
-        # Only the contact and the reach of the gel's smoothing differ from the background:
-        # shade that window (a ball covers a tenth of the frame), the rest stays flat gel.
+        # Only the contact and the reach of the gel's smoothing differ from the gel at rest:
+        # shade that window (a ball covers a tenth of the frame), and move the markers there
+        # (outside it the gel, and so each marker, stays where it is at rest).
         cols = np.flatnonzero(np.any(h[rows[0]:rows[-1] + 1] > 0.0, axis=0))
         pad = self._reach_px
         win = (slice(max(0, rows[0] - pad), min(h.shape[0], rows[-1] + 1 + pad)),
@@ -191,16 +195,34 @@ class GelSightRenderer:
         gx = cv2.Sobel(gel, cv2.CV_32F, 1, 0, ksize=3, scale=0.125)
         gy = cv2.Sobel(gel, cv2.CV_32F, 0, 1, ksize=3, scale=0.125)
         inv = 1.0 / np.sqrt(1.0 + gx * gx + gy * gy)
-        # cv2.transform has a fast path for 3 input channels only; the depth term is added after.
+        # cv2.transform has a fast path for 3 input channels only; the depth term is added after
+        # (by OpenCV over the three channels: numpy's broadcast costs four times as much).
         part = cv2.transform(cv2.merge([gx * inv, gy * inv, inv]), self._shade)
-        part += (gel * np.float32(cfg.mm_per_px * cfg.depth_shade_per_mm))[:, :, None]
-        img[win] += part
+        depth = gel * np.float32(cfg.mm_per_px * cfg.depth_shade_per_mm)
+        cv2.add(part, cv2.merge([depth, depth, depth]), dst=part)
+        region = self._background[win] + part
         if self._markers is not None:
-            full_gx = np.zeros(h.shape, np.float32)
-            full_gy = np.zeros(h.shape, np.float32)
-            full_gx[win], full_gy[win] = gx, gy
-            self._apply_markers(img, (full_gx, full_gy))
+            self._mark(region, self._moved_cover(win, gx, gy))
+        img[win] = region
         return img
+
+    def _moved_cover(self, win: tuple[slice, slice], gx: np.ndarray, gy: np.ndarray) -> np.ndarray:
+        """The marker coverage inside ``win``, the markers displaced by the gel's slopes there."""
+        assert self._markers is not None
+        if self.config.marker_shift_gain == 0:
+            return self._markers[win]
+        # A marker at p shows up at p + d(p); sampling at p - d approximates the inverse.
+        gain = np.float32(self.config.marker_shift_gain)
+        map_x = self._grid_x[win] + gx * gain
+        map_y = self._grid_y[win] + gy * gain
+        return cv2.remap(self._markers, map_x, map_y, cv2.INTER_LINEAR,
+                         borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+
+    def _mark(self, img: np.ndarray, cover: np.ndarray) -> None:
+        """Darkens ``img`` (in place) toward the markers' grey by their coverage."""
+        a = cover[:, :, None]
+        img *= 1.0 - a
+        img += a * np.float32(self.config.marker_grey)
 
     def _smooth(self, h_px: np.ndarray) -> np.ndarray:
         cfg = self.config
@@ -288,20 +310,6 @@ class GelSightRenderer:
                            round(cfg.marker_radius_px * scale), 255, -1, lineType=cv2.LINE_AA)
         cover = cv2.resize(big, (w, h), interpolation=cv2.INTER_AREA).astype(np.float32) / 255.0
         return cover
-
-    def _apply_markers(self, img: np.ndarray, grad: tuple[np.ndarray, np.ndarray] | None) -> None:
-        assert self._markers is not None
-        cover = self._markers
-        if grad is not None and self.config.marker_shift_gain != 0:
-            # A marker at p shows up at p + d(p); sampling at p - d approximates the inverse.
-            gain = np.float32(self.config.marker_shift_gain)
-            map_x = self._grid_x + grad[0] * gain
-            map_y = self._grid_y + grad[1] * gain
-            cover = cv2.remap(cover, map_x, map_y, cv2.INTER_LINEAR,
-                              borderMode=cv2.BORDER_CONSTANT, borderValue=0)
-        a = cover[:, :, None]
-        img *= 1.0 - a
-        img += a * np.float32(self.config.marker_grey)
 
 
 def _mix64(*values: int) -> int:

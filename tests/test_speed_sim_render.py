@@ -1,0 +1,103 @@
+"""The GelSight renderer's fast paths (issue 25) draw the bytes the plain computation draws.
+
+The plain computation is the renderer as it was: the background copied, the contact window
+shaded and added, then the markers displaced over the whole frame (a remap of the full
+frame, identity where the gel is flat) and blended over the whole frame. The fast path
+starts from the gel at rest (the markers blended in once) and shades, displaces and blends
+only the window. Pinned here byte for byte, with and without markers, for presses in the
+middle, at the borders, several at once, and an empty gel.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pytest
+
+from drivers.sim import contact as shapes
+from drivers.sim.gelsight import GelSightRenderer, GelSightSimConfig
+
+EMPTY = np.zeros((240, 320), np.float32)
+
+
+def plain_shaded(r: GelSightRenderer, height_mm: np.ndarray) -> np.ndarray:
+    """The renderer's shading before issue 25 (the computation the fast path replaces)."""
+    cfg = r.config
+    h = np.asarray(height_mm, dtype=np.float32)
+    img = r.background.copy()
+    rows = np.flatnonzero(np.any(h > 0.0, axis=1))
+    grad = None
+    if rows.size:
+        cols = np.flatnonzero(np.any(h[rows[0]:rows[-1] + 1] > 0.0, axis=0))
+        pad = r._reach_px
+        win = (slice(max(0, rows[0] - pad), min(h.shape[0], rows[-1] + 1 + pad)),
+               slice(max(0, cols[0] - pad), min(h.shape[1], cols[-1] + 1 + pad)))
+        h_px = np.maximum(h[win], 0.0) * np.float32(1.0 / cfg.mm_per_px)
+        gel = r._smooth(h_px)
+        gx = cv2.Sobel(gel, cv2.CV_32F, 1, 0, ksize=3, scale=0.125)
+        gy = cv2.Sobel(gel, cv2.CV_32F, 0, 1, ksize=3, scale=0.125)
+        inv = 1.0 / np.sqrt(1.0 + gx * gx + gy * gy)
+        part = cv2.transform(cv2.merge([gx * inv, gy * inv, inv]), r._shade)
+        part += (gel * np.float32(cfg.mm_per_px * cfg.depth_shade_per_mm))[:, :, None]
+        img[win] += part
+        full_gx = np.zeros(h.shape, np.float32)
+        full_gy = np.zeros(h.shape, np.float32)
+        full_gx[win], full_gy[win] = gx, gy
+        grad = (full_gx, full_gy)
+    if r._markers is not None:
+        cover = r._markers
+        if grad is not None and cfg.marker_shift_gain != 0:
+            ys, xs = np.mgrid[0:cfg.height_px, 0:cfg.width_px].astype(np.float32)
+            gain = np.float32(cfg.marker_shift_gain)
+            cover = cv2.remap(cover, xs + grad[0] * gain, ys + grad[1] * gain, cv2.INTER_LINEAR,
+                              borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+        a = cover[:, :, None]
+        img *= 1.0 - a
+        img += a * np.float32(cfg.marker_grey)
+    return img
+
+
+def plain_render(r: GelSightRenderer, height_mm: np.ndarray, frame_number: int) -> np.ndarray:
+    img = plain_shaded(r, height_mm)
+    r._add_noise(img, frame_number)
+    img += 0.5
+    np.clip(img, 0.0, 255.0, out=img)
+    return img.astype(np.uint8)
+
+
+PRESSES = {
+    "empty": EMPTY,
+    "small ball": shapes.sphere(4.0, 0.5, (1.0, -0.5)),
+    "large ball": shapes.sphere(10.0, 1.0, (1.0, -1.0)),
+    "ball at the corner": shapes.sphere(6.0, 0.8, (-9.0, 6.5)),
+    "seed": shapes.ellipsoid((6.0, 3.0, 5.0), 0.6, (1.0, -1.0), 30.0),
+    "box": shapes.box((6.0, 4.0), 0.4, edge_radius_mm=0.5),
+    "card": shapes.embossed_card("digits", (0.0, 0.0)),
+    "two balls": np.maximum(shapes.sphere(3.0, 0.4, (-6.0, 0.0)), shapes.sphere(3.0, 0.4, (6.0, 2.0))),
+    "one pixel": np.where(np.arange(240 * 320).reshape(240, 320) == 5000, 0.3, 0.0).astype(np.float32),
+}
+
+
+@pytest.mark.parametrize("markers", [False, True], ids=["plain gel", "marker gel"])
+@pytest.mark.parametrize("name", list(PRESSES))
+def test_rendered_bytes_are_those_of_the_plain_computation(markers: bool, name: str) -> None:
+    renderer = GelSightRenderer(GelSightSimConfig(markers=markers), seed=7)
+    height = PRESSES[name]
+    np.testing.assert_array_equal(renderer.render_shading(height), plain_shaded(renderer, height))
+    for frame in (0, 13):
+        np.testing.assert_array_equal(renderer.render(height, frame_number=frame),
+                                      plain_render(renderer, height, frame))
+
+
+def test_markers_without_displacement_are_the_plain_computation() -> None:
+    renderer = GelSightRenderer(GelSightSimConfig(markers=True, marker_shift_gain=0.0), seed=2)
+    height = PRESSES["large ball"]
+    np.testing.assert_array_equal(renderer.render_shading(height), plain_shaded(renderer, height))
+
+
+def test_a_frame_after_a_press_is_not_marked_by_it() -> None:
+    """The cached gel at rest is never written to: an empty frame after a press is as before."""
+    renderer = GelSightRenderer(GelSightSimConfig(markers=True), seed=3)
+    before = renderer.render(EMPTY, frame_number=4)
+    renderer.render(PRESSES["large ball"], frame_number=5)
+    np.testing.assert_array_equal(renderer.render(EMPTY, frame_number=4), before)
