@@ -1,11 +1,13 @@
-"""The GelSight renderer's fast paths (issue 25) draw the bytes the plain computation draws.
+"""The GelSight renderer's fast paths (issue 25) draw what the plain computation draws.
 
-The plain computation is the renderer as it was: the background copied, the contact window
-shaded and added, then the markers displaced over the whole frame (a remap of the full
-frame, identity where the gel is flat) and blended over the whole frame. The fast path
-starts from the gel at rest (the markers blended in once) and shades, displaces and blends
-only the window. Pinned here byte for byte, with and without markers, for presses in the
-middle, at the borders, several at once, and an empty gel.
+The plain computation shades the whole frame: the background copied, every pixel's slope
+and shade added, then the markers displaced over the whole frame (a remap, identity where
+the gel is flat) and blended over the whole frame. The fast path starts from the gel at rest
+(the markers blended in once) and shades, displaces and blends only a window around the
+press, as wide as the gel's smoothing reaches. Pinned here, with and without markers, for
+presses in the middle, at the borders, several at once, and an empty gel: the shading to
+1e-4 grey levels (OpenCV's box filter keeps running sums, whose rounding depends on where a
+row starts), the delivered bytes equal but for at most 1 in 10,000 pixels off by one level.
 """
 
 from __future__ import annotations
@@ -28,10 +30,7 @@ def plain_shaded(r: GelSightRenderer, height_mm: np.ndarray) -> np.ndarray:
     rows = np.flatnonzero(np.any(h > 0.0, axis=1))
     grad = None
     if rows.size:
-        cols = np.flatnonzero(np.any(h[rows[0]:rows[-1] + 1] > 0.0, axis=0))
-        pad = r._reach_px
-        win = (slice(max(0, rows[0] - pad), min(h.shape[0], rows[-1] + 1 + pad)),
-               slice(max(0, cols[0] - pad), min(h.shape[1], cols[-1] + 1 + pad)))
+        win = (slice(None), slice(None))
         h_px = np.maximum(h[win], 0.0) * np.float32(1.0 / cfg.mm_per_px)
         gel = r._smooth(h_px)
         gx = cv2.Sobel(gel, cv2.CV_32F, 1, 0, ksize=3, scale=0.125)
@@ -83,16 +82,22 @@ PRESSES = {
 def test_rendered_bytes_are_those_of_the_plain_computation(markers: bool, name: str) -> None:
     renderer = GelSightRenderer(GelSightSimConfig(markers=markers), seed=7)
     height = PRESSES[name]
-    np.testing.assert_array_equal(renderer.render_shading(height), plain_shaded(renderer, height))
-    for frame in (0, 13):
-        np.testing.assert_array_equal(renderer.render(height, frame_number=frame),
-                                      plain_render(renderer, height, frame))
+    assert_same(renderer, height)
+
+
+def assert_same(renderer: GelSightRenderer, height: np.ndarray) -> None:
+    np.testing.assert_allclose(renderer.render_shading(height), plain_shaded(renderer, height),
+                               rtol=0, atol=1e-4)
+    for frame in range(8):
+        fast = renderer.render(height, frame_number=frame).astype(np.int16)
+        plain = plain_render(renderer, height, frame).astype(np.int16)
+        assert np.abs(fast - plain).max() <= 1
+        assert np.count_nonzero(fast != plain) <= fast.size // 10_000
 
 
 def test_markers_without_displacement_are_the_plain_computation() -> None:
     renderer = GelSightRenderer(GelSightSimConfig(markers=True, marker_shift_gain=0.0), seed=2)
-    height = PRESSES["large ball"]
-    np.testing.assert_array_equal(renderer.render_shading(height), plain_shaded(renderer, height))
+    assert_same(renderer, PRESSES["large ball"])
 
 
 def test_a_frame_after_a_press_is_not_marked_by_it() -> None:
@@ -101,3 +106,10 @@ def test_a_frame_after_a_press_is_not_marked_by_it() -> None:
     before = renderer.render(EMPTY, frame_number=4)
     renderer.render(PRESSES["large ball"], frame_number=5)
     np.testing.assert_array_equal(renderer.render(EMPTY, frame_number=4), before)
+
+
+def test_the_window_reaches_as_far_as_the_gels_smoothing() -> None:
+    """A wider skirt or blur widens the window with it (a one-pixel press spreads that far)."""
+    for cfg in (GelSightSimConfig(gel_skirt_px=31), GelSightSimConfig(gel_blur_sigma_px=3.0),
+                GelSightSimConfig(gel_skirt_px=0, gel_blur_sigma_px=0.0)):
+        assert_same(GelSightRenderer(cfg, seed=1), PRESSES["one pixel"])

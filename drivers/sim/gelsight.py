@@ -142,8 +142,13 @@ class GelSightRenderer:
             self._mark(self._at_rest, self._markers)
         ys, xs = np.mgrid[0:cfg.height_px, 0:cfg.width_px].astype(np.float32)
         self._grid_x, self._grid_y = xs, ys
-        # How far the gel's smoothing carries a press: two box blurs, a Gaussian, the Sobel.
-        self._reach_px = 2 * max(cfg.gel_skirt_px, 1) + math.ceil(4 * cfg.gel_blur_sigma_px) + 2
+        # How far the gel's smoothing carries a press: the radii of the two box blurs, of the
+        # Gaussian (OpenCV's kernel for float images spans 4 sigma each side) and of the Sobel,
+        # plus one pixel, so that each filter's reflected border at the window's edge reads
+        # flat gel, as the frame does there.
+        skirt_px = cfg.gel_skirt_px // 2 if cfg.gel_skirt_px > 1 else 0
+        blur_px = (round(cfg.gel_blur_sigma_px * 8 + 1) | 1) // 2 if cfg.gel_blur_sigma_px > 0 else 0
+        self._reach_px = 2 * skirt_px + blur_px + 1 + 1
 
     @property
     def shape(self) -> tuple[int, int]:
