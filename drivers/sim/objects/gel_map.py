@@ -123,10 +123,14 @@ def _render(cap: Capture) -> np.ndarray:
     reach = min(math.sqrt(2.0 * radius * max(sink, 0.0)) + 0.5, 40.0)
     cx, cy = cap.contact_mm
     win = _window(cx, cy, reach, cap.shape, mpp) if sink > 0 else None
+    touched = []  # the windows written: the cap below need not pass over the flat gel
     if win is not None:
+        touched.append(win)
         xs, ys = contact.pixel_grid_mm(cap.shape, mpp)
-        dx = xs[win] - np.float32(cx)
-        dy = ys[win] - np.float32(cy)
+        # The pixel grid varies along one axis each: a row of x and a column of y, broadcast
+        # where they meet (the same float32 operations per pixel as on full windows).
+        dx = xs[0:1, win[1]] - np.float32(cx)
+        dy = ys[win[0], 0:1] - np.float32(cy)
         if cap.gel_angle_rad:
             c, s = np.float32(math.cos(cap.gel_angle_rad)), np.float32(math.sin(cap.gel_angle_rad))
             dx, dy = c * dx - s * dy, s * dx + c * dy
@@ -138,16 +142,19 @@ def _render(cap: Capture) -> np.ndarray:
         c_ = np.float32(n[4]) * y * y + np.float32(2 * n[5]) * y * x + np.float32(n[8]) * x * x
         disc = b * b - np.float32(n[0]) * (c_ - np.float32(1.0))
         inside = disc >= 0
-        pg = (-b + np.sqrt(np.clip(disc, 0.0, None))) / np.float32(n[0])
+        np.maximum(disc, np.float32(0.0), out=disc)
+        pg = (-b + np.sqrt(disc)) / np.float32(n[0])
         # Bearing grains hold the surface off the gel by the standoff.
         depth = np.float32(cap.indent_mm - cap.standoff_mm - surf.support_mm) + pg
         if tex is not None:
             depth += _texture_patch(tex, cap, win, mpp)
-        depth[~inside] = 0.0
-        out[win] = np.clip(depth, 0.0, None)
+        np.maximum(depth, np.float32(0.0), out=depth)
+        np.copyto(out[win], depth, where=inside)  # out is flat gel (0) until here
     if cap.grains:
-        _draw_grains(out, cap, surf)
-    np.minimum(out, np.float32(cap.max_indent_mm + cap.media.grain_relief_mm), out=out)
+        touched += _draw_grains(out, cap, surf)
+    cap_mm = np.float32(cap.max_indent_mm + cap.media.grain_relief_mm)
+    for w in touched if cap_mm >= 0 else [(slice(None), slice(None))]:
+        np.minimum(out[w], cap_mm, out=out[w])
     return out
 
 
@@ -196,12 +203,14 @@ def _texture_patch(tex: np.ndarray, cap: Capture, win: tuple[slice, slice],
                           borderMode=cv2.BORDER_REPLICATE)
 
 
-def _draw_grains(out: np.ndarray, cap: Capture, surf: Surface) -> None:
-    """Each grain pressed as far as the object's surface beneath it plus its relief."""
+def _draw_grains(out: np.ndarray, cap: Capture, surf: Surface) -> list[tuple[slice, slice]]:
+    """Each grain pressed as far as the object's surface beneath it plus its relief; the
+    windows drawn into."""
     gl, gw, gt = (v / 2 for v in cap.media.grain_size_mm)
     cx, cy = cap.contact_mm
     k = 1.0 / math.sqrt(cap.flatten)
     xs, ys = contact.pixel_grid_mm(cap.shape, cap.mm_per_px)
+    drawn = []
     for grain in cap.grains:
         dx, dy = to_wrist(grain.x_mm - cx, grain.y_mm - cy, cap.gel_angle_rad)
         pg = surface_g(surf.normal, surf.offset_mm[0] + dy * k, surf.offset_mm[1] + dx * k)
@@ -226,3 +235,5 @@ def _draw_grains(out: np.ndarray, cap: Capture, surf: Surface) -> None:
         depth = np.float32(press - gt) + np.float32(gt) * np.sqrt(np.clip(q, 0.0, None))
         depth[q <= 0] = 0.0
         np.maximum(out[win], depth, out=out[win])
+        drawn.append(win)
+    return drawn
