@@ -100,6 +100,15 @@ def test_frame_health_sums_are_numpys_mean_and_mean_abs_difference(seed: int) ->
     assert frame_health._mean_abs_difference(sa, sb, False) == mad
 
 
+@pytest.mark.parametrize("shape", [(240, 320, 3), (480, 640, 3), (240, 320), (241, 322, 3), (8, 12, 4),
+                                   (3, 5, 3)])
+def test_frame_health_subsample_is_every_fourth_pixel(shape: tuple[int, ...]) -> None:
+    image = np.random.default_rng(1).integers(0, 256, shape, dtype=np.uint8)
+    sample = frame_health._subsample(image)
+    np.testing.assert_array_equal(sample, image[::4, ::4])
+    assert sample.flags.c_contiguous
+
+
 def test_frame_health_on_real_and_rendered_frames_is_the_plain_computation(marker_frames) -> None:
     renderer = GelSightRenderer(GelSightSimConfig(markers=True), seed=4)
     images = [*marker_frames[1], renderer.render(EMPTY, frame_number=1),
