@@ -29,8 +29,9 @@ Goals (issue 6): <= 1.5 s per singulation trial; <= 3 minutes for the 150-trial 
    ``--object``, ``--n`` per process, ``--seed``) run on REV and on this folder's code, R rounds
    interleaved (the side that goes first alternates), each as ``main.py trials --jobs 1`` run from
    that side's folder. Printed: each side's median and p99 wall time per trial, their ratio
-   (this / baseline; goal, issue 25: <= 0.6 for singulation) and whether the outcomes of the same
-   seeds agree. Only the ratio side by side means much on a shared machine.
+   (this / baseline; goal, issue 25: <= 0.6 for singulation), each round's ratio, the two sides'
+   CPU time (start-up included; less sensitive to the load than wall time) and whether the
+   outcomes of the same seeds agree. Only figures side by side mean much on a shared machine.
 """
 
 from __future__ import annotations
@@ -197,6 +198,7 @@ def baseline_comparison(args: argparse.Namespace) -> None:
         common = ["--tree", args.tree, "--seed", str(args.seed), "--object", args.object,
                   "--n", str(args.n), "--jobs", "1"]
         walls: dict[str, list[float]] = {name: [] for name in sides}
+        cpu_s: dict[str, float] = dict.fromkeys(sides, 0.0)
         outcomes: dict[str, list[tuple[Any, ...]]] = {name: [] for name in sides}
         round_ratios: list[float] = []
         for r in range(args.rounds):
@@ -204,6 +206,7 @@ def baseline_comparison(args: argparse.Namespace) -> None:
             medians: dict[str, float] = {}
             for name in order:
                 _, trials = run_command(common, Path(tmp) / f"{name}-{r}", sides[name])
+                cpu_s[name] += LAST_CPU_S
                 walls[name] += [float(t["wall_time_s"]) for t in trials]
                 medians[name] = statistics.median(float(t["wall_time_s"]) for t in trials)
                 if r == 0:
@@ -220,6 +223,9 @@ def baseline_comparison(args: argparse.Namespace) -> None:
         verdict = "ok" if ratio <= GOAL_BASELINE_RATIO else "ABOVE GOAL"
         print(f"  ratio this / baseline (medians): {ratio:.2f}; per round "
               f"{', '.join(f'{x:.2f}' for x in round_ratios)} (goal <= {GOAL_BASELINE_RATIO}: {verdict})")
+        print(f"  CPU time of the processes (start-up included), less sensitive to the machine's load: "
+              f"baseline {cpu_s['baseline']:.1f} s, this {cpu_s['this']:.1f} s, "
+              f"ratio {cpu_s['this'] / max(cpu_s['baseline'], 1e-9):.2f}")
         same = outcomes["this"] == outcomes["baseline"]
         print("  outcomes of the same seeds (outcome, label): " + ("the same" if same else "DIFFER"))
         if not same:
