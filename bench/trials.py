@@ -32,6 +32,8 @@ Goals (issue 6): <= 1.5 s per singulation trial; <= 3 minutes for the 150-trial 
    (this / baseline; goal, issue 25: <= 0.6 for singulation), each round's ratio, the two sides'
    CPU time (start-up included; less sensitive to the load than wall time) and whether the
    outcomes of the same seeds agree. Only figures side by side mean much on a shared machine.
+   ``--only card`` compares the card trials (``card_insertion.yaml``; REV must have it, e.g.
+   ``--baseline main``).
 """
 
 from __future__ import annotations
@@ -56,7 +58,8 @@ GOAL_TRIAL_S = 1.5
 GOAL_TABLE_S = 180.0
 GOAL_CARD_TRIAL_S = 2.0
 GOAL_CARD_TABLE_S = 30.0
-GOAL_BASELINE_RATIO = 0.6
+GOAL_BASELINE_RATIO = 0.6  # issue 25: a singulation trial against 180515e's
+GOAL_CARD_TRIAL_25_S = 0.7  # issue 25: one card trial
 
 
 def pct(values: list[float], q: float) -> float:
@@ -189,14 +192,16 @@ def _outcome(trial: dict[str, Any]) -> tuple[Any, ...]:
 
 def baseline_comparison(args: argparse.Namespace) -> None:
     """The same trials on REV and on this code, interleaved round by round, side by side."""
+    card = args.only == "card"  # the card trials: their tree, and no --object (the card is the object)
+    tree = "card_insertion.yaml" if card else args.tree
     with _worktree(args.baseline) as base, tempfile.TemporaryDirectory() as tmp:
-        if not (base / "trees" / args.tree).is_file():
-            sys.exit(f"bench: {args.baseline} has no trees/{args.tree}")
+        if not (base / "trees" / tree).is_file():
+            sys.exit(f"bench: {args.baseline} has no trees/{tree}")
         sides = {"baseline": base, "this": ROOT}
         for root in sides.values():
             _check_code_of(root)
-        common = ["--tree", args.tree, "--seed", str(args.seed), "--object", args.object,
-                  "--n", str(args.n), "--jobs", "1"]
+        common = ["--tree", tree, "--seed", str(args.seed), "--n", str(args.n), "--jobs", "1",
+                  *([] if card else ["--object", args.object])]
         walls: dict[str, list[float]] = {name: [] for name in sides}
         cpu_s: dict[str, float] = dict.fromkeys(sides, 0.0)
         outcomes: dict[str, list[tuple[Any, ...]]] = {name: [] for name in sides}
@@ -214,15 +219,20 @@ def baseline_comparison(args: argparse.Namespace) -> None:
             round_ratios.append(medians["this"] / medians["baseline"])
             print(f"  round {r + 1}: baseline {medians['baseline']:.3f} s, this {medians['this']:.3f} s, "
                   f"ratio {round_ratios[-1]:.2f}", flush=True)
-        print(f"{args.tree} on {args.object}, {args.rounds} round(s) x {args.n} trial(s) per side, "
+        what = "the card" if card else args.object
+        print(f"{tree} on {what}, {args.rounds} round(s) x {args.n} trial(s) per side, "
               f"interleaved, seed {args.seed}:")
         for name, label in (("baseline", f"baseline {args.baseline}"), ("this", f"this ({ROOT.name})")):
             print(f"  {label:24s}: wall per trial median {statistics.median(walls[name]):.3f} s, "
                   f"p99 {pct(walls[name], 0.99):.3f} s ({len(walls[name])} trials)")
         ratio = statistics.median(walls["this"]) / statistics.median(walls["baseline"])
-        verdict = "ok" if ratio <= GOAL_BASELINE_RATIO else "ABOVE GOAL"
+        if card:
+            ok = statistics.median(walls["this"]) <= GOAL_CARD_TRIAL_25_S
+            goal = f"goal: one card trial <= {GOAL_CARD_TRIAL_25_S} s: {'ok' if ok else 'ABOVE GOAL'}"
+        else:
+            goal = f"goal <= {GOAL_BASELINE_RATIO}: {'ok' if ratio <= GOAL_BASELINE_RATIO else 'ABOVE GOAL'}"
         print(f"  ratio this / baseline (medians): {ratio:.2f}; per round "
-              f"{', '.join(f'{x:.2f}' for x in round_ratios)} (goal <= {GOAL_BASELINE_RATIO}: {verdict})")
+              f"{', '.join(f'{x:.2f}' for x in round_ratios)} ({goal})")
         print(f"  CPU time of the processes (start-up included), less sensitive to the machine's load: "
               f"baseline {cpu_s['baseline']:.1f} s, this {cpu_s['this']:.1f} s, "
               f"ratio {cpu_s['this'] / max(cpu_s['baseline'], 1e-9):.2f}")
