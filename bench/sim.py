@@ -24,14 +24,15 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from bt_gripper.app import dry_run  # noqa: E402
+from bt_gripper.engine.config import load_config  # noqa: E402
 from bt_gripper.engine.loader import TreeLoader  # noqa: E402
 from bt_gripper.engine.registry import builtin_registry  # noqa: E402
+from bt_gripper.settings import settings_model  # noqa: E402
 from drivers import make_robot  # noqa: E402
 from drivers.sim import contact  # noqa: E402
 from drivers.sim.gelsight import GelSightRenderer, GelSightSimConfig  # noqa: E402
@@ -40,7 +41,8 @@ TICK_S = 1 / 60
 
 
 def _config() -> dict[str, Any]:
-    return yaml.safe_load((ROOT / "configs" / "default.yaml").read_text())
+    """The default configuration merged with its includes, as a run reads it."""
+    return copy.deepcopy(load_config().data)
 
 
 def _times_ms(fn: Callable[[], Any], repeats: int, warmup: int = 5) -> list[float]:
@@ -86,7 +88,7 @@ def bench_step(repeats: int) -> None:
     print("one world step at 60 Hz, no rendering (SimWorld.step)")
     config = _config()
     config["sim"]["scene"] = [{"type": "sphere", "radius_mm": 8.0}]
-    robot = make_robot(config, now=lambda: 0.0)
+    robot = make_robot(settings_model().parse(config), now=lambda: 0.0)  # the settings a run checks
     robot.connect()
     world = robot.sim_world
     idle = list(_times_ms(lambda: world.step(TICK_S), repeats))
