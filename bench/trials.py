@@ -269,7 +269,10 @@ def main() -> None:
     if args.baseline:
         if "--n" not in sys.argv:
             args.n = 3
-        baseline_comparison(args)
+        try:
+            baseline_comparison(args)
+        except KeyboardInterrupt:
+            sys.exit("bench: interrupted (the temporary worktree is removed)")
         return
     if args.executors:
         executor_comparison(args.tree, args.object.split(","), args.n, args.executors, args.seed)

@@ -140,6 +140,7 @@ class GelSightRenderer:
         if self._markers is not None:
             self._at_rest = self._background.copy()
             self._mark(self._at_rest, self._markers)
+            self._at_rest.setflags(write=False)
         ys, xs = np.mgrid[0:cfg.height_px, 0:cfg.width_px].astype(np.float32)
         self._grid_x, self._grid_y = xs, ys
         # How far the gel's smoothing carries a press: the radii of the two box blurs, of the
