@@ -249,7 +249,8 @@ def main() -> None:
     p.add_argument("--tree", default="singulation.yaml")
     p.add_argument("--object", default="golf_ball", help="object of the single-trial measurement")
     p.add_argument("--single", type=int, default=10, help="trials of the single-trial measurement")
-    p.add_argument("--n", type=int, default=15, help="trials per object of the table")
+    p.add_argument("--n", type=int, default=None,
+                   help="trials per object of the table (default 15); per process of --baseline (default 3)")
     p.add_argument("--jobs", type=int, default=2, help="worker processes of the table")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--no-table", action="store_true", help="only the single-trial measurements")
@@ -266,9 +267,9 @@ def main() -> None:
     p.add_argument("--baseline", metavar="REV", help="compare with REV side by side (see the docstring)")
     p.add_argument("--rounds", type=int, default=5, help="interleaved rounds of --baseline")
     args = p.parse_args()
+    if args.n is None:
+        args.n = 3 if args.baseline else 15
     if args.baseline:
-        if "--n" not in sys.argv:
-            args.n = 3
         try:
             baseline_comparison(args)
         except KeyboardInterrupt:
