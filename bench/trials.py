@@ -30,7 +30,8 @@ Goals (issue 6): <= 1.5 s per singulation trial; <= 3 minutes for the 150-trial 
    interleaved (the side that goes first alternates), each as ``main.py trials --jobs 1`` run from
    that side's folder. Printed: each side's median and p99 wall time per trial, their ratio
    (this / baseline; goal, issue 25: <= 0.6 for singulation), each round's ratio, the two sides'
-   CPU time (start-up included; less sensitive to the load than wall time) and whether the
+   CPU time, of their processes and (the same trials run once more in one process per side and
+   round) per trial, start-up excluded: the figure least swayed by the load; and whether the
    outcomes of the same seeds agree. Only figures side by side mean much on a shared machine.
    ``--only card`` compares the card trials (``card_insertion.yaml``; REV must have it, e.g.
    ``--baseline main``).
@@ -185,6 +186,35 @@ def _worktree(rev: str) -> Iterator[Path]:
         signal.signal(signal.SIGTERM, previous)
 
 
+# The same trials in one process of ROOT's code, each timed by the process's CPU time (a waiting
+# process uses none: the figure least swayed by the machine's load). plan_trials and run_trial
+# have kept their signatures since the trials command came (issue 6).
+_CPU_PROBE = """
+import json, sys, time
+sys.path.insert(0, sys.argv[1])
+from bt_gripper.trials.plan import plan_trials
+from bt_gripper.trials.trial import run_trial
+tree, obj, n, seed = sys.argv[2], sys.argv[3], int(sys.argv[4]), int(sys.argv[5])
+spent = []
+for spec in plan_trials([(tree, tree.rsplit(".", 1)[0])], [obj], n, seed):
+    start = time.process_time()
+    run_trial(spec)
+    spent.append(time.process_time() - start)
+print(json.dumps(spent))
+"""
+
+
+def _cpu_per_trial(root: Path, tree: str, obj: str, n: int, seed: int) -> list[float]:
+    """CPU seconds of each of the trials, run in one process of ROOT's code (start-up excluded)."""
+    proc = subprocess.run(
+        [sys.executable, "-c", _CPU_PROBE, str(root), tree, obj, str(n), str(seed)],
+        cwd=root, env=_env_for(root), capture_output=True, text=True, check=False,
+    )
+    if proc.returncode != 0:
+        sys.exit(f"bench: the CPU probe of {root} exited {proc.returncode}:\n{proc.stderr[-2000:]}")
+    return [float(v) for v in json.loads(proc.stdout.strip().splitlines()[-1])]
+
+
 def _outcome(trial: dict[str, Any]) -> tuple[Any, ...]:
     """What a trial ended with (its tick count differs between revisions whose trees differ)."""
     return (trial.get("object"), trial.get("index"), trial.get("outcome"), trial.get("label"))
@@ -204,6 +234,7 @@ def baseline_comparison(args: argparse.Namespace) -> None:
                   *([] if card else ["--object", args.object])]
         walls: dict[str, list[float]] = {name: [] for name in sides}
         cpu_s: dict[str, float] = dict.fromkeys(sides, 0.0)
+        cpu_trial_s: dict[str, list[float]] = {name: [] for name in sides}
         outcomes: dict[str, list[tuple[Any, ...]]] = {name: [] for name in sides}
         round_ratios: list[float] = []
         for r in range(args.rounds):
@@ -216,6 +247,8 @@ def baseline_comparison(args: argparse.Namespace) -> None:
                 medians[name] = statistics.median(float(t["wall_time_s"]) for t in trials)
                 if r == 0:
                     outcomes[name] = [_outcome(t) for t in trials]
+                if not card:
+                    cpu_trial_s[name] += _cpu_per_trial(sides[name], tree, args.object, args.n, args.seed)
             round_ratios.append(medians["this"] / medians["baseline"])
             print(f"  round {r + 1}: baseline {medians['baseline']:.3f} s, this {medians['this']:.3f} s, "
                   f"ratio {round_ratios[-1]:.2f}", flush=True)
@@ -233,9 +266,12 @@ def baseline_comparison(args: argparse.Namespace) -> None:
             goal = f"goal <= {GOAL_BASELINE_RATIO}: {'ok' if ratio <= GOAL_BASELINE_RATIO else 'ABOVE GOAL'}"
         print(f"  ratio this / baseline (medians): {ratio:.2f}; per round "
               f"{', '.join(f'{x:.2f}' for x in round_ratios)} ({goal})")
-        print(f"  CPU time of the processes (start-up included), less sensitive to the machine's load: "
-              f"baseline {cpu_s['baseline']:.1f} s, this {cpu_s['this']:.1f} s, "
-              f"ratio {cpu_s['this'] / max(cpu_s['baseline'], 1e-9):.2f}")
+        print(f"  CPU time of the processes (start-up included): baseline {cpu_s['baseline']:.1f} s, "
+              f"this {cpu_s['this']:.1f} s, ratio {cpu_s['this'] / max(cpu_s['baseline'], 1e-9):.2f}")
+        if not card:
+            base_cpu, this_cpu = (statistics.median(cpu_trial_s[n]) for n in ("baseline", "this"))
+            print(f"  CPU per trial (in one process, start-up excluded; least swayed by the load): median "
+                  f"baseline {base_cpu:.3f} s, this {this_cpu:.3f} s, ratio {this_cpu / base_cpu:.2f}")
         same = outcomes["this"] == outcomes["baseline"]
         print("  outcomes of the same seeds (outcome, label): " + ("the same" if same else "DIFFER"))
         if not same:
