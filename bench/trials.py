@@ -195,8 +195,10 @@ sys.path.insert(0, sys.argv[1])
 from bt_gripper.trials.plan import plan_trials
 from bt_gripper.trials.trial import run_trial
 tree, obj, n, seed = sys.argv[2], sys.argv[3], int(sys.argv[4]), int(sys.argv[5])
+# The card trials as the trials command plans them: the card on the table, the rice bin empty.
+card = {"overrides": {"sim.object": "none"}, "sim_object": False} if obj == "card" else {}
 spent = []
-for spec in plan_trials([(tree, tree.rsplit(".", 1)[0])], [obj], n, seed):
+for spec in plan_trials([(tree, tree.rsplit(".", 1)[0])], [obj], n, seed, **card):
     start = time.process_time()
     run_trial(spec)
     spent.append(time.process_time() - start)
@@ -232,6 +234,7 @@ def baseline_comparison(args: argparse.Namespace) -> None:
             _check_code_of(root)
         common = ["--tree", tree, "--seed", str(args.seed), "--n", str(args.n), "--jobs", "1",
                   *([] if card else ["--object", args.object])]
+        what = "card" if card else args.object
         walls: dict[str, list[float]] = {name: [] for name in sides}
         cpu_s: dict[str, float] = dict.fromkeys(sides, 0.0)
         cpu_trial_s: dict[str, list[float]] = {name: [] for name in sides}
@@ -247,12 +250,10 @@ def baseline_comparison(args: argparse.Namespace) -> None:
                 medians[name] = statistics.median(float(t["wall_time_s"]) for t in trials)
                 if r == 0:
                     outcomes[name] = [_outcome(t) for t in trials]
-                if not card:
-                    cpu_trial_s[name] += _cpu_per_trial(sides[name], tree, args.object, args.n, args.seed)
+                cpu_trial_s[name] += _cpu_per_trial(sides[name], tree, what, args.n, args.seed)
             round_ratios.append(medians["this"] / medians["baseline"])
             print(f"  round {r + 1}: baseline {medians['baseline']:.3f} s, this {medians['this']:.3f} s, "
                   f"ratio {round_ratios[-1]:.2f}", flush=True)
-        what = "the card" if card else args.object
         print(f"{tree} on {what}, {args.rounds} round(s) x {args.n} trial(s) per side, "
               f"interleaved, seed {args.seed}:")
         for name, label in (("baseline", f"baseline {args.baseline}"), ("this", f"this ({ROOT.name})")):
@@ -268,10 +269,9 @@ def baseline_comparison(args: argparse.Namespace) -> None:
               f"{', '.join(f'{x:.2f}' for x in round_ratios)} ({goal})")
         print(f"  CPU time of the processes (start-up included): baseline {cpu_s['baseline']:.1f} s, "
               f"this {cpu_s['this']:.1f} s, ratio {cpu_s['this'] / max(cpu_s['baseline'], 1e-9):.2f}")
-        if not card:
-            base_cpu, this_cpu = (statistics.median(cpu_trial_s[n]) for n in ("baseline", "this"))
-            print(f"  CPU per trial (in one process, start-up excluded; least swayed by the load): median "
-                  f"baseline {base_cpu:.3f} s, this {this_cpu:.3f} s, ratio {this_cpu / base_cpu:.2f}")
+        base_cpu, this_cpu = (statistics.median(cpu_trial_s[n]) for n in ("baseline", "this"))
+        print(f"  CPU per trial (in one process, start-up excluded; least swayed by the load): median "
+              f"baseline {base_cpu:.3f} s, this {this_cpu:.3f} s, ratio {this_cpu / base_cpu:.2f}")
         same = outcomes["this"] == outcomes["baseline"]
         print("  outcomes of the same seeds (outcome, label): " + ("the same" if same else "DIFFER"))
         if not same:
