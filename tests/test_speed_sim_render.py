@@ -113,3 +113,35 @@ def test_the_window_reaches_as_far_as_the_gels_smoothing() -> None:
     for cfg in (GelSightSimConfig(gel_skirt_px=31), GelSightSimConfig(gel_blur_sigma_px=3.0),
                 GelSightSimConfig(gel_skirt_px=0, gel_blur_sigma_px=0.0)):
         assert_same(GelSightRenderer(cfg, seed=1), PRESSES["one pixel"])
+
+
+def read_only(height: np.ndarray) -> np.ndarray:
+    out = height.copy()
+    out.setflags(write=False)
+    return out
+
+
+@pytest.mark.parametrize("markers", [False, True], ids=["plain gel", "marker gel"])
+def test_a_map_handed_again_is_shaded_once_and_drawn_as_the_first_time(markers: bool) -> None:
+    """A card held still hands the same read-only map to every frame: each frame is what a
+    fresh renderer draws from it, whatever came between."""
+    config = GelSightSimConfig(markers=markers)
+    renderer, fresh = GelSightRenderer(config, seed=5), GelSightRenderer(config, seed=5)
+    card, ball = read_only(PRESSES["card"]), read_only(PRESSES["large ball"])
+    for frame, height in enumerate((card, card, ball, card, card, EMPTY, card)):
+        drawn = renderer.render(height, frame_number=frame)
+        drawn[:] = 0  # a caller that writes into its frame changes no later one
+        np.testing.assert_array_equal(renderer.render(height, frame_number=frame),
+                                      fresh.render(height.copy(), frame_number=frame))
+    assert renderer._last_shaded is not None and renderer._last_shaded[0] is card
+
+
+def test_a_writable_map_is_shaded_afresh_every_time() -> None:
+    """A map that can change between two frames (the singulation object's) is never reused."""
+    renderer, fresh = GelSightRenderer(seed=6), GelSightRenderer(seed=6)
+    height = PRESSES["small ball"].copy()
+    renderer.render(height, frame_number=0)
+    height[:] = PRESSES["large ball"]
+    np.testing.assert_array_equal(renderer.render(height, frame_number=1),
+                                  fresh.render(PRESSES["large ball"], frame_number=1))
+    assert renderer._last_shaded is None

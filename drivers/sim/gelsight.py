@@ -141,6 +141,7 @@ class GelSightRenderer:
             self._at_rest = self._background.copy()
             self._mark(self._at_rest, self._markers)
             self._at_rest.setflags(write=False)
+        self._last_shaded: tuple[np.ndarray, np.ndarray] | None = None  # (height map, its shading)
         ys, xs = np.mgrid[0:cfg.height_px, 0:cfg.width_px].astype(np.float32)
         self._grid_x, self._grid_y = xs, ys
         # How far the gel's smoothing carries a press: the radii of the two box blurs, of the
@@ -170,7 +171,7 @@ class GelSightRenderer:
         """
         if height_mm.shape != self._shape:
             raise ValueError(f"height map must have shape {self._shape}, got {height_mm.shape}")
-        img = self._shaded(height_mm)
+        img = self._shaded_again(height_mm)
         self._add_noise(img, frame_number)
         img += 0.5  # astype truncates: this makes it round to nearest
         np.clip(img, 0.0, 255.0, out=img)
@@ -181,6 +182,18 @@ class GelSightRenderer:
         if height_mm.shape != self._shape:
             raise ValueError(f"height map must have shape {self._shape}, got {height_mm.shape}")
         return self._shaded(height_mm)
+
+    def _shaded_again(self, height_mm: np.ndarray) -> np.ndarray:
+        """:meth:`_shaded` (a new array), kept for the next frame when the map is read-only and
+        owns its values: a card held still hands the same map to frame after frame, which then
+        costs a copy instead of the shading."""
+        last = self._last_shaded
+        if last is not None and last[0] is height_mm:
+            return last[1].copy()
+        img = self._shaded(height_mm)
+        if not height_mm.flags.writeable and height_mm.base is None:
+            self._last_shaded = (height_mm, img.copy())
+        return img
 
     def _shaded(self, height_mm: np.ndarray) -> np.ndarray:
         cfg = self.config
