@@ -39,3 +39,37 @@ sim:
     swing_speed_deg_s: 360.0       # how fast a pinned card swings to hang under gravity, deg/s
     card_stiffness_n_per_mm: 200.0 # the card's own stiffness across its thickness, N/mm
     gel_press_mm: 0.15             # how deep a held card's face presses into the gel, mm
+    slot_face: "-y"                # the reader takes the digit face toward its -y side (the side the
+                                   #   tree's approach brings the gel to); the other face jams
+    slot_edge: left                # ... and the card's left edge (before the first digit) leading;
+                                   #   another edge jams (a chip reader takes one edge, one face:
+                                   #   card_world.md section 6, ISO/IEC 7816-2 contact position)
+    variance: true                 # draw the real cell's variance per trial from spread: below (seeded
+                                   #   by the trial); --set sim.card.variance=off: the nominal world
+    spread:                        # sources: ../shared/reference/card_world.md ([D] data sheet or
+                                   #   standard, [M] measurement, [E] estimate widened as a prior)
+      tcp_error_mm: 1.0            # TCP calibration after a user's 4-point teach: 0.5-2 mm without a
+                                   #   sharp reference point [M] (card_world.md section 1)
+      repeatability_mm: 0.03       # UR5e pose repeatability +-0.03 mm, ISO 9283 [D]
+      gel_offset_mm: [2.0, 2.0]    # GelSight mounting offset on a printed finger, unknown to the
+                                   #   skills: [E] +-0.2-0.3 mm FDM tolerance, widened to the issue's
+                                   #   "a few mm" (a re-mounted or swapped finger)
+      mm_per_px_error: 0.05        # user's mm/px estimate: +-3-8 % (1 sigma ~3 %) [E]; an 8 % axis
+                                   #   disagreement measured (FOTS issue #4) [M]
+      start_range_mm: [20.0, 3.0]  # the card's start under the gripper: x (along the long edge) up to
+                                   #   where the fingers still lie on it (85.5/2 - 10 - margin), y as far
+                                   #   as a 68 mm WSG stroke clears a 54 mm card turned by yaw_deg, mm
+      yaw_deg: 5.0                 # start yaw: the paper's "random initial pose"; a 68 mm opening
+                                   #   clears a 54 x 85.5 mm card up to about this, deg
+      thickness_mm: [0.68, 0.84]   # ISO/IEC 7810 ID-1: 0.76 +- 0.08 mm [D]
+      emboss_relief_mm: [0.30, 0.46]  # ISO/IEC 7811-1 relief <= 0.46 mm [D]; the paper's card 0.4 mm [P]
+      mu_nail: [0.2, 0.6]          # PVC-PLA (card on the printed nail) 0.3-0.5 [E], widened
+      mu_table: [0.2, 0.6]         # PVC-wood/laminate table 0.3-0.5 [E], widened (below the nail's
+                                   #   in some trials: card_world.md section 7's guidance)
+      nail_height_error_mm: 0.1    # the table height taught by touching it with the nail: [E] of the
+                                   #   order of the L12's +-0.1 mm repeatability
+      push_slip: [0.0, 0.15]       # share of a push by which the sliding fingers drag the standing
+                                   #   card: [E] from the pads' friction (PVC-silicone 0.8-2.0) against
+                                   #   the card's on the table
+      release_slip_mm: 0.5         # a release lets the card shift along the fingers by up to this:
+                                   #   [E] the L12-R's 0.1-0.25 mm backlash and the gel's shear

@@ -6,7 +6,7 @@ values, with their sources, are in ``configs/card.yaml`` (the one place they are
 
 from __future__ import annotations
 
-from typing import Annotated
+from typing import Annotated, Literal
 
 from pydantic import AfterValidator, model_validator
 
@@ -23,6 +23,50 @@ def _lift(value: tuple[float, float]) -> tuple[float, float]:
     if value[0] < 0:
         raise ValueError(f"expected lifts >= 0, got {list(value)}")
     return value
+
+
+def _friction(value: tuple[float, float]) -> tuple[float, float]:
+    if not (value[0] >= 0.0 and value[1] <= 2.0):
+        raise ValueError(f"expected friction coefficients in [0, 2], got {list(value)}")
+    return value
+
+
+Positive = Annotated[Number, Field(ge=0)]
+Friction = Annotated[Interval, AfterValidator(_friction)]
+Edge = Literal["left", "right", "top", "bottom"]
+
+
+class CardVarianceConfig(Section):
+    """What differs from trial to trial in a real cell (``sim.card.spread``; drawn per trial
+    from the trial's seed when ``sim.card.variance`` is on; sources in ``configs/card.yaml``)."""
+
+    tcp_error_mm: Positive = Field(le=10, description="TCP calibration error along the tool's x "
+                                   "and y (uniform +- this, per trial): it cancels for poses taught "
+                                   "in the same wrist orientation and shows when the wrist turns, mm")
+    repeatability_mm: Positive = Field(le=1, description="arm pose repeatability: each time the "
+                                       "arm comes to rest it stands up to +- this off (per axis), mm")
+    gel_offset_mm: tuple[Positive, Positive] = Field(description="GelSight mounting offset, unknown "
+                                                     "to the skills: +- these along the tool's x "
+                                                     "(image x) and z (image y), mm")
+    mm_per_px_error: Number = Field(ge=0, lt=0.5, description="true mm per pixel differs from the "
+                                    "nominal by up to +- this share")
+    start_range_mm: tuple[Positive, Positive] = Field(description="start offset within +- these "
+                                                      "along x and y (replaces start_range_mm), mm")
+    yaw_deg: Number = Field(ge=0, le=20, description="start yaw within +- this (the closing jaws "
+                            "square the card), deg")
+    thickness_mm: Interval = Field(description="range of the card body's thickness h, mm")
+    emboss_relief_mm: Interval = Field(description="range of the digits' relief over the body, mm")
+    mu_nail: Friction = Field(description="range of the nail's static friction on the card edge "
+                              "(mu_1)")
+    mu_table: Friction = Field(description="range of the card's static friction on the table "
+                               "(mu_2)")
+    nail_height_error_mm: Positive = Field(le=1, description="the taught table height is off by up "
+                                           "to +- this: the nail's contact height d moves with it, mm")
+    push_slip: Annotated[Interval, AfterValidator(_share)] = Field(
+        description="range of the share of a push by which the fingers drag the card (replaces "
+        "push_slip)")
+    release_slip_mm: Positive = Field(le=5, description="each release lets the card shift along "
+                                      "the fingers by up to +- this, mm")
 
 
 class CardSimConfig(Section):
@@ -73,6 +117,14 @@ class CardSimConfig(Section):
                                             "thickness, N/mm")
     gel_press_mm: Number = Field(gt=0, le=1.5, description="how deep a held card's face presses "
                                  "into the gel, mm")
+    slot_face: Literal["+y", "-y"] = Field(description="the reader's slot takes the card with its "
+                                           "digit face toward this side of the reader's y axis; "
+                                           "the other face jams")
+    slot_edge: Edge = Field(description="the card's printed edge that must lead into the slot "
+                            "(left: the edge before the first digit); another edge jams")
+    variance: Flag = Field(description="draw the real cell's variance per trial (sim.card.spread); "
+                           "off: the nominal world")
+    spread: CardVarianceConfig = Field(description="the ranges the variance draws from")
 
     @model_validator(mode="after")
     def _consistent(self) -> CardSimConfig:

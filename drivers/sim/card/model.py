@@ -54,6 +54,7 @@ from drivers.sim.card.physics import scoop_forces
 from drivers.sim.scene import GelSource, SceneObject, World
 
 if TYPE_CHECKING:
+    from drivers.sim.cell import Cell
     from drivers.sim.gripper import GripLoad
 
 POINTING_DOWN_COS = math.cos(math.radians(15.0))
@@ -63,6 +64,8 @@ TOUCH_MM = 0.3
 """A lower edge within this of a surface rests on it."""
 PINNED_PRESS_MM = -0.2
 """A pinned card's face is this far off the gel: only the embossed digits' tops touch."""
+EDGE_OUTWARD = {"left": (-1, 0), "right": (1, 0), "top": (0, -1), "bottom": (0, 1)}
+"""Each printed edge's outward direction as (along ex, along ey)."""
 
 
 def rotation(rotvec_deg: tuple[float, float, float] | list[float]) -> np.ndarray:
@@ -74,6 +77,10 @@ def rotation(rotvec_deg: tuple[float, float, float] | list[float]) -> np.ndarray
     k = v / angle
     kx = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
     return np.eye(3) + math.sin(angle) * kx + (1.0 - math.cos(angle)) * (kx @ kx)
+
+
+TAUGHT_ROT = rotation((180.0, 0.0, 0.0))
+"""The tool's orientation when the table and the reader were taught: pointing down, unturned."""
 
 
 @functools.lru_cache(maxsize=16)
@@ -139,6 +146,20 @@ class Card(SceneObject):
         self._last_tcp: np.ndarray | None = None
         self._rng: np.random.Generator | None = None
         self._tool_cache: tuple[tuple[float, ...], np.ndarray, np.ndarray] | None = None
+        # What the variance draws (the nominal values with it off; see draw_variance()).
+        self.h_mm = config.thickness_mm
+        self.t_mm = config.emboss_thickness_mm
+        self.mu_nail = config.mu_nail
+        self.mu_table = config.mu_table
+        self.yaw_deg = 0.0
+        self.gel_offset_mm = (0.0, 0.0)
+        self.scale = 1.0
+        self.tcp_error_mm = np.zeros(3)
+        self.nail_error_mm = 0.0
+        self._gel = np.array([0.0, 0.0, -config.gel_center_above_tcp_mm])
+        self._jitter = np.zeros(3)
+        self._arm_was_moving = False
+        self._vrng: np.random.Generator | None = None
 
     # ------------------------------------------------------------------ set-up
 
@@ -149,16 +170,52 @@ class Card(SceneObject):
         dx = float(rng.uniform(-c.start_range_mm[0], c.start_range_mm[0]))
         dy = float(rng.uniform(-c.start_range_mm[1], c.start_range_mm[1]))
         self.digits_up = bool(rng.random() < c.digits_up_probability)
+        if c.variance:
+            # Its own stream: the nominal draws above stay those of a world without variance.
+            self._vrng = world.rng("card.variance")
+            dx, dy = self.draw_variance(self._vrng)
         table = world.cell.table_z_mm
-        self.P = np.array([c.start_center_mm[0] + dx, c.start_center_mm[1] + dy, table + c.thickness_mm / 2])
+        self.P = np.array([c.start_center_mm[0] + dx, c.start_center_mm[1] + dy, table + self.h_mm / 2])
         # Turned over about its short axis when the back is up, so the printed x reverses.
-        self.ex = np.array([1.0, 0.0, 0.0]) if self.digits_up else np.array([-1.0, 0.0, 0.0])
-        self.ey = np.array([0.0, -1.0, 0.0])
+        yaw = math.radians(self.yaw_deg)
+        along = np.array([math.cos(yaw), math.sin(yaw), 0.0])
+        self.ex = along if self.digits_up else -along
+        self.ey = np.array([math.sin(yaw), -math.cos(yaw), 0.0])
         self._note(
             world,
-            f"on the table at [{self.P[0]:.1f}, {self.P[1]:.1f}] mm, "
+            f"on the table at [{self.P[0]:.1f}, {self.P[1]:.1f}] mm, yaw {self.yaw_deg:+.1f} deg, "
             f"{'digits' if self.digits_up else 'back'} up",
         )
+
+    def draw_variance(self, rng: np.random.Generator) -> tuple[float, float]:
+        """Draws this trial's cell (``sim.card.spread``); returns the start offset (x, y), mm."""
+        v = self.config.spread
+        self.h_mm = float(rng.uniform(*v.thickness_mm))
+        self.t_mm = self.h_mm + float(rng.uniform(*v.emboss_relief_mm))
+        self.mu_nail = float(rng.uniform(*v.mu_nail))
+        self.mu_table = float(rng.uniform(*v.mu_table))
+        self.yaw_deg = float(rng.uniform(-v.yaw_deg, v.yaw_deg))
+        ox, oz = (float(rng.uniform(-r, r)) for r in v.gel_offset_mm)
+        self.gel_offset_mm = (ox, oz)
+        self._gel = np.array([ox, 0.0, -self.config.gel_center_above_tcp_mm + oz])
+        self.scale = 1.0 + float(rng.uniform(-v.mm_per_px_error, v.mm_per_px_error))
+        e = v.tcp_error_mm
+        self.tcp_error_mm = np.array([rng.uniform(-e, e), rng.uniform(-e, e), 0.0])
+        self.nail_error_mm = float(rng.uniform(-v.nail_height_error_mm, v.nail_height_error_mm))
+        dx = float(rng.uniform(-v.start_range_mm[0], v.start_range_mm[0]))
+        dy = float(rng.uniform(-v.start_range_mm[1], v.start_range_mm[1]))
+        return dx, dy
+
+    def variance_summary(self) -> dict[str, float]:
+        """What this trial's cell drew (for the event log and the tests)."""
+        return {
+            "thickness_mm": round(self.h_mm, 3), "emboss_mm": round(self.t_mm, 3),
+            "mu_nail": round(self.mu_nail, 3), "mu_table": round(self.mu_table, 3),
+            "yaw_deg": round(self.yaw_deg, 2), "gel_offset_x_mm": round(self.gel_offset_mm[0], 3),
+            "gel_offset_z_mm": round(self.gel_offset_mm[1], 3), "scale": round(self.scale, 4),
+            "tcp_error_x_mm": round(float(self.tcp_error_mm[0]), 3),
+            "tcp_error_y_mm": round(float(self.tcp_error_mm[1]), 3),
+        }
 
     def _note(self, world: World, what: str) -> None:
         self.log.append((world.time_s, what))
@@ -167,15 +224,30 @@ class Card(SceneObject):
     # ------------------------------------------------------------------ geometry
 
     def _tool(self, world: World) -> tuple[np.ndarray, np.ndarray]:
-        """TCP position and rotation now (cached while the pose stays the same)."""
-        pose = tuple(world.arm.pose)
+        """The true TCP's position and rotation now (cached while the pose stays the same).
+
+        The TCP's calibration error ``e`` (tool frame) cancels for poses taught with the tool
+        pointing down unturned (the table, the reader): the true TCP is off the commanded one by
+        ``R e - R_taught e``, which only a wrist turn makes non-zero. The repeatability error is
+        drawn anew each time the arm comes to rest."""
+        arm = world.arm
+        if self._vrng is not None and self._arm_was_moving and not arm.moving:
+            r = self.config.spread.repeatability_mm
+            self._jitter = self._vrng.uniform(-r, r, 3)
+            self._tool_cache = None
+        self._arm_was_moving = bool(arm.moving)
+        pose = tuple(arm.pose)
         if self._tool_cache is None or self._tool_cache[0] != pose:
-            self._tool_cache = (pose, np.array(pose[:3], float), rotation(pose[3:]))
+            rot = rotation(pose[3:])
+            pos = np.array(pose[:3], float)
+            if self._vrng is not None:
+                pos = pos + rot @ self.tcp_error_mm - TAUGHT_ROT @ self.tcp_error_mm + self._jitter
+            self._tool_cache = (pose, pos, rot)
         return self._tool_cache[1], self._tool_cache[2]
 
     @property
     def _t(self) -> float:
-        return self.config.emboss_thickness_mm
+        return self.t_mm
 
     def corners(self) -> np.ndarray:
         """The card's four corners in the base frame (4 x 3)."""
@@ -187,17 +259,16 @@ class Card(SceneObject):
         image y the tool's z (down), origin at the gel's centre; the printed x axis appears
         along ``m * (cos phi, sin phi)``; ``m`` is +1 when the digit face looks at the gel."""
         tcp, rot = self._tool(world)
-        g = self.config.gel_center_above_tcp_mm
-        p = rot.T @ (self.P - tcp)
+        p = rot.T @ (self.P - tcp) - self._gel
         ex, ey = rot.T @ self.ex, rot.T @ self.ey
         m = 1 if ex[0] * ey[2] - ex[2] * ey[0] > 0 else -1
         phi = math.degrees(math.atan2(m * ex[2], m * ex[0]))
-        return (float(p[0]), float(p[2] + g)), phi, m
+        return (float(p[0]), float(p[2])), phi, m
 
     def grasp_point_mm(self, world: World) -> tuple[float, float]:
         """Where the gel's centre lies on the card, in printed coordinates from its centre."""
         tcp, rot = self._tool(world)
-        gel = tcp - rot[:, 2] * self.config.gel_center_above_tcp_mm
+        gel = tcp + rot @ self._gel
         d = gel - self.P
         return float(d @ self.ex), float(d @ self.ey)
 
@@ -209,7 +280,7 @@ class Card(SceneObject):
         normal = _cross(self.ex, self.ey)
         if aligned and abs(float(normal @ rot[:, 1])) < 0.95:
             return False
-        gel = tcp - rot[:, 2] * self.config.gel_center_above_tcp_mm
+        gel = tcp + rot @ self._gel
         if abs(float((gel - self.P) @ normal)) > max(world.gripper.width_mm, self._t) / 2 + 2.0:
             return False
         a, b = self.grasp_point_mm(world)
@@ -237,6 +308,12 @@ class Card(SceneObject):
         lateral = max(abs(u) for u, _, _ in local) - half_len
         across = max(abs(v) for _, v, _ in local) - half_w
         centre = sum(u for u, _, _ in local) / 2
+        wrong = self._wrong_way(cell)
+        if wrong is not None:
+            self.jammed = True
+            self.miss_mm = 0.0
+            self._note(world, f"jammed on the slot's edge: {wrong}")
+            return r.pose.z_mm
         if lateral <= 0 and across <= 0:
             self.in_slot = True
             self._note(world, f"entering the slot {centre:+.2f} mm off its centre")
@@ -254,6 +331,20 @@ class Card(SceneObject):
             f"(clearance +-{half_len - self.config.size_mm[1] / 2:.2f} mm)",
         )
         return r.pose.z_mm
+
+    def _wrong_way(self, cell: Cell) -> str | None:
+        """Why the slot refuses the card's face or leading edge (None: the right way round)."""
+        c = self.config
+        edges = {name: a * self.ex + b * self.ey for name, (a, b) in EDGE_OUTWARD.items()}
+        leading = min(edges, key=lambda name: float(edges[name][2]))
+        if leading != c.slot_edge:
+            return f"the {leading} edge leads, the slot takes the {c.slot_edge} edge first"
+        digits_normal = -_cross(self.ex, self.ey)  # the digit face's outward normal
+        yaw = math.radians(cell.config.card_reader.pose.rz_deg)
+        toward = float(digits_normal @ np.array([-math.sin(yaw), math.cos(yaw), 0.0]))
+        if (toward > 0) != (c.slot_face == "+y"):
+            return f"the digit face looks {'+' if toward > 0 else '-'}y, the slot takes it {c.slot_face}"
+        return None
 
     # ------------------------------------------------------------------ SceneObject
 
@@ -291,7 +382,7 @@ class Card(SceneObject):
             press,
             self.config.size_mm,
             world.sensor_shape,
-            world.mm_per_px,
+            world.mm_per_px * self.scale,
         )
 
     def step(self, world: World, dt_s: float) -> None:
@@ -307,7 +398,7 @@ class Card(SceneObject):
 
     def _extent(self) -> float:
         """Extent across the jaws of the card turned up by ``self._phi``."""
-        w, h = self.config.size_mm[1], self.config.thickness_mm
+        w, h = self.config.size_mm[1], self.h_mm
         return w * math.cos(self._phi) + h * math.sin(self._phi)
 
     def _flat(self, world: World) -> None:
@@ -321,17 +412,25 @@ class Card(SceneObject):
         along, across = float(rel @ rot[:, 0]), float(rel @ rot[:, 1])
         if abs(float(self.ex @ rot[:, 0])) < 0.95:
             return
-        d = tcp[2] - c.nail_tip_below_tcp_mm - world.cell.table_z_mm
+        d = tcp[2] - c.nail_tip_below_tcp_mm - world.cell.table_z_mm + self.nail_error_mm
         width = world.gripper.width_mm
-        if not (0.0 < d < c.thickness_mm) or abs(along) > c.size_mm[0] / 2 - FINGER_HALF_WIDTH_MM:
+        if not (0.0 < d < self.h_mm) or abs(along) > c.size_mm[0] / 2 - FINGER_HALF_WIDTH_MM:
             self._outside = True
             return
-        half = c.size_mm[1] / 2
+        # A card turned on the table by yaw spans more across the jaws.
+        sin_yaw = min(1.0, abs(float(self.ex @ rot[:, 1])))
+        half = (c.size_mm[1] * math.sqrt(1.0 - sin_yaw**2) + c.size_mm[0] * sin_yaw) / 2
         if width / 2 > abs(across) + half:
             self._outside = False  # both jaws clear of the card: a scoop can start
             return
-        if getattr(self, "_outside", True) or width > c.size_mm[1]:
+        if getattr(self, "_outside", True) or width > half * 2:
             return  # a jaw came down on the card, or the jaws have not met both edges yet
+        if width > c.size_mm[1]:
+            # The closing jaws square a turned card against their faces first.
+            sign = 1.0 if float(self.ex @ rot[:, 0]) > 0 else -1.0
+            self.ex = sign * rot[:, 0].copy()
+            self.ey = _cross(np.array([0.0, 0.0, 1.0]), self.ex) * (-1.0 if self.digits_up else 1.0)
+            return
         # The jaws meet both edges: the card is centred between them and pushed by the nail.
         self.P = self.P - across * rot[:, 1]
         p = world.fingers.position
@@ -341,9 +440,9 @@ class Card(SceneObject):
             theta_deg=abs(p["left_deg"]),
             d_mm=d,
             length_mm=c.size_mm[1],
-            thickness_mm=c.thickness_mm,
-            mu_nail=c.mu_nail,
-            mu_table=c.mu_table,
+            thickness_mm=self.h_mm,
+            mu_nail=self.mu_nail,
+            mu_table=self.mu_table,
             mass_g=c.mass_g,
         )
         self.moment_n_mm = forces.moment_n_mm
@@ -372,7 +471,7 @@ class Card(SceneObject):
         ):
             _, rot = self._tool(world)
             self.P = self.P + (c.size_mm[1] / 2 + 20.0) * rot[:, 1]
-            self.P[2] = world.cell.table_z_mm + c.thickness_mm / 2
+            self.P[2] = world.cell.table_z_mm + self.h_mm / 2
             self.mode, self.slid = "flat", True
             self._note(
                 world,
@@ -382,7 +481,7 @@ class Card(SceneObject):
         if self.mode == "clamped":
             return
         w = world.gripper.width_mm
-        wide, h = c.size_mm[1], c.thickness_mm
+        wide, h = c.size_mm[1], self.h_mm
         radius = math.hypot(wide, h)
         alpha = math.atan2(h, wide)
         if w >= radius:
@@ -462,7 +561,14 @@ class Card(SceneObject):
                     return  # landed on a corner too steeply: it tipped over
                 self.attached = False
                 assert self._rng is not None
-                self._slip = float(self._rng.uniform(*c.push_slip))
+                if self._vrng is None:
+                    self._slip = float(self._rng.uniform(*c.push_slip))
+                else:
+                    # Let go, the card settles a little off where it was held (no exact offset).
+                    v = c.spread
+                    self._slip = float(self._vrng.uniform(*v.push_slip))
+                    shift = float(self._vrng.uniform(-v.release_slip_mm, v.release_slip_mm))
+                    self.P = self.P + shift * rot[:, 0]
             elif self._last_tcp is not None:
                 # The fingers slide along the standing card; friction drags it a little.
                 step = float((tcp - self._last_tcp) @ rot[:, 0])
@@ -486,8 +592,7 @@ class Card(SceneObject):
 
     def _swing(self, world: World, dt_s: float) -> None:
         """Pinned in the air: the card turns about the gel's centre toward hanging straight."""
-        g = self.config.gel_center_above_tcp_mm
-        pivot = np.array([0.0, 0.0, -g])
+        pivot = self._gel
         rel = self._t_P - pivot
         beta = _wrap_deg(90.0 - math.degrees(math.atan2(rel[2], rel[0])))
         limit = self.config.swing_speed_deg_s * dt_s
@@ -521,8 +626,7 @@ class Card(SceneObject):
             return False
         # Squared about the grasp point: the pinned fingers hold the card's place on the gel while
         # it settles onto its edge (then it slides down onto the surface in the grip).
-        g = self.config.gel_center_above_tcp_mm
-        self._rotate_in_plane(math.radians(-residual), np.array([0.0, 0.0, -g]))
+        self._rotate_in_plane(math.radians(-residual), self._gel)
         self._follow(world)
         self.P = self.P + np.array([0.0, 0.0, floor - float(self.corners()[:, 2].min())])
         self._grab(world)
@@ -540,5 +644,5 @@ class Card(SceneObject):
 
     def _drop(self, world: World, why: str) -> None:
         self.mode, self.outcome, self.attached, self.level = "dropped", "dropped", False, "open"
-        self.P = np.array([self.P[0], self.P[1], world.cell.table_z_mm + self.config.thickness_mm / 2])
+        self.P = np.array([self.P[0], self.P[1], world.cell.table_z_mm + self.h_mm / 2])
         self._note(world, f"dropped: {why}")
