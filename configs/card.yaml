@@ -4,6 +4,17 @@
 # 10, in drivers/sim/card/physics.py). The values describe the card, the nail and the contacts;
 # none is tuned to reach a success rate.
 
+poses:
+  # The calibration press (trees/calibrate_card.yaml): the open jaws either side of the card
+  # reader's body, 7 mm beyond its +x end, the TCP 25 mm below its top, so the gel sees the body's
+  # corner; taught with the reader (configs/default.yaml sim.cell.card_reader: body 90 x 30 x 60 mm
+  # under the opening at [-150, -300, 60]).
+  reader_corner_above: [-98.0, -300.0, 120.0, 180.0, 0.0, 0.0]
+  reader_corner: [-98.0, -300.0, 35.0, 180.0, 0.0, 0.0]
+  # Over the reader's slot with room for a card hanging up to 6 mm lower than drawn (the gel's
+  # mounting offset, the grasp found by touch): card_reader (default.yaml) 6 mm higher.
+  card_reader_clear: [-150.0, -300.0, 126.0, 180.0, 0.0, 0.0]
+
 sim:
   card:
     present: true                  # put the card on the table (false: a cell without a card)
@@ -56,8 +67,9 @@ sim:
                                    #   "a few mm" (a re-mounted or swapped finger)
       mm_per_px_error: 0.05        # user's mm/px estimate: +-3-8 % (1 sigma ~3 %) [E]; an 8 % axis
                                    #   disagreement measured (FOTS issue #4) [M]
-      start_range_mm: [20.0, 3.0]  # the card's start under the gripper: x (along the long edge) up to
-                                   #   where the fingers still lie on it (85.5/2 - 10 - margin), y as far
+      start_range_mm: [12.0, 3.0]  # the card's start under the gripper: x (along the long edge) up to
+                                   #   where the fingers still lie on it (85.5/2 - 10 - 20 of the start's
+                                   #   offset from above_card), y as far
                                    #   as a 68 mm WSG stroke clears a 54 mm card turned by yaw_deg, mm
       yaw_deg: 5.0                 # start yaw: the paper's "random initial pose"; a 68 mm opening
                                    #   clears a 54 x 85.5 mm card up to about this, deg

@@ -64,7 +64,8 @@ root:
 
 
 def cell(*sets: str) -> dict[str, Any]:
-    return load_config(None, ["sim.object=none", *sets]).data
+    # The nominal world (no variance): these tests check the mechanics at known values.
+    return load_config(None, ["sim.object=none", "sim.card.variance=off", *sets]).data
 
 
 def dry(text_or_name: str, *sets: str) -> DryRun:

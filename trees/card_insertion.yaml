@@ -2,7 +2,9 @@
 # with the fingernail, make sure its embossed digits face the GelSight, find the grasp pose by
 # tactile exploration along both edges, and insert the card into the reader.
 #
-#   approach above_card -> reference -> descend -> scoop (the nail pushes, the card turns up)
+#   calibrate the gel on the reader's corner (calibrate_card.yaml: its mounting offset and
+#   mm per pixel, which explore_push and insert_card use)
+#   -> approach above_card -> reference -> descend -> scoop (the nail pushes, the card turns up)
 #   -> digits toward the sensor? else flip -> explore along x (grasp, read, release, push 8/4/2 mm)
 #   -> rotate the card onto its short edge -> explore along y -> over the reader -> insert
 #   -> release -> home
@@ -18,10 +20,13 @@ params:
   target_y_px: 184      # where the digits' upper edge must lie after the rotation: the grasp on the
                         #   card's centre line, which the reader's slot needs within +-1 mm, px
   explore: true         # find the grasp by touch (false: insert at the nominal pose)
+  calibrate: true       # measure the gel's mounting offset and scale first (false: take the
+                        #   gel as drawn, at the sensor's nominal mm per pixel)
   max_steps: 14         # pushes allowed per axis
 
 blackboard:
   task.explore: $params.explore
+  task.calibrate: $params.calibrate
 
 subtrees:
   pick_up:
@@ -36,7 +41,7 @@ subtrees:
           - skill: set_fingers
             with: {left_mm: 0, right_mm: 0, left_deg: 0, right_deg: 0}
           - skill: open_gripper
-            with: {width_mm: 64, speed_mm_s: 100}
+            with: {width_mm: 68, speed_mm_s: 100}
           - skill: capture_reference
             with: {frames: 10}
           - skill: move_relative
@@ -82,11 +87,11 @@ subtrees:
         name: insert
         children:
           - skill: lift
-            with: {height_mm: 60, speed_mm_s: 60}
+            with: {height_mm: 80, speed_mm_s: 60}
           - skill: move_to
-            with: {pose: card_reader, speed_mm_s: 100}
+            with: {pose: card_reader_clear, speed_mm_s: 100}
           - skill: insert_card
-            with: {pose: card_reader, depth_mm: 30, aligned_px: $params.target_y_px, edge: left}
+            with: {pose: card_reader_clear, depth_mm: 36, aligned_px: $params.target_y_px, edge: left}
           - skill: release
             with: {width_mm: 20}
           - skill: home
@@ -98,6 +103,11 @@ root:
     children:
       - skill: home
         name: home
+      - selector:
+          name: calibrate
+          children:
+            - check: {key: task.calibrate, equals: false}
+            - subtree: {use: calibrate_card.yaml}
       - subtree: {use: pick_up, with: {nail_mm: $params.nail_mm, angle_deg: $params.angle_deg}}
       - skill: detect_card_side
       - subtree: digits_to_sensor

@@ -67,11 +67,15 @@ class SimWorld:
         # --- card task hook (drivers/sim/card): the card is a fixture of the cell, not one of
         # `objects`; it joins their grip loads, gel sources and steps through _all_objects().
         self.card: SceneObject | None = None
+        self._card_fixtures: list[SceneObject] = []
         if config.card.present:
             from drivers.sim.card.model import Card
+            from drivers.sim.card.reader import ReaderTarget
 
             self.card = Card(config.card)
             self.card.attach(self)
+            # The reader's body as the gel feels it (the calibration target), a fixture too.
+            self._card_fixtures = [self.card, ReaderTarget(self.card)]
 
     @classmethod
     def from_config(cls, settings: Any) -> SimWorld:
@@ -92,8 +96,8 @@ class SimWorld:
         obj.attach(self)
 
     def _all_objects(self) -> list[SceneObject]:
-        """The scene objects and the card fixture (card task hook)."""
-        return self.objects if self.card is None else [*self.objects, self.card]
+        """The scene objects and the card fixtures (card task hook)."""
+        return self.objects if self.card is None else [*self.objects, *self._card_fixtures]
 
     def remove_object(self, obj: SceneObject) -> None:
         """Removes a scene object."""

@@ -21,6 +21,7 @@ Status = common.Status
 HOLDING = (GraspState.HOLDING, GraspState.GRASPING)
 EDGES = ("left", "right", "top", "bottom")
 REFERENCE = Port("tactile.reference", "no-contact reference image (capture_reference)")
+CALIBRATION = Port("card.calibration", "the gel's mounting offset and mm per pixel (calibrate_gel)")
 CARD_WARM_UP = ("bt_gripper.perception.card",)
 """What :class:`CardSense` imports when a card skill starts (SciPy's FFT for the digits' relief)."""
 
@@ -61,6 +62,16 @@ class CardSense:
         from bt_gripper.perception.card import SlideTracker
 
         return SlideTracker(self.reference)
+
+
+def calibration_of(skill: Skill) -> Any:
+    """The gel calibration on the blackboard (:class:`~bt_gripper.control.card.GelCalibration`),
+    or None when none was measured."""
+    from bt_gripper.control.card import GelCalibration
+
+    if not skill.has("calibration"):
+        return None
+    return GelCalibration.from_dict(skill.read("calibration"))
 
 
 def need_reference(skill: Skill) -> Status | None:

@@ -7,15 +7,27 @@ from typing import Any
 
 from py_trees import common
 
-from bt_gripper.control.card import exploration_step_mm
+from bt_gripper.control.card import ExplorationSearch
 from bt_gripper.engine.registry import register
 from bt_gripper.engine.skill import Skill
 from bt_gripper.engine.spec import REQUIRED, Field, Manifest, Port
 
 from .._motion import ARRIVED_MM, arm_accel_mm_s2, distance_mm, tool_offset
-from ._common import CARD_WARM_UP, EDGES, REFERENCE, CardSense, GripperStill, holding, need_reference
+from ._common import (
+    CALIBRATION,
+    CARD_WARM_UP,
+    EDGES,
+    REFERENCE,
+    CardSense,
+    GripperStill,
+    calibration_of,
+    holding,
+    need_reference,
+)
 
 Status = common.Status
+BORDER_PX = 6
+"""An edge read this close to the image's border lies beyond the view (the digits go on)."""
 
 
 @register
@@ -27,9 +39,12 @@ class ExplorePush(Skill):
     ``right``; ``axis: y``: the digits' upper edge, which after ``rotate_card`` shows as their
     ``left`` extent; ``edge`` overrides), and compares it with ``target_px``. If it is farther
     than ``tolerance_px``, the gripper opens to ``release_mm`` and the arm moves along the
-    tool's x by 8, 4 or 2 mm, chosen from the remaining distance
-    (:func:`~bt_gripper.control.card.exploration_step_mm`); the sliding fingers move the grasp
-    along the card.
+    tool's x by 8, 4 or 2 mm, chosen from the remaining distance by a closed-loop search
+    (:class:`~bt_gripper.control.card.ExplorationSearch`: an edge at the image's border lies
+    beyond the view, so the push is the largest; after an overshoot the push is halved); the
+    sliding fingers move the grasp along the card. With ``card.calibration`` on the blackboard
+    (``calibrate_gel``) the target is moved to the gel as it is mounted and the distance read at
+    the measured mm per pixel.
     ``image_sign`` is +1 when a tool move along +x moves the imprint toward smaller image x.
     Writes ``card.edge_px`` at every reading.
 
@@ -111,7 +126,7 @@ class ExplorePush(Skill):
                 choices=(-1, 1),
             ),
         },
-        inputs={"reference": REFERENCE},
+        inputs={"reference": REFERENCE, "calibration": CALIBRATION},
         outputs={"edge_px": Port("card.edge_px", "the contact edge's image position at the last reading")},
     )
 
@@ -120,10 +135,13 @@ class ExplorePush(Skill):
         if missing is not None:
             return missing
         self.sense = CardSense(self.robot.tactile, self.read("reference"), self.settings.tactile)
-        self.mm_per_px = float(self.robot.tactile.mm_per_px)
+        self.calibration = calibration_of(self)
+        self.mm_per_px = (float(self.robot.tactile.mm_per_px) if self.calibration is None
+                          else self.calibration.mm_per_px)
         self.edge = self.params["edge"] or ("right" if self.params["axis"] == "x" else "left")
         self.pushes = 0
         self.steps_mm: list[float] = []
+        self.search = ExplorationSearch(float(self.params["tolerance_px"]) * self.mm_per_px)
         self._grasp()
         return None
 
@@ -173,23 +191,32 @@ class ExplorePush(Skill):
         if edge is None:
             return self.fail(f"no digits under the sensor: no contact edge to follow along {p['axis']}")
         self.write("edge_px", edge)
-        return self._decide(edge)
+        size = image.shape[1] if self.edge in ("left", "right") else image.shape[0]
+        beyond = edge <= BORDER_PX or edge >= size - 1 - BORDER_PX
+        return self._decide(edge, self._target_px(image.shape[:2]), beyond)
 
-    def _decide(self, edge: int) -> Status:
+    def _target_px(self, shape_px: tuple[int, int]) -> float:
+        """``target_px``, moved to the gel as the calibration found it mounted (if it ran)."""
+        target = float(self.params["target_px"])
+        if self.calibration is None:
+            return target
+        return self.calibration.target_px(target, self.edge, shape_px)
+
+    def _decide(self, edge: int, target_px: float, beyond_view: bool) -> Status:
         """SUCCESS at the target, FAILURE out of pushes, else release for the next push."""
         p = self.params
-        remaining_px = float(edge) - float(p["target_px"])
-        step = exploration_step_mm(remaining_px * self.mm_per_px, float(p["tolerance_px"]) * self.mm_per_px)
+        remaining_px = float(edge) - target_px
+        step = self.search.step_mm(remaining_px * self.mm_per_px, beyond_view=beyond_view)
         if step == 0.0:
             self.feedback_message = (
-                f"{p['axis']}: edge at {edge} px, target {p['target_px']:.0f} px, "
+                f"{p['axis']}: edge at {edge} px, target {target_px:.0f} px, "
                 f"after {self.pushes} push(es)"
             )
             return Status.SUCCESS
         if self.pushes >= p["max_steps"]:
             return self.fail(
                 f"the {p['axis']} edge is at {edge} px after {self.pushes} pushes, "
-                f"{abs(remaining_px):.0f} px from the target {p['target_px']:.0f} px"
+                f"{abs(remaining_px):.0f} px from the target {target_px:.0f} px"
             )
         self.step_mm = step
         self.phase = "release"

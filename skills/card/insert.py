@@ -11,7 +11,7 @@ from bt_gripper.engine.skill import Skill
 from bt_gripper.engine.spec import REQUIRED, Field, Manifest, Port
 
 from .._motion import ARRIVED_MM, arm_accel_mm_s2, distance_mm, resolve_pose, tool_offset
-from ._common import CARD_WARM_UP, EDGES, REFERENCE, CardSense, need_reference
+from ._common import CALIBRATION, CARD_WARM_UP, EDGES, REFERENCE, CardSense, calibration_of, need_reference
 
 Status = common.Status
 
@@ -28,10 +28,13 @@ class InsertCard(Skill):
     slides in the grasp, which the gel shows as its imprint moving; past ``slide_px`` the arm
     stops, and the failure reports how far off the card was.
 
-    Returns RUNNING while moving; SUCCESS at depth with the card still; FAILURE when the card
-    jams (with how far it slid and, with ``aligned_px``, how far off it was), when
-    ``card.side`` says the back faces the sensor, or when the arm stops short. Halting stops the
-    arm.
+    With ``card.calibration`` on the blackboard (``calibrate_gel``), ``aligned_px`` is moved to
+    the gel as it is mounted and the offset read at its true mm per pixel.
+
+    Returns RUNNING while moving; SUCCESS at depth with the card still; FAILURE with "no card in
+    hand" when the gel feels no card over the slot, when the card jams (with how far it slid
+    and, with ``aligned_px``, how far off it was), when ``card.side`` says the back faces the
+    sensor, or when the arm stops short. Halting stops the arm.
     """
 
     WARM_UP = CARD_WARM_UP
@@ -94,6 +97,9 @@ class InsertCard(Skill):
                 default=1,
                 choices=(-1, 1),
             ),
+            "contact_px": Field(
+                "number", "contact area that shows a card on the gel", unit="px", default=300, minimum=1
+            ),
             "clearance_mm": Field(
                 "number",
                 "the slot's play either side, for the report",
@@ -106,6 +112,7 @@ class InsertCard(Skill):
         inputs={
             "reference": REFERENCE,
             "side": Port("card.side", "the face at the sensor (detect_card_side)"),
+            "calibration": CALIBRATION,
         },
     )
 
@@ -119,6 +126,9 @@ class InsertCard(Skill):
             )
         self.sense = CardSense(self.robot.tactile, self.read("reference"), self.settings.tactile)
         self.slide = self.sense.slide_tracker()
+        self.calibration = calibration_of(self)
+        self.mm_per_px = (float(self.robot.tactile.mm_per_px) if self.calibration is None
+                          else self.calibration.mm_per_px)
         self.above = resolve_pose(self.params["pose"], self.settings)
         self.robot.arm.move_linear(
             self.above, float(self.params["approach_speed_mm_s"]), arm_accel_mm_s2(self.settings)
@@ -145,11 +155,16 @@ class InsertCard(Skill):
         image = self.sense.fresh()
         if image is None:
             return Status.RUNNING
+        if not self.sense.touching(image, float(p["contact_px"])):
+            return self.fail("no card in hand: the gel feels no card over the slot")
         self.slide.start(image)
         if p["aligned_px"] is not None:
             edge = self.sense.edge_px(image, p["edge"])
+            aligned = float(p["aligned_px"])
+            if self.calibration is not None:
+                aligned = self.calibration.target_px(aligned, p["edge"], image.shape[:2])
             if edge is not None:
-                self.offset_mm = (edge - float(p["aligned_px"])) * float(self.robot.tactile.mm_per_px)
+                self.offset_mm = (edge - aligned) * self.mm_per_px
         # The card sits offset_mm along the tool's x from where it should: the arm makes up what is
         # left of it, at most max_shift_mm (the exploration's half step).
         shift = slot_correction_mm(self.offset_mm, float(p["max_shift_mm"]), int(p["image_sign"]))
@@ -191,7 +206,7 @@ class InsertCard(Skill):
         """Why the card jammed: how deep, how far it slid, and how far off the slot it was."""
         p = self.params
         depth = self.above.z_mm - self.robot.arm.tcp_pose().z_mm
-        mm_per_px = float(self.robot.tactile.mm_per_px)
+        mm_per_px = self.mm_per_px
         off = ""
         if self.offset_mm is not None:
             left = abs(self.offset_mm) - float(p["max_shift_mm"])

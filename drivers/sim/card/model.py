@@ -254,6 +254,16 @@ class Card(SceneObject):
         hl, hw = self.config.size_mm[0] / 2, self.config.size_mm[1] / 2
         return np.array([self.P + sx * hl * self.ex + sy * hw * self.ey for sx in (-1, 1) for sy in (-1, 1)])
 
+    def tool(self, world: World) -> tuple[np.ndarray, np.ndarray]:
+        """The true TCP's position and rotation (what the gel and the fingers follow)."""
+        return self._tool(world)
+
+    def in_image(self, world: World, point: np.ndarray) -> tuple[float, float]:
+        """Where a point of the cell lies in the gel's image, mm from its centre (x, y)."""
+        tcp, rot = self._tool(world)
+        p = rot.T @ (point - tcp) - self._gel
+        return float(p[0]), float(p[2])
+
     def image_pose(self, world: World) -> tuple[tuple[float, float], float, int]:
         """``(centre_mm, phi_deg, m)``: the card as the gel sees it. Image x is the tool's x,
         image y the tool's z (down), origin at the gel's centre; the printed x axis appears
