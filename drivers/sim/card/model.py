@@ -525,9 +525,14 @@ class Card(SceneObject):
 
     # ------------------------------------------------------------------ in hand
 
-    def _grab(self, world: World) -> None:
+    def _grab(self, world: World, *, centre: bool = False) -> None:
         tcp, rot = self._tool(world)
         self._t_P = rot.T @ (self.P - tcp)
+        if centre:
+            # The WSG's jaws close symmetrically: the card they squeeze ends up on their centre
+            # line, wherever it stood between them.
+            self._t_P[1] = 0.0
+            self.P = tcp + rot @ self._t_P
         self._t_ex, self._t_ey = rot.T @ self.ex, rot.T @ self.ey
         self.attached = True
 
@@ -561,7 +566,7 @@ class Card(SceneObject):
         supported = low <= floor + TOUCH_MM
         if level == "held" or (level == "pinned" and not supported):
             if not self.attached:
-                self._grab(world)
+                self._grab(world, centre=level == "held")
             if level == "pinned":
                 self._swing(world, dt_s)
                 self._follow(world)
