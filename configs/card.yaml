@@ -75,9 +75,11 @@ sim:
                                    #   clears a 54 x 85.5 mm card up to about this, deg
       thickness_mm: [0.68, 0.84]   # ISO/IEC 7810 ID-1: 0.76 +- 0.08 mm [D]
       emboss_relief_mm: [0.30, 0.46]  # ISO/IEC 7811-1 relief <= 0.46 mm [D]; the paper's card 0.4 mm [P]
-      mu_nail: [0.2, 0.6]          # PVC-PLA (card on the printed nail) 0.3-0.5 [E], widened
-      mu_table: [0.2, 0.6]         # PVC-wood/laminate table 0.3-0.5 [E], widened (below the nail's
-                                   #   in some trials: card_world.md section 7's guidance)
+      mu_nail_factor: [0.67, 1.67] # times mu_nail: 0.2-0.5 at 0.3; PVC-PLA (card on the printed nail)
+                                   #   0.3-0.5 [E], widened (a sweep over mu_nail moves the range)
+      mu_table_factor: [0.57, 1.71]  # times mu_table: 0.2-0.6 at 0.35; PVC-wood/laminate table 0.3-0.5
+                                   #   [E], widened (below the nail's in some trials: card_world.md
+                                   #   section 7's guidance)
       nail_height_error_mm: 0.1    # the table height taught by touching it with the nail: [E] of the
                                    #   order of the L12's +-0.1 mm repeatability
       push_slip: [0.0, 0.15]       # share of a push by which the sliding fingers drag the standing

@@ -20,6 +20,10 @@ params:
   target_y_px: 184      # where the digits' upper edge must lie after the rotation: the grasp on the
                         #   card's centre line, which the reader's slot needs within +-1 mm, px
   explore: true         # find the grasp by touch (false: insert at the nominal pose)
+  flip: true            # turn the card over when its back faces the sensor (false: go on with
+                        #   whatever face is there: the ablation card_insertion_no_flip.yaml)
+  max_shift_mm: 1.0     # insert_card's sideways correction from the tactile image, at most this
+                        #   (0: none; an addition to the paper, see docs/skills.md)
   calibrate: true       # measure the gel's mounting offset and scale first (false: take the
                         #   gel as drawn, at the sensor's nominal mm per pixel)
   max_steps: 14         # pushes allowed per axis
@@ -27,6 +31,7 @@ params:
 blackboard:
   task.explore: $params.explore
   task.calibrate: $params.calibrate
+  task.flip: $params.flip
 
 subtrees:
   pick_up:
@@ -57,6 +62,7 @@ subtrees:
         name: digits_to_sensor
         children:
           - check: {key: card.side, equals: digits}
+          - check: {key: task.flip, equals: false}
           - sequence:
               name: turn_over
               children:
@@ -81,7 +87,7 @@ subtrees:
 
   insert:
     description: Over the reader, centred on the slot by the tactile estimate (at most 1 mm), down into it, let go, home.
-    params: {target_y_px: 184}
+    params: {target_y_px: 184, max_shift_mm: 1.0}
     root:
       sequence:
         name: insert
@@ -91,7 +97,8 @@ subtrees:
           - skill: move_to
             with: {pose: card_reader_clear, speed_mm_s: 100}
           - skill: insert_card
-            with: {pose: card_reader_clear, depth_mm: 36, aligned_px: $params.target_y_px, edge: left}
+            with: {pose: card_reader_clear, depth_mm: 36, aligned_px: $params.target_y_px, edge: left,
+                   max_shift_mm: $params.max_shift_mm}
           - skill: release
             with: {width_mm: 20}
           - skill: home
@@ -127,4 +134,4 @@ root:
                 children:
                   - check: {key: task.explore, equals: false}
                   - skill: rotate_card
-      - subtree: {use: insert, with: {target_y_px: $params.target_y_px}}
+      - subtree: {use: insert, with: {target_y_px: $params.target_y_px, max_shift_mm: $params.max_shift_mm}}

@@ -142,6 +142,42 @@ def _stats(values: Sequence[float]) -> str:
     return f"{median:.1f} ({ordered[0]:.1f}-{ordered[-1]:.1f})"
 
 
+#: The card insertion's failures by phase, from the failing skill and its words (first match).
+CARD_FAILURE_PHASES: tuple[tuple[str, str, str], ...] = (
+    ("calibrate_gel", "", "calibration failed"),
+    ("scoop", "did not turn up", "scoop did not turn"),
+    ("scoop", "", "scoop missed the card"),
+    ("flip", "", "flip failed"),
+    ("detect_card_side", "", "card dropped"),
+    ("explore_push", "lost the card", "card dropped"),
+    ("explore_push", "", "exploration did not converge"),
+    ("rotate_card", "", "card dropped"),
+    ("insert_card", "no card in hand", "card dropped"),
+    ("insert_card", "jammed", "jam"),
+    ("insert_card", "back of the card", "wrong face to the reader"),
+)
+
+
+def card_failure_phase(result: TrialResult) -> str:
+    """Which phase of the card insertion a failed trial failed in (``other`` when no rule names
+    its skill: a device fault, a time limit, a node that is not a card skill)."""
+    cause = result.cause or result.reason or ""
+    for skill, words, phase in CARD_FAILURE_PHASES:
+        if result.skill == skill and words in cause:
+            return phase
+    return f"other ({result.skill or result.outcome})"
+
+
+def card_failure_counts(results: Sequence[TrialResult], tree: str) -> dict[str, int]:
+    """Failed trials of ``tree`` per phase (:func:`card_failure_phase`), most first."""
+    counts: dict[str, int] = {}
+    for r in results:
+        if r.counted and r.tree == tree and not r.held:
+            phase = card_failure_phase(r)
+            counts[phase] = counts.get(phase, 0) + 1
+    return dict(sorted(counts.items(), key=lambda kv: (-kv[1], kv[0])))
+
+
 def card_markdown(results: Sequence[TrialResult], trees: Sequence[str]) -> str:
     """Per tree: tree time per phase, pushes per exploration axis, and success by the side the
     card showed first (median (min-max) over the finished trials)."""
@@ -172,6 +208,10 @@ def card_markdown(results: Sequence[TrialResult], trees: Sequence[str]) -> str:
                 group = [r for r in mine if r.card_side == side]
                 cells.append(f"{side} first: {sum(r.held for r in group)}/{len(group)} inserted")
             lines += ["; ".join(cells) + ".", ""]
+        failed = card_failure_counts(results, tree)
+        lines += ["| failed in | trials |", "|---|---|"]
+        lines += [f"| {phase} | {n} |" for phase, n in failed.items()] or ["| (none) | 0 |"]
+        lines.append("")
     return "\n".join(lines) + ("\n" if lines else "")
 
 

@@ -21,7 +21,9 @@ Status = common.Status
 HOLDING = (GraspState.HOLDING, GraspState.GRASPING)
 EDGES = ("left", "right", "top", "bottom")
 REFERENCE = Port("tactile.reference", "no-contact reference image (capture_reference)")
-CALIBRATION = Port("card.calibration", "the gel's mounting offset and mm per pixel (calibrate_gel)")
+CALIBRATION_OUT = Port("card.calibration", "the gel's mounting offset and mm per pixel (calibrate_gel)")
+CALIBRATION = Port(CALIBRATION_OUT.key, CALIBRATION_OUT.description, required=False)
+"""Read only when there: without a calibration the gel is taken as drawn."""
 CARD_WARM_UP = ("bt_gripper.perception.card",)
 """What :class:`CardSense` imports when a card skill starts (SciPy's FFT for the digits' relief)."""
 

@@ -12,7 +12,15 @@ from bt_gripper.engine.skill import Skill
 from bt_gripper.engine.spec import Field, Manifest
 
 from .._motion import ARRIVED_MM, arm_accel_mm_s2, distance_mm, tool_offset
-from ._common import CALIBRATION, CARD_WARM_UP, REFERENCE, CardSense, GripperStill, holding, need_reference
+from ._common import (
+    CALIBRATION_OUT,
+    CARD_WARM_UP,
+    REFERENCE,
+    CardSense,
+    GripperStill,
+    holding,
+    need_reference,
+)
 
 Status = common.Status
 MIN_COLUMN_PX = 5
@@ -71,7 +79,7 @@ class CalibrateGel(Skill):
                                    minimum=1, maximum=25),
         },
         inputs={"reference": REFERENCE},
-        outputs={"calibration": CALIBRATION},
+        outputs={"calibration": CALIBRATION_OUT},
     )
 
     def on_start(self) -> Status | None:

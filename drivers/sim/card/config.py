@@ -25,14 +25,14 @@ def _lift(value: tuple[float, float]) -> tuple[float, float]:
     return value
 
 
-def _friction(value: tuple[float, float]) -> tuple[float, float]:
-    if not (value[0] >= 0.0 and value[1] <= 2.0):
-        raise ValueError(f"expected friction coefficients in [0, 2], got {list(value)}")
+def _factor(value: tuple[float, float]) -> tuple[float, float]:
+    if not (value[0] >= 0.0 and value[1] <= 10.0):
+        raise ValueError(f"expected factors in [0, 10], got {list(value)}")
     return value
 
 
 Positive = Annotated[Number, Field(ge=0)]
-Friction = Annotated[Interval, AfterValidator(_friction)]
+Factor = Annotated[Interval, AfterValidator(_factor)]
 Edge = Literal["left", "right", "top", "bottom"]
 
 
@@ -56,10 +56,10 @@ class CardVarianceConfig(Section):
                             "square the card), deg")
     thickness_mm: Interval = Field(description="range of the card body's thickness h, mm")
     emboss_relief_mm: Interval = Field(description="range of the digits' relief over the body, mm")
-    mu_nail: Friction = Field(description="range of the nail's static friction on the card edge "
-                              "(mu_1)")
-    mu_table: Friction = Field(description="range of the card's static friction on the table "
-                               "(mu_2)")
+    mu_nail_factor: Factor = Field(description="the nail's static friction on the card's edge is "
+                                   "sim.card.mu_nail times a factor in this range (mu_1)")
+    mu_table_factor: Factor = Field(description="the card's static friction on the table is "
+                                    "sim.card.mu_table times a factor in this range (mu_2)")
     nail_height_error_mm: Positive = Field(le=1, description="the taught table height is off by up "
                                            "to +- this: the nail's contact height d moves with it, mm")
     push_slip: Annotated[Interval, AfterValidator(_share)] = Field(

@@ -192,8 +192,8 @@ class Card(SceneObject):
         v = self.config.spread
         self.h_mm = float(rng.uniform(*v.thickness_mm))
         self.t_mm = self.h_mm + float(rng.uniform(*v.emboss_relief_mm))
-        self.mu_nail = float(rng.uniform(*v.mu_nail))
-        self.mu_table = float(rng.uniform(*v.mu_table))
+        self.mu_nail = self.config.mu_nail * float(rng.uniform(*v.mu_nail_factor))
+        self.mu_table = self.config.mu_table * float(rng.uniform(*v.mu_table_factor))
         self.yaw_deg = float(rng.uniform(-v.yaw_deg, v.yaw_deg))
         ox, oz = (float(rng.uniform(-r, r)) for r in v.gel_offset_mm)
         self.gel_offset_mm = (ox, oz)
