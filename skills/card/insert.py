@@ -24,6 +24,8 @@ class InsertCard(Skill):
     ``aligned_px`` is given, the imprint's ``edge`` there tells how far the card's centre is off
     the slot along the tool's x (``(edge - aligned_px)`` px); the descent makes up for it, by at
     most ``max_shift_mm`` (the exploration's half step of 1 mm: what its 2 mm steps cannot).
+    This correction is an addition to the paper, which goes straight down; it stays because it
+    earns its place: ``trees/card_insertion_no_side.yaml`` (``max_shift_mm: 0``) is its ablation.
     A card that meets the slot's edge instead of the slot stops while the arm goes on: it
     slides in the grasp, which the gel shows as its imprint moving; past ``slide_px`` the arm
     stops, and the failure reports how far off the card was.
