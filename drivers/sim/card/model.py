@@ -330,16 +330,12 @@ class Card(SceneObject):
             return r.pose.z_mm - r.body_mm[2]
         self.jammed = True
         self.miss_mm = max(lateral, across)
-        where = (
-            f"its edge is {centre:+.2f} mm off the slot's centre, {lateral:.2f} mm beyond the slot's end"
-            if lateral > 0
-            else f"{across:.2f} mm off across the slot"
-        )
-        self._note(
-            world,
-            f"jammed on the slot's edge: {where} "
-            f"(clearance +-{half_len - self.config.size_mm[1] / 2:.2f} mm)",
-        )
+        if lateral > 0:
+            where = (f"its edge is {centre:+.2f} mm off the slot's centre, {lateral:.2f} mm beyond the "
+                     f"slot's end (clearance +-{half_len - self.config.size_mm[1] / 2:.2f} mm)")
+        else:
+            where = f"{across:.2f} mm off across the slot (clearance +-{half_w:.2f} mm)"
+        self._note(world, f"jammed on the slot's edge: {where}")
         return r.pose.z_mm
 
     def _wrong_way(self, cell: Cell) -> str | None:
