@@ -247,6 +247,7 @@ def test_the_sweep_over_nail_friction_and_grip_force_fails_where_eq_7_says_the_c
     ("flip", "lost the card in the flip", "flip failed"),
     ("explore_push", "the x edge is at 263 px after 14 pushes", "exploration did not converge"),
     ("explore_push", "lost the card: the gripper closed", "card dropped"),
+    ("explore_push", "no digits under the sensor: no contact edge", "no digits at the sensor"),
     ("insert_card", "the card jammed on the slot's edge", "jam"),
     ("insert_card", "no card in hand: the gel feels no card", "card dropped"),
     ("rotate_card", "lost the card while it swung", "card dropped"),

@@ -150,6 +150,7 @@ CARD_FAILURE_PHASES: tuple[tuple[str, str, str], ...] = (
     ("flip", "", "flip failed"),
     ("detect_card_side", "", "card dropped"),
     ("explore_push", "lost the card", "card dropped"),
+    ("explore_push", "no digits", "no digits at the sensor"),
     ("explore_push", "", "exploration did not converge"),
     ("rotate_card", "", "card dropped"),
     ("insert_card", "no card in hand", "card dropped"),

@@ -35,6 +35,18 @@ axis ``ey`` (toward the bottom edge, below the number line). Its life:
   in the grasp) and the event says by how much it missed. Let go inside the slot it stays
   inserted.
 
+**Variance** (``sim.card.variance``, on by default; the ranges in ``sim.card.spread``): per
+trial, from its seed and a stream of its own (the nominal draws stay those of a world without
+it), the card's thickness and relief, the nail's and the table's friction (factors of the
+nominal ones), its start offset and yaw (the closing jaws square it), the gel's mounting
+offset (where the gel's centre sits on the tool) and true mm per pixel (the scale the gel's
+map is drawn at; the sensor reports the nominal one), the TCP's calibration error (the true TCP
+is off by ``R e - R_taught e``: nothing in the taught orientation, twice ``e`` with the wrist
+turned by 180 degrees), the arm's repeatability (drawn each time the arm comes to rest), the
+taught table height's error, and a slip in every push and release. The squeezing jaws put a
+standing card on their centre line. The reader's slot takes one face (``slot_face``) and one
+leading edge (``slot_edge``); the other face or another edge jams.
+
 The gel sees the card's face through :func:`drivers.sim.contact.embossed_card`: the raised
 digits where the digit face touches, a flat contact for the back. ``step()`` does arithmetic on
 a few vectors only; the map is built from a frozen capture when a frame is read.
