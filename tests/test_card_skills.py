@@ -182,9 +182,9 @@ def test_the_flip_happens_only_for_the_back(digits_up: float, flips: bool) -> No
     run = dry("card_insertion", f"sim.card.digits_up_probability={digits_up}")
     run.run_until("card_insertion/detect_card_side", S, max_ticks=4000)
     assert run.bb["card.side"] == ("back" if flips else "digits")
-    flip = run.node("card_insertion/digits_to_sensor/turn_over/flip")
+    flip = run.node("card_insertion/digits_to_sensor/turn_over/wrist_flip")
     run.run_until("card_insertion/digits_to_sensor", S, max_ticks=4000)
-    assert run.status("card_insertion/digits_to_sensor/turn_over/flip") is (S if flips else INV)
+    assert run.status("card_insertion/digits_to_sensor/turn_over/wrist_flip") is (S if flips else INV)
     assert hasattr(flip, "phase") is flips
     assert run.bb["card.side"] == "digits"
     world = run.runner.robot.sim_world
@@ -299,7 +299,7 @@ def test_each_skills_halt_stops_its_motion(path: str, phase: str) -> None:
 
 def test_the_flips_halt_stops_the_wrist() -> None:
     run = dry("card_insertion", "sim.card.digits_up_probability=0.0")
-    world = _halt_in(run, "card_insertion/digits_to_sensor/turn_over/flip", "turn")
+    world = _halt_in(run, "card_insertion/digits_to_sensor/turn_over/wrist_flip", "turn")
     assert world.arm.goal is None and world.gripper.pending_goal is None
 
 

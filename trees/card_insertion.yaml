@@ -66,7 +66,11 @@ subtrees:
           - sequence:
               name: turn_over
               children:
+                # The wrist flip: the arm turns the wrist 180 deg about the standing card. The
+                # paper turns the card over in the hand with the end-effector still; no in-hand
+                # flip is modelled yet, so this one stays, named for what it is.
                 - skill: flip
+                  name: wrist_flip
                 - skill: detect_card_side
                 - check: {key: card.side, equals: digits}
 

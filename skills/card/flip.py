@@ -28,6 +28,11 @@ class Flip(Skill):
     axis (the fingers go round the card, the gel comes to its other face), and the gripper
     closes on it again.
 
+    The paper turns the card over in the hand while the end-effector stays where it is; this
+    flip moves the arm (its wrist), which also shows a TCP calibration error as twice its size
+    (the squeezing jaws centre the card again, and the exploration after the flip finds the
+    grasp anew). It stays until an in-hand flip is modelled; the tree names it ``wrist_flip``.
+
     Returns RUNNING while opening, turning and closing; SUCCESS once it holds the card again;
     FAILURE if the gripper closes on nothing or the arm stops short. Halting stops the arm and
     the gripper.
