@@ -260,3 +260,24 @@ def test_each_card_failure_is_counted_in_its_phase(skill: str | None, cause: str
     ok = TrialResult("t", "card", 1, 1, "success", True)
     assert report.card_failure_counts([failed, failed, ok], "t") == {phase: 2}
     assert f"| {phase} | 2 |" in report.card_markdown([failed, failed, ok], ["t"])
+
+
+UNCALIBRATED = """
+name: card_insertion_uncalibrated
+root:
+  subtree:
+    use: card_insertion.yaml
+    with: {calibrate: false}
+"""
+
+
+def test_the_skills_use_the_calibration_a_gel_mounted_2_mm_off_jams_without_it() -> None:
+    """Seed 0 draws the gel 1.9 mm off along the tool's x: the exploration's image targets, set
+    for the gel as drawn, put the card that far off the slot's centre unless calibrated."""
+    calibrated = dry("card_insertion.yaml", "seed=0")
+    assert abs(calibrated.runner.robot.sim_world.card.gel_offset_mm[0]) > 1.5
+    assert calibrated.run(max_ticks=6000).outcome == "success"
+    plain = dry(UNCALIBRATED, "seed=0")
+    result = plain.run(max_ticks=6000)
+    assert result.outcome == "failure" and result.failure is not None
+    assert "jammed" in result.failure.reason
