@@ -43,9 +43,10 @@ class RotateCard(Skill):
             ),
             "open_mm": Field(
                 "number",
-                "opening that lets the card pivot while pinned",
+                "opening that lets the card pivot while pinned (1.4: above the thickest embossed "
+                "card, 0.84 + 0.46 mm, within 0.5 mm of the thinnest, 0.68 + 0.30 mm; ISO/IEC 7810, 7811)",
                 unit="mm",
-                default=1.5,
+                default=1.4,
                 exclusive_minimum=0,
                 maximum=68,
                 limit="gripper.width_mm",

@@ -302,8 +302,9 @@ class Card(SceneObject):
         normal = _cross(self.ex, self.ey)
         if aligned and abs(float(normal @ rot[:, 1])) < 0.95:
             return False
-        gel = tcp + rot @ self._gel
-        if abs(float((gel - self.P) @ normal)) > max(world.gripper.width_mm, self._t) / 2 + 2.0:
+        # The jaws' centre line, not the gel's centre: where the gel sits on its finger does
+        # not move the finger.
+        if abs(float((tcp - self.P) @ normal)) > max(world.gripper.width_mm, self._t) / 2 + 2.0:
             return False
         a, b = self.grasp_point_mm(world)
         hl, hw = self.config.size_mm[0] / 2, self.config.size_mm[1] / 2
