@@ -76,6 +76,11 @@ def calibration_of(skill: Skill) -> Any:
     return GelCalibration.from_dict(skill.read("calibration"))
 
 
+def mm_per_px(skill: Skill, calibration: Any) -> float:
+    """The gel's mm per pixel: the measured one when calibrated, else the sensor's nominal."""
+    return float(skill.robot.tactile.mm_per_px) if calibration is None else calibration.mm_per_px
+
+
 def need_reference(skill: Skill) -> Status | None:
     """FAILURE (with why) when the blackboard has no tactile reference, else None."""
     if not skill.has("reference"):

@@ -22,6 +22,7 @@ from ._common import (
     GripperStill,
     calibration_of,
     holding,
+    mm_per_px,
     need_reference,
 )
 
@@ -136,8 +137,7 @@ class ExplorePush(Skill):
             return missing
         self.sense = CardSense(self.robot.tactile, self.read("reference"), self.settings.tactile)
         self.calibration = calibration_of(self)
-        self.mm_per_px = (float(self.robot.tactile.mm_per_px) if self.calibration is None
-                          else self.calibration.mm_per_px)
+        self.mm_per_px = mm_per_px(self, self.calibration)
         self.edge = self.params["edge"] or ("right" if self.params["axis"] == "x" else "left")
         self.pushes = 0
         self.steps_mm: list[float] = []

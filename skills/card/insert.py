@@ -11,7 +11,16 @@ from bt_gripper.engine.skill import Skill
 from bt_gripper.engine.spec import REQUIRED, Field, Manifest, Port
 
 from .._motion import ARRIVED_MM, arm_accel_mm_s2, distance_mm, resolve_pose, tool_offset
-from ._common import CALIBRATION, CARD_WARM_UP, EDGES, REFERENCE, CardSense, calibration_of, need_reference
+from ._common import (
+    CALIBRATION,
+    CARD_WARM_UP,
+    EDGES,
+    REFERENCE,
+    CardSense,
+    calibration_of,
+    mm_per_px,
+    need_reference,
+)
 
 Status = common.Status
 
@@ -129,8 +138,7 @@ class InsertCard(Skill):
         self.sense = CardSense(self.robot.tactile, self.read("reference"), self.settings.tactile)
         self.slide = self.sense.slide_tracker()
         self.calibration = calibration_of(self)
-        self.mm_per_px = (float(self.robot.tactile.mm_per_px) if self.calibration is None
-                          else self.calibration.mm_per_px)
+        self.mm_per_px = mm_per_px(self, self.calibration)
         self.above = resolve_pose(self.params["pose"], self.settings)
         self.robot.arm.move_linear(
             self.above, float(self.params["approach_speed_mm_s"]), arm_accel_mm_s2(self.settings)
