@@ -21,6 +21,9 @@ Status = common.Status
 HOLDING = (GraspState.HOLDING, GraspState.GRASPING)
 EDGES = ("left", "right", "top", "bottom")
 REFERENCE = Port("tactile.reference", "no-contact reference image (capture_reference)")
+CALIBRATION_OUT = Port("card.calibration", "the gel's mounting offset and mm per pixel (calibrate_gel)")
+CALIBRATION = Port(CALIBRATION_OUT.key, CALIBRATION_OUT.description, required=False)
+"""Read only when there: without a calibration the gel is taken as drawn."""
 CARD_WARM_UP = ("bt_gripper.perception.card",)
 """What :class:`CardSense` imports when a card skill starts (SciPy's FFT for the digits' relief)."""
 
@@ -61,6 +64,21 @@ class CardSense:
         from bt_gripper.perception.card import SlideTracker
 
         return SlideTracker(self.reference)
+
+
+def calibration_of(skill: Skill) -> Any:
+    """The gel calibration on the blackboard (:class:`~bt_gripper.control.card.GelCalibration`),
+    or None when none was measured."""
+    from bt_gripper.control.card import GelCalibration
+
+    if not skill.has("calibration"):
+        return None
+    return GelCalibration.from_dict(skill.read("calibration"))
+
+
+def mm_per_px(skill: Skill, calibration: Any) -> float:
+    """The gel's mm per pixel: the measured one when calibrated, else the sensor's nominal."""
+    return float(skill.robot.tactile.mm_per_px) if calibration is None else calibration.mm_per_px
 
 
 def need_reference(skill: Skill) -> Status | None:
