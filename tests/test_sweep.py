@@ -698,3 +698,20 @@ def test_the_axes_that_meet_are_still_checked_in_combination() -> None:
     checker, cells = _checker(["rub_speed_mm_s=2,4,6", "kp=0.1,0.2,0.3"])
     g.check_cells(checker, cells)
     assert checker.checks == 1 + 2 + 2
+
+
+def test_a_card_tree_is_swept_on_the_card_alone_with_an_empty_bin() -> None:
+    """As in ``trials``: the card insertion has one object, ``card``; the cell's object (the
+    rice bin's) is none, whatever the catalogue holds."""
+    from bt_gripper.commands.sweep import _plan
+    from bt_gripper.errors import InputError
+
+    places = {"grid": "--grid", "n": "--n", "objects": "--object"}
+    plan = _plan("card_insertion.yaml", ["sim.card.mu_nail=0.005,0.3"], None, 2, (), (), None, 60.0, places)
+    specs = plan.specs()
+    assert plan.objects == ["card"] and len(specs) == 4
+    assert all(not s.sim_object and s.overrides["sim.object"] == "none" for s in specs)
+    with pytest.raises(InputError, match="--object: error: the card insertion has one object, 'card'"):
+        _plan("card_insertion.yaml", ["sim.card.mu_nail=0.3"], "golf_ball", 2, (), (), None, 60.0, places)
+    singulation = _plan("singulation.yaml", ["rub_cycles=2,3"], "golf_ball", 1, (), (), None, 60.0, places)
+    assert singulation.objects == ["golf_ball"] and all(s.sim_object for s in singulation.specs())

@@ -107,15 +107,17 @@ def _plan(
     from ..compose import load_config
     from ..sweep import grid as g
     from ..sweep.run import SweepPlan
-    from ..trials.plan import PlanError, select_objects
+    from ..trials.plan import PlanError, card_objects, select_objects
 
     inputs.check_count(
         g.count_cells(grid), "grid_cells", "cells of the grid (the axes' lengths multiplied)", places["grid"]
     )
     overrides = {"seed": seed} if seed is not None else {}
     cfg = load_config(list(paths) or None, list(sets), overrides)
+    tree = g.tree_info(tree_arg, cfg.data)
     try:
-        objects = select_objects(objects_arg, cfg.settings.objects)
+        catalogue = cfg.settings.objects
+        objects = card_objects(objects_arg) if tree.card else select_objects(objects_arg, catalogue)
     except PlanError as exc:  # "--object ...: why": the place is given here
         why = str(exc).partition(": ")[2] if str(exc).startswith("--object") else str(exc)
         raise InputError.at(places["objects"], why) from None
@@ -125,7 +127,6 @@ def _plan(
         f"trials (cells x {len(objects)} object(s) x n={n})",
         places["n"],
     )
-    tree = g.tree_info(tree_arg, cfg.data)
     axes = g.parse_axes(grid, tree, cfg.data)
     cells = g.make_cells(axes)
     inputs.check_count(

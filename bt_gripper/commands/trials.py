@@ -155,20 +155,10 @@ def _bad(message: str) -> int:
     return EXIT_INPUT
 
 
-CARD_SKILLS = frozenset({"scoop", "insert_card"})
-CARD_OBJECT = "card"
-
-
 def _load(tree: str, cfg: Config) -> Any:
     from ..compose import tree_loader
 
     return tree_loader(cfg.data, settings=cfg.settings).load(tree)
-
-
-def is_card_tree(loaded: Any) -> bool:
-    """True for a tree of the card task (it uses a card skill)."""
-    names = (getattr(getattr(n, "MANIFEST", None), "name", None) for n in loaded.iter_nodes())
-    return any(name in CARD_SKILLS for name in names)
 
 
 def _out_dir(args: argparse.Namespace, records_dir: str, label: str) -> Path | None:
@@ -191,7 +181,7 @@ def _out_dir(args: argparse.Namespace, records_dir: str, label: str) -> Path | N
 
 def run(args: argparse.Namespace, cfg: Config) -> int:
     """Plan, run and report the trials; returns the exit status (module docstring)."""
-    from ..trials.plan import PlanError, plan_trials, select_objects
+    from ..trials.plan import PlanError, card_objects, is_card_tree, plan_trials, select_objects
 
     settings = cfg.settings
     backend = settings.backend
@@ -208,12 +198,7 @@ def run(args: argparse.Namespace, cfg: Config) -> int:
         return EXIT_INPUT
     card = is_card_tree(first)
     try:
-        if card:
-            if args.object not in (None, "all", CARD_OBJECT):
-                raise PlanError(f"--object {args.object}: the card insertion has one object, '{CARD_OBJECT}'")
-            objects = [CARD_OBJECT]
-        else:
-            objects = select_objects(args.object, settings.objects)
+        objects = card_objects(args.object) if card else select_objects(args.object, settings.objects)
     except PlanError as exc:
         return _bad(str(exc))
     if len(trees) == 2 and trees[0][1] == trees[1][1]:

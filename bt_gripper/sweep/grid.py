@@ -32,6 +32,7 @@ from ..engine.config import Config, validate_config
 from ..engine.yamlsrc import Mark, YMap, parse_file, parse_text, plain
 from ..errors import Diagnostic, InputError
 from ..fields import did_you_mean
+from ..trials.plan import is_card_tree
 
 #: Config keys a sweep may not vary: they are the sweep's own axes or its run settings.
 RESERVED_CONFIG = (
@@ -95,6 +96,7 @@ class TreeInfo:
     rate_hz: Any
     params: dict[str, Any] = field(default_factory=dict)
     extra_search: list[str] = field(default_factory=list)  # its folder, when outside trees/
+    card: bool = False  # the card insertion (trials.plan.is_card_tree): one object, no rice
 
 
 def show(value: Any) -> str:
@@ -122,6 +124,7 @@ def tree_info(tree: str, config: dict[str, Any]) -> TreeInfo:
         rate_hz=doc.get("rate_hz") if isinstance(doc, YMap) else None,
         params=params,
         extra_search=[] if inside is not None else [str(path.parent)],
+        card=is_card_tree(loaded),
     )
 
 

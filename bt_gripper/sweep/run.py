@@ -92,6 +92,8 @@ class SweepPlan:
         out = []
         for c in self.cells:
             overrides = config_overrides(self.tree, c, self.axes, self.base_config)
+            if self.tree.card:  # the card lies on the table; the rice bin stays empty
+                overrides = {"sim.object": "none", **overrides}
             for obj in self.objects:
                 for i in range(self.n):
                     out.append(
@@ -105,6 +107,7 @@ class SweepPlan:
                             sets=self.sets,
                             overrides=overrides,
                             max_seconds=self.max_seconds,
+                            sim_object=not self.tree.card,
                         )
                     )
         return out

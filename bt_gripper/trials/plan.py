@@ -66,6 +66,25 @@ class PlanError(ValueError):
     """A trial series that cannot be run as asked (the message says which option and why)."""
 
 
+#: a tree with one of these skills is the card insertion: it runs on the one object ``card``
+#: (the seed draws its start pose and side), and the rice bin stays empty
+CARD_SKILLS = frozenset({"scoop", "insert_card"})
+CARD_OBJECT = "card"
+
+
+def is_card_tree(loaded: Any) -> bool:
+    """True for a tree of the card task (it uses a card skill)."""
+    names = (getattr(getattr(n, "MANIFEST", None), "name", None) for n in loaded.iter_nodes())
+    return any(name in CARD_SKILLS for name in names)
+
+
+def card_objects(selection: str | None) -> list[str]:
+    """The card task's objects: ``card`` (no ``--object``, ``all`` or ``card``); else PlanError."""
+    if selection not in (None, "all", CARD_OBJECT):
+        raise PlanError(f"--object {selection}: the card insertion has one object, '{CARD_OBJECT}'")
+    return [CARD_OBJECT]
+
+
 def select_objects(selection: str | None, catalogue: Mapping[str, Any] | None) -> list[str]:
     """The object names of ``--object`` (``all``, one name or ``a,b,c``), in Table I order.
 
