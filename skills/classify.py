@@ -18,6 +18,9 @@ log = logging.getLogger(__name__)
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
 DEFAULT_MODEL_PARAM = "bt_gripper/classify/models/default.json"
+NO_CONTACT = "no_contact"  # bt_gripper.classify.pixel_model.NO_CONTACT, without importing numpy here
+UNKNOWN = "unknown"
+KEPT_FRAMES = "tactile"  # the run record's sub-folder of kept frames (skills.classify.keep_frames)
 
 # Loaded models by (resolved path, modification time): trials in one process load each once.
 _MODELS: dict[tuple[str, int], Any] = {}
@@ -102,22 +105,28 @@ def classified_frame(skill: Skill) -> tuple[Any, Any] | None:
 class Classify(Skill):
     """Classifies the grasped object from the latest tactile frame against ``tactile.reference``.
 
-    Loads ``model`` at its first start (a JSON feature model from ``train-classifier``, or an
-    ONNX network with its ``.onnx.json`` sidecar), then classifies in one tick. Writes
+    Loads ``model`` at its first start (a JSON model from ``train-classifier``, or an ONNX
+    network with its ``.onnx.json`` sidecar), then classifies in one tick. Writes
     ``classification.label``, ``classification.confidence`` (the label's probability) and
-    ``classification.probabilities`` (label -> probability), also when the confidence is too
-    low, so a record shows what it saw. With ``save_dir`` the frame and its reference are saved
-    as a data set sample (``save_dir/<save_label or the predicted label>/<stamp>.png`` plus
-    ``<stamp>.reference.png``), which is how frames of real sessions are collected.
+    ``classification.probabilities`` (label -> probability). Two answers are not objects, so
+    that a tree's fallback can act on them: ``no_contact`` when nothing touches the gel (the
+    model's gate, or its ``no_contact`` class), and ``unknown`` when the most probable label's
+    confidence is below ``min_confidence`` (default: ``skills.classify.min_confidence``); the
+    probabilities still say what it saw. With ``save_dir`` the frame and its reference are
+    saved as a data set sample (``save_dir/<save_label or the predicted label>/<stamp>.png``
+    plus ``<stamp>.reference.png``); with ``skills.classify.keep_frames`` the run record keeps
+    them (``tactile/<frame number>.png`` and ``.reference.png`` in the run's folder), which is
+    what ``train-classifier --from-runs`` learns from.
 
     ``model`` must lie in the model folders (``bt_gripper/classify/models``, ``models``) and
     ``save_dir`` in ``data`` or the run records' folder (``records.dir``), or in folders the
     config names (``skills.classify.model_roots`` / ``save_roots``), as subtree files must lie
     in the trees search path; a path outside fails at start, naming the path and the folders.
 
-    Returns SUCCESS with a label whose confidence is at least ``min_confidence``; FAILURE when
-    the confidence is lower, no contact is visible, there is no reference, or the model cannot
-    be loaded (the reason says which).
+    Returns SUCCESS with a label whose confidence is at least ``min_confidence``; FAILURE with
+    the label ``unknown`` when the confidence is lower, with ``no_contact`` when no contact is
+    visible, and without a label when there is no reference or the model cannot be loaded (the
+    reason says which).
     """
 
     MANIFEST = Manifest(
@@ -131,7 +140,8 @@ class Classify(Skill):
                 default=DEFAULT_MODEL_PARAM,
             ),
             "min_confidence": Field(
-                "number", "least probability of the label for SUCCESS", default=0.0, minimum=0, maximum=1
+                "number", "least probability of the label for SUCCESS, else the label is 'unknown' "
+                "(null: skills.classify.min_confidence)", default=None, nullable=True, minimum=0, maximum=1
             ),
             "save_dir": Field(
                 "string",
@@ -147,9 +157,17 @@ class Classify(Skill):
         settings={
             "model_roots": Field("list", "more folders models may be read from", default=[]),
             "save_roots": Field("list", "more folders frames may be saved into", default=[]),
+            "min_confidence": Field(
+                "number", "least probability of the label for SUCCESS where a node does not say",
+                default=0.0, minimum=0, maximum=1,
+            ),
+            "keep_frames": Field(
+                "boolean", "keep each classified frame and its reference in the run record "
+                "(tactile/), for train-classifier --from-runs", default=False,
+            ),
         },
         outputs={
-            "label": Port("classification.label", "the object's label"),
+            "label": Port("classification.label", "the object's label, 'no_contact' or 'unknown'"),
             "confidence": Port("classification.confidence", "probability of the label, 0..1"),
             "probabilities": Port("classification.probabilities", "every label's probability"),
         },
@@ -183,27 +201,51 @@ class Classify(Skill):
                 f"run capture_reference before classify"
             )
         frame, reference = inputs
+        self._keep(frame, reference)
         try:
             prediction = model.classify(frame.image, reference)
         except NoContactError as exc:
+            self._answer(NO_CONTACT, 1.0, {})
             return self.fail(str(exc))
         except ValueError as exc:  # a reference of another size or type than the frame
             return self.fail(
                 f"cannot compare frame #{frame.frame_number} with {self.input_key('reference')}: {exc}"
             )
-        self.write("label", prediction.label)
-        self.write("confidence", prediction.confidence)
-        self.write("probabilities", prediction.probabilities)
         if save_dir is not None:
             self._save(save_dir, frame, reference, prediction.label)
-        least = float(self.params["min_confidence"])
+        if prediction.label == NO_CONTACT:
+            self._answer(NO_CONTACT, prediction.confidence, prediction.probabilities)
+            return self.fail(f"no contact: the model says so at {prediction.confidence:.2f} confidence")
+        given = self.params["min_confidence"]
+        least = float(self.settings.skills.classify.min_confidence if given is None else given)
         if prediction.confidence < least:
+            self._answer(UNKNOWN, prediction.confidence, prediction.probabilities)
             return self.fail(
                 f"not sure what it holds: {prediction.label} at "
-                f"{prediction.confidence:.2f} confidence, below min_confidence {least:g}"
+                f"{prediction.confidence:.2f} confidence, below min_confidence {least:g}: label 'unknown'"
             )
+        self._answer(prediction.label, prediction.confidence, prediction.probabilities)
         self.feedback_message = f"{prediction.label} ({prediction.confidence:.2f})"
         return Status.SUCCESS
+
+    def _answer(self, label: str, confidence: float, probabilities: dict[str, float]) -> None:
+        self.write("label", label)
+        self.write("confidence", confidence)
+        self.write("probabilities", probabilities)
+
+    def _keep(self, frame: Any, reference: Any) -> None:
+        """The frame and its reference into the run record, if the settings ask and there is one."""
+        run_dir = getattr(self.ctx, "run_dir", None)
+        if not self.settings.skills.classify.keep_frames or run_dir is None:
+            return
+        from bt_gripper.classify.dataset import write_image
+
+        stem = Path(run_dir) / KEPT_FRAMES / f"{frame.frame_number:06d}"
+        try:
+            write_image(stem.with_suffix(".png"), frame.image)
+            write_image(stem.with_name(stem.name + ".reference.png"), reference)
+        except ValueError as exc:  # the record's disk full or gone: the run itself goes on
+            log.warning("classify: frame not kept: %s", exc)
 
     def on_running(self) -> Status:  # pragma: no cover - on_start always finishes
         return self.status

@@ -21,7 +21,8 @@ import pytest
 from bt_gripper.classify import DEFAULT_MODEL
 from bt_gripper.classify.dataset import scan
 from bt_gripper.classify.features import FeatureParams
-from bt_gripper.classify.train import feature_matrix, fit
+from bt_gripper.classify.pixel_model import Gate, fit_pixels
+from bt_gripper.classify.train import feature_matrix, fit, pixel_matrix
 from bt_gripper.engine.config import load_config
 from bt_gripper.engine.harness import RUNNING, SUCCESS, DryRun
 from bt_gripper.engine.runner import RunResult
@@ -54,14 +55,23 @@ def model_path(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return path
 
 
+@pytest.fixture(scope="module")
+def pixel_model_path(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    triples = [_press(label, seed) for label in ("ball_8mm", "nut") for seed in range(12)]
+    x, labels = pixel_matrix(triples, gate=Gate(), copies=1)
+    path = tmp_path_factory.mktemp("skill_pixel_model") / "ball_or_nut_pixels.json"
+    fit_pixels(x, labels, components=8).save(path)
+    return path
+
+
 def dry_run(model: str, *, width_mm: float = 14.5, extra: str = "", out: str = "",
-            roots: tuple[str, ...] = ()) -> DryRun:
+            roots: tuple[str, ...] = (), sets: dict[str, Any] | None = None) -> DryRun:
     # classify reads models and saves frames only inside allowed folders: this test's own
     # temporary folders are named as roots (skills.classify.*_roots).
     allowed = [str(Path(model).parent), *roots]
     cfg = load_config(None, [], {"sim.scene": [{"type": "sphere", "radius_mm": 8.0}], "sim.object": None,
                                  "skills.classify.model_roots": allowed,
-                                 "skills.classify.save_roots": allowed})
+                                 "skills.classify.save_roots": allowed, **(sets or {})})
     robot = make_robot(cfg.settings, now=lambda: 0.0)
     robot.connect()
     text = textwrap.dedent(f"""\
@@ -117,19 +127,55 @@ def test_without_a_reference_it_fails_and_says_what_to_run(model_path: Path) -> 
     assert not run.bb.exists("classification.label")
 
 
-def test_with_nothing_on_the_gel_it_fails_with_no_contact(model_path: Path) -> None:
-    run = dry_run(str(model_path), width_mm=30.0)
+@pytest.mark.parametrize("kind", ["features", "pixels"])
+def test_with_nothing_on_the_gel_it_answers_no_contact(model_path: Path, pixel_model_path: Path,
+                                                      kind: str) -> None:
+    run = dry_run(str(model_path if kind == "features" else pixel_model_path), width_mm=30.0)
     capture_reference(run)
     assert failed_in_classify(run.run())
     assert "no contact visible in the tactile frame" in run.failure_line()
+    assert run.bb["classification.label"] == "no_contact"
 
 
-def test_low_confidence_fails_but_records_the_guess(model_path: Path) -> None:
+def test_low_confidence_answers_unknown_and_keeps_the_probabilities(model_path: Path) -> None:
     run = dry_run(str(model_path), extra=", min_confidence: 1.0")
     capture_reference(run)
     assert failed_in_classify(run.run())
     assert "below min_confidence 1" in run.failure_line()
-    assert run.bb["classification.label"] == "ball_8mm"
+    assert run.bb["classification.label"] == "unknown"
+    probs = run.bb["classification.probabilities"]
+    assert max(probs, key=probs.get) == "ball_8mm"
+    assert run.bb["classification.confidence"] == pytest.approx(probs["ball_8mm"])
+
+
+@pytest.mark.parametrize(("least", "label"), [(0.999999, "unknown"), (0.5, "ball_8mm")])
+def test_the_threshold_comes_from_the_settings_where_the_node_says_none(
+        pixel_model_path: Path, least: float, label: str) -> None:
+    run = dry_run(str(pixel_model_path), sets={"skills.classify.min_confidence": least})
+    capture_reference(run)
+    run.run()
+    assert run.bb["classification.label"] == label
+
+
+def test_the_pixel_model_names_the_held_ball(pixel_model_path: Path) -> None:
+    run = dry_run(str(pixel_model_path), out="out: {label: result.label}")
+    capture_reference(run)
+    run.run_until("classify", SUCCESS, max_ticks=300)
+    assert run.bb["result.label"] == "ball_8mm"
+    assert 0.5 < run.bb["classification.confidence"] <= 1.0
+
+
+@pytest.mark.parametrize("keep", [True, False])
+def test_keep_frames_puts_the_frame_and_its_reference_in_the_run_record(
+        pixel_model_path: Path, tmp_path: Path, keep: bool) -> None:
+    run = dry_run(str(pixel_model_path), sets={"skills.classify.keep_frames": keep})
+    run.runner.ctx.run_dir = tmp_path / "run"
+    capture_reference(run)
+    run.run()
+    kept = sorted(p.name for p in (tmp_path / "run" / "tactile").glob("*.png")) if keep else []
+    assert len(kept) == (2 if keep else 0)
+    assert not keep or kept[0].endswith(".png") and kept[1].endswith(".reference.png")
+    assert keep or not (tmp_path / "run").exists()
 
 
 def test_a_missing_model_fails_at_start(tmp_path: Path) -> None:

@@ -225,12 +225,24 @@ def _floats(values: np.ndarray) -> list[float]:
 
 
 def load_model(path: str | Path) -> TactileClassifier:
-    """Loads a feature model (``.json``) or an ONNX model (``.onnx`` plus ``.onnx.json`` sidecar)."""
+    """Loads a ``.json`` model (``kind: "pixels"``: :class:`~.pixel_model.PixelModel`, the
+    default; ``kind: "dense"``: a contact-feature model) or an ONNX model (``.onnx`` plus
+    ``.onnx.json`` sidecar)."""
     p = Path(path)
     if p.suffix.lower() == ".onnx":
         from .onnx_model import OnnxModel
 
         return OnnxModel.load(p)
     if p.suffix.lower() != ".json":
-        raise ModelError(str(p), "unknown model type (expected a .json feature model or an .onnx model)")
-    return FeatureModel.load(p)
+        raise ModelError(str(p), "unknown model type (expected a .json model or an .onnx model)")
+    if not p.exists():
+        raise ModelError(str(p), "model file not found")
+    try:
+        data = inputs.load_json(p, what="model file")
+    except InputError as exc:
+        raise ModelError.from_input(exc) from None
+    if isinstance(data, dict) and data.get("kind") == "pixels" and data.get("format") == FORMAT:
+        from .pixel_model import PixelModel
+
+        return PixelModel.from_json_dict(data, str(p))
+    return FeatureModel.from_json_dict(data, str(p))

@@ -1,4 +1,8 @@
-"""Fitting a :class:`~bt_gripper.classify.model.FeatureModel` with scikit-learn.
+"""Fitting the classifier models with scikit-learn: the rows they learn from, and the contact-feature fit.
+
+:func:`pixel_matrix` gives the rows of the default pixel model (fitted by
+:func:`~bt_gripper.classify.pixel_model.fit_pixels`), augmented for session changes. The rest of
+this module fits a :class:`~bt_gripper.classify.model.FeatureModel` on contact features:
 
 Features are standardised (``StandardScaler``: mean and standard deviation over the training
 set; a constant feature gets scale 1), then either multinomial logistic regression
@@ -17,6 +21,7 @@ import numpy as np
 
 from .features import FeatureParams, NoContactError, extract_features
 from .model import DenseLayer, FeatureModel
+from .pixel_model import Gate
 
 log = logging.getLogger(__name__)
 
@@ -120,3 +125,38 @@ def _versions() -> dict[str, object]:
     import sklearn
 
     return {"library": f"scikit-learn {sklearn.__version__}"}
+
+
+def pixel_matrix(
+    pairs: Iterable[tuple[str, np.ndarray, np.ndarray]],
+    *,
+    gate: Gate,
+    copies: int = 3,
+    seed: int = 0,
+    on_skip: Callable[[int, str], None] | None = None,
+) -> tuple[np.ndarray, list[str]]:
+    """Pixel features of ``(label, frame, reference)`` triples, each frame also in ``copies``
+    augmented versions (:func:`~bt_gripper.classify.pixels.augment`, drawn from ``seed`` and the
+    frame's index: the same data give the same rows). A frame the gate sees no contact in is
+    skipped (``on_skip(index, reason)``) unless its label is ``no_contact``. Returns ``(X, labels)``.
+    """
+    from .pixel_model import NO_CONTACT
+    from .pixels import augment, feature_count, half_difference, magnitude_of, pixel_vector
+
+    rows: list[np.ndarray] = []
+    labels: list[str] = []
+    for index, (label, frame, reference) in enumerate(pairs):
+        half = half_difference(frame, reference)
+        magnitude = magnitude_of(half)
+        if label != NO_CONTACT:
+            try:
+                gate.check(magnitude)
+            except NoContactError as exc:
+                if on_skip is not None:
+                    on_skip(index, str(exc))
+                continue
+        rows.append(pixel_vector(half, magnitude))
+        rng = np.random.default_rng([seed, index])
+        rows += [pixel_vector(augment(frame, reference, rng)) for _ in range(copies)]
+        labels += [label] * (1 + copies)
+    return (np.vstack(rows) if rows else np.zeros((0, feature_count()), np.float32)), labels

@@ -71,6 +71,7 @@ class RunContext:
     settings: Any = None
     robot: Any = None
     rate_hz: float = 60.0
+    run_dir: Any = None  # the run record's folder (a Path), None when the run keeps none
     tick: int = 0
     failures: list[FailureReport] = field(default_factory=list)
     device_fault: FailureReport | None = None

@@ -140,6 +140,7 @@ class Runner:
             settings=settings,
             robot=robot,
             rate_hz=tree.rate_hz,
+            run_dir=self.recorder.run_dir,
         )
         self.ticks = 0
         self.overruns = 0
