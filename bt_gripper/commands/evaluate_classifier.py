@@ -1,5 +1,5 @@
-"""Evaluate a tactile classifier on labelled frames: accuracy next to a plain baseline's,
-per-class table, confusion PNG.
+"""Evaluate a tactile classifier on labelled frames: its accuracy next to a plain baseline's
+trained on the same frames, per-class recall of both, a confusion matrix figure.
 
     python main.py evaluate-classifier --data DIR --model MODEL [--train DIR] [--out DIR]
                                        [--min-accuracy A]
@@ -12,19 +12,21 @@ per-class table, confusion PNG.
 ``--seed`` (by default 15 trials with series seed 0: the scenes of ``trials --n 15``, so the
 trial frames' confusion is the one that command reports for the trials that held the object).
 Use seeds the model was not trained on (the shipped model: grasp seeds 0:100, series 7001).
-``MODEL`` is a ``.json`` feature model or an ``.onnx`` network with its ``.onnx.json``
-sidecar. A frame without visible contact counts as wrong and is listed.
+``MODEL`` is a ``.json`` model (pixel or contact-feature) or an ``.onnx`` network with its
+``.onnx.json`` sidecar. A frame without visible contact is answered ``no_contact``: right for
+frames of a ``no_contact`` folder, wrong (and listed) for any other.
 
-Prints the accuracy (and, for simulated frames, that of each kind) and, beside it, that of a
-plain baseline (:mod:`bt_gripper.classify.baseline`: PCA and logistic regression on the
-downsampled difference pixels): trained on ``--train DIR`` (give the folder the model was
-trained on: the same split), or else cross-validated on the evaluated frames themselves (two
-folds, each trial or session folder wholly in one fold), which favours the baseline. Then a
-per-class table. Writes ``confusion.png`` and ``evaluation.json`` (accuracy, the baseline's,
-labels, matrix, misclassified frames, and per kind of simulated frame its matrix) into
-``--out DIR``, by default into a new run folder ``runs/<UTC stamp>-evaluate-classifier``
-(``records.dir``), never next to the model. The model, the data, ``--train`` and the output
-folder are checked before any frame is classified: a bad one is one error line naming it.
+The **baseline** (:mod:`bt_gripper.classify.baseline`: PCA and logistic regression on the
+downsampled difference pixels, nothing else) is trained on the model's own training frames:
+``--train DIR``, or else those the model records (``training.frames``: its data folder, its run
+folders, or its simulated frames, rendered again), and tested on the same frames as the model.
+Both accuracies are printed with 95 % Wilson intervals, then per-class precision and recall of
+the model and recall of the baseline. Writes ``confusion.png`` (a matplotlib figure) and
+``evaluation.json`` (both accuracies with their intervals, labels, both matrices,
+misclassified frames, and per kind of simulated frame its matrix) into ``--out DIR``, by
+default into a new run folder ``runs/<UTC stamp>-evaluate-classifier`` (``records.dir``), never
+next to the model. The model, the data, ``--train`` and the output folder are checked before
+any frame is classified: a bad one is one error line naming it.
 Exit status: 0 done, 1 accuracy below ``--min-accuracy``, 2 bad input.
 """
 
@@ -32,7 +34,7 @@ from __future__ import annotations
 
 import argparse
 import json
-import re
+import math
 import sys
 from pathlib import Path
 from typing import Any
@@ -62,7 +64,8 @@ EXIT_CODES = {EXIT_OK: "done", EXIT_FAILED: "accuracy below --min-accuracy", EXI
 DEFAULT_HELD_OUT_SEEDS = "1000:1010"
 DEFAULT_HELD_OUT_TRIALS = 15
 DEFAULT_HELD_OUT_TRIAL_SEED = 0
-NO_CONTACT = "(no contact)"
+NO_CONTACT = "no_contact"  # bt_gripper.classify.pixel_model.NO_CONTACT
+WILSON_Z = 1.96  # 95 %
 COMMAND = "evaluate-classifier"
 
 
@@ -87,8 +90,8 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--train",
         metavar="DIR",
-        help="labelled frames to train the pixel baseline on (the model's training folder); "
-        "default: cross-validate it on the evaluated frames",
+        help="labelled frames to train the pixel baseline on; default: the frames the model "
+        "records it was trained on (training.frames)",
     )
     parser.add_argument(
         "--min-accuracy",
@@ -122,7 +125,7 @@ def run(args: argparse.Namespace, cfg: Config) -> int:
     missing: list[dict[str, Any]] = []
     sources: list[str] = []
     no_frame: list[tuple[str, str]] = []
-    rows: list[tuple[str, np.ndarray]] = []  # the baseline's pixels of each frame (not the frame)
+    rows: list[np.ndarray] = []  # the baseline's pixels of each frame (not the frame)
     try:
         model = load_model(model_path)
         print(f"{COMMAND}: {model.describe()}")
@@ -134,15 +137,16 @@ def run(args: argparse.Namespace, cfg: Config) -> int:
             )
         else:
             triples = folder_triples(Path(args.data), names, COMMAND)
-        train = folder_triples(Path(args.train), [], COMMAND) if getattr(args, "train", None) else None
+        train, train_how = _baseline_frames(args, cfg, model)
         out_dir = _output_folder(args, cfg)
         for label, frame, reference in triples:
-            rows.append((label, pixels(frame, reference)))
+            rows.append(pixels(frame, reference))
             try:
                 guess = model.classify(frame, reference).label
             except NoContactError as exc:
                 guess = NO_CONTACT
-                missing.append({"frame": names[-1], "true": label, "reason": str(exc)})
+                if label != NO_CONTACT:
+                    missing.append({"frame": names[-1], "true": label, "reason": str(exc)})
             true.append(label)
             predicted.append(guess)
     except LocatedError as exc:
@@ -152,37 +156,41 @@ def run(args: argparse.Namespace, cfg: Config) -> int:
     if not true:
         raise InputError.at(COMMAND, "no frames to evaluate")
     try:
-        baseline_accuracy, baseline_how = _baseline(args, train, rows, names)
+        baseline_guesses = _baseline(train, rows)
     except LocatedError as exc:
         raise exc.input_error(COMMAND) from None
-    except ValueError as exc:  # --train holds frames of one label only
-        raise InputError.at(str(args.train), f"baseline: {exc}") from None
-    labels = list(model.class_names) + sorted(set(true) - set(model.class_names))
-    scored = [(t, p) for t, p in zip(true, predicted, strict=True) if p != NO_CONTACT]
-    ev = evaluate([t for t, _ in scored], [p for _, p in scored], labels)
+    except ValueError as exc:  # the training frames are of one label only
+        raise InputError.at(str(args.train or args.model), f"baseline: {exc}") from None
+    labels = list(dict.fromkeys([*model.class_names, *sorted(set(true) - set(model.class_names)),
+                                 *sorted(set(predicted) - set(model.class_names))]))
+    ev = evaluate(true, predicted, labels)
     correct = int(np.trace(ev.matrix))
     accuracy = correct / len(true)
     without = f"; {len(missing)} without visible contact count as wrong" if missing else ""
-    summary = f"accuracy {100 * accuracy:.1f}% ({correct} of {len(true)} frames{without})"
+    summary = f"accuracy {_with_interval(correct, len(true))} ({correct} of {len(true)} frames{without})"
     print(summary)
-    if baseline_accuracy is None:
-        print(f"  baseline (PCA + logistic regression on pixels): {baseline_how}")
+    base_ev = None
+    if baseline_guesses is None:
+        print(f"  baseline (PCA + logistic regression on pixels): not trained: {train_how}")
     else:
-        better = accuracy > baseline_accuracy
-        verdict = "the model is better" if better else "the baseline is as good or better"
-        print(f"  baseline (PCA + logistic regression on pixels, {baseline_how}): "
-              f"{100 * baseline_accuracy:.1f}% -> {verdict}")
+        base_ev = evaluate(true, baseline_guesses, sorted(set(labels) | set(baseline_guesses)))
+        right = int(np.trace(base_ev.matrix))
+        verdict = "the model is better" if correct > right else "the baseline is as good or better"
+        print(f"  baseline (PCA + logistic regression on pixels, trained on {train_how}): "
+              f"{_with_interval(right, len(true))} ({right} of {len(true)}) -> {verdict}")
     by_source = _accuracy_by_source(true, predicted, sources)
     for source, (right, total) in by_source.items():
         print(f"  {source} frames: {100 * right / total:.1f}% ({right} of {total})")
     print_missing(no_frame)
-    print(ev.table())
-    unknown = sorted(set(true) - set(model.class_names))
+    print(_table(ev, base_ev))
+    unknown = sorted(set(true) - set(model.class_names) - {NO_CONTACT})
     if unknown:
         shown = ", ".join(inputs.printable(u) for u in unknown[:20]) + (" ..." if len(unknown) > 20 else "")
         print(f"labels the model does not know (always wrong): {shown}")
     title = f"{model_path.name} on {'simulated frames' if args.from_sim else Path(args.data).name}"
-    picture = confusion_png(ev, title, summary)
+    footer = summary if base_ev is None else (
+        f"{summary}; baseline {100 * base_ev.accuracy:.1f}%")
+    picture = confusion_png(ev, title, footer)
     png = inputs.write_output(out_dir / "confusion.png", picture, "confusion matrix")
     wrong = [
         {"frame": n, "true": t, "predicted": p}
@@ -192,7 +200,8 @@ def run(args: argparse.Namespace, cfg: Config) -> int:
     report = {
         "model": str(model_path),
         "accuracy": accuracy,
-        "baseline": {"accuracy": baseline_accuracy, "how": baseline_how},
+        "accuracy_95": list(wilson(correct, len(true))),
+        "baseline": _baseline_report(base_ev, train_how),
         "frames": len(true),
         "labels": labels,
         "matrix": ev.matrix.tolist(),
@@ -221,6 +230,43 @@ def run(args: argparse.Namespace, cfg: Config) -> int:
     return EXIT_OK
 
 
+def wilson(right: int, total: int, z: float = WILSON_Z) -> tuple[float, float]:
+    """The Wilson score interval of ``right`` successes in ``total`` trials (95 % by default)."""
+    if total <= 0:
+        return (0.0, 1.0)
+    p = right / total
+    centre = (p + z * z / (2 * total)) / (1 + z * z / total)
+    half = z * math.sqrt(p * (1 - p) / total + z * z / (4 * total * total)) / (1 + z * z / total)
+    return (max(0.0, centre - half), min(1.0, centre + half))
+
+
+def _with_interval(right: int, total: int) -> str:
+    lo, hi = wilson(right, total)
+    return f"{100 * right / total:.1f}% (95% CI {100 * lo:.1f}-{100 * hi:.1f}%)"
+
+
+def _baseline_report(base_ev: Any, how: str) -> dict[str, Any]:
+    if base_ev is None:
+        return {"accuracy": None, "how": how}
+    right = int(np.trace(base_ev.matrix))
+    return {"accuracy": base_ev.accuracy, "accuracy_95": list(wilson(right, base_ev.total)), "how": how,
+            "labels": list(base_ev.labels), "matrix": base_ev.matrix.tolist(),
+            "recall": _nan_none(base_ev.recall())}
+
+
+def _table(ev: Any, base_ev: Any) -> str:
+    """The model's per-class table with the baseline's recall beside it."""
+    lines = ev.table().splitlines()
+    if base_ev is None:
+        return "\n".join(lines)
+    recall = dict(zip(base_ev.labels, base_ev.recall(), strict=True))
+    out = [f"{lines[0]}  baseline recall"]
+    for name, line in zip(ev.labels, lines[1:], strict=True):
+        r = recall.get(name, float("nan"))
+        out.append(f"{line}  {'-' if np.isnan(r) else f'{100 * r:.1f}%':>15}")
+    return "\n".join(out)
+
+
 def _output_folder(args: argparse.Namespace, cfg: Config) -> Path:
     """``--out`` (made now), or a new run folder under ``records.dir``: before any work, so that
     a place that cannot be written is found before the frames are classified."""
@@ -235,57 +281,65 @@ def _output_folder(args: argparse.Namespace, cfg: Config) -> Path:
         raise InputError.at(str(root), f"cannot create the run folder: {exc.strerror or exc}") from None
 
 
-def _baseline(args: argparse.Namespace, train: Any, rows: list[tuple[str, np.ndarray]],
-              names: list[str]) -> tuple[float | None, str]:
-    """The pixel baseline's accuracy on the evaluated frames' ``rows`` and how it was trained:
-    on ``train`` (triples of ``--train``) or cross-validated on the rows themselves."""
+def _baseline_frames(args: argparse.Namespace, cfg: Config, model: Any) -> tuple[Any, str]:
+    """The baseline's training triples (None when there are none) and where they come from:
+    ``--train``, or the frames the model records in ``training.frames``."""
+    from ._folder_data import run_triples
+
+    if getattr(args, "train", None):
+        return folder_triples(Path(args.train), [], COMMAND), inputs.printable(str(args.train))
+    training = getattr(model, "training", None)
+    frames = training.get("frames") if isinstance(training, dict) else None
+    if not isinstance(frames, dict):
+        return None, "the model does not record its training frames: give them with --train DIR"
+    if isinstance(frames.get("data"), str):
+        folder = Path(frames["data"])
+        if not folder.is_dir():
+            return None, (f"the model's training folder {inputs.printable(str(folder))} is gone: "
+                          "give it with --train DIR")
+        shown = inputs.printable(str(folder))
+        return folder_triples(folder, [], COMMAND), f"the model's training folder {shown}"
+    runs = frames.get("runs")
+    if isinstance(runs, list) and runs and all(isinstance(r, str) for r in runs):
+        return run_triples([Path(r) for r in runs], [], COMMAND), f"the model's {len(runs)} training run(s)"
+    if frames.get("sim") is True:
+        request = _training_request(training, args)
+        print(f"{COMMAND}: rendering the model's training frames for the baseline: {request.describe()}")
+        return sim_triples(request, cfg.data, []), "the model's simulated training frames"
+    return None, "the model's training.frames names no frames: give them with --train DIR"
+
+
+def _training_request(training: dict[str, Any], args: argparse.Namespace) -> Any:
+    """The simulated request a model records (``SimRequest.training_metadata``)."""
+    from ._classifier_data import SimDataError, SimRequest, parse_area_range, parse_seeds
+
+    try:
+        trials = training.get("trials") or {}
+        return SimRequest(
+            objects=tuple(str(o) for o in training["objects"]),
+            seeds=parse_seeds(str(training["seeds"])),
+            count=int(training["count"]),
+            grain_share=float(training["grain_share"]),
+            area=str(training["area"]),
+            area_range=parse_area_range(str(training["area_range"])),
+            trials=int(trials.get("per_object", 0)),
+            trial_seed=int(trials.get("series_seed", 0)),
+            tree=str(trials.get("tree", "singulation.yaml")),
+            jobs=getattr(args, "jobs", 1) or 1,
+        )
+    except (KeyError, TypeError, ValueError) as exc:
+        raise SimDataError(str(args.model), f"training: the simulated request it records is incomplete "
+                                            f"({exc}): give the baseline's frames with --train DIR") from None
+
+
+def _baseline(train: Any, rows: list[np.ndarray]) -> list[str] | None:
+    """The pixel baseline's guess for each evaluated frame's ``rows``, trained on ``train``
+    (triples); None without training frames."""
     from bt_gripper.classify.baseline import PixelBaseline
 
-    labels = [label for label, _ in rows]
-    if train is not None:
-        guesses = PixelBaseline.fit(train).predict_rows([row for _, row in rows])
-        right = sum(g == label for g, label in zip(guesses, labels, strict=True))
-        return right / len(rows), f"trained on {inputs.printable(str(args.train))}"
-    folds = _two_folds([_group(name) for name in names], labels)
-    if folds is None:
-        return None, "too few frames or trials per label to cross-validate"
-    right = 0
-    for held in (0, 1):
-        fit = [r for r, fold in zip(rows, folds, strict=True) if fold != held]
-        test = [r for r, fold in zip(rows, folds, strict=True) if fold == held]
-        if len({label for label, _ in fit}) < 2:
-            return None, "too few labels in a fold to cross-validate"
-        baseline = PixelBaseline.fit_rows([row for _, row in fit], [label for label, _ in fit])
-        guesses = baseline.predict_rows([row for _, row in test])
-        right += sum(g == label for g, (label, _) in zip(guesses, test, strict=True))
-    return right / len(rows), "2-fold cross-validated on these frames, split by trial"
-
-
-def _group(name: str) -> str:
-    """The trial or session a frame belongs to: a simulated grasp's object and seed, a
-    simulated trial, or a file's folder plus its ``s<seed>``/``t<trial>`` prefix (the names
-    render-dataset writes); any other file is its own group."""
-    if " frame " in name:
-        return name.split(" frame ")[0]
-    if " trial " in name:
-        return name
-    path = Path(name)
-    prefix = path.stem.split("_")[0] if re.fullmatch(r"[st]\d+_\d+", path.stem) else path.stem
-    return f"{path.parent}/{prefix}"
-
-
-def _two_folds(groups: list[str], labels: list[str]) -> list[int] | None:
-    """Fold 0 or 1 per frame; every group wholly in one fold, alternating within each label."""
-    fold_of: dict[tuple[str, str], int] = {}
-    count: dict[str, int] = {}
-    for group, label in zip(groups, labels, strict=True):
-        key = (label, group)
-        if key not in fold_of:
-            fold_of[key] = count.get(label, 0) % 2
-            count[label] = count.get(label, 0) + 1
-    if any(n < 2 for n in count.values()):
+    if train is None:
         return None
-    return [fold_of[(label, group)] for group, label in zip(groups, labels, strict=True)]
+    return PixelBaseline.fit(train).predict_rows(rows)
 
 
 def _accuracy_by_source(
