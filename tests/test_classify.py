@@ -99,7 +99,10 @@ def args(**kw: object) -> argparse.Namespace:
     base = {"data": None, "from_sim": False, "hidden": [], "c": 1.0, "alpha": 1e-3, "objects": "all",
             "seeds": "0:2", "count": 1, "threshold_grey": None, "grain_share": 0.5, "out_dir": None,
             "min_accuracy": 0.0, "area": "perception", "area_range": "0.35:1.8", "trials": 0,
-            "trial_seed": 7001, "tree": "singulation.yaml", "jobs": 1}
+            "trial_seed": 7001, "tree": "singulation.yaml", "jobs": 1, "from_runs": None, "train": None,
+            # the contact-feature model: the tests of this file are about it (the pixel model's
+            # are in test_classify_pixels.py)
+            "arch": "features", "augment": 3, "components": 96, "augment_seed": 0}
     base.update(kw)
     return argparse.Namespace(**base)
 
@@ -515,19 +518,25 @@ def test_baseline_trained_on_the_training_folder(trained_model: Path, train_dir:
     out = capsys.readouterr().out
     assert status == 0, out
     report = json.loads((tmp_path / "evaluation.json").read_text())
-    assert report["baseline"]["how"] == f"trained on {train_dir}"
+    assert report["baseline"]["how"] == str(train_dir)
     assert 0.0 <= report["baseline"]["accuracy"] <= 1.0
-    assert f"trained on {train_dir})" in out
+    lo, hi = report["baseline"]["accuracy_95"]
+    assert lo <= report["baseline"]["accuracy"] <= hi
+    assert f"trained on {train_dir}): " in out
+    # Without --train the baseline learns from the frames the model records: the same ones.
+    assert evaluate_classifier.run(args(data=str(held_out_dir), model=str(trained_model),
+                                        out_dir=str(tmp_path / "own")), Config({})) == 0
+    own = json.loads((tmp_path / "own" / "evaluation.json").read_text())
+    assert own["baseline"]["how"] == f"the model's training folder {train_dir.resolve()}"
+    assert own["baseline"]["accuracy"] == report["baseline"]["accuracy"]
+    assert own["baseline"]["matrix"] == report["baseline"]["matrix"]
+    assert own["accuracy"] == report["accuracy"] and "baseline recall" in capsys.readouterr().out
 
 
-def test_baseline_folds_keep_each_trial_together() -> None:
-    from bt_gripper.commands.evaluate_classifier import _group, _two_folds
+def test_wilson_interval() -> None:
+    from bt_gripper.commands.evaluate_classifier import wilson
 
-    names = ["golf_ball seed 7 frame 0", "golf_ball seed 7 frame 1", "golf_ball seed 8 frame 0",
-             "golf_ball trial 2 (seed 99)", "d/nut/s3_0.png", "d/nut/s3_1.png", "d/nut/t4_9.png"]
-    groups = [_group(n) for n in names]
-    assert groups[0] == groups[1] != groups[2] and groups[4] == groups[5] != groups[6]
-    folds = _two_folds(groups, ["golf"] * 4 + ["nut"] * 3)
-    assert folds is not None
-    assert folds[0] == folds[1] and folds[4] == folds[5]
-    assert set(folds[:4]) == {0, 1} and set(folds[4:]) == {0, 1}
+    lo, hi = wilson(564, 818)  # the 0.689
+    assert (round(lo, 3), round(hi, 3)) == (0.657, 0.720)
+    assert wilson(10, 10)[1] == 1.0 and 0.69 < wilson(10, 10)[0] < 0.73
+    assert wilson(0, 0) == (0.0, 1.0)
