@@ -26,6 +26,10 @@ markers) with known ground truth. Printed, median and p99 per frame:
 Goals (issue 4): contact area <= 0.3 ms median (now 0.5 ms: issue 11's method), card edges
 <= 0.5 ms median; (issue 12): digit presence <= 1 ms median (it was 2.4 ms).
 
+Last, the **classifier** (:func:`classify_time`): the shipped model's time per frame, from the
+frame and its reference to the answer, on the real ball presses and on simulated presses.
+Goal (issue 24): <= 5 ms median.
+
 ``--profile`` prints instead where the default method's time goes, stage by stage, on the
 cuboid of the marker gel against the other session's reference (the dearest real frame: all
 stages run) and on the simulated marker gel's presses: the median time of each stage as it runs
@@ -272,7 +276,29 @@ def main() -> int:
         print(f"  ratio baseline / ours: median {np.median(base_digits_us) / np.median(digits_us):.1f}x")
         same = all((baseline_relief_score(card, f) > 0) == (card.relief_score(f) > 0) for f in card_frames)
         print(f"  same sign of the relief score as the baseline on every card frame: {same}")
+    classify_time(args.repeats)
     return 0
+
+
+def classify_time(repeats: int) -> None:
+    """Per-frame time of the ``classify`` skill's model (the shipped default: pixel features of
+    the difference image and one matrix product) on the real ball presses and on simulated
+    presses, from the frame and its reference to the answer. Goal (issue 24): <= 5 ms median."""
+    from bt_gripper.classify import DEFAULT_MODEL
+    from bt_gripper.classify.model import load_model
+
+    model = load_model(DEFAULT_MODEL)
+    balls = REAL / "gelslam_balls"
+    reference = cv2.imread(str(balls / "reference.png"), cv2.IMREAD_COLOR)
+    real = [cv2.imread(str(p), cv2.IMREAD_COLOR) for p in sorted(balls.glob("ball_*.png"))]
+    renderer = GelSightRenderer(GelSightSimConfig(noise_sigma=1.2), seed=5)
+    sim_reference = renderer.render(EMPTY)
+    sim = [renderer.render(shapes.sphere(r, 0.8, (0.5, -0.5))) for r in (3.0, 5.0, 8.0, 12.0)]
+    print(f"\nclassify ({model.describe()})")
+    sets = (("real ball presses", reference, real), ("simulated presses", sim_reference, sim))
+    for name, ref, frames in sets:
+        us = timed(lambda frame, ref=ref: model.classify(frame, ref), frames, max(1, repeats // 4))
+        print("  " + line(f"per frame, {name}", us) + goal(us, 5000.0))
 
 
 if __name__ == "__main__":

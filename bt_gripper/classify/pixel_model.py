@@ -203,11 +203,14 @@ def fit_pixels(
     components: int = 96,
     c: float = 1.0,
     seed: int = 0,
+    copies: int = 0,
     gate: Gate | None = None,
     training: dict[str, Any] | None = None,
 ) -> PixelModel:
     """Fits standardisation, PCA (``components``) and logistic regression (inverse L2 ``c``) on
-    pixel feature ``rows`` and folds them into a :class:`PixelModel`; classes sorted by name.
+    pixel feature ``rows`` (each frame's and its ``copies`` augmented ones, as
+    :func:`~bt_gripper.classify.train.pixel_matrix` gives them) and folds them into a
+    :class:`PixelModel`; classes sorted by name.
 
     Raises:
         ValueError: fewer than two classes, or rows and labels that do not pair up.
@@ -243,6 +246,6 @@ def fit_pixels(
     bias = intercept - pca.mean_ @ projected
     meta = dict(training or {})
     meta["library"] = f"scikit-learn {sklearn.__version__}"
-    meta["samples_per_class"] = {name: int(np.sum(y == i)) for i, name in enumerate(names)}
+    meta["samples_per_class"] = {name: int(np.sum(y == i)) // (1 + copies) for i, name in enumerate(names)}
     meta["model"] = {"components": k, "c": c, "seed": seed}
     return PixelModel(tuple(names), mean, scale, weights, bias, gate or Gate(), meta)

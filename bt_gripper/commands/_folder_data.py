@@ -84,12 +84,12 @@ def run_samples(folders: list[Path]) -> list[Sample]:
 
     inputs.check_count(len(folders), "trials", "run folders", "--from-runs")
     samples: list[Sample] = []
+    without: list[Path] = []
     for folder in folders:
-        record = read_record(folder)
+        record = read_record(folder)  # InputError unless a run record
         kept = folder / KEPT_FRAMES
         if not kept.is_dir():
-            print(f"{printable(str(folder))}: warning: no kept frames ({KEPT_FRAMES}/ is missing: run with "
-                  "--set skills.classify.keep_frames=true); skipped", file=sys.stderr)
+            without.append(folder)
             continue
         label = run_label(record)
         try:
@@ -105,6 +105,9 @@ def run_samples(folders: list[Path]) -> list[Sample]:
     if not samples:
         raise InputError.at(str(folders[0]), f"no run kept a tactile frame ({KEPT_FRAMES}/*.png): run the "
                                              "trees with --set skills.classify.keep_frames=true")
+    for folder in without:
+        print(f"{printable(str(folder))}: warning: no kept frames ({KEPT_FRAMES}/ is missing: run with "
+              "--set skills.classify.keep_frames=true); skipped", file=sys.stderr)
     return samples
 
 

@@ -275,7 +275,7 @@ def _fit(args: argparse.Namespace, triples: Any, training: dict[str, Any],
         _enough(labels)
         training["augment"] = {"copies": args.augment, "seed": args.augment_seed}
         return fit_pixels(x, labels, components=args.components, c=args.c, seed=args.augment_seed,
-                          gate=gate, training=training), x, labels
+                          copies=args.augment, gate=gate, training=training), x, labels
     try:
         params = FeatureParams(**grey)
     except ValueError as exc:
