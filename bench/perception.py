@@ -26,7 +26,7 @@ markers) with known ground truth. Printed, median and p99 per frame:
 Goals (issue 4): contact area <= 0.3 ms median (now 0.5 ms: issue 11's method), card edges
 <= 0.5 ms median; (issue 12): digit presence <= 1 ms median (it was 2.4 ms).
 
-Last, the **classifier** (:func:`classify_time`): the shipped model's time per frame, from the
+Last, the **classifier** (:func:`classify_time`): each shipped model's time per frame, from the
 frame and its reference to the answer, on the real ball presses and on simulated presses.
 Goal (issue 24): <= 5 ms median.
 
@@ -281,24 +281,29 @@ def main() -> int:
 
 
 def classify_time(repeats: int) -> None:
-    """Per-frame time of the ``classify`` skill's model (the shipped default: pixel features of
-    the difference image and one matrix product) on the real ball presses and on simulated
-    presses, from the frame and its reference to the answer. Goal (issue 24): <= 5 ms median."""
+    """Per-frame time of each shipped classifier model (bt_gripper/classify/models: the pixel
+    model, features of the difference image and one matrix product, and the contact-feature
+    model) on the real ball presses and on simulated presses, from the frame and its reference
+    to the answer, as the ``classify`` skill calls it. Goal (issue 24): <= 5 ms median."""
     from bt_gripper.classify import DEFAULT_MODEL
     from bt_gripper.classify.model import load_model
 
-    model = load_model(DEFAULT_MODEL)
     balls = REAL / "gelslam_balls"
     reference = cv2.imread(str(balls / "reference.png"), cv2.IMREAD_COLOR)
     real = [cv2.imread(str(p), cv2.IMREAD_COLOR) for p in sorted(balls.glob("ball_*.png"))]
     renderer = GelSightRenderer(GelSightSimConfig(noise_sigma=1.2), seed=5)
     sim_reference = renderer.render(EMPTY)
     sim = [renderer.render(shapes.sphere(r, 0.8, (0.5, -0.5))) for r in (3.0, 5.0, 8.0, 12.0)]
-    print(f"\nclassify ({model.describe()})")
     sets = (("real ball presses", reference, real), ("simulated presses", sim_reference, sim))
-    for name, ref, frames in sets:
-        us = timed(lambda frame, ref=ref: model.classify(frame, ref), frames, max(1, repeats // 4))
-        print("  " + line(f"per frame, {name}", us) + goal(us, 5000.0))
+    for path in sorted(DEFAULT_MODEL.parent.glob("*.json")):
+        model = load_model(path)
+        print(f"\nclassify, {path.name}: {model.describe()}")
+        for name, ref, frames in sets:
+            def answer(frame: np.ndarray, ref: np.ndarray = ref, model: object = model) -> object:
+                return model.classify(frame, ref)  # type: ignore[attr-defined]
+
+            us = timed(answer, frames, max(1, repeats // 4))
+            print("  " + line(f"per frame, {name}", us) + goal(us, 5000.0))
 
 
 if __name__ == "__main__":
