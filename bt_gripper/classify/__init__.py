@@ -1,11 +1,17 @@
-"""Tactile object classification: features of the contact, models, data folders, evaluation.
+"""Tactile object classification: features of the difference image and of the contact, models,
+data folders, evaluation.
 
-- :mod:`.features`: contact mask and feature vector of a frame against its reference;
+- :mod:`.pixels`: pixel features of the difference image and the session augmentations;
+- :mod:`.pixel_model`: the pixel model (the default kind that ``train-classifier`` makes): its
+  no-contact gate, one linear layer, its file, and its fit;
+- :mod:`.features`: contact mask and contact-feature vector of a frame against its reference;
 - :mod:`.common`: what every model kind shares (Prediction, ModelError, the JSON field reader);
-- :mod:`.model`: the JSON feature model (numpy inference) and :func:`~.model.load_model`,
-  which also loads ONNX models (:mod:`.onnx_model`, OpenCV dnn);
+- :mod:`.model`: the JSON contact-feature model (numpy inference) and
+  :func:`~.model.load_model`, which loads every kind (pixel, contact-feature, and ONNX models:
+  :mod:`.onnx_model`, OpenCV dnn);
 - :mod:`.dataset`: folders of labelled frames (one sub-folder per label);
-- :mod:`.train`: fitting with scikit-learn (needed for training only);
+- :mod:`.baseline`: the plain pixel baseline ``evaluate-classifier`` compares with;
+- :mod:`.train`: the training rows, and fitting with scikit-learn (needed for training only);
 - :mod:`.report`: confusion matrix, per-class table, PNG.
 
 Pure: numpy, OpenCV and (for training) scikit-learn; files are touched only by the explicit
