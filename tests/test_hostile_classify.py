@@ -234,6 +234,17 @@ def test_from_runs_trains_on_kept_frames_labelled_by_object(tmp_path: Path) -> N
     assert model["class_names"] == ["almond", "golf_ball", "peanut"]
     assert model["training"]["samples_per_class"] == {"almond": 2, "golf_ball": 2, "peanut": 2}
     assert model["training"]["frames"]["runs"][0] == str((tmp_path / "a").resolve())
+    # evaluate-classifier trains its baseline on those same runs' frames.
+    data = tmp_path / "data"
+    for label in ("almond", "peanut"):
+        (data / label).mkdir(parents=True)
+        (data / label / "f.png").write_bytes((REAL / PRESSES[0]).read_bytes())
+    (data / "reference.png").write_bytes((REAL / "reference.png").read_bytes())
+    outcome = cli(tmp_path, "evaluate-classifier", "--data", "data", "--model", "m.json", "--out", "ev")
+    assert outcome.code == 0, outcome.describe()
+    report = json.loads((tmp_path / "ev" / "evaluation.json").read_text())
+    assert report["baseline"]["how"] == "the model's 4 training run(s)"
+    assert report["baseline"]["matrix"] and "baseline recall" in outcome.out
 
 
 # -- pixel model files ------------------------------------------------------------------------------
