@@ -170,7 +170,8 @@ def test_one_matrix_equals_the_scikit_learn_pipeline(ball_split) -> None:
     xs = (x - x.mean(axis=0)) / np.where(std > 1e-6, std, 1.0)
     pca = PCA(12, svd_solver="randomized", random_state=0, whiten=True).fit(xs[:, GLOBAL_COUNT:])
     z = np.hstack([xs[:, :GLOBAL_COUNT], pca.transform(xs[:, GLOBAL_COUNT:])])
-    lr = LogisticRegression(C=1.0, max_iter=3000, tol=1e-5).fit(z, [model.class_names.index(v) for v in labels])
+    y = [model.class_names.index(v) for v in labels]
+    lr = LogisticRegression(C=1.0, max_iter=3000, tol=1e-5).fit(z, y)
     rows = np.vstack([pixel_features(f, r) for _, f, r in test])
     ts = (rows - x.mean(axis=0)) / np.where(std > 1e-6, std, 1.0)
     expected = lr.predict_proba(np.hstack([ts[:, :GLOBAL_COUNT], pca.transform(ts[:, GLOBAL_COUNT:])]))
@@ -180,22 +181,23 @@ def test_one_matrix_equals_the_scikit_learn_pipeline(ball_split) -> None:
 def test_the_model_file_round_trips_and_training_is_deterministic(ball_split, tmp_path: Path) -> None:
     train, _ = ball_split
     first, second = tmp_path / "a.json", tmp_path / "b.json"
-    train_pixels(train[::3], copies=1, components=4).save(first)
+    model = train_pixels(train[::3], copies=1, components=4)
+    model.save(first)
     train_pixels(train[::3], copies=1, components=4).save(second)
     assert first.read_bytes() == second.read_bytes()
     loaded = load_model(first)
-    assert isinstance(loaded, PixelModel)
-    label, frame, reference = train[0]
-    again = PixelModel.from_json_dict(json.loads(first.read_text()), "x")
-    assert loaded.classify(frame, reference) == again.classify(frame, reference)
-    assert len(loaded.mean) == feature_count()
+    assert isinstance(loaded, PixelModel) and len(loaded.mean) == feature_count()
+    rows = np.vstack([pixel_features(f, r) for _, f, r in train])
+    assert np.allclose(loaded.predict_proba(rows), model.predict_proba(rows), atol=1e-5)
+    assert loaded.class_names == model.class_names and loaded.gate == model.gate
 
 
 def test_no_contact_is_the_gate_s_answer_with_numbers(ball_split) -> None:
     train, _ = ball_split
     reference = train[0][2]
     model = train_pixels(train[::3], copies=0, components=4)
-    noisy = np.clip(reference + np.random.default_rng(1).normal(0, 1.2, reference.shape), 0, 255).astype(np.uint8)
+    noise = np.random.default_rng(1).normal(0, 1.2, reference.shape)
+    noisy = np.clip(reference + noise, 0, 255).astype(np.uint8)
     with pytest.raises(NoContactError, match=r"px changed \(need 150\)"):
         model.classify(noisy, reference)
     with pytest.raises(NoContactError, match="changed lighting"):

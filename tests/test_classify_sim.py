@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 from test_classify import LABELS, args, fake_grasp_images, synth_pair
 
-from bt_gripper.classify import DEFAULT_MODEL
+from bt_gripper.classify import DEFAULT_MODEL, PIXEL_MODEL
 from bt_gripper.classify.model import load_model
 from bt_gripper.commands import _classifier_data as data
 from bt_gripper.commands import _sim_frames as sim_frames_module
@@ -241,22 +241,33 @@ def test_the_captured_frame_is_the_one_classify_reads(config: dict[str, object])
     assert again == pytest.approx(probabilities, abs=1e-12)
 
 
-def test_shipped_model_names_the_objects_in_singulation_trials(config: dict[str, object]) -> None:
-    """Trial 0 of series 0 for each object (the shipped model's trials used series 7001)."""
-    model = load_model(DEFAULT_MODEL)
-    assert model.training["trials"]["series_seed"] != 0
+@pytest.fixture(scope="module")
+def trial_frames(config: dict[str, object]) -> list[data.SimFrame]:
+    """The classify frame of trial 0 of series 0 for each object (the shipped models' trials
+    used series 7001)."""
     missing: list[str] = []
-    frames = list(data.sim_frames(request(objects=tuple(model.class_names), seeds=range(0), trials=1,
-                                          trial_seed=0), config, on_missing=lambda n, why: missing.append(n)))
+    objects = tuple(load_model(DEFAULT_MODEL).class_names)
+    frames = list(data.sim_frames(request(objects=objects, seeds=range(0), trials=1, trial_seed=0), config,
+                                  on_missing=lambda n, why: missing.append(n)))
     assert len(frames) >= 8, missing  # the nuts drop in some trials
-    wrong = [f"{f.label} as {p.label}" for f in frames
+    return frames
+
+
+@pytest.mark.parametrize("path", [DEFAULT_MODEL, PIXEL_MODEL], ids=["contact features", "pixels"])
+def test_shipped_models_name_the_objects_in_singulation_trials(trial_frames: list[data.SimFrame],
+                                                               path: Path) -> None:
+    model = load_model(path)
+    assert model.training["trials"]["series_seed"] != 0
+    wrong = [f"{f.label} as {p.label}" for f in trial_frames
              if (p := model.classify(f.frame, f.reference)).label != f.label]
     assert len(wrong) <= 1, wrong
 
 
 def test_training_command_help_names_the_regeneration() -> None:
     text = train_classifier.__doc__ or ""
-    assert "python main.py train-classifier --from-sim --out bt_gripper/classify/models/default.json" in text
+    assert ("python main.py train-classifier --from-sim --arch features --out "
+            "bt_gripper/classify/models/default.json") in text
+    assert "python main.py train-classifier --from-sim --out bt_gripper/classify/models/pixels.json" in text
     parser = argparse.ArgumentParser()
     train_classifier.configure_parser(parser)
     defaults = parser.parse_args(["--from-sim", "--out", "x.json"])

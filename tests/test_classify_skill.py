@@ -174,7 +174,7 @@ def test_keep_frames_puts_the_frame_and_its_reference_in_the_run_record(
     run.run()
     kept = sorted(p.name for p in (tmp_path / "run" / "tactile").glob("*.png")) if keep else []
     assert len(kept) == (2 if keep else 0)
-    assert not keep or kept[0].endswith(".png") and kept[1].endswith(".reference.png")
+    assert not keep or (kept[0].endswith(".png") and kept[1] == kept[0].replace(".png", ".reference.png"))
     assert keep or not (tmp_path / "run").exists()
 
 

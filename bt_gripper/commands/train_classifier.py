@@ -40,14 +40,17 @@ that is noisier than the 1.2 grey levels of the simulated one). The model record
 was trained on (the data folder or the run folders, or the simulated request) in
 ``training.frames``, so that ``evaluate-classifier`` trains its baseline on the same frames.
 
-The shipped default model is regenerated, byte for byte, with
+The shipped models are regenerated, byte for byte, with
 
-    python main.py train-classifier --from-sim --out bt_gripper/classify/models/default.json
+    python main.py train-classifier --from-sim --arch features --out bt_gripper/classify/models/default.json
+    python main.py train-classifier --from-sim --out bt_gripper/classify/models/pixels.json
 
-(the defaults: grasp seeds 0:100 x 1 frame squeezed to 0.35..1.8 x the setpoint of the
-perception's contact area, and 20 trials per object with series seed 7001; about 3 minutes on
-two cores). Evaluate it in trials with any other series seed,
-e.g. ``trials --seed 0`` or ``evaluate-classifier --from-sim`` (series seed 0 by default).
+(``default.json``, the ``classify`` skill's default, is a contact-feature model; ``pixels.json``
+the same objects and frames learned by the pixel model. The defaults: grasp seeds 0:100 x 1
+frame squeezed to 0.35..1.8 x the setpoint of the perception's contact area, and 20 trials per
+object with series seed 7001; about 4 to 6 minutes on two cores, most of it rendering). Evaluate
+them in trials with any other series seed, e.g. ``trials --seed 0`` or ``evaluate-classifier
+--from-sim`` (series seed 0 by default).
 
 Exit status: 0 trained, 1 too little data (fewer than two labels with contact frames), 2 bad
 input (folder layout, unreadable image, options).
