@@ -246,3 +246,15 @@ def test_no_press_left_unscored() -> None:
         f"contact_{i}" for i in range(37, 49)}
     with contextlib.suppress(FileNotFoundError):
         assert not (DATA / "real_gelsight_classify" / "gelslam_balls" / "reference.png").exists()
+
+
+@pytest.mark.parametrize(("frame", "match"), [
+    (np.zeros((240, 320)), r"frame: expected an HxWx3 BGR image, got an array of shape \(240, 320\)"),
+    (np.zeros((4, 4, 3), np.uint8), r"shape \(4, 4, 3\)"),
+    ("a path", "expected an HxWx3 BGR image array, got str"),
+    (np.zeros((240, 320, 3), bool), "expected uint8 or float pixels, got bool"),
+    (np.zeros((120, 160, 3), np.uint8), "frame and reference differ in size"),
+])
+def test_bad_images_are_refused_saying_what_is_wrong(frame: object, match: str) -> None:
+    with pytest.raises(ValueError, match=match):
+        pixel_features(frame, np.zeros((240, 320, 3), np.uint8))  # type: ignore[arg-type]

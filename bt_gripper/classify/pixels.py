@@ -101,7 +101,10 @@ def half_difference(frame: np.ndarray, reference: np.ndarray) -> np.ndarray:
 
 
 def _half(image: np.ndarray, name: str) -> np.ndarray:
-    as_bgr_image(image[:8, :8] if isinstance(image, np.ndarray) else image, name)  # the type checks only
+    fine = (isinstance(image, np.ndarray) and image.ndim == 3 and image.shape[2] == 3
+            and min(image.shape[:2]) >= 8 and image.dtype.kind in "uif")
+    if not fine:
+        as_bgr_image(image, name)  # raises the ValueError that says what is wrong with it
     out = image if image.dtype in (np.uint8, np.float32) else image.astype(np.float32)
     if (out.shape[1], out.shape[0]) != HALF_WH:
         out = cv2.resize(out, HALF_WH, interpolation=cv2.INTER_AREA)
