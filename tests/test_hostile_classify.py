@@ -101,6 +101,8 @@ OPTIONS: dict[str, tuple[list[str], str, str]] = {
     "out not json": (["--out", "m.txt"], "m.txt", "must end in .json"),
     "out below a file": (["--out", "notes.txt/m.json"], "notes.txt/m.json", ""),
     "runs and data": (["--data", "data"], "main.py train-classifier", "not allowed with argument"),
+    "rows above the array cap": (["--set", "inputs.array_mib=0.01"], "--augment",
+                                 "above the cap of 0.01 MiB (inputs.array_mib; raise it with"),
 }
 
 

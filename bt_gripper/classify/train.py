@@ -134,11 +134,16 @@ def pixel_matrix(
     copies: int = 3,
     seed: int = 0,
     on_skip: Callable[[int, str], None] | None = None,
+    max_mib: float | None = None,
 ) -> tuple[np.ndarray, list[str]]:
     """Pixel features of ``(label, frame, reference)`` triples, each frame also in ``copies``
     augmented versions (:func:`~bt_gripper.classify.pixels.augment`, drawn from ``seed`` and the
     frame's index: the same data give the same rows). A frame the gate sees no contact in is
     skipped (``on_skip(index, reason)``) unless its label is ``no_contact``. Returns ``(X, labels)``.
+
+    Raises:
+        InputError: the rows would take more than ``max_mib`` MiB (at ``--augment``, naming
+            the cap ``inputs.array_mib``).
     """
     from .pixel_model import NO_CONTACT
     from .pixels import augment, feature_count, half_difference, magnitude_of, pixel_vector
@@ -155,8 +160,19 @@ def pixel_matrix(
                 if on_skip is not None:
                     on_skip(index, str(exc))
                 continue
+        if max_mib is not None and (len(rows) + 1 + copies) * feature_count() * 4 > max_mib * 2**20:
+            _too_many_rows(len(rows) // (1 + copies), copies, max_mib)
         rows.append(pixel_vector(half, magnitude))
         rng = np.random.default_rng([seed, index])
         rows += [pixel_vector(augment(frame, reference, rng)) for _ in range(copies)]
         labels += [label] * (1 + copies)
     return (np.vstack(rows) if rows else np.zeros((0, feature_count()), np.float32)), labels
+
+
+def _too_many_rows(frames: int, copies: int, max_mib: float) -> None:
+    from bt_gripper.errors import InputError
+    from bt_gripper.inputs import cap_hint
+
+    raise InputError.at("--augment", f"the training rows of more than {frames} frames with {copies} "
+                                     f"augmented copies each are above the cap of {max_mib:g} MiB "
+                                     f"({cap_hint('array_mib')}), or give fewer copies")

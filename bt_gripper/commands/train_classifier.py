@@ -274,7 +274,7 @@ def _fit(args: argparse.Namespace, triples: Any, training: dict[str, Any],
     if args.arch == "pixels":
         gate = Gate(**grey)
         x, labels = pixel_matrix(triples, gate=gate, copies=args.augment, seed=args.augment_seed,
-                                 on_skip=on_skip)
+                                 on_skip=on_skip, max_mib=inputs.CAPS.array_mib)
         _enough(labels)
         training["augment"] = {"copies": args.augment, "seed": args.augment_seed}
         return fit_pixels(x, labels, components=args.components, c=args.c, seed=args.augment_seed,
