@@ -40,7 +40,7 @@ that is noisier than the 1.2 grey levels of the simulated one). The model record
 was trained on (the data folder or the run folders, or the simulated request) in
 ``training.frames``, so that ``evaluate-classifier`` trains its baseline on the same frames.
 
-The shipped models are regenerated, byte for byte, with
+The shipped models are regenerated with (the same code and renderer give the same bytes)
 
     python main.py train-classifier --from-sim --arch features --out bt_gripper/classify/models/default.json
     python main.py train-classifier --from-sim --out bt_gripper/classify/models/pixels.json
