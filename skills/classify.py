@@ -17,7 +17,7 @@ Status = common.Status
 log = logging.getLogger(__name__)
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
-DEFAULT_MODEL_PARAM = "bt_gripper/classify/models/default.json"
+DEFAULT_MODEL_PARAM = "bt_gripper/classify/models/pixels.json"  # bt_gripper.classify.PIXEL_MODEL
 NO_CONTACT = "no_contact"  # bt_gripper.classify.pixel_model.NO_CONTACT, without importing numpy here
 UNKNOWN = "unknown"
 KEPT_FRAMES = "tactile"  # the run record's sub-folder of kept frames (skills.classify.keep_frames)

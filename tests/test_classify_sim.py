@@ -237,7 +237,7 @@ def test_the_captured_frame_is_the_one_classify_reads(config: dict[str, object])
     task = sim_frames_module._Trial("pla_ball_1", 0, seed, data.DEFAULT_TREE)
     (frame,), why = sim_frames_module._run_trial(config, task)
     assert why is None and frame.source == "trial"
-    again = load_model(DEFAULT_MODEL).classify(frame.frame, frame.reference).probabilities
+    again = load_model(PIXEL_MODEL).classify(frame.frame, frame.reference).probabilities  # the skill's
     assert again == pytest.approx(probabilities, abs=1e-12)
 
 

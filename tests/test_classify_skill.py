@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from bt_gripper.classify import DEFAULT_MODEL
+from bt_gripper.classify import PIXEL_MODEL
 from bt_gripper.classify.dataset import scan
 from bt_gripper.classify.features import FeatureParams
 from bt_gripper.classify.pixel_model import Gate, fit_pixels
@@ -208,8 +208,8 @@ def test_onnx_model_runs_through_the_same_skill(tmp_path: Path) -> None:
     assert run.bb["classification.confidence"] == pytest.approx(0.75, abs=1e-6)
 
 
-def test_default_model_parameter_is_the_shipped_file() -> None:
-    assert resolve_path(DEFAULT_MODEL_PARAM) == DEFAULT_MODEL
+def test_default_model_parameter_is_the_shipped_pixel_model() -> None:
+    assert resolve_path(DEFAULT_MODEL_PARAM) == PIXEL_MODEL
 
 
 def test_importing_the_skill_loads_no_heavy_library() -> None:

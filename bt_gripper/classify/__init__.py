@@ -24,14 +24,14 @@ from __future__ import annotations
 from pathlib import Path
 
 DEFAULT_MODEL = Path(__file__).resolve().parent / "models" / "default.json"
-"""The ``classify`` skill's default model for the ten objects of the paper's Table I, trained on
-frames of the simulated cell: grasps squeezed to the contact area the perception measures, and
-the frames ``classify`` reads at the end of singulation trials. A contact-feature model;
-regenerated with ``python main.py train-classifier --from-sim --arch features --out
+"""The contact-feature model for the ten objects of the paper's Table I (the ``classify``
+skill's default before the pixel model), trained on frames of the simulated cell: grasps
+squeezed to the contact area the perception measures, and the frames ``classify`` reads at the
+end of singulation trials. Regenerated with ``python main.py train-classifier --from-sim --arch features --out
 bt_gripper/classify/models/default.json``."""
 PIXEL_MODEL = Path(__file__).resolve().parent / "models" / "pixels.json"
-"""The same objects and frames learned by the pixel model (the pipeline ``train-classifier``
-uses by default; about 2 ms a frame where the contact-feature model takes 10 or more);
-regenerated, byte for byte, with ``python main.py train-classifier --from-sim --out
-bt_gripper/classify/models/pixels.json``. A tree names it with ``model:
-bt_gripper/classify/models/pixels.json``."""
+"""The ``classify`` skill's default model: the same objects and frames learned by the pixel
+model (the pipeline ``train-classifier`` uses by default; a few ms a frame where the
+contact-feature model takes ten times as long); regenerated, byte for byte, with ``python
+main.py train-classifier --from-sim --out bt_gripper/classify/models/pixels.json``. A tree
+names the contact-feature model with ``model: bt_gripper/classify/models/default.json``."""

@@ -45,8 +45,8 @@ The shipped models are regenerated with (the same code and renderer give the sam
     python main.py train-classifier --from-sim --arch features --out bt_gripper/classify/models/default.json
     python main.py train-classifier --from-sim --out bt_gripper/classify/models/pixels.json
 
-(``default.json``, the ``classify`` skill's default, is a contact-feature model; ``pixels.json``
-the same objects and frames learned by the pixel model. The defaults: grasp seeds 0:100 x 1
+(``pixels.json``, the ``classify`` skill's default, is the pixel model; ``default.json`` the
+same objects and frames learned by the contact-feature model. The defaults: grasp seeds 0:100 x 1
 frame squeezed to 0.35..1.8 x the setpoint of the perception's contact area, and 20 trials per
 object with series seed 7001; about 4 to 6 minutes on two cores, most of it rendering). Evaluate
 them in trials with any other series seed, e.g. ``trials --seed 0`` or ``evaluate-classifier
