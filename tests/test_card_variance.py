@@ -218,7 +218,7 @@ def test_the_sweep_over_nail_friction_and_grip_force_fails_where_eq_7_says_the_c
     mus, forces = (0.005, 0.008, 0.01, 0.02), (5, 10, 20)
     args = ["sweep", "--tree", str(tree), "--grid", "sim.card.mu_nail=" + ",".join(map(str, mus)),
             "--grid", "sim.gripper.grasp_force_n=" + ",".join(map(str, forces)), "--n", "1", "--jobs", "1",
-            "--object", "pla_ball_1", "--set", "sim.card.variance=off", "--out", str(out)]
+            "--set", "sim.card.variance=off", "--out", str(out)]
     assert main(args) == 0
     with open(out / "results.csv", encoding="utf-8") as fh:
         rows = [r for r in csv.DictReader(fh) if r["cell"] != "defaults"]
