@@ -51,8 +51,9 @@ class RobotSettings(Section):
 
     UNKNOWN = "unknown config section"
 
-    backend: Backend = Field(description="`sim` (the simulated cell) or `real` (the devices under "
-                             "`real:`)")
+    backend: Backend = Field(description="`sim` (the simulated cell), `real` (the devices under "
+                             "`real:`) or `emulated` (the real drivers against emulators of those "
+                             "devices on loopback, driven by the simulated cell)")
     seed: Integer = Field(ge=0, description="seeds everything random in the simulated cell: "
                           "sensor noise, object placement, random faults")
     limits: SafetyLimits = Field(description="every device command is checked against these "
@@ -73,10 +74,11 @@ class RobotSettings(Section):
     @model_validator(mode="after")
     def _across_sections(self) -> Self:
         found = self.limits.pose_problems(self.poses)
-        if self.backend == "sim":
+        if self.backend in ("sim", "emulated"):  # the emulated cell runs the simulated world too
             found += sim_problems(self)
-        elif self.backend == "real" and self.real is None:
-            found.append(("real", "backend: real needs the real: section (see configs/hardware.yaml)"))
+        if self.backend in ("real", "emulated") and self.real is None:
+            found.append(("real", f"backend: {self.backend} needs the real: section (see "
+                                  f"configs/{'hardware' if self.backend == 'real' else 'emulated'}.yaml)"))
         refuse(found)
         return self
 

@@ -19,6 +19,11 @@ trees:
 
 faults: []              # fault injection exists in the simulated cell only; keep empty here
 
+# The WSG 32 moves no slower than 5 mm/s (its 0x53 limits; the driver refuses slower goals):
+# the grasp MPC's slowest goal must not be below that (the simulated gripper has no minimum).
+mpc:
+  goal_speed_floor_mm_s: 5.0
+
 # ---- safety limits and named poses: the same keys as configs/default.yaml ----
 
 # Safety limits: every command passes these before any driver sees it. A command outside
@@ -88,7 +93,9 @@ real:
     script_measure_id: 176         # custom command id (0xB0) the script registers for measuring
     script_position_id: 177        # custom command id (0xB1) the script registers for goals
     goal_rate_hz: 20.0             # at most this many width goals per second reach the gripper
-    goal_tolerance_mm: 0.1         # a new goal closer than this to the last one is not resent
+    goal_tolerance_mm: 0.01        # a new goal closer than this to the last one is not resent
+                                   #   (0.1 stalls the grasp MPC: near contact its goals move
+                                   #   by less than that, found on the emulated cell)
     stop_on_block: true            # moves end with E_AXIS_BLOCKED on contact (false: clamp)
     update_mode: auto              # auto = the gripper pushes width/speed/force periodically;
                                    #   poll = the driver asks at poll_hz

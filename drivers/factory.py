@@ -1,4 +1,4 @@
-"""Backend factory: ``backend: sim | real`` in the config builds the :class:`Robot`.
+"""Backend factory: ``backend: sim | real | emulated`` in the config builds the :class:`Robot`.
 
 A backend is a module with ``build_devices(settings, *, now) -> drivers.base.Devices``, given
 the checked configuration (``bt_gripper.settings.Settings``: the sections each part of the
@@ -22,7 +22,8 @@ from bt_gripper.sections import Words, shown
 from drivers.base import ConfigFieldError, Devices, Robot
 from drivers.safety import SafeTactile, SafetyLatch, guard_devices
 
-_BACKENDS: dict[str, str] = {"sim": "drivers.sim", "real": "drivers.real"}
+_BACKENDS: dict[str, str] = {"sim": "drivers.sim", "real": "drivers.real",
+                             "emulated": "drivers.emulated"}
 
 
 def _known_backend(name: Any) -> str:

@@ -13,11 +13,13 @@ from __future__ import annotations
 
 import argparse
 import logging
+import math
 import signal
 import sys
 import threading
 from collections.abc import Sequence
 from types import FrameType
+from typing import Any
 
 from drivers.emulators.loopback import require_loopback
 
@@ -35,11 +37,38 @@ def _parser() -> argparse.ArgumentParser:
     ur.add_argument("--clock", choices=["realtime", "manual"], default="realtime",
                     help="realtime: a thread advances the controller; manual: only the "
                          "control channel's step / advance_to do (a world's clock)")
+    ur.add_argument("--tcp-offset", type=_six_numbers, default=None, metavar="X,Y,Z,RX,RY,RZ",
+                    help="the TCP in the flange frame, m and rotation vector rad (PolyScope's "
+                         "installation TCP; default: the flange)")
+    ur.add_argument("--start-pose", type=_six_numbers, default=None, metavar="X,Y,Z,RX,RY,RZ",
+                    help="the TCP pose the arm starts at, m and rad in the base frame (found by "
+                         "IK from the default start joints; default: those joints)")
     ur.add_argument("--control", action="store_true",
                     help="read fault/state commands from stdin, answer JSON lines on stdout")
     ur.add_argument("--log-level", default="WARNING",
                     choices=["DEBUG", "INFO", "WARNING", "ERROR"], help="stderr log level")
     return parser
+
+
+def _six_numbers(text: str) -> tuple[float, ...]:
+    try:
+        values = tuple(float(v) for v in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected six comma-separated numbers, got {text!r}") from None
+    if len(values) != 6 or not all(math.isfinite(v) for v in values):
+        raise argparse.ArgumentTypeError(f"expected six finite numbers, got {text!r}")
+    return values
+
+
+def _arm(tcp_offset: tuple[float, ...] | None, start_pose: tuple[float, ...] | None) -> Any:
+    """The UR5e model with the given TCP, started at ``start_pose`` (ValueError if unreachable)."""
+    from drivers.emulators.ur.arm_model import DEFAULT_START_Q_RAD, UR5eArmModel
+
+    arm = UR5eArmModel(tcp_offset=tcp_offset or (0.0,) * 6)
+    if start_pose is None:
+        return arm
+    q = arm.inverse_kinematics(start_pose, DEFAULT_START_Q_RAD)
+    return UR5eArmModel(start_q_rad=q, tcp_offset=tcp_offset or (0.0,) * 6)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -55,7 +84,12 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     from drivers.emulators.ur.emulator import UREmulator  # after the cheap checks
 
-    emulator = UREmulator(host, unlock_delay_s=args.unlock_delay_s,
+    try:
+        arm = _arm(args.tcp_offset, args.start_pose)
+    except ValueError as exc:
+        print(f"error: --start-pose: {exc}", file=sys.stderr, flush=True)
+        return EXIT_USAGE
+    emulator = UREmulator(host, arm=arm, unlock_delay_s=args.unlock_delay_s,
                           realtime=args.clock == "realtime")
     try:
         emulator.start()

@@ -1,5 +1,6 @@
 """Where GelSight frames come from: a V4L2 device (by-id name, path or index), a video file, or
-a folder of images (recorded sessions). All three are read through the VideoCapture API."""
+a folder of images (recorded sessions), or an MJPEG stream over HTTP (a network camera, or the
+emulated cell's GelSight on loopback). All are read through the VideoCapture API."""
 
 from __future__ import annotations
 
@@ -16,6 +17,7 @@ import numpy as np
 
 BY_ID_DIR = "/dev/v4l/by-id"
 SYSFS_DIR = "/sys/class/video4linux"
+STREAM_SCHEMES = ("http://", "https://")
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff")
 MIN_FRAME_SIDE_PX = 8  # the crop of the borders and the tactile detectors need a few pixels
 log = logging.getLogger(__name__)
@@ -23,7 +25,8 @@ log = logging.getLogger(__name__)
 
 @dataclass(frozen=True)
 class ResolvedSource:
-    """``kind`` is "device" (live camera), "file" (video file) or "folder" (images)."""
+    """``kind`` is "device" (live camera), "stream" (live, over HTTP), "file" (video file) or
+    "folder" (images)."""
 
     kind: str
     target: str | int
@@ -31,7 +34,7 @@ class ResolvedSource:
     @property
     def is_recording(self) -> bool:
         """True for files and folders (replayed at the nominal frame rate)."""
-        return self.kind != "device"
+        return self.kind not in ("device", "stream")
 
 
 class SourceNotFoundError(LookupError):
@@ -42,14 +45,17 @@ def resolve_source(source: str | int, *, by_id_dir: str = BY_ID_DIR,
                    sysfs_dir: str = SYSFS_DIR) -> ResolvedSource:
     """Finds the capture node or recording for ``source``.
 
-    An int is a device index; a path to a directory is an image folder; a path to a regular
-    file a video file; a ``/dev/...`` path a device. Any other string is matched against the
-    names in ``/dev/v4l/by-id``: each Mini creates two nodes (capture and UVC metadata), and
-    only the ``-video-index0`` one streams, so that one is chosen; a ``/dev/videoN`` that is
-    a metadata node (sysfs ``index`` != 0) is replaced by its device's capture node.
+    An int is a device index; an http:// or https:// URL a live MJPEG stream; a path to a
+    directory is an image folder; a path to a regular file a video file; a ``/dev/...`` path
+    a device. Any other string is matched against the names in ``/dev/v4l/by-id``: each Mini
+    creates two nodes (capture and UVC metadata), and only the ``-video-index0`` one streams,
+    so that one is chosen; a ``/dev/videoN`` that is a metadata node (sysfs ``index`` != 0) is
+    replaced by its device's capture node.
     """
     if isinstance(source, int):
         return ResolvedSource("device", source)
+    if source.startswith(STREAM_SCHEMES):
+        return ResolvedSource("stream", source)
     path = Path(source)
     if source.startswith("/dev/"):
         return ResolvedSource("device", str(_capture_node(path, Path(sysfs_dir))))
@@ -141,6 +147,8 @@ def open_capture(resolved: ResolvedSource, *, width_px: int | None = None,
         return ImageFolderCapture(str(resolved.target))
     if resolved.kind == "file":
         return cv2.VideoCapture(str(resolved.target))
+    if resolved.kind == "stream":
+        return cv2.VideoCapture(str(resolved.target), cv2.CAP_FFMPEG)
     capture = cv2.VideoCapture(resolved.target, cv2.CAP_V4L2)
     if fourcc:
         capture.set(cv2.CAP_PROP_FOURCC, cv2.VideoWriter_fourcc(*fourcc))

@@ -135,6 +135,24 @@ class UREmulator:
 
     # ------------------------------------------------------------------ time and state
 
+    def free_run(self) -> None:
+        """Lets the controller run on the wall clock from where it is (a manually clocked
+        emulator, while its client waits inside a call that needs controller cycles)."""
+        if not self.realtime and self._clock is None:
+            self._clock_stop.clear()
+            self._clock = threading.Thread(target=self._run_clock, name="ur-emu-clock",
+                                           daemon=True)
+            self._clock.start()
+
+    def hold(self) -> None:
+        """Stops :meth:`free_run`: the controller again moves only by :meth:`step`."""
+        if self.realtime:
+            return
+        clock, self._clock = self._clock, None
+        if clock is not None:
+            self._clock_stop.set()
+            _join_all([clock], time.monotonic() + JOIN_TIMEOUT_S)
+
     def step(self, dt_s: float = CYCLE_S) -> None:
         """Runs one controller cycle (for ``realtime=False``)."""
         self.controller.step(dt_s)

@@ -7,7 +7,8 @@ and the constructor would block forever. :class:`EmulatorProcess` therefore star
 
 * the child prints ``ready <host> ...`` once it listens;
 * each command line (``state``, a fault name, ``step DT_S`` / ``advance_to T_S`` for a
-  manually clocked child, ``quit``) gets one JSON line back:
+  manually clocked child, ``free_run`` / ``hold`` to let it run on the wall clock meanwhile,
+  ``quit``) gets one JSON line back:
   ``{"ok": true, ...}`` or ``{"ok": false, "error": "..."}``;
 * end of stdin ends the child, so it cannot outlive its parent.
 """
@@ -22,6 +23,7 @@ import queue
 import subprocess
 import sys
 import threading
+from collections.abc import Sequence
 from pathlib import Path
 from types import TracebackType
 from typing import IO, Any
@@ -69,10 +71,13 @@ def handle_command(emulator: UREmulator, line: str) -> dict[str, Any]:
     word, _, arg = command.partition(" ")
     if word in ("step", "advance_to"):
         return _clock_command(emulator, word, arg)
+    if command in ("free_run", "hold"):
+        getattr(emulator, command)()
+        return {"ok": True, **state_of(emulator)}
     fault = FAULTS.get(command)
     if fault is None:
         return {"ok": False, "error": f"unknown command {command[:40]!r}; expected state, "
-                                      f"step DT_S, advance_to T_S, quit or one of "
+                                      f"step DT_S, advance_to T_S, free_run, hold, quit or one of "
                                       f"{', '.join(FAULTS)}"}
     fault(emulator)
     return {"ok": True}
@@ -116,10 +121,14 @@ class EmulatorProcess:
     """``python -m drivers.emulators ur --control`` as a child process, with its API."""
 
     def __init__(self, host: str, *, unlock_delay_s: float = 5.0, clock: str = "realtime",
-                 python: str = sys.executable) -> None:
+                 python: str = sys.executable, tcp_offset: Sequence[float] | None = None,
+                 start_pose: Sequence[float] | None = None) -> None:
         self.host = host
         self.command = [python, "-m", "drivers.emulators", "ur", "--host", host, "--control",
                         "--unlock-delay-s", str(unlock_delay_s), "--clock", clock]
+        for option, values in (("--tcp-offset", tcp_offset), ("--start-pose", start_pose)):
+            if values is not None:
+                self.command.append(f"{option}={','.join(repr(float(v)) for v in values)}")
         self.ready_line = ""
         self._proc: subprocess.Popen[str] | None = None
         self._lines: queue.Queue[str | None] = queue.Queue()
@@ -136,9 +145,9 @@ class EmulatorProcess:
                          daemon=True).start()
         line = self._next_line(timeout_s)
         if line is None or not line.startswith("ready "):
-            self.close()
+            code = self.close()
             raise RuntimeError(f"UR emulator on {self.host} did not start "
-                               f"(got {line!r}, exit {self._proc.returncode})")
+                               f"(got {line!r}, exit {code})")
         self.ready_line = line
         return self
 
