@@ -80,6 +80,7 @@ class MjpegStream:
         self._closed = False
         self._silent = False
         self._free_run = True
+        self.clients = 0  # readers connected now
         self._published_s = time.monotonic()
         try:
             self._server = _Server((self.host, port), _handler(self))
@@ -176,6 +177,15 @@ def _handler(stream: MjpegStream) -> type[BaseHTTPRequestHandler]:
             self.send_header("Cache-Control", "no-cache")
             self.end_headers()
             sent = 0
+            with stream._cond:
+                stream.clients += 1
+            try:
+                self._stream(sent)
+            finally:
+                with stream._cond:
+                    stream.clients -= 1
+
+        def _stream(self, sent: int) -> None:
             with contextlib.suppress(OSError):
                 self.wfile.write(b"--" + BOUNDARY + b"\r\n")
                 while not stream.closed:

@@ -209,7 +209,7 @@ class EmulatedCell:
         driver = self.camera_driver
         before = driver.describe()["frames"] if driver is not None else 0
         stream.publish(frame.image)
-        if wait and driver is not None:
+        if wait and driver is not None and stream.clients > 0:
             deadline = time.monotonic() + FRAME_WAIT_S
             while driver.describe()["frames"] <= before and time.monotonic() < deadline:
                 time.sleep(0.0005)
