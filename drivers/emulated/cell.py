@@ -19,6 +19,7 @@ took: the drivers are built from it. :meth:`step` advances everything by one wor
 from __future__ import annotations
 
 import logging
+import os
 import time
 from typing import Any
 from urllib.parse import urlsplit
@@ -42,6 +43,7 @@ log = logging.getLogger(__name__)
 UR_PORTS = (RTDE_PORT, DASHBOARD_PORT, SCRIPT_PORT)
 FRAME_WAIT_S = 2.0  # at most this long for the camera driver to receive a published frame
 DEFAULT_CAMERA_PORT = 8554
+ARM_START_ATTEMPTS = 5
 
 
 class EmulatedCell:
@@ -61,6 +63,7 @@ class EmulatedCell:
         self._last_frame = -1
         self._wall_start_s: float | None = None
         self._closed = False
+        self._relayed: set[str] = set()
 
     # ------------------------------------------------------------------ lifecycle
 
@@ -79,20 +82,28 @@ class EmulatedCell:
     def _start_arm(self) -> None:
         cfg = self.real.arm
         host = _loopback("arm", cfg.host)
-        if not ports_free(host, UR_PORTS):
-            host = free_loopback_host(UR_PORTS)
-            log.info("emulated arm: %s is busy; the UR emulator serves on %s", cfg.host, host)
         sim_arm = self.world.config.arm
+        tcp_offset = (0.0, 0.0, sim_arm.tool_length_mm / 1000.0, 0.0, 0.0, 0.0)
         start = pose_to_rtde(Pose(*sim_arm.start_pose.as_list()))
-        process = EmulatorProcess(host, clock="manual",
-                                  tcp_offset=(0.0, 0.0, sim_arm.tool_length_mm / 1000.0, 0, 0, 0),
-                                  start_pose=start)
-        try:
-            process.start()
-        except RuntimeError as exc:
-            raise DeviceError("arm", f"the UR emulator did not start: {exc}") from exc
-        self.link = ArmLink(process, self.world)
-        self._arm_host = host
+        problem = ""
+        for _ in range(ARM_START_ATTEMPTS):
+            if not ports_free(host, UR_PORTS):
+                # Another run holds them (parallel trials): a free address of this process's own.
+                host = free_loopback_host(UR_PORTS, worker=f"pid{os.getpid()}")
+            process = EmulatorProcess(host, clock="manual", tcp_offset=tcp_offset,
+                                      start_pose=start)
+            try:
+                process.start()
+            except RuntimeError as exc:  # lost a race for the ports: try another address
+                problem = str(exc)
+                host = free_loopback_host(UR_PORTS, worker=f"pid{os.getpid()}")
+                continue
+            if host != cfg.host:
+                log.info("emulated arm: %s is busy; the UR emulator serves on %s", cfg.host, host)
+            self.link = ArmLink(process, self.world)
+            self._arm_host = host
+            return
+        raise DeviceError("arm", f"the UR emulator did not start: {problem}")
 
     def _start_gripper(self) -> None:
         cfg = self.real.gripper
@@ -162,6 +173,7 @@ class EmulatedCell:
         link.step(dt_s)
         self.world.step(dt_s)
         link.relay_safety()
+        self._relay_faults()
         self.wsg.step(dt_s)
         self.maestro.step(dt_s)
         if self.stream is not None:
@@ -169,6 +181,22 @@ class EmulatedCell:
         self._publish_frame(wait=True)
         if self.arm_driver is not None:
             self.arm_driver.wait_for_sample(link.controller_s)
+
+    def _relay_faults(self) -> None:
+        """An injected fault of the gripper or the fingers reaches its peer, once: the drivers
+        find it on the wire (the arm's through the controller, the camera's in the frames)."""
+        faults = self.world.faults
+        if not faults.specs:
+            return
+        wsg, maestro = self.wsg, self.maestro
+        assert wsg is not None and maestro is not None
+        relays = {"gripper_link_drop": lambda: (wsg.set_silent(True), wsg.drop_connection()),
+                  "gripper_silent": lambda: wsg.set_silent(True),
+                  "finger_serial_timeout": lambda: maestro.set_silent(True)}
+        for kind, relay in relays.items():
+            if kind not in self._relayed and faults.active(kind, self.world.time_s) is not None:
+                self._relayed.add(kind)
+                relay()
 
     def _pace(self, dt_s: float) -> None:
         if not self.pace:
