@@ -25,7 +25,15 @@ import pytest
 import yaml
 from peers import eventually
 
-from drivers.base import Pose, ProtectiveStopError, SafetyLimitError, SafetyState, StaleSensorError
+from drivers.base import (
+    DeviceDisconnectedError,
+    DeviceError,
+    Pose,
+    ProtectiveStopError,
+    SafetyLimitError,
+    SafetyState,
+    StaleSensorError,
+)
 from drivers.emulators.loopback import free_loopback_host, ports_free, require_loopback
 from drivers.emulators.ur import kinematics as kin
 from drivers.emulators.ur import rtde_codec as rc
@@ -454,6 +462,39 @@ def test_driver_raises_protective_stop_and_detects_frozen_data(emulator, arm):
     with pytest.raises(ProtectiveStopError):
         arm.move_linear(arm.tcp_pose(), 50.0, 500.0)
     assert time.monotonic() - t0 < arm.config.connect_timeout_s
+
+
+def test_driver_lost_connection_is_typed_in_time_and_the_reconnect_works(emulator, arm):
+    cfg = arm.config
+    pose = arm.tcp_pose()
+    emulator.fault("lose_connection")
+    t0 = time.monotonic()
+    error = None
+    while error is None and time.monotonic() - t0 < 2 * cfg.connect_timeout_s:
+        try:
+            arm.tcp_pose()
+        except DeviceError as exc:  # the typed error (no RuntimeError from ur_rtde)
+            error = exc
+        time.sleep(0.01)
+    assert isinstance(error, (DeviceDisconnectedError, StaleSensorError)), error
+    assert error.device == "arm"
+    assert time.monotonic() - t0 < cfg.connect_timeout_s
+    emulator.fault("restore_connection")
+    time.sleep(cfg.reconnect_interval_s)  # one reconnect try per interval
+    assert eventually(lambda: _fresh_or_reconnecting(arm), 2 * cfg.connect_timeout_s)
+    target = Pose(pose.x_mm + 10.0, *pose.as_list()[1:])
+    arm.move_linear(target, 100.0, 500.0)
+    assert eventually(lambda: not arm.is_moving(), 3.0)
+    assert arm.tcp_pose().x_mm == pytest.approx(target.x_mm, abs=0.1)
+
+
+def _fresh_or_reconnecting(arm: UR5eArm) -> bool:
+    try:
+        arm.tcp_pose()
+        arm.is_moving()  # the control interface too
+    except DeviceError:
+        return False
+    return True
 
 
 def _fresh(arm: UR5eArm) -> bool:
