@@ -1,6 +1,7 @@
 """Fault sweep: every fault kind of the simulated cell, at many moments of every task tree.
 
     python bench/faults.py [TREE ...] [--positions 50] [--random 22] [--jobs 2] [--seed 0]
+                           [--emulated]
 
 For each tree (default: the shipped task trees that exist, ``trees/singulation.yaml`` and,
 once it lands, ``trees/card_insertion.yaml``) a clean run gives the tree's duration; then each
@@ -19,6 +20,11 @@ run record. A run *escapes* unless it
    ``command`` without ``"safe_stop": true`` after the latched ``fault`` event; for faults
    that show at once (:data:`IMMEDIATE`), none to the faulty device after the injection);
 5. leaves a valid ``events.jsonl`` (every line JSON) and ``summary.json``.
+
+With ``--emulated`` every run (the clean ones too) uses configs/emulated.yaml: the real drivers
+and the real ur_rtde against the emulators on loopback, the faults injected into the world they
+share and reaching the drivers on the wire. Those runs take at least their tree time (the
+emulated cell is paced to the wall clock): start with small ``--positions`` / ``--random``.
 
 A random-rate run whose fault never fired before the tree ended is counted as "not injected"
 (not an escape; it says nothing). Prints counts per kind, the detection delay (tree time from
@@ -45,6 +51,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 TASK_TREES = ("trees/singulation.yaml", "trees/card_insertion.yaml")
+EMULATED_CONFIG = ROOT / "configs" / "emulated.yaml"
 RANDOM_RATES = (0.1, 0.25, 0.5, 1.0, 2.0)
 # Faults every later call on the device shows at once: found on the tick they start, so the
 # faulty device gets no command at all after them. (A silent gripper or a camera fault shows
@@ -62,6 +69,7 @@ class Case:
     fault: str  # the --fault argument
     seed: int
     max_seconds: float
+    config: tuple[str, ...] = ()  # --config arguments of the run (the emulated cell's)
 
 
 @dataclass
@@ -88,12 +96,12 @@ def _quiet_main(argv: list[str]) -> int:
         return int(main(argv))
 
 
-def duration_s(tree: str, seed: int) -> float:
+def duration_s(tree: str, seed: int, config: tuple[str, ...] = ()) -> float:
     """Tree time of a clean run (the positions are spread over it)."""
     with tempfile.TemporaryDirectory() as tmp:
         record = Path(tmp) / "record"
         code = _quiet_main(["--tree", str(ROOT / tree), "--record", str(record), "--seed",
-                            str(seed), "--max-seconds", "300"])
+                            str(seed), "--max-seconds", "300", *config])
         summary = json.loads((record / "summary.json").read_text())
     if code != 0:
         raise SystemExit(f"bench/faults.py: the clean run of {tree} did not succeed "
@@ -101,21 +109,23 @@ def duration_s(tree: str, seed: int) -> float:
     return float(summary["tree_time_s"])
 
 
-def cases(trees: list[str], positions: int, random_runs: int, seed: int) -> list[Case]:
+def cases(trees: list[str], positions: int, random_runs: int, seed: int,
+          config: tuple[str, ...] = ()) -> list[Case]:
     """Every run of the sweep: positions spread over each tree, plus random-rate runs."""
     from drivers.sim.faults import FAULT_KINDS
 
     out: list[Case] = []
     for tree in trees:
-        length_s = duration_s(tree, seed)
+        length_s = duration_s(tree, seed, config)
         limit_s = length_s + 30.0
         for kind, (device, _) in FAULT_KINDS.items():
             for i in range(positions):
                 at_s = round(length_s * i / positions, 3)  # from the first tick to the last
-                out.append(Case(tree, kind, device, f"{kind}@{at_s:g}", seed, limit_s))
+                out.append(Case(tree, kind, device, f"{kind}@{at_s:g}", seed, limit_s, config))
             for j in range(random_runs):
                 rate = RANDOM_RATES[j % len(RANDOM_RATES)]
-                out.append(Case(tree, kind, device, f"{kind}~{rate:g}", seed + 1 + j, limit_s))
+                out.append(Case(tree, kind, device, f"{kind}~{rate:g}", seed + 1 + j, limit_s,
+                                config))
     return out
 
 
@@ -192,7 +202,7 @@ def run_case(case: Case) -> Outcome:
         try:
             code = _quiet_main(["--tree", str(ROOT / case.tree), "--record", str(record),
                                 "--fault", case.fault, "--seed", str(case.seed),
-                                "--max-seconds", f"{case.max_seconds:g}"])
+                                "--max-seconds", f"{case.max_seconds:g}", *case.config])
         except BaseException as exc:  # an escape of any kind is a finding, not a crash
             outcome = Outcome(case, -1, [f"raised {type(exc).__name__}: {exc}"])
             return outcome
@@ -261,12 +271,16 @@ def main(argv: list[str] | None = None) -> int:
                         help="~ random-rate runs per kind and tree (default 22)")
     parser.add_argument("--jobs", type=int, default=2, help="worker processes (default 2)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the simulated cell")
+    parser.add_argument("--emulated", action="store_true",
+                        help="run on the emulated cell (configs/emulated.yaml): the real drivers "
+                             "and ur_rtde against emulators on loopback")
     args = parser.parse_args(argv)
     trees = args.trees or default_trees()
+    config = ("--config", str(EMULATED_CONFIG)) if args.emulated else ()
     start = time.perf_counter()
-    all_cases = cases(trees, args.positions, args.random, args.seed)
+    all_cases = cases(trees, args.positions, args.random, args.seed, config)
     print(f"bench/faults.py: {len(all_cases)} runs over {', '.join(trees)} "
-          f"({args.jobs} processes)")
+          f"({args.jobs} processes{', emulated cell' if args.emulated else ''})")
     outcomes = sweep(all_cases, args.jobs)
     escapes = report(outcomes)
     print(f"wall time {time.perf_counter() - start:.0f} s")

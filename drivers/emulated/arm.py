@@ -139,6 +139,7 @@ class EmulatedUR5eArm(UR5eArm):
         super().__init__(config, now=now)
         self._link = link
         self._on_close = on_close
+        self._connecting = False
 
     def _call(self, what: str, fn: Callable[[], Any]) -> Any:
         if what not in WAITING_CALLS:
@@ -150,13 +151,19 @@ class EmulatedUR5eArm(UR5eArm):
         with self._link.free_running():
             return super()._construct(what, build)
 
+    def connect(self) -> None:
+        self._connecting = True  # the close() that connect() begins with keeps the cell
+        try:
+            super().connect()
+        finally:
+            self._connecting = False
+
     def close(self) -> None:
-        """Closes the driver; after a session (not the close that ``connect()`` begins with),
-        the emulated cell ends with it: the arm is the last device the Robot closes."""
-        was_open = self._control is not None or self._receive is not None
+        """Closes the driver, and the emulated cell with it (the arm is the last device the
+        Robot closes, after a session or a failed connect), except in ``connect()``."""
         with self._link.free_running():
             super().close()
-        if was_open and self._on_close is not None:
+        if not self._connecting and self._on_close is not None:
             self._on_close()
 
     def wait_for_sample(self, controller_s: float, timeout_s: float = STAMP_WAIT_S) -> bool:

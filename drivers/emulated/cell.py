@@ -183,16 +183,17 @@ class EmulatedCell:
             self.arm_driver.wait_for_sample(link.controller_s)
 
     def _relay_faults(self) -> None:
-        """An injected fault of the gripper or the fingers reaches its peer, once: the drivers
-        find it on the wire (the arm's through the controller, the camera's in the frames)."""
+        """An injected fault reaches the device's emulator, once: the drivers find it on the
+        wire (the arm's through the controller; black and repeated frames are rendered so)."""
         faults = self.world.faults
         if not faults.specs:
             return
-        wsg, maestro = self.wsg, self.maestro
-        assert wsg is not None and maestro is not None
+        wsg, maestro, stream = self.wsg, self.maestro, self.stream
+        assert wsg is not None and maestro is not None and stream is not None
         relays = {"gripper_link_drop": lambda: (wsg.set_silent(True), wsg.drop_connection()),
                   "gripper_silent": lambda: wsg.set_silent(True),
-                  "finger_serial_timeout": lambda: maestro.set_silent(True)}
+                  "finger_serial_timeout": lambda: maestro.set_silent(True),
+                  "camera_stall": lambda: stream.set_silent(True)}
         for kind, relay in relays.items():
             if kind not in self._relayed and faults.active(kind, self.world.time_s) is not None:
                 self._relayed.add(kind)

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import contextlib
 import json
+import logging
 import math
 import os
 import queue
@@ -29,6 +30,8 @@ from types import TracebackType
 from typing import IO, Any
 
 from drivers.emulators.ur.emulator import UREmulator
+
+log = logging.getLogger(__name__)
 
 REPO_ROOT = Path(__file__).resolve().parents[3]
 STARTUP_TIMEOUT_S = 15.0
@@ -130,6 +133,7 @@ class EmulatorProcess:
             if values is not None:
                 self.command.append(f"{option}={','.join(repr(float(v)) for v in values)}")
         self.ready_line = ""
+        self._last_error = ""
         self._proc: subprocess.Popen[str] | None = None
         self._lines: queue.Queue[str | None] = queue.Queue()
         self._lock = threading.Lock()
@@ -140,14 +144,17 @@ class EmulatorProcess:
         env["PYTHONPATH"] = os.pathsep.join(p for p in (str(REPO_ROOT), env.get("PYTHONPATH"))
                                             if p)
         self._proc = subprocess.Popen(self.command, cwd=REPO_ROOT, env=env, text=True,
-                                      stdin=subprocess.PIPE, stdout=subprocess.PIPE, bufsize=1)
+                                      stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                                      stderr=subprocess.PIPE, bufsize=1)
         threading.Thread(target=self._read_stdout, name=f"ur-emu-remote-{self.host}",
                          daemon=True).start()
+        threading.Thread(target=self._read_stderr, args=(self._proc.stderr,),
+                         name=f"ur-emu-stderr-{self.host}", daemon=True).start()
         line = self._next_line(timeout_s)
         if line is None or not line.startswith("ready "):
             code = self.close()
             raise RuntimeError(f"UR emulator on {self.host} did not start "
-                               f"(got {line!r}, exit {code})")
+                               f"(exit {code}: {self._last_error or line!r})")
         self.ready_line = line
         return self
 
@@ -156,6 +163,14 @@ class EmulatorProcess:
         for line in self._proc.stdout:
             self._lines.put(line.rstrip("\n"))
         self._lines.put(None)
+
+    def _read_stderr(self, stderr: IO[str]) -> None:
+        # The child's log and its one-line errors reach the parent's log, not its terminal.
+        for line in stderr:
+            text = line.rstrip("\n")
+            if text:
+                self._last_error = text
+                log.warning("UR emulator %s: %s", self.host, text)
 
     def _next_line(self, timeout_s: float) -> str | None:
         try:
