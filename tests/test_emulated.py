@@ -113,3 +113,18 @@ def test_protective_stop_through_ur_rtde_exits_3_naming_the_arm(tmp_path: Path) 
     late = [e for e in events[latched:] if e.get("kind") == "command" and not e.get("safe_stop")]
     assert late == []
     assert any(e.get("kind") == "safe_stop" for e in events)
+
+
+@pytest.mark.parametrize("key,value", [
+    ("real.arm.host", "192.168.1.10"),
+    ("real.gripper.host", "10.1.2.3"),
+    ("real.tactile.source", "http://192.168.1.30:8554/gelsight.mjpg"),
+], ids=["arm", "gripper", "camera"])
+def test_the_emulated_cell_refuses_an_address_off_loopback(key: str, value: str) -> None:
+    proc = subprocess.run(
+        [sys.executable, "main.py", "check-hardware", "--config", str(EMULATED), "--set",
+         f"{key}={value}"], cwd=REPO, capture_output=True, text=True, timeout=60,
+        stdin=subprocess.DEVNULL)
+    assert proc.returncode == 2, proc.stdout + proc.stderr
+    assert f"{key}:" in proc.stderr and "loopback" in proc.stderr
+    assert "Traceback" not in proc.stderr

@@ -24,7 +24,7 @@ import time
 from typing import Any
 from urllib.parse import urlsplit
 
-from drivers.base import DeviceError, Pose
+from drivers.base import ConfigFieldError, DeviceError, Pose
 from drivers.emulated.arm import ArmLink, EmulatedUR5eArm
 from drivers.emulated.camera import MjpegStream
 from drivers.emulated.wsg import WorldWsgServer
@@ -68,7 +68,11 @@ class EmulatedCell:
     # ------------------------------------------------------------------ lifecycle
 
     def start(self) -> EmulatedCell:
-        """Starts the four emulators (DeviceError naming the device that cannot start)."""
+        """Starts the four emulators (ConfigFieldError for an address off loopback, before any
+        starts; DeviceError naming the device that cannot start)."""
+        _loopback("real.arm.host", self.real.arm.host)
+        _loopback("real.gripper.host", self.real.gripper.host)
+        _stream_address(self.real.tactile.source)
         try:
             self._start_arm()
             self._start_gripper()
@@ -81,7 +85,7 @@ class EmulatedCell:
 
     def _start_arm(self) -> None:
         cfg = self.real.arm
-        host = _loopback("arm", cfg.host)
+        host = _loopback("real.arm.host", cfg.host)
         sim_arm = self.world.config.arm
         tcp_offset = (0.0, 0.0, sim_arm.tool_length_mm / 1000.0, 0.0, 0.0, 0.0)
         start = pose_to_rtde(Pose(*sim_arm.start_pose.as_list()))
@@ -107,7 +111,7 @@ class EmulatedCell:
 
     def _start_gripper(self) -> None:
         cfg = self.real.gripper
-        host = _loopback("gripper", cfg.host)
+        host = _loopback("real.gripper.host", cfg.host)
         model = self.world.gripper
         try:
             server = WorldWsgServer(model, host=host, port=cfg.port, script_running=True,
@@ -251,11 +255,11 @@ class EmulatedCell:
                 "tactile": None if self.stream is None else self.stream.url}
 
 
-def _loopback(device: str, host: str) -> str:
+def _loopback(key: str, host: str) -> str:
     try:
         return require_loopback(host)
     except ValueError as exc:
-        raise DeviceError(device, f"the emulated cell serves on loopback only: {exc}") from exc
+        raise ConfigFieldError(key, str(exc)) from exc
 
 
 def _stream_address(source: Any) -> tuple[str, int]:
@@ -263,7 +267,7 @@ def _stream_address(source: Any) -> tuple[str, int]:
     source names none)."""
     text = str(source)
     if not text.startswith("http://"):
-        raise DeviceError("tactile", f"the emulated camera is an MJPEG stream: real.tactile.source "
-                                     f"must be http://127.0.0.N:PORT/..., got {text!r}")
+        raise ConfigFieldError("real.tactile.source", f"the emulated camera is an MJPEG stream: "
+                                                      f"expected http://127.0.0.N:PORT/..., got {text!r}")
     parts = urlsplit(text)
-    return _loopback("tactile", parts.hostname or ""), parts.port or DEFAULT_CAMERA_PORT
+    return _loopback("real.tactile.source", parts.hostname or ""), parts.port or DEFAULT_CAMERA_PORT
