@@ -18,6 +18,7 @@ took: the drivers are built from it. :meth:`step` advances everything by one wor
 
 from __future__ import annotations
 
+import atexit
 import logging
 import os
 import time
@@ -49,10 +50,9 @@ ARM_START_ATTEMPTS = 5
 class EmulatedCell:
     """The world and its emulators; ``start()`` brings them up, ``close()`` ends them."""
 
-    def __init__(self, world: SimWorld, real: RealSettings, *, pace: bool = True) -> None:
+    def __init__(self, world: SimWorld, real: RealSettings) -> None:
         self.world = world
         self.real = real
-        self.pace = pace
         self.camera = SimGelSight(world, world.config.tactile, seed=world.seed)
         self.link: ArmLink | None = None
         self.wsg: WorldWsgServer | None = None
@@ -153,6 +153,7 @@ class EmulatedCell:
         if self._closed:
             return
         self._closed = True
+        atexit.unregister(self.close)  # registered by the backend; a worker runs many cells
         stops = [part.stop for part in (self.maestro, self.wsg) if part is not None]
         for stop in ([self.stream.close] if self.stream is not None else []) + stops:
             try:
@@ -204,8 +205,6 @@ class EmulatedCell:
                 relay()
 
     def _pace(self, dt_s: float) -> None:
-        if not self.pace:
-            return
         now = time.monotonic()
         if self._wall_start_s is None:
             self._wall_start_s = now - self.world.time_s
@@ -246,13 +245,6 @@ class EmulatedCell:
             deadline = time.monotonic() + FRAME_WAIT_S
             while driver.describe()["frames"] <= before and time.monotonic() < deadline:
                 time.sleep(0.0005)
-
-    def describe(self) -> dict[str, Any]:
-        """Where the emulators listen."""
-        return {"arm": getattr(self, "_arm_host", None),
-                "gripper": None if self.wsg is None else list(self.wsg.address),
-                "fingers": None if self.maestro is None else self.maestro.port,
-                "tactile": None if self.stream is None else self.stream.url}
 
 
 def _loopback(key: str, host: str) -> str:
