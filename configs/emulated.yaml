@@ -25,7 +25,7 @@ faults: []              # fault injection exists in the simulated cell only; kee
 # The WSG 32 moves no slower than 5 mm/s (its 0x53 limits; the driver refuses slower goals):
 # the grasp MPC's slowest goal must not be below that (the simulated gripper has no minimum).
 mpc:
-  goal_speed_floor_mm_s: 5.0
+  goal_speed_floor_mm_s: 5.0      # slowest goal speed the MPC sends, mm/s (the WSG 32: 5)
 
 # ---- safety limits and named poses: the same keys as configs/default.yaml ----
 

@@ -89,7 +89,7 @@ def test_hardware_yaml_layered_over_the_defaults_is_the_real_cell(tmp_path: Path
 def test_errors_are_located_in_the_file_that_set_the_value(tmp_path: Path) -> None:
     lines = errors_of(write(tmp_path / "c.yaml", "backend: simm\nrate_hz: -5\nseed: x\n"))
     assert [line.split("c.yaml:", 1)[1] for line in lines] == [
-        "1:10: error: backend: expected one of sim, real, got 'simm' (did you mean 'sim'?)",
+        "1:10: error: backend: expected one of sim, real, emulated, got 'simm' (did you mean 'sim'?)",
         "2:10: error: rate_hz: expected a number in (0, 1000], got -5",
         "3:7: error: seed: expected an integer >= 0, got 'x'",
     ]

@@ -119,9 +119,9 @@ def test_failing_listener_does_not_break_commands(config):
 
 
 @pytest.mark.parametrize(("backend", "says"), [
-    ("simulated", "expected one of sim, real, got 'simulated'"),
-    ("rael", "expected one of sim, real, got 'rael' (did you mean 'real'?)"),
-    (3, "expected one of sim, real, got 3"),
+    ("simulated", "expected one of sim, real, emulated, got 'simulated'"),
+    ("rael", "expected one of sim, real, emulated, got 'rael' (did you mean 'real'?)"),
+    (3, "expected one of sim, real, emulated, got 3"),
 ])
 def test_bad_backend_is_a_config_error(config, backend, says):
     config["backend"] = backend
