@@ -12,9 +12,9 @@ Time: the child runs ``--clock manual``; :meth:`ArmLink.step` advances its contr
 world's step (``step DT``, relative, so the controller keeps its own time line). ur_rtde waits
 for the controller inside some calls (the constructors, which upload and start the control
 script, and every command, which waits for the script's ready/done handshake on the
-registers) and holds the GIL while it waits, so nothing in this process can step the
-controller then: around those calls the link tells the child to ``free_run`` (its controller
-runs on the wall clock) and to ``hold`` again afterwards. The controller is then ahead of the
+registers), and the constructors hold the GIL while they wait, so nothing in this process
+could step the controller then: around those calls the link tells the child to ``free_run``
+(its controller runs on the wall clock) and to ``hold`` again afterwards. The controller is then ahead of the
 world by those cycles (a few per command, about a second for the connect), which only shifts
 its time stamps. After each step the link waits until the driver's RTDE receive interface
 holds the sample of the new controller time, so every tick reads the arm as of that tick,
