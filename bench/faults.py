@@ -1,7 +1,7 @@
 """Fault sweep: every fault kind of the simulated cell, at many moments of every task tree.
 
     python bench/faults.py [TREE ...] [--positions 50] [--random 22] [--jobs 2] [--seed 0]
-                           [--emulated]
+                           [--kind KIND ...] [--emulated]
 
 For each tree (default: the shipped task trees that exist, ``trees/singulation.yaml`` and,
 once it lands, ``trees/card_insertion.yaml``) a clean run gives the tree's duration; then each
@@ -57,6 +57,11 @@ RANDOM_RATES = (0.1, 0.25, 0.5, 1.0, 2.0)
 # faulty device gets no command at all after them. (A silent gripper or a camera fault shows
 # only after its staleness limit or frame periods.)
 IMMEDIATE = frozenset({"arm_protective_stop", "gripper_link_drop", "finger_serial_timeout"})
+# On the emulated cell a silent Maestro shows only when a reply is due: the driver's writes get
+# no acknowledgement, its next poll or read times out after io_timeout_s (0.2 s), and until then
+# the targets a rub sends reach the silent board. (The controller's protective stop and a dropped
+# TCP link still show at once.) Rule 4's "no command after the latched fault" holds for all.
+EMULATED_IMMEDIATE = IMMEDIATE - {"finger_serial_timeout"}
 
 
 @dataclass(frozen=True)
@@ -110,7 +115,7 @@ def duration_s(tree: str, seed: int, config: tuple[str, ...] = ()) -> float:
 
 
 def cases(trees: list[str], positions: int, random_runs: int, seed: int,
-          config: tuple[str, ...] = ()) -> list[Case]:
+          config: tuple[str, ...] = (), kinds: list[str] | None = None) -> list[Case]:
     """Every run of the sweep: positions spread over each tree, plus random-rate runs."""
     from drivers.sim.faults import FAULT_KINDS
 
@@ -119,6 +124,8 @@ def cases(trees: list[str], positions: int, random_runs: int, seed: int,
         length_s = duration_s(tree, seed, config)
         limit_s = length_s + 30.0
         for kind, (device, _) in FAULT_KINDS.items():
+            if kinds and kind not in kinds:
+                continue
             for i in range(positions):
                 at_s = round(length_s * i / positions, 3)  # from the first tick to the last
                 out.append(Case(tree, kind, device, f"{kind}@{at_s:g}", seed, limit_s, config))
@@ -188,7 +195,8 @@ def check(case: Case, code: int, record: Path) -> Outcome:
     on_faulty = [e for e in events[first:] if e.get("kind") == "command"
                  and e.get("device") == case.device and not e.get("safe_stop")
                  and float(e.get("t", 0.0)) > float(events[first]["t"])]
-    if on_faulty and case.kind in IMMEDIATE:
+    immediate = EMULATED_IMMEDIATE if case.config else IMMEDIATE
+    if on_faulty and case.kind in immediate:
         problems.append(f"{len(on_faulty)} command(s) to the stopped {case.device}")
     return outcome
 
@@ -274,11 +282,16 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--emulated", action="store_true",
                         help="run on the emulated cell (configs/emulated.yaml): the real drivers "
                              "and ur_rtde against emulators on loopback")
+    from drivers.sim.faults import FAULT_KINDS
+
+    parser.add_argument("--kind", action="append", default=None, choices=sorted(FAULT_KINDS),
+                        metavar="KIND", help="only this fault kind (repeatable; default: every "
+                                             "kind)")
     args = parser.parse_args(argv)
     trees = args.trees or default_trees()
     config = ("--config", str(EMULATED_CONFIG)) if args.emulated else ()
     start = time.perf_counter()
-    all_cases = cases(trees, args.positions, args.random, args.seed, config)
+    all_cases = cases(trees, args.positions, args.random, args.seed, config, args.kind)
     print(f"bench/faults.py: {len(all_cases)} runs over {', '.join(trees)} "
           f"({args.jobs} processes{', emulated cell' if args.emulated else ''})")
     outcomes = sweep(all_cases, args.jobs)
