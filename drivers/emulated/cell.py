@@ -55,6 +55,7 @@ class EmulatedCell:
         self.real = real
         self.camera = SimGelSight(world, world.config.tactile, seed=world.seed)
         self.link: ArmLink | None = None
+        self._arm_host = ""  # where the UR emulator serves (set when it started)
         self.wsg: WorldWsgServer | None = None
         self.maestro: FakeMaestro | None = None
         self.stream: MjpegStream | None = None
