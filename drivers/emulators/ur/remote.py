@@ -7,7 +7,8 @@ and the constructor would block forever. :class:`EmulatorProcess` therefore star
 
 * the child prints ``ready <host> ...`` once it listens;
 * each command line (``state``, a fault name, ``step DT_S`` / ``advance_to T_S`` for a
-  manually clocked child, ``quit``) gets one JSON line back:
+  manually clocked child, ``free_run`` / ``hold`` to let it run on the wall clock meanwhile,
+  ``quit``) gets one JSON line back:
   ``{"ok": true, ...}`` or ``{"ok": false, "error": "..."}``;
 * end of stdin ends the child, so it cannot outlive its parent.
 """
@@ -16,17 +17,21 @@ from __future__ import annotations
 
 import contextlib
 import json
+import logging
 import math
 import os
 import queue
 import subprocess
 import sys
 import threading
+from collections.abc import Sequence
 from pathlib import Path
 from types import TracebackType
 from typing import IO, Any
 
 from drivers.emulators.ur.emulator import UREmulator
+
+log = logging.getLogger(__name__)
 
 REPO_ROOT = Path(__file__).resolve().parents[3]
 STARTUP_TIMEOUT_S = 15.0
@@ -69,10 +74,13 @@ def handle_command(emulator: UREmulator, line: str) -> dict[str, Any]:
     word, _, arg = command.partition(" ")
     if word in ("step", "advance_to"):
         return _clock_command(emulator, word, arg)
+    if command in ("free_run", "hold"):
+        getattr(emulator, command)()
+        return {"ok": True, **state_of(emulator)}
     fault = FAULTS.get(command)
     if fault is None:
         return {"ok": False, "error": f"unknown command {command[:40]!r}; expected state, "
-                                      f"step DT_S, advance_to T_S, quit or one of "
+                                      f"step DT_S, advance_to T_S, free_run, hold, quit or one of "
                                       f"{', '.join(FAULTS)}"}
     fault(emulator)
     return {"ok": True}
@@ -116,11 +124,16 @@ class EmulatorProcess:
     """``python -m drivers.emulators ur --control`` as a child process, with its API."""
 
     def __init__(self, host: str, *, unlock_delay_s: float = 5.0, clock: str = "realtime",
-                 python: str = sys.executable) -> None:
+                 python: str = sys.executable, tcp_offset: Sequence[float] | None = None,
+                 start_pose: Sequence[float] | None = None) -> None:
         self.host = host
         self.command = [python, "-m", "drivers.emulators", "ur", "--host", host, "--control",
                         "--unlock-delay-s", str(unlock_delay_s), "--clock", clock]
+        for option, values in (("--tcp-offset", tcp_offset), ("--start-pose", start_pose)):
+            if values is not None:
+                self.command.append(f"{option}={','.join(repr(float(v)) for v in values)}")
         self.ready_line = ""
+        self._last_error = ""
         self._proc: subprocess.Popen[str] | None = None
         self._lines: queue.Queue[str | None] = queue.Queue()
         self._lock = threading.Lock()
@@ -131,14 +144,17 @@ class EmulatorProcess:
         env["PYTHONPATH"] = os.pathsep.join(p for p in (str(REPO_ROOT), env.get("PYTHONPATH"))
                                             if p)
         self._proc = subprocess.Popen(self.command, cwd=REPO_ROOT, env=env, text=True,
-                                      stdin=subprocess.PIPE, stdout=subprocess.PIPE, bufsize=1)
+                                      stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                                      stderr=subprocess.PIPE, bufsize=1)
         threading.Thread(target=self._read_stdout, name=f"ur-emu-remote-{self.host}",
                          daemon=True).start()
+        threading.Thread(target=self._read_stderr, args=(self._proc.stderr,),
+                         name=f"ur-emu-stderr-{self.host}", daemon=True).start()
         line = self._next_line(timeout_s)
         if line is None or not line.startswith("ready "):
-            self.close()
+            code = self.close()
             raise RuntimeError(f"UR emulator on {self.host} did not start "
-                               f"(got {line!r}, exit {self._proc.returncode})")
+                               f"(exit {code}: {self._last_error or line!r})")
         self.ready_line = line
         return self
 
@@ -147,6 +163,14 @@ class EmulatorProcess:
         for line in self._proc.stdout:
             self._lines.put(line.rstrip("\n"))
         self._lines.put(None)
+
+    def _read_stderr(self, stderr: IO[str]) -> None:
+        # The child's log and its one-line errors reach the parent's log, not its terminal.
+        for line in stderr:
+            text = line.rstrip("\n")
+            if text:
+                self._last_error = text
+                log.warning("UR emulator %s: %s", self.host, text)
 
     def _next_line(self, timeout_s: float) -> str | None:
         try:
