@@ -96,3 +96,22 @@ def test_a_safety_stop_is_exit_3(config: dict, cell: FakeCell, trigger: str,
     assert check_hardware.run(_args(only=["arm"]), config_of(config)) == 3
     err = capsys.readouterr().err
     assert "arm failed" in err and ("protective stop" in err or "emergency stop" in err)
+
+
+def test_devices_that_cannot_be_built_are_one_line_and_exit_3(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """The emulated cell's emulators failing to start (a DeviceError while the devices are
+    built) is a device failure in one line, not a traceback."""
+    from drivers.base import DeviceError
+
+    class NoEmulators:
+        @staticmethod
+        def build_devices(settings: object, *, now: object) -> None:
+            raise DeviceError("arm", "the UR emulator did not start: ports 30004 in use on every address")
+
+    monkeypatch.setattr(check_hardware, "load_backend", lambda name: NoEmulators)
+    assert check_hardware.run(_args(), config_of({})) == 3
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == ["check-hardware: FAILED before any device was checked: arm: the UR emulator did not "
+                   "start: ports 30004 in use on every address"]

@@ -97,6 +97,9 @@ def _what(backend: str) -> str:
         return "the simulated cell (backend: sim): a simulation, no hardware is contacted"
     if backend == "real":
         return "the real cell (backend: real)"
+    if backend == "emulated":
+        return ("the emulated cell (backend: emulated): the real drivers against emulators on "
+                "loopback, no hardware is contacted")
     return f"backend {backend!r}"
 
 
@@ -134,6 +137,9 @@ def run(args: argparse.Namespace, cfg: Config) -> int:
     except (ConfigFieldError, ValueError) as exc:
         print(f"check-hardware: bad configuration: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    except DeviceError as exc:  # the emulated cell's emulators could not start
+        print(f"check-hardware: FAILED before any device was checked: {exc}", file=sys.stderr)
+        return EXIT_DEVICE
     pacer.step = devices.step
     print(f"check-hardware: checking {_what(backend_name)}")
     try:
