@@ -26,7 +26,7 @@ REALTIME_MODULES = {
     "test_maestro", "test_monitor", "test_monitor_browser", "test_monitor_process",
     "test_real_backend", "test_real_tree", "test_realtime_runs", "test_safety_latch",
     "test_safety_peers", "test_safety_stale", "test_startup", "test_sweep", "test_ur5e",
-    "test_ur5e_preflight", "test_ur_emulator", "test_wsg_driver",
+    "test_emulated", "test_ur5e_preflight", "test_ur_emulator", "test_wsg_driver",
 }
 
 

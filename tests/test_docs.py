@@ -134,6 +134,7 @@ def test_the_readme_commands_run_as_written(tmp_path: Path) -> None:
     """Each command line of "Using it", through a shell, in a fresh folder that has the trees."""
     _write_tactile_images(tmp_path)
     (tmp_path / "trees").symlink_to(ROOT / "trees")
+    (tmp_path / "configs").symlink_to(ROOT / "configs")
     ran = []
     for command in readme_commands():
         words = shlex.split(command)[2:]

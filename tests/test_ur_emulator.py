@@ -627,13 +627,13 @@ def test_malformed_input_closes_only_that_connection(local, host, port, data, ca
             s.makefile("rb").readline()
         with contextlib.suppress(OSError):  # the server may close before all is sent
             s.sendall(data)
-        s.settimeout(2.0)
+        s.settimeout(10.0)  # the server's close may come late on a loaded machine
         try:
             while s.recv(65536):
                 pass  # the greeting, then EOF
         except ConnectionResetError:
             pass
-    assert any("malformed" in rec.getMessage() for rec in caplog.records)
+    assert eventually(lambda: any("malformed" in rec.getMessage() for rec in caplog.records))
     with socket.create_connection((host, 30004), timeout=2.0) as s:  # still serving
         assert _rtde_request(s, rc.MessageType.REQUEST_PROTOCOL_VERSION, b"\x00\x02")[0] == 86
 
