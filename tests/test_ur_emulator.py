@@ -26,7 +26,6 @@ import yaml
 from peers import eventually
 
 from drivers.base import (
-    DeviceDisconnectedError,
     DeviceError,
     Pose,
     ProtectiveStopError,
@@ -464,28 +463,60 @@ def test_driver_raises_protective_stop_and_detects_frozen_data(emulator, arm):
     assert time.monotonic() - t0 < arm.config.connect_timeout_s
 
 
-def test_driver_lost_connection_is_typed_in_time_and_the_reconnect_works(emulator, arm):
-    cfg = arm.config
-    pose = arm.tcp_pose()
-    emulator.fault("lose_connection")
-    t0 = time.monotonic()
-    error = None
-    while error is None and time.monotonic() - t0 < 2 * cfg.connect_timeout_s:
-        try:
-            arm.tcp_pose()
-        except DeviceError as exc:  # the typed error (no RuntimeError from ur_rtde)
-            error = exc
-        time.sleep(0.01)
-    assert isinstance(error, (DeviceDisconnectedError, StaleSensorError)), error
-    assert error.device == "arm"
-    assert time.monotonic() - t0 < cfg.connect_timeout_s
-    emulator.fault("restore_connection")
-    time.sleep(cfg.reconnect_interval_s)  # one reconnect try per interval
-    assert eventually(lambda: _fresh_or_reconnecting(arm), 2 * cfg.connect_timeout_s)
-    target = Pose(pose.x_mm + 10.0, *pose.as_list()[1:])
-    arm.move_linear(target, 100.0, 500.0)
-    assert eventually(lambda: not arm.is_moving(), 3.0)
-    assert arm.tcp_pose().x_mm == pytest.approx(target.x_mm, abs=0.1)
+LOST_CONNECTION_SCRIPT = """
+import json, os, sys, time
+sys.path.insert(0, "tests")
+from peers import eventually
+from test_ur_emulator import _fresh_or_reconnecting, hardware_arm_section
+from drivers.base import DeviceError, Pose
+from drivers.emulators.ur.remote import EmulatorProcess
+from drivers.ur5e.config import UR5eConfig
+from drivers.ur5e.driver import UR5eArm
+
+host = sys.argv[1]
+emulator = EmulatorProcess(host).start()
+arm = UR5eArm(UR5eConfig.parse(hardware_arm_section(host)), now=time.monotonic)
+arm.connect()
+cfg, out = arm.config, {}
+pose = arm.tcp_pose()
+emulator.fault("lose_connection")
+t0, error = time.monotonic(), None
+while error is None and time.monotonic() - t0 < 2 * cfg.connect_timeout_s:
+    try:
+        arm.tcp_pose()
+    except DeviceError as exc:  # the typed error (no RuntimeError from ur_rtde)
+        error = exc
+    time.sleep(0.01)
+out["error"] = type(error).__name__ if error else None
+out["device"] = getattr(error, "device", None)
+out["within_s"] = time.monotonic() - t0
+out["timeout_s"] = cfg.connect_timeout_s
+emulator.fault("restore_connection")
+time.sleep(cfg.reconnect_interval_s)  # one reconnect try per interval
+out["reconnected"] = eventually(lambda: _fresh_or_reconnecting(arm), 2 * cfg.connect_timeout_s)
+target = Pose(pose.x_mm + 10.0, *pose.as_list()[1:])
+arm.move_linear(target, 100.0, 500.0)
+out["stopped"] = eventually(lambda: not arm.is_moving(), 3.0)
+out["moved_mm"] = arm.tcp_pose().x_mm - pose.x_mm
+print(json.dumps(out), flush=True)
+emulator.close()
+os._exit(0)  # ur_rtde's destructors after a lost controller may crash the process (see release())
+"""
+
+
+def test_driver_lost_connection_is_typed_in_time_and_the_reconnect_works(host):
+    """In a child process of its own: ur_rtde interfaces that lived through a lost controller
+    crashed the pytest process later, in another test, when they were destroyed."""
+    import json
+
+    done = subprocess.run([sys.executable, "-c", LOST_CONNECTION_SCRIPT, host], cwd=REPO_ROOT,
+                          capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr[-2000:]
+    lines = [line for line in done.stdout.splitlines() if line.startswith("{")]  # ur_rtde prints too
+    out = json.loads(lines[-1])
+    assert out["error"] in ("DeviceDisconnectedError", "StaleSensorError") and out["device"] == "arm", out
+    assert out["within_s"] < out["timeout_s"], out
+    assert out["reconnected"] and out["stopped"] and out["moved_mm"] == pytest.approx(10.0, abs=0.1), out
 
 
 def _fresh_or_reconnecting(arm: UR5eArm) -> bool:
