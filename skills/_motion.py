@@ -83,6 +83,19 @@ def hold_fingers(fingers: Any) -> None:
     )
 
 
+def arm_short_or_moving(skill: Skill, target: Pose, moving: str | None, short: str) -> Status | None:
+    """RUNNING while the arm moves (``moving``, if any, as the feedback), the failure ``short``
+    when it stopped more than ARRIVED_MM from ``target``; None once it is there."""
+    arm = skill.robot.arm
+    if arm.is_moving():
+        if moving is not None:
+            skill.feedback_message = moving
+        return Status.RUNNING
+    if distance_mm(arm.tcp_pose(), target) > ARRIVED_MM:
+        return skill.fail(short)
+    return None
+
+
 def distance_mm(a: Pose, b: Pose) -> float:
     return math.dist(a[:3], b[:3])
 

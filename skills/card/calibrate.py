@@ -11,7 +11,7 @@ from bt_gripper.engine.registry import register
 from bt_gripper.engine.skill import Skill
 from bt_gripper.engine.spec import Field, Manifest
 
-from .._motion import ARRIVED_MM, arm_accel_mm_s2, distance_mm, tool_offset
+from .._motion import arm_accel_mm_s2, arm_short_or_moving, tool_offset
 from ._common import (
     CALIBRATION_OUT,
     CARD_WARM_UP,
@@ -153,11 +153,9 @@ class CalibrateGel(Skill):
         return Status.RUNNING
 
     def _moved(self) -> Status:
-        arm = self.robot.arm
-        if arm.is_moving():
-            return Status.RUNNING
-        if distance_mm(arm.tcp_pose(), self.target) > ARRIVED_MM:
-            return self.fail("the arm stopped short between the presses")
+        short = "the arm stopped short between the presses"
+        if (status := arm_short_or_moving(self, self.target, None, short)) is not None:
+            return status
         self._press()
         return Status.RUNNING
 

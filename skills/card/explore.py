@@ -12,7 +12,7 @@ from bt_gripper.engine.registry import register
 from bt_gripper.engine.skill import Skill
 from bt_gripper.engine.spec import REQUIRED, Field, Manifest, Port
 
-from .._motion import ARRIVED_MM, arm_accel_mm_s2, distance_mm, tool_offset
+from .._motion import arm_accel_mm_s2, arm_short_or_moving, tool_offset
 from ._common import (
     CALIBRATION,
     CARD_WARM_UP,
@@ -240,12 +240,10 @@ class ExplorePush(Skill):
 
     def _pushed(self) -> Status:
         """Grasps again once the arm has made the push."""
-        arm = self.robot.arm
-        if arm.is_moving():
-            self.feedback_message = f"pushing {abs(self.step_mm):.0f} mm along {self.params['axis']}"
-            return Status.RUNNING
-        if distance_mm(arm.tcp_pose(), self.target) > ARRIVED_MM:
-            return self.fail("the arm stopped short during a push")
+        moving = f"pushing {abs(self.step_mm):.0f} mm along {self.params['axis']}"
+        short = "the arm stopped short during a push"
+        if (status := arm_short_or_moving(self, self.target, moving, short)) is not None:
+            return status
         self.pushes += 1
         self.steps_mm.append(abs(self.step_mm))
         self._grasp()

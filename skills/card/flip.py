@@ -12,7 +12,7 @@ from bt_gripper.engine.skill import Skill
 from bt_gripper.engine.spec import Field, Manifest
 from drivers.base import Pose
 
-from .._motion import ARRIVED_MM, arm_accel_mm_s2, distance_mm
+from .._motion import arm_accel_mm_s2, arm_short_or_moving
 from ._common import GripperStill, holding
 
 Status = common.Status
@@ -99,12 +99,10 @@ class Flip(Skill):
         return Status.RUNNING
 
     def _turning(self) -> Status:
-        arm = self.robot.arm
-        if arm.is_moving():
-            self.feedback_message = f"turning the wrist about the card: {self.turned * TURN_STEP_DEG:.0f} deg"
-            return Status.RUNNING
-        if distance_mm(arm.tcp_pose(), self.target) > ARRIVED_MM:
-            return self.fail("the arm stopped short while turning the wrist")
+        moving = f"turning the wrist about the card: {self.turned * TURN_STEP_DEG:.0f} deg"
+        if (status := arm_short_or_moving(self, self.target, moving,
+                                          "the arm stopped short while turning the wrist")) is not None:
+            return status
         if self.turned * TURN_STEP_DEG < 180.0 - 1e-6:
             self._next_turn()
             return Status.RUNNING

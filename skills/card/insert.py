@@ -10,7 +10,7 @@ from bt_gripper.engine.registry import register
 from bt_gripper.engine.skill import Skill
 from bt_gripper.engine.spec import REQUIRED, Field, Manifest, Port
 
-from .._motion import ARRIVED_MM, arm_accel_mm_s2, distance_mm, resolve_pose, tool_offset
+from .._motion import arm_accel_mm_s2, arm_short_or_moving, resolve_pose, tool_offset
 from ._common import (
     CALIBRATION,
     CARD_WARM_UP,
@@ -157,11 +157,9 @@ class InsertCard(Skill):
     def _approached(self) -> Status:
         """Over the slot: the card's offset from the tactile image, then the sideways correction."""
         p, arm = self.params, self.robot.arm
-        if arm.is_moving():
-            self.feedback_message = "moving over the slot"
-            return Status.RUNNING
-        if distance_mm(arm.tcp_pose(), self.above) > ARRIVED_MM:
-            return self.fail("the arm stopped short of the pose over the slot")
+        if (status := arm_short_or_moving(self, self.above, "moving over the slot",
+                                          "the arm stopped short of the pose over the slot")) is not None:
+            return status
         image = self.sense.fresh()
         if image is None:
             return Status.RUNNING
@@ -204,11 +202,10 @@ class InsertCard(Skill):
             if slide >= float(p["slide_px"]):
                 arm.stop()
                 return self.fail(self._jam(slide))
-        if arm.is_moving():
-            self.feedback_message = f"inserting: {self.above.z_mm - arm.tcp_pose().z_mm:.1f} mm"
-            return Status.RUNNING
-        if distance_mm(arm.tcp_pose(), self.target) > ARRIVED_MM:
-            return self.fail("the arm stopped short in the slot")
+        inserted = f"inserting: {self.above.z_mm - arm.tcp_pose().z_mm:.1f} mm"
+        short = "the arm stopped short in the slot"
+        if (status := arm_short_or_moving(self, self.target, inserted, short)) is not None:
+            return status
         self.feedback_message = f"card inserted {p['depth_mm']:.0f} mm into the slot"
         return Status.SUCCESS
 
